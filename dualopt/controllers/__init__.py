@@ -1,0 +1,3 @@
+"""Control laws. Importing this package registers every controller."""
+
+from dualopt.controllers import certainty  # noqa: F401  (registers CE laws)

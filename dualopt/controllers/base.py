@@ -1,0 +1,149 @@
+"""Controller interface shared by every control law.
+
+A controller computes u(k-1) for a whole batch of runs from what is known at
+time k-1 (see ``docs/conventions.md`` for the layout of every array).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+from dualopt.result import Event
+
+
+@dataclass
+class StepContext:
+    """What a controller may use at time k-1 to choose u(k-1).
+
+    Attributes
+    ----------
+    k : int
+        The output index being targeted: u(k-1) produces y(k).
+    n, m : int
+        Orders of the DARMA model (3.2).
+    theta_hat : ndarray (R, p)
+        theta_hat(k-1), layout ``[a1..an, b1..bm]``.
+    P : ndarray (R, p, p) or None
+        Least-squares covariance P(k-1), None for projection-type estimators.
+    z : ndarray (R, p-1)
+        z(k-1) = [y(k-1)..y(k-n), u(k-2)..u(k-m)].
+    y_ref : ndarray (R,)
+        y*(k).
+    y_hist, u_hist : ndarray (R, H)
+        Past outputs y(k-1), y(k-2), ... and past inputs u(k-2), u(k-3), ...
+        (most recent first, H >= max(n, m) + a few; zeros before k = 0).
+    y_ref_hist : ndarray (R, H)
+        y*(k-1), y*(k-2), ...
+    e_prev : ndarray (R,)
+        The a priori error e(k-1) (zero at the first step).
+    estimator : str
+        Name of the estimator in the loop (some laws depend on it).
+    active : ndarray (R,) of bool
+        Runs still going (stopped runs may be ignored).
+    """
+
+    k: int
+    n: int
+    m: int
+    theta_hat: np.ndarray
+    P: np.ndarray | None
+    z: np.ndarray
+    y_ref: np.ndarray
+    y_hist: np.ndarray
+    u_hist: np.ndarray
+    y_ref_hist: np.ndarray
+    e_prev: np.ndarray
+    estimator: str
+    active: np.ndarray
+
+    @property
+    def R(self) -> int:
+        return self.theta_hat.shape[0]
+
+
+@dataclass
+class ControlOutput:
+    """u(k-1) for every run, with per-step diagnostics and events.
+
+    ``info`` maps names to ``(R,)`` arrays that the closed loop records as
+    series (``alpha``, ``lam``, ``u_c``, ``u_l``, ``solver_status``, ...).
+    """
+
+    u: np.ndarray
+    info: dict[str, np.ndarray] = field(default_factory=dict)
+    events: list[Event] = field(default_factory=list)
+
+
+class Controller:
+    """Base class: subclasses implement :meth:`control`.
+
+    ``reset(R, n, m)`` is called once before a run; controllers with internal
+    state (a model, a switching weight) initialise it there.
+    """
+
+    name = "controller"
+    #: estimator names this law is designed for (None = any).
+    requires_P = False
+
+    def reset(self, R: int, n: int, m: int) -> None:
+        self.R, self.n, self.m = R, n, m
+
+    def control(self, ctx: StepContext) -> ControlOutput:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def config(self) -> dict:
+        """The controller's settings, for the result's config."""
+        return {"name": self.name}
+
+
+# ---------------------------------------------------------------- weights
+Schedule = Callable[[StepContext], np.ndarray]
+
+
+def check_weight(value, field_name: str):
+    """Validate a constant weight (finite, >= 0) or accept a callable schedule."""
+    if callable(value):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(field_name, f"must be a number or a callable, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ConfigError(field_name, f"must be finite, got {v}")
+    if v < 0:
+        raise ConfigError(field_name, f"must be >= 0, got {v}")
+    return v
+
+
+def weight_value(w, ctx: StepContext) -> np.ndarray:
+    """Evaluate a weight (constant or schedule) as an ``(R,)`` array."""
+    if callable(w):
+        out = np.broadcast_to(np.asarray(w(ctx), dtype=float), (ctx.R,)).copy()
+        # A schedule that returns a negative or non-finite weight is clipped to 0
+        # so the law stays well-posed; the controller records an event for it.
+        return out
+    return np.full(ctx.R, float(w))
+
+
+def b1_guard(b1: np.ndarray, b1_sign: float | None, b1_min: float) -> tuple[np.ndarray, np.ndarray]:
+    """Keep |b1_hat| >= b1_min with the sign known by assumption A3.
+
+    Returns ``(b1_used, changed)``: where ``|b1_hat| < b1_min`` (or its sign
+    contradicts ``b1_sign``), ``b1_used = b1_sign * b1_min`` (projection of
+    the estimate onto the set allowed by A3). ``changed`` flags those runs so
+    the caller records a ``b1-near-zero`` event. With ``b1_sign=None`` the sign
+    of the current estimate (or +1 at exactly zero) is kept.
+    """
+    b1 = np.asarray(b1, dtype=float)
+    if b1_sign is None:
+        sign = np.where(b1 >= 0, 1.0, -1.0)
+        bad = np.abs(b1) < b1_min
+    else:
+        sign = np.full_like(b1, float(np.sign(b1_sign)))
+        bad = (np.abs(b1) < b1_min) | (np.sign(b1) != sign)
+    used = np.where(bad, sign * b1_min, b1)
+    return used, bad

@@ -1,0 +1,64 @@
+"""Name -> factory registries for plants, estimators, controllers and experiments.
+
+Modules register themselves with the decorators below, so adding a controller
+or an experiment never edits the CLI. ``dualopt.registry.load_all()`` imports
+every module that registers something.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Callable
+
+from dualopt.errors import ConfigError
+
+PLANTS: dict[str, Callable] = {}
+ESTIMATORS: dict[str, Callable] = {}
+CONTROLLERS: dict[str, Callable] = {}
+EXPERIMENTS: dict[str, object] = {}
+
+# Modules whose import fills the registries. New modules add their name here.
+REGISTERING_MODULES = [
+    "dualopt.plants",
+    "dualopt.estimators",
+    "dualopt.controllers",
+]
+
+
+def _register(table: dict, kind: str):
+    def deco_factory(name: str):
+        def deco(obj):
+            if name in table and table[name] is not obj:
+                raise RuntimeError(f"{kind} {name!r} registered twice")
+            table[name] = obj
+            return obj
+
+        return deco
+
+    return deco_factory
+
+
+register_plant = _register(PLANTS, "plant")
+register_estimator = _register(ESTIMATORS, "estimator")
+register_controller = _register(CONTROLLERS, "controller")
+register_experiment = _register(EXPERIMENTS, "experiment")
+
+
+def load_all() -> None:
+    """Import every registering module (idempotent)."""
+    for mod in REGISTERING_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:  # a module listed but not yet written
+            if exc.name != mod:
+                raise
+
+
+def lookup(table: dict, name: str, field: str):
+    """``table[name]`` or a ConfigError naming ``field`` and the known names."""
+    load_all()
+    try:
+        return table[name]
+    except KeyError:
+        known = ", ".join(sorted(table)) or "(none)"
+        raise ConfigError(field, f"unknown name {name!r}; known: {known}") from None

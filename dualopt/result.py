@@ -1,0 +1,194 @@
+"""Simulation results: named series, events, metrics; JSON round trip; plots.
+
+A closed-loop run (``dualopt.simulate``) produces a :class:`BatchResult`
+holding arrays with a leading batch axis ``R``; ``BatchResult.run(i)`` gives
+the :class:`SimulationResult` of run ``i``, truncated where that run stopped.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# Series whose per-step value is a vector (stored as rows in JSON).
+VECTOR_SERIES = ("theta_hat", "theta_true")
+
+
+@dataclass
+class Event:
+    """Something that happened inside a run and was handled.
+
+    Parameters
+    ----------
+    k : int
+        Time index at which it happened (the step computing y(k)).
+    run : int
+        Index of the run in the batch.
+    kind : str
+        Short slug, e.g. ``"bracket-invalid"``, ``"diverged"``.
+    message : str
+        Human-readable description, including what was done about it.
+    data : dict
+        Inputs needed to reproduce the situation (JSON-serialisable).
+    """
+
+    k: int
+    run: int
+    kind: str
+    message: str
+    data: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return _jsonable(asdict(self))
+
+
+def _jsonable(obj: Any) -> Any:
+    """Convert numpy scalars/arrays (recursively) to JSON-friendly objects."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    return obj
+
+
+def compute_metrics(series: dict[str, np.ndarray]) -> dict[str, float]:
+    """Metrics of one run.
+
+    ``sum_sq_tracking_error`` is :math:`\\sum_k (y(k) - y^*(k))^2` over the
+    recorded steps; ``final_param_error`` is
+    :math:`\\|\\hat\\theta(N) - \\theta(N)\\|_2`; ``sum_sq_output`` is
+    :math:`\\sum_k y(k)^2` (the accumulated index of Fig. 3.5).
+    """
+    y = np.asarray(series["y"], dtype=float)
+    y_ref = np.asarray(series["y_ref"], dtype=float)
+    u = np.asarray(series["u"], dtype=float)
+    th = np.asarray(series["theta_hat"], dtype=float)
+    tt = np.asarray(series["theta_true"], dtype=float)
+    out = {
+        "steps": int(y.shape[0]),
+        "sum_sq_tracking_error": float(np.sum((y - y_ref) ** 2)),
+        "sum_sq_output": float(np.sum(y**2)),
+        "max_abs_u": float(np.max(np.abs(u))) if u.size else 0.0,
+        "max_abs_y": float(np.max(np.abs(y))) if y.size else 0.0,
+    }
+    if th.shape[0]:
+        out["final_param_error"] = float(np.linalg.norm(th[-1] - tt[-1]))
+    else:
+        out["final_param_error"] = float("nan")
+    return out
+
+
+@dataclass
+class SimulationResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    config : dict
+        The full configuration that produced the run.
+    series : dict of str -> ndarray
+        ``k, y, y_ref, u, e, eta`` and any controller info (``alpha``,
+        ``lam``, ``u_c``, ...) of shape ``(N,)``; ``theta_hat`` and
+        ``theta_true`` of shape ``(N, p)``. Entry ``j`` belongs to time
+        ``k[j]``: ``y(k)``, ``y*(k)``, ``u(k-1)``, ``theta_hat(k)``.
+    events : list of Event
+    stopped : bool
+        True when the run was stopped early (divergence, non-finite state).
+    """
+
+    config: dict
+    series: dict[str, np.ndarray]
+    events: list[Event] = field(default_factory=list)
+    stopped: bool = False
+
+    @property
+    def metrics(self) -> dict[str, float]:
+        m = compute_metrics(self.series)
+        m["events"] = len(self.events)
+        m["stopped"] = bool(self.stopped)
+        return m
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.series[name]
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        return {
+            "config": _jsonable(self.config),
+            "series": {k: _jsonable(v) for k, v in self.series.items()},
+            "metrics": _jsonable(self.metrics),
+            "events": [e.to_dict() for e in self.events],
+            "stopped": self.stopped,
+        }
+
+    def to_json(self, path: str | Path | None = None) -> str:
+        text = json.dumps(self.to_dict(), indent=1)
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SimulationResult":
+        series = {}
+        for k, v in d["series"].items():
+            arr = np.array([np.nan if x is None else x for x in v] if v and not isinstance(v[0], list) else v,
+                           dtype=float)
+            series[k] = arr
+        events = [Event(**e) for e in d.get("events", [])]
+        return cls(config=d["config"], series=series, events=events, stopped=bool(d.get("stopped", False)))
+
+    @classmethod
+    def from_json(cls, path_or_text: str | Path) -> "SimulationResult":
+        p = Path(str(path_or_text))
+        text = p.read_text() if len(str(path_or_text)) < 4096 and p.exists() else str(path_or_text)
+        return cls.from_dict(json.loads(text))
+
+    # ------------------------------------------------------------------ plot
+    def plot(self, path: str | Path | None = None, title: str | None = None, label: str | None = None):
+        """Plot output vs reference, input, and parameter estimates.
+
+        Returns the matplotlib Figure; saves it when ``path`` is given.
+        """
+        from dualopt.plotting import plot_runs
+
+        return plot_runs({label or self.config.get("controller", "run"): self}, path=path, title=title)
+
+
+@dataclass
+class BatchResult:
+    """R closed-loop runs simulated together (arrays with a leading batch axis).
+
+    ``series[name]`` has shape ``(R, N)`` or ``(R, N, p)``; ``stop_index[i]``
+    is the number of valid steps of run ``i`` (``N`` when it ran to the end).
+    """
+
+    config: dict
+    series: dict[str, np.ndarray]
+    events: list[Event]
+    stop_index: np.ndarray
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.stop_index.shape[0])
+
+    def run(self, i: int) -> SimulationResult:
+        """The result of run ``i``, truncated where it stopped."""
+        n = int(self.stop_index[i])
+        series = {k: np.array(v[i, :n]) for k, v in self.series.items()}
+        events = [e for e in self.events if e.run == i]
+        steps = self.series["y"].shape[1]
+        return SimulationResult(config=self.config, series=series, events=events, stopped=n < steps)
+
+    def metrics_table(self) -> list[dict]:
+        """One dict of metrics per run."""
+        return [self.run(i).metrics for i in range(self.n_runs)]
