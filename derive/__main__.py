@@ -1,0 +1,69 @@
+"""``python -m derive``: regenerate or check the generated code.
+
+    python -m derive --check     exit 1 and print a unified diff if anything
+                                 committed differs from a fresh derivation
+    python -m derive --write     regenerate dualopt/_generated/ and
+                                 derive/PRINTED_VS_DERIVED.md
+
+Subcommands (e.g. a later ``ledger``) register through :data:`SUBCOMMANDS`:
+a mapping ``name -> (configure(subparser), run(args) -> int)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+#: name -> (add_arguments(parser), run(args) -> exit status)
+SUBCOMMANDS: dict[
+    str, tuple[Callable[[argparse.ArgumentParser], None], Callable[[argparse.Namespace], int]]
+] = {}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m derive", description=__doc__.split("\n")[0])
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--check", action="store_true",
+                   help="fail (exit 1) with a unified diff if the tree is stale")
+    g.add_argument("--write", action="store_true", help="regenerate the files")
+    p.add_argument("--root", type=Path, default=None,
+                   help="repository root to check/write (default: this checkout)")
+    if SUBCOMMANDS:
+        sub = p.add_subparsers(dest="command")
+        for name, (configure, _run) in SUBCOMMANDS.items():
+            configure(sub.add_parser(name))
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    cmd = getattr(args, "command", None)
+    if cmd:
+        return SUBCOMMANDS[cmd][1](args)
+    from . import build
+
+    root = args.root if args.root is not None else build.ROOT
+    if args.write:
+        changed = build.write(root)
+        for rel in changed:
+            print(f"wrote {rel}")
+        print(f"{len(changed)} file(s) changed")
+        return 0
+    if args.check:
+        ok, diff = build.check(root)
+        if ok:
+            print("derive --check: generated files are up to date")
+            return 0
+        sys.stdout.write(diff)
+        print("derive --check: generated files differ from a fresh derivation; "
+              "run `python -m derive --write`", file=sys.stderr)
+        return 1
+    parser.print_help()
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

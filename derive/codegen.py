@@ -1,0 +1,412 @@
+"""Emit plain-numpy Python modules and a C99 header/source from derived expressions.
+
+The input is a :class:`Module` (a topic) holding :class:`Func` objects whose
+bodies are sympy expressions.  Rendering is a pure function of the sympy
+expressions and the sympy version, so the output is byte-for-byte
+deterministic.  Common subexpressions are hoisted with ``sympy.cse`` (canonical
+order) into ``_t0, _t1, ...`` temporaries, identically for Python and C, so the
+two back ends evaluate the same sequence of operations.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import sympy
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.numpy import NumPyPrinter
+
+from .symbols import DESCRIPTIONS, ratio_inf
+
+__all__ = ["Func", "Module", "render_python", "render_c", "input_hash"]
+
+WIDTH = 88
+
+
+@dataclass(frozen=True)
+class Func:
+    """One generated function.
+
+    kind:
+      ``"scalar"``  one expression, returns an array of the broadcast shape;
+      ``"poly"``    coefficients, highest power first, stacked on a new last axis;
+      ``"tuple"``   several expressions returned as a tuple of arrays.
+    """
+
+    name: str
+    args: tuple[sympy.Symbol, ...]
+    kind: str
+    exprs: tuple[sympy.Expr, ...]
+    summary: str
+    equations: str
+    math: tuple[str, ...] = ()
+    notes: str = ""
+    returns: tuple[tuple[str, str], ...] = ()
+
+    def __post_init__(self) -> None:
+        assert self.kind in ("scalar", "poly", "tuple"), self.kind
+        if self.kind == "scalar":
+            assert len(self.exprs) == 1
+        for e in self.exprs:
+            extra = sympy.sympify(e).free_symbols - set(self.args)
+            assert not extra, f"{self.name}: free symbols {extra} not in args"
+
+
+@dataclass(frozen=True)
+class Module:
+    name: str
+    generator: str
+    title: str
+    doc: str
+    inputs: tuple[sympy.Expr, ...]
+    funcs: tuple[Func, ...] = field(default_factory=tuple)
+
+
+def input_hash(exprs: tuple[sympy.Expr, ...] | list[sympy.Expr]) -> str:
+    """sha256 of the srepr of the symbolic inputs (the cost expressions)."""
+    text = "\n".join(sympy.srepr(e) for e in exprs)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# --------------------------------------------------------------------------- printers
+
+
+class _PyPrinter(NumPyPrinter):
+    def _print_Max(self, expr):  # elementwise, broadcasting
+        args = [self._print(a) for a in expr.args]
+        out = args[0]
+        for a in args[1:]:
+            out = f"numpy.maximum({out}, {a})"
+        return out
+
+    def _print_Min(self, expr):
+        args = [self._print(a) for a in expr.args]
+        out = args[0]
+        for a in args[1:]:
+            out = f"numpy.minimum({out}, {a})"
+        return out
+
+    def _print_ratio_inf(self, expr):
+        a, b = (self._print(x) for x in expr.args)
+        return f"_ratio_inf({a}, {b})"
+
+
+class _CPrinter(C99CodePrinter):
+    def _print_ratio_inf(self, expr):
+        a, b = (self._print(x) for x in expr.args)
+        return f"dualopt_ratio_inf({a}, {b})"
+
+
+_PY = _PyPrinter({"fully_qualified_modules": True})
+_C = _CPrinter()
+
+
+def _cse(exprs: tuple[sympy.Expr, ...]):
+    return sympy.cse(
+        [sympy.sympify(e) for e in exprs],
+        symbols=sympy.numbered_symbols("_t", real=True),
+        order="canonical",
+    )
+
+
+def _uses_ratio(exprs) -> bool:
+    return any(sympy.sympify(e).has(ratio_inf) for e in exprs)
+
+
+# --------------------------------------------------------------------------- wrapping
+
+
+def _split_top(code: str, ops: tuple[str, ...]) -> list[str]:
+    """Split ``code`` before top-level binary operators in ``ops``."""
+    parts, depth, start, i = [], 0, 0, 0
+    while i < len(code):
+        ch = code[i]
+        if ch in "([":
+            depth += 1
+        elif ch in ")]":
+            depth -= 1
+        elif depth == 0 and i > 0:
+            for op in ops:
+                if code.startswith(op, i):
+                    parts.append(code[start:i])
+                    start = i + 1  # keep the operator with the next part
+                    i += len(op) - 1
+                    break
+        i += 1
+    parts.append(code[start:])
+    return [p.strip() for p in parts if p.strip()]
+
+
+def _wrap_assign(lhs: str, code: str, indent: str) -> list[str]:
+    line = f"{indent}{lhs}{code}"
+    if len(line) <= WIDTH:
+        return [line]
+    parts = _split_top(code, (" + ", " - "))
+    if len(parts) == 1:
+        parts = _split_top(code, (" * ",))
+    if len(parts) == 1:
+        return [line]
+    out = [f"{indent}{lhs}("]
+    for p in parts:
+        out.append(f"{indent}    {p}")
+    out.append(f"{indent})")
+    return out
+
+
+# --------------------------------------------------------------------------- python
+
+
+
+
+def _py_docstring(f: Func, indent: str = "    ") -> list[str]:
+    lines = [f"{f.summary} {f.equations}".strip(), ""]
+    if f.math:
+        lines.append(".. math::")
+        lines.append("")
+        for m in f.math:
+            lines.append(f"    {m}")
+        lines.append("")
+        lines.append(
+            r"Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz."
+        )
+        lines.append("")
+    lines += ["Parameters", "----------"]
+    for a in f.args:
+        lines.append(f"{a.name} : array_like")
+        lines.append(f"    {DESCRIPTIONS[a.name]}")
+    lines += ["", "Returns", "-------"]
+    if f.kind == "scalar":
+        name, desc = f.returns[0] if f.returns else ("value", "")
+        lines.append(f"{name} : numpy.ndarray")
+        lines.append(f"    {desc} Shape: broadcast of the inputs.")
+    elif f.kind == "poly":
+        deg = len(f.exprs) - 1
+        name, desc = f.returns[0] if f.returns else ("coeffs", "")
+        lines.append(f"{name} : numpy.ndarray")
+        lines.append(
+            f"    {desc} Shape: broadcast of the inputs + ({deg + 1},), highest "
+            "power first (numpy.roots order)."
+        )
+    else:
+        for name, desc in f.returns:
+            lines.append(f"{name} : numpy.ndarray")
+            lines.append(f"    {desc} Shape: broadcast of the inputs.")
+    if f.notes:
+        lines += ["", "Notes", "-----"]
+        lines += f.notes.strip("\n").split("\n")
+    body = [f'{indent}r"""{lines[0]}']
+    for ln in lines[1:]:
+        body.append(f"{indent}{ln}".rstrip())
+    body.append(f'{indent}"""')
+    return body
+
+
+def _py_func(f: Func) -> list[str]:
+    out = [f"def {f.name}("]
+    for a in f.args:
+        out.append(f"    {a.name}: ArrayLike,")
+    if f.kind == "tuple":
+        rt = "tuple[" + ", ".join(["NDArray[numpy.float64]"] * len(f.exprs)) + "]"
+    else:
+        rt = "NDArray[numpy.float64]"
+    out.append(f") -> {rt}:")
+    out += _py_docstring(f)
+    for a in f.args:
+        out.append(f"    {a.name} = numpy.asarray({a.name}, dtype=numpy.float64)")
+    shapes = ", ".join(f"{a.name}.shape" for a in f.args)
+    line = f"    _shape = numpy.broadcast_shapes({shapes})"
+    if len(line) <= WIDTH:
+        out.append(line)
+    else:
+        out.append("    _shape = numpy.broadcast_shapes(")
+        out += [f"        {a.name}.shape," for a in f.args]
+        out.append("    )")
+    repl, reduced = _cse(f.exprs)
+    for sym, sub in repl:
+        out += _wrap_assign(f"{sym.name} = ", _PY.doprint(sub), "    ")
+    names = []
+    for i, e in enumerate(reduced):
+        nm = f"_r{i}"
+        names.append(nm)
+        out += _wrap_assign(f"{nm} = ", _PY.doprint(e), "    ")
+    if f.kind == "scalar":
+        out.append(f"    return _full({names[0]}, _shape)")
+    elif f.kind == "poly":
+        out.append("    return numpy.stack(")
+        out.append("        [" + ", ".join(f"_full({n}, _shape)" for n in names) + "],")
+        out.append("        axis=-1,")
+        out.append("    )")
+    else:
+        out.append("    return (" + ", ".join(f"_full({n}, _shape)" for n in names) + ")")
+    # long stack/return lines: re-wrap simply
+    fixed = []
+    for ln in out:
+        if len(ln) > WIDTH and ln.lstrip().startswith(("[_full", "return (_full")):
+            ind = ln[: len(ln) - len(ln.lstrip())]
+            opener = "[" if ln.lstrip().startswith("[") else "return ("
+            closer = "]," if opener == "[" else ")"
+            fixed.append(ind + opener)
+            inner = ln.lstrip()[len(opener):].rstrip(",")[:-1]
+            for item in inner.split(", _full"):
+                item = item if item.startswith("_full") else "_full" + item
+                fixed.append(ind + "    " + item + ",")
+            fixed.append(ind + closer)
+        else:
+            fixed.append(ln)
+    return fixed
+
+
+_PY_HELPERS_FULL = '''
+def _full(x: ArrayLike, shape: tuple[int, ...]) -> NDArray[numpy.float64]:
+    """Materialise ``x`` as a float64 array of ``shape`` (broadcasting constants)."""
+    return numpy.array(numpy.broadcast_to(x, shape), dtype=numpy.float64)
+'''
+
+_PY_HELPERS_RATIO = '''
+def _ratio_inf(num: ArrayLike, den: ArrayLike) -> NDArray[numpy.float64]:
+    """``num/den``; ``den == 0`` gives ``+inf`` if ``num > 0`` and ``0`` if ``num == 0``."""
+    num, den = numpy.broadcast_arrays(
+        numpy.asarray(num, dtype=numpy.float64), numpy.asarray(den, dtype=numpy.float64)
+    )
+    out = numpy.where(num > 0, numpy.inf, 0.0)
+    numpy.divide(num, den, out=out, where=den != 0)
+    return out
+'''
+
+
+def header_lines(generator: str, digest: str, comment: str) -> list[str]:
+    return [
+        f"{comment} Generated by {generator} -- DO NOT EDIT.",
+        f"{comment} Regenerate with `python -m derive --write`; "
+        "`python -m derive --check` verifies.",
+        f"{comment} sympy {sympy.__version__}",
+        f"{comment} sha256 of symbolic inputs (srepr of the cost expressions): {digest}",
+    ]
+
+
+def render_python(mod: Module) -> str:
+    digest = input_hash(mod.inputs)
+    lines = header_lines(mod.generator, digest, "#")
+    lines.append('r"""' + mod.title)
+    lines.append("")
+    lines += mod.doc.strip("\n").split("\n")
+    lines.append('"""')
+    lines.append("")
+    lines.append("from __future__ import annotations")
+    lines.append("")
+    lines.append("import numpy")
+    lines.append("from numpy.typing import ArrayLike, NDArray")
+    lines.append("")
+    lines.append("__all__ = [")
+    for f in mod.funcs:
+        lines.append(f'    "{f.name}",')
+    lines.append("]")
+    lines.append("")
+    text = "\n".join(lines) + "\n" + _PY_HELPERS_FULL
+    if any(_uses_ratio(f.exprs) for f in mod.funcs):
+        text += "\n" + _PY_HELPERS_RATIO
+    for f in mod.funcs:
+        text += "\n\n" + "\n".join(_py_func(f)) + "\n"
+    return text
+
+
+# --------------------------------------------------------------------------- C
+
+
+def c_name(mod: Module, f: Func) -> str:
+    return f"dualopt_{mod.name}_{f.name}"
+
+
+def c_signature(mod: Module, f: Func) -> str:
+    args = ", ".join(f"double {a.name}" for a in f.args)
+    if f.kind == "scalar":
+        return f"double {c_name(mod, f)}({args})"
+    return f"void {c_name(mod, f)}({args}, double *out)"
+
+
+def _c_comment(mod: Module, f: Func) -> list[str]:
+    out = [f"/* {mod.name}.{f.name}: {f.summary} {f.equations}"]
+    if f.kind == "poly":
+        out.append(f" * out[0..{len(f.exprs) - 1}]: coefficients, highest power first.")
+    elif f.kind == "tuple":
+        names = ", ".join(n for n, _ in f.returns)
+        out.append(f" * out[0..{len(f.exprs) - 1}]: {names}.")
+    out.append(" */")
+    return out
+
+
+def _c_body(mod: Module, f: Func) -> list[str]:
+    out = [c_signature(mod, f) + " {"]
+    repl, reduced = _cse(f.exprs)
+    for sym, sub in repl:
+        out += _wrap_assign(f"const double {sym.name} = ", _C.doprint(sub) + ";", "    ")
+    if f.kind == "scalar":
+        out += _wrap_assign("return ", _C.doprint(reduced[0]) + ";", "    ")
+    else:
+        for i, e in enumerate(reduced):
+            out += _wrap_assign(f"out[{i}] = ", _C.doprint(e) + ";", "    ")
+    out.append("}")
+    # the wrapper puts ';' inside the parenthesised block; move it out
+    fixed = []
+    for ln in out:
+        fixed.append(ln)
+    return _fix_c_semicolons(fixed)
+
+
+def _fix_c_semicolons(lines: list[str]) -> list[str]:
+    out: list[str] = []
+    for ln in lines:
+        if ln.strip() == ")" and out and out[-1].endswith(";"):
+            out[-1] = out[-1][:-1]
+            out.append(ln + ";")
+        else:
+            out.append(ln)
+    return out
+
+
+_C_RATIO = """static inline double dualopt_ratio_inf(double num, double den) {
+    /* num/den; den == 0 gives +inf if num > 0 and 0 if num == 0. */
+    if (den != 0.0) {
+        return num / den;
+    }
+    return num > 0.0 ? INFINITY : 0.0;
+}
+"""
+
+
+def render_c(mods: list[Module], stem: str, generator: str) -> tuple[str, str]:
+    """Return ``(header_text, source_text)`` for all modules."""
+    allin: list[sympy.Expr] = []
+    for m in mods:
+        allin += list(m.inputs)
+    digest = input_hash(allin)
+    guard = stem.upper() + "_H"
+    h = header_lines(generator, digest, "//")
+    h += [
+        "//",
+        "// C99 versions of the functions in dualopt/_generated/*.py (same names,",
+        "// prefixed dualopt_<module>_). Scalar in, scalar out; functions returning",
+        "// several values write them to out[]. Link with -lm.",
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "",
+        "#ifdef __cplusplus",
+        'extern "C" {',
+        "#endif",
+        "",
+    ]
+    src = header_lines(generator, digest, "//")
+    src += ["", "#include <math.h>", "", f'#include "{stem}.h"', "", _C_RATIO]
+    for m in mods:
+        h.append(f"/* ---- {m.name}: {m.title} */")
+        src.append(f"/* ---- {m.name}: {m.title} */")
+        src.append("")
+        for f in m.funcs:
+            h += _c_comment(m, f)
+            h.append(c_signature(m, f) + ";")
+            h.append("")
+            src += _c_body(m, f)
+            src.append("")
+    h += ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
+    return "\n".join(h), "\n".join(src)
