@@ -61,6 +61,18 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+def _from_jsonable(obj: Any) -> Any:
+    if isinstance(obj, list):
+        return [_from_jsonable(v) for v in obj]
+    if obj is None:
+        return np.nan
+    if obj == "inf":
+        return np.inf
+    if obj == "-inf":
+        return -np.inf
+    return obj
+
+
 def compute_metrics(series: dict[str, np.ndarray]) -> dict[str, float]:
     """Metrics of one run.
 
@@ -139,19 +151,15 @@ class SimulationResult:
 
     @classmethod
     def from_dict(cls, d: dict) -> "SimulationResult":
-        series = {}
-        for k, v in d["series"].items():
-            arr = np.array([np.nan if x is None else x for x in v] if v and not isinstance(v[0], list) else v,
-                           dtype=float)
-            series[k] = arr
+        """Inverse of :meth:`to_dict` (JSON null -> NaN, "inf"/"-inf" -> infinities)."""
+        series = {k: np.array(_from_jsonable(v), dtype=float) for k, v in d["series"].items()}
         events = [Event(**e) for e in d.get("events", [])]
         return cls(config=d["config"], series=series, events=events, stopped=bool(d.get("stopped", False)))
 
     @classmethod
-    def from_json(cls, path_or_text: str | Path) -> "SimulationResult":
-        p = Path(str(path_or_text))
-        text = p.read_text() if len(str(path_or_text)) < 4096 and p.exists() else str(path_or_text)
-        return cls.from_dict(json.loads(text))
+    def from_json(cls, path: str | Path) -> "SimulationResult":
+        """Load a result written by :meth:`to_json`."""
+        return cls.from_dict(json.loads(Path(path).read_text()))
 
     # ------------------------------------------------------------------ plot
     def plot(self, path: str | Path | None = None, title: str | None = None, label: str | None = None):

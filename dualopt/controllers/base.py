@@ -64,6 +64,33 @@ class StepContext:
     def R(self) -> int:
         return self.theta_hat.shape[0]
 
+    @classmethod
+    def from_arrays(cls, theta_hat, z, y_ref, n: int, m: int, *, P=None, k: int = 1, y_hist=None,
+                    u_hist=None, y_ref_hist=None, e_prev=None, estimator: str = "projection") -> "StepContext":
+        """A context for one step built from plain arrays (tests, cross-checks).
+
+        ``theta_hat (R, p)``, ``z (R, p-1)``, ``y_ref (R,)``; missing histories
+        are taken from z (y_hist[:, :n] = z[:, :n], u_hist[:, :m-1] = z[:, n:])
+        and padded with zeros.
+        """
+        theta_hat = np.atleast_2d(np.asarray(theta_hat, float))
+        z = np.atleast_2d(np.asarray(z, float))
+        R = theta_hat.shape[0]
+        H = max(n, m) + 2
+
+        def hist(values, fill):
+            out = np.zeros((R, H))
+            src = fill if values is None else np.atleast_2d(np.asarray(values, float))
+            out[:, : src.shape[1]] = src
+            return out
+
+        return cls(k=k, n=n, m=m, theta_hat=theta_hat, P=None if P is None else np.asarray(P, float), z=z,
+                   y_ref=np.broadcast_to(np.asarray(y_ref, float), (R,)).copy(),
+                   y_hist=hist(y_hist, z[:, :n]), u_hist=hist(u_hist, z[:, n:]),
+                   y_ref_hist=hist(y_ref_hist, np.zeros((R, 0))),
+                   e_prev=np.zeros(R) if e_prev is None else np.broadcast_to(np.asarray(e_prev, float), (R,)).copy(),
+                   estimator=estimator, active=np.ones(R, bool))
+
 
 @dataclass
 class ControlOutput:
@@ -76,6 +103,9 @@ class ControlOutput:
     u: np.ndarray
     info: dict[str, np.ndarray] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
+    #: (R,) bool or None: runs whose estimate must be held this step,
+    #: theta_hat(k) = theta_hat(k-1) (Remark 1 of ch. 6).
+    hold_estimate: np.ndarray | None = None
 
 
 class Controller:
@@ -147,3 +177,40 @@ def b1_guard(b1: np.ndarray, b1_sign: float | None, b1_min: float) -> tuple[np.n
         bad = (np.abs(b1) < b1_min) | (np.sign(b1) != sign)
     used = np.where(bad, sign * b1_min, b1)
     return used, bad
+
+
+# ------------------------------------------------------- shared per-step terms
+def prediction_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray]:
+    """``(b1_hat, free_err)`` of (3.15): y_hat(k) - y*(k) = b1_hat u(k-1) + free_err,
+    with ``free_err = C_hat' z(k-1) - y*(k)``."""
+    b1 = ctx.theta_hat[:, ctx.n]
+    C = np.delete(ctx.theta_hat, ctx.n, axis=1)
+    free_err = np.einsum("rp,rp->r", C, ctx.z) - ctx.y_ref  # (3.15)
+    return b1, free_err
+
+
+def ls_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(P_bb, P_bc'z, z'P_cc z)`` of (5.3)/(5.6b) from P(k-1) in the internal layout.
+
+    h'Ph = P_bb u^2 + 2 (P_bc'z) u + z'P_cc z (5.6b).
+    """
+    if ctx.P is None:
+        raise ConfigError("estimator", "this control law needs a least-squares estimator (P); use --estimator rls")
+    n = ctx.n
+    others = [i for i in range(ctx.theta_hat.shape[1]) if i != n]
+    P = ctx.P
+    P_bb = P[:, n, n]
+    Pbc_z = np.einsum("rp,rp->r", P[:, n, others], ctx.z)
+    Pcc = P[:, others][:, :, others]
+    zPccz = np.einsum("ri,rij,rj->r", ctx.z, Pcc, ctx.z)
+    return P_bb, Pbc_z, zPccz
+
+
+def b1_events(changed: np.ndarray, ctx: StepContext, b1: np.ndarray, used: np.ndarray, law: str) -> list[Event]:
+    """Events for runs where :func:`b1_guard` replaced b1_hat (assumption A3)."""
+    return [
+        Event(ctx.k, int(r), "b1-near-zero",
+              f"{law}: |b1_hat| = {abs(b1[r]):.3g} too small or of the wrong sign (A3); used b1 = {used[r]:.3g}",
+              {"b1_hat": float(b1[r]), "b1_used": float(used[r])})
+        for r in np.flatnonzero(changed & ctx.active)
+    ]

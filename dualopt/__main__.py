@@ -1,0 +1,5 @@
+import sys
+
+from dualopt.cli import main
+
+sys.exit(main())

@@ -1,0 +1,273 @@
+"""Certainty-equivalence controllers of chapters 2, 3 and 5.
+
+The closed-form laws come from ``dualopt._generated.closed_forms`` (derived
+by sympy from their costs in ``derive/``); this module only assembles their
+inputs from the per-step context.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualopt._generated import closed_forms as cf
+from dualopt.controllers.base import (
+    ControlOutput,
+    Controller,
+    StepContext,
+    b1_events,
+    b1_guard,
+    check_weight,
+    ls_terms,
+    prediction_terms,
+    weight_value,
+)
+from dualopt.errors import ConfigError
+from dualopt.registry import register_controller
+from dualopt.result import Event
+from dualopt.sylvester import solve_pole_placement
+
+
+def _b1_min(value) -> float:
+    v = float(value)
+    if not np.isfinite(v) or v <= 0:
+        raise ConfigError("b1_min", f"must be a positive number, got {value!r}")
+    return v
+
+
+@register_controller("str")
+class WeightedOneStepAhead(Controller):
+    """Weighted one-step-ahead self-tuning regulator (3.7)/(3.41).
+
+    Minimises :math:`[\\hat y(k) - y^*(k)]^2 + \\alpha u(k-1)^2`, giving
+
+    .. math::  u(k-1) = -\\frac{\\hat b_1[\\hat C^T z(k-1) - y^*(k)]}{\\hat b_1^2 + \\alpha}  \\quad (3.41)
+
+    With ``alpha = 0`` this is the one-step-ahead law (3.10), which divides
+    by b1_hat; then the A3 guard (``b1_min``, ``b1_sign``) applies.
+    """
+
+    name = "str"
+
+    def __init__(self, alpha=0.1, b1_min: float = 1e-6, b1_sign: float | None = None):
+        self.alpha = check_weight(alpha, "alpha")
+        self.b1_min = _b1_min(b1_min)
+        self.b1_sign = b1_sign
+
+    def control(self, ctx: StepContext) -> ControlOutput:
+        b1, free_err = prediction_terms(ctx)
+        alpha = weight_value(self.alpha, ctx)
+        events = []
+        needs_guard = alpha == 0
+        if np.any(needs_guard):
+            used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
+            changed &= needs_guard
+            events = b1_events(changed, ctx, b1, used, self.name)
+            b1 = np.where(changed, used, b1)
+        u = cf.weighted_one_step(b1, free_err, alpha)  # (3.41)
+        return ControlOutput(u=u, info={"alpha": alpha}, events=events)
+
+    def config(self):
+        return {"name": self.name, "alpha": _cfg_weight(self.alpha), "b1_min": self.b1_min}
+
+
+@register_controller("one-step-ahead")
+class OneStepAhead(Controller):
+    """One-step-ahead control (2.15)/(3.10)/(3.12), certainty equivalence (5.4).
+
+    .. math::  u(k-1) = -\\frac{1}{\\hat b_1}[\\hat C^T z(k-1) - y^*(k)]  \\quad (3.12)
+
+    b1_hat is kept away from zero with the sign known by assumption A3
+    (``b1_sign``; default: the sign of the current estimate).
+    """
+
+    name = "one-step-ahead"
+
+    def __init__(self, b1_min: float = 1e-6, b1_sign: float | None = None):
+        self.b1_min = _b1_min(b1_min)
+        self.b1_sign = b1_sign
+
+    def control(self, ctx):
+        b1, free_err = prediction_terms(ctx)
+        used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
+        u = cf.one_step_ahead(used, free_err)  # (3.12)
+        return ControlOutput(u=u, events=b1_events(changed, ctx, b1, used, self.name))
+
+    def config(self):
+        return {"name": self.name, "b1_min": self.b1_min, "b1_sign": self.b1_sign}
+
+
+register_controller("certainty-equivalence")(OneStepAhead)
+
+
+@register_controller("cautious")
+class Cautious(Controller):
+    """Cautious control (5.3): minimiser of the expected tracking error.
+
+    .. math::  u_{cau}(k-1) = -\\frac{\\hat b_1[\\hat C^T z - y^*] + P_{bc}^T z}{\\hat b_1^2 + P_{bb}}
+
+    (5.3) is printed for regulation (y* = 0); the derived law keeps y*.
+    Needs a least-squares estimator (P).
+    """
+
+    name = "cautious"
+    requires_P = True
+
+    def control(self, ctx):
+        b1, free_err = prediction_terms(ctx)
+        P_bb, Pbc_z, _ = ls_terms(ctx)
+        return ControlOutput(u=cf.cautious(b1, free_err, P_bb, Pbc_z))  # (5.3)
+
+
+@register_controller("model-reference")
+class ModelReference(Controller):
+    """Model reference adaptive control (2.16)-(2.20) for the one-step delay plant.
+
+    The reference model :math:`E(q^{-1})y_m(k) = q^{-1}H(q^{-1})r(k)` (2.16)
+    defines the desired output; the loop's reference signal is ``r``. With
+    delay one, (2.18)-(2.20) reduce to choosing u(k-1) so that the
+    prediction :math:`\\hat y(k)` equals the model output
+
+    .. math::  y_m(k) = \\frac{1}{e_0}\\Big[\\sum_j h_j r(k-1-j) - \\sum_{i\\ge1} e_i y(k-i)\\Big],
+
+    i.e. :math:`E\\,\\hat y(k) = H r(k-1)` (2.20) with the measured past
+    outputs, then the one-step-ahead law (3.12) toward y_m(k).
+
+    Parameters
+    ----------
+    E, H : sequences
+        Coefficients of E(q^-1) (stable, e0 != 0) and H(q^-1), ascending powers.
+    """
+
+    name = "model-reference"
+
+    def __init__(self, E=(1.0, -0.5), H=(0.5,), b1_min: float = 1e-6, b1_sign: float | None = None):
+        self.E = np.atleast_1d(np.asarray(E, dtype=float))
+        self.H = np.atleast_1d(np.asarray(H, dtype=float))
+        if self.E.size == 0 or self.E[0] == 0 or not np.all(np.isfinite(self.E)):
+            raise ConfigError("E", "needs finite coefficients with e0 != 0")
+        # E(q^-1) = e0 + e1 q^-1 + ...: its poles are the roots of e0 z^j + e1 z^(j-1) + ...
+        roots_q = np.roots(self.E) if self.E.size > 1 else np.array([])
+        if np.any(np.abs(roots_q) >= 1):
+            raise ConfigError("E", f"E(q^-1) must be stable (2.17); poles at {roots_q.tolist()}")
+        if not np.all(np.isfinite(self.H)):
+            raise ConfigError("H", "must be finite")
+        self.b1_min = _b1_min(b1_min)
+        self.b1_sign = b1_sign
+
+    def model_output(self, ctx: StepContext) -> np.ndarray:
+        """y_m(k) from (2.16) with the past measured outputs (2.20)."""
+        r_past = np.concatenate([ctx.y_ref_hist, np.zeros((ctx.R, max(0, self.H.size - ctx.y_ref_hist.shape[1])))],
+                                axis=1)
+        y_past = np.concatenate([ctx.y_hist, np.zeros((ctx.R, max(0, self.E.size - 1 - ctx.y_hist.shape[1])))],
+                                axis=1)
+        num = r_past[:, : self.H.size] @ self.H - y_past[:, : self.E.size - 1] @ self.E[1:]
+        return num / self.E[0]
+
+    def control(self, ctx):
+        b1, free_err = prediction_terms(ctx)
+        y_m = self.model_output(ctx)
+        free_err_m = free_err + ctx.y_ref - y_m  # C'z - y_m(k)
+        used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
+        u = cf.one_step_ahead(used, free_err_m)  # (2.20) via (3.12)
+        return ControlOutput(u=u, info={"y_model": y_m}, events=b1_events(changed, ctx, b1, used, self.name))
+
+    def config(self):
+        return {"name": self.name, "E": self.E.tolist(), "H": self.H.tolist()}
+
+
+def pole_placement_affine(ctx: StepContext, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(s1, s0)`` with :math:`P[\\hat y(k) - y^*(k)] + Q u(k-1) = s_1 u(k-1) + s_0` (6.4'), (6.10).
+
+    :math:`s_1 = p_0 \\hat b_1 + q_0`; :math:`s_0 = p_0[\\hat C^Tz - y^*(k)]
+    + \\sum_{i\\ge1} p_i [y(k-i) - y^*(k-i)] + \\sum_{j\\ge1} q_j u(k-1-j)`.
+    The past terms of P use measured outputs (only y(k) is predicted).
+    """
+    b1, free_err = prediction_terms(ctx)
+    n_p, n_q = P.shape[1], Q.shape[1]
+    past_err = ctx.y_hist[:, : n_p - 1] - ctx.y_ref_hist[:, : n_p - 1]
+    s1 = P[:, 0] * b1 + Q[:, 0]
+    s0 = P[:, 0] * free_err + np.einsum("ri,ri->r", P[:, 1:], past_err) + np.einsum(
+        "rj,rj->r", Q[:, 1:], ctx.u_hist[:, : n_q - 1])
+    return s1, s0
+
+
+class PolePlacementDesign:
+    """Per-step solve of (6.9) with Remark 1 of ch. 6 (shared by CE and dual laws).
+
+    Keeps the last nonsingular (P, Q) per run. Where the Sylvester matrix of
+    the current estimate is singular (common factor of A_hat and B_hat'),
+    the previous design is reused and the estimator is told to hold
+    theta_hat(k) = theta_hat(k-1) (Remark 1), with an event.
+    """
+
+    def __init__(self, a_star, rcond_tol: float = 1e-10):
+        self.a_star = np.atleast_1d(np.asarray(a_star, dtype=float))
+        self.rcond_tol = float(rcond_tol)
+        self.P = self.Q = None
+
+    def reset(self, R, n, m):
+        if self.a_star.size > n + m:
+            raise ConfigError("a_star", f"degree of A* must be <= n + m - 1 = {n + m - 1}")
+        self.P = np.zeros((R, n))
+        self.Q = np.zeros((R, m))
+        self.valid = np.zeros(R, bool)
+
+    def design(self, ctx: StepContext, law: str):
+        sol = solve_pole_placement(ctx.theta_hat, ctx.n, ctx.m, self.a_star, self.rcond_tol)
+        ok = ~sol.singular
+        self.P = np.where(ok[:, None], sol.P, self.P)
+        self.Q = np.where(ok[:, None], sol.Q, self.Q)
+        self.valid |= ok
+        events = [
+            Event(ctx.k, int(r), "sylvester-singular",
+                  f"{law}: Sylvester matrix of theta_hat singular (rcond {sol.rcond[r]:.2e}); "
+                  + ("previous P, Q reused" if self.valid[r] else "no design yet, u = 0")
+                  + ", theta_hat held (Remark 1, ch. 6)",
+                  {"theta_hat": ctx.theta_hat[r].tolist(), "rcond": float(sol.rcond[r])})
+            for r in np.flatnonzero(sol.singular & ctx.active)
+        ]
+        return self.P, self.Q, sol.singular, events
+
+
+@register_controller("pole-placement")
+class PolePlacement(Controller):
+    """Adaptive pole placement (2.22)-(2.26), in the form (6.9)-(6.10).
+
+    Each step solves :math:`\\hat P\\hat B' + \\hat Q\\hat A = A^*` (6.9)
+    through the Sylvester matrix and applies
+    :math:`\\hat P[\\hat y(k) - y^*(k)] + \\hat Q u(k-1) = 0` (6.10), solved
+    for u(k-1) (a linear equation :math:`s_1 u + s_0 = 0`). A zero s1
+    (p0 b1_hat + q0 = 0) is an event and u = 0.
+
+    Parameters
+    ----------
+    a_star : sequence
+        A*(q^-1), ascending powers; default 1 (deadbeat, section 6.4).
+    """
+
+    name = "pole-placement"
+
+    def __init__(self, a_star=(1.0,), rcond_tol: float = 1e-10):
+        self.design = PolePlacementDesign(a_star, rcond_tol)
+
+    def reset(self, R, n, m):
+        super().reset(R, n, m)
+        self.design.reset(R, n, m)
+
+    def control(self, ctx):
+        P, Q, singular, events = self.design.design(ctx, self.name)
+        s1, s0 = pole_placement_affine(ctx, P, Q)
+        no_design = ~self.design.valid  # singular from the start: u = 0 (event already recorded)
+        bad = (np.abs(s1) < 1e-12) | no_design
+        for r in np.flatnonzero(bad & ~no_design & ctx.active):
+            events.append(Event(ctx.k, int(r), "pole-placement-degenerate",
+                                f"p0 b1_hat + q0 = {s1[r]:.3g}: (6.10) has no solution, u = 0", {}))
+        u = np.where(bad, 0.0, -s0 / np.where(bad, 1.0, s1))  # (6.10): s1 u + s0 = 0
+        return ControlOutput(u=u, info={"p0": P[:, 0], "q0": Q[:, 0]}, events=events, hold_estimate=singular)
+
+    def config(self):
+        return {"name": self.name, "a_star": self.design.a_star.tolist()}
+
+
+def _cfg_weight(w):
+    return getattr(w, "description", "callable") if callable(w) else w

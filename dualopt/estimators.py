@@ -1,0 +1,242 @@
+"""Recursive parameter estimators of chapter 2 and 3 (batch-native).
+
+All estimators share the structure (3.33)
+
+.. math::  \\hat\\theta(k) = \\hat\\theta(k-1) + K(k)\\,e(k), \\qquad
+           e(k) = y(k) - h^T(k-1)\\hat\\theta(k-1)  \\quad (3.17)
+
+and report the a posteriori error :math:`\\eta(k) = y(k) - h^T(k-1)\\hat\\theta(k)` (3.18).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+from dualopt.registry import register_estimator
+
+
+@dataclass
+class EstimatorState:
+    """theta_hat (R, p) and, for least squares, P (R, p, p)."""
+
+    theta_hat: np.ndarray
+    P: np.ndarray | None = None
+
+
+@dataclass
+class EstimatorUpdate:
+    """Result of one update: the new state plus e(k), eta(k) and the gain K(k)."""
+
+    state: EstimatorState
+    e: np.ndarray
+    eta: np.ndarray
+    K: np.ndarray
+
+    @property
+    def theta_hat(self) -> np.ndarray:
+        return self.state.theta_hat
+
+
+def _finite_number(v, field_name):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(field_name, f"must be a number, got {v!r}") from None
+    if not np.isfinite(x):
+        raise ConfigError(field_name, f"must be finite, got {x}")
+    return x
+
+
+class Estimator:
+    """Base class. Subclasses implement :meth:`gain`.
+
+    ``shape_input(ctx, u)`` is a hook for estimators that choose the input
+    themselves (the error-free estimator of ch. 7); the default returns
+    ``(u, [])`` unchanged.
+    """
+
+    name = "estimator"
+    uses_P = False
+
+    def init(self, theta0: np.ndarray) -> EstimatorState:
+        theta0 = np.array(theta0, dtype=float)
+        if theta0.ndim != 2:
+            raise ConfigError("theta0", f"must have shape (runs, p), got {theta0.shape}")
+        if not np.all(np.isfinite(theta0)):
+            raise ConfigError("theta0", "must be finite")
+        return EstimatorState(theta_hat=theta0)
+
+    def shape_input(self, ctx, u):
+        return u, []
+
+    def gain(self, state: EstimatorState, h: np.ndarray):
+        """Return ``(K (R,p), new P or None)``."""
+        raise NotImplementedError
+
+    def update(self, state: EstimatorState, h: np.ndarray, y: np.ndarray,
+               active: np.ndarray | None = None, k: int | None = None) -> EstimatorUpdate:
+        """One step of (3.33) for every run; runs with ``active=False`` keep their state."""
+        h = np.asarray(h, dtype=float)
+        y = np.asarray(y, dtype=float)
+        th = state.theta_hat
+        if h.shape != th.shape:
+            raise ConfigError("h", f"regressor shape {h.shape} does not match theta_hat {th.shape}")
+        e = y - np.einsum("rp,rp->r", h, th)  # (3.17)
+        K, P_new = self.gain(state, h)
+        th_new = th + K * e[:, None]  # (3.33)
+        if active is not None and not np.all(active):
+            keep = ~np.asarray(active, bool)
+            th_new = np.where(keep[:, None], th, th_new)
+            K = np.where(keep[:, None], 0.0, K)
+            if P_new is not None:
+                P_new = np.where(keep[:, None, None], state.P, P_new)
+        eta = y - np.einsum("rp,rp->r", h, th_new)  # (3.18)
+        return EstimatorUpdate(EstimatorState(th_new, P_new), e, eta, K)
+
+    def config(self) -> dict:
+        return {"name": self.name}
+
+
+class ProjectionEstimator(Estimator):
+    """Modified projection algorithm (2.5), which contains (2.2), (3.13), (3.30).
+
+    .. math::  \\hat\\theta(k) = \\hat\\theta(k-1)
+               + \\frac{a\\,h(k-1)}{c + h^T(k-1)h(k-1)} e(k)   \\quad (2.5)
+
+    ``a = 1, c = 1`` is (3.13), ``a = 1, c = 0`` is (2.2). With ``c = 0`` a
+    zero regressor would divide by zero: the gain is then set to zero (no
+    update), which is the limit the thesis introduces c > 0 to avoid.
+
+    Parameters
+    ----------
+    a : float
+        Step size, 0 < a < 2 (convergence condition of (2.5)).
+    c : float
+        Regularisation, c >= 0.
+    """
+
+    name = "modified-projection"
+
+    def __init__(self, a: float = 1.0, c: float = 1.0, *, a_field: str = "a", c_field: str = "c"):
+        self.a = _finite_number(a, a_field)
+        self.c = _finite_number(c, c_field)
+        if not 0 < self.a < 2:
+            raise ConfigError(a_field, f"must satisfy 0 < a < 2 (2.5), got {self.a}")
+        if self.c < 0:
+            raise ConfigError(c_field, f"must be >= 0 (2.5), got {self.c}")
+
+    def gain(self, state, h):
+        den = self.c + np.einsum("rp,rp->r", h, h)
+        safe = den > 0
+        K = np.where(safe[:, None], self.a * h / np.where(safe, den, 1.0)[:, None], 0.0)  # (2.5)
+        return K, None
+
+    def config(self):
+        return {"name": self.name, "a": self.a, "c": self.c}
+
+
+@register_estimator("projection")
+class Projection(ProjectionEstimator):
+    """Projection estimator (3.13): (2.5) with a = 1, c = 1."""
+
+    name = "projection"
+
+    def __init__(self):
+        super().__init__(1.0, 1.0)
+
+    def config(self):
+        return {"name": self.name}
+
+
+@register_estimator("modified-projection")
+def modified_projection(a: float = 1.0, c: float = 1.0) -> ProjectionEstimator:
+    """Modified projection (2.5) with step ``a`` in (0, 2) and ``c >= 0``."""
+    return ProjectionEstimator(a, c)
+
+
+@register_estimator("general-projection")
+class GeneralProjection(ProjectionEstimator):
+    """General projection (3.30): gain ``c h / (a + h'h)``, with the letters of (3.30).
+
+    (3.30) swaps the roles of a and c relative to (2.5); the thesis suggests
+    ``a >= 0`` and ``0 < c <= 1`` for convergence (section 3.4 c).
+    """
+
+    name = "general-projection"
+
+    def __init__(self, a: float = 0.0, c: float = 1.0):
+        super().__init__(a=c, c=a, a_field="c", c_field="a")  # (3.30) -> (2.5)
+
+    def config(self):
+        return {"name": self.name, "a": self.c, "c": self.a}
+
+
+@register_estimator("rls")
+class RecursiveLeastSquares(Estimator):
+    """Recursive least squares (2.6') with optional forgetting factor.
+
+    .. math::
+        K(k) = \\frac{P(k-1)h(k-1)}{\\mu + h^T(k-1)P(k-1)h(k-1)}, \\qquad
+        P(k) = \\frac{1}{\\mu}\\Big[P(k-1) - \\frac{P(k-1)h(k-1)h^T(k-1)P(k-1)}
+                                 {\\mu + h^T(k-1)P(k-1)h(k-1)}\\Big]
+
+    Erratum (2.6'): the thesis prints a **+** sign in the P update; the
+    least-squares update (matrix inversion lemma applied to (2.8), and the
+    form printed in section 5.1) has a **minus** sign, implemented here.
+
+    Parameters
+    ----------
+    P0 : float or array (p, p)
+        P(0): a scalar means ``P0 * I``; must be symmetric positive definite.
+    forgetting : float
+        mu in (0, 1]; 1 is the plain least squares of (2.6).
+    """
+
+    name = "rls"
+    uses_P = True
+
+    def __init__(self, P0=100.0, forgetting: float = 1.0):
+        self.forgetting = _finite_number(forgetting, "forgetting")
+        if not 0 < self.forgetting <= 1:
+            raise ConfigError("forgetting", f"must be in (0, 1], got {self.forgetting}")
+        P0 = np.asarray(P0, dtype=float)
+        if not np.all(np.isfinite(P0)):
+            raise ConfigError("P0", "must be finite")
+        if P0.ndim == 0:
+            if P0 <= 0:
+                raise ConfigError("P0", f"must be positive definite, got {float(P0)} * I")
+        elif P0.ndim == 2 and P0.shape[0] == P0.shape[1]:
+            if not np.allclose(P0, P0.T):
+                raise ConfigError("P0", "must be symmetric")
+            try:
+                np.linalg.cholesky(P0)
+            except np.linalg.LinAlgError:
+                raise ConfigError("P0", "must be positive definite") from None
+        else:
+            raise ConfigError("P0", f"must be a scalar or a square matrix, got shape {P0.shape}")
+        self.P0 = P0
+
+    def init(self, theta0):
+        st = super().init(theta0)
+        R, p = st.theta_hat.shape
+        if self.P0.ndim == 2 and self.P0.shape != (p, p):
+            raise ConfigError("P0", f"must be {p}x{p} for p = n + m = {p}, got {self.P0.shape}")
+        P0 = self.P0 * np.eye(p) if self.P0.ndim == 0 else self.P0
+        st.P = np.broadcast_to(P0, (R, p, p)).copy()
+        return st
+
+    def gain(self, state, h):
+        P = state.P
+        Ph = np.einsum("rij,rj->ri", P, h)
+        den = self.forgetting + np.einsum("ri,ri->r", h, Ph)  # mu + h'Ph > 0 for P > 0
+        K = Ph / den[:, None]  # (2.6')
+        P_new = (P - np.einsum("ri,rj->rij", Ph, Ph) / den[:, None, None]) / self.forgetting  # (2.6'), minus sign
+        P_new = 0.5 * (P_new + np.swapaxes(P_new, 1, 2))  # keep symmetric against round-off
+        return K, P_new
+
+    def config(self):
+        P0 = self.P0.tolist()
+        return {"name": self.name, "P0": P0, "forgetting": self.forgetting}

@@ -1,0 +1,120 @@
+"""Pole-placement polynomial equation via the Sylvester matrix, (2.22)/(2.25)/(6.9).
+
+With the model written as :math:`A(q^{-1})y(k) = B'(q^{-1})u(k-1)` where
+
+.. math::  A = 1 - a_1 q^{-1} - \\dots - a_n q^{-n}, \\qquad
+           B' = b_1 + b_2 q^{-1} + \\dots + b_m q^{-m+1},
+
+the controller :math:`Q u(k-1) + P[y(k) - y^*(k)] = 0` ((6.10); (2.23) prints
+the opposite sign of P, which would place the poles of :math:`QA - PB'`
+instead) gives the closed loop :math:`(PB' + QA)\\,y = PB'\\,y^*`, so P and Q
+solve
+
+.. math::  P B' + Q A = A^*   \\quad (2.22), (6.9)
+
+with deg P = n - 1, deg Q = m - 1 and deg A* <= n + m - 1: n + m linear
+equations in n + m unknowns, whose matrix is the Sylvester matrix of A and
+B'. It is nonsingular exactly when A and B' are coprime (assumption 2 of
+section 2.3, (A.2) of ch. 6); Remark 1 of ch. 6 covers the singular case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+
+
+def a_poly(theta: np.ndarray, n: int) -> np.ndarray:
+    """Coefficients of A(q^-1) = [1, -a1, ..., -an] (batch: (R, n+1))."""
+    theta = np.atleast_2d(theta)
+    return np.concatenate([np.ones((theta.shape[0], 1)), -theta[:, :n]], axis=1)
+
+
+def bprime_poly(theta: np.ndarray, n: int) -> np.ndarray:
+    """Coefficients of B'(q^-1) = [b1, ..., bm] (batch: (R, m))."""
+    return np.atleast_2d(theta)[:, n:]
+
+
+def sylvester_matrix(A: np.ndarray, Bp: np.ndarray) -> np.ndarray:
+    """Matrix S with S @ [q_0..q_{m-1}, p_0..p_{n-1}] = coefficients of Q A + P B'.
+
+    ``A`` is (R, n+1), ``Bp`` is (R, m); S is (R, n+m, n+m).
+    """
+    R, n1 = A.shape
+    n, m = n1 - 1, Bp.shape[1]
+    N = n + m
+    S = np.zeros((R, N, N))
+    for j in range(m):  # columns for q_j: A shifted by j
+        S[:, j : j + n + 1, j] = A
+    for i in range(n):  # columns for p_i: B' shifted by i
+        S[:, i : i + m, m + i] = Bp
+    return S
+
+
+@dataclass
+class PolePlacementSolution:
+    """P (R, n), Q (R, m) coefficient arrays (ascending powers of q^-1), and flags."""
+
+    P: np.ndarray
+    Q: np.ndarray
+    singular: np.ndarray
+    residual: np.ndarray
+    rcond: np.ndarray
+
+
+def solve_pole_placement(theta: np.ndarray, n: int, m: int, a_star=(1.0,), rcond_tol: float = 1e-10
+                         ) -> PolePlacementSolution:
+    """Solve P B' + Q A = A* (6.9) for a batch of parameter vectors.
+
+    Parameters
+    ----------
+    theta : (R, n+m) array
+        theta_hat in the layout [a1..an, b1..bm].
+    a_star : sequence
+        Coefficients of A*(q^-1), ascending powers, length <= n + m.
+    rcond_tol : float
+        The system counts as singular (a common factor of A and B', Remark 1)
+        when the ratio of the smallest to the largest singular value of the
+        Sylvester matrix is below this tolerance (scale-aware test).
+
+    Returns
+    -------
+    PolePlacementSolution
+        For singular rows P and Q are zero and ``singular`` is True.
+    """
+    theta = np.atleast_2d(np.asarray(theta, dtype=float))
+    N = n + m
+    a_star = np.asarray(a_star, dtype=float)
+    if a_star.ndim != 1 or a_star.size > N or a_star.size == 0:
+        raise ConfigError("a_star", f"needs 1 to n+m = {N} coefficients, got {a_star.size}")
+    if not np.all(np.isfinite(a_star)):
+        raise ConfigError("a_star", "must be finite")
+    rhs = np.zeros(N)
+    rhs[: a_star.size] = a_star
+    S = sylvester_matrix(a_poly(theta, n), bprime_poly(theta, n))
+    sv = np.linalg.svd(S, compute_uv=False)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rc = np.where(sv[:, 0] > 0, sv[:, -1] / sv[:, 0], 0.0)
+    singular = ~(rc >= rcond_tol)
+    S_safe = np.where(singular[:, None, None], np.eye(N), S)
+    x = np.linalg.solve(S_safe, np.broadcast_to(rhs, (theta.shape[0], N))[..., None])[..., 0]
+    x = np.where(singular[:, None], 0.0, x)
+    residual = np.linalg.norm(np.einsum("rij,rj->ri", S, x) - rhs, axis=1)
+    residual = np.where(singular, np.inf, residual)
+    return PolePlacementSolution(P=x[:, m:], Q=x[:, :m], singular=singular, residual=residual, rcond=rc)
+
+
+def closed_loop_polynomial(theta: np.ndarray, n: int, P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Coefficients of P B' + Q A (ascending powers), to compare with A*."""
+    theta = np.atleast_2d(theta)
+    A, Bp = a_poly(theta, n), bprime_poly(theta, n)
+    out = []
+    for r in range(theta.shape[0]):
+        c = np.polynomial.polynomial.polyadd(np.polynomial.polynomial.polymul(P[r], Bp[r]),
+                                             np.polynomial.polynomial.polymul(Q[r], A[r]))
+        out.append(c)
+    width = max(len(c) for c in out)
+    return np.array([np.pad(c, (0, width - len(c))) for c in out])
