@@ -22,6 +22,8 @@ REGISTERING_MODULES = [
     "dualopt.plants",
     "dualopt.estimators",
     "dualopt.controllers",
+    "dualopt.error_free",
+    "dualopt.experiments",
 ]
 
 
