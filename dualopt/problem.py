@@ -227,3 +227,19 @@ class StepProblem:
             }[name]
             out.append(Event(self.k, int(r), name, f"{self.law}: {what}", self.to_dict(int(r))))
         return out
+
+
+# ------------------------------------------------------------------ quadratic model
+def quadratic_cost(u, q2, q1, q0):
+    """V(u) = q2 u^2 + q1 u + q0: the StepProblem of a closed-form (quadratic) law."""
+    return (q2 * u + q1) * u + q0
+
+
+def quadratic_dcost(u, q2, q1, q0):
+    """dV/du = 2 q2 u + q1."""
+    return 2 * q2 * u + q1 + 0 * q0
+
+
+def quadratic_d2cost(u, q2, q1, q0):
+    """d2V/du2 = 2 q2."""
+    return 2 * q2 + 0 * (u + q1 + q0)

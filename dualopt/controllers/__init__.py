@@ -1,3 +1,4 @@
 """Control laws. Importing this package registers every controller."""
 
 from dualopt.controllers import certainty  # noqa: F401  (registers CE laws)
+from dualopt.controllers import dual  # noqa: F401

@@ -1,0 +1,700 @@
+"""The dual control laws of chapters 3, 5 and 6 on the generated code.
+
+Every law here takes its cost, stationarity polynomial, bounds or closed form
+from ``dualopt._generated`` (derived by sympy in ``derive/``); this module only
+assembles the per-step inputs, builds the :class:`dualopt.problem.StepProblem`
+and hands it to the bracketing solver of :mod:`dualopt.solver`.
+
+Registered names: ``dual-projection`` (3.14)-(3.22), ``dual-ls``
+(3.32)/(5.11)-(5.18), ``dual-gain`` (3.35), ``dual-taylor`` (3.23)-(3.25),
+``dual-minmax`` (3.26)-(3.29), ``goodwin`` (5.7), ``wittenmark`` (5.8),
+``padilla`` (5.10); ``dual-pole-placement`` (ch. 6) and ``dual-plant-model``
+(section 3.2) live in :mod:`dualopt.controllers.dual_pp`.
+
+Common keyword configuration of the numerically solved laws:
+
+alpha, lam : float or callable
+    Weights (gains of the schedule for non-constant schedules).
+schedule : {"constant", "4.6", "4.28", "6.21", "6.37"}
+    See :mod:`dualopt.weights`.
+method : {"chandrupatla", "bisect", "newton"}
+    Bracketing solver (bisection is Fig. 3.6).
+xtol, rtol, maxiter :
+    Stopping rule |hi - lo| <= xtol + rtol |u| (see :mod:`dualopt.solver`).
+u_max : float, optional
+    Input bound |u(k-1)| <= u_max (constrained minimiser).
+policy : {"bracket", "global"}
+    ``"bracket"`` (the thesis): the root between the Lemma-1 bounds;
+    ``"global"``: always the global minimiser over the quintic's real roots.
+verify_global : bool
+    Also compute the global minimiser each step and record a
+    ``bracket-not-global`` event where the bracketed root has a higher cost
+    (a counterexample to "one and only one solution" of Lemma 1).
+b1_min, b1_sign :
+    Assumption A3: |b1_hat| is kept >= b1_min with the known sign
+    (:func:`dualopt.controllers.base.b1_guard`), with a ``b1-near-zero`` event.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from dualopt import solver as _solver
+from dualopt.controllers.base import (
+    ControlOutput,
+    Controller,
+    StepContext,
+    b1_events,
+    b1_guard,
+    ls_terms,
+    prediction_terms,
+)
+from dualopt.errors import ConfigError
+from dualopt.problem import StepProblem
+from dualopt.registry import register_controller
+from dualopt.result import Event
+from dualopt.weights import Weights
+
+GEN = "dualopt._generated."
+PROJ_ARGS = ("b1", "free_err", "alpha", "lam", "M")
+LS_ARGS = ("b1", "free_err", "alpha", "lam", "P_bb", "Pbc_z", "zPccz")
+POLICIES = ("bracket", "global")
+
+
+def gen(module: str):
+    """The generated module ``dualopt._generated.<module>`` (imported lazily)."""
+    return importlib.import_module(GEN + module)
+
+
+# ------------------------------------------------------------------ validation
+def _positive(value, field: str, allow_none: bool = False, allow_zero: bool = False):
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(field, f"must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ConfigError(field, f"must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+    return v
+
+
+def _int_positive(value, field: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+        raise ConfigError(field, f"must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def _b1_sign(value):
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError("b1_sign", f"must be +1, -1 or None, got {value!r}") from None
+    if v not in (1.0, -1.0):
+        raise ConfigError("b1_sign", f"must be +1, -1 or None, got {value!r}")
+    return v
+
+
+def _choice(value, field: str, choices) -> str:
+    if value not in choices:
+        raise ConfigError(field, f"unknown value {value!r}; known: {', '.join(choices)}")
+    return value
+
+
+def _safe(u: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Replace non-finite entries of u by the fallback (then by 0); returns (u, replaced)."""
+    bad = ~np.isfinite(u)
+    out = np.where(bad, fallback, u)
+    out = np.where(np.isfinite(out), out, 0.0)
+    return out, bad
+
+
+# ------------------------------------------------------------------ base
+class DualBase(Controller):
+    """Shared configuration and helpers of the dual laws (see the module docstring)."""
+
+    name = "dual"
+    default_alpha = 0.1
+    default_lam = 1.0
+
+    def __init__(self, alpha=None, lam=None, schedule: str = "constant", method: str = "chandrupatla",
+                 xtol: float = 1e-12, rtol: float = 4 * np.finfo(float).eps, maxiter: int = 200,
+                 u_max: float | None = None, policy: str = "bracket", verify_global: bool = False,
+                 b1_min: float = 1e-6, b1_sign: float | None = None):
+        self.weights = Weights(schedule, self.default_alpha if alpha is None else alpha,
+                               self.default_lam if lam is None else lam)
+        self.method = _choice(method, "method", _solver.METHODS)
+        self.xtol = _positive(xtol, "xtol")
+        self.rtol = _positive(rtol, "rtol", allow_zero=True)
+        self.maxiter = _int_positive(maxiter, "maxiter")
+        self.u_max = _positive(u_max, "u_max", allow_none=True)
+        self.policy = _choice(policy, "policy", POLICIES)
+        if not isinstance(verify_global, (bool, np.bool_)):
+            raise ConfigError("verify_global", f"must be true or false, got {verify_global!r}")
+        self.verify_global = bool(verify_global)
+        self.b1_min = _positive(b1_min, "b1_min")
+        self.b1_sign = _b1_sign(b1_sign)
+        self.last_problem: StepProblem | None = None
+
+    # -- helpers ------------------------------------------------------------
+    def config(self) -> dict:
+        return {"name": self.name, **self.weights.config(), "method": self.method, "xtol": self.xtol,
+                "rtol": self.rtol, "maxiter": self.maxiter, "u_max": self.u_max, "policy": self.policy,
+                "verify_global": self.verify_global, "b1_min": self.b1_min, "b1_sign": self.b1_sign}
+
+    def get_last_problem(self) -> StepProblem | None:
+        """The StepProblem solved at the last call of :meth:`control`."""
+        return self.last_problem
+
+    def _b1(self, ctx: StepContext):
+        """``(b1_used, free_err, events)``: A3 guard applied to b1_hat (3.15)."""
+        b1_hat, free_err = prediction_terms(ctx)
+        used, changed = b1_guard(b1_hat, self.b1_sign, self.b1_min)
+        return used, free_err, b1_events(changed, ctx, b1_hat, used, self.name)
+
+    def _weights(self, ctx, b1, free_err):
+        u_ce = gen("closed_forms").one_step_ahead(b1, free_err) if self.weights.schedule == "6.21" else None
+        return self.weights.evaluate(ctx, u_c=u_ce, law=self.name)
+
+    def _solve(self, ctx: StepContext, prob: StepProblem, closed: np.ndarray, u_closed: np.ndarray,
+               fallback: np.ndarray) -> tuple[np.ndarray, dict, list[Event]]:
+        """Solve ``prob``; rows ``closed`` take ``u_closed`` (lam = 0: the quadratic law).
+
+        Returns ``(u, info, events)``. Non-finite results fall back to ``fallback``
+        (the weighted one-step-ahead law (3.7)) with the problem's event.
+        """
+        prob.k = ctx.k
+        if self.method == "newton" and prob.d2cost_ref is None:
+            method = "chandrupatla"
+        else:
+            method = self.method
+        res = prob.solve(method, xtol=self.xtol, rtol=self.rtol, maxiter=self.maxiter, u_max=self.u_max)
+        u = res.root.copy()
+        status = res.status.copy()
+        # lam = 0: V is the quadratic V_c + alpha u^2, its minimiser is the closed form (3.7).
+        if self.u_max is None:
+            u = np.where(closed, u_closed, u)
+        else:
+            u = np.where(closed, np.clip(u_closed, -self.u_max, self.u_max), u)
+        status = np.where(closed, np.int8(_solver.Status.CONVERGED), status).astype(np.int8)
+        prob.u, prob.status = u, status
+        events = prob.events(ctx.active)
+        # u_c = 0 (free_err = 0): both printed bounds are 0 and V is even in u ("the caller must
+        # choose the sign"): u = 0 may be a local maximum. Compare with the global minimiser.
+        degen = ~closed & (prob.bounds[0] == prob.bounds[1]) & (status == _solver.Status.CONVERGED)
+        if degen.any():
+            rows = np.flatnonzero(degen)
+            sub = prob.subset(rows)
+            g = sub.global_minimiser()
+            better = np.isfinite(g.u) & (g.V < sub.V(u[rows]) - 1e-14 * (1 + np.abs(g.V)))
+            for i, r in enumerate(rows):
+                if better[i] and ctx.active[r]:
+                    events.append(Event(ctx.k, int(r), "bracket-degenerate",
+                                        f"{self.name}: printed bounds coincide at {u[r]:.6g} (even cost, "
+                                        f"u_c = 0); used the global minimiser u = {g.u[i]:.6g}",
+                                        prob.to_dict(int(r))))
+            u[rows] = np.where(better, g.u, u[rows])
+            prob.u = u
+        if self.policy == "global" or self.verify_global:
+            g = prob.global_minimiser()
+            if self.verify_global:
+                V_u, V_g = prob.V(u), g.V
+                worse = (status == _solver.Status.CONVERGED) & np.isfinite(V_g) & (
+                    V_u > V_g + 1e-12 * (1 + np.abs(V_g))) & (np.abs(u - g.u) > 1e-9 * (1 + np.abs(g.u)))
+                for r in np.flatnonzero(worse & ctx.active):
+                    events.append(Event(ctx.k, int(r), "bracket-not-global",
+                                        f"{self.name}: bracketed root u = {u[r]:.6g} (V = {V_u[r]:.6g}) is not the "
+                                        f"global minimiser u = {g.u[r]:.6g} (V = {V_g[r]:.6g}); kept the "
+                                        f"{'global' if self.policy == 'global' else 'bracketed'} one",
+                                        prob.to_dict(int(r))))
+            if self.policy == "global":
+                u = np.where(np.isfinite(g.u), g.u, u)
+        u, replaced = _safe(u, fallback)
+        prob.u = u
+        info = {
+            "u_c": prob.bounds[0], "u_l": prob.bounds[1], "solver_status": status.astype(float),
+            "iterations": np.where(closed, 0, res.iterations).astype(float),
+            "bracket_valid": res.bracket_valid.astype(float),
+        }
+        return u, info, events
+
+
+def _zero_lam_rows(lam: np.ndarray) -> np.ndarray:
+    return lam == 0
+
+
+class _QuinticLaw(DualBase):
+    """A law whose stationarity is a quintic with generated bounds (projection, LS)."""
+
+    module = ""
+    args: tuple = ()
+    bound_names = ("u_c", "u_l")
+    requires_P = False
+
+    def _params(self, ctx, b1, free_err, alpha, lam) -> dict:
+        raise NotImplementedError
+
+    def _problem(self, params: dict, law: str | None = None, cost_mod: str | None = None) -> StepProblem:
+        mod = gen(self.module)
+        a = [params[k] for k in self.args]
+        with np.errstate(all="ignore"):
+            q = np.asarray(mod.quintic(*a), dtype=float)
+            b = mod.bounds(*a)
+        q = np.broadcast_to(q, (a[0].shape[0], 6))
+        cm = GEN + (cost_mod or self.module)
+        return StepProblem(
+            law=law or self.name, cost_ref=cm + ":cost", dcost_ref=cm + ":dcost",
+            d2cost_ref=cm + ":d2cost" if hasattr(importlib.import_module(cm), "d2cost") else None,
+            param_names=self.args, params=params, quintic=q,
+            bounds=tuple(np.broadcast_to(np.asarray(x, float), a[0].shape) for x in b),
+            bound_names=self.bound_names)
+
+    def control(self, ctx: StepContext) -> ControlOutput:
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        params = self._params(ctx, b1, free_err, alpha, lam)
+        prob = self._problem(params)
+        self.last_problem = prob
+        u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)  # (3.7)/(3.41)
+        u, info, ev = self._solve(ctx, prob, _zero_lam_rows(lam), u_w, u_w)
+        events += ev
+        info.update({"alpha": alpha, "lam": lam})
+        return ControlOutput(u=u, info=info, events=events)
+
+
+@register_controller("dual-projection")
+class DualProjection(_QuinticLaw):
+    """Dual control with the projection estimator, (3.14)-(3.22) / (4.4)-(4.11).
+
+    Minimises
+
+    .. math:: V(k) = [\\hat y(k) - y^*(k)]^2 + \\lambda [1 + h^T h]^{-1}
+              + \\alpha u(k-1)^2 \\quad (3.14)-(3.16)
+
+    by solving the stationarity quintic (3.22)/(4.9) between the bounds
+    u_c (4.10) and u_l (4.11) of Lemma 1 (Fig. 3.6 / a safeguarded method).
+    With ``lam = 0`` V is quadratic and u is the weighted one-step-ahead
+    law (3.7) (for ``alpha = 0`` the one-step-ahead law (3.12)). With
+    ``alpha = 0 < lam`` the printed bound u_l is infinite: the bracket is
+    invalid and the global minimiser is used (``bracket-invalid`` event).
+    """
+
+    name = "dual-projection"
+    module = "dual_projection"
+    args = PROJ_ARGS
+
+    def _params(self, ctx, b1, free_err, alpha, lam):
+        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)  # M = 1 + z'z (3.22)
+        return {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
+
+
+@register_controller("dual-ls")
+class DualLS(_QuinticLaw):
+    """Dual control with least squares, (3.32), (5.11)-(5.18).
+
+    .. math:: V(k) = [\\hat y(k) - y^*(k)]^2 + \\alpha u(k-1)^2
+              + \\frac{\\lambda}{1 + h^T(k-1)P(k-1)h(k-1)} \\quad (5.11)
+
+    Stationarity quintic (5.13) solved between u_pol (5.15) and u_zero
+    (5.18). Needs a least-squares estimator (``ctx.P``). ``lam = 0``: (3.7).
+    """
+
+    name = "dual-ls"
+    module = "dual_ls"
+    args = LS_ARGS
+    bound_names = ("u_pol", "u_zero")
+    requires_P = True
+
+    def _params(self, ctx, b1, free_err, alpha, lam):
+        P_bb, Pbc_z, zPccz = ls_terms(ctx)  # (5.6b)
+        return {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "P_bb": P_bb, "Pbc_z": Pbc_z,
+                "zPccz": zPccz}
+
+
+@register_controller("dual-gain")
+class DualGain(DualBase):
+    """Correction-gain dual control (3.34)-(3.35).
+
+    .. math:: V(k) = [\\hat y(k) - y^*(k)]^2 + \\alpha u^2 + \\lambda \\|K(k)\\|^{-2},
+              \\quad \\|K\\|^{-2} = \\frac{1 + h^Th}{h^Th} \\quad (3.35)
+
+    The thesis gives no bounds for (3.35); u is the global minimiser over
+    the real roots of its generated stationarity quintic (status
+    ``converged`` when a finite minimiser exists). ``lam = 0``: (3.7).
+    At z = 0, :math:`h^Th = u^2` and V has a pole at u = 0, which the
+    minimiser avoids by construction.
+    """
+
+    name = "dual-gain"
+    module = "dual_gain"
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        params = {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
+        mod = gen(self.module)
+        with np.errstate(all="ignore"):
+            q = np.broadcast_to(np.asarray(mod.quintic(*[params[k] for k in PROJ_ARGS]), float), (ctx.R, 6))
+        cf = gen("closed_forms")
+        u_w = cf.weighted_one_step(b1, free_err, alpha)  # (3.7)
+        nan = np.full(ctx.R, np.nan)
+        prob = StepProblem(law=self.name, cost_ref=GEN + "dual_gain:cost", dcost_ref=GEN + "dual_gain:dcost",
+                           d2cost_ref=None, param_names=PROJ_ARGS, params=params, quintic=q, bounds=(nan, nan),
+                           bound_names=("none", "none"), k=ctx.k, u_max=self.u_max,
+                           meta={"solver": "global minimiser over the real roots of the quintic (no printed bounds)"})
+        self.last_problem = prob
+        g = prob.global_minimiser()
+        closed = lam == 0
+        u = np.where(closed, u_w if self.u_max is None else np.clip(u_w, -self.u_max, self.u_max), g.u)
+        status = np.where(np.isfinite(u), _solver.Status.CONVERGED, _solver.Status.NON_FINITE).astype(np.int8)
+        for r in np.flatnonzero(~np.isfinite(u) & ctx.active):
+            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: no finite minimiser; used (3.7)",
+                                prob.to_dict(int(r))))
+        u, _ = _safe(u, u_w)
+        prob.u, prob.status = u, status
+        info = {"alpha": alpha, "lam": lam, "u_c": cf.one_step_ahead(b1, free_err), "u_l": nan,
+                "solver_status": status.astype(float), "iterations": np.zeros(ctx.R),
+                "n_real_roots": g.n_real.astype(float)}
+        return ControlOutput(u=u, info=info, events=events)
+
+
+@register_controller("wittenmark")
+class Wittenmark(_QuinticLaw):
+    """Wittenmark's active suboptimal dual control, (5.8), minimised numerically.
+
+    .. math:: V(k) = [\\hat y(k) - y^*(k)]^2 + \\alpha u^2 + \\lambda P_{bb}(k),
+              \\quad P_{bb}(k) = \\frac{N}{1 + h^TPh} \\quad (5.8)
+
+    with N the u-independent numerator of (5.8). Hence V is the dual-ls
+    cost (5.11) with :math:`\\lambda N` in place of :math:`\\lambda`
+    ("in the sense of minimization (3.32) and (5.8) are equivalent",
+    section 5.3): its stationary points are the real roots of the
+    dual-ls quintic (5.13) at :math:`\\lambda N`, bracketed by (5.15)/(5.18)
+    at :math:`\\lambda N`. N is obtained from the generated costs themselves,
+    :math:`N = V_W(0)/V_{LS}(0)` at b1 = free_err = alpha = 0, lam = 1, so no
+    formula is typed here; the cost and dV/du of the StepProblem are the
+    generated ``wittenmark_cost`` / ``wittenmark_dcost``, and the bracket is
+    checked against them. Needs least squares.
+    """
+
+    name = "wittenmark"
+    module = "dual_ls"
+    args = LS_ARGS
+    bound_names = ("u_pol", "u_zero")
+    requires_P = True
+    default_lam = 1.0
+
+    def _params(self, ctx, b1, free_err, alpha, lam):
+        P_bb, Pbc_z, zPccz = ls_terms(ctx)
+        return {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "P_bb": P_bb, "Pbc_z": Pbc_z,
+                "zPccz": zPccz}
+
+    @staticmethod
+    def numerator(P_bb, Pbc_z, zPccz) -> np.ndarray:
+        """N of (5.8) from the generated costs: :math:`N = V_W(0)/V_{LS}(0)` (b1 = e = alpha = 0, lam = 1)."""
+        cf, ls = gen("closed_forms"), gen("dual_ls")
+        z0 = np.zeros_like(P_bb)
+        one = np.ones_like(P_bb)
+        with np.errstate(all="ignore"):
+            return cf.wittenmark_cost(z0, z0, z0, z0, one, P_bb, Pbc_z, zPccz) / ls.cost(
+                z0, z0, z0, z0, one, P_bb, Pbc_z, zPccz)
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        params = self._params(ctx, b1, free_err, alpha, lam)
+        N = self.numerator(params["P_bb"], params["Pbc_z"], params["zPccz"])
+        badN = ~(np.isfinite(N) & (N > 0))
+        for r in np.flatnonzero(badN & ctx.active & (lam > 0)):
+            events.append(Event(ctx.k, int(r), "wittenmark-numerator",
+                                f"{self.name}: numerator of (5.8) N = {N[r]!r} not positive (P not positive "
+                                "definite); learning term dropped this step", {"N": float(N[r])}))
+        lam_eff = np.where(badN, 0.0, lam * np.where(badN, 0.0, N))
+        eff = dict(params, lam=lam_eff)
+        prob = self._problem(eff)
+        # The problem is Wittenmark's own cost; the quintic/bounds are (5.13)/(5.15)/(5.18) at lam*N.
+        prob.cost_ref = GEN + "closed_forms:wittenmark_cost"
+        prob.dcost_ref = GEN + "closed_forms:wittenmark_dcost"
+        prob.d2cost_ref = None
+        prob.params = {k: np.asarray(v, float) for k, v in params.items()}
+        prob.params["lam"] = np.where(badN, 0.0, lam)
+        prob.meta = {"quintic": "dual_ls.quintic at lam*N", "N": "numerator of (5.8)"}
+        self.last_problem = prob
+        u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)
+        u, info, ev = self._solve(ctx, prob, lam_eff == 0, u_w, u_w)
+        events += ev
+        info.update({"alpha": alpha, "lam": lam, "N": N})
+        return ControlOutput(u=u, info=info, events=events)
+
+
+# ------------------------------------------------------------------ closed-form laws
+def _quadratic_problem(law, k, q2, q1, q0, u, meta) -> StepProblem:
+    """A StepProblem for a quadratic model V = q2 u^2 + q1 u + q0 (closed-form laws)."""
+    R = q2.shape[0]
+    zeros = np.zeros(R)
+    quint = np.stack([zeros, zeros, zeros, zeros, 2 * q2, q1], axis=1)  # dV/du = 2 q2 u + q1
+    p = StepProblem(law=law, cost_ref="dualopt.problem:quadratic_cost", dcost_ref="dualopt.problem:quadratic_dcost",
+                    d2cost_ref="dualopt.problem:quadratic_d2cost", param_names=("q2", "q1", "q0"),
+                    params={"q2": q2, "q1": q1, "q0": q0}, quintic=quint, bounds=(u, u),
+                    bound_names=("closed_form", "closed_form"), k=k, meta=meta)
+    p.u = u
+    return p
+
+
+class _ClosedFormBase(DualBase):
+    """Closed-form laws: the bracketing options are accepted but unused."""
+
+    def _out(self, ctx, u, fallback, alpha, lam, events, extra_info=None):
+        u, bad = _safe(u, fallback)
+        for r in np.flatnonzero(bad & ctx.active):
+            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: non-finite u; used (3.7)", {}))
+        if self.u_max is not None:
+            u = np.clip(u, -self.u_max, self.u_max)
+        status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(float)
+        info = {"alpha": alpha, "lam": lam, "solver_status": status, "iterations": np.zeros(ctx.R)}
+        info.update(extra_info or {})
+        if self.last_problem is not None:
+            self.last_problem.u = u
+            self.last_problem.status = status.astype(np.int8)
+        return ControlOutput(u=u, info=info, events=events)
+
+
+@register_controller("dual-taylor")
+class DualTaylor(_ClosedFormBase):
+    """Taylor-expanded dual control (3.23)-(3.25).
+
+    (3.20) is expanded to second order about the weighted one-step-ahead
+    input u_c (3.7), giving the quadratic model (3.24) and the explicit law
+
+    .. math:: u(k-1) = -\\frac{\\hat b_1[\\hat C^Tz - y^*] + E - F u_c}{\\hat b_1^2 + \\alpha + F} \\quad (3.25)
+
+    (D, E, F of (3.23), with lambda, as generated). The thesis warns that a
+    negative F "may cause u(k-1) to become very large": F < 0 is recorded as
+    a ``taylor-negative-F`` event; where the curvature of (3.24) is not
+    positive the model has no minimum and u falls back to u_c (3.7), the
+    expansion point (``taylor-nonconvex`` event).
+    """
+
+    name = "dual-taylor"
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        tay = gen("dual_taylor")
+        cf = gen("closed_forms")
+        with np.errstate(all="ignore"):
+            D, E, F = (np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in tay.coefficients(b1, free_err, alpha, lam, M))
+            q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in tay.quadratic(b1, free_err, alpha, lam, M))
+            u_law = np.asarray(tay.law(b1, free_err, alpha, lam, M), float)  # (3.25)
+        u_c = cf.weighted_one_step(b1, free_err, alpha)  # (3.7), the expansion point
+        # F as it enters V, i.e. multiplied by lam (F of (3.23) is lam-free).
+        negF = (lam * F < 0)
+        nonconvex = ~(q2 > 0)
+        for r in np.flatnonzero(negF & ~nonconvex & ctx.active):
+            events.append(Event(ctx.k, int(r), "taylor-negative-F",
+                                f"{self.name}: F = {F[r]:.3g} < 0 in (3.23); (3.25) may be large (thesis 3.4a iii)",
+                                {"D": float(D[r]), "E": float(E[r]), "F": float(F[r]), "curvature": float(q2[r])}))
+        for r in np.flatnonzero(nonconvex & ctx.active):
+            events.append(Event(ctx.k, int(r), "taylor-nonconvex",
+                                f"{self.name}: curvature of (3.24) = {q2[r]:.3g} <= 0 (F = {F[r]:.3g}); "
+                                "used u_c (3.7)", {"D": float(D[r]), "E": float(E[r]), "F": float(F[r]),
+                                                   "curvature": float(q2[r])}))
+        u = np.where(nonconvex, u_c, u_law)
+        self.last_problem = _quadratic_problem(self.name, ctx.k, q2, q1, q0, u,
+                                               {"model": "(3.24) quadratic Taylor model"})
+        return self._out(ctx, u, u_c, alpha, lam, events,
+                         {"u_c": u_c, "u_l": np.full(ctx.R, np.nan), "taylor_F": F, "taylor_curvature": q2})
+
+
+@register_controller("goodwin")
+class Goodwin(_ClosedFormBase):
+    """Goodwin's active adaptive control (5.5)-(5.7).
+
+    With :math:`V_1 = -[1 + h^TPh]` (5.6a,b) the cost is quadratic and
+
+    .. math:: u(k-1) = -\\frac{\\hat b_1[\\hat C^Tz - y^*] - \\lambda P_{bc}^Tz}
+              {\\hat b_1^2 + \\alpha - \\lambda P_{bb}} \\quad (5.7)
+
+    (as generated, with alpha, lambda and y*). When the curvature
+    :math:`\\hat b_1^2 + \\alpha - \\lambda P_{bb}` is not positive (the
+    cases the thesis discusses after (5.7): u -> infinity or the wrong sign)
+    the cost has no minimum: a ``goodwin-nonconvex`` event is recorded and u
+    falls back to the weighted one-step-ahead law (3.7). Needs least squares.
+    """
+
+    name = "goodwin"
+    requires_P = True
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        P_bb, Pbc_z, zPccz = ls_terms(ctx)
+        cf = gen("closed_forms")
+        with np.errstate(all="ignore"):
+            curv = np.broadcast_to(np.asarray(cf.goodwin_curvature(b1, alpha, lam, P_bb), float), (ctx.R,))
+            u_g = np.asarray(cf.goodwin(b1, free_err, alpha, lam, P_bb, Pbc_z), float)  # (5.7)
+        u_w = cf.weighted_one_step(b1, free_err, alpha)
+        bad = ~(curv > 0)
+        for r in np.flatnonzero(bad & ctx.active):
+            events.append(Event(ctx.k, int(r), "goodwin-nonconvex",
+                                f"{self.name}: b1^2 + alpha - lam P_bb = {curv[r]:.3g} <= 0, (5.7) is not a "
+                                "minimum; used (3.7)", {"curvature": float(curv[r]), "P_bb": float(P_bb[r]),
+                                                        "b1": float(b1[r])}))
+        u = np.where(bad, u_w, u_g)
+        with np.errstate(all="ignore"):
+            q2, q1, q0 = cf.goodwin_quadratic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)  # (5.5)-(5.6b)
+        self.last_problem = _quadratic_problem(self.name, ctx.k, q2, q1, q0, u, {"model": "(5.5)-(5.7) QP form"})
+        return self._out(ctx, u, u_w, alpha, lam, events, {"u_c": u_w, "u_l": u_g, "goodwin_curvature": curv})
+
+
+@register_controller("padilla")
+class Padilla(_ClosedFormBase):
+    """Padilla's innovation dual control (5.9)-(5.10).
+
+    .. math:: u_p(k-1) = -\\frac{(1-\\lambda)P_{bc}^Tz + \\hat b_1[\\hat C^Tz - y^*]}
+              {(1-\\lambda)P_{bb} + \\hat b_1^2} \\quad (5.10)
+
+    ``lam`` in [0, 1] (Padilla's claim; 0.8 in section 5.5): lam = 1 is
+    certainty equivalence (5.4), lam = 0 cautious control (5.3). ``alpha`` is
+    not part of (5.10) and must be 0. Needs least squares.
+    """
+
+    name = "padilla"
+    requires_P = True
+    default_alpha = 0.0
+    default_lam = 0.8
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        a, lam = self.weights.alpha, self.weights.lam
+        if not callable(a) and a != 0:
+            raise ConfigError("alpha", "padilla (5.10) has no input weight; leave alpha at 0")
+        if not callable(lam) and lam > 1:
+            raise ConfigError("lam", f"padilla needs 0 <= lam <= 1 (section 5.4), got {lam}")
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        lam = np.clip(lam, 0.0, 1.0)
+        P_bb, Pbc_z, zPccz = ls_terms(ctx)
+        cf = gen("closed_forms")
+        with np.errstate(all="ignore"):
+            u = np.asarray(cf.padilla(b1, free_err, lam, P_bb, Pbc_z), float)  # (5.10)
+            q2, q1, q0 = cf.padilla_quadratic(b1, free_err, lam, P_bb, Pbc_z, zPccz)  # (5.9)
+        u_ce = cf.one_step_ahead(b1, free_err)
+        self.last_problem = _quadratic_problem(self.name, ctx.k, q2, q1, q0, u, {"model": "(5.9) QP form"})
+        return self._out(ctx, u, u_ce, alpha, lam, events, {"u_c": u_ce, "u_l": np.full(ctx.R, np.nan)})
+
+
+# ------------------------------------------------------------------ minmax
+def minmax_cost(u, b1, free_err, alpha, lam, M):
+    """max(V_c, V_1) of (3.27)-(3.28): the cost after maximising over lambda."""
+    mm = gen("dual_minmax")
+    return np.maximum(mm.vc(u, b1, free_err, alpha, lam, M), mm.v1(u, b1, free_err, alpha, lam, M))
+
+
+def minmax_dcost(u, b1, free_err, alpha, lam, M):
+    """Derivative of the active piece of :func:`minmax_cost` (a subgradient at crossings).
+
+    dV_c/du and dV_1/du are the generated projection dV/du with the other part
+    switched off (alpha = lam = 0, resp. b1 = free_err = 0).
+    """
+    mm, dp = gen("dual_minmax"), gen("dual_projection")
+    z = np.zeros_like(np.asarray(u, float))
+    dvc = dp.dcost(u, b1, free_err, z, z, M)
+    dv1 = dp.dcost(u, z, z, alpha, lam, M)
+    return np.where(mm.vc(u, b1, free_err, alpha, lam, M) >= mm.v1(u, b1, free_err, alpha, lam, M), dvc, dv1)
+
+
+@register_controller("dual-minmax")
+class DualMinmax(DualBase):
+    """Minmax dual control (3.26)-(3.29).
+
+    Maximising (3.27) over lambda in [0, 1] (3.28) leaves
+    :math:`\min_u \max(V_c(u), V_1(u))` with :math:`V_c = [\hat y - y^*]^2`
+    and :math:`V_1 = \alpha u^2 + \lambda/(1 + h^Th)` (the ``lam`` here scales
+    the learning term; the thesis's minmax lambda is the switch (3.28)).
+    The minimum of a maximum of two smooth functions is at a crossing
+    :math:`V_c = V_1` (3.29, Fig. 3.7b) or at a minimiser of the dominant one
+    (Fig. 3.7a). Candidates: the real roots of the generated crossing quartic,
+    the stationary points 0, +-u_l of V_1 (bounds (4.11)) and u_c (4.10);
+    u is the candidate of least max(V_c, V_1). ``info["minmax_branch"]``:
+    0 = V_1 dominant (lambda = 0 in (3.28)), 1 = V_c dominant (lambda = 1,
+    Fig. 3.7a), 2 = crossing (lambda = *, Fig. 3.7b). Where the thesis's rule
+    for Fig. 3.7b -- "the intersection further from the origin" -- picks a
+    different crossing than the exact minmax, a ``minmax-rule-differs`` event
+    is recorded (the exact one is used).
+    """
+
+    name = "dual-minmax"
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        R = ctx.R
+        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        args = (b1, free_err, alpha, lam, M)
+        mm, dp = gen("dual_minmax"), gen("dual_projection")
+        with np.errstate(all="ignore"):
+            quart = np.broadcast_to(np.asarray(mm.crossing_poly(*args), float), (R, 5))
+            u_c, u_l = (np.broadcast_to(np.asarray(x, float), (R,)) for x in dp.bounds(*args))
+        crossings = _solver.real_roots(quart)  # (3.29)
+        cand = np.concatenate([crossings, np.stack([u_c, u_l, -u_l, np.zeros(R)], axis=1)], axis=1)
+        if self.u_max is not None:
+            cand = np.where(np.abs(cand) <= self.u_max, cand, np.nan)
+            cand = np.concatenate([cand, np.tile([-self.u_max, self.u_max], (R, 1))], axis=1)
+        p = [np.asarray(a, float)[:, None] for a in args]
+        with np.errstate(all="ignore"):
+            C = np.nan_to_num(cand)
+            Vc, V1 = mm.vc(C, *p), mm.v1(C, *p)
+        Vmax = np.where(np.isfinite(cand) & np.isfinite(Vc) & np.isfinite(V1), np.maximum(Vc, V1), np.inf)
+        j = np.argmin(Vmax, axis=1)
+        rows = np.arange(R)
+        u = cand[rows, j]
+        vc_u, v1_u = Vc[rows, j], V1[rows, j]
+        at_cross = j < crossings.shape[1]
+        branch = np.where(at_cross, 2, np.where(vc_u > v1_u, 1, 0)).astype(float)
+        # The thesis's rule for Fig. 3.7b: the crossing further from the origin.
+        with np.errstate(all="ignore"):
+            far = np.nanargmax(np.where(np.isfinite(crossings), np.abs(crossings), -1.0), axis=1)
+        u_far = crossings[rows, far]
+        differs = at_cross & np.isfinite(u_far) & (np.abs(u_far - u) > 1e-9 * (1 + np.abs(u)))
+        for r in np.flatnonzero(differs & ctx.active):
+            events.append(Event(ctx.k, int(r), "minmax-rule-differs",
+                                f"{self.name}: Fig. 3.7b rule (farther crossing) gives {u_far[r]:.6g}, the "
+                                f"minmax optimum is the crossing {u[r]:.6g}; used the latter",
+                                {"b1": float(b1[r]), "free_err": float(free_err[r]), "alpha": float(alpha[r]),
+                                 "lam": float(lam[r]), "M": float(M[r])}))
+        u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)
+        bad = ~np.isfinite(u)
+        for r in np.flatnonzero(bad & ctx.active):
+            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: no finite candidate; used (3.7)", {}))
+        u, _ = _safe(u, u_w)
+        status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
+        params = {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
+        self.last_problem = StepProblem(
+            law=self.name, cost_ref="dualopt.controllers.dual:minmax_cost",
+            dcost_ref="dualopt.controllers.dual:minmax_dcost", d2cost_ref=None, param_names=PROJ_ARGS,
+            params=params, quintic=np.concatenate([np.zeros((R, 1)), quart], axis=1), bounds=(u_c, u_l),
+            k=ctx.k, u_max=self.u_max, u=u, status=status,
+            meta={"quintic": "crossing quartic (3.29), V_c - V_1 times (M + u^2)",
+                  "solver": "min over crossings and stationary points of V_1"})
+        info = {"alpha": alpha, "lam": lam, "u_c": u_c, "u_l": u_l, "solver_status": status.astype(float),
+                "iterations": np.zeros(R), "minmax_branch": branch}
+        return ControlOutput(u=u, info=info, events=events)
+
+
+from dualopt.controllers import dual_pp  # noqa: E402,F401  (registers dual-pole-placement, dual-plant-model)

@@ -1,0 +1,237 @@
+"""Dual pole placement (chapter 6) and the plant/model dual law (section 3.2).
+
+Registered names: ``dual-pole-placement`` and ``dual-plant-model``. Both take
+their formulas from ``dualopt._generated`` (``dual_pole_placement``,
+``closed_forms.plant_model``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualopt import solver as _solver
+from dualopt.controllers.base import ControlOutput, StepContext, b1_events, b1_guard, prediction_terms
+from dualopt.controllers.certainty import PolePlacementDesign, pole_placement_affine
+from dualopt.controllers.dual import GEN, DualBase, _positive, gen
+from dualopt.errors import ConfigError
+from dualopt.problem import StepProblem
+from dualopt.registry import register_controller
+from dualopt.result import Event
+
+PP_ARGS = ("s1", "s0", "alpha", "lam", "M")
+
+
+@register_controller("dual-pole-placement")
+class DualPolePlacement(DualBase):
+    """Dual adaptive pole placement for nonminimum-phase plants, (6.3)-(6.19).
+
+    Each step: :math:`\\hat P, \\hat Q` from :math:`\\hat P\\hat B' + \\hat Q\\hat A = A^*`
+    (6.9) by the Sylvester matrix (:mod:`dualopt.sylvester`); the affine part
+    of (6.4'), :math:`\\hat P[\\hat y(k) - y^*] + \\hat Q u(k-1) = s_1 u + s_0`
+    with :math:`s_1 = \\hat p_0\\hat b_1 + \\hat q_0`; then u(k-1) solves the
+    stationarity quintic (6.8)
+
+    .. math:: (M + u^2)^2 [s_1 u + s_0 + \\alpha u] - \\lambda u = 0
+
+    between u_c (6.14) and u_l (6.16)-(6.19) (generated). Remark 1: where
+    the Sylvester matrix is singular the previous (P, Q) is reused, the
+    estimator is told to hold theta_hat (``hold_estimate``) and a
+    ``sylvester-singular`` event is recorded; with no design yet u = 0.
+    ``s1 <= 0`` makes the printed bracket invalid (the generated bounds are
+    valid for s1 > 0): the solver's global fallback and its event apply.
+    ``alpha = lam = 0`` gives the CE law (6.10), u = u_c.
+
+    Parameters
+    ----------
+    a_star : sequence
+        A*(q^-1), ascending powers; default (1,) as in section 6.4.
+    rcond_tol : float
+        Singularity threshold of the Sylvester matrix (reciprocal condition).
+    schedule, alpha, lam, ... :
+        As for every dual law; section 6.4 uses ``schedule="6.37"``.
+    """
+
+    name = "dual-pole-placement"
+
+    def __init__(self, a_star=(1.0,), rcond_tol: float = 1e-10, **kw):
+        super().__init__(**kw)
+        try:
+            self.design = PolePlacementDesign(a_star, _positive(rcond_tol, "rcond_tol"))
+        except (TypeError, ValueError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError("a_star", f"must be a sequence of numbers, got {a_star!r}") from None
+        if self.design.a_star.size == 0 or not np.all(np.isfinite(self.design.a_star)):
+            raise ConfigError("a_star", "needs at least one finite coefficient")
+
+    def reset(self, R, n, m):
+        super().reset(R, n, m)
+        self.design.reset(R, n, m)
+
+    def config(self):
+        return {**super().config(), "a_star": self.design.a_star.tolist()}
+
+    def control(self, ctx: StepContext) -> ControlOutput:
+        if self.design.P is None or self.design.P.shape[0] != ctx.R:
+            self.design.reset(ctx.R, ctx.n, ctx.m)
+        P, Q, singular, events = self.design.design(ctx, self.name)  # (6.9), Remark 1
+        s1, s0 = pole_placement_affine(ctx, P, Q)  # (6.4'): S(u) = s1 u + s0
+        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        mod = gen("dual_pole_placement")
+        with np.errstate(all="ignore"):
+            u_ce = np.asarray(mod.bounds(s1, s0, np.ones(ctx.R), np.zeros(ctx.R), M)[0], float)  # (6.14)
+        alpha, lam, wev = self.weights.evaluate(ctx, u_c=u_ce, law=self.name)
+        events += wev
+        params = {"s1": s1, "s0": s0, "alpha": alpha, "lam": lam, "M": M}
+        a = [params[k] for k in PP_ARGS]
+        with np.errstate(all="ignore"):
+            q = np.broadcast_to(np.asarray(mod.quintic(*a), float), (ctx.R, 6))  # (6.8)
+            b = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in mod.bounds(*a))  # (6.14)-(6.19)
+        prob = StepProblem(law=self.name, cost_ref=GEN + "dual_pole_placement:cost",
+                           dcost_ref=GEN + "dual_pole_placement:dcost", d2cost_ref=None, param_names=PP_ARGS,
+                           params=params, quintic=q, bounds=b, bound_names=("u_c", "u_l"),
+                           meta={"a_star": self.design.a_star.tolist()})
+        self.last_problem = prob
+        no_design = ~self.design.valid
+        closed = (lam == 0) & (alpha == 0)
+        u, info, ev = self._solve(ctx, prob, closed, u_ce, np.where(np.isfinite(u_ce), u_ce, 0.0))
+        events += ev
+        u = np.where(no_design, 0.0, u)
+        info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0], "q0": Q[:, 0], "s1": s1})
+        return ControlOutput(u=u, info=info, events=events, hold_estimate=singular)
+
+
+ONLINE_TESTS = ("prediction-error", "parameter-change", "a-priori-error")
+
+
+@register_controller("dual-plant-model")
+class DualPlantModel(DualBase):
+    """Plant/model dual control of section 3.2, (3.1)-(3.6), Fig. 3.2.
+
+    The controller runs its own model (3.3) with the current estimates,
+    :math:`y_m(k) = \\hat C^T z_m(k-1) + \\hat b_1 u_m(k-1)`, and chooses the
+    plant and model inputs (3.6) (generated ``closed_forms.plant_model``,
+    which keeps y*; y* = 0 is the regulator of (3.4)). The weight lambda is
+    switched by the on-line test of step iv) (Fig. 3.2), evaluated on the
+    outputs just measured:
+
+    * ``online_test="prediction-error"``: lambda = 1 if
+      :math:`[y_p(k) - y_m(k)]^2 < \\epsilon` or :math:`y_p(k)^2 > 20`, else 0
+      (step iv); Fig. 3.3's caption writes :math:`\\hat y_p` for y_m, which
+      is ``"a-priori-error"`` (:math:`e(k)^2 < \\epsilon`);
+    * ``online_test="parameter-change"``:
+      :math:`\\|\\hat\\theta(k) - \\hat\\theta(k-1)\\|^2 < \\epsilon` or
+      :math:`y_p(k)^2 > 20` (Fig. 3.4).
+
+    lambda starts at 0 (step i). Step viii) (stop when
+    :math:`y_p(k)^2 < \\delta`) is reported as one ``stop-rule`` event per run
+    and the ``stop_rule`` info series; the run itself goes on (the engine
+    decides). Named assumption: the rule is armed only after
+    :math:`y_p^2 \\ge \\delta` has been seen once (otherwise a zero initial
+    state would stop at k = 1). ``model_init="plant"`` starts the model from
+    the plant's initial regressor, ``"zero"`` from zeros.
+
+    ``alpha`` must be > 0: with lambda = 0 and alpha = 0 the cost (3.4) has a
+    continuum of minimisers (denominator of (3.6) vanishes).
+    """
+
+    name = "dual-plant-model"
+    default_alpha = 0.1
+    default_lam = 0.0
+
+    def __init__(self, alpha=0.1, online_test: str = "prediction-error", eps: float = 1e-7,
+                 y_limit: float = 20.0, delta: float = 1e-7, model_init: str = "plant",
+                 b1_min: float = 1e-6, b1_sign: float | None = None, schedule: str = "constant"):
+        super().__init__(alpha=alpha, lam=0.0, schedule=schedule, b1_min=b1_min, b1_sign=b1_sign)
+        if not callable(self.weights.alpha) and self.weights.alpha <= 0:
+            raise ConfigError("alpha", "must be > 0 for dual-plant-model (lambda = 0 makes (3.4) singular "
+                                       "at alpha = 0)")
+        if online_test not in ONLINE_TESTS:
+            raise ConfigError("online_test", f"unknown test {online_test!r}; known: {', '.join(ONLINE_TESTS)}")
+        self.online_test = online_test
+        self.eps = _positive(eps, "eps")
+        self.y_limit = _positive(y_limit, "y_limit")
+        self.delta = _positive(delta, "delta")
+        if model_init not in ("plant", "zero"):
+            raise ConfigError("model_init", f"must be 'plant' or 'zero', got {model_init!r}")
+        self.model_init = model_init
+        self._state = None
+
+    def config(self):
+        return {"name": self.name, **self.weights.config(), "online_test": self.online_test, "eps": self.eps,
+                "y_limit": self.y_limit, "delta": self.delta, "model_init": self.model_init,
+                "b1_min": self.b1_min, "b1_sign": self.b1_sign}
+
+    def reset(self, R, n, m):
+        super().reset(R, n, m)
+        self._state = None
+
+    def _init_state(self, ctx):
+        R, n, m = ctx.R, ctx.n, ctx.m
+        if self.model_init == "plant":
+            y_m = ctx.y_hist[:, :n].copy()
+            u_m = ctx.u_hist[:, : max(m - 1, 0)].copy()
+        else:
+            y_m = np.zeros((R, n))
+            u_m = np.zeros((R, max(m - 1, 0)))
+        self._state = {"y_m_hist": y_m, "u_m_hist": u_m, "y_m_last": None, "theta_prev": None,
+                       "lam": np.zeros(R), "armed": np.zeros(R, bool), "stopped": np.zeros(R, bool)}
+
+    def control(self, ctx: StepContext) -> ControlOutput:
+        if self._state is None or self._state["lam"].shape[0] != ctx.R:
+            self._init_state(ctx)
+        st = self._state
+        events: list[Event] = []
+        y_p = ctx.y_hist[:, 0]  # y_p(k-1), just measured
+        # Step iv): on-line test on the outputs just measured (lambda for this step).
+        if st["y_m_last"] is not None:
+            if self.online_test == "prediction-error":
+                small = (y_p - st["y_m_last"]) ** 2 < self.eps
+            elif self.online_test == "a-priori-error":
+                small = np.asarray(ctx.e_prev, float) ** 2 < self.eps
+            else:
+                small = (np.sum((ctx.theta_hat - st["theta_prev"]) ** 2, axis=1) < self.eps
+                         if st["theta_prev"] is not None else np.zeros(ctx.R, bool))
+            st["lam"] = np.where(small | (y_p**2 > self.y_limit), 1.0, 0.0)
+            # Step viii): stop rule, reported.
+            st["armed"] |= y_p**2 >= self.delta
+            hit = st["armed"] & (y_p**2 < self.delta) & ~st["stopped"]
+            for r in np.flatnonzero(hit & ctx.active):
+                events.append(Event(ctx.k, int(r), "stop-rule",
+                                    f"{self.name}: y_p^2 = {y_p[r] ** 2:.3g} < delta = {self.delta:g} "
+                                    "(step viii of Fig. 3.2: the thesis ends the process here)",
+                                    {"y_p": float(y_p[r]), "delta": self.delta}))
+            st["stopped"] |= hit
+        lam = st["lam"].copy()
+        alpha, _, wev = self.weights.evaluate(ctx, law=self.name)
+        events += wev
+        b1_hat, free_err = prediction_terms(ctx)
+        b1, changed = b1_guard(b1_hat, self.b1_sign, self.b1_min)
+        events += b1_events(changed, ctx, b1_hat, b1, self.name)
+        C = np.delete(ctx.theta_hat, ctx.n, axis=1)
+        z_m = np.concatenate([st["y_m_hist"], st["u_m_hist"]], axis=1)
+        Cz_p = free_err + ctx.y_ref  # C_hat' z_p(k-1)
+        Cz_m = np.einsum("rp,rp->r", C, z_m)  # C_hat' z_m(k-1)
+        cf = gen("closed_forms")
+        with np.errstate(all="ignore"):
+            u_p, u_m = (np.asarray(x, float) for x in cf.plant_model(b1, Cz_p, Cz_m, ctx.y_ref, alpha, lam))  # (3.6)
+        u_w = cf.weighted_one_step(b1, free_err, alpha)
+        bad = ~(np.isfinite(u_p) & np.isfinite(u_m))
+        for r in np.flatnonzero(bad & ctx.active):
+            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: (3.6) not finite; used (3.7)", {}))
+        u_p = np.where(bad, u_w, u_p)
+        u_m = np.where(bad, u_w, u_m)
+        # Model step (3.3) with theta_hat(k-1): y_m(k).
+        y_m_new = Cz_m + b1_hat * u_m
+        st["y_m_last"] = y_m_new
+        if ctx.n:
+            st["y_m_hist"] = np.concatenate([y_m_new[:, None], st["y_m_hist"][:, :-1]], axis=1)
+        if st["u_m_hist"].shape[1]:
+            st["u_m_hist"] = np.concatenate([u_m[:, None], st["u_m_hist"][:, :-1]], axis=1)
+        st["theta_prev"] = ctx.theta_hat.copy()
+        R = ctx.R
+        status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(float)
+        info = {"alpha": alpha, "lam": lam, "u_m": u_m, "y_m": y_m_new, "u_c": u_w, "u_l": np.full(R, np.nan),
+                "solver_status": status, "iterations": np.zeros(R), "stop_rule": st["stopped"].astype(float)}
+        self.last_problem = None  # closed form (3.6): two inputs, no scalar problem
+        return ControlOutput(u=u_p, info=info, events=events)
