@@ -217,8 +217,21 @@ class StepProblem:
         mask = self.status != _solver.Status.CONVERGED
         if active is not None:
             mask &= np.asarray(active, bool)
+        lo, hi = self.lo, self.hi
+        u = self.u if self.u is not None else np.full(self.R, np.nan)
+        tol = 1e-9 * (1 + np.maximum(np.abs(lo), np.abs(hi)))
+        with np.errstate(invalid="ignore"):
+            inside = (u >= lo - tol) & (u <= hi + tol)
         for r in np.flatnonzero(mask):
             name = _solver.STATUS_NAMES[int(self.status[r])]
+            if name == "bracket-invalid" and inside[r]:
+                # No sign change detected, but the global minimiser lies between the printed
+                # bounds: round-off at a bound (dV/du ~ 0 there), not a counterexample.
+                out.append(Event(self.k, int(r), "bracket-roundoff",
+                                 f"{self.law}: no sign change of dV/du detected at the bounds, but the global "
+                                 "minimiser lies between them (round-off near a bound); used it",
+                                 self.to_dict(int(r))))
+                continue
             what = {
                 "bracket-invalid": "printed bounds do not bracket a root of dV/du; used the global minimiser "
                                    "over the real roots of the quintic",

@@ -620,7 +620,7 @@ def minmax_dcost(u, b1, free_err, alpha, lam, M):
 
 @register_controller("dual-minmax")
 class DualMinmax(DualBase):
-    """Minmax dual control (3.26)-(3.29).
+    r"""Minmax dual control (3.26)-(3.29).
 
     Maximising (3.27) over lambda in [0, 1] (3.28) leaves
     :math:`\min_u \max(V_c(u), V_1(u))` with :math:`V_c = [\hat y - y^*]^2`
