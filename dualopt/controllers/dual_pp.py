@@ -97,6 +97,8 @@ class DualPolePlacement(DualBase):
         u, info, ev = self._solve(ctx, prob, closed, u_ce, np.where(np.isfinite(u_ce), u_ce, 0.0))
         events += ev
         u = np.where(no_design, 0.0, u)
+        for key in ("u_c", "u_l"):
+            info[key] = np.where(no_design, 0.0, info[key])
         info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0], "q0": Q[:, 0], "s1": s1})
         return ControlOutput(u=u, info=info, events=events, hold_estimate=singular)
 
