@@ -338,6 +338,10 @@ def _c_comment(mod: Module, f: Func) -> list[str]:
 
 def _c_body(mod: Module, f: Func) -> list[str]:
     out = [c_signature(mod, f) + " {"]
+    used = set().union(*(sympy.sympify(e).free_symbols for e in f.exprs))
+    for a in f.args:
+        if a not in used:
+            out.append(f"    (void){a.name};  /* unused: uniform signature */")
     repl, reduced = _cse(f.exprs)
     for sym, sub in repl:
         out += _wrap_assign(f"const double {sym.name} = ", _C.doprint(sub) + ";", "    ")

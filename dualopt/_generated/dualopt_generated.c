@@ -28,6 +28,7 @@ double dualopt_dual_projection_dcost(double u, double b1, double free_err, doubl
 }
 
 double dualopt_dual_projection_d2cost(double u, double b1, double free_err, double alpha, double lam, double M) {
+    (void)free_err;  /* unused: uniform signature */
     const double _t0 = pow(u, 2);
     const double _t1 = M + _t0;
     return 8*_t0*lam/pow(_t1, 3) + 2*alpha + 2*pow(b1, 2) - 2*lam/pow(_t1, 2);
@@ -192,6 +193,7 @@ double dualopt_dual_ls_dcost(double u, double b1, double free_err, double alpha,
 }
 
 double dualopt_dual_ls_d2cost(double u, double b1, double free_err, double alpha, double lam, double P_bb, double Pbc_z, double zPccz) {
+    (void)free_err;  /* unused: uniform signature */
     const double _t0 = P_bb*pow(u, 2) + 2*Pbc_z*u + zPccz + 1;
     return (
         -2*P_bb*lam/pow(_t0, 2)
@@ -288,6 +290,7 @@ void dualopt_dual_gain_quintic(double b1, double free_err, double alpha, double 
 /* ---- dual_taylor: Taylor-expansion dual law (3.23)-(3.25). */
 
 void dualopt_dual_taylor_coefficients(double b1, double free_err, double alpha, double lam, double M, double *out) {
+    (void)lam;  /* unused: uniform signature */
     const double _t0 = pow(b1, 2);
     const double _t1 = _t0 + alpha;
     const double _t2 = _t0*pow(free_err, 2);
@@ -329,10 +332,15 @@ double dualopt_dual_taylor_law(double b1, double free_err, double alpha, double 
 /* ---- dual_minmax: Minmax dual law (3.26)-(3.29). */
 
 double dualopt_dual_minmax_vc(double u, double b1, double free_err, double alpha, double lam, double M) {
+    (void)alpha;  /* unused: uniform signature */
+    (void)lam;  /* unused: uniform signature */
+    (void)M;  /* unused: uniform signature */
     return pow(b1*u + free_err, 2);
 }
 
 double dualopt_dual_minmax_v1(double u, double b1, double free_err, double alpha, double lam, double M) {
+    (void)b1;  /* unused: uniform signature */
+    (void)free_err;  /* unused: uniform signature */
     const double _t0 = pow(u, 2);
     return _t0*alpha + lam/(M + _t0);
 }
