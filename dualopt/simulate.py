@@ -48,6 +48,87 @@ def _initial_history(values, R: int, H: int, field_name: str) -> np.ndarray:
     return out
 
 
+class PerRunNormal:
+    """Per-run random streams behind the ``standard_normal`` call of a plant.
+
+    Run ``r`` draws only from its own generator ``rngs[r]``, so a run's noise
+    does not depend on which other runs share its batch (chunking a sweep
+    does not change results). Draws are made in blocks of ``block`` values per
+    run (numpy gives the same numbers in bulk as one at a time), so the cost
+    per step is one column read, not ``R`` generator calls.
+
+    Parameters
+    ----------
+    rngs : sequence of numpy.random.Generator
+        One generator per run.
+    block : int
+        Values drawn per run at a time.
+    """
+
+    def __init__(self, rngs, block: int = 256):
+        self.rngs = list(rngs)
+        for g in self.rngs:
+            if not isinstance(g, np.random.Generator):
+                raise ConfigError("rng", f"per-run rngs must be numpy Generators, got {type(g).__name__}")
+        self.block = int(block)
+        self._buf = np.empty((len(self.rngs), 0))
+        self._pos = 0
+
+    def standard_normal(self, size=None):
+        """The next value of every run's stream: ``size`` must be the number of runs."""
+        R = len(self.rngs)
+        if size not in (R, (R,)):
+            raise ValueError(f"per-run rngs draw one value per run (size={R}), got size={size!r}")
+        if self._pos >= self._buf.shape[1]:
+            self._buf = np.empty((R, self.block))
+            for r, g in enumerate(self.rngs):
+                g.standard_normal(out=self._buf[r])
+            self._pos = 0
+        out = self._buf[:, self._pos].copy()
+        self._pos += 1
+        return out
+
+    def normal(self, loc=0.0, scale=1.0, size=None):
+        """``loc + scale * standard_normal(size)``."""
+        return loc + scale * self.standard_normal(size)
+
+
+def make_rng(rng=None, seed=None, runs: int = 1):
+    """The randomness of a batch: one shared Generator, or one per run.
+
+    Parameters
+    ----------
+    rng : Generator, sequence of Generators, or None
+        A sequence (length ``runs``) gives every run its own stream
+        (:class:`PerRunNormal`).
+    seed : int, sequence of int, or None
+        Used when ``rng`` is None: an int seeds one shared generator
+        (``numpy.random.default_rng(seed)``); a sequence of ``runs`` ints gives
+        run ``r`` the generator ``default_rng(seed[r])``, so that run equals
+        the single run simulated with ``seed=seed[r]``.
+    runs : int
+    """
+    if rng is None:
+        if seed is not None and not isinstance(seed, (int, np.integer)) and np.ndim(seed) == 1:
+            seeds = list(seed)
+            if len(seeds) != runs:
+                raise ConfigError("seed", f"a list of seeds needs one per run ({runs}), got {len(seeds)}")
+            try:
+                rng = [np.random.default_rng(s) for s in seeds]
+            except (TypeError, ValueError) as exc:
+                raise ConfigError("seed", f"bad seed list: {exc}") from None
+        else:
+            try:
+                return np.random.default_rng(seed)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError("seed", f"must be an integer or a list of integers, got {seed!r}") from None
+    if isinstance(rng, (list, tuple)):
+        if len(rng) != runs:
+            raise ConfigError("rng", f"a list of generators needs one per run ({runs}), got {len(rng)}")
+        return PerRunNormal(rng)
+    return rng
+
+
 def simulate(
     plant: DARMAPlant,
     estimator: Estimator,
@@ -59,10 +140,11 @@ def simulate(
     runs: int = 1,
     y_init=None,
     u_init=None,
-    rng: np.random.Generator | None = None,
-    seed: int | None = None,
+    rng=None,
+    seed=None,
     diverge_limit: float = 1e8,
     config: dict | None = None,
+    record=None,
 ) -> BatchResult:
     """Simulate ``runs`` closed loops for ``steps`` steps.
 
@@ -79,16 +161,30 @@ def simulate(
     y_init, u_init : array, optional
         Past values [y(0), y(-1), ...] and [u(-1), u(-2), ...] (zeros by default),
         one row per run or shared.
-    rng, seed
-        Randomness for noisy plants: a ``numpy.random.Generator`` or a seed.
+    rng : Generator or sequence of Generators, optional
+        Randomness for noisy plants. One Generator is shared by the batch (its
+        draws are taken R at a time); a sequence gives each run its own
+        stream, so a run's noise does not depend on its batch (see
+        :func:`make_rng`).
+    seed : int or sequence of int, optional
+        Used when ``rng`` is None: one seed for the batch, or one per run
+        (run ``r`` then equals the single run with ``seed=seed[r]``).
     diverge_limit : float
         A run stops (event ``diverged``) when |y(k)| or |u(k-1)| exceeds it.
     config : dict, optional
         Configuration to store in the result.
+    record : sequence of str, optional
+        Names of the series to keep (``y``, ``y_ref``, ``u``, ``e``, ``eta``,
+        ``theta_hat``, ``theta_true`` and controller info names); all when
+        None. Skipping series saves memory for large batches; the loop itself
+        (and so every recorded value) is the same.
 
     Returns
     -------
     BatchResult
+        Series are stored step-major internally and returned as ``(R, N)``
+        (``(R, N, p)``) views; ``k`` and ``theta_true`` are the same for every
+        run and are read-only broadcast views.
     """
     try:
         steps = int(steps)
@@ -99,8 +195,7 @@ def simulate(
     R = int(runs)
     if R < 1:
         raise ConfigError("runs", f"must be >= 1, got {runs}")
-    if rng is None:
-        rng = np.random.default_rng(seed)
+    rng = make_rng(rng, seed, R)
     n, m, p = plant.n, plant.m, plant.p
     theta0 = np.asarray(theta0, dtype=float)
     if theta0.ndim == 1:
@@ -116,90 +211,149 @@ def simulate(
     if ref_all.shape != k_all.shape or not np.all(np.isfinite(ref_all)):
         raise ConfigError("reference", "must give one finite value per time index")
     # index of time k in ref_all is k + H
+    ref_rev = np.ascontiguousarray(ref_all[::-1])  # ref_rev[steps - k + 1 : ...] = y*(k-1), y*(k-2), ...
     state = estimator.init(theta0)
     controller.reset(R, n, m)
+    keep = None if record is None else set(record)
 
-    ser = {name: np.zeros((R, steps)) for name in ("y", "y_ref", "u", "e", "eta")}
-    theta_hat_s = np.zeros((R, steps, p))
-    theta_true_s = np.zeros((R, steps, p))
+    def wanted(name):
+        return keep is None or name in keep
+
+    # Step-major buffers: each step writes one contiguous row.
+    ser = {name: np.zeros((steps, R)) for name in ("y", "y_ref", "u", "e", "eta") if wanted(name)}
+    theta_hat_s = np.zeros((steps, R, p)) if wanted("theta_hat") else None
+    theta_true_s = np.zeros((steps, p))
     info_s: dict[str, np.ndarray] = {}
     events: list[Event] = []
     active = np.ones(R, bool)
+    all_active = True
     stop_index = np.full(R, steps)
     e_prev = np.zeros(R)
 
     for j in range(steps):
         k = j + 1
         z = np.concatenate([y_hist[:, :n], u_hist[:, : m - 1]], axis=1)  # z(k-1)
+        y_ref = np.full(R, ref_all[k + H])
+        # y*(k-1), ..., y*(k-H): ref_all[k + H - 1], ..., ref_all[k]
+        ref_hist = ref_rev[steps - k + 1: steps - k + 1 + H]
         ctx = StepContext(
             k=k, n=n, m=m, theta_hat=state.theta_hat, P=state.P, z=z,
-            y_ref=np.full(R, ref_all[k + H]),
-            y_hist=y_hist, u_hist=u_hist,
-            y_ref_hist=np.broadcast_to(ref_all[k : k + H][::-1], (R, H)),  # y*(k-1), ..., y*(k-H)
+            y_ref=y_ref, y_hist=y_hist, u_hist=u_hist,
+            y_ref_hist=np.broadcast_to(ref_hist, (R, H)),
             e_prev=e_prev, estimator=estimator.name, active=active,
         )
         out = controller.control(ctx)
         u, shape_events = estimator.shape_input(ctx, np.asarray(out.u, dtype=float))
-        u = np.broadcast_to(np.asarray(u, dtype=float), (R,)).copy()
-        step_events = list(out.events) + list(shape_events)
+        u = np.asarray(u, dtype=float)
+        u = np.broadcast_to(u, (R,)).copy() if u.shape != (R,) else u.copy()
+        step_events = list(out.events) + list(shape_events) if (out.events or shape_events) else []
 
         # Non-finite or diverging input: stop those runs before touching the plant.
-        bad_u = active & ~(np.abs(u) <= diverge_limit)
-        for r in np.flatnonzero(bad_u):
-            kind = "non-finite" if not np.isfinite(u[r]) else "diverged"
-            step_events.append(Event(k, int(r), kind, f"u({k - 1}) = {u[r]!r}: run stopped",
-                                     {"theta_hat": state.theta_hat[r].tolist(), "z": z[r].tolist()}))
-        stopping = bad_u.copy()
-        u = np.where(active & ~bad_u, u, 0.0)
+        ok_u = np.abs(u) <= diverge_limit
+        any_bad_u = not ok_u.all() if all_active else bool(np.any(active & ~ok_u))
+        if any_bad_u:
+            bad_u = active & ~ok_u
+            for r in np.flatnonzero(bad_u):
+                kind = "non-finite" if not np.isfinite(u[r]) else "diverged"
+                step_events.append(Event(k, int(r), kind, f"u({k - 1}) = {u[r]!r}: run stopped",
+                                         {"theta_hat": state.theta_hat[r].tolist(), "z": z[r].tolist()}))
+            stopping = bad_u.copy()
+            u = np.where(active & ~bad_u, u, 0.0)
+        else:
+            stopping = None
+            if not all_active:
+                u = np.where(active, u, 0.0)
 
         h = h_from_z(z, u, n)  # h(k-1)
         y = plant.output(k, h, rng)  # (3.2)
-        bad_y = active & ~bad_u & ~(np.abs(y) <= diverge_limit)
-        for r in np.flatnonzero(bad_y):
-            kind = "non-finite" if not np.isfinite(y[r]) else "diverged"
-            step_events.append(Event(k, int(r), kind, f"|y({k})| = {abs(y[r]):.3g} > {diverge_limit:g}: run stopped",
-                                     {"y": float(y[r]) if np.isfinite(y[r]) else str(y[r])}))
-        stopping |= bad_y
-        for r in np.flatnonzero(stopping):
-            stop_index[r] = j
-        active = active & ~stopping
-        y = np.where(active, y, 0.0)
+        ok_y = np.abs(y) <= diverge_limit
+        if stopping is None and all_active:
+            any_bad_y = not ok_y.all()
+        else:
+            any_bad_y = bool(np.any(active & ~ok_y & (~stopping if stopping is not None else True)))
+        if any_bad_y:
+            bad_y = active & ~ok_y
+            if stopping is not None:
+                bad_y &= ~stopping
+            for r in np.flatnonzero(bad_y):
+                kind = "non-finite" if not np.isfinite(y[r]) else "diverged"
+                step_events.append(Event(k, int(r), kind,
+                                         f"|y({k})| = {abs(y[r]):.3g} > {diverge_limit:g}: run stopped",
+                                         {"y": float(y[r]) if np.isfinite(y[r]) else str(y[r])}))
+            stopping = bad_y if stopping is None else stopping | bad_y
+        if stopping is not None:
+            stop_index[stopping] = j
+            active = active & ~stopping
+            all_active = False
+        if not all_active:
+            y = np.where(active, y, 0.0)
 
-        upd_mask = active if out.hold_estimate is None else active & ~np.asarray(out.hold_estimate, bool)
+        if out.hold_estimate is None:
+            upd_mask = active
+        else:
+            upd_mask = active & ~np.asarray(out.hold_estimate, bool)
         upd = estimator.update(state, h, y, active=upd_mask, k=k)
-        bad_th = active & ~np.all(np.isfinite(upd.state.theta_hat), axis=1)
-        for r in np.flatnonzero(bad_th):
-            step_events.append(Event(k, int(r), "non-finite", "theta_hat became non-finite: run stopped",
-                                     {"h": h[r].tolist(), "y": float(y[r])}))
-            stop_index[r] = j
-        if np.any(bad_th):
+        fin = np.isfinite(upd.state.theta_hat).all(axis=1)
+        if not fin.all() and np.any(active & ~fin):
+            bad_th = active & ~fin
+            for r in np.flatnonzero(bad_th):
+                step_events.append(Event(k, int(r), "non-finite", "theta_hat became non-finite: run stopped",
+                                         {"h": h[r].tolist(), "y": float(y[r])}))
+                stop_index[r] = j
             active = active & ~bad_th
+            all_active = False
             th = np.where(active[:, None], upd.state.theta_hat, state.theta_hat)
             upd.state.theta_hat = th
         state = upd.state
 
-        events.extend(ev for ev in step_events if ev.run < R and (active[ev.run] or stop_index[ev.run] == j))
-        ser["y"][:, j] = y
-        ser["y_ref"][:, j] = ctx.y_ref
-        ser["u"][:, j] = u
-        ser["e"][:, j] = np.where(active, upd.e, 0.0)
-        ser["eta"][:, j] = np.where(active, upd.eta, 0.0)
-        theta_hat_s[:, j] = state.theta_hat
-        theta_true_s[:, j] = plant.theta_at(k)
+        if step_events:
+            events.extend(ev for ev in step_events
+                          if ev.run < R and (active[ev.run] or stop_index[ev.run] == j))
+        e_now = upd.e if all_active else np.where(active, upd.e, 0.0)
+        if "y" in ser:
+            ser["y"][j] = y
+        if "y_ref" in ser:
+            ser["y_ref"][j] = y_ref
+        if "u" in ser:
+            ser["u"][j] = u
+        if "e" in ser:
+            ser["e"][j] = e_now
+        if "eta" in ser:
+            ser["eta"][j] = upd.eta if all_active else np.where(active, upd.eta, 0.0)
+        if theta_hat_s is not None:
+            theta_hat_s[j] = state.theta_hat
+        theta_true_s[j] = plant.theta_at(k)
         for name, val in out.info.items():
-            if name not in info_s:
-                info_s[name] = np.full((R, steps), np.nan)
-            info_s[name][:, j] = np.broadcast_to(np.asarray(val, dtype=float), (R,))
-        e_prev = np.where(active, upd.e, 0.0)
+            buf = info_s.get(name)
+            if buf is None:
+                if not wanted(name):
+                    continue
+                buf = info_s[name] = np.empty((steps, R))  # rows are written as the loop goes
+                buf[:j] = np.nan
+            buf[j] = val
+        if len(info_s) > len(out.info):
+            for name, buf in info_s.items():
+                if name not in out.info:
+                    buf[j] = np.nan
+        e_prev = e_now if e_now is not upd.e else e_now.copy()
 
         # shift histories (stopped runs carry zeros so the laws stay finite on them)
         y_hist = np.concatenate([y[:, None], y_hist[:, :-1]], axis=1)
         u_hist = np.concatenate([u[:, None], u_hist[:, :-1]], axis=1)
-        if not np.any(active):
+        if not all_active and not np.any(active):
             break
 
-    series = {"k": np.broadcast_to(np.arange(1, steps + 1, dtype=float), (R, steps)).copy(), **ser,
-              "theta_hat": theta_hat_s, "theta_true": theta_true_s, **info_s}
+    for buf in info_s.values():
+        buf[j + 1:] = np.nan  # steps after every run stopped
+    series = {}
+    if wanted("k"):
+        series["k"] = np.broadcast_to(np.arange(1, steps + 1, dtype=float), (R, steps))
+    series.update({name: buf.T for name, buf in ser.items()})
+    if theta_hat_s is not None:
+        series["theta_hat"] = theta_hat_s.transpose(1, 0, 2)
+    if wanted("theta_true"):
+        series["theta_true"] = np.broadcast_to(theta_true_s, (R, steps, p))
+    series.update({name: buf.T for name, buf in info_s.items()})
     cfg = dict(config or {})
     cfg.setdefault("plant", plant.config())
     cfg.setdefault("estimator", estimator.config())
