@@ -29,7 +29,7 @@ def _run(*args, env=None, cwd=ROOT):
 
 def test_check_passes_on_committed_tree():
     t0 = time.perf_counter()
-    r = _run("--check")
+    r = _run("--check", env={"PYTHONHASHSEED": "4242"})
     dt = time.perf_counter() - t0
     assert r.returncode == 0, r.stdout + r.stderr
     assert dt < 30, f"--check took {dt:.1f} s"
@@ -63,6 +63,19 @@ def test_check_fails_with_diff_after_tampering(tmp_path):
     assert build.check(ROOT)[0]
 
 
+def test_deterministic_in_process():
+    """Two fresh derivations (caches cleared) give the same bytes."""
+    from derive import errata as er
+    from derive import topics
+
+    first = build.generate()
+    for fn in list(topics.TOPICS.values()) + [topics._taylor, topics.closed_form_costs,
+                                              topics.learning_bound_square, er.comparisons]:
+        fn.cache_clear()
+    assert build.generate() == first
+
+
+@pytest.mark.slow
 def test_deterministic_across_processes(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for d, seed in ((a, "1"), (b, "12345")):
