@@ -91,11 +91,19 @@ class _PyPrinter(NumPyPrinter):
         a, b = (self._print(x) for x in expr.args)
         return f"_ratio_inf({a}, {b})"
 
+    def _print_signed(self, expr):
+        a, x = (self._print(y) for y in expr.args)
+        return f"numpy.where({a} == 0, 0.0, numpy.copysign({x}, {a}))"
+
 
 class _CPrinter(C99CodePrinter):
     def _print_ratio_inf(self, expr):
         a, b = (self._print(x) for x in expr.args)
         return f"dualopt_ratio_inf({a}, {b})"
+
+    def _print_signed(self, expr):
+        a, x = (self._print(y) for y in expr.args)
+        return f"(({a}) == 0 ? 0.0 : copysign({x}, {a}))"
 
 
 _PY = _PyPrinter({"fully_qualified_modules": True})

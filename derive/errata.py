@@ -101,7 +101,6 @@ def comparisons() -> tuple[Comparison, ...]:
     T = _taylor()
     C = closed_form_costs()
     Ds, Es, Fs, v = T["syms"]
-    taylor_sub = {Ds: T["D"], Es: T["E"], Fs: T["F"], v: T["u_c"]}
     ptaylor_sub = {P.D_s: T["D"], P.E_s: T["E"], P.F_s: T["F"], P.uc_s: T["u_c"]}
     Vc = proj.inputs[1]
     dV_proj = sympy.diff(proj.inputs[0], u)

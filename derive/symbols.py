@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sympy
 
-__all__ = ["DESCRIPTIONS", "ratio_inf"]
+__all__ = ["DESCRIPTIONS", "ratio_inf", "signed", "plain"]
 
 
 def _s(name: str) -> sympy.Symbol:
@@ -55,9 +55,21 @@ class ratio_inf(sympy.Function):  # noqa: N801  (sympy function naming)
         return num / den
 
 
+class signed(sympy.Function):  # noqa: N801
+    """``sign(a) * x`` for ``x >= 0``, and exactly ``0`` where ``a == 0``.
+
+    Unlike ``sign(a) * x`` it never forms ``0 * inf`` (no NaN, no warning) when
+    ``a = 0`` and ``x = inf``; emitted as ``copysign`` guarded by ``a == 0``.
+    """
+
+    nargs = 2
+
+
 def plain(expr: sympy.Expr) -> sympy.Expr:
-    """Replace :class:`ratio_inf` by plain division (valid for ``den != 0``)."""
-    return expr.replace(ratio_inf, lambda a, b: a / b)
+    """Replace :class:`ratio_inf` and :class:`signed` by plain sympy (finite inputs)."""
+    expr = sympy.sympify(expr)
+    expr = expr.replace(ratio_inf, lambda a, b: a / b)
+    return expr.replace(signed, lambda a, x: sympy.sign(a) * x)
 
 
 DESCRIPTIONS: dict[str, str] = {

@@ -18,7 +18,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import sympy
-from sympy import Max, Poly, Rational, cancel, diff, expand, sign, solve, sqrt
+from sympy import Max, Poly, Rational, cancel, diff, expand, solve, sqrt
 
 from . import symbols as S
 from .codegen import Func, Module
@@ -36,6 +36,7 @@ from .symbols import (
     lam,
     ratio_inf,
     rho,
+    signed,
     s0,
     s1,
     u,
@@ -127,7 +128,7 @@ def learning_bound_square() -> sympy.Expr:
 def learning_bound(u_c: sympy.Expr) -> sympy.Expr:
     """u_l of (4.11) / (6.16)-(6.19): sign(u_c) sqrt(max(sqrt(lam/alpha) - M, 0))."""
     r = learning_bound_square().subs(rho, ratio_inf(lam, alpha))
-    return sign(u_c) * sqrt(Max(r, 0))
+    return signed(u_c, sqrt(Max(r, 0)))
 
 
 # --------------------------------------------------------------------------- notes
@@ -136,10 +137,19 @@ _ALPHA0_NOTE = r"""``alpha = 0`` is handled explicitly: ``lam/alpha`` is read as
 ``alpha -> 0+``, i.e. ``+inf`` when ``lam > 0`` (the learning term
 :math:`\lambda/(M+u^2)` keeps decreasing, so the bound is at infinity:
 ``u_l = sign(u_c) * inf``) and ``0`` when ``lam = alpha = 0`` (no learning term:
-``u_l = 0``).  When ``u_c = 0`` (``free_err = 0``), ``sign(u_c) = 0`` and
-``u_l = 0``; the cost is then even in u and the caller must choose the sign.
+``u_l = 0``).  When ``u_c = 0`` (``free_err = 0``), ``u_l = 0`` exactly (also for
+``alpha = 0``: the sign factor never forms ``0 * inf``); the cost is then even in
+u and, if ``sqrt(lam/alpha) > M``, the caller must pick the sign of the root.
 ``b1 = 0`` (excluded by assumption A3) gives a non-finite ``u_c``; callers
 check it first."""
+
+
+_ALPHA0_NOTE_LS = r"""``alpha = 0`` is handled explicitly: ``lam/alpha`` is read as its limit
+``alpha -> 0+`` (``+inf`` when ``lam > 0``, giving ``u_zero = sign(gamma_pol) * inf``;
+``0`` when ``lam = alpha = 0``, giving ``gamma*^2 < 0`` and ``u_zero = -Pbc_z/P_bb``).
+When ``gamma_pol = 0`` the sign factor is exactly 0 (never ``0 * inf``) and
+``u_zero = -Pbc_z/P_bb = u_pol``.  ``b1 = 0`` (A3) or ``P_bb <= 0`` (P not
+positive definite) give non-finite values; callers check them first."""
 
 
 # --------------------------------------------------------------------------- (3.14), (4.4)
@@ -247,8 +257,9 @@ def derive_dual_ls() -> Module:
     assert len(gsq) == 1
     gsq = gsq[0].subs(rho, ratio_inf(lam, alpha))
     gamma_pol = sympy.factor(gamma.subs(u, u_pol))
-    u_zero = (sign(gamma_pol) * sqrt(Max(gsq, 0)) - Pbc_z) / P_bb  # (5.18), derived
-    assert sympy.simplify(u_zero.subs(Max(gsq, 0), 0) - u_gamma0) == 0
+    u_zero = (signed(gamma_pol, sqrt(Max(gsq, 0))) - Pbc_z) / P_bb  # (5.18), derived
+    assert sympy.simplify(u_zero.subs(Max(gsq, 0), 0).replace(signed, lambda a, x: 0)
+                          - u_gamma0) == 0
     args = (b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
     uargs = (u,) + args
     funcs = (
@@ -298,7 +309,7 @@ def derive_dual_ls() -> Module:
                 "+ Pbc_z.  Printed (5.18) gives gamma* itself (not converted back to u) with\n"
                 "sign(u_pol); that pair need not bracket the root (erratum).  dV/du has\n"
                 "opposite signs (or a zero) at u_pol and the derived u_zero.\n\n"
-                + _ALPHA0_NOTE.replace("u_l", "u_zero").replace("u_c", "gamma_pol")
+                + _ALPHA0_NOTE_LS
             ),
             returns=(("u_pol", "Pole of (5.17), (5.15)."),
                      ("u_zero", "Zero of (5.17), derived (5.18).")),

@@ -241,10 +241,15 @@ def test_alpha_zero_bounds_no_warning():
         uc, ul = dp.bounds([1.0, 1.0, 1.0], [1.0, -1.0, 1.0], 0.0, [1.0, 1.0, 0.0], 2.0)
         _, uz = gen("dual_ls").bounds(1.0, [1.0, -1.0], 0.0, [1.0, 0.0], 2.0, 0.1, 0.5)
         _, ul6 = gen("dual_pole_placement").bounds(1.0, 1.0, 0.0, 1.0, 2.0)
+        # free_err = 0 with alpha = 0: u_c = 0 and u_l = 0, not 0 * inf = nan
+        uc0, ul0 = dp.bounds(1.0, 0.0, 0.0, 1.0, 2.0)
+        up0, uz0 = gen("dual_ls").bounds(1.0, 0.0, 0.0, 1.0, 2.0, 0.0, 0.5)
     np.testing.assert_array_equal(uc, [-1.0, 1.0, -1.0])
     np.testing.assert_array_equal(ul, [-np.inf, np.inf, 0.0])
     assert uz[0] == -np.inf and np.isfinite(uz[1]) and uz[1] == -0.1 / 2.0
     assert ul6 == -np.inf
+    assert uc0 == 0 and ul0 == 0
+    assert up0 == 0 and uz0 == 0
 
 
 def test_projection_bounds_match_learning_root():

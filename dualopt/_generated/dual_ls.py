@@ -369,7 +369,7 @@ def bounds(
     .. math::
 
         u_{pol} = - \frac{P_{bb} b_{1} \epsilon - g \alpha}{P_{bb} b_{1}^{2}}
-        u_{zero} = \frac{- g + \operatorname{sign}{\left(\frac{- P_{bb} b_{1} \epsilon + g \alpha + g b_{1}^{2}}{b_{1}^{2}} \right)} \sqrt{\max\left(0, - P_{bb} c + P_{bb} \sqrt{P_{bb} \operatorname{ratio}_{inf}{\left(\lambda,\alpha \right)}} - P_{bb} + g^{2}\right)}}{P_{bb}}
+        u_{zero} = \frac{- g + \operatorname{signed}{\left(\frac{- P_{bb} b_{1} \epsilon + g \alpha + g b_{1}^{2}}{b_{1}^{2}},\sqrt{\max\left(0, - P_{bb} c + P_{bb} \sqrt{P_{bb} \operatorname{ratio}_{inf}{\left(\lambda,\alpha \right)}} - P_{bb} + g^{2}\right)} \right)}}{P_{bb}}
 
     Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
 
@@ -409,13 +409,11 @@ def bounds(
     opposite signs (or a zero) at u_pol and the derived u_zero.
 
     ``alpha = 0`` is handled explicitly: ``lam/alpha`` is read as its limit
-    ``alpha -> 0+``, i.e. ``+inf`` when ``lam > 0`` (the learning term
-    :math:`\lambda/(M+u^2)` keeps decreasing, so the bound is at infinity:
-    ``u_zero = sign(gamma_pol) * inf``) and ``0`` when ``lam = alpha = 0`` (no learning term:
-    ``u_zero = 0``).  When ``gamma_pol = 0`` (``free_err = 0``), ``sign(gamma_pol) = 0`` and
-    ``u_zero = 0``; the cost is then even in u and the caller must choose the sign.
-    ``b1 = 0`` (excluded by assumption A3) gives a non-finite ``gamma_pol``; callers
-    check it first.
+    ``alpha -> 0+`` (``+inf`` when ``lam > 0``, giving ``u_zero = sign(gamma_pol) * inf``;
+    ``0`` when ``lam = alpha = 0``, giving ``gamma*^2 < 0`` and ``u_zero = -Pbc_z/P_bb``).
+    When ``gamma_pol = 0`` the sign factor is exactly 0 (never ``0 * inf``) and
+    ``u_zero = -Pbc_z/P_bb = u_pol``.  ``b1 = 0`` (A3) or ``P_bb <= 0`` (P not
+    positive definite) give non-finite values; callers check them first.
     """
     b1 = numpy.asarray(b1, dtype=numpy.float64)
     free_err = numpy.asarray(free_err, dtype=numpy.float64)
@@ -439,5 +437,5 @@ def bounds(
     _t3 = Pbc_z*alpha
     _t4 = P_bb*b1*free_err
     _r0 = -_t0*_t2*(-_t3 + _t4)
-    _r1 = _t0*(-Pbc_z + numpy.sign(_t2*(Pbc_z*_t1 + _t3 - _t4))*numpy.sqrt(numpy.maximum(0, -P_bb*zPccz + P_bb*numpy.sqrt(P_bb*_ratio_inf(lam, alpha)) - P_bb + Pbc_z**2)))
+    _r1 = _t0*(-Pbc_z + numpy.where(_t2*(Pbc_z*_t1 + _t3 - _t4) == 0, 0.0, numpy.copysign(numpy.sqrt(numpy.maximum(0, -P_bb*zPccz + P_bb*numpy.sqrt(P_bb*_ratio_inf(lam, alpha)) - P_bb + Pbc_z**2)), _t2*(Pbc_z*_t1 + _t3 - _t4))))
     return (_full(_r0, _shape), _full(_r1, _shape))

@@ -296,7 +296,7 @@ def bounds(
     .. math::
 
         u_c = - \frac{s_{0}}{s_{1}}
-        u_l = - \operatorname{sign}{\left(\frac{s_{0}}{s_{1}} \right)} \sqrt{\max\left(0, - M + \sqrt{\operatorname{ratio}_{inf}{\left(\lambda,\alpha \right)}}\right)}
+        u_l = \operatorname{signed}{\left(- \frac{s_{0}}{s_{1}},\sqrt{\max\left(0, - M + \sqrt{\operatorname{ratio}_{inf}{\left(\lambda,\alpha \right)}}\right)} \right)}
 
     Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
 
@@ -329,8 +329,9 @@ def bounds(
     ``alpha -> 0+``, i.e. ``+inf`` when ``lam > 0`` (the learning term
     :math:`\lambda/(M+u^2)` keeps decreasing, so the bound is at infinity:
     ``u_l = sign(u_c) * inf``) and ``0`` when ``lam = alpha = 0`` (no learning term:
-    ``u_l = 0``).  When ``u_c = 0`` (``free_err = 0``), ``sign(u_c) = 0`` and
-    ``u_l = 0``; the cost is then even in u and the caller must choose the sign.
+    ``u_l = 0``).  When ``u_c = 0`` (``free_err = 0``), ``u_l = 0`` exactly (also for
+    ``alpha = 0``: the sign factor never forms ``0 * inf``); the cost is then even in
+    u and, if ``sqrt(lam/alpha) > M``, the caller must pick the sign of the root.
     ``b1 = 0`` (excluded by assumption A3) gives a non-finite ``u_c``; callers
     check it first.
     """
@@ -340,7 +341,7 @@ def bounds(
     lam = numpy.asarray(lam, dtype=numpy.float64)
     M = numpy.asarray(M, dtype=numpy.float64)
     _shape = numpy.broadcast_shapes(s1.shape, s0.shape, alpha.shape, lam.shape, M.shape)
-    _t0 = s0/s1
-    _r0 = -_t0
-    _r1 = -numpy.sign(_t0)*numpy.sqrt(numpy.maximum(0, -M + numpy.sqrt(_ratio_inf(lam, alpha))))
+    _t0 = -s0/s1
+    _r0 = _t0
+    _r1 = numpy.where(_t0 == 0, 0.0, numpy.copysign(numpy.sqrt(numpy.maximum(0, -M + numpy.sqrt(_ratio_inf(lam, alpha)))), _t0))
     return (_full(_r0, _shape), _full(_r1, _shape))

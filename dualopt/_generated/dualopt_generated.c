@@ -48,9 +48,9 @@ void dualopt_dual_projection_quintic(double b1, double free_err, double alpha, d
 }
 
 void dualopt_dual_projection_bounds(double b1, double free_err, double alpha, double lam, double M, double *out) {
-    const double _t0 = free_err/b1;
-    out[0] = -_t0;
-    out[1] = -(((_t0) > 0) - ((_t0) < 0))*sqrt(fmax(0, -M + sqrt(dualopt_ratio_inf(lam, alpha))));
+    const double _t0 = -free_err/b1;
+    out[0] = _t0;
+    out[1] = ((_t0) == 0 ? 0.0 : copysign(sqrt(fmax(0, -M + sqrt(dualopt_ratio_inf(lam, alpha)))), _t0));
 }
 
 /* ---- closed_forms: Closed-form laws, each derived by minimising its stated cost. */
@@ -243,7 +243,7 @@ void dualopt_dual_ls_bounds(double b1, double free_err, double alpha, double lam
     const double _t3 = Pbc_z*alpha;
     const double _t4 = P_bb*b1*free_err;
     out[0] = -_t0*_t2*(-_t3 + _t4);
-    out[1] = _t0*(-Pbc_z + (((_t2*(Pbc_z*_t1 + _t3 - _t4)) > 0) - ((_t2*(Pbc_z*_t1 + _t3 - _t4)) < 0))*sqrt(fmax(0, -P_bb*zPccz + P_bb*sqrt(P_bb*dualopt_ratio_inf(lam, alpha)) - P_bb + pow(Pbc_z, 2))));
+    out[1] = _t0*(-Pbc_z + ((_t2*(Pbc_z*_t1 + _t3 - _t4)) == 0 ? 0.0 : copysign(sqrt(fmax(0, -P_bb*zPccz + P_bb*sqrt(P_bb*dualopt_ratio_inf(lam, alpha)) - P_bb + pow(Pbc_z, 2))), _t2*(Pbc_z*_t1 + _t3 - _t4))));
 }
 
 /* ---- dual_gain: Correction-gain dual cost (3.33)-(3.35). */
@@ -383,7 +383,7 @@ void dualopt_dual_pole_placement_quintic(double s1, double s0, double alpha, dou
 }
 
 void dualopt_dual_pole_placement_bounds(double s1, double s0, double alpha, double lam, double M, double *out) {
-    const double _t0 = s0/s1;
-    out[0] = -_t0;
-    out[1] = -(((_t0) > 0) - ((_t0) < 0))*sqrt(fmax(0, -M + sqrt(dualopt_ratio_inf(lam, alpha))));
+    const double _t0 = -s0/s1;
+    out[0] = _t0;
+    out[1] = ((_t0) == 0 ? 0.0 : copysign(sqrt(fmax(0, -M + sqrt(dualopt_ratio_inf(lam, alpha)))), _t0));
 }
