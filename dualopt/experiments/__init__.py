@@ -1,0 +1,23 @@
+"""One registered experiment per figure and table of He (1989), chapters 3-7.
+
+Importing this package registers every experiment in
+:data:`dualopt.registry.EXPERIMENTS` (one module per chapter). Run one with
+``EXPERIMENTS["fig3.8"].run()`` or from the command line with
+``dualopt reproduce fig3.8 --out results``.
+"""
+
+from dualopt.experiments import ch3, ch4, ch5, ch6, ch7  # noqa: F401  (register the experiments)
+from dualopt.experiments.base import Check, Experiment, Outcome, Verdict, write_outcome, write_report  # noqa: F401
+
+
+def ordered_ids() -> list[str]:
+    """Registered experiment ids in thesis order (chapter, figure number, suffix)."""
+    import re
+
+    from dualopt.registry import EXPERIMENTS
+
+    def key(name):
+        m = re.match(r"fig(\d+)\.(\d+)([a-z]*)", name)
+        return (int(m.group(1)), int(m.group(2)), m.group(3)) if m else (99, 0, name)
+
+    return sorted(EXPERIMENTS, key=key)
