@@ -1,0 +1,839 @@
+"""Parameter sweeps: a grid of closed-loop runs, chunked, on any executor.
+
+A sweep file (TOML) fixes a base experiment and a grid over any
+:class:`dualopt.simulate.RunConfig` fields::
+
+    [base]                      # a RunConfig (dualopt simulate's fields)
+    plant = "eq3.37"
+    controller = "dual-projection"
+    steps = 400
+    noise_std = 0.05
+
+    [grid]                      # field -> values; the runs are the product
+    alpha = [0.01, 0.1, 1.0]
+    lam = {logspace = [-2, 1, 4]}           # also linspace = [a, b, n]
+    seed = {range = [0, 20]}                # range = [start, stop(, step)]
+    "controller_options.method" = ["chandrupatla", "bisect"]
+
+    [sweep]
+    chunk_size = 1024           # runs per engine call / per task
+
+    [heatmap]                   # optional; default: first two non-seed axes
+    metric = "sum_sq_tracking_error"
+    x = "alpha"
+    y = "lam"
+    agg = "mean"                # or "median"; diverged runs are left out
+
+``dualopt sweep FILE --out DIR`` writes ``DIR/results.csv`` (one row per run:
+its grid values and metrics ``sum_sq_tracking_error``,
+``final_param_error``, ``max_abs_u``, ``events``, ``diverged``, ...),
+``DIR/heatmap.png``, and ``DIR/sweep.json`` (the sweep as run, with its
+fingerprint and the package versions).
+
+How the work is cut
+-------------------
+Rows are the grid's product in file order (``run`` = position). Rows that
+share every field except the *batchable* ones (``seed``, ``theta0``,
+``y_init``, ``u_init`` and, for constant weight schedules, ``alpha`` and
+``lam``) form a group and go through the batched engine together, in
+chunks of ``chunk_size`` consecutive rows; one chunk is one task. The plan
+depends only on the sweep file, never on the executor or the number of
+workers, and every run has its own random stream ``default_rng(seed)``
+(:func:`dualopt.simulate.make_rng`): a row is the same single run that
+``dualopt simulate --seed SEED`` (with the row's values) gives, and the
+table is identical, bit for bit, across executors.
+
+Resuming
+--------
+Each finished chunk is written to ``DIR/chunks/chunk-NNNNNN.csv`` (atomically)
+as it completes; a rerun with the same sweep skips those. A chunk whose
+closed loop raised records the error in its rows (column ``error``) and the
+sweep goes on; a chunk lost to the executor (a dead worker) is not written,
+so a rerun retries it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+
+#: Fields that may differ between the runs of one engine call.
+BATCHABLE = ("seed", "theta0", "y_init", "u_init")
+#: Weights batched as per-run arrays when the controller's schedule is constant.
+WEIGHTS = ("alpha", "lam")
+#: Nested option tables addressable as "controller_options.KEY" in the grid.
+OPTION_TABLES = ("controller_options", "estimator_options", "plant_options")
+#: Series the metrics need (the rest are not recorded in sweeps).
+RECORD = ("y", "y_ref", "u", "theta_hat", "theta_true")
+METRICS = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u", "max_abs_y", "sum_sq_output",
+           "events", "event_kinds", "diverged", "error")
+AGGREGATES = ("mean", "median", "max", "min")
+EXECUTORS = ("inprocess", "processes", "dask")
+TOP_LEVEL = ("base", "grid", "sweep", "heatmap")
+DEFAULT_CHUNK = 1024
+DEFAULT_SEED = 0  # RunConfig's default seed
+
+
+# ------------------------------------------------------------------ per-run weights
+class PerRunWeight:
+    """A weight schedule that is a fixed value per run: ``ctx -> values``.
+
+    This is how runs with different constant ``alpha``/``lam`` share one
+    engine call: the controllers accept a callable weight (a user schedule)
+    returning ``(R,)`` values, which equals ``R`` runs with the constants.
+
+    Parameters
+    ----------
+    values : sequence of float
+        One weight per run of the batch.
+    """
+
+    __name__ = "per-run"
+
+    def __init__(self, values):
+        self.values = np.asarray(values, dtype=float)
+
+    def __call__(self, ctx) -> np.ndarray:
+        return self.values
+
+    def __repr__(self) -> str:
+        return f"PerRunWeight({self.values.tolist()!r})"
+
+
+# ------------------------------------------------------------------ the sweep spec
+@dataclass
+class Sweep:
+    """A validated sweep: base config, ordered grid, chunking and heatmap.
+
+    Use :func:`load_sweep` (file) or :func:`parse_sweep` (dict) to build one.
+    """
+
+    base: dict
+    grid: dict
+    chunk_size: int = DEFAULT_CHUNK
+    batch_weights: bool = True
+    heatmap: dict | None = None
+    source: str = ""
+    plan_groups: list = field(default_factory=list, repr=False)
+
+    @property
+    def n_runs(self) -> int:
+        return math.prod(len(v) for v in self.grid.values())
+
+    def rows(self):
+        """The runs: ``(run index, {field: value})`` in product order."""
+        names = list(self.grid)
+        for i, combo in enumerate(itertools.product(*(self.grid[n] for n in names))):
+            yield i, dict(zip(names, combo))
+
+    def to_dict(self) -> dict:
+        return {"base": self.base, "grid": self.grid,
+                "sweep": {"chunk_size": self.chunk_size, "batch_weights": self.batch_weights},
+                "heatmap": self.heatmap}
+
+    def fingerprint(self) -> str:
+        text = json.dumps(self.to_dict(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _expand(field_name: str, spec) -> list:
+    """Grid values: a list, or ``{range|linspace|logspace = [...]}``."""
+    where = f"grid.{field_name}"
+    if isinstance(spec, list):
+        return spec
+    if isinstance(spec, dict):
+        if len(spec) != 1:
+            raise ConfigError(where, "a generated axis is one of {range = [...]}, {linspace = [a, b, n]}, "
+                                     "{logspace = [a, b, n]}")
+        (kind, args), = spec.items()
+        if not isinstance(args, list) or not all(isinstance(a, (int, float)) and not isinstance(a, bool)
+                                                 for a in args):
+            raise ConfigError(where, f"{kind} needs a list of numbers, got {args!r}")
+        if kind == "range":
+            if not 1 <= len(args) <= 3 or not all(isinstance(a, int) for a in args):
+                raise ConfigError(where, f"range needs 1 to 3 integers, got {args!r}")
+            return list(range(*args))
+        if kind in ("linspace", "logspace"):
+            if len(args) != 3 or not isinstance(args[2], int) or args[2] < 1:
+                raise ConfigError(where, f"{kind} needs [start, stop, count >= 1], got {args!r}")
+            fn = np.linspace if kind == "linspace" else np.logspace
+            return [float(v) for v in fn(args[0], args[1], args[2])]
+        raise ConfigError(where, f"unknown generator {kind!r}; use range, linspace or logspace")
+    raise ConfigError(where, f"must be a list of values (or a range/linspace/logspace table), got {spec!r}")
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_type(where: str, name: str, v) -> None:
+    """Type checks of one value of a RunConfig field (bad types name the field)."""
+    def bad(expected):
+        raise ConfigError(where, f"must be {expected}, got {v!r}")
+
+    if name in ("plant", "estimator", "controller") and not isinstance(v, str):
+        bad("a name (string)")
+    if name == "steps" and not (_is_int(v) and v >= 1):
+        bad("an integer >= 1")
+    if name == "seed" and not (_is_int(v) and v >= 0):
+        bad("an integer >= 0 (sweeps need explicit seeds)")
+    if name in ("noise_std", "diverge_limit") and not (_is_number(v) and math.isfinite(v)):
+        bad("a finite number")
+    if name in WEIGHTS and v is not None and not _is_number(v):
+        bad("a number")
+    if name in ("theta0", "y_init", "u_init") and v is not None and not (
+            isinstance(v, list) and v and all(_is_number(x) for x in v)):
+        bad("a list of numbers")
+    if name in OPTION_TABLES and not isinstance(v, dict):
+        bad("a table of options")
+
+
+def parse_sweep(doc: dict, source: str = "") -> Sweep:
+    """Validate a sweep document (the parsed TOML) and plan its chunks.
+
+    Raises
+    ------
+    ConfigError
+        Naming the field: unknown fields, an empty grid or axis, bad types,
+        values the plant/estimator/controller reject.
+    """
+    from dualopt.simulate import RunConfig
+
+    for key in doc:
+        if key not in TOP_LEVEL:
+            raise ConfigError(key, f"unknown sweep section; known: {', '.join(TOP_LEVEL)}")
+    known = set(RunConfig.__dataclass_fields__)
+    base = doc.get("base", {})
+    if not isinstance(base, dict):
+        raise ConfigError("base", "must be a table of RunConfig fields")
+    for key, v in base.items():
+        if key not in known:
+            raise ConfigError(f"base.{key}", f"unknown configuration field; known: {', '.join(sorted(known))}")
+        if key == "runs":
+            raise ConfigError("base.runs", "a sweep runs one closed loop per grid point; grid over seed "
+                                           "(e.g. seed = {range = [0, 100]}) for Monte Carlo runs")
+        _check_type(f"base.{key}", key, v)
+    grid_doc = doc.get("grid")
+    if not isinstance(grid_doc, dict) or not grid_doc:
+        raise ConfigError("grid", "empty grid: give at least one field with a list of values")
+    grid: dict[str, list] = {}
+    for key, spec in grid_doc.items():
+        name, _, sub = key.partition(".")
+        if name not in known:
+            raise ConfigError(f"grid.{key}", f"unknown configuration field; known: {', '.join(sorted(known))}")
+        if name == "runs":
+            raise ConfigError("grid.runs", "grid over seed for Monte Carlo runs")
+        if sub and name not in OPTION_TABLES:
+            raise ConfigError(f"grid.{key}", f"only {', '.join(OPTION_TABLES)} have sub-fields")
+        if name in OPTION_TABLES and not sub and isinstance(spec, dict):
+            raise ConfigError(f"grid.{key}", "give a list of option tables, or grid over "
+                                             f"\"{name}.KEY\"")
+        values = _expand(key, spec)
+        if not values:
+            raise ConfigError(f"grid.{key}", "empty list: give at least one value")
+        if not sub:
+            for v in values:
+                _check_type(f"grid.{key}", name, v)
+        grid[key] = values
+    opts = doc.get("sweep", {})
+    if not isinstance(opts, dict):
+        raise ConfigError("sweep", "must be a table")
+    for key in opts:
+        if key not in ("chunk_size", "batch_weights"):
+            raise ConfigError(f"sweep.{key}", "unknown option; known: chunk_size, batch_weights")
+    chunk = opts.get("chunk_size", DEFAULT_CHUNK)
+    if not (_is_int(chunk) and chunk >= 1):
+        raise ConfigError("sweep.chunk_size", f"must be an integer >= 1, got {chunk!r}")
+    batch_weights = opts.get("batch_weights", True)
+    if not isinstance(batch_weights, bool):
+        raise ConfigError("sweep.batch_weights", f"must be true or false, got {batch_weights!r}")
+    sw = Sweep(base=dict(base), grid=grid, chunk_size=chunk, batch_weights=batch_weights, source=source)
+    sw.heatmap = _parse_heatmap(doc.get("heatmap"), sw)
+    _validate_values(sw)
+    sw.plan_groups = plan(sw)
+    _check_groups(sw)
+    return sw
+
+
+def _parse_heatmap(spec, sw: Sweep) -> dict | None:
+    axes = [k for k in sw.grid if k != "seed" and len(sw.grid[k]) > 1]
+    if spec is None:
+        if len(axes) < 2:
+            return None
+        spec = {}
+    if not isinstance(spec, dict):
+        raise ConfigError("heatmap", "must be a table (metric, x, y, agg, log)")
+    for key in spec:
+        if key not in ("metric", "x", "y", "agg", "log"):
+            raise ConfigError(f"heatmap.{key}", "unknown option; known: metric, x, y, agg, log")
+    out = {"metric": spec.get("metric", "sum_sq_tracking_error"),
+           "x": spec.get("x", axes[0] if axes else None), "y": spec.get("y", axes[1] if len(axes) > 1 else None),
+           "agg": spec.get("agg", "mean"), "log": spec.get("log", "auto")}
+    numeric = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u", "max_abs_y", "sum_sq_output",
+               "events", "diverged")
+    if out["metric"] not in numeric:
+        raise ConfigError("heatmap.metric", f"unknown metric {out['metric']!r}; known: {', '.join(numeric)}")
+    for ax in ("x", "y"):
+        if out[ax] not in sw.grid:
+            raise ConfigError(f"heatmap.{ax}", f"must be a grid field ({', '.join(sw.grid)}), got {out[ax]!r}")
+    if out["x"] == out["y"]:
+        raise ConfigError("heatmap.y", "must differ from heatmap.x")
+    if out["agg"] not in AGGREGATES:
+        raise ConfigError("heatmap.agg", f"must be one of {', '.join(AGGREGATES)}, got {out['agg']!r}")
+    if out["log"] not in ("auto", True, False):
+        raise ConfigError("heatmap.log", f"must be true, false or \"auto\", got {out['log']!r}")
+    return out
+
+
+def _row_config(base: dict, values: dict) -> dict:
+    """The RunConfig dict of one row (grid values over the base; dotted keys into option tables)."""
+    cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    for key, v in values.items():
+        name, _, sub = key.partition(".")
+        if sub:
+            cfg[name] = dict(cfg.get(name, {}))
+            cfg[name][sub] = v
+        else:
+            cfg[name] = dict(v) if isinstance(v, dict) else v
+    return cfg
+
+
+def _validate_values(sw: Sweep) -> None:
+    """Build every distinct grid value on the base so that bad values fail before running.
+
+    ``seed`` values are only type-checked; ``theta0``/``y_init``/``u_init``
+    values are length-checked against every plant of the sweep.
+    """
+    from dualopt.simulate import RunConfig
+
+    try:
+        RunConfig.from_dict(dict(sw.base)).build()
+    except ConfigError as exc:
+        raise ConfigError(f"base.{exc.field}", exc.message) from None
+    first = {k: v[0] for k, v in sw.grid.items()}
+    plants = set(sw.grid.get("plant", [sw.base.get("plant", "eq3.37")]))
+    for key, values in sw.grid.items():
+        if key == "seed":
+            continue
+        seen = set()
+        for v in values:
+            tag = json.dumps(v, sort_keys=True, default=str)
+            if tag in seen:
+                continue
+            seen.add(tag)
+            if key in ("theta0", "y_init", "u_init") and len(seen) > 1:
+                _check_length(key, v, plants)
+                continue
+            cfg = _row_config(sw.base, {**first, key: v})
+            try:
+                _check_run(cfg)
+            except ConfigError as exc:
+                raise ConfigError(f"grid.{key}", f"value {v!r}: {exc}") from None
+
+
+def _check_length(key: str, v, plants) -> None:
+    from dualopt.registry import PLANTS, lookup
+
+    for name in plants:
+        plant = lookup(PLANTS, name, "plant")()
+        limit = plant.p if key == "theta0" else max(plant.n, plant.m) + 2
+        if v is not None and (len(v) > limit or (key == "theta0" and len(v) != limit)):
+            raise ConfigError(f"grid.{key}", f"value {v!r}: needs {'' if key == 'theta0' else 'at most '}"
+                                             f"{limit} entries for plant {name!r}")
+
+
+def _check_groups(sw: Sweep) -> None:
+    """Simulate one step of the first run of every group (joint values, e.g. controller x estimator)."""
+    rows = None
+    for g in sw.plan_groups:
+        if rows is None:
+            rows = dict(sw.rows())
+        i = g["chunks"][0][0]
+        try:
+            _check_run(_row_config(sw.base, rows[i]))
+        except ConfigError as exc:
+            raise ConfigError(exc.field, f"{exc.message} (grid point {rows[i]})") from None
+
+
+def _check_run(cfg: dict) -> None:
+    """Build the row's loop and simulate one step (catches shape and name errors)."""
+    from dualopt.simulate import RunConfig, simulate
+
+    rc = RunConfig.from_dict(dict(cfg, steps=1, runs=1))
+    plant, est, ctrl, kw = rc.build()
+    simulate(plant, est, ctrl, **kw, record=())
+
+
+# ------------------------------------------------------------------ planning
+def _group_key(cfg: dict, batch: tuple) -> str:
+    return json.dumps({k: v for k, v in cfg.items() if k not in batch}, sort_keys=True, default=str)
+
+
+def _weights_batchable(cfg: dict) -> bool:
+    """Whether alpha/lam can be per-run arrays for this controller (constant schedule, accepts callables)."""
+    from dualopt.simulate import RunConfig
+
+    schedule = (cfg.get("controller_options") or {}).get("schedule", "constant")
+    if schedule != "constant":
+        return False
+    probe = {w: PerRunWeight([1.0]) for w in WEIGHTS if cfg.get(w) is not None}
+    if not probe:
+        return True
+    try:
+        RunConfig.from_dict({**cfg, **probe, "steps": 1, "runs": 1}).build()
+    except (ConfigError, TypeError, ValueError):
+        return False
+    return True
+
+
+def plan(sw: Sweep) -> list[dict]:
+    """Groups of rows sharing a loop, each cut into chunks (deterministic, executor-free).
+
+    Returns a list of ``{"config": group RunConfig dict, "weights": bool,
+    "chunks": [[run, ...], ...]}``.
+    """
+    groups: dict[str, dict] = {}
+    batch_ok: dict[str, bool] = {}
+    for i, values in sw.rows():
+        cfg = _row_config(sw.base, values)
+        k0 = _group_key(cfg, BATCHABLE + WEIGHTS)
+        if k0 not in batch_ok:
+            batch_ok[k0] = sw.batch_weights and _weights_batchable(cfg)
+        batch = BATCHABLE + WEIGHTS if batch_ok[k0] else BATCHABLE
+        key = _group_key(cfg, batch)
+        g = groups.get(key)
+        if g is None:
+            g = groups[key] = {"config": {k: v for k, v in cfg.items() if k not in batch},
+                               "weights": batch_ok[k0], "runs": []}
+        g["runs"].append(i)
+    out = []
+    for g in groups.values():
+        runs = g.pop("runs")
+        g["chunks"] = [runs[s: s + sw.chunk_size] for s in range(0, len(runs), sw.chunk_size)]
+        out.append(g)
+    return out
+
+
+def tasks(sw: Sweep) -> list[dict]:
+    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows"}``.
+
+    ``rows`` holds, for every run of the chunk, its index and its values of
+    the batchable fields (resolved against the base).
+    """
+    rows = dict(sw.rows())
+    out = []
+    cid = 0
+    for g in sw.plan_groups:
+        batch = BATCHABLE + (WEIGHTS if g["weights"] else ())
+        for chunk in g["chunks"]:
+            task_rows = []
+            for i in chunk:
+                cfg = _row_config(sw.base, rows[i])
+                task_rows.append({"run": i, **{k: cfg.get(k) for k in batch}})
+            out.append({"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows,
+                        "grid": {i: rows[i] for i in chunk}})
+            cid += 1
+    return out
+
+
+# ------------------------------------------------------------------ one chunk
+def _stack_rows(values: list, default, field_name: str) -> np.ndarray | None:
+    """Per-run rows of theta0 / y_init / u_init (None -> the default; zero padded)."""
+    vals = [default if v is None else v for v in values]
+    if all(v is None for v in vals):
+        return None
+    vals = [[] if v is None else list(np.atleast_1d(np.asarray(v, float))) for v in vals]
+    width = max(len(v) for v in vals)
+    out = np.zeros((len(vals), width))
+    for r, v in enumerate(vals):
+        out[r, : len(v)] = v
+    return out
+
+
+def run_chunk(task: dict) -> list[dict]:
+    """Simulate one chunk through the batched engine; one metrics row per run.
+
+    A closed loop that raises marks every row of the chunk (``error``) rather
+    than stopping the sweep. Pure function of ``task`` (runs anywhere).
+    """
+    from dualopt.result import compute_metrics
+    from dualopt.simulate import RunConfig, simulate
+
+    rows = task["rows"]
+    R = len(rows)
+    out = [{"run": r["run"], "chunk": task["chunk"]} for r in rows]
+    try:
+        cfg = dict(task["config"], runs=R)
+        if task["weights"]:
+            for w in WEIGHTS:
+                vals = [r.get(w) for r in rows]
+                if all(v is None for v in vals):
+                    continue
+                if any(v is None for v in vals):  # mixing default and explicit: the default is not known here
+                    raise ValueError(f"{w}: set it in the base when the grid gives it for some runs only")
+                cfg[w] = vals[0] if len(set(vals)) == 1 else PerRunWeight(vals)
+        for f in ("theta0", "y_init", "u_init", "seed"):
+            cfg.pop(f, None)
+        rc = RunConfig.from_dict(cfg)
+        plant, est, ctrl, kw = rc.build()
+        kw["theta0"] = _stack_rows([r["theta0"] for r in rows], kw["theta0"], "theta0")
+        kw["y_init"] = _stack_rows([r["y_init"] for r in rows], kw["y_init"], "y_init")
+        kw["u_init"] = _stack_rows([r["u_init"] for r in rows], kw["u_init"], "u_init")
+        kw["seed"] = [int(DEFAULT_SEED if r["seed"] is None else r["seed"]) for r in rows]
+        res = simulate(plant, est, ctrl, **kw, record=RECORD)
+    except Exception as exc:  # noqa: BLE001 - recorded in the rows, the sweep goes on
+        msg = f"{type(exc).__name__}: {exc}"
+        for o in out:
+            o.update({m: np.nan for m in METRICS})
+            o.update({"events": 0, "event_kinds": "", "diverged": False, "error": msg})
+        return out
+    steps = res.series["y"].shape[1]
+    by_run: dict[int, Counter] = {}
+    for ev in res.events:
+        by_run.setdefault(ev.run, Counter())[ev.kind] += 1
+    for r, o in enumerate(out):
+        n = int(res.stop_index[r])
+        m = compute_metrics({k: res.series[k][r, :n] for k in RECORD})
+        kinds = by_run.get(r, Counter())
+        o.update({key: m[key] for key in ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u",
+                                          "max_abs_y", "sum_sq_output")})
+        o.update({"events": int(sum(kinds.values())),
+                  "event_kinds": ";".join(f"{k}:{c}" for k, c in sorted(kinds.items())),
+                  "diverged": n < steps, "error": ""})
+    return out
+
+
+# ------------------------------------------------------------------ tables
+def _cell(v):
+    """Grid values as table cells: scalars as they are, lists/tables as JSON."""
+    if isinstance(v, (list, dict)):
+        return json.dumps(v)
+    return v
+
+
+def _chunk_frame(task: dict, rows: list[dict]):
+    import pandas as pd
+
+    grid = task["grid"]
+    recs = []
+    for o in rows:
+        rec = {"run": o["run"], "chunk": o["chunk"]}
+        rec.update({k: _cell(v) for k, v in grid[o["run"]].items()})
+        rec.update({m: o.get(m) for m in METRICS})
+        recs.append(rec)
+    return pd.DataFrame.from_records(recs)
+
+
+def _read_csv(path):
+    import pandas as pd
+
+    # Floats are written with repr (shortest round trip) and must be read back exactly:
+    # pandas >= 3 parses precisely by default, older versions need "round_trip".
+    extra = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    return pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN"], **extra)
+
+
+def _write_atomic(df, path: Path) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    df.to_csv(tmp, index=False, na_rep="nan")
+    os.replace(tmp, path)
+
+
+# ------------------------------------------------------------------ executors
+def _iter_results(todo: list[dict], executor: str, scheduler: str | None, workers: int | None):
+    """Yield ``(task, rows or exception)`` as chunks complete."""
+    if executor == "inprocess":
+        for t in todo:
+            yield t, run_chunk(t)
+        return
+    if executor == "processes":
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as ex:
+            futs = {ex.submit(run_chunk, t): t for t in todo}
+            for f in as_completed(futs):
+                exc = f.exception()
+                yield futs[f], (exc if exc is not None else f.result())
+        return
+    if executor == "dask":
+        try:
+            from dask.distributed import Client, LocalCluster, as_completed
+        except ImportError:  # pragma: no cover - extra not installed
+            raise ConfigError("--executor", "dask needs dask[distributed] (pip install dualopt[sweep])") from None
+        cluster = None
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=30)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ConfigError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
+        else:
+            cluster = LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        try:
+            futs = [client.submit(run_chunk, t, pure=False) for t in todo]
+            by_key = {f.key: t for f, t in zip(futs, todo)}
+            for f in as_completed(futs):
+                try:
+                    rows = f.result()
+                except Exception as exc:  # noqa: BLE001 - a lost chunk, retried on rerun
+                    rows = exc
+                yield by_key[f.key], rows
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        return
+    raise ConfigError("--executor", f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+
+
+def _versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"python": sys.version.split()[0]}
+    for pkg in ("dualopt", "numpy", "scipy", "pandas", "dask"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and validate a sweep TOML file (:func:`parse_sweep`)."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError("sweep", f"no such file: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("sweep", f"{path}: not valid TOML: {exc}") from None
+    return parse_sweep(doc, source=str(path))
+
+
+def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = "inprocess",
+              scheduler: str | None = None, workers: int | None = None, progress: bool = True,
+              heatmap: bool = True):
+    """Run a sweep into ``out`` (resumable) and return its table.
+
+    Parameters
+    ----------
+    sweep : Sweep, path to a TOML file, or the parsed document (dict)
+    out : directory
+        Gets ``chunks/``, ``results.csv``, ``sweep.json`` and ``heatmap.png``.
+    executor : {"inprocess", "processes", "dask"}
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of a running dask scheduler (executor ``dask``);
+        without it a local cluster of ``workers`` processes is started.
+    workers : int, optional
+        Processes for ``processes`` / the local dask cluster (default: cores).
+    progress : bool
+        Show a tqdm progress bar (runs done) on stderr.
+    heatmap : bool
+        Draw ``heatmap.png`` when the sweep has two axes for it.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per run, sorted by ``run``. Its attribute ``attrs["failed"]``
+        lists chunks lost to the executor (rerun to retry them).
+    """
+    import pandas as pd
+    from tqdm import tqdm
+
+    if executor not in EXECUTORS:
+        raise ConfigError("--executor", f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+    if scheduler and executor != "dask":
+        raise ConfigError("--scheduler", "only with --executor dask")
+    if workers is not None and (not _is_int(workers) or workers < 1):
+        raise ConfigError("--workers", f"must be an integer >= 1, got {workers!r}")
+    if isinstance(sweep, dict):
+        sweep = parse_sweep(sweep)
+    elif not isinstance(sweep, Sweep):
+        sweep = load_sweep(sweep)
+    out = Path(out)
+    chunk_dir = out / "chunks"
+    chunk_dir.mkdir(parents=True, exist_ok=True)
+    manifest = out / "sweep.json"
+    fp = sweep.fingerprint()
+    if manifest.exists():
+        try:
+            old = json.loads(manifest.read_text()).get("fingerprint")
+        except json.JSONDecodeError:
+            old = None
+        if old != fp:
+            raise ConfigError("--out", f"{out} holds the results of a different sweep; use another directory")
+    manifest.write_text(json.dumps({"fingerprint": fp, "source": sweep.source, **sweep.to_dict(),
+                                    "n_runs": sweep.n_runs, "versions": _versions()}, indent=1, default=str))
+    all_tasks = tasks(sweep)
+    path_of = {t["chunk"]: chunk_dir / f"chunk-{t['chunk']:06d}.csv" for t in all_tasks}
+    todo = [t for t in all_tasks if not path_of[t["chunk"]].exists()]
+    done_runs = sum(len(t["rows"]) for t in all_tasks) - sum(len(t["rows"]) for t in todo)
+    failed = []
+    t0 = time.perf_counter()
+    with tqdm(total=sweep.n_runs, initial=done_runs, unit="run", desc="sweep", disable=not progress,
+              file=sys.stderr, smoothing=0.1) as bar:
+        for task, rows in _iter_results(todo, executor, scheduler, workers):
+            if isinstance(rows, BaseException):
+                failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
+            else:
+                _write_atomic(_chunk_frame(task, rows), path_of[task["chunk"]])
+            bar.update(len(task["rows"]))
+    frames = [_read_csv(path_of[t["chunk"]]) for t in all_tasks if path_of[t["chunk"]].exists()]
+    table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run"])
+    table = table.sort_values("run", kind="stable").reset_index(drop=True)
+    _write_atomic(table, out / "results.csv")
+    table.attrs["failed"] = failed
+    table.attrs["seconds"] = time.perf_counter() - t0
+    if heatmap and sweep.heatmap is not None and len(table):
+        plot_heatmap(table, sweep, out / "heatmap.png")
+    return table
+
+
+# ------------------------------------------------------------------ heatmap
+def _axis_values(sweep: Sweep, name: str) -> list:
+    seen, out = set(), []
+    for v in sweep.grid[name]:
+        c = _cell(v)
+        if c not in seen:
+            seen.add(c)
+            out.append(c)
+    return out
+
+
+def heatmap_matrix(table, sweep: Sweep):
+    """The heatmap's values: ``(matrix (ny, nx), x values, y values, diverged fraction (ny, nx))``.
+
+    Each cell aggregates (``heatmap.agg``) the metric over the runs at that
+    (x, y), every other axis and seed pooled; diverged runs are left out of
+    the aggregate and counted in the diverged fraction.
+    """
+    hm = sweep.heatmap
+    xs, ys = _axis_values(sweep, hm["x"]), _axis_values(sweep, hm["y"])
+    M = np.full((len(ys), len(xs)), np.nan)
+    D = np.zeros((len(ys), len(xs)))
+    xcol = table[hm["x"]].tolist()
+    ycol = table[hm["y"]].tolist()
+    metric = table[hm["metric"]].to_numpy(dtype=float)
+    div = table["diverged"].astype(str).str.lower().eq("true").to_numpy()
+    err = table["error"].fillna("").astype(str).ne("").to_numpy()
+    xi = {v: i for i, v in enumerate(xs)}
+    yi = {v: i for i, v in enumerate(ys)}
+    cells: dict[tuple, list] = {}
+    for x, y, v, d, e in zip(xcol, ycol, metric, div, err):
+        key = (yi.get(_cast_like(y, ys)), xi.get(_cast_like(x, xs)))
+        cells.setdefault(key, []).append((v, d or e))
+    agg = {"mean": np.mean, "median": np.median, "max": np.max, "min": np.min}[hm["agg"]]
+    for (r, c), items in cells.items():
+        if r is None or c is None:
+            continue
+        good = [v for v, d in items if not d and np.isfinite(v)]
+        D[r, c] = np.mean([d for _, d in items])
+        if good:
+            M[r, c] = agg(good)
+    return M, xs, ys, D
+
+
+def _cast_like(v, values):
+    """A table cell read back from CSV, matched to the grid's value (numbers vs strings)."""
+    if v in values:
+        return v
+    for w in values:
+        try:
+            if isinstance(w, (int, float)) and not isinstance(w, bool) and float(v) == float(w):
+                return w
+        except (TypeError, ValueError):
+            pass
+        if str(w) == str(v):
+            return w
+    return v
+
+
+def plot_heatmap(table, sweep: Sweep, path: str | Path):
+    """Draw the heatmap PNG of ``sweep.heatmap`` from the results table."""
+    from matplotlib.colors import LogNorm
+
+    from dualopt.plotting import _pyplot
+
+    plt = _pyplot()
+    hm = sweep.heatmap
+    M, xs, ys, D = heatmap_matrix(table, sweep)
+    finite = M[np.isfinite(M)]
+    log = hm["log"]
+    if log == "auto":
+        log = bool(finite.size and finite.min() > 0 and finite.max() / finite.min() > 100)
+    fig, ax = plt.subplots(figsize=(1.2 + 0.9 * max(len(xs), 3), 1.2 + 0.7 * max(len(ys), 3)))
+    norm = LogNorm(vmin=finite.min(), vmax=finite.max()) if log and finite.size else None
+    im = ax.imshow(np.ma.masked_invalid(M), origin="lower", aspect="auto", cmap="viridis", norm=norm)
+    fig.colorbar(im, ax=ax, label=f"{hm['agg']} {hm['metric']}")
+    ax.set_xticks(range(len(xs)), [_fmt(v) for v in xs], rotation=45, ha="right")
+    ax.set_yticks(range(len(ys)), [_fmt(v) for v in ys])
+    ax.set_xlabel(hm["x"])
+    ax.set_ylabel(hm["y"])
+    for r in range(len(ys)):
+        for c in range(len(xs)):
+            if D[r, c] > 0:
+                ax.text(c, r, f"div {100 * D[r, c]:.0f}%", ha="center", va="center", color="red", fontsize=7)
+    base = sweep.base
+    ax.set_title(f"{base.get('controller', 'str')} on {base.get('plant', 'eq3.37')} "
+                 f"({len(table)} runs)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    return str(v)
+
+
+# ------------------------------------------------------------------ CLI
+def cmd_sweep(args) -> int:
+    """``dualopt sweep FILE --out DIR``: run (or resume) a sweep, print a summary line."""
+    table = run_sweep(args.file, args.out, executor=args.executor, scheduler=args.scheduler,
+                      workers=args.workers, progress=not args.no_progress)
+    div = int(table["diverged"].astype(str).str.lower().eq("true").sum()) if len(table) else 0
+    err = int(table["error"].fillna("").astype(str).ne("").sum()) if len(table) else 0
+    failed = table.attrs.get("failed", [])
+    summary = {"runs": int(len(table)), "diverged": div, "errors": err, "lost_chunks": len(failed),
+               "seconds": round(table.attrs.get("seconds", 0.0), 3), "results": str(Path(args.out) / "results.csv")}
+    print(json.dumps(summary))
+    for cid, msg in failed:
+        print(f"dualopt: chunk {cid} lost ({msg}); rerun the same command to retry it", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def register_cli(subparsers) -> None:
+    """Add ``dualopt sweep`` to the CLI."""
+    p = subparsers.add_parser("sweep", help="run a parameter grid (TOML) through the batched engine",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("file", help="sweep file (TOML: [base], [grid], [sweep], [heatmap])")
+    p.add_argument("--out", required=True, help="output directory (resumable)")
+    p.add_argument("--executor", choices=EXECUTORS, default="inprocess")
+    p.add_argument("--scheduler", default=None, help="dask scheduler address tcp://HOST:PORT (executor dask)")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (processes / local dask cluster)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_sweep)
+
+
+__all__ = ["Sweep", "PerRunWeight", "parse_sweep", "load_sweep", "plan", "tasks", "run_chunk", "run_sweep",
+           "plot_heatmap", "heatmap_matrix", "register_cli"]

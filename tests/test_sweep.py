@@ -1,0 +1,166 @@
+"""Sweeps: same table on every executor and chunking, invalid files exit 2, divergent rows marked, resume."""
+
+import json
+import textwrap
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from dualopt import sweep as sweep_mod
+from dualopt.cli import main
+from dualopt.simulate import RunConfig, run_config, simulate
+
+SMALL = """
+[base]
+plant = "eq3.37"
+controller = "dual-projection"
+steps = 60
+noise_std = 0.05
+
+[grid]
+alpha = [0.05, 0.5]
+lam = [0.1, 2.0]
+theta0 = [[0.1, 0.1, 0.1, 0.1], [1.0, -0.5, 0.5, 0.5]]
+seed = [0, 1, 2]
+
+[sweep]
+chunk_size = {chunk}
+"""
+
+
+def write(tmp_path, text, name="sweep.toml"):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return str(path)
+
+
+def table(out):
+    return pd.read_csv(out / "results.csv")
+
+
+def test_rows_equal_single_runs_and_chunking_does_not_matter(tmp_path):
+    a = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=5), "a.toml"), tmp_path / "a", progress=False)
+    b = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=1000), "b.toml"), tmp_path / "b", progress=False)
+    assert len(a) == 24 and a["chunk"].nunique() == 5 and b["chunk"].nunique() == 1
+    pd.testing.assert_frame_equal(a.drop(columns="chunk"), b.drop(columns="chunk"), check_exact=True)
+    assert list(a["run"]) == list(range(24))
+    # each row is the single run `dualopt simulate` gives with the row's values and seed
+    for i in (0, 7, 23):
+        row = a.iloc[i]
+        cfg = {"plant": "eq3.37", "controller": "dual-projection", "steps": 60, "noise_std": 0.05,
+               "alpha": float(row["alpha"]), "lam": float(row["lam"]), "theta0": json.loads(row["theta0"]),
+               "seed": int(row["seed"])}
+        m = run_config(cfg).run(0).metrics
+        for key in ("sum_sq_tracking_error", "final_param_error", "max_abs_u"):
+            assert row[key] == pytest.approx(m[key], rel=1e-12, abs=1e-12), key
+
+
+def test_per_run_seeds_match_single_runs():
+    rc = RunConfig(controller="dual-projection", alpha=0.1, lam=1.0, steps=80, noise_std=0.1, runs=3, seed=[4, 5, 6])
+    plant, est, ctrl, kw = rc.build()
+    batch = simulate(plant, est, ctrl, **kw)
+    for r, s in enumerate([4, 5, 6]):
+        single = run_config({"controller": "dual-projection", "alpha": 0.1, "lam": 1.0, "steps": 80,
+                             "noise_std": 0.1, "seed": s}).run(0)
+        for key in ("y", "u", "theta_hat"):
+            np.testing.assert_allclose(batch.run(r)[key], single[key], rtol=1e-12, atol=1e-12)
+
+
+def test_dask_local_cluster_gives_the_same_table(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    path = write(tmp_path, SMALL.format(chunk=7))
+    assert main(["sweep", path, "--out", str(tmp_path / "inproc"), "--no-progress"]) == 0
+    with distributed.LocalCluster(n_workers=1, processes=False, threads_per_worker=1,
+                                  dashboard_address=None) as cluster:
+        assert main(["sweep", path, "--out", str(tmp_path / "dask"), "--executor", "dask",
+                     "--scheduler", cluster.scheduler_address, "--no-progress"]) == 0
+    assert (tmp_path / "inproc" / "results.csv").read_bytes() == (tmp_path / "dask" / "results.csv").read_bytes()
+    pd.testing.assert_frame_equal(table(tmp_path / "inproc"), table(tmp_path / "dask"), check_exact=True)
+    assert (tmp_path / "dask" / "heatmap.png").stat().st_size > 1000
+
+
+def test_processes_executor_gives_the_same_table(tmp_path):
+    path = write(tmp_path, SMALL.format(chunk=9))
+    assert main(["sweep", path, "--out", str(tmp_path / "a"), "--no-progress"]) == 0
+    assert main(["sweep", path, "--out", str(tmp_path / "b"), "--executor", "processes", "--workers", "2",
+                 "--no-progress"]) == 0
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
+
+
+def test_divergent_run_is_marked_and_the_sweep_goes_on(tmp_path, capsys):
+    path = write(tmp_path, """
+        [base]
+        plant = "eq6.36"
+        steps = 300
+        [grid]
+        controller = ["one-step-ahead", "dual-projection"]
+        seed = [0, 1]
+    """)
+    assert main(["sweep", path, "--out", str(tmp_path / "out"), "--no-progress"]) == 0
+    t = table(tmp_path / "out")
+    osa = t[t["controller"] == "one-step-ahead"]
+    assert osa["diverged"].all() and (osa["steps"] < 300).all()
+    assert osa["event_kinds"].str.contains("diverged|non-finite").all()
+    dual = t[t["controller"] == "dual-projection"]
+    assert not dual["diverged"].any() and (dual["steps"] == 300).all()
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["diverged"] == 2
+
+
+@pytest.mark.parametrize("text, field", [
+    ("[base]\nalpah = 0.1\n[grid]\nseed = [0]\n", "base.alpah"),
+    ("[grid]\nalpah = [0.1]\n", "grid.alpah"),
+    ("[base]\nsteps = 10\n", "grid"),
+    ("[grid]\n", "grid"),
+    ("[grid]\nalpha = []\n", "grid.alpha"),
+    ("[grid]\nalpha = [\"big\"]\n", "grid.alpha"),
+    ("[grid]\nsteps = [1.5]\n", "grid.steps"),
+    ("[grid]\nseed = [-1]\n", "grid.seed"),
+    ("[grid]\ntheta0 = [[0.1, 0.1]]\n", "grid.theta0"),
+    ("[grid]\ncontroller = [\"no-such-law\"]\n", "grid.controller"),
+    ("[grid]\nalpha = [-1.0]\n", "grid.alpha"),
+    ("[base]\nruns = 4\n[grid]\nseed = [0]\n", "base.runs"),
+    ("[grid]\nseed = [0]\n[sweep]\nchunk_size = 0\n", "sweep.chunk_size"),
+    ("[grid]\nalpha = [0.1, 1.0]\nlam = [1.0, 2.0]\n[heatmap]\nx = \"nope\"\n", "heatmap.x"),
+    ("[grid]\nalpha = {linspace = [0, 1]}\n", "grid.alpha"),
+    ("[grid]\nseed = [0\n", "sweep"),
+])
+def test_invalid_sweep_file_exits_2_naming_the_field(tmp_path, capsys, text, field):
+    path = write(tmp_path, text)
+    assert main(["sweep", path, "--out", str(tmp_path / "out"), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"error: {field}" in err, err
+
+
+def test_resume_skips_finished_chunks(tmp_path, monkeypatch):
+    path = write(tmp_path, SMALL.format(chunk=6))
+    out = tmp_path / "out"
+    first = sweep_mod.run_sweep(path, out, progress=False)
+    chunks = sorted((out / "chunks").glob("chunk-*.csv"))
+    assert len(chunks) == 4
+    chunks[2].unlink()  # as if interrupted before this chunk finished
+    calls = []
+    real = sweep_mod.run_chunk
+    monkeypatch.setattr(sweep_mod, "run_chunk", lambda task: calls.append(task["chunk"]) or real(task))
+    second = sweep_mod.run_sweep(path, out, progress=False)
+    assert calls == [2]
+    pd.testing.assert_frame_equal(first, second, check_exact=True)
+    # another sweep into the same directory is refused
+    other = write(tmp_path, SMALL.format(chunk=5), "other.toml")
+    assert main(["sweep", other, "--out", str(out), "--no-progress"]) == 2
+
+
+def test_grid_over_options_and_heatmap_matrix(tmp_path):
+    sw = sweep_mod.parse_sweep({
+        "base": {"controller": "dual-projection", "steps": 40},
+        "grid": {"controller_options.method": ["chandrupatla", "bisect"], "alpha": [0.1, 1.0],
+                 "lam": {"logspace": [-1, 0, 2]}},
+        "heatmap": {"x": "alpha", "y": "lam", "metric": "max_abs_u"},
+    })
+    assert sw.n_runs == 8 and len(sw.plan_groups) == 2  # one group per method; alpha, lam batched
+    t = sweep_mod.run_sweep(sw, tmp_path / "o", progress=False)
+    M, xs, ys, D = sweep_mod.heatmap_matrix(t, sw)
+    assert M.shape == (2, 2) and np.all(np.isfinite(M)) and not D.any()
+    assert xs == [0.1, 1.0] and ys == pytest.approx([0.1, 1.0])
+    sel = t[(t["alpha"] == 0.1) & (t["lam"] == 1.0)]["max_abs_u"]
+    assert M[1, 0] == pytest.approx(sel.mean())
