@@ -180,6 +180,12 @@ class CrossCheckController(Controller):
         sub = prob if rows.size == prob.R else prob.subset(rows)
         if sub.u is None:
             sub.u = np.asarray(out.u, float)[rows]
+        um = self.u_max
+        if um is None and sub.u_max is None and getattr(self.inner, "u_max", None) is not None:
+            # The closed-form laws' StepProblem does not carry the controller's bound (yet); the law
+            # clips, so the problem it solved is the bounded one.
+            um = float(self.inner.u_max)
+            self.reports["u_max-from-controller"] = um
         rec = {"k": ctx.k, "rows": rows, "problem": sub, "u": np.asarray(sub.u, float).copy(),
                "V": sub.V(np.asarray(sub.u, float)), "outcomes": {}}
         for s in self.solvers:
@@ -191,7 +197,7 @@ class CrossCheckController(Controller):
                 self.not_applicable[s.name][why] += 1
                 continue
             try:
-                rec["outcomes"][s.name] = s.solve(sub, u_max=self.u_max)
+                rec["outcomes"][s.name] = s.solve(sub, u_max=um)
             except Exception as exc:  # solvers do not raise; belt and braces
                 rec["outcomes"][s.name] = Outcome.empty(s.name, sub.R, f"error:{type(exc).__name__}")
         if "cvxpy-full-dual" not in self.reports and quadratic_form(sub) is None:

@@ -262,11 +262,14 @@ def ipopt_solver(cost_ref: str, param_names: tuple, options: dict | None = None)
     """``(nlpsol, V Function)`` for a cost, built once and cached (keyed by cost, params, options).
 
     ``options`` are IPOPT options without the ``ipopt.`` prefix (merged over
-    ``print_level=0``, ``sb='yes'``, ``tol=1e-12``); ``print_time`` is off.
+    ``print_level=0``, ``sb='yes'``, ``tol=1e-12``, ``bound_relax_factor=0`` so that
+    an active bound |u| <= u_max is met exactly, not to IPOPT's default
+    relaxation of 1e-8); ``print_time`` is off.
     """
     import casadi as ca
 
-    opts = {"print_level": 0, "sb": "yes", "tol": 1e-12, "acceptable_tol": 1e-9, "max_iter": 200}
+    opts = {"print_level": 0, "sb": "yes", "tol": 1e-12, "acceptable_tol": 1e-9, "max_iter": 200,
+            "bound_relax_factor": 0.0}
     opts.update(options or {})
     key = (cost_ref, tuple(param_names), tuple(sorted(opts.items())))
     if key not in _IPOPT_CACHE:
@@ -381,7 +384,10 @@ class OsqpCheck:
     name = "osqp"
 
     def __init__(self, eps: float = 1e-10, max_iter: int = 20000, settings: dict | None = None):
-        self.settings = {"verbose": False, "eps_abs": eps, "eps_rel": eps, "max_iter": max_iter, "polish": False}
+        import osqp
+
+        polish = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
+        self.settings = {"verbose": False, "eps_abs": eps, "eps_rel": eps, "max_iter": max_iter, polish: False}
         self.settings.update(settings or {})
         self._ws: dict = {}
 
@@ -424,7 +430,10 @@ class OsqpCheck:
             t = time.perf_counter()
             try:
                 m.update(Px=np.array([2.0 * q2[r]]), q=np.array([q1[r]]), u=ub)
-                res = m.solve()
+                try:
+                    res = m.solve(raise_error=False)
+                except TypeError:  # osqp < 1.0
+                    res = m.solve()
                 st = str(res.info.status)
                 x = float(res.x[0]) if res.x is not None else np.nan
                 ok = st == "solved" and np.isfinite(x)
