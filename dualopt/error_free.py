@@ -104,6 +104,22 @@ as k = 230 of (7.30)/(7.31) is identified again n + m steps later.
 repeated multistep algorithm), each with its own input shaping; a detected
 change discards the rows of the current window collected before it.
 
+The flow chart of Fig. 7.1 survives only as its caption, so the restart
+rule is an assumption (named here and in ``config()``). ``on-change`` is the
+default because it is the reading under which the text's claims hold as
+stated; measured with the one-step-ahead law and the (3.40) square wave as
+reference (also an assumption: the thesis does not give the reference of
+Figs. 7.2-7.5), noise-free:
+
+* (7.30): theta_hat exact (error 0) at k = 2 and again at k = 232; |y - y*|
+  < 1e-6 for 3 <= k <= 230 and for k >= 233 (3e-16), no input modification;
+* (7.31): exact (5e-15) at k = 4 and again (2e-13) at k = 234; |y - y*| <
+  1e-6 for 5 <= k <= 230 and k >= 235 (7e-13), no input modification;
+* ``continuous``: the same identification times, but in the steady state of
+  the square wave consecutive rows are dependent, so inputs are modified in
+  most windows (95 and 91 events in 400 steps) and |y - y*| reaches 5 % of
+  |y*| at those steps (median 0).
+
 Events raised inside :meth:`update` (``change-detected``, ``row-dependent``,
 ``window-singular``) are handed to the loop by the next ``shape_input`` call
 (the loop takes events from the controller and from ``shape_input``); they
@@ -356,7 +372,7 @@ class ErrorFreeEstimator(Estimator):
             beyond.append(np.broadcast_to((d_esc > d_max)[:, None], (ctx.R, fr.size)))
         return np.concatenate(parts, axis=1), np.concatenate(beyond, axis=1)
 
-    def test_candidates(self, ctx, u_try: np.ndarray, st: ErrorFreeState):
+    def margins(self, ctx, u_try: np.ndarray, st: ErrorFreeState):
         """Rank and look-ahead margins for candidate inputs ``u_try (R, T)``.
 
         Returns ``(margin_now, margin_next)`` of shape (R, T): the independence
@@ -406,7 +422,7 @@ class ErrorFreeEstimator(Estimator):
         if np.any(excite):
             cand, beyond = self.candidates(ctx, u, st)
             u_try = u[:, None] + cand  # (7.25)
-            m_now, m_next = self.test_candidates(ctx, u_try, st)
+            m_now, m_next = self.margins(ctx, u_try, st)
             ok_now = m_now > self.rtol
             ok = ok_now & (m_next > self.rtol)
             T = cand.shape[1]
@@ -421,7 +437,8 @@ class ErrorFreeEstimator(Estimator):
                 data = {"u_c": float(u[r]), "delta": float(delta[r]), "u": float(u[r] + delta[r]),
                         "tries": (c + 1) if first_ok[r] >= 0 else T, "margin": float(m_now[r, c]),
                         "lookahead_margin": float(m_next[r, c]) if np.isfinite(m_next[r, c]) else None,
-                        "window_row": int(st.count[r]) + 1, "delta_max": float(np.max(np.abs(cand[r]))),
+                        "window_row": int(st.count[r]) + 1,
+                        "delta_max_7_28": float(np.max(np.abs(cand[r, : self.max_tries]))),
                         "window_delta_sum": float(st.delta_sum[r] + delta[r]), "rtol": self.rtol,
                         "beyond_7_28": bool(beyond[r, c])}
                 if first_ok[r] < 0:
@@ -483,7 +500,7 @@ class ErrorFreeEstimator(Estimator):
         count = np.where(change, 0, count)
         delta_sum = np.where(change, 0.0, delta_sum)
 
-        collect = act & self._excites(ErrorFreeState(theta_hat=th, count=count, identified=identified))
+        collect = act & (~identified if self.restart == "on-change" else True)
         used = np.arange(p)[None, :] < count[:, None]
         stacked = np.concatenate([rows, h[:, None, :]], axis=1)
         margin = independence_margin(stacked, np.concatenate([used, np.ones((R, 1), bool)], axis=1))
@@ -525,9 +542,7 @@ class ErrorFreeEstimator(Estimator):
                              delta_sum=delta_sum, windows=windows)
         self._live = new
         self.pending_events.extend(events)
-        upd = EstimatorUpdate(new, e, eta, K)
-        upd.events = events
-        return upd
+        return EstimatorUpdate(new, e, eta, K)
 
     def config(self) -> dict:
         return {"name": self.name, "rtol": self.rtol, "change_tol": self.change_tol, "restart": self.restart,

@@ -240,6 +240,14 @@ def test_continuous_windows_perturb_tracking(plant, p):
         assert abs(b1 * e.data["delta"]) <= 0.05 * abs(ef["y_ref"][e.k - 1]) * (1 + 1e-9)
     assert 0.01 < err[k > 230 + p].max() <= 0.05 + 1e-9
     assert np.median(err[k > 230 + p]) < 1e-9
+    # (7.29): where a later row of the window is left, the compensation brings the window sum to 0;
+    # a modification of the window's last row (always the case for p = 2) cannot be compensated
+    comp = [e for e in mods if "(7.29)" in e.message]
+    last = [e for e in mods if e.data["window_row"] == p]
+    if plant == "eq7.31":
+        assert comp and all(abs(e.data["window_delta_sum"]) < 1e-9 for e in comp)
+    else:
+        assert not comp and all(e.data["window_delta_sum"] != 0 for e in last)
 
 
 # ------------------------------------------------------------- the on-line test
@@ -257,7 +265,7 @@ def test_first_order_test_is_7_13():
     st_ = est.update(st_, np.array([[0.8, 0.3]]), np.array([0.71]), k=1).state  # row h(k-2)
     ctx = _ctx(1, 1, [0.7, 0.5], np.array([0.71, 0.8]), np.array([0.3, 0.0]))
     u_bad = 0.71 * 0.3 / 0.8
-    m_now, m_next = est.test_candidates(ctx, np.array([[u_bad, u_bad + 0.01, u_bad - 0.2]]), st_)
+    m_now, m_next = est.margins(ctx, np.array([[u_bad, u_bad + 0.01, u_bad - 0.2]]), st_)
     assert m_now[0, 0] < 1e-12 and np.all(m_now[0, 1:] > 1e-3)
     assert np.all(np.isinf(m_next))  # the window is complete with this row
     u, events = est.shape_input(ctx, np.array([u_bad]))
@@ -282,10 +290,30 @@ def test_three_parameter_test_contains_7_22_and_7_23():
         for y_next in (y0 ** 2 / y1, y0 ** 2 / y1 + 0.5):  # (7.23)
             b1 = (y_next - a1 * y0 - a2 * y1) / u0  # theta_hat with y_hat(k+1) = y_next
             ctx = _ctx(2, 1, [a1, a2, b1], np.array([y0, y1, y2]), np.array([u1, 0.0]))
-            m_now, m_next = est.test_candidates(ctx, np.array([[u0]]), st_)
+            m_now, m_next = est.margins(ctx, np.array([[u0]]), st_)
             assert (m_now[0, 0] > 1e-6) == (u0 != u_722)
             if u0 != u_722:
                 assert (m_next[0, 0] > 1e-6) == (y_next != y0 ** 2 / y1)
+
+
+@pytest.mark.parametrize("escalate", [True, False])
+def test_escalation_beyond_the_5_percent_rule(escalate):
+    """Far from y* (here |h| ~ 1e6, y* = 1) no delta within (7.28) separates nearly proportional rows;
+    escalate=True then tries |delta| <= fraction |h| (marked in the event), False keeps (7.28)."""
+    est = ErrorFreeEstimator(escalate=escalate)
+    st_ = est.init(np.array([[0.7, 0.5]]))
+    st_ = est.update(st_, np.array([[1e6, 2e6]]), np.array([3e6]), k=1).state
+    ctx = _ctx(1, 1, [0.7, 0.5], np.array([3e6, 1e6]), np.array([2e6, 0.0]))
+    u, events = est.shape_input(ctx, np.array([6e6]))  # u_c: row [3e6, 6e6], proportional
+    kinds = [e.kind for e in events]
+    mod = [e for e in events if e.kind == "input-modified"]
+    if escalate:
+        assert kinds == ["input-modified"] and mod[0].data["beyond_7_28"]
+        assert independent(np.array([[1e6, 2e6], [3e6, u[0]]]))
+    else:
+        assert kinds[0] == "independence-failed"
+        assert all(abs(0.5 * e.data["delta"]) <= 0.05 + 1e-12 for e in mod)
+        assert not independent(np.array([[1e6, 2e6], [3e6, u[0]]]))
 
 
 @st.composite
@@ -310,7 +338,7 @@ def _dependent_sets(draw):
 def test_independence_test_never_accepts_dependent_sets(S):
     """Theorem 7.1: a rank-deficient set of rows (in particular a singular H) is never accepted."""
     assert not independent(S, rtol=1e-6)
-    assert not ErrorFreeEstimator().rtol < independence_margin(S)
+    assert not independence_margin(S) > ErrorFreeEstimator().rtol  # the default tolerance
     if S.shape[0] == S.shape[1]:
         assert not independent(S[None], rtol=1e-6)[0]
 
