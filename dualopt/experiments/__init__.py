@@ -10,14 +10,20 @@ from dualopt.experiments import ch3, ch4, ch5, ch6, ch7  # noqa: F401  (register
 from dualopt.experiments.base import Check, Experiment, Outcome, Verdict, write_outcome, write_report  # noqa: F401
 
 
-def ordered_ids() -> list[str]:
-    """Registered experiment ids in thesis order (chapter, figure number, suffix)."""
+def ordered_ids(thesis_only: bool = True) -> list[str]:
+    """Registered experiment ids in thesis order (chapter, figure number, suffix).
+
+    ``thesis_only`` keeps the thesis's figures and tables (``figN.M``), the
+    set of ``dualopt reproduce --all``; other registered entries (e.g.
+    research extensions) are listed after them when it is False.
+    """
     import re
 
     from dualopt.registry import EXPERIMENTS
 
     def key(name):
-        m = re.match(r"fig(\d+)\.(\d+)([a-z]*)", name)
+        m = re.match(r"fig(\d+)\.(\d+)([a-z]*)$", name)
         return (int(m.group(1)), int(m.group(2)), m.group(3)) if m else (99, 0, name)
 
-    return sorted(EXPERIMENTS, key=key)
+    ids = sorted(EXPERIMENTS, key=key)
+    return [i for i in ids if key(i)[0] != 99] if thesis_only else ids

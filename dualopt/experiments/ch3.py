@@ -432,14 +432,17 @@ def search_fig35(p: dict, grid: dict | None = None) -> dict:
                 rows.append({"y0": st[0], "y_minus1": st[1], "u_minus1": st[2], "online_test": test,
                              "model_init": minit, "stop_rule": rule, "dual_index": D, "str_index": S,
                              "dual_steps": nd, "str_steps": ns, "ratio": D / S if S > 0 else float("inf"),
-                             "distance": dist, "dual_below_str": bool(D < S)})
+                             "distance": dist, "dual_below_str": bool(D < S * (1 - 1e-6)),
+                             "dual_equals_str": bool(abs(D - S) <= 1e-6 * max(S, 1e-12))})
     closest = min(rows, key=lambda r: r["distance"])
     target = THESIS_DUAL / THESIS_STR
     closest_ratio = min(rows, key=lambda r: abs(np.log(r["ratio"] / target)) if np.isfinite(r["ratio"]) and
                         r["ratio"] > 0 else np.inf)
     n_order = sum(r["dual_below_str"] for r in rows)
+    n_equal = sum(r["dual_equals_str"] for r in rows)
+    min_ratio = min(rows, key=lambda r: r["ratio"])
     return {"grid": grid, "n_configs": len(rows), "rows": rows, "closest": closest, "closest_ratio": closest_ratio,
-            "n_dual_below_str": n_order}
+            "n_dual_below_str": n_order, "n_dual_equals_str": n_equal, "min_ratio": min_ratio}
 
 
 def _compute_35(p, runs):
@@ -457,7 +460,11 @@ def _compute_35(p, runs):
         f"- closest configuration: {_row(c)}; distance {c['distance']:.3f}.",
         f"- closest dual/STR ratio to 471.5/758.1 = {THESIS_DUAL / THESIS_STR:.3f}: {_row(cr)}.",
         f"- configurations where the dual index is below the STR's (the thesis's ordering): "
-        f"{s['n_dual_below_str']} of {s['n_configs']}.",
+        f"{s['n_dual_below_str']} of {s['n_configs']}; smallest ratio in the grid: {_row(s['min_ratio'])}.",
+        f"- configurations where the dual index equals the STR's: {s['n_dual_equals_str']} of {s['n_configs']}: "
+        "with y(0)^2 > 20 (y_limit of step iv) or a test that passes at once, lambda = 1 from the first on-line "
+        "test on (u(0) = 0 for both laws: theta_hat(0) has C_hat = 0), and (3.6) "
+        "decouples into two copies of the STR (3.7), so the dual law *is* the STR there.",
         "",
         ("Result: a configuration within the tolerance reproduces both numbers." if close else
          f"Result: no configuration of the grid comes within {p['close_tolerance']:.0%} of both numbers: the table "

@@ -1,0 +1,100 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Chapter 3: Dual adaptive control
+#
+# Reproduces Fig. 3.3, Fig. 3.4, Fig. 3.5, Fig. 3.7, Fig. 3.8, Fig. 3.9, Fig. 3.10, Fig. 3.11, Fig. 3.12, Fig. 3.13 of He (1989).
+#
+# Section 3.2 (plant/model dual control (3.6) on the flutter model (3.8), on-line tests, the accumulated index of Fig. 3.5 and the search of its unstated initial state), section 3.4 b (the minmax graphic) and section 3.5 (dual laws (3.22), (3.35), (3.32) against the STR (3.41) on (3.37)).
+#
+# Every experiment comes from the registry (`dualopt.registry.EXPERIMENTS`):
+# this notebook holds no copied logic. Each cell runs one experiment, shows
+# its figure, the thesis's claim, the verdict computed from the data and
+# the assumptions the text leaves open. The same files come from
+# `dualopt reproduce fig3.3 fig3.4 fig3.5 fig3.7 fig3.8 fig3.9 fig3.10 fig3.11 fig3.12 fig3.13 --out results`.
+#
+# `DUALOPT_NOTEBOOK_STEPS` (environment) shortens the horizons (the test
+# suite uses it); unset, the thesis horizons are used.
+
+# %%
+import os
+import tempfile
+
+from IPython.display import Image, Markdown, display
+
+from dualopt.experiments.base import write_outcome
+from dualopt.registry import EXPERIMENTS, load_all
+
+load_all()
+STEPS = os.environ.get("DUALOPT_NOTEBOOK_STEPS")
+OUT = tempfile.mkdtemp(prefix="dualopt-ch3-")
+IDS = ['fig3.3', 'fig3.4', 'fig3.5', 'fig3.7', 'fig3.8', 'fig3.9', 'fig3.10', 'fig3.11', 'fig3.12', 'fig3.13']
+
+
+def show(exp_id):
+    """Run one registered experiment, write its files, display figure, claim, verdict, assumptions."""
+    exp = EXPERIMENTS[exp_id]
+    overrides = {"steps": int(STEPS)} if STEPS and "steps" in exp.params else {}
+    outcome = exp.run(**overrides)
+    _, png = write_outcome(outcome, OUT)
+    display(Markdown(f"### {exp_id}: {exp.caption}\n\n*Claim ({exp.section}):* {exp.claim}\n\n"
+                     f"**Verdict: {outcome.verdict.status}** ({outcome.verdict.reason})"))
+    display(Image(filename=str(png)))
+    for check in outcome.verdict.checks:
+        print(f"  [{ {True: 'ok', False: 'FAIL', None: 'n/a'}[check.holds] }] {check.name}: {check.measured}")
+    print("  assumptions:")
+    for line in exp.assumption_lines(outcome.params):
+        print("   -", line)
+    if "report" in outcome.data:
+        display(Markdown(outcome.data["report"]))
+    return outcome
+
+
+# %%
+outcomes_fig3_3 = show('fig3.3')
+
+# %%
+outcomes_fig3_4 = show('fig3.4')
+
+# %%
+outcomes_fig3_5 = show('fig3.5')
+
+# %%
+outcomes_fig3_7 = show('fig3.7')
+
+# %%
+outcomes_fig3_8 = show('fig3.8')
+
+# %%
+outcomes_fig3_9 = show('fig3.9')
+
+# %%
+outcomes_fig3_10 = show('fig3.10')
+
+# %%
+outcomes_fig3_11 = show('fig3.11')
+
+# %%
+outcomes_fig3_12 = show('fig3.12')
+
+# %%
+outcomes_fig3_13 = show('fig3.13')
+
+# %% [markdown]
+# ## Summary
+
+# %%
+from dualopt.experiments.base import summary_table  # noqa: E402
+
+print(summary_table([outcomes_fig3_3, outcomes_fig3_4, outcomes_fig3_5, outcomes_fig3_7, outcomes_fig3_8, outcomes_fig3_9, outcomes_fig3_10, outcomes_fig3_11, outcomes_fig3_12, outcomes_fig3_13]))
