@@ -1,0 +1,287 @@
+"""Benchmark cases of issue 8, run by ``dualopt bench`` (or ``python benchmarks/cases.py``).
+
+A plain script rather than pytest-benchmark or asv, because every target of
+the issue is a *ratio* of two measurements taken side by side in the same
+process (batched vs single run, batched solve vs IPOPT), on a shared two-core
+machine where absolute times drift between processes; a plain script times
+the reference and the case back to back and writes one JSON document with
+both. pytest-benchmark compares a case with its own earlier saved runs (not
+with another case measured now) and would make a timing a test; the suite
+only smoke-tests ``dualopt bench --quick``.
+
+Cases
+-----
+closed-loop-batch
+    ``dual-projection`` on (3.37) (projection estimator, alpha = 0.1,
+    lam = 1, square wave), R runs x N steps through ``simulate`` with every
+    series recorded; reference: ``closed-loop-single``. Target <= 0.5 us per
+    run-step.
+closed-loop-batch-metrics
+    The same with only the series the metrics need (``record=``), which is
+    what a sweep uses; shows what writing the full output costs.
+closed-loop-single
+    One run of N steps through the public API ``run_config``; target
+    <= 10 us per step.
+engine-overhead
+    The certainty-equivalence ``str`` law (a one-line closed form) in the same
+    batch: the engine's own cost per run-step, without a dual solve.
+dual-solve-batch
+    The per-step dual problem (3.20)-(3.22) of R runs, taken from the closed
+    loop (``StepProblem`` of the last step, diverse through random theta0 and
+    noise), solved by ``StepProblem.solve`` (quintic bracket of Lemma 1,
+    Chandrupatla); reference ``ipopt-per-problem``: casadi ``nlpsol('ipopt')``
+    on V(u) (the cross-check layer's builder), one solve per problem from
+    u_c; target >= 1000x faster per problem.
+batch-equals-single
+    Not a timing: the largest difference between the batched trajectories and
+    the single runs with the same seeds (target <= 1e-12).
+reproduce-all
+    ``dualopt reproduce --all`` wall time in a subprocess (full suite only;
+    target < 30 s).
+sweep-throughput
+    ``run_sweep`` in process on a small alpha x lam x seed grid (runs/s).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+try:
+    from dualopt.bench import CaseResult, timed
+except ImportError:  # pragma: no cover - run as a script outside the package
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from dualopt.bench import CaseResult, timed
+
+PLANT = "eq3.37"
+BASE = {"plant": PLANT, "controller": "dual-projection", "estimator": "projection", "alpha": 0.1, "lam": 1.0}
+
+FULL = {"batch_runs": 10_000, "batch_steps": 1000, "single_steps": 1000, "solve_runs": 10_000, "ipopt_n": 200,
+        "eq_runs": 8, "eq_steps": 300, "repeat": 2, "reproduce": True, "sweep": True}
+QUICK = {"batch_runs": 1000, "batch_steps": 100, "single_steps": 300, "solve_runs": 2000, "ipopt_n": 25,
+         "eq_runs": 4, "eq_steps": 80, "repeat": 1, "reproduce": False, "sweep": False}
+
+
+def _random_theta0(R: int, seed: int = 7) -> np.ndarray:
+    """Initial estimates around the catalogue's theta_hat(0) = 0.1 (b1_hat(0) kept positive)."""
+    rng = np.random.default_rng(seed)
+    th = 0.1 + rng.uniform(-0.5, 0.5, (R, 4))
+    th[:, 2] = rng.uniform(0.05, 2.0, R)
+    return th
+
+
+def _batch(controller: str, R: int, N: int, record=None, extra=None):
+    from dualopt.simulate import RunConfig, simulate
+
+    cfg = dict(BASE, controller=controller, steps=N, runs=R, noise_std=0.02, seed=list(range(R)))
+    if controller == "str":
+        cfg.pop("lam")
+    cfg.update(extra or {})
+    rc = RunConfig.from_dict(cfg)
+    plant, est, ctrl, kw = rc.build()
+    kw["theta0"] = _random_theta0(R)
+
+    def go():
+        return simulate(plant, est, ctrl, **kw, record=record)
+
+    return go, ctrl
+
+
+def case_closed_loop(p, log):
+    from dualopt.simulate import run_config
+
+    R, N = p["batch_runs"], p["batch_steps"]
+    out = []
+    # single run through the public API (the reference of the batch)
+    cfg = dict(BASE, steps=p["single_steps"])
+    run_config(dict(cfg, steps=20))  # imports, generated modules, caches
+    t_single, _ = timed(lambda: run_config(cfg), repeat=max(2, p["repeat"]))
+    single_us = t_single / p["single_steps"] * 1e6
+    log(f"  closed-loop-single: {single_us:.1f} us/step")
+    single = CaseResult("closed-loop-single", 1, p["single_steps"], t_single, single_us, "us/step",
+                        target="<= 10 us/step", met=single_us <= 10.0)
+
+    warm, _ = _batch("dual-projection", R, 20)
+    warm()  # warms the allocator (the first touch of fresh memory is slow on VMs)
+    go, _ = _batch("dual-projection", R, N)
+    t_b, res = timed(go, repeat=p["repeat"])
+    del res
+    b_us = t_b / (R * N) * 1e6
+    log(f"  closed-loop-batch: {b_us:.3f} us/run-step")
+    out.append(CaseResult("closed-loop-batch", R, N, t_b, b_us, reference="closed-loop-single",
+                          ratio=single_us / b_us, target="<= 0.5 us/run-step", met=b_us <= 0.5,
+                          notes={"record": "all series", "repeat": p["repeat"]}))
+    go_m, _ = _batch("dual-projection", R, N, record=("y", "y_ref", "u", "theta_hat", "theta_true"))
+    t_m, res = timed(go_m, repeat=p["repeat"])
+    del res
+    m_us = t_m / (R * N) * 1e6
+    log(f"  closed-loop-batch-metrics: {m_us:.3f} us/run-step")
+    out.append(CaseResult("closed-loop-batch-metrics", R, N, t_m, m_us, reference="closed-loop-single",
+                          ratio=single_us / m_us, target="<= 0.5 us/run-step", met=m_us <= 0.5,
+                          notes={"record": "y, y_ref, u, theta_hat, theta_true"}))
+    go_s, _ = _batch("str", R, N, record=("y", "y_ref", "u", "theta_hat", "theta_true"))
+    t_s, res = timed(go_s, repeat=p["repeat"])
+    del res
+    s_us = t_s / (R * N) * 1e6
+    log(f"  engine-overhead (str): {s_us:.3f} us/run-step")
+    out.append(CaseResult("engine-overhead", R, N, t_s, s_us, reference="closed-loop-batch-metrics",
+                          ratio=m_us / s_us, notes={"controller": "str (closed form)", "record": "metrics"}))
+    out.append(single)
+    return out
+
+
+def _ipopt_solver(prob):
+    """casadi nlpsol('ipopt') on V(u): the cross-check layer's builder, or a minimal local one."""
+    try:
+        from dualopt.crosscheck_solvers import ipopt_solver
+
+        S, _ = ipopt_solver(prob.cost_ref, prob.param_names)
+        return S, "dualopt.crosscheck_solvers.ipopt_solver"
+    except ImportError:  # pragma: no cover - before the cross-check layer exists
+        import casadi as ca
+
+        u = ca.SX.sym("u")
+        p = ca.SX.sym("p", 5)  # b1, free_err, alpha, lam, M
+        f = (p[0] * u + p[1]) ** 2 + p[2] * u**2 + p[3] / (p[4] + u**2)
+        S = ca.nlpsol("bench_dual_projection", "ipopt", {"x": u, "p": p, "f": f},
+                      {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-12})
+        return S, "benchmarks/cases.py minimal nlpsol"
+
+
+def case_dual_solve(p, log):
+    R = p["solve_runs"]
+    go, ctrl = _batch("dual-projection", R, 40)
+    go()
+    prob = ctrl.get_last_problem()
+
+    def solve():
+        return prob.solve("chandrupatla", xtol=ctrl.xtol, rtol=ctrl.rtol, maxiter=ctrl.maxiter)
+
+    solve()
+    t_b, res = timed(solve, repeat=5)
+    u_batch = res.root.copy()
+    b_us = t_b / R * 1e6
+    S, builder = _ipopt_solver(prob)
+    P = np.stack([prob.params[n] for n in prob.param_names], axis=1)
+    x0 = prob.bounds[0]
+    n = min(p["ipopt_n"], R)
+    rows = np.linspace(0, R - 1, n).astype(int)
+    S(x0=float(x0[rows[0]]), p=P[rows[0]])  # first call builds the solver
+    u_ip = np.empty(n)
+    t = time.perf_counter()
+    for i, r in enumerate(rows):
+        u_ip[i] = float(S(x0=float(x0[r]), p=P[r])["x"])
+    t_ip = time.perf_counter() - t
+    ip_us = t_ip / n * 1e6
+    ub = u_batch[rows]
+    agree = np.abs(u_ip - ub) <= 1e-6 * (1 + np.abs(ub))
+    # where they differ, which one has the lower cost?
+    V_b = prob.subset(rows).V(ub)
+    V_i = prob.subset(rows).V(u_ip)
+    ip_lower = int(np.sum(~agree & (V_i < V_b - 1e-12 * (1 + np.abs(V_b)))))
+    log(f"  dual-solve-batch: {b_us:.3f} us/problem; ipopt {ip_us:.0f} us/problem; agree {agree.mean():.3f}")
+    ip = CaseResult("ipopt-per-problem", 1, 1, t_ip, ip_us, "us/problem",
+                    notes={"problems": n, "builder": builder, "start": "u_c (first printed bound)"})
+    return [CaseResult("dual-solve-batch", R, 1, t_b, b_us, "us/problem", reference="ipopt-per-problem",
+                       ratio=ip_us / b_us, target=">= 1000x", met=ip_us / b_us >= 1000,
+                       notes={"method": "chandrupatla", "mean_iterations": float(np.mean(res.iterations)),
+                              "agree_with_ipopt": float(agree.mean()), "compared": n,
+                              "ipopt_lower_cost_where_different": ip_lower,
+                              "status_counts": {int(s): int(c) for s, c in
+                                                zip(*np.unique(res.status, return_counts=True))}}), ip]
+
+
+def case_equality(p, log):
+    from dualopt.simulate import RunConfig, run_config, simulate
+
+    R, N = p["eq_runs"], p["eq_steps"]
+    th = _random_theta0(R, seed=3)
+    worst = 0.0
+    for ctrl_name in ("dual-projection", "dual-ls"):
+        est = "rls" if ctrl_name == "dual-ls" else "projection"
+        cfg = dict(BASE, controller=ctrl_name, estimator=est, steps=N, noise_std=0.05)
+        rc = RunConfig.from_dict(dict(cfg, runs=R, seed=list(range(100, 100 + R))))
+        plant, e, c, kw = rc.build()
+        kw["theta0"] = th
+        batch = simulate(plant, e, c, **kw)
+        for r in range(R):
+            single = run_config(dict(cfg, theta0=th[r].tolist(), seed=100 + r)).run(0)
+            b = batch.run(r)
+            for key in ("y", "u", "theta_hat"):
+                if b[key].shape != single[key].shape:
+                    worst = float("inf")
+                    continue
+                worst = max(worst, float(np.max(np.abs(b[key] - single[key]), initial=0.0)))
+    log(f"  batch-equals-single: max |batch - single| = {worst:.3g}")
+    return [CaseResult("batch-equals-single", R, N, 0.0, worst, "max abs diff", target="<= 1e-12",
+                       met=worst <= 1e-12, notes={"controllers": ["dual-projection", "dual-ls"],
+                                                   "series": ["y", "u", "theta_hat"], "noise_std": 0.05})]
+
+
+def case_reproduce(p, log):
+    import importlib.util
+
+    if importlib.util.find_spec("dualopt.reproduce") is None:
+        return [CaseResult("reproduce-all", 0, 0, float("nan"), float("nan"), "s", target="< 30 s",
+                           notes={"skipped": "dualopt.reproduce not present"})]
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "dualopt", "reproduce", "--all", "--out", tmp, "--no-progress"],
+                              capture_output=True, text=True, env=dict(os.environ, MPLBACKEND="Agg"))
+        dt = time.perf_counter() - t
+    log(f"  reproduce-all: {dt:.1f} s (exit {proc.returncode})")
+    return [CaseResult("reproduce-all", 1, 1, dt, dt * 1e6, "us (wall)", target="< 30 s",
+                       met=(dt < 30.0 and proc.returncode == 0),
+                       notes={"exit_code": proc.returncode, "seconds": dt,
+                              "stderr_tail": proc.stderr.strip().splitlines()[-3:]})]
+
+
+def case_sweep(p, log):
+    from dualopt.sweep import parse_sweep, run_sweep
+
+    doc = {"base": dict(BASE, steps=200, noise_std=0.05),
+           "grid": {"alpha": [0.01, 0.03, 0.1, 0.3, 1.0], "lam": [0.1, 0.3, 1.0, 3.0], "seed": list(range(50))}}
+    doc["base"].pop("alpha"), doc["base"].pop("lam")
+    sw = parse_sweep(doc)
+    with tempfile.TemporaryDirectory() as tmp:
+        t, table = timed(lambda: run_sweep(sw, Path(tmp) / "s", progress=False, heatmap=False))
+    per = t / (len(table) * 200) * 1e6
+    log(f"  sweep-throughput: {len(table) / t:.0f} runs/s ({per:.3f} us/run-step)")
+    return [CaseResult("sweep-throughput", len(table), 200, t, per, notes={"runs_per_second": len(table) / t,
+                                                                           "chunk_size": sw.chunk_size})]
+
+
+def run_all(quick: bool = False, log=print) -> list:
+    """Every case, in order; returns the list of :class:`dualopt.bench.CaseResult`."""
+    p = QUICK if quick else FULL
+    out = []
+    log(f"dualopt bench ({'quick' if quick else 'full'}): closed loop")
+    out += case_closed_loop(p, log)
+    log("dual solve vs IPOPT")
+    out += case_dual_solve(p, log)
+    log("batch == single")
+    out += case_equality(p, log)
+    if p["sweep"]:
+        out += case_sweep(p, log)
+    if p["reproduce"]:
+        out += case_reproduce(p, log)
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from dualopt.bench import cmd_bench, register_cli  # noqa: F401
+
+    import argparse
+
+    ap = argparse.ArgumentParser(description="dualopt benchmark cases")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default="bench.json")
+    a = ap.parse_args()
+    a.cases = __file__
+    sys.exit(cmd_bench(a))
