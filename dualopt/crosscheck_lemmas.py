@@ -21,6 +21,11 @@ the generated code and counts, per law:
     the bracketing solver's root is the global minimiser (to 1e-9 in u, or
     no worse in V to 1e-12 relative).
 
+With ``dual-ls`` the law is also checked with the bounds *as printed*
+(``dual-ls (printed 5.18)``, :func:`printed_ls_problem`): the printed (5.18)
+is an erratum of the equation ledger, and this mode counts how often it fails
+to bracket.
+
 Every sample where one of the lemma's claims fails is a counterexample;
 the first ``keep`` of each kind are saved with ``StepProblem.to_dict`` so
 they can be rebuilt (:meth:`StepProblem.from_dict`). Nothing is filtered:
@@ -134,9 +139,41 @@ def _conditions(law: str, P: dict) -> dict:
         return out
 
 
-def check_law(law: str, samples: int, rng: np.random.Generator, keep: int = 20, tol_u: float = 1e-9) -> dict:
+def printed_ls_problem(prob: StepProblem) -> StepProblem | None:
+    """The dual-ls problem with the bounds *as printed*: (5.15) and the printed (5.18).
+
+    The printed (5.18) (transcribed in ``derive.printed``, an erratum in
+    ``derive/PRINTED_VS_DERIVED.md``) gives, in its second case, a value of
+    :math:`\\gamma = P_{bb}u + P_{bc}^Tz`, not of u. Evaluated here with
+    :math:`C^Tz = \\epsilon` (free_err) and y* = 0 (only their difference
+    enters). Returns None when ``derive.printed`` (sympy) is not importable.
+    """
+    try:
+        import sympy
+
+        from derive import printed as pr
+    except Exception:
+        return None
+    syms = [pr.Cz, pr.y_ref, pr.b1, pr.alpha, pr.lam, pr.P_bb, pr.Pbc_z, pr.zPccz]
+    P = prob.params
+    args = [P["free_err"], np.zeros(prob.R), P["b1"], P["alpha"], P["lam"], P["P_bb"], P["Pbc_z"], P["zPccz"]]
+    out = []
+    for key in ("(5.15) u_pol", "(5.18) u_zero"):
+        f = sympy.lambdify(syms, pr.PRINTED[key], "numpy")
+        with np.errstate(all="ignore"):
+            out.append(np.broadcast_to(np.asarray(f(*args), float), (prob.R,)).copy())
+    sub = prob.subset(np.arange(prob.R))
+    sub.bounds = tuple(out)
+    sub.law = "dual-ls"
+    sub.meta = {"bounds": "as printed: (5.15), (5.18)"}
+    return sub
+
+
+def check_law(law: str, samples: int, rng: np.random.Generator, keep: int = 20, tol_u: float = 1e-9,
+              prob: StepProblem | None = None, equations: str | None = None) -> dict:
     """Counts and counterexamples of the lemma for one law (see the module docstring)."""
-    prob = random_problem(law, samples, rng)
+    if prob is None:
+        prob = random_problem(law, samples, rng)
     valid = prob.bracket_valid()
     g = prob.global_minimiser()
     lo, hi = prob.lo, prob.hi
@@ -176,7 +213,7 @@ def check_law(law: str, samples: int, rng: np.random.Generator, keep: int = 20, 
                                "multiple_roots": int(((n_in > 1) & cmask).sum()),
                                "bracketed_is_global": int((is_global & cmask).sum())}
     return {
-        "law": law, "equations": LAWS[law][3], "samples": int(samples), "by_condition": by_condition,
+        "law": law, "equations": equations or LAWS[law][3], "samples": int(samples), "by_condition": by_condition,
         "bracket_valid": int(valid.sum()), "global_in_bracket": int(in_br.sum()),
         "multiple_roots": int((n_in > 1).sum()), "bracketed_is_global": int(is_global.sum()),
         "counterexamples": {k: int(m.sum()) for k, m in kinds.items()},
@@ -188,20 +225,26 @@ def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int =
     """Lemma statistics for every law (one seeded generator, laws in order)."""
     rng = np.random.default_rng(seed)
     laws = list(LAWS) if laws is None else list(laws)
+    out = {law: check_law(law, samples, rng, keep=keep) for law in laws}
+    if "dual-ls" in laws:
+        printed = printed_ls_problem(random_problem("dual-ls", samples, rng))
+        if printed is not None:
+            out["dual-ls (printed 5.18)"] = check_law("dual-ls", samples, rng, keep=keep, prob=printed,
+                                                      equations="(5.11), (5.13); bounds (5.15), (5.18) as printed")
     return {"samples": int(samples), "seed": seed, "distributions": DISTRIBUTIONS,
             "tolerance": {"u": "1e-9 * (1 + max|bound|) for 'inside the bracket'; 1e-9 max(1,|u|) for 'same root'"},
-            "laws": {law: check_law(law, samples, rng, keep=keep) for law in laws}}
+            "laws": out}
 
 
 def format_lemmas(rep: dict) -> str:
     """A plain-text table of :func:`lemma_crosscheck`."""
-    head = f"{'law':22s} {'samples':>8s} {'valid':>8s} {'glob-in':>8s} {'>1 root':>8s} {'br=glob':>8s}"
+    head = f"{'law':30s} {'samples':>8s} {'valid':>8s} {'glob-in':>8s} {'>1 root':>8s} {'br=glob':>8s}"
     lines = [f"lemma cross-check: {rep['samples']} random problems per law, seed {rep['seed']}", head]
     for law, d in rep["laws"].items():
-        lines.append(f"{law:22s} {d['samples']:8d} {d['bracket_valid']:8d} {d['global_in_bracket']:8d} "
+        lines.append(f"{law:30s} {d['samples']:8d} {d['bracket_valid']:8d} {d['global_in_bracket']:8d} "
                      f"{d['multiple_roots']:8d} {d['bracketed_is_global']:8d}")
         for cname, c in d.get("by_condition", {}).items():
-            lines.append(f"  {cname:20.20s} {c['samples']:8d} {c['bracket_valid']:8d} {c['global_in_bracket']:8d} "
+            lines.append(f"  {cname:28.28s} {c['samples']:8d} {c['bracket_valid']:8d} {c['global_in_bracket']:8d} "
                          f"{c['multiple_roots']:8d} {c['bracketed_is_global']:8d}")
     lines.append("valid: dV/du changes sign over the bounds; glob-in: global minimiser inside the bounds; "
                  ">1 root: more than one real root inside; br=glob: bracketed root is the global minimiser")

@@ -246,10 +246,13 @@ def test_lemma_mode_counts_and_counterexamples(tmp_path):
     pp = rep["laws"]["dual-pole-placement"]["by_condition"]
     assert pp["s1 < 0"]["bracket_valid"] == 0  # the ch. 6 bounds need s1 = p0 b1 + q0 > 0
     assert pp["s1 > 0"]["bracket_valid"] == pp["s1 > 0"]["samples"]
+    if "dual-ls (printed 5.18)" in rep["laws"]:  # the printed (5.18) erratum fails to bracket, the derived never
+        assert rep["laws"]["dual-ls (printed 5.18)"]["counterexamples"]["bracket-invalid"] > 0
+        assert rep["laws"]["dual-ls"]["counterexamples"]["bracket-invalid"] == 0
     out = tmp_path / "lemmas.json"
     assert main(["crosscheck", "--lemmas", "--samples", "500", "--seed", "1", "--out", str(out)]) == 0
     d = json.loads(out.read_text())
-    assert set(d["laws"]) == set(LAWS)
+    assert set(d["laws"]) >= set(LAWS)
 
 
 # ------------------------------------------------------------------ CLI
