@@ -121,10 +121,8 @@ Figs. 7.2-7.5), noise-free:
   |y*| at those steps (median 0).
 
 Events raised inside :meth:`update` (``change-detected``, ``row-dependent``,
-``window-singular``) are handed to the loop by the next ``shape_input`` call
-(the loop takes events from the controller and from ``shape_input``); they
-carry their own k. Events of the very last step of a run are therefore not
-recorded; :attr:`ErrorFreeEstimator.pending_events` holds them.
+``window-singular``) are returned with the update (``EstimatorUpdate.events``)
+and recorded by the closed loop at their step.
 """
 
 from __future__ import annotations
@@ -325,7 +323,6 @@ class ErrorFreeEstimator(Estimator):
         self.escalate = bool(escalate)
         self._live: ErrorFreeState | None = None
         self._pending_delta: tuple[int, np.ndarray] | None = None
-        self.pending_events: list[Event] = []
 
     # ------------------------------------------------------------- state
     def init(self, theta0) -> ErrorFreeState:
@@ -336,7 +333,6 @@ class ErrorFreeEstimator(Estimator):
                             windows=np.zeros(R, int))
         self._live = st
         self._pending_delta = None
-        self.pending_events = []
         return st
 
     def _excites(self, st: ErrorFreeState) -> np.ndarray:
@@ -407,10 +403,9 @@ class ErrorFreeEstimator(Estimator):
     def shape_input(self, ctx, u):
         """Choose u(k-1) = u_c(k-1) + delta(k-1) (7.25) so that the window stays independent.
 
-        Returns ``(u, events)``; the events include those raised by the
-        previous :meth:`update`.
+        Returns ``(u, events)``.
         """
-        events, self.pending_events = list(self.pending_events), []
+        events: list[Event] = []
         st = self._live
         u = np.broadcast_to(np.asarray(u, dtype=float), (ctx.R,)).copy()
         if st is None or st.theta_hat.shape != np.shape(ctx.theta_hat):
@@ -541,8 +536,7 @@ class ErrorFreeEstimator(Estimator):
         new = ErrorFreeState(theta_hat=th_new, rows=rows, ys=ys, count=count, identified=identified,
                              delta_sum=delta_sum, windows=windows)
         self._live = new
-        self.pending_events.extend(events)
-        return EstimatorUpdate(new, e, eta, K)
+        return EstimatorUpdate(new, e, eta, K, events)
 
     def config(self) -> dict:
         return {"name": self.name, "rtol": self.rtol, "change_tol": self.change_tol, "restart": self.restart,

@@ -10,7 +10,7 @@ and report the a posteriori error :math:`\\eta(k) = y(k) - h^T(k-1)\\hat\\theta(
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +34,8 @@ class EstimatorUpdate:
     e: np.ndarray
     eta: np.ndarray
     K: np.ndarray
+    #: events raised inside the update (recorded by the closed loop)
+    events: list = field(default_factory=list)
 
     @property
     def theta_hat(self) -> np.ndarray:

@@ -51,35 +51,49 @@ def _initial_history(values, R: int, H: int, field_name: str) -> np.ndarray:
 class PerRunNormal:
     """Per-run random streams behind the ``standard_normal`` call of a plant.
 
-    Run ``r`` draws only from its own generator ``rngs[r]``, so a run's noise
-    does not depend on which other runs share its batch (chunking a sweep
-    does not change results). Draws are made in blocks of ``block`` values per
-    run (numpy gives the same numbers in bulk as one at a time), so the cost
-    per step is one column read, not ``R`` generator calls.
+    Run ``r`` draws only from its own generator, so a run's noise does not
+    depend on which other runs share its batch (chunking a sweep does not
+    change results). Draws are made in blocks of ``block`` values per run
+    (numpy gives the same numbers in bulk as one at a time), so the cost per
+    step is one column read, not ``R`` generator calls. Generators given as
+    seeds are created at the first draw (a deterministic plant never pays
+    for them).
 
     Parameters
     ----------
-    rngs : sequence of numpy.random.Generator
+    rngs : sequence of numpy.random.Generator, optional
         One generator per run.
+    seeds : sequence of int, optional
+        Instead of ``rngs``: run ``r`` uses ``numpy.random.default_rng(seeds[r])``.
     block : int
         Values drawn per run at a time.
     """
 
-    def __init__(self, rngs, block: int = 256):
-        self.rngs = list(rngs)
-        for g in self.rngs:
-            if not isinstance(g, np.random.Generator):
-                raise ConfigError("rng", f"per-run rngs must be numpy Generators, got {type(g).__name__}")
+    def __init__(self, rngs=None, seeds=None, block: int = 1024):
+        if (rngs is None) == (seeds is None):
+            raise ValueError("give rngs or seeds")
+        if rngs is not None:
+            self.rngs = list(rngs)
+            for g in self.rngs:
+                if not isinstance(g, np.random.Generator):
+                    raise ConfigError("rng", f"per-run rngs must be numpy Generators, got {type(g).__name__}")
+            self.R = len(self.rngs)
+        else:
+            self.rngs = None
+            self.seeds = list(seeds)
+            self.R = len(self.seeds)
         self.block = int(block)
-        self._buf = np.empty((len(self.rngs), 0))
+        self._buf = np.empty((self.R, 0))
         self._pos = 0
 
     def standard_normal(self, size=None):
         """The next value of every run's stream: ``size`` must be the number of runs."""
-        R = len(self.rngs)
+        R = self.R
         if size not in (R, (R,)):
             raise ValueError(f"per-run rngs draw one value per run (size={R}), got size={size!r}")
         if self._pos >= self._buf.shape[1]:
+            if self.rngs is None:
+                self.rngs = [np.random.default_rng(s) for s in self.seeds]
             self._buf = np.empty((R, self.block))
             for r, g in enumerate(self.rngs):
                 g.standard_normal(out=self._buf[r])
@@ -93,7 +107,7 @@ class PerRunNormal:
         return loc + scale * self.standard_normal(size)
 
 
-def make_rng(rng=None, seed=None, runs: int = 1):
+def make_rng(rng=None, seed=None, runs: int = 1, block: int = 1024):
     """The randomness of a batch: one shared Generator, or one per run.
 
     Parameters
@@ -107,25 +121,26 @@ def make_rng(rng=None, seed=None, runs: int = 1):
         run ``r`` the generator ``default_rng(seed[r])``, so that run equals
         the single run simulated with ``seed=seed[r]``.
     runs : int
+    block : int
+        Values drawn per run at a time by :class:`PerRunNormal`.
     """
     if rng is None:
         if seed is not None and not isinstance(seed, (int, np.integer)) and np.ndim(seed) == 1:
             seeds = list(seed)
             if len(seeds) != runs:
                 raise ConfigError("seed", f"a list of seeds needs one per run ({runs}), got {len(seeds)}")
-            try:
-                rng = [np.random.default_rng(s) for s in seeds]
-            except (TypeError, ValueError) as exc:
-                raise ConfigError("seed", f"bad seed list: {exc}") from None
-        else:
-            try:
-                return np.random.default_rng(seed)
-            except (TypeError, ValueError) as exc:
-                raise ConfigError("seed", f"must be an integer or a list of integers, got {seed!r}") from None
+            for s in seeds:
+                if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+                    raise ConfigError("seed", f"seeds must be non-negative integers, got {s!r}")
+            return PerRunNormal(seeds=seeds, block=block)
+        try:
+            return np.random.default_rng(seed)
+        except (TypeError, ValueError):
+            raise ConfigError("seed", f"must be an integer or a list of integers, got {seed!r}") from None
     if isinstance(rng, (list, tuple)):
         if len(rng) != runs:
             raise ConfigError("rng", f"a list of generators needs one per run ({runs}), got {len(rng)}")
-        return PerRunNormal(rng)
+        return PerRunNormal(rngs=rng, block=block)
     return rng
 
 
@@ -195,7 +210,7 @@ def simulate(
     R = int(runs)
     if R < 1:
         raise ConfigError("runs", f"must be >= 1, got {runs}")
-    rng = make_rng(rng, seed, R)
+    rng = make_rng(rng, seed, R, block=min(steps, 1024))
     n, m, p = plant.n, plant.m, plant.p
     theta0 = np.asarray(theta0, dtype=float)
     if theta0.ndim == 1:
@@ -247,6 +262,12 @@ def simulate(
         u = np.asarray(u, dtype=float)
         u = np.broadcast_to(u, (R,)).copy() if u.shape != (R,) else u.copy()
         step_events = list(out.events) + list(shape_events) if (out.events or shape_events) else []
+        if out.stop is not None and np.any(active & np.asarray(out.stop, bool)):
+            # the law ends these runs before u(k-1) is applied: their series end at k - 1
+            ending = active & np.asarray(out.stop, bool)
+            stop_index[ending] = j
+            active = active & ~ending
+            all_active = False
 
         # Non-finite or diverging input: stop those runs before touching the plant.
         ok_u = np.abs(u) <= diverge_limit
@@ -293,6 +314,8 @@ def simulate(
         else:
             upd_mask = active & ~np.asarray(out.hold_estimate, bool)
         upd = estimator.update(state, h, y, active=upd_mask, k=k)
+        if upd.events:
+            step_events.extend(upd.events)
         fin = np.isfinite(upd.state.theta_hat).all(axis=1)
         if not fin.all() and np.any(active & ~fin):
             bad_th = active & ~fin

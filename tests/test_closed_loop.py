@@ -60,3 +60,22 @@ def test_random_configs_never_give_nan_without_event(n, m, seed, controller, est
         assert np.all(np.isfinite(res[key])), key
     if res.stopped:
         assert any(e.kind in ("diverged", "non-finite") for e in res.events)
+
+
+def test_stop_rule_ends_the_run_when_asked():
+    """Step viii) of Fig. 3.2: with stop_at_rule the run ends at the first y_p^2 < delta."""
+    cfg = {"plant": "eq3.8", "estimator": "rls", "controller": "dual-plant-model", "alpha": 0.1, "steps": 300,
+           "reference": "zero", "y_init": [1.0], "controller_options": {"delta": 1e-4}}
+    full = run_config(cfg).run(0)
+    hits = [e for e in full.events if e.kind == "stop-rule"]
+    stopped = run_config({**cfg, "controller_options": {"delta": 1e-4, "stop_at_rule": True}}).run(0)
+    assert hits, "the setting should reach the stop rule"
+    assert stopped.stopped and len(stopped["y"]) == hits[0].k - 1
+    np.testing.assert_array_equal(stopped["y"], full["y"][: hits[0].k - 1])
+
+
+def test_estimator_events_are_recorded_at_their_step():
+    res = run_config({"plant": "eq7.30", "estimator": "error-free", "controller": "one-step-ahead",
+                      "steps": 240}).run(0)
+    changes = [e for e in res.events if e.kind == "change-detected"]
+    assert changes and changes[0].k == 231

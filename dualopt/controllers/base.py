@@ -106,6 +106,9 @@ class ControlOutput:
     #: (R,) bool or None: runs whose estimate must be held this step,
     #: theta_hat(k) = theta_hat(k-1) (Remark 1 of ch. 6).
     hold_estimate: np.ndarray | None = None
+    #: (R,) bool or None: runs the law ends before this step is applied (a
+    #: stop rule such as step viii of Fig. 3.2); their series end at k - 1.
+    stop: np.ndarray | None = None
 
 
 class Controller:

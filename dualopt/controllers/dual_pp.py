@@ -127,8 +127,8 @@ class DualPlantModel(DualBase):
 
     lambda starts at 0 (step i). Step viii) (stop when
     :math:`y_p(k)^2 < \\delta`) is reported as one ``stop-rule`` event per run
-    and the ``stop_rule`` info series; the run itself goes on (the engine
-    decides). Named assumption: the rule is armed only after
+    and the ``stop_rule`` info series; with ``stop_at_rule=True`` the run
+    ends there (``ControlOutput.stop``), otherwise it goes on. Named assumption: the rule is armed only after
     :math:`y_p^2 \\ge \\delta` has been seen once (otherwise a zero initial
     state would stop at k = 1). ``model_init="plant"`` starts the model from
     the plant's initial regressor, ``"zero"`` from zeros.
@@ -143,8 +143,12 @@ class DualPlantModel(DualBase):
 
     def __init__(self, alpha=0.1, online_test: str = "prediction-error", eps: float = 1e-7,
                  y_limit: float = 20.0, delta: float = 1e-7, model_init: str = "plant",
-                 b1_min: float = 1e-6, b1_sign: float | None = None, schedule: str = "constant"):
+                 b1_min: float = 1e-6, b1_sign: float | None = None, schedule: str = "constant",
+                 stop_at_rule: bool = False):
         super().__init__(alpha=alpha, lam=0.0, schedule=schedule, b1_min=b1_min, b1_sign=b1_sign)
+        if not isinstance(stop_at_rule, bool):
+            raise ConfigError("stop_at_rule", f"must be true or false, got {stop_at_rule!r}")
+        self.stop_at_rule = stop_at_rule
         if not callable(self.weights.alpha) and self.weights.alpha <= 0:
             raise ConfigError("alpha", "must be > 0 for dual-plant-model (lambda = 0 makes (3.4) singular "
                                        "at alpha = 0)")
@@ -162,7 +166,7 @@ class DualPlantModel(DualBase):
     def config(self):
         return {"name": self.name, **self.weights.config(), "online_test": self.online_test, "eps": self.eps,
                 "y_limit": self.y_limit, "delta": self.delta, "model_init": self.model_init,
-                "b1_min": self.b1_min, "b1_sign": self.b1_sign}
+                "b1_min": self.b1_min, "b1_sign": self.b1_sign, "stop_at_rule": self.stop_at_rule}
 
     def reset(self, R, n, m):
         super().reset(R, n, m)
@@ -184,6 +188,7 @@ class DualPlantModel(DualBase):
             self._init_state(ctx)
         st = self._state
         events: list[Event] = []
+        hit_now = np.zeros(ctx.R, bool)
         y_p = ctx.y_hist[:, 0]  # y_p(k-1), just measured
         # Step iv): on-line test on the outputs just measured (lambda for this step).
         if st["y_m_last"] is not None:
@@ -204,6 +209,7 @@ class DualPlantModel(DualBase):
                                     "(step viii of Fig. 3.2: the thesis ends the process here)",
                                     {"y_p": float(y_p[r]), "delta": self.delta}))
             st["stopped"] |= hit
+            hit_now = hit
         lam = st["lam"].copy()
         alpha, _, wev = self.weights.evaluate(ctx, law=self.name)
         events += wev
@@ -236,4 +242,4 @@ class DualPlantModel(DualBase):
         info = {"alpha": alpha, "lam": lam, "u_m": u_m, "y_m": y_m_new, "u_c": u_w, "u_l": np.full(R, np.nan),
                 "solver_status": status, "iterations": np.zeros(R), "stop_rule": st["stopped"].astype(float)}
         self.last_problem = None  # closed form (3.6): two inputs, no scalar problem
-        return ControlOutput(u=u_p, info=info, events=events)
+        return ControlOutput(u=u_p, info=info, events=events, stop=hit_now if self.stop_at_rule else None)
