@@ -37,6 +37,35 @@ def _finite_vector(value, field_name: str, min_len: int = 1) -> np.ndarray:
     return arr
 
 
+@dataclass(frozen=True)
+class StepDisturbance:
+    """Step load disturbance d(k) = ``step`` for k >= ``from_k`` (0 before).
+
+    Configuration form (plant_options, TOML/JSON): ``{"step": 0.5, "from_k": 200}``.
+    """
+
+    step: float
+    from_k: int
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StepDisturbance":
+        if set(d) != {"step", "from_k"}:
+            raise ConfigError("disturbance", f"a step disturbance is {{step = <number>, from_k = <int>}}, got {d!r}")
+        try:
+            step, from_k = float(d["step"]), int(d["from_k"])
+        except (TypeError, ValueError):
+            raise ConfigError("disturbance", f"step must be a number and from_k an integer, got {d!r}") from None
+        if not np.isfinite(step):
+            raise ConfigError("disturbance.step", "must be finite")
+        return cls(step, from_k)
+
+    def __call__(self, k: int) -> float:
+        return self.step if k >= self.from_k else 0.0
+
+    def to_dict(self) -> dict:
+        return {"step": self.step, "from_k": self.from_k}
+
+
 @dataclass
 class DARMAPlant:
     """The DARMA plant (3.2) with optional parameter schedule, disturbance, noise.
@@ -53,9 +82,10 @@ class DARMAPlant:
         ``[(231, [1.1], [0.8])]`` ("k > 230").
     noise_std : float
         Standard deviation of the equation noise w(k) (0 = deterministic).
-    disturbance : float or callable
-        Load disturbance d(k): a constant, or a function of the integer k
-        (vectorised over arrays of k is not required).
+    disturbance : float, callable or dict
+        Load disturbance d(k): a constant, a function of the integer k
+        (vectorised over arrays of k is not required), or a step
+        ``{"step": d, "from_k": k0}`` (:class:`StepDisturbance`).
     name : str
         Catalogue name, for the result's config.
     """
@@ -91,6 +121,8 @@ class DARMAPlant:
             raise ConfigError("noise_std", f"must be a number, got {self.noise_std!r}") from None
         if not np.isfinite(self.noise_std) or self.noise_std < 0:
             raise ConfigError("noise_std", f"must be finite and >= 0, got {self.noise_std}")
+        if isinstance(self.disturbance, dict):
+            self.disturbance = StepDisturbance.from_dict(self.disturbance)
         if not callable(self.disturbance):
             try:
                 d = float(self.disturbance)
@@ -163,7 +195,8 @@ class DARMAPlant:
             "b": self.b.tolist(),
             "schedule": self.schedule,
             "noise_std": self.noise_std,
-            "disturbance": "callable" if callable(self.disturbance) else self.disturbance,
+            "disturbance": (self.disturbance.to_dict() if isinstance(self.disturbance, StepDisturbance)
+                            else "callable" if callable(self.disturbance) else self.disturbance),
         }
 
 
