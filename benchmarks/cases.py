@@ -40,6 +40,11 @@ reproduce-all
     target < 30 s).
 sweep-throughput
     ``run_sweep`` in process on a small alpha x lam x seed grid (runs/s).
+numba-prototype, numba-prototype-single
+    Only when numba is importable (it is not a dependency): the compiled
+    transcription in ``benchmarks/numba_prototype.py`` of the same batch and
+    of one run, with its largest difference from the numpy engine; shows what
+    a compiled loop would gain.
 """
 
 from __future__ import annotations
@@ -257,6 +262,43 @@ def case_sweep(p, log):
                                                                            "chunk_size": sw.chunk_size})]
 
 
+def case_numba(p, log, batch_us, single_us):
+    import importlib.util
+
+    if importlib.util.find_spec("numba") is None:
+        log("  numba-prototype: skipped (numba not installed)")
+        return []
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import numba_prototype as nbp
+    from dualopt.simulate import RunConfig, simulate
+
+    out = []
+    for R, N, name, ref_us, ref_name in ((p["batch_runs"], p["batch_steps"], "numba-prototype", batch_us,
+                                          "closed-loop-batch-metrics"),
+                                         (1, p["single_steps"], "numba-prototype-single", single_us,
+                                          "closed-loop-single")):
+        th0 = _random_theta0(R)
+        cfg = dict(BASE, steps=N, runs=R, noise_std=0.02, seed=list(range(R)))
+        plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
+        noise = np.stack([np.random.default_rng(s).standard_normal(N) for s in range(R)])
+        ref = np.where((np.arange(1, N + 1) // 50) % 2 == 0, 1.0, -1.0)
+        yi = np.zeros((R, 1))
+        nbp.simulate_numba(plant.theta, th0[:1], yi[:1], ref, noise[:1], 0.02, 0.1, 1.0, plant.n, plant.m)
+        t, (y, u, th, stop, fb) = timed(lambda: nbp.simulate_numba(plant.theta, th0, yi, ref, noise, 0.02, 0.1,
+                                                                   1.0, plant.n, plant.m), repeat=p["repeat"])
+        us = t / (R * N) * 1e6
+        check_R = min(R, 200)
+        kw["theta0"], kw["runs"], kw["seed"] = th0[:check_R], check_R, list(range(check_R))
+        b = simulate(plant, est, ctrl, **kw, record=("y", "u"))
+        diff = float(max(np.max(np.abs(y[:check_R] - b.series["y"])), np.max(np.abs(u[:check_R] - b.series["u"]))))
+        log(f"  {name}: {us:.3f} us/run-step, max |numba - engine| = {diff:.2g}")
+        out.append(CaseResult(name, R, N, t, us, reference=ref_name, ratio=ref_us / us,
+                              notes={"numba": __import__("numba").__version__, "threads": 1,
+                                     "max_abs_diff_vs_engine": diff, "fallbacks": int(fb.sum()),
+                                     "what": "measurement only; not used by dualopt"}))
+    return out
+
+
 def run_all(quick: bool = False, log=print) -> list:
     """Every case, in order; returns the list of :class:`dualopt.bench.CaseResult`."""
     p = QUICK if quick else FULL
@@ -267,6 +309,9 @@ def run_all(quick: bool = False, log=print) -> list:
     out += case_dual_solve(p, log)
     log("batch == single")
     out += case_equality(p, log)
+    if not quick:
+        by = {r.case: r.per_unit_us for r in out}
+        out += case_numba(p, log, by["closed-loop-batch-metrics"], by["closed-loop-single"])
     if p["sweep"]:
         out += case_sweep(p, log)
     if p["reproduce"]:
