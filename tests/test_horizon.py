@@ -189,3 +189,30 @@ def test_bad_options_rejected():
         run_config(dict(plant="eq3.37", controller="dual-horizon", steps=5,
                         controller_options={"horizon": 2, "estimator_kind": "ls"}))
     assert "estimator" in str(exc.value)
+
+
+def test_casadi_derivatives_match_sympy_two_step_projection():
+    """N = 2, projection, n = m = 2: casadi's V, gradient and Hessian equal the sympy derivation (derive/horizon.py)."""
+    import sympy
+
+    from derive import horizon as dh
+
+    mod = dh.derive_dual_horizon()
+    fns = {f.name: sympy.lambdify(f.args, list(f.exprs), "numpy") for f in mod.funcs}
+    rng = np.random.default_rng(17)
+    nlp = get_nlp(2, "projection", 2, 2)
+    for _ in range(25):
+        a1, a2, b1, b2 = rng.normal(size=4)
+        y1, y2, up = rng.normal(scale=1.5, size=3)
+        yr = rng.normal(size=2)
+        alpha, lam = rng.uniform(0.0, 0.5), rng.uniform(0.0, 5.0)
+        U = rng.normal(scale=2.0, size=2)
+        par = nlp.params(np.array([[a1, a2, b1, b2]]), np.array([[y1, y2, up]]), yr[None, :],
+                         np.array([alpha]), np.array([lam]))[:, 0]
+        args = (U[0], U[1], b1, b2, a1, a1 * y1 + a2 * y2 + b2 * up, yr[0], yr[1], a2 * y1, y1**2, alpha, lam,
+                1 + y1**2 + y2**2 + up**2)  # u1, u2, b1, b2, a1, Cz, y_ref1, y_ref2, w2, S2, alpha, lam, M
+        assert float(nlp.cost(U, par)) == pytest.approx(float(fns["cost2"](*args)[0]), rel=1e-12, abs=1e-12)
+        g = np.asarray(nlp.grad(U, par)).ravel()
+        assert np.allclose(g, np.array(fns["grad2"](*args), float), rtol=1e-10, atol=1e-10)
+        H11, H12, H22 = np.array(fns["hess2"](*args), float)
+        assert np.allclose(np.asarray(nlp.hess(U, par)), [[H11, H12], [H12, H22]], rtol=1e-10, atol=1e-10)
