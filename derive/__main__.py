@@ -22,6 +22,21 @@ SUBCOMMANDS: dict[
 ] = {}
 
 
+def _ledger_configure(p: argparse.ArgumentParser) -> None:
+    from . import ledger
+
+    ledger.configure(p)
+
+
+def _ledger_run(args: argparse.Namespace) -> int:
+    from . import ledger
+
+    return ledger.main(args)
+
+
+SUBCOMMANDS["ledger"] = (_ledger_configure, _ledger_run)  # issue 9: the equation ledger
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m derive", description=__doc__.split("\n")[0])
     g = p.add_mutually_exclusive_group()

@@ -1,0 +1,292 @@
+"""The equation ledger: schema, loader, check runner and ``derive/ERRATA.md`` renderer.
+
+``derive/ledger.toml`` holds one table per numbered equation of chapters 2-7 of
+He (1989) (``[eq."2.6'"]``, ``[eq."5.6b"]``, ...) plus a few unnumbered claims
+(Lemma 1 of chapter 4, Note 1 and Theorem 7.1 of chapter 7, ...), marked
+``unnumbered = true``.  Fields:
+
+``section``, ``meaning``
+    where the equation is and what it says, in one line;
+``kind``
+    ``definition`` | ``derived`` | ``claim`` | ``setup``;
+``printed``
+    the printed form, a sympy expression string parsed with
+    :func:`derive.ledger_printed.parse` (required for ``derived``; for vector,
+    polynomial or matrix equations a scalar transcription, see that module);
+``derivation``
+    where the derived side comes from (``module:function`` in ``derive``);
+``check``
+    the executable check, ``name`` or ``name:arg`` of
+    :data:`derive.ledger_checks.CHECKS` (required unless not-checkable);
+``method``
+    ``symbolic`` | ``numeric`` | ``property`` | ``experiment`` | ``none``;
+``status``
+    ``verified`` | ``erratum`` | ``fails`` | ``not-checkable``;
+``corrected``
+    the corrected form (required for ``erratum``);
+``condition``
+    for ``fails``: the condition under which the claim holds, where found;
+``reason``
+    for ``not-checkable``: why;
+``implemented_in``
+    ``module:function`` in dualopt, or ``not used``.
+
+``python -m derive ledger`` runs every check, compares its computed status
+with the recorded one and writes ``derive/ERRATA.md``; it exits 1 if any
+computed status differs from the ledger.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .ledger_checks import Result, run_check
+from .ledger_printed import parse
+
+__all__ = ["Entry", "load", "validate", "expected_ids", "run_all", "render", "main"]
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+LEDGER = HERE / "ledger.toml"
+ERRATA = HERE / "ERRATA.md"
+#: the thesis, relative to the repository root
+THESIS_REL = Path("..") / "shared" / "thesis.md"
+
+KINDS = ("definition", "derived", "claim", "setup")
+STATUSES = ("verified", "erratum", "fails", "not-checkable")
+METHODS = ("symbolic", "numeric", "property", "experiment", "none")
+REQUIRED = ("section", "meaning", "kind", "status", "method", "implemented_in")
+
+#: An equation tag in thesis.md: ``(N.M[letter][']``) right after ``\dots``, ``...``,
+#: ``\quad``/``\qquad`` or a ``$`` (end of a display or inline formula).  Plain
+#: references in running text ("see (4.10)") are not preceded by these.
+TAG_RE = re.compile(r"(?:\\dots|\.\.\.|\\quad|\\qquad|\$)\s*\((\d\.\d+[a-z]?'?)\)")
+
+
+@dataclass
+class Entry:
+    id: str
+    data: dict
+    result: Result | None = field(default=None)
+
+    def __getitem__(self, k):
+        return self.data[k]
+
+    def get(self, k, default=None):
+        return self.data.get(k, default)
+
+
+def sort_key(eid: str):
+    m = re.match(r"(\d)\.(\d+)([a-z]?)('?)$", eid)
+    if m:
+        return (int(m.group(1)), int(m.group(2)), m.group(3), m.group(4), "")
+    m = re.search(r"\((\d)\.(\d+)", eid)
+    c, n = (int(m.group(1)), int(m.group(2))) if m else (9, 0)
+    return (c, n, "~", "", eid)
+
+
+def load(path: Path = LEDGER) -> list[Entry]:
+    with open(path, "rb") as f:
+        data = tomllib.load(f)
+    return sorted((Entry(k, v) for k, v in data["eq"].items()), key=lambda e: sort_key(e.id))
+
+
+def expected_ids(thesis: Path) -> list[str]:
+    """Every equation tag of chapters 2-7 (from "Chapter Two" to "Chapter 8")."""
+    t = thesis.read_text(encoding="utf-8")
+    start = t.index("Chapter Two\n")
+    end = t.index("Chapter 8\n\nSummary")
+    return sorted(set(TAG_RE.findall(t[start:end])), key=sort_key)
+
+
+def validate(entries: list[Entry]) -> list[str]:
+    """Schema problems (empty list if none)."""
+    errs = []
+    seen = set()
+    for e in entries:
+        d = e.data
+        if e.id in seen:
+            errs.append(f"{e.id}: duplicate id")
+        seen.add(e.id)
+        for k in REQUIRED:
+            if not isinstance(d.get(k), str) or not d.get(k):
+                errs.append(f"{e.id}: missing {k}")
+        if d.get("kind") not in KINDS:
+            errs.append(f"{e.id}: bad kind {d.get('kind')!r}")
+        st = d.get("status")
+        if st not in STATUSES:
+            errs.append(f"{e.id}: bad status {st!r}")
+        if d.get("method") not in METHODS:
+            errs.append(f"{e.id}: bad method {d.get('method')!r}")
+        if st == "not-checkable":
+            if not d.get("reason"):
+                errs.append(f"{e.id}: not-checkable without a reason")
+        elif not d.get("check"):
+            errs.append(f"{e.id}: {st} without a check")
+        if d.get("kind") == "derived":
+            for k in ("printed", "derivation"):
+                if not d.get(k):
+                    errs.append(f"{e.id}: derived without {k}")
+        if d.get("kind") == "claim" and st != "not-checkable" and not d.get("sampling"):
+            errs.append(f"{e.id}: claim without sampling")
+        if st == "erratum" and not d.get("corrected"):
+            errs.append(f"{e.id}: erratum without corrected form")
+        if d.get("printed"):
+            try:
+                parse(d["printed"])
+            except Exception as exc:  # noqa: BLE001
+                errs.append(f"{e.id}: printed does not parse: {exc}")
+        impl = d.get("implemented_in", "")
+        if impl != "not used" and not re.match(r"^[\w.]+:[\w.]+(, [\w.]+:[\w.]+)*$", impl):
+            errs.append(f"{e.id}: implemented_in must be 'module:function' or 'not used': {impl!r}")
+    return errs
+
+
+def run_entry(e: Entry) -> Result:
+    if e["status"] == "not-checkable" and not e.get("check"):
+        return Result("not-checkable", e["reason"])
+    return run_check(e["check"])
+
+
+def run_all(entries: list[Entry] | None = None) -> list[Entry]:
+    entries = load() if entries is None else entries
+    for e in entries:
+        e.result = run_entry(e)
+    return entries
+
+
+def _esc(s) -> str:
+    return str(s).replace("|", "\\|").replace("\n", " ")
+
+
+def render(entries: list[Entry]) -> str:
+    kinds = {k: 0 for k in KINDS}
+    stats = {s: 0 for s in STATUSES}
+    table = {(k, s): 0 for k in KINDS for s in STATUSES}
+    for e in entries:
+        kinds[e["kind"]] += 1
+        stats[e["status"]] += 1
+        table[(e["kind"], e["status"])] += 1
+    mism = [e for e in entries if e.result is not None and e.result.status != e["status"]]
+    L = [
+        "<!-- Generated by `python -m derive ledger` from derive/ledger.toml -- DO NOT EDIT. -->",
+        "# Equation ledger and errata: He (1989), chapters 2-7",
+        "",
+        "Every numbered equation of chapters 2-7 (ids as printed), classified and",
+        "checked by an executable check in `derive/ledger_checks.py` (symbolic",
+        "identity, numeric identity at seeded random points, property test or small",
+        "experiment).  Derived forms come from `derive/topics.py` (and",
+        "`derive/errata.py`), printed forms from `derive/printed.py` and the `printed`",
+        "fields of `derive/ledger.toml`.  The code in `dualopt/` implements the derived",
+        "(corrected) forms.  Unnumbered claims checked as well are listed with",
+        "descriptive ids.",
+        "",
+        f"{len(entries)} entries ({sum(1 for e in entries if not e.get('unnumbered'))} numbered "
+        f"equations).  Computed status differs from the recorded one for {len(mism)} entries"
+        + (": " + ", ".join(e.id for e in mism) if mism else "") + ".",
+        "",
+        "## Counts",
+        "",
+        "| kind \\ status | " + " | ".join(STATUSES) + " | total |",
+        "|---|" + "---|" * (len(STATUSES) + 1),
+    ]
+    for k in KINDS:
+        L.append(f"| {k} | " + " | ".join(str(table[(k, s)]) for s in STATUSES) + f" | {kinds[k]} |")
+    L.append("| total | " + " | ".join(str(stats[s]) for s in STATUSES) + f" | {len(entries)} |")
+
+    def block(e: Entry, label: str):
+        r = e.result
+        out = [f"### ({e.id}) {e['meaning']}", "",
+               f"- section {e['section']}, kind {e['kind']}, status **{e['status']}**; check "
+               f"`{e.get('check', '')}` ({e['method']})"]
+        if e.get("printed"):
+            out.append(f"- printed: `{e['printed']}`")
+        if e.get("corrected"):
+            out.append(f"- corrected: {e['corrected']}")
+        if e.get("condition"):
+            out.append(f"- holds when: {e['condition']}")
+        if r is not None and r.input:
+            out.append(f"- {label}: {r.input}")
+            out.append(f"  - printed / claimed: {r.printed_value}")
+            out.append(f"  - derived / actual: {r.derived_value}")
+        if r is not None:
+            out.append(f"- check result: {r.detail}")
+        if e.get("note"):
+            out.append(f"- note: {e['note']}")
+        out.append(f"- implemented in: {e['implemented_in']}")
+        out.append("")
+        return out
+
+    L += ["", "## Errata (printed formula differs from the derivation)", ""]
+    for e in entries:
+        if e["status"] == "erratum":
+            L += block(e, "input")
+    L += ["## Failing claims (do not hold as stated)", ""]
+    for e in entries:
+        if e["status"] == "fails":
+            L += block(e, "counterexample")
+    L += ["## Not checkable", ""]
+    for e in entries:
+        if e["status"] == "not-checkable":
+            L.append(f"- ({e.id}) {e['meaning']}: {e['reason']}")
+    L += ["", "## Full table", "",
+          "| id | section | kind | status | meaning | check | implemented in |",
+          "|---|---|---|---|---|---|---|"]
+    for e in entries:
+        L.append(f"| {_esc(e.id)} | {_esc(e['section'])} | {e['kind']} | {e['status']} | {_esc(e['meaning'])} | "
+                 f"`{_esc(e.get('check', '') or '-')}` | {_esc(e['implemented_in'])} |")
+    return "\n".join(L) + "\n"
+
+
+def write(out: Path = ERRATA) -> tuple[str, list[Entry]]:
+    entries = run_all()
+    text = render(entries)
+    out.write_text(text, encoding="utf-8")
+    return text, entries
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.description = "Run every check of derive/ledger.toml and write derive/ERRATA.md."
+    p.add_argument("--out", type=Path, default=ERRATA, help="where to write (default derive/ERRATA.md)")
+    p.add_argument("--only", default=None, help="comma-separated ids: run only these (no file written)")
+
+
+def main(args: argparse.Namespace) -> int:
+    entries = load()
+    errs = validate(entries)
+    if errs:
+        print("\n".join(errs), file=sys.stderr)
+        return 1
+    if args.only:
+        want = set(args.only.split(","))
+        bad = 0
+        for e in entries:
+            if e.id in want:
+                r = run_entry(e)
+                flag = "ok" if r.status == e["status"] else f"MISMATCH (ledger: {e['status']})"
+                print(f"({e.id}) {r.status} {flag}: {r.detail}")
+                bad += r.status != e["status"]
+        return 1 if bad else 0
+    entries = run_all(entries)
+    text = render(entries)
+    args.out.write_text(text, encoding="utf-8")
+    mism = [e for e in entries if e.result.status != e["status"]]
+    for e in mism:
+        print(f"({e.id}) computed {e.result.status}, ledger says {e['status']}: {e.result.detail}",
+              file=sys.stderr)
+    counts = {s: sum(e["status"] == s for e in entries) for s in STATUSES}
+    try:
+        shown = args.out.resolve().relative_to(ROOT)
+    except ValueError:
+        shown = args.out
+    print(f"wrote {shown} ({len(entries)} entries: "
+          + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
+    return 1 if mism else 0
