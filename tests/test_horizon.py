@@ -216,3 +216,17 @@ def test_casadi_derivatives_match_sympy_two_step_projection():
         assert np.allclose(g, np.array(fns["grad2"](*args), float), rtol=1e-10, atol=1e-10)
         H11, H12, H22 = np.array(fns["hess2"](*args), float)
         assert np.allclose(np.asarray(nlp.hess(U, par)), [[H11, H12], [H12, H22]], rtol=1e-10, atol=1e-10)
+
+
+def test_horizon_experiment_entries_run_small(tmp_path):
+    """The registered N-comparison entries run (short), judge from the data and write JSON + PNG."""
+    import dualopt.experiments.extensions  # noqa: F401  (registers the ext-* entries)
+    from dualopt.experiments.base import write_outcome
+    from dualopt.registry import EXPERIMENTS
+
+    o = EXPERIMENTS["ext-horizon-eq6.36-gain"].run(steps=30, horizons=[1, 2])
+    assert set(o.runs) == {"N=1", "N=2"} and o.verdict.checks
+    assert o.data["metrics"]["N=2"]["min_improvement"] >= -1e-12
+    assert "| eq6.36 | 2 |" in o.data["report"]
+    j, png = write_outcome(o, tmp_path)
+    assert j.exists() and png.read_bytes()[:4] == b"\x89PNG"

@@ -290,7 +290,7 @@ def horizon_metrics(res) -> dict:
             "improved_steps": float(np.mean(s["improvement"] > 1e-12)) if "improvement" in s else float("nan"),
             "min_improvement": float(np.nanmin(s["improvement"])) if "improvement" in s else float("nan"),
             "fallbacks": int(np.nansum(s["fallback"])) if "fallback" in s else 0,
-            "stopped_at": int(res.stop_index) if np.ndim(res.stop_index) == 0 else int(np.asarray(res.stop_index)[0])}
+            "steps_run": int(np.size(s["y"]))}
 
 
 def horizon_table(metrics: dict[str, dict], plant: str) -> str:
