@@ -43,6 +43,16 @@ workers, and every run has its own random stream ``default_rng(seed)``
 ``dualopt simulate --seed SEED`` (with the row's values) gives, and the
 table is identical, bit for bit, across executors.
 
+Executors
+---------
+``inprocess`` (default) runs the chunks one after the other; ``processes``
+uses a ``concurrent.futures.ProcessPoolExecutor`` (``--workers``, default
+the number of cores); ``dask`` submits one task per chunk to the
+dask.distributed scheduler at ``--scheduler tcp://HOST:PORT`` (its workers
+need ``dualopt`` installed, same version), or to a local cluster of
+``--workers`` processes when no scheduler is given. Results come back to
+this process, which writes the chunk files.
+
 Resuming
 --------
 Each finished chunk is written to ``DIR/chunks/chunk-NNNNNN.csv`` (atomically)
@@ -382,10 +392,6 @@ def _check_run(cfg: dict) -> None:
 
 
 # ------------------------------------------------------------------ planning
-def _group_key(cfg: dict, batch: tuple) -> str:
-    return json.dumps({k: v for k, v in cfg.items() if k not in batch}, sort_keys=True, default=str)
-
-
 def _weights_batchable(cfg: dict) -> bool:
     """Whether alpha/lam can be per-run arrays for this controller (constant schedule, accepts callables)."""
     from dualopt.simulate import RunConfig
@@ -409,19 +415,23 @@ def plan(sw: Sweep) -> list[dict]:
     Returns a list of ``{"config": group RunConfig dict, "weights": bool,
     "chunks": [[run, ...], ...]}``.
     """
-    groups: dict[str, dict] = {}
-    batch_ok: dict[str, bool] = {}
+    groups: dict[tuple, dict] = {}
+    batch_ok: dict[tuple, bool] = {}
+    # The base is shared: rows differ only in their grid values, so keys are built from those.
+    fixed = [k for k in sw.grid if k.partition(".")[0] not in BATCHABLE + WEIGHTS]
+    weights = [k for k in sw.grid if k in WEIGHTS]
     for i, values in sw.rows():
-        cfg = _row_config(sw.base, values)
-        k0 = _group_key(cfg, BATCHABLE + WEIGHTS)
-        if k0 not in batch_ok:
-            batch_ok[k0] = sw.batch_weights and _weights_batchable(cfg)
-        batch = BATCHABLE + WEIGHTS if batch_ok[k0] else BATCHABLE
-        key = _group_key(cfg, batch)
+        k0 = tuple(json.dumps(values[k], sort_keys=True, default=str) for k in fixed)
+        ok = batch_ok.get(k0)
+        if ok is None:
+            ok = batch_ok[k0] = sw.batch_weights and _weights_batchable(_row_config(sw.base, values))
+        key = k0 if ok else k0 + tuple(json.dumps(values[k]) for k in weights)
         g = groups.get(key)
         if g is None:
-            g = groups[key] = {"config": {k: v for k, v in cfg.items() if k not in batch},
-                               "weights": batch_ok[k0], "runs": []}
+            batch = BATCHABLE + WEIGHTS if ok else BATCHABLE
+            cfg = _row_config(sw.base, values)
+            g = groups[key] = {"config": {k: v for k, v in cfg.items() if k not in batch}, "weights": ok,
+                               "runs": []}
         g["runs"].append(i)
     out = []
     for g in groups.values():
