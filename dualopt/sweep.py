@@ -590,7 +590,7 @@ def _iter_results(todo: list[dict], executor: str, scheduler: str | None, worker
         cluster = None
         if scheduler:
             try:
-                client = Client(scheduler, timeout=30)
+                client = Client(scheduler, timeout=10)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ConfigError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
         else:
