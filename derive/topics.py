@@ -337,6 +337,7 @@ def derive_dual_gain() -> Module:
     Vc = (b1 * u + free_err) ** 2
     V = Vc + alpha * u**2 + lam * Kinv  # (3.14) with V_1 of (3.35)
     dV = diff(V, u)
+    d2V = diff(V, u, 2)
     quint = poly_coeffs(dV * hh**2 / 2, 5)
     args = (b1, free_err, alpha, lam, M)
     uargs = (u,) + args
@@ -364,6 +365,13 @@ def derive_dual_gain() -> Module:
                 "Exact derivative dV/du of the correction-gain cost.", "(3.35)",
                 (f"\\frac{{dV}}{{du}} = {L(dV)}",),
                 returns=(("dV", "dV/du."),),
+            ),
+            Func(
+                "d2cost", uargs, "scalar", (d2V,),
+                "Second derivative d2V/du2 of the correction-gain cost.", "(3.35)",
+                (f"\\frac{{d^2V}}{{du^2}} = {L(d2V)}",),
+                notes="Singular at h'h = 0 like the cost (z = 0 and u = 0).",
+                returns=(("d2V", "d2V/du2."),),
             ),
             Func(
                 "quintic", args, "poly", quint,
@@ -522,6 +530,7 @@ def derive_dual_pole_placement() -> Module:
     V = (s1 + alpha) * u**2 / 2 + s0 * u + lam / (2 * D)  # antiderivative of (6.4')
     assert cancel(diff(V, u) - stat) == 0
     dV = diff(V, u)
+    d2V = diff(V, u, 2)  # derivative of (6.4')
     quint = poly_coeffs(dV * D**2, 5)  # (6.8)
     u_c = unique_linear_root(s1 * u + s0)  # (6.13), (6.14)
     u_l = learning_bound(u_c)  # (6.16)-(6.19)
@@ -562,6 +571,12 @@ def derive_dual_pole_placement() -> Module:
                 "Exact derivative dV/du (equals stationarity).", "(6.4')",
                 (f"\\frac{{dV}}{{du}} = {L(dV)}",),
                 returns=(("dV", "dV/du."),),
+            ),
+            Func(
+                "d2cost", uargs, "scalar", (d2V,),
+                "Second derivative d2V/du2 (derivative of the stationarity function).", "(6.4')",
+                (f"\\frac{{d^2V}}{{du^2}} = {L(d2V)}",),
+                returns=(("d2V", "d2V/du2."),),
             ),
             Func(
                 "quintic", args, "poly", quint,

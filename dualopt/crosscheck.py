@@ -9,14 +9,14 @@ casadi/IPOPT on V(u), OSQP and cvxpy on the quadratic-program variants), then
 tabulates the comparison. ``dualopt crosscheck --lemmas`` runs the lemma
 cross-check of :mod:`dualopt.crosscheck_lemmas` instead.
 
-How a step's problem is obtained: the dual and closed-form laws of
-:mod:`dualopt.controllers.dual` keep it in ``controller.last_problem`` (read
-after each ``control`` call by :class:`CrossCheckController`, which wraps the
-controller without changing it). The certainty-equivalence laws of
-:mod:`dualopt.controllers.certainty` (``str``, ``one-step-ahead``,
-``cautious``) expose none; their quadratic costs are rebuilt from the
-StepContext with the generated QP forms ``weighted_one_step_quadratic``
-(3.7)/(3.41) and ``cautious_quadratic`` (5.3) (:func:`ce_problem`).
+How a step's problem is obtained: every law keeps it in
+``controller.last_problem`` (read after each ``control`` call by
+:class:`CrossCheckController`, which wraps the controller without changing
+it): the dual and closed-form laws of :mod:`dualopt.controllers.dual` and the
+certainty-equivalence laws of :mod:`dualopt.controllers.certainty` (``str``,
+``one-step-ahead``, ``cautious``: their quadratics (3.7)/(3.41), (3.12), (5.3)
+built with :func:`dualopt.problem.quadratic_problem`, as for the closed-form
+dual laws). The problem carries the law's input bound ``u_max``.
 
 Agreement (stated in every table): a solver agrees with the project at a step
 when it reports success and
@@ -41,7 +41,7 @@ from collections import Counter
 
 import numpy as np
 
-from dualopt.controllers.base import ControlOutput, Controller, StepContext, b1_guard, ls_terms, prediction_terms
+from dualopt.controllers.base import ControlOutput, Controller, StepContext
 from dualopt.crosscheck_solvers import (
     Outcome,
     cvxpy_full_dual,
@@ -49,7 +49,7 @@ from dualopt.crosscheck_solvers import (
     quadratic_form,
 )
 from dualopt.errors import ConfigError
-from dualopt.problem import StepProblem
+from dualopt.problem import StepProblem, quadratic_problem  # noqa: F401  (re-exported for the cross-check API)
 from dualopt.result import _jsonable
 
 TOL_U = {"bracket": 1e-9, "global-roots": 1e-9, "ipopt": 1e-6, "osqp": 1e-5, "cvxpy": 1e-5}
@@ -57,58 +57,16 @@ TOL_V = 1e-9
 
 
 # ------------------------------------------------------------------ problems of the CE laws
-def quadratic_problem(law: str, k: int, q2, q1, q0, u, meta=None, u_max=None) -> StepProblem:
-    """A StepProblem for :math:`V = q_2u^2 + q_1u + q_0` (``dualopt.problem:quadratic_cost``).
-
-    The "quintic" is dV/du = 2 q2 u + q1 padded with leading zeros, the
-    "bounds" are the applied u (a closed-form law has no bracket).
-    """
-    q2, q1, q0, u = (np.broadcast_to(np.asarray(x, float), np.shape(u)).copy() for x in (q2, q1, q0, u))
-    R = q2.shape[0]
-    zeros = np.zeros(R)
-    p = StepProblem(law=law, cost_ref="dualopt.problem:quadratic_cost", dcost_ref="dualopt.problem:quadratic_dcost",
-                    d2cost_ref="dualopt.problem:quadratic_d2cost", param_names=("q2", "q1", "q0"),
-                    params={"q2": q2, "q1": q1, "q0": q0},
-                    quintic=np.stack([zeros, zeros, zeros, zeros, 2 * q2, q1], axis=1), bounds=(u, u),
-                    bound_names=("closed_form", "closed_form"), k=k, u_max=u_max, meta=dict(meta or {}))
-    p.u = u.copy()
-    p.status = np.zeros(R, np.int8)
-    return p
-
-
 def ce_problem(controller: Controller, ctx: StepContext, out: ControlOutput) -> StepProblem | None:
-    """The QP of a certainty-equivalence law at this step, or None if it has none.
+    """The step's problem of a law (its ``last_problem``), or None if it exposes none.
 
-    ``str``: (3.7)/(3.41) with the recorded alpha (A3 guard on b1 where
-    alpha = 0, as the law does); ``one-step-ahead`` / ``certainty-equivalence``:
-    (3.12) = (3.7) at alpha = 0 with the A3 guard; ``cautious``: (5.3).
+    The certainty-equivalence laws (``str``, ``one-step-ahead`` /
+    ``certainty-equivalence``, ``cautious``) keep their quadratic
+    ((3.7)/(3.41), (3.12), (5.3)) in ``last_problem`` like the dual laws, built
+    by the same :func:`dualopt.problem.quadratic_problem`; nothing is rebuilt
+    here. ``ctx`` and ``out`` are unused (kept for the signature).
     """
-    from dualopt._generated import closed_forms as cf
-
-    name = getattr(controller, "name", "")
-    b1, free_err = prediction_terms(ctx)
-    with np.errstate(all="ignore"):
-        if name == "str":
-            alpha = np.asarray(out.info.get("alpha"), float) if "alpha" in out.info else None
-            if alpha is None:
-                return None
-            used, changed = b1_guard(b1, getattr(controller, "b1_sign", None), getattr(controller, "b1_min", 1e-6))
-            b1 = np.where((alpha == 0) & changed, used, b1)
-            q = cf.weighted_one_step_quadratic(b1, free_err, alpha)
-            eq = "(3.7)/(3.41)"
-        elif name in ("one-step-ahead", "certainty-equivalence"):
-            used, _ = b1_guard(b1, getattr(controller, "b1_sign", None), getattr(controller, "b1_min", 1e-6))
-            q = cf.weighted_one_step_quadratic(used, free_err, np.zeros_like(b1))
-            eq = "(3.12) = (3.7) at alpha = 0"
-        elif name == "cautious":
-            if ctx.P is None:
-                return None
-            P_bb, Pbc_z, zPccz = ls_terms(ctx)
-            q = cf.cautious_quadratic(b1, free_err, P_bb, Pbc_z, zPccz)
-            eq = "(5.3)"
-        else:
-            return None
-    return quadratic_problem(name, ctx.k, *q, np.asarray(out.u, float), {"model": f"{eq} QP form (cross-check)"})
+    return getattr(controller, "last_problem", None)
 
 
 # ------------------------------------------------------------------ the wrapper
@@ -159,9 +117,7 @@ class CrossCheckController(Controller):
             if prob.u is None:
                 prob.u = np.asarray(out.u, float)
             return prob
-        if prob is None:
-            return ce_problem(self.inner, ctx, out)
-        return None  # stale problem (the law did not build one this step)
+        return None  # none, or stale (the law did not build one this step)
 
     def control(self, ctx: StepContext) -> ControlOutput:
         out = self.inner.control(ctx)
@@ -180,12 +136,7 @@ class CrossCheckController(Controller):
         sub = prob if rows.size == prob.R else prob.subset(rows)
         if sub.u is None:
             sub.u = np.asarray(out.u, float)[rows]
-        um = self.u_max
-        if um is None and sub.u_max is None and getattr(self.inner, "u_max", None) is not None:
-            # The closed-form laws' StepProblem does not carry the controller's bound (yet); the law
-            # clips, so the problem it solved is the bounded one.
-            um = float(self.inner.u_max)
-            self.reports["u_max-from-controller"] = um
+        um = self.u_max  # None: the problem's own u_max (every law's StepProblem carries its bound)
         rec = {"k": ctx.k, "rows": rows, "problem": sub, "u": np.asarray(sub.u, float).copy(),
                "V": sub.V(np.asarray(sub.u, float)), "outcomes": {}}
         for s in self.solvers:

@@ -130,7 +130,14 @@ class StepProblem:
 
     def solve(self, method: str = "chandrupatla", *, xtol: float = 1e-12, rtol: float = 4 * np.finfo(float).eps,
               maxiter: int = 200, u_max: float | None = None) -> _solver.SolveResult:
-        """Solve with :func:`dualopt.solver.solve_bracketed`; sets ``u``, ``status``, ``result``."""
+        """Solve with :func:`dualopt.solver.solve_bracketed`; sets ``u``, ``status``, ``result``.
+
+        The status is final: the solver decides ``bracket-invalid`` versus
+        ``bracket-roundoff`` (global minimiser between the printed bounds), so
+        solving the same problem (or a :meth:`subset` copy) again gives the
+        same ``status`` and ``u`` the controller got. ``method="newton"``
+        needs ``d2cost_ref``; without it Chandrupatla's method is used.
+        """
         if u_max is None:
             u_max = self.u_max
         self.u_max = u_max
@@ -206,9 +213,13 @@ class StepProblem:
     def events(self, active: np.ndarray | None = None) -> list[Event]:
         """Events for the runs whose solve did not converge inside the bracket.
 
-        ``bracket-invalid``: the printed bounds do not bracket a root of
-        dV/du (a counterexample to Lemma 1); u is the global minimiser over
-        the quintic's real roots. ``max-iterations`` / ``non-finite`` as named.
+        The kind is the solver status (:class:`dualopt.solver.Status`), decided
+        once by :meth:`solve`: ``bracket-invalid``: the printed bounds do not
+        bracket a root of dV/du (a counterexample to Lemma 1); u is the global
+        minimiser over the quintic's real roots. ``bracket-roundoff``: no sign
+        change detected, but that minimiser lies between the bounds (round-off
+        at a bound, not a counterexample). ``max-iterations`` / ``non-finite``
+        as named.
         ``data`` is :meth:`to_dict` of that run, enough to rebuild the problem.
         """
         if self.status is None:
@@ -217,29 +228,22 @@ class StepProblem:
         mask = self.status != _solver.Status.CONVERGED
         if active is not None:
             mask &= np.asarray(active, bool)
-        lo, hi = self.lo, self.hi
-        u = self.u if self.u is not None else np.full(self.R, np.nan)
-        tol = 1e-9 * (1 + np.maximum(np.abs(lo), np.abs(hi)))
-        with np.errstate(invalid="ignore"):
-            inside = (u >= lo - tol) & (u <= hi + tol)
         for r in np.flatnonzero(mask):
             name = _solver.STATUS_NAMES[int(self.status[r])]
-            if name == "bracket-invalid" and inside[r]:
-                # No sign change detected, but the global minimiser lies between the printed
-                # bounds: round-off at a bound (dV/du ~ 0 there), not a counterexample.
-                out.append(Event(self.k, int(r), "bracket-roundoff",
-                                 f"{self.law}: no sign change of dV/du detected at the bounds, but the global "
-                                 "minimiser lies between them (round-off near a bound); used it",
-                                 self.to_dict(int(r))))
-                continue
-            what = {
-                "bracket-invalid": "printed bounds do not bracket a root of dV/du; used the global minimiser "
-                                   "over the real roots of the quintic",
-                "max-iterations": "bracketing solver hit maxiter; used its best estimate",
-                "non-finite": "non-finite dV/du or no finite minimiser; the controller falls back",
-            }[name]
-            out.append(Event(self.k, int(r), name, f"{self.law}: {what}", self.to_dict(int(r))))
+            out.append(Event(self.k, int(r), name, f"{self.law}: {_EVENT_TEXT[name]}", self.to_dict(int(r))))
         return out
+
+
+#: Event messages by solver status (the status itself is decided by :func:`dualopt.solver.solve_bracketed`).
+_EVENT_TEXT = {
+    "bracket-invalid": "printed bounds do not bracket a root of dV/du; used the global minimiser over the real "
+                       "roots of the quintic",
+    "bracket-roundoff": "no sign change of dV/du detected at the bounds, but the global minimiser lies between "
+                        "them (round-off near a bound); used it",
+    "max-iterations": "bracketing solver hit maxiter; used its best estimate",
+    "non-finite": "non-finite dV/du or no finite minimiser; the controller falls back",
+    "overridden": "the controller applied an input other than the solver's (u recorded is the applied one)",
+}
 
 
 # ------------------------------------------------------------------ quadratic model
@@ -256,3 +260,93 @@ def quadratic_dcost(u, q2, q1, q0):
 def quadratic_d2cost(u, q2, q1, q0):
     """d2V/du2 = 2 q2."""
     return 2 * q2 + 0 * (u + q1 + q0)
+
+
+def quadratic_problem(law: str, k: int, q2, q1, q0, u, meta: dict | None = None, u_max: float | None = None,
+                      status=None) -> StepProblem:
+    """The StepProblem of a closed-form law with quadratic cost :math:`V = q_2u^2 + q_1u + q_0`.
+
+    One implementation for every quadratic law: the closed-form dual laws
+    (Taylor (3.24)-(3.25), Goodwin (5.5)-(5.7), Padilla (5.9)-(5.10)) and the
+    certainty-equivalence laws ((3.7)/(3.41), (3.12), (5.3)). The cost is
+    :func:`quadratic_cost`; the "quintic" is dV/du = 2 q2 u + q1 padded with
+    leading zeros; the "bounds" are the applied u (a closed-form law has no
+    bracket).
+
+    Parameters
+    ----------
+    law : str
+        Registered controller name.
+    k : int
+        Time index.
+    q2, q1, q0 : array_like
+        Coefficients of V (broadcast to the shape of ``u``).
+    u : (R,) array
+        The input the law applies (its constrained minimiser, see
+        :func:`quadratic_minimiser`).
+    meta : dict, optional
+    u_max : float, optional
+        The law's input bound |u| <= u_max (the problem is the bounded one).
+    status : (R,) array, optional
+        :class:`dualopt.solver.Status` codes; default all ``converged``.
+
+    Returns
+    -------
+    StepProblem
+        With ``u`` and ``status`` set.
+    """
+    u = np.atleast_1d(np.asarray(u, dtype=float))
+    q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), u.shape).copy() for x in (q2, q1, q0))
+    R = u.shape[0]
+    zeros = np.zeros(R)
+    p = StepProblem(law=law, cost_ref="dualopt.problem:quadratic_cost", dcost_ref="dualopt.problem:quadratic_dcost",
+                    d2cost_ref="dualopt.problem:quadratic_d2cost", param_names=("q2", "q1", "q0"),
+                    params={"q2": q2, "q1": q1, "q0": q0},
+                    quintic=np.stack([zeros, zeros, zeros, zeros, 2 * q2, q1], axis=1),  # dV/du = 2 q2 u + q1
+                    bounds=(u.copy(), u.copy()), bound_names=("closed_form", "closed_form"), k=k,
+                    u_max=None if u_max is None else float(u_max), meta=dict(meta or {}))
+    p.u = u.copy()
+    p.status = (np.zeros(R, np.int8) if status is None
+                else np.broadcast_to(np.asarray(status), (R,)).astype(np.int8).copy())
+    return p
+
+
+def quadratic_minimiser(q2, q1, q0, u_free, u_max: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The constrained minimiser of :math:`V = q_2u^2 + q_1u + q_0` over :math:`|u| \\le u_{max}`.
+
+    .. math:: u^\\star = \\begin{cases} \\mathrm{clip}(u_{free}, -u_{max}, u_{max}) & q_2 > 0 \\\\
+              \\arg\\min_{u \\in \\{-u_{max}, u_{max}\\}} V(u) & q_2 \\le 0 \\end{cases}
+
+    For :math:`q_2 > 0` the free minimiser is the law's closed form
+    (:math:`-q_1/2q_2`: (3.7), (3.12), (3.25), (5.3), (5.7), (5.10)) and,
+    V being convex, clipping it gives the constrained minimiser. For
+    :math:`q_2 \\le 0` (non-convex or linear V, e.g. Goodwin (5.7) with
+    :math:`\\lambda P_{bb} \\ge \\hat b_1^2 + \\alpha`) V has no free
+    minimum, but on the box its minimum is at an end: the end of lower V
+    (:math:`V(u_{max}) - V(-u_{max}) = 2q_1u_{max}`; a tie, :math:`q_1 = 0`,
+    goes to the end with the sign of ``u_free``, + for 0).
+
+    Parameters
+    ----------
+    q2, q1, q0 : (R,) arrays
+    u_free : (R,) array
+        The law's input without the bound (the closed form where
+        :math:`q_2 > 0`, the law's documented fallback otherwise).
+    u_max : float, optional
+        Without it ``u_free`` is returned unchanged.
+
+    Returns
+    -------
+    u : (R,) array
+    at_end : (R,) bool
+        Rows where the non-convex branch chose a box end.
+    """
+    u_free = np.asarray(u_free, dtype=float)
+    q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), u_free.shape) for x in (q2, q1, q0))
+    if u_max is None:
+        return u_free.copy(), np.zeros(u_free.shape, bool)
+    u_max = float(u_max)
+    with np.errstate(all="ignore"):
+        ends = np.where(q1 > 0, -u_max, np.where(q1 < 0, u_max, np.where(u_free < 0, -u_max, u_max)))  # 2 q1 u_max
+        at_end = ~(q2 > 0) & np.isfinite(q2) & np.isfinite(q1)
+    return np.where(at_end, ends, np.clip(u_free, -u_max, u_max)), at_end

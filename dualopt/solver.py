@@ -25,7 +25,9 @@ A bracket counts as valid when dV/du is finite at both ends and
 ``dV(lo) * dV(hi) <= 0`` (a root exactly at a bound counts). Invalid brackets
 are never "solved" (no midpoint is returned): :func:`solve_bracketed` gives
 those elements the global minimiser instead and marks them
-``bracket-invalid``.
+``bracket-invalid`` -- or ``bracket-roundoff`` where that minimiser lies
+between the bounds (no sign change detected only through round-off at a
+bound; decided here, so every caller and every re-solve agree).
 """
 
 from __future__ import annotations
@@ -51,6 +53,15 @@ class Status(IntEnum):
     BRACKET_INVALID = 1
     MAX_ITERATIONS = 2
     NON_FINITE = 3
+    #: dV/du has no sign change detected at the bounds, but the global
+    #: minimiser (given instead) lies between them: round-off at a bound
+    #: (dV/du ~ 0 there), not a counterexample to Lemma 1. Decided by
+    #: :func:`solve_bracketed` (one place for every caller).
+    BRACKET_ROUNDOFF = 4
+    #: The controller applied an input other than the solver's (set by the
+    #: controller, never by a solver): e.g. u = 0 of dual pole placement
+    #: before any Sylvester design exists (Remark 1, ch. 6).
+    OVERRIDDEN = 5
 
 
 STATUS_NAMES = {int(s): s.name.lower().replace("_", "-") for s in Status}
@@ -477,7 +488,7 @@ def global_minimise(cost: Fun, coeffs: Array, u_max: float | None = None, extra:
 def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost: Fun | None = None,
                     cost: Callable[[Array], Array] | None = None, coeffs: Array | None = None,
                     u_max: float | None = None, xtol: float = 1e-12, rtol: float = 4 * _EPS,
-                    maxiter: int = 200) -> SolveResult:
+                    maxiter: int = 200, roundoff_tol: float = 1e-9) -> SolveResult:
     """Solve dV/du = 0 inside ``[lo, hi]`` for every element, with the global fallback.
 
     1. Check the bracket (:func:`check_bracket`): dV/du finite at both
@@ -491,6 +502,12 @@ def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost:
        (:func:`global_minimise`); the status stays ``bracket-invalid`` /
        ``non-finite`` so the caller records an event. Without them the root
        is NaN.
+    3a. Round-off: an element marked ``bracket-invalid`` whose global
+       minimiser lies between the bounds (within
+       :math:`\\mathrm{roundoff\\_tol}\\,(1 + \\max(|lo|, |hi|))`) and is not a
+       box end ``+-u_max`` becomes ``bracket-roundoff``: no sign change was
+       detected only because dV/du ~ 0 at a bound. Re-solving the same
+       problem therefore always gives the same status.
     4. With ``u_max``: the constrained minimiser of V over ``|u| <= u_max``
        for every element: the candidates are the bracketed root (if in the
        box), the real roots of the quintic in the box and the two box ends.
@@ -528,7 +545,24 @@ def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost:
             res.converged = res.status == Status.CONVERGED
     elif need.any():
         res.root[need] = np.nan
+    _mark_roundoff(res, lo, hi, roundoff_tol)
     return res
+
+
+def _mark_roundoff(res: SolveResult, lo, hi, roundoff_tol: float) -> None:
+    """``bracket-invalid`` -> ``bracket-roundoff`` where the chosen root lies between the bounds (step 3a)."""
+    lo = np.broadcast_to(np.asarray(lo, dtype=float).ravel(), res.root.shape)
+    hi = np.broadcast_to(np.asarray(hi, dtype=float).ravel(), res.root.shape)
+    a, b = np.minimum(lo, hi), np.maximum(lo, hi)
+    tol = roundoff_tol * (1 + np.maximum(np.abs(a), np.abs(b)))
+    with np.errstate(invalid="ignore"):
+        inside = np.isfinite(res.root) & np.isfinite(a) & np.isfinite(b) & (res.root >= a - tol) & (
+            res.root <= b + tol)
+    inside &= ~res.extra.get("at_bound", np.zeros(res.root.shape, bool))
+    rows = (res.status == Status.BRACKET_INVALID) & inside
+    res.status[rows] = Status.BRACKET_ROUNDOFF
+    res.extra["roundoff"] = rows
+    res.converged = res.status == Status.CONVERGED
 
 
 def _row_cost(cost, rows: Array, R: int):

@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "cost",
     "dcost",
+    "d2cost",
     "quintic",
 ]
 
@@ -141,6 +142,79 @@ def dcost(
     _t1 = M + u**2
     _t2 = _t1 - 1
     _r0 = -_t0*_t1**2*lam/_t2**2 + _t0*alpha + 4*_t1*lam*u/_t2 + 2*b1*(b1*u + free_err)
+    return _full(_r0, _shape)
+
+
+def d2cost(
+    u: ArrayLike,
+    b1: ArrayLike,
+    free_err: ArrayLike,
+    alpha: ArrayLike,
+    lam: ArrayLike,
+    M: ArrayLike,
+) -> NDArray[numpy.float64]:
+    r"""Second derivative d2V/du2 of the correction-gain cost. (3.35)
+
+    .. math::
+
+        \frac{d^2V}{du^2} = 2 \left(\alpha + b_{1}^{2} + \frac{4 \lambda u^{2} \left(M + u^{2}\right)^{2}}{\left(M + u^{2} - 1\right)^{3}} - \frac{8 \lambda u^{2} \left(M + u^{2}\right)}{\left(M + u^{2} - 1\right)^{2}} + \frac{4 \lambda u^{2}}{M + u^{2} - 1} - \frac{\lambda \left(M + u^{2}\right)^{2}}{\left(M + u^{2} - 1\right)^{2}} + \frac{2 \lambda \left(M + u^{2}\right)}{M + u^{2} - 1}\right)
+
+    Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
+
+    Parameters
+    ----------
+    u : array_like
+        Candidate control u(k-1).
+    b1 : array_like
+        Estimated leading input coefficient b1_hat(k-1).
+    free_err : array_like
+        Prediction error with u(k-1) = 0: C_hat' z(k-1) - y*(k).
+    alpha : array_like
+        Input weight alpha(k-1) >= 0.
+    lam : array_like
+        Learning weight lambda(k-1) >= 0.
+    M : array_like
+        1 + z'(k-1) z(k-1) >= 1.
+
+    Returns
+    -------
+    d2V : numpy.ndarray
+        d2V/du2. Shape: broadcast of the inputs.
+
+    Notes
+    -----
+    Singular at h'h = 0 like the cost (z = 0 and u = 0).
+    """
+    u = numpy.asarray(u, dtype=numpy.float64)
+    b1 = numpy.asarray(b1, dtype=numpy.float64)
+    free_err = numpy.asarray(free_err, dtype=numpy.float64)
+    alpha = numpy.asarray(alpha, dtype=numpy.float64)
+    lam = numpy.asarray(lam, dtype=numpy.float64)
+    M = numpy.asarray(M, dtype=numpy.float64)
+    _shape = numpy.broadcast_shapes(
+        u.shape,
+        b1.shape,
+        free_err.shape,
+        alpha.shape,
+        lam.shape,
+        M.shape,
+    )
+    _t0 = u**2
+    _t1 = M + _t0
+    _t2 = _t1 - 1
+    _t3 = lam/_t2
+    _t4 = 4*_t0
+    _t5 = _t1**2
+    _t6 = lam/_t2**2
+    _r0 = (
+        -16*_t0*_t1*_t6
+        + 4*_t1*_t3
+        + 2*_t3*_t4
+        - 2*_t5*_t6
+        + 2*alpha
+        + 2*b1**2
+        + 2*_t4*_t5*lam/_t2**3
+    )
     return _full(_r0, _shape)
 
 

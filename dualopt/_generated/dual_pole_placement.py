@@ -18,6 +18,7 @@ __all__ = [
     "stationarity",
     "cost",
     "dcost",
+    "d2cost",
     "quintic",
     "bounds",
 ]
@@ -211,6 +212,62 @@ def dcost(
         M.shape,
     )
     _r0 = -4*lam*u/(2*M + 2*u**2)**2 + s0 + u*(alpha + s1)
+    return _full(_r0, _shape)
+
+
+def d2cost(
+    u: ArrayLike,
+    s1: ArrayLike,
+    s0: ArrayLike,
+    alpha: ArrayLike,
+    lam: ArrayLike,
+    M: ArrayLike,
+) -> NDArray[numpy.float64]:
+    r"""Second derivative d2V/du2 (derivative of the stationarity function). (6.4')
+
+    .. math::
+
+        \frac{d^2V}{du^2} = \alpha + \frac{4 \lambda u^{2}}{\left(M + u^{2}\right)^{3}} - \frac{\lambda}{\left(M + u^{2}\right)^{2}} + s_{1}
+
+    Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
+
+    Parameters
+    ----------
+    u : array_like
+        Candidate control u(k-1).
+    s1 : array_like
+        Slope of the affine part S(u) = s1 u + s0 of (6.4'): p0_hat b1_hat + q0_hat.
+    s0 : array_like
+        Offset of S(u): every term of (6.4') not multiplying u(k-1).
+    alpha : array_like
+        Input weight alpha(k-1) >= 0.
+    lam : array_like
+        Learning weight lambda(k-1) >= 0.
+    M : array_like
+        1 + z'(k-1) z(k-1) >= 1.
+
+    Returns
+    -------
+    d2V : numpy.ndarray
+        d2V/du2. Shape: broadcast of the inputs.
+    """
+    u = numpy.asarray(u, dtype=numpy.float64)
+    s1 = numpy.asarray(s1, dtype=numpy.float64)
+    s0 = numpy.asarray(s0, dtype=numpy.float64)
+    alpha = numpy.asarray(alpha, dtype=numpy.float64)
+    lam = numpy.asarray(lam, dtype=numpy.float64)
+    M = numpy.asarray(M, dtype=numpy.float64)
+    _shape = numpy.broadcast_shapes(
+        u.shape,
+        s1.shape,
+        s0.shape,
+        alpha.shape,
+        lam.shape,
+        M.shape,
+    )
+    _t0 = u**2
+    _t1 = M + _t0
+    _r0 = 4*_t0*lam/_t1**3 + alpha + s1 - lam/_t1**2
     return _full(_r0, _shape)
 
 

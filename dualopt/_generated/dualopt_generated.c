@@ -266,6 +266,26 @@ double dualopt_dual_gain_dcost(double u, double b1, double free_err, double alph
     );
 }
 
+double dualopt_dual_gain_d2cost(double u, double b1, double free_err, double alpha, double lam, double M) {
+    (void)free_err;  /* unused: uniform signature */
+    const double _t0 = pow(u, 2);
+    const double _t1 = M + _t0;
+    const double _t2 = _t1 - 1;
+    const double _t3 = lam/_t2;
+    const double _t4 = 4*_t0;
+    const double _t5 = pow(_t1, 2);
+    const double _t6 = lam/pow(_t2, 2);
+    return (
+        -16*_t0*_t1*_t6
+        + 4*_t1*_t3
+        + 2*_t3*_t4
+        - 2*_t5*_t6
+        + 2*alpha
+        + 2*pow(b1, 2)
+        + 2*_t4*_t5*lam/pow(_t2, 3)
+    );
+}
+
 void dualopt_dual_gain_quintic(double b1, double free_err, double alpha, double lam, double M, double *out) {
     const double _t0 = pow(b1, 2);
     const double _t1 = _t0 + alpha;
@@ -369,6 +389,13 @@ double dualopt_dual_pole_placement_cost(double u, double s1, double s0, double a
 
 double dualopt_dual_pole_placement_dcost(double u, double s1, double s0, double alpha, double lam, double M) {
     return -4*lam*u/pow(2*M + 2*pow(u, 2), 2) + s0 + u*(alpha + s1);
+}
+
+double dualopt_dual_pole_placement_d2cost(double u, double s1, double s0, double alpha, double lam, double M) {
+    (void)s0;  /* unused: uniform signature */
+    const double _t0 = pow(u, 2);
+    const double _t1 = M + _t0;
+    return 4*_t0*lam/pow(_t1, 3) + alpha + s1 - lam/pow(_t1, 2);
 }
 
 void dualopt_dual_pole_placement_quintic(double s1, double s0, double alpha, double lam, double M, double *out) {

@@ -140,6 +140,10 @@ double dualopt_dual_gain_cost(double u, double b1, double free_err, double alpha
  */
 double dualopt_dual_gain_dcost(double u, double b1, double free_err, double alpha, double lam, double M);
 
+/* dual_gain.d2cost: Second derivative d2V/du2 of the correction-gain cost. (3.35)
+ */
+double dualopt_dual_gain_d2cost(double u, double b1, double free_err, double alpha, double lam, double M);
+
 /* dual_gain.quintic: Stationarity quintic of the correction-gain cost. (3.35)
  * out[0..5]: coefficients, highest power first.
  */
@@ -186,6 +190,10 @@ double dualopt_dual_pole_placement_cost(double u, double s1, double s0, double a
 /* dual_pole_placement.dcost: Exact derivative dV/du (equals stationarity). (6.4')
  */
 double dualopt_dual_pole_placement_dcost(double u, double s1, double s0, double alpha, double lam, double M);
+
+/* dual_pole_placement.d2cost: Second derivative d2V/du2 (derivative of the stationarity function). (6.4')
+ */
+double dualopt_dual_pole_placement_d2cost(double u, double s1, double s0, double alpha, double lam, double M);
 
 /* dual_pole_placement.quintic: Stationarity quintic of the pole-placement dual law. (6.8)
  * out[0..5]: coefficients, highest power first.

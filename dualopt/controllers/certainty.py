@@ -3,6 +3,16 @@
 The closed-form laws come from ``dualopt._generated.closed_forms`` (derived
 by sympy from their costs in ``derive/``); this module only assembles their
 inputs from the per-step context.
+
+``str``, ``one-step-ahead`` / ``certainty-equivalence`` and ``cautious`` are
+minimisers of convex quadratics :math:`V = q_2u^2 + q_1u + q_0` (generated QP
+forms ``weighted_one_step_quadratic`` (3.7)/(3.41), (3.12) = (3.7) at
+alpha = 0, ``cautious_quadratic`` (5.3)). They accept an input bound
+``u_max`` (the constrained minimiser of a convex quadratic is the closed form
+clipped, :func:`dualopt.problem.quadratic_minimiser`) and expose the step's
+problem as ``last_problem`` (:func:`dualopt.problem.quadratic_problem`, the
+helper the closed-form dual laws use), so the cross-check solves what the law
+solved.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ from dualopt.controllers.base import (
     weight_value,
 )
 from dualopt.errors import ConfigError
+from dualopt.problem import StepProblem, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.sylvester import solve_pole_placement
@@ -34,8 +45,39 @@ def _b1_min(value) -> float:
     return v
 
 
+def _u_max(value) -> float | None:
+    """``u_max``: None or a finite number > 0 (ConfigError naming ``u_max`` otherwise)."""
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError("u_max", f"must be a positive number or None, got {value!r}") from None
+    if isinstance(value, bool) or not np.isfinite(v) or v <= 0:
+        raise ConfigError("u_max", f"must be a finite positive number or None, got {value!r}")
+    return v
+
+
+class _QuadraticCE(Controller):
+    """A certainty-equivalence law minimising a convex quadratic (optionally on |u| <= u_max)."""
+
+    u_max: float | None = None
+    last_problem: StepProblem | None = None
+
+    def get_last_problem(self) -> StepProblem | None:
+        """The StepProblem of the last call of :meth:`control`."""
+        return self.last_problem
+
+    def _apply(self, ctx: StepContext, q, u_free, model: str) -> np.ndarray:
+        """Constrained minimiser of q (clip: q2 > 0 for these laws); records ``last_problem``."""
+        q = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in q)
+        u, _ = quadratic_minimiser(*q, u_free, self.u_max)
+        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max)
+        return u
+
+
 @register_controller("str")
-class WeightedOneStepAhead(Controller):
+class WeightedOneStepAhead(_QuadraticCE):
     """Weighted one-step-ahead self-tuning regulator (3.7)/(3.41).
 
     Minimises :math:`[\\hat y(k) - y^*(k)]^2 + \\alpha u(k-1)^2`, giving
@@ -44,14 +86,20 @@ class WeightedOneStepAhead(Controller):
 
     With ``alpha = 0`` this is the one-step-ahead law (3.10), which divides
     by b1_hat; then the A3 guard (``b1_min``, ``b1_sign``) applies.
+
+    ``u_max``: input bound |u(k-1)| <= u_max; u is (3.41) clipped, the
+    constrained minimiser of the convex quadratic (3.7). ``last_problem``
+    is that quadratic (:func:`dualopt.problem.quadratic_problem`).
     """
 
     name = "str"
 
-    def __init__(self, alpha=0.1, b1_min: float = 1e-6, b1_sign: float | None = None):
+    def __init__(self, alpha=0.1, b1_min: float = 1e-6, b1_sign: float | None = None, u_max: float | None = None):
         self.alpha = check_weight(alpha, "alpha")
         self.b1_min = _b1_min(b1_min)
         self.b1_sign = b1_sign
+        self.u_max = _u_max(u_max)
+        self.last_problem = None
 
     def control(self, ctx: StepContext) -> ControlOutput:
         b1, free_err = prediction_terms(ctx)
@@ -64,58 +112,80 @@ class WeightedOneStepAhead(Controller):
             events = b1_events(changed, ctx, b1, used, self.name)
             b1 = np.where(changed, used, b1)
         u = cf.weighted_one_step(b1, free_err, alpha)  # (3.41)
+        u = self._apply(ctx, cf.weighted_one_step_quadratic(b1, free_err, alpha), u, "(3.7)/(3.41) QP form")  # (3.7)
         return ControlOutput(u=u, info={"alpha": alpha}, events=events)
 
     def config(self):
-        return {"name": self.name, "alpha": _cfg_weight(self.alpha), "b1_min": self.b1_min}
+        return {"name": self.name, "alpha": _cfg_weight(self.alpha), "b1_min": self.b1_min, "u_max": self.u_max}
 
 
 @register_controller("one-step-ahead")
-class OneStepAhead(Controller):
+class OneStepAhead(_QuadraticCE):
     """One-step-ahead control (2.15)/(3.10)/(3.12), certainty equivalence (5.4).
 
     .. math::  u(k-1) = -\\frac{1}{\\hat b_1}[\\hat C^T z(k-1) - y^*(k)]  \\quad (3.12)
 
     b1_hat is kept away from zero with the sign known by assumption A3
     (``b1_sign``; default: the sign of the current estimate).
+
+    ``u_max``: input bound |u(k-1)| <= u_max. (3.12) is the minimiser of
+    :math:`[\\hat y(k) - y^*(k)]^2` = (3.7) at alpha = 0, a convex quadratic
+    (:math:`q_2 = \\hat b_1^2 > 0`), so the bounded law is (3.12) clipped
+    (the output then cannot reach y*(k) in one step). ``last_problem`` is
+    that quadratic.
     """
 
     name = "one-step-ahead"
 
-    def __init__(self, b1_min: float = 1e-6, b1_sign: float | None = None):
+    def __init__(self, b1_min: float = 1e-6, b1_sign: float | None = None, u_max: float | None = None):
         self.b1_min = _b1_min(b1_min)
         self.b1_sign = b1_sign
+        self.u_max = _u_max(u_max)
+        self.last_problem = None
 
     def control(self, ctx):
         b1, free_err = prediction_terms(ctx)
         used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
         u = cf.one_step_ahead(used, free_err)  # (3.12)
+        q = cf.weighted_one_step_quadratic(used, free_err, np.zeros_like(used))  # (3.12) = (3.7) at alpha = 0
+        u = self._apply(ctx, q, u, "(3.12) = (3.7) at alpha = 0, QP form")
         return ControlOutput(u=u, events=b1_events(changed, ctx, b1, used, self.name))
 
     def config(self):
-        return {"name": self.name, "b1_min": self.b1_min, "b1_sign": self.b1_sign}
+        return {"name": self.name, "b1_min": self.b1_min, "b1_sign": self.b1_sign, "u_max": self.u_max}
 
 
 register_controller("certainty-equivalence")(OneStepAhead)
 
 
 @register_controller("cautious")
-class Cautious(Controller):
+class Cautious(_QuadraticCE):
     """Cautious control (5.3): minimiser of the expected tracking error.
 
     .. math::  u_{cau}(k-1) = -\\frac{\\hat b_1[\\hat C^T z - y^*] + P_{bc}^T z}{\\hat b_1^2 + P_{bb}}
 
     (5.3) is printed for regulation (y* = 0); the derived law keeps y*.
-    Needs a least-squares estimator (P).
+    Needs a least-squares estimator (P). ``u_max``: input bound; u is (5.3)
+    clipped, the constrained minimiser of its convex quadratic
+    (:math:`q_2 = \\hat b_1^2 + P_{bb} > 0`). ``last_problem`` is that quadratic.
     """
 
     name = "cautious"
     requires_P = True
 
+    def __init__(self, u_max: float | None = None):
+        self.u_max = _u_max(u_max)
+        self.last_problem = None
+
     def control(self, ctx):
         b1, free_err = prediction_terms(ctx)
-        P_bb, Pbc_z, _ = ls_terms(ctx)
-        return ControlOutput(u=cf.cautious(b1, free_err, P_bb, Pbc_z))  # (5.3)
+        P_bb, Pbc_z, zPccz = ls_terms(ctx)
+        u = cf.cautious(b1, free_err, P_bb, Pbc_z)  # (5.3)
+        u = self._apply(ctx, cf.cautious_quadratic(b1, free_err, P_bb, Pbc_z, zPccz), u, "(5.3) QP form")
+        return ControlOutput(u=u)
+
+    def config(self):
+        return {"name": self.name, "u_max": self.u_max}
 
 
 @register_controller("model-reference")

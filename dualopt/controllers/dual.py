@@ -52,7 +52,7 @@ from dualopt.controllers.base import (
     prediction_terms,
 )
 from dualopt.errors import ConfigError
-from dualopt.problem import StepProblem
+from dualopt.problem import StepProblem, quadratic_cost, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.weights import Weights
@@ -346,7 +346,7 @@ class DualGain(DualBase):
         u_w = cf.weighted_one_step(b1, free_err, alpha)  # (3.7)
         nan = np.full(ctx.R, np.nan)
         prob = StepProblem(law=self.name, cost_ref=GEN + "dual_gain:cost", dcost_ref=GEN + "dual_gain:dcost",
-                           d2cost_ref=None, param_names=PROJ_ARGS, params=params, quintic=q, bounds=(nan, nan),
+                           d2cost_ref=GEN + "dual_gain:d2cost", param_names=PROJ_ARGS, params=params, quintic=q, bounds=(nan, nan),
                            bound_names=("none", "none"), k=ctx.k, u_max=self.u_max,
                            meta={"solver": "global minimiser over the real roots of the quintic (no printed bounds)"})
         self.last_problem = prob
@@ -436,35 +436,46 @@ class Wittenmark(_QuinticLaw):
 
 
 # ------------------------------------------------------------------ closed-form laws
-def _quadratic_problem(law, k, q2, q1, q0, u, meta) -> StepProblem:
-    """A StepProblem for a quadratic model V = q2 u^2 + q1 u + q0 (closed-form laws)."""
-    R = q2.shape[0]
-    zeros = np.zeros(R)
-    quint = np.stack([zeros, zeros, zeros, zeros, 2 * q2, q1], axis=1)  # dV/du = 2 q2 u + q1
-    p = StepProblem(law=law, cost_ref="dualopt.problem:quadratic_cost", dcost_ref="dualopt.problem:quadratic_dcost",
-                    d2cost_ref="dualopt.problem:quadratic_d2cost", param_names=("q2", "q1", "q0"),
-                    params={"q2": q2, "q1": q1, "q0": q0}, quintic=quint, bounds=(u, u),
-                    bound_names=("closed_form", "closed_form"), k=k, meta=meta)
-    p.u = u
-    return p
-
-
 class _ClosedFormBase(DualBase):
-    """Closed-form laws: the bracketing options are accepted but unused."""
+    """Closed-form (quadratic) laws: the bracketing options are accepted but unused.
 
-    def _out(self, ctx, u, fallback, alpha, lam, events, extra_info=None):
+    Every such law has a quadratic cost :math:`V = q_2u^2 + q_1u + q_0` and
+    applies its constrained minimiser (:func:`dualopt.problem.quadratic_minimiser`):
+    without ``u_max`` the closed form (or the law's documented fallback where
+    :math:`q_2 \\le 0`); with ``u_max`` the closed form clipped where
+    :math:`q_2 > 0` and the box end of lower V where :math:`q_2 \\le 0`. Its
+    :attr:`last_problem` (:func:`dualopt.problem.quadratic_problem`) carries
+    the same ``u_max``, so every cross-check solver minimises the problem the
+    law solved.
+    """
+
+    def _constrain(self, ctx, q, u, fallback, events):
+        """``(u, at_end, bad)``: non-finite u -> ``fallback`` (event), then the constrained minimiser of q."""
         u, bad = _safe(u, fallback)
         for r in np.flatnonzero(bad & ctx.active):
             events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: non-finite u; used (3.7)", {}))
-        if self.u_max is not None:
-            u = np.clip(u, -self.u_max, self.u_max)
-        status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(float)
-        info = {"alpha": alpha, "lam": lam, "solver_status": status, "iterations": np.zeros(ctx.R)}
+        u, at_end = quadratic_minimiser(*q, u, self.u_max)
+        return u, at_end, bad
+
+    def _out(self, ctx, u, bad, q, model, alpha, lam, events, extra_info=None):
+        status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
+        info = {"alpha": alpha, "lam": lam, "solver_status": status.astype(float), "iterations": np.zeros(ctx.R)}
         info.update(extra_info or {})
-        if self.last_problem is not None:
-            self.last_problem.u = u
-            self.last_problem.status = status.astype(np.int8)
+        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max,
+                                              status=status)
         return ControlOutput(u=u, info=info, events=events)
+
+    def _nonconvex_text(self, r, u, at_end, q, fallback: str) -> str:
+        """What a non-convex step used: the fallback, or (bounded) the box end of lower V."""
+        if not at_end[r]:
+            return f"used {fallback}"
+        V = quadratic_cost(np.array([-self.u_max, self.u_max]), q[0][r], q[1][r], q[2][r])
+        return (f"|u| <= u_max = {self.u_max:g}: used the constrained minimiser, the box end u = {u[r]:.6g} "
+                f"(V(-u_max) = {V[0]:.6g}, V(+u_max) = {V[1]:.6g})")
+
+
+def _q(q, R):
+    return tuple(np.broadcast_to(np.asarray(x, float), (R,)) for x in q)
 
 
 @register_controller("dual-taylor")
@@ -480,7 +491,9 @@ class DualTaylor(_ClosedFormBase):
     negative F "may cause u(k-1) to become very large": F < 0 is recorded as
     a ``taylor-negative-F`` event; where the curvature of (3.24) is not
     positive the model has no minimum and u falls back to u_c (3.7), the
-    expansion point (``taylor-nonconvex`` event).
+    expansion point (``taylor-nonconvex`` event). With ``u_max`` u is the
+    constrained minimiser of (3.24): (3.25) clipped, and on non-convex steps
+    the box end of lower model cost (see :class:`_ClosedFormBase`).
     """
 
     name = "dual-taylor"
@@ -493,13 +506,15 @@ class DualTaylor(_ClosedFormBase):
         tay = gen("dual_taylor")
         cf = gen("closed_forms")
         with np.errstate(all="ignore"):
-            D, E, F = (np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in tay.coefficients(b1, free_err, alpha, lam, M))
-            q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in tay.quadratic(b1, free_err, alpha, lam, M))
+            D, E, F = _q(tay.coefficients(b1, free_err, alpha, lam, M), ctx.R)  # (3.23)
+            q = _q(tay.quadratic(b1, free_err, alpha, lam, M), ctx.R)  # (3.24)
             u_law = np.asarray(tay.law(b1, free_err, alpha, lam, M), float)  # (3.25)
+        q2 = q[0]
         u_c = cf.weighted_one_step(b1, free_err, alpha)  # (3.7), the expansion point
         # F as it enters V, i.e. multiplied by lam (F of (3.23) is lam-free).
         negF = (lam * F < 0)
         nonconvex = ~(q2 > 0)
+        u, at_end, bad = self._constrain(ctx, q, np.where(nonconvex, u_c, u_law), u_c, events)
         for r in np.flatnonzero(negF & ~nonconvex & ctx.active):
             events.append(Event(ctx.k, int(r), "taylor-negative-F",
                                 f"{self.name}: F = {F[r]:.3g} < 0 in (3.23); (3.25) may be large (thesis 3.4a iii)",
@@ -507,12 +522,10 @@ class DualTaylor(_ClosedFormBase):
         for r in np.flatnonzero(nonconvex & ctx.active):
             events.append(Event(ctx.k, int(r), "taylor-nonconvex",
                                 f"{self.name}: curvature of (3.24) = {q2[r]:.3g} <= 0 (F = {F[r]:.3g}); "
-                                "used u_c (3.7)", {"D": float(D[r]), "E": float(E[r]), "F": float(F[r]),
-                                                   "curvature": float(q2[r])}))
-        u = np.where(nonconvex, u_c, u_law)
-        self.last_problem = _quadratic_problem(self.name, ctx.k, q2, q1, q0, u,
-                                               {"model": "(3.24) quadratic Taylor model"})
-        return self._out(ctx, u, u_c, alpha, lam, events,
+                                + self._nonconvex_text(r, u, at_end, q, "u_c (3.7)"),
+                                {"D": float(D[r]), "E": float(E[r]), "F": float(F[r]), "curvature": float(q2[r]),
+                                 "u": float(u[r])}))
+        return self._out(ctx, u, bad, q, "(3.24) quadratic Taylor model", alpha, lam, events,
                          {"u_c": u_c, "u_l": np.full(ctx.R, np.nan), "taylor_F": F, "taylor_curvature": q2})
 
 
@@ -529,7 +542,11 @@ class Goodwin(_ClosedFormBase):
     :math:`\\hat b_1^2 + \\alpha - \\lambda P_{bb}` is not positive (the
     cases the thesis discusses after (5.7): u -> infinity or the wrong sign)
     the cost has no minimum: a ``goodwin-nonconvex`` event is recorded and u
-    falls back to the weighted one-step-ahead law (3.7). Needs least squares.
+    falls back to the weighted one-step-ahead law (3.7). With an input bound
+    ``u_max`` the bounded problem does have a minimiser, at a box end
+    (a concave or linear V on an interval): u is the end :math:`\\pm u_{max}`
+    of lower V (5.5)-(5.6b), with the same event; on convex steps u is (5.7)
+    clipped. Needs least squares.
     """
 
     name = "goodwin"
@@ -544,18 +561,18 @@ class Goodwin(_ClosedFormBase):
         with np.errstate(all="ignore"):
             curv = np.broadcast_to(np.asarray(cf.goodwin_curvature(b1, alpha, lam, P_bb), float), (ctx.R,))
             u_g = np.asarray(cf.goodwin(b1, free_err, alpha, lam, P_bb, Pbc_z), float)  # (5.7)
-        u_w = cf.weighted_one_step(b1, free_err, alpha)
+            q = _q(cf.goodwin_quadratic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz), ctx.R)  # (5.5)-(5.6b)
+        u_w = cf.weighted_one_step(b1, free_err, alpha)  # (3.7)
         bad = ~(curv > 0)
+        u, at_end, nonfinite = self._constrain(ctx, q, np.where(bad, u_w, u_g), u_w, events)
         for r in np.flatnonzero(bad & ctx.active):
             events.append(Event(ctx.k, int(r), "goodwin-nonconvex",
                                 f"{self.name}: b1^2 + alpha - lam P_bb = {curv[r]:.3g} <= 0, (5.7) is not a "
-                                "minimum; used (3.7)", {"curvature": float(curv[r]), "P_bb": float(P_bb[r]),
-                                                        "b1": float(b1[r])}))
-        u = np.where(bad, u_w, u_g)
-        with np.errstate(all="ignore"):
-            q2, q1, q0 = cf.goodwin_quadratic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)  # (5.5)-(5.6b)
-        self.last_problem = _quadratic_problem(self.name, ctx.k, q2, q1, q0, u, {"model": "(5.5)-(5.7) QP form"})
-        return self._out(ctx, u, u_w, alpha, lam, events, {"u_c": u_w, "u_l": u_g, "goodwin_curvature": curv})
+                                "minimum; " + self._nonconvex_text(r, u, at_end, q, "(3.7)"),
+                                {"curvature": float(curv[r]), "P_bb": float(P_bb[r]), "b1": float(b1[r]),
+                                 "u": float(u[r]), "at_box_end": bool(at_end[r])}))
+        return self._out(ctx, u, nonfinite, q, "(5.5)-(5.7) QP form", alpha, lam, events,
+                         {"u_c": u_w, "u_l": u_g, "goodwin_curvature": curv})
 
 
 @register_controller("padilla")
@@ -567,7 +584,8 @@ class Padilla(_ClosedFormBase):
 
     ``lam`` in [0, 1] (Padilla's claim; 0.8 in section 5.5): lam = 1 is
     certainty equivalence (5.4), lam = 0 cautious control (5.3). ``alpha`` is
-    not part of (5.10) and must be 0. Needs least squares.
+    not part of (5.10) and must be 0. With ``u_max``: (5.10) clipped (the
+    constrained minimiser of the convex (5.9)). Needs least squares.
     """
 
     name = "padilla"
@@ -591,11 +609,12 @@ class Padilla(_ClosedFormBase):
         P_bb, Pbc_z, zPccz = ls_terms(ctx)
         cf = gen("closed_forms")
         with np.errstate(all="ignore"):
-            u = np.asarray(cf.padilla(b1, free_err, lam, P_bb, Pbc_z), float)  # (5.10)
-            q2, q1, q0 = cf.padilla_quadratic(b1, free_err, lam, P_bb, Pbc_z, zPccz)  # (5.9)
+            u_p = np.asarray(cf.padilla(b1, free_err, lam, P_bb, Pbc_z), float)  # (5.10)
+            q = _q(cf.padilla_quadratic(b1, free_err, lam, P_bb, Pbc_z, zPccz), ctx.R)  # (5.9)
         u_ce = cf.one_step_ahead(b1, free_err)
-        self.last_problem = _quadratic_problem(self.name, ctx.k, q2, q1, q0, u, {"model": "(5.9) QP form"})
-        return self._out(ctx, u, u_ce, alpha, lam, events, {"u_c": u_ce, "u_l": np.full(ctx.R, np.nan)})
+        u, _, bad = self._constrain(ctx, q, u_p, u_ce, events)
+        return self._out(ctx, u, bad, q, "(5.9) QP form", alpha, lam, events,
+                         {"u_c": u_ce, "u_l": np.full(ctx.R, np.nan)})
 
 
 # ------------------------------------------------------------------ minmax

@@ -36,7 +36,8 @@ class DualPolePlacement(DualBase):
     between u_c (6.14) and u_l (6.16)-(6.19) (generated). Remark 1: where
     the Sylvester matrix is singular the previous (P, Q) is reused, the
     estimator is told to hold theta_hat (``hold_estimate``) and a
-    ``sylvester-singular`` event is recorded; with no design yet u = 0.
+    ``sylvester-singular`` event is recorded; with no design yet u = 0, and
+    the StepProblem records that u with status ``overridden``.
     ``s1 <= 0`` makes the printed bracket invalid (the generated bounds are
     valid for s1 > 0): the solver's global fallback and its event apply.
     ``alpha = lam = 0`` gives the CE law (6.10), u = u_c.
@@ -88,7 +89,8 @@ class DualPolePlacement(DualBase):
             q = np.broadcast_to(np.asarray(mod.quintic(*a), float), (ctx.R, 6))  # (6.8)
             b = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in mod.bounds(*a))  # (6.14)-(6.19)
         prob = StepProblem(law=self.name, cost_ref=GEN + "dual_pole_placement:cost",
-                           dcost_ref=GEN + "dual_pole_placement:dcost", d2cost_ref=None, param_names=PP_ARGS,
+                           dcost_ref=GEN + "dual_pole_placement:dcost",
+                           d2cost_ref=GEN + "dual_pole_placement:d2cost", param_names=PP_ARGS,
                            params=params, quintic=q, bounds=b, bound_names=("u_c", "u_l"),
                            meta={"a_star": self.design.a_star.tolist()})
         self.last_problem = prob
@@ -96,9 +98,13 @@ class DualPolePlacement(DualBase):
         closed = (lam == 0) & (alpha == 0)
         u, info, ev = self._solve(ctx, prob, closed, u_ce, np.where(np.isfinite(u_ce), u_ce, 0.0))
         events += ev
-        u = np.where(no_design, 0.0, u)
+        u = np.where(no_design, 0.0, u)  # Remark 1: no (P, Q) yet -> u = 0
         for key in ("u_c", "u_l"):
             info[key] = np.where(no_design, 0.0, info[key])
+        # The problem records the u actually applied; its status says it is not the solver's.
+        prob.u = u
+        prob.status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), prob.status).astype(np.int8)
+        info["solver_status"] = prob.status.astype(float)
         info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0], "q0": Q[:, 0], "s1": s1})
         return ControlOutput(u=u, info=info, events=events, hold_estimate=singular)
 
