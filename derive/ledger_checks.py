@@ -935,8 +935,8 @@ def minmax(which):
                   f"The lambda rule: argmax over lambda in [0, 1] of lambda(V_c - V_1) + V_1 is 1 / 0 by the "
                   f"sign of V_c - V_1 ({N_POINTS} random pairs, {bad_rule} mismatches; seed 23).  The claim "
                   f"'V_c - V_1 < 0 unconditionally never occurs' fails: over 2000 random (b1, free_err, "
-                  f"alpha in (0.01, 4), lam, M) the crossing quartic had no real root with V_c - V_1 < 0 "
-                  f"for all u, e.g. at b1, free_err, alpha, lam, M = {g(found) if found else None}.  It "
+                  f"alpha in (0.01, 4), lam, M) there are draws where the crossing quartic has no real root "
+                  f"and V_c - V_1 < 0 for all u, e.g. at b1, free_err, alpha, lam, M = {g(found) if found else None}.  It "
                   f"holds iff alpha < b1^2 (then V_c - V_1 -> +inf as |u| -> inf), or alpha = b1^2 and "
                   f"free_err != 0; no counterexample with alpha < b1^2 was found ({cond_viol}).",
                   input="b1 = 1, free_err = 0, alpha = 2, lam = 1, M = 1",
@@ -1697,7 +1697,9 @@ def error_free(which):
 
         exA = A_of(1.0, 1.0, 1.0, 2.0)  # (7.9a) violated
         exB = A_of(2.0, 1.0, 1.0, 1.0)  # (7.9b), (7.9c), (7.9d) violated
-        evA, evB = np.abs(np.linalg.eigvals(exA)).max(), np.abs(np.linalg.eigvals(exB)).max()
+        # both eigenvalues 0 <=> trace = det = 0 (eigvals of a nilpotent block carry sqrt(eps) errors)
+        evA = max(abs(np.trace(exA)), abs(np.linalg.det(exA)))
+        evB = max(abs(np.trace(exB)), abs(np.linalg.det(exB)))
         ok = evA < 1e-7 and evB < 1e-7
         # sufficiency: (7.9a-d) => A = 0
         for _ in range(N_POINTS):
@@ -1710,12 +1712,14 @@ def error_free(which):
                       f"them A(k, k-1) = 0: {N_POINTS} random H2, max |A| = {g(worst)}, seed 36) but not "
                       f"necessary: with h(k-1) = [1, 0], h(k) = [0, 1], K(k-1) = [1, 1], K(k) = [1, 2] "
                       f"(7.9a, c, d violated) and K(k-1) = [2, 1], K(k) = [1, 1] (7.9b, c, d violated) both "
-                      f"eigenvalues are 0 (spectral radius {g(evA)}, {g(evB)}), though A != 0.  Zero "
-                      f"eigenvalues only need det = trace = 0 in (7.8); (7.9a-d) are necessary and sufficient "
-                      f"for A(k, k-1) = 0 (a one-shot dead-beat for every theta_err).",
-                      input="h(k-1) = [1, 0], h(k) = [0, 1], K(k-1) = [2, 1], K(k) = [1, 1]",
-                      printed_value="claimed: 1 - K'(k-1)h(k-1) = 0 needed; here it is -1",
-                      derived_value="both eigenvalues of A(k, k-1) are 0")
+                      f"eigenvalues are 0 (max |trace|, |det| = {g(evA)}, {g(evB)}), though A != 0.  Zero "
+                      f"eigenvalues only need det = trace = 0 in (7.8).  (7.9d) is not even necessary for "
+                      f"A = 0: K(k-1) = [1, t], K(k) = [0, 1] with the same h give A = 0 for every t "
+                      f"(t = 3: max |A| = {g(np.max(np.abs(A_of(1.0, 3.0, 0.0, 1.0))))}).",
+                      input="h(k-1) = [1, 0], h(k) = [0, 1]; (i) K(k-1) = [1, 1], K(k) = [1, 2]; "
+                            "(ii) K(k-1) = [2, 1], K(k) = [1, 1]",
+                      printed_value="claimed necessary; (i) violates (7.9a, c, d), (ii) violates (7.9b, c, d)",
+                      derived_value="both eigenvalues of A(k, k-1) are 0 in (i) and in (ii)")
     if which in ("7.10", "7.12", "7.14", "7.18", "7.20", "7.21"):
         bad_sing = 0
         for _ in range(N_POINTS):
@@ -1764,11 +1768,8 @@ def error_free(which):
         d2 = sympy.factor(sympy.expand(H3.det().subs(case2)))
         d2y = sympy.simplify(d2.subs(yp1, y0.subs(case2) ** 2 / ym1))
         two = sympy.Matrix([[ym1, ym2, um1], [y0, ym1, u0]]).subs(case2)
-        dep = all(sympy.simplify(mn) == 0 for mn in (two[:, [0, 2]].det(), two[:, [1, 2]].det(),
-                                                      two[:, [0, 1]].det())) if False else None
         rank1 = sympy.simplify(two.subs(u0, y0.subs(case2) * um1 / ym1).rank()) == 1
         ok = ok24 and d2y == 0 and rank1
-        del dep
         return Result("verified" if ok else "erratum",
                       f"symbolic: cofactor expansion of det H3 along the u column is printed (7.24) ({ok24}); in "
                       f"case (2), y(k) = r y(k-1), y(k-1) = r y(k-2): det H3 = {sympy.sstr(d2)}, which vanishes "
