@@ -164,3 +164,21 @@ def test_grid_over_options_and_heatmap_matrix(tmp_path):
     assert xs == [0.1, 1.0] and ys == pytest.approx([0.1, 1.0])
     sel = t[(t["alpha"] == 0.1) & (t["lam"] == 1.0)]["max_abs_u"]
     assert M[1, 0] == pytest.approx(sel.mean())
+
+
+def test_record_subset_and_block_draws_do_not_change_the_loop():
+    from dualopt.simulate import PerRunNormal
+
+    rc = RunConfig(controller="dual-projection", alpha=0.1, lam=1.0, steps=70, noise_std=0.1, runs=3, seed=[1, 2, 3])
+    plant, est, ctrl, kw = rc.build()
+    full = simulate(plant, est, ctrl, **kw)
+    part = simulate(plant, est, ctrl, **kw, record=("y", "u"))
+    assert set(part.series) == {"y", "u"}
+    for key in ("y", "u"):
+        np.testing.assert_array_equal(full.series[key], part.series[key])
+    # per-run streams: blocks of any size give the numbers drawn one at a time
+    a = PerRunNormal(seeds=[5, 6], block=3)
+    draws = np.stack([a.standard_normal(2) for _ in range(10)], axis=1)
+    for r, s in enumerate([5, 6]):
+        g = np.random.default_rng(s)
+        np.testing.assert_array_equal(draws[r], [g.standard_normal() for _ in range(10)])
