@@ -1721,12 +1721,16 @@ def error_free(which):
                       printed_value="claimed necessary; (i) violates (7.9a, c, d), (ii) violates (7.9b, c, d)",
                       derived_value="both eigenvalues of A(k, k-1) are 0 in (i) and in (ii)")
     if which in ("7.10", "7.12", "7.14", "7.18", "7.20", "7.21"):
+        from dualopt import error_free as _ef
+
         bad_sing = 0
         for _ in range(N_POINTS):
             p = int(r.integers(2, 7))
             H = _rand_H(r, p)
             Ks = np.linalg.solve(H, np.eye(p))  # column i = K(k-1+i) (7.20)
             worst = max(worst, np.max(np.abs(H @ Ks - np.eye(p))))  # (7.10), (7.18)
+            # the implementation: dualopt.error_free's gains and error system
+            worst = max(worst, np.max(np.abs(_ef.window_gains(H) - Ks)), np.max(np.abs(_ef.error_system(H))))
             A = np.eye(p)
             for i in range(p):
                 A = (np.eye(p) - np.outer(Ks[:, i], H[i])) @ A
