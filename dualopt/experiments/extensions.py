@@ -288,7 +288,9 @@ def horizon_metrics(res) -> dict:
             "solve_ms_p95": float(np.nanpercentile(st, 95) * 1e3) if st is not None else float("nan"),
             "ipopt_iter_mean": float(np.nanmean(s["ipopt_iterations"])) if "ipopt_iterations" in s else float("nan"),
             "improved_steps": float(np.mean(s["improvement"] > 1e-12)) if "improvement" in s else float("nan"),
-            "min_improvement": float(np.nanmin(s["improvement"])) if "improvement" in s else float("nan"),
+            # relative: V_onestep - V_opt >= 0 up to round-off of |V| (V reaches 1e28 in a diverging run)
+            "min_improvement": float(np.nanmin(s["improvement"] / (1.0 + np.abs(s["V_onestep"]))))
+            if "improvement" in s else float("nan"),
             "fallbacks": int(np.nansum(s["fallback"])) if "fallback" in s else 0,
             "steps_run": int(np.size(s["y"]))}
 
@@ -376,7 +378,7 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
                               m[lo]["mean_param_err"])]
             worst = min(mm["min_improvement"] for mm in m.values())
             checks.append(Check("N-step optimum <= recursive one-step plan at every step", bool(worst >= -1e-12),
-                                {"min(V_onestep - V_opt)": worst}))
+                                {"min((V_onestep - V_opt) / (1 + |V_onestep|))": worst}))
             return checks
 
         def plot(outcome, path):
