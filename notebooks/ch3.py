@@ -28,68 +28,40 @@
 # suite uses it); unset, the thesis horizons are used.
 
 # %%
-import os
-import tempfile
+from dualopt.experiments.notebook import output_dir, show
 
-from IPython.display import Image, Markdown, display
-
-from dualopt.experiments.base import write_outcome
-from dualopt.registry import EXPERIMENTS, load_all
-
-load_all()
-STEPS = os.environ.get("DUALOPT_NOTEBOOK_STEPS")
-OUT = tempfile.mkdtemp(prefix="dualopt-ch3-")
-IDS = ['fig3.3', 'fig3.4', 'fig3.5', 'fig3.7', 'fig3.8', 'fig3.9', 'fig3.10', 'fig3.11', 'fig3.12', 'fig3.13']
-
-
-def show(exp_id):
-    """Run one registered experiment, write its files, display figure, claim, verdict, assumptions."""
-    exp = EXPERIMENTS[exp_id]
-    overrides = {"steps": int(STEPS)} if STEPS and "steps" in exp.params else {}
-    outcome = exp.run(**overrides)
-    _, png = write_outcome(outcome, OUT)
-    display(Markdown(f"### {exp_id}: {exp.caption}\n\n*Claim ({exp.section}):* {exp.claim}\n\n"
-                     f"**Verdict: {outcome.verdict.status}** ({outcome.verdict.reason})"))
-    display(Image(filename=str(png)))
-    for check in outcome.verdict.checks:
-        print(f"  [{ {True: 'ok', False: 'FAIL', None: 'n/a'}[check.holds] }] {check.name}: {check.measured}")
-    print("  assumptions:")
-    for line in exp.assumption_lines(outcome.params):
-        print("   -", line)
-    if "report" in outcome.data:
-        display(Markdown(outcome.data["report"]))
-    return outcome
+OUT = output_dir("ch3")
 
 
 # %%
-outcomes_fig3_3 = show('fig3.3')
+outcomes_fig3_3 = show('fig3.3', OUT)
 
 # %%
-outcomes_fig3_4 = show('fig3.4')
+outcomes_fig3_4 = show('fig3.4', OUT)
 
 # %%
-outcomes_fig3_5 = show('fig3.5')
+outcomes_fig3_5 = show('fig3.5', OUT)
 
 # %%
-outcomes_fig3_7 = show('fig3.7')
+outcomes_fig3_7 = show('fig3.7', OUT)
 
 # %%
-outcomes_fig3_8 = show('fig3.8')
+outcomes_fig3_8 = show('fig3.8', OUT)
 
 # %%
-outcomes_fig3_9 = show('fig3.9')
+outcomes_fig3_9 = show('fig3.9', OUT)
 
 # %%
-outcomes_fig3_10 = show('fig3.10')
+outcomes_fig3_10 = show('fig3.10', OUT)
 
 # %%
-outcomes_fig3_11 = show('fig3.11')
+outcomes_fig3_11 = show('fig3.11', OUT)
 
 # %%
-outcomes_fig3_12 = show('fig3.12')
+outcomes_fig3_12 = show('fig3.12', OUT)
 
 # %%
-outcomes_fig3_13 = show('fig3.13')
+outcomes_fig3_13 = show('fig3.13', OUT)
 
 # %% [markdown]
 # ## Summary

@@ -28,44 +28,16 @@
 # suite uses it); unset, the thesis horizons are used.
 
 # %%
-import os
-import tempfile
+from dualopt.experiments.notebook import output_dir, show
 
-from IPython.display import Image, Markdown, display
-
-from dualopt.experiments.base import write_outcome
-from dualopt.registry import EXPERIMENTS, load_all
-
-load_all()
-STEPS = os.environ.get("DUALOPT_NOTEBOOK_STEPS")
-OUT = tempfile.mkdtemp(prefix="dualopt-ch4-")
-IDS = ['fig4.1', 'fig4.2']
-
-
-def show(exp_id):
-    """Run one registered experiment, write its files, display figure, claim, verdict, assumptions."""
-    exp = EXPERIMENTS[exp_id]
-    overrides = {"steps": int(STEPS)} if STEPS and "steps" in exp.params else {}
-    outcome = exp.run(**overrides)
-    _, png = write_outcome(outcome, OUT)
-    display(Markdown(f"### {exp_id}: {exp.caption}\n\n*Claim ({exp.section}):* {exp.claim}\n\n"
-                     f"**Verdict: {outcome.verdict.status}** ({outcome.verdict.reason})"))
-    display(Image(filename=str(png)))
-    for check in outcome.verdict.checks:
-        print(f"  [{ {True: 'ok', False: 'FAIL', None: 'n/a'}[check.holds] }] {check.name}: {check.measured}")
-    print("  assumptions:")
-    for line in exp.assumption_lines(outcome.params):
-        print("   -", line)
-    if "report" in outcome.data:
-        display(Markdown(outcome.data["report"]))
-    return outcome
+OUT = output_dir("ch4")
 
 
 # %%
-outcomes_fig4_1 = show('fig4.1')
+outcomes_fig4_1 = show('fig4.1', OUT)
 
 # %%
-outcomes_fig4_2 = show('fig4.2')
+outcomes_fig4_2 = show('fig4.2', OUT)
 
 # %% [markdown]
 # ## Summary

@@ -28,56 +28,28 @@
 # suite uses it); unset, the thesis horizons are used.
 
 # %%
-import os
-import tempfile
+from dualopt.experiments.notebook import output_dir, show
 
-from IPython.display import Image, Markdown, display
-
-from dualopt.experiments.base import write_outcome
-from dualopt.registry import EXPERIMENTS, load_all
-
-load_all()
-STEPS = os.environ.get("DUALOPT_NOTEBOOK_STEPS")
-OUT = tempfile.mkdtemp(prefix="dualopt-ch6-")
-IDS = ['fig6.1', 'fig6.2', 'fig6.3', 'fig6.4', 'fig6.5', 'fig6.6']
-
-
-def show(exp_id):
-    """Run one registered experiment, write its files, display figure, claim, verdict, assumptions."""
-    exp = EXPERIMENTS[exp_id]
-    overrides = {"steps": int(STEPS)} if STEPS and "steps" in exp.params else {}
-    outcome = exp.run(**overrides)
-    _, png = write_outcome(outcome, OUT)
-    display(Markdown(f"### {exp_id}: {exp.caption}\n\n*Claim ({exp.section}):* {exp.claim}\n\n"
-                     f"**Verdict: {outcome.verdict.status}** ({outcome.verdict.reason})"))
-    display(Image(filename=str(png)))
-    for check in outcome.verdict.checks:
-        print(f"  [{ {True: 'ok', False: 'FAIL', None: 'n/a'}[check.holds] }] {check.name}: {check.measured}")
-    print("  assumptions:")
-    for line in exp.assumption_lines(outcome.params):
-        print("   -", line)
-    if "report" in outcome.data:
-        display(Markdown(outcome.data["report"]))
-    return outcome
+OUT = output_dir("ch6")
 
 
 # %%
-outcomes_fig6_1 = show('fig6.1')
+outcomes_fig6_1 = show('fig6.1', OUT)
 
 # %%
-outcomes_fig6_2 = show('fig6.2')
+outcomes_fig6_2 = show('fig6.2', OUT)
 
 # %%
-outcomes_fig6_3 = show('fig6.3')
+outcomes_fig6_3 = show('fig6.3', OUT)
 
 # %%
-outcomes_fig6_4 = show('fig6.4')
+outcomes_fig6_4 = show('fig6.4', OUT)
 
 # %%
-outcomes_fig6_5 = show('fig6.5')
+outcomes_fig6_5 = show('fig6.5', OUT)
 
 # %%
-outcomes_fig6_6 = show('fig6.6')
+outcomes_fig6_6 = show('fig6.6', OUT)
 
 # %% [markdown]
 # ## Summary
