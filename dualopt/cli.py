@@ -97,6 +97,13 @@ def run_config_from_args(args):
     )
 
 
+def _natural_key(name: str):
+    """Sort ``fig3.3`` before ``fig3.10`` (numbers compared as numbers)."""
+    import re
+
+    return [(0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", name)]
+
+
 def cmd_list(args) -> int:
     from dualopt import registry
 
@@ -111,7 +118,7 @@ def cmd_list(args) -> int:
         if args.what and args.what != title:
             continue
         print(f"{title}:")
-        for name in sorted(table):
+        for name in sorted(table, key=_natural_key):
             doc = (getattr(table[name], "__doc__", None) or "").strip().splitlines()
             caption = getattr(table[name], "caption", None) or (doc[0] if doc else "")
             print(f"  {name:24s} {caption}")
