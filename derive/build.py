@@ -5,15 +5,17 @@ from __future__ import annotations
 import difflib
 from pathlib import Path
 
-from .codegen import render_c, render_python
+from .codegen import render_c, render_kernels, render_python
 from .topics import derive_all
 
-__all__ = ["ROOT", "C_STEM", "generate", "check", "write"]
+__all__ = ["ROOT", "C_STEM", "KERNELS", "generate", "check", "write"]
 
 #: Repository root (the directory holding ``derive/`` and ``dualopt/``).
 ROOT = Path(__file__).resolve().parents[1]
 GEN_DIR = "dualopt/_generated"
 C_STEM = "dualopt_generated"
+#: Module of plain scalar kernels (the compiled engine's source), ``dualopt/_generated/kernels.py``.
+KERNELS = "kernels"
 
 
 def _init_text(names: list[str]) -> str:
@@ -46,6 +48,7 @@ def generate() -> dict[str, str]:
     h, c = render_c(mods, C_STEM, "derive.codegen.render_c")
     out[f"{GEN_DIR}/{C_STEM}.h"] = h
     out[f"{GEN_DIR}/{C_STEM}.c"] = c
+    out[f"{GEN_DIR}/{KERNELS}.py"] = render_kernels(mods, "derive.codegen.render_kernels")
     out[f"{GEN_DIR}/__init__.py"] = _init_text([m.name for m in mods])
     out["derive/PRINTED_VS_DERIVED.md"] = render_table()
     return dict(sorted(out.items()))

@@ -16,10 +16,11 @@ from dataclasses import dataclass, field
 import sympy
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
+from sympy.printing.pycode import PythonCodePrinter
 
 from .symbols import DESCRIPTIONS, ratio_inf
 
-__all__ = ["Func", "Module", "render_python", "render_c", "input_hash"]
+__all__ = ["Func", "Module", "render_python", "render_c", "render_kernels", "kernel_name", "input_hash"]
 
 WIDTH = 88
 
@@ -106,7 +107,34 @@ class _CPrinter(C99CodePrinter):
         return f"(({a}) == 0 ? 0.0 : copysign({x}, {a}))"
 
 
+class _KernelPrinter(PythonCodePrinter):
+    """Scalar Python: arithmetic, ``**`` with integer exponents, ``math.sqrt``; helpers below."""
+
+    def _print_Max(self, expr):
+        args = [self._print(a) for a in expr.args]
+        out = args[0]
+        for a in args[1:]:
+            out = f"_maximum({out}, {a})"
+        return out
+
+    def _print_Min(self, expr):
+        args = [self._print(a) for a in expr.args]
+        out = args[0]
+        for a in args[1:]:
+            out = f"_minimum({out}, {a})"
+        return out
+
+    def _print_ratio_inf(self, expr):
+        a, b = (self._print(x) for x in expr.args)
+        return f"_ratio_inf({a}, {b})"
+
+    def _print_signed(self, expr):
+        a, x = (self._print(y) for y in expr.args)
+        return f"_signed({a}, {x})"
+
+
 _PY = _PyPrinter({"fully_qualified_modules": True})
+_KP = _KernelPrinter({"fully_qualified_modules": True})
 _C = _CPrinter()
 
 
@@ -422,3 +450,163 @@ def render_c(mods: list[Module], stem: str, generator: str) -> tuple[str, str]:
             src.append("")
     h += ["#ifdef __cplusplus", "}", "#endif", "", f"#endif /* {guard} */", ""]
     return "\n".join(h), "\n".join(src)
+
+
+# --------------------------------------------------------------------------- scalar kernels
+
+
+def kernel_name(mod: Module, f: Func) -> str:
+    """Name of ``mod.f`` in the scalar-kernel module: ``<module>_<function>``."""
+    return f"{mod.name}_{f.name}"
+
+
+_KERNEL_HELPERS = '''
+def _maximum(a: float, b: float) -> float:
+    """``numpy.maximum`` on scalars: NaN if either argument is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+def _minimum(a: float, b: float) -> float:
+    """``numpy.minimum`` on scalars: NaN if either argument is NaN."""
+    if a != a or b != b:
+        return a + b
+    return a if a <= b else b
+
+
+def _ratio_inf(num: float, den: float) -> float:
+    """``num/den``; ``den == 0`` gives ``+inf`` if ``num > 0`` and ``0`` if ``num == 0``."""
+    if den != 0.0:
+        return num / den
+    return math.inf if num > 0.0 else 0.0
+
+
+def _signed(a: float, x: float) -> float:
+    """``sign(a) * x`` for ``x >= 0``, exactly ``0.0`` where ``a == 0`` (never ``0 * inf``)."""
+    if a == 0.0:
+        return 0.0
+    return math.copysign(x, a)
+'''
+
+#: The helpers above, in the order they are defined (``dualopt.compiled`` jit-compiles them first).
+KERNEL_HELPERS = ("_maximum", "_minimum", "_ratio_inf", "_signed")
+
+
+def _kernel_docstring(mod: Module, f: Func) -> list[str]:
+    lines = [f"{f.summary} {f.equations}".strip(), ""]
+    lines.append(f"Scalar version of :func:`dualopt._generated.{mod.name}.{f.name}` (same")
+    lines.append("expressions, same common subexpressions, same order of operations).")
+    lines += ["", "Parameters", "----------"]
+    for a in f.args:
+        lines.append(f"{a.name} : float")
+        lines.append(f"    {DESCRIPTIONS[a.name]}")
+    lines += ["", "Returns", "-------"]
+    if f.kind == "scalar":
+        name, desc = f.returns[0] if f.returns else ("value", "")
+        lines.append(f"{name} : float")
+        lines.append(f"    {desc}")
+    elif f.kind == "poly":
+        name, desc = f.returns[0] if f.returns else ("coeffs", "")
+        lines.append(f"{name} : tuple of {len(f.exprs)} float")
+        lines.append(f"    {desc} Highest power first.")
+    else:
+        for name, desc in f.returns:
+            lines.append(f"{name} : float")
+            lines.append(f"    {desc}")
+    body = [f'    r"""{lines[0]}']
+    for ln in lines[1:]:
+        body.append(f"    {ln}".rstrip())
+    body.append('    """')
+    return body
+
+
+def _kernel_func(mod: Module, f: Func) -> list[str]:
+    sig = ", ".join(f"{a.name}: float" for a in f.args)
+    if f.kind == "scalar":
+        rt = "float"
+    else:
+        rt = "tuple[" + ", ".join(["float"] * len(f.exprs)) + "]"
+    head = f"def {kernel_name(mod, f)}({sig}) -> {rt}:"
+    if len(head) <= WIDTH:
+        out = [head]
+    else:
+        out = [f"def {kernel_name(mod, f)}("]
+        out += [f"    {a.name}: float," for a in f.args]
+        out.append(f") -> {rt}:")
+    out += _kernel_docstring(mod, f)
+    repl, reduced = _cse(f.exprs)
+    for sym, sub in repl:
+        out += _wrap_assign(f"{sym.name} = ", _KP.doprint(sub), "    ")
+    if f.kind == "scalar":
+        out += _wrap_assign("return ", _KP.doprint(reduced[0]), "    ")
+        # a constant expression (e.g. 0) still returns a float
+        if out[-1].strip() in ("return 0", "return 1", "return 2"):
+            out[-1] = out[-1] + ".0"
+        return out
+    names = []
+    for i, e in enumerate(reduced):
+        nm = f"_r{i}"
+        names.append(nm)
+        code = _KP.doprint(e)
+        if sympy.sympify(e).is_Number:
+            code = repr(float(e))
+        out += _wrap_assign(f"{nm} = ", code, "    ")
+    ret = "    return (" + ", ".join(names) + ")"
+    if len(ret) <= WIDTH:
+        out.append(ret)
+    else:
+        out.append("    return (")
+        out += [f"        {n}," for n in names]
+        out.append("    )")
+    return out
+
+
+def render_kernels(mods: list[Module], generator: str) -> str:
+    """Plain scalar Python of every function of ``mods`` (the third target, besides numpy and C99).
+
+    One module of ``float -> float`` functions named ``<module>_<function>``:
+    only arithmetic, integer powers, ``math.sqrt`` / ``math.copysign`` and four
+    small helpers (:data:`KERNEL_HELPERS`). They run as they are in CPython
+    and compile unchanged with ``numba.njit`` (``dualopt.compiled``), so the
+    compiled engine evaluates the same sympy expressions as the numpy code,
+    never a second transcription.
+    """
+    allin: list[sympy.Expr] = []
+    for m in mods:
+        allin += list(m.inputs)
+    digest = input_hash(allin)
+    lines = header_lines(generator, digest, "#")
+    lines += [
+        'r"""Scalar kernels of the derived functions (the compiled engine\'s source).',
+        "",
+        "Every function of ``dualopt._generated.<module>`` as a plain scalar Python",
+        "function ``<module>_<function>(float, ...)``: same sympy expressions, same",
+        "common subexpressions and order of operations as the numpy and C99 targets.",
+        "Poly and tuple functions return tuples of floats. No numpy: the functions",
+        "run in CPython (where a division by zero raises ``ZeroDivisionError``) and",
+        "compile unchanged with ``numba.njit(error_model='numpy')`` (IEEE results, as",
+        "numpy), see :mod:`dualopt.compiled`.",
+        '"""',
+        "",
+        "from __future__ import annotations",
+        "",
+        "import math",
+        "",
+        "__all__ = [",
+    ]
+    for m in mods:
+        for f in m.funcs:
+            lines.append(f'    "{kernel_name(m, f)}",')
+    lines += ["]", "", "#: ``(module, function) -> kernel name`` for every kernel.", "KERNELS = {"]
+    for m in mods:
+        for f in m.funcs:
+            lines.append(f'    ("{m.name}", "{f.name}"): "{kernel_name(m, f)}",')
+    lines += ["}", "", "#: Helper functions the kernels call (jit-compiled first by dualopt.compiled).",
+              "HELPERS = (" + ", ".join(f'"{h}"' for h in KERNEL_HELPERS) + ")", ""]
+    text = "\n".join(lines) + "\n" + _KERNEL_HELPERS
+    for m in mods:
+        text += f"\n\n# ---- {m.name}: {m.title}\n"
+        for f in m.funcs:
+            text += "\n\n" + "\n".join(_kernel_func(m, f)) + "\n"
+    return text
