@@ -40,11 +40,13 @@ reproduce-all
     target < 30 s).
 sweep-throughput
     ``run_sweep`` in process on a small alpha x lam x seed grid (runs/s).
-numba-prototype, numba-prototype-single
-    Only when numba is importable (it is not a dependency): the compiled
-    transcription in ``benchmarks/numba_prototype.py`` of the same batch and
-    of one run, with its largest difference from the numpy engine; shows what
-    a compiled loop would gain.
+closed-loop-batch-compiled, closed-loop-single-compiled
+    Only when numba is importable (optional extra ``dualopt[fast]``): the
+    same batch (sweep recording) and the same single run through
+    ``simulate(..., engine="compiled")`` / ``run_config(cfg, engine="compiled")``
+    (:mod:`dualopt.compiled`, numba over the generated scalar kernels), with
+    the largest difference from the numpy engine; ratios to the numpy cases
+    of the same run. Targets as above.
 """
 
 from __future__ import annotations
@@ -262,40 +264,47 @@ def case_sweep(p, log):
                                                                            "chunk_size": sw.chunk_size})]
 
 
-def case_numba(p, log, batch_us, single_us):
-    import importlib.util
+def case_compiled(p, log, batch_us, single_us):
+    """The compiled engine (``engine="compiled"``, numba over the generated kernels), next to the numpy cases."""
+    from dualopt import compiled
+    from dualopt.simulate import RunConfig, run_config, simulate
 
-    if importlib.util.find_spec("numba") is None:
-        log("  numba-prototype: skipped (numba not installed)")
+    if not compiled.available():
+        log("  compiled: skipped (numba not installed; pip install 'dualopt[fast]')")
         return []
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import numba_prototype as nbp
-    from dualopt.simulate import RunConfig, simulate
+    import numba
 
+    t0 = time.perf_counter()
+    run_config(dict(BASE, steps=20), engine="compiled")  # compiles the kernel (once per process)
+    t_compile = time.perf_counter() - t0
     out = []
-    for R, N, name, ref_us, ref_name in ((p["batch_runs"], p["batch_steps"], "numba-prototype", batch_us,
-                                          "closed-loop-batch-metrics"),
-                                         (1, p["single_steps"], "numba-prototype-single", single_us,
-                                          "closed-loop-single")):
-        th0 = _random_theta0(R)
-        cfg = dict(BASE, steps=N, runs=R, noise_std=0.02, seed=list(range(R)))
-        plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
-        noise = np.stack([np.random.default_rng(s).standard_normal(N) for s in range(R)])
-        ref = np.where((np.arange(1, N + 1) // 50) % 2 == 0, 1.0, -1.0)
-        yi = np.zeros((R, 1))
-        nbp.simulate_numba(plant.theta, th0[:1], yi[:1], ref, noise[:1], 0.02, 0.1, 1.0, plant.n, plant.m)
-        t, (y, u, th, stop, fb) = timed(lambda: nbp.simulate_numba(plant.theta, th0, yi, ref, noise, 0.02, 0.1,
-                                                                   1.0, plant.n, plant.m), repeat=p["repeat"])
-        us = t / (R * N) * 1e6
-        check_R = min(R, 200)
-        kw["theta0"], kw["runs"], kw["seed"] = th0[:check_R], check_R, list(range(check_R))
-        b = simulate(plant, est, ctrl, **kw, record=("y", "u"))
-        diff = float(max(np.max(np.abs(y[:check_R] - b.series["y"])), np.max(np.abs(u[:check_R] - b.series["u"]))))
-        log(f"  {name}: {us:.3f} us/run-step, max |numba - engine| = {diff:.2g}")
-        out.append(CaseResult(name, R, N, t, us, reference=ref_name, ratio=ref_us / us,
-                              notes={"numba": __import__("numba").__version__, "threads": 1,
-                                     "max_abs_diff_vs_engine": diff, "fallbacks": int(fb.sum()),
-                                     "what": "measurement only; not used by dualopt"}))
+    R, N = p["batch_runs"], p["batch_steps"]
+    rec = ("y", "y_ref", "u", "theta_hat", "theta_true")
+    cfg = dict(BASE, steps=N, runs=R, noise_std=0.02, seed=list(range(R)))
+    plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
+    kw["theta0"] = _random_theta0(R)
+    t_b, res_c = timed(lambda: simulate(plant, est, ctrl, **kw, record=rec, engine="compiled"), repeat=p["repeat"])
+    b_us = t_b / (R * N) * 1e6
+    check_R = min(R, 200)
+    kw_c = dict(kw, theta0=kw["theta0"][:check_R], runs=check_R, seed=list(range(check_R)))
+    ref = simulate(plant, est, ctrl, **kw_c, record=("y", "u"))
+    diff = float(max(np.max(np.abs(res_c.series["y"][:check_R] - ref.series["y"])),
+                     np.max(np.abs(res_c.series["u"][:check_R] - ref.series["u"]))))
+    del res_c
+    log(f"  closed-loop-batch-compiled: {b_us:.3f} us/run-step (numpy {batch_us:.3f}); "
+        f"max |compiled - numpy| = {diff:.2g} over {check_R} runs")
+    out.append(CaseResult("closed-loop-batch-compiled", R, N, t_b, b_us, reference="closed-loop-batch-metrics",
+                          ratio=batch_us / b_us, target="<= 0.5 us/run-step", met=b_us <= 0.5,
+                          notes={"engine": "compiled", "numba": numba.__version__, "threads": 1, "record": list(rec),
+                                 "max_abs_diff_vs_numpy": diff, "compared_runs": check_R,
+                                 "compile_seconds": t_compile}))
+    cfg1 = dict(BASE, steps=p["single_steps"])
+    t_s, _ = timed(lambda: run_config(cfg1, engine="compiled"), repeat=max(3, p["repeat"]))
+    s_us = t_s / p["single_steps"] * 1e6
+    log(f"  closed-loop-single-compiled: {s_us:.2f} us/step (numpy {single_us:.1f})")
+    out.append(CaseResult("closed-loop-single-compiled", 1, p["single_steps"], t_s, s_us, "us/step",
+                          reference="closed-loop-single", ratio=single_us / s_us, target="<= 10 us/step",
+                          met=s_us <= 10.0, notes={"engine": "compiled", "api": "run_config(cfg, engine='compiled')"}))
     return out
 
 
@@ -309,9 +318,9 @@ def run_all(quick: bool = False, log=print) -> list:
     out += case_dual_solve(p, log)
     log("batch == single")
     out += case_equality(p, log)
-    if not quick:
-        by = {r.case: r.per_unit_us for r in out}
-        out += case_numba(p, log, by["closed-loop-batch-metrics"], by["closed-loop-single"])
+    by = {r.case: r.per_unit_us for r in out}
+    log("compiled engine")
+    out += case_compiled(p, log, by["closed-loop-batch-metrics"], by["closed-loop-single"])
     if p["sweep"]:
         out += case_sweep(p, log)
     if p["reproduce"]:

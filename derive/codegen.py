@@ -14,6 +14,7 @@ import hashlib
 from dataclasses import dataclass, field
 
 import sympy
+import sympy.printing.precedence
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
@@ -131,6 +132,16 @@ class _KernelPrinter(PythonCodePrinter):
     def _print_signed(self, expr):
         a, x = (self._print(y) for y in expr.args)
         return f"_signed({a}, {x})"
+
+    def _print_Pow(self, expr, rational=False):
+        # x**3, x**4, ...: a float exponent, so numba calls pow() like numpy and CPython do
+        # (an integer exponent would be expanded into multiplications, rounded differently).
+        e = expr.exp
+        if e.is_Integer and abs(int(e)) >= 3:
+            base = self.parenthesize(expr.base, sympy.printing.precedence.PRECEDENCE["Pow"])
+            ex = float(e)
+            return f"{base}**{ex!r}" if ex > 0 else f"{base}**({ex!r})"
+        return super()._print_Pow(expr, rational=rational)
 
 
 _PY = _PyPrinter({"fully_qualified_modules": True})

@@ -154,7 +154,9 @@ class DARMAPlant:
 
     def output(self, k: int, h: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
         """y(k) = h(k-1)' theta(k) + d(k) + w(k) for a batch of regressors ``h (R, p)``."""
-        y = h @ self.theta_at(k) + self.disturbance_at(k)
+        # einsum, not ``h @ theta``: BLAS picks its summation order by batch size, einsum does not,
+        # so run r gives the same bits in any batch (and in the compiled engine, dualopt.compiled)
+        y = np.einsum("rp,p->r", h, self.theta_at(k)) + self.disturbance_at(k)
         if self.noise_std > 0:
             if rng is None:
                 raise ConfigError("seed", "a noisy plant needs an rng or seed")

@@ -220,17 +220,47 @@ class StepProblem:
         change detected, but that minimiser lies between the bounds (round-off
         at a bound, not a counterexample). ``max-iterations`` / ``non-finite``
         as named.
-        ``data`` is :meth:`to_dict` of that run, enough to rebuild the problem.
+        ``data`` equals :meth:`to_dict` of that run, enough to rebuild the
+        problem (:meth:`from_dict`). It is built for all flagged runs at once
+        from one ``tolist()`` per array (not one :meth:`subset` per event), and
+        the run-independent entries (``param_names``, ``bound_names``,
+        ``meta``) are one shared object per call: an event-heavy step (e.g.
+        alpha = 0, one ``bracket-invalid`` per run) costs a few microseconds
+        and a few hundred bytes per event.
         """
         if self.status is None:
             return []
-        out = []
         mask = self.status != _solver.Status.CONVERGED
         if active is not None:
             mask &= np.asarray(active, bool)
-        for r in np.flatnonzero(mask):
-            name = _solver.STATUS_NAMES[int(self.status[r])]
-            out.append(Event(self.k, int(r), name, f"{self.law}: {_EVENT_TEXT[name]}", self.to_dict(int(r))))
+        rows = np.flatnonzero(mask)
+        if rows.size == 0:
+            return []
+
+        def col(a):  # (R,) -> per-row [value] lists, JSON-friendly (non-finite as _jsonable writes them)
+            v = np.asarray(a, dtype=float)[rows]
+            vals = v.tolist() if np.all(np.isfinite(v)) else [_jsonable(x) for x in v.tolist()]
+            return [[x] for x in vals]
+
+        params = {k: col(v) for k, v in self.params.items()}
+        q = self.quintic[rows]
+        quint = q.tolist() if np.all(np.isfinite(q)) else _jsonable(q.tolist())
+        bounds = [col(b) for b in self.bounds]
+        us = col(self.u) if self.u is not None else None
+        u_max = _jsonable(self.u_max)
+        shared = {"param_names": list(self.param_names), "bound_names": list(self.bound_names),
+                  "meta": _jsonable(self.meta), "k": _jsonable(self.k)}
+        names = {int(c): [_solver.STATUS_NAMES[int(c)]] for c in np.unique(self.status[rows])}
+        out = []
+        for i, r in enumerate(rows.tolist()):
+            code = int(self.status[r])
+            name = names[code][0]
+            d = {"law": self.law, "k": shared["k"], "cost": self.cost_ref, "dcost": self.dcost_ref,
+                 "d2cost": self.d2cost_ref, "param_names": shared["param_names"],
+                 "params": {k: v[i] for k, v in params.items()}, "quintic": [quint[i]],
+                 "bound_names": shared["bound_names"], "bounds": [b[i] for b in bounds], "u_max": u_max,
+                 "u": None if us is None else us[i], "status": names[code], "meta": shared["meta"]}
+            out.append(Event(self.k, r, name, f"{self.law}: {_EVENT_TEXT[name]}", d))
         return out
 
 

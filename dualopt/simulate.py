@@ -144,6 +144,37 @@ def make_rng(rng=None, seed=None, runs: int = 1, block: int = 1024):
     return rng
 
 
+ENGINES = ("numpy", "compiled", "auto")
+
+
+def choose_engine(engine: str, plant, estimator, controller, rng=None) -> str:
+    """``"numpy"`` or ``"compiled"``: the engine that runs for ``engine`` and this configuration.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``engine``: an unknown value, or ``"compiled"`` without numba
+        or for a configuration the compiled engine does not support (the
+        message names the unsupported part).
+    """
+    if engine not in ENGINES:
+        raise ConfigError("engine", f"unknown engine {engine!r}; known: {', '.join(ENGINES)}")
+    if engine == "numpy":
+        return "numpy"
+    from dualopt import compiled
+
+    if not compiled.available():
+        if engine == "compiled":
+            raise ConfigError("engine", "'compiled' needs numba (pip install 'dualopt[fast]')")
+        return "numpy"
+    why = compiled.unsupported(plant, estimator, controller, rng)
+    if why is not None:
+        if engine == "compiled":
+            raise ConfigError("engine", f"'compiled' does not support {why}; use engine 'numpy' or 'auto'")
+        return "numpy"
+    return "compiled"
+
+
 def simulate(
     plant: DARMAPlant,
     estimator: Estimator,
@@ -160,6 +191,7 @@ def simulate(
     diverge_limit: float = 1e8,
     config: dict | None = None,
     record=None,
+    engine: str = "numpy",
 ) -> BatchResult:
     """Simulate ``runs`` closed loops for ``steps`` steps.
 
@@ -193,6 +225,13 @@ def simulate(
         ``theta_hat``, ``theta_true`` and controller info names); all when
         None. Skipping series saves memory for large batches; the loop itself
         (and so every recorded value) is the same.
+    engine : {"numpy", "compiled", "auto"}
+        ``"numpy"`` (default): this loop, the reference. ``"compiled"``: the
+        numba loop of :mod:`dualopt.compiled` over the generated scalar
+        kernels (same trajectories to round-off; needs the optional numba and
+        a supported configuration, else ConfigError naming ``engine`` and the
+        unsupported part). ``"auto"``: compiled when numba is importable and
+        the configuration is supported, numpy otherwise.
 
     Returns
     -------
@@ -233,6 +272,14 @@ def simulate(
 
     def wanted(name):
         return keep is None or name in keep
+
+    if choose_engine(engine, plant, estimator, controller, rng) == "compiled":
+        from dualopt.compiled import simulate_compiled
+
+        return simulate_compiled(plant, estimator, controller, steps=steps, R=R, theta0=theta0, y_hist=y_hist,
+                                 u_hist=u_hist, y_ref=ref_all[H + 1: H + 1 + steps], rng=rng,
+                                 diverge_limit=diverge_limit, wanted=wanted, config=config,
+                                 ref_description=getattr(ref, "description", "custom"))
 
     # Step-major buffers: each step writes one contiguous row.
     ser = {name: np.zeros((steps, R)) for name in ("y", "y_ref", "u", "e", "eta") if wanted(name)}
@@ -434,6 +481,8 @@ class RunConfig:
     seed: int | None = 0
     runs: int = 1
     diverge_limit: float = 1e8
+    #: closed-loop engine: "numpy" (the reference), "compiled" or "auto" (see :func:`simulate`)
+    engine: str = "numpy"
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunConfig":
@@ -482,11 +531,20 @@ class RunConfig:
         return plant, estimator, controller, kwargs
 
 
-def run_config(cfg: dict | RunConfig) -> BatchResult:
-    """Build and simulate a run from a configuration (dict or RunConfig)."""
+def run_config(cfg: dict | RunConfig, engine: str | None = None) -> BatchResult:
+    """Build and simulate a run from a configuration (dict or RunConfig).
+
+    Parameters
+    ----------
+    cfg : dict or RunConfig
+    engine : {"numpy", "compiled", "auto"}, optional
+        Overrides the configuration's ``engine`` field (see :func:`simulate`).
+    """
     rc = cfg if isinstance(cfg, RunConfig) else RunConfig.from_dict(cfg)
+    if engine is not None:
+        rc = RunConfig(**{**rc.to_dict(), "engine": engine})
     plant, estimator, controller, kwargs = rc.build()
     config = rc.to_dict()
     config["resolved"] = {"plant": plant.config(), "estimator": estimator.config(),
                           "controller": controller.config(), "theta0": np.asarray(kwargs["theta0"]).tolist()}
-    return simulate(plant, estimator, controller, config=config, **kwargs)
+    return simulate(plant, estimator, controller, config=config, engine=rc.engine, **kwargs)

@@ -252,7 +252,7 @@ def dual_projection_d2cost(
     """
     _t0 = u**2
     _t1 = M + _t0
-    return 8*_t0*lam/_t1**3 + 2*alpha + 2*b1**2 - 2*lam/_t1**2
+    return 8*_t0*lam/_t1**3.0 + 2*alpha + 2*b1**2 - 2*lam/_t1**2
 
 
 def dual_projection_quintic(
@@ -1090,7 +1090,7 @@ def dual_ls_d2cost(
         d2V/du2.
     """
     _t0 = P_bb*u**2 + 2*Pbc_z*u + zPccz + 1
-    return -2*P_bb*lam/_t0**2 + 2*alpha + 2*b1**2 + 8*lam*(P_bb*u + Pbc_z)**2/_t0**3
+    return -2*P_bb*lam/_t0**2 + 2*alpha + 2*b1**2 + 8*lam*(P_bb*u + Pbc_z)**2/_t0**3.0
 
 
 def dual_ls_quintic(
@@ -1337,7 +1337,7 @@ def dual_gain_d2cost(
         - 2*_t5*_t6
         + 2*alpha
         + 2*b1**2
-        + 2*_t4*_t5*lam/_t2**3
+        + 2*_t4*_t5*lam/_t2**3.0
     )
 
 
@@ -1432,11 +1432,11 @@ def dual_taylor_coefficients(
     _t0 = b1**2
     _t1 = _t0 + alpha
     _t2 = _t0*free_err**2
-    _t3 = 2*M*_t0*alpha + M*alpha**2 + M*b1**4
+    _t3 = 2*M*_t0*alpha + M*alpha**2 + M*b1**4.0
     _t4 = _t2 + _t3
     _r0 = _t1**2/_t4
-    _r1 = _t1**3*b1*free_err/_t4**2
-    _r2 = -_t1**4*(-3*_t2 + _t3)/_t4**3
+    _r1 = _t1**3.0*b1*free_err/_t4**2
+    _r2 = -_t1**4.0*(-3*_t2 + _t3)/_t4**3.0
     return (_r0, _r1, _r2)
 
 
@@ -1795,7 +1795,7 @@ def dual_pole_placement_d2cost(
     """
     _t0 = u**2
     _t1 = M + _t0
-    return 4*_t0*lam/_t1**3 + alpha + s1 - lam/_t1**2
+    return 4*_t0*lam/_t1**3.0 + alpha + s1 - lam/_t1**2
 
 
 def dual_pole_placement_quintic(

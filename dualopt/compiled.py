@@ -1,0 +1,935 @@
+"""The compiled closed-loop engine: numba over the generated scalar kernels.
+
+``simulate(..., engine="compiled")`` (or ``"auto"``) runs the loop of
+:func:`dualopt.simulate.simulate` as one ``numba.njit`` function for a
+supported subset of configurations. Every control-law formula it evaluates
+-- the dual costs V(u), dV/du (4.8)/(5.12), the quintics (3.22)/(5.13), the
+Lemma-1 bounds (4.10)-(4.11)/(5.15)-(5.18) and the closed forms (3.7), (3.12)
+-- is a function of ``dualopt/_generated/kernels.py``, emitted by ``derive``
+from the same sympy expressions as the numpy modules (no formula is typed
+twice). What is written here is the loop itself: the solver of
+:func:`dualopt.solver.solve_bracketed` (Chandrupatla, the bracket check, the
+global minimiser over the quintic's real roots, the round-off rule), the
+estimators (2.5)/(3.13) and (2.6'), the plant (3.2) and the stop rules, each
+a scalar transcription of the numpy code, which stays the reference
+(``tests/test_compiled.py`` checks the two engines against each other).
+
+numba is an optional dependency (``pip install dualopt[fast]``); it is
+imported on first use and the dispatcher is compiled once per process.
+
+Supported
+---------
+* plants: :class:`dualopt.plants.DARMAPlant` with constant or scheduled
+  parameters, any disturbance (evaluated for k = 1..N beforehand) and seeded
+  noise. The noise is drawn beforehand with the generator scheme of the
+  numpy engine (:func:`dualopt.simulate.make_rng`): one shared generator
+  gives step j the draws ``j R .. j R + R - 1``, per-run seeds/generators
+  give run r the first N values of its own stream -- the same numbers.
+* references: any (precomputed for k = 1..N).
+* estimators: ``projection``, ``modified-projection``, ``general-projection``
+  (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting.
+* controllers: ``str`` (3.41) and ``one-step-ahead`` (3.12) with constant
+  alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``dual-projection``
+  (3.14)-(3.22) and ``dual-ls`` (5.11)-(5.18) with schedule ``"constant"``,
+  method ``"chandrupatla"``, policy ``"bracket"``, ``verify_global=False``
+  and any ``xtol``, ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``.
+
+Anything else (weight schedules or callables, other laws or methods, the
+error-free estimator of ch. 7, ...) is reported by :func:`unsupported`;
+``engine="auto"`` then uses the numpy engine.
+
+Differences from the numpy engine (by design, documented)
+---------------------------------------------------------
+* ``y``, ``u``, ``e``, ``eta``, ``theta_hat``, events (kind, k, run) and
+  ``stop_index`` are the numpy engine's to round-off (1e-12 in the tests).
+  The eigenvalues behind the global minimiser come from a complex LAPACK
+  call (numba's ``eigvals`` on the companion matrix) instead of a real one;
+  after the three Newton polishing steps the roots agree to round-off.
+* Controller info series (``u_c``, ``u_l``, ``solver_status``,
+  ``iterations``, ``bracket_valid``) are NaN after a run's stop index (the
+  numpy engine evaluates the law on the frozen state there); ``y_ref``,
+  ``alpha`` and ``lam`` are read-only broadcast arrays.
+* Event ``data`` is lighter: solver events carry the step's parameters, the
+  printed bounds, the quintic, u and status (the keys of
+  :meth:`dualopt.problem.StepProblem.to_dict`, enough to rebuild the problem
+  with :meth:`~dualopt.problem.StepProblem.from_dict`), built from the values
+  recorded in the kernel; the other kinds carry what the numpy engine's do.
+* A user-supplied Generator is advanced by N R draws (all steps), the numpy
+  engine's by R per step until every run has stopped.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+from dualopt.result import Event
+
+__all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
+
+# Controller and estimator codes of the kernel.
+LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS = 0, 1, 2, 3
+LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
+             "dual-projection": LAW_PROJ, "dual-ls": LAW_LS}
+EST_PROJ, EST_RLS = 0, 1
+
+# Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
+EV_B1 = 10  # b1-near-zero
+EV_DEGEN = 11  # bracket-degenerate
+EV_U = 20  # u non-finite / diverged
+EV_Y = 21  # y non-finite / diverged
+EV_TH = 22  # theta_hat non-finite
+#: order of the event groups inside one step (as the numpy engine appends them)
+_GROUP = {EV_B1: 0, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_U: 3, EV_Y: 4, EV_TH: 5}
+
+#: info series of the dual laws recorded by the kernel, in its order.
+DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid")
+
+_NUMBA = None
+_KERNEL = None
+#: name -> compiled dispatcher (generated kernels and loop functions), filled by :func:`kernel`
+_JITTED: dict = {}
+
+
+def available() -> bool:
+    """Whether numba can be imported (the compiled engine can run)."""
+    global _NUMBA
+    if _NUMBA is None:
+        try:
+            import numba  # noqa: F401
+
+            _NUMBA = True
+        except ImportError:
+            _NUMBA = False
+    return _NUMBA
+
+
+# ============================================================== scalar loop (numba source)
+# Plain Python below; :func:`kernel` compiles it with numba after binding the names of
+# the generated kernels (dual_projection_dcost, ...) to their compiled dispatchers.
+
+
+def _clip(x, lo, hi):
+    """``numpy.clip`` on scalars (NaN propagates)."""
+    if x != x:
+        return x
+    if x < lo:
+        x = lo
+    if x > hi:
+        x = hi
+    return x
+
+
+def _sign(x):
+    """``numpy.sign`` on scalars."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    if x == 0.0:
+        return 0.0
+    return x
+
+
+def _cost(law, x, pr):
+    """V(u) of the law: (3.14) or (5.11), from the generated kernels."""
+    if law == 2:
+        return dual_projection_cost(x, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
+    return dual_ls_cost(x, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
+
+
+def _dcost(law, x, pr):
+    """dV/du of the law: (4.8) or (5.12), from the generated kernels."""
+    if law == 2:
+        return dual_projection_dcost(x, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
+    return dual_ls_dcost(x, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
+
+
+def _dot(x, ix, y, iy, cnt):
+    """sum_i x[ix + i] y[iy + i] in the order numpy's einsum ``"rp,rp->r"`` adds them.
+
+    numpy accumulates even and odd terms in two lanes and adds the lanes
+    (measured for p <= 7 on x86-64); the same order here keeps the engines
+    equal to the last bit on every step, not only to round-off.
+    """
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(0, cnt - 1, 2):
+        s0 += x[ix + i] * y[iy + i]
+        s1 += x[ix + i + 1] * y[iy + i + 1]
+    if cnt % 2 == 1:
+        s0 += x[ix + cnt - 1] * y[iy + cnt - 1]
+    return s0 + s1
+
+
+def _polyval(c, dg1, x):
+    out = 0.0
+    for j in range(dg1):
+        out = out * x + c[j]
+    return out
+
+
+def _nan_to_num(x):
+    if x != x:
+        return 0.0
+    if x == math.inf:
+        return 1.7976931348623157e308
+    if x == -math.inf:
+        return -1.7976931348623157e308
+    return x
+
+
+def _real_roots(coeffs, out):
+    """:func:`dualopt.solver.real_roots` for one polynomial of degree <= 5 (NaN-padded, ascending)."""
+    d1 = coeffs.shape[0]
+    d = d1 - 1
+    for i in range(d):
+        out[i] = np.nan
+    first = d1
+    for i in range(d1):
+        if not np.isfinite(coeffs[i]):
+            return
+        if first == d1 and coeffs[i] != 0.0:
+            first = i
+    dg = d - first
+    if dg < 1:
+        return
+    c = np.empty(dg + 1)
+    cmax = 0.0
+    for i in range(dg + 1):
+        c[i] = coeffs[first + i]
+        if abs(c[i]) > cmax:
+            cmax = abs(c[i])
+    for i in range(dg + 1):
+        c[i] = c[i] / cmax
+    comp = np.zeros((dg, dg), dtype=np.complex128)
+    for i in range(dg):
+        comp[0, i] = -c[i + 1] / c[0]
+    for i in range(dg - 1):
+        comp[i + 1, i] = 1.0
+    ev = np.linalg.eigvals(comp)
+    r = np.empty(dg)
+    for i in range(dg):
+        re = ev[i].real
+        if abs(ev[i].imag) <= 1e-6 * (1.0 + abs(re)):
+            r[i] = re
+        else:
+            r[i] = np.nan
+    dc = np.empty(dg)
+    for i in range(dg):
+        dc[i] = c[i] * (dg - i)
+    for _ in range(3):
+        for i in range(dg):
+            x = _nan_to_num(r[i])
+            p = _polyval(c, dg + 1, x)
+            dp = _polyval(dc, dg, x)
+            rn = r[i] - p / dp
+            pn = _polyval(c, dg + 1, _nan_to_num(rn))
+            if np.isfinite(rn) and abs(pn) < abs(p):
+                r[i] = rn
+    r = np.sort(r)
+    for i in range(dg):
+        out[i] = r[i]
+
+
+def _global_min(law, pr, coeffs, has_umax, u_max, extra, cand, roots):
+    """:func:`dualopt.solver.global_minimise` for one problem: ``(u, V, at_bound)``.
+
+    ``extra`` is one further candidate (NaN for none; clipped to the box).
+    """
+    _real_roots(coeffs, roots)
+    K = 0
+    for i in range(roots.shape[0]):
+        x = roots[i]
+        if has_umax and not (abs(x) <= u_max):
+            x = np.nan
+        cand[K] = x
+        K += 1
+    if has_umax:
+        cand[K] = -u_max
+        cand[K + 1] = u_max
+        K += 2
+        cand[K] = _clip(extra, -u_max, u_max)
+        K += 1
+    best_j = 0
+    best_V = math.inf
+    for j in range(K):
+        x = cand[j]
+        V = _cost(law, _nan_to_num(x), pr)
+        if not (np.isfinite(x) and np.isfinite(V)):
+            V = math.inf
+        if V < best_V:
+            best_V = V
+            best_j = j
+    u = cand[best_j]
+    if not np.isfinite(best_V):
+        u = np.nan
+    at_bound = has_umax and abs(u) == u_max
+    return u, best_V, at_bound
+
+
+def _solve(law, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax, u_max, cand, roots):
+    """:func:`dualopt.solver.solve_bracketed` (Chandrupatla) for one problem.
+
+    Returns ``(u, status, iterations, bracket_valid)``.
+    """
+    f_lo = _dcost(law, lo, pr)
+    f_hi = _dcost(law, hi, pr)
+    valid = (np.isfinite(f_lo) and np.isfinite(f_hi) and _sign(f_lo) * _sign(f_hi) <= 0.0
+             and np.isfinite(lo) and np.isfinite(hi))
+    root = np.nan
+    status = 2
+    if not valid:
+        status = 1
+    elif f_lo == 0.0:
+        root = lo
+        status = 0
+    elif f_hi == 0.0:
+        root = hi
+        status = 0
+    iters = 0
+    active = valid and status != 0
+    b, fb = lo, f_lo
+    a, fa = hi, f_hi
+    c, fc = a, fa
+    t = 0.5
+    xm = a if abs(fa) < abs(fb) else b
+    for _ in range(maxiter):
+        if not active:
+            break
+        xt = a + t * (b - a)
+        ft = _dcost(law, xt, pr)
+        iters += 1
+        if not np.isfinite(ft):
+            status = 3
+            active = False
+            break
+        if _sign(ft) == _sign(fa):
+            c, fc = a, fa
+        else:
+            c, fc = b, fb
+            b, fb = a, fa
+        a, fa = xt, ft
+        if abs(fa) < abs(fb):
+            xm, fm = a, fa
+        else:
+            xm, fm = b, fb
+        tol = 0.5 * (xtol + rtol * abs(xm))
+        width = abs(b - a)
+        done = fm == 0.0 or width <= 2 * tol
+        tlim = tol / width if width > 0 else 0.5
+        xi = (a - b) / (c - b)
+        phi = (fa - fb) / (fc - fb)
+        iqi = phi**2 < xi and (1 - phi) ** 2 < 1 - xi
+        t_iqi = fa / (fb - fa) * fc / (fb - fc) + (c - a) / (b - a) * fa / (fc - fa) * fb / (fc - fb)
+        t_new = t_iqi if (iqi and np.isfinite(t_iqi)) else 0.5
+        t = _clip(t_new, tlim, 1 - tlim)
+        if done:
+            root = xm
+            status = 0
+            active = False
+    if active:
+        root = xm
+    need = (not valid) or status == 3
+    at_bound = False
+    if need or has_umax:
+        extra = np.nan
+        if has_umax and not (need or abs(root) > u_max):
+            extra = root
+        g, _, at_bound = _global_min(law, pr, coeffs, has_umax, u_max, extra, cand, roots)
+        root = g
+        if not np.isfinite(g):
+            status = 3
+    # step 3a: bracket-invalid -> bracket-roundoff where the root lies between the bounds
+    a_ = min(lo, hi) if (lo == lo and hi == hi) else np.nan
+    b_ = max(lo, hi) if (lo == lo and hi == hi) else np.nan
+    if status == 1 and np.isfinite(root) and np.isfinite(a_) and np.isfinite(b_) and not at_bound:
+        tol = 1e-9 * (1 + max(abs(a_), abs(b_)))
+        if root >= a_ - tol and root <= b_ + tol:
+            status = 4
+    return root, status, iters, valid
+
+
+def _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code):
+    """Append an event row (written only while there is room; the count goes on)."""
+    if n_ev < ev_k.shape[0]:
+        ev_k[n_ev] = k
+        ev_run[n_ev] = r
+        ev_code[n_ev] = code
+        for i in range(ev_data.shape[1]):
+            ev_data[n_ev, i] = np.nan
+    return n_ev + 1
+
+
+def _put(ev_data, n_ev, i, x):
+    if n_ev - 1 < ev_data.shape[0]:
+        ev_data[n_ev - 1, i] = x
+
+
+def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar,
+          y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code, ev_data):
+    """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
+
+    Returns the number of events (rows beyond ``ev_k.size`` were counted, not written).
+    """
+    R = theta0.shape[0]
+    N = yref.shape[0]
+    p = n + m
+    H = y_hist0.shape[1]
+    alpha, lam, b1_min, b1_sign = fpar[0], fpar[1], fpar[2], fpar[3]
+    u_max, xtol, rtol = fpar[4], fpar[5], fpar[6]
+    est_a, est_c, mu, diverge_limit = fpar[7], fpar[8], fpar[9], fpar[10]
+    has_umax = ipar[0] == 1
+    maxiter = ipar[1]
+    rec_y, rec_u, rec_e, rec_eta, rec_th, rec_info = ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
+    has_noise = noise_std > 0.0
+    n_ev = 0
+    th = np.empty(p)
+    thn = np.empty(p)
+    P = np.empty((p, p))
+    Pn = np.empty((p, p))
+    Ph = np.empty(p)
+    K = np.empty(p)
+    yh = np.empty(H)
+    uh = np.empty(H)
+    z = np.empty(p - 1)
+    h = np.empty(p)
+    pr = np.zeros(7)
+    cand = np.empty(8)
+    roots = np.empty(5)
+    coeffs = np.empty(6)
+    cvec = np.empty(p - 1)
+    prow = np.empty(p - 1)
+    others = np.empty(p - 1, np.int64)
+    for i in range(p - 1):
+        others[i] = i if i < n else i + 1
+    for r in range(R):
+        for i in range(p):
+            th[i] = theta0[r, i]
+        if est == 1:
+            for i in range(p):
+                for jj in range(p):
+                    P[i, jj] = P0[i, jj]
+        for i in range(H):
+            yh[i] = y_hist0[r, i]
+            uh[i] = u_hist0[r, i]
+        stop[r] = N
+        for j in range(N):
+            k = j + 1
+            for i in range(n):
+                z[i] = yh[i]
+            for i in range(m - 1):
+                z[n + i] = uh[i]
+            # ---- prediction terms (3.15)
+            b1_hat = th[n]
+            for i in range(p - 1):
+                cvec[i] = th[others[i]]
+            fe = _dot(cvec, 0, z, 0, p - 1) - yref[j]
+            # ---- the law
+            u = 0.0
+            uc = np.nan
+            ul = np.nan
+            st = 0
+            its = 0
+            bv = 0.0
+            if law == 0 or law == 1:
+                a_w = alpha if law == 0 else 0.0
+                b1 = b1_hat
+                if law == 1 or a_w == 0.0:
+                    if b1_sign == 0.0:
+                        sgn = 1.0 if b1 >= 0 else -1.0
+                        bad = abs(b1) < b1_min
+                    else:
+                        sgn = _sign(b1_sign)
+                        bad = abs(b1) < b1_min or _sign(b1) != sgn
+                    if bad:
+                        b1 = sgn * b1_min
+                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 10)
+                        _put(ev_data, n_ev, 0, b1_hat)
+                        _put(ev_data, n_ev, 1, b1)
+                if law == 0:
+                    u = closed_forms_weighted_one_step(b1, fe, a_w)  # noqa: F821  (3.41)
+                else:
+                    u = closed_forms_one_step_ahead(b1, fe)  # noqa: F821  (3.12)
+                q2, q1, q0 = closed_forms_weighted_one_step_quadratic(b1, fe, a_w)  # noqa: F821  (3.7)
+                if has_umax:
+                    at_end = (not (q2 > 0)) and np.isfinite(q2) and np.isfinite(q1)
+                    if at_end:
+                        if q1 > 0:
+                            u = -u_max
+                        elif q1 < 0:
+                            u = u_max
+                        elif u < 0:
+                            u = -u_max
+                        else:
+                            u = u_max
+                    else:
+                        u = _clip(u, -u_max, u_max)
+            else:
+                # A3 guard (always, for the dual laws)
+                b1 = b1_hat
+                if b1_sign == 0.0:
+                    sgn = 1.0 if b1 >= 0 else -1.0
+                    bad = abs(b1) < b1_min
+                else:
+                    sgn = _sign(b1_sign)
+                    bad = abs(b1) < b1_min or _sign(b1) != sgn
+                if bad:
+                    b1 = sgn * b1_min
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 10)
+                    _put(ev_data, n_ev, 0, b1_hat)
+                    _put(ev_data, n_ev, 1, b1)
+                pr[0] = b1
+                pr[1] = fe
+                pr[2] = alpha
+                pr[3] = lam
+                if law == 2:
+                    pr[4] = 1.0 + _dot(z, 0, z, 0, p - 1)  # M (3.22)
+                    c5, c4, c3, c2, c1, c0 = dual_projection_quintic(b1, fe, alpha, lam, pr[4])  # noqa: F821
+                    uc, ul = dual_projection_bounds(b1, fe, alpha, lam, pr[4])  # noqa: F821
+                else:
+                    # ls_terms (5.6b)
+                    pbb = P[n, n]
+                    for i in range(p - 1):
+                        prow[i] = P[n, others[i]]
+                    pbcz = _dot(prow, 0, z, 0, p - 1)
+                    zpz = 0.0
+                    for i in range(p - 1):
+                        for jj in range(p - 1):
+                            zpz += z[i] * P[others[i], others[jj]] * z[jj]
+                    pr[4] = pbb
+                    pr[5] = pbcz
+                    pr[6] = zpz
+                    c5, c4, c3, c2, c1, c0 = dual_ls_quintic(b1, fe, alpha, lam, pbb, pbcz, zpz)  # noqa: F821
+                    uc, ul = dual_ls_bounds(b1, fe, alpha, lam, pbb, pbcz, zpz)  # noqa: F821
+                coeffs[0], coeffs[1], coeffs[2], coeffs[3], coeffs[4], coeffs[5] = c5, c4, c3, c2, c1, c0
+                u_w = closed_forms_weighted_one_step(b1, fe, alpha)  # noqa: F821  (3.7)
+                if lam == 0.0:
+                    # V quadratic: the closed form (3.7); the bracket is only checked (info)
+                    f_lo = _dcost(law, uc, pr)
+                    f_hi = _dcost(law, ul, pr)
+                    bv = 1.0 if (np.isfinite(f_lo) and np.isfinite(f_hi) and _sign(f_lo) * _sign(f_hi) <= 0.0
+                                 and np.isfinite(uc) and np.isfinite(ul)) else 0.0
+                    u = _clip(u_w, -u_max, u_max) if has_umax else u_w
+                    st = 0
+                    its = 0
+                else:
+                    u, st, its, valid = _solve(law, pr, coeffs, uc, ul, xtol, rtol, maxiter, has_umax, u_max,
+                                               cand, roots)
+                    bv = 1.0 if valid else 0.0
+                    if st != 0:
+                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st)
+                        for i in range(7):
+                            _put(ev_data, n_ev, i, pr[i])
+                        _put(ev_data, n_ev, 7, u)
+                    elif uc == ul:
+                        # u_c = 0: even cost, both bounds 0; compare with the global minimiser
+                        g, gV, _ = _global_min(law, pr, coeffs, has_umax, u_max, np.nan, cand, roots)
+                        Vu = _cost(law, u, pr)
+                        if np.isfinite(g) and gV < Vu - 1e-14 * (1 + abs(gV)):
+                            n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 11)
+                            for i in range(7):
+                                _put(ev_data, n_ev, i, pr[i])
+                            _put(ev_data, n_ev, 7, u)
+                            _put(ev_data, n_ev, 8, g)
+                            u = g
+                if not np.isfinite(u):
+                    u = u_w
+                    if not np.isfinite(u):
+                        u = 0.0
+            if rec_info == 1:
+                info_out[0, r, j] = uc
+                info_out[1, r, j] = ul
+                info_out[2, r, j] = st
+                info_out[3, r, j] = its
+                info_out[4, r, j] = bv
+            # ---- non-finite or diverging input: stop before the plant
+            if not (abs(u) <= diverge_limit):
+                n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 20)
+                _put(ev_data, n_ev, 0, u)
+                for i in range(p):
+                    _put(ev_data, n_ev, 1 + i, th[i])
+                for i in range(p - 1):
+                    _put(ev_data, n_ev, 1 + p + i, z[i])
+                stop[r] = j
+                break
+            # ---- plant (3.2)
+            for i in range(n):
+                h[i] = z[i]
+            h[n] = u
+            for i in range(m - 1):
+                h[n + 1 + i] = z[n + i]
+            y = _dot(h, 0, theta_true[j], 0, p) + dist[j]
+            if has_noise:
+                y = y + noise_std * noise[r, j]
+            if not (abs(y) <= diverge_limit):
+                n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 21)
+                _put(ev_data, n_ev, 0, y)
+                if rec_u == 1:
+                    u_out[r, j] = u
+                stop[r] = j
+                break
+            # ---- estimator (3.17), (3.33), (3.18)
+            e = y - _dot(h, 0, th, 0, p)
+            if est == 0:
+                den = est_c + _dot(h, 0, h, 0, p)
+                for i in range(p):
+                    K[i] = est_a * h[i] / den if den > 0 else 0.0  # (2.5)
+            else:
+                for i in range(p):
+                    Ph[i] = _dot(P[i], 0, h, 0, p)
+                den = mu + _dot(h, 0, Ph, 0, p)
+                for i in range(p):
+                    K[i] = Ph[i] / den  # (2.6')
+                for i in range(p):
+                    for jj in range(p):
+                        Pn[i, jj] = (P[i, jj] - Ph[i] * Ph[jj] / den) / mu  # (2.6'), minus sign
+            fin = True
+            for i in range(p):
+                thn[i] = th[i] + K[i] * e
+                if not np.isfinite(thn[i]):
+                    fin = False
+            if not fin:
+                n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 22)
+                for i in range(p):
+                    _put(ev_data, n_ev, i, h[i])
+                _put(ev_data, n_ev, p, y)
+                if rec_y == 1:
+                    y_out[r, j] = y
+                if rec_u == 1:
+                    u_out[r, j] = u
+                if rec_th == 1:
+                    for i in range(p):
+                        th_out[r, j, i] = th[i]
+                stop[r] = j
+                break
+            eta = y - _dot(h, 0, thn, 0, p)
+            for i in range(p):
+                th[i] = thn[i]
+            if est == 1:
+                for i in range(p):
+                    for jj in range(p):
+                        P[i, jj] = 0.5 * (Pn[i, jj] + Pn[jj, i])
+            if rec_y == 1:
+                y_out[r, j] = y
+            if rec_u == 1:
+                u_out[r, j] = u
+            if rec_e == 1:
+                e_out[r, j] = e
+            if rec_eta == 1:
+                eta_out[r, j] = eta
+            if rec_th == 1:
+                for i in range(p):
+                    th_out[r, j, i] = th[i]
+            for i in range(H - 1, 0, -1):
+                yh[i] = yh[i - 1]
+                uh[i] = uh[i - 1]
+            yh[0] = y
+            uh[0] = u
+        # a stopped run keeps theta_hat(stop) from its stop step on (the numpy engine's frozen state)
+        if stop[r] < N and rec_th == 1:
+            for j2 in range(stop[r], N):
+                for i in range(p):
+                    th_out[r, j2, i] = th[i]
+        if stop[r] < N and rec_info == 1:
+            for j2 in range(stop[r] + 1, N):
+                for i in range(info_out.shape[0]):
+                    info_out[i, r, j2] = np.nan
+    return n_ev
+
+
+_LOOP_FUNCS = ("_clip", "_sign", "_dot", "_cost", "_dcost", "_polyval", "_nan_to_num", "_real_roots", "_global_min",
+               "_solve", "_event", "_put", "_loop")
+_GEN_FUNCS = ("dual_projection_cost", "dual_projection_dcost", "dual_projection_quintic", "dual_projection_bounds",
+              "dual_ls_cost", "dual_ls_dcost", "dual_ls_quintic", "dual_ls_bounds",
+              "closed_forms_weighted_one_step", "closed_forms_one_step_ahead",
+              "closed_forms_weighted_one_step_quadratic")
+
+
+def _rebind(fn, namespace: dict):
+    return types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
+
+
+def kernel():
+    """The compiled loop (a numba dispatcher, built once per process).
+
+    The generated kernels and the loop functions are rebound to one namespace
+    whose names are their compiled versions, then compiled lazily by numba
+    at the first call (``cache=False``: nothing is written to disk).
+    """
+    global _KERNEL
+    if _KERNEL is not None:
+        return _KERNEL
+    if not available():
+        raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
+    import numba
+
+    from dualopt._generated import kernels as gk
+
+    jit = numba.njit(cache=False, error_model="numpy")
+    gns = dict(vars(gk))
+    for name in gk.HELPERS:
+        gns[name] = jit(_rebind(getattr(gk, name), gns))
+    ns = dict(globals())
+    for name in _GEN_FUNCS:
+        ns[name] = jit(_rebind(getattr(gk, name), gns))
+    for name in _LOOP_FUNCS:
+        ns[name] = jit(_rebind(globals()[name], ns))
+    _JITTED.update({name: ns[name] for name in _GEN_FUNCS + _LOOP_FUNCS})
+    _KERNEL = ns["_loop"]
+    return _KERNEL
+
+
+# ============================================================== support check and driver
+def unsupported(plant, estimator, controller, rng=None) -> str | None:
+    """Why the compiled engine cannot run this configuration (None: it can).
+
+    Returns a short text naming the unsupported part, e.g.
+    ``"controller 'dual-gain'"`` or ``"controller_options.method = 'bisect'"``.
+    """
+    from dualopt.controllers.certainty import OneStepAhead, WeightedOneStepAhead
+    from dualopt.controllers.dual import DualLS, DualProjection
+    from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
+    from dualopt.plants import DARMAPlant
+
+    if type(plant) is not DARMAPlant:
+        return f"plant type {type(plant).__name__}"
+    if type(estimator) not in (Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares):
+        return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
+    t = type(controller)
+    if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS):
+        return f"controller {getattr(controller, 'name', t.__name__)!r}"
+    if t is WeightedOneStepAhead and callable(controller.alpha):
+        return "alpha as a callable schedule"
+    if t in (WeightedOneStepAhead, OneStepAhead) and controller.b1_sign not in (None, 1, -1, 1.0, -1.0):
+        return f"b1_sign = {controller.b1_sign!r}"
+    if t in (DualProjection, DualLS):
+        w = controller.weights
+        if w.schedule != "constant":
+            return f"controller_options.schedule = {w.schedule!r} (only 'constant')"
+        if callable(w.alpha) or callable(w.lam):
+            return "alpha/lam as callable schedules"
+        if controller.method != "chandrupatla":
+            return f"controller_options.method = {controller.method!r} (only 'chandrupatla')"
+        if controller.policy != "bracket":
+            return f"controller_options.policy = {controller.policy!r} (only 'bracket')"
+        if controller.verify_global:
+            return "controller_options.verify_global = true"
+    from dualopt.simulate import PerRunNormal
+
+    if plant.noise_std > 0 and not isinstance(rng, (np.random.Generator, PerRunNormal)):
+        return f"rng of type {type(rng).__name__} (only numpy Generators)"
+    return None
+
+
+def _noise(rng, R: int, N: int) -> np.ndarray:
+    """(R, N) standard normal draws, as :func:`dualopt.simulate.simulate` would take them."""
+    from dualopt.simulate import PerRunNormal
+
+    if isinstance(rng, PerRunNormal):
+        gens = rng.rngs if rng.rngs is not None else [np.random.default_rng(s) for s in rng.seeds]
+        out = np.empty((R, N))
+        for r, g in enumerate(gens):
+            g.standard_normal(out=out[r])
+        return out
+    return np.ascontiguousarray(rng.standard_normal((N, R)).T)  # step j takes draws j R .. j R + R - 1
+
+
+def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
+                      y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
+                      wanted, config: dict, ref_description: str):
+    """Run the compiled loop; the arguments are those :func:`dualopt.simulate.simulate` prepared.
+
+    Parameters
+    ----------
+    plant, estimator, controller
+        A supported configuration (see :func:`unsupported`).
+    steps, R : int
+    theta0 : (R, p) array
+    y_hist, u_hist : (R, H) arrays
+        Initial histories [y(0), y(-1), ...], [u(-1), u(-2), ...].
+    y_ref : (steps,) array
+        y*(1), ..., y*(N).
+    rng
+        What :func:`dualopt.simulate.make_rng` returned (used only for a noisy plant).
+    diverge_limit : float
+    wanted : callable
+        ``wanted(name)`` -> whether to record that series.
+    config : dict
+        The result's configuration (completed here as the numpy engine does).
+    ref_description : str
+
+    Returns
+    -------
+    BatchResult
+    """
+    from dualopt.controllers.certainty import OneStepAhead, WeightedOneStepAhead
+    from dualopt.estimators import RecursiveLeastSquares
+    from dualopt.result import BatchResult
+
+    loop = kernel()
+    N = steps
+    n, m, p = plant.n, plant.m, plant.p
+    law = LAW_CODES[controller.name]
+    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead))
+    if is_ce:
+        alpha = float(controller.alpha) if isinstance(controller, WeightedOneStepAhead) else 0.0
+        lam = 0.0
+        sign = controller.b1_sign
+    else:
+        alpha, lam = float(controller.weights.alpha), float(controller.weights.lam)
+        sign = controller.b1_sign
+    u_max = controller.u_max
+    est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_PROJ
+    state = estimator.init(theta0)
+    P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))
+    if est == EST_RLS and not np.all(state.P == P0):  # pragma: no cover - P0 is one matrix for all runs
+        raise ConfigError("P0", "the compiled engine needs one P(0) for every run")
+    fpar = np.array([alpha, lam, controller.b1_min, 0.0 if sign is None else float(sign),
+                     0.0 if u_max is None else float(u_max),
+                     getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
+                     getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
+                     getattr(estimator, "forgetting", 1.0), float(diverge_limit)])
+    theta_true = np.ascontiguousarray(np.stack([plant.theta_at(k) for k in range(1, N + 1)]))
+    dist = np.array([plant.disturbance_at(k) for k in range(1, N + 1)], dtype=float)
+    noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
+    rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}
+    rec_info = (not is_ce) and any(wanted(nm) for nm in DUAL_INFO)
+    ipar = np.array([u_max is not None, getattr(controller, "maxiter", 1), rec["y"], rec["u"], rec["e"],
+                     rec["eta"], rec["theta_hat"], rec_info], dtype=np.int64)
+
+    def buf(on, shape):
+        return np.zeros(shape) if on else np.zeros((1,) * len(shape))
+
+    y_out, u_out = buf(rec["y"], (R, N)), buf(rec["u"], (R, N))
+    e_out, eta_out = buf(rec["e"], (R, N)), buf(rec["eta"], (R, N))
+    th_out = buf(rec["theta_hat"], (R, N, p))
+    info_out = np.zeros((len(DUAL_INFO), R, N)) if rec_info else np.zeros((len(DUAL_INFO), 1, 1))
+    stop = np.zeros(R, np.int64)
+    W = max(10, 2 * p + 1)
+    cap = 4 * R + 1024
+    args = (law, est, n, m, np.ascontiguousarray(theta0, float), P0, np.ascontiguousarray(y_hist),
+            np.ascontiguousarray(u_hist), np.ascontiguousarray(y_ref, float), theta_true, dist, noise,
+            float(plant.noise_std), fpar, ipar, y_out, u_out, e_out, eta_out, th_out, info_out, stop)
+    while True:
+        ev_k, ev_run, ev_code = np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros(cap, np.int64)
+        ev_data = np.zeros((cap, W))
+        n_ev = loop(*args, ev_k, ev_run, ev_code, ev_data)
+        if n_ev <= cap:
+            break
+        cap = int(n_ev)  # deterministic: run again with room for every event
+        for a in (y_out, u_out, e_out, eta_out, th_out, info_out):
+            a[...] = 0.0
+
+    # ---- after every run stopped the numpy engine leaves its rows at 0 (theta_hat, theta_true) / NaN (info)
+    j_end = N if np.any(stop == N) else int(stop.max()) + 1
+    theta_true_s = theta_true.copy()
+    theta_true_s[j_end:] = 0.0
+    if rec["theta_hat"]:
+        th_out[:, j_end:] = 0.0
+
+    series: dict[str, np.ndarray] = {}
+    if wanted("k"):
+        series["k"] = np.broadcast_to(np.arange(1, N + 1, dtype=float), (R, N))
+    y_ref_s = np.array(y_ref, dtype=float)
+    y_ref_s[j_end:] = 0.0
+    for name, arr in (("y", y_out), ("u", u_out), ("e", e_out), ("eta", eta_out)):
+        if rec[name]:
+            series[name] = arr
+        if name == "y" and wanted("y_ref"):
+            series["y_ref"] = np.broadcast_to(y_ref_s, (R, N))
+    if rec["theta_hat"]:
+        series["theta_hat"] = th_out
+    if wanted("theta_true"):
+        series["theta_true"] = np.broadcast_to(theta_true_s, (R, N, p))
+    consts = {"alpha": alpha} if isinstance(controller, WeightedOneStepAhead) else (
+        {} if is_ce else {"alpha": alpha, "lam": lam})
+    order = list(DUAL_INFO) + ["alpha", "lam"] if not is_ce else list(consts)
+    for name in order:
+        if not wanted(name):
+            continue
+        if name in consts:
+            row = np.full(N, consts[name])
+            row[j_end:] = np.nan
+            series[name] = np.broadcast_to(row, (R, N))
+        else:
+            arr = info_out[DUAL_INFO.index(name)]
+            if j_end < N:
+                arr[:, j_end:] = np.nan
+            series[name] = arr
+    events = _events(controller, law, n, p, ev_k[:n_ev], ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev],
+                     u_max, diverge_limit)
+    cfg = dict(config or {})
+    cfg.setdefault("plant", plant.config())
+    cfg.setdefault("estimator", estimator.config())
+    cfg.setdefault("controller", controller.config())
+    cfg.setdefault("steps", N)
+    cfg.setdefault("runs", R)
+    cfg.setdefault("reference", ref_description)
+    return BatchResult(config=cfg, series=series, events=events, stop_index=stop)
+
+
+def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) -> list[Event]:
+    """Turn the kernel's (k, run, code, data) rows into :class:`Event` objects, in the numpy engine's order."""
+    from dualopt import solver as _solver
+    from dualopt.problem import _EVENT_TEXT
+
+    if ks.size == 0:
+        return []
+    group = np.array([_GROUP[int(c)] for c in codes])
+    order = np.lexsort((runs, group, ks))
+    name = controller.name
+    if law in (LAW_PROJ, LAW_LS):
+        mod = "dual_projection" if law == LAW_PROJ else "dual_ls"
+        pnames = ("b1", "free_err", "alpha", "lam", "M") if law == LAW_PROJ else (
+            "b1", "free_err", "alpha", "lam", "P_bb", "Pbc_z", "zPccz")
+        bnames = ("u_c", "u_l") if law == LAW_PROJ else ("u_pol", "u_zero")
+        solver_rows = np.flatnonzero((codes < 10) | (codes == EV_DEGEN))
+        gen = __import__(f"dualopt._generated.{mod}", fromlist=["quintic"])
+        cols = [data[solver_rows, i] for i in range(len(pnames))]
+        with np.errstate(all="ignore"):
+            quint = np.broadcast_to(np.asarray(gen.quintic(*cols), float), (solver_rows.size, 6))
+            bnds = [np.broadcast_to(np.asarray(b, float), (solver_rows.size,)) for b in gen.bounds(*cols)]
+        where = {int(r): i for i, r in enumerate(solver_rows)}
+        base = f"dualopt._generated.{mod}:"
+    out = []
+    for i in order:
+        k, r, c, d = int(ks[i]), int(runs[i]), int(codes[i]), data[i]
+        if c == EV_B1:
+            out.append(Event(k, r, "b1-near-zero",
+                             f"{name}: |b1_hat| = {abs(d[0]):.3g} too small or of the wrong sign (A3); "
+                             f"used b1 = {d[1]:.3g}", {"b1_hat": float(d[0]), "b1_used": float(d[1])}))
+        elif c < 10 or c == EV_DEGEN:
+            j = where[i]
+            params = {nm: [float(d[q])] for q, nm in enumerate(pnames)}
+            status = "converged" if c == EV_DEGEN else _solver.STATUS_NAMES[c]
+            pd = {"law": name, "k": k, "cost": base + "cost", "dcost": base + "dcost", "d2cost": base + "d2cost",
+                  "param_names": list(pnames), "params": params, "quintic": [quint[j].tolist()],
+                  "bound_names": list(bnames), "bounds": [[float(bnds[0][j])], [float(bnds[1][j])]],
+                  "u_max": u_max, "u": [float(d[7])], "status": [status], "meta": {}}
+            from dualopt.result import _jsonable
+
+            pd = _jsonable(pd)
+            if c == EV_DEGEN:
+                out.append(Event(k, r, "bracket-degenerate",
+                                 f"{name}: printed bounds coincide at {d[7]:.6g} (even cost, u_c = 0); used the "
+                                 f"global minimiser u = {d[8]:.6g}", pd))
+            else:
+                out.append(Event(k, r, status, f"{name}: {_EVENT_TEXT[status]}", pd))
+        elif c == EV_U:
+            u = float(d[0])
+            kind = "non-finite" if not np.isfinite(u) else "diverged"
+            out.append(Event(k, r, kind, f"u({k - 1}) = {u!r}: run stopped",
+                             {"theta_hat": d[1:1 + p].tolist(), "z": d[1 + p:2 * p].tolist()}))
+        elif c == EV_Y:
+            y = float(d[0])
+            kind = "non-finite" if not np.isfinite(y) else "diverged"
+            out.append(Event(k, r, kind, f"|y({k})| = {abs(y):.3g} > {diverge_limit:g}: run stopped",
+                             {"y": y if np.isfinite(y) else str(y)}))
+        else:
+            out.append(Event(k, r, "non-finite", "theta_hat became non-finite: run stopped",
+                             {"h": d[:p].tolist(), "y": float(d[p])}))
+    return out

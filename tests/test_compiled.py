@@ -1,0 +1,150 @@
+"""The compiled engine (dualopt.compiled) against the numpy engine, the reference.
+
+Skipped without numba (an optional extra). The kernel is compiled once per
+session (module-level dispatcher of :func:`dualopt.compiled.kernel`).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from dualopt.errors import ConfigError
+from dualopt.simulate import RunConfig, run_config, simulate
+
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
+                                reason="numba not installed (optional extra dualopt[fast])")
+
+BASE = dict(plant="eq3.37", controller="dual-projection", estimator="projection", alpha=0.1, lam=1.0, steps=300)
+SERIES = ("y", "u", "e", "eta", "theta_hat")
+
+CONFIGS = {
+    "dual-projection": dict(BASE),
+    "noise-per-run-seeds": dict(BASE, runs=4, noise_std=0.05, seed=[1, 2, 3, 4]),
+    "noise-shared-seed": dict(BASE, runs=3, noise_std=0.05, seed=11),
+    "bracket-invalid-alpha0": dict(BASE, alpha=0.0, runs=3, noise_std=0.05, seed=[1, 2, 3], steps=60),
+    "u_max-active": dict(BASE, controller_options={"u_max": 2.0}, steps=200),
+    "schedule-7.31": dict(BASE, plant="eq7.31", steps=400, runs=2, noise_std=0.02, seed=[5, 6]),
+    "dual-ls-rls": dict(BASE, controller="dual-ls", estimator="rls", runs=3, noise_std=0.05, seed=[1, 2, 3]),
+    "dual-ls-forgetting": dict(BASE, controller="dual-ls", estimator="rls", estimator_options={"forgetting": 0.98},
+                               runs=2, noise_std=0.02, seed=[7, 8]),
+    "str": dict(BASE, controller="str", lam=None, runs=2, noise_std=0.05, seed=[3, 4]),
+    "one-step-ahead-u_max": dict(BASE, controller="one-step-ahead", alpha=None, lam=None,
+                                 controller_options={"u_max": 3.0}, runs=2, noise_std=0.05, seed=[3, 4]),
+    "modified-projection": dict(BASE, estimator="modified-projection", estimator_options={"a": 0.5, "c": 0.5}),
+    "divergence": dict(BASE, plant="eq3.8", controller="one-step-ahead", alpha=None, lam=None, runs=3,
+                       diverge_limit=1e3, steps=200),
+    "lam0-closed-form": dict(BASE, lam=0.0, runs=2, noise_std=0.05, seed=[1, 2]),
+}
+
+
+def _both(cfg):
+    return run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+
+
+def _assert_same(a, b, tol=1e-12):
+    np.testing.assert_array_equal(a.stop_index, b.stop_index)
+    assert set(a.series) == set(b.series)
+    for r in range(a.n_runs):
+        ra, rb = a.run(r), b.run(r)
+        for key in SERIES:
+            x, y = ra[key], rb[key]
+            assert x.shape == y.shape, key
+            assert np.all(np.abs(x - y) <= tol * (1 + np.abs(x))), (key, r, np.max(np.abs(x - y)))
+        for key in ("k", "y_ref", "theta_true", "alpha", "lam", "u_c", "u_l", "solver_status"):
+            if key in ra.series:
+                np.testing.assert_allclose(rb[key], ra[key], rtol=1e-9, atol=1e-9, err_msg=key)
+    for key in SERIES:  # whole arrays too: stopped runs carry zeros / their frozen estimate
+        np.testing.assert_allclose(b.series[key], a.series[key], rtol=tol, atol=tol, err_msg=key)
+    ka = [(e.k, e.run, e.kind) for e in a.events]
+    kb = [(e.k, e.run, e.kind) for e in b.events]
+    assert ka == kb
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_compiled_equals_numpy(name):
+    a, b = _both(CONFIGS[name])
+    _assert_same(a, b)
+    if name == "bracket-invalid-alpha0":
+        assert any(e.kind == "bracket-invalid" for e in b.events)
+    if name == "divergence":
+        assert (b.stop_index < 200).any() and any(e.kind in ("diverged", "non-finite") for e in b.events)
+    if name == "u_max-active":
+        assert np.any(np.abs(b.series["u"]) == 2.0)
+
+
+def test_event_data_rebuilds_the_problem():
+    from dualopt.problem import StepProblem
+
+    _, b = _both(CONFIGS["bracket-invalid-alpha0"])
+    ev = next(e for e in b.events if e.kind == "bracket-invalid")
+    prob = StepProblem.from_dict(ev.data)
+    res = prob.solve()
+    assert res.status[0] in (1, 4)
+    assert abs(res.root[0] - ev.data["u"][0]) <= 1e-9 * (1 + abs(res.root[0]))
+
+
+def test_batch_equals_single():
+    cfg = CONFIGS["noise-per-run-seeds"]
+    batch = run_config(cfg, engine="compiled")
+    for r, s in enumerate(cfg["seed"]):
+        single = run_config(dict(cfg, runs=1, seed=s), engine="compiled").run(0)
+        for key in SERIES:
+            np.testing.assert_array_equal(batch.run(r)[key], single[key])
+
+
+def test_record_subset_and_auto():
+    cfg = dict(CONFIGS["noise-per-run-seeds"])
+    rc = RunConfig.from_dict(cfg)
+    plant, est, ctrl, kw = rc.build()
+    a = simulate(plant, est, ctrl, **kw, record=("y", "u"), engine="auto")
+    b = run_config(cfg, engine="numpy")
+    assert set(a.series) == {"y", "u"}
+    np.testing.assert_allclose(a.series["y"], b.series["y"], rtol=1e-12, atol=1e-12)
+
+
+def test_unsupported_is_a_config_error_and_auto_falls_back():
+    cfg = dict(BASE, controller="dual-gain", steps=20)
+    with pytest.raises(ConfigError) as ei:
+        run_config(cfg, engine="compiled")
+    assert ei.value.field == "engine" and "dual-gain" in str(ei.value)
+    with pytest.raises(ConfigError) as ei:
+        run_config(dict(BASE, steps=20, controller_options={"method": "bisect"}), engine="compiled")
+    assert "method" in str(ei.value)
+    auto = run_config(cfg, engine="auto")
+    ref = run_config(cfg)
+    np.testing.assert_array_equal(auto.series["y"], ref.series["y"])
+    with pytest.raises(ConfigError) as ei:
+        run_config(dict(BASE, steps=5), engine="fast")
+    assert ei.value.field == "engine"
+
+
+def test_engine_field_of_runconfig():
+    a = run_config(dict(BASE, steps=50, engine="compiled"))
+    b = run_config(dict(BASE, steps=50))
+    assert a.config["engine"] == "compiled" and b.config["engine"] == "numpy"
+    np.testing.assert_allclose(a.series["u"], b.series["u"], rtol=1e-12, atol=1e-12)
+
+
+def test_jitted_kernels_equal_numpy():
+    """The generated kernels compiled by numba give the numpy functions' values (dual laws)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_generated import draw_inputs
+
+    import dualopt.compiled as C
+    from dualopt._generated import dual_ls, dual_projection
+
+    C.kernel()
+    rng = np.random.default_rng(3)
+    for mod, name, nargs in ((dual_projection, "dual_projection", 6), (dual_ls, "dual_ls", 8)):
+        names = ["u", "b1", "free_err", "alpha", "lam"] + (["M"] if nargs == 6 else ["P_bb", "Pbc_z", "zPccz"])
+        x = draw_inputs(rng, names, 50)
+        want = mod.dcost(*[x[k] for k in names])
+        fn = C._JITTED[f"{name}_dcost"]
+        got = np.array([fn(*[float(x[k][i]) for k in names]) for i in range(50)])
+        np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
