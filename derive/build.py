@@ -6,7 +6,7 @@ import difflib
 from pathlib import Path
 
 from .codegen import render_c, render_kernels, render_python
-from .topics import derive_all
+from .topics import derive_all, derive_python_only
 
 __all__ = ["ROOT", "C_STEM", "KERNELS", "generate", "check", "write"]
 
@@ -44,6 +44,8 @@ def generate() -> dict[str, str]:
     mods = derive_all()
     out: dict[str, str] = {}
     for m in mods:
+        out[f"{GEN_DIR}/{m.name}.py"] = render_python(m)
+    for m in derive_python_only():  # numpy only: no C, no kernels (derive.topics.PYTHON_ONLY)
         out[f"{GEN_DIR}/{m.name}.py"] = render_python(m)
     h, c = render_c(mods, C_STEM, "derive.codegen.render_c")
     out[f"{GEN_DIR}/{C_STEM}.h"] = h

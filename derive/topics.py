@@ -46,7 +46,7 @@ from .symbols import (
     zPccz,
 )
 
-__all__ = ["TOPICS", "derive_all", "poly_coeffs", "learning_bound"]
+__all__ = ["TOPICS", "PYTHON_ONLY", "derive_all", "derive_python_only", "poly_coeffs", "learning_bound"]
 
 _LATEX_NAMES = {
     lam: r"\lambda",
@@ -775,6 +775,23 @@ TOPICS = {
 
 def derive_all() -> list[Module]:
     return [TOPICS[k]() for k in TOPICS]
+
+
+def _python_only() -> dict:
+    from .horizon import derive_dual_horizon
+
+    return {"dual_horizon": derive_dual_horizon}
+
+
+#: Topics generated as numpy modules only (``dualopt/_generated/<topic>.py``; not in the C
+#: library, the scalar kernels or ``MODULES``): derivations that serve as test oracles for
+#: numerics built elsewhere (the two-step horizon cost checks casadi's derivatives).
+PYTHON_ONLY = _python_only()
+
+
+def derive_python_only() -> list[Module]:
+    """The :data:`PYTHON_ONLY` modules (numpy targets only)."""
+    return [PYTHON_ONLY[k]() for k in PYTHON_ONLY]
 
 
 _ = Rational  # re-exported for printed.py convenience

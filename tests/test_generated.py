@@ -13,9 +13,9 @@ from hypothesis import strategies as st
 from scipy.optimize import minimize, minimize_scalar
 
 from derive.symbols import plain
-from derive.topics import derive_all
+from derive.topics import derive_all, derive_python_only
 
-MODULES = {m.name: m for m in derive_all()}
+MODULES = {m.name: m for m in derive_all() + derive_python_only()}
 FUNCS = [(m.name, f) for m in MODULES.values() for f in m.funcs]
 
 
@@ -41,6 +41,16 @@ RANGES = {
     "y_ref": (-2.0, 2.0),
     "b1_p": (0.1, 3.0),
     "b1_m": (0.1, 3.0),
+    # two-step horizon (derive/horizon.py): planned inputs, further estimates, known parts
+    "u1": (-4.0, 4.0),
+    "u2": (-4.0, 4.0),
+    "b2": (-3.0, 3.0),
+    "a1": (-3.0, 3.0),
+    "Cz": (-4.0, 4.0),
+    "y_ref1": (-2.0, 2.0),
+    "y_ref2": (-2.0, 2.0),
+    "w2": (-4.0, 4.0),
+    "S2": (0.0, 8.0),  # a sum of squares
 }
 SIGNED = {"b1", "s1_never", "b1_p", "b1_m"}
 
@@ -437,3 +447,22 @@ def test_pole_placement_cost_derivative():
     np.testing.assert_allclose(pp.dcost(u, *args), pp.stationarity(u, *args), rtol=1e-14)
     d = (pp.cost(u + 1e-6, *args) - pp.cost(u - 1e-6, *args)) / 2e-6
     np.testing.assert_allclose(pp.dcost(u, *args), d, rtol=1e-6, atol=1e-7)
+
+
+def test_two_step_horizon_derivatives_are_derivatives_of_the_cost():
+    """dual_horizon.grad2 / hess2 against central differences of the generated cost2 (and grad2)."""
+    dh = gen("dual_horizon")
+    rng = np.random.default_rng(5)
+    names = [a.name for a in MODULES["dual_horizon"].funcs[0].args]
+    x = draw_inputs(rng, names, 32)
+    args = [x[n] for n in names]
+    h = 1e-5
+    for i, name in ((0, "u1"), (1, "u2")):
+        up, dn = list(args), list(args)
+        up[i], dn[i] = args[i] + h, args[i] - h
+        fd = (dh.cost2(*up) - dh.cost2(*dn)) / (2 * h)
+        assert np.allclose(dh.grad2(*args)[i], fd, rtol=1e-6, atol=1e-6), name
+        fd2 = (np.asarray(dh.grad2(*up)) - np.asarray(dh.grad2(*dn))) / (2 * h)
+        H11, H12, H22 = dh.hess2(*args)
+        want = [(H11, H12), (H12, H22)][i]
+        assert np.allclose(fd2, np.asarray(want), rtol=1e-5, atol=1e-5), name

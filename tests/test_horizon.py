@@ -191,14 +191,16 @@ def test_bad_options_rejected():
     assert "estimator" in str(exc.value)
 
 
-def test_casadi_derivatives_match_sympy_two_step_projection():
-    """N = 2, projection, n = m = 2: casadi's V, gradient and Hessian equal the sympy derivation (derive/horizon.py)."""
-    import sympy
+def test_casadi_derivatives_match_generated_two_step_projection():
+    """N = 2, projection, n = m = 2: casadi's V, gradient and Hessian equal the generated code.
 
-    from derive import horizon as dh
+    ``dualopt._generated.dual_horizon`` is emitted by derive/ from the sympy
+    derivation of derive/horizon.py (``python -m derive --check`` keeps it
+    current; tests/test_generated.py checks it against sympy).
+    """
+    from dualopt._generated import dual_horizon as gh
 
-    mod = dh.derive_dual_horizon()
-    fns = {f.name: sympy.lambdify(f.args, list(f.exprs), "numpy") for f in mod.funcs}
+    fns = {"cost2": lambda *a: [gh.cost2(*a)], "grad2": gh.grad2, "hess2": gh.hess2}
     rng = np.random.default_rng(17)
     nlp = get_nlp(2, "projection", 2, 2)
     for _ in range(25):
