@@ -811,8 +811,10 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     stop = np.zeros(R, np.int64)
     W = max(10, 2 * p + 1)
     cap = 4 * R + 1024
-    args = (law, est, n, m, np.ascontiguousarray(theta0, float), P0, np.ascontiguousarray(y_hist),
-            np.ascontiguousarray(u_hist), np.ascontiguousarray(y_ref, float), theta_true, dist, noise,
+    def c(x):  # C-contiguous, writable float64: one numba signature for every call (no recompiles)
+        return np.require(x, dtype=np.float64, requirements=["C", "W"])
+
+    args = (law, est, n, m, c(theta0), c(P0), c(y_hist), c(u_hist), c(y_ref), c(theta_true), c(dist), c(noise),
             float(plant.noise_std), fpar, ipar, y_out, u_out, e_out, eta_out, th_out, info_out, stop)
     while True:
         ev_k, ev_run, ev_code = np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros(cap, np.int64)
