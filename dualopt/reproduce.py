@@ -4,8 +4,13 @@ Usage::
 
     dualopt reproduce fig3.8 fig5.1 --out results
     dualopt reproduce --all --out results
+    dualopt reproduce --extensions --out results/extensions
 
-Each experiment writes ``ID.json`` (the series of every run, the
+``--all`` runs the thesis's figures and tables (ids ``figN.M``) only;
+``--extensions`` runs the registered research extensions of section 8.2
+(ids ``ext-...``, see :mod:`dualopt.experiments.extensions`: multistep
+horizons, and a 200-seed Monte Carlo that takes a quarter of an hour or more
+on two cores); explicit ids run any registered experiment. Each experiment writes ``ID.json`` (the series of every run, the
 configuration, metrics and the claim verdict) and ``ID.png``; the run ends
 with ``REPORT.md`` in the output folder and the report table on stdout. A
 progress bar (tqdm, on stderr) accompanies ``--all``. ``--jobs N`` runs the
@@ -109,20 +114,20 @@ _COST = {"fig3.5": 3.0, "fig3.11": 2.0, "fig6.5": 2.0, "fig6.6": 2.0, "fig5.1": 
 
 
 def cmd_reproduce(args) -> int:
-    from dualopt.experiments import ordered_ids
+    from dualopt.experiments import extension_ids, ordered_ids
     from dualopt.experiments.base import report_table
 
-    if args.all:
-        ids = ordered_ids()
-    else:
-        ids = list(dict.fromkeys(args.ids))
+    ids = ordered_ids() if args.all else []
+    ids += extension_ids() if getattr(args, "extensions", False) else []
+    ids = list(dict.fromkeys(ids + list(args.ids)))
     if not ids:
-        raise ConfigError("ids", "give experiment ids or --all (see `dualopt list experiments`)")
-    jobs = args.jobs if args.jobs is not None else (min(2, len(ids)) if args.all else 1)
+        raise ConfigError("ids", "give experiment ids, --all or --extensions (see `dualopt list experiments`)")
+    many = args.all or getattr(args, "extensions", False)
+    jobs = args.jobs if args.jobs is not None else (min(2, len(ids)) if many else 1)
     if jobs < 1:
         raise ConfigError("--jobs", f"must be >= 1, got {jobs}")
     t0 = time.perf_counter()
-    outcomes = reproduce(ids, args.out, jobs=jobs, progress=args.all and not args.no_progress)
+    outcomes = reproduce(ids, args.out, jobs=jobs, progress=many and not args.no_progress)
     elapsed = time.perf_counter() - t0
     print(report_table(outcomes))
     counts = {}
@@ -136,9 +141,14 @@ def cmd_reproduce(args) -> int:
 
 def register_cli(subparsers) -> None:
     """Add the ``reproduce`` subcommand to the ``dualopt`` parser."""
-    p = subparsers.add_parser("reproduce", help="reproduce thesis figures/tables: ID.json, ID.png, REPORT.md")
+    p = subparsers.add_parser("reproduce", help="reproduce thesis figures/tables: ID.json, ID.png, REPORT.md",
+                              description="Run registered experiments: --all = the thesis's figures and tables, "
+                                          "--extensions = the research extensions (section 8.2), or explicit ids.")
     p.add_argument("ids", nargs="*", metavar="ID", help="experiment ids, e.g. fig3.8 (see `dualopt list experiments`)")
-    p.add_argument("--all", action="store_true", help="every registered experiment")
+    p.add_argument("--all", action="store_true",
+                   help="every thesis figure/table (ids figN.M); not the research extensions")
+    p.add_argument("--extensions", action="store_true",
+                   help="the research extensions of section 8.2 (ids ext-...; the Monte Carlo takes minutes)")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default 2 with --all, else 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

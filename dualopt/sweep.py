@@ -15,6 +15,15 @@ A sweep file (TOML) fixes a base experiment and a grid over any
     seed = {range = [0, 20]}                # range = [start, stop(, step)]
     "controller_options.method" = ["chandrupatla", "bisect"]
 
+    [[grid.variant]]            # optional joint axis: fields set together
+    label = "dual-ls"           # its column in results.csv
+    controller = "dual-ls"
+    estimator = "rls"
+    [[grid.variant]]
+    label = "horizon N=5"
+    controller = "dual-horizon"
+    controller_options = {horizon = 5}
+
     [sweep]
     chunk_size = 1024           # runs per engine call / per task
 
@@ -24,9 +33,18 @@ A sweep file (TOML) fixes a base experiment and a grid over any
     y = "lam"
     agg = "mean"                # or "median"; diverged runs are left out
 
+``grid.variant`` is the one axis that is not a RunConfig field: a list of
+tables, each setting several fields at once (a controller together with its
+estimator and options, say), so that the grid is the product of the other
+axes with the variants rather than with every field separately. Each table
+needs a unique ``label`` (the ``variant`` column of the table); its other
+keys are RunConfig fields (option tables as tables, replacing the base's)
+except ``seed`` and ``runs``, and no field may be both a variant key and
+another grid axis.
+
 ``dualopt sweep FILE --out DIR`` writes ``DIR/results.csv`` (one row per run:
 its grid values and metrics ``sum_sq_tracking_error``,
-``final_param_error``, ``max_abs_u``, ``events``, ``diverged``, ...),
+``final_param_error``, ``max_abs_u``, ``rms_u``, ``events``, ``diverged``, ...),
 ``DIR/heatmap.png``, and ``DIR/sweep.json`` (the sweep as run, with its
 fingerprint and the package versions).
 
@@ -88,13 +106,15 @@ WEIGHTS = ("alpha", "lam")
 OPTION_TABLES = ("controller_options", "estimator_options", "plant_options")
 #: Series the metrics need (the rest are not recorded in sweeps).
 RECORD = ("y", "y_ref", "u", "theta_hat", "theta_true")
-METRICS = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u", "max_abs_y", "sum_sq_output",
-           "events", "event_kinds", "diverged", "error")
+METRICS = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u", "rms_u", "max_abs_y",
+           "sum_sq_output", "events", "event_kinds", "diverged", "error")
 AGGREGATES = ("mean", "median", "max", "min")
 EXECUTORS = ("inprocess", "processes", "dask")
 TOP_LEVEL = ("base", "grid", "sweep", "heatmap")
 DEFAULT_CHUNK = 1024
 DEFAULT_SEED = 0  # RunConfig's default seed
+#: The joint axis: grid.variant = [{label = "...", field = value, ...}, ...].
+VARIANT = "variant"
 
 
 # ------------------------------------------------------------------ per-run weights
@@ -245,6 +265,9 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
         raise ConfigError("grid", "empty grid: give at least one field with a list of values")
     grid: dict[str, list] = {}
     for key, spec in grid_doc.items():
+        if key == VARIANT:
+            grid[key] = _parse_variants(spec, known, set(grid_doc) - {VARIANT})
+            continue
         name, _, sub = key.partition(".")
         if name not in known:
             raise ConfigError(f"grid.{key}", f"unknown configuration field; known: {', '.join(sorted(known))}")
@@ -282,6 +305,40 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
     return sw
 
 
+def _parse_variants(spec, known: set, other_axes: set) -> list[dict]:
+    """Validate ``grid.variant``: a list of tables, each a unique ``label`` and RunConfig fields."""
+    if not isinstance(spec, list) or not spec or not all(isinstance(v, dict) for v in spec):
+        raise ConfigError("grid.variant", "must be a non-empty list of tables ([[grid.variant]] with a label "
+                                          "and RunConfig fields)")
+    axes = {k.partition(".")[0] for k in other_axes}
+    labels = set()
+    for i, v in enumerate(spec):
+        where = f"grid.variant[{i}]"
+        label = v.get("label")
+        if not isinstance(label, str) or not label:
+            raise ConfigError(f"{where}.label", "every variant needs a label (string)")
+        if label in labels:
+            raise ConfigError(f"{where}.label", f"duplicate label {label!r}")
+        labels.add(label)
+        for key, val in v.items():
+            if key == "label":
+                continue
+            if key not in known:
+                raise ConfigError(f"{where}.{key}",
+                                  f"unknown configuration field; known: {', '.join(sorted(known))}")
+            if key in ("seed", "runs"):
+                raise ConfigError(f"{where}.{key}", "not a variant field: grid over seed for Monte Carlo runs")
+            if key in axes:
+                raise ConfigError(f"{where}.{key}", "is also a grid axis: set it in one place only")
+            _check_type(f"{where}.{key}", key, val)
+    return spec
+
+
+def _cell_of(key: str, v):
+    """The table cell of grid value ``v`` of axis ``key`` (a variant's label, else :func:`_cell`)."""
+    return v["label"] if key == VARIANT else _cell(v)
+
+
 def _parse_heatmap(spec, sw: Sweep) -> dict | None:
     axes = [k for k in sw.grid if k != "seed" and len(sw.grid[k]) > 1]
     if spec is None:
@@ -296,8 +353,8 @@ def _parse_heatmap(spec, sw: Sweep) -> dict | None:
     out = {"metric": spec.get("metric", "sum_sq_tracking_error"),
            "x": spec.get("x", axes[0] if axes else None), "y": spec.get("y", axes[1] if len(axes) > 1 else None),
            "agg": spec.get("agg", "mean"), "log": spec.get("log", "auto")}
-    numeric = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u", "max_abs_y", "sum_sq_output",
-               "events", "diverged")
+    numeric = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u", "rms_u", "max_abs_y",
+               "sum_sq_output", "events", "diverged")
     if out["metric"] not in numeric:
         raise ConfigError("heatmap.metric", f"unknown metric {out['metric']!r}; known: {', '.join(numeric)}")
     for ax in ("x", "y"):
@@ -315,7 +372,12 @@ def _parse_heatmap(spec, sw: Sweep) -> dict | None:
 def _row_config(base: dict, values: dict) -> dict:
     """The RunConfig dict of one row (grid values over the base; dotted keys into option tables)."""
     cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in base.items()}
+    variant = values.get(VARIANT)
+    if variant is not None:  # its fields are disjoint from the other axes (checked in _parse_variants)
+        cfg.update({k: (dict(v) if isinstance(v, dict) else v) for k, v in variant.items() if k != "label"})
     for key, v in values.items():
+        if key == VARIANT:
+            continue
         name, _, sub = key.partition(".")
         if sub:
             cfg[name] = dict(cfg.get(name, {}))
@@ -339,11 +401,13 @@ def _validate_values(sw: Sweep) -> None:
         raise ConfigError(f"base.{exc.field}", exc.message) from None
     first = {k: v[0] for k, v in sw.grid.items()}
     plants = set(sw.grid.get("plant", [sw.base.get("plant", "eq3.37")]))
-    for key, values in sw.grid.items():
+    plants |= {v["plant"] for v in sw.grid.get(VARIANT, []) if "plant" in v}
+    for key in sorted(sw.grid, key=lambda k: k != VARIANT):  # variants first: they set several fields
+        values = sw.grid[key]
         if key == "seed":
             continue
         seen = set()
-        for v in values:
+        for i, v in enumerate(values):
             tag = json.dumps(v, sort_keys=True, default=str)
             if tag in seen:
                 continue
@@ -355,6 +419,8 @@ def _validate_values(sw: Sweep) -> None:
             try:
                 _check_run(cfg)
             except ConfigError as exc:
+                if key == VARIANT:
+                    raise ConfigError(f"grid.variant[{i}]", f"variant {v['label']!r}: {exc}") from None
                 raise ConfigError(f"grid.{key}", f"value {v!r}: {exc}") from None
 
 
@@ -524,6 +590,8 @@ def run_chunk(task: dict) -> list[dict]:
         kinds = by_run.get(r, Counter())
         o.update({key: m[key] for key in ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u",
                                           "max_abs_y", "sum_sq_output")})
+        u = res.series["u"][r, :n]
+        o["rms_u"] = float(np.sqrt(np.mean(u ** 2))) if n else 0.0
         o.update({"events": int(sum(kinds.values())),
                   "event_kinds": ";".join(f"{k}:{c}" for k, c in sorted(kinds.items())),
                   "diverged": n < steps, "error": ""})
@@ -545,7 +613,7 @@ def _chunk_frame(task: dict, rows: list[dict]):
     recs = []
     for o in rows:
         rec = {"run": o["run"], "chunk": o["chunk"]}
-        rec.update({k: _cell(v) for k, v in grid[o["run"]].items()})
+        rec.update({k: _cell_of(k, v) for k, v in grid[o["run"]].items()})
         rec.update({m: o.get(m) for m in METRICS})
         recs.append(rec)
     return pd.DataFrame.from_records(recs)
@@ -721,7 +789,7 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
 def _axis_values(sweep: Sweep, name: str) -> list:
     seen, out = set(), []
     for v in sweep.grid[name]:
-        c = _cell(v)
+        c = _cell_of(name, v)
         if c not in seen:
             seen.add(c)
             out.append(c)

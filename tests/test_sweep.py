@@ -182,3 +182,56 @@ def test_record_subset_and_block_draws_do_not_change_the_loop():
     for r, s in enumerate([5, 6]):
         g = np.random.default_rng(s)
         np.testing.assert_array_equal(draws[r], [g.standard_normal() for _ in range(10)])
+
+
+VARIANTS = """
+[base]
+plant = "eq5.19"
+steps = 40
+
+[grid]
+noise_std = [0.0, 0.1]
+seed = [3, 4]
+
+[[grid.variant]]
+label = "str"
+controller = "str"
+estimator = "projection"
+
+[[grid.variant]]
+label = "padilla"
+controller = "padilla"
+estimator = "rls"
+lam = 0.5
+"""
+
+
+def test_variant_axis_sets_fields_together(tmp_path):
+    """grid.variant: each table sets controller, estimator (and weights) jointly; its column is the label."""
+    t = sweep_mod.run_sweep(write(tmp_path, VARIANTS), tmp_path / "out", progress=False)
+    assert len(t) == 8 and set(t["variant"]) == {"str", "padilla"}
+    assert list(t["variant"][:2]) == ["str", "padilla"]  # product order, variant innermost
+    for _, row in t.iterrows():
+        cfg = {"plant": "eq5.19", "steps": 40, "noise_std": float(row["noise_std"]), "seed": int(row["seed"])}
+        cfg.update({"controller": "str", "estimator": "projection"} if row["variant"] == "str"
+                   else {"controller": "padilla", "estimator": "rls", "lam": 0.5})
+        res = run_config(cfg).run(0)
+        # batch vs single run: round-off only (padilla's start-up transient amplifies it, see docs/extensions.md)
+        assert row["sum_sq_tracking_error"] == pytest.approx(res.metrics["sum_sq_tracking_error"], rel=1e-9)
+        u = res.series["u"]
+        assert row["rms_u"] == pytest.approx(float(np.sqrt(np.mean(u ** 2))), rel=1e-9)
+
+
+@pytest.mark.parametrize("variants, field", [
+    ('[[grid.variant]]\ncontroller = "str"\n', "grid.variant[0].label"),
+    ('[[grid.variant]]\nlabel = "a"\n[[grid.variant]]\nlabel = "a"\n', "grid.variant[1].label"),
+    ('[[grid.variant]]\nlabel = "a"\nseed = 3\n', "grid.variant[0].seed"),
+    ('[[grid.variant]]\nlabel = "a"\nnoise_std = 0.1\n', "grid.variant[0].noise_std"),  # also an axis
+    ('[[grid.variant]]\nlabel = "a"\nbogus = 1\n', "grid.variant[0].bogus"),
+    ('[[grid.variant]]\nlabel = "a"\ncontroller = "no-such-law"\n', "grid.variant"),
+])
+def test_bad_variants_name_the_field(tmp_path, variants, field):
+    text = '[base]\nplant = "eq3.37"\nsteps = 5\n[grid]\nnoise_std = [0.1]\n' + variants
+    with pytest.raises(sweep_mod.ConfigError) as exc:
+        sweep_mod.load_sweep(write(tmp_path, text))
+    assert exc.value.field.startswith(field), exc.value.field

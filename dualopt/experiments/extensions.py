@@ -1,7 +1,10 @@
 """Research extensions of section 8.2: multistep horizons and noisy plants.
 
-Not figures of the thesis: section 8.2 names them as open extensions. Two
-kinds of entries are registered here:
+Not figures of the thesis: section 8.2 names them as open extensions. They
+are registered in :data:`dualopt.registry.EXPERIMENTS` (``dualopt list
+experiments``, ``dualopt reproduce ext-horizon-eq3.37``) but are not part of
+``dualopt reproduce --all`` (thesis figures only, see
+:func:`dualopt.experiments.ordered_ids`); ``--extensions`` runs them.
 
 ``ext-horizon-eq3.37``, ``ext-horizon-eq5.19``, ``ext-horizon-eq6.36``, ``ext-horizon-eq6.36-gain``
     ``dual-horizon`` (:mod:`dualopt.controllers.horizon`) with N = 1, 2, 5, 10
@@ -11,145 +14,183 @@ kinds of entries are registered here:
     multistep. That may approach the case of optimal adaptive control" (8.2).
 ``ext-montecarlo``
     "dual-adaptive control of processes with external disturbance inputs and
-    measurement noise" (8.2): every controller of :data:`MC_CONTROLLERS`,
-    ``runs`` noise realisations at three noise levels on (3.37) and (5.19);
-    mean, spread and divergence rate of the metrics, a table and a box plot.
+    measurement noise" (8.2): the sweeps ``examples/montecarlo_eq3.37.toml``
+    and ``examples/montecarlo_eq5.19.toml`` (six controllers, 200 seeds,
+    three noise levels) run by :func:`dualopt.sweep.run_sweep`; mean, spread
+    (std, median and IQR) and divergence rate of the metrics per controller x
+    noise level x plant, a table and a box plot built from the sweep's results
+    table.
 
-The Monte Carlo core (:func:`montecarlo_cells`, :func:`run_montecarlo`,
-:func:`summarise`, :func:`markdown_table`, :func:`plot_box`) is plain
-functions so scripts and sweeps can use it without the experiment registry;
-``examples/montecarlo.toml`` is its configuration and
-``python -m dualopt.experiments.extensions examples/montecarlo.toml --out DIR``
-runs it.
+The Monte Carlo has one implementation, the sweep machinery: the sweep files
+are its configuration (``dualopt sweep examples/montecarlo_eq3.37.toml --out
+DIR --executor processes`` runs one plant's study, resumably), and the
+functions here (:func:`montecarlo_sweeps`, :func:`run_montecarlo`,
+:func:`summarise`, :func:`markdown_table`, :func:`plot_box`) only select,
+run and summarise those sweeps.
 
-Randomness: the R runs of one (plant, noise level) cell are one batch of
-:func:`dualopt.simulate.simulate` with one seed; run r's noise is the r-th
-entry of each step's draw, so the R runs have independent noise sequences
-and *every controller sees the same R sequences* (common random numbers:
-differences between controllers are not sampling noise in the noise).
+Randomness: every sweep row is one run whose noise is drawn from
+``default_rng(seed)``; the seed axis is the same for every controller and
+noise level, so all controllers see the same standard-normal sequences
+(common random numbers: differences between controllers are not sampling
+noise in the noise draws).
 """
 
 from __future__ import annotations
 
 import copy
-import json
-import time
-from concurrent.futures import ProcessPoolExecutor
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from dualopt.simulate import run_config
+from dualopt.errors import ConfigError
 
 # --------------------------------------------------------------------------- Monte Carlo
-#: Controllers of the Monte Carlo study: label -> (controller, options, estimator or None = the plant's).
-MC_CONTROLLERS: dict[str, tuple[str, dict, str | None]] = {
-    "str": ("str", {}, None),
-    "dual-projection": ("dual-projection", {}, "projection"),
-    "dual-ls": ("dual-ls", {}, "rls"),
-    "dual-horizon N=5": ("dual-horizon", {"horizon": 5, "preview": "square-wave"}, None),
-    "cautious": ("cautious", {}, "rls"),
-    "padilla": ("padilla", {}, "rls"),
-}
+#: The Monte Carlo sweep files (relative to the repository root, or to the working directory).
+MC_SWEEP_FILES = ("examples/montecarlo_eq3.37.toml", "examples/montecarlo_eq5.19.toml")
 #: The estimator of each plant's chapter (used where a law does not need a particular one).
 PLANT_ESTIMATOR = {"eq3.37": "projection", "eq5.19": "rls", "eq6.36": "projection"}
 #: The reference of each plant's section: (3.40) square wave; (6.36): "a unit squared pulse for each 50 steps".
 PLANT_REFERENCE = {"eq3.37": "square-wave", "eq5.19": "square-wave", "eq6.36": "pulse"}
-MC_PLANTS = ("eq3.37", "eq5.19")
-MC_NOISE = (0.01, 0.05, 0.2)
+#: Metrics of the summary: sweep column -> short name.
+MC_METRICS = {"sum_sq_tracking_error": "sse", "final_param_error": "param_err", "rms_u": "u_rms"}
 
 
-def montecarlo_cells(plants=MC_PLANTS, noise_levels=MC_NOISE, controllers=None, runs: int = 200,
-                     steps: int = 400, seed: int = 2026, disturbance=0.0) -> list[dict]:
-    """One run configuration per (plant, noise level, controller), ``runs`` runs each.
+def _sweep_path(name) -> Path:
+    path = Path(name)
+    if path.exists():
+        return path
+    in_repo = Path(__file__).resolve().parents[2] / path
+    if in_repo.exists():
+        return in_repo
+    raise ConfigError("files", f"no sweep file {str(name)!r} (give a path, or run from the repository)")
 
-    The seed of a cell depends on (plant, noise level) only, so all
-    controllers of a cell see the same noise sequences.
+
+def montecarlo_sweeps(files=MC_SWEEP_FILES, seeds: int | None = None, steps: int | None = None,
+                      noise_levels=None, controllers=None) -> dict[str, dict]:
+    """The Monte Carlo sweep documents, one per plant, with optional reductions.
+
+    Parameters
+    ----------
+    files : sequence of path
+        Sweep TOML files (:mod:`dualopt.sweep` format, a ``grid.variant`` per
+        controller); each fixes its plant in ``[base]``.
+    seeds : int, optional
+        Keep the first ``seeds`` values of each file's seed axis (default: all).
+    steps : int, optional
+        Replace ``base.steps``.
+    noise_levels : sequence of float, optional
+        Replace the ``noise_std`` axis (each finite and >= 0).
+    controllers : sequence of str, optional
+        Keep only these variant labels.
 
     Returns
     -------
-    list of dict
-        ``{"plant", "noise_std", "controller", "config"}`` with a
-        :class:`dualopt.simulate.RunConfig` dict under ``"config"``.
+    dict
+        ``plant -> sweep document`` (input of :func:`dualopt.sweep.parse_sweep`).
     """
-    controllers = MC_CONTROLLERS if controllers is None else controllers
-    cells = []
-    for ip, plant in enumerate(plants):
-        for inoise, sigma in enumerate(noise_levels):
-            if not np.isfinite(float(sigma)) or float(sigma) < 0:
-                from dualopt.errors import ConfigError
+    out = {}
+    for name in files:
+        path = _sweep_path(name)
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+        doc = copy.deepcopy(doc)
+        plant = doc.get("base", {}).get("plant", "eq3.37")
+        if plant in out:
+            raise ConfigError("files", f"two sweep files for plant {plant!r}")
+        grid = doc.setdefault("grid", {})
+        if seeds is not None:
+            if not (isinstance(seeds, int) and seeds >= 1):
+                raise ConfigError("seeds", f"must be an integer >= 1, got {seeds!r}")
+            from dualopt.sweep import _expand
 
-                raise ConfigError("noise_std", f"noise levels must be finite and >= 0, got {sigma!r}")
-            for label, (ctrl, opts, est) in controllers.items():
-                cfg = {"plant": plant, "estimator": est or PLANT_ESTIMATOR.get(plant, "projection"),
-                       "controller": ctrl, "controller_options": copy.deepcopy(opts), "steps": int(steps),
-                       "runs": int(runs), "noise_std": float(sigma), "seed": int(seed) + 1000 * ip + inoise,
-                       "reference": "square-wave"}
-                if disturbance:
-                    cfg["plant_options"] = {"disturbance": disturbance}
-                cells.append({"plant": plant, "noise_std": float(sigma), "controller": label, "config": cfg})
-    return cells
-
-
-def run_metrics(res) -> dict[str, np.ndarray]:
-    """Per-run metrics of a :class:`dualopt.result.BatchResult`, each ``(R,)``.
-
-    ``sse``: :math:`\\sum_k (y(k) - y^*(k))^2` over the run; ``param_err``:
-    :math:`\\|\\hat\\theta(N) - \\theta(N)\\|`; ``u_rms``; ``diverged``: the
-    run stopped early (``diverged`` / ``non-finite`` event). Metrics of
-    diverged runs are NaN.
-    """
-    s = res.series
-    R, steps = s["y"].shape
-    diverged = np.asarray(res.stop_index) < steps
-    sse = np.sum((s["y"] - s["y_ref"]) ** 2, axis=1)
-    perr = np.linalg.norm(s["theta_hat"][:, -1] - s["theta_true"][:, -1], axis=1)
-    u_rms = np.sqrt(np.mean(s["u"] ** 2, axis=1))
-    out = {"sse": sse, "param_err": perr, "u_rms": u_rms}
-    out = {k: np.where(diverged, np.nan, v) for k, v in out.items()}
-    out["diverged"] = diverged.astype(float)
-    if "solve_time" in s:
-        out["solve_time"] = np.nanmean(s["solve_time"], axis=1)
+            grid["seed"] = _expand("seed", grid.get("seed", [0]))[:seeds]
+        if steps is not None:
+            doc["base"]["steps"] = steps
+        if noise_levels is not None:
+            levels = list(noise_levels)
+            for sigma in levels:
+                if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not np.isfinite(sigma) \
+                        or sigma < 0:
+                    raise ConfigError("noise_std", f"noise levels must be finite and >= 0, got {sigma!r}")
+            grid["noise_std"] = [float(v) for v in levels]
+        if controllers is not None:
+            keep = [v for v in grid.get("variant", []) if v.get("label") in set(controllers)]
+            missing = set(controllers) - {v["label"] for v in keep}
+            if missing:
+                raise ConfigError("controllers", f"not a variant of {path.name}: {', '.join(sorted(missing))}")
+            grid["variant"] = keep
+        out[plant] = doc
     return out
 
 
-def _run_cell(cell: dict) -> dict:
-    t0 = time.perf_counter()
-    res = run_config(dict(cell["config"]))
-    met = run_metrics(res)
-    return {**{k: v for k, v in cell.items() if k != "config"}, "config": cell["config"],
-            "metrics": {k: v.tolist() for k, v in met.items()}, "elapsed_s": time.perf_counter() - t0}
+def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess", workers: int | None = None,
+                   progress: bool = False):
+    """Run (or resume) every plant's sweep into ``out_dir/PLANT``; one table of all runs.
+
+    A finished sweep directory is reused as it is (:func:`dualopt.sweep.run_sweep`
+    skips finished chunks), so the summary of a study run with ``dualopt sweep``
+    costs no simulation.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The sweeps' results tables with a ``plant`` column, ``attrs["seconds"]``
+        the wall time of this call's simulations and ``attrs["failed"]`` lost chunks.
+    """
+    import pandas as pd
+
+    from dualopt.sweep import parse_sweep, run_sweep
+
+    tables, seconds, failed = [], 0.0, []
+    for plant, doc in sweeps.items():
+        sw = parse_sweep(copy.deepcopy(doc), source=f"ext-montecarlo:{plant}")
+        t = run_sweep(sw, Path(out_dir) / plant, executor=executor, workers=workers, progress=progress,
+                      heatmap=True)
+        seconds += t.attrs.get("seconds", 0.0)
+        failed += [(plant, *f) for f in t.attrs.get("failed", [])]
+        tables.append(t.assign(plant=plant))
+    table = pd.concat(tables, ignore_index=True)
+    table.attrs.update({"seconds": seconds, "failed": failed})
+    return table
 
 
-def run_montecarlo(cells: list[dict], processes: int = 1) -> list[dict]:
-    """Simulate every cell (optionally in ``processes`` worker processes); per-run metrics per cell."""
-    if processes <= 1:
-        return [_run_cell(c) for c in cells]
-    order = sorted(range(len(cells)), key=lambda i: cells[i]["config"]["controller"] != "dual-horizon")
-    with ProcessPoolExecutor(max_workers=processes) as ex:
-        done = dict(zip(order, ex.map(_run_cell, [cells[i] for i in order])))
-    return [done[i] for i in range(len(cells))]
+def _flags(col) -> np.ndarray:
+    return np.asarray([str(v).strip().lower() == "true" for v in col])
 
 
-def summarise(results: list[dict]) -> list[dict]:
-    """Mean, standard deviation, median and inter-quartile range of each metric (non-diverged runs)."""
+def _groups(table):
+    """``((plant, noise_std, controller), rows)`` in table order."""
+    keys = list(dict.fromkeys(zip(table["plant"], table["noise_std"].astype(float), table["variant"])))
+    for key in keys:
+        sel = ((table["plant"] == key[0]) & (table["noise_std"].astype(float) == key[1])
+               & (table["variant"] == key[2]))
+        yield key, table[sel]
+
+
+def summarise(table) -> list[dict]:
+    """Per (plant, noise level, controller): runs, divergence rate, mean/std/median/IQR of each metric.
+
+    Diverged runs (stopped early) and runs whose chunk raised (``error``) are
+    left out of the statistics; ``divergence_rate`` counts the former,
+    ``errors`` the latter.
+    """
     rows = []
-    for r in results:
-        m = {k: np.asarray(v, float) for k, v in r["metrics"].items()}
-        row = {"plant": r["plant"], "noise_std": r["noise_std"], "controller": r["controller"],
-               "runs": int(m["diverged"].size), "divergence_rate": float(np.mean(m["diverged"])),
-               "elapsed_s": r.get("elapsed_s", float("nan"))}
-        for name in ("sse", "param_err", "u_rms"):
-            v = m[name][np.isfinite(m[name])]
+    for (plant, sigma, label), g in _groups(table):
+        div = _flags(g["diverged"])
+        err = g["error"].fillna("").astype(str).ne("").to_numpy()
+        row = {"plant": plant, "noise_std": sigma, "controller": label, "runs": int(len(g)),
+               "divergence_rate": float(np.mean(div)), "errors": int(err.sum())}
+        ok = ~div & ~err
+        for col, name in MC_METRICS.items():
+            v = g[col].to_numpy(dtype=float)[ok]
+            v = v[np.isfinite(v)]
             if v.size:
                 q1, med, q3 = np.percentile(v, [25, 50, 75])
                 row.update({f"{name}_mean": float(v.mean()), f"{name}_std": float(v.std(ddof=1)) if v.size > 1
                             else 0.0, f"{name}_median": float(med), f"{name}_iqr": float(q3 - q1)})
             else:
-                row.update({f"{name}_mean": float("nan"), f"{name}_std": float("nan"),
-                            f"{name}_median": float("nan"), f"{name}_iqr": float("nan")})
-        if "solve_time" in m:
-            row["solve_time_ms"] = float(np.nanmean(m["solve_time"]) * 1e3)
+                row.update({f"{name}_{s}": float("nan") for s in ("mean", "std", "median", "iqr")})
         rows.append(row)
     return rows
 
@@ -157,99 +198,67 @@ def summarise(results: list[dict]) -> list[dict]:
 def markdown_table(rows: list[dict]) -> str:
     """The Monte Carlo summary as a Markdown table."""
     head = ("| plant | noise std | controller | runs | diverged | SSE mean ± std | SSE median [IQR] | "
-            "‖θ̂−θ‖(N) mean ± std | u rms mean |")
+            "‖θ̂−θ‖(N) mean ± std | u rms mean [IQR] |")
     lines = [head, "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
+        err = f" ({r['errors']} errors)" if r.get("errors") else ""
         lines.append(
             f"| {r['plant']} | {r['noise_std']:g} | {r['controller']} | {r['runs']} | "
-            f"{100 * r['divergence_rate']:.1f}% | {r['sse_mean']:.4g} ± {r['sse_std']:.3g} | "
+            f"{100 * r['divergence_rate']:.1f}%{err} | {r['sse_mean']:.4g} ± {r['sse_std']:.3g} | "
             f"{r['sse_median']:.4g} [{r['sse_iqr']:.3g}] | {r['param_err_mean']:.3g} ± {r['param_err_std']:.3g} | "
-            f"{r['u_rms_mean']:.3g} |")
+            f"{r['u_rms_mean']:.3g} [{r['u_rms_iqr']:.3g}] |")
     return "\n".join(lines)
 
 
-def plot_box(results: list[dict], path, metric: str = "sse") -> None:
-    """Box plot of ``metric`` per controller, one panel per (plant, noise level), log scale."""
-    import matplotlib
+def compact_table(table, columns=("plant", "noise_std", "variant", "seed", "sum_sq_tracking_error",
+                                  "final_param_error", "rms_u", "diverged", "error")) -> dict:
+    """The columns of the results table the summary and the box plot need, as lists (JSON-able)."""
+    out = {c: table[c].tolist() for c in columns if c in table}
+    out["diverged"] = _flags(table["diverged"]).tolist()
+    return out
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
 
-    plants = list(dict.fromkeys(r["plant"] for r in results))
-    noises = list(dict.fromkeys(r["noise_std"] for r in results))
+def plot_box(table, path, metric: str = "sum_sq_tracking_error") -> None:
+    """Box plot of ``metric`` per controller, one panel per (plant, noise level), log scale.
+
+    ``table``: the results table (DataFrame or :func:`compact_table`'s dict);
+    diverged runs are left out and counted in the tick labels.
+    """
+    import pandas as pd
+
+    from dualopt.experiments.base import pyplot
+
+    table = pd.DataFrame(table) if isinstance(table, dict) else table
+    plt = pyplot()
+    plants = list(dict.fromkeys(table["plant"]))
+    noises = list(dict.fromkeys(table["noise_std"].astype(float)))
     fig, axes = plt.subplots(len(plants), len(noises), figsize=(4.2 * len(noises), 3.6 * len(plants)),
                              squeeze=False)
+    groups = dict(_groups(table))
     for i, plant in enumerate(plants):
         for j, sigma in enumerate(noises):
             ax = axes[i, j]
-            cell = [r for r in results if r["plant"] == plant and r["noise_std"] == sigma]
             data, labels = [], []
-            for r in cell:
-                v = np.asarray(r["metrics"][metric], float)
+            for (p, s, label), g in groups.items():
+                if p != plant or s != sigma:
+                    continue
+                div = _flags(g["diverged"])
+                v = g[metric].to_numpy(dtype=float)[~div]
                 v = v[np.isfinite(v)]
                 data.append(v if v.size else np.array([np.nan]))
-                div = 100 * np.mean(np.asarray(r["metrics"]["diverged"], float))
-                labels.append(f"{r['controller']}\n({div:.0f}% div.)" if div else r["controller"])
+                rate = 100 * np.mean(div)
+                labels.append(f"{label}\n({rate:.0f}% div.)" if rate else label)
             ax.boxplot(data, showfliers=True, flierprops={"markersize": 2})
             ax.set_xticks(range(1, len(labels) + 1), labels, rotation=40, ha="right", fontsize=7)
             ax.set_yscale("log")
             ax.set_title(f"{plant}, noise std {sigma:g}", fontsize=9)
             ax.grid(alpha=0.3, axis="y")
             if j == 0:
-                ax.set_ylabel({"sse": "sum of squared tracking error", "param_err": "|theta_hat(N) - theta|"}
-                              .get(metric, metric))
+                ax.set_ylabel({"sum_sq_tracking_error": "sum of squared tracking error",
+                               "final_param_error": "|theta_hat(N) - theta|"}.get(metric, metric))
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
-
-
-def load_toml(path) -> dict:
-    """Read a Monte Carlo TOML (``examples/montecarlo.toml``) into :func:`montecarlo_cells` keywords."""
-    import tomllib
-
-    with open(path, "rb") as fh:
-        doc = tomllib.load(fh)
-    mc = dict(doc.get("montecarlo", {}))
-    ctrls = doc.get("controller")
-    if ctrls:
-        mc["controllers"] = {c["label"]: (c["name"], dict(c.get("options", {})), c.get("estimator"))
-                             for c in ctrls}
-    return mc
-
-
-def montecarlo_main(argv=None) -> int:
-    """``python -m dualopt.experiments.extensions CONFIG.toml --out DIR [--processes P] [--runs R]``."""
-    import argparse
-
-    ap = argparse.ArgumentParser(prog="python -m dualopt.experiments.extensions")
-    ap.add_argument("config")
-    ap.add_argument("--out", default="results/montecarlo")
-    ap.add_argument("--processes", type=int, default=1)
-    ap.add_argument("--runs", type=int, default=None)
-    ap.add_argument("--steps", type=int, default=None)
-    args = ap.parse_args(argv)
-    kw = load_toml(args.config)
-    if args.runs is not None:
-        kw["runs"] = args.runs
-    if args.steps is not None:
-        kw["steps"] = args.steps
-    t0 = time.perf_counter()
-    results = run_montecarlo(montecarlo_cells(**kw), processes=args.processes)
-    rows = summarise(results)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "montecarlo.json").write_text(json.dumps({"settings": _jsonable_kw(kw), "results": results,
-                                                     "summary": rows}))
-    (out / "montecarlo.md").write_text(markdown_table(rows) + "\n")
-    plot_box(results, out / "montecarlo_sse.png", "sse")
-    plot_box(results, out / "montecarlo_param_err.png", "param_err")
-    print(markdown_table(rows))
-    print(f"{len(results)} cells in {time.perf_counter() - t0:.1f} s -> {out}")
-    return 0
-
-
-def _jsonable_kw(kw: dict) -> dict:
-    return json.loads(json.dumps(kw, default=lambda o: list(o) if isinstance(o, tuple) else str(o)))
 
 
 # --------------------------------------------------------------------------- horizon comparison
@@ -395,33 +404,48 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
     make_horizon("eq6.36", "ext-horizon-eq6.36-gain", "dual-horizon N = 1, 2, 5, 10 on (6.36), gain change at k = 230",
                  schedule_override=GAIN_CHANGE_636)
 
-    mc_params = {"plants": list(MC_PLANTS), "noise_levels": list(MC_NOISE), "runs": 200, "steps": 400,
-                 "seed": 2026, "processes": 1}
-    mc_notes = {"plants": "stated: issue 10, (3.37) and (5.19)",
-                "noise_levels": "assumed: equation-noise std 0.01, 0.05, 0.2 (reference amplitude 1)",
-                "runs": "stated: issue 10, 200 noise realisations per cell",
-                "steps": "assumed: 400 steps as in the thesis's figures",
-                "seed": "assumed: base seed; cell seed = seed + 1000 * plant index + noise index",
-                "processes": "assumed: worker processes (does not change results)"}
+    mc_params = {"files": list(MC_SWEEP_FILES), "seeds": None, "steps": None, "noise_levels": None,
+                 "controllers": None, "out_dir": None, "executor": "inprocess", "workers": None}
+    mc_notes = {"files": ("stated: issue 10 (six controllers, 200 seeds, three noise levels on (3.37) and (5.19)); "
+                          "assumed: noise std 0.01, 0.05, 0.2, 400 steps, seeds 0..199 (see the files)"),
+                "seeds": "assumed: None = every seed of the files (200); a number keeps the first ones",
+                "steps": "assumed: None = the files' 400 steps",
+                "noise_levels": "assumed: None = the files' equation-noise std 0.01, 0.05, 0.2",
+                "controllers": "assumed: None = every variant of the files",
+                "out_dir": ("assumed: None = a temporary folder; a folder keeps the sweeps (OUT/PLANT, resumable: "
+                            "a study run with `dualopt sweep` into OUT/PLANT is summarised without simulating)"),
+                "executor": "assumed: dualopt.sweep executor (does not change results)",
+                "workers": "assumed: worker processes of the executor (does not change results)"}
 
     def mc_compute(p, runs):
-        cells = montecarlo_cells(p["plants"], p["noise_levels"], runs=p["runs"], steps=p["steps"], seed=p["seed"])
-        results = run_montecarlo(cells, processes=p["processes"])
-        rows = summarise(results)
-        return {"results": results, "summary": rows, "report": markdown_table(rows)}
+        import tempfile
+
+        sweeps = montecarlo_sweeps(p["files"], p["seeds"], p["steps"], p["noise_levels"], p["controllers"])
+        with tempfile.TemporaryDirectory() as tmp:
+            out = p["out_dir"] if p["out_dir"] is not None else tmp
+            table = run_montecarlo(sweeps, out, executor=p["executor"], workers=p["workers"])
+        rows = summarise(table)
+        return {"summary": rows, "table": compact_table(table), "report": markdown_table(rows),
+                "simulated_s": table.attrs["seconds"], "failed_chunks": table.attrs["failed"]}
 
     def mc_judge(p, runs, data):
         rows = data["summary"]
 
         def div(label):
-            return float(np.mean([r["divergence_rate"] for r in rows if r["controller"] == label]))
+            rates = [r["divergence_rate"] for r in rows if r["controller"] == label]
+            return float(np.mean(rates)) if rates else float("nan")
 
-        return [compare("divergence rate dual-projection <= str", div("dual-projection"), "<=", div("str")),
-                compare("divergence rate dual-horizon N=5 <= dual-projection", div("dual-horizon N=5"), "<=",
-                        div("dual-projection"))]
+        checks = [compare("divergence rate dual-projection <= str", div("dual-projection"), "<=", div("str")),
+                  compare("divergence rate dual-horizon N=5 <= dual-projection", div("dual-horizon N=5"), "<=",
+                          div("dual-projection"))]
+        errors = sum(r["errors"] for r in rows)
+        checks.append(Check("no run raised and no chunk was lost",
+                            bool(errors == 0 and not data["failed_chunks"]),
+                            {"errors": errors, "lost_chunks": len(data["failed_chunks"])}))
+        return checks
 
     def mc_plot(outcome, path):
-        plot_box(outcome.data["results"], path, "sse")
+        plot_box(outcome.data["table"], path, "sum_sq_tracking_error")
 
     register(Experiment(id="ext-montecarlo", caption="Monte Carlo: six controllers, three noise levels, (3.37), (5.19)",
                         section="8.2", claim=("dual control of processes with measurement noise (8.2): measured as "
@@ -429,12 +453,7 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
                         params=mc_params, notes=mc_notes, compute=mc_compute, judge=mc_judge, plot=mc_plot,
                         requires={"controllers": ["str", "dual-projection", "dual-ls", "dual-horizon", "cautious",
                                                   "padilla"]}, chapter=8),
-             doc="Extension (section 8.2): noisy plants, Monte Carlo")
+             doc="Extension (section 8.2): noisy plants, Monte Carlo through the sweep machinery")
 
 
-if __name__ == "__main__":  # the registry entries live in the imported module, not in __main__
-    import sys
-
-    sys.exit(montecarlo_main())
-else:
-    _register_experiments()
+_register_experiments()
