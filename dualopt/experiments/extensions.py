@@ -405,15 +405,17 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
                  schedule_override=GAIN_CHANGE_636)
 
     mc_params = {"files": list(MC_SWEEP_FILES), "seeds": None, "steps": None, "noise_levels": None,
-                 "controllers": None, "out_dir": None, "executor": "inprocess", "workers": None}
+                 "controllers": None, "out_dir": "results/montecarlo", "executor": "inprocess", "workers": None}
     mc_notes = {"files": ("stated: issue 10 (six controllers, 200 seeds, three noise levels on (3.37) and (5.19)); "
                           "assumed: noise std 0.01, 0.05, 0.2, 400 steps, seeds 0..199 (see the files)"),
                 "seeds": "assumed: None = every seed of the files (200); a number keeps the first ones",
                 "steps": "assumed: None = the files' 400 steps",
                 "noise_levels": "assumed: None = the files' equation-noise std 0.01, 0.05, 0.2",
                 "controllers": "assumed: None = every variant of the files",
-                "out_dir": ("assumed: None = a temporary folder; a folder keeps the sweeps (OUT/PLANT, resumable: "
-                            "a study run with `dualopt sweep` into OUT/PLANT is summarised without simulating)"),
+                "out_dir": ("assumed: the sweeps' folder OUT/PLANT, relative to the working directory (resumable: "
+                            "the study run with `dualopt sweep FILE --out results/montecarlo/PLANT` is summarised "
+                            "without simulating; a folder of a different sweep is refused); None = a temporary "
+                            "folder"),
                 "executor": "assumed: dualopt.sweep executor (does not change results)",
                 "workers": "assumed: worker processes of the executor (does not change results)"}
 
