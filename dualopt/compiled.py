@@ -60,6 +60,8 @@ Differences from the numpy engine (by design, documented)
 
 from __future__ import annotations
 
+import os
+
 import math
 import types
 
@@ -669,7 +671,7 @@ def kernel():
 
     from dualopt._generated import kernels as gk
 
-    jit = numba.njit(cache=False, error_model="numpy")
+    jit = numba.njit(cache=False, error_model="numpy", nogil=True)
     gns = dict(vars(gk))
     for name in gk.HELPERS:
         gns[name] = jit(_rebind(getattr(gk, name), gns))
@@ -738,9 +740,21 @@ def _noise(rng, R: int, N: int) -> np.ndarray:
     return np.ascontiguousarray(rng.standard_normal((N, R)).T)  # step j takes draws j R .. j R + R - 1
 
 
+#: A batch is split over threads only when every thread gets at least this many runs.
+_MIN_RUNS_PER_THREAD = 1024
+
+
+def default_threads() -> int:
+    """Threads for the compiled batch: the cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
 def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
                       y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
-                      wanted, config: dict, ref_description: str):
+                      wanted, config: dict, ref_description: str, threads: int | None = None):
     """Run the compiled loop; the arguments are those :func:`dualopt.simulate.simulate` prepared.
 
     Parameters
@@ -761,12 +775,19 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     config : dict
         The result's configuration (completed here as the numpy engine does).
     ref_description : str
+    threads : int, optional
+        Threads to split the runs over (default :func:`default_threads`);
+        batches smaller than ``_MIN_RUNS_PER_THREAD`` runs per thread use
+        fewer. Results do not depend on it: every run is computed alone.
 
     Returns
     -------
     BatchResult
     """
     from dualopt.controllers.certainty import OneStepAhead, WeightedOneStepAhead
+
+    if threads is None:
+        threads = default_threads()
     from dualopt.estimators import RecursiveLeastSquares
     from dualopt.result import BatchResult
 
@@ -810,21 +831,46 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     info_out = np.zeros((len(DUAL_INFO), R, N)) if rec_info else np.zeros((len(DUAL_INFO), 1, 1))
     stop = np.zeros(R, np.int64)
     W = max(10, 2 * p + 1)
-    cap = 4 * R + 1024
     def c(x):  # C-contiguous, writable float64: one numba signature for every call (no recompiles)
         return np.require(x, dtype=np.float64, requirements=["C", "W"])
 
-    args = (law, est, n, m, c(theta0), c(P0), c(y_hist), c(u_hist), c(y_ref), c(theta_true), c(dist), c(noise),
-            float(plant.noise_std), fpar, ipar, y_out, u_out, e_out, eta_out, th_out, info_out, stop)
-    while True:
-        ev_k, ev_run, ev_code = np.zeros(cap, np.int64), np.zeros(cap, np.int64), np.zeros(cap, np.int64)
-        ev_data = np.zeros((cap, W))
-        n_ev = loop(*args, ev_k, ev_run, ev_code, ev_data)
-        if n_ev <= cap:
-            break
-        cap = int(n_ev)  # deterministic: run again with room for every event
-        for a in (y_out, u_out, e_out, eta_out, th_out, info_out):
-            a[...] = 0.0
+    theta0, y_hist, u_hist, noise = c(theta0), c(y_hist), c(u_hist), c(noise)
+    shared = (c(y_ref), c(theta_true), c(dist))
+
+    def run_chunk(r0: int, r1: int):
+        """Runs r0..r1-1 (independent of the other runs): their outputs and event rows."""
+        rows = slice(r0, r1)
+        outs = [a[rows] if on else a for a, on in ((y_out, rec["y"]), (u_out, rec["u"]), (e_out, rec["e"]),
+                                                  (eta_out, rec["eta"]), (th_out, rec["theta_hat"]))]
+        info = np.zeros((len(DUAL_INFO), r1 - r0, N)) if rec_info else info_out
+        cap_c = 4 * (r1 - r0) + 1024
+        while True:
+            ev_k, ev_run, ev_code = np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64)
+            ev_data = np.zeros((cap_c, W))
+            n_ev = loop(law, est, n, m, theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
+                        noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
+                        *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
+            if n_ev <= cap_c:
+                break
+            cap_c = int(n_ev)  # deterministic: run again with room for every event
+            for a in outs + [info]:
+                a[...] = 0.0
+        if rec_info:
+            info_out[:, rows] = info
+        return ev_k[:n_ev], ev_run[:n_ev] + r0, ev_code[:n_ev], ev_data[:n_ev]
+
+    # Runs are independent: split the batch over threads (the kernel releases the GIL).
+    n_threads = max(1, min(int(threads or 1), R // _MIN_RUNS_PER_THREAD))
+    edges = np.linspace(0, R, n_threads + 1).astype(int)
+    if n_threads == 1:
+        chunks = [run_chunk(0, R)]
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(n_threads) as pool:
+            chunks = list(pool.map(run_chunk, edges[:-1], edges[1:]))
+    ev_k, ev_run, ev_code, ev_data = (np.concatenate([ch[i] for ch in chunks]) for i in range(4))
+    n_ev = ev_k.size
 
     # ---- after every run stopped the numpy engine leaves its rows at 0 (theta_hat, theta_true) / NaN (info)
     j_end = N if np.any(stop == N) else int(stop.max()) + 1

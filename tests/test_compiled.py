@@ -148,3 +148,22 @@ def test_jitted_kernels_equal_numpy():
         fn = C._JITTED[f"{name}_dcost"]
         got = np.array([fn(*[float(x[k][i]) for k in names]) for i in range(50)])
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
+
+
+def test_threads_do_not_change_results(monkeypatch):
+    """The batch split over threads gives the same series and events as one thread."""
+    import dualopt.compiled as compiled
+
+    cfg = {"plant": "eq3.37", "controller": "dual-projection", "alpha": 0.0, "lam": 1.0, "steps": 60, "runs": 40,
+           "noise_std": 0.05, "seed": list(range(40)), "engine": "compiled"}
+    monkeypatch.setattr(compiled, "_MIN_RUNS_PER_THREAD", 8)
+    results = []
+    for threads in (1, 3):
+        monkeypatch.setattr(compiled, "default_threads", lambda t=threads: t)
+        results.append(run_config(cfg))
+    one, many = results
+    assert one.events, "alpha = 0 should give bracket-invalid events"
+    for key in ("y", "u", "theta_hat", "e"):
+        np.testing.assert_array_equal(one.series[key], many.series[key])
+    assert [(e.k, e.run, e.kind) for e in one.events] == [(e.k, e.run, e.kind) for e in many.events]
+    np.testing.assert_array_equal(one.stop_index, many.stop_index)
