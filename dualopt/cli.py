@@ -171,6 +171,9 @@ def main(argv=None) -> int:
     except (UsageError, ConfigError) as exc:
         print(f"dualopt: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an --out / --plot path that cannot be written, a file that cannot be read
+        print(f"dualopt: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("dualopt: interrupted", file=sys.stderr)
         return 130

@@ -85,6 +85,13 @@ def test_cli_errors_exit_2_with_one_line(argv, needle, capsys):
     assert err.count("\n") == 1 and needle in err and "Traceback" not in err
 
 
+def test_cli_unwritable_out_exits_2_with_one_line(tmp_path, capsys):
+    missing = tmp_path / "no-such-dir" / "run.json"
+    assert main(["simulate", "--steps", "3", "--out", str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no-such-dir" in err and "Traceback" not in err
+
+
 def test_cli_module_entry_point(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "dualopt", "simulate", "--plant", "bad"], capture_output=True,
                           text=True)
