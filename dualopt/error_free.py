@@ -132,9 +132,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualopt.errors import ConfigError
-from dualopt.estimators import Estimator, EstimatorState, EstimatorUpdate, _finite_number
+from dualopt.estimators import Estimator, EstimatorState, EstimatorUpdate
 from dualopt.registry import register_estimator
 from dualopt.result import Event
+from dualopt.validate import finite_number
 
 RESTART_MODES = ("on-change", "continuous")
 
@@ -299,11 +300,11 @@ class ErrorFreeEstimator(Estimator):
 
     def __init__(self, rtol: float = 1e-6, change_tol: float = 1e-8, restart: str = "on-change",
                  max_tries: int = 9, fraction: float = 0.05, b1_min: float = 1e-6, escalate: bool = True):
-        self.rtol = _finite_number(rtol, "rtol")
+        self.rtol = finite_number(rtol, "rtol")
         if not 0 < self.rtol < 1:
             raise ConfigError("rtol", f"must satisfy 0 < rtol < 1 (row-normalised singular values are <= 1), "
                                       f"got {self.rtol}")
-        self.change_tol = _finite_number(change_tol, "change_tol")
+        self.change_tol = finite_number(change_tol, "change_tol")
         if self.change_tol < 0:
             raise ConfigError("change_tol", f"must be >= 0, got {self.change_tol}")
         if restart not in RESTART_MODES:
@@ -312,10 +313,10 @@ class ErrorFreeEstimator(Estimator):
         if isinstance(max_tries, bool) or not isinstance(max_tries, (int, np.integer)) or max_tries < 1:
             raise ConfigError("max_tries", f"must be an integer >= 1, got {max_tries!r}")
         self.max_tries = int(max_tries)
-        self.fraction = _finite_number(fraction, "fraction")
+        self.fraction = finite_number(fraction, "fraction")
         if not 0 < self.fraction <= 1:
             raise ConfigError("fraction", f"must satisfy 0 < fraction <= 1 (7.28), got {self.fraction}")
-        self.b1_min = _finite_number(b1_min, "b1_min")
+        self.b1_min = finite_number(b1_min, "b1_min")
         if self.b1_min <= 0:
             raise ConfigError("b1_min", f"must be > 0, got {self.b1_min}")
         if not isinstance(escalate, (bool, np.bool_)):

@@ -16,6 +16,7 @@ import numpy as np
 
 from dualopt.errors import ConfigError
 from dualopt.registry import register_estimator
+from dualopt.validate import finite_number
 
 
 @dataclass
@@ -40,16 +41,6 @@ class EstimatorUpdate:
     @property
     def theta_hat(self) -> np.ndarray:
         return self.state.theta_hat
-
-
-def _finite_number(v, field_name):
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(field_name, f"must be a number, got {v!r}") from None
-    if not np.isfinite(x):
-        raise ConfigError(field_name, f"must be finite, got {x}")
-    return x
 
 
 class Estimator:
@@ -123,8 +114,8 @@ class ProjectionEstimator(Estimator):
     name = "modified-projection"
 
     def __init__(self, a: float = 1.0, c: float = 1.0, *, a_field: str = "a", c_field: str = "c"):
-        self.a = _finite_number(a, a_field)
-        self.c = _finite_number(c, c_field)
+        self.a = finite_number(a, a_field)
+        self.c = finite_number(c, c_field)
         if not 0 < self.a < 2:
             raise ConfigError(a_field, f"must satisfy 0 < a < 2 (2.5), got {self.a}")
         if self.c < 0:
@@ -201,7 +192,7 @@ class RecursiveLeastSquares(Estimator):
     uses_P = True
 
     def __init__(self, P0=100.0, forgetting: float = 1.0):
-        self.forgetting = _finite_number(forgetting, "forgetting")
+        self.forgetting = finite_number(forgetting, "forgetting")
         if not 0 < self.forgetting <= 1:
             raise ConfigError("forgetting", f"must be in (0, 1], got {self.forgetting}")
         P0 = np.asarray(P0, dtype=float)

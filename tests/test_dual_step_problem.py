@@ -209,6 +209,14 @@ def test_ce_laws_bad_u_max(name, bad):
     assert ei.value.field == "u_max"
 
 
+@pytest.mark.parametrize("name", ["str", "one-step-ahead", "model-reference", "dual-projection", "dual-horizon"])
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), "x", [1]])
+def test_bad_b1_min_names_b1_min(name, bad):
+    with pytest.raises(ConfigError) as ei:
+        CONTROLLERS[name](b1_min=bad)
+    assert ei.value.field == "b1_min"
+
+
 def test_one_quadratic_problem_helper():
     import dualopt.controllers.certainty as ce
     import dualopt.controllers.dual as dual

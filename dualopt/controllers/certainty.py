@@ -36,13 +36,7 @@ from dualopt.problem import StepProblem, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.sylvester import solve_pole_placement
-
-
-def _b1_min(value) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v <= 0:
-        raise ConfigError("b1_min", f"must be a positive number, got {value!r}")
-    return v
+from dualopt.validate import positive_number
 
 
 def _u_max(value) -> float | None:
@@ -96,7 +90,7 @@ class WeightedOneStepAhead(_QuadraticCE):
 
     def __init__(self, alpha=0.1, b1_min: float = 1e-6, b1_sign: float | None = None, u_max: float | None = None):
         self.alpha = check_weight(alpha, "alpha")
-        self.b1_min = _b1_min(b1_min)
+        self.b1_min = positive_number(b1_min, "b1_min")
         self.b1_sign = b1_sign
         self.u_max = _u_max(u_max)
         self.last_problem = None
@@ -138,7 +132,7 @@ class OneStepAhead(_QuadraticCE):
     name = "one-step-ahead"
 
     def __init__(self, b1_min: float = 1e-6, b1_sign: float | None = None, u_max: float | None = None):
-        self.b1_min = _b1_min(b1_min)
+        self.b1_min = positive_number(b1_min, "b1_min")
         self.b1_sign = b1_sign
         self.u_max = _u_max(u_max)
         self.last_problem = None
@@ -221,7 +215,7 @@ class ModelReference(Controller):
             raise ConfigError("E", f"E(q^-1) must be stable (2.17); poles at {roots_q.tolist()}")
         if not np.all(np.isfinite(self.H)):
             raise ConfigError("H", "must be finite")
-        self.b1_min = _b1_min(b1_min)
+        self.b1_min = positive_number(b1_min, "b1_min")
         self.b1_sign = b1_sign
 
     def model_output(self, ctx: StepContext) -> np.ndarray:

@@ -55,6 +55,7 @@ from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_cost, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
+from dualopt.validate import positive_number
 from dualopt.weights import Weights
 
 GEN = "dualopt._generated."
@@ -69,18 +70,6 @@ def gen(module: str):
 
 
 # ------------------------------------------------------------------ validation
-def _positive(value, field: str, allow_none: bool = False, allow_zero: bool = False):
-    if value is None and allow_none:
-        return None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"must be a number, got {value!r}") from None
-    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise ConfigError(field, f"must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
-    return v
-
-
 def _int_positive(value, field: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
         raise ConfigError(field, f"must be a positive integer, got {value!r}")
@@ -128,15 +117,15 @@ class DualBase(Controller):
         self.weights = Weights(schedule, self.default_alpha if alpha is None else alpha,
                                self.default_lam if lam is None else lam)
         self.method = _choice(method, "method", _solver.METHODS)
-        self.xtol = _positive(xtol, "xtol")
-        self.rtol = _positive(rtol, "rtol", allow_zero=True)
+        self.xtol = positive_number(xtol, "xtol")
+        self.rtol = positive_number(rtol, "rtol", allow_zero=True)
         self.maxiter = _int_positive(maxiter, "maxiter")
-        self.u_max = _positive(u_max, "u_max", allow_none=True)
+        self.u_max = positive_number(u_max, "u_max", allow_none=True)
         self.policy = _choice(policy, "policy", POLICIES)
         if not isinstance(verify_global, (bool, np.bool_)):
             raise ConfigError("verify_global", f"must be true or false, got {verify_global!r}")
         self.verify_global = bool(verify_global)
-        self.b1_min = _positive(b1_min, "b1_min")
+        self.b1_min = positive_number(b1_min, "b1_min")
         self.b1_sign = _b1_sign(b1_sign)
         self.last_problem: StepProblem | None = None
 

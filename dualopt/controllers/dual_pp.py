@@ -12,11 +12,12 @@ import numpy as np
 from dualopt import solver as _solver
 from dualopt.controllers.base import ControlOutput, StepContext, b1_events, b1_guard, prediction_terms
 from dualopt.controllers.certainty import PolePlacementDesign, pole_placement_affine
-from dualopt.controllers.dual import GEN, DualBase, _positive, gen
+from dualopt.controllers.dual import GEN, DualBase, gen
 from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem
 from dualopt.registry import register_controller
 from dualopt.result import Event
+from dualopt.validate import positive_number
 
 PP_ARGS = ("s1", "s0", "alpha", "lam", "M")
 
@@ -57,7 +58,7 @@ class DualPolePlacement(DualBase):
     def __init__(self, a_star=(1.0,), rcond_tol: float = 1e-10, **kw):
         super().__init__(**kw)
         try:
-            self.design = PolePlacementDesign(a_star, _positive(rcond_tol, "rcond_tol"))
+            self.design = PolePlacementDesign(a_star, positive_number(rcond_tol, "rcond_tol"))
         except (TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
@@ -161,9 +162,9 @@ class DualPlantModel(DualBase):
         if online_test not in ONLINE_TESTS:
             raise ConfigError("online_test", f"unknown test {online_test!r}; known: {', '.join(ONLINE_TESTS)}")
         self.online_test = online_test
-        self.eps = _positive(eps, "eps")
-        self.y_limit = _positive(y_limit, "y_limit")
-        self.delta = _positive(delta, "delta")
+        self.eps = positive_number(eps, "eps")
+        self.y_limit = positive_number(y_limit, "y_limit")
+        self.delta = positive_number(delta, "delta")
         if model_init not in ("plant", "zero"):
             raise ConfigError("model_init", f"must be 'plant' or 'zero', got {model_init!r}")
         self.model_init = model_init

@@ -99,6 +99,7 @@ from dualopt.errors import ConfigError
 from dualopt.references import make_reference
 from dualopt.registry import register_controller
 from dualopt.result import Event
+from dualopt.validate import positive_number
 from dualopt.weights import Weights
 
 __all__ = ["DualHorizon", "HorizonNLP", "get_nlp", "rollout", "horizon_cost", "IPOPT_STATUS", "STARTS"]
@@ -382,18 +383,6 @@ def _int_horizon(value) -> int:
     return int(value)
 
 
-def _pos(value, field: str, allow_none=False) -> float | None:
-    if value is None and allow_none:
-        return None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(field, f"must be a positive number, got {value!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ConfigError(field, f"must be a finite positive number, got {value!r}")
-    return v
-
-
 @register_controller("dual-horizon")
 class DualHorizon(Controller):
     r"""Receding-horizon dual control (section 8.2), solved by casadi/IPOPT.
@@ -435,7 +424,7 @@ class DualHorizon(Controller):
                  max_iter: int = 100, b1_min: float = 1e-6, b1_sign: float | None = None):
         self.horizon = _int_horizon(horizon)
         self.weights = Weights(schedule, 0.1 if alpha is None else alpha, 1.0 if lam is None else lam)
-        self.u_max = _pos(u_max, "u_max", allow_none=True)
+        self.u_max = positive_number(u_max, "u_max", allow_none=True)
         self.preview_spec = preview
         self.preview = None if preview is None else make_reference(preview)
         if estimator_kind not in (None,) + KINDS:
@@ -447,11 +436,11 @@ class DualHorizon(Controller):
         if not starts or any(s not in STARTS for s in starts):
             raise ConfigError("starts", f"must be a non-empty list of {', '.join(STARTS)}, got {list(starts)!r}")
         self.starts = starts
-        self.tol = _pos(tol, "tol")
+        self.tol = positive_number(tol, "tol")
         if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
             raise ConfigError("max_iter", f"must be a positive integer, got {max_iter!r}")
         self.max_iter = int(max_iter)
-        self.b1_min = _pos(b1_min, "b1_min")
+        self.b1_min = positive_number(b1_min, "b1_min")
         if b1_sign is not None and float(b1_sign) not in (1.0, -1.0):
             raise ConfigError("b1_sign", f"must be +1, -1 or None, got {b1_sign!r}")
         self.b1_sign = None if b1_sign is None else float(b1_sign)

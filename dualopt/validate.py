@@ -1,0 +1,31 @@
+"""Small validators for configuration values (each raises a ConfigError naming the field)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+
+
+def positive_number(value, field: str, allow_none: bool = False, allow_zero: bool = False) -> float | None:
+    """``value`` as a finite float > 0 (>= 0 with ``allow_zero``; None passes with ``allow_none``)."""
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(field, f"must be a number, got {value!r}") from None
+    if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ConfigError(field, f"must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
+    return v
+
+
+def finite_number(value, field: str) -> float:
+    """``value`` as a finite float."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(field, f"must be a number, got {value!r}") from None
+    if not np.isfinite(x):
+        raise ConfigError(field, f"must be finite, got {x}")
+    return x
