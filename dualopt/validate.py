@@ -29,3 +29,16 @@ def finite_number(value, field: str) -> float:
     if not np.isfinite(x):
         raise ConfigError(field, f"must be finite, got {x}")
     return x
+
+
+def b1_sign_value(value) -> float | None:
+    """``b1_sign`` (the sign of b1 known by assumption A3): +1.0, -1.0 or None."""
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError("b1_sign", f"must be +1, -1 or None, got {value!r}") from None
+    if v not in (1.0, -1.0):
+        raise ConfigError("b1_sign", f"must be +1, -1 or None, got {value!r}")
+    return v

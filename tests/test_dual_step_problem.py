@@ -217,6 +217,14 @@ def test_bad_b1_min_names_b1_min(name, bad):
     assert ei.value.field == "b1_min"
 
 
+@pytest.mark.parametrize("name", ["str", "one-step-ahead", "model-reference", "dual-projection", "dual-horizon"])
+@pytest.mark.parametrize("bad", [2, 0, float("nan"), "x", [1]])
+def test_bad_b1_sign_names_b1_sign(name, bad):
+    with pytest.raises(ConfigError) as ei:
+        CONTROLLERS[name](b1_sign=bad)
+    assert ei.value.field == "b1_sign"
+
+
 def test_one_quadratic_problem_helper():
     import dualopt.controllers.certainty as ce
     import dualopt.controllers.dual as dual

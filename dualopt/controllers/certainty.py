@@ -36,7 +36,7 @@ from dualopt.problem import StepProblem, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.sylvester import solve_pole_placement
-from dualopt.validate import positive_number
+from dualopt.validate import b1_sign_value, positive_number
 
 
 def _u_max(value) -> float | None:
@@ -91,7 +91,7 @@ class WeightedOneStepAhead(_QuadraticCE):
     def __init__(self, alpha=0.1, b1_min: float = 1e-6, b1_sign: float | None = None, u_max: float | None = None):
         self.alpha = check_weight(alpha, "alpha")
         self.b1_min = positive_number(b1_min, "b1_min")
-        self.b1_sign = b1_sign
+        self.b1_sign = b1_sign_value(b1_sign)
         self.u_max = _u_max(u_max)
         self.last_problem = None
 
@@ -133,7 +133,7 @@ class OneStepAhead(_QuadraticCE):
 
     def __init__(self, b1_min: float = 1e-6, b1_sign: float | None = None, u_max: float | None = None):
         self.b1_min = positive_number(b1_min, "b1_min")
-        self.b1_sign = b1_sign
+        self.b1_sign = b1_sign_value(b1_sign)
         self.u_max = _u_max(u_max)
         self.last_problem = None
 
@@ -216,7 +216,7 @@ class ModelReference(Controller):
         if not np.all(np.isfinite(self.H)):
             raise ConfigError("H", "must be finite")
         self.b1_min = positive_number(b1_min, "b1_min")
-        self.b1_sign = b1_sign
+        self.b1_sign = b1_sign_value(b1_sign)
 
     def model_output(self, ctx: StepContext) -> np.ndarray:
         """y_m(k) from (2.16) with the past measured outputs (2.20)."""

@@ -55,7 +55,7 @@ from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_cost, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
-from dualopt.validate import positive_number
+from dualopt.validate import b1_sign_value, positive_number
 from dualopt.weights import Weights
 
 GEN = "dualopt._generated."
@@ -74,18 +74,6 @@ def _int_positive(value, field: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
         raise ConfigError(field, f"must be a positive integer, got {value!r}")
     return int(value)
-
-
-def _b1_sign(value):
-    if value is None:
-        return None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError("b1_sign", f"must be +1, -1 or None, got {value!r}") from None
-    if v not in (1.0, -1.0):
-        raise ConfigError("b1_sign", f"must be +1, -1 or None, got {value!r}")
-    return v
 
 
 def _choice(value, field: str, choices) -> str:
@@ -126,7 +114,7 @@ class DualBase(Controller):
             raise ConfigError("verify_global", f"must be true or false, got {verify_global!r}")
         self.verify_global = bool(verify_global)
         self.b1_min = positive_number(b1_min, "b1_min")
-        self.b1_sign = _b1_sign(b1_sign)
+        self.b1_sign = b1_sign_value(b1_sign)
         self.last_problem: StepProblem | None = None
 
     # -- helpers ------------------------------------------------------------

@@ -99,7 +99,7 @@ from dualopt.errors import ConfigError
 from dualopt.references import make_reference
 from dualopt.registry import register_controller
 from dualopt.result import Event
-from dualopt.validate import positive_number
+from dualopt.validate import b1_sign_value, positive_number
 from dualopt.weights import Weights
 
 __all__ = ["DualHorizon", "HorizonNLP", "get_nlp", "rollout", "horizon_cost", "IPOPT_STATUS", "STARTS"]
@@ -441,9 +441,7 @@ class DualHorizon(Controller):
             raise ConfigError("max_iter", f"must be a positive integer, got {max_iter!r}")
         self.max_iter = int(max_iter)
         self.b1_min = positive_number(b1_min, "b1_min")
-        if b1_sign is not None and float(b1_sign) not in (1.0, -1.0):
-            raise ConfigError("b1_sign", f"must be +1, -1 or None, got {b1_sign!r}")
-        self.b1_sign = None if b1_sign is None else float(b1_sign)
+        self.b1_sign = b1_sign_value(b1_sign)
         self.last_problem: HorizonProblem | None = None
         self._prev: np.ndarray | None = None
 
