@@ -329,7 +329,7 @@ def run_all(quick: bool = False, log=print) -> list:
 
 
 if __name__ == "__main__":  # pragma: no cover
-    from dualopt.bench import cmd_bench, register_cli  # noqa: F401
+    from dualopt.bench import cmd_bench
 
     import argparse
 

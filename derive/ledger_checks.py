@@ -1074,7 +1074,7 @@ def sym(name):
     """Small symbolic identities of the proofs."""
     D = M + u**2
     Cz = _P.Cz
-    delta, uc_ = SYMBOLS["Delta"], SYMBOLS["uc"]
+    delta = SYMBOLS["Delta"]
     e = SYMBOLS["e"]
     if name == "4.14":
         from .topics import derive_dual_projection

@@ -75,7 +75,7 @@ def test_common_factor_is_remark_1():
     bad = StepContext.from_arrays(theta[:1], np.ones((1, 3)), [1.0], 2, 2)
     out = ctl.control(bad)
     assert out.hold_estimate.tolist() == [True]
-    P, Q = solve_pole_placement(theta[1:], 2, 2).P, solve_pole_placement(theta[1:], 2, 2).Q
+    P = solve_pole_placement(theta[1:], 2, 2).P
     np.testing.assert_allclose(ctl.design.P, P)
     assert np.isfinite(out.u[0]) and u_good.shape == (1,)
 

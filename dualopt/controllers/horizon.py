@@ -468,7 +468,7 @@ class DualHorizon(Controller):
         return "ls" if ctx.P is not None else "projection"
 
     def _references(self, ctx: StepContext) -> np.ndarray:
-        R, N = ctx.R, self.horizon
+        N = self.horizon
         out = np.repeat(np.asarray(ctx.y_ref, float)[:, None], N, axis=1)  # hold y*(k)
         if self.preview is not None and N > 1:
             ks = np.arange(ctx.k + 1, ctx.k + N)

@@ -305,8 +305,8 @@ def horizon_metrics(res) -> dict:
 
 
 def horizon_table(metrics: dict[str, dict], plant: str) -> str:
-    lines = [f"| plant | N | SSE | mean ‖θ̂−θ‖ | ‖θ̂−θ‖ k=100 | ‖θ̂−θ‖ k=400 | IPOPT ms/step (mean, p95) | "
-             f"iters/step | steps improved on one-step plan | fallbacks |",
+    lines = ["| plant | N | SSE | mean ‖θ̂−θ‖ | ‖θ̂−θ‖ k=100 | ‖θ̂−θ‖ k=400 | IPOPT ms/step (mean, p95) | "
+             "iters/step | steps improved on one-step plan | fallbacks |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for label, m in metrics.items():
         lines.append(f"| {plant} | {label[2:]} | {m['sse']:.4g} | {m['mean_param_err']:.3g} | "
