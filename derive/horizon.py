@@ -3,11 +3,12 @@ r"""Two-step horizon of the projection dual cost (section 8.2), for ``dual-horiz
 The N-step cost of :mod:`dualopt.controllers.horizon` is built numerically by
 casadi for any N; here its N = 2 projection case is stated in sympy and its
 gradient and Hessian derived, so the casadi derivatives can be tested against
-an independent symbolic derivation (tests/test_horizon.py lambdifies
-:func:`derive_dual_horizon`). It is a :class:`derive.codegen.Module` ready for
-``derive.topics.TOPICS`` (``"dual_horizon": derive_dual_horizon``), not yet
-registered there: tests/test_generated.py needs sampling ranges for its
-symbols (u1, u2, b2, a1, Cz, y_ref1, y_ref2, w2, S2) first.
+an independent symbolic derivation (tests/test_horizon.py compares them with
+the generated functions). :func:`derive_dual_horizon` is the numpy-only topic
+``derive.topics.PYTHON_ONLY["dual_horizon"]``, emitted as
+``dualopt/_generated/dual_horizon.py`` (not in the C library or the scalar
+kernels); tests/test_generated.py samples its symbols and checks it by finite
+differences.
 
 With u1 = u(k-1), u2 = u(k), the prediction (3.11) with theta_hat(k-1) gives
 
