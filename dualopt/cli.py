@@ -153,13 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim.add_argument("--plot", help="figure PNG path")
     p_sim.set_defaults(func=cmd_simulate)
     for mod in SUBCOMMAND_MODULES:
-        try:
-            module = importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name == mod:  # not written yet
-                continue
-            raise
-        module.register_cli(sub)
+        importlib.import_module(mod).register_cli(sub)
     return parser
 
 

@@ -49,11 +49,7 @@ register_experiment = _register(EXPERIMENTS, "experiment")
 def load_all() -> None:
     """Import every registering module (idempotent)."""
     for mod in REGISTERING_MODULES:
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:  # a module listed but not yet written
-            if exc.name != mod:
-                raise
+        importlib.import_module(mod)
 
 
 def lookup(table: dict, name: str, field: str):
