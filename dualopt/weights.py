@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualopt.controllers.base import StepContext, check_weight
+from dualopt.controllers.base import StepContext, check_weight, weight_value
 from dualopt.errors import ConfigError
 from dualopt.result import Event
 
@@ -90,14 +90,8 @@ class Weights:
 
         def value(w, which):
             if callable(w):
-                with np.errstate(all="ignore"):
-                    v = np.broadcast_to(np.asarray(w(ctx), dtype=float), (R,)).copy()
-                bad = ~np.isfinite(v) | (v < 0)
-                for r in np.flatnonzero(bad & ctx.active):
-                    events.append(Event(ctx.k, int(r), "weight-invalid",
-                                        f"{law}: user schedule for {which} returned {v[r]!r}; used 0",
-                                        {"weight": which, "value": float(v[r]) if np.isfinite(v[r]) else str(v[r])}))
-                v[bad] = 0.0
+                v, bad_events = weight_value(w, ctx, which, law)
+                events.extend(bad_events)
                 return v
             v = named(w, which)
             # |e(k-1)| may be inf/nan only if the loop already diverged; keep the law well-posed.

@@ -101,3 +101,15 @@ def test_one_step_ahead_b1_zero_is_an_event_not_a_division():
     out = OneStepAhead(b1_sign=1.0).control(ctx)
     assert np.isfinite(out.u).all()
     assert [e.kind for e in out.events] == ["b1-near-zero"]
+
+
+def test_str_user_schedule_invalid_weight_is_zero_with_event():
+    """A callable alpha returning NaN or a negative value: 0 is used and reported (no silent NaN)."""
+    ctl = WeightedOneStepAhead(alpha=lambda ctx: np.array([np.nan, -1.0, 0.2]))
+    ctx = StepContext.from_arrays(np.tile([0.5, 0.1, 1.0, 0.2], (3, 1)), np.tile([1.0, 0.5, 0.3], (3, 1)),
+                                  [1.0, 1.0, 1.0], 2, 2)
+    out = ctl.control(ctx)
+    assert out.info["alpha"].tolist() == [0.0, 0.0, 0.2]
+    assert np.all(np.isfinite(out.u))
+    np.testing.assert_array_equal(out.u[:2], OneStepAhead().control(ctx).u[:2])
+    assert [(e.kind, e.run) for e in out.events] == [("weight-invalid", 0), ("weight-invalid", 1)]

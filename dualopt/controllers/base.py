@@ -152,14 +152,22 @@ def check_weight(value, field_name: str):
     return v
 
 
-def weight_value(w, ctx: StepContext) -> np.ndarray:
-    """Evaluate a weight (constant or schedule) as an ``(R,)`` array."""
+def weight_value(w, ctx: StepContext, which: str = "alpha", law: str = "") -> tuple[np.ndarray, list[Event]]:
+    """Evaluate a weight (constant or user schedule) as ``((R,) array, events)``.
+
+    Values a callable returns that are negative or non-finite are replaced by 0
+    (the law stays well-posed) and reported as ``weight-invalid`` events.
+    """
     if callable(w):
-        out = np.broadcast_to(np.asarray(w(ctx), dtype=float), (ctx.R,)).copy()
-        # A schedule that returns a negative or non-finite weight is clipped to 0
-        # so the law stays well-posed; the controller records an event for it.
-        return out
-    return np.full(ctx.R, float(w))
+        with np.errstate(all="ignore"):
+            v = np.broadcast_to(np.asarray(w(ctx), dtype=float), (ctx.R,)).copy()
+        bad = ~np.isfinite(v) | (v < 0)
+        events = [Event(ctx.k, int(r), "weight-invalid", f"{law}: user schedule for {which} returned {v[r]!r}; used 0",
+                        {"weight": which, "value": float(v[r]) if np.isfinite(v[r]) else str(v[r])})
+                  for r in np.flatnonzero(bad & ctx.active)]
+        v[bad] = 0.0
+        return v, events
+    return np.full(ctx.R, float(w)), []
 
 
 def b1_guard(b1: np.ndarray, b1_sign: float | None, b1_min: float) -> tuple[np.ndarray, np.ndarray]:

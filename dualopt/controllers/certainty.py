@@ -97,13 +97,12 @@ class WeightedOneStepAhead(_QuadraticCE):
 
     def control(self, ctx: StepContext) -> ControlOutput:
         b1, free_err = prediction_terms(ctx)
-        alpha = weight_value(self.alpha, ctx)
-        events = []
+        alpha, events = weight_value(self.alpha, ctx, "alpha", self.name)
         needs_guard = alpha == 0
         if np.any(needs_guard):
             used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
             changed &= needs_guard
-            events = b1_events(changed, ctx, b1, used, self.name)
+            events += b1_events(changed, ctx, b1, used, self.name)
             b1 = np.where(changed, used, b1)
         u = cf.weighted_one_step(b1, free_err, alpha)  # (3.41)
         u = self._apply(ctx, cf.weighted_one_step_quadratic(b1, free_err, alpha), u, "(3.7)/(3.41) QP form")  # (3.7)
