@@ -136,6 +136,19 @@ def _sign(x):
     return x
 
 
+def _a3_guard(b1_hat, b1_sign, b1_min):
+    """:func:`dualopt.controllers.base.b1_guard` for one run: ``(b1_used, changed)``; ``b1_sign`` 0 means None."""
+    if b1_sign == 0.0:
+        sgn = 1.0 if b1_hat >= 0 else -1.0
+        bad = abs(b1_hat) < b1_min
+    else:
+        sgn = _sign(b1_sign)
+        bad = abs(b1_hat) < b1_min or _sign(b1_hat) != sgn
+    if bad:
+        return sgn * b1_min, True
+    return b1_hat, False
+
+
 def _cost(law, x, pr):
     """V(u) of the law: (3.14) or (5.11), from the generated kernels."""
     if law == 2:
@@ -441,14 +454,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 a_w = alpha if law == 0 else 0.0
                 b1 = b1_hat
                 if law == 1 or a_w == 0.0:
-                    if b1_sign == 0.0:
-                        sgn = 1.0 if b1 >= 0 else -1.0
-                        bad = abs(b1) < b1_min
-                    else:
-                        sgn = _sign(b1_sign)
-                        bad = abs(b1) < b1_min or _sign(b1) != sgn
+                    b1, bad = _a3_guard(b1_hat, b1_sign, b1_min)
                     if bad:
-                        b1 = sgn * b1_min
                         n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 10)
                         _put(ev_data, n_ev, 0, b1_hat)
                         _put(ev_data, n_ev, 1, b1)
@@ -472,15 +479,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                         u = _clip(u, -u_max, u_max)
             else:
                 # A3 guard (always, for the dual laws)
-                b1 = b1_hat
-                if b1_sign == 0.0:
-                    sgn = 1.0 if b1 >= 0 else -1.0
-                    bad = abs(b1) < b1_min
-                else:
-                    sgn = _sign(b1_sign)
-                    bad = abs(b1) < b1_min or _sign(b1) != sgn
+                b1, bad = _a3_guard(b1_hat, b1_sign, b1_min)
                 if bad:
-                    b1 = sgn * b1_min
                     n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 10)
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
@@ -643,8 +643,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
     return n_ev
 
 
-_LOOP_FUNCS = ("_clip", "_sign", "_dot", "_cost", "_dcost", "_polyval", "_nan_to_num", "_real_roots", "_global_min",
-               "_solve", "_event", "_put", "_loop")
+_LOOP_FUNCS = ("_clip", "_sign", "_a3_guard", "_dot", "_cost", "_dcost", "_polyval", "_nan_to_num", "_real_roots",
+               "_global_min", "_solve", "_event", "_put", "_loop")
 _GEN_FUNCS = ("dual_projection_cost", "dual_projection_dcost", "dual_projection_quintic", "dual_projection_bounds",
               "dual_ls_cost", "dual_ls_dcost", "dual_ls_quintic", "dual_ls_bounds",
               "closed_forms_weighted_one_step", "closed_forms_one_step_ahead",
