@@ -37,25 +37,15 @@ def function(topic: str, name: str):
     return getattr(mod, name)
 
 
-def check_arguments(fn, args: tuple, kwargs: dict, where: str) -> dict[str, np.ndarray]:
-    """Bind ``args``/``kwargs`` to ``fn``'s parameters and check them.
+def check_values(values: dict, where: str) -> dict[str, np.ndarray]:
+    """Check named inputs: numeric, finite, shapes broadcasting together.
 
-    Every argument must be numeric and finite, and all shapes must broadcast
-    together. Returns the arguments as float arrays, by parameter name.
-
-    Raises
-    ------
-    ConfigError
-        Naming ``where.<parameter>`` (missing, non-numeric, non-finite) or
-        ``where`` with every shape (shapes that do not broadcast).
+    Returns them as float arrays. Raises :class:`dualopt.errors.ConfigError`
+    naming ``where.<name>`` (non-numeric, non-finite) or ``where`` with every
+    shape (shapes that do not broadcast).
     """
-    sig = inspect.signature(fn)
-    try:
-        bound = sig.bind(*args, **kwargs)
-    except TypeError as exc:
-        raise ConfigError(where, f"{exc}; parameters: {', '.join(sig.parameters)}") from None
     arrays: dict[str, np.ndarray] = {}
-    for name, value in bound.arguments.items():
+    for name, value in values.items():
         try:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError):
@@ -71,6 +61,19 @@ def check_arguments(fn, args: tuple, kwargs: dict, where: str) -> dict[str, np.n
         shapes = ", ".join(f"{n}{a.shape}" for n, a in arrays.items())
         raise ConfigError(where, f"argument shapes do not broadcast: {shapes}") from None
     return arrays
+
+
+def check_arguments(fn, args: tuple, kwargs: dict, where: str) -> dict[str, np.ndarray]:
+    """Bind ``args``/``kwargs`` to ``fn``'s parameters, then :func:`check_values`.
+
+    A missing or unknown argument is a ConfigError naming ``where``.
+    """
+    sig = inspect.signature(fn)
+    try:
+        bound = sig.bind(*args, **kwargs)
+    except TypeError as exc:
+        raise ConfigError(where, f"{exc}; parameters: {', '.join(sig.parameters)}") from None
+    return check_values(dict(bound.arguments), where)
 
 
 def evaluate(topic: str, name: str, *args: Any, **kwargs: Any):

@@ -188,6 +188,19 @@ class StepProblem:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StepProblem":
+        """Rebuild a problem written by :meth:`to_dict` (events, pinned counterexamples, user files).
+
+        The parameters are checked first: every name of ``param_names`` present,
+        numeric, finite, and all shapes broadcasting; otherwise a
+        :class:`dualopt.errors.ConfigError` names ``problem.params.<name>``.
+        """
+        from dualopt.errors import ConfigError
+        from dualopt.generated import check_values
+
+        missing = [n for n in d.get("param_names", ()) if n not in d.get("params", {})]
+        if missing:
+            raise ConfigError("problem.params", f"missing parameters {missing}")
+        check_values(dict(d["params"]), "problem.params")
         p = cls(law=d["law"], cost_ref=d["cost"], dcost_ref=d["dcost"], d2cost_ref=d.get("d2cost"),
                 param_names=tuple(d["param_names"]), params={k: np.asarray(v, float) for k, v in d["params"].items()},
                 quintic=np.asarray(d["quintic"], float), bounds=tuple(np.asarray(b, float) for b in d["bounds"]),

@@ -33,3 +33,21 @@ def test_unknown_topic_or_function():
         evaluate("nope", "cost")
     with pytest.raises(ConfigError, match="function"):
         evaluate("dual_ls", "nope")
+
+
+def test_step_problem_from_dict_checks_its_parameters():
+    from dualopt.problem import StepProblem
+
+    good = {"law": "dual-projection", "cost": "dualopt._generated.dual_projection:cost",
+            "dcost": "dualopt._generated.dual_projection:dcost", "d2cost": None,
+            "param_names": ["b1", "free_err", "alpha", "lam", "M"],
+            "params": {"b1": [1.0], "free_err": [-1.0], "alpha": [0.1], "lam": [1.0], "M": [2.0]},
+            "quintic": [[1.1, -1.0, 4.4, -4.0, 3.4, -4.0]], "bounds": [[1.0], [0.0]]}
+    assert StepProblem.from_dict(good).params["b1"].tolist() == [1.0]
+    bad = {**good, "params": {**good["params"], "M": [float("nan")]}}
+    with pytest.raises(ConfigError) as exc:
+        StepProblem.from_dict(bad)
+    assert exc.value.field == "problem.params.M"
+    missing = {**good, "params": {k: v for k, v in good["params"].items() if k != "lam"}}
+    with pytest.raises(ConfigError, match="missing"):
+        StepProblem.from_dict(missing)
