@@ -910,13 +910,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             series[name] = arr
     events = _events(controller, law, n, p, ev_k[:n_ev], ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev],
                      u_max, diverge_limit)
-    cfg = dict(config or {})
-    cfg.setdefault("plant", plant.config())
-    cfg.setdefault("estimator", estimator.config())
-    cfg.setdefault("controller", controller.config())
-    cfg.setdefault("steps", N)
-    cfg.setdefault("runs", R)
-    cfg.setdefault("reference", ref_description)
+    from dualopt.simulate import result_config
+
+    cfg = result_config(config, plant, estimator, controller, N, R, ref_description)
     return BatchResult(config=cfg, series=series, events=events, stop_index=stop)
 
 

@@ -424,14 +424,21 @@ def simulate(
     if wanted("theta_true"):
         series["theta_true"] = np.broadcast_to(theta_true_s, (R, steps, p))
     series.update({name: buf.T for name, buf in info_s.items()})
+    cfg = result_config(config, plant, estimator, controller, steps, R, getattr(ref, "description", "custom"))
+    return BatchResult(config=cfg, series=series, events=events, stop_index=stop_index)
+
+
+def result_config(config: dict | None, plant, estimator, controller, steps: int, R: int,
+                  ref_description: str) -> dict:
+    """The result's configuration: ``config`` completed with the parts' own settings (both engines)."""
     cfg = dict(config or {})
     cfg.setdefault("plant", plant.config())
     cfg.setdefault("estimator", estimator.config())
     cfg.setdefault("controller", controller.config())
     cfg.setdefault("steps", steps)
     cfg.setdefault("runs", R)
-    cfg.setdefault("reference", getattr(ref, "description", "custom"))
-    return BatchResult(config=cfg, series=series, events=events, stop_index=stop_index)
+    cfg.setdefault("reference", ref_description)
+    return cfg
 
 
 # ------------------------------------------------------------------ from config
