@@ -27,7 +27,23 @@ class UsageError(Exception):
     """A command-line usage error (exit 2)."""
 
 
+class _HelpFormatter(argparse.HelpFormatter):
+    """Help that shows every option's default (argparse shows them only when asked per option)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (action.option_strings and "%(default)" not in text and action.default is not None
+                and action.default is not argparse.SUPPRESS and action.default is not False
+                and action.nargs != 0):
+            text += " (default: %(default)s)"
+        return text
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, no usage dump
         raise UsageError(message)
 
@@ -40,13 +56,18 @@ def _parse_value(text: str):
         return text
 
 
-def _key_values(items, flag: str) -> dict:
+def _key_values(items, flag: str, factory=None) -> dict:
+    """``KEY=VALUE`` items as options, each value typed by ``factory``'s declaration of KEY."""
+    from dualopt.options import declared_options, parse_option
+
+    declared = declared_options(factory) if factory is not None else {}
     out = {}
     for item in items or []:
         key, sep, val = item.partition("=")
         if not sep or not key:
             raise ConfigError(flag, f"expected KEY=VALUE, got {item!r}")
-        out[key.replace("-", "_")] = _parse_value(val)
+        key = key.replace("-", "_")
+        out[key] = parse_option(val, declared.get(key), f"{flag} {key}")
     return out
 
 
@@ -61,27 +82,57 @@ def _number_list(text: str | None, field: str):
 
 def add_run_options(p: argparse.ArgumentParser) -> None:
     """Options shared by every command that runs a closed loop (simulate, crosscheck)."""
-    p.add_argument("--plant", default="eq3.37", help="plant name (see `dualopt list`)")
+    import dualopt.controllers  # noqa: F401 - dualopt.weights imports from it (a cycle when weights comes first)
+    from dualopt.weights import SCHEDULES
+
+    p.add_argument("--plant", default=None,
+                   help="catalogue plant (see `dualopt list plants`) or a plant spec file FILE.toml / FILE.json "
+                        "(default: eq3.37)")
+    p.add_argument("--plant-a", default=None, metavar="A1,A2,...",
+                   help="inline plant: y(k) = a1 y(k-1) + ... (with --plant-b)")
+    p.add_argument("--plant-b", default=None, metavar="B1,B2,...", help="inline plant: ... + b1 u(k-1) + ...")
     p.add_argument("--estimator", default="projection", help="estimator name")
     p.add_argument("--controller", default="str", help="controller name")
-    p.add_argument("--alpha", type=_parse_value, default=None, help="input weight alpha (number or schedule name)")
-    p.add_argument("--lam", type=_parse_value, default=None, help="identification weight lambda")
-    p.add_argument("--steps", type=int, default=400)
+    p.add_argument("--alpha", type=float, default=None,
+                   help="input weight alpha (the gain of the schedule; the controller's default when unset)")
+    p.add_argument("--lam", type=float, default=None, help="identification weight lambda (as --alpha)")
+    p.add_argument("--schedule", choices=SCHEDULES, default=None,
+                   help="weight schedule of the dual laws (`dualopt list schedules`; the law's default when unset)")
+    p.add_argument("--steps", type=int, default=400, help="number of steps N")
     p.add_argument("--theta0", default=None, help="initial estimate, comma separated [a1..an,b1..bm]")
     p.add_argument("--P0", type=float, default=None, help="least-squares P(0) = P0 * I")
-    p.add_argument("--reference", default="square-wave", help="square-wave | pulse | zero | constant:VALUE")
+    p.add_argument("--reference", default="square-wave",
+                   help="NAME[:ARGS] (`dualopt list references`), e.g. constant:2.5, sine:period=40; "
+                        "or FILE.toml / .json / .csv")
     p.add_argument("--noise-std", type=float, default=0.0, help="std of the plant's equation noise")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the plant noise")
     p.add_argument("--u-max", type=float, default=None, help="input bound |u| <= u_max (laws that support it)")
-    p.add_argument("--opt", action="append", metavar="KEY=VALUE", help="controller option (repeatable)")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE",
+                   help="controller option, typed as the controller declares it (repeatable; "
+                        "`dualopt list options CONTROLLER`)")
     p.add_argument("--est-opt", action="append", metavar="KEY=VALUE", help="estimator option (repeatable)")
+
+
+def plant_from_args(args):
+    """The ``plant`` field of the run: a name or spec file (``--plant``) or ``--plant-a/--plant-b``."""
+    if args.plant_a is None and args.plant_b is None:
+        return args.plant or "eq3.37"
+    if args.plant is not None:
+        raise ConfigError("--plant-a", "give either --plant or --plant-a/--plant-b, not both")
+    if args.plant_a is None or args.plant_b is None:
+        raise ConfigError("--plant-b" if args.plant_b is None else "--plant-a",
+                          "an inline plant needs both --plant-a and --plant-b")
+    return {"a": _number_list(args.plant_a, "--plant-a"), "b": _number_list(args.plant_b, "--plant-b")}
 
 
 def run_config_from_args(args):
     """RunConfig from the options of :func:`add_run_options`."""
+    from dualopt.registry import CONTROLLERS, ESTIMATORS, lookup
     from dualopt.simulate import RunConfig
 
-    copts = _key_values(args.opt, "--opt")
+    copts = _key_values(args.opt, "--opt", lookup(CONTROLLERS, args.controller, "--controller"))
+    if args.schedule is not None:
+        copts["schedule"] = args.schedule
     if args.u_max is not None:
         if not args.u_max > 0:
             raise ConfigError("--u-max", f"must be > 0, got {args.u_max}")
@@ -89,9 +140,9 @@ def run_config_from_args(args):
     if args.steps < 1:
         raise ConfigError("--steps", f"must be >= 1, got {args.steps}")
     return RunConfig(
-        plant=args.plant, estimator=args.estimator, controller=args.controller, steps=args.steps,
+        plant=plant_from_args(args), estimator=args.estimator, controller=args.controller, steps=args.steps,
         alpha=args.alpha, lam=args.lam, controller_options=copts,
-        estimator_options=_key_values(args.est_opt, "--est-opt"),
+        estimator_options=_key_values(args.est_opt, "--est-opt", lookup(ESTIMATORS, args.estimator, "--estimator")),
         theta0=_number_list(args.theta0, "--theta0"), P0=args.P0, reference=args.reference,
         noise_std=args.noise_std, seed=args.seed,
     )
@@ -104,24 +155,70 @@ def _natural_key(name: str):
     return [(0, int(t), "") if t.isdigit() else (1, 0, t) for t in re.split(r"(\d+)", name)]
 
 
+#: One line per weight schedule of :mod:`dualopt.weights` (whose docstring has the formulas).
+SCHEDULE_CAPTIONS = {
+    "constant": "alpha, lam as given (sections 3.5, 5.5)",
+    "4.6": "alpha = k1 |e(k-1)|, lam = k2 |e(k-1)| (4.6); k1 = alpha, k2 = lam",
+    "4.28": "alias of 4.6 (4.28)",
+    "6.21": "alpha = rho |e(k-1)| (u_c^2 + z'z + 1)^-2, lam = beta |e(k-1)| (6.21); rho = alpha, beta = lam",
+    "6.37": "alpha = rho |e(k-1)| (1 + z'z)^-2, lam = K |e(k-1)| ((6.37) read with (6.21)); rho = alpha, K = lam",
+}
+
+LIST_SECTIONS = ("plants", "estimators", "controllers", "experiments", "references", "schedules", "options")
+
+
+def _first_line(obj) -> str:
+    doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
+    return getattr(obj, "caption", None) or (doc[0] if doc else "")
+
+
+def _list_options(name: str | None) -> int:
+    from dualopt import registry
+    from dualopt.options import describe_options
+
+    if not name:
+        raise ConfigError("list options", "name a controller or estimator: dualopt list options CONTROLLER")
+    registry.load_all()
+    for kind, table in (("controller", registry.CONTROLLERS), ("estimator", registry.ESTIMATORS),
+                        ("plant", registry.PLANTS)):
+        if name in table:
+            print(f"options of {kind} {name} (--opt KEY=VALUE / {kind}_options):" if kind != "plant"
+                  else f"options of plant {name} (plant_options):")
+            for opt, typ, default in describe_options(table[name]):
+                print(f"  {opt:16s} {typ:18s} {default}")
+            return 0
+    known = sorted(set(registry.CONTROLLERS) | set(registry.ESTIMATORS) | set(registry.PLANTS))
+    raise ConfigError("list options", f"unknown name {name!r}; known: {', '.join(known)}")
+
+
 def cmd_list(args) -> int:
+    """``dualopt list [SECTION [NAME]]``: what exists, one line each."""
     from dualopt import registry
 
+    if args.what == "options":
+        return _list_options(args.name)
+    if args.name:
+        raise ConfigError("list", f"only `list options NAME` takes a name, got {args.name!r}")
     registry.load_all()
+    from dualopt import references
+
     sections = {
-        "plants": registry.PLANTS,
-        "estimators": registry.ESTIMATORS,
-        "controllers": registry.CONTROLLERS,
-        "experiments": registry.EXPERIMENTS,
+        "plants": {k: _first_line(v) for k, v in registry.PLANTS.items()},
+        "estimators": {k: _first_line(v) for k, v in registry.ESTIMATORS.items()},
+        "controllers": {k: _first_line(v) for k, v in registry.CONTROLLERS.items()},
+        "experiments": {k: _first_line(v) for k, v in registry.EXPERIMENTS.items()},
+        "references": {k: f"{_first_line(v)}  options: " + (", ".join(
+            f"{o}={d!r}" for o, d in references.reference_options(k).items()) or "none")
+            for k, v in references.REFERENCES.items()},
+        "schedules": SCHEDULE_CAPTIONS,
     }
     for title, table in sections.items():
         if args.what and args.what != title:
             continue
         print(f"{title}:")
-        for name in sorted(table, key=_natural_key):
-            doc = (getattr(table[name], "__doc__", None) or "").strip().splitlines()
-            caption = getattr(table[name], "caption", None) or (doc[0] if doc else "")
-            print(f"  {name:24s} {caption}")
+        names = table if title in ("references", "schedules") else sorted(table, key=_natural_key)
+        for name in names:
+            print(f"  {name:24s} {table[name]}")
     return 0
 
 
@@ -142,10 +239,15 @@ def cmd_simulate(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from dualopt import __version__
+
     parser = _Parser(prog="dualopt", description="Dual adaptive control (He, 1989): simulate, reproduce, check.")
+    parser.add_argument("--version", action="version", version=f"dualopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    p_list = sub.add_parser("list", help="list plants, estimators, controllers, experiments")
-    p_list.add_argument("what", nargs="?", choices=["plants", "estimators", "controllers", "experiments"])
+    p_list = sub.add_parser("list", help="list plants, estimators, controllers, experiments, references, "
+                                         "schedules, or the options of one law")
+    p_list.add_argument("what", nargs="?", choices=LIST_SECTIONS, help="one section only")
+    p_list.add_argument("name", nargs="?", help="with `options`: the controller (or estimator, plant)")
     p_list.set_defaults(func=cmd_list)
     p_sim = sub.add_parser("simulate", help="run one closed loop and write its result as JSON")
     add_run_options(p_sim)

@@ -13,14 +13,17 @@ controller and estimator see and what drives the next step).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Callable, Sequence
+import json
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from dualopt.conventions import theta_from_ab
 from dualopt.errors import ConfigError
-from dualopt.registry import register_plant
+from dualopt.registry import PLANTS, lookup, register_plant
 
 
 def _finite_vector(value, field_name: str, min_len: int = 1) -> np.ndarray:
@@ -88,13 +91,16 @@ class DARMAPlant:
         ``{"step": d, "from_k": k0}`` (:class:`StepDisturbance`).
     name : str
         Catalogue name, for the result's config.
+    defaults : dict
+        Run settings that go with the plant (``theta0``, ``P0``, ``y_init``),
+        used by :class:`dualopt.simulate.RunConfig` where the run leaves them unset.
     """
 
-    a: Sequence[float]
-    b: Sequence[float]
-    schedule: Sequence[tuple] = ()
+    a: Any
+    b: Any
+    schedule: Sequence[Any] = ()
     noise_std: float = 0.0
-    disturbance: float | Callable[[int], float] = 0.0
+    disturbance: Any = 0.0
     name: str = "custom"
     defaults: dict = field(default_factory=dict)
 
@@ -104,15 +110,20 @@ class DARMAPlant:
         self.n, self.m = self.a.size, self.b.size
         changes = []
         for i, entry in enumerate(self.schedule):
+            if isinstance(entry, Mapping):  # the TOML/JSON form {from_k = 231, a = [...], b = [...]}
+                if set(entry) != {"from_k", "a", "b"}:
+                    raise ConfigError(f"plant.schedule[{i}]", f"a change is {{from_k, a, b}}, got keys {sorted(entry)}")
+                entry = (entry["from_k"], entry["a"], entry["b"])
             try:
                 k_first, a_new, b_new = entry
+                k_first = int(k_first)
             except (TypeError, ValueError):
-                raise ConfigError(f"plant.schedule[{i}]", "must be (k_first, a, b)") from None
+                raise ConfigError(f"plant.schedule[{i}]", "must be (k_first, a, b) or {from_k, a, b}") from None
             a_new = _finite_vector(a_new, f"plant.schedule[{i}].a")
             b_new = _finite_vector(b_new, f"plant.schedule[{i}].b")
             if a_new.size != self.n or b_new.size != self.m:
                 raise ConfigError(f"plant.schedule[{i}]", f"orders must stay (n, m) = ({self.n}, {self.m})")
-            changes.append((int(k_first), theta_from_ab(a_new, b_new)))
+            changes.append((k_first, theta_from_ab(a_new, b_new)))
         self._changes = sorted(changes, key=lambda c: c[0])
         self.schedule = [(k, th[: self.n].tolist(), th[self.n :].tolist()) for k, th in self._changes]
         try:
@@ -134,6 +145,7 @@ class DARMAPlant:
 
     @property
     def p(self) -> int:
+        """Number of parameters n + m."""
         return self.n + self.m
 
     @property
@@ -150,6 +162,7 @@ class DARMAPlant:
         return th
 
     def disturbance_at(self, k: int) -> float:
+        """d(k), the load disturbance added to y(k)."""
         return float(self.disturbance(k)) if callable(self.disturbance) else self.disturbance
 
     def output(self, k: int, h: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
@@ -191,6 +204,7 @@ class DARMAPlant:
         return out
 
     def config(self) -> dict:
+        """The plant as plain data (its catalogue name, coefficients, schedule, noise, disturbance)."""
         return {
             "name": self.name,
             "a": self.a.tolist(),
@@ -231,3 +245,231 @@ _catalogue("eq7.30", [0.7], [0.5], schedule=[(231, [1.1], [0.8])], theta0=[1.0, 
 # (7.31): second order, b jumps for k > 230.
 _catalogue("eq7.31", [1.9662, -1.0348], [0.27, -0.27], schedule=[(231, [1.9662, -1.0348], [0.8, -0.8])],
            theta0=[0.1, 0.1, 0.1, 0.1])
+
+
+# --------------------------------------------------------------------- any linear plant
+#: Keys of an inline plant specification (dict, TOML table, JSON object).
+PLANT_SPEC_FIELDS = ("name", "a", "b", "schedule", "noise_std", "disturbance", "theta0", "P0", "y_init")
+#: Keys of the spec that are run settings (the plant's ``defaults``), not part of the plant.
+RUN_DEFAULT_FIELDS = ("theta0", "P0", "y_init")
+#: ``plant_options`` an inline or given plant accepts (a catalogue plant: its factory's arguments).
+PLANT_OPTIONS = ("noise_std", "disturbance", "schedule")
+
+
+def plant_from_spec(spec: Mapping[str, Any], where: str = "plant") -> DARMAPlant:
+    """A :class:`DARMAPlant` from an inline specification.
+
+    Parameters
+    ----------
+    spec : mapping
+        ``{"a": [a1..an], "b": [b1..bm]}`` (required) and optionally
+        ``schedule`` (a list of ``{from_k, a, b}`` tables or ``(k_first, a, b)``
+        triples), ``noise_std``, ``disturbance`` (number or
+        ``{step, from_k}``), ``name``, and the run settings ``theta0``
+        (n + m numbers), ``P0`` (number > 0) and ``y_init`` (past outputs
+        ``[y(0), y(-1), ...]``), used where the run leaves them unset.
+    where : str
+        Field name used in error messages.
+
+    Raises
+    ------
+    ConfigError
+        Naming the field (``plant.a``, ``plant.theta0``, ...): unknown keys,
+        missing ``a``/``b``, non-finite or wrongly sized values.
+    """
+    if not isinstance(spec, Mapping):
+        raise ConfigError(where, f"an inline plant is a table {{a = [...], b = [...], ...}}, got {spec!r}")
+    for key in spec:
+        if key not in PLANT_SPEC_FIELDS:
+            raise ConfigError(f"{where}.{key}", f"unknown plant field; known: {', '.join(PLANT_SPEC_FIELDS)}")
+    for key in ("a", "b"):
+        if key not in spec:
+            raise ConfigError(f"{where}.{key}", "required: an inline plant needs both a = [a1..an] and b = [b1..bm]")
+    name = spec.get("name", "custom")
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}.name", f"must be a string, got {name!r}")
+    try:
+        plant = DARMAPlant(spec["a"], spec["b"], schedule=spec.get("schedule", ()) or (),
+                           noise_std=spec.get("noise_std", 0.0), disturbance=spec.get("disturbance", 0.0),
+                           name=name)
+    except ConfigError as exc:  # DARMAPlant names "plant.a", "noise_std", ...: name them inside ``where``
+        field_name = exc.field if exc.field.startswith("plant.") else f"plant.{exc.field}"
+        raise ConfigError(where + field_name[len("plant"):], exc.message) from None
+    defaults: dict[str, Any] = {}
+    if spec.get("theta0") is not None:
+        defaults["theta0"] = _finite_vector(spec["theta0"], f"{where}.theta0").tolist()
+        if len(defaults["theta0"]) != plant.p:
+            raise ConfigError(f"{where}.theta0", f"needs n + m = {plant.p} entries, got {len(defaults['theta0'])}")
+    if spec.get("P0") is not None:
+        P0 = spec["P0"]
+        if isinstance(P0, bool) or not isinstance(P0, (int, float)) or not np.isfinite(P0) or P0 <= 0:
+            raise ConfigError(f"{where}.P0", f"must be a number > 0 (P(0) = P0 * I), got {P0!r}")
+        defaults["P0"] = float(P0)
+    if spec.get("y_init") is not None:
+        defaults["y_init"] = _finite_vector(spec["y_init"], f"{where}.y_init").tolist()
+        if len(defaults["y_init"]) > max(plant.n, plant.m) + 2:
+            raise ConfigError(f"{where}.y_init", f"at most {max(plant.n, plant.m) + 2} past outputs")
+    plant.defaults = defaults
+    return plant
+
+
+def load_plant_file(path: str | Path) -> dict:
+    """Read an inline plant specification from a TOML or JSON file.
+
+    The file holds the spec's keys at its top level or in a ``[plant]`` table
+    (see :func:`plant_from_spec`). The spec is validated here.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError("plant", f"no such file: {path}") from None
+    try:
+        doc = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError("plant", f"{path}: cannot parse: {exc}") from None
+    if isinstance(doc, dict) and set(doc) == {"plant"} and isinstance(doc["plant"], dict):
+        doc = doc["plant"]
+    plant_from_spec(doc)
+    return doc
+
+
+def is_plant_file(text: str) -> bool:
+    """Whether a ``--plant`` value names a spec file (``*.toml`` / ``*.json``) rather than a catalogue plant."""
+    return isinstance(text, str) and Path(text).suffix.lower() in (".toml", ".json")
+
+
+def make_plant(spec: Any, options: Mapping[str, Any] | None = None) -> DARMAPlant:
+    """The plant of a run, from any of the accepted forms.
+
+    Parameters
+    ----------
+    spec : str, mapping, DARMAPlant or LTI system
+        A catalogue name (``dualopt list plants``), the path of a TOML/JSON
+        spec file, an inline spec (:func:`plant_from_spec`), a
+        :class:`DARMAPlant`, or a discrete-time python-control / scipy system
+        (:func:`from_system`).
+    options : mapping, optional
+        ``plant_options``: for a catalogue plant, its factory's keyword
+        arguments; otherwise ``noise_std``, ``disturbance``, ``schedule``,
+        which replace the spec's.
+
+    Returns
+    -------
+    DARMAPlant
+        Its ``defaults`` hold the run settings that go with it (theta0, P0, y_init).
+    """
+    options = dict(options or {})
+    if isinstance(spec, str) and not is_plant_file(spec):
+        from dualopt.simulate import construct  # the one way registered factories get their options
+
+        return construct(lookup(PLANTS, spec, "plant"), options, "plant_options")
+    if isinstance(spec, str):
+        spec = load_plant_file(spec)
+    for key in options:
+        if key not in PLANT_OPTIONS:
+            raise ConfigError(f"plant_options.{key}", f"unknown option; accepted: {', '.join(PLANT_OPTIONS)}")
+    if isinstance(spec, Mapping):
+        return plant_from_spec({**spec, **options})
+    if isinstance(spec, DARMAPlant):
+        return replace(spec, **options) if options else spec
+    if _is_lti(spec):
+        return from_system(spec, **options)
+    raise ConfigError("plant", "must be a catalogue name, a spec file, an inline table {a, b, ...}, a DARMAPlant "
+                               f"or a discrete-time python-control/scipy system, got {type(spec).__name__}")
+
+
+def _is_lti(obj: Any) -> bool:
+    module = type(obj).__module__ or ""
+    return module.split(".")[0] in ("control", "scipy") and hasattr(obj, "dt")
+
+
+def _tf_coefficients(system: Any) -> tuple[np.ndarray, np.ndarray, Any]:
+    """``(num, den, dt)`` in descending powers of z of a SISO python-control or scipy system."""
+    module = type(system).__module__.split(".")[0]
+    if module == "control":
+        if system.ninputs != 1 or system.noutputs != 1:
+            raise ConfigError("plant", f"must be SISO, got {system.noutputs} outputs x {system.ninputs} inputs")
+        import control
+
+        tf = control.tf(system) if not isinstance(system, control.TransferFunction) else system
+        return np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float), tf.dt
+    from scipy import signal
+
+    if not isinstance(system, signal.dlti):
+        raise ConfigError("plant", "a scipy system must be discrete-time (scipy.signal.dlti); "
+                                   "discretise it first (cont2discrete or lti.to_discrete(dt))")
+    tf = system.to_tf()
+    num = np.asarray(tf.num, float)
+    if num.ndim > 1:
+        if num.shape[0] != 1:
+            raise ConfigError("plant", f"must be SISO, got {num.shape[0]} outputs")
+        num = num[0]
+    return num, np.asarray(tf.den, float), tf.dt
+
+
+def _trim_leading(coefficients: Any) -> np.ndarray:
+    """Drop leading coefficients that are zero to round-off (a state-space -> tf conversion leaves ~1e-17)."""
+    c = np.atleast_1d(np.asarray(coefficients, float))
+    scale = np.max(np.abs(c)) if c.size else 0.0
+    keep = np.flatnonzero(np.abs(c) > 1e-12 * scale)
+    return c[keep[0]:] if keep.size else c[:0]
+
+
+def from_system(system: Any, *, allow_delay: bool = False, name: str = "from-system",
+                **spec: Any) -> DARMAPlant:
+    """A :class:`DARMAPlant` from a discrete-time SISO linear system.
+
+    ``G(z) = (c_0 z^r + ... + c_r) / (d_0 z^n + d_1 z^{n-1} + ... + d_n)``
+    is, in the shift operator, the DARMA model (3.2) with
+    ``a_i = -d_i / d_0`` and ``b_j = c'_j / d_0``, where ``c'`` is the
+    numerator aligned to ``z^{n-1} ... z^0`` (``b_1`` multiplies ``u(k-1)``).
+
+    Parameters
+    ----------
+    system : control.TransferFunction, control.StateSpace or scipy.signal.dlti
+        Discrete-time (``dt`` not 0/None), one input, one output. State-space
+        models are converted to their transfer function first (python-control
+        ``tf``, scipy ``to_tf``); cancelling pole/zero pairs are kept.
+    allow_delay : bool
+        The thesis's laws assume a delay of exactly one step (A3,
+        ``b_1 != 0``). With ``allow_delay=True`` a longer delay ``d`` is
+        accepted and written as ``d - 1`` leading zeros of ``b``
+        (the laws then see ``b_1 = 0``).
+    name : str
+        Name stored in the result's config.
+    **spec
+        Further fields of :func:`plant_from_spec` (``schedule``,
+        ``noise_std``, ``disturbance``, ``theta0``, ``P0``, ``y_init``).
+
+    Raises
+    ------
+    ConfigError
+        For a continuous-time, MIMO or improper system, direct feedthrough
+        (delay 0), a delay above one step without ``allow_delay``, or a zero
+        denominator.
+    """
+    for key in ("a", "b"):
+        if key in spec:
+            raise ConfigError(f"plant.{key}", "comes from the system; give only the other spec fields")
+    num, den, dt = _tf_coefficients(system)
+    if dt is None or dt is False or (not isinstance(dt, bool) and dt == 0):
+        raise ConfigError("plant", "must be a discrete-time system (dt > 0 or True); discretise it first "
+                                   "(control.c2d / scipy cont2discrete)")
+    num, den = _trim_leading(num), _trim_leading(den)
+    if den.size == 0:
+        raise ConfigError("plant", "the denominator is zero")
+    if num.size == 0:
+        raise ConfigError("plant", "the numerator is zero: the input does not reach the output")
+    n = den.size - 1
+    delay = n - (num.size - 1)
+    if n < 1 or delay < 1:
+        raise ConfigError("plant", f"needs a delay of at least one step (deg den - deg num >= 1), got {delay}: "
+                                   "direct feedthrough or an improper system has no DARMA form (3.2)")
+    if delay > 1 and not allow_delay:
+        raise ConfigError("plant", f"has a delay of {delay} steps; the laws assume one (A3: b1 != 0). "
+                                   "Pass allow_delay=True to pad b with leading zeros")
+    lead = den[0]
+    a = -den[1:] / lead
+    b = np.concatenate([np.zeros(delay - 1), num / lead])
+    return plant_from_spec({"a": a.tolist(), "b": b.tolist(), "name": name, **spec})

@@ -2,11 +2,24 @@
 
 Every reference is a callable ``k -> y*(k)`` accepting an integer array of
 time indices and returning a float array of the same shape.
+:func:`make_reference` builds one from any of the accepted forms:
+
+- a name with optional arguments: ``"square-wave"``, ``"constant:2.5"``,
+  ``"square-wave:period=100,amplitude=2"``, ``"sine:period=40"``;
+- a table ``{name = "sine", period = 40}`` (TOML/JSON) or ``{values = [...]}``;
+- a list of numbers (y*(1), y*(2), ...);
+- a callable ``k -> y*(k)``;
+- the path of a ``.toml`` / ``.json`` file holding such a table (or a
+  ``[reference]`` table), or of a ``.csv`` / ``.txt`` file of numbers.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+import inspect
+import json
+import tomllib
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -18,6 +31,7 @@ Reference = Callable[[np.ndarray], np.ndarray]
 def square_wave(period: int = 50, amplitude: float = 1.0) -> Reference:
     """(3.40): :math:`y^*(k) = (-1)^{\\mathrm{Int}(k/50)}` (amplitude times)."""
     period = _positive_int(period, "reference.period")
+    amplitude = _finite(amplitude, "reference.amplitude")
 
     def ref(k):
         k = np.asarray(k)
@@ -46,14 +60,40 @@ def unit_pulse(period: int = 50) -> Reference:
 
 def constant(value: float = 1.0) -> Reference:
     """y*(k) = value."""
-    value = float(value)
-    if not np.isfinite(value):
-        raise ConfigError("reference.value", "must be finite")
+    value = _finite(value, "reference.value")
 
     def ref(k):
         return np.full(np.shape(k), value)
 
     ref.description = f"constant {value}"
+    return ref
+
+
+def sine(period: int = 50, amplitude: float = 1.0, phase: float = 0.0) -> Reference:
+    """y*(k) = amplitude * sin(2 pi k / period + phase)."""
+    period = _positive_int(period, "reference.period")
+    amplitude = _finite(amplitude, "reference.amplitude")
+    phase = _finite(phase, "reference.phase")
+
+    def ref(k):
+        return amplitude * np.sin(2.0 * np.pi * np.asarray(k) / period + phase)
+
+    ref.description = f"sine, period {period}, amplitude {amplitude}, phase {phase}"
+    return ref
+
+
+def step(value: float = 1.0, from_k: int = 1) -> Reference:
+    """y*(k) = value for k >= from_k, 0 before."""
+    value = _finite(value, "reference.value")
+    try:
+        from_k = int(from_k)
+    except (TypeError, ValueError):
+        raise ConfigError("reference.from_k", f"must be an integer, got {from_k!r}") from None
+
+    def ref(k):
+        return np.where(np.asarray(k) >= from_k, value, 0.0)
+
+    ref.description = f"step to {value} at k = {from_k}"
     return ref
 
 
@@ -97,42 +137,114 @@ def from_callable(fn: Callable) -> Reference:
     return ref
 
 
-REFERENCES = {
+REFERENCES: dict[str, Callable[..., Reference]] = {
     "square-wave": square_wave,
     "pulse": unit_pulse,
     "constant": constant,
     "zero": zero,
+    "sine": sine,
+    "step": step,
 }
 
+#: File suffixes a reference spec string may name.
+REFERENCE_FILES = (".toml", ".json", ".csv", ".txt")
 
-def make_reference(spec) -> Reference:
-    """Build a reference from a name (``"square-wave"``, ``"pulse"``,
-    ``"zero"``, ``"constant:2.5"``), a dict ``{"name": ..., **options}``, a
-    list of numbers, or a callable."""
+
+def reference_options(name: str) -> dict[str, Any]:
+    """The options of the named reference and their defaults (``dualopt list references``)."""
+    return {p.name: p.default for p in inspect.signature(REFERENCES[name]).parameters.values()}
+
+
+def _by_name(name: Any, opts: dict, where: str) -> Reference:
+    if name not in REFERENCES:
+        raise ConfigError(where, f"unknown reference {name!r}; known: {', '.join(REFERENCES)}")
+    accepted = reference_options(name)
+    for key in opts:
+        if key not in accepted:
+            raise ConfigError(f"reference.{key}",
+                              f"not an option of {name!r}; accepted: {', '.join(accepted) or '(none)'}")
+    return REFERENCES[name](**opts)
+
+
+def _parse_arguments(name: str, arg: str, spec: str) -> dict:
+    """``"100"`` (the first option) or ``"period=100,amplitude=2"`` -> keyword options (numbers)."""
+    opts: dict[str, Any] = {}
+    first = next(iter(reference_options(name)), None) if name in REFERENCES else None
+    for i, part in enumerate(arg.split(",")):
+        key, sep, text = part.partition("=")
+        if not sep:
+            if i or first is None:
+                raise ConfigError("reference", f"bad argument {part!r} in {spec!r}; use KEY=VALUE")
+            key, text = first, part
+        try:
+            opts[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            raise ConfigError("reference", f"bad argument {part!r} in {spec!r}: the value must be a number") from None
+    return opts
+
+
+def load_reference_file(path: str | Path) -> Reference:
+    """A reference from a file: TOML/JSON holding a reference table, or CSV/text of numbers."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError("reference", f"no such file: {path}") from None
+    suffix = path.suffix.lower()
+    if suffix in (".csv", ".txt"):
+        try:
+            values = np.loadtxt(path, delimiter="," if suffix == ".csv" else None, ndmin=1)
+        except ValueError as exc:
+            raise ConfigError("reference", f"{path}: not a column of numbers: {exc}") from None
+        return from_array(values.ravel())
+    try:
+        doc = json.loads(text) if suffix == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError("reference", f"{path}: cannot parse: {exc}") from None
+    if isinstance(doc, dict) and set(doc) == {"reference"}:
+        doc = doc["reference"]
+    return make_reference(doc)
+
+
+def make_reference(spec: Any) -> Reference:
+    """Build a reference from any accepted form (see the module docstring).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``reference`` or the option (``reference.period``): unknown
+        names or options, non-finite values, unreadable files.
+    """
     if callable(spec):
         return from_callable(spec)
     if isinstance(spec, (list, tuple, np.ndarray)):
         return from_array(spec)
     if isinstance(spec, dict):
         opts = dict(spec)
-        name = opts.pop("name", None)
-        if name not in REFERENCES:
-            raise ConfigError("reference.name", f"unknown reference {name!r}; known: {', '.join(REFERENCES)}")
-        try:
-            return REFERENCES[name](**opts)
-        except TypeError as exc:
-            raise ConfigError("reference", str(exc)) from None
+        if "values" in opts:
+            if set(opts) != {"values"}:
+                raise ConfigError("reference", "an array reference is {values = [...]} alone")
+            return from_array(opts["values"])
+        return _by_name(opts.pop("name", None), opts, "reference.name")
     if isinstance(spec, str):
+        if Path(spec).suffix.lower() in REFERENCE_FILES:
+            return load_reference_file(spec)
         name, _, arg = spec.partition(":")
         if name not in REFERENCES:
-            raise ConfigError("reference", f"unknown reference {spec!r}; known: {', '.join(REFERENCES)}")
-        if arg:
-            try:
-                return REFERENCES[name](float(arg)) if name == "constant" else REFERENCES[name](int(arg))
-            except ValueError:
-                raise ConfigError("reference", f"bad argument {arg!r} in {spec!r}") from None
-        return REFERENCES[name]()
+            raise ConfigError("reference", f"unknown reference {spec!r}; known: {', '.join(REFERENCES)} "
+                                           f"(or a {'/'.join(REFERENCE_FILES)} file)")
+        return _by_name(name, _parse_arguments(name, arg, spec) if arg else {}, "reference")
     raise ConfigError("reference", f"cannot make a reference from {spec!r}")
+
+
+def _finite(v: Any, field_name: str) -> float:
+    try:
+        value = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(field_name, f"must be a number, got {v!r}") from None
+    if not np.isfinite(value):
+        raise ConfigError(field_name, "must be finite")
+    return value
 
 
 def _positive_int(v, field_name):

@@ -27,9 +27,9 @@ from dualopt.controllers.base import Controller, StepContext
 from dualopt.conventions import h_from_z
 from dualopt.errors import ConfigError
 from dualopt.estimators import Estimator
-from dualopt.plants import DARMAPlant
+from dualopt.plants import DARMAPlant, make_plant
 from dualopt.references import make_reference
-from dualopt.registry import CONTROLLERS, ESTIMATORS, PLANTS, lookup
+from dualopt.registry import CONTROLLERS, ESTIMATORS, lookup
 from dualopt.result import BatchResult, Event
 
 
@@ -504,12 +504,11 @@ class RunConfig:
 
     def build(self):
         """Return ``(plant, estimator, controller, kwargs for simulate)``."""
-        plant_factory = lookup(PLANTS, self.plant, "plant")
         popts = dict(self.plant_options)
         if self.noise_std:
             popts["noise_std"] = self.noise_std
-        plant = construct(plant_factory, popts, "plant_options")
-        defaults = getattr(plant_factory, "defaults", {})
+        plant = make_plant(self.plant, popts)  # a catalogue name, spec file, inline spec, DARMAPlant or system
+        defaults = plant.defaults
         est_factory = lookup(ESTIMATORS, self.estimator, "estimator")
         eopts = dict(self.estimator_options)
         if getattr(est_factory, "uses_P", False) or "P0" in inspect.signature(est_factory).parameters:

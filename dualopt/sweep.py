@@ -218,8 +218,10 @@ def _check_type(where: str, name: str, v) -> None:
     def bad(expected):
         raise ConfigError(where, f"must be {expected}, got {v!r}")
 
-    if name in ("plant", "estimator", "controller") and not isinstance(v, str):
+    if name in ("estimator", "controller") and not isinstance(v, str):
         bad("a name (string)")
+    if name == "plant" and not isinstance(v, (str, dict)):
+        bad("a plant name or an inline plant table {a = [...], b = [...]}")
     if name == "steps" and not (_is_int(v) and v >= 1):
         bad("an integer >= 1")
     if name == "seed" and not (_is_int(v) and v >= 0):
@@ -273,8 +275,10 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
             raise ConfigError(f"grid.{key}", f"unknown configuration field; known: {', '.join(sorted(known))}")
         if name == "runs":
             raise ConfigError("grid.runs", "grid over seed for Monte Carlo runs")
-        if sub and name not in OPTION_TABLES:
-            raise ConfigError(f"grid.{key}", f"only {', '.join(OPTION_TABLES)} have sub-fields")
+        if sub and name == "plant" and not isinstance(base.get("plant"), dict):
+            raise ConfigError(f"grid.{key}", "a grid over plant coefficients needs an inline [base.plant] table")
+        if sub and name not in OPTION_TABLES + ("plant",):
+            raise ConfigError(f"grid.{key}", f"only {', '.join(OPTION_TABLES)} and an inline plant have sub-fields")
         if name in OPTION_TABLES and not sub and isinstance(spec, dict):
             raise ConfigError(f"grid.{key}", "give a list of option tables, or grid over "
                                              f"\"{name}.KEY\"")
@@ -400,8 +404,8 @@ def _validate_values(sw: Sweep) -> None:
     except ConfigError as exc:
         raise ConfigError(f"base.{exc.field}", exc.message) from None
     first = {k: v[0] for k, v in sw.grid.items()}
-    plants = set(sw.grid.get("plant", [sw.base.get("plant", "eq3.37")]))
-    plants |= {v["plant"] for v in sw.grid.get(VARIANT, []) if "plant" in v}
+    plants = list(sw.grid.get("plant", [sw.base.get("plant", "eq3.37")]))
+    plants += [v["plant"] for v in sw.grid.get(VARIANT, []) if "plant" in v]
     for key in sorted(sw.grid, key=lambda k: k != VARIANT):  # variants first: they set several fields
         values = sw.grid[key]
         if key == "seed":
@@ -425,10 +429,10 @@ def _validate_values(sw: Sweep) -> None:
 
 
 def _check_length(key: str, v, plants) -> None:
-    from dualopt.registry import PLANTS, lookup
+    from dualopt.plants import make_plant
 
     for name in plants:
-        plant = lookup(PLANTS, name, "plant")()
+        plant = make_plant(name)
         limit = plant.p if key == "theta0" else max(plant.n, plant.m) + 2
         if v is not None and (len(v) > limit or (key == "theta0" and len(v) != limit)):
             raise ConfigError(f"grid.{key}", f"value {v!r}: needs {'' if key == 'theta0' else 'at most '}"
