@@ -81,4 +81,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    try:
+        import sympy  # noqa: F401 - every derivation needs it; say which extra installs it
+    except ImportError:
+        sys.exit("python -m derive needs sympy: pip install 'dualopt[derive]'")
     sys.exit(main())

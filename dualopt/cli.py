@@ -14,6 +14,7 @@ import json
 import sys
 
 from dualopt.errors import ConfigError
+from dualopt.extras import MissingDependency
 
 SUBCOMMAND_MODULES = [
     "dualopt.reproduce",
@@ -264,7 +265,7 @@ def main(argv=None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
-    except (UsageError, ConfigError) as exc:
+    except (UsageError, ConfigError, MissingDependency) as exc:  # MissingDependency names the pip install
         print(f"dualopt: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # an --out / --plot path that cannot be written, a file that cannot be read

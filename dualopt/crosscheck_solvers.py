@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dualopt.extras import require
 from dualopt.problem import StepProblem, resolve
 
 QUADRATIC_COST = "dualopt.problem:quadratic_cost"
@@ -227,7 +228,7 @@ def casadi_cost(cost_ref: str, n_params: int):
     ``TypeError`` when neither works (the law is then reported as not
     applicable for IPOPT).
     """
-    import casadi as ca
+    ca = require("casadi", "crosscheck", "the IPOPT cross-check")
 
     func = resolve(cost_ref)
     u = ca.SX.sym("u")
@@ -266,7 +267,7 @@ def ipopt_solver(cost_ref: str, param_names: tuple, options: dict | None = None)
     an active bound |u| <= u_max is met exactly, not to IPOPT's default
     relaxation of 1e-8); ``print_time`` is off.
     """
-    import casadi as ca
+    ca = require("casadi", "crosscheck", "the IPOPT cross-check")
 
     opts = {"print_level": 0, "sb": "yes", "tol": 1e-12, "acceptable_tol": 1e-9, "max_iter": 200,
             "bound_relax_factor": 0.0}
@@ -384,7 +385,7 @@ class OsqpCheck:
     name = "osqp"
 
     def __init__(self, eps: float = 1e-10, max_iter: int = 20000, settings: dict | None = None):
-        import osqp
+        osqp = require("osqp", "crosscheck", "the OSQP cross-check")
 
         polish = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
         self.settings = {"verbose": False, "eps_abs": eps, "eps_rel": eps, "max_iter": max_iter, polish: False}
@@ -477,7 +478,7 @@ class CvxpyCheck:
         """The cached DPP problem ``(problem, u, q2, q1, u_max)`` for a law."""
         key = (law, bounded)
         if key not in self._problems:
-            import cvxpy as cp
+            cp = require("cvxpy", "crosscheck", "the cvxpy cross-check")
 
             u = cp.Variable(name="u")
             q2 = cp.Parameter(nonneg=True, name="q2")
@@ -539,7 +540,7 @@ def cvxpy_full_dual(prob: StepProblem) -> dict:
     ``cvxpy.error.DCPError``. Returns ``{"law", "status": "rejected" |
     "not-attempted" | "accepted", "error", "is_dcp", "message"}``.
     """
-    import cvxpy as cp
+    cp = require("cvxpy", "crosscheck", "the cvxpy DCP check")
 
     P = {k: float(v[0]) for k, v in prob.params.items()}
     u = cp.Variable(name="u")

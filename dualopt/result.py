@@ -58,7 +58,19 @@ def _jsonable(obj: Any) -> Any:
         return obj.item()
     if isinstance(obj, float) and not np.isfinite(obj):
         return None if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    return obj
+    if obj is None or isinstance(obj, (str, int, float, bool)):
+        return obj
+    if callable(getattr(obj, "config", None)):  # a plant or law given as an object: its own data
+        return _jsonable(obj.config())
+    # a callable reference/schedule, a python-control system: its description (the config stays JSON)
+    return getattr(obj, "description", None) or getattr(obj, "__name__", None) or repr(obj)
+
+
+def _integer_k(series: dict[str, np.ndarray]) -> None:
+    """Store the time index ``k`` as integers (the engines build it as floats; its values are exact)."""
+    k = series.get("k")
+    if k is not None and not np.issubdtype(k.dtype, np.integer):
+        series["k"] = np.broadcast_to(k.astype(np.int64), k.shape) if not k.flags.writeable else k.astype(np.int64)
 
 
 def _from_jsonable(obj: Any) -> Any:
@@ -123,8 +135,12 @@ class SimulationResult:
     events: list[Event] = field(default_factory=list)
     stopped: bool = False
 
+    def __post_init__(self) -> None:
+        _integer_k(self.series)
+
     @property
-    def metrics(self) -> dict[str, float]:
+    def metrics(self) -> dict[str, Any]:
+        """``compute_metrics`` of the series, with the number of events and whether the run stopped."""
         m = compute_metrics(self.series)
         m["events"] = len(self.events)
         m["stopped"] = bool(self.stopped)
@@ -132,6 +148,37 @@ class SimulationResult:
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.series[name]
+
+    # ------------------------------------------------------------------ tables
+    def to_pandas(self, layout: str = "wide"):
+        """The series as a pandas DataFrame (needs pandas: ``pip install 'dualopt[data]'``).
+
+        Parameters
+        ----------
+        layout : {"wide", "long"}
+            ``"wide"``: one row per step, indexed by ``k``; vector series
+            become columns ``theta_hat[a1]``, ``theta_hat[a2]``, ... ``"long"``:
+            columns ``k, series, value`` (tidy data, vector entries named the
+            same way), convenient for seaborn / groupby.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``attrs["config"]`` holds the run's configuration.
+        """
+        from dualopt.extras import require
+
+        pd = require("pandas", "data", "SimulationResult.to_pandas")
+        if layout not in ("wide", "long"):
+            raise ValueError(f"layout must be 'wide' or 'long', got {layout!r}")
+        p = self.series["theta_hat"].shape[-1] if "theta_hat" in self.series else 0
+        columns = _flat_columns(self.series, _param_names(self.config, p))
+        k = columns.pop("k", np.arange(1, len(next(iter(columns.values()), [])) + 1))
+        wide = pd.DataFrame(columns, index=pd.Index(np.asarray(k, dtype=np.int64), name="k"))
+        if layout == "long":
+            wide = wide.reset_index().melt(id_vars="k", var_name="series", value_name="value")
+        wide.attrs["config"] = _jsonable(self.config)
+        return wide
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
@@ -152,7 +199,8 @@ class SimulationResult:
     @classmethod
     def from_dict(cls, d: dict) -> "SimulationResult":
         """Inverse of :meth:`to_dict` (JSON null -> NaN, "inf"/"-inf" -> infinities)."""
-        series = {k: np.array(_from_jsonable(v), dtype=float) for k, v in d["series"].items()}
+        series = {k: np.array(_from_jsonable(v), dtype=np.int64 if k == "k" else float)
+                  for k, v in d["series"].items()}
         events = [Event(**e) for e in d.get("events", [])]
         return cls(config=d["config"], series=series, events=events, stopped=bool(d.get("stopped", False)))
 
@@ -185,8 +233,12 @@ class BatchResult:
     events: list[Event]
     stop_index: np.ndarray
 
+    def __post_init__(self) -> None:
+        _integer_k(self.series)
+
     @property
     def n_runs(self) -> int:
+        """Number of runs R."""
         return int(self.stop_index.shape[0])
 
     def run(self, i: int) -> SimulationResult:
@@ -200,3 +252,77 @@ class BatchResult:
     def metrics_table(self) -> list[dict]:
         """One dict of metrics per run."""
         return [self.run(i).metrics for i in range(self.n_runs)]
+
+    def to_xarray(self):
+        """The batch as an xarray Dataset (needs xarray: ``pip install 'dualopt[data]'``).
+
+        Dimensions ``run`` (0..R-1), ``k`` (1..N) and, for the vector series
+        ``theta_hat`` / ``theta_true``, ``param`` (``a1..an, b1..bm``).
+        Steps after a run stopped are NaN (the engines record zeros or NaN
+        there); ``stop_index`` is a variable over ``run``. ``attrs`` are the
+        configuration: its numbers and strings as they are, tables, lists and
+        booleans as JSON text (netCDF attributes must be flat), plus
+        ``n_events``.
+
+        Returns
+        -------
+        xarray.Dataset
+        """
+        from dualopt.extras import require
+
+        xr = require("xarray", "data", "BatchResult.to_xarray")
+        R, N = self.series["y"].shape[:2]
+        k = np.asarray(self.series["k"][0]) if "k" in self.series else np.arange(1, N + 1)
+        valid = np.arange(N)[None, :] < self.stop_index[:, None]  # (R, N)
+        data_vars: dict[str, Any] = {}
+        param = None
+        for name, values in self.series.items():
+            if name == "k":
+                continue
+            arr = np.array(values, dtype=float)
+            if arr.ndim == 3:
+                arr[~valid] = np.nan
+                data_vars[name] = (("run", "k", "param"), arr)
+                param = arr.shape[2]
+            else:
+                arr[~valid] = np.nan
+                data_vars[name] = (("run", "k"), arr)
+        data_vars["stop_index"] = (("run",), np.asarray(self.stop_index, dtype=np.int64))
+        coords: dict[str, Any] = {"run": np.arange(R), "k": np.asarray(k, dtype=np.int64)}
+        if param is not None:
+            coords["param"] = _param_names(self.config, param)
+        ds = xr.Dataset(data_vars, coords=coords)
+        ds.attrs.update(_flat_attrs(self.config))
+        ds.attrs["n_events"] = len(self.events)
+        return ds
+
+
+def _flat_attrs(config: dict) -> dict[str, Any]:
+    """The config as netCDF-safe attributes: numbers and strings kept, the rest as JSON text."""
+    out: dict[str, Any] = {}
+    for key, value in _jsonable(config).items():
+        keep = isinstance(value, (str, int, float)) and not isinstance(value, bool)
+        out[key] = value if keep else json.dumps(value)
+    return out
+
+
+def _flat_columns(series: dict[str, np.ndarray], names: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Series as 1-D columns; an ``(N, p)`` series becomes ``name[a1]`` .. (``names``) or ``name[0]`` .."""
+    out: dict[str, np.ndarray] = {}
+    for name, values in series.items():
+        arr = np.asarray(values)
+        if arr.ndim == 2:
+            labels = names if names is not None and len(names) == arr.shape[1] else range(arr.shape[1])
+            for i, label in enumerate(labels):
+                out[f"{name}[{label}]"] = arr[:, i]
+        else:
+            out[name] = arr
+    return out
+
+
+def _param_names(config: dict, p: int) -> list[str]:
+    """``a1..an, b1..bm`` from the resolved plant of the config, else ``theta0..``."""
+    plant = (config.get("resolved") or {}).get("plant") or config.get("plant")
+    if isinstance(plant, dict) and "a" in plant and "b" in plant and len(plant["a"]) + len(plant["b"]) == p:
+        return [f"a{i + 1}" for i in range(len(plant["a"]))] + [f"b{j + 1}" for j in range(len(plant["b"]))]
+    return [f"theta{i}" for i in range(p)]

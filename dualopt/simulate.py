@@ -464,13 +464,65 @@ def construct(factory, options: dict, field_name: str):
 
 @dataclass
 class RunConfig:
-    """A closed-loop run as plain data (what ``dualopt simulate`` takes).
+    """A closed-loop run as plain data (what ``dualopt simulate``, TOML/JSON configs and sweeps take).
 
-    Unset fields take the thesis's defaults for the chosen plant (the
-    catalogue's theta0, P0, y_init).
+    Unset fields take the defaults that go with the chosen plant (the
+    catalogue's, or an inline spec's, theta0, P0, y_init). Build one with
+    keywords or :meth:`from_dict` (unknown keys are a ConfigError naming
+    the key); :func:`run_config` builds and simulates it.
+
+    Parameters
+    ----------
+    plant : str, dict, DARMAPlant or LTI system
+        A catalogue name (``dualopt list plants``), a TOML/JSON spec file, an
+        inline spec ``{a, b, schedule, noise_std, disturbance, theta0, P0,
+        y_init}`` (:func:`dualopt.plants.plant_from_spec`), a
+        :class:`~dualopt.plants.DARMAPlant`, or a discrete-time
+        python-control / scipy system (:func:`dualopt.plants.from_system`).
+    estimator : str
+        Estimator name (``dualopt list estimators``), e.g. ``"projection"``, ``"rls"``.
+    controller : str
+        Control law name (``dualopt list controllers``), e.g. ``"dual-projection"``.
+    steps : int
+        Number of steps N (outputs y(1)..y(N)).
+    alpha, lam : float or callable, optional
+        Input and identification weights (gains of the law's schedule);
+        the law's defaults when None.
+    controller_options : dict
+        Further keyword options of the law (``dualopt list options NAME``),
+        e.g. ``{"schedule": "4.6", "u_max": 5.0}``.
+    estimator_options : dict
+        Keyword options of the estimator (e.g. ``{"forgetting": 0.98}``).
+    plant_options : dict
+        For a catalogue plant, its factory's options (``noise_std``,
+        ``disturbance``, ``schedule_override``); for any other plant
+        ``noise_std``, ``disturbance``, ``schedule``.
+    theta0 : list of float, optional
+        Initial estimate theta_hat(0), layout ``[a1..an, b1..bm]`` (or one
+        row per run); the plant's default, else 0.1 each.
+    P0 : float, optional
+        Least-squares P(0) = P0 * I (estimators with a P only).
+    reference : str, list, dict or callable
+        y*(k): ``"square-wave"``, ``"constant:2.5"``, ``"sine:period=40"``,
+        a list of values, ``{name = ..., ...}``, a file, or ``k -> y*(k)``
+        (:func:`dualopt.references.make_reference`).
+    y_init : list of float, optional
+        Past outputs ``[y(0), y(-1), ...]``; the plant's default, else zeros.
+    u_init : list of float, optional
+        Past inputs ``[u(-1), u(-2), ...]`` (zeros by default).
+    noise_std : float
+        Standard deviation of the plant's equation noise w(k) (0: none).
+    seed : int, list of int or None
+        Seed of the noise: one for the batch, or one per run.
+    runs : int
+        Number R of closed loops simulated together.
+    diverge_limit : float
+        A run stops (event ``diverged``) when |y| or |u| exceeds it.
+    engine : {"numpy", "compiled", "auto"}
+        Closed-loop engine (see :func:`simulate`).
     """
 
-    plant: str = "eq3.37"
+    plant: Any = "eq3.37"
     estimator: str = "projection"
     controller: str = "str"
     steps: int = 400

@@ -45,6 +45,7 @@ another grid axis.
 ``dualopt sweep FILE --out DIR`` writes ``DIR/results.csv`` (one row per run:
 its grid values and metrics ``sum_sq_tracking_error``,
 ``final_param_error``, ``max_abs_u``, ``rms_u``, ``events``, ``diverged``, ...),
+``DIR/results.parquet`` (the same table, when pyarrow is installed),
 ``DIR/heatmap.png``, and ``DIR/sweep.json`` (the sweep as run, with its
 fingerprint and the package versions).
 
@@ -83,6 +84,7 @@ so a rerun retries it.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import itertools
 import json
 import math
@@ -737,9 +739,11 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         One row per run, sorted by ``run``. Its attribute ``attrs["failed"]``
         lists chunks lost to the executor (rerun to retry them).
     """
-    import pandas as pd
     from tqdm import tqdm
 
+    from dualopt.extras import require
+
+    pd = require("pandas", "sweep", "dualopt sweep")
     if executor not in EXECUTORS:
         raise ConfigError("--executor", f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
     if scheduler and executor != "dask":
@@ -782,6 +786,10 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run"])
     table = table.sort_values("run", kind="stable").reset_index(drop=True)
     _write_atomic(table, out / "results.csv")
+    if importlib.util.find_spec("pyarrow") is not None:  # the same table, typed, for pandas/polars/duckdb users
+        tmp = out / f"results.parquet.tmp{os.getpid()}"
+        table.to_parquet(tmp, index=False)
+        os.replace(tmp, out / "results.parquet")
     table.attrs["failed"] = failed
     table.attrs["seconds"] = time.perf_counter() - t0
     if heatmap and sweep.heatmap is not None and len(table):

@@ -269,7 +269,9 @@ class HorizonNLP:
     """
 
     def __init__(self, N: int, kind: str, n: int, m: int, tol: float = 1e-10, max_iter: int = 100):
-        import casadi as ca
+        from dualopt.extras import require
+
+        ca = require("casadi", "horizon", "the dual-horizon law")
 
         self.N, self.kind, self.n, self.m = N, kind, n, m
         p = n + m

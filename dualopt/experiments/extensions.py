@@ -138,9 +138,10 @@ def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess"
         The sweeps' results tables with a ``plant`` column, ``attrs["seconds"]``
         the wall time of this call's simulations and ``attrs["failed"]`` lost chunks.
     """
-    import pandas as pd
-
+    from dualopt.extras import require
     from dualopt.sweep import parse_sweep, run_sweep
+
+    pd = require("pandas", "sweep", "the Monte Carlo extension")
 
     tables, seconds, failed = [], 0.0, []
     for plant, doc in sweeps.items():
