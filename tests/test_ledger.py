@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from derive import ledger
-from derive.ledger_checks import CHECKS, run_check
+from derive.ledger.common import CHECKS, run_check
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ROOT / ledger.THESIS_REL

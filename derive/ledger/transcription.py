@@ -1,4 +1,4 @@
-"""Symbols for the printed forms of the equation ledger (``derive/ledger.toml``).
+"""Symbols for the printed forms of the equation ledger (``derive/ledger/chN.toml``).
 
 Every ``printed`` string in the ledger is parsed with :func:`parse`, i.e.
 ``sympy.sympify(text, locals=SYMBOLS)``.  :data:`SYMBOLS` holds S's symbols
@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import sympy
 
-from . import printed as _P
-from . import symbols as _S
+from .. import printed as _P
+from .. import symbols as _S
 
 __all__ = ["SYMBOLS", "parse"]
 
