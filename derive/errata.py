@@ -216,8 +216,8 @@ def comparisons() -> tuple[Comparison, ...]:
         Comparison(
             "(3.7) weighted one-step", "weighted one-step-ahead law (regulator)",
             P.PRINTED["(3.7) weighted one-step"],
-            _ce(_fn(cf, "weighted_one_step")).subs(y_ref, 0), pt_cl, False,
-            "Agrees for y* = 0 (section 3.2 is a regulator); with y* it is (3.41).",
+            _ce(_fn(cf, "weighted_one_step")), pt_cl, True,
+            "Printed omits y*; agrees for y* = 0 (section 3.2 is a regulator); with y* it is (3.41).",
         ),
         Comparison(
             "(3.41) weighted one-step", "weighted one-step-ahead law",

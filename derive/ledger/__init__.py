@@ -11,8 +11,14 @@ chapter N of He (1989) (``[eq."2.6'"]``, ``[eq."5.6b"]``, ...) plus a few unnumb
     ``definition`` | ``derived`` | ``claim`` | ``setup``;
 ``printed``
     the printed form, a sympy expression string parsed with
-    :func:`derive.ledger.transcription.parse` (required for ``derived``; for vector,
-    polynomial or matrix equations a scalar transcription, see that module);
+    :func:`derive.ledger.transcription.parse` (for vector, polynomial or matrix
+    equations a scalar transcription, see that module).  Every ``printed`` field is
+    compared with something: either the entry's check reads it
+    (:func:`derive.ledger.common.printed_of`) and compares it with the derivation, or
+    it must equal S's transcription of the same equation in
+    :data:`derive.printed.PRINTED` (the one the ``s_compare`` checks use).  A
+    printed form that neither happens to is not kept in the field (a ``note`` may
+    quote it);
 ``derivation``
     where the derived side comes from (``module:function`` in ``derive``);
 ``check``
@@ -22,15 +28,32 @@ chapter N of He (1989) (``[eq."2.6'"]``, ``[eq."5.6b"]``, ...) plus a few unnumb
 ``method``
     ``symbolic`` | ``numeric`` | ``property`` | ``experiment`` | ``none``;
 ``status``
-    ``verified`` | ``erratum`` | ``fails`` | ``not-checkable``;
+    ``verified`` | ``erratum`` | ``notation`` | ``fails`` | ``not-checkable``;
+    always *computed* by the check (no check returns a fixed status); the
+    ledger records the expected outcome and the test suite compares them;
 ``corrected``
-    the corrected form (required for ``erratum``);
+    the corrected form (required for ``erratum`` and ``notation``);
+``convention``
+    for ``notation``: the convention under which the printed form is right
+    (e.g. the regulator form y* = 0, a sign convention of a table);
 ``condition``
     for ``fails``: the condition under which the claim holds, where found;
 ``reason``
     for ``not-checkable``: why;
 ``implemented_in``
     ``module:function`` in dualopt, or ``not used``.
+
+One rule decides between ``verified``, ``erratum`` and ``notation``, for every
+entry: the printed formula is read literally, in the project's conventions
+(``docs/conventions.md``).  If the literal reading equals the derivation, the
+entry is ``verified``.  If it differs, however small the slip (a misplaced
+bracket, an index off by one, a dropped constant that leaves the minimiser
+unchanged), it is an ``erratum`` with its ``corrected`` form, even when the
+claim that the formula serves still holds.  Only where the printed formula is
+right under a different, stated convention of its own section (the regulator
+form y* = 0; a sign convention that conflicts with a table) is it ``notation``:
+the check computes both readings and finds the printed one equal to the
+derivation under that convention only.
 
 ``python -m derive ledger`` runs every check, compares its computed status
 with the recorded one and writes ``derive/ERRATA.md``; it exits 1 if any
@@ -47,7 +70,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from . import ch2, ch3, ch4, ch5, ch6, ch7  # noqa: F401  (register the checks)
-from .common import Result, run_check
+from .common import Result, printed_use, register_printed, run_check
 from .transcription import parse
 
 __all__ = ["Entry", "load", "validate", "expected_ids", "run_all", "render", "main"]
@@ -61,7 +84,7 @@ ERRATA = HERE.parent / "ERRATA.md"
 THESIS_REL = Path("..") / "shared" / "thesis.md"
 
 KINDS = ("definition", "derived", "claim", "setup")
-STATUSES = ("verified", "erratum", "fails", "not-checkable")
+STATUSES = ("verified", "erratum", "notation", "fails", "not-checkable")
 METHODS = ("symbolic", "numeric", "property", "experiment", "none")
 REQUIRED = ("section", "meaning", "kind", "status", "method", "implemented_in")
 
@@ -94,11 +117,16 @@ def sort_key(eid: str):
 
 
 def load(paths: tuple[Path, ...] = LEDGER_FILES) -> list[Entry]:
-    """Every entry of the chapter files, sorted by equation number (ids must be unique across files)."""
+    """Every entry of the chapter files, sorted by equation number (ids must be unique across files).
+
+    The ``printed`` fields are handed to :func:`derive.ledger.common.register_printed`,
+    so the checks that compare them read them from here.
+    """
     entries = []
     for path in paths:
         with open(path, "rb") as f:
             entries += [Entry(k, v) for k, v in tomllib.load(f)["eq"].items()]
+    register_printed({e.id: e["printed"] for e in entries if e.get("printed")})
     return sorted(entries, key=lambda e: sort_key(e.id))
 
 
@@ -134,14 +162,14 @@ def validate(entries: list[Entry]) -> list[str]:
                 errs.append(f"{e.id}: not-checkable without a reason")
         elif not d.get("check"):
             errs.append(f"{e.id}: {st} without a check")
-        if d.get("kind") == "derived":
-            for k in ("printed", "derivation"):
-                if not d.get(k):
-                    errs.append(f"{e.id}: derived without {k}")
+        if d.get("kind") == "derived" and not d.get("derivation"):
+            errs.append(f"{e.id}: derived without derivation")
         if d.get("kind") == "claim" and st != "not-checkable" and not d.get("sampling"):
             errs.append(f"{e.id}: claim without sampling")
-        if st == "erratum" and not d.get("corrected"):
-            errs.append(f"{e.id}: erratum without corrected form")
+        if st in ("erratum", "notation") and not d.get("corrected"):
+            errs.append(f"{e.id}: {st} without corrected form")
+        if (st == "notation") != bool(d.get("convention")):
+            errs.append(f"{e.id}: a convention is stated for, and only for, status notation")
         if d.get("printed"):
             try:
                 parse(d["printed"])
@@ -166,6 +194,16 @@ def run_all(entries: list[Entry] | None = None) -> list[Entry]:
     return entries
 
 
+def printed_problems(entries: list[Entry]) -> list[str]:
+    """Entries whose ``printed`` field is compared with nothing, or differs from S's transcription.
+
+    Run after the checks (:func:`run_all`): a check that reads the field is recorded
+    by :func:`derive.ledger.common.printed_of`.
+    """
+    return [f"{e.id}: {how}" for e in entries if e.get("printed")
+            for how in [printed_use(e.id, e.get("check", ""))] if not how.startswith("compared")]
+
+
 def _esc(s) -> str:
     return str(s).replace("|", "\\|").replace("\n", " ")
 
@@ -187,10 +225,15 @@ def render(entries: list[Entry]) -> str:
         "checked by an executable check in `derive/ledger/chN.py` (symbolic",
         "identity, numeric identity at seeded random points, property test or small",
         "experiment).  Derived forms come from `derive/topics.py` (and",
-        "`derive/errata.py`), printed forms from `derive/printed.py` and the `printed`",
-        "fields of `derive/ledger.toml`.  The code in `dualopt/` implements the derived",
-        "(corrected) forms.  Unnumbered claims checked as well are listed with",
-        "descriptive ids.",
+        "`derive/errata.py`) or from the checks themselves.  Printed forms come from",
+        "`derive/printed.py` (S's transcriptions) and the `printed` fields of",
+        "`derive/ledger/chN.toml`; every `printed` field is either read by its check or",
+        "equal to S's transcription of the same equation (the test suite enforces it).",
+        "Status rule: a printed formula read literally that differs from the derivation",
+        "is an erratum however small the slip; `notation` marks a form that is right",
+        "only under a stated convention of its section (regulator y* = 0, a sign",
+        "convention).  The code in `dualopt/` implements the derived (corrected) forms.",
+        "Unnumbered claims checked as well are listed with descriptive ids.",
         "",
         f"{len(entries)} entries ({sum(1 for e in entries if not e.get('unnumbered'))} numbered "
         f"equations).  Computed status differs from the recorded one for {len(mism)} entries"
@@ -214,6 +257,8 @@ def render(entries: list[Entry]) -> str:
             out.append(f"- printed: `{e['printed']}`")
         if e.get("corrected"):
             out.append(f"- corrected: {e['corrected']}")
+        if e.get("convention"):
+            out.append(f"- right under the convention: {e['convention']}")
         if e.get("condition"):
             out.append(f"- holds when: {e['condition']}")
         if r is not None and r.input:
@@ -231,6 +276,10 @@ def render(entries: list[Entry]) -> str:
     L += ["", "## Errata (printed formula differs from the derivation)", ""]
     for e in entries:
         if e["status"] == "erratum":
+            L += block(e, "input")
+    L += ["## Notation (right only under a stated convention of the section)", ""]
+    for e in entries:
+        if e["status"] == "notation":
             L += block(e, "input")
     L += ["## Failing claims (do not hold as stated)", ""]
     for e in entries:
@@ -288,6 +337,9 @@ def main(args: argparse.Namespace) -> int:
     for e in mism:
         print(f"({e.id}) computed {e.result.status}, ledger says {e['status']}: {e.result.detail}",
               file=sys.stderr)
+    unused = printed_problems(entries)
+    for line in unused:
+        print(f"printed field: {line}", file=sys.stderr)
     counts = {s: sum(e["status"] == s for e in entries) for s in STATUSES}
     try:
         shown = args.out.resolve().relative_to(ROOT)
@@ -295,4 +347,4 @@ def main(args: argparse.Namespace) -> int:
         shown = args.out
     print(f"wrote {shown} ({len(entries)} entries: "
           + ", ".join(f"{v} {k}" for k, v in counts.items()) + ")")
-    return 1 if mism else 0
+    return 1 if mism or unused else 0

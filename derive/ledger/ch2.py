@@ -515,16 +515,28 @@ def theta_layout():
 
 @check("ch6_theta_sign")
 def ch6_theta_sign():
-    h = np.array([1.0, 0.0, 0.0, 0.0])
-    printed = h @ np.array([-2.0, 0.99, 0.5, 1.0])  # theta = [-a1, -a2, b1, b2] with Table 1 a
-    derived = h @ np.array([2.0, -0.99, 0.5, 1.0])  # (6.36): y(k) = 2.0 y(k-1) ...
-    return Result("erratum" if printed != derived else "verified",
-                  "With Table 1 (a1 = 2.0, a2 = -0.99) and (6.36) y(k) = 2.0 y(k-1) - 0.99 y(k-2) + ..., "
-                  "theta = [-a1, ..., -an, b1, ...] gives the wrong sign of the output terms; the "
-                  "consistent reading is theta = [a1, ..., an, b1, ..., bm] with A = 1 - a1 q^-1 - ... "
-                  "(chapters 3, 4), which dualopt uses.",
-                  input="h(k-1) = [y(k-1), y(k-2), u(k-1), u(k-2)] = [1, 0, 0, 0], Table 1 true values",
-                  printed_value=g(printed), derived_value=g(derived))
+    """(6.2): theta = [-a1, ..., -an, b1, ...] against (6.36) with Table 1's values, in both sign conventions."""
+    from dualopt.plants import DARMAPlant
+
+    a_tab, b_tab = np.array([2.0, -0.99]), np.array([0.5, 1.0])  # Table 1 (true values)
+    r = rng(42)
+    h = r.normal(size=(20, 4))  # [y(k-1), y(k-2), u(k-1), u(k-2)]
+    y636 = DARMAPlant(a_tab, b_tab).output(1, h)  # (6.36): y(k) = 2.0 y(k-1) - 0.99 y(k-2) + ...
+    printed_project = h @ np.r_[-a_tab, b_tab]  # printed layout, A = 1 - a1 q^-1 - ... (project)
+    printed_plus = h @ np.r_[-(-a_tab), b_tab]  # printed layout with A = 1 + a1 q^-1 + ..., a -> -a
+    differs = float(np.max(np.abs(printed_project - y636)))
+    agrees_other = float(np.max(np.abs(printed_plus - y636)))
+    st = "notation" if differs > 1e-6 and agrees_other < 1e-12 else "verified" if differs < 1e-12 else "erratum"
+    return Result(st,
+                  "With Table 1 (a1 = 2.0, a2 = -0.99) and (6.36) y(k) = 2.0 y(k-1) - 0.99 y(k-2) + ... (dualopt "
+                  "DARMAPlant on 20 random regressors, seed 42), the printed layout theta = [-a1, ..., -an, b1, "
+                  f"...] gives other outputs (max diff {g(differs)}) in the project's convention A = 1 - a1 "
+                  "q^-1 - ... (chapters 3, 4; dualopt), and the same outputs (max diff "
+                  f"{g(agrees_other)}) in the convention A = 1 + a1 q^-1 + ..., with which Table 1's signs "
+                  "conflict.",
+                  input="h(k-1) = [y(k-1), y(k-2), u(k-1), u(k-2)], Table 1 true values",
+                  printed_value=f"y(k) = {g(printed_project[0])} (first regressor)",
+                  derived_value=f"y(k) = {g(y636[0])}")
 
 
 @check("one_step_ahead")

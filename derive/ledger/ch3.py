@@ -6,8 +6,8 @@ import numpy as np
 import sympy
 
 from ..symbols import M, alpha, b1, free_err, lam, u, y_ref
-from .common import N_POINTS, Result, check, g, rng, s_compare
-from .transcription import SYMBOLS, parse
+from .common import N_POINTS, Result, check, g, printed_of, rng, s_compare
+from .transcription import SYMBOLS
 
 
 @check("pm_cost")
@@ -73,14 +73,20 @@ def estimator_errors():
 
 @check("eta_ratio")
 def eta_ratio(which):
-    hh, e = SYMBOLS["hh"], SYMBOLS["e"]
+    """(3.19)/(3.20): eta(k) from h'(k-1) times the update (3.13), in explicit 3-vectors."""
     from dualopt.estimators import Projection
 
-    eta_derived = e - hh * e / (1 + hh)
-    if which == "3.19":
-        ok = sympy.simplify(parse("e - hh*e/(1 + hh)") - eta_derived) == 0
-    else:
-        ok = sympy.cancel(parse("1/(1 + hh)") - eta_derived / e) == 0
+    hv = sympy.Matrix(sympy.symbols("h0:3", real=True))
+    tv = sympy.Matrix(sympy.symbols("t0:3", real=True))
+    yk = sympy.Symbol("yk", real=True)
+    e_k = yk - (hv.T * tv)[0]  # (3.17)
+    hh_v = (hv.T * hv)[0]
+    th_new = tv + hv * e_k / (1 + hh_v)  # (3.13)
+    eta_v = yk - (hv.T * th_new)[0]  # (3.18)
+    sub = {SYMBOLS["hh"]: hh_v, SYMBOLS["e"]: e_k}
+    pr = printed_of(which).subs(sub)
+    target = eta_v if which == "3.19" else eta_v / e_k  # (3.20) is the ratio eta/e
+    ok = sympy.cancel(sympy.together(pr - target)) == 0
     r = rng(19)
     worst = 0.0
     est = Projection()
@@ -90,9 +96,11 @@ def eta_ratio(which):
         upd = est.update(est.init(th[None]), h[None], np.array([y]))
         worst = max(worst, abs(upd.eta[0] - upd.e[0] / (1 + h @ h)))
     ok = ok and worst < 1e-12
-    return Result("verified" if ok else "fails",
-                  f"h'(k-1) x (3.13) gives eta = e - h'h e/(1 + h'h) = e/(1 + h'h) (symbolic); dualopt "
-                  f"Projection at {N_POINTS} random points (seed 19): max |eta - e/(1 + h'h)| = {g(worst)}.")
+    return Result("verified" if ok else "erratum",
+                  f"symbolic, from 3-vectors h, theta_hat: eta = y - h'theta_hat(k) with theta_hat(k) of "
+                  f"(3.13) equals printed ({which}) with h'h and e = y - h'theta_hat(k-1) substituted "
+                  f"({ok}); dualopt Projection at {N_POINTS} random points (seed 19): max |eta - e/(1 + "
+                  f"h'h)| = {g(worst)}.")
 
 
 @check("hh_split")
@@ -123,25 +131,58 @@ def hh_split(which):
                   f"(seed 20): {what}; max diff {g(worst)}.")
 
 
+def _v_from_vectors(uu, th, z, ys, al, la, iu):
+    """(3.14) built from its definition in plain numpy, not from derive's scalar forms.
+
+    h(k-1) is z(k-1) with u(k-1) = ``uu`` inserted at index ``iu`` (3.2); the
+    prediction is y_hat(k) = h'theta_hat (2.1), V_c = (y_hat - y*)^2, the learning
+    term is lam/(1 + h'h) (3.16), and the input penalty alpha u^2.
+    """
+    uu = np.asarray(uu, float)
+    h = np.insert(np.broadcast_to(z, uu.shape + z.shape), iu, uu, axis=-1)
+    return (h @ th - ys) ** 2 + la / (1 + np.sum(h * h, axis=-1)) + al * uu**2
+
+
 @check("cost_314")
 def cost_314():
+    """(3.14): the generated cost and the law's minimiser against V built from the vectors."""
+    from scipy.optimize import minimize_scalar
+
     from dualopt._generated import dual_projection as dp
 
-    from ..topics import derive_dual_projection
-
-    V = derive_dual_projection().inputs[0]
-    printed = (b1 * u + free_err) ** 2 + lam / (M + u**2) + alpha * u**2  # (3.14) with corrected (3.15)
-    ok = sympy.expand(V - printed) == 0
     r = rng(21)
-    pts = [r.uniform(-2, 2, N_POINTS) for _ in range(6)]
-    uu, bb, fe, al, la, MM = pts
-    al, la, MM = np.abs(al), np.abs(la), 1 + np.abs(MM)
-    worst = float(np.max(np.abs(dp.cost(uu, bb, fe, al, la, MM) -
-                                ((bb * uu + fe) ** 2 + al * uu**2 + la / (MM + uu**2)))))
-    return Result("verified" if ok and worst < 1e-9 else "fails",
-                  f"derive.topics.derive_dual_projection states V = (b1 u + C'z - y*)^2 + lam/(M + u^2) + "
-                  f"alpha u^2, i.e. (3.14) = (4.4) with (3.15) (b1^2 u^2) and (3.16) (symbolic: {ok}); "
-                  f"generated dual_projection.cost agrees at {N_POINTS} points (max diff {g(worst)}).")
+    worst_v, worst_u = 0.0, 0.0
+    for _ in range(N_POINTS):
+        n, m = int(r.integers(1, 4)), int(r.integers(1, 4))
+        th = r.normal(size=n + m)
+        th[n] = r.uniform(0.2, 2) * r.choice([-1, 1])  # b1 = the coefficient of u(k-1)
+        z = r.normal(size=n + m - 1)
+        ys, al, la = r.normal(), r.uniform(0.01, 2), 10 ** r.uniform(-2, 1.5)
+        cz = np.delete(th, n) @ z
+        args = (th[n], cz - ys, al, la, 1 + z @ z)
+        for uu in r.uniform(-4, 4, 5):
+            v = _v_from_vectors(uu, th, z, ys, al, la, n)
+            worst_v = max(worst_v, abs(float(dp.cost(uu, *args)) - v) / max(1, abs(v)))
+        # the minimiser: dense grid + bounded refinement of the vector-built V, against the
+        # real roots of the generated quintic (4.9) taken at their least generated cost
+        grid = np.linspace(-8, 8, 4001)
+        vals = _v_from_vectors(grid, th, z, ys, al, la, n)
+        i0 = int(np.argmin(vals))
+        ref = minimize_scalar(lambda x: float(_v_from_vectors(x, th, z, ys, al, la, n)),
+                              bounds=(grid[max(i0 - 1, 0)], grid[min(i0 + 1, grid.size - 1)]),
+                              method="bounded", options={"xatol": 1e-10}).x
+        rts = np.roots(np.asarray(dp.quintic(*args), float))
+        rts = rts[np.abs(rts.imag) < 1e-7].real
+        best = rts[np.argmin(dp.cost(rts, *args))]
+        worst_u = max(worst_u, abs(best - ref))
+    ok = worst_v < 1e-12 and worst_u < 1e-6
+    return Result("verified" if ok else "fails",
+                  f"{N_POINTS} random (theta_hat, z, y*, alpha, lam; n, m in 1..3; seed 21): V built from "
+                  f"the vectors as (h'theta_hat - y*)^2 + lam/(1 + h'h) + alpha u^2 (h = z with u(k-1) "
+                  f"inserted) equals generated dual_projection.cost at 5 inputs each (max rel. diff "
+                  f"{g(worst_v)}); its minimiser by a dense grid on [-8, 8] and a bounded scalar "
+                  f"minimiser equals the least-cost real root of the generated quintic (max diff "
+                  f"{g(worst_u)}).")
 
 
 @check("taylor_coeffs")

@@ -7,7 +7,7 @@ import sympy
 
 from .. import printed as _P
 from ..symbols import M, b1, free_err, u, y_ref
-from .common import N_POINTS, Result, check, g, rng
+from .common import N_POINTS, Result, check, g, printed_of, rng, schedule_values
 from .transcription import SYMBOLS, parse
 
 
@@ -132,11 +132,16 @@ def sym(name):
                       f"symbolic: u = u_c + Delta with u_c = -(C'z - y*)/b1 gives y_hat = b1 u + C'z = y* + "
                       f"b1 Delta, and y = y_hat + e: {ok}.")
     if name == "4.25":
-        return Result("erratum",
+        # the printed index against (4.16) Delta(k-1) = u(k-1) - u_c(k-1), on a sequence
+        useq, ucseq = {0: 1.0, 1: 2.0}, {0: 0.0, 1: 0.5}  # u(k-1), u(k) and u_c(k-1), u_c(k)
+        pr = printed_of("4.25").rhs.subs({SYMBOLS["u_k"]: useq[1], SYMBOLS["uc"]: ucseq[1]})
+        derived = useq[0] - ucseq[0]  # (4.16)
+        st = "verified" if abs(float(pr) - derived) < 1e-12 else "erratum"
+        return Result(st,
                       "(4.16) defines Delta(k-1) = u(k-1) - u_c(k-1); (4.25) prints Delta(k-1) = u(k) - "
                       "u_c(k), a one-step index slip (the proof uses (4.16)).",
-                      input="u(k-1) = 1, u(k) = 2, u_c(k-1) = u_c(k) = 0",
-                      printed_value="Delta(k-1) = 2", derived_value="Delta(k-1) = 1")
+                      input="u(k-1) = 1, u(k) = 2, u_c(k-1) = 0, u_c(k) = 0.5",
+                      printed_value=f"Delta(k-1) = {g(float(pr))}", derived_value=f"Delta(k-1) = {g(derived)}")
     if name == "4.21":
         r = rng(27)
         bad = 0
@@ -208,56 +213,56 @@ def projection_props(which):
 
 @check("min_phase_bound")
 def min_phase_bound(which):
+    """(4.24a)/(4.24b): search for inputs that grow while the outputs in the window stay 0."""
     if which == "4.24a":
-        # y(k) = a1 y(k-1) + b1 u(k-1) + b2 u(k-2), minimum phase |b2/b1| < 1; y = 0 in the window
-        b1_, b2_ = 1.0, 0.5
-        vals = []
+        from dualopt.plants import DARMAPlant
+
+        # y(k) = 0.5 y(k-1) + u(k-1) + 0.5 u(k-2): zero at -0.5, minimum phase
+        pl = DARMAPlant([0.5], [1.0, 0.5])
+        rows = []
         for U in (1.0, 1e3, 1e6):
-            uk1 = -b2_ * U / b1_  # so that y(k) = 0 with y(k-1) = 0
-            vals.append(abs(uk1))
-        return Result("fails",
+            uk1 = -0.5 * U  # the input that keeps y(k) = 0 after y(k-1) = 0
+            yk = float(pl.output(1, np.array([[0.0, uk1, U]]))[0])
+            rows.append((U, abs(uk1), abs(yk)))
+        window_max = max(r_[2] for r_ in rows)  # max |y| over the window {y(k-1), y(k)}
+        grows = all(b[1] > 100 * a[1] for a, b in zip(rows, rows[1:]))
+        st = "fails" if window_max < 1e-9 and grows else "verified"
+        return Result(st,
                       "A bound by outputs in a window 'max |y(k-d)|, d < n' with fixed n1, n2 cannot hold: "
-                      "for y(k) = 0.5 y(k-1) + u(k-1) + 0.5 u(k-2) (zero -0.5, minimum phase), y(k) = "
-                      "y(k-1) = 0 forces u(k-1) = -0.5 u(k-2), so |u(k-1)| = "
-                      f"{', '.join(g(v) for v in vals)} for u(k-2) = 1, 1e3, 1e6 while max |y| in the window "
-                      "is 0.  Holds with the maximum over all past outputs, max_(tau <= k) |y(tau)| (and "
-                      "constants depending on the initial state), which is the form of [5].",
-                      input="n = 1, y(k) = y(k-1) = 0, u(k-2) = 1e6",
-                      printed_value="|u(k-1)| < n1 (fixed)", derived_value="|u(k-1)| = 5e+05")
-    return Result("fails",
-                  "u_c = -(C_hat'z - y*)/b1_hat (4.10) also depends on past inputs through z and on 1/b1_hat; "
-                  "A3 fixes only the sign of b1_hat, not a lower bound on |b1_hat|.  With b1_hat = 1e-6 and "
-                  "C_hat'z - y* = 1, |u_c| = 1e6 whatever the outputs.  Holds if |b1_hat(k)| >= b_min > 0 "
-                  "(e.g. a projection onto a known-sign interval) and the past inputs are bounded via (4.24a) "
-                  "with the all-past maximum.",
+                      "for y(k) = 0.5 y(k-1) + u(k-1) + 0.5 u(k-2) (dualopt DARMAPlant, zero -0.5, minimum "
+                      "phase), y(k-1) = 0 and u(k-1) = -0.5 u(k-2) give y(k) = "
+                      f"{', '.join(g(r_[2]) for r_ in rows)}, while |u(k-1)| = "
+                      f"{', '.join(g(r_[1]) for r_ in rows)} for u(k-2) = 1, 1e3, 1e6.  Holds with the "
+                      "maximum over all past outputs, max_(tau <= k) |y(tau)| (and constants depending on "
+                      "the initial state), which is the form of [5].",
+                      input="n = 1, y(k-1) = 0, u(k-2) = 1e6, u(k-1) = -5e5",
+                      printed_value="|u(k-1)| < n1 (fixed), since max |y| in the window is "
+                                    f"{g(window_max)}",
+                      derived_value=f"|u(k-1)| = {g(rows[-1][1])}")
+    from dualopt._generated import dual_projection as dp
+
+    us = [abs(float(dp.bounds(b, 1.0, 0.1, 1.0, 1.0)[0])) for b in (1e-2, 1e-4, 1e-6)]
+    grows = all(b_ > 50 * a_ for a_, b_ in zip(us, us[1:]))
+    return Result("fails" if grows else "verified",
+                  "u_c = -(C_hat'z - y*)/b1_hat (4.10) also depends on past inputs through z and on "
+                  "1/b1_hat; A3 fixes only the sign of b1_hat, not a lower bound on |b1_hat|.  With "
+                  "C_hat'z - y* = 1 and any outputs, generated dual_projection.bounds gives |u_c| = "
+                  f"{', '.join(g(v) for v in us)} for b1_hat = 1e-2, 1e-4, 1e-6.  Holds if |b1_hat(k)| >= "
+                  "b_min > 0 (e.g. a projection onto a known-sign interval) and the past inputs are "
+                  "bounded via (4.24a) with the all-past maximum.",
                   input="b1_hat = 1e-6, C_hat'z - y* = 1, y = 0", printed_value="|u_c| < n3 (fixed)",
-                  derived_value="|u_c| = 1e+06")
+                  derived_value=f"|u_c| = {g(us[-1])}")
 
 
 @check("weights")
 def weights(which):
-    import inspect
-
-    import dualopt.controllers.dual  # noqa: F401  (import order: weights <-> controllers)
-    from dualopt import weights as W
-
-    src = inspect.getsource(W)
-    if which == "4.6":
-        ok = "4.6" in W.SCHEDULES and "4.28" in W.SCHEDULES
-        return Result("verified" if ok else "fails",
-                      f"dualopt.weights: schedule '4.6' (alias '4.28') = k1 |e(k-1)|, k2 |e(k-1)|: {ok}.")
-    if which == "6.21":
-        ok = "6.21" in W.SCHEDULES and "(u_c^2 + z^Tz + 1)^{-2}" in src
-        return Result("verified" if ok else "fails",
-                      f"dualopt.weights: schedule '6.21' = rho |e(k-1)| (u_c^2 + z'z + 1)^-2, beta |e(k-1)| "
-                      f"(the bounds of (6.21) with equality): {ok}.")
-    if which == "6.37":
-        ok = "6.37" in W.SCHEDULES and "(1 + z^Tz)^{-2}" in src
-        return Result("erratum" if ok else "fails",
-                      "printed alpha(k-1) = |e(k-1)| / [1 + z'z]^-2 = |e| (1 + z'z)^2 grows with the "
-                      "regressor, contradicting the requirement (6.21) alpha < rho |e| (u_c^2 + z'z + 1)^-2 "
-                      "of Lemma 3; the consistent reading is alpha = rho |e| (1 + z'z)^-2 (dualopt "
-                      f"schedule '6.37': {ok}).",
-                      input="|e(k-1)| = 1, z'z = 1, u_c = 0, rho = 1",
-                      printed_value="alpha = 4 (exceeds the (6.21) bound 0.25)", derived_value="alpha = 0.25")
-    raise KeyError(which)
+    """(4.6)/(4.28): dualopt's schedule values against the printed k1 |e(k-1)|, k2 |e(k-1)|."""
+    k1, k2 = 0.7, 2.5
+    worst = 0.0
+    for sched in ("4.6", "4.28"):
+        a, la, ae, _, _ = schedule_values(sched, k1, k2, seed=40)
+        worst = max(worst, float(np.max(np.abs(a - k1 * ae))), float(np.max(np.abs(la - k2 * ae))))
+    return Result("verified" if worst < 1e-12 else "fails",
+                  f"dualopt.weights schedules '4.6' and '4.28' (k1 = {k1}, k2 = {k2}) at 50 random "
+                  f"(e(k-1), z, u_c) (seed 40): alpha = k1 |e(k-1)|, lambda = k2 |e(k-1)| by value; max "
+                  f"difference {g(worst)}.")

@@ -30,65 +30,115 @@ def rls_inverse():
 
 @check("wittenmark")
 def wittenmark():
-    res = s_compare("(5.8) P_bb(k) first form")
-    res2 = s_compare("(5.8) P_bb(k) second form")
+    """(5.8): both printed forms and the generated P_bb(k) against the matrix update of P."""
+    from dualopt._generated import closed_forms as cf
+
+    from .. import printed as _P
+
+    forms = [sympy.lambdify((u, P_bb, Pbc_z, zPccz), _P.PRINTED[f"(5.8) P_bb(k) {w} form"], "numpy")
+             for w in ("first", "second")]
     r = rng(31)
-    worst = np.inf
+    worst_forms, worst_impl, worst_num = 0.0, 0.0, np.inf
     for _ in range(2000):
         p = int(r.integers(2, 6))
         A = r.normal(size=(p, p)) * r.uniform(0.1, 10)
         P = A @ A.T + 1e-9 * np.eye(p)
         z = r.normal(size=p - 1) * r.uniform(0.1, 10)
-        num = P[0, 0] * (1 + z @ P[1:, 1:] @ z) - (P[1:, 0] @ z) ** 2
-        worst = min(worst, num / P[0, 0])
-    ok = res.status == res2.status == "verified" and worst > 0
-    return Result("verified" if ok else "fails",
-                  f"both printed forms equal P_bb(k) of the least-squares update (S's comparison, "
-                  f"symbolic); 'the numerator is always positive': over 2000 random SPD P (p in 2..5, "
-                  f"scales 0.1..10) and z (seed 31), min numerator/P_bb = {g(worst)} > 0 (it is >= 1: "
-                  f"P_bb z'P_cc z >= (P_bc'z)^2 by the Schur complement).")
+        uu = r.normal() * 3
+        h = np.r_[uu, z]  # b1 first: P = [[P_bb, P_bc'], [P_bc, P_cc]]
+        Pk = P - np.outer(P @ h, P @ h) / (1 + h @ P @ h)  # the least-squares update (2.6'), (5.2)
+        args = (uu, P[0, 0], P[1:, 0] @ z, z @ P[1:, 1:] @ z)
+        scale = max(1.0, abs(Pk[0, 0]), P[0, 0])
+        worst_forms = max(worst_forms, *(abs(f(*args) - Pk[0, 0]) / scale for f in forms))
+        worst_impl = max(worst_impl, abs(float(cf.wittenmark_P_next(*args)) - Pk[0, 0]) / scale)
+        num = P[0, 0] * (1 + args[3]) - args[2] ** 2
+        worst_num = min(worst_num, num / P[0, 0])
+    ok = worst_forms < 1e-8 and worst_impl < 1e-8 and worst_num > 0
+    return Result("verified" if ok else "erratum",
+                  f"2000 random SPD P (p in 2..5, scales 0.1..10), z and u (seed 31): P_bb(k) = [P(k)]_bb of "
+                  f"the matrix update P(k) = P - P h h'P/(1 + h'P h) with h = [u(k-1), z] equals both printed "
+                  f"forms (max rel. diff {g(worst_forms)}) and generated closed_forms.wittenmark_P_next "
+                  f"(max rel. diff {g(worst_impl)}); 'the numerator is always positive': min "
+                  f"numerator/P_bb = {g(worst_num)} > 0 (it is >= 1: P_bb z'P_cc z >= (P_bc'z)^2 by the "
+                  f"Schur complement).")
+
+
+def _ls_draws(seed, N):
+    """Random (b1, free_err, alpha, lam, P_bb, P_bc'z, z'P_cc z) of the least-squares dual law."""
+    r = rng(seed)
+    for _ in range(N):
+        A = r.normal(size=(3, 3))
+        P = A @ A.T + 0.05 * np.eye(3)
+        z = r.normal(size=2)
+        bb, fe = r.uniform(0.2, 2) * r.choice([-1, 1]), r.uniform(-3, 3)
+        al, la = 10 ** r.uniform(-2, 0.5), 10 ** r.uniform(-1, 2.5)
+        yield bb, fe, al, la, P[0, 0], P[1:, 0] @ z, z @ P[1:, 1:] @ z
 
 
 @check("ls_bracket")
 def ls_bracket():
-    """(5.18) printed vs derived bracket and the uniqueness claim after (5.13)."""
+    """(5.18): printed vs derived bracket end u_zero; the derived pair brackets a root of (5.12)."""
     from dualopt._generated import dual_ls as dl
 
     res = s_compare("(5.18) u_zero")
-    r = rng(32)
     N = 2000
-    bad_d, bad_p, multi, tested = 0, 0, 0, 0
-    for _ in range(N):
-        p = 3
-        A = r.normal(size=(p, p))
-        P = A @ A.T + 0.05 * np.eye(p)
-        z = r.normal(size=p - 1)
-        Pbb, pbz, zpz = P[0, 0], P[1:, 0] @ z, z @ P[1:, 1:] @ z
-        bb, fe = r.uniform(0.2, 2) * r.choice([-1, 1]), r.uniform(-3, 3)
-        al, la = 10 ** r.uniform(-2, 0.5), 10 ** r.uniform(-1, 2.5)
-        upol, uzero = dl.bounds(bb, fe, al, la, Pbb, pbz, zpz)
-        tested += 1
-        f = lambda x: dl.dcost(x, bb, fe, al, la, Pbb, pbz, zpz)  # noqa: E731
+    bad_d, bad_p = 0, 0
+    for args in _ls_draws(32, N):
+        bb, fe, al, la, Pbb, pbz, zpz = args
+        upol, uzero = dl.bounds(*args)
+        f = lambda x: dl.dcost(x, *args)  # noqa: E731
         if f(upol) * f(uzero) > 0:
             bad_d += 1
-        w = 1 + zpz
-        gsq = Pbb * (np.sqrt(la * Pbb / al) - w) + pbz**2
-        if gsq > 0:
-            up = np.sign(upol) * np.sqrt(gsq)
-            if f(upol) * f(up) > 0:
-                bad_p += 1
-        rts = np.roots(np.array(dl.quintic(bb, fe, al, la, Pbb, pbz, zpz), float))
-        nreal = int(np.sum(np.abs(rts.imag) < 1e-9))
-        multi += nreal > 1
-    st = "erratum" if res.status == "erratum" and bad_d == 0 else "fails"
+        gsq = Pbb * (np.sqrt(la * Pbb / al) - (1 + zpz)) + pbz**2
+        if gsq > 0 and f(upol) * f(np.sign(upol) * np.sqrt(gsq)) > 0:
+            bad_p += 1
+    st = "erratum" if res.status == "erratum" and bad_d == 0 and bad_p > 0 else (
+        "verified" if res.status == "verified" and bad_d == 0 else "fails")
     return Result(st,
                   f"{res.detail}  Sampling {N} random SPD P (3x3), z, b1, free_err, alpha in 10^[-2, 0.5], "
                   f"lam in 10^[-1, 2.5] (seed 32): the derived pair (u_pol, u_zero) of "
                   f"dualopt._generated.dual_ls.bounds brackets a root of (5.12) in all draws ({bad_d} "
-                  f"failures); the printed u_zero fails to bracket in {bad_p} draws.  The claim after (5.13) "
-                  f"'one and only one real solution of (5.13)' is not true of the quintic itself: {multi} "
-                  f"draws had more than one real root (uniqueness is only within the bracket).",
+                  f"failures); the printed u_zero fails to bracket in {bad_p} draws.",
                   input=res.input, printed_value=res.printed_value, derived_value=res.derived_value)
+
+
+@check("ls_quintic_unique")
+def ls_quintic_unique():
+    """The claim after (5.13): 'one and only one real solution' -- of the quintic, and in the bracket.
+
+    Status ``fails`` when the quintic has several real roots in some draws while
+    exactly one lies in the derived bracket [u_pol, u_zero] in every draw (the
+    condition under which the claim holds); ``condition-violated`` (not a ledger
+    status, so it shows as a mismatch) if the bracket also fails.
+    """
+    from dualopt._generated import dual_ls as dl
+
+    N = 2000
+    multi, bad_in, ex = 0, 0, None
+    for args in _ls_draws(32, N):
+        rts = np.roots(np.asarray(dl.quintic(*args), float))
+        rts = rts[np.abs(rts.imag) < 1e-9].real
+        lo, hi = sorted(float(v) for v in dl.bounds(*args))
+        tol = 1e-9 * (1 + abs(lo) + abs(hi))
+        inside = int(np.sum((rts >= lo - tol) & (rts <= hi + tol)))
+        if rts.size > 1:
+            multi += 1
+            if ex is None and inside == 1:
+                ex = (args, np.sort(rts), (lo, hi))
+        bad_in += inside != 1
+    st = ("verified" if multi == 0 and bad_in == 0 else "fails" if bad_in == 0 else "condition-violated")
+    detail = (f"{N} random SPD P (3x3), z, b1, free_err, alpha in 10^[-2, 0.5], lam in 10^[-1, 2.5] (seed "
+              f"32), real roots of generated dual_ls.quintic (5.13): {multi} draws ({100 * multi / N:.0f}%) "
+              f"have more than one real root, so 'one and only one real solution of (5.13)' is false of the "
+              f"quintic; exactly one real root lies in the derived bracket [u_pol, u_zero] of "
+              f"dual_ls.bounds in every draw ({bad_in} failures).")
+    if ex is None:
+        return Result(st, detail)
+    args, rts, (lo, hi) = ex
+    return Result(st, detail,
+                  input="b1, free_err, alpha, lam, P_bb, P_bc'z, z'P_cc z = " + g(args),
+                  printed_value=f"claimed one real root; real roots {g(rts)}",
+                  derived_value=f"one of them in the bracket [{g(lo)}, {g(hi)}]")
 
 
 @check("sym5")

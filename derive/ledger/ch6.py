@@ -7,7 +7,7 @@ import sympy
 from sympy import Rational as R
 
 from ..symbols import M, alpha, lam, s0, s1, u
-from .common import N_POINTS, Result, check, g, rng
+from .common import N_POINTS, Result, check, g, printed_of, rng, schedule_values
 from .ch2 import _coprime_pair
 
 
@@ -111,49 +111,129 @@ def pp_roots(which):
         if not sol.singular[0]:
             s1s.append(sol.P[0, 0] * th[n] + sol.Q[0, 0])
     s1s = np.array(s1s)
-    bad_sign, bad_count = 0, 0
+    bad_sign = 0
     N = 2000
     for _ in range(N):
         s0v, al, la, MMv = r.uniform(-3, 3), 10 ** r.uniform(-3, 1), 10 ** r.uniform(-2, 3), 1 + r.exponential(2)
         uc, ul = dpp.bounds(1.0, s0v, al, la, MMv)
         if ul != 0 and dpp.cost(ul, 1.0, s0v, al, la, MMv) > dpp.cost(-ul, 1.0, s0v, al, la, MMv) + 1e-12:
             bad_sign += 1
-        rts = np.roots(np.array(dpp.quintic(1.0, s0v, al, la, MMv), float))
-        rts = rts[np.abs(rts.imag) < 1e-7].real
-        lo, hi = sorted((uc, ul))
-        tol = 1e-9 * (1 + abs(lo) + abs(hi))
-        bad_count += int(np.sum((rts >= lo - tol) & (rts <= hi + tol))) != 1
     # with s1 < 0 (not reachable with monic A*) the sign choice would be wrong:
     ucn, uln = dpp.bounds(-1.0, 1.0, 0.1, 100.0, 1.0)
     worse = dpp.cost(uln, -1.0, 1.0, 0.1, 100.0, 1.0) > dpp.cost(-uln, -1.0, 1.0, 0.1, 100.0, 1.0)
-    ok = np.allclose(s1s, 1.0) and bad_sign == 0 and bad_count == 0
+    ok = np.allclose(s1s, 1.0) and bad_sign == 0
     return Result("verified" if ok else "fails",
                   f"Slope s1 = p0 b1 + q0 of (6.4') equals the constant term of P B' + Q A = A*, i.e. 1 for "
                   f"monic A* ({len(s1s)} random Bezout solutions, seed 34: all s1 = 1: "
                   f"{bool(np.allclose(s1s, 1.0))}).  With s1 = 1, over {N} random (s0, alpha in 10^[-3, 1], "
                   f"lam in 10^[-2, 3], M): u_l with the sign of u_c gives V(u_l) <= V(-u_l) ({bad_sign} "
-                  f"failures) and exactly one real root of (6.8) lies between u_c and u_l ({bad_count} "
                   f"failures).  The sign argument needs s1 > 0 (e.g. s1 = -1, s0 = 1, alpha = 0.1, lam = 100, "
                   f"M = 1 would make V(u_l) > V(-u_l): {bool(worse)}), which the corrected Bezout equation "
                   f"guarantees.")
 
 
+def _cost_63b(x, c):
+    """(6.3b) for deg P = deg Q' = 1, in plain numpy: V and dV/du(k-1) at u(k-1) = ``x``.
+
+    ``c`` holds p0, p1, q0', q1', b1, C'z, y*(k), y(k-1) - y*(k-1), u(k-2), alpha',
+    lam', z'z; y_hat(k) = b1 u(k-1) + C'z.
+    """
+    Pe = c["p0"] * (c["b1"] * x + c["cz"] - c["ys"]) + c["p1"] * c["e1"]
+    Qu = c["q0p"] * x + c["q1p"] * c["u2"]
+    D = 1 + c["zz"] + x**2
+    V = Pe**2 + Qu**2 + c["ap"] * x**2 + c["lp"] / D
+    dV = 2 * Pe * c["p0"] * c["b1"] + 2 * Qu * c["q0p"] + 2 * c["ap"] * x - 2 * c["lp"] * x / D**2
+    return V, dV
+
+
 @check("pp_quintic")
 def pp_quintic():
-    from ..topics import derive_dual_pole_placement, poly_coeffs
+    """(6.8), (6.12): the generated quintic's real roots are the stationary points of (6.3b)."""
+    from scipy.optimize import brentq
 
-    mod = derive_dual_pole_placement()
-    q = [f for f in mod.funcs if f.name == "quintic"][0].exprs
-    su = s1 * u + s0
-    printed = (M + u**2) ** 2 * (su + alpha * u) - lam * u  # (6.8) with P[y_hat - y*] + Q u = s1 u + s0
-    pq = poly_coeffs(printed, 5)
-    ok = all(sympy.expand(a - b) == 0 for a, b in zip(pq, q))
-    lhs12 = 1 + (alpha * u * (M + u**2) ** 2 - lam * u) / ((M + u**2) ** 2 * su)
-    ok2 = sympy.cancel(lhs12 * su * (M + u**2) ** 2 - printed) == 0
-    return Result("verified" if ok and ok2 else "erratum",
-                  f"symbolic: printed (6.8) (with the affine part s1 u + s0 of (6.4')) has the coefficients "
-                  f"of derive.topics.derive_dual_pole_placement quintic ({ok}); (6.12) x S(u)(1 + h'h)^2 "
-                  f"is (6.8) ({ok2}).")
+    from dualopt._generated import dual_pole_placement as dpp
+
+    r = rng(38)
+    worst_root, missing, worst_pr, worst_12 = 0.0, 0, 0.0, 0.0
+    f8 = sympy.lambdify((u, s1, s0, alpha, lam, M), printed_of("6.8"), "numpy")
+    f12 = sympy.lambdify((u, s1, s0, alpha, lam, M), printed_of("6.12"), "numpy")
+    for _ in range(N_POINTS):
+        c = {k: r.normal() for k in ("p1", "q1p", "cz", "ys", "e1", "u2")}
+        c.update(p0=r.uniform(0.3, 2), b1=r.uniform(0.3, 2) * r.choice([-1, 1]), q0p=r.uniform(0.3, 2),
+                 ap=r.uniform(0.01, 1), lp=10 ** r.uniform(-1, 2), zz=r.uniform(0, 3))
+        pb = c["p0"] * c["b1"]
+        # the scaling of (6.4a)/(6.4b) (corrected): Q = (q0'/(p0 b1)) Q', alpha = alpha'/(p0 b1), lam = lam'/(p0 b1)
+        s1v = pb + c["q0p"] ** 2 / pb
+        s0v = c["p0"] * (c["cz"] - c["ys"]) + c["p1"] * c["e1"] + c["q0p"] * c["q1p"] * c["u2"] / pb
+        args = (s1v, s0v, c["ap"] / pb, c["lp"] / pb, 1 + c["zz"])
+        q = np.asarray(dpp.quintic(*args), float)
+        rts = np.roots(q)
+        rts = np.sort(rts[np.abs(rts.imag) < 1e-7].real)
+        grid = np.linspace(-30, 30, 60001)
+        dv = _cost_63b(grid, c)[1]
+        idx = np.flatnonzero(np.sign(dv[:-1]) != np.sign(dv[1:]))
+        zeros = np.array([brentq(lambda x: _cost_63b(x, c)[1], grid[i], grid[i + 1], xtol=1e-13) for i in idx])
+        if zeros.size != rts.size:
+            missing += 1
+        else:
+            worst_root = max(worst_root, float(np.max(np.abs(zeros - rts), initial=0.0)))
+        # the printed (6.8) and (6.12) (ledger transcriptions) at random u, against the quintic
+        for uu in r.uniform(-3, 3, 3):
+            worst_pr = max(worst_pr, abs(f8(uu, *args) - np.polyval(q, uu)) / max(1, abs(np.polyval(q, uu))))
+            S = s1v * uu + s0v
+            val12 = f12(uu, *args) * S * (args[4] + uu**2) ** 2
+            worst_12 = max(worst_12, abs(val12 - np.polyval(q, uu)) / max(1, abs(np.polyval(q, uu))))
+    ok = missing == 0 and worst_root < 1e-7 and worst_pr < 1e-10 and worst_12 < 1e-10
+    return Result("verified" if ok else "erratum",
+                  f"{N_POINTS} random (6.3b) costs with deg P = deg Q' = 1 in plain numpy (seed 38): the "
+                  f"stationary points of (6.3b) (grid of [-30, 30] + brentq on its derivative) are the real "
+                  f"roots of generated dual_pole_placement.quintic under the corrected scaling (6.4a)/(6.4b) "
+                  f"({missing} draws with a different number of roots; max difference {g(worst_root)}); "
+                  f"printed (6.8) equals the quintic (max rel. diff {g(worst_pr)}) and (6.12) x S(u)(1 + "
+                  f"h'h)^2 is (6.8) (max rel. diff {g(worst_12)}).")
+
+
+@check("lemma1_pole_placement")
+def lemma1_pole_placement():
+    """Lemma 1 of chapter 6: one real root of (6.8) between u_c and u_l; the law's minimiser lies there."""
+    from dualopt._generated import dual_pole_placement as dpp
+
+    r = rng(39)
+    N = 2000
+    bad_count, bad_min, ex = 0, 0, None
+    for _ in range(N):
+        s0v, al, la, MMv = r.uniform(-3, 3), 10 ** r.uniform(-3, 1), 10 ** r.uniform(-2, 3), 1 + r.exponential(2)
+        args = (1.0, s0v, al, la, MMv)  # s1 = A*(0) = 1 by the corrected (6.9)
+        uc, ul = dpp.bounds(*args)
+        rts = np.roots(np.asarray(dpp.quintic(*args), float))
+        rts = rts[np.abs(rts.imag) < 1e-7].real
+        lo, hi = sorted((float(uc), float(ul)))
+        tol = 1e-9 * (1 + abs(lo) + abs(hi))
+        inside = (rts >= lo - tol) & (rts <= hi + tol)
+        umin = rts[np.argmin(dpp.cost(rts, *args))]
+        if int(inside.sum()) != 1:
+            bad_count += 1
+            ex = ex or args
+        if not (lo - tol <= umin <= hi + tol):
+            bad_min += 1
+            ex = ex or args
+    # the condition s1 > 0 matters: with s1 = -1 the sign rule of (6.19) points away from the minimiser
+    neg = (-1.0, 1.0, 0.1, 100.0, 1.0)
+    rts = np.roots(np.asarray(dpp.quintic(*neg), float))
+    rts = rts[np.abs(rts.imag) < 1e-7].real
+    lo, hi = sorted(float(v) for v in dpp.bounds(*neg))
+    umin = rts[np.argmin(dpp.cost(rts, *neg))]
+    outside_neg = not (lo - 1e-9 <= umin <= hi + 1e-9)
+    ok = bad_count == 0 and bad_min == 0
+    return Result("verified" if ok else "fails",
+                  f"{N} random (s0 in [-3, 3], alpha in 10^[-3, 1], lam in 10^[-2, 3], M = 1 + Exp(2)) with "
+                  f"s1 = 1 (seed 39): exactly one real root of generated dual_pole_placement.quintic (6.8) "
+                  f"lies between u_c and u_l of dual_pole_placement.bounds ({bad_count} failures) and the "
+                  f"least-cost real root lies there ({bad_min} failures)" + (f"; counterexample {g(ex)}" if ex
+                                                                              else "") +
+                  f".  Conditions: alpha > 0 and s1 = p0 b1 + q0 > 0 (A.1-A.3 with the corrected (6.9) give "
+                  f"s1 = A*(0) = 1); with s1 = -1, s0 = 1, alpha = 0.1, lam = 100, M = 1 the minimiser is "
+                  f"outside the bracket: {outside_neg}.")
 
 
 @check("pp_cost_scaling")
@@ -238,3 +318,35 @@ def trivial_bound():
         worst = min(worst, 1 + h @ h - np.linalg.norm(h) ** 2)
     return Result("verified" if worst >= 1 - 1e-9 else "fails",
                   f"{N_POINTS} random h (seed 35): 1 + h'h - ||h||^2 = 1 (min {g(worst)}).")
+
+
+@check("weights6")
+def weights6(which):
+    """(6.21)/(6.37): dualopt's schedule values against the printed formulas."""
+    rho, K = 0.8, 3.0
+    a, la, ae, zz, uc = schedule_values(which, rho, K, seed=41)
+    lam_err = float(np.max(np.abs(la - K * ae)))
+    if which == "6.21":
+        want = rho * ae * (uc**2 + zz + 1) ** -2  # (6.21) with equality
+        err = max(float(np.max(np.abs(a - want))), lam_err)
+        return Result("verified" if err < 1e-12 else "fails",
+                      f"dualopt.weights schedule '6.21' (rho = {rho}, beta = {K}) at 50 random (e(k-1), z, u_c) "
+                      f"(seed 41): alpha = rho |e(k-1)| (u_c^2 + z'z + 1)^-2 and lambda = beta |e(k-1)|, the "
+                      f"bounds of (6.21) with equality, by value; max difference {g(err)}.")
+    printed = ae / (1 + zz) ** -2  # (6.37) as printed: |e(k-1)| / [1 + z'z]^-2
+    corrected = ae * (1 + zz) ** -2  # read with (6.21)
+    bound = ae * (uc**2 + zz + 1) ** -2  # the (6.21) bound with rho = 1 of section 6.4
+    impl_is_corrected = float(np.max(np.abs(a - rho * corrected))) < 1e-12 and lam_err < 1e-12
+    printed_violates = bool(np.any(printed > bound * (1 + 1e-12)))
+    st = "erratum" if impl_is_corrected and printed_violates else (
+        "verified" if float(np.max(np.abs(a - rho * printed))) < 1e-12 else "fails")
+    i = int(np.argmax(printed / np.maximum(bound, 1e-300)))
+    return Result(st,
+                  "printed alpha(k-1) = |e(k-1)| / [1 + z'z]^-2 = |e| (1 + z'z)^2 grows with the regressor, "
+                  "contradicting the requirement (6.21) alpha < rho |e| (u_c^2 + z'z + 1)^-2 of Lemma 3 (it "
+                  f"exceeds the bound in {int(np.sum(printed > bound))} of 50 random draws, seed 41); dualopt "
+                  f"schedule '6.37' (rho = {rho}, K = {K}) takes alpha = rho |e| (1 + z'z)^-2 and lambda = K |e| "
+                  f"by value: {impl_is_corrected}.",
+                  input=f"|e(k-1)| = {g(ae[i])}, z'z = {g(zz[i])}, u_c = {g(uc[i])}, rho = 1",
+                  printed_value=f"alpha = {g(printed[i])} (the (6.21) bound is {g(bound[i])})",
+                  derived_value=f"alpha = {g(corrected[i])}")

@@ -7,7 +7,7 @@ import sympy
 
 from .. import printed as _P
 from ..symbols import b1, y_ref
-from .common import N_POINTS, Result, check, g, rng
+from .common import N_POINTS, Result, check, g, printed_of, rng
 from .transcription import SYMBOLS, parse
 
 
@@ -141,12 +141,50 @@ def error_free(which):
                       f"({bad_sing} exceptions), so det H != 0 (7.12) is required.  (Printed (7.14) misplaces "
                       f"the bracket: '[I - H^-1 e2] h'(k)' must read 'I - H^-1 e2 h'(k) - ...'.)")
     if which == "7.13":
-        return Result("erratum",
-                      "det H2 = det [[y(k-1), u(k-1)], [y(k), u(k)]] = y(k-1) u(k) - y(k) u(k-1); the condition "
-                      "det H2 != 0 (7.12) is u(k) != y(k) u(k-1)/y(k-1) (for y(k-1) != 0; if y(k-1) = 0 it is "
-                      "y(k) u(k-1) != 0).  Printed '=' states the singular case.",
+        yk1, uk1, yk, uk = sympy.symbols("y_km1 u_km1 y_k u_k", real=True)
+        det_h2 = sympy.Matrix([[yk1, uk1], [yk, uk]]).det()  # H2 = [h'(k-1); h'(k)] of (7.10)
+        singular_set = sympy.solve(det_h2, uk)  # the inputs u(k) that make H2 singular
+        pr = printed_of("7.13")
+        printed_is_singular = len(singular_set) == 1 and sympy.cancel(pr.rhs - singular_set[0]) == 0
+        pt = {yk1: 1, uk1: 1, yk: 2, uk: 2}  # satisfies the printed relation
+        d_at = det_h2.subs(pt)
+        st = "erratum" if printed_is_singular and d_at == 0 else "verified"
+        return Result(st,
+                      f"det H2 = det [[y(k-1), u(k-1)], [y(k), u(k)]] = {sympy.sstr(det_h2)}; it vanishes "
+                      f"exactly for u(k) = {sympy.sstr(singular_set)}, which is printed (7.13) "
+                      f"({printed_is_singular}): the printed '=' states the singular case, the condition det "
+                      "H2 != 0 (7.12) is u(k) != y(k) u(k-1)/y(k-1) (for y(k-1) != 0; if y(k-1) = 0 it is "
+                      "y(k) u(k-1) != 0).",
                       input="y(k-1) = 1, u(k-1) = 1, y(k) = 2, u(k) = 2 (satisfies printed (7.13))",
-                      printed_value="(7.13) holds", derived_value="det H2 = 0 (singular)")
+                      printed_value="(7.13) holds", derived_value=f"det H2 = {d_at} (singular)")
+    if which == "7.14lit":
+        # (7.14) read literally: [I - H^-1 e2] h'(k) - H^-1 e1 h'(k-1) + H^-1 e2 h'(k) K(k-1) h'(k-1)
+        lit_bad, corr, ill = 0.0, 0.0, 0
+        for _ in range(N_POINTS):
+            H = _rand_H(r, 2)
+            Hi = np.linalg.inv(H)
+            e1, e2 = np.eye(2)[:, :1], np.eye(2)[:, 1:]
+            h0, h1 = H[0][None], H[1][None]  # h'(k-1), h'(k) as rows
+            K0 = Hi[:, :1]  # K(k-1) = H^-1 e1 (7.10)
+            corrected = np.eye(2) - Hi @ e2 @ h1 - Hi @ e1 @ h0 + Hi @ e2 @ h1 @ K0 @ h0
+            A = (np.eye(2) - Hi[:, 1:] @ h1) @ (np.eye(2) - K0 @ h0)  # (7.7) with the gains (7.10)
+            corr = max(corr, float(np.max(np.abs(corrected - A))), float(np.max(np.abs(A))))
+            try:
+                literal = (np.eye(2) - Hi @ e2) @ h1 - Hi @ e1 @ h0 + Hi @ e2 @ h1 @ K0 @ h0
+                lit_bad = max(lit_bad, float(np.max(np.abs(literal - A))))
+            except ValueError:  # (2x2 - 2x1) times 1x2 is not a matrix product
+                ill += 1
+        st = "erratum" if corr < 1e-9 and (ill == N_POINTS or lit_bad > 1e-6) else (
+            "verified" if corr < 1e-9 else "fails")
+        return Result(st,
+                      f"{N_POINTS} random nonsingular H2 (seed 36): with the gains (7.10), I - H^-1 e2 h'(k) - "
+                      f"H^-1 e1 h'(k-1) + H^-1 e2 h'(k) K(k-1) h'(k-1) equals the product (7.7) and is 0 "
+                      f"(max {g(corr)}), so the claim A = 0 holds; the printed bracket '[I - H^-1 e2] h'(k)' "
+                      f"read literally is not a matrix expression (I - H^-1 e2 subtracts a 2-vector from a 2x2 "
+                      f"matrix and the product with h'(k) does not conform; {ill} of {N_POINTS} draws).",
+                      input="H2 = [h'(k-1); h'(k)] nonsingular, K(k-1) = H^-1 e1, K(k) = H^-1 e2",
+                      printed_value="[I - H^-1 e2] h'(k) - ...: not a 2x2 matrix (non-conforming product)",
+                      derived_value="I - H^-1 e2 h'(k) - H^-1 e1 h'(k-1) + ... = 0")
     if which in ("7.22", "7.23", "7.24", "7.27"):
         ym2, ym1, y0, yp1, um1, u0, up1 = sympy.symbols("ym2 ym1 y0 yp1 um1 u0 up1", real=True)
         H3 = sympy.Matrix([[ym1, ym2, um1], [y0, ym1, u0], [yp1, y0, up1]])
