@@ -51,6 +51,12 @@ RANGES = {
     "y_ref2": (-2.0, 2.0),
     "w2": (-4.0, 4.0),
     "S2": (0.0, 8.0),  # a sum of squares
+    # N-step horizon stage functions (derive/horizon.py): stage scalars and Gram entries
+    "y_hat": (-4.0, 4.0),
+    "hPh": (0.0, 8.0),  # h'h or h'Ph >= 0
+    "g_ab": (-4.0, 4.0),
+    "g_ah": (-4.0, 4.0),
+    "g_bh": (-4.0, 4.0),
 }
 SIGNED = {"b1", "s1_never", "b1_p", "b1_m"}
 

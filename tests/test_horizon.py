@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from dualopt.controllers.base import StepContext
+from dualopt import horizon_model as hm
+from dualopt import horizon_newton as hn
 from dualopt.controllers.horizon import (
-    DualHorizon,
     IPOPT_STATUS,
+    DualHorizon,
     get_nlp,
     one_step_plan,
-    rollout,
 )
 from dualopt.errors import ConfigError
 from dualopt.registry import CONTROLLERS, load_all
@@ -78,17 +79,24 @@ def test_horizon_one_equals_global_quintic_minimiser():
     assert np.allclose(out.u, u_grid, atol=2e-3)
 
 
-@pytest.mark.parametrize("plant, estimator, N", [("eq3.37", "projection", 3), ("eq5.19", "rls", 5)])
-def test_optimum_never_above_recursive_one_step_plan(plant, estimator, N):
+@pytest.mark.parametrize("plant, estimator, N, solver", [("eq3.37", "projection", 3, "newton"),
+                                                          ("eq5.19", "rls", 5, "newton"),
+                                                          ("eq5.19", "rls", 3, "ipopt")])
+def test_optimum_never_above_recursive_one_step_plan(plant, estimator, N, solver):
     """V_N(optimum) <= V_N(one-step law applied recursively along the prediction), at every step."""
-    res = run_config(dict(plant=plant, estimator=estimator, controller="dual-horizon", steps=80,
-                          controller_options={"horizon": N, "preview": "square-wave"})).run(0)
+    steps = 80 if solver == "newton" else 30
+    res = run_config(dict(plant=plant, estimator=estimator, controller="dual-horizon", steps=steps,
+                          controller_options={"horizon": N, "preview": "square-wave", "solver": solver})).run(0)
     s = res.series
     assert np.all(s["V_opt"] <= s["V_onestep"] + 1e-12 * (1 + np.abs(s["V_onestep"])))
     assert np.all(s["improvement"] >= -1e-12)
-    # IPOPT improves on the recursive plan (strictly) at most steps
+    # the solver improves on the recursive plan (strictly) at most steps
     assert np.mean(s["improvement"] > 1e-12) > 0.5
-    assert np.all(s["ipopt_status"] == IPOPT_STATUS.index("Solve_Succeeded"))
+    if solver == "ipopt":
+        assert np.all(s["ipopt_status"] == IPOPT_STATUS.index("Solve_Succeeded"))
+    else:
+        assert np.all(s["newton_status"] == hn.STATUS.index("converged"))
+        assert not [e for e in res.events if e.kind == "newton-not-converged"]
     assert np.all(s["fallback"] == 0)
 
 
@@ -106,7 +114,7 @@ def test_recursive_plan_and_costs_match_numpy_reference():
         nlp = get_nlp(N, kind, n, m)
         par = nlp.params(theta, z, y_ref, np.full(R, 0.1), np.full(R, 2.0), PP)
         U_os = one_step_plan(theta, z, y_ref, n, m, 0.1, 2.0, PP)
-        V_np = rollout(theta, z, U_os, y_ref, n, m, 0.1, 2.0, PP)[0]
+        V_np = hm.value(hm.HorizonData(theta, z, y_ref, 0.1, 2.0, PP, n, m), U_os)
         assert np.allclose(nlp.evaluate(U_os, par), V_np, rtol=1e-12, atol=1e-12)
         for r in range(R):
             sol = nlp.solver(x0=U_os[r], p=par[:, r])
@@ -116,28 +124,61 @@ def test_recursive_plan_and_costs_match_numpy_reference():
             assert np.max(np.abs(np.asarray(nlp.grad(sol["x"], par[:, r])))) < 1e-6
 
 
-def test_casadi_gradient_matches_finite_differences():
+@pytest.mark.parametrize("cost", ["dual", "expected"])
+def test_generated_derivatives_match_casadi_and_finite_differences(cost):
+    """Gradient and Hessian of the jet recursion (generated stage derivatives) against casadi's AD and FD."""
     rng = np.random.default_rng(5)
-    n, m, N, R = 2, 2, 3, 5
+    n, m, N, R = 2, 2, 4, 6
     theta = rng.normal(size=(R, 4))
     z = rng.normal(size=(R, 3))
-    y_ref = np.ones((R, N))
-    P = np.broadcast_to(10 * np.eye(4), (R, 4, 4))
+    y_ref = rng.normal(size=(R, N))
+    A = rng.normal(size=(R, 4, 4))
+    P = np.einsum("rij,rkj->rik", A, A) + 0.1 * np.eye(4)
     U = rng.normal(size=(R, N))
     for kind, PP in (("projection", None), ("ls", P)):
-        nlp = get_nlp(N, kind, n, m)
-        par = nlp.params(theta, z, y_ref, np.full(R, 0.1), np.full(R, 1.0), PP)
+        if cost == "expected" and PP is None:
+            continue
+        data = hm.HorizonData(theta, z, y_ref, 0.1, 1.5, PP, n, m, cost)
+        V, g, H = hm.derivatives(data, U)
+        nlp = get_nlp(N, kind, n, m, cost=cost)
+        par = nlp.params(theta, z, y_ref, np.full(R, 0.1), np.full(R, 1.5), PP)
+        assert np.allclose(V, nlp.evaluate(U, par), rtol=1e-12, atol=1e-12)
+        assert np.allclose(V, hm.value(data, U), rtol=1e-12, atol=1e-12)
         for r in range(R):
-            g = np.asarray(nlp.grad(U[r], par[:, r])).ravel()
-            fd = np.zeros(N)
-            for i in range(N):
-                e = np.zeros((1, N))
-                e[0, i] = 1e-6
-                fd[i] = (rollout(theta[r:r + 1], z[r:r + 1], U[r:r + 1] + e, y_ref[r:r + 1], n, m, 0.1, 1.0,
-                                 None if PP is None else PP[r:r + 1])[0][0]
-                         - rollout(theta[r:r + 1], z[r:r + 1], U[r:r + 1] - e, y_ref[r:r + 1], n, m, 0.1, 1.0,
-                                   None if PP is None else PP[r:r + 1])[0][0]) / 2e-6
-            assert np.allclose(g, fd, rtol=1e-5, atol=1e-6)
+            assert np.allclose(g[r], np.asarray(nlp.grad(U[r], par[:, r])).ravel(), rtol=1e-9, atol=1e-9)
+            assert np.allclose(H[r], np.asarray(nlp.hess(U[r], par[:, r])), rtol=1e-9, atol=1e-9)
+        e = 1e-6
+        for i in range(N):
+            E = np.zeros(N)
+            E[i] = e
+            fd = (hm.value(data, U + E) - hm.value(data, U - E)) / (2 * e)
+            assert np.allclose(g[:, i], fd, rtol=1e-5, atol=1e-6)
+
+
+def test_expected_cost_adds_the_cautious_term():
+    """cost='expected': V_N + sum_j h_j'P_j h_j (P propagated), from the same recursion."""
+    rng = np.random.default_rng(8)
+    n, m, N, R = 2, 2, 3, 4
+    theta, z, y_ref = rng.normal(size=(R, 4)), rng.normal(size=(R, 3)), rng.normal(size=(R, N))
+    P = np.broadcast_to(2.0 * np.eye(4), (R, 4, 4))
+    U = rng.normal(size=(R, N))
+    base = hm.value(hm.HorizonData(theta, z, y_ref, 0.1, 1.0, P, n, m), U)
+    exp_ = hm.value(hm.HorizonData(theta, z, y_ref, 0.1, 1.0, P, n, m, "expected"), U)
+    # sum_j s_j = sum_j (1/V1_j - 1) from the lam-only cost
+    lam_only = hm.value(hm.HorizonData(theta, z, y_ref, 0.0, 1.0, P, n, m), U) - hm.value(
+        hm.HorizonData(theta, z, y_ref, 0.0, 0.0, P, n, m), U)
+    assert np.all(exp_ - base > 0) and np.all(lam_only > 0)
+    # explicit: propagate P with (2.6') and add h'Ph per stage
+    s_sum = np.zeros(R)
+    Pj = np.array(P)
+    ys, us = z[:, :n].copy(), z[:, n:].copy()
+    for j in range(N):
+        h = np.concatenate([ys, U[:, j:j + 1], us], axis=1)
+        s_sum += np.einsum("ri,rij,rj->r", h, Pj, h)
+        Pj = hm.propagate_P(Pj, h)
+        ys = np.concatenate([np.einsum("rp,rp->r", h, theta)[:, None], ys[:, :-1]], axis=1)
+        us = np.concatenate([U[:, j:j + 1], us[:, :-1]], axis=1)
+    assert np.allclose(exp_ - base, s_sum, rtol=1e-12)
 
 
 def test_input_bound_and_batch_and_preview():
@@ -153,7 +194,7 @@ def test_input_bound_and_batch_and_preview():
 
 def test_nonconvergence_falls_back_with_event():
     """max_iter = 1 from a zero start: IPOPT stops early, an event is recorded, the best start plan is applied."""
-    ctrl = DualHorizon(horizon=4, starts=("zero",), max_iter=1)
+    ctrl = DualHorizon(horizon=4, starts=("zero",), max_iter=1, solver="ipopt")
     ctx = StepContext.from_arrays([[2.0, -1.0, 0.3, 0.2]], [[1.0, 0.5, -0.2]], [-1.0], 2, 2)
     ctrl.reset(1, 2, 2)
     out = ctrl.control(ctx)
@@ -232,3 +273,130 @@ def test_horizon_experiment_entries_run_small(tmp_path):
     assert "| eq6.36 | 2 |" in o.data["report"]
     j, png = write_outcome(o, tmp_path)
     assert j.exists() and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_one_stage_is_the_one_step_cost():
+    """N = 1 of the recursion equals (3.14) (generated dual_projection.cost) and (5.11) (dual_ls.cost)."""
+    from dualopt._generated import dual_ls as gl
+    from dualopt._generated import dual_projection as gp
+
+    rng = np.random.default_rng(21)
+    n, m, R = 2, 2, 50
+    theta, z, y_ref = rng.normal(size=(R, 4)), rng.normal(size=(R, 3)), rng.normal(size=(R, 1))
+    A = rng.normal(size=(R, 4, 4))
+    P = np.einsum("rij,rkj->rik", A, A) + 0.1 * np.eye(4)
+    u = rng.normal(scale=2.0, size=(R, 1))
+    alpha, lam = rng.uniform(0, 1, R), rng.uniform(0, 5, R)
+    b1 = theta[:, n]
+    free_err = np.einsum("rp,rp->r", np.delete(theta, n, axis=1), z) - y_ref[:, 0]  # (3.15)
+    M = 1 + np.einsum("rp,rp->r", z, z)
+    want = gp.cost(u[:, 0], b1, free_err, alpha, lam, M)  # (3.14)
+    got = hm.value(hm.HorizonData(theta, z, y_ref, alpha, lam, None, n, m), u)
+    assert np.allclose(got, want, rtol=1e-12, atol=0)
+    others = [0, 1, 3]
+    P_bb, Pbc_z = P[:, n, n], np.einsum("rp,rp->r", P[:, n, others], z)
+    zPccz = np.einsum("ri,rij,rj->r", z, P[:, others][:, :, others], z)
+    want = gl.cost(u[:, 0], b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)  # (5.11)
+    got = hm.value(hm.HorizonData(theta, z, y_ref, alpha, lam, P, n, m), u)
+    assert np.allclose(got, want, rtol=1e-12, atol=0)
+
+
+def test_recursion_equals_unrolled_two_step_cost():
+    """The jet recursion's V, gradient and Hessian at N = 2 equal the unrolled symbolic cost2/grad2/hess2."""
+    from dualopt._generated import dual_horizon as gh
+
+    rng = np.random.default_rng(23)
+    R = 30
+    a1, a2, b1, b2 = rng.normal(size=(4, R))
+    y1, y2, up = rng.normal(scale=1.5, size=(3, R))
+    yr = rng.normal(size=(R, 2))
+    alpha, lam = rng.uniform(0.0, 0.5, R), rng.uniform(0.0, 5.0, R)
+    U = rng.normal(scale=2.0, size=(R, 2))
+    data = hm.HorizonData(np.stack([a1, a2, b1, b2], 1), np.stack([y1, y2, up], 1), yr, alpha, lam, None, 2, 2)
+    V, g, H = hm.derivatives(data, U)
+    args = (U[:, 0], U[:, 1], b1, b2, a1, a1 * y1 + a2 * y2 + b2 * up, yr[:, 0], yr[:, 1], a2 * y1, y1**2, alpha,
+            lam, 1 + y1**2 + y2**2 + up**2)
+    assert np.allclose(V, gh.cost2(*args), rtol=1e-12)
+    assert np.allclose(g, np.stack(gh.grad2(*args), 1), rtol=1e-10, atol=1e-10)
+    H11, H12, H22 = gh.hess2(*args)
+    assert np.allclose(H, np.stack([np.stack([H11, H12], 1), np.stack([H12, H22], 1)], 1), rtol=1e-10, atol=1e-10)
+
+
+def _closed_loop_problems(plant, estimator, N, steps=25, runs=5, u_max=None):
+    """Horizon problems met along closed-loop runs of dual-horizon (diverse through random theta0)."""
+    rng = np.random.default_rng(3)
+    out = []
+    ctrl = DualHorizon(horizon=N, preview="square-wave", u_max=u_max)
+    plant_o, est, _, kw = RunConfig(plant=plant, estimator=estimator, controller="dual-horizon",
+                                    steps=steps, runs=runs).build()
+    kw["theta0"] = np.asarray(kw.get("theta0", 0.1)) + rng.normal(scale=0.3, size=(runs, 4))
+
+    class Rec:
+        name, requires_P = "rec", False
+
+        def reset(self, R, n, m):
+            ctrl.reset(R, n, m)
+
+        def control(self, ctx):
+            o = ctrl.control(ctx)
+            if ctx.k % 5 == 0:
+                out.append(ctrl.last_problem)
+            return o
+
+        def config(self):
+            return {}
+
+    simulate(plant_o, est, Rec(), **kw)
+    return out
+
+
+@pytest.mark.parametrize("plant, estimator, N, u_max", [("eq3.37", "projection", 5, None), ("eq5.19", "rls", 5, 0.8)])
+def test_newton_not_above_ipopt_best_of_starts(plant, estimator, N, u_max):
+    """On closed-loop problems, Newton's V_N <= IPOPT's best of the same starts (+1e-9 relative), |u| <= u_max."""
+    probs = _closed_loop_problems(plant, estimator, N, u_max=u_max)
+    assert probs
+    lb, ub = (-np.inf, np.inf) if u_max is None else (-u_max, u_max)
+    checked = 0
+    for pr in probs:
+        nlp = get_nlp(N, pr.kind, pr.n, pr.m)
+        if u_max is not None:
+            assert np.all(np.abs(pr.U) <= u_max + 1e-12)
+        for r in range(pr.U.shape[0]):
+            par = nlp.params(pr.data.theta, pr.data.z, pr.data.y_ref, pr.data.alpha, pr.data.lam, pr.data.P)
+            best = min(nlp.solve(U0[r], par[:, r], lb, ub)[1] for U0 in pr.starts.values())
+            assert pr.V[r] <= best + 1e-9 * (1 + abs(best)), (pr.k, r, pr.V[r], best)
+            checked += 1
+    assert checked >= 20
+
+
+def test_newton_nonconvergence_is_an_event_and_verify_records_disagreement():
+    """newton_max_iter = 1: 'newton-not-converged' events; verify_every=1 then finds IPOPT cheaper (event)."""
+    ctrl = DualHorizon(horizon=4, starts=("zero",), newton_max_iter=1, verify_every=1)
+    ctx = StepContext.from_arrays([[2.0, -1.0, 0.3, 0.2]], [[1.0, 0.5, -0.2]], [-1.0], 2, 2)
+    ctrl.reset(1, 2, 2)
+    out = ctrl.control(ctx)
+    kinds = [e.kind for e in out.events]
+    assert "newton-not-converged" in kinds
+    assert out.info["newton_status"][0] == hn.STATUS.index("max-iterations")
+    ev = [e for e in out.events if e.kind == "newton-ipopt-disagree"]
+    assert len(ev) == 1 and ev[0].data["V_ipopt"] < ev[0].data["V_newton"]
+    assert set(ev[0].data["problem"]) >= {"theta", "z", "y_ref", "alpha", "lam", "P"}
+    assert np.isfinite(out.u[0]) and out.info["V_opt"][0] <= out.info["V_onestep"][0]
+    # converged Newton: verification finds nothing
+    ctrl = DualHorizon(horizon=4, verify_every=1)
+    ctrl.reset(1, 2, 2)
+    out = ctrl.control(ctx)
+    assert not [e for e in out.events if e.kind in ("newton-ipopt-disagree", "newton-not-converged")]
+
+
+def test_new_options_rejected():
+    for kw, field in (({"solver": "bfgs"}, "solver"), ({"cost": "mean"}, "cost"), ({"verify_every": -1}, "verify_every"),
+                      ({"verify_every": 1.5}, "verify_every"), ({"newton_max_iter": 0}, "newton_max_iter"),
+                      ({"cost": "expected", "estimator_kind": "projection"}, "cost")):
+        with pytest.raises(ConfigError) as exc:
+            DualHorizon(horizon=2, **kw)
+        assert field in str(exc.value)
+    with pytest.raises(ConfigError) as exc:
+        run_config(dict(plant="eq3.37", controller="dual-horizon", steps=5,
+                        controller_options={"horizon": 2, "cost": "expected"}))
+    assert "cost" in str(exc.value)

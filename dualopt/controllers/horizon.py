@@ -33,14 +33,22 @@ is re-optimised at the next step (receding horizon). With N = 1 this is
 exactly the one-step cost (3.14)/(4.4) resp. (5.11), so ``dual-horizon`` with
 ``horizon=1`` reproduces ``dual-projection`` / ``dual-ls``.
 
+The cost is stated once in :mod:`derive.horizon` (stage functions with
+their generated gradients and Hessians) and assembled over the horizon by
+:func:`dualopt.horizon_model.recursion`, the one place that builds V_N for
+numpy values, for its exact gradient and Hessian in U, and for the casadi
+model IPOPT solves. ``cost="expected"`` (least squares only) replaces the
+tracking term of every stage by its expectation under
+theta ~ N(theta_hat, P), i.e. adds the cautious term h'Ph (5.3).
+
 Solver
 ------
-The NLP is built once per (N, estimator kind, n, m, tolerances) with casadi
-(SX expressions, the estimate, regressor, references, weights and P as
-*parameters*) and solved by IPOPT (``nlpsol``, exact Hessian, silent).
-IPOPT is a local method and V_N is not convex (the identification term is
-not), so each step is solved from several starts and the plan with the
-lowest V_N wins:
+``solver="newton"`` (default) solves all runs of the batch at once with the
+damped Newton method of :mod:`dualopt.horizon_newton` (line search, |u| <=
+u_max as an active set); ``solver="ipopt"`` solves each run with casadi/IPOPT
+(``nlpsol``, exact Hessian, silent) in a Python loop over the batch. V_N is
+not convex, so both solve from several starts and the plan with the lowest
+V_N wins:
 
 ``"warm"``
     the previous plan shifted by one step (last entry repeated);
@@ -52,20 +60,21 @@ lowest V_N wins:
 ``"zero"``
     the zero plan.
 
-The start points and the recursive one-step plan (computed every step, even
-when it is not an IPOPT start) are candidates too, so the chosen plan is never
-worse than the recursive one-step plan (by construction, not by luck); the
-recorded ``improvement`` says by how much IPOPT improved on it. For
-N = 1 the ``"one-step"`` start *is* the global minimiser of (3.14), and IPOPT
-stops there at once: this is what makes the N = 1 identity hold globally.
+The recursive one-step plan (computed every step, even when it is not a
+start) is always a candidate, so the chosen plan is never worse than it (by
+construction, not by luck); the recorded ``improvement`` says by how much
+the solver improved on it. For N = 1 the ``"one-step"`` start *is* the global
+minimiser of (3.14), where both solvers stop at once: this is what makes the
+N = 1 identity hold globally.
 
-IPOPT is scalar: the controller loops over the runs of a batch in Python
-(the documented exception to the batch-native hot path; everything else is
-batched). Per step and run it records the IPOPT return status, iterations,
-wall time and the costs in ``info``; a step where no start converged is an
-``ipopt-not-converged`` event and applies the best start point (the
-*fallback*, normally the recursive one-step plan, whose first input is the
-one-step dual law's u). A run never crashes on a solver failure.
+Per step and run ``info`` records the solver status, iterations, wall time
+and the costs. A step where the solver did not converge is a
+``newton-not-converged`` / ``ipopt-not-converged`` event and applies the best
+plan found (never worse than the recursive one-step plan). With
+``verify_every=K`` every K-th step is also solved by IPOPT; an IPOPT plan
+cheaper than Newton's by more than 1e-9 (relative) is a
+``newton-ipopt-disagree`` event with the problem attached. A run never
+crashes on a solver failure.
 
 Reference preview
 -----------------
@@ -84,13 +93,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualopt import horizon_model as _model
+from dualopt import horizon_newton as _newton
 from dualopt import solver as _solver
 from dualopt._generated import closed_forms as _cf
 from dualopt._generated import dual_ls as _gen_ls
 from dualopt._generated import dual_projection as _gen_proj
 from dualopt.controllers.base import (
-    ControlOutput,
     Controller,
+    ControlOutput,
     StepContext,
     b1_events,
     b1_guard,
@@ -102,7 +113,7 @@ from dualopt.result import Event
 from dualopt.validate import b1_sign_value, positive_number
 from dualopt.weights import Weights
 
-__all__ = ["DualHorizon", "HorizonNLP", "get_nlp", "rollout", "horizon_cost", "IPOPT_STATUS", "STARTS"]
+__all__ = ["IPOPT_STATUS", "SOLVERS", "STARTS", "DualHorizon", "HorizonNLP", "get_nlp", "one_step_plan"]
 
 #: IPOPT return statuses, in the order of the ``ipopt_status`` codes recorded in ``info``
 #: (``-1``: no solve, e.g. a stopped run; the last code collects anything else).
@@ -121,74 +132,17 @@ IPOPT_STATUS = (
 )
 _OK = {"Solve_Succeeded", "Solved_To_Acceptable_Level"}
 STARTS = ("warm", "one-step", "zero")
-KINDS = ("projection", "ls")
+KINDS = _model.KINDS
+SOLVERS = ("newton", "ipopt")
+#: Relative cost difference above which IPOPT "finds a lower cost" than Newton (verify_every).
+DISAGREE_RTOL = 1e-9
 
 
 def _status_code(name: str) -> int:
     return IPOPT_STATUS.index(name) if name in IPOPT_STATUS else len(IPOPT_STATUS) - 1
 
 
-# ----------------------------------------------------------------------------- prediction
-def rollout(theta: np.ndarray, z: np.ndarray, U: np.ndarray, y_ref: np.ndarray, n: int, m: int,
-            alpha, lam, P: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    r"""N-step prediction and cost V_N of a plan, batched (numpy reference of the NLP).
-
-    Parameters
-    ----------
-    theta : (R, p) array
-        theta_hat(k-1) (b1 possibly replaced by the A3 guard), layout [a, b].
-    z : (R, p-1) array
-        z(k-1) = [y(k-1)..y(k-n), u(k-2)..u(k-m)].
-    U : (R, N) array
-        Plan u(k-1), ..., u(k+N-2).
-    y_ref : (R, N) array
-        y*(k), ..., y*(k+N-1).
-    alpha, lam : (R,) arrays or floats
-    P : (R, p, p) array or None
-        P(k-1) for the least-squares term (3.32); None: projection term (3.16).
-
-    Returns
-    -------
-    V : (R,) array
-        V_N(U) of the module docstring.
-    y_hat : (R, N) array
-        Predicted outputs y_hat(k), ..., y_hat(k+N-1) (3.11).
-    """
-    theta = np.asarray(theta, float)
-    U = np.atleast_2d(np.asarray(U, float))
-    R, N = U.shape
-    y_ref = np.broadcast_to(np.asarray(y_ref, float), (R, N))
-    alpha = np.broadcast_to(np.asarray(alpha, float), (R,))
-    lam = np.broadcast_to(np.asarray(lam, float), (R,))
-    ys = np.array(z[:, :n], float)  # y(k-2+j), ..., newest first
-    us = np.array(z[:, n:], float)  # u(k-3+j), ...
-    Pj = None if P is None else np.array(P, float)
-    V = np.zeros(R)
-    y_hat = np.zeros((R, N))
-    for j in range(N):
-        uj = U[:, j]
-        h = np.concatenate([ys, uj[:, None], us], axis=1)  # h(k-2+j)
-        yh = np.einsum("rp,rp->r", h, theta)  # (3.11)
-        if Pj is None:
-            V1 = 1.0 / (1.0 + np.einsum("rp,rp->r", h, h))  # (3.16)
-        else:
-            Ph = np.einsum("rij,rj->ri", Pj, h)
-            hPh = np.einsum("ri,ri->r", h, Ph)
-            V1 = 1.0 / (1.0 + hPh)  # (3.32)
-            Pj = Pj - np.einsum("ri,rj->rij", Ph, Ph) / (1.0 + hPh)[:, None, None]  # (2.6')
-        V = V + (yh - y_ref[:, j]) ** 2 + alpha * uj**2 + lam * V1
-        y_hat[:, j] = yh
-        ys = np.concatenate([yh[:, None], ys[:, :-1]], axis=1)
-        if m > 1:
-            us = np.concatenate([uj[:, None], us[:, :-1]], axis=1)
-    return V, y_hat
-
-
-def horizon_cost(theta, z, U, y_ref, n, m, alpha, lam, P=None) -> np.ndarray:
-    """V_N(U) only (see :func:`rollout`)."""
-    return rollout(theta, z, U, y_ref, n, m, alpha, lam, P)[0]
-
-
+# ----------------------------------------------------------------------------- one-step plan
 def _one_step_global(b1, free_err, alpha, lam, z, P, n, u_max):
     """Global minimiser of the one-step dual cost (3.14) / (5.11) for a batch.
 
@@ -243,8 +197,7 @@ def one_step_plan(theta, z, y_ref, n, m, alpha, lam, P=None, u_max=None) -> np.n
         h = np.concatenate([zj[:, :n], uj[:, None], zj[:, n:]], axis=1)
         yh = np.einsum("rp,rp->r", h, theta)
         if Pj is not None:
-            Ph = np.einsum("rij,rj->ri", Pj, h)
-            Pj = Pj - np.einsum("ri,rj->rij", Ph, Ph) / (1.0 + np.einsum("ri,ri->r", h, Ph))[:, None, None]
+            Pj = _model.propagate_P(Pj, h)  # (2.6') along the prediction
         zj = np.concatenate([yh[:, None], zj[:, : n - 1], uj[:, None] if m > 1 else zj[:, :0],
                              zj[:, n: n + m - 2]], axis=1)
     return U
@@ -252,7 +205,11 @@ def one_step_plan(theta, z, y_ref, n, m, alpha, lam, P=None, u_max=None) -> np.n
 
 # ----------------------------------------------------------------------------- casadi NLP
 class HorizonNLP:
-    """The casadi/IPOPT problem for one (N, kind, n, m): built once, reused every step.
+    """The casadi/IPOPT problem for one (N, kind, n, m, cost): built once, reused every step.
+
+    V_N is :func:`dualopt.horizon_model.casadi_cost`: the recursion of the
+    numpy code on casadi SX, the stage functions lambdified from the sympy
+    statement of :mod:`derive.horizon` (not a second transcription).
 
     Parameter vector (one column per run), in this order:
     ``theta (p), z (p-1), y_ref (N), alpha, lam`` and, for ``kind="ls"``,
@@ -265,51 +222,21 @@ class HorizonNLP:
     cost : casadi.Function
         ``V(U, p)``; ``cost_map(R)`` evaluates it for R columns at once.
     grad, hess : casadi.Function
-        dV/dU and d2V/dU2 (casadi's algorithmic derivatives; tested against sympy).
+        dV/dU and d2V/dU2 (casadi's algorithmic derivatives; tested against the generated ones).
     """
 
-    def __init__(self, N: int, kind: str, n: int, m: int, tol: float = 1e-10, max_iter: int = 100):
+    def __init__(self, N: int, kind: str, n: int, m: int, tol: float = 1e-10, max_iter: int = 100,
+                 cost: str = "dual"):
         from dualopt.extras import require
 
-        ca = require("casadi", "horizon", "the dual-horizon law")
+        ca = require("casadi", "horizon", "the IPOPT solver of dual-horizon")
 
-        self.N, self.kind, self.n, self.m = N, kind, n, m
-        p = n + m
-        self.p = p
-        U = ca.SX.sym("U", N)
-        theta = ca.SX.sym("theta", p)
-        z = ca.SX.sym("z", p - 1)
-        yref = ca.SX.sym("y_ref", N)
-        alpha = ca.SX.sym("alpha")
-        lam = ca.SX.sym("lam")
-        pars = [theta, z, yref, alpha, lam]
-        P = None
-        if kind == "ls":
-            Pv = ca.SX.sym("P", p * p)
-            P = ca.reshape(Pv, p, p)
-            pars.append(Pv)
-        par = ca.vertcat(*pars)
+        self.N, self.kind, self.n, self.m, self.cost_kind = N, kind, n, m, cost
+        self.p = n + m
+        V, U, par = _model.casadi_cost(N, kind, n, m, cost)
         self.n_par = par.shape[0]
-        ys = [z[i] for i in range(n)]
-        us = [z[n + i] for i in range(m - 1)]
-        V = 0
-        for j in range(N):
-            h = ca.vertcat(*ys, U[j], *us)  # h(k-2+j)
-            yh = ca.dot(h, theta)  # (3.11)
-            if P is None:
-                V1 = 1 / (1 + ca.dot(h, h))  # (3.16)
-            else:
-                Ph = ca.mtimes(P, h)
-                hPh = ca.dot(h, Ph)
-                V1 = 1 / (1 + hPh)  # (3.32)
-                P = P - ca.mtimes(Ph, Ph.T) / (1 + hPh)  # (2.6'), P propagated along the prediction
-            V = V + (yh - yref[j]) ** 2 + alpha * U[j] ** 2 + lam * V1
-            ys = [yh] + ys[:-1]
-            if m > 1:
-                us = [U[j]] + us[:-1]
         self.cost = ca.Function("dual_horizon_cost", [U, par], [V], ["U", "p"], ["V"])
-        g, _ = ca.gradient(V, U), None
-        self.grad = ca.Function("dual_horizon_grad", [U, par], [g], ["U", "p"], ["dV"])
+        self.grad = ca.Function("dual_horizon_grad", [U, par], [ca.gradient(V, U)], ["U", "p"], ["dV"])
         self.hess = ca.Function("dual_horizon_hess", [U, par], [ca.hessian(V, U)[0]], ["U", "p"], ["d2V"])
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": tol,
                 "ipopt.max_iter": max_iter, "error_on_fail": False,
@@ -336,13 +263,24 @@ class HorizonNLP:
         R = U.shape[0]
         return np.asarray(self.cost_map(R)(U.T, par)).reshape(R)
 
+    def solve(self, U0: np.ndarray, par: np.ndarray, lb: float, ub: float):
+        """One IPOPT solve from ``U0 (N,)``: ``(x or None, f, return status, iterations)``."""
+        try:
+            sol = self.solver(x0=U0, p=par, lbx=lb, ubx=ub)
+            st = self.solver.stats()
+            x = np.clip(np.asarray(sol["x"]).reshape(self.N), lb, ub)
+            return x, float(sol["f"]), st.get("return_status", "Other"), int(st.get("iter_count", 0))
+        except RuntimeError:
+            return None, np.inf, "Exception", 0
+
 
 _NLP_CACHE: dict[tuple, HorizonNLP] = {}
 
 
-def get_nlp(N: int, kind: str, n: int, m: int, tol: float = 1e-10, max_iter: int = 100) -> HorizonNLP:
-    """The cached :class:`HorizonNLP` for (N, kind, n, m, tol, max_iter)."""
-    key = (int(N), kind, int(n), int(m), float(tol), int(max_iter))
+def get_nlp(N: int, kind: str, n: int, m: int, tol: float = 1e-10, max_iter: int = 100,
+            cost: str = "dual") -> HorizonNLP:
+    """The cached :class:`HorizonNLP` for (N, kind, n, m, tol, max_iter, cost)."""
+    key = (int(N), kind, int(n), int(m), float(tol), int(max_iter), cost)
     if key not in _NLP_CACHE:
         _NLP_CACHE[key] = HorizonNLP(*key)
     return _NLP_CACHE[key]
@@ -368,6 +306,9 @@ class HorizonProblem:
     U_onestep: np.ndarray
     V_onestep: np.ndarray
     u_max: float | None
+    cost: str = "dual"
+    data: _model.HorizonData | None = None
+    starts: dict | None = None
 
 
 # ----------------------------------------------------------------------------- controller
@@ -387,7 +328,7 @@ def _int_horizon(value) -> int:
 
 @register_controller("dual-horizon")
 class DualHorizon(Controller):
-    r"""Receding-horizon dual control (section 8.2), solved by casadi/IPOPT.
+    r"""Receding-horizon dual control (section 8.2), solved by batched Newton or casadi/IPOPT.
 
     Minimises V_N of the module docstring over u(k-1..k+N-2) and applies
     u(k-1). The identification term follows the estimator in the loop:
@@ -410,10 +351,20 @@ class DualHorizon(Controller):
         Known future reference (see the module docstring); None holds y*(k).
     estimator_kind : {None, "projection", "ls"}
         Identification term; None picks "ls" when the context has P.
+    cost : {"dual", "expected"}
+        Stage index: (3.14) at every stage, or with the tracking error in
+        expectation under theta ~ N(theta_hat, P) (least squares only).
+    solver : {"newton", "ipopt"}
+        Batched Newton (:mod:`dualopt.horizon_newton`) or IPOPT per run.
+    verify_every : int
+        0 (never) or K: every K-th step (k divisible by K) is also solved by
+        IPOPT and a cheaper IPOPT plan is an event (Newton solver only).
     starts : sequence of {"warm", "one-step", "zero"}
-        IPOPT starting plans (all are also candidates). At least one.
+        Starting plans (all are also candidates). At least one.
     tol, max_iter : float, int
         IPOPT ``tol`` and ``max_iter``.
+    newton_gtol, newton_max_iter : float, int
+        Newton's projected-gradient tolerance (relative to 1 + |V|) and iteration limit.
     b1_min, b1_sign : float
         Assumption A3 guard on b1_hat (as the one-step laws).
     """
@@ -422,8 +373,10 @@ class DualHorizon(Controller):
     requires_P = False
 
     def __init__(self, horizon: int = 1, alpha=0.1, lam=1.0, schedule: str = "constant", u_max: float | None = None,
-                 preview=None, estimator_kind: str | None = None, starts=STARTS, tol: float = 1e-10,
-                 max_iter: int = 100, b1_min: float = 1e-6, b1_sign: float | None = None):
+                 preview=None, estimator_kind: str | None = None, cost: str = "dual", solver: str = "newton",
+                 verify_every: int = 0, starts=STARTS, tol: float = 1e-10, max_iter: int = 100,
+                 newton_gtol: float = 1e-10, newton_max_iter: int = 50, b1_min: float = 1e-6,
+                 b1_sign: float | None = None):
         self.horizon = _int_horizon(horizon)
         self.weights = Weights(schedule, 0.1 if alpha is None else alpha, 1.0 if lam is None else lam)
         self.u_max = positive_number(u_max, "u_max", allow_none=True)
@@ -432,6 +385,16 @@ class DualHorizon(Controller):
         if estimator_kind not in (None,) + KINDS:
             raise ConfigError("estimator_kind", f"must be one of {', '.join(KINDS)} or None, got {estimator_kind!r}")
         self.estimator_kind = estimator_kind
+        if cost not in _model.COSTS:
+            raise ConfigError("cost", f"must be one of {', '.join(_model.COSTS)}, got {cost!r}")
+        if cost == "expected" and estimator_kind == "projection":
+            raise ConfigError("cost", "'expected' takes the expectation under theta ~ N(theta_hat, P) and needs "
+                                      "the least-squares term (estimator_kind 'ls' or None with rls)")
+        self.cost = cost
+        if solver not in SOLVERS:
+            raise ConfigError("solver", f"must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        self.solver = solver
+        self.verify_every = _count(verify_every, "verify_every", allow_zero=True)
         if isinstance(starts, str):
             starts = (starts,)
         starts = tuple(starts)
@@ -439,9 +402,9 @@ class DualHorizon(Controller):
             raise ConfigError("starts", f"must be a non-empty list of {', '.join(STARTS)}, got {list(starts)!r}")
         self.starts = starts
         self.tol = positive_number(tol, "tol")
-        if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-            raise ConfigError("max_iter", f"must be a positive integer, got {max_iter!r}")
-        self.max_iter = int(max_iter)
+        self.max_iter = _count(max_iter, "max_iter")
+        self.newton_gtol = positive_number(newton_gtol, "newton_gtol")
+        self.newton_max_iter = _count(newton_max_iter, "newton_max_iter")
         self.b1_min = positive_number(b1_min, "b1_min")
         self.b1_sign = b1_sign_value(b1_sign)
         self.last_problem: HorizonProblem | None = None
@@ -454,8 +417,10 @@ class DualHorizon(Controller):
     def config(self) -> dict:
         return {"name": self.name, "horizon": self.horizon, **self.weights.config(), "u_max": self.u_max,
                 "preview": self.preview_spec if not callable(self.preview_spec) else "callable",
-                "estimator_kind": self.estimator_kind, "starts": list(self.starts), "tol": self.tol,
-                "max_iter": self.max_iter, "b1_min": self.b1_min, "b1_sign": self.b1_sign}
+                "estimator_kind": self.estimator_kind, "cost": self.cost, "solver": self.solver,
+                "verify_every": self.verify_every, "starts": list(self.starts), "tol": self.tol,
+                "max_iter": self.max_iter, "newton_gtol": self.newton_gtol, "newton_max_iter": self.newton_max_iter,
+                "b1_min": self.b1_min, "b1_sign": self.b1_sign}
 
     def get_last_problem(self) -> HorizonProblem | None:
         return self.last_problem
@@ -467,7 +432,10 @@ class DualHorizon(Controller):
                 raise ConfigError("estimator", "dual-horizon with estimator_kind='ls' needs a least-squares "
                                                "estimator (P); use --estimator rls")
             return self.estimator_kind
-        return "ls" if ctx.P is not None else "projection"
+        kind = "ls" if ctx.P is not None else "projection"
+        if kind == "projection" and self.cost == "expected":
+            raise ConfigError("cost", "'expected' needs a least-squares estimator (P); use --estimator rls")
+        return kind
 
     def _references(self, ctx: StepContext) -> np.ndarray:
         N = self.horizon
@@ -479,6 +447,20 @@ class DualHorizon(Controller):
                 raise ConfigError("preview", "must give one finite value per time index")
             out[:, 1:] = fut[None, :]
         return out
+
+    def _starts(self, R: int, U_os: np.ndarray) -> dict[str, np.ndarray]:
+        N = self.horizon
+        starts: dict[str, np.ndarray] = {}
+        for s in self.starts:
+            if s == "one-step":
+                starts[s] = U_os
+            elif s == "zero":
+                starts[s] = np.zeros((R, N))
+            elif s == "warm" and self._prev is not None and self._prev.shape == (R, N):
+                starts[s] = np.concatenate([self._prev[:, 1:], self._prev[:, -1:]], axis=1)
+        if self.u_max is not None:
+            starts = {s: np.clip(U0, -self.u_max, self.u_max) for s, U0 in starts.items()}
+        return starts
 
     def control(self, ctx: StepContext) -> ControlOutput:
         R, n, m, N = ctx.R, ctx.n, ctx.m, self.horizon
@@ -499,94 +481,156 @@ class DualHorizon(Controller):
         ok_rows = ctx.active & np.all(np.isfinite(theta), axis=1) & np.all(np.isfinite(z), axis=1)
         if P is not None:
             ok_rows &= np.all(np.isfinite(P.reshape(R, -1)), axis=1)
+        theta0 = np.where(ok_rows[:, None], theta, 0.0)
+        z0 = np.where(ok_rows[:, None], z, 0.0)
+        P0 = None if P is None else np.where(ok_rows[:, None, None], P, 0.0)
 
-        # starting plans (batched); the recursive one-step plan is also the fallback
+        # starting plans (batched); the recursive one-step plan is also a candidate
         with np.errstate(all="ignore"):
-            U_os = one_step_plan(np.where(ok_rows[:, None], theta, 0.0), np.where(ok_rows[:, None], z, 0.0), y_ref,
-                                 n, m, alpha, lam, None if P is None else np.where(ok_rows[:, None, None], P, 0.0),
-                                 self.u_max)
+            U_os = one_step_plan(theta0, z0, y_ref, n, m, alpha, lam, P0, self.u_max)
         U_os = np.where(np.isfinite(U_os), U_os, 0.0)
-        starts: dict[str, np.ndarray] = {}
-        for s in self.starts:
-            if s == "one-step":
-                starts[s] = U_os
-            elif s == "zero":
-                starts[s] = np.zeros((R, N))
-            elif s == "warm" and self._prev is not None and self._prev.shape == (R, N):
-                starts[s] = np.concatenate([self._prev[:, 1:], self._prev[:, -1:]], axis=1)
-        if self.u_max is not None:
-            starts = {s: np.clip(U0, -self.u_max, self.u_max) for s, U0 in starts.items()}
+        starts = self._starts(R, U_os)
+        data = _model.HorizonData(theta0, z0, y_ref, alpha, lam, P0, n, m, self.cost)
+        with np.errstate(all="ignore"):
+            V_os = _model.value(data, U_os)
+        nlp = get_nlp(N, kind, n, m, self.tol, self.max_iter, self.cost) if (
+            self.solver == "ipopt" or self.verify_every) else None
+        par = None if nlp is None else nlp.params(theta0, z0, y_ref, alpha, lam, P0)
+        info = {"alpha": alpha, "lam": lam}
+        if self.solver == "newton":
+            U_best, V_best, sinfo = self._newton(ctx, data, starts, U_os, ok_rows, events)
+            if self.verify_every and ctx.k % self.verify_every == 0:
+                self._verify(ctx, data, nlp, par, starts, U_os, V_os, U_best, V_best, ok_rows, events)
+        else:
+            U_best, V_best, sinfo = self._ipopt(ctx, nlp, par, starts, U_os, V_os, ok_rows, events)
+        info.update(sinfo)
+        improved = np.where(ok_rows, V_os - V_best, 0.0)  # V_onestep - V_opt (>= 0)
+        U_best = np.where(ok_rows[:, None], U_best, 0.0)
+        self._prev = U_best.copy()
+        self.last_problem = HorizonProblem(k=ctx.k, N=N, kind=kind, n=n, m=m, params=par, U=U_best, V=V_best,
+                                           U_onestep=U_os, V_onestep=V_os, u_max=self.u_max, cost=self.cost,
+                                           data=data, starts=starts)
+        info.update({"V_opt": V_best, "V_onestep": V_os, "u_onestep": U_os[:, 0], "improvement": improved})
+        return ControlOutput(u=U_best[:, 0].copy(), info=info, events=events)
 
-        nlp = get_nlp(N, kind, n, m, self.tol, self.max_iter)
-        par = nlp.params(np.where(ok_rows[:, None], theta, 0.0), np.where(ok_rows[:, None], z, 0.0), y_ref,
-                         alpha, lam, None if P is None else np.where(ok_rows[:, None, None], P, 0.0))
-        V_os = nlp.evaluate(U_os, par)
+    # ------------------------------------------------------------------ solvers
+    def _newton(self, ctx, data, starts, U_os, ok_rows, events):
+        """Batched Newton from every start plus the one-step plan (all runs at once)."""
+        R = ctx.R
+        t0 = time.perf_counter()
+        cands = dict(starts)
+        cands.setdefault("one-step", U_os)  # always a candidate
+        names = list(cands)
+        rows = np.flatnonzero(ok_rows)
+        U_best = U_os.copy()
+        V_best = np.asarray(_model.value(data, U_os), float)
+        status = np.full(R, -1.0)
+        iters = np.zeros(R)
+        won = np.full(R, -1.0)
+        if rows.size:
+            res = _newton.solve_plan(data.rows(rows), [cands[s][rows] for s in names], self.u_max,
+                                     self.newton_gtol, self.newton_max_iter)
+            V_os_r = np.asarray(_model.value(data.rows(rows), U_os[rows]))
+            # the recursive one-step plan itself if Newton ended above it (cannot happen: monotone line search)
+            worse = ~(res.V <= V_os_r)
+            U_best[rows] = np.where(worse[:, None], U_os[rows], res.U)
+            V_best[rows] = np.where(worse, V_os_r, res.V)
+            status[rows] = res.status
+            iters[rows] = res.iterations
+            won[rows] = res.start
+            for i in np.flatnonzero(res.status != _newton.STATUS.index("converged")):
+                r = int(rows[i])
+                events.append(Event(ctx.k, r, "newton-not-converged",
+                                    f"{self.name}: Newton ended with {_newton.STATUS[res.status[i]]} "
+                                    f"(projected gradient {res.grad_norm[i]:.3g}); applied the best plan found "
+                                    f"(u = {U_best[r, 0]:.6g}, V_N = {V_best[r]:.6g})",
+                                    {"problem": self._problem_dict(data, r), "U": U_best[r].tolist()}))
+        dt = time.perf_counter() - t0
+        sinfo = {"newton_status": status, "newton_iterations": iters, "newton_start": won,
+                 "solve_time": np.full(R, dt / max(rows.size, 1)), "fallback": np.zeros(R)}
+        return U_best, V_best, sinfo
+
+    @staticmethod
+    def _problem_dict(data: _model.HorizonData, r: int) -> dict:
+        return {"theta": data.theta[r].tolist(), "z": data.z[r].tolist(), "y_ref": data.y_ref[r].tolist(),
+                "alpha": float(data.alpha[r]), "lam": float(data.lam[r]),
+                "P": None if data.P is None else data.P[r].tolist(), "n": data.n, "m": data.m, "cost": data.cost}
+
+    def _ipopt_run(self, nlp, par_r, starts_r, U_os_r, V_os_r):
+        """IPOPT from every start for one run: best plan, cost, status name, iterations, converged starts."""
+        N = self.horizon
         lb = -np.inf if self.u_max is None else -self.u_max
         ub = np.inf if self.u_max is None else self.u_max
+        # candidates: the recursive one-step plan (always), every start point, every converged solve
+        cands = [(U_os_r, None)] + [(U0, None) for U0 in starts_r.values()]
+        statuses, iters, n_ok = [], 0, 0
+        for name, U0 in starts_r.items():
+            x, fv, rs, it = nlp.solve(U0, par_r, lb, ub)
+            statuses.append((name, rs))
+            iters += it
+            if rs in _OK and x is not None and np.all(np.isfinite(x)) and np.isfinite(fv):
+                n_ok += 1
+                cands.append((x, rs))
+        scored = []
+        for x, rs in cands:
+            v = float(nlp.cost(x, par_r))
+            if np.isfinite(v):
+                scored.append((v, rs, np.asarray(x, float).reshape(N)))
+        best_u, best_v, best_st = U_os_r, V_os_r, None
+        if scored:
+            v_min = min(c[0] for c in scored)
+            tie = 1e-12 * (1.0 + abs(v_min))
+            solved = [c for c in scored if c[1] is not None and c[0] <= v_min + tie]
+            best_v, best_st, best_u = min(solved or scored, key=lambda c: c[0])  # a converged solve wins ties
+        return best_u, best_v, best_st, statuses, iters, n_ok
 
-        U_best = U_os.copy()
-        V_best = V_os.copy()
+    def _ipopt(self, ctx, nlp, par, starts, U_os, V_os, ok_rows, events):
+        """IPOPT per run (scalar: a Python loop over the runs)."""
+        R = ctx.R
+        U_best, V_best = U_os.copy(), V_os.copy()
         status = np.full(R, -1.0)
         iters = np.zeros(R)
         n_ok = np.zeros(R)
         solve_time = np.zeros(R)
-        improved = np.zeros(R)  # V_onestep - V_opt (>= 0)
         fallback = np.zeros(R)
-        for r in np.flatnonzero(ok_rows):  # IPOPT is scalar: loop over the runs (documented)
+        for r in np.flatnonzero(ok_rows):
             t0 = time.perf_counter()
-            # candidates: the recursive one-step plan (always), every start point, every converged solve
-            cands = [(U_os[r], None, 0)] + [(U0[r], None, 0) for U0 in starts.values()]
-            best_u, best_v, best_st = U_os[r], V_os[r], None
-            statuses = []
-            for name, U0 in starts.items():
-                try:
-                    sol = nlp.solver(x0=U0[r], p=par[:, r], lbx=lb, ubx=ub)
-                    st = nlp.solver.stats()
-                    rs = st.get("return_status", "Other")
-                    it = int(st.get("iter_count", 0))
-                    x = np.clip(np.asarray(sol["x"]).reshape(N), lb, ub)
-                    fv = float(sol["f"])
-                except RuntimeError:
-                    rs, it, x, fv = "Exception", 0, None, np.inf
-                statuses.append((name, rs))
-                iters[r] += it
-                if rs in _OK and x is not None and np.all(np.isfinite(x)) and np.isfinite(fv):
-                    n_ok[r] += 1
-                    cands.append((x, rs, it))
-            # lowest V_N wins
-            # (a converged solve is preferred over a start point it ties with)
-            scored = []
-            for x, rs, it in cands:
-                v = float(nlp.cost(x, par[:, r]))
-                if np.isfinite(v):
-                    scored.append((v, rs, it, np.asarray(x, float)))
-            if scored:
-                v_min = min(c[0] for c in scored)
-                tie = 1e-12 * (1.0 + abs(v_min))
-                solved = [c for c in scored if c[1] is not None and c[0] <= v_min + tie]
-                best_v, best_st, best_it, best_u = min(solved or scored, key=lambda c: c[0])
-            U_best[r], V_best[r] = best_u, best_v
-            if best_st is not None:
-                status[r] = _status_code(best_st)
+            u_r, v_r, st, statuses, it, ok = self._ipopt_run(nlp, par[:, r], {s: U0[r] for s, U0 in starts.items()},
+                                                             U_os[r], V_os[r])
+            U_best[r], V_best[r], iters[r], n_ok[r] = u_r, v_r, it, ok
+            if st is not None:
+                status[r] = _status_code(st)
             else:
                 # no converged solve won: either none converged (fallback) or a start point was lowest
                 status[r] = _status_code(statuses[0][1]) if statuses else -1.0
-                if n_ok[r] == 0:
+                if ok == 0:
                     fallback[r] = 1.0
                     events.append(Event(ctx.k, int(r), "ipopt-not-converged",
                                         f"{self.name}: IPOPT did not converge from any start "
                                         f"({', '.join(f'{s}: {rs}' for s, rs in statuses)}); applied the best start "
-                                        f"plan (u = {best_u[0]:.6g}, V_N = {best_v:.6g})",
+                                        f"plan (u = {u_r[0]:.6g}, V_N = {v_r:.6g})",
                                         {"statuses": dict(statuses), "params": par[:, r].tolist(),
-                                         "U": np.asarray(best_u).tolist()}))
-            improved[r] = V_os[r] - V_best[r]
+                                         "U": np.asarray(u_r).tolist()}))
             solve_time[r] = time.perf_counter() - t0
+        sinfo = {"ipopt_status": status, "ipopt_iterations": iters, "ipopt_converged_starts": n_ok,
+                 "solve_time": solve_time, "fallback": fallback}
+        return U_best, V_best, sinfo
 
-        U_best = np.where(ok_rows[:, None], U_best, 0.0)
-        self._prev = U_best.copy()
-        self.last_problem = HorizonProblem(k=ctx.k, N=N, kind=kind, n=n, m=m, params=par, U=U_best, V=V_best,
-                                           U_onestep=U_os, V_onestep=V_os, u_max=self.u_max)
-        info = {"alpha": alpha, "lam": lam, "ipopt_status": status, "ipopt_iterations": iters,
-                "ipopt_converged_starts": n_ok, "solve_time": solve_time, "V_opt": V_best, "V_onestep": V_os,
-                "u_onestep": U_os[:, 0], "improvement": improved, "fallback": fallback}
-        return ControlOutput(u=U_best[:, 0].copy(), info=info, events=events)
+    def _verify(self, ctx, data, nlp, par, starts, U_os, V_os, U_best, V_best, ok_rows, events):
+        """Re-solve with IPOPT; a cheaper IPOPT plan is a ``newton-ipopt-disagree`` event."""
+        for r in np.flatnonzero(ok_rows):
+            u_r, v_r, *_ = self._ipopt_run(nlp, par[:, r], {s: U0[r] for s, U0 in starts.items()}, U_os[r], V_os[r])
+            if v_r < V_best[r] - DISAGREE_RTOL * (1.0 + abs(V_best[r])):
+                events.append(Event(ctx.k, int(r), "newton-ipopt-disagree",
+                                    f"{self.name}: IPOPT found V_N = {v_r:.12g} < Newton's {V_best[r]:.12g}",
+                                    {"problem": self._problem_dict(data, int(r)), "params": par[:, r].tolist(),
+                                     "U_newton": np.asarray(U_best[r]).tolist(), "U_ipopt": np.asarray(u_r).tolist(),
+                                     "V_newton": float(V_best[r]), "V_ipopt": float(v_r)}))
+
+
+def _count(value, field: str, allow_zero: bool = False) -> int:
+    """A positive (or, with ``allow_zero``, non-negative) integer option."""
+    lo = 0 if allow_zero else 1
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ConfigError(field, f"must be an integer >= {lo}, got {value!r}")
+    return int(value)
