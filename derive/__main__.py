@@ -1,9 +1,16 @@
 """``python -m derive``: regenerate or check the generated code.
 
-    python -m derive --check     exit 1 and print a unified diff if anything
-                                 committed differs from a fresh derivation
-    python -m derive --write     regenerate dualopt/_generated/ and
-                                 derive/PRINTED_VS_DERIVED.md
+    python -m derive --check     compare a fresh derivation with the committed tree,
+                                 text and values (golden vectors); exit status:
+                                   0  identical (lines recording a sympy/mpmath
+                                      version are ignored)
+                                   3  text differs, but every target (numpy, scalar
+                                      kernels, C99) reproduces the golden vectors:
+                                      harmless; the diff is printed
+                                   1  a value changed: table of the functions that
+                                      miss, with their worst input
+    python -m derive --write     regenerate dualopt/_generated/ (golden vectors
+                                 recomputed only where stale) and derive/*.md
 
 Subcommands (e.g. a later ``ledger``) register through :data:`SUBCOMMANDS`:
 a mapping ``name -> (configure(subparser), run(args) -> int)``.
@@ -41,10 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m derive", description=__doc__.split("\n")[0])
     g = p.add_mutually_exclusive_group()
     g.add_argument("--check", action="store_true",
-                   help="fail (exit 1) with a unified diff if the tree is stale")
+                   help="text and golden-vector check (exit 0 identical, 3 harmless, 1 value changed)")
     g.add_argument("--write", action="store_true", help="regenerate the files")
     p.add_argument("--root", type=Path, default=None,
                    help="repository root to check/write (default: this checkout)")
+    p.add_argument("--no-c", action="store_true",
+                   help="--check: do not compile and run the C99 harness")
     if SUBCOMMANDS:
         sub = p.add_subparsers(dest="command")
         for name, (configure, _run) in SUBCOMMANDS.items():
@@ -68,14 +77,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(changed)} file(s) changed")
         return 0
     if args.check:
-        ok, diff = build.check(root)
-        if ok:
-            print("derive --check: generated files are up to date")
-            return 0
-        sys.stdout.write(diff)
-        print("derive --check: generated files differ from a fresh derivation; "
-              "run `python -m derive --write`", file=sys.stderr)
-        return 1
+        res = build.semantic_check(root, c_check=not args.no_c)
+        if res.status != build.IDENTICAL and res.diff:
+            sys.stdout.write(res.diff)
+        if res.status == build.VALUE_CHANGED:
+            from .golden_check import format_table
+
+            sys.stdout.write(format_table(res.results))
+        for note in res.notes:
+            print(f"note: {note}")
+        print(res.summary, file=sys.stderr if res.status == build.VALUE_CHANGED else sys.stdout)
+        return res.status
     parser.print_help()
     return 2
 

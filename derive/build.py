@@ -2,13 +2,30 @@
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
+import math
+import os
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
-from .codegen import render_c, render_kernels, render_python
+from . import golden
+from .codegen import Module, render_c, render_kernels, render_python
+from .golden_check import (
+    BOUND,
+    HARNESS,
+    FuncResult,
+    load_module,
+    numpy_results,
+    render_harness,
+    run_harness,
+    scalar_results,
+)
 from .topics import derive_all, derive_python_only
 
-__all__ = ["ROOT", "C_STEM", "KERNELS", "generate", "check", "write"]
+__all__ = ["ROOT", "C_STEM", "KERNELS", "generate", "check", "write", "golden_state",
+           "golden_modules", "golden_rel"]
 
 #: Repository root (the directory holding ``derive/`` and ``dualopt/``).
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,12 +54,73 @@ def _init_text(names: list[str]) -> str:
     return "\n".join(lines)
 
 
-def generate() -> dict[str, str]:
-    """Fresh derivation: ``{relative path: text}`` of every generated file."""
+def golden_modules() -> list[Module]:
+    """Every topic with golden vectors: the C/kernel topics and the numpy-only ones."""
+    return derive_all() + derive_python_only()
+
+
+def golden_rel(topic: str) -> str:
+    return f"{golden.GOLDEN_DIR}/{topic}.csv"
+
+
+@dataclass
+class GoldenState:
+    """A topic's committed golden file and whether it still belongs to the derivation."""
+
+    text: str | None  # committed text (None: missing)
+    parsed: golden.Golden | None  # None: missing or unreadable
+    stale: str | None  # why the vectors do not belong to the derivation (None: they do)
+
+
+def golden_state(root: Path | str = ROOT, mods: list[Module] | None = None) -> dict[str, GoldenState]:
+    """Read the committed golden files under ``root`` and compare them with the derivation.
+
+    Cheap: nothing is evaluated in high precision (:func:`derive.golden.stale_reason`).
+    """
+    root = Path(root)
+    out = {}
+    for m in mods if mods is not None else golden_modules():
+        p = root / golden_rel(m.name)
+        text = p.read_text(encoding="utf-8") if p.exists() else None
+        parsed, why = None, None
+        if text is not None:
+            try:
+                parsed = golden.parse(text, m.name)
+            except ValueError as exc:
+                why = f"unreadable: {exc}"
+        out[m.name] = GoldenState(text, parsed, why or golden.stale_reason(parsed, golden.skeleton(m)))
+    return out
+
+
+def generate(root: Path | str = ROOT, *, recompute: bool = True,
+             state: dict[str, GoldenState] | None = None) -> dict[str, str]:
+    """Fresh derivation: ``{relative path: text}`` of every generated file.
+
+    The golden files under ``root`` are kept where they still belong to the derivation;
+    a missing or stale one is recomputed in high precision when ``recompute`` (``--write``),
+    and otherwise left as committed (``--check`` reports it, see :func:`semantic_check`).
+    The C harness is rendered from the golden vectors so obtained.
+    """
     from .errata import render_table
 
     mods = derive_all()
+    gmods = golden_modules()
+    state = golden_state(root, gmods) if state is None else state
     out: dict[str, str] = {}
+    golds: dict[str, golden.Golden] = {}
+    for m in gmods:
+        st = state[m.name]
+        if st.stale is None:
+            out[golden_rel(m.name)] = st.text
+            golds[m.name] = st.parsed
+        elif recompute:
+            g = golden.compute(m)
+            out[golden_rel(m.name)] = golden.render(g)
+            golds[m.name] = g
+        elif st.text is not None:
+            out[golden_rel(m.name)] = st.text
+            if st.parsed is not None:
+                golds[m.name] = st.parsed
     for m in mods:
         out[f"{GEN_DIR}/{m.name}.py"] = render_python(m)
     for m in derive_python_only():  # numpy only: no C, no kernels (derive.topics.PYTHON_ONLY)
@@ -50,6 +128,7 @@ def generate() -> dict[str, str]:
     h, c = render_c(mods, C_STEM, "derive.codegen.render_c")
     out[f"{GEN_DIR}/{C_STEM}.h"] = h
     out[f"{GEN_DIR}/{C_STEM}.c"] = c
+    out[f"{GEN_DIR}/{HARNESS}.c"] = render_harness(mods, golds, C_STEM)
     out[f"{GEN_DIR}/{KERNELS}.py"] = render_kernels(mods, "derive.codegen.render_kernels")
     out[f"{GEN_DIR}/__init__.py"] = _init_text([m.name for m in mods])
     out["derive/PRINTED_VS_DERIVED.md"] = render_table()
@@ -62,7 +141,7 @@ def check(root: Path | str = ROOT, files: dict[str, str] | None = None) -> tuple
     Returns ``(ok, unified_diff)``; a missing file diffs against empty text.
     """
     root = Path(root)
-    files = generate() if files is None else files
+    files = generate(root, recompute=False) if files is None else files
     diffs: list[str] = []
     for rel, new in files.items():
         p = root / rel
@@ -80,14 +159,159 @@ def check(root: Path | str = ROOT, files: dict[str, str] | None = None) -> tuple
 
 
 def write(root: Path | str = ROOT, files: dict[str, str] | None = None) -> list[str]:
-    """Write every generated file under ``root``; return the paths that changed."""
+    """Write every generated file under ``root`` (atomically); return the paths that changed."""
     root = Path(root)
-    files = generate() if files is None else files
+    files = generate(root) if files is None else files
     changed = []
     for rel, new in files.items():
         p = root / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
         if not p.exists() or p.read_text(encoding="utf-8") != new:
-            p.write_text(new, encoding="utf-8", newline="\n")
+            _write_text_atomic(p, new)
             changed.append(rel)
     return changed
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# --------------------------------------------------------------------------- semantic check
+
+#: Exit statuses of ``python -m derive --check`` (2 is the CLI's bad-input status).
+IDENTICAL, VALUE_CHANGED, HARMLESS = 0, 1, 3
+
+
+@dataclass
+class CheckResult:
+    """Outcome of :func:`semantic_check`."""
+
+    status: int  # IDENTICAL, HARMLESS or VALUE_CHANGED
+    summary: str  # one line
+    diff: str  # unified diff of the files whose text differs (version lines included)
+    results: list[FuncResult]  # every target on every function
+    notes: list[str]  # stale golden files, targets not checked
+
+    @property
+    def failing(self) -> list[FuncResult]:
+        return [r for r in self.results if not r.ok]
+
+
+def _without_versions(text: str) -> list[str]:
+    return [ln for ln in text.splitlines() if not golden.VERSION_LINE.match(ln)]
+
+
+def target_results(files: dict[str, str], golds: dict[str, golden.Golden], c_check: bool = True,
+                   only: set[str] | None = None, tag: str = "") -> tuple[list[FuncResult], list[str]]:
+    """Every target in ``files`` (generated texts) against ``golds``: numpy, kernels, C99.
+
+    ``only``: evaluate just the targets whose files are in it (``None``: all); ``tag`` is
+    appended to the target names (``" (committed)"``).  A target whose file is empty (a
+    missing file) fails with an infinite error.  The numba target needs a compiler run
+    per kernel (tens of seconds), so it is left to tests/test_golden.py.
+    Returns ``(results, notes)``.
+    """
+    results: list[FuncResult] = []
+    notes: list[str] = []
+
+    def wanted(*rels: str) -> bool:
+        return only is None or any(r in only for r in rels)
+
+    def missing(target: str, rel: str) -> bool:
+        if files.get(rel):
+            return False
+        results.append(FuncResult(target + tag, "-", f"(missing {rel})", 0, math.inf, math.inf,
+                                  "-", ()))
+        return True
+
+    for m in golden_modules():
+        rel = f"{GEN_DIR}/{m.name}.py"
+        if m.name in golds and wanted(rel) and not missing("numpy", rel):
+            py = load_module(files[rel], f"dualopt._generated.{m.name}")
+            results += numpy_results(m, golds[m.name], py, "numpy" + tag)
+    rel = f"{GEN_DIR}/{KERNELS}.py"
+    if wanted(rel) and not missing("kernels", rel):
+        kern = load_module(files[rel], f"dualopt._generated.{KERNELS}")
+        for m in derive_all():
+            if m.name in golds:
+                results += scalar_results(m, golds[m.name], lambda n: getattr(kern, n),
+                                          "kernels" + tag)
+    c_rels = tuple(f"{GEN_DIR}/{n}" for n in (f"{C_STEM}.c", f"{C_STEM}.h", f"{HARNESS}.c"))
+    if c_check and wanted(*c_rels) and not any(missing("c99", r) for r in c_rels):
+        got, msg = run_harness(*(files[r] for r in c_rels), C_STEM, golds)
+        if got is None:
+            notes.append(f"C99 target{tag} not checked: {msg.splitlines()[0]}")
+            if msg.startswith("compilation failed"):
+                results.append(FuncResult("c99" + tag, "-", "(harness does not compile)", 0,
+                                          math.inf, math.inf, "-", ()))
+        else:
+            results += [dataclasses.replace(r, target=r.target + tag) for r in got]
+    return results, notes
+
+
+def semantic_check(root: Path | str = ROOT, c_check: bool = True) -> CheckResult:
+    """Text and values of a fresh derivation against the committed tree under ``root``.
+
+    Three outcomes: :data:`IDENTICAL` (every file equal, apart from lines recording a
+    sympy or mpmath version), :data:`HARMLESS` (text differs, but every target of the
+    fresh code reproduces the committed golden vectors within its bound) and
+    :data:`VALUE_CHANGED` (some target misses a golden value, or a golden file is
+    missing or unreadable).  Nothing is evaluated in high precision.
+    """
+    root = Path(root)
+    state = golden_state(root)
+    files = generate(root, recompute=False, state=state)
+    ok, diff = check(root, files)
+    changed_text = []
+    for rel, new in files.items():
+        p = root / rel
+        old = p.read_text(encoding="utf-8") if p.exists() else ""
+        if _without_versions(old) != _without_versions(new):
+            changed_text.append(rel)
+    golds = {t: st.parsed for t, st in state.items() if st.parsed is not None}
+    results, notes = target_results(files, golds, c_check)
+    # the committed code is what users run: evaluate it too where its text is not the fresh one
+    committed = {rel: (root / rel).read_text(encoding="utf-8") if (root / rel).exists() else ""
+                 for rel in files}
+    differ = {rel for rel in files if committed[rel] != files[rel]}
+    if differ:
+        more, more_notes = target_results({**files, **committed}, golds, c_check,
+                                          only=differ, tag=" (committed)")
+        results += more
+        notes += more_notes
+    notes.append("numba target: checked by tests/test_golden.py (compiles every kernel)")
+    broken = []
+    for t, st in state.items():
+        if st.stale is not None:
+            notes.insert(0, f"golden vectors of {t}: {st.stale}; `python -m derive --write` "
+                         "recomputes them")
+            if st.parsed is None:
+                broken.append(t)
+            else:
+                changed_text.append(golden_rel(t))
+    failing = [r for r in results if not r.ok]
+    if failing or broken:
+        what = [f"{r.target} {r.topic}.{r.func}" for r in failing] + [
+            f"golden {t} {state[t].stale}" for t in broken]
+        summary = (f"derive --check: VALUES CHANGED: {len(what)} target function(s) miss the "
+                   f"golden vectors (bound {BOUND:g}): {', '.join(what[:4])}"
+                   + (" ..." if len(what) > 4 else ""))
+        return CheckResult(VALUE_CHANGED, summary, diff, results, notes)
+    n = len(results)
+    if changed_text:
+        summary = (f"derive --check: text differs in {len(changed_text)} file(s) but all {n} "
+                   f"target functions reproduce the golden vectors (bound {BOUND:g}): harmless "
+                   "(printer or version change); `python -m derive --write` refreshes")
+        return CheckResult(HARMLESS, summary, diff, results, notes)
+    extra = " (only sympy/mpmath version lines differ)" if not ok else ""
+    summary = (f"derive --check: generated files are up to date{extra}; all {n} target "
+               "functions reproduce the golden vectors")
+    return CheckResult(IDENTICAL, summary, diff, results, notes)

@@ -22,6 +22,7 @@ from sympy import Max, Poly, Rational, cancel, diff, expand, solve, sqrt
 
 from . import symbols as S
 from .codegen import Func, Module
+from .golden_conditioning import one_fraction, powers_of_shift
 from .symbols import (
     Cz_m,
     Cz_p,
@@ -339,6 +340,8 @@ def derive_dual_gain() -> Module:
     dV = diff(V, u)
     d2V = diff(V, u, 2)
     quint = poly_coeffs(dV * hh**2 / 2, 5)
+    quint = powers_of_shift("dual_gain", "quintic", quint, M, 1,  # derive/ACCURACY.md
+                            "powers of M lose digits for z'z = M - 1 -> 0")
     args = (b1, free_err, alpha, lam, M)
     uargs = (u,) + args
     return Module(
@@ -710,7 +713,11 @@ def derive_closed_forms() -> Module:
             returns=(("u_p", "Plant input u_p(k-1)."), ("u_m", "Model input u_m(k-1).")),
         ))
     wargs = (u, b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
-    Vw = C["wittenmark"]
+    # P_bb(k) as one fraction: P_bb - (P_bb u + Pbc_z)**2/(1 + h'Ph) cancels for large |u|
+    P_next = one_fraction("closed_forms", "wittenmark_P_next", (C["wittenmark_P_next"],),
+                          "P_bb - (P_bb u + Pbc_z)**2/(1 + h'Ph) cancels for large |u|")[0]
+    Vw = C["wittenmark"] - lam * C["wittenmark_P_next"] + lam * P_next
+    assert not Vw.has(C["wittenmark_P_next"])
     funcs.append(Func(
         "wittenmark_cost", wargs, "scalar", (Vw,),
         "Wittenmark criterion with V_1 = P_bb(k) as a function of u.", "(5.8)",
@@ -729,7 +736,7 @@ def derive_closed_forms() -> Module:
         returns=(("dV", "dV/du."),),
     ))
     funcs.append(Func(
-        "wittenmark_P_next", (u, P_bb, Pbc_z, zPccz), "scalar", (C["wittenmark_P_next"],),
+        "wittenmark_P_next", (u, P_bb, Pbc_z, zPccz), "scalar", (P_next,),
         "P_bb(k) after the least-squares update, as a function of u.", "(5.8)",
         (f"P_{{bb}}(k) = {L(C['wittenmark_P_next'])}",),
         returns=(("P_bb_next", "P_bb(k)."),),

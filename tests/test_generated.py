@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize, minimize_scalar
 
+from derive.golden import RANGES, draw_inputs  # noqa: F401  (one definition; other tests import it from here)
 from derive.symbols import plain
 from derive.topics import derive_all, derive_python_only
 
@@ -21,60 +22,6 @@ FUNCS = [(m.name, f) for m in MODULES.values() for f in m.funcs]
 
 def gen(mod: str):
     return importlib.import_module(f"dualopt._generated.{mod}")
-
-
-# Ranges where every generated function is defined (b1 != 0, P_bb > 0, M > 1, ...).
-RANGES = {
-    "u": (-4.0, 4.0),
-    "b1": (0.1, 3.0),  # sign drawn separately
-    "free_err": (-4.0, 4.0),
-    "alpha": (0.01, 2.0),
-    "lam": (0.0, 3.0),
-    "M": (1.05, 8.0),
-    "P_bb": (0.1, 4.0),
-    "Pbc_z": (-1.0, 1.0),
-    "zPccz": (0.0, 4.0),
-    "s1": (0.1, 3.0),
-    "s0": (-4.0, 4.0),
-    "Cz_p": (-4.0, 4.0),
-    "Cz_m": (-4.0, 4.0),
-    "y_ref": (-2.0, 2.0),
-    "b1_p": (0.1, 3.0),
-    "b1_m": (0.1, 3.0),
-    # two-step horizon (derive/horizon.py): planned inputs, further estimates, known parts
-    "u1": (-4.0, 4.0),
-    "u2": (-4.0, 4.0),
-    "b2": (-3.0, 3.0),
-    "a1": (-3.0, 3.0),
-    "Cz": (-4.0, 4.0),
-    "y_ref1": (-2.0, 2.0),
-    "y_ref2": (-2.0, 2.0),
-    "w2": (-4.0, 4.0),
-    "S2": (0.0, 8.0),  # a sum of squares
-    # N-step horizon stage functions (derive/horizon.py): stage scalars and Gram entries
-    "y_hat": (-4.0, 4.0),
-    "hPh": (0.0, 8.0),  # h'h or h'Ph >= 0
-    "g_ab": (-4.0, 4.0),
-    "g_ah": (-4.0, 4.0),
-    "g_bh": (-4.0, 4.0),
-}
-SIGNED = {"b1", "s1_never", "b1_p", "b1_m"}
-
-
-def draw_inputs(rng: np.random.Generator, names, n: int) -> dict[str, np.ndarray]:
-    out = {}
-    for nm in names:
-        lo, hi = RANGES[nm]
-        x = rng.uniform(lo, hi, n)
-        if nm in SIGNED:
-            x = x * rng.choice([-1.0, 1.0], n)
-        out[nm] = x
-    if "Pbc_z" in out:
-        # P > 0 implies (P_bc'z)^2 <= P_bb z'P_cc z (Cauchy-Schwarz in the P metric)
-        P = out.get("P_bb", rng.uniform(*RANGES["P_bb"], n))
-        c = out.get("zPccz", rng.uniform(*RANGES["zPccz"], n))
-        out["Pbc_z"] = out["Pbc_z"] * 0.99 * np.sqrt(P * c)
-    return out
 
 
 _LAMBDA_CACHE: dict = {}

@@ -498,7 +498,7 @@ def wittenmark_cost(
 
     .. math::
 
-        V(u) = \alpha u^{2} + \lambda \left(P_{bb} - \frac{\left(P_{bb} u + g\right)^{2}}{P_{bb} u^{2} + 2 g u + c + 1}\right) + \left(b_{1} u + \epsilon\right)^{2}
+        V(u) = \alpha u^{2} + \frac{\lambda \left(P_{bb} c + P_{bb} - g^{2}\right)}{P_{bb} u^{2} + 2 g u + c + 1} + \left(b_{1} u + \epsilon\right)^{2}
 
     Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
 
@@ -553,7 +553,7 @@ def wittenmark_cost(
     _t0 = u**2
     _r0 = (
         _t0*alpha
-        + lam*(P_bb - (P_bb*u + Pbc_z)**2/(P_bb*_t0 + 2*Pbc_z*u + zPccz + 1))
+        + lam*(P_bb*zPccz + P_bb - Pbc_z**2)/(P_bb*_t0 + 2*Pbc_z*u + zPccz + 1)
         + (b1*u + free_err)**2
     )
     return _full(_r0, _shape)
@@ -573,7 +573,7 @@ def wittenmark_dcost(
 
     .. math::
 
-        \frac{dV}{du} = 2 \alpha u + 2 b_{1} \left(b_{1} u + \epsilon\right) + \lambda \left(- \frac{2 P_{bb} \left(P_{bb} u + g\right)}{P_{bb} u^{2} + 2 g u + c + 1} - \frac{\left(- 2 P_{bb} u - 2 g\right) \left(P_{bb} u + g\right)^{2}}{\left(P_{bb} u^{2} + 2 g u + c + 1\right)^{2}}\right)
+        \frac{dV}{du} = 2 \alpha u + 2 b_{1} \left(b_{1} u + \epsilon\right) + \frac{\lambda \left(- 2 P_{bb} u - 2 g\right) \left(P_{bb} c + P_{bb} - g^{2}\right)}{\left(P_{bb} u^{2} + 2 g u + c + 1\right)^{2}}
 
     Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
 
@@ -619,14 +619,12 @@ def wittenmark_dcost(
         Pbc_z.shape,
         zPccz.shape,
     )
-    _t0 = P_bb*u
-    _t1 = Pbc_z + _t0
-    _t2 = 2*Pbc_z
-    _t3 = P_bb*u**2 + _t2*u + zPccz + 1
+    _t0 = 2*u
+    _t1 = 2*Pbc_z
     _r0 = (
-        2*alpha*u
+        _t0*alpha
         + 2*b1*(b1*u + free_err)
-        + lam*(-2*P_bb*_t1/_t3 - _t1**2*(-2*_t0 - _t2)/_t3**2)
+        + lam*(-P_bb*_t0 - _t1)*(P_bb*zPccz + P_bb - Pbc_z**2)/(P_bb*u**2 + _t1*u + zPccz + 1)**2
     )
     return _full(_r0, _shape)
 
@@ -666,7 +664,7 @@ def wittenmark_P_next(
     Pbc_z = numpy.asarray(Pbc_z, dtype=numpy.float64)
     zPccz = numpy.asarray(zPccz, dtype=numpy.float64)
     _shape = numpy.broadcast_shapes(u.shape, P_bb.shape, Pbc_z.shape, zPccz.shape)
-    _r0 = P_bb - (P_bb*u + Pbc_z)**2/(P_bb*u**2 + 2*Pbc_z*u + zPccz + 1)
+    _r0 = (P_bb*zPccz + P_bb - Pbc_z**2)/(P_bb*u**2 + 2*Pbc_z*u + zPccz + 1)
     return _full(_r0, _shape)
 
 

@@ -232,10 +232,10 @@ def quintic(
         \sum_i c_i u^i = \frac{1}{2}\frac{dV}{du}\,(h^T h)^2
         c_5 = \alpha + b_{1}^{2} + \lambda
         c_4 = b_{1} \epsilon
-        c_3 = 2 M \alpha + 2 M b_{1}^{2} + 2 M \lambda - 2 \alpha - 2 b_{1}^{2} - 2 \lambda
-        c_2 = 2 M b_{1} \epsilon - 2 b_{1} \epsilon
-        c_1 = M^{2} \alpha + M^{2} b_{1}^{2} + M^{2} \lambda - 2 M \alpha - 2 M b_{1}^{2} - 2 M \lambda + \alpha + b_{1}^{2}
-        c_0 = M^{2} b_{1} \epsilon - 2 M b_{1} \epsilon + b_{1} \epsilon
+        c_3 = 2 \left(\alpha + b_{1}^{2} + \lambda\right) \left(M - 1\right)
+        c_2 = 2 b_{1} \epsilon \left(M - 1\right)
+        c_1 = - \lambda + \left(\alpha + b_{1}^{2} + \lambda\right) \left(M - 1\right)^{2}
+        c_0 = b_{1} \epsilon \left(M - 1\right)^{2}
 
     Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
 
@@ -274,23 +274,16 @@ def quintic(
         M.shape,
     )
     _t0 = b1**2
-    _t1 = _t0 + alpha
+    _t1 = _t0 + alpha + lam
     _t2 = b1*free_err
-    _t3 = 2*alpha
-    _t4 = 2*lam
-    _t5 = M*_t3
-    _t6 = M*_t4
-    _t7 = 2*_t0
-    _t8 = M*_t7
-    _t9 = 2*_t2
-    _t10 = M*_t9
-    _t11 = M**2
-    _r0 = _t1 + lam
+    _t3 = M - 1
+    _t4 = _t3**2
+    _r0 = _t1
     _r1 = _t2
-    _r2 = -_t3 - _t4 + _t5 + _t6 - _t7 + _t8
-    _r3 = _t10 - _t9
-    _r4 = _t0*_t11 + _t1 + _t11*alpha + _t11*lam - _t5 - _t6 - _t8
-    _r5 = -_t10 + _t11*_t2 + _t2
+    _r2 = _t3*(2*_t0 + 2*alpha + 2*lam)
+    _r3 = 2*_t2*_t3
+    _r4 = _t1*_t4 - lam
+    _r5 = _t2*_t4
     return numpy.stack(
         [
             _full(_r0, _shape),

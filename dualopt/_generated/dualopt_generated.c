@@ -114,25 +114,23 @@ double dualopt_closed_forms_wittenmark_cost(double u, double b1, double free_err
     const double _t0 = pow(u, 2);
     return (
         _t0*alpha
-        + lam*(P_bb - pow(P_bb*u + Pbc_z, 2)/(P_bb*_t0 + 2*Pbc_z*u + zPccz + 1))
+        + lam*(P_bb*zPccz + P_bb - pow(Pbc_z, 2))/(P_bb*_t0 + 2*Pbc_z*u + zPccz + 1)
         + pow(b1*u + free_err, 2)
     );
 }
 
 double dualopt_closed_forms_wittenmark_dcost(double u, double b1, double free_err, double alpha, double lam, double P_bb, double Pbc_z, double zPccz) {
-    const double _t0 = P_bb*u;
-    const double _t1 = Pbc_z + _t0;
-    const double _t2 = 2*Pbc_z;
-    const double _t3 = P_bb*pow(u, 2) + _t2*u + zPccz + 1;
+    const double _t0 = 2*u;
+    const double _t1 = 2*Pbc_z;
     return (
-        2*alpha*u
+        _t0*alpha
         + 2*b1*(b1*u + free_err)
-        + lam*(-2*P_bb*_t1/_t3 - pow(_t1, 2)*(-2*_t0 - _t2)/pow(_t3, 2))
+        + lam*(-P_bb*_t0 - _t1)*(P_bb*zPccz + P_bb - pow(Pbc_z, 2))/pow(P_bb*pow(u, 2) + _t1*u + zPccz + 1, 2)
     );
 }
 
 double dualopt_closed_forms_wittenmark_P_next(double u, double P_bb, double Pbc_z, double zPccz) {
-    return P_bb - pow(P_bb*u + Pbc_z, 2)/(P_bb*pow(u, 2) + 2*Pbc_z*u + zPccz + 1);
+    return (P_bb*zPccz + P_bb - pow(Pbc_z, 2))/(P_bb*pow(u, 2) + 2*Pbc_z*u + zPccz + 1);
 }
 
 void dualopt_closed_forms_weighted_one_step_quadratic(double b1, double free_err, double alpha, double *out) {
@@ -288,23 +286,16 @@ double dualopt_dual_gain_d2cost(double u, double b1, double free_err, double alp
 
 void dualopt_dual_gain_quintic(double b1, double free_err, double alpha, double lam, double M, double *out) {
     const double _t0 = pow(b1, 2);
-    const double _t1 = _t0 + alpha;
+    const double _t1 = _t0 + alpha + lam;
     const double _t2 = b1*free_err;
-    const double _t3 = 2*alpha;
-    const double _t4 = 2*lam;
-    const double _t5 = M*_t3;
-    const double _t6 = M*_t4;
-    const double _t7 = 2*_t0;
-    const double _t8 = M*_t7;
-    const double _t9 = 2*_t2;
-    const double _t10 = M*_t9;
-    const double _t11 = pow(M, 2);
-    out[0] = _t1 + lam;
+    const double _t3 = M - 1;
+    const double _t4 = pow(_t3, 2);
+    out[0] = _t1;
     out[1] = _t2;
-    out[2] = -_t3 - _t4 + _t5 + _t6 - _t7 + _t8;
-    out[3] = _t10 - _t9;
-    out[4] = _t0*_t11 + _t1 + _t11*alpha + _t11*lam - _t5 - _t6 - _t8;
-    out[5] = -_t10 + _t11*_t2 + _t2;
+    out[2] = _t3*(2*_t0 + 2*alpha + 2*lam);
+    out[3] = 2*_t2*_t3;
+    out[4] = _t1*_t4 - lam;
+    out[5] = _t2*_t4;
 }
 
 /* ---- dual_taylor: Taylor-expansion dual law (3.23)-(3.25). */

@@ -658,7 +658,7 @@ def closed_forms_wittenmark_cost(
     _t0 = u**2
     return (
         _t0*alpha
-        + lam*(P_bb - (P_bb*u + Pbc_z)**2/(P_bb*_t0 + 2*Pbc_z*u + zPccz + 1))
+        + lam*(P_bb*zPccz + P_bb - Pbc_z**2)/(P_bb*_t0 + 2*Pbc_z*u + zPccz + 1)
         + (b1*u + free_err)**2
     )
 
@@ -702,14 +702,12 @@ def closed_forms_wittenmark_dcost(
     dV : float
         dV/du.
     """
-    _t0 = P_bb*u
-    _t1 = Pbc_z + _t0
-    _t2 = 2*Pbc_z
-    _t3 = P_bb*u**2 + _t2*u + zPccz + 1
+    _t0 = 2*u
+    _t1 = 2*Pbc_z
     return (
-        2*alpha*u
+        _t0*alpha
         + 2*b1*(b1*u + free_err)
-        + lam*(-2*P_bb*_t1/_t3 - _t1**2*(-2*_t0 - _t2)/_t3**2)
+        + lam*(-P_bb*_t0 - _t1)*(P_bb*zPccz + P_bb - Pbc_z**2)/(P_bb*u**2 + _t1*u + zPccz + 1)**2
     )
 
 
@@ -740,7 +738,7 @@ def closed_forms_wittenmark_P_next(
     P_bb_next : float
         P_bb(k).
     """
-    return P_bb - (P_bb*u + Pbc_z)**2/(P_bb*u**2 + 2*Pbc_z*u + zPccz + 1)
+    return (P_bb*zPccz + P_bb - Pbc_z**2)/(P_bb*u**2 + 2*Pbc_z*u + zPccz + 1)
 
 
 def closed_forms_weighted_one_step_quadratic(
@@ -1372,23 +1370,16 @@ def dual_gain_quintic(
         Coefficients [c5, ..., c0]. Highest power first.
     """
     _t0 = b1**2
-    _t1 = _t0 + alpha
+    _t1 = _t0 + alpha + lam
     _t2 = b1*free_err
-    _t3 = 2*alpha
-    _t4 = 2*lam
-    _t5 = M*_t3
-    _t6 = M*_t4
-    _t7 = 2*_t0
-    _t8 = M*_t7
-    _t9 = 2*_t2
-    _t10 = M*_t9
-    _t11 = M**2
-    _r0 = _t1 + lam
+    _t3 = M - 1
+    _t4 = _t3**2
+    _r0 = _t1
     _r1 = _t2
-    _r2 = -_t3 - _t4 + _t5 + _t6 - _t7 + _t8
-    _r3 = _t10 - _t9
-    _r4 = _t0*_t11 + _t1 + _t11*alpha + _t11*lam - _t5 - _t6 - _t8
-    _r5 = -_t10 + _t11*_t2 + _t2
+    _r2 = _t3*(2*_t0 + 2*alpha + 2*lam)
+    _r3 = 2*_t2*_t3
+    _r4 = _t1*_t4 - lam
+    _r5 = _t2*_t4
     return (_r0, _r1, _r2, _r3, _r4, _r5)
 
 

@@ -1,0 +1,69 @@
+"""Better-conditioned forms of derived expressions, and a record of what they replaced.
+
+The golden vectors measure every generated function against high-precision values
+(derive/ACCURACY.md).  Where the form sympy's derivation produces loses more than
+1e-10 relative in double precision near a degenerate case, and an algebraically equal
+form does not, :mod:`derive.topics` emits the latter through one of the rewrites below.
+Each rewrite is applied by sympy (never typed by hand), checked to be an identity, and
+recorded in :data:`REWRITTEN` with the form it replaced, so the accuracy report can show
+the error before and after.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy
+
+__all__ = ["Rewrite", "REWRITTEN", "powers_of_shift", "one_fraction"]
+
+
+@dataclass(frozen=True)
+class Rewrite:
+    """One rewritten function: its expressions before and after, and why."""
+
+    topic: str
+    func: str
+    before: tuple[sympy.Expr, ...]
+    after: tuple[sympy.Expr, ...]
+    why: str
+
+
+#: ``(topic, function) -> Rewrite`` for every function emitted in a rewritten form.
+REWRITTEN: dict[tuple[str, str], Rewrite] = {}
+
+
+def _record(topic: str, func: str, before, after, why: str) -> tuple[sympy.Expr, ...]:
+    before = tuple(sympy.sympify(e) for e in before)
+    after = tuple(after)
+    for b, a in zip(before, after):
+        assert sympy.cancel(b - a.doit()) == 0, (topic, func, b, a)
+    REWRITTEN[(topic, func)] = Rewrite(topic, func, before, after, why)
+    return after
+
+
+def powers_of_shift(topic: str, func: str, exprs, var: sympy.Symbol, at: int, why: str):
+    """Each polynomial in ``var`` of ``exprs`` as a polynomial in ``(var - at)``.
+
+    ``var - at`` is kept as one unevaluated quantity, so the emitted code forms it first:
+    for ``var`` near ``at`` that difference is exact in floating point (Sterbenz), while
+    the expanded powers of ``var`` cancel.
+    """
+    w = sympy.Dummy("w", real=True)
+    shift = sympy.UnevaluatedExpr(var - at)
+    out = []
+    for e in exprs:
+        p = sympy.Poly(sympy.expand(sympy.sympify(e).subs(var, w + at)), w)
+        out.append(sympy.Add(*[sympy.factor_terms(c) * shift**k for (k,), c in p.terms()]))
+    return _record(topic, func, exprs, out, why)
+
+
+def one_fraction(topic: str, func: str, exprs, why: str):
+    """Each expression of ``exprs`` as one cancelled fraction (``sympy.cancel``).
+
+    For ``a - b/c`` with ``b/c`` close to ``a`` this removes the cancellation when the
+    combined numerator simplifies (e.g. the least-squares update ``P_bb - (P_bb u +
+    Pbc_z)**2/(1 + h'Ph) = (P_bb (1 + zPccz) - Pbc_z**2)/(1 + h'Ph)``).
+    """
+    out = [sympy.cancel(sympy.sympify(e)) for e in exprs]
+    return _record(topic, func, exprs, out, why)
