@@ -208,6 +208,12 @@ TOPIC_EDGES: dict[str, tuple[tuple[str, dict[str, float]], ...]] = {
         ("zero-inputs", {"u1": 0.0, "u2": 0.0}),
         ("zero-S2", {"S2": 0.0}),
         ("large-inputs", {"u1": 1e5, "u2": -1e5}),
+        # N-step stage functions: empty regressor part, a large one, an uncorrelated pair
+        ("zero-hPh", {"hPh": 0.0}),
+        ("large-hPh", {"hPh": 1e8}),
+        ("zero-g_ah", {"g_ah": 0.0}),
+        ("pair-near-singular", {"g_ab": 1.0 + 2.0**-30, "g_ah": 1.0, "g_bh": 1.0, "hPh": 0.0}),
+        ("zero-y_hat", {"y_hat": 0.0}),
     ),
 }
 #: Base-point changes for functions whose domain is narrower than BASE (by name prefix).
