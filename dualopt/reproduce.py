@@ -1,21 +1,29 @@
-"""``dualopt reproduce``: run registered experiments, write ID.json, ID.png and REPORT.md.
+"""``dualopt reproduce``: run registered experiments, write ID.json, the figures and REPORT.md.
 
 Usage::
 
     dualopt reproduce fig3.8 fig5.1 --out results
     dualopt reproduce --all --out results
+    dualopt reproduce --all --no-sensitivity --format pdf --dpi 300
     dualopt reproduce --extensions --out results/extensions
 
 ``--all`` runs the thesis's figures and tables (ids ``figN.M``) only;
 ``--extensions`` runs the registered research extensions of section 8.2
 (ids ``ext-...``, see :mod:`dualopt.experiments.extensions`: multistep
 horizons, and a 200-seed Monte Carlo that takes a quarter of an hour or more
-on two cores); explicit ids run any registered experiment. Each experiment writes ``ID.json`` (the series of every run, the
-configuration, metrics and the claim verdict) and ``ID.png``; the run ends
-with ``REPORT.md`` in the output folder and the report table on stdout. A
-progress bar (tqdm, on stderr) accompanies ``--all``. ``--jobs N`` runs the
-experiments in N worker processes (default: 1 for a few ids, up to 2 for
-``--all``).
+on two cores); explicit ids run any registered experiment.
+
+Each thesis experiment runs at its defaults and then over every assumption's
+range (one at a time, the full grid for at most three assumptions; skip with
+``--no-sensitivity``). Experiments that show the same runs (Figs. 6.5/6.6,
+5.1/5.2, 7.2a/7.2b/7.3, ...) run in one worker with one
+:class:`~dualopt.experiments.base.RunPool`, so each run is simulated once per
+reproduce. Each experiment writes ``ID.json`` (series of every run,
+configuration, metrics, verdict with margins and sensitivity, assumptions)
+and ``ID.png`` (or ``--format svg|pdf``); ``REPORT.md`` is then rebuilt from
+every ``ID.json`` in the folder, so reproducing a subset keeps the others in
+the report. The terminal gets a short summary. ``--jobs N`` runs the groups
+in N worker processes (default: up to 2).
 """
 
 from __future__ import annotations
@@ -27,26 +35,65 @@ from pathlib import Path
 from dualopt.errors import ConfigError
 
 
-def _run_one(exp_id: str, out: str, light: bool = False):
-    """Run and write one experiment (worker entry point).
+def _run_group(exp_ids: list[str], out: str, sensitivity: bool, fmt: str, dpi: int) -> list[dict]:
+    """Run, sweep and write the experiments of one group with one shared RunPool (worker entry point).
 
-    Returns the Outcome, or with ``light`` (worker processes: an Experiment
-    holds closures and does not pickle) the tuple ``(id, params, data,
-    verdict, elapsed)`` that the report needs.
+    Returns one light summary per experiment (``id``, final verdict, seconds, runs simulated).
     """
-    from dualopt.experiments.base import write_outcome
+    from dualopt.experiments.base import RunPool, write_outcome
     from dualopt.registry import EXPERIMENTS, load_all
 
     load_all()
-    outcome = EXPERIMENTS[exp_id].run()
-    write_outcome(outcome, out)
-    if light:
-        return exp_id, outcome.params, outcome.data, outcome.verdict, outcome.elapsed_s
-    return outcome
+    pool = RunPool()
+    out_rows = []
+    for exp_id in exp_ids:
+        t0 = time.perf_counter()
+        exp = EXPERIMENTS[exp_id]
+        outcome = exp.run(pool)
+        if sensitivity and exp_id.startswith("fig") and outcome.verdict.status != "not checkable":
+            outcome.sensitivity = exp.sensitivity(pool, outcome)
+        outcome.elapsed_s = time.perf_counter() - t0
+        write_outcome(outcome, out, fmt=fmt, dpi=dpi)
+        out_rows.append({"id": exp_id, "verdict": outcome.final(), "elapsed_s": outcome.elapsed_s})
+    if out_rows:
+        out_rows[-1]["pool"] = {"requested": pool.requested, "simulated": pool.simulated}
+    return out_rows
 
 
-def reproduce(ids: list[str], out, jobs: int = 1, progress: bool = False) -> list:
-    """Run the experiments ``ids`` and write their files and ``REPORT.md`` into ``out``.
+def share_groups(ids: list[str]) -> list[list[str]]:
+    """The ids grouped so that experiments whose default runs overlap are in one group (thesis order kept)."""
+    import json
+
+    from dualopt.registry import EXPERIMENTS
+
+    parent = {i: i for i in ids}
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    owner: dict[str, str] = {}
+    for i in ids:
+        exp = EXPERIMENTS[i]
+        if exp.build is None or exp.missing():
+            continue
+        for cfg in exp.build(exp.resolve()).values():
+            key = json.dumps(cfg, sort_keys=True, default=str)
+            if key in owner:
+                parent[find(i)] = find(owner[key])
+            else:
+                owner[key] = i
+    groups: dict[str, list[str]] = {}
+    for i in ids:
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())
+
+
+def reproduce(ids: list[str], out, jobs: int = 1, progress: bool = False, sensitivity: bool = True,
+              fmt: str = "png", dpi: int = 100) -> list[dict]:
+    """Run the experiments ``ids``, write their files and (re)write ``REPORT.md`` in ``out``.
 
     Parameters
     ----------
@@ -58,11 +105,16 @@ def reproduce(ids: list[str], out, jobs: int = 1, progress: bool = False) -> lis
         Worker processes (1 = in this process).
     progress : bool
         Show a tqdm progress bar on stderr.
+    sensitivity : bool
+        Sweep every assumption's range (thesis figures).
+    fmt, dpi
+        Figure format (png, svg, pdf) and resolution.
 
     Returns
     -------
-    list of Outcome, in the order of ``ids``.
+    list of dict, one per id in the order of ``ids``: ``id``, ``verdict`` (final), ``elapsed_s``.
     """
+    from dualopt.experiments import figstyle
     from dualopt.experiments.base import write_report
     from dualopt.registry import EXPERIMENTS, load_all
 
@@ -70,52 +122,52 @@ def reproduce(ids: list[str], out, jobs: int = 1, progress: bool = False) -> lis
     unknown = [i for i in ids if i not in EXPERIMENTS]
     if unknown:
         raise ConfigError("id", f"unknown experiment(s) {', '.join(unknown)}; known: {', '.join(sorted(EXPERIMENTS))}")
+    if fmt not in figstyle.FORMATS:
+        raise ConfigError("--format", f"must be one of {', '.join(figstyle.FORMATS)}, got {fmt!r}")
+    if not (isinstance(dpi, int) and 20 <= dpi <= 1200):
+        raise ConfigError("--dpi", f"must be an integer in 20..1200, got {dpi!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    groups = share_groups(ids)
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(ids), desc="reproduce", unit="exp", file=sys.stderr, leave=False)
-    outcomes: dict[str, object] = {}
-    if jobs > 1 and len(ids) > 1:
+    rows: dict[str, dict] = {}
+    args = (str(out), sensitivity, fmt, dpi)
+    if jobs > 1 and len(groups) > 1:
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        # the slowest experiments first, so the two workers finish together
-        order = sorted(ids, key=lambda i: -_COST.get(i, 1.0))
+        # the costliest groups first, so the workers finish together
+        order = sorted(groups, key=lambda g: -sum(_COST.get(i, 1.0) for i in g))
         with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futs = {pool.submit(_run_one, i, str(out), True): i for i in order}
+            futs = [pool.submit(_run_group, g, *args) for g in order]
             for fut in as_completed(futs):
-                outcomes[futs[fut]] = _rebuild(*fut.result())
+                for row in fut.result():
+                    rows[row["id"]] = row
+                    if bar is not None:
+                        bar.update(1)
+    else:
+        for g in groups:
+            for row in _run_group(g, *args):
+                rows[row["id"]] = row
                 if bar is not None:
                     bar.update(1)
-    else:
-        for i in ids:
-            outcomes[i] = _run_one(i, str(out))
-            if bar is not None:
-                bar.update(1)
     if bar is not None:
         bar.close()
-    ordered = [outcomes[i] for i in ids]
-    write_report(ordered, out)
-    return ordered
+    write_report(out)
+    return [rows[i] for i in ids]
 
 
-def _rebuild(exp_id, params, data, verdict, elapsed):
-    """An Outcome (without the run series, which are in ID.json) from a worker's light result."""
-    from dualopt.experiments.base import Outcome
-    from dualopt.registry import EXPERIMENTS
-
-    return Outcome(EXPERIMENTS[exp_id], params, {}, {}, data, verdict, elapsed)
-
-
-# rough relative cost, to schedule the parallel run
-_COST = {"fig3.5": 3.0, "fig3.11": 2.0, "fig6.5": 2.0, "fig6.6": 2.0, "fig5.1": 1.5, "fig5.2": 1.5}
+# rough relative cost (seconds with the sensitivity sweep), to schedule the groups
+_COST = {"fig3.5": 6.0, "fig3.3": 3.0, "fig3.4": 3.0, "fig3.11": 4.0, "fig6.5": 4.0, "fig6.6": 1.0, "fig5.1": 4.0,
+         "fig6.3": 3.0, "fig3.8": 2.0, "fig3.13": 2.0}
 
 
 def cmd_reproduce(args) -> int:
     from dualopt.experiments import extension_ids, ordered_ids
-    from dualopt.experiments.base import report_table
+    from dualopt.experiments.base import load_docs, summary_table
 
     ids = ordered_ids() if args.all else []
     ids += extension_ids() if getattr(args, "extensions", False) else []
@@ -123,25 +175,32 @@ def cmd_reproduce(args) -> int:
     if not ids:
         raise ConfigError("ids", "give experiment ids, --all or --extensions (see `dualopt list experiments`)")
     many = args.all or getattr(args, "extensions", False)
-    jobs = args.jobs if args.jobs is not None else (min(2, len(ids)) if many else 1)
+    jobs = args.jobs if args.jobs is not None else 2
     if jobs < 1:
         raise ConfigError("--jobs", f"must be >= 1, got {jobs}")
     t0 = time.perf_counter()
-    outcomes = reproduce(ids, args.out, jobs=jobs, progress=many and not args.no_progress)
+    kwargs = {}
+    if args.no_sensitivity:
+        kwargs["sensitivity"] = False
+    if args.format != "png" or args.dpi != 100:
+        kwargs.update(fmt=args.format, dpi=args.dpi)
+    rows = reproduce(ids, args.out, jobs=jobs, progress=many and not args.no_progress, **kwargs)
     elapsed = time.perf_counter() - t0
-    print(report_table(outcomes))
-    counts = {}
-    for o in outcomes:
-        counts[o.verdict.status] = counts.get(o.verdict.status, 0) + 1
+    if not rows:
+        return 0
+    wanted = set(ids)
+    print(summary_table([d for d in load_docs(args.out) if d["id"] in wanted]))
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["verdict"]["status"]] = counts.get(r["verdict"]["status"], 0) + 1
     summary = ", ".join(f"{v} {k}" for k, v in counts.items())
-    print(f"\n{len(outcomes)} experiments in {elapsed:.1f} s ({summary}); report: "
-          f"{Path(args.out) / 'REPORT.md'}")
+    print(f"\n{len(rows)} experiments in {elapsed:.1f} s ({summary}); report: {Path(args.out) / 'REPORT.md'}")
     return 0
 
 
 def register_cli(subparsers) -> None:
     """Add the ``reproduce`` subcommand to the ``dualopt`` parser."""
-    p = subparsers.add_parser("reproduce", help="reproduce thesis figures/tables: ID.json, ID.png, REPORT.md",
+    p = subparsers.add_parser("reproduce", help="reproduce thesis figures/tables: ID.json, figures, REPORT.md",
                               description="Run registered experiments: --all = the thesis's figures and tables, "
                                           "--extensions = the research extensions (section 8.2), or explicit ids.")
     p.add_argument("ids", nargs="*", metavar="ID", help="experiment ids, e.g. fig3.8 (see `dualopt list experiments`)")
@@ -150,6 +209,10 @@ def register_cli(subparsers) -> None:
     p.add_argument("--extensions", action="store_true",
                    help="the research extensions of section 8.2 (ids ext-...; the Monte Carlo takes minutes)")
     p.add_argument("--out", default="results", help="output folder (default: results)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default 2 with --all, else 1)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default 2)")
+    p.add_argument("--no-sensitivity", action="store_true",
+                   help="run at the defaults only (no sweep of the assumptions' ranges)")
+    p.add_argument("--format", default="png", choices=["png", "svg", "pdf"], help="figure format (default png)")
+    p.add_argument("--dpi", type=int, default=100, help="figure resolution in dots per inch (default 100)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_reproduce)

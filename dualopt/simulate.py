@@ -192,6 +192,7 @@ def simulate(
     config: dict | None = None,
     record=None,
     engine: str = "numpy",
+    u_first=None,
 ) -> BatchResult:
     """Simulate ``runs`` closed loops for ``steps`` steps.
 
@@ -233,6 +234,11 @@ def simulate(
         unsupported part). ``"auto"``: compiled when numba is importable and
         the configuration is supported, numpy otherwise.
 
+    u_first : array, optional
+        Inputs [u(0), u(1), ...] imposed instead of the law's for the first
+        steps (a stated initial input, e.g. h(0) = [y(0), u(0)] of Fig. 7.1);
+        one row per run or shared. The numpy loop only.
+
     Returns
     -------
     BatchResult
@@ -273,7 +279,10 @@ def simulate(
     def wanted(name):
         return keep is None or name in keep
 
-    if choose_engine(engine, plant, estimator, controller, rng) == "compiled":
+    forced = None if u_first is None else _initial_history(u_first, R, np.shape(u_first)[-1], "u_first")
+    if forced is not None and engine == "compiled":
+        raise ConfigError("u_first", "imposed first inputs run on the numpy engine only")
+    if forced is None and choose_engine(engine, plant, estimator, controller, rng) == "compiled":
         from dualopt.compiled import simulate_compiled
 
         return simulate_compiled(plant, estimator, controller, steps=steps, R=R, theta0=theta0, y_hist=y_hist,
@@ -308,6 +317,8 @@ def simulate(
         u, shape_events = estimator.shape_input(ctx, np.asarray(out.u, dtype=float))
         u = np.asarray(u, dtype=float)
         u = np.broadcast_to(u, (R,)).copy() if u.shape != (R,) else u.copy()
+        if forced is not None and j < forced.shape[1]:
+            u = forced[:, j].copy()  # a stated first input, not the law's
         step_events = list(out.events) + list(shape_events) if (out.events or shape_events) else []
         if out.stop is not None and np.any(active & np.asarray(out.stop, bool)):
             # the law ends these runs before u(k-1) is applied: their series end at k - 1
@@ -536,6 +547,8 @@ class RunConfig:
     reference: Any = "square-wave"
     y_init: list | None = None
     u_init: list | None = None
+    #: inputs u(0), u(1), ... imposed instead of the law's (stated initial inputs, e.g. h(0) of Fig. 7.1)
+    u_first: list | None = None
     noise_std: float = 0.0
     seed: int | None = 0
     runs: int = 1
@@ -585,7 +598,8 @@ class RunConfig:
             theta0 = [0.1] * plant.p
         y_init = self.y_init if self.y_init is not None else defaults.get("y_init")
         kwargs = dict(reference=self.reference, steps=self.steps, theta0=theta0, runs=self.runs,
-                      y_init=y_init, u_init=self.u_init, seed=self.seed, diverge_limit=self.diverge_limit)
+                      y_init=y_init, u_init=self.u_init, seed=self.seed, diverge_limit=self.diverge_limit,
+                      u_first=self.u_first)
         return plant, estimator, controller, kwargs
 
 

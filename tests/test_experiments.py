@@ -1,22 +1,40 @@
-"""The experiment registry, `dualopt reproduce`, REPORT.md and the thesis's claims.
+"""The experiment registry, verdicts with margins and sensitivity, `dualopt reproduce` and REPORT.md.
 
-`dualopt reproduce --all` runs once (module fixture, into a temporary
-folder); every other test reads what it wrote. Where a thesis claim holds
-under the stated settings the test asserts the ordering; where it does not,
-the test pins the measured value and the report's explanation.
+`dualopt reproduce --all --no-sensitivity` runs once (module fixture, into a
+temporary folder); most tests read what it wrote. The sweep machinery is
+tested on small synthetic experiments and on two cheap figures. No test pins
+a thesis verdict: the verdicts are whatever the data say; what is tested is
+that they are computed, quoted, swept and reported as the issue asks, and the
+facts that follow from the text by construction (Fig. 3.7's two readings).
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from dualopt.cli import main
 from dualopt.experiments import ordered_ids
-from dualopt.experiments.base import HOLDS, FAILS, UNCHECKABLE, Check, Verdict, compare
+from dualopt.experiments.base import (
+    DEPENDS,
+    FAILS,
+    HOLDS,
+    UNCHECKABLE,
+    Check,
+    Experiment,
+    RunPool,
+    Verdict,
+    boundary_text,
+    compare,
+    fraction_check,
+    relative_margin,
+)
 from dualopt.registry import EXPERIMENTS, load_all
 
 load_all()
@@ -24,32 +42,36 @@ load_all()
 REQUIRED = ["fig3.3", "fig3.4", "fig3.5", "fig3.7", "fig3.8", "fig3.9", "fig3.10", "fig3.11", "fig3.12", "fig3.13",
             "fig4.1", "fig4.2", "fig5.1", "fig5.2", "fig6.1", "fig6.2", "fig6.3", "fig6.4", "fig6.5", "fig6.6",
             "fig7.2a", "fig7.2b", "fig7.3", "fig7.4", "fig7.5"]
+THESIS = Path(__file__).resolve().parents[1].parent / "shared" / "thesis.md"  # ../shared of the repository
+
+
+def _cli(args) -> tuple[int, str]:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(args)
+    return rc, buf.getvalue()
 
 
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("results")
-    import contextlib
-    import io
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        rc = main(["reproduce", "--all", "--out", str(out), "--no-progress"])
+    rc, stdout = _cli(["reproduce", "--all", "--out", str(out), "--no-progress", "--no-sensitivity"])
     assert rc == 0
-    return out, buf.getvalue()
+    return out, stdout
 
 
 def _load(out, exp_id):
     return json.loads((out / f"{exp_id}.json").read_text())
 
 
-def _check(doc, prefix):
-    hits = [c for c in doc["verdict"]["checks"] if c["name"].startswith(prefix)]
-    assert hits, f"no check starting with {prefix!r} in {doc['id']}"
-    return hits[0]
+def _norm(text: str) -> str:
+    """Letters and digits only (the thesis's LaTeX and the quotes' Greek letters spelled alike)."""
+    text = text.replace("\u03b1", "alpha").replace("\u03bb", "lambda").replace("\u03f5", "epsilon")
+    text = re.sub(r"\\(alpha|lambda|epsilon|hat|theta)", r" \1 ", text)
+    return re.sub(r"[^a-z0-9]", "", text.lower())
 
 
-# ------------------------------------------------------------------ registry
+# ------------------------------------------------------------------ registry and claims
 def test_every_figure_is_registered_in_thesis_order():
     ids = ordered_ids()
     for i in REQUIRED:
@@ -58,21 +80,235 @@ def test_every_figure_is_registered_in_thesis_order():
 
 
 @pytest.mark.parametrize("exp_id", REQUIRED)
-def test_experiment_metadata(exp_id):
+def test_experiment_metadata_and_assumptions(exp_id):
     e = EXPERIMENTS[exp_id]
-    assert e.caption.startswith("Fig.") and e.claim and e.section
+    assert e.caption.startswith("Fig.") and e.claim and e.section and e.location
     assert e.doc.startswith(f"Reproduces Fig. {exp_id[3:].rstrip('ab')}")
+    table = {a["name"]: a for a in e.assumption_table()}
     for k in e.params:
-        assert e.notes[k].startswith(("stated", "assumed")), (exp_id, k)
+        note = e.notes[k]
+        assert note.startswith(("stated", "assumed", "display")), (exp_id, k)
+        if note.startswith("assumed"):
+            _values, reason = e.ranges[k]
+            assert reason and table[k]["range"][0] == e.params[k] and not table[k]["stated"], (exp_id, k)
+        elif note.startswith("display"):
+            assert k not in table
+        else:
+            assert table[k]["stated"] and table[k]["range"] == [e.params[k]]
 
 
-def test_named_assumptions_of_the_issue():
-    assert "y_init" in EXPERIMENTS["fig3.5"].params and "stop_rule" in EXPERIMENTS["fig3.5"].params
-    assert EXPERIMENTS["fig6.5"].params["gain_change_k"] == 230 and "gain_factor" in EXPERIMENTS["fig6.5"].params
-    assert EXPERIMENTS["fig6.5"].params["K_values"]
-    assert EXPERIMENTS["fig6.3"].params["reference"] == "pulse"
-    assert EXPERIMENTS["fig7.2a"].params["reference"] == "square-wave"
-    assert EXPERIMENTS["fig7.2a"].notes["reference"].startswith("assumed")
+@pytest.mark.skipif(not THESIS.exists(), reason="the thesis text is not in this checkout")
+@pytest.mark.parametrize("exp_id", REQUIRED)
+def test_claims_are_quoted_verbatim(exp_id):
+    """Every part of a claim (parts joined by ' ... ') is a passage of the thesis."""
+    text = _norm(THESIS.read_text())
+    for part in EXPERIMENTS[exp_id].claim.split(" ... "):
+        assert _norm(part) in text, (exp_id, part)
+
+
+def test_every_thesis_check_names_a_phrase_of_its_quote(reproduced):
+    out, _ = reproduced
+    for i in REQUIRED:
+        doc = _load(out, i)
+        claim = _norm(doc["claim"])
+        for c in doc["verdict"]["checks"]:
+            if c["extension"]:
+                continue
+            assert c["phrase"], (i, c["name"])
+            for part in c["phrase"].split(" ... "):
+                assert _norm(part) in claim, (i, c["phrase"])
+
+
+# ------------------------------------------------------------------ verdict mechanics
+def test_verdict_folding_ignores_extension_checks():
+    assert Verdict.from_checks([Check("a", True), Check("b", True)]).status == HOLDS
+    assert Verdict.from_checks([Check("a", True), Check("b", False)]).status == FAILS
+    assert Verdict.from_checks([Check("a", True), Check("b", False, extension=True)]).status == HOLDS
+    assert Verdict.from_checks([Check("b", False, extension=True)]).status == UNCHECKABLE
+    assert Verdict.from_checks([Check("a", True), Check("b", None)]).status == UNCHECKABLE
+    assert Verdict.from_checks([]).status == UNCHECKABLE
+
+
+def test_margins():
+    assert relative_margin(1.0, "<", 2.0) == pytest.approx(0.5)
+    assert relative_margin(2.0, "<", 1.0) == pytest.approx(-0.5)
+    assert relative_margin(3.0, ">", 1.0) == pytest.approx(2 / 3)
+    assert relative_margin(0.0, "<=", 0.0) == 0.0
+    c = compare("x", 99.75, "<", 100.0)
+    assert c.holds and c.margin == pytest.approx(0.0025)
+    assert compare("x", float("nan"), "<", 1.0).holds is None
+    v = Verdict.from_checks([c, compare("y", 1.0, "<", 4.0), compare("z", 5.0, "<", 1.0, extension=True)])
+    assert v.smallest_margin() == pytest.approx(0.0025)  # the extension's -80% does not count
+    assert fraction_check("f", 3, 4).margin == pytest.approx(-0.25) and not fraction_check("f", 3, 4).holds
+    assert fraction_check("f", 4, 4).holds
+
+
+def _toy(ranges, judge, params):
+    notes = {k: "assumed: toy" for k in params}
+    return Experiment(id="fig0.1", caption="Fig. 0.1 toy", section="0", claim="x is small", params=params,
+                      notes=notes, ranges=ranges, compute=lambda p, runs: {}, judge=judge, plot=lambda o, p: None,
+                      location="nowhere")
+
+
+def test_sensitivity_boundary_flip_and_fragile():
+    exp = _toy({"x": ([1.0, 2.0, 3.0], "toy range")},
+               lambda p, runs, data: [compare("x < 2.5", p["x"], "<", 2.5, phrase="x is small")], {"x": 1.0})
+    o = exp.run()
+    assert o.verdict.status == HOLDS and o.verdict.smallest_margin() == pytest.approx(0.6)
+    o.sensitivity = exp.sensitivity(RunPool(), o)
+    final = o.final()
+    assert final["status"] == DEPENDS and final["fragile"] and final["flips"] == ["x"]
+    assert final["boundary"]["x"] == "holds for x <= 2, does not hold for x >= 3"
+    assert o.sensitivity["assumptions"]["x"]["status"] == [HOLDS, HOLDS, FAILS]
+
+
+def test_sensitivity_full_grid_for_few_assumptions_and_status_over_ranges():
+    calls = []
+
+    def judge(p, runs, data):
+        calls.append((p["a"], p["b"]))
+        return [compare("a + b < 100", p["a"] + p["b"], "<", 100.0, phrase="x is small")]
+
+    exp = _toy({"a": ([0, 1, 2], "r"), "b": ([0, 10], "r")}, judge, {"a": 0, "b": 0})
+    o = exp.run()
+    o.sensitivity = exp.sensitivity(RunPool(), o)
+    assert sorted(set(calls)) == [(a, b) for a in (0, 1, 2) for b in (0, 10)]  # one-at-a-time + the grid
+    assert o.final()["status"] == HOLDS and not o.final()["fragile"]
+    exp_fail = _toy({"a": ([0, 1], "r")}, lambda p, r, d: [compare("a > 5", p["a"], ">", 5, phrase="x")], {"a": 0})
+    o = exp_fail.run()
+    o.sensitivity = exp_fail.sensitivity(RunPool(), o)
+    assert o.final()["status"] == FAILS
+
+
+def test_boundary_text_for_readings():
+    assert boundary_text("r", ["a", "b"], [HOLDS, FAILS]) == "holds for r in {a}, does not hold for r in {b}"
+
+
+def test_assumption_without_range_is_refused():
+    with pytest.raises(ValueError, match="without a range"):
+        _toy({}, lambda p, r, d: [], {"x": 1.0})
+
+
+# ------------------------------------------------------------------ shared, batched runs
+def test_run_pool_batches_and_truncates_like_single_runs():
+    from dualopt.simulate import run_config
+
+    base = {"plant": "eq3.37", "estimator": "projection", "controller": "dual-projection", "alpha": 0.1, "lam": 1.0,
+            "theta0": [0.1] * 4, "reference": "square-wave", "noise_std": 0.0}
+    cfgs = [dict(base, y_init=[0.0, y1], u_init=[u1], steps=n) for y1, u1, n in ((0.0, 0.0, 80), (1.0, -1.0, 50))]
+    pool = RunPool()
+    got = pool.run_all(cfgs)
+    assert pool.simulated == 1  # one batch for both
+    for cfg, res in zip(cfgs, got):
+        ref = run_config(dict(cfg)).run(0)
+        assert res.series["y"].shape == ref.series["y"].shape
+        np.testing.assert_allclose(res.series["y"], ref.series["y"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(res.series["theta_hat"], ref.series["theta_hat"], rtol=0, atol=1e-12)
+    pool.run_all(cfgs)
+    assert pool.simulated == 1 and pool.requested == 4  # the second request is served from the pool
+
+
+def test_share_groups_put_figures_of_the_same_runs_together():
+    from dualopt.reproduce import share_groups
+
+    groups = share_groups(["fig6.5", "fig6.6", "fig5.1", "fig5.2", "fig4.1"])
+    as_sets = [set(g) for g in groups]
+    assert {"fig6.5", "fig6.6"} in as_sets and {"fig5.1", "fig5.2"} in as_sets and {"fig4.1"} in as_sets
+
+
+def test_u_first_imposes_the_stated_first_input():
+    from dualopt.errors import ConfigError
+    from dualopt.simulate import run_config
+
+    cfg = {"plant": "eq7.30", "controller": "one-step-ahead", "estimator": "error-free", "theta0": [1.0, 0.2],
+           "y_init": [0.5], "u_first": [0.5], "steps": 6}
+    r = run_config(dict(cfg)).run(0)
+    assert r.series["u"][0] == 0.5 and r.series["y"][0] == pytest.approx(0.7 * 0.5 + 0.5 * 0.5)
+    assert run_config(dict(cfg, u_first=None)).run(0).series["u"][0] != 0.5
+    with pytest.raises(ConfigError, match="u_first"):
+        run_config(dict(cfg, engine="compiled"))
+
+
+# ------------------------------------------------------------------ reproduce --all (defaults)
+def test_reproduce_all_writes_json_figure_report(reproduced):
+    out, stdout = reproduced
+    assert "figure" in stdout and "status" in stdout and "|---" not in stdout  # a short terminal summary
+    report = (out / "REPORT.md").read_text()
+    assert "| figure | status | at the defaults | smallest margin | fragile | flipped by |" in report
+    for i in REQUIRED:
+        doc = _load(out, i)
+        assert (out / doc["figure"]).exists()
+        v = doc["verdict"]
+        assert v["status"] in (HOLDS, FAILS, UNCHECKABLE)  # no sweep: the status at the defaults
+        folded = Verdict.from_checks([Check(c["name"], c["holds"], extension=c["extension"]) for c in v["checks"]])
+        assert folded.status == v["status"]
+        assert {"name", "default", "range", "stated", "note"} <= set(doc["assumptions"][0])
+        assert f"### {i}:" in report and doc["claim"][:40] in report
+
+
+def test_report_sentences_give_numbers_and_failures(reproduced):
+    out, _ = reproduced
+    report = (out / "REPORT.md").read_text()
+    assert "left=" not in report and ", op=" not in report  # no machine form (left=1.7, op=<, right=2)
+    for i in REQUIRED:
+        doc = _load(out, i)
+        for c in doc["verdict"]["checks"]:
+            if c["holds"] is False and not c["extension"]:
+                assert f"\u201c{c['phrase']}\u201d, by" in report or f"\u201c{c['phrase']}\u201d" in report
+
+
+def test_fig37_readings_by_construction(reproduced):
+    """Reading 'alpha u^2 in V_1': V_c(u_c) = 0 < V_1(u_c), so case a never occurs; reading (3.7): V_c grows
+    and V_1 = lambda/(M + u^2) decays, so 'unconditional V_c < V_1' never occurs."""
+    from dualopt.experiments.ch3 import UC_37
+
+    out, _ = reproduced
+    assert _load(out, "fig3.7")["data"]["n_case_a"] == 0
+    o = EXPERIMENTS["fig3.7"].run(v1_reading=UC_37, u_points=1001)
+    assert o.data["n_unconditional_vc_below"] == 0 and o.data["n_case_a"] > 0
+
+
+def test_fig72_imposes_h0_and_borrowed_claims_are_extensions(reproduced):
+    out, _ = reproduced
+    doc = _load(out, "fig7.2a")
+    run = next(iter(doc["runs"].values()))
+    assert run["series"]["u"][0] == 0.5 and run["series"]["y"][0] == pytest.approx(0.6)  # h(0) = [0.5, 0.5]
+    for i in ("fig3.9", "fig3.12"):  # the section 3.2 tracking claim is no longer theirs
+        checks = _load(out, i)["verdict"]["checks"]
+        assert all(c["extension"] for c in checks if "borrowed" in c["name"])
+    assert _load(out, "fig7.2b")["verdict"]["status"] == UNCHECKABLE  # the quote claims nothing on inputs
+
+
+def test_zoom_panel_when_one_curve_hides_the_others():
+    from dualopt.experiments.base import _zoom_limits
+
+    o = EXPERIMENTS["fig5.1"].run(steps=120)
+    lim = _zoom_limits(o, "y")
+    peak = max(float(np.max(np.abs(r.series["y"]))) for r in o.runs.values())
+    assert lim is not None and lim[1] < peak / 10
+
+
+# ------------------------------------------------------------------ reproduce: subsets, sweep, formats
+def test_reproduce_subset_merges_report_and_sweeps(tmp_path):
+    rc, stdout = _cli(["reproduce", "fig4.1", "--out", str(tmp_path), "--jobs", "1"])
+    assert rc == 0 and "fig4.1" in stdout
+    doc = _load(tmp_path, "fig4.1")
+    sens = doc["verdict"]["sensitivity"]
+    assert sens["n_points"] > 1 and set(sens["assumptions"]) == set(EXPERIMENTS["fig4.1"].assumed())
+    assert doc["verdict"]["status"] in (HOLDS, DEPENDS, FAILS)
+    rc, _ = _cli(["reproduce", "fig6.1", "--out", str(tmp_path), "--no-sensitivity", "--format", "svg",
+                  "--dpi", "50"])
+    assert rc == 0 and (tmp_path / "fig6.1.svg").exists()
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "### fig4.1:" in report and "### fig6.1:" in report  # merged, not overwritten
+    assert "](fig6.1.svg)" in report
+
+
+def test_reproduce_cli_errors(tmp_path, capsys):
+    assert main(["reproduce", "fig9.9", "--out", str(tmp_path)]) == 2
+    assert "fig9.9" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path)]) == 2
+    assert main(["reproduce", "fig4.1", "--out", str(tmp_path), "--dpi", "5"]) == 2
 
 
 def test_unknown_parameter_override_is_a_config_error():
@@ -92,162 +328,3 @@ def test_missing_controller_gives_not_checkable_at_run_time(tmp_path):
     assert o.verdict.status == UNCHECKABLE and o.verdict.reason == "controller no-such-law not available"
     j, p = write_outcome(o, tmp_path)
     assert j.exists() and p.exists()
-
-
-def test_verdict_folding():
-    assert Verdict.from_checks([Check("a", True), Check("b", True)]).status == HOLDS
-    assert Verdict.from_checks([Check("a", True), Check("b", False)]).status == FAILS
-    assert Verdict.from_checks([Check("a", True), Check("b", None)]).status == UNCHECKABLE
-    assert Verdict.from_checks([]).status == UNCHECKABLE
-    assert compare("x", 1.0, "<", 2.0).holds and not compare("x", 2.0, "<", 1.0).holds
-    assert compare("x", float("nan"), "<", 1.0).holds is None
-
-
-def test_smaller_horizon_override_runs():
-    o = EXPERIMENTS["fig3.8"].run(steps=60)
-    assert all(r.series["y"].size == 60 for r in o.runs.values())
-
-
-# ------------------------------------------------------------------ reproduce --all
-def test_reproduce_all_writes_json_png_report(reproduced):
-    out, stdout = reproduced
-    assert "| id | claim (section) | measured | verdict | assumptions |" in stdout
-    report = (out / "REPORT.md").read_text()
-    assert "| id | claim (section) | measured | verdict | assumptions |" in report
-    assert str(out) not in report  # relative paths only
-    for exp_id in ordered_ids():
-        doc = _load(out, exp_id)
-        png = out / f"{exp_id}.png"
-        assert png.stat().st_size > 1000 and png.read_bytes()[:4] == b"\x89PNG"
-        assert doc["verdict"]["status"] in (HOLDS, FAILS, UNCHECKABLE)
-        assert f"[{exp_id}]({exp_id}.png)" in report
-        if doc["verdict"]["status"] != UNCHECKABLE:
-            assert doc["verdict"]["checks"]
-            # verdict is the fold of the checks (computed from the data)
-            folded = Verdict.from_checks([Check(c["name"], c["holds"]) for c in doc["verdict"]["checks"]])
-            assert folded.status == doc["verdict"]["status"]
-        for label, run in doc["runs"].items():
-            assert run["series"]["y"] and run["config"]["controller"]
-
-
-def test_reproduce_all_nothing_left_uncheckable(reproduced):
-    out, _ = reproduced
-    statuses = {i: _load(out, i)["verdict"]["status"] for i in REQUIRED}
-    assert UNCHECKABLE not in statuses.values(), statuses
-
-
-def test_verdict_changes_with_the_data(reproduced, tmp_path):
-    """A verdict is recomputed from the runs: change a setting and the measured numbers change."""
-    out, _ = reproduced
-    base = _check(_load(out, "fig3.10"), "dual final")["measured"]["left"]
-    o = EXPERIMENTS["fig3.10"].run(steps=100)
-    assert o.verdict.checks[0].measured["left"] != pytest.approx(base)
-
-
-def test_reproduce_cli_errors(tmp_path, capsys):
-    assert main(["reproduce", "fig9.9", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "fig9.9" in err
-    assert main(["reproduce", "--out", str(tmp_path)]) == 2
-
-
-def test_reproduce_some_ids(tmp_path, capsys):
-    assert main(["reproduce", "fig4.1", "fig6.1", "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "fig4.1.json").exists() and (tmp_path / "REPORT.md").exists()
-    assert "fig6.1" in capsys.readouterr().out
-
-
-# ------------------------------------------------------------------ claims: chapter 3
-def test_fig33_fig34_online_tests_switch_and_regulate(reproduced):
-    out, _ = reproduced
-    for i in ("fig3.3", "fig3.4"):
-        doc = _load(out, i)
-        assert doc["verdict"]["status"] == HOLDS
-        assert _check(doc, "identification first")["measured"]["first_k_lambda_1"] > 1
-
-
-def test_fig35_accumulated_index_not_reproducible(reproduced):
-    """The thesis's 471.5 < 758.1 does not hold at the assumed state; the search finds nothing within 10%."""
-    out, _ = reproduced
-    doc = _load(out, "fig3.5")
-    assert doc["verdict"]["status"] == FAILS
-    idx = _check(doc, "accumulated index")["measured"]
-    assert idx["dual"] == pytest.approx(1205.04, rel=1e-3) and idx["str"] == pytest.approx(13.239, rel=1e-3)
-    assert _check(doc, "larger transient")["holds"] is True
-    search = doc["data"]["search"]
-    assert search["n_configs"] == 240
-    assert search["closest"]["distance"] > 0.1
-    assert search["closest"]["distance"] == min(r["distance"] for r in search["rows"])
-    assert "not reproducible from the text" in (out / "REPORT.md").read_text()
-
-
-def test_fig37_minmax_claims(reproduced):
-    out, _ = reproduced
-    doc = _load(out, "fig3.7")
-    assert _check(doc, "'using the minmax principle")["holds"] is True
-    m = _check(doc, "'the case of unconditional")["measured"]
-    assert m["unconditional_below"] > 0  # alpha > b1^2: V_c < V_1 everywhere
-    for b1, _, alpha, _, _ in m["examples_b1_eps_alpha_lam_M"]:
-        assert alpha > b1**2
-    assert _check(doc, "case a")["measured"]["case_a_samples"] == 0
-
-
-def test_fig38_to_fig313_claims(reproduced):
-    out, _ = reproduced
-    assert _load(out, "fig3.8")["verdict"]["status"] == HOLDS
-    # alpha = 0.01 and the modified law (3.35): the STR tracks better after the transient
-    for i in ("fig3.9", "fig3.12"):
-        c = _check(_load(out, i), "dual tracking SSE")
-        assert c["holds"] is False and c["measured"]["left"] > c["measured"]["right"]
-    assert _load(out, "fig3.10")["verdict"]["status"] == HOLDS
-    assert _load(out, "fig3.11")["verdict"]["status"] == HOLDS
-    doc = _load(out, "fig3.13")
-    assert doc["verdict"]["status"] == HOLDS
-    assert _check(doc, "LS final")["measured"]["left"] < 0.02
-
-
-# ------------------------------------------------------------------ chapters 4-7
-def test_root_loci_lemma1(reproduced):
-    out, _ = reproduced
-    for i in ("fig4.1", "fig4.2", "fig6.1", "fig6.2"):
-        doc = _load(out, i)
-        assert doc["verdict"]["status"] == HOLDS, i
-        d = doc["data"]
-        assert np.all(np.asarray(d["n_in_bracket"]) == 1)
-    assert _load(out, "fig4.1")["data"]["u_l"] == 0.0
-    assert _load(out, "fig4.2")["data"]["u_l"] == pytest.approx(np.sqrt(10.0 - 2.0))
-
-
-def test_fig51_fig52_comparison(reproduced):
-    out, _ = reproduced
-    assert _load(out, "fig5.1")["verdict"]["status"] == HOLDS
-    doc = _load(out, "fig5.2")
-    assert _check(doc, "mean |theta_hat - theta|: designed dual < Goodwin")["holds"] is True
-    # final estimates: Goodwin's and Padilla's end closer to theta than the designed dual's
-    c = _check(doc, "final |theta_hat - theta|: designed dual < Padilla")
-    assert c["holds"] is False and c["measured"]["left"] == pytest.approx(1.93e-3, rel=0.05)
-
-
-def test_chapter6_claims(reproduced):
-    out, _ = reproduced
-    assert _load(out, "fig6.4")["verdict"]["status"] == HOLDS
-    assert _load(out, "fig6.6")["verdict"]["status"] == HOLDS
-    c = _check(_load(out, "fig6.5"), "very large K")
-    assert c["holds"] is False  # K = 100: the transient is not larger than the conventional one
-
-
-def test_chapter7_claims(reproduced):
-    out, _ = reproduced
-    for i in ("fig7.2b", "fig7.3", "fig7.4", "fig7.5"):
-        assert _load(out, i)["verdict"]["status"] == HOLDS, i
-    doc = _load(out, "fig7.2a")
-    assert _check(doc, "'error-free': almost perfect")["holds"] is True
-    assert _check(doc, "'error-free': again after the change")["holds"] is True
-    assert _check(doc, "tracking SSE")["holds"] is False  # projection also tracks (7.30) closely
-
-
-def test_report_lists_assumptions(reproduced):
-    out, _ = reproduced
-    report = (out / "REPORT.md").read_text()
-    assert re.search(r"`gain_factor` \| 2\.0 \| assumed", report)
-    assert "`y_init`" in report and "`stop_rule`" in report

@@ -11,7 +11,15 @@ the thesis's figures only, ``--extensions`` the extensions
 """
 
 from dualopt.experiments import ch3, ch4, ch5, ch6, ch7, extensions  # noqa: F401  (register the experiments)
-from dualopt.experiments.base import Check, Experiment, Outcome, Verdict, write_outcome, write_report  # noqa: F401
+from dualopt.experiments.base import (  # noqa: F401
+    Check,
+    Experiment,
+    Outcome,
+    RunPool,
+    Verdict,
+    write_outcome,
+    write_report,
+)
 
 
 def ordered_ids(thesis_only: bool = True) -> list[str]:
@@ -21,13 +29,8 @@ def ordered_ids(thesis_only: bool = True) -> list[str]:
     set of ``dualopt reproduce --all``; other registered entries (e.g.
     research extensions) are listed after them when it is False.
     """
-    import re
-
+    from dualopt.experiments.base import _order_key as key
     from dualopt.registry import EXPERIMENTS
-
-    def key(name):
-        m = re.match(r"fig(\d+)\.(\d+)([a-z]*)$", name)
-        return (int(m.group(1)), int(m.group(2)), m.group(3)) if m else (99, 0, name)
 
     ids = sorted(EXPERIMENTS, key=key)
     return [i for i in ids if key(i)[0] != 99] if thesis_only else ids

@@ -1,29 +1,47 @@
-"""The experiment type, verdict helpers and report writing.
+"""The experiment type, verdicts with margins, assumption sweeps and the report.
 
 An :class:`Experiment` is one thesis figure or table: its caption, the
-thesis's claim about it (one sentence, with the section), the full
-configuration, and every quantity the text leaves open as a *named*
-parameter (``params``), each with a note saying whether the thesis states it
-or what was assumed (``notes``). :meth:`Experiment.run` simulates (or, for
-the analytic figures of chapters 3, 4 and 6, computes) it and judges the
-claim **from the data**: a list of :class:`Check` objects whose outcome is
-computed from the measured numbers, folded into a :class:`Verdict`:
+thesis's claim about it **quoted verbatim** (``claim``) with the section and
+the sentence's location (``section``, ``location``), the full configuration
+and every quantity the text leaves open as a *named* parameter (``params``).
+Each parameter has a note (``notes``): ``"stated: ..."`` (with the sentence
+that states it), ``"assumed: ..."`` (the text does not give it) or
+``"display: ..."`` (drawing only, never part of a verdict). Every assumed
+parameter of a thesis figure has a plausible range or set of readings with
+the reason for it (``ranges``).
+
+:meth:`Experiment.run` simulates (or, for the analytic figures of chapters 3,
+4 and 6, computes) it and judges the claim **from the data**: a list of
+:class:`Check` objects, each naming the phrase of the quote it measures and
+reporting its relative margin. Checks of comparisons the quote does not make
+are *extension checks*: reported separately, never part of the verdict.
+:meth:`Experiment.sensitivity` reruns the judgement at every value of every
+assumption's range (one at a time, and the full grid when there are at most
+three assumptions; simulations go through :class:`RunPool`, which runs
+configurations that differ only in initial values as one batch and shares
+identical runs between figures). The final status is
 
 ``holds``
-    every check holds;
+    the thesis checks hold at every value of every range;
+``depends on assumptions``
+    they hold for some values and not for others (the report gives the
+    boundary);
 ``does not hold``
-    at least one check fails (the measured numbers say by how much);
+    they fail at every value;
 ``not checkable``
-    a required controller or estimator is not registered (yet), or the
-    claim cannot be measured; the reason says which.
+    a required controller or estimator is not registered, or the claim
+    cannot be measured; the reason says which.
 
-:func:`write_outcome` writes ``ID.json`` (series of every run, config,
-metrics, verdict) and ``ID.png``; :func:`write_report` writes
-``REPORT.md`` with relative links only.
+A verdict is ``fragile`` when a thesis check's margin at the defaults is
+below 5% or a single in-range change flips it. :func:`write_outcome` writes
+``ID.json`` (series of every run, config, metrics, verdict, sensitivity,
+assumptions) and the figure; :func:`write_report` writes ``REPORT.md`` from
+every ``ID.json`` in the folder (so a subset run merges into the report).
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from dataclasses import dataclass, field
@@ -36,8 +54,12 @@ from dualopt.errors import ConfigError
 from dualopt.result import SimulationResult, _jsonable
 
 HOLDS = "holds"
+DEPENDS = "depends on assumptions"
 FAILS = "does not hold"
 UNCHECKABLE = "not checkable"
+STATUSES = (HOLDS, DEPENDS, FAILS, UNCHECKABLE)
+#: a thesis check whose relative margin is below this makes the verdict fragile
+FRAGILE_MARGIN = 0.05
 
 
 # ------------------------------------------------------------------ verdicts
@@ -48,27 +70,39 @@ class Check:
     Parameters
     ----------
     name : str
-        Short description of what is compared (e.g. ``"dual < STR"``).
+        What is measured and compared (e.g. ``"tracking SSE for k >= 51: dual < STR"``).
     holds : bool or None
         Outcome computed from the data; ``None`` = could not be measured.
     measured : dict
         The numbers the outcome was computed from.
     detail : str
         Optional explanation (e.g. why a check cannot be measured).
+    phrase : str
+        The words of the experiment's quoted claim this check measures
+        (empty for an extension check that no phrase makes).
+    extension : bool
+        True for a comparison the quote does not make: reported, never part of the verdict.
+    margin : float or None
+        Relative margin, positive when the check holds: for ``a < b``,
+        ``(b - a) / max(|a|, |b|)``; ``None`` for a yes/no check without a scale.
     """
 
     name: str
     holds: bool | None
     measured: dict = field(default_factory=dict)
     detail: str = ""
+    phrase: str = ""
+    extension: bool = False
+    margin: float | None = None
 
     def to_dict(self) -> dict:
-        return _jsonable({"name": self.name, "holds": self.holds, "measured": self.measured, "detail": self.detail})
+        return _jsonable({"name": self.name, "holds": self.holds, "measured": self.measured, "detail": self.detail,
+                          "phrase": self.phrase, "extension": self.extension, "margin": self.margin})
 
 
 @dataclass
 class Verdict:
-    """The verdict on a claim: ``status`` in {holds, does not hold, not checkable}."""
+    """The verdict at one setting: ``status`` in {holds, does not hold, not checkable}, from the thesis checks."""
 
     status: str
     reason: str
@@ -76,30 +110,68 @@ class Verdict:
 
     @classmethod
     def from_checks(cls, checks: list[Check]) -> "Verdict":
-        """Fold checks: any failure -> does not hold; all hold -> holds; else not checkable."""
-        if not checks:
-            return cls(UNCHECKABLE, "no measurable check", [])
-        failed = [c for c in checks if c.holds is False]
-        unknown = [c for c in checks if c.holds is None]
+        """Fold the thesis (non-extension) checks: any failure -> does not hold; all hold -> holds."""
+        thesis = [c for c in checks if not c.extension]
+        if not thesis:
+            return cls(UNCHECKABLE, "no measurable check of the quoted claim", list(checks))
+        failed = [c for c in thesis if c.holds is False]
+        unknown = [c for c in thesis if c.holds is None]
         if failed:
             return cls(FAILS, "; ".join(f"fails: {c.name}" + (f" ({c.detail})" if c.detail else "")
-                                        for c in failed), checks)
+                                        for c in failed), list(checks))
         if unknown:
             return cls(UNCHECKABLE, "; ".join(f"not measurable: {c.name}" + (f" ({c.detail})" if c.detail else "")
-                                              for c in unknown), checks)
-        return cls(HOLDS, "all checks hold: " + "; ".join(c.name for c in checks), checks)
+                                              for c in unknown), list(checks))
+        return cls(HOLDS, "all checks hold: " + "; ".join(c.name for c in thesis), list(checks))
+
+    def smallest_margin(self) -> float | None:
+        """The smallest signed margin of the thesis checks: negative = the worst failure (None when none has one)."""
+        vals = [c.margin for c in self.checks if not c.extension and c.margin is not None and np.isfinite(c.margin)]
+        return min(vals) if vals else None
 
     def to_dict(self) -> dict:
-        return {"status": self.status, "reason": self.reason, "checks": [c.to_dict() for c in self.checks]}
+        return {"status": self.status, "reason": self.reason, "smallest_margin": self.smallest_margin(),
+                "checks": [c.to_dict() for c in self.checks]}
 
 
-def compare(name: str, left: float, op: str, right: float, **extra) -> Check:
-    """A check ``left op right`` (op in ``<, <=, >, >=``) on measured numbers."""
-    ops = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+_OPS = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}
+
+
+def relative_margin(left: float, op: str, right: float) -> float:
+    """Signed relative margin of ``left op right``: > 0 (or 0 for a tie under <=, >=) when it holds.
+
+    ``(right - left) / max(|left|, |right|)`` for ``<``/``<=``, the negative
+    for ``>``/``>=``; 0 when both are 0.
+    """
+    scale = max(abs(left), abs(right))
+    if scale == 0 or not np.isfinite(scale):
+        if np.isinf(left) or np.isinf(right):
+            gap = (right - left) if op in ("<", "<=") else (left - right)
+            return float(np.sign(gap)) if np.isfinite(gap) or np.isinf(gap) else float("nan")
+        return 0.0
+    gap = (right - left) if op in ("<", "<=") else (left - right)
+    return float(gap / scale)
+
+
+def compare(name: str, left: float, op: str, right: float, *, phrase: str = "", extension: bool = False,
+            **extra) -> Check:
+    """A check ``left op right`` (op in ``<, <=, >, >=``) on measured numbers, with its relative margin."""
     left, right = float(left), float(right)
-    if not (np.isfinite(left) and np.isfinite(right)):
-        return Check(name, None, {"left": left, "right": right, **extra}, "non-finite value")
-    return Check(name, bool(ops[op](left, right)), {"left": left, "op": op, "right": right, **extra})
+    if np.isnan(left) or np.isnan(right):
+        return Check(name, None, {"left": left, "op": op, "right": right, **extra}, "not a number",
+                     phrase, extension)
+    holds = bool(_OPS[op](left, right))
+    return Check(name, holds, {"left": left, "op": op, "right": right, **extra}, "", phrase, extension,
+                 relative_margin(left, op, right))
+
+
+def fraction_check(name: str, n_ok: int, n_total: int, *, phrase: str = "", extension: bool = False,
+                   detail: str = "", **extra) -> Check:
+    """A check "every one of ``n_total`` cases satisfies it": margin = -(share of cases that do not)."""
+    holds = n_total > 0 and n_ok == n_total
+    margin = None if (n_total == 0 or holds) else -(n_total - n_ok) / n_total  # counts: no scale when all hold
+    return Check(name, bool(holds) if n_total else None, {"cases": n_total, "satisfied": n_ok, **extra}, detail,
+                 phrase, extension, margin)
 
 
 # ------------------------------------------------------------------ helpers on results
@@ -138,10 +210,98 @@ def param_error_at(res: SimulationResult, k: int) -> float:
     return float(param_error(res)[idx[0]]) if idx.size else float("nan")
 
 
+def first_k_below(values: np.ndarray, k: np.ndarray, level: float, k_from: int = 1) -> float:
+    """First k >= k_from with values[k] < level and staying below up to the end of the window (nan if never)."""
+    sel = k >= k_from
+    v, kk = values[sel], k[sel]
+    above = np.flatnonzero(~(v < level))
+    if above.size == 0:
+        return float(kk[0]) if kk.size else float("nan")
+    last = above[-1]
+    return float(kk[last + 1]) if last + 1 < kk.size else float("nan")
+
+
+# ------------------------------------------------------------------ runs, shared and batched
+#: configuration fields that the batch axis of :func:`dualopt.simulate.simulate` carries per run
+BATCH_FIELDS = ("y_init", "u_init", "theta0")
+
+
+def _key(cfg: dict) -> str:
+    return json.dumps(_jsonable(cfg), sort_keys=True)
+
+
+def truncate(res: SimulationResult, steps: int) -> SimulationResult:
+    """The first ``steps`` steps of a run (the loop is causal: a shorter horizon is a prefix)."""
+    n = int(steps)
+    if res.series["y"].shape[0] <= n:
+        return res
+    series = {k: v[:n] for k, v in res.series.items()}
+    events = [e for e in res.events if e.k <= n]
+    return SimulationResult(config=dict(res.config, steps=n), series=series, events=events, stopped=False)
+
+
+class RunPool:
+    """Closed-loop runs computed once and shared (between figures, and over an assumption sweep).
+
+    :meth:`run_all` takes configurations (``dualopt simulate`` dicts), runs
+    only those not done yet, and groups them: configurations that differ only
+    in the initial values ``y_init``, ``u_init``, ``theta0`` (the batch axis)
+    and in ``steps`` run as one batch of the longest horizon, each then cut to
+    its own horizon. Noisy configurations run one by one (a batch shares the
+    random stream). ``simulated`` counts the batches actually run.
+    """
+
+    def __init__(self):
+        self._done: dict[str, SimulationResult] = {}
+        self.simulated = 0
+        self.requested = 0
+
+    def run(self, cfg: dict) -> SimulationResult:
+        return self.run_all([cfg])[0]
+
+    def run_all(self, cfgs: list[dict]) -> list[SimulationResult]:
+        from dualopt.simulate import run_config
+
+        keys = [_key(c) for c in cfgs]
+        self.requested += len(cfgs)
+        groups: dict[str, list[dict]] = {}
+        for key, cfg in zip(keys, cfgs):
+            if key in self._done:
+                continue
+            self._done[key] = None  # placeholder: each new key runs once
+            batchable = not cfg.get("noise_std") and all(f in cfg for f in BATCH_FIELDS)
+            rest = {k: v for k, v in cfg.items() if k not in BATCH_FIELDS + ("steps",)}
+            gkey = _key(rest) if batchable else "single:" + key
+            groups.setdefault(gkey, []).append(cfg)
+        for members in groups.values():
+            self.simulated += 1
+            if len(members) == 1:
+                only = members[0]
+                self._done[_key(only)] = run_config(dict(only)).run(0)
+                continue
+            steps = max(int(c.get("steps", 400)) for c in members)
+            rows = {}
+            for c in members:
+                rows.setdefault(_key({f: c[f] for f in BATCH_FIELDS}), c)
+            order = list(rows)
+            batch_cfg = dict(members[0], steps=steps, runs=len(order))
+            for f in BATCH_FIELDS:
+                vals = [np.atleast_1d(np.asarray(rows[r][f], float)) for r in order]
+                width = max(v.size for v in vals)
+                batch_cfg[f] = [np.pad(v, (0, width - v.size)).tolist() for v in vals]
+            batch = run_config(batch_cfg)
+            for c in members:
+                res = batch.run(order.index(_key({f: c[f] for f in BATCH_FIELDS})))
+                resolved = dict(res.config.get("resolved", {}), theta0=np.asarray(c["theta0"], float).tolist())
+                res.config = dict(res.config, **c, runs=1, resolved=resolved)
+                self._done[_key(c)] = truncate(res, int(c.get("steps", 400)))
+        return [self._done[k] for k in keys]
+
+
 # ------------------------------------------------------------------ the experiment type
 @dataclass
 class Outcome:
-    """What :meth:`Experiment.run` returns: runs, extra data, verdict."""
+    """What :meth:`Experiment.run` returns: runs, extra data, verdict (and, after a sweep, its sensitivity)."""
 
     experiment: "Experiment"
     params: dict
@@ -150,6 +310,7 @@ class Outcome:
     data: dict
     verdict: Verdict
     elapsed_s: float
+    sensitivity: dict | None = None
 
     @property
     def id(self) -> str:
@@ -159,20 +320,37 @@ class Outcome:
         """All measured numbers of all checks, flattened ``check name -> measured``."""
         return {c.name: c.measured for c in self.verdict.checks}
 
+    def final(self) -> dict:
+        """The final verdict: status over the assumption ranges, fragility, smallest margin."""
+        sens = self.sensitivity
+        base = self.verdict
+        out = {"status": base.status, "status_at_defaults": base.status, "reason": base.reason,
+               "smallest_margin": base.smallest_margin(), "swept": sens is not None}
+        if sens is not None:
+            out["status"] = sens["status"]
+            out["boundary"] = sens["boundary"]
+            out["flips"] = sens["flips"]
+        m = out["smallest_margin"]
+        out["fragile"] = bool((m is not None and abs(m) < FRAGILE_MARGIN) or (sens is not None and sens["flips"]))
+        return out
+
     def to_dict(self) -> dict:
         exp = self.experiment
+        verdict = dict(self.verdict.to_dict(), **self.final(), sensitivity=self.sensitivity)
+        verdict["status"] = self.final()["status"]
         return _jsonable({
             "id": exp.id,
             "caption": exp.caption,
             "section": exp.section,
+            "location": exp.location,
             "claim": exp.claim,
             "params": self.params,
-            "assumptions": exp.assumption_lines(self.params),
+            "assumptions": exp.assumption_table(),
             "config": self.run_configs,
             "runs": {label: res.to_dict() for label, res in self.runs.items()},
             "metrics": {label: res.metrics for label, res in self.runs.items()},
             "data": self.data,
-            "verdict": self.verdict.to_dict(),
+            "verdict": verdict,
             "elapsed_s": self.elapsed_s,
         })
 
@@ -186,26 +364,32 @@ class Experiment:
     id : str
         ``"fig3.8"`` etc.
     caption : str
-        The figure caption (from the list of figures / the figure).
+        The figure caption (from the figure).
     section : str
         Section of the thesis the claim comes from.
     claim : str
-        The thesis's claim about the figure, one sentence (quoted or closely
-        paraphrased).
+        The thesis's words about the figure, quoted verbatim (several
+        sentences joined by " ... " where they are apart).
     params : dict
-        Every setting of the experiment, by name: the ones the thesis states
-        and the ones it leaves open (initial states, horizon, y* at k = 0,
-        stop rules, noise, ...). Overridable in :meth:`run`.
+        Every setting of the experiment, by name. Overridable in :meth:`run`.
     notes : dict
-        ``param name -> "stated: ..." | "assumed: ..."``: where each value comes from.
-    build : callable, optional
-        ``build(params) -> {label: RunConfig dict}`` for closed-loop experiments.
-    compute : callable, optional
-        ``compute(params, runs) -> data dict`` (analysis figures, searches).
+        ``param name -> "stated: ..." | "assumed: ..." | "display: ..."``.
     judge : callable
         ``judge(params, runs, data) -> list[Check]``.
     plot : callable
         ``plot(outcome, path)``.
+    build : callable, optional
+        ``build(params) -> {label: RunConfig dict}`` for closed-loop experiments.
+    compute : callable, optional
+        ``compute(params, runs) -> data dict`` (analysis figures; runs at every sweep point).
+    explore : callable, optional
+        ``explore(params, runs) -> data dict`` merged into the data at the defaults only
+        (searches and tables the report shows; never part of a sweep).
+    location : str
+        Where the quoted sentences stand (e.g. "section 3.5, conclusion d), p. 66").
+    ranges : dict
+        ``assumed param -> (values, reason)``: the plausible values or readings
+        of every assumed parameter and why that range.
     requires : dict
         ``{"controllers": [...], "estimators": [...]}`` names that must be registered.
     styles : dict
@@ -222,6 +406,9 @@ class Experiment:
     plot: Callable
     build: Callable | None = None
     compute: Callable | None = None
+    explore: Callable | None = None
+    location: str = ""
+    ranges: dict = field(default_factory=dict)
     requires: dict = field(default_factory=dict)
     styles: dict = field(default_factory=dict)
     chapter: int = 0
@@ -231,6 +418,46 @@ class Experiment:
         missing_notes = [k for k in self.params if k not in self.notes]
         if missing_notes:
             raise ValueError(f"{self.id}: params without a note: {missing_notes}")
+        bad = [k for k in self.params if not self.notes[k].startswith(("stated", "assumed", "display"))]
+        if bad:
+            raise ValueError(f"{self.id}: notes must start with stated/assumed/display: {bad}")
+        stray = [k for k in self.ranges if k not in self.params or not self.notes[k].startswith("assumed")]
+        if stray:
+            raise ValueError(f"{self.id}: ranges for names that are not assumed params: {stray}")
+        if self.id.startswith("fig"):
+            unswept = [k for k in self.assumed() if k not in self.ranges]
+            if unswept:
+                raise ValueError(f"{self.id}: assumed params without a range and its reason: {unswept}")
+
+    # ---------------------------------------------------------------- parameters
+    def assumed(self) -> list[str]:
+        """Names of the parameters the thesis does not state."""
+        return [k for k in self.params if self.notes[k].startswith("assumed")]
+
+    def range_of(self, name: str) -> list:
+        """The values of an assumption's range, the default first."""
+        values = list(self.ranges.get(name, ([self.params[name]], ""))[0])
+        default = self.params[name]
+        rest = [v for v in values if _key(v) != _key(default)]
+        return [default] + rest
+
+    def assumption_table(self) -> list[dict]:
+        """Every parameter as ``{name, default, range, stated, note, reason}`` (display-only ones left out)."""
+        out = []
+        for k, v in self.params.items():
+            note = self.notes[k]
+            if note.startswith("display"):
+                continue
+            stated = note.startswith("stated")
+            out.append({"name": k, "default": v, "range": [v] if stated else self.range_of(k), "stated": stated,
+                        "note": note, "reason": "" if stated else self.ranges.get(k, (None, "not swept"))[1]})
+        return out
+
+    def assumption_lines(self, params: dict | None = None) -> list[str]:
+        """``name = value (note)`` for every parameter whose note says it is assumed."""
+        params = self.params if params is None else params
+        return [f"{k} = {_short(params[k])} ({self.notes[k]})" for k in params
+                if self.notes[k].startswith("assumed")]
 
     def resolve(self, overrides: dict | None = None) -> dict:
         """Parameters with ``overrides`` applied; unknown names raise ConfigError."""
@@ -253,17 +480,15 @@ class Experiment:
                     out.append(f"{kind} {name}")
         return out
 
-    def assumption_lines(self, params: dict | None = None) -> list[str]:
-        """``name = value (note)`` for every parameter whose note says it is assumed."""
-        params = self.params if params is None else params
-        return [f"{k} = {_short(params[k])} ({self.notes[k]})" for k in params
-                if self.notes[k].startswith("assumed")]
+    # ---------------------------------------------------------------- running
+    def run(self, pool: RunPool | None = None, explore: bool = True, **overrides) -> Outcome:
+        """Simulate / compute the experiment and judge its claim from the data.
 
-    def run(self, **overrides) -> Outcome:
-        """Simulate / compute the experiment and judge its claim from the data."""
-        from dualopt.simulate import run_config
-
+        ``pool`` shares runs (a fresh one when None); ``explore`` adds the
+        default-only data (searches) of :attr:`explore`.
+        """
         t0 = time.perf_counter()
+        pool = pool if pool is not None else RunPool()
         params = self.resolve(overrides)
         missing = self.missing()
         runs: dict[str, SimulationResult] = {}
@@ -274,12 +499,95 @@ class Experiment:
             return Outcome(self, params, runs, configs, data, verdict, time.perf_counter() - t0)
         if self.build is not None:
             configs = self.build(params)
-            for label, cfg in configs.items():
-                runs[label] = run_config(dict(cfg)).run(0)
+            runs = dict(zip(configs, pool.run_all(list(configs.values()))))
         if self.compute is not None:
             data = self.compute(params, runs)
+        if explore and self.explore is not None:
+            data = dict(data, **self.explore(params, runs))
         verdict = Verdict.from_checks(self.judge(params, runs, data))
         return Outcome(self, params, runs, configs, data, verdict, time.perf_counter() - t0)
+
+    def sweep_points(self) -> list[dict]:
+        """The settings of the sweep: one assumption at a time, then the full grid (<= 3 swept assumptions)."""
+        swept = [k for k in self.assumed() if len(self.range_of(k)) > 1]
+        points = [{k: v} for k in swept for v in self.range_of(k)[1:]]
+        if 2 <= len(swept) <= 3:
+            for combo in itertools.product(*(self.range_of(k) for k in swept)):
+                changed = {k: v for k, v in zip(swept, combo) if _key(v) != _key(self.params[k])}
+                if len(changed) >= 2:
+                    points.append(changed)
+        return points
+
+    def sensitivity(self, pool: RunPool, default: Outcome) -> dict:
+        """Status and smallest margin at every sweep point; the status over the whole ranges.
+
+        Returns
+        -------
+        dict with ``status``, ``points`` (every setting: values, status,
+        smallest margin), ``assumptions`` (per swept assumption: values and
+        the status at each, one at a time), ``boundary`` (text per assumption
+        whose status changes) and ``flips`` (assumptions a single in-range
+        change of which changes the default status).
+        """
+        t0 = time.perf_counter()
+        points = self.sweep_points()
+        if self.build is not None:  # every configuration of the sweep in one batched pass
+            cfgs = [c for pt in points for c in self.build(self.resolve(pt)).values()]
+            pool.run_all(cfgs)
+        rows = []
+        for pt in points:
+            o = self.run(pool, explore=False, **pt)
+            rows.append({"values": pt, "status": o.verdict.status, "smallest_margin": o.verdict.smallest_margin(),
+                         "failed": [c.name for c in o.verdict.checks if not c.extension and c.holds is False]})
+        base = default.verdict.status
+        per, boundary, flips = {}, {}, []
+        for k in self.assumed():
+            values = self.range_of(k)
+            at = [base] + [r["status"] for r in rows if list(r["values"]) == [k]]
+            if len(values) == 1:
+                at = [base]
+            per[k] = {"values": values, "status": at, "reason": self.ranges.get(k, (None, ""))[1]}
+            if len(set(at)) > 1:
+                boundary[k] = boundary_text(k, values, at)
+                flips.append(k)
+        statuses = {base} | {r["status"] for r in rows}
+        if base == UNCHECKABLE:
+            status = UNCHECKABLE
+        elif statuses <= {HOLDS}:
+            status = HOLDS
+        elif statuses <= {FAILS}:
+            status = FAILS
+        elif HOLDS in statuses:
+            status = DEPENDS
+        else:
+            status = FAILS if FAILS in statuses else UNCHECKABLE
+        if status == DEPENDS and not boundary:  # only a combination of changes flips it
+            grid = [r for r in rows if len(r["values"]) > 1 and r["status"] != base]
+            boundary["(combination)"] = "; ".join(
+                f"{r['status']} at " + ", ".join(f"{k}={_short(v)}" for k, v in r["values"].items())
+                for r in grid[:3])
+        return {"status": status, "points": rows, "assumptions": per, "boundary": boundary, "flips": flips,
+                "n_points": len(rows) + 1, "elapsed_s": time.perf_counter() - t0}
+
+
+def boundary_text(name: str, values: list, statuses: list[str]) -> str:
+    """E.g. ``"holds for K >= 150, does not hold for K <= 100"`` (numbers) or the value sets (readings)."""
+    by: dict[str, list] = {}
+    for v, s in zip(values, statuses):
+        by.setdefault(s, []).append(v)
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+    parts = []
+    for s, vs in by.items():
+        if numeric and len(by) == 2:
+            others = [v for v in values if v not in vs]
+            if min(vs) > max(others):
+                parts.append(f"{s} for {name} >= {min(vs):g}")
+                continue
+            if max(vs) < min(others):
+                parts.append(f"{s} for {name} <= {max(vs):g}")
+                continue
+        parts.append(f"{s} for {name} in {{{', '.join(_short(v) for v in vs)}}}")
+    return ", ".join(parts)
 
 
 def _short(value) -> str:
@@ -300,7 +608,9 @@ def pyplot():
 
 PANEL_LABELS = {
     "output": "output y(k)",
+    "output-zoom": "output y(k), zoomed",
     "input": "input u(k-1)",
+    "input-zoom": "input u(k-1), zoomed",
     "params": "parameter estimates",
     "error": "|theta_hat(k) - theta(k)|",
     "lam": "lambda(k-1)",
@@ -308,8 +618,26 @@ PANEL_LABELS = {
 }
 
 
+def _zoom_limits(outcome: Outcome, name: str) -> tuple[float, float] | None:
+    """y-limits that show every run but the one whose scale hides the others (None if none does)."""
+    peaks = {label: float(np.max(np.abs(r.series[name]))) if r.series[name].size else 0.0
+             for label, r in outcome.runs.items()}
+    if len(peaks) < 2:
+        return None
+    ranked = sorted(peaks.values())
+    if ranked[-1] <= 10 * max(ranked[-2], 1e-12):
+        return None
+    lim = 1.15 * max(ranked[-2], float(np.max(np.abs(next(iter(outcome.runs.values())).series["y_ref"])))
+                     if name == "y" else ranked[-2])
+    return -lim, lim
+
+
 def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"), params_of=None):
     """Figure of the runs of a closed-loop experiment.
+
+    A zoomed second panel follows ``output`` / ``input`` when one run's
+    scale is more than 10 times the others' (it would flatten the curves the
+    figure compares). Styles: :func:`dualopt.experiments.figstyle.run_styles`.
 
     Parameters
     ----------
@@ -319,62 +647,69 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
     params_of : list of str, optional
         Labels whose parameter estimates are drawn (default: all runs).
     """
+    from dualopt.experiments import figstyle
+
     plt = pyplot()
     exp = outcome.experiment
-    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.4 * len(panels) + 0.6), sharex=True, squeeze=False)
+    full = []
+    for panel in panels:
+        full.append(panel)
+        if panel in ("output", "input") and _zoom_limits(outcome, "y" if panel == "output" else "u"):
+            full.append(panel + "-zoom")
+    fig, axes = plt.subplots(len(full), 1, figsize=(9, 2.3 * len(full) + 0.8), sharex=True, squeeze=False)
     axes = axes[:, 0]
     labels = list(outcome.runs)
-    for ax, panel in zip(axes, panels):
-        ref_done = False
+    styles = figstyle.run_styles(outcome.run_configs)
+    for ax, panel in zip(axes, full):
+        base = panel.replace("-zoom", "")
         for idx, label in enumerate(labels):
             s = outcome.runs[label].series
-            ls = exp.styles.get(label, ["-", ":", "-.", "--"][idx % 4])
-            col = f"C{idx}"
-            if panel == "output":
-                if not ref_done:
-                    ax.plot(s["k"], s["y_ref"], color="0.65", lw=0.8, label="y*(k)")
-                    ref_done = True
-                ax.plot(s["k"], s["y"], ls, color=col, lw=1.1, label=label)
-            elif panel == "input":
-                ax.plot(s["k"], s["u"], ls, color=col, lw=1.0, label=label)
+            col, ls = styles.get(label, (f"C{idx}", "-"))
+            ls = exp.styles.get(label, ls) if label not in styles else ls
+            if base == "output":
+                if idx == 0:
+                    ax.plot(s["k"], s["y_ref"], color=figstyle.REFERENCE_STYLE[0], lw=0.8, label="y*(k)")
+                ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=label)
+            elif base == "input":
+                ax.plot(s["k"], s["u"], ls=ls, color=col, lw=1.0, label=label)
             elif panel == "error":
-                ax.semilogy(s["k"], np.maximum(param_error(outcome.runs[label]), 1e-16), ls, color=col, lw=1.0,
+                ax.semilogy(s["k"], np.maximum(param_error(outcome.runs[label]), 1e-16), ls=ls, color=col, lw=1.0,
                             label=label)
             elif panel == "lam" and "lam" in s:
-                ax.plot(s["k"], s["lam"], ls, color=col, lw=1.0, label=label)
+                ax.plot(s["k"], s["lam"], ls=ls, color=col, lw=1.0, label=label)
             elif panel == "model":
-                ax.plot(s["k"], s["y"], ls, color=col, lw=1.1, label=f"{label}: plant y_p")
+                ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=f"{label}: plant y_p")
                 if "y_m" in s:
-                    ax.plot(s["k"], s["y_m"], "--", color=f"C{idx + 3}", lw=0.9, label=f"{label}: model y_m")
+                    ax.plot(s["k"], s["y_m"], ls="--", color="0.35", lw=0.9, label=f"{label}: model y_m")
             elif panel == "params" and (params_of is None or label in params_of):
                 th, tt = s["theta_hat"], s["theta_true"]
                 names = _param_names(outcome.runs[label], th.shape[1])
                 for i in range(th.shape[1]):
-                    ax.plot(s["k"], th[:, i], ls, color=f"C{(i + idx * th.shape[1]) % 10}", lw=1.0,
+                    ax.plot(s["k"], th[:, i], ls=ls, color=col, lw=1.0, alpha=1.0 - 0.55 * i / max(th.shape[1], 1),
                             label=f"{label}: {names[i]}")
                 if idx == 0:
                     for i in range(tt.shape[1]):
-                        ax.plot(s["k"], tt[:, i], color="0.3", lw=0.6, ls="--",
+                        ax.plot(s["k"], tt[:, i], color=figstyle.TRUE_STYLE[0], lw=0.6, ls=figstyle.TRUE_STYLE[1],
                                 label="true values" if i == 0 else None)
-        ax.set_ylabel(PANEL_LABELS[panel])
+        if panel.endswith("-zoom"):
+            ax.set_ylim(*_zoom_limits(outcome, "y" if base == "output" else "u"))
+        ax.set_ylabel(PANEL_LABELS[panel], fontsize=8)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6.5, loc="best", ncol=2)
+        figstyle.legend_outside(ax, fontsize=6.5)
     axes[-1].set_xlabel("k")
-    fig.suptitle(f"{exp.id}: {exp.caption}"[:110], fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+    figstyle.finish(fig, path, f"{exp.id}: {exp.caption}")
 
 
 def plot_message(outcome: Outcome, path) -> None:
     """Placeholder figure for an experiment that could not be run."""
+    from dualopt.experiments import figstyle
+
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 2))
     ax.axis("off")
-    ax.text(0.5, 0.5, f"{outcome.id}: {outcome.verdict.status}\n{outcome.verdict.reason}", ha="center",
-            va="center", wrap=True, fontsize=9)
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+    ax.text(0.5, 0.5, figstyle.wrap(f"{outcome.id}: {outcome.verdict.status}. {outcome.verdict.reason}", fig),
+            ha="center", va="center", fontsize=9)
+    figstyle.finish(fig, path)
 
 
 def _param_names(res: SimulationResult, p: int) -> list[str]:
@@ -386,19 +721,38 @@ def _param_names(res: SimulationResult, p: int) -> list[str]:
 
 
 # ------------------------------------------------------------------ writing
-def write_outcome(outcome: Outcome, out_dir) -> tuple[Path, Path]:
-    """Write ``ID.json`` and ``ID.png`` into ``out_dir``; returns the two paths."""
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def write_outcome(outcome: Outcome, out_dir, fmt: str = "png", dpi: int = 100) -> tuple[Path, Path]:
+    """Write ``ID.json`` and the figure ``ID.<fmt>`` (png, svg, pdf) into ``out_dir``; returns the two paths."""
+    from dualopt.experiments import figstyle
+
+    if fmt not in figstyle.FORMATS:
+        raise ConfigError("format", f"must be one of {', '.join(figstyle.FORMATS)}, got {fmt!r}")
+    if not (isinstance(dpi, int) and 20 <= dpi <= 1200):
+        raise ConfigError("dpi", f"must be an integer in 20..1200, got {dpi!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jpath, ppath = out / f"{outcome.id}.json", out / f"{outcome.id}.png"
-    jpath.write_text(json.dumps(outcome.to_dict(), indent=None, separators=(",", ":")))
-    if outcome.runs or outcome.data:
-        outcome.experiment.plot(outcome, ppath)
-    else:
-        plot_message(outcome, ppath)
+    jpath, ppath = out / f"{outcome.id}.json", out / f"{outcome.id}.{fmt}"
+    doc = outcome.to_dict()
+    doc["figure"] = ppath.name
+    _atomic_write(jpath, json.dumps(doc, indent=None, separators=(",", ":")))
+    import matplotlib
+
+    pyplot()
+    with matplotlib.rc_context({"savefig.dpi": dpi, "svg.hashsalt": "dualopt"}):
+        if outcome.runs or outcome.data:
+            outcome.experiment.plot(outcome, ppath)
+        else:
+            plot_message(outcome, ppath)
     return jpath, ppath
 
 
+# ------------------------------------------------------------------ the report (from the ID.json files)
 def _fmt(v) -> str:
     if isinstance(v, bool):
         return str(v)
@@ -406,88 +760,177 @@ def _fmt(v) -> str:
         return str(int(v))
     if isinstance(v, (float, np.floating)):
         v = float(v)
-        if not np.isfinite(v):
-            return str(v)
-        return f"{v:.4g}"
+        return str(v) if not np.isfinite(v) else f"{v:.4g}"
     if isinstance(v, np.ndarray):
         return _fmt(v.tolist())
     if isinstance(v, dict):
-        return ", ".join(f"{k}={_fmt(x)}" for k, x in v.items())
+        return "; ".join(f"{k}: {_fmt(x)}" for k, x in v.items())
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_fmt(x) for x in v) + "]"
     return str(v)
 
 
-def measured_text(outcome: Outcome) -> str:
-    """The measured numbers of every check, compact (for the report table)."""
-    parts = []
-    for c in outcome.verdict.checks:
-        mark = {True: "ok", False: "FAIL", None: "n/a"}[c.holds]
-        parts.append(f"{c.name}: {_fmt(c.measured)} [{mark}]")
-    return "; ".join(parts) if parts else "-"
+def _pct(m) -> str:
+    return "n/a" if m is None else f"{100 * m:+.1f}%"
+
+
+_OP_WORDS = {"<": "below", "<=": "at most", ">": "above", ">=": "at least"}
+
+
+def check_sentence(c: dict) -> str:
+    """One sentence in words, with the numbers, for a check of an ID.json."""
+    m = c.get("measured", {})
+    outcome = {True: "holds", False: "does not hold", None: "cannot be measured"}[c["holds"]]
+    said = f"\u201c{c['phrase']}\u201d: " if c.get("phrase") else ""
+    if "op" in m and "left" in m:
+        nums = (f"measured {_fmt(m['left'])}, which must be {_OP_WORDS[m['op']]} {_fmt(m['right'])}")
+        by = ""
+        if c["holds"] is False and c.get("margin") is not None:
+            by = f" (misses by {abs(c['margin']):.1%} of the larger value)"
+        elif c["holds"] and c.get("margin") is not None:
+            by = f" (margin {c['margin']:.1%})"
+        extra = {k: v for k, v in m.items() if k not in ("left", "op", "right")}
+        tail = f"; also {_fmt(extra)}" if extra else ""
+        return f"{said}{c['name']}: {nums}; it {outcome}{by}{tail}."
+    detail = f" ({c['detail']})" if c.get("detail") else ""
+    margin = f", margin {_pct(c.get('margin'))}" if c.get("margin") is not None else ""
+    return f"{said}{c['name']}: {_fmt(m)}; it {outcome}{margin}{detail}."
 
 
 def _cell(text: str) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
-def report_table(outcomes: list[Outcome]) -> str:
-    """The Markdown table of the report: id, claim, measured, verdict."""
-    lines = ["| id | claim (section) | measured | verdict | assumptions |", "|---|---|---|---|---|"]
-    for o in outcomes:
-        e = o.experiment
-        verdict = o.verdict.status if o.verdict.status != UNCHECKABLE else f"{UNCHECKABLE}: {o.verdict.reason}"
-        assumed = ", ".join(f"`{k}`" for k in o.params if e.notes[k].startswith("assumed")) or "-"
-        lines.append(f"| [{e.id}]({e.id}.png) | {_cell(e.claim)} ({e.section}) | {_cell(measured_text(o))} | "
-                     f"**{_cell(verdict)}** | {assumed} (see [{e.id}](#{e.id.replace('.', '')})) |")
+def load_docs(out_dir) -> list[dict]:
+    """Every experiment ``ID.json`` in ``out_dir`` (without the run series), in thesis order."""
+    docs = []
+    for path in sorted(Path(out_dir).glob("*.json")):
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(doc, dict) and "verdict" in doc and "id" in doc:
+            doc.pop("runs", None)
+            docs.append(doc)
+    return sorted(docs, key=lambda d: _order_key(d["id"]))
+
+
+def _order_key(name: str):
+    import re
+
+    m = re.match(r"fig(\d+)\.(\d+)([a-z]*)$", name)
+    return (int(m.group(1)), int(m.group(2)), m.group(3)) if m else (99, 0, name)
+
+
+def summary_rows(docs: list[dict]) -> list[dict]:
+    """Figure, status, smallest margin, flipping assumption(s), fragile: one row per experiment."""
+    rows = []
+    for d in docs:
+        v = d["verdict"]
+        rows.append({"id": d["id"], "status": v["status"], "smallest_margin": v.get("smallest_margin"),
+                     "fragile": v.get("fragile", False), "flips": v.get("flips", []),
+                     "boundary": v.get("boundary", {}), "figure": d.get("figure", f"{d['id']}.png"),
+                     "status_at_defaults": v.get("status_at_defaults", v["status"])})
+    return rows
+
+
+def report_table(docs: list[dict]) -> str:
+    """The Markdown summary table: figure, status, smallest margin, flipping assumption."""
+    lines = ["| figure | status | at the defaults | smallest margin | fragile | flipped by |", "|---|---|---|---|---|---|"]
+    for r in summary_rows(docs):
+        flips = "; ".join(f"`{k}`: {t}" for k, t in r["boundary"].items()) or "-"
+        lines.append(f"| [{r['id']}]({r['figure']}) | **{r['status']}** | {r['status_at_defaults']} | "
+                     f"{_pct(r['smallest_margin'])} | {'yes' if r['fragile'] else 'no'} | {_cell(flips)} |")
     return "\n".join(lines)
 
 
-def summary_table(outcomes: list[Outcome]) -> str:
-    """A short plain-text table (id, verdict, seconds) for the terminal."""
-    w = max([len(o.id) for o in outcomes] + [2])
-    lines = [f"{'id':{w}s}  {'verdict':14s}  {'s':>5s}  reason"]
-    for o in outcomes:
-        lines.append(f"{o.id:{w}s}  {o.verdict.status:14s}  {o.elapsed_s:5.2f}  {o.verdict.reason[:90]}")
+def summary_table(docs: list[dict]) -> str:
+    """A short plain-text summary for the terminal: id, status, margin, fragile, flipping assumptions."""
+    w = max([len(d["id"]) for d in docs] + [6])
+    lines = [f"{'figure':{w}s}  {'status':22s}  {'margin':>7s}  fragile  flipped by"]
+    for r in summary_rows(docs):
+        lines.append(f"{r['id']:{w}s}  {r['status']:22s}  {_pct(r['smallest_margin']):>7s}  "
+                     f"{'yes' if r['fragile'] else 'no ':7s}  {', '.join(r['flips'])[:60] or '-'}")
     return "\n".join(lines)
 
 
-def write_report(outcomes: list[Outcome], out_dir, extra_sections: list[str] | None = None) -> Path:
-    """Write ``REPORT.md``: the table, then each experiment's configuration and assumptions."""
+def _experiment_section(d: dict) -> list[str]:
+    v = d["verdict"]
+    anchor = d["id"].replace(".", "")
+    fig = d.get("figure", f"{d['id']}.png")
+    parts = [f'<a id="{anchor}"></a>', "", f"### {d['id']}: {d['caption']}", "",
+             f"> {d['claim']}", "", f"*Quoted from section {d['section']}" +
+             (f", {d['location']}" if d.get("location") else "") + ".*", "",
+             f"**Verdict: {v['status']}**" + (" (fragile)" if v.get("fragile") else "") +
+             f"; at the defaults: {v.get('status_at_defaults', v['status'])}, smallest margin "
+             f"{_pct(v.get('smallest_margin'))}.", "", f"![{d['id']}]({fig})", ""]
+    thesis = [c for c in v["checks"] if not c.get("extension")]
+    ext = [c for c in v["checks"] if c.get("extension")]
+    if thesis:
+        parts += ["Checks of the quoted claim (at the defaults):", ""]
+        parts += [f"- {check_sentence(c)}" for c in thesis]
+        parts.append("")
+    failed = [c for c in thesis if c["holds"] is False]
+    if failed:
+        parts += ["What failed: " + "; ".join(
+            f"\u201c{c.get('phrase') or c['name']}\u201d, by {abs(c['margin']):.1%}" if c.get("margin") is not None
+            else f"\u201c{c.get('phrase') or c['name']}\u201d" for c in failed) + ".", ""]
+    if ext:
+        parts += ["Extension checks (comparisons the quote does not make; not part of the verdict):", ""]
+        parts += [f"- {check_sentence(c)}" for c in ext]
+        parts.append("")
+    sens = v.get("sensitivity")
+    if sens:
+        parts += [f"Sensitivity ({sens['n_points']} settings, {sens['elapsed_s']:.2f} s): status at each value of "
+                  "each assumption, the others at their defaults:", "",
+                  "| assumption | values -> status | reason for the range |", "|---|---|---|"]
+        for k, a in sens["assumptions"].items():
+            vals = ", ".join(f"{_short(x)}: {s}" for x, s in zip(a["values"], a["status"]))
+            parts.append(f"| `{k}` | {_cell(vals)} | {_cell(a['reason'])} |")
+        parts.append("")
+        for k, t in sens.get("boundary", {}).items():
+            parts.append(f"- boundary, `{k}`: {t}")
+        if sens.get("boundary"):
+            parts.append("")
+    parts += ["| parameter | value | source |", "|---|---|---|"]
+    for a in d.get("assumptions", []):
+        parts.append(f"| `{a['name']}` | {_cell(_short(a['default']))} | {_cell(a['note'])} |")
+    parts.append("")
+    if isinstance(d.get("data"), dict) and "report" in d["data"]:
+        parts += [d["data"]["report"], ""]
+    parts += [f"Files: [{d['id']}.json]({d['id']}.json), [{fig}]({fig}); {d['elapsed_s']:.2f} s.", ""]
+    return parts
+
+
+def write_report(out_dir, extra_sections: list[str] | None = None) -> Path:
+    """Write ``REPORT.md`` from every ``ID.json`` in ``out_dir`` (a subset run merges with what is there)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    counts = {s: sum(o.verdict.status == s for o in outcomes) for s in (HOLDS, FAILS, UNCHECKABLE)}
+    docs = load_docs(out)
+    counts = {s: sum(d["verdict"]["status"] == s for d in docs) for s in STATUSES}
+    fragile = sum(bool(d["verdict"].get("fragile")) for d in docs)
     parts = [
         "# Reproduction report: He (1989), *A Dual Adaptive Control for Linear Systems*",
         "",
-        "Generated by `dualopt reproduce`. Every verdict is computed from the simulated data "
-        "(see each experiment's checks in `ID.json`); nothing is tuned to the thesis's numbers. "
-        f"Verdicts: {counts[HOLDS]} hold, {counts[FAILS]} do not hold, {counts[UNCHECKABLE]} not checkable.",
+        "Generated by `dualopt reproduce`. Each figure's claim is quoted in the thesis's words; every check names "
+        "the phrase it measures and its relative margin (positive: holds by that share of the larger value). "
+        "Every quantity the thesis does not state is an assumption with a range; the status is over the whole "
+        "ranges (one assumption at a time, the full grid for at most three). Checks of comparisons the quote "
+        "does not make are listed as extension checks and never decide a verdict. "
+        + ", ".join(f"{counts[s]} {s}" for s in STATUSES) + f"; {fragile} fragile (a margin under "
+        f"{FRAGILE_MARGIN:.0%} or a single in-range change flips it).",
         "",
-        report_table(outcomes),
+        report_table(docs),
         "",
-        "## Experiments: settings and assumptions",
+        "## Experiments",
         "",
     ]
-    for o in outcomes:
-        e = o.experiment
-        parts += [f'<a id="{e.id.replace(".", "")}"></a>', "", f"### {e.id}: {e.caption}", "", f"*Claim ({e.section}):* {e.claim}", "",
-                  f"*Verdict:* **{o.verdict.status}**: {o.verdict.reason}", "",
-                  f"Files: [{e.id}.json]({e.id}.json), [{e.id}.png]({e.id}.png); {o.elapsed_s:.2f} s.", "",
-                  "| parameter | value | source |", "|---|---|---|"]
-        for k, v in o.params.items():
-            parts.append(f"| `{k}` | {_cell(_short(v))} | {_cell(e.notes[k])} |")
-        parts.append("")
-        for c in o.verdict.checks:
-            mark = {True: "holds", False: "does not hold", None: "not measurable"}[c.holds]
-            parts.append(f"- {c.name}: {_cell(_fmt(c.measured))} -> {mark}" + (f" ({c.detail})" if c.detail else ""))
-        parts.append("")
-        if "report" in o.data:
-            parts += [o.data["report"], ""]
+    for d in docs:
+        parts += _experiment_section(d)
     for sec in extra_sections or []:
         parts += [sec, ""]
     path = out / "REPORT.md"
-    path.write_text("\n".join(parts))
+    _atomic_write(path, "\n".join(parts))
     return path
 
 
@@ -497,14 +940,3 @@ def register(exp: Experiment, doc: str = "") -> Experiment:
 
     exp.doc = doc
     return register_experiment(exp.id)(exp)
-
-
-def first_k_below(values: np.ndarray, k: np.ndarray, level: float, k_from: int = 1) -> float:
-    """First k >= k_from with values[k] < level and staying below up to the end of the window (nan if never)."""
-    sel = k >= k_from
-    v, kk = values[sel], k[sel]
-    above = np.flatnonzero(~(v < level))
-    if above.size == 0:
-        return float(kk[0]) if kk.size else float("nan")
-    last = above[-1]
-    return float(kk[last + 1]) if last + 1 < kk.size else float("nan")

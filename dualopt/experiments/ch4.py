@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualopt.experiments.base import Check, Experiment, pyplot, register
+from dualopt.experiments.base import Check, Experiment, fraction_check, pyplot, register
 
 
 def root_locus(quintic, bounds, cost, args: dict, ratio: float, gains: np.ndarray) -> dict:
@@ -63,73 +63,95 @@ def root_locus(quintic, bounds, cost, args: dict, ratio: float, gains: np.ndarra
             "minimiser": np.array(mins), "minimiser_in_bracket": np.array(in_br)}
 
 
-def judge_locus(p, runs, data) -> list[Check]:
-    """Lemma 1 on every point of the locus, and the case condition."""
-    n_in = np.asarray(data["n_in_bracket"])
-    inb = np.asarray(data["minimiser_in_bracket"])
-    case_ok = (np.sqrt(p["lam_over_alpha"]) < p["M"]) == (p["case"] == 1)
-    return [
-        Check(f"case {p['case']} condition on sqrt(lambda/alpha) vs M", bool(case_ok),
-              {"sqrt_lam_over_alpha": float(np.sqrt(p["lam_over_alpha"])), "M": p["M"], "u_c": data["u_c"],
-               "u_l": data["u_l"]}),
-        Check("one and only one real root between u_c and u_l for every gain on the locus",
-              bool(np.all(n_in == 1)), {"gains": int(n_in.size), "min_count": int(n_in.min()),
-                                        "max_count": int(n_in.max())}),
-        Check("that root is the minimiser of V (over all real stationary points)", bool(np.all(inb)),
-              {"gains_with_minimiser_outside": int(np.sum(~inb))}),
-    ]
+def judge_locus(phrases: tuple[str, str]):
+    """The judge of a root-locus figure: Lemma 1 on every point of the locus (``phrases``: the two quoted parts)."""
+    def judge(p, runs, data):
+        n_in = np.asarray(data["n_in_bracket"])
+        inb = np.asarray(data["minimiser_in_bracket"])
+        case_ok = (np.sqrt(p["lam_over_alpha"]) < p["M"]) == (p["case"] == 1)
+        return [
+            fraction_check("gains on the locus whose minimiser of V lies between u_c and u_l", int(np.sum(inb)),
+                           int(inb.size), phrase=phrases[0]),
+            fraction_check("gains on the locus with one and only one real root between u_c and u_l",
+                           int(np.sum(n_in == 1)), int(n_in.size), phrase=phrases[1],
+                           min_count=int(n_in.min()), max_count=int(n_in.max())),
+            Check(f"extension (set-up): case {p['case']} condition on sqrt(lambda/alpha) vs M", bool(case_ok),
+                  {"sqrt_lam_over_alpha": float(np.sqrt(p["lam_over_alpha"])), "M": p["M"], "u_c": data["u_c"],
+                   "u_l": data["u_l"]}, extension=True),
+        ]
+
+    return judge
 
 
 def plot_locus(outcome, path, title: str):
+    from dualopt.experiments import figstyle
+
     plt = pyplot()
     d = outcome.data
-    fig, ax = plt.subplots(figsize=(6.5, 5))
+    fig, ax = plt.subplots(figsize=(7.5, 5))
     roots = np.asarray(d["roots_real"]) + 1j * np.asarray(d["roots_imag"])
     K = np.asarray(d["gains"])
+    sc = None
     for j in range(roots.shape[1]):
-        ax.scatter(roots[:, j].real, roots[:, j].imag, c=np.log10(K), s=4, cmap="viridis")
+        sc = ax.scatter(roots[:, j].real, roots[:, j].imag, c=np.log10(K), s=4, cmap="viridis")
     M = outcome.params["M"]
     r = outcome.params["lam_over_alpha"]
-    poles = [d["u_c"], 1j * np.sqrt(M), -1j * np.sqrt(M)]
-    ax.plot([q.real if isinstance(q, complex) else q for q in poles],
-            [q.imag if isinstance(q, complex) else 0 for q in poles], "kx", ms=9, label="poles: u_c, +-j sqrt(M) (double)")
+    ax.plot([d["u_c"], 0, 0], [0, np.sqrt(M), -np.sqrt(M)], "kx", ms=9, label="poles: u_c, +-j sqrt(M) (double)")
     zeros = np.roots(np.polymul([1, 0], np.polysub(np.polymul([1, 0, M], [1, 0, M]), [r])))
     ax.plot(zeros.real, zeros.imag, "o", mfc="none", mec="k", ms=8, label="zeros: 0, u^2 = -M +- sqrt(lam/alpha)")
-    ax.axvline(d["u_c"], color="C3", lw=0.8, ls="--", label=f"u_c = {d['u_c']:.3g}")
-    ax.axvline(d["u_l"], color="C2", lw=0.8, ls="--", label=f"u_l = {d['u_l']:.3g}")
+    ax.axvline(d["u_c"], color="#d62728", lw=0.8, ls="--", label=f"u_c = {d['u_c']:.3g}")
+    ax.axvline(d["u_l"], color="#2ca02c", lw=0.8, ls="--", label=f"u_l = {d['u_l']:.3g}")
     ax.set_xlabel("Re u(k-1)")
     ax.set_ylabel("Im u(k-1)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
-    ax.set_title(title, fontsize=9)
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+    if sc is not None:
+        fig.colorbar(sc, ax=ax, label="log10 alpha (locus gain)", pad=0.02)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.13), ncol=2, frameon=False)
+    figstyle.finish(fig, path, title)
+
+
+LOCUS_RANGES = {
+    "b1": ([0.5, 1.0, 2.0], "b1_hat a factor 2 either side of 1 (the sketch has no numbers)"),
+    "free_err": ([-2.0, -0.5, 0.5, 2.0], "eps = C_hat'z - y* of either sign, up to twice the reference amplitude"),
+    "gains": ([[1e-3, 1e3, 121], [1e-4, 1e4, 161]], "six or eight decades of the locus gain around 1"),
+}
+
+
+def locus_ranges(case: int, M: float) -> dict:
+    """The ranges of a locus figure: every value keeps the case's condition sqrt(lambda/alpha) vs M."""
+    lim = M ** 2
+    ratios = [0.25 * lim / 4, lim / 4, 0.75 * lim] if case == 1 else [1.5 * lim, 25 * lim / 4, 100 * lim / 4]
+    return dict(LOCUS_RANGES,
+                M=([1.5, 2.0, 3.0] if case == 1 else [1.25, 2.0, 3.0],
+                   "M = 1 + z'z from a small regressor up, keeping the case's condition at the default ratio"),
+                lam_over_alpha=(ratios, f"lambda/alpha inside case {case}: sqrt(lambda/alpha) "
+                                        f"{'<' if case == 1 else '>'} M = {M:g}"))
 
 
 def _locus_experiment(fig: str, case: int, caption: str, ratio: float):
     def compute(p, runs):
         from dualopt._generated import dual_projection as dp
 
-        gains = np.logspace(np.log10(p["gain_min"]), np.log10(p["gain_max"]), int(p["gain_points"]))
+        lo, hi, n = p["gains"]
+        gains = np.logspace(np.log10(lo), np.log10(hi), int(n))
         return root_locus(dp.quintic, dp.bounds, dp.cost, {"b1": p["b1"], "free_err": p["free_err"], "M": p["M"]},
                           p["lam_over_alpha"], gains)
 
-    params = {"case": case, "b1": 1.0, "free_err": -2.0, "M": 2.0, "lam_over_alpha": ratio, "gain_min": 1e-3,
-              "gain_max": 1e3, "gain_points": 121}
-    notes = {"case": f"stated: case {case} of (4.15)",
+    params = {"case": case, "b1": 1.0, "free_err": -2.0, "M": 2.0, "lam_over_alpha": ratio,
+              "gains": [1e-3, 1e3, 121]}
+    notes = {"case": f"stated: case {case} of (4.15), 'First, sqrt(lambda/alpha) - M < 0 ... and second, "
+                     "sqrt(lambda/alpha) - M > 0'",
              "b1": "assumed: b1_hat (the figure is a sketch without numbers)",
-             "free_err": "assumed: C_hat'z - y* (u_c = 2)", "M": "assumed: M = 1 + z'z",
-             "lam_over_alpha": f"assumed: lambda/alpha = {ratio:g} (sqrt {np.sqrt(ratio):g} "
-                               f"{'<' if case == 1 else '>'} M = 2, as case {case} requires)",
-             "gain_min": "assumed: smallest locus gain alpha", "gain_max": "assumed: largest locus gain alpha",
-             "gain_points": "assumed: number of gains (log grid)"}
+             "free_err": "assumed: C_hat'z - y* (u_c = -eps/b1)", "M": "assumed: M = 1 + z'z",
+             "lam_over_alpha": f"assumed: lambda/alpha (sqrt {'<' if case == 1 else '>'} M, as case {case} requires)",
+             "gains": "assumed: [smallest, largest, number] of the locus gains alpha (log grid)"}
+    phrases = ("the optimal input u(k-1) lies between u_c(k-1) and u_i(k-1)", "only one solution exists between them")
     return Experiment(
-        id=fig, caption=caption, section="4.4 i), Lemma 1",
-        claim="The root loci of (4.15) include all possible locations of u(k-1); with u(k-1) real and of the sign "
-              "of u_c there is one and only one solution between u_c (4.10) and u_l (4.11), and it is the optimal "
-              "input.",
-        params=params, notes=notes, compute=compute, judge=judge_locus,
-        plot=lambda o, path: plot_locus(o, path, f"{fig}: root locus of (4.15), case {case}; colour = log10 alpha"),
+        id=fig, caption=caption, section="4.4 i)", location="after Figs. 4.1 and 4.2 (p. 81)",
+        claim="From the above root loci, we can see that 1) the optimal input u(k-1) lies between u_c(k-1) and "
+              "u_i(k-1) and only one solution exists between them.",
+        params=params, notes=notes, ranges=locus_ranges(case, 2.0), compute=compute, judge=judge_locus(phrases),
+        plot=lambda o, path: plot_locus(o, path, f"{fig}: {caption} Root locus of (4.15); colour = log10 alpha."),
         chapter=4)
 
 

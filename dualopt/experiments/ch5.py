@@ -30,64 +30,90 @@ PARAMS = {
     "dual_alpha": 0.1,
     "dual_lam": 1.0,
     "reference": "square-wave",
-    "y_init": [0.0, 0.0],
-    "u_init": [0.0],
+    "y_rest": 0.0,
+    "u_minus1": 0.0,
     "steps": 400,
     "noise_std": 0.0,
+    "window_from": 1,
+    "estimate_reading": "final error",
 }
 NOTES = {
-    "plant": "stated: (5.19) y(k) = 2y(k-1) - y(k-2) + u(k-1) + u(k-2)",
-    "estimator": "stated: the typical least-squares algorithm",
-    "P0": "stated: P(0) = 100 I",
-    "theta0": "stated: initial parameters (0.1, 0.1, 0.1, 0.1)",
-    "padilla_lam": "stated: lambda = 0.8 for Padilla's law",
-    "dual_alpha": "assumed: the weights of (5.13) are not given in chapter 5; alpha = 0.1 of section 3.5",
-    "dual_lam": "assumed: lambda = 1 of section 3.5",
-    "reference": "assumed: y* not stated in 5.5; the square wave (3.40) of chapter 3 (same plant as (3.37))",
-    "y_init": "assumed: y(0) = y(-1) = 0 as in section 3.5",
-    "u_init": "assumed: u(-1) = 0",
-    "steps": "assumed: horizon 400",
-    "noise_std": "assumed: deterministic (no noise mentioned)",
+    "plant": "stated: (5.19) y(k) = 2.0y(k-1) - y(k-2) + u(k-1) + u(k-2)",
+    "estimator": "stated: 'the typical least square estimation algorithm'",
+    "P0": "stated: 'P(0) = 100.0 * I'",
+    "theta0": "stated: 'The initial conditions of the system parameters are (0.1,0.1,0.1,0.1)'",
+    "padilla_lam": "stated: 'Padilla's control law (5.10) for lambda = 0.8'",
+    "dual_alpha": "assumed: the weights of (5.13) are not given in chapter 5",
+    "dual_lam": "assumed: the weights of (5.13) are not given in chapter 5",
+    "reference": "assumed: y* is not stated in 5.5",
+    "y_rest": "assumed: y(0) = y(-1) are not stated ('the same initial conditions' for every law)",
+    "u_minus1": "assumed: u(-1) is not stated",
+    "steps": "assumed: the horizon is not stated",
+    "noise_std": "stated: (5.19) has no noise term (deterministic)",
+    "window_from": "assumed: 'improved performance' in output tracking measured as the SSE from this k on (1 = the "
+                   "whole run, 51 = after the first half period)",
+    "estimate_reading": "assumed: 'improved performance' of the estimates read as the final |theta_hat - theta| or its "
+                        "mean over the horizon",
+}
+RANGES = {
+    "dual_alpha": ([0.01, 0.1, 1.0], "the alphas of section 3.5 (0.01, 0.1) and a decade above; 5.6 (2) asks for "
+                                     "'proper selection'"),
+    "dual_lam": ([0.1, 1.0, 10.0], "a decade either side of lambda = 1 of section 3.5"),
+    "reference": (["square-wave", "pulse"], "the thesis's two references: (3.40) for the same plant (3.37) = (5.19), "
+                                            "and the pulse train of 6.4"),
+    "y_rest": ([-1.0, 0.0, 1.0], "at rest at zero, or at the reference amplitude of either sign"),
+    "u_minus1": ([-1.0, 0.0, 1.0], "at rest, or an input of the reference amplitude (b1 = 1)"),
+    "steps": ([200, 400, 600], "2 to 6 periods of (3.40)"),
+    "window_from": ([1, 51], "the whole run or after the first half period"),
+    "estimate_reading": (["final error", "mean error"], "the end of the graphs or the whole graphs"),
 }
 STYLES = {DUAL: "-", GOODWIN: ":", PADILLA: "-."}
 
 
 def _build(p):
     base = {"plant": p["plant"], "estimator": p["estimator"], "P0": p["P0"], "theta0": p["theta0"],
-            "reference": p["reference"], "y_init": p["y_init"], "u_init": p["u_init"], "steps": p["steps"],
-            "noise_std": p["noise_std"]}
+            "reference": p["reference"], "y_init": [p["y_rest"], p["y_rest"]], "u_init": [p["u_minus1"]],
+            "steps": int(p["steps"]), "noise_std": p["noise_std"]}
     return {DUAL: dict(base, controller="dual-ls", alpha=p["dual_alpha"], lam=p["dual_lam"]),
             GOODWIN: dict(base, controller="goodwin"),
             PADILLA: dict(base, controller="padilla", lam=p["padilla_lam"])}
 
 
+PHRASE = "We can see that the dual control law provides improved performance"
+
+
 def _judge_51(p, runs, data):
-    d = tracking_sse(runs[DUAL])
-    return [compare("tracking SSE: designed dual < Goodwin", d, "<", tracking_sse(runs[GOODWIN])),
-            compare("tracking SSE: designed dual < Padilla", d, "<", tracking_sse(runs[PADILLA]))]
+    k0 = int(p["window_from"])
+    d = tracking_sse(runs[DUAL], k0)
+    return [compare(f"tracking SSE for k >= {k0}: designed dual < Goodwin", d, "<", tracking_sse(runs[GOODWIN], k0),
+                    phrase=PHRASE),
+            compare(f"tracking SSE for k >= {k0}: designed dual < Padilla", d, "<", tracking_sse(runs[PADILLA], k0),
+                    phrase=PHRASE)]
+
+
+def _estimate(res, reading):
+    return res.metrics["final_param_error"] if reading == "final error" else mean_param_error(res)
 
 
 def _judge_52(p, runs, data):
-    d = mean_param_error(runs[DUAL])
-    out = [compare("mean |theta_hat - theta|: designed dual < Goodwin", d, "<", mean_param_error(runs[GOODWIN])),
-           compare("mean |theta_hat - theta|: designed dual < Padilla", d, "<", mean_param_error(runs[PADILLA]))]
-    df = runs[DUAL].metrics["final_param_error"]
-    out += [compare("final |theta_hat - theta|: designed dual < Goodwin", df, "<",
-                    runs[GOODWIN].metrics["final_param_error"]),
-            compare("final |theta_hat - theta|: designed dual < Padilla", df, "<",
-                    runs[PADILLA].metrics["final_param_error"])]
-    return out
+    r = p["estimate_reading"]
+    d = _estimate(runs[DUAL], r)
+    return [compare(f"|theta_hat - theta| ({r}): designed dual < Goodwin", d, "<", _estimate(runs[GOODWIN], r),
+                    phrase=PHRASE),
+            compare(f"|theta_hat - theta| ({r}): designed dual < Padilla", d, "<", _estimate(runs[PADILLA], r),
+                    phrase=PHRASE)]
 
 
-CLAIM = ("The solid line (designed dual control (5.13)) against the dotted line (Goodwin (5.7)) and the point-dash "
-         "line (Padilla (5.10), lambda = 0.8): 'we can see that the dual control law provides improved "
-         "performance' {what}.")
+CLAIM = ("The solid line in these two figures represents the dual control by using (5.13), the dotted line is Goodwin's "
+         "control law (5.7), the point-dash line is for Padilla's control law (5.10) for λ = 0.8. We can see that "
+         "the dual control law provides improved performance.")
 REQ = {"controllers": ["dual-ls", "goodwin", "padilla"], "estimators": ["rls"]}
+LOC = "the paragraph before Figs. 5.1, 5.2 (p. 100)"
 
 register(Experiment(
     id="fig5.1", caption="Fig. 5.1 The comparison of the system outputs with different dual adaptive control "
                          "techniques.",
-    section="5.5", claim=CLAIM.format(what="in output tracking"), params=dict(PARAMS), notes=dict(NOTES),
+    section="5.5", location=LOC, claim=CLAIM, params=dict(PARAMS), notes=dict(NOTES), ranges=dict(RANGES),
     build=_build, judge=_judge_51, plot=lambda o, path: plot_closed_loop(o, path, panels=("output", "input")),
     requires=REQ, styles=STYLES, chapter=5),
     "Reproduces Fig. 5.1: outputs of the designed dual control vs Goodwin's and Padilla's dual laws on (5.19).")
@@ -96,8 +122,7 @@ register(Experiment(
     id="fig5.2", caption="Fig. 5.2 Comparison of the system parameter estimations between different dual adaptive "
                          "control techniques. The solid line is for the designed dual control, the dotted line "
                          "represents Goodwin's dual control and the dash line is for Padilla's dual control.",
-    section="5.5, 5.6 (1)", claim=CLAIM.format(what="in parameter estimation"), params=dict(PARAMS),
-    notes=dict(NOTES), build=_build, judge=_judge_52,
-    plot=lambda o, path: plot_closed_loop(o, path, panels=("params", "error")),
+    section="5.5", location=LOC, claim=CLAIM, params=dict(PARAMS), notes=dict(NOTES), ranges=dict(RANGES),
+    build=_build, judge=_judge_52, plot=lambda o, path: plot_closed_loop(o, path, panels=("params", "error")),
     requires=REQ, styles=STYLES, chapter=5),
     "Reproduces Fig. 5.2: parameter estimates of the designed dual control vs Goodwin's and Padilla's laws.")

@@ -15,6 +15,7 @@ import numpy as np
 from dualopt.experiments.base import (
     Experiment,
     compare,
+    fraction_check,
     max_abs_error,
     mean_param_error,
     param_error_at,
@@ -22,7 +23,7 @@ from dualopt.experiments.base import (
     register,
     tracking_sse,
 )
-from dualopt.experiments.ch4 import judge_locus, plot_locus, root_locus
+from dualopt.experiments.ch4 import judge_locus, locus_ranges, plot_locus, root_locus
 
 
 # ------------------------------------------------------------------ Figs. 6.1, 6.2
@@ -30,24 +31,47 @@ def _locus_experiment(fig, case, caption, ratio):
     def compute(p, runs):
         from dualopt._generated import dual_pole_placement as dpp
 
-        gains = np.logspace(np.log10(p["gain_min"]), np.log10(p["gain_max"]), int(p["gain_points"]))
-        return root_locus(dpp.quintic, dpp.bounds, dpp.cost, {"s1": p["s1"], "s0": p["s0"], "M": p["M"]},
+        lo, hi, n = p["gains"]
+        gains = np.logspace(np.log10(lo), np.log10(hi), int(n))
+        data = root_locus(dpp.quintic, dpp.bounds, dpp.cost, {"s1": p["s1"], "s0": p["s0"], "M": p["M"]},
                           p["lam_over_alpha"], gains)
+        roots = np.asarray(data["roots_real"]) + 1j * np.asarray(data["roots_imag"])
+        closest = []
+        for i, r in enumerate(roots):
+            real = r[np.abs(r.imag) < 1e-7 * (1 + np.abs(r.real))].real
+            closest.append(bool(abs(real[np.argmin(np.abs(real - data["u_c"]))] - data["minimiser"][i]) <= 1e-9 *
+                                (1 + abs(data["minimiser"][i]))))
+        data["minimiser_closest_to_u_c"] = np.array(closest)
+        return data
 
-    params = {"case": case, "s1": 0.5, "s0": -1.0, "M": 2.0, "lam_over_alpha": ratio, "gain_min": 1e-3,
-              "gain_max": 1e3, "gain_points": 121}
-    notes = {"case": f"stated: case {'one (6.16)' if case == 1 else 'two (6.19)'}",
+    def judge(p, runs, data):
+        checks = judge_locus(("the optimal control law which is calculated from (6.8), is always bounded by u_c and "
+                              "u_1", "there is only one real solution which is bounded by u_c and u_1"))(p, runs, data)
+        close = np.asarray(data["minimiser_closest_to_u_c"])
+        checks.insert(2, fraction_check("gains where the real stationary point closest to u_c is the minimiser of V",
+                                        int(close.sum()), int(close.size),
+                                        phrase="values of u(k-1) closer to u_c will give smaller values of the total "
+                                               "performance index V(k)"))
+        return checks
+
+    params = {"case": case, "s1": 0.5, "s0": -1.0, "M": 2.0, "lam_over_alpha": ratio, "gains": [1e-3, 1e3, 121]}
+    notes = {"case": f"stated: case {'one (6.16), (1 + Z^T Z) > sqrt(lambda/alpha)' if case == 1 else 'two (6.19), (1 + Z^T Z) < sqrt(lambda/alpha)'}",
              "s1": "assumed: s1 = p0_hat b1_hat + q0_hat > 0 (the figure is a sketch)",
-             "s0": "assumed: offset of the affine part of (6.4') (u_c = 2)", "M": "assumed: M = 1 + z'z",
-             "lam_over_alpha": f"assumed: lambda/alpha = {ratio:g}, sqrt {'<' if case == 1 else '>'} M",
-             "gain_min": "assumed: smallest locus gain alpha", "gain_max": "assumed: largest locus gain alpha",
-             "gain_points": "assumed: number of gains (log grid)"}
+             "s0": "assumed: offset of the affine part of (6.4') (u_c = -s0/s1)", "M": "assumed: M = 1 + z'z",
+             "lam_over_alpha": f"assumed: lambda/alpha, sqrt {'<' if case == 1 else '>'} M",
+             "gains": "assumed: [smallest, largest, number] of the locus gains alpha (log grid)"}
+    ranges = locus_ranges(case, 2.0)
+    ranges.pop("b1")
+    ranges.pop("free_err")
+    ranges["s1"] = ([0.25, 0.5, 1.0], "s1 > 0 (A.3) a factor 2 either side of the default")
+    ranges["s0"] = ([-2.0, -1.0, 1.0], "offsets of either sign (u_c of either sign)")
     return Experiment(
-        id=fig, caption=caption, section="6.3, Lemma 1",
-        claim="From the root loci of (6.12): there is one and only one real solution of (6.8) between u_c (6.14) "
-              "and u_1 (6.16)/(6.19), and values closer to u_c give smaller V.",
-        params=params, notes=notes, compute=compute, judge=judge_locus,
-        plot=lambda o, path: plot_locus(o, path, f"{fig}: root locus of (6.12), case {case}; colour = log10 alpha"),
+        id=fig, caption=caption, section="6.3", location="Lemma 1 (p. 114) and the conclusion after Figs. 6.1, 6.2",
+        claim="Lemma 1: With the assumptions A.1 - A.3, the optimal control law which is calculated from (6.8), is "
+              "always bounded by u_c and u_1, and there is only one real solution which is bounded by u_c and u_1. "
+              "... values of u(k-1) closer to u_c will give smaller values of the total performance index V(k).",
+        params=params, notes=notes, ranges=ranges, compute=compute, judge=judge,
+        plot=lambda o, path: plot_locus(o, path, f"{fig}: {caption} Root locus of (6.12); colour = log10 alpha."),
         chapter=6)
 
 
@@ -70,30 +94,37 @@ PARAMS = {
     "rho": 1.0,
     "K": 1.0,
     "schedule": "6.37",
-    "y_init": [0.0, 0.0],
-    "u_init": [0.0],
+    "y_rest": 0.0,
+    "u_minus1": 0.0,
     "steps": 400,
     "noise_std": 0.0,
     "transient_end": 50,
-    "settle_tol": 0.05,
 }
 NOTES = {
-    "plant": "stated: (6.36), poles 1.1 and 0.9, zeros 0 and -2 (nonminimum phase)",
-    "estimator": "stated: projection (6.6)",
+    "plant": "stated: (6.36), 'The system poles are 1.1 and 0.9, and the system zeros are 0.0 and -2.0'",
+    "estimator": "stated: 'with the projection parameter estimation algorithm'",
     "theta0": "stated: Table 1 initial values a1 = 1.0, a2 = -0.5, b1 = 0.1, b2 = 0.2",
-    "a_star": "stated: A* = 1",
-    "reference": "assumed: 'a unit squared pulse for each 50 steps' read as y* = 1 for 50 steps, 0 for 50 steps",
-    "rho": "stated: alpha(k-1) = |e(k-1)| ... (6.37), i.e. gain 1; the printed exponent +2 of (1 + z'z) is read "
-           "as -2 (6.21) by the controller's '6.37' schedule",
-    "K": "assumed: K of lambda(k-1) = K |e(k-1)| for Figs. 6.3/6.4 ('a proper selection') is not stated: K = 1",
+    "a_star": "stated: 'A*=1'",
+    "reference": "assumed: 'y* is a unit squared pulse for each 50 steps': a 0/1 pulse train (50 on, 50 off) or "
+                 "the +-1 square wave (3.40) with the same 50-step halves",
+    "rho": "stated: alpha(k-1) = |e(k-1)| / [1 + z'z]^-2 (6.37), gain 1; the printed exponent is read as in "
+           "(6.21) (a decaying alpha, as Lemma 3 requires) by the controller's '6.37' schedule; the printed "
+           "growing alpha is not swept (no such schedule)",
+    "K": "assumed: K of lambda(k-1) = K |e(k-1)| for Figs. 6.3/6.4 ('a proper selection') is not stated",
     "schedule": "stated: weights (6.37)",
-    "y_init": "assumed: y(0) = y(-1) = 0",
-    "u_init": "assumed: u(-1) = 0",
-    "steps": "assumed: horizon 400",
-    "noise_std": "assumed: deterministic",
-    "transient_end": "assumed: 'at the beginning of the simulation' = k <= 50 (the first pulse)",
-    "settle_tol": "assumed: settled once |y(k) - y_ideal(k)| <= 0.05 for good, y_ideal = pole placement with the "
-                  "true parameters",
+    "y_rest": "assumed: y(0) = y(-1) are not stated",
+    "u_minus1": "assumed: u(-1) is not stated",
+    "steps": "assumed: the horizon is not stated",
+    "noise_std": "stated: (6.36) has no noise term (deterministic)",
+    "transient_end": "assumed: 'at the beginning of the simulation' / 'the initial transient' = k <= this",
+}
+RANGES = {
+    "reference": (["pulse", "square-wave"], "the two readings of 'a unit squared pulse for each 50 steps'"),
+    "K": ([0.1, 1.0, 10.0], "lambda = K |e|: a decade either side of 1 ('a very large value of K' is Fig. 6.5's)"),
+    "y_rest": ([-0.5, 0.0, 0.5], "at rest at zero, or at half the pulse amplitude of either sign"),
+    "u_minus1": ([-0.5, 0.0, 0.5], "at rest, or an input of half the pulse amplitude"),
+    "steps": ([300, 400, 600], "3 to 6 pulse periods, the gain change at k = 230 inside"),
+    "transient_end": ([25, 50, 100], "half the first pulse, the first pulse, the first period"),
 }
 
 
@@ -103,8 +134,8 @@ def _dual_label(K):
 
 def _base(p):
     return {"plant": p["plant"], "estimator": p["estimator"], "theta0": p["theta0"], "reference": p["reference"],
-            "y_init": p["y_init"], "u_init": p["u_init"], "steps": p["steps"], "noise_std": p["noise_std"],
-            "plant_options": _plant_options(p)}
+            "y_init": [p["y_rest"], p["y_rest"]], "u_init": [p["u_minus1"]], "steps": int(p["steps"]),
+            "noise_std": p["noise_std"], "plant_options": _plant_options(p)}
 
 
 def _plant_options(p):
@@ -145,21 +176,27 @@ def settle_k(res, ideal, tol: float, k_to: int) -> float:
 
 
 def _build_63(p):
-    return {_dual_label(p["K"]): _dual_cfg(p, p["K"]), PP: _pp_cfg(p), IDEAL: _ideal_cfg(p)}
+    return {_dual_label(p["K"]): _dual_cfg(p, p["K"]), PP: _pp_cfg(p)}
+
+
+P_BIGGER = "at the beginning of the simulation, the dual control algorithm yields a bigger transient response than does the conventional algorithm"
+P_BETTER = "but it attains a better parameter estimate"
+P_TRACK = "After the initial transient both the tracking response ... are improved"
+P_EST = "After the initial transient both ... parameter estimation are improved"
 
 
 def _judge_63(p, runs, data):
     d, c = runs[_dual_label(p["K"])], runs[PP]
     t = int(p["transient_end"])
     return [
-        compare(f"bigger transient at the beginning: max|y - y*| for k <= {t}, dual > conventional",
-                max_abs_error(d, 1, t), ">", max_abs_error(c, 1, t)),
-        compare(f"better parameter estimate at the beginning: |theta_hat - theta| at k = {t}, dual < conventional",
-                param_error_at(d, t), "<", param_error_at(c, t)),
-        compare(f"tracking improved after the transient: SSE for k > {t}, dual < conventional",
-                tracking_sse(d, t + 1), "<", tracking_sse(c, t + 1)),
-        compare("parameter estimation improved: final |theta_hat - theta|, dual < conventional",
-                d.metrics["final_param_error"], "<", c.metrics["final_param_error"]),
+        compare(f"max|y - y*| for k <= {t}: dual > conventional", max_abs_error(d, 1, t), ">", max_abs_error(c, 1, t),
+                phrase=P_BIGGER),
+        compare(f"|theta_hat - theta| at k = {t}: dual < conventional", param_error_at(d, t), "<",
+                param_error_at(c, t), phrase=P_BETTER),
+        compare(f"tracking SSE for k > {t}: dual < conventional", tracking_sse(d, t + 1), "<", tracking_sse(c, t + 1),
+                phrase=P_TRACK),
+        compare("final |theta_hat - theta|: dual < conventional", d.metrics["final_param_error"], "<",
+                c.metrics["final_param_error"], phrase=P_EST),
     ]
 
 
@@ -168,29 +205,27 @@ def _judge_64(p, runs, data):
     t = int(p["transient_end"])
     return [
         compare(f"|theta_hat - theta| at k = {t}: dual < conventional", param_error_at(d, t), "<",
-                param_error_at(c, t)),
-        compare("mean |theta_hat - theta|: dual < conventional", mean_param_error(d), "<", mean_param_error(c)),
+                param_error_at(c, t), phrase=P_BETTER),
         compare("final |theta_hat - theta|: dual < conventional", d.metrics["final_param_error"], "<",
-                c.metrics["final_param_error"]),
+                c.metrics["final_param_error"], phrase=P_EST),
+        compare("extension: mean |theta_hat - theta| over the horizon: dual < conventional", mean_param_error(d), "<",
+                mean_param_error(c), extension=True),
     ]
 
 
-STYLES_63 = {PP: ":", IDEAL: "--"}
 REQ = {"controllers": ["dual-pole-placement", "pole-placement"], "estimators": ["projection"]}
-CLAIM_63 = ("For a proper selection of alpha and lambda, at the beginning of the simulation the dual control "
-            "algorithm yields a bigger transient response than the conventional algorithm, but it attains a better "
-            "parameter estimate; after the initial transient both the tracking response and parameter estimation "
-            "are improved.")
+CLAIM_63 = ("i) For a proper selection of α and λ (Fig. 6.3 and 6.4), at the beginning of the simulation, "
+            "the dual control algorithm yields a bigger transient response than does the conventional algorithm, but "
+            "it attains a better parameter estimate. After the initial transient both the tracking response and "
+            "parameter estimation are improved.")
+LOC_64 = "observation i) after (6.37) (p. 127)"
 
 
 def _exp63(fig, caption, judge, panels, doc):
-    params = dict(PARAMS, line_styles="solid = dual, dotted = conventional")
-    notes = dict(NOTES, line_styles="assumed: the text names no styles in chapter 6")
     register(Experiment(
-        id=fig, caption=caption, section="6.4 i)", claim=CLAIM_63, params=params, notes=notes, build=_build_63,
-        judge=judge, plot=lambda o, path: plot_closed_loop(o, path, panels=panels,
-                                                           params_of=[_dual_label(o.params["K"]), PP]),
-        requires=REQ, styles={**STYLES_63, _dual_label(PARAMS["K"]): "-"}, chapter=6), doc)
+        id=fig, caption=caption, section="6.4", location=LOC_64, claim=CLAIM_63, params=dict(PARAMS),
+        notes=dict(NOTES), ranges=dict(RANGES), build=_build_63, judge=judge,
+        plot=lambda o, path: plot_closed_loop(o, path, panels=panels), requires=REQ, chapter=6), doc)
 
 
 _exp63("fig6.3", "Fig. 6.3 The comparison of the system outputs between the dual adaptive control and the "
@@ -202,58 +237,71 @@ _exp63("fig6.4", "Fig. 6.4 The comparison of the parameter estimation between th
 
 
 # Figs. 6.5 / 6.6: gain change at k = 230 and different K
-P65 = dict(PARAMS, K_values=[1.0, 100.0], gain_change_k=230, gain_factor=2.0)
+P65 = dict(PARAMS, K_large=100.0, K_small=1.0, gain_change_k=230, gain_factor=2.0, compared_with="conventional",
+           settle_tol=0.05, good_fraction=0.1)
 P65.pop("K")
-N65 = dict(NOTES, K_values="assumed: 'different selection of K': K = 1 (as Fig. 6.3) and a 'very large' K = 100",
-           gain_change_k="stated: the system gain changes at k = 230 (from y(231) on)",
-           gain_factor="assumed: the change is not given; b1, b2 are multiplied by 2 (gain x 2)")
+N65 = dict(NOTES, K_large="assumed: 'a very large value of K' is not given",
+           K_small="display: the moderate K of Fig. 6.3 drawn beside it ('different selection of K')",
+           gain_change_k="stated: 'with the system gain change at k=230' (from y(231) on)",
+           gain_factor="assumed: the size of the gain change is not given; b1, b2 multiplied by it",
+           compared_with="assumed: 'a larger transient response ... a longer time to settle' does not say than what: "
+                         "the conventional algorithm (as in i)) or the dual control with the moderate K",
+           settle_tol="assumed: settled once |y(k) - y_ideal(k)| <= this for good up to the gain change (y_ideal = "
+                      "pole placement with the true parameters)",
+           good_fraction="assumed: 'good parameter estimates' = |theta_hat - theta| below this fraction of its "
+                         "initial value")
 N65.pop("K")
+R65 = dict(RANGES, K_large=([30.0, 100.0, 1000.0], "'very large' against K = 1: 1.5 to 3 decades above it"),
+           gain_factor=([1.5, 2.0, 3.0], "a gain change a figure shows: +50% to x3"),
+           compared_with=(["conventional", "small K"], "the two comparisons the sentence can mean"),
+           settle_tol=([0.02, 0.05, 0.1], "2% to 10% of the unit pulse"),
+           good_fraction=([0.05, 0.1, 0.2], "an error reduction a plot shows as 'good': to 5%-20% of the initial"))
+R65.pop("K")
+R65["steps"] = ([300, 400, 600], "the gain change at k = 230 inside, 70 to 370 steps after it")
 
 
 def _build_65(p):
-    out = {_dual_label(K): _dual_cfg(p, K) for K in p["K_values"]}
-    out[PP] = _pp_cfg(p)
-    out[IDEAL] = _ideal_cfg(p)
-    return out
+    return {_dual_label(p["K_large"]): _dual_cfg(p, p["K_large"]), _dual_label(p["K_small"]): _dual_cfg(p, p["K_small"]),
+            PP: _pp_cfg(p), IDEAL: _ideal_cfg(p)}
 
 
 def _judge_65(p, runs, data):
-    Kbig = max(p["K_values"])
-    d, c, ideal = runs[_dual_label(Kbig)], runs[PP], runs[IDEAL]
+    d, ideal = runs[_dual_label(p["K_large"])], runs[IDEAL]
+    other = runs[PP] if p["compared_with"] == "conventional" else runs[_dual_label(p["K_small"])]
     t = int(p["transient_end"])
     kc = int(p["gain_change_k"])
     sd = settle_k(d, ideal, p["settle_tol"], kc)
-    sc = settle_k(c, ideal, p["settle_tol"], kc)
+    so = settle_k(other, ideal, p["settle_tol"], kc)
     return [
-        compare(f"very large K (K={Kbig:g}): larger transient, max|y - y*| for k <= {t} > conventional",
-                max_abs_error(d, 1, t), ">", max_abs_error(c, 1, t)),
-        compare(f"K={Kbig:g} takes longer to settle (k after which |y - y_ideal| <= {p['settle_tol']:g}, "
-                f"up to k = {kc}; nan = never)", sd if np.isfinite(sd) else np.inf, ">",
-                sc if np.isfinite(sc) else np.inf, settle_dual=sd, settle_conventional=sc),
+        compare(f"max|y - y*| for k <= {t}: K={p['K_large']:g} > {p['compared_with']}", max_abs_error(d, 1, t), ">",
+                max_abs_error(other, 1, t), phrase="The dual control with a very large value of K generates a larger "
+                                                   "transient response"),
+        compare(f"k after which |y - y_ideal| <= {p['settle_tol']:g} up to k = {kc}: K={p['K_large']:g} > "
+                f"{p['compared_with']} (never = inf)", sd if np.isfinite(sd) else np.inf, ">",
+                so if np.isfinite(so) else np.inf, settle_dual=sd, settle_other=so,
+                phrase="and also takes a longer time to settle down"),
     ]
 
 
 def _judge_66(p, runs, data):
-    Kbig = max(p["K_values"])
-    d, c = runs[_dual_label(Kbig)], runs[PP]
+    d, c = runs[_dual_label(p["K_large"])], runs[PP]
     kc = int(p["gain_change_k"])
+    e0 = float(np.linalg.norm(np.asarray(p["theta0"]) - d.series["theta_true"][0]))
+    good = p["good_fraction"] * e0
     return [
-        compare(f"K={Kbig:g} later achieves good estimates: |theta_hat - theta| at k = {kc}, dual < conventional",
-                param_error_at(d, kc), "<", param_error_at(c, kc)),
-        compare(f"K={Kbig:g}: final |theta_hat - theta| (after the change), dual < conventional",
-                d.metrics["final_param_error"], "<", c.metrics["final_param_error"]),
+        compare(f"|theta_hat - theta| at k = {kc} (before the change) <= {p['good_fraction']:g} x initial",
+                param_error_at(d, kc), "<=", good, phrase="Later it achieves good parameter estimates"),
+        compare(f"final |theta_hat - theta| (after the change) <= {p['good_fraction']:g} x initial",
+                d.metrics["final_param_error"], "<=", good, phrase="Later it achieves good parameter estimates"),
+        compare(f"extension: |theta_hat - theta| at k = {kc}: K={p['K_large']:g} < conventional",
+                param_error_at(d, kc), "<", param_error_at(c, kc), extension=True),
+        compare(f"extension: final |theta_hat - theta|: K={p['K_large']:g} < conventional",
+                d.metrics["final_param_error"], "<", c.metrics["final_param_error"], extension=True),
     ]
 
 
-def _styles65():
-    st = {PP: ":", IDEAL: "--"}
-    for K, ls in zip(P65["K_values"], ("-", "-.")):
-        st[_dual_label(K)] = ls
-    return st
-
-
-CLAIM_65 = ("The dual control with a very large value of K generates a larger transient response and also takes a "
-            "longer time to settle down (Fig. 6.5); later it achieves good parameter estimates (Fig. 6.6).")
+CLAIM_65 = ("ii) The dual control with a very large value of K generates a larger transient response and also takes "
+            "a longer time to settle down (Fig. 6.5). Later it achieves good parameter estimates (Fig. 6.6).")
 for _fig, _cap, _judge, _panels, _doc in (
         ("fig6.5", "Fig. 6.5 The comparison of the system outputs between the dual adaptive control and the "
                    "conventional pole-placement control for the same system as above with the system gain change "
@@ -264,11 +312,8 @@ for _fig, _cap, _judge, _panels, _doc in (
                    "at k=230.", _judge_66, ("params", "error"),
          "Reproduces Fig. 6.6: parameter estimates for different K with a gain change at k = 230.")):
     register(Experiment(
-        id=_fig, caption=_cap, section="6.4 ii)", claim=CLAIM_65,
-        params=dict(P65, line_styles="solid/point-dash = dual (K small/large), dotted = conventional"),
-        notes=dict(N65, line_styles="assumed: the text names no styles in chapter 6"),
-        build=_build_65, judge=_judge,
+        id=_fig, caption=_cap, section="6.4", location="observation ii) after (6.37) (p. 127)", claim=CLAIM_65,
+        params=dict(P65), notes=dict(N65), ranges=dict(R65), build=_build_65, judge=_judge,
         plot=(lambda o, path, _p=_panels: plot_closed_loop(
-            o, path, panels=_p, params_of=[_dual_label(max(o.params["K_values"])), PP])),
-        requires=REQ, styles=_styles65(), chapter=6), _doc)
-
+            o, path, panels=_p, params_of=[_dual_label(o.params["K_large"]), PP])),
+        requires=REQ, chapter=6), _doc)

@@ -18,6 +18,7 @@ from dualopt.experiments.base import (
     Experiment,
     compare,
     max_abs_error,
+    mean_param_error,
     param_error,
     param_error_at,
     plot_closed_loop,
@@ -36,35 +37,56 @@ COMMON = {
     "change_k": 230,
     "noise_std": 0.0,
     "tracking_tol": 0.1,
+    "resolution": 0.01,
     "param_tol": 1e-6,
 }
 COMMON_NOTES = {
-    "reference": "assumed: y* is not stated in chapter 7; the square wave (3.40)",
-    "steps": "assumed: horizon 400",
-    "change_k": "stated: the parameters change at k = 230 ('k <= 230' / 'k > 230')",
-    "noise_std": "stated: noise-free data (chapter 7 assumes it)",
-    "tracking_tol": "assumed: 'almost perfect tracking' read as |y(k) - y*(k)| <= 0.1 (10% of the amplitude; the "
-                    "input perturbation (7.28) alone allows 5%)",
-    "param_tol": "assumed: 'the parameter error approaches zero' read as |theta_hat - theta| <= 1e-6",
+    "reference": "assumed: y* is not stated in chapter 7",
+    "steps": "assumed: the horizon is not stated",
+    "change_k": "stated: 'At k=230 parameters a and b change' ('k <= 230' / 'k > 230' in (7.30), (7.31))",
+    "noise_std": "stated: (7.30), (7.31) have no noise term",
+    "tracking_tol": "assumed: 'almost perfect tracking' read as |y(k) - y*(k)| <= this",
+    "resolution": "assumed: two values a plotted figure cannot tell apart: both below this fraction of the plotted "
+                  "scale (the initial parameter error, or the run's SSE scale) count as equal",
+    "param_tol": "display: tolerance of the extension checks 'the parameter error is exactly zero'",
+}
+COMMON_RANGES = {
+    "reference": (["square-wave", "pulse"], "the thesis's two references: (3.40) and the pulse train of 6.4"),
+    "steps": ([300, 400, 600], "the change at k = 230 inside, 70 to 370 steps after it"),
+    "tracking_tol": ([0.05, 0.1, 0.2], "'almost perfect' on a plot of a unit reference: 5%-20% of the amplitude "
+                                       "(the perturbation (7.28) alone may move the output by 5%)"),
+    "resolution": ([0.001, 0.01, 0.03], "from a tenth of a line width to a visible gap on the thesis's plots"),
 }
 
-P730 = dict(COMMON, plant="eq7.30", theta0=[1.0, 0.2], y_init=[0.5], u_init=[0.0], delay=2)
+H0 = "Fig. 7.1: 'theta_hat(0) = [1.0, 0.2], h(0) = [0.5, 0.5]'"
+P730 = dict(COMMON, plant="eq7.30", theta0=[1.0, 0.2], y0=0.5, u0=0.5, delay=2)
 N730 = dict(COMMON_NOTES, plant="stated: (7.30), a = 0.7, b = 0.5 for k <= 230, a = 1.1, b = 0.8 after",
-            theta0="stated: theta_hat(0) = [1.0, 0.2] (Fig. 7.1)",
-            y_init="stated: h(0) = [0.5, 0.5] gives y(0) = 0.5; assumed: the second entry (u(0) = 0.5) is not "
-                   "imposed, u(0) is the controller's first input",
-            u_init="assumed: u(-1) = 0 (not used by a first-order plant)",
-            delay="stated: 'after two steps' (n + m = 2)")
-P731 = dict(COMMON, plant="eq7.31", theta0=[0.1, 0.1, 0.1, 0.1], y_init=[0.0, 0.0], u_init=[0.0], delay=4)
+            theta0=f"stated: {H0}",
+            y0=f"stated: {H0}, h(0) = [y(0), u(0)] for the first-order plant",
+            u0=f"stated: {H0}: the first input u(0) = 0.5 is imposed (the law computes u(1) on)",
+            delay="stated: 'After two steps' (n + m = 2)")
+R730 = dict(COMMON_RANGES)
+P731 = dict(COMMON, plant="eq7.31", theta0=[0.1, 0.1, 0.1, 0.1], y_rest=0.0, u_minus1=0.0, delay=4)
 N731 = dict(COMMON_NOTES, plant="stated: (7.31), a1 = 1.9662, a2 = -1.0348, b1 = -b2 = 0.27, 0.8 after k = 230",
-            theta0="assumed: theta_hat(0) not stated for (7.31); (0.1, 0.1, 0.1, 0.1) of chapters 3 and 5",
-            y_init="assumed: y(0) = y(-1) = 0", u_init="assumed: u(-1) = 0",
-            delay="assumed: n + m = 4 steps, by the (n+m)-step result of section 7.2")
+            theta0="assumed: theta_hat(0) is not stated for (7.31)",
+            y_rest="assumed: y(0) = y(-1) are not stated", u_minus1="assumed: u(-1) is not stated",
+            delay="assumed: 'the same result as the first set' read as after n + m = 4 steps ('this algorithm "
+                  "needs n+m steps') or literally after two steps")
+R731 = dict(COMMON_RANGES,
+            theta0=([[0.1, 0.1, 0.1, 0.1], [0.0, 0.0, 0.1, 0.0]], "the initial estimates of sections 3.5/5.5 and "
+                                                                  "of section 3.2 (the same plant family)"),
+            y_rest=([-0.5, 0.0, 0.5], "at rest, or at half the reference amplitude of either sign"),
+            u_minus1=([-0.5, 0.0, 0.5], "at rest, or half an input of the reference amplitude"),
+            delay=([4, 2], "n + m = 4 steps, or the first set's two steps"))
 
 
 def _build(p):
-    base = {"plant": p["plant"], "controller": "one-step-ahead", "theta0": p["theta0"], "y_init": p["y_init"],
-            "u_init": p["u_init"], "reference": p["reference"], "steps": p["steps"], "noise_std": p["noise_std"]}
+    base = {"plant": p["plant"], "controller": "one-step-ahead", "theta0": p["theta0"],
+            "reference": p["reference"], "steps": int(p["steps"]), "noise_std": p["noise_std"]}
+    if "u0" in p:  # first order: h(0) = [y(0), u(0)] stated
+        base.update(y_init=[p["y0"]], u_init=[0.0], u_first=[p["u0"]])
+    else:
+        base.update(y_init=[p["y_rest"], p["y_rest"]], u_init=[p["u_minus1"]])
     return {EF: dict(base, estimator="error-free"), PR: dict(base, estimator="projection")}
 
 
@@ -73,36 +95,57 @@ def _windows(p):
     return (d + 1, kc), (kc + d + 1, int(p["steps"]))
 
 
+def visible_compare(name, a, op, b, floor, **kw):
+    """``a op b`` as a plot shows it: values below ``floor`` are drawn as the same line (set to ``floor``)."""
+    c = compare(name, max(a, floor), op, max(b, floor), **kw)
+    c.measured.update(value_left=a, value_right=b, plot_floor=floor)
+    return c
+
+
 def _judge_outputs(p, runs, data):
     (a0, a1), (b0, b1) = _windows(p)
     ef, pr = runs[EF], runs[PR]
     e1, e2 = max_abs_error(ef, a0, a1), max_abs_error(ef, b0, b1)
-    return [
-        compare(f"'error-free': almost perfect tracking after {p['delay']} steps, max|y - y*| for "
-                f"{a0} <= k <= {a1}", e1, "<=", p["tracking_tol"]),
-        compare(f"'error-free': again after the change, {p['delay']}-step delay: max|y - y*| for k >= {b0}",
-                e2, "<=", p["tracking_tol"]),
-        compare("tracking SSE: 'error-free' < projection", tracking_sse(ef), "<", tracking_sse(pr)),
+    scale = max(tracking_sse(pr), tracking_sse(ef), 1e-300)
+    first = [
+        compare(f"'error-free': max|y - y*| for {a0} <= k <= {a1}", e1, "<=", p["tracking_tol"],
+                phrase=f"After {'two' if p['delay'] == 2 else p['delay']} steps, the system output with the 'error-free' "
+                       "estimation algorithm achieves an almost perfect tracking"),
+        compare(f"'error-free': max|y - y*| for k >= {b0} (after the change and a {p['delay']}-step delay)", e2, "<=",
+                p["tracking_tol"], phrase="still obtains a perfect tracking after two-step delay"),
     ]
+    sse = visible_compare("tracking SSE: 'error-free' < projection", tracking_sse(ef), "<", tracking_sse(pr),
+                          p["resolution"] * scale, phrase="The result with 'error-free' is very superior to that with "
+                                                          "the projection algorithm")
+    if p["plant"] == "eq7.30":  # Fig. 7.2a: the quote compares nothing with projection; SSE counts the excluded steps
+        sse.extension, sse.phrase = True, ""
+        sse.name = "extension: " + sse.name + " (whole run, the excluded first steps included)"
+        return first + [sse]
+    for c in first:  # Fig. 7.4: 'the same result as the first set' = the tracking of Fig. 7.2a
+        c.phrase = "The second set shows the same result as the first set does"
+    return [sse] + first
 
 
 def _judge_params(p, runs, data):
     ef, pr = runs[EF], runs[PR]
     kc = int(p["change_k"])
+    e0 = float(np.linalg.norm(np.asarray(p["theta0"]) - ef.series["theta_true"][0]))
+    floor = p["resolution"] * e0
+    phrase = ("The 'error-free' algorithm is quite superior to the conventional projection algorithm"
+              if p["plant"] == "eq7.30" else "So is the parameter estimation, see Fig. 7.5")
     err = param_error(ef)
     k = ef.series["k"]
-    first = k[np.flatnonzero(err <= p["param_tol"])]
-    first_before = float(first[first <= kc][0]) if np.any(first <= kc) else float("nan")
-    first_after = float(first[first > kc][0]) if np.any(first > kc) else float("nan")
+    exact = k[np.flatnonzero(err <= p["param_tol"])]
     return [
-        compare(f"'error-free' |theta_hat - theta| at k = {kc} <= {p['param_tol']:g}", param_error_at(ef, kc), "<=",
-                p["param_tol"], first_k_exact=first_before),
-        compare(f"'error-free' final |theta_hat - theta| (after the change) <= {p['param_tol']:g}",
-                ef.metrics["final_param_error"], "<=", p["param_tol"], first_k_exact_after_change=first_after),
-        compare(f"'error-free' superior to projection: |theta_hat - theta| at k = {kc}", param_error_at(ef, kc), "<",
-                param_error_at(pr, kc)),
-        compare("'error-free' superior to projection: final |theta_hat - theta|", ef.metrics["final_param_error"],
-                "<", pr.metrics["final_param_error"]),
+        visible_compare("mean |theta_hat - theta| over the horizon: 'error-free' < projection", mean_param_error(ef),
+                        "<", mean_param_error(pr), floor, phrase=phrase),
+        visible_compare(f"|theta_hat - theta| at k = {kc}: 'error-free' < projection", param_error_at(ef, kc), "<",
+                        param_error_at(pr, kc), floor, phrase=phrase),
+        visible_compare("final |theta_hat - theta|: 'error-free' < projection", ef.metrics["final_param_error"], "<",
+                        pr.metrics["final_param_error"], floor, phrase=phrase),
+        compare(f"extension: 'error-free' |theta_hat - theta| at k = {kc} <= {p['param_tol']:g} (exact)",
+                param_error_at(ef, kc), "<=", p["param_tol"], extension=True,
+                first_k_exact=float(exact[0]) if exact.size else float("nan")),
     ]
 
 
@@ -110,7 +153,7 @@ def _judge_inputs(p, runs, data):
     """u(k-1) against the known-parameter one-step-ahead input u0 = (y*(k) - a y(k-1)) / b (first order)."""
     ef = runs[EF]
     s = ef.series
-    y_prev = np.concatenate([[p["y_init"][0]], s["y"][:-1]])
+    y_prev = np.concatenate([[p["y0"]], s["y"][:-1]])
     a, b = s["theta_true"][:, 0], s["theta_true"][:, 1]
     u0 = (s["y_ref"] - a * y_prev) / b
     dev = np.abs(b * (s["u"] - u0)) / np.maximum(np.abs(s["y_ref"]), 1.0)
@@ -119,49 +162,55 @@ def _judge_inputs(p, runs, data):
     w = ((k >= a0) & (k <= a1)) | (k >= b0)
     worst = float(np.max(dev[w])) if np.any(w) else float("nan")
     return [
-        compare("'error-free' input = the exact one-step-ahead input up to the (7.28) perturbation: "
+        compare("extension: 'error-free' input = the exact one-step-ahead input up to the (7.28) perturbation: "
                 "max |b (u - u0)| / max(|y*|, 1) outside the identification windows <= 0.05 (+1e-9)",
-                worst, "<=", 0.05 + 1e-9),
-        Check("inputs bounded (both estimators)", bool(all(np.isfinite(r.metrics["max_abs_u"]) and
-                                                           not r.metrics["stopped"] for r in runs.values())),
-              {label: r.metrics["max_abs_u"] for label, r in runs.items()}),
+                worst, "<=", 0.05 + 1e-9, extension=True),
+        Check("extension: inputs bounded (both estimators)", bool(all(np.isfinite(r.metrics["max_abs_u"]) and
+                                                                      not r.metrics["stopped"] for r in runs.values())),
+              {label: r.metrics["max_abs_u"] for label, r in runs.items()}, extension=True),
     ]
 
 
-CLAIM_72 = ("After two steps, the system output with the 'error-free' estimation algorithm achieves an almost "
-            "perfect tracking; at k = 230 parameters a and b change, and y(k) still obtains a perfect tracking after "
-            "a two-step delay.")
-CLAIM_73 = "The 'error-free' algorithm is quite superior to the conventional projection algorithm (parameter estimates)."
-CLAIM_74 = ("The result with 'error-free' is very superior to that with the projection algorithm (outputs; the same "
-            "result as for the first-order system).")
-CLAIM_75 = "So is the parameter estimation: 'error-free' estimates converge, projection's do not (second-order system)."
+CLAIM_72 = ("Fig. 7.2 plots the inputs and outputs of the system (7.30) with different parameter estimation algorithms. "
+            "After two steps, the system output with the 'error-free' estimation algorithm achieves an almost perfect "
+            "tracking. At k=230 parameters a and b change, y(k) with the 'error free' parameter estimation algorithm "
+            "still obtains a perfect tracking after two-step delay.")
+CLAIM_73 = ("Fig.7.3 shows the comparison of parameter estimates between these two parameter estimation algorithms. The "
+            "'error-free' algorithm is quite superior to the conventional projection algorithm.")
+CLAIM_74 = ("The second set shows the same result as the first set does for the system ... The Fig. 7.4 is the "
+            "comparison of the outputs with two different parameter estimation techniques. The result with "
+            "'error-free' is very superior to that with the projection algorithm.")
+CLAIM_75 = ("The result with 'error-free' is very superior to that with the projection algorithm. So is the parameter "
+            "estimation, see Fig. 7.5.")
 
-for _id, _cap, _claim, _p, _n, _judge, _panels, _doc in (
+for _id, _cap, _claim, _loc, _p, _n, _r, _judge, _panels, _doc in (
         ("fig7.2a", "Fig. 7.2a The outputs of the self-tuning adaptive control with different parameter estimation "
                     "techniques for a first order system (7.30) (the solid line is for 'error free' technique and "
-                    "dash line is for projection algorithm).", CLAIM_72, P730, N730, _judge_outputs, ("output",),
+                    "dash line is for projection algorithm).", CLAIM_72, "after (7.30) (p. 157)", P730, N730, R730,
+         _judge_outputs, ("output",),
          "Reproduces Fig. 7.2a: outputs of self-tuning control with 'error-free' vs projection estimation, (7.30)."),
         ("fig7.2b", "Fig. 7.2b The inputs of the self-tuning adaptive control with different parameter estimations "
                     "for a first order system (7.30) (the solid line is for 'error free' technique and the dash "
-                    "line is for projection algorithm).",
-         "The inputs that give the tracking of Fig. 7.2a: after two steps (and two steps after the change at "
-         "k = 230) the 'error-free' input is the known-parameter one-step-ahead input up to the perturbation "
-         "(7.28), |b1 delta| <= 5% |y*|.", P730, N730, _judge_inputs, ("input",),
+                    "line is for projection algorithm).", CLAIM_72,
+         "after (7.30) (p. 157); the quoted sentences claim nothing about the inputs",
+         P730, N730, R730, _judge_inputs, ("input",),
          "Reproduces Fig. 7.2b: inputs of self-tuning control with 'error-free' vs projection estimation, (7.30)."),
         ("fig7.3", "Fig. 7.3 The parameter estimation comparison of self-tuning adaptive control with different "
                    "parameter estimation techniques for a first order system (7.30) (solid line represents 'error "
-                   "free' technique and dash line represents projection algorithm).", CLAIM_73, P730, N730,
-         _judge_params, ("params", "error"),
+                   "free' technique and dash line represents projection algorithm).", CLAIM_73,
+         "after (7.30) (p. 157)", P730, N730, R730, _judge_params, ("params", "error"),
          "Reproduces Fig. 7.3: parameter estimates, 'error-free' vs projection, (7.30)."),
         ("fig7.4", "Fig. 7.4 The output comparison of self-tuning adaptive control with different parameter "
                    "estimation techniques for 2nd order system (7.31) (solid line is for 'error free' technique and "
-                   "dash line represents projection algorithm).", CLAIM_74, P731, N731, _judge_outputs,
-         ("output", "input"), "Reproduces Fig. 7.4: outputs, 'error-free' vs projection, (7.31)."),
+                   "dash line represents projection algorithm).", CLAIM_74, "around (7.31) (p. 157)", P731, N731,
+         R731, _judge_outputs, ("output", "input"), "Reproduces Fig. 7.4: outputs, 'error-free' vs projection, (7.31)."),
         ("fig7.5", "Fig. 7.5 The parameter estimation comparison of self-tuning adaptive control with different "
                    "parameter estimation techniques for 2nd order system (7.31) (solid line represents 'error free' "
-                   "technique and dash line is for projection algorithm).", CLAIM_75, P731, N731, _judge_params,
-         ("params", "error"), "Reproduces Fig. 7.5: parameter estimates, 'error-free' vs projection, (7.31).")):
+                   "technique and dash line is for projection algorithm).", CLAIM_75, "after (7.31) (p. 157)", P731,
+         N731, R731, _judge_params, ("params", "error"),
+         "Reproduces Fig. 7.5: parameter estimates, 'error-free' vs projection, (7.31).")):
     register(Experiment(
-        id=_id, caption=_cap, section="7.4", claim=_claim, params=dict(_p), notes=dict(_n), build=_build,
-        judge=_judge, plot=(lambda o, path, _pn=_panels: plot_closed_loop(o, path, panels=_pn)), requires=REQ,
+        id=_id, caption=_cap, section="7.4", location=_loc, claim=_claim, params=dict(_p), notes=dict(_n),
+        ranges=dict(_r), build=_build, judge=_judge,
+        plot=(lambda o, path, _pn=_panels: plot_closed_loop(o, path, panels=_pn)), requires=REQ,
         styles=STYLES, chapter=7), _doc)

@@ -1,0 +1,87 @@
+"""One look for every figure of ``dualopt reproduce``: fixed styles, wrapped titles, legends outside.
+
+Every controller and every estimator has one colour and one line style
+(:data:`CONTROLLER_STYLE`, :data:`ESTIMATOR_STYLE`), used in every figure:
+a figure whose runs differ in the controller takes the controller's style, a
+figure whose runs share the controller and differ in the estimator (chapter
+7) takes the estimator's. The thesis's own line styles are the defaults:
+dual laws solid and the STR dotted (section 3.5, Fig. 3.12), Goodwin dotted and
+Padilla point-dash (section 5.5), 'error-free' solid and projection dashed
+(captions of Figs. 7.2a-7.5).
+
+:func:`finish` wraps the title to the figure's width, puts legends outside
+the data (to the right of each axis) and saves; the file's format follows
+its suffix (png, svg, pdf) and the resolution ``savefig.dpi``, which
+:func:`dualopt.experiments.base.write_outcome` sets from ``--dpi``.
+"""
+
+from __future__ import annotations
+
+import textwrap
+
+#: controller -> (colour, line style)
+CONTROLLER_STYLE = {
+    "dual-projection": ("#1f77b4", "-"),
+    "dual-gain": ("#2ca02c", "-"),
+    "dual-ls": ("#9467bd", "-"),
+    "dual-plant-model": ("#1f77b4", "-"),
+    "dual-pole-placement": ("#1f77b4", "-"),
+    "str": ("#ff7f0e", ":"),
+    "goodwin": ("#d62728", ":"),
+    "padilla": ("#8c564b", "-."),
+    "pole-placement": ("#ff7f0e", ":"),
+    "one-step-ahead": ("#17becf", "-"),
+}
+#: estimator -> (colour, line style), for figures comparing estimators under one controller
+ESTIMATOR_STYLE = {
+    "error-free": ("#1f77b4", "-"),
+    "projection": ("#d62728", "--"),
+    "rls": ("#9467bd", "-."),
+}
+#: the reference y* and the true parameters
+REFERENCE_STYLE = ("0.55", "-")
+TRUE_STYLE = ("0.25", "--")
+#: extra line styles for several runs of one law (different weights): the colour stays the law's
+VARIANT_STYLES = ("-", "-.", (0, (5, 1.5)), (0, (1, 1)))
+FORMATS = ("png", "svg", "pdf")
+
+
+def run_styles(configs: dict[str, dict]) -> dict[str, tuple[str, object]]:
+    """Label -> (colour, line style) for the runs of one figure, from their configurations."""
+    ctrls = {cfg.get("controller") for cfg in configs.values()}
+    by_estimator = len(ctrls) == 1 and len({cfg.get("estimator") for cfg in configs.values()}) > 1
+    out, seen = {}, {}
+    for label, cfg in configs.items():
+        table, key = (ESTIMATOR_STYLE, cfg.get("estimator")) if by_estimator else (CONTROLLER_STYLE,
+                                                                                   cfg.get("controller"))
+        colour, ls = table.get(key, ("0.4", "-"))
+        if "true theta" in label:  # the known-parameter reference run (chapter 6)
+            colour, ls = "0.45", "--"
+        n = seen.get((colour, ls), 0)
+        seen[(colour, ls)] = n + 1
+        out[label] = (colour, ls if n == 0 else VARIANT_STYLES[n % len(VARIANT_STYLES)])
+    return out
+
+
+def wrap(title: str, fig) -> str:
+    """``title`` wrapped to the width of ``fig`` (about 1 character per 0.075 inch at 9 pt)."""
+    width = max(30, int(fig.get_figwidth() / 0.075))
+    return "\n".join(textwrap.wrap(title, width))
+
+
+def legend_outside(ax, fontsize: float = 7) -> None:
+    """The axis's legend to the right of its data (never over a curve)."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(handles, labels, fontsize=fontsize, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0, frameon=False)
+
+
+def finish(fig, path, title: str | None = None) -> None:
+    """Wrapped suptitle, tight layout (legends included), save to ``path``, close."""
+    import matplotlib.pyplot as plt
+
+    if title:
+        fig.suptitle(wrap(title, fig), fontsize=9)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
