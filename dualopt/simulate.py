@@ -521,6 +521,9 @@ class RunConfig:
         Past outputs ``[y(0), y(-1), ...]``; the plant's default, else zeros.
     u_init : list of float, optional
         Past inputs ``[u(-1), u(-2), ...]`` (zeros by default).
+    u_first : list of float, optional
+        Inputs ``[u(0), u(1), ...]`` imposed instead of the law's (a stated
+        first input, e.g. h(0) = [y(0), u(0)] of Fig. 7.1); numpy engine.
     noise_std : float
         Standard deviation of the plant's equation noise w(k) (0: none).
     seed : int, list of int or None
@@ -547,7 +550,6 @@ class RunConfig:
     reference: Any = "square-wave"
     y_init: list | None = None
     u_init: list | None = None
-    #: inputs u(0), u(1), ... imposed instead of the law's (stated initial inputs, e.g. h(0) of Fig. 7.1)
     u_first: list | None = None
     noise_std: float = 0.0
     seed: int | None = 0
