@@ -232,7 +232,7 @@ def test_u_first_imposes_the_stated_first_input():
 # ------------------------------------------------------------------ reproduce --all (defaults)
 def test_reproduce_all_writes_json_figure_report(reproduced):
     out, stdout = reproduced
-    assert "figure" in stdout and "status" in stdout and "|---" not in stdout  # a short terminal summary
+    assert "figure" in stdout and "verdict" in stdout and "|---" not in stdout  # a short terminal summary
     report = (out / "REPORT.md").read_text()
     assert "| figure | status | at the defaults | smallest margin | fragile | flipped by |" in report
     for i in REQUIRED:

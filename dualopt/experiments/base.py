@@ -822,15 +822,17 @@ def _order_key(name: str):
     return (int(m.group(1)), int(m.group(2)), m.group(3)) if m else (99, 0, name)
 
 
-def summary_rows(docs: list[dict]) -> list[dict]:
-    """Figure, status, smallest margin, flipping assumption(s), fragile: one row per experiment."""
+def summary_rows(docs: list) -> list[dict]:
+    """Figure, status, smallest margin, flipping assumption(s), fragile: one row per ID.json doc or Outcome."""
     rows = []
     for d in docs:
+        if isinstance(d, Outcome):  # an outcome in memory (the notebooks)
+            d = {"id": d.id, "verdict": d.final()}
         v = d["verdict"]
         rows.append({"id": d["id"], "status": v["status"], "smallest_margin": v.get("smallest_margin"),
                      "fragile": v.get("fragile", False), "flips": v.get("flips", []),
                      "boundary": v.get("boundary", {}), "figure": d.get("figure", f"{d['id']}.png"),
-                     "status_at_defaults": v.get("status_at_defaults", v["status"])})
+                     "status_at_defaults": v.get("status_at_defaults", v["status"]), "reason": v.get("reason", "")})
     return rows
 
 
@@ -844,13 +846,15 @@ def report_table(docs: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def summary_table(docs: list[dict]) -> str:
+def summary_table(docs: list) -> str:
     """A short plain-text summary for the terminal: id, status, margin, fragile, flipping assumptions."""
-    w = max([len(d["id"]) for d in docs] + [6])
-    lines = [f"{'figure':{w}s}  {'status':22s}  {'margin':>7s}  fragile  flipped by"]
-    for r in summary_rows(docs):
+    rows = summary_rows(docs)
+    w = max([len(r["id"]) for r in rows] + [6])
+    lines = [f"{'figure':{w}s}  {'verdict':22s}  {'margin':>7s}  fragile  flipped by (or the reason)"]
+    for r in rows:
+        why = ", ".join(r["flips"]) or (r["reason"] if r["status"] != HOLDS else "-")
         lines.append(f"{r['id']:{w}s}  {r['status']:22s}  {_pct(r['smallest_margin']):>7s}  "
-                     f"{'yes' if r['fragile'] else 'no ':7s}  {', '.join(r['flips'])[:60] or '-'}")
+                     f"{'yes' if r['fragile'] else 'no ':7s}  {why[:70]}")
     return "\n".join(lines)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 import tempfile
 
-from dualopt.experiments.base import write_outcome
+from dualopt.experiments.base import check_sentence, write_outcome
 from dualopt.registry import EXPERIMENTS, load_all
 
 #: Environment variable that shortens the horizons (the test suite sets it).
@@ -44,11 +44,12 @@ def show(exp_id: str, out: str):
     overrides = {"steps": int(steps)} if steps and "steps" in exp.params else {}
     outcome = exp.run(**overrides)
     _, png = write_outcome(outcome, out)
-    display(Markdown(f"### {exp_id}: {exp.caption}\n\n*Claim ({exp.section}):* {exp.claim}\n\n"
-                     f"**Verdict: {outcome.verdict.status}** ({outcome.verdict.reason})"))
+    display(Markdown(f"### {exp_id}: {exp.caption}\n\n> {exp.claim}\n\n*Section {exp.section}, {exp.location}.*\n\n"
+                     f"**Verdict at the defaults: {outcome.verdict.status}** ({outcome.verdict.reason}); "
+                     "`dualopt reproduce` sweeps the assumptions."))
     display(Image(filename=str(png)))
     for check in outcome.verdict.checks:
-        print(f"  [{ {True: 'ok', False: 'FAIL', None: 'n/a'}[check.holds] }] {check.name}: {check.measured}")
+        print(("  [extension] " if check.extension else "  ") + check_sentence(check.to_dict()))
     print("  assumptions:")
     for line in exp.assumption_lines(outcome.params):
         print("   -", line)
