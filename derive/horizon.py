@@ -39,8 +39,10 @@ Design: per-stage functions, assembled by a recursion
 derive emits the stage functions with their exact gradient and Hessian
 (``dualopt/_generated/dual_horizon.py``); :mod:`dualopt.horizon_model` holds
 the recursion over the stages, written once over three back ends (numpy
-values, second-order forward jets for gradient and Hessian in U, casadi SX for
-IPOPT). Unrolled code was rejected: V_N of least squares, with P propagated
+values; first-order jets with a second-order adjoint sweep for the exact
+gradient and Hessian in U; casadi SX for IPOPT). The recursion itself is the
+chain rule over these stage functions and contains no formula of the thesis.
+Unrolled code was rejected: V_N of least squares, with P propagated
 through N regressors, has expressions (and a Hessian with N(N+1)/2 entries)
 whose size grows combinatorially in N; already N = 5 would make
 ``python -m derive --check`` slow and the emitted file huge, N_max >= 20 would

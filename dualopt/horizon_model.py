@@ -17,21 +17,23 @@ the only place that assembles them over the horizon:
 The same code runs on
 
 * :class:`ValueOps`: numpy values ``(R,)`` -- V_N only (line searches);
-* :class:`JetOps`: second-order forward jets in the plan U (value, gradient
-  ``(R, N)``, Hessian ``(R, N, N)``), each generated stage function entering
-  through its generated gradient and Hessian (chain rule, :func:`_chain`);
+* :class:`AdjointOps`: V_N, its gradient ``(R, N)`` and Hessian ``(R, N, N)``
+  in the plan U: first-order forward jets, then one second-order adjoint
+  sweep (forward-over-reverse) over the recorded pair updates; every
+  generated stage function enters through its generated gradient and
+  Hessian;
 * :class:`CasadiOps`: casadi SX for the IPOPT model, the stage functions
   lambdified from the same sympy expressions.
 
-Cost of the jets: the regressors are affine in U, so the Hessians of the
-initial Gram entries are constant and cached per problem; the least-squares
-updates are N(N-1)(N+1)/6 pair updates with N x N Hessians each (vectorised
-over the pairs of a stage).
+Cost: the regressors are affine in U, so y_hat_j and u_j contribute their
+(generated) stage Hessians directly; the identification term needs the
+Hessian of sum_j w_j s_j, one reverse sweep with arrays (R, pairs, N) over
+the N(N-1)(N+1)/6 pair updates of least squares.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
@@ -73,7 +75,6 @@ class HorizonData:
     n: int
     m: int
     cost: str = "dual"
-    _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
         self.theta = np.asarray(self.theta, float)
@@ -100,10 +101,8 @@ class HorizonData:
 
     def rows(self, idx) -> HorizonData:
         """The problems of the rows ``idx`` (an index array; repeats allowed)."""
-        out = HorizonData(self.theta[idx], self.z[idx], self.y_ref[idx], self.alpha[idx], self.lam[idx],
-                          None if self.P is None else self.P[idx], self.n, self.m, self.cost)
-        out._cache.update({k: v[idx] for k, v in self._cache.items()})  # U-independent jet parts
-        return out
+        return HorizonData(self.theta[idx], self.z[idx], self.y_ref[idx], self.alpha[idx], self.lam[idx],
+                           None if self.P is None else self.P[idx], self.n, self.m, self.cost)
 
 
 # ----------------------------------------------------------------------------- the recursion
@@ -188,86 +187,74 @@ def value(data: HorizonData, U: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- jets
 class Jet:
-    """Second-order jet in the plan U: value ``v`` (B), gradient ``g`` (B + (N,)), Hessian ``H`` (B + (N, N)).
+    """First-order jet in the plan U: value ``v`` (B) and gradient ``g`` (B + (N,)).
 
-    ``H is None`` means a zero Hessian (affine in U: the regressor entries).
+    Only sums and products with constants: everything nonlinear goes through a generated
+    function and its generated gradient (:class:`AdjointOps`).
     """
 
-    __slots__ = ("H", "g", "v")
+    __slots__ = ("g", "v")
     __array_ufunc__ = None  # ndarray + Jet defers to Jet.__radd__ (no object arrays)
 
-    def __init__(self, v, g, H=None):
-        self.v, self.g, self.H = v, g, H
+    def __init__(self, v, g):
+        self.v, self.g = v, g
 
     def __add__(self, o):
         if isinstance(o, Jet):
-            H = self.H if o.H is None else (o.H if self.H is None else self.H + o.H)
-            return Jet(self.v + o.v, self.g + o.g, H)
-        return Jet(self.v + o, self.g, self.H)
+            return Jet(self.v + o.v, self.g + o.g)
+        return Jet(self.v + o, self.g)
 
     __radd__ = __add__
 
     def __mul__(self, c):  # by a constant (array broadcasting over B)
         assert not isinstance(c, Jet), "jet x jet products go through a generated function"
         c = np.asarray(c)
-        return Jet(self.v * c, self.g * c[..., None], None if self.H is None else self.H * c[..., None, None])
+        return Jet(self.v * c, self.g * c[..., None])
 
     __rmul__ = __mul__
 
 
-def _chain(f, grads, hess, args: list, N: int):
-    """Jet of f(args) from the generated value, gradient and Hessian (upper triangle by rows).
+class _Slot(Jet):
+    """A first-order jet read from the Gram slot (j, j): s_j of stage j."""
 
-    ``args`` are jets or constant arrays; only the jets' entries enter the chain rule.
-    Entries of the generated derivatives that are exactly 0 (or 1) are skipped (not multiplied).
-    """
-    idx = [a for a, x in enumerate(args) if isinstance(x, Jet)]
-    B = np.shape(f)
-    g = np.zeros(B + (N,))
-    H = None
-    for a in idx:
-        c = np.broadcast_to(grads[a], B)
-        if not np.any(c):
-            continue
-        one = bool(np.all(c == 1.0))
-        g = g + (args[a].g if one else c[..., None] * args[a].g)
-        if args[a].H is not None:
-            t = args[a].H if one else c[..., None, None] * args[a].H
-            H = t if H is None else H + t
-    k = len(args)
-    pos = {}
-    for a in range(k):
-        for b in range(a, k):
-            pos[a, b] = len(pos)
-    C = np.zeros(B + (len(idx), len(idx)))
-    nonzero = False
-    for ia, a in enumerate(idx):
-        for ib, b in enumerate(idx[ia:], start=ia):
-            e = hess[pos[a, b]]
-            if np.any(e):
-                C[..., ia, ib] = e
-                C[..., ib, ia] = e
-                nonzero = True
-    if nonzero:
-        Gs = np.stack([np.broadcast_to(args[a].g, B + (N,)) for a in idx], axis=-2)  # B + (k, N)
-        t = np.swapaxes(Gs, -1, -2) @ (C @ Gs)  # sum_ab f_ab g_a g_b'
-        H = t if H is None else H + t
-    if H is None:
-        H = np.zeros(B + (N, N))
-    return Jet(np.asarray(f, float), g, np.broadcast_to(H, B + (N, N)))
+    __slots__ = ("slot",)
+
+    def __init__(self, v, g, slot):
+        super().__init__(v, g)
+        self.slot = slot
 
 
-class JetOps:
-    """Jet back end for one batch: the plan entries are unit jets, the rest constants.
+def _upper_pairs(k: int):
+    return [(a, b) for a in range(k) for b in range(a, k)]
 
-    Caches the (U-independent) Jacobians of the regressors' Gram entries.
+
+class AdjointOps:
+    """Forward first-order jets plus a second-order adjoint sweep: V_N, gradient and Hessian.
+
+    The forward pass (:func:`recursion` on first-order jets, ``H`` never formed per entry)
+    gives V_N and its gradient and records every generated function applied. Because y_hat_j
+    and u_j are affine in U, the Hessian is
+
+    .. math::
+
+        \nabla^2 V_N = \\sum_j J_j^T \\ell''_j J_j + \nabla^2 \\Big(\\sum_j w_j s_j\\Big)\\Big|_{w_j = \\ell_{s,j}}
+
+    with J_j the gradients of (y_hat_j, u_j, s_j) and l'' the generated stage Hessian; the
+    last term is one reverse sweep over the recorded pair updates (2.6') carrying the
+    adjoints and their tangents in all N directions (forward-over-reverse), each pair update
+    entering through its generated gradient and Hessian. Arrays are (R, pairs, N), never
+    (R, pairs, N, N).
     """
 
     def __init__(self, data: HorizonData):
         self.data = data
         self.N = data.N
+        self.tape: list = []
+        self.H = np.zeros((data.R, data.N, data.N))
+        self.w = np.zeros((data.R, data.N))  # w_j = d ell_j / d s_j
 
-    def dot(self, h, theta):
+    @staticmethod
+    def dot(h, theta):
         out = 0
         for a, b in zip(h, theta):
             out = out + a * b
@@ -287,45 +274,94 @@ class JetOps:
                     Hv[:, j, a] = x
         return Hv, Hg
 
+
     def gram(self, hs, P):
         Hv, Hg = self._stack(hs)  # h_j = Hv_j, dh_j/dU = Hg_j (affine in U)
-        c = self.data._cache
+        self.Hv, self.Hg, self.P = Hv, Hg, P
         if P is None:
-            v = np.einsum("rjp,rjp->rj", Hv, Hv)
-            g = 2 * np.einsum("rjpa,rjp->rja", Hg, Hv)
-            if "proj_H" not in c:
-                c["proj_H"] = 2 * np.einsum("rjpa,rjpb->rjab", Hg, Hg)
-            return {"diag": (v, g, c["proj_H"])}
+            return {"diag": (np.einsum("rjp,rjp->rj", Hv, Hv), 2 * np.einsum("rjpa,rjp->rja", Hg, Hv))}
         PH = np.einsum("rpq,riq->rip", P, Hv)  # P h_i
-        v = np.einsum("rjp,rip->rji", Hv, PH)
-        A = np.einsum("rjpa,rip->rjia", Hg, PH)  # dh_j' P h_i
-        g = A + np.swapaxes(A, 1, 2)
-        if "ls_H" not in c:
-            B = np.einsum("rjpa,rpq,riqb->rjiab", Hg, P, Hg)
-            c["ls_H"] = B + np.swapaxes(np.swapaxes(B, 1, 2), 3, 4)
-        return {"S": [v, g, c["ls_H"].copy()]}
+        A = np.einsum("rjpa,rip->rjia", Hg, PH, optimize=True)  # dh_j' P h_i
+        self.g0 = A + np.swapaxes(A, 1, 2)
+        return {"S": [np.einsum("rjp,rip->rji", Hv, PH, optimize=True), self.g0.copy()]}
 
     def update(self, S, l, jj, ii):
-        v, g, H = S["S"]
-        args = [Jet(v[:, jj, ii], g[:, jj, ii], H[:, jj, ii]), Jet(v[:, jj, l], g[:, jj, l], H[:, jj, l]),
-                Jet(v[:, ii, l], g[:, ii, l], H[:, ii, l]),
-                Jet(v[:, l, l][:, None], g[:, l, l][:, None], H[:, l, l][:, None])]
-        vals = [a.v for a in args]
-        out = _chain(_gen.pair_update(*vals), _gen.pair_update_grad(*vals), _gen.pair_update_hess(*vals),
-                     args, self.N)  # (2.6')
-        v[:, jj, ii], g[:, jj, ii], H[:, jj, ii] = out.v, out.g, out.H
+        v, g = S["S"]
+        vals = [v[:, jj, ii], v[:, jj, l], v[:, ii, l], np.broadcast_to(v[:, l, l][:, None], (v.shape[0], jj.size))]
+        grads = [g[:, jj, ii], g[:, jj, l], g[:, ii, l], np.broadcast_to(g[:, l, l][:, None], g[:, jj, l].shape)]
+        fg = [np.broadcast_to(x, vals[0].shape) for x in _gen.pair_update_grad(*vals)]
+        self.tape.append((l, jj, ii, vals, grads, fg))
+        out_g = sum(c[..., None] * x for c, x in zip(fg, grads))
+        v[:, jj, ii] = _gen.pair_update(*vals)  # (2.6')
+        g[:, jj, ii] = out_g
 
     def diag(self, S, j):
         if "diag" in S:
-            v, g, H = S["diag"]
-            return Jet(v[:, j], g[:, j], H[:, j])
-        v, g, H = S["S"]
-        return Jet(v[:, j, j], g[:, j, j], H[:, j, j])
+            v, g = S["diag"]
+            return _Slot(v[:, j], g[:, j], j)
+        v, g = S["S"]
+        return _Slot(v[:, j, j], g[:, j, j], j)
 
     def stage(self, yh, u, s, y_ref, alpha, lam, cost):
         f, fg, fh = _stage_funcs(cost)
         vals = [yh.v, u.v, s.v, y_ref, alpha, lam]
-        return _chain(f(*vals), fg(*vals), fh(*vals), [yh, u, s], self.N)
+        R = self.data.R
+        c = [np.broadcast_to(x, (R,)) for x in fg(*vals)]
+        e = fh(*vals)
+        J = [yh.g, u.g, s.g]
+        for t, (a, b) in enumerate(_upper_pairs(3)):  # J' l'' J
+            if np.any(e[t]):
+                term = np.asarray(e[t])[..., None, None] * (J[a][:, :, None] * J[b][:, None, :])
+                self.H += term if a == b else term + np.swapaxes(term, 1, 2)
+        self.w[:, s.slot] = c[2]
+        return Jet(np.asarray(f(*vals), float), sum(ci[:, None] * Ji for ci, Ji in zip(c, J)))
+
+    def hessian(self) -> np.ndarray:
+        """The sum of the stage part and the second-order adjoint sweep (see the class docstring)."""
+        R, N = self.data.R, self.N
+        Hg, P = self.Hg, self.P
+        H = self.H
+        if P is None:  # s_j = h_j'h_j: Hessian 2 G_j'G_j
+            G = Hg.reshape(R, -1, N)
+            return H + 2 * np.swapaxes(G, 1, 2) @ (np.repeat(self.w, Hg.shape[2], axis=1)[:, :, None] * G)
+        bar = np.zeros((R, N, N))  # adjoints of the Gram slots
+        dbar = np.zeros((R, N, N, N))  # their tangents (all N directions)
+        bar[:, np.arange(N), np.arange(N)] = self.w
+        for l, jj, ii, vals, grads, fg in reversed(self.tape):
+            fh = _gen.pair_update_hess(*vals)
+            ybar, dybar = bar[:, jj, ii].copy(), dbar[:, jj, ii].copy()
+            pos = {ab: t for t, ab in enumerate(_upper_pairs(4))}
+            contrib_bar, contrib_dbar = [], []
+            for k in range(4):
+                cb = ybar * fg[k]
+                cd = dybar * fg[k][..., None]
+                for mth in range(4):
+                    hk = fh[pos[min(k, mth), max(k, mth)]]
+                    if np.any(hk):
+                        cd = cd + (ybar * hk)[..., None] * grads[mth]
+                contrib_bar.append(cb)
+                contrib_dbar.append(cd)
+            # x slot: overwritten (its old value's only use is as x); the others accumulate
+            bar[:, jj, ii], dbar[:, jj, ii] = contrib_bar[0], contrib_dbar[0]
+            K = jj.size
+            onehot_j = np.zeros((K, N))
+            onehot_j[np.arange(K), jj] = 1.0
+            onehot_i = np.zeros((K, N))
+            onehot_i[np.arange(K), ii] = 1.0
+            bar[:, :, l] += contrib_bar[1] @ onehot_j + contrib_bar[2] @ onehot_i
+            dbar[:, :, l] += (np.swapaxes(np.swapaxes(contrib_dbar[1], 1, 2) @ onehot_j, 1, 2)
+                              + np.swapaxes(np.swapaxes(contrib_dbar[2], 1, 2) @ onehot_i, 1, 2))
+            bar[:, l, l] += contrib_bar[3].sum(axis=1)
+            dbar[:, l, l] += contrib_dbar[3].sum(axis=1)
+        low = np.tril(np.ones((N, N)))
+        bar = bar * low
+        dbar = dbar * low[:, :, None]
+        # sum_e [grad K0_e (x) dbar_e + bar_e Hess K0_e], Hess K0_ji = G_j'P G_i + G_i'P G_j
+        T = np.einsum("rjia,rjib->rab", self.g0, dbar, optimize=True)
+        PG = np.einsum("rpq,riqb->ripb", P, Hg, optimize=True)
+        W = np.einsum("rji,ripb->rjpb", bar, PG, optimize=True)
+        B = np.swapaxes(Hg.reshape(R, -1, N), 1, 2) @ W.reshape(R, -1, N)
+        return H + T + B + np.swapaxes(B, 1, 2)  # T is symmetric up to round-off (symmetrised by the caller)
 
 
 def derivatives(data: HorizonData, U: np.ndarray):
@@ -334,9 +370,10 @@ def derivatives(data: HorizonData, U: np.ndarray):
     R, N = U.shape
     eye = np.eye(N)
     Uj = [Jet(U[:, j], np.broadcast_to(eye[j], (R, N))) for j in range(N)]
-    J = recursion(JetOps(data), _columns(data.theta), _columns(data.z), Uj, _columns(data.y_ref),
+    ops = AdjointOps(data)
+    J = recursion(ops, _columns(data.theta), _columns(data.z), Uj, _columns(data.y_ref),
                   data.alpha, data.lam, data.P, data.n, data.m, data.cost)
-    H = J.H
+    H = ops.hessian()
     return J.v, J.g, 0.5 * (H + np.swapaxes(H, 1, 2))
 
 

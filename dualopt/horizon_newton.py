@@ -71,11 +71,12 @@ def _projected_gradient(U, g, u_max):
     return np.where(held, 0.0, g), ~held
 
 
-def _direction(H, pg, free, modification="abs"):
+def _direction(H, pg, free, modification):
     """Newton direction for a modified Hessian (a descent direction for any symmetric H).
 
-    ``"abs"``: eigenvalues replaced by their absolute values; ``"shift"``: H + delta I
-    with the smallest delta making it positive definite (the inertia correction of IPOPT).
+    ``modification`` (per row, ``(R, 1)`` strings): ``"abs"``: eigenvalues replaced by their
+    absolute values; ``"shift"``: H + delta I with the smallest delta making it positive
+    definite (the inertia correction of IPOPT).
     """
     N = H.shape[-1]
     eye = np.eye(N)
@@ -83,10 +84,8 @@ def _direction(H, pg, free, modification="abs"):
     Hf = np.where(fm, H, eye)  # held components: identity rows (their gradient is 0)
     w, Q = np.linalg.eigh(Hf)
     floor = 1e-10 * (1.0 + np.max(np.abs(w), axis=1, keepdims=True))
-    if modification == "abs":
-        w = np.maximum(np.abs(w), floor)
-    else:
-        w = w + np.maximum(floor - w[:, :1], 0.0)
+    w = np.where(np.asarray(modification) == "abs", np.maximum(np.abs(w), floor),
+                 w + np.maximum(floor - w[:, :1], 0.0))
     d = -np.einsum("rij,rj->ri", Q, np.einsum("rji,rj->ri", Q, pg) / w)
     return np.where(free, d, 0.0)
 
@@ -107,6 +106,7 @@ def newton(data: HorizonData, U0: np.ndarray, u_max: float | None = None, gtol: 
 
 def _newton(data, U0, u_max, gtol, max_iter, modification):
     U = np.array(U0, float)
+    mods = np.broadcast_to(np.asarray(modification), (U.shape[0],)).reshape(-1, 1)
     if u_max is not None:
         U = np.clip(U, -u_max, u_max)
     R = U.shape[0]
@@ -134,14 +134,25 @@ def _newton(data, U0, u_max, gtol, max_iter, modification):
         if rows.size == 0:
             break
         iters[rows] += 1
-        d = _direction(H, pg, free, modification)
+        d = _direction(H, pg, free, mods[rows])
+        # a step far beyond the current plan is a near-flat direction: cap it (|d| <= 10 (1 + |U|))
+        cap = 10.0 * (1.0 + np.max(np.abs(U[rows]), axis=1))
+        dn = np.max(np.abs(d), axis=1)
+        d = d * np.minimum(1.0, cap / np.maximum(dn, 1e-300))[:, None]
+        # no representable decrease left along a descent direction: converged to precision
+        flat = -np.einsum("ri,ri->r", g, d) <= 1e-13 * (1.0 + np.abs(Vr))
+        status[rows[flat]] = STATUS.index("converged")
+        active[rows[flat]] = False
+        rows, Vr, g, d = rows[~flat], Vr[~flat], g[~flat], d[~flat]
+        if rows.size == 0:
+            break
         sub = data.rows(rows)
         t = np.ones(rows.size)
         Ur = U[rows]
         accepted = np.zeros(rows.size, bool)
         U_new = Ur.copy()
         V_new = Vr.copy()
-        for _ls in range(60):  # Armijo backtracking on the projected path
+        for _ls in range(40):  # Armijo backtracking on the projected path
             todo = np.flatnonzero(~accepted)
             if todo.size == 0:
                 break
@@ -154,9 +165,6 @@ def _newton(data, U0, u_max, gtol, max_iter, modification):
             accepted[acc] = True
             U_new[acc], V_new[acc] = Ut[ok], Vt[ok]
             t[todo[~ok]] *= 0.5
-        # no representable decrease left along a descent direction: converged to precision
-        flat = ~accepted & (-np.einsum("ri,ri->r", g, d) <= 1e-13 * (1.0 + np.abs(Vr)))
-        accepted |= flat
         step = np.max(np.abs(U_new - Ur), axis=1)
         stalled = accepted & (step <= 1e-14 * (1.0 + np.max(np.abs(Ur), axis=1)))
         failed = ~accepted
@@ -185,16 +193,10 @@ def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None 
     """
     R = data.R
     S = len(starts)
-    U0 = np.concatenate([np.asarray(s, float) for s in starts], axis=0)
-    idx = np.tile(np.arange(R), S)
-    big = data.rows(idx)
-    runs = [newton(big, U0, u_max, gtol, max_iter, mod) for mod in modifications]
-    U = np.concatenate([r[0] for r in runs])
-    V = np.concatenate([r[1] for r in runs])
-    st = np.concatenate([r[2] for r in runs])
-    it = np.concatenate([r[3] for r in runs])
-    gn = np.concatenate([r[4] for r in runs])
     K = S * len(modifications)
+    U0 = np.concatenate([np.asarray(s, float) for s in starts] * len(modifications), axis=0)
+    mods = np.repeat(np.asarray(modifications), S * R)
+    U, V, st, it, gn = newton(data.rows(np.tile(np.arange(R), K)), U0, u_max, gtol, max_iter, mods)
     Vs = np.where(np.isfinite(V), V, np.inf).reshape(K, R).T  # (R, K): start-major within a modification
     best = np.argmin(Vs, axis=1)
     pick = best * R + np.arange(R)
