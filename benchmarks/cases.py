@@ -308,6 +308,16 @@ def case_compiled(p, log, batch_us, single_us):
     return out
 
 
+def _horizon_cases(p, log):
+    """The dual-horizon rows of benchmarks/horizon.py (loaded beside this file)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("dualopt_benchmark_horizon", Path(__file__).with_name("horizon.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.cases(log, quick=p is QUICK)
+
+
 def run_all(quick: bool = False, log=print) -> list:
     """Every case, in order; returns the list of :class:`dualopt.bench.CaseResult`."""
     p = QUICK if quick else FULL
@@ -321,6 +331,8 @@ def run_all(quick: bool = False, log=print) -> list:
     by = {r.case: r.per_unit_us for r in out}
     log("compiled engine")
     out += case_compiled(p, log, by["closed-loop-batch-metrics"], by["closed-loop-single"])
+    log("dual-horizon: batched Newton vs IPOPT (benchmarks/horizon.py, issue 14)")
+    out += _horizon_cases(p, log)
     if p["sweep"]:
         out += case_sweep(p, log)
     if p["reproduce"]:

@@ -1,0 +1,209 @@
+"""dual-horizon: batched Newton vs IPOPT, speed and agreement (issue 14), on the same problems.
+
+Problems are taken from closed loops of ``dual-horizon`` itself (Newton, the
+plant's estimator and reference, reference preview, theta_hat(0) perturbed
+per run so the states differ): every ``every``-th step the controller's
+:class:`~dualopt.controllers.horizon.HorizonProblem` is kept, with its three
+starts (shifted previous plan, recursive one-step plan, zero). Both solvers
+get exactly these starts.
+
+Two uses:
+
+* ``dualopt bench`` calls :func:`cases` (hooked into ``benchmarks/cases.py``):
+  ``horizon-newton-batch`` (all R problems of one step in one batched solve),
+  ``horizon-newton-single`` (the same problems one at a time) and their
+  reference ``horizon-ipopt-per-run`` (casadi/IPOPT from every start, one
+  problem at a time, the ``solver="ipopt"`` path), in us per run-step, at
+  R = 200, N = 5 on (5.19) (least squares: P propagated) and (3.37)
+  (projection). Target >= 100x.
+* ``python benchmarks/horizon.py --problems 10000 --out horizon_agreement.json``:
+  the agreement study: over (3.37), (5.19), (6.36) and N in {2, 5, 10}, Newton's
+  V_N against IPOPT's best of the same starts; every problem where IPOPT is
+  lower by more than 1e-9 (relative) is listed with its data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+try:
+    from dualopt.bench import CaseResult, timed
+except ImportError:  # pragma: no cover - run as a script outside the package
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from dualopt.bench import CaseResult, timed
+
+from dualopt import horizon_newton as hn
+from dualopt.controllers.horizon import DualHorizon, get_nlp
+from dualopt.experiments.extensions import PLANT_ESTIMATOR, PLANT_REFERENCE
+from dualopt.simulate import RunConfig, simulate
+
+AGREE_RTOL = 1e-9
+PLANTS = ("eq3.37", "eq5.19", "eq6.36")
+HORIZONS = (2, 5, 10)
+
+
+def sample_problems(plant: str, N: int, runs: int, steps: int, every: int, seed: int = 0) -> list:
+    """``HorizonProblem`` of every ``every``-th step of ``runs`` closed-loop runs (k >= every)."""
+    est = PLANT_ESTIMATOR[plant]
+    ref = PLANT_REFERENCE[plant]
+    ctrl = DualHorizon(horizon=N, preview=ref)
+    kept = []
+
+    class Keep:
+        name, requires_P = "keep", False
+
+        def reset(self, R, n, m):
+            ctrl.reset(R, n, m)
+
+        def control(self, ctx):
+            out = ctrl.control(ctx)
+            if ctx.k % every == 0:
+                kept.append(ctrl.last_problem)
+            return out
+
+        def config(self):
+            return {}
+
+    plant_o, est_o, _, kw = RunConfig(plant=plant, estimator=est, controller="dual-horizon", reference=ref,
+                                      steps=steps, runs=runs).build()
+    rng = np.random.default_rng(seed)
+    kw["theta0"] = np.asarray(kw["theta0"], float) + rng.normal(scale=0.3, size=(runs, np.size(kw["theta0"])))
+    with np.errstate(all="ignore"):
+        simulate(plant_o, est_o, Keep(), **kw)
+    return kept
+
+
+def ipopt_best(prob, r: int) -> tuple[float, np.ndarray]:
+    """IPOPT from every start of the problem's run r; the lowest converged (or start) cost."""
+    nlp = get_nlp(prob.N, prob.kind, prob.n, prob.m, cost=prob.cost)
+    d = prob.data
+    par = nlp.params(d.theta[r:r + 1], d.z[r:r + 1], d.y_ref[r:r + 1], d.alpha[r:r + 1], d.lam[r:r + 1],
+                     None if d.P is None else d.P[r:r + 1])[:, 0]
+    lb, ub = (-np.inf, np.inf) if prob.u_max is None else (-prob.u_max, prob.u_max)
+    best, best_u = np.inf, None
+    for U0 in prob.starts.values():
+        x, f, _status, _ = nlp.solve(U0[r], par, lb, ub)
+        if x is not None and np.isfinite(f) and f < best:
+            best, best_u = f, x
+    return best, best_u
+
+
+def _newton(prob, rows=None):
+    d = prob.data if rows is None else prob.data.rows(rows)
+    starts = [U0 if rows is None else U0[rows] for U0 in prob.starts.values()]
+    return hn.solve_plan(d, starts, prob.u_max)
+
+
+def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = None, k: int = 30) -> dict:
+    """Per run-step times of batched Newton, Newton one at a time, IPOPT per run, on the R problems of step k."""
+    probs = sample_problems(plant, N, R, k + 1, k)
+    prob = probs[-1]
+    t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)
+    n_single = min(R, n_ipopt or R)
+    t0 = time.perf_counter()
+    for r in range(n_single):
+        _newton(prob, np.array([r]))
+    t_s = (time.perf_counter() - t0) / n_single
+    n_ip = min(R, n_ipopt or R)
+    ipopt_best(prob, 0)  # builds the casadi model (cached), not timed
+    t0 = time.perf_counter()
+    worse = 0
+    for r in range(n_ip):
+        best, _ = ipopt_best(prob, r)
+        worse += int(res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)))
+    t_i = (time.perf_counter() - t0) / n_ip
+    return {"plant": plant, "N": N, "R": R, "newton_batch_us": t_b / R * 1e6, "newton_single_us": t_s * 1e6,
+            "ipopt_us": t_i * 1e6, "ratio_batch": t_i / (t_b / R), "ratio_single": t_i / t_s,
+            "ipopt_lower": worse, "compared": n_ip, "newton_iterations_mean": float(res.iterations.mean()),
+            "newton_status": {hn.STATUS[k]: int(v) for k, v in zip(*np.unique(res.status, return_counts=True))}}
+
+
+def cases(log, quick: bool = False) -> list:
+    """Bench rows: R = 200 (quick: 20), N = 5, on (5.19) and (3.37)."""
+    R = 10 if quick else 200
+    out = []
+    for plant in ("eq5.19", "eq3.37"):
+        m = speed(plant, 5, R, repeat=1, k=10) if quick else speed(plant, 5, R)
+        log(f"  {plant} N=5 R={R}: Newton batch {m['newton_batch_us']:.0f} us, single {m['newton_single_us']:.0f} us, "
+            f"IPOPT {m['ipopt_us']:.0f} us per run-step (x{m['ratio_batch']:.1f} / x{m['ratio_single']:.1f})")
+        ref = f"horizon-ipopt-per-run-{plant}"
+        notes = {k: m[k] for k in ("ipopt_lower", "compared", "newton_iterations_mean", "newton_status")}
+        out += [
+            CaseResult(f"horizon-newton-batch-{plant}", R, 1, m["newton_batch_us"] * R * 1e-6, m["newton_batch_us"],
+                       reference=ref, ratio=m["ratio_batch"], target=">= 100x", met=m["ratio_batch"] >= 100,
+                       notes=notes),
+            CaseResult(f"horizon-newton-single-{plant}", R, 1, m["newton_single_us"] * R * 1e-6,
+                       m["newton_single_us"], reference=ref, ratio=m["ratio_single"]),
+            CaseResult(ref, R, 1, m["ipopt_us"] * R * 1e-6, m["ipopt_us"]),
+        ]
+    return out
+
+
+def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
+    """Newton vs IPOPT best-of-starts on about ``n_problems`` problems over PLANTS x HORIZONS."""
+    per = int(np.ceil(n_problems / (len(PLANTS) * len(HORIZONS))))
+    every = 5
+    runs = 40
+    steps = every * int(np.ceil(per / runs)) + every
+    rows, lower = [], []
+    for plant in PLANTS:
+        for N in HORIZONS:
+            t0 = time.perf_counter()
+            probs = sample_problems(plant, N, runs, steps, every, seed)
+            count = 0
+            t_newton = t_ipopt = 0.0
+            for prob in probs:
+                tn = time.perf_counter()
+                res = _newton(prob)
+                t_newton += time.perf_counter() - tn
+                for r in range(prob.data.R):
+                    if count >= per:
+                        break
+                    if not (np.all(np.isfinite(prob.data.theta[r])) and np.isfinite(res.V[r])):
+                        continue
+                    ti = time.perf_counter()
+                    best, u_ip = ipopt_best(prob, r)
+                    t_ipopt += time.perf_counter() - ti
+                    count += 1
+                    if res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)):
+                        lower.append({"plant": plant, "N": N, "k": prob.k, "run": r, "V_newton": float(res.V[r]),
+                                      "V_ipopt": float(best), "U_newton": res.U[r].tolist(), "U_ipopt": u_ip.tolist(),
+                                      "status": hn.STATUS[res.status[r]],
+                                      "problem": DualHorizon._problem_dict(prob.data, r)})
+                if count >= per:
+                    break
+            row = {"plant": plant, "N": N, "problems": count, "ipopt_lower": sum(
+                1 for x in lower if x["plant"] == plant and x["N"] == N), "seconds": time.perf_counter() - t0,
+                "newton_s": t_newton, "ipopt_s": t_ipopt}
+            rows.append(row)
+            log(json.dumps(row))
+    return {"rtol": AGREE_RTOL, "rows": rows, "total": sum(r["problems"] for r in rows),
+            "ipopt_lower_total": len(lower), "ipopt_lower": lower}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--problems", type=int, default=10_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="horizon_agreement.json")
+    ap.add_argument("--speed", action="store_true", help="only the speed rows (R = 200, N = 2, 5, 10)")
+    a = ap.parse_args(argv)
+    if a.speed:
+        doc = {"speed": [speed(pl, N, 200) for pl in ("eq5.19", "eq3.37") for N in (2, 5, 10)]}
+    else:
+        doc = agreement(a.problems, a.seed)
+    tmp = Path(a.out).with_suffix(".tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(a.out)  # atomic
+    print(json.dumps({k: v for k, v in doc.items() if k != "ipopt_lower"}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
