@@ -165,6 +165,25 @@ def compare(name: str, left: float, op: str, right: float, *, phrase: str = "", 
                  relative_margin(left, op, right))
 
 
+#: the assumption "what a plotted figure can tell apart", shared by every figure that compares small errors
+RESOLUTION_NOTE = ("assumed: two values a plotted figure cannot tell apart: both below this fraction of the plotted "
+                   "scale (the initial parameter error, or the run's SSE scale) count as equal")
+RESOLUTION_RANGE = ([0.001, 0.01, 0.03], "from a tenth of a line width to a visible gap on the thesis's plots")
+
+
+def visible_compare(name: str, left: float, op: str, right: float, floor: float, **kw) -> Check:
+    """``left op right`` as a plotted figure shows it: values below ``floor`` are drawn as one line (set to it).
+
+    A comparison of two quantities that both lie below what a figure can
+    resolve (e.g. a parameter error of 1e-3 against 1e-8 on a plot whose
+    scale is 1) is a tie on the figure: it holds for ``<=``/``>=`` and fails
+    with margin 0 for ``<``/``>``. The raw values stay in ``measured``.
+    """
+    c = compare(name, max(left, floor), op, max(right, floor), **kw)
+    c.measured.update(value_left=float(left), value_right=float(right), plot_floor=float(floor))
+    return c
+
+
 def fraction_check(name: str, n_ok: int, n_total: int, *, phrase: str = "", extension: bool = False,
                    detail: str = "", **extra) -> Check:
     """A check "every one of ``n_total`` cases satisfies it": margin = -(share of cases that do not)."""
@@ -656,7 +675,8 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
         full.append(panel)
         if panel in ("output", "input") and _zoom_limits(outcome, "y" if panel == "output" else "u"):
             full.append(panel + "-zoom")
-    fig, axes = plt.subplots(len(full), 1, figsize=(9, 2.3 * len(full) + 0.8), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(len(full), 1, figsize=(9, 2.3 * len(full) + 0.8), sharex=True, squeeze=False,
+                             layout="constrained")
     axes = axes[:, 0]
     labels = list(outcome.runs)
     styles = figstyle.run_styles(outcome.run_configs)
@@ -683,14 +703,15 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
                     ax.plot(s["k"], s["y_m"], ls="--", color="0.35", lw=0.9, label=f"{label}: model y_m")
             elif panel == "params" and (params_of is None or label in params_of):
                 th, tt = s["theta_hat"], s["theta_true"]
-                names = _param_names(outcome.runs[label], th.shape[1])
                 for i in range(th.shape[1]):
-                    ax.plot(s["k"], th[:, i], ls=ls, color=col, lw=1.0, alpha=1.0 - 0.55 * i / max(th.shape[1], 1),
-                            label=f"{label}: {names[i]}")
-                if idx == 0:
+                    ax.plot(s["k"], th[:, i], ls=ls, color=col, lw=1.0, label=label if i == 0 else None)
+                if idx == 0:  # the true values, named at the right edge
+                    names = _param_names(outcome.runs[label], th.shape[1])
                     for i in range(tt.shape[1]):
                         ax.plot(s["k"], tt[:, i], color=figstyle.TRUE_STYLE[0], lw=0.6, ls=figstyle.TRUE_STYLE[1],
                                 label="true values" if i == 0 else None)
+                        ax.annotate(names[i], (s["k"][-1], tt[-1, i]), xytext=(3, 0), textcoords="offset points",
+                                    fontsize=7, va="center", color="0.25")
         if panel.endswith("-zoom"):
             ax.set_ylim(*_zoom_limits(outcome, "y" if base == "output" else "u"))
         ax.set_ylabel(PANEL_LABELS[panel], fontsize=8)
@@ -705,7 +726,7 @@ def plot_message(outcome: Outcome, path) -> None:
     from dualopt.experiments import figstyle
 
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(6, 2))
+    fig, ax = plt.subplots(figsize=(6, 2), layout="constrained")
     ax.axis("off")
     ax.text(0.5, 0.5, figstyle.wrap(f"{outcome.id}: {outcome.verdict.status}. {outcome.verdict.reason}", fig),
             ha="center", va="center", fontsize=9)

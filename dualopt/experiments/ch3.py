@@ -14,6 +14,8 @@ import itertools
 import numpy as np
 
 from dualopt.experiments.base import (
+    RESOLUTION_NOTE,
+    RESOLUTION_RANGE,
     Check,
     Experiment,
     compare,
@@ -27,6 +29,7 @@ from dualopt.experiments.base import (
     register,
     relative_margin,
     tracking_sse,
+    visible_compare,
 )
 
 # ------------------------------------------------------------------ section 3.5 common settings
@@ -166,15 +169,20 @@ def _estimate_measure(res, reading: str) -> float:
     return res.metrics["final_param_error"] if reading == "final error" else mean_param_error(res)
 
 
+def _initial_error(p, res) -> float:
+    return float(np.linalg.norm(np.asarray(p["theta0"]) - res.series["theta_true"][0]))
+
+
 def _judge_310(p, runs, data):
     d, s = runs[F310_DUAL], runs[F310_STR]
     other = "mean error" if p["better_reading"] == "final error" else "final error"
+    floor = p["resolution"] * _initial_error(p, d)
     return [
-        compare(f"|theta_hat - theta| ({p['better_reading']}): dual < STR", _estimate_measure(d, p["better_reading"]),
-                "<", _estimate_measure(s, p["better_reading"]),
-                phrase="dual control can obtain better results than certainty equivalence control"),
-        compare(f"extension: |theta_hat - theta| ({other}): dual < STR", _estimate_measure(d, other), "<",
-                _estimate_measure(s, other), extension=True),
+        visible_compare(f"|theta_hat - theta| ({p['better_reading']}): dual < STR",
+                        _estimate_measure(d, p["better_reading"]), "<", _estimate_measure(s, p["better_reading"]),
+                        floor, phrase="dual control can obtain better results than certainty equivalence control"),
+        visible_compare(f"extension: |theta_hat - theta| ({other}): dual < STR", _estimate_measure(d, other), "<",
+                        _estimate_measure(s, other), floor, extension=True),
     ]
 
 
@@ -185,10 +193,11 @@ register(Experiment(
     section="3.5", location="conclusion a) after Figs. 3.8-3.13 (p. 66)",
     claim="From the graphs of the estimated parameters, Fig. 3.10, dual control can obtain better results than "
           "certainty equivalence control by selecting suitable values of α and λ.",
-    params=dict(S35_PARAMS, alpha=0.1, better_reading="final error"),
+    params=dict(S35_PARAMS, alpha=0.1, better_reading="final error", resolution=0.01),
     notes=dict(S35_NOTES, alpha="stated: 'the dual control based on (3.16) with alpha=0.1 and lambda=1'",
-               better_reading=f"assumed: {READ_BETTER}"),
-    ranges=dict(S35_RANGES, better_reading=(["final error", "mean error"], READ_BETTER)),
+               better_reading=f"assumed: {READ_BETTER}", resolution=RESOLUTION_NOTE),
+    ranges=dict(S35_RANGES, better_reading=(["final error", "mean error"], READ_BETTER),
+                resolution=RESOLUTION_RANGE),
     build=_build_310, judge=_judge_310, plot=_plot(("params", "error")),
     requires={"controllers": ["dual-projection", "str"], "estimators": ["projection"]},
     styles={F310_DUAL: "-", F310_STR: ":"}, chapter=3),
@@ -269,8 +278,8 @@ def _judge_313(p, runs, data):
     k_ls = first_k_below(param_error(ls), ls.series["k"], level)
     k_pr = first_k_below(param_error(pr), pr.series["k"], level)
     return [
-        compare("final |theta_hat - theta|: least squares < projection", ls.metrics["final_param_error"], "<",
-                pr.metrics["final_param_error"], phrase="From parameter accuracy ... point of view the least-square "
+        visible_compare("final |theta_hat - theta|: least squares < projection", ls.metrics["final_param_error"], "<",
+                        pr.metrics["final_param_error"], p["resolution"] * e0, phrase="From parameter accuracy ... point of view the least-square "
                                                        "algorithm works better than the projection algorithm"),
         compare(f"first k after which |theta_hat - theta| stays below {p['convergence_fraction']:g} x its initial "
                 "value: least squares <= projection (never = inf)", k_ls if np.isfinite(k_ls) else np.inf, "<=",
@@ -288,13 +297,15 @@ register(Experiment(
                             "3.13 is the only figure with least squares)",
     claim="From parameter accuracy and convergence speed point of view the least-square algorithm works better than "
           "the projection algorithm (see Fig.3.11). ... Input signals of dual control are always bounded",
-    params=dict(S35_PARAMS, alpha=0.1, P0=10.0, convergence_fraction=0.1),
+    params=dict(S35_PARAMS, alpha=0.1, P0=10.0, convergence_fraction=0.1, resolution=0.01),
     notes=dict(S35_NOTES, alpha="stated: 'based on equation (3.32) with alpha=0.1, lambda=1'",
                P0="stated: 'P(0) is a diagonal matrix with all entries 10'",
                convergence_fraction="assumed: 'convergence speed' measured as the first k after which "
-                                    "|theta_hat - theta| stays below this fraction of its initial value"),
+                                    "|theta_hat - theta| stays below this fraction of its initial value",
+               resolution=RESOLUTION_NOTE),
     ranges=dict(S35_RANGES, convergence_fraction=([0.05, 0.1, 0.2], "an error reduction a plot shows as "
-                                                                    "'converged': to 5%-20% of the initial error")),
+                                                                    "'converged': to 5%-20% of the initial error"),
+                resolution=RESOLUTION_RANGE),
     build=_build_313, judge=_judge_313, plot=_plot(("output", "input", "error")),
     requires={"controllers": ["dual-ls", "dual-projection"], "estimators": ["rls", "projection"]},
     styles={LS_LABEL: "-", PROJ_LABEL: "--"}, chapter=3),
@@ -588,7 +599,7 @@ def _plot_35(outcome, path):
     from dualopt.experiments import figstyle
 
     plt = pyplot()
-    fig, axes = plt.subplots(2, 1, figsize=(9, 6.6))
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6.6), layout="constrained")
     p = outcome.params
     styles = figstyle.run_styles(outcome.run_configs)
     for label in (F35_DUAL, F35_STR):
@@ -736,7 +747,7 @@ def _plot_37(outcome, path):
     from dualopt.experiments import figstyle
 
     plt = pyplot()
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
     for ax, pan in zip(axes, outcome.data["panels"]):
         ax.plot(pan["u"], pan["vc"], "-", color="#1f77b4", label="V_c(u)")
         ax.plot(pan["u"], pan["v1"], "--", color="#d62728", label="V_1(u)")

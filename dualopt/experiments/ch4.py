@@ -69,9 +69,14 @@ def judge_locus(phrases: tuple[str, str]):
         n_in = np.asarray(data["n_in_bracket"])
         inb = np.asarray(data["minimiser_in_bracket"])
         case_ok = (np.sqrt(p["lam_over_alpha"]) < p["M"]) == (p["case"] == 1)
+        lo, hi = sorted((data["u_c"], data["u_l"]))
+        depth = np.minimum(np.asarray(data["minimiser"]) - lo, hi - np.asarray(data["minimiser"])) / max(hi - lo,
+                                                                                                          1e-300)
+        inside = fraction_check("gains on the locus whose minimiser of V lies between u_c and u_l", int(np.sum(inb)),
+                                int(inb.size), phrase=phrases[0], deepest_inside=float(np.max(depth)))
+        inside.margin = float(np.min(depth))  # how far inside the bracket, as a share of its width (< 0: outside)
         return [
-            fraction_check("gains on the locus whose minimiser of V lies between u_c and u_l", int(np.sum(inb)),
-                           int(inb.size), phrase=phrases[0]),
+            inside,
             fraction_check("gains on the locus with one and only one real root between u_c and u_l",
                            int(np.sum(n_in == 1)), int(n_in.size), phrase=phrases[1],
                            min_count=int(n_in.min()), max_count=int(n_in.max())),
@@ -88,7 +93,7 @@ def plot_locus(outcome, path, title: str):
 
     plt = pyplot()
     d = outcome.data
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, ax = plt.subplots(figsize=(7.5, 5), layout="constrained")
     roots = np.asarray(d["roots_real"]) + 1j * np.asarray(d["roots_imag"])
     K = np.asarray(d["gains"])
     sc = None

@@ -8,13 +8,18 @@ with least squares, P(0) = 100 I, on (5.19).
 
 from __future__ import annotations
 
+import numpy as np
+
 from dualopt.experiments.base import (
+    RESOLUTION_NOTE,
+    RESOLUTION_RANGE,
     Experiment,
     compare,
     mean_param_error,
     plot_closed_loop,
     register,
     tracking_sse,
+    visible_compare,
 )
 
 DUAL = "designed dual (5.13)"
@@ -36,6 +41,7 @@ PARAMS = {
     "noise_std": 0.0,
     "window_from": 1,
     "estimate_reading": "final error",
+    "resolution": 0.01,
 }
 NOTES = {
     "plant": "stated: (5.19) y(k) = 2.0y(k-1) - y(k-2) + u(k-1) + u(k-2)",
@@ -54,6 +60,7 @@ NOTES = {
                    "whole run, 51 = after the first half period)",
     "estimate_reading": "assumed: 'improved performance' of the estimates read as the final |theta_hat - theta| or its "
                         "mean over the horizon",
+    "resolution": RESOLUTION_NOTE,
 }
 RANGES = {
     "dual_alpha": ([0.01, 0.1, 1.0], "the alphas of section 3.5 (0.01, 0.1) and a decade above; 5.6 (2) asks for "
@@ -66,6 +73,7 @@ RANGES = {
     "steps": ([200, 400, 600], "2 to 6 periods of (3.40)"),
     "window_from": ([1, 51], "the whole run or after the first half period"),
     "estimate_reading": (["final error", "mean error"], "the end of the graphs or the whole graphs"),
+    "resolution": RESOLUTION_RANGE,
 }
 STYLES = {DUAL: "-", GOODWIN: ":", PADILLA: "-."}
 
@@ -98,10 +106,12 @@ def _estimate(res, reading):
 def _judge_52(p, runs, data):
     r = p["estimate_reading"]
     d = _estimate(runs[DUAL], r)
-    return [compare(f"|theta_hat - theta| ({r}): designed dual < Goodwin", d, "<", _estimate(runs[GOODWIN], r),
-                    phrase=PHRASE),
-            compare(f"|theta_hat - theta| ({r}): designed dual < Padilla", d, "<", _estimate(runs[PADILLA], r),
-                    phrase=PHRASE)]
+    e0 = float(np.linalg.norm(np.asarray(p["theta0"]) - runs[DUAL].series["theta_true"][0]))
+    floor = p["resolution"] * e0
+    return [visible_compare(f"|theta_hat - theta| ({r}): designed dual < Goodwin", d, "<",
+                            _estimate(runs[GOODWIN], r), floor, phrase=PHRASE),
+            visible_compare(f"|theta_hat - theta| ({r}): designed dual < Padilla", d, "<",
+                            _estimate(runs[PADILLA], r), floor, phrase=PHRASE)]
 
 
 CLAIM = ("The solid line in these two figures represents the dual control by using (5.13), the dotted line is Goodwin's "

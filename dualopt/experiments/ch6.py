@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 from dualopt.experiments.base import (
+    RESOLUTION_NOTE,
+    RESOLUTION_RANGE,
     Experiment,
     compare,
     fraction_check,
@@ -22,6 +24,7 @@ from dualopt.experiments.base import (
     plot_closed_loop,
     register,
     tracking_sse,
+    visible_compare,
 )
 from dualopt.experiments.ch4 import judge_locus, locus_ranges, plot_locus, root_locus
 
@@ -99,6 +102,7 @@ PARAMS = {
     "steps": 400,
     "noise_std": 0.0,
     "transient_end": 50,
+    "resolution": 0.01,
 }
 NOTES = {
     "plant": "stated: (6.36), 'The system poles are 1.1 and 0.9, and the system zeros are 0.0 and -2.0'",
@@ -117,6 +121,7 @@ NOTES = {
     "steps": "assumed: the horizon is not stated",
     "noise_std": "stated: (6.36) has no noise term (deterministic)",
     "transient_end": "assumed: 'at the beginning of the simulation' / 'the initial transient' = k <= this",
+    "resolution": RESOLUTION_NOTE,
 }
 RANGES = {
     "reference": (["pulse", "square-wave"], "the two readings of 'a unit squared pulse for each 50 steps'"),
@@ -125,6 +130,7 @@ RANGES = {
     "u_minus1": ([-0.5, 0.0, 0.5], "at rest, or an input of half the pulse amplitude"),
     "steps": ([300, 400, 600], "3 to 6 pulse periods, the gain change at k = 230 inside"),
     "transient_end": ([25, 50, 100], "half the first pulse, the first pulse, the first period"),
+    "resolution": RESOLUTION_RANGE,
 }
 
 
@@ -185,29 +191,35 @@ P_TRACK = "After the initial transient both the tracking response ... are improv
 P_EST = "After the initial transient both ... parameter estimation are improved"
 
 
+def _floor(p, res) -> float:
+    return p["resolution"] * float(np.linalg.norm(np.asarray(p["theta0"]) - res.series["theta_true"][0]))
+
+
 def _judge_63(p, runs, data):
     d, c = runs[_dual_label(p["K"])], runs[PP]
     t = int(p["transient_end"])
+    f = _floor(p, d)
     return [
         compare(f"max|y - y*| for k <= {t}: dual > conventional", max_abs_error(d, 1, t), ">", max_abs_error(c, 1, t),
                 phrase=P_BIGGER),
-        compare(f"|theta_hat - theta| at k = {t}: dual < conventional", param_error_at(d, t), "<",
-                param_error_at(c, t), phrase=P_BETTER),
+        visible_compare(f"|theta_hat - theta| at k = {t}: dual < conventional", param_error_at(d, t), "<",
+                        param_error_at(c, t), f, phrase=P_BETTER),
         compare(f"tracking SSE for k > {t}: dual < conventional", tracking_sse(d, t + 1), "<", tracking_sse(c, t + 1),
                 phrase=P_TRACK),
-        compare("final |theta_hat - theta|: dual < conventional", d.metrics["final_param_error"], "<",
-                c.metrics["final_param_error"], phrase=P_EST),
+        visible_compare("final |theta_hat - theta|: dual < conventional", d.metrics["final_param_error"], "<",
+                        c.metrics["final_param_error"], f, phrase=P_EST),
     ]
 
 
 def _judge_64(p, runs, data):
     d, c = runs[_dual_label(p["K"])], runs[PP]
     t = int(p["transient_end"])
+    f = _floor(p, d)
     return [
-        compare(f"|theta_hat - theta| at k = {t}: dual < conventional", param_error_at(d, t), "<",
-                param_error_at(c, t), phrase=P_BETTER),
-        compare("final |theta_hat - theta|: dual < conventional", d.metrics["final_param_error"], "<",
-                c.metrics["final_param_error"], phrase=P_EST),
+        visible_compare(f"|theta_hat - theta| at k = {t}: dual < conventional", param_error_at(d, t), "<",
+                        param_error_at(c, t), f, phrase=P_BETTER),
+        visible_compare("final |theta_hat - theta|: dual < conventional", d.metrics["final_param_error"], "<",
+                        c.metrics["final_param_error"], f, phrase=P_EST),
         compare("extension: mean |theta_hat - theta| over the horizon: dual < conventional", mean_param_error(d), "<",
                 mean_param_error(c), extension=True),
     ]
@@ -238,7 +250,7 @@ _exp63("fig6.4", "Fig. 6.4 The comparison of the parameter estimation between th
 
 # Figs. 6.5 / 6.6: gain change at k = 230 and different K
 P65 = dict(PARAMS, K_large=100.0, K_small=1.0, gain_change_k=230, gain_factor=2.0, compared_with="conventional",
-           settle_tol=0.05, good_fraction=0.1)
+           settle_tol=0.05, good_fraction=0.1, good_reading="absolute")
 P65.pop("K")
 N65 = dict(NOTES, K_large="assumed: 'a very large value of K' is not given",
            K_small="display: the moderate K of Fig. 6.3 drawn beside it ('different selection of K')",
@@ -249,13 +261,16 @@ N65 = dict(NOTES, K_large="assumed: 'a very large value of K' is not given",
            settle_tol="assumed: settled once |y(k) - y_ideal(k)| <= this for good up to the gain change (y_ideal = "
                       "pole placement with the true parameters)",
            good_fraction="assumed: 'good parameter estimates' = |theta_hat - theta| below this fraction of its "
-                         "initial value")
+                         "initial value (reading 'absolute')",
+           good_reading="assumed: 'good parameter estimates' read as absolute (below a fraction of the initial "
+                        "error) or, as i) says of Fig. 6.4, better than the conventional algorithm's")
 N65.pop("K")
 R65 = dict(RANGES, K_large=([30.0, 100.0, 1000.0], "'very large' against K = 1: 1.5 to 3 decades above it"),
            gain_factor=([1.5, 2.0, 3.0], "a gain change a figure shows: +50% to x3"),
            compared_with=(["conventional", "small K"], "the two comparisons the sentence can mean"),
            settle_tol=([0.02, 0.05, 0.1], "2% to 10% of the unit pulse"),
-           good_fraction=([0.05, 0.1, 0.2], "an error reduction a plot shows as 'good': to 5%-20% of the initial"))
+           good_fraction=([0.05, 0.1, 0.2], "an error reduction a plot shows as 'good': to 5%-20% of the initial"),
+           good_reading=(["absolute", "better than conventional"], "the two readings of 'good' in ii)"))
 R65.pop("K")
 R65["steps"] = ([300, 400, 600], "the gain change at k = 230 inside, 70 to 370 steps after it")
 
@@ -286,18 +301,27 @@ def _judge_65(p, runs, data):
 def _judge_66(p, runs, data):
     d, c = runs[_dual_label(p["K_large"])], runs[PP]
     kc = int(p["gain_change_k"])
-    e0 = float(np.linalg.norm(np.asarray(p["theta0"]) - d.series["theta_true"][0]))
-    good = p["good_fraction"] * e0
-    return [
+    good = p["good_fraction"] * float(np.linalg.norm(np.asarray(p["theta0"]) - d.series["theta_true"][0]))
+    phrase = "Later it achieves good parameter estimates"
+    absolute = [
         compare(f"|theta_hat - theta| at k = {kc} (before the change) <= {p['good_fraction']:g} x initial",
-                param_error_at(d, kc), "<=", good, phrase="Later it achieves good parameter estimates"),
+                param_error_at(d, kc), "<=", good),
         compare(f"final |theta_hat - theta| (after the change) <= {p['good_fraction']:g} x initial",
-                d.metrics["final_param_error"], "<=", good, phrase="Later it achieves good parameter estimates"),
-        compare(f"extension: |theta_hat - theta| at k = {kc}: K={p['K_large']:g} < conventional",
-                param_error_at(d, kc), "<", param_error_at(c, kc), extension=True),
-        compare(f"extension: final |theta_hat - theta|: K={p['K_large']:g} < conventional",
-                d.metrics["final_param_error"], "<", c.metrics["final_param_error"], extension=True),
+                d.metrics["final_param_error"], "<=", good),
     ]
+    f = _floor(p, d)
+    relative = [
+        visible_compare(f"|theta_hat - theta| at k = {kc}: K={p['K_large']:g} < conventional",
+                        param_error_at(d, kc), "<", param_error_at(c, kc), f),
+        visible_compare(f"final |theta_hat - theta|: K={p['K_large']:g} < conventional",
+                        d.metrics["final_param_error"], "<", c.metrics["final_param_error"], f),
+    ]
+    used, other = (absolute, relative) if p["good_reading"] == "absolute" else (relative, absolute)
+    for chk in used:
+        chk.phrase = phrase
+    for chk in other:
+        chk.extension, chk.name = True, f"extension (the other reading of 'good'): {chk.name}"
+    return used + other
 
 
 CLAIM_65 = ("ii) The dual control with a very large value of K generates a larger transient response and also takes "

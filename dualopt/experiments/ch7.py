@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 
 from dualopt.experiments.base import (
+    RESOLUTION_NOTE,
+    RESOLUTION_RANGE,
     Check,
     Experiment,
     compare,
@@ -24,6 +26,7 @@ from dualopt.experiments.base import (
     plot_closed_loop,
     register,
     tracking_sse,
+    visible_compare,
 )
 
 EF = "self-tuning + 'error-free' (7.21)"
@@ -46,8 +49,7 @@ COMMON_NOTES = {
     "change_k": "stated: 'At k=230 parameters a and b change' ('k <= 230' / 'k > 230' in (7.30), (7.31))",
     "noise_std": "stated: (7.30), (7.31) have no noise term",
     "tracking_tol": "assumed: 'almost perfect tracking' read as |y(k) - y*(k)| <= this",
-    "resolution": "assumed: two values a plotted figure cannot tell apart: both below this fraction of the plotted "
-                  "scale (the initial parameter error, or the run's SSE scale) count as equal",
+    "resolution": RESOLUTION_NOTE,
     "param_tol": "display: tolerance of the extension checks 'the parameter error is exactly zero'",
 }
 COMMON_RANGES = {
@@ -55,7 +57,7 @@ COMMON_RANGES = {
     "steps": ([300, 400, 600], "the change at k = 230 inside, 70 to 370 steps after it"),
     "tracking_tol": ([0.05, 0.1, 0.2], "'almost perfect' on a plot of a unit reference: 5%-20% of the amplitude "
                                        "(the perturbation (7.28) alone may move the output by 5%)"),
-    "resolution": ([0.001, 0.01, 0.03], "from a tenth of a line width to a visible gap on the thesis's plots"),
+    "resolution": RESOLUTION_RANGE,
 }
 
 H0 = "Fig. 7.1: 'theta_hat(0) = [1.0, 0.2], h(0) = [0.5, 0.5]'"
@@ -95,13 +97,6 @@ def _windows(p):
     return (d + 1, kc), (kc + d + 1, int(p["steps"]))
 
 
-def visible_compare(name, a, op, b, floor, **kw):
-    """``a op b`` as a plot shows it: values below ``floor`` are drawn as the same line (set to ``floor``)."""
-    c = compare(name, max(a, floor), op, max(b, floor), **kw)
-    c.measured.update(value_left=a, value_right=b, plot_floor=floor)
-    return c
-
-
 def _judge_outputs(p, runs, data):
     (a0, a1), (b0, b1) = _windows(p)
     ef, pr = runs[EF], runs[PR]
@@ -139,10 +134,10 @@ def _judge_params(p, runs, data):
     return [
         visible_compare("mean |theta_hat - theta| over the horizon: 'error-free' < projection", mean_param_error(ef),
                         "<", mean_param_error(pr), floor, phrase=phrase),
-        visible_compare(f"|theta_hat - theta| at k = {kc}: 'error-free' < projection", param_error_at(ef, kc), "<",
-                        param_error_at(pr, kc), floor, phrase=phrase),
-        visible_compare("final |theta_hat - theta|: 'error-free' < projection", ef.metrics["final_param_error"], "<",
-                        pr.metrics["final_param_error"], floor, phrase=phrase),
+        visible_compare(f"extension: |theta_hat - theta| at k = {kc}: 'error-free' < projection",
+                        param_error_at(ef, kc), "<", param_error_at(pr, kc), floor, extension=True),
+        visible_compare("extension: final |theta_hat - theta|: 'error-free' < projection",
+                        ef.metrics["final_param_error"], "<", pr.metrics["final_param_error"], floor, extension=True),
         compare(f"extension: 'error-free' |theta_hat - theta| at k = {kc} <= {p['param_tol']:g} (exact)",
                 param_error_at(ef, kc), "<=", p["param_tol"], extension=True,
                 first_k_exact=float(exact[0]) if exact.size else float("nan")),

@@ -28,7 +28,7 @@ CONTROLLER_STYLE = {
     "dual-pole-placement": ("#1f77b4", "-"),
     "str": ("#ff7f0e", ":"),
     "goodwin": ("#d62728", ":"),
-    "padilla": ("#8c564b", "-."),
+    "padilla": ("#e377c2", "-."),
     "pole-placement": ("#ff7f0e", ":"),
     "one-step-ahead": ("#17becf", "-"),
 }
@@ -78,9 +78,11 @@ def legend_outside(ax, fontsize: float = 7) -> None:
 
 
 def finish(fig, path, title: str | None = None) -> None:
-    """Wrapped suptitle, tight layout (legends included), save to ``path``, close."""
+    """Wrapped suptitle, a layout engine (constrained unless one is set), save to ``path`` (legends included), close."""
     import matplotlib.pyplot as plt
 
+    if fig.get_layout_engine() is None:
+        fig.set_layout_engine("constrained")
     if title:
         fig.suptitle(wrap(title, fig), fontsize=9)
     fig.savefig(path, bbox_inches="tight")
