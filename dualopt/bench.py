@@ -184,7 +184,9 @@ def run_bench(quick: bool = False, out: str | Path | None = "bench.json", cases:
     }
     doc = json.loads(json.dumps(doc, default=_json_default))  # plain JSON types only
     if out is not None:
-        Path(out).write_text(json.dumps(doc, indent=1))
+        from dualopt.atomic import write_json
+
+        write_json(out, doc, indent=1)
     doc["table"] = format_table(results)
     return doc
 
@@ -201,6 +203,10 @@ def _json_default(o):
 
 def cmd_bench(args) -> int:
     """``dualopt bench [--quick] [--out bench.json]``."""
+    if args.out is not None:
+        from dualopt.atomic import check_output
+
+        check_output(args.out, "--out")
     doc = run_bench(quick=args.quick, out=args.out, cases=args.cases)
     m = doc["machine"]
     print(f"dualopt bench{' --quick' if args.quick else ''}: {m['cpu_count']} cores, {m['processor']}, "

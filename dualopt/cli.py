@@ -40,6 +40,18 @@ class _HelpFormatter(argparse.HelpFormatter):
         return text
 
 
+class _StoreOnce(argparse._StoreAction):
+    """``store``, but an option given twice with different values is an error, not "the last one wins"."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        given = namespace.__dict__.setdefault("_given_options", {})
+        if self.dest in given and given[self.dest] != values:
+            raise UsageError(f"{option_string}: given twice with different values "
+                             f"({given[self.dest]!r} and {values!r}); give it once")
+        given[self.dest] = values
+        super().__call__(parser, namespace, values, option_string)
+
+
 class _Parser(argparse.ArgumentParser):
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", _HelpFormatter)
@@ -47,6 +59,11 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message):  # one line, no usage dump
         raise UsageError(message)
+
+    def add_argument(self, *args, **kwargs):
+        if "action" not in kwargs and args and str(args[0]).startswith("-"):
+            kwargs["action"] = _StoreOnce
+        return super().add_argument(*args, **kwargs)
 
 
 def _parse_value(text: str):
@@ -68,8 +85,20 @@ def _key_values(items, flag: str, factory=None) -> dict:
         if not sep or not key:
             raise ConfigError(flag, f"expected KEY=VALUE, got {item!r}")
         key = key.replace("-", "_")
-        out[key] = parse_option(val, declared.get(key), f"{flag} {key}")
+        value = parse_option(val, declared.get(key), f"{flag} {key}")
+        if key in out and out[key] != value:
+            raise ConfigError(f"{flag} {key}", f"given twice with different values ({out[key]!r} and {value!r})")
+        out[key] = value
     return out
+
+
+def _one_value(options: dict, key: str, value, flag: str) -> None:
+    """Put ``--flag``'s value into ``options[key]``; the same setting given both ways must agree."""
+    if value is None:
+        return
+    if key in options and options[key] != value:
+        raise ConfigError(flag, f"{flag} {value!r} and --opt {key}={options[key]!r} disagree; give it once")
+    options[key] = value
 
 
 def _number_list(text: str | None, field: str):
@@ -132,17 +161,18 @@ def run_config_from_args(args):
     from dualopt.simulate import RunConfig
 
     copts = _key_values(args.opt, "--opt", lookup(CONTROLLERS, args.controller, "--controller"))
-    if args.schedule is not None:
-        copts["schedule"] = args.schedule
-    if args.u_max is not None:
-        if not args.u_max > 0:
-            raise ConfigError("--u-max", f"must be > 0, got {args.u_max}")
-        copts["u_max"] = args.u_max
+    if args.u_max is not None and not args.u_max > 0:
+        raise ConfigError("--u-max", f"must be > 0, got {args.u_max}")
+    _one_value(copts, "schedule", args.schedule, "--schedule")
+    _one_value(copts, "u_max", args.u_max, "--u-max")
+    _one_value(copts, "alpha", args.alpha, "--alpha")
+    _one_value(copts, "lam", args.lam, "--lam")
+    alpha, lam = copts.pop("alpha", None), copts.pop("lam", None)
     if args.steps < 1:
         raise ConfigError("--steps", f"must be >= 1, got {args.steps}")
     return RunConfig(
         plant=plant_from_args(args), estimator=args.estimator, controller=args.controller, steps=args.steps,
-        alpha=args.alpha, lam=args.lam, controller_options=copts,
+        alpha=alpha, lam=lam, controller_options=copts,
         estimator_options=_key_values(args.est_opt, "--est-opt", lookup(ESTIMATORS, args.estimator, "--estimator")),
         theta0=_number_list(args.theta0, "--theta0"), P0=args.P0, reference=args.reference,
         noise_std=args.noise_std, seed=args.seed,
@@ -224,9 +254,19 @@ def cmd_list(args) -> int:
 
 
 def cmd_simulate(args) -> int:
+    from dualopt.atomic import check_distinct, check_output, json_text
     from dualopt.simulate import run_config
 
+    if args.out is not None:
+        check_output(args.out, "--out")
+    if args.plot is not None:
+        check_output(args.plot, "--plot", plot=True)
+    check_distinct({"--out": args.out, "--plot": args.plot})
     rc = run_config_from_args(args)
+    if args.out:  # the loop checks its arrays itself; the JSON text of the result comes on top
+        from dualopt.resources import check_loop_memory
+
+        check_loop_memory(rc.steps, rc.runs, rc.build()[0].p, json_out=True)
     batch = run_config(rc)
     res = batch.run(0)
     if args.out:
@@ -234,8 +274,8 @@ def cmd_simulate(args) -> int:
     if args.plot:
         res.plot(args.plot, title=f"{rc.controller} on {rc.plant} ({rc.estimator})", label=rc.controller)
     m = res.metrics
-    print(json.dumps({k: m[k] for k in ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u",
-                                        "events", "stopped")}))
+    print(json_text({k: m[k] for k in ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u",
+                                       "events", "stopped")}))
     return 0
 
 
@@ -257,6 +297,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim.set_defaults(func=cmd_simulate)
     for mod in SUBCOMMAND_MODULES:
         importlib.import_module(mod).register_cli(sub)
+    for p in sub.choices.values():
+        p.add_argument("--max-memory", default=None, metavar="SIZE",
+                       help="refuse work estimated to need more memory (e.g. 8G, 75%%; default: half of physical "
+                            "memory, or DUALOPT_MAX_MEMORY)")
     return parser
 
 
@@ -264,7 +308,10 @@ def main(argv=None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        from dualopt.resources import max_memory
+
+        with max_memory(args.max_memory):
+            return int(args.func(args) or 0)
     except (UsageError, ConfigError, MissingDependency) as exc:  # MissingDependency names the pip install
         print(f"dualopt: error: {exc}", file=sys.stderr)
         return 2

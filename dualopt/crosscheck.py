@@ -36,11 +36,11 @@ solver, and nothing a solver raises leaves the simulation.
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 
 import numpy as np
 
+from dualopt.atomic import write_json
 from dualopt.controllers.base import ControlOutput, Controller, StepContext
 from dualopt.crosscheck_solvers import (
     Outcome,
@@ -50,7 +50,6 @@ from dualopt.crosscheck_solvers import (
 )
 from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_problem  # noqa: F401  (re-exported for the cross-check API)
-from dualopt.result import _jsonable
 
 TOL_U = {"bracket": 1e-9, "global-roots": 1e-9, "ipopt": 1e-6, "osqp": 1e-5, "cvxpy": 1e-5}
 TOL_V = 1e-9
@@ -267,14 +266,16 @@ def to_json(report: dict, path) -> None:
     d["tables"] = tables
     d["tolerances"] = {"u": "|u_s - u| <= tol_u max(1, |u|)", "V": f"V(u) - V(u_s) <= {TOL_V:g} (1 + |V(u)|)",
                        "tol_u": TOL_U}
-    with open(path, "w") as fh:
-        json.dump(_jsonable(d), fh, indent=1)
+    write_json(path, d, indent=1)
 
 
 # ------------------------------------------------------------------ CLI
 def cmd_crosscheck(args) -> int:
+    from dualopt.atomic import check_output
     from dualopt.cli import run_config_from_args
 
+    if args.out is not None:
+        check_output(args.out, "--out")
     if args.lemmas:
         from dualopt.crosscheck_lemmas import LAWS, format_lemmas, lemma_crosscheck
 
@@ -287,8 +288,7 @@ def cmd_crosscheck(args) -> int:
         rep = lemma_crosscheck(args.samples, args.seed, laws=laws, keep=args.keep)
         print(format_lemmas(rep))
         if args.out:
-            with open(args.out, "w") as fh:
-                json.dump(_jsonable(rep), fh, indent=1)
+            write_json(args.out, rep, indent=1)
         return 0
     names = None if not args.solvers else [x.strip() for x in args.solvers.split(",")]
     solvers = default_solvers(names)

@@ -222,7 +222,21 @@ def check_law(law: str, samples: int, rng: np.random.Generator, keep: int = 20, 
 
 
 def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int = 20) -> dict:
-    """Lemma statistics for every law (one seeded generator, laws in order)."""
+    """Lemma statistics for every law (one seeded generator, laws in order).
+
+    Raises
+    ------
+    ConfigError
+        ``samples`` not a count >= 1, or (naming ``--max-memory``) more
+        samples than the memory limit allows (checked before drawing any).
+    """
+    from dualopt.resources import LEMMA_BYTES_PER_SAMPLE, check_memory
+    from dualopt.validate import count
+
+    samples = count(samples, "--samples")
+    check_memory(samples * LEMMA_BYTES_PER_SAMPLE,
+                 f"the lemma cross-check ({samples:,} random problems per law x {LEMMA_BYTES_PER_SAMPLE} B)",
+                 "--samples")
     rng = np.random.default_rng(seed)
     laws = list(LAWS) if laws is None else list(laws)
     out = {law: check_law(law, samples, rng, keep=keep) for law in laws}

@@ -66,7 +66,9 @@ def plot_runs(runs: dict, path: str | Path | None = None, title: str | None = No
         fig.suptitle(title)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=110)
+        from dualopt.atomic import save_figure
+
+        save_figure(fig, path, dpi=110)
         plt.close(fig)
     return fig
 

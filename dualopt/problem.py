@@ -16,7 +16,10 @@ single run's problem a JSON document (events, pinned counterexamples).
 
 from __future__ import annotations
 
+import functools
 import importlib
+import inspect
+import re
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -25,11 +28,43 @@ import numpy as np
 from dualopt import solver as _solver
 from dualopt.result import Event, _jsonable
 
+#: Where cost functions may come from: the generated code, and the two hand-written families the
+#: laws build problems from (the quadratic CE costs, the min-max law of ch. 6).
+GENERATED_PACKAGE = "dualopt._generated"
+IN_PACKAGE_COSTS = frozenset({
+    "dualopt.problem:quadratic_cost", "dualopt.problem:quadratic_dcost", "dualopt.problem:quadratic_d2cost",
+    "dualopt.controllers.dual:minmax_cost", "dualopt.controllers.dual:minmax_dcost",
+})
+_GENERATED_REF = re.compile(r"dualopt\._generated\.[a-z][a-z0-9_]*:[A-Za-z][A-Za-z0-9_]*")
 
-def resolve(ref: str) -> Callable:
-    """``"package.module:function"`` -> the function."""
-    mod, _, name = ref.partition(":")
-    return getattr(importlib.import_module(mod), name)
+
+def check_ref(ref, field: str = "problem.cost") -> str:
+    """``ref`` if it names a generated function (``dualopt._generated.MODULE:NAME``) or a known in-package cost.
+
+    A problem read from a file names its cost functions as text; anything else
+    (``builtins:print``, a module of the user's) is refused, never imported.
+    """
+    from dualopt.errors import ConfigError
+
+    if not isinstance(ref, str) or not (ref in IN_PACKAGE_COSTS or _GENERATED_REF.fullmatch(ref)):
+        raise ConfigError(field, f"must name a function of {GENERATED_PACKAGE} (\"{GENERATED_PACKAGE}.MODULE:NAME\"), "
+                                 f"got {ref!r}")
+    return ref
+
+
+@functools.lru_cache(maxsize=256)  # called at every cost evaluation: check and import once per reference
+def resolve(ref: str, field: str = "problem.cost") -> Callable:
+    """``"dualopt._generated.module:function"`` -> the function (only references :func:`check_ref` allows)."""
+    from dualopt.errors import ConfigError
+
+    mod, _, name = check_ref(ref, field).partition(":")
+    try:
+        func = getattr(importlib.import_module(mod), name, None)
+    except ImportError:
+        raise ConfigError(field, f"no generated module {mod!r}") from None
+    if not inspect.isfunction(func):
+        raise ConfigError(field, f"{ref!r} is not a function")
+    return func
 
 
 @dataclass
@@ -197,15 +232,28 @@ class StepProblem:
         from dualopt.errors import ConfigError
         from dualopt.generated import check_values
 
+        if not isinstance(d, dict):
+            raise ConfigError("problem", f"must be a JSON object, got {type(d).__name__}")
+        for key in ("law", "cost", "dcost", "param_names", "params", "quintic", "bounds"):
+            if key not in d:
+                raise ConfigError(f"problem.{key}", "missing")
+        for key in ("cost", "dcost") + (("d2cost",) if d.get("d2cost") is not None else ()):
+            resolve(check_ref(d[key], f"problem.{key}"), f"problem.{key}")
+        if not isinstance(d["params"], dict):
+            raise ConfigError("problem.params", "must be an object of name -> values")
         missing = [n for n in d.get("param_names", ()) if n not in d.get("params", {})]
         if missing:
             raise ConfigError("problem.params", f"missing parameters {missing}")
         check_values(dict(d["params"]), "problem.params")
-        p = cls(law=d["law"], cost_ref=d["cost"], dcost_ref=d["dcost"], d2cost_ref=d.get("d2cost"),
-                param_names=tuple(d["param_names"]), params={k: np.asarray(v, float) for k, v in d["params"].items()},
-                quintic=np.asarray(d["quintic"], float), bounds=tuple(np.asarray(b, float) for b in d["bounds"]),
-                bound_names=tuple(d.get("bound_names", ("lo", "hi"))), k=int(d.get("k", -1)),
-                u_max=d.get("u_max"), meta=dict(d.get("meta", {})))
+        try:
+            p = cls(law=d["law"], cost_ref=d["cost"], dcost_ref=d["dcost"], d2cost_ref=d.get("d2cost"),
+                    param_names=tuple(d["param_names"]),
+                    params={k: np.asarray(v, float) for k, v in d["params"].items()},
+                    quintic=np.asarray(d["quintic"], float), bounds=tuple(np.asarray(b, float) for b in d["bounds"]),
+                    bound_names=tuple(d.get("bound_names", ("lo", "hi"))), k=int(d.get("k", -1)),
+                    u_max=d.get("u_max"), meta=dict(d.get("meta", {})))
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise ConfigError("problem", f"malformed problem: {exc}") from None
         return p
 
     def scalar_problem(self, run: int) -> dict:

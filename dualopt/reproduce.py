@@ -174,6 +174,9 @@ def cmd_reproduce(args) -> int:
     ids = list(dict.fromkeys(ids + list(args.ids)))
     if not ids:
         raise ConfigError("ids", "give experiment ids, --all or --extensions (see `dualopt list experiments`)")
+    from dualopt.atomic import check_output
+
+    check_output(args.out, "--out", folder=True)
     many = args.all or getattr(args, "extensions", False)
     jobs = args.jobs if args.jobs is not None else 2
     if jobs < 1:

@@ -55,7 +55,7 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return _jsonable(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        return _jsonable(obj.item())  # a numpy NaN is a NaN too
     if isinstance(obj, float) and not np.isfinite(obj):
         return None if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
     if obj is None or isinstance(obj, (str, int, float, bool)):
@@ -98,6 +98,9 @@ def compute_metrics(series: dict[str, np.ndarray]) -> dict[str, float]:
     u = np.asarray(series["u"], dtype=float)
     th = np.asarray(series["theta_hat"], dtype=float)
     tt = np.asarray(series["theta_true"], dtype=float)
+    if not y.shape[0]:  # a run stopped at step 0 measured nothing: its metrics are missing (NaN, JSON null), not 0
+        return {"steps": 0, **{name: float("nan") for name in ("sum_sq_tracking_error", "sum_sq_output", "max_abs_u",
+                                                                "max_abs_y", "final_param_error")}}
     out = {
         "steps": int(y.shape[0]),
         "sum_sq_tracking_error": float(np.sum((y - y_ref) ** 2)),
@@ -191,23 +194,72 @@ class SimulationResult:
         }
 
     def to_json(self, path: str | Path | None = None) -> str:
-        text = json.dumps(self.to_dict(), indent=1)
+        from dualopt.atomic import json_text, write_text
+
+        text = json_text(self.to_dict(), indent=1)
         if path is not None:
-            Path(path).write_text(text)
+            write_text(path, text)
         return text
 
     @classmethod
     def from_dict(cls, d: dict) -> "SimulationResult":
-        """Inverse of :meth:`to_dict` (JSON null -> NaN, "inf"/"-inf" -> infinities)."""
-        series = {k: np.array(_from_jsonable(v), dtype=np.int64 if k == "k" else float)
-                  for k, v in d["series"].items()}
-        events = [Event(**e) for e in d.get("events", [])]
+        """Inverse of :meth:`to_dict` (JSON null -> NaN, "inf"/"-inf" -> infinities).
+
+        Raises
+        ------
+        ConfigError
+            Naming the part (``result.series.y``, ``result.events[3]``, ...)
+            that is missing or of the wrong kind.
+        """
+        from dualopt.errors import ConfigError
+
+        if not isinstance(d, dict):
+            raise ConfigError("result", f"must be a JSON object with config and series, got {type(d).__name__}")
+        for key, kind in (("config", dict), ("series", dict), ("events", list)):
+            if key in d and not isinstance(d[key], kind):
+                raise ConfigError(f"result.{key}", f"must be a JSON {'object' if kind is dict else 'array'}")
+        if "config" not in d or "series" not in d:
+            raise ConfigError("result.config" if "config" not in d else "result.series", "missing")
+        series = {}
+        for k, v in d["series"].items():
+            try:
+                series[k] = np.array(_from_jsonable(v), dtype=np.int64 if k == "k" else float)
+            except (TypeError, ValueError):
+                raise ConfigError(f"result.series.{k}", "must be an array of numbers (rows of equal length)") from None
+        events = []
+        for i, e in enumerate(d.get("events", [])):
+            try:
+                events.append(Event(**e))
+            except TypeError:
+                raise ConfigError(f"result.events[{i}]", "must be an object with k, run, kind, message (and data)") \
+                    from None
         return cls(config=d["config"], series=series, events=events, stopped=bool(d.get("stopped", False)))
 
     @classmethod
     def from_json(cls, path: str | Path) -> "SimulationResult":
-        """Load a result written by :meth:`to_json`."""
-        return cls.from_dict(json.loads(Path(path).read_text()))
+        """Load a result written by :meth:`to_json`.
+
+        Raises
+        ------
+        ConfigError
+            Naming the file: missing, unreadable, not JSON (truncated or
+            damaged), or not a result (:meth:`from_dict` names the part).
+        """
+        from dualopt.errors import ConfigError
+
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(str(path), f"cannot read the result file: {exc}") from None
+        try:
+            doc = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(str(path), f"not valid JSON (truncated or damaged?): {exc}") from None
+        try:
+            return cls.from_dict(doc)
+        except ConfigError as exc:
+            raise ConfigError(str(path), str(exc)) from None
 
     # ------------------------------------------------------------------ plot
     def plot(self, path: str | Path | None = None, title: str | None = None, label: str | None = None):

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from dualopt import validate
 from dualopt.controllers.base import Controller, StepContext
 from dualopt.conventions import h_from_z
 from dualopt.errors import ConfigError
@@ -30,6 +31,7 @@ from dualopt.estimators import Estimator
 from dualopt.plants import DARMAPlant, make_plant
 from dualopt.references import make_reference
 from dualopt.registry import CONTROLLERS, ESTIMATORS, lookup
+from dualopt.resources import check_loop_memory
 from dualopt.result import BatchResult, Event
 
 
@@ -37,9 +39,7 @@ def _initial_history(values, R: int, H: int, field_name: str) -> np.ndarray:
     out = np.zeros((R, H))
     if values is None:
         return out
-    arr = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ConfigError(field_name, "must be finite")
+    arr = validate.float_array(values, field_name)
     if arr.ndim == 1:
         arr = np.broadcast_to(arr, (R, arr.size))
     if arr.ndim != 2 or arr.shape[0] != R or arr.shape[1] > H:
@@ -246,18 +246,12 @@ def simulate(
         (``(R, N, p)``) views; ``k`` and ``theta_true`` are the same for every
         run and are read-only broadcast views.
     """
-    try:
-        steps = int(steps)
-    except (TypeError, ValueError):
-        raise ConfigError("steps", f"must be an integer, got {steps!r}") from None
-    if steps < 1:
-        raise ConfigError("steps", f"must be >= 1, got {steps}")
-    R = int(runs)
-    if R < 1:
-        raise ConfigError("runs", f"must be >= 1, got {runs}")
+    steps, R = validate.count(steps, "steps"), validate.count(runs, "runs")
+    diverge_limit = validate.positive_number(diverge_limit, "diverge_limit")
+    check_loop_memory(steps, R, plant.p, record)  # before any buffer is allocated
     rng = make_rng(rng, seed, R, block=min(steps, 1024))
     n, m, p = plant.n, plant.m, plant.p
-    theta0 = np.asarray(theta0, dtype=float)
+    theta0 = validate.float_array(theta0, "theta0")
     if theta0.ndim == 1:
         theta0 = np.broadcast_to(theta0, (R, theta0.size))
     if theta0.shape != (R, p):
@@ -571,6 +565,7 @@ class RunConfig:
 
     def build(self):
         """Return ``(plant, estimator, controller, kwargs for simulate)``."""
+        validate.check_run_config(self)
         popts = dict(self.plant_options)
         if self.noise_std:
             popts["noise_std"] = self.noise_std

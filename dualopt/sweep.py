@@ -98,6 +98,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dualopt.atomic import check_output, save_figure, temp_path, write_json, write_text
 from dualopt.errors import ConfigError
 
 #: Fields that may differ between the runs of one engine call.
@@ -634,10 +635,9 @@ def _read_csv(path):
     return pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN"], **extra)
 
 
-def _write_atomic(df, path: Path) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    df.to_csv(tmp, index=False, na_rep="nan")
-    os.replace(tmp, path)
+def _csv_text(df) -> str:
+    """A table as the CSV text the sweep writes (NaN as ``nan``; floats round-trip exactly)."""
+    return df.to_csv(index=False, na_rep="nan")
 
 
 # ------------------------------------------------------------------ executors
@@ -750,6 +750,7 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         raise ConfigError("--scheduler", "only with --executor dask")
     if workers is not None and (not _is_int(workers) or workers < 1):
         raise ConfigError("--workers", f"must be an integer >= 1, got {workers!r}")
+    check_output(out, "--out", folder=True)
     if isinstance(sweep, dict):
         sweep = parse_sweep(sweep)
     elif not isinstance(sweep, Sweep):
@@ -766,8 +767,8 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
             old = None
         if old != fp:
             raise ConfigError("--out", f"{out} holds the results of a different sweep; use another directory")
-    manifest.write_text(json.dumps({"fingerprint": fp, "source": sweep.source, **sweep.to_dict(),
-                                    "n_runs": sweep.n_runs, "versions": _versions()}, indent=1, default=str))
+    write_json(manifest, {"fingerprint": fp, "source": sweep.source, **sweep.to_dict(),
+                          "n_runs": sweep.n_runs, "versions": _versions()}, indent=1, default=str)
     all_tasks = tasks(sweep)
     path_of = {t["chunk"]: chunk_dir / f"chunk-{t['chunk']:06d}.csv" for t in all_tasks}
     todo = [t for t in all_tasks if not path_of[t["chunk"]].exists()]
@@ -780,16 +781,15 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
             if isinstance(rows, BaseException):
                 failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
             else:
-                _write_atomic(_chunk_frame(task, rows), path_of[task["chunk"]])
+                write_text(path_of[task["chunk"]], _csv_text(_chunk_frame(task, rows)))
             bar.update(len(task["rows"]))
     frames = [_read_csv(path_of[t["chunk"]]) for t in all_tasks if path_of[t["chunk"]].exists()]
     table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run"])
     table = table.sort_values("run", kind="stable").reset_index(drop=True)
-    _write_atomic(table, out / "results.csv")
+    write_text(out / "results.csv", _csv_text(table))
     if importlib.util.find_spec("pyarrow") is not None:  # the same table, typed, for pandas/polars/duckdb users
-        tmp = out / f"results.parquet.tmp{os.getpid()}"
-        table.to_parquet(tmp, index=False)
-        os.replace(tmp, out / "results.parquet")
+        with temp_path(out / "results.parquet") as tmp:
+            table.to_parquet(tmp, index=False)
     table.attrs["failed"] = failed
     table.attrs["seconds"] = time.perf_counter() - t0
     if heatmap and sweep.heatmap is not None and len(table):
@@ -885,7 +885,7 @@ def plot_heatmap(table, sweep: Sweep, path: str | Path):
     ax.set_title(f"{base.get('controller', 'str')} on {base.get('plant', 'eq3.37')} "
                  f"({len(table)} runs)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 

@@ -50,6 +50,7 @@ from typing import Callable
 
 import numpy as np
 
+from dualopt.atomic import json_text, temp_path, write_text
 from dualopt.errors import ConfigError
 from dualopt.result import SimulationResult, _jsonable
 
@@ -742,12 +743,6 @@ def _param_names(res: SimulationResult, p: int) -> list[str]:
 
 
 # ------------------------------------------------------------------ writing
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def write_outcome(outcome: Outcome, out_dir, fmt: str = "png", dpi: int = 100) -> tuple[Path, Path]:
     """Write ``ID.json`` and the figure ``ID.<fmt>`` (png, svg, pdf) into ``out_dir``; returns the two paths."""
     from dualopt.experiments import figstyle
@@ -761,15 +756,16 @@ def write_outcome(outcome: Outcome, out_dir, fmt: str = "png", dpi: int = 100) -
     jpath, ppath = out / f"{outcome.id}.json", out / f"{outcome.id}.{fmt}"
     doc = outcome.to_dict()
     doc["figure"] = ppath.name
-    _atomic_write(jpath, json.dumps(doc, indent=None, separators=(",", ":")))
+    write_text(jpath, json_text(doc, indent=None, separators=(",", ":")))
     import matplotlib
 
     pyplot()
-    with matplotlib.rc_context({"savefig.dpi": dpi, "svg.hashsalt": "dualopt"}):
+    # the figure functions take a path: draw into a temporary one (same extension), then replace
+    with matplotlib.rc_context({"savefig.dpi": dpi, "svg.hashsalt": "dualopt"}), temp_path(ppath) as tmp:
         if outcome.runs or outcome.data:
-            outcome.experiment.plot(outcome, ppath)
+            outcome.experiment.plot(outcome, tmp)
         else:
-            plot_message(outcome, ppath)
+            plot_message(outcome, tmp)
     return jpath, ppath
 
 
@@ -955,7 +951,7 @@ def write_report(out_dir, extra_sections: list[str] | None = None) -> Path:
     for sec in extra_sections or []:
         parts += [sec, ""]
     path = out / "REPORT.md"
-    _atomic_write(path, "\n".join(parts))
+    write_text(path, "\n".join(parts))
     return path
 
 

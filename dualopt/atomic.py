@@ -1,0 +1,244 @@
+"""Atomic writes and output-path checks: every file dualopt writes goes through here.
+
+A write goes to a temporary file in the destination's own folder (so the
+rename never crosses a file system), is flushed and ``fsync``-ed, then
+replaces the destination with :func:`os.replace`, and the folder entry is
+synced too. A reader, or a program killed mid-write, sees the old file or
+the new one, never a partial one. A write that raises removes its temporary
+file; only a process killed between the two steps (SIGKILL, power loss)
+leaves a hidden ``.NAME.*.tmp.EXT`` file next to an intact destination.
+
+:func:`check_output` validates an output path before any work starts
+(folder present and writable, not a folder where a file is expected, a
+plot format matplotlib can write); :func:`check_distinct` refuses one file
+named for two outputs. Both raise :class:`dualopt.errors.ConfigError`
+naming the option.
+
+JSON written or printed by dualopt is strict (:func:`json_text`): NaN
+becomes ``null`` and infinities the strings ``"inf"``/``"-inf"``
+(:func:`dualopt.result._jsonable`), and ``allow_nan=False`` makes any
+leftover non-finite float an error rather than a ``NaN`` token.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from dualopt.errors import ConfigError
+
+#: Plot formats when matplotlib cannot be asked (it is a core dependency; this is a fallback).
+_FALLBACK_PLOT_FORMATS = ("eps", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif",
+                          "tiff", "webp")
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+#: Mode of the files we create: what ``open(path, "w")`` would give (mkstemp makes them 0600).
+_FILE_MODE = 0o666 & ~_umask()
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make the rename durable (POSIX); a no-op where folders cannot be opened (Windows)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def temp_path(path, allow_empty: bool = False):
+    """A temporary path next to ``path`` (same extension) for writers that take a path (``savefig``).
+
+    On a clean exit the file written there is fsync-ed and replaces ``path``;
+    an exception (or, unless ``allow_empty``, an empty file) leaves ``path``
+    as it was and removes the temporary file.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=folder)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb+") as fh:
+            if not allow_empty and not os.fstat(fh.fileno()).st_size:
+                raise OSError(f"nothing was written for {path}")
+            os.fsync(fh.fileno())
+        os.chmod(tmp, _FILE_MODE)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(folder)
+
+
+@contextlib.contextmanager
+def atomic_open(path, mode: str = "w", encoding: str = "utf-8"):
+    """Open a temporary file next to ``path``; on a clean exit it replaces ``path`` (:func:`temp_path`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The destination.
+    mode : {"w", "wb"}
+    encoding : str
+        For text mode.
+
+    Yields
+    ------
+    file object
+        Leaving the ``with`` block without an exception fsyncs and renames
+        the file onto ``path``; an exception removes it and leaves ``path``
+        as it was.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_open writes whole files: mode 'w' or 'wb', got {mode!r}")
+    with temp_path(path, allow_empty=True) as tmp, open(tmp, mode, encoding=None if "b" in mode else encoding) as fh:
+        yield fh
+
+
+def write_text(path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically; returns the path."""
+    with atomic_open(path, "w") as fh:
+        fh.write(text)
+    return Path(path)
+
+
+def write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns the path."""
+    with atomic_open(path, "wb") as fh:
+        fh.write(data)
+    return Path(path)
+
+
+def json_text(obj, **kwargs) -> str:
+    """Strict JSON of ``obj`` (numpy values converted, NaN -> null, inf -> "inf"; never a NaN token)."""
+    from dualopt.result import _jsonable
+
+    return json.dumps(_jsonable(obj), allow_nan=False, **kwargs)
+
+
+def write_json(path, obj, **kwargs) -> Path:
+    """Write ``obj`` as strict JSON (:func:`json_text`) to ``path`` atomically."""
+    return write_text(path, json_text(obj, **kwargs))
+
+
+def save_figure(fig, path, **kwargs) -> Path:
+    """``fig.savefig`` to ``path`` atomically, the format taken from the file's extension."""
+    path = Path(path)
+    fmt = kwargs.pop("format", None) or path.suffix.lstrip(".").lower() or "png"
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format=fmt, **kwargs)
+    return path
+
+
+def plot_formats() -> tuple[str, ...]:
+    """File extensions matplotlib can save figures as (without the dot)."""
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError:  # pragma: no cover - matplotlib is a dependency
+        return _FALLBACK_PLOT_FORMATS
+    return tuple(sorted(FigureCanvasBase.get_supported_filetypes()))
+
+
+def check_output(path, field: str, *, plot: bool = False, folder: bool = False) -> Path:
+    """Validate an output path before any work starts.
+
+    Parameters
+    ----------
+    path : str or Path
+    field : str
+        The option or argument that gave it (named by the error).
+    plot : bool
+        The path is a figure: its extension must be a format matplotlib writes.
+    folder : bool
+        The path is an output folder (created later, with its parents): the
+        nearest existing ancestor must be a writable folder.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ConfigError
+        Naming ``field``: empty path, a folder where a file is expected (or
+        a file where a folder is), a missing or unwritable parent folder, a
+        read-only file, an unknown plot format.
+    """
+    if path is None or not str(path).strip():
+        raise ConfigError(field, "needs a path")
+    p = Path(path)
+    if folder:
+        if p.exists() and not p.is_dir():
+            raise ConfigError(field, f"{p} is a file, not a folder")
+        probe = p
+        while not probe.exists():
+            probe = probe.parent
+        if not probe.is_dir():
+            raise ConfigError(field, f"cannot create {p}: {probe} is a file")
+        if not os.access(probe, os.W_OK | os.X_OK):
+            raise ConfigError(field, f"folder {probe} is not writable")
+        return p
+    if p.is_dir():
+        raise ConfigError(field, f"{p} is a folder; give a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise ConfigError(field, f"folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(field, f"folder {parent} is not writable")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ConfigError(field, f"{p} is read-only; it is left as it is")
+    if plot:
+        fmt = p.suffix.lstrip(".").lower()
+        formats = plot_formats()
+        if fmt not in formats:
+            raise ConfigError(field, f"unknown plot format {p.suffix or '(no extension)'!r} of {p}; "
+                                     f"use one of {', '.join('.' + f for f in formats)}")
+    return p
+
+
+def _same(a: Path, b: Path) -> bool:
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_distinct(paths: dict) -> None:
+    """Refuse one file named by two outputs: ``paths`` maps option name -> path (None skipped)."""
+    given = [(name, Path(p)) for name, p in paths.items() if p is not None]
+    for i, (name_a, a) in enumerate(given):
+        for name_b, b in given[i + 1:]:
+            if _same(a, b):
+                raise ConfigError(name_b, f"{b} is also the {name_a} file; give each output its own path")
+
+
+__all__ = [
+    "atomic_open",
+    "check_distinct",
+    "check_output",
+    "json_text",
+    "plot_formats",
+    "save_figure",
+    "temp_path",
+    "write_bytes",
+    "write_json",
+    "write_text",
+]
