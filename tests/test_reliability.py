@@ -400,15 +400,13 @@ def test_run_stopped_at_step_0_reports_missing_metrics_as_null(tmp_path):
 def test_cli_summary_and_result_json_are_strict(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     # a run stopped at its first step: its metrics are NaN in memory, null in every JSON
-    import dualopt.simulate as sim
-
-    real = sim.RunConfig.build
+    real = RunConfig.build
 
     def tiny_limit(self):
         plant, est, ctrl, kw = real(self)
         return plant, est, ctrl, {**kw, "diverge_limit": 1e-12}
 
-    monkeypatch.setattr(sim.RunConfig, "build", tiny_limit)
+    monkeypatch.setattr(RunConfig, "build", tiny_limit)
     assert main(["simulate", "--steps", "5", "--out", "r.json"]) == 0
     out = capsys.readouterr().out.strip()
     strict = {"parse_constant": lambda tok: pytest.fail(f"non-strict token {tok}")}
