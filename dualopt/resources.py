@@ -41,8 +41,13 @@ JSON_BYTES_PER_VALUE = 80
 #: Bytes per random problem of the lemma cross-check (arrays of one law's problems and their solve:
 #: about 1 KiB measured with tracemalloc at 2e4 and 8e4 samples; doubled for headroom).
 LEMMA_BYTES_PER_SAMPLE = 2048
-#: Bytes per grid point of a sweep (plan, task rows, table row and CSV text).
-SWEEP_BYTES_PER_RUN = 4096
+#: Bytes per grid point of a sweep (plan, task rows, table row and CSV text: about 0.6 KiB per run at the
+#: margin, 0.8 to 1.5 KiB in all, measured with tracemalloc on 4e3 and 1.6e4-run sweeps; headroom on top).
+SWEEP_BYTES_PER_RUN = 2048
+
+class ResourceError(ConfigError):
+    """Work refused before it starts because its memory estimate is over the limit (names ``--max-memory``)."""
+
 
 _LIMIT: contextvars.ContextVar = contextvars.ContextVar("dualopt_max_memory", default=None)
 _UNITS = {"": 1, "b": 1, "k": 1e3, "kb": 1e3, "m": 1e6, "mb": 1e6, "g": 1e9, "gb": 1e9, "t": 1e12, "tb": 1e12,
@@ -133,7 +138,7 @@ def check_memory(estimate: float, what: str, reduce: str) -> None:
     limit, source = memory_limit()
     if estimate > limit:
         need = 2 ** math.ceil(math.log2(max(estimate, 1)))
-        raise ConfigError(OPTION, f"{what} needs about {format_bytes(estimate)}, over the limit of "
+        raise ResourceError(OPTION, f"{what} needs about {format_bytes(estimate)}, over the limit of "
                                   f"{format_bytes(limit)} ({source}); lift it with {OPTION} "
                                   f"{format_bytes(need).replace(' ', '')} ({ENV} for the API) or reduce {reduce}")
 
@@ -162,6 +167,7 @@ def check_loop_memory(steps: int, runs: int, p: int, record=None, json_out: bool
 __all__ = [
     "DEFAULT_FRACTION",
     "ENV",
+    "ResourceError",
     "check_loop_memory",
     "check_memory",
     "format_bytes",

@@ -72,17 +72,38 @@ need ``dualopt`` installed, same version), or to a local cluster of
 ``--workers`` processes when no scheduler is given. Results come back to
 this process, which writes the chunk files.
 
-Resuming
---------
-Each finished chunk is written to ``DIR/chunks/chunk-NNNNNN.csv`` (atomically)
-as it completes; a rerun with the same sweep skips those. A chunk whose
-closed loop raised records the error in its rows (column ``error``) and the
-sweep goes on; a chunk lost to the executor (a dead worker) is not written,
-so a rerun retries it.
+Resuming, exclusivity, failures
+-------------------------------
+A running sweep owns ``DIR`` through an OS lock on ``DIR/.lock``: a second
+sweep started on the same folder is refused with one line (exit 2), and a
+folder holding another sweep's results (``sweep.json``'s fingerprint) is
+refused too. The kernel drops the lock when its holder ends, however it
+ends, so a rerun after a kill is never blocked.
+
+Each finished chunk is written to ``DIR/chunks/chunk-NNNNNN.csv`` and then
+its manifest ``chunk-NNNNNN.json`` (the sweep's fingerprint, the runs it
+holds, the SHA-256 of the table), both atomically. A rerun with the same
+sweep verifies every chunk against its manifest and skips the good ones; a
+chunk whose table or manifest was changed or removed is recomputed and
+reported (``damaged_chunks`` in the summary, one line each on stderr).
+
+A chunk whose closed loop raised records the error in its rows (column
+``error``; it belongs to the configuration and would recur) and the sweep
+goes on. A chunk lost to the machine (a dead worker, MemoryError, OSError,
+a memory refusal) is not recorded: it is reported (``lost_chunks``, exit
+1) and a rerun retries it. Workers end with the sweep process that started
+them (on Linux through ``PR_SET_PDEATHSIG``, elsewhere through a thread
+watching the parent), so killing the sweep leaves no orphan.
+
+Sizes are checked before anything is planned: the grid's runs are counted
+without expanding it, and a grid or a chunk whose memory estimate is over
+``--max-memory`` is refused (:mod:`dualopt.resources`); the tasks are then
+built as workers free up (at most ``2 x workers`` in flight).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import itertools
@@ -90,6 +111,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import tomllib
 from collections import Counter
@@ -98,8 +120,16 @@ from pathlib import Path
 
 import numpy as np
 
-from dualopt.atomic import check_output, save_figure, temp_path, write_json, write_text
+from dualopt.atomic import (
+    check_output,
+    json_text,
+    save_figure,
+    temp_path,
+    write_json,
+    write_text,
+)
 from dualopt.errors import ConfigError
+from dualopt.resources import ResourceError
 
 #: Fields that may differ between the runs of one engine call.
 BATCHABLE = ("seed", "theta0", "y_init", "u_init")
@@ -118,6 +148,12 @@ DEFAULT_CHUNK = 1024
 DEFAULT_SEED = 0  # RunConfig's default seed
 #: The joint axis: grid.variant = [{label = "...", field = value, ...}, ...].
 VARIANT = "variant"
+#: Failures of the machine, not of a run's configuration: such a chunk is not recorded (a rerun retries it).
+NOT_THE_RUNS_FAULT = (MemoryError, OSError, ResourceError)
+#: The lock file that makes one sweep the owner of its folder while it runs.
+LOCK_NAME = ".lock"
+#: Chunks in flight per worker (the plan is streamed: tasks are built as workers free up).
+IN_FLIGHT_PER_WORKER = 2
 
 
 # ------------------------------------------------------------------ per-run weights
@@ -172,6 +208,14 @@ class Sweep:
         for i, combo in enumerate(itertools.product(*(self.grid[n] for n in names))):
             yield i, dict(zip(names, combo))
 
+    def row(self, i: int) -> dict:
+        """The grid values of run ``i`` (the ``i``-th of :meth:`rows`, without walking the grid)."""
+        values = {}
+        for name in reversed(list(self.grid)):  # the product's last axis varies fastest
+            i, j = divmod(i, len(self.grid[name]))
+            values[name] = self.grid[name][j]
+        return {name: values[name] for name in self.grid}
+
     def to_dict(self) -> dict:
         return {"base": self.base, "grid": self.grid,
                 "sweep": {"chunk_size": self.chunk_size, "batch_weights": self.batch_weights},
@@ -206,6 +250,29 @@ def _expand(field_name: str, spec) -> list:
             return [float(v) for v in fn(args[0], args[1], args[2])]
         raise ConfigError(where, f"unknown generator {kind!r}; use range, linspace or logspace")
     raise ConfigError(where, f"must be a list of values (or a range/linspace/logspace table), got {spec!r}")
+
+
+def _axis_size(spec) -> int:
+    """Values an axis will have, counted without expanding it (0 when :func:`_expand` will refuse it)."""
+    if isinstance(spec, list):
+        return len(spec)
+    if isinstance(spec, dict) and len(spec) == 1:
+        (kind, args), = spec.items()
+        if kind == "range" and isinstance(args, list) and 1 <= len(args) <= 3 and all(_is_int(a) for a in args):
+            return len(range(*args))
+        if kind in ("linspace", "logspace") and isinstance(args, list) and len(args) == 3 and _is_int(args[2]):
+            return max(args[2], 0)
+    return 0
+
+
+def _check_grid_size(grid_doc: dict) -> None:
+    """Count the grid's runs before expanding or planning anything; refuse one that would not fit."""
+    from dualopt.resources import SWEEP_BYTES_PER_RUN, check_memory
+
+    n_runs = math.prod(_axis_size(spec) for spec in grid_doc.values())
+    check_memory(n_runs * SWEEP_BYTES_PER_RUN,
+                 f"the sweep grid ({n_runs:,} runs x {SWEEP_BYTES_PER_RUN} B for its plan, rows and table)",
+                 "the grid")
 
 
 def _is_number(v) -> bool:
@@ -268,6 +335,7 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
     grid_doc = doc.get("grid")
     if not isinstance(grid_doc, dict) or not grid_doc:
         raise ConfigError("grid", "empty grid: give at least one field with a list of values")
+    _check_grid_size(grid_doc)
     grid: dict[str, list] = {}
     for key, spec in grid_doc.items():
         if key == VARIANT:
@@ -443,25 +511,32 @@ def _check_length(key: str, v, plants) -> None:
 
 
 def _check_groups(sw: Sweep) -> None:
-    """Simulate one step of the first run of every group (joint values, e.g. controller x estimator)."""
-    rows = None
+    """Simulate one step of the first run of every group (joint values, e.g. controller x estimator).
+
+    Also checks the memory of the group's largest chunk (its steps x runs
+    x recorded series), so that no chunk is refused once the sweep runs.
+    """
+    from dualopt.resources import check_loop_memory
+    from dualopt.simulate import RunConfig
+
     for g in sw.plan_groups:
-        if rows is None:
-            rows = dict(sw.rows())
-        i = g["chunks"][0][0]
+        values = sw.row(g["chunks"][0][0])
         try:
-            _check_run(_row_config(sw.base, rows[i]))
+            plant = _check_run(_row_config(sw.base, values))
         except ConfigError as exc:
-            raise ConfigError(exc.field, f"{exc.message} (grid point {rows[i]})") from None
+            raise ConfigError(exc.field, f"{exc.message} (grid point {values})") from None
+        steps = g["config"].get("steps", RunConfig.steps)
+        check_loop_memory(steps, max(len(c) for c in g["chunks"]), plant.p, RECORD)
 
 
-def _check_run(cfg: dict) -> None:
-    """Build the row's loop and simulate one step (catches shape and name errors)."""
+def _check_run(cfg: dict):
+    """Build the row's loop and simulate one step (catches shape and name errors); returns the plant."""
     from dualopt.simulate import RunConfig, simulate
 
     rc = RunConfig.from_dict(dict(cfg, steps=1, runs=1))
     plant, est, ctrl, kw = rc.build()
     simulate(plant, est, ctrl, **kw, record=())
+    return plant
 
 
 # ------------------------------------------------------------------ planning
@@ -514,26 +589,28 @@ def plan(sw: Sweep) -> list[dict]:
     return out
 
 
-def tasks(sw: Sweep) -> list[dict]:
-    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows"}``.
-
-    ``rows`` holds, for every run of the chunk, its index and its values of
-    the batchable fields (resolved against the base).
-    """
-    rows = dict(sw.rows())
-    out = []
+def iter_tasks(sw: Sweep):
+    """The tasks of :func:`tasks`, built one at a time (a large grid is never held as tasks)."""
     cid = 0
     for g in sw.plan_groups:
         batch = BATCHABLE + (WEIGHTS if g["weights"] else ())
         for chunk in g["chunks"]:
+            grid = {i: sw.row(i) for i in chunk}
             task_rows = []
             for i in chunk:
-                cfg = _row_config(sw.base, rows[i])
+                cfg = _row_config(sw.base, grid[i])
                 task_rows.append({"run": i, **{k: cfg.get(k) for k in batch}})
-            out.append({"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows,
-                        "grid": {i: rows[i] for i in chunk}})
+            yield {"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows, "grid": grid}
             cid += 1
-    return out
+
+
+def tasks(sw: Sweep) -> list[dict]:
+    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows", "grid"}``.
+
+    ``rows`` holds, for every run of the chunk, its index and its values of
+    the batchable fields (resolved against the base).
+    """
+    return list(iter_tasks(sw))
 
 
 # ------------------------------------------------------------------ one chunk
@@ -554,8 +631,19 @@ def run_chunk(task: dict) -> list[dict]:
     """Simulate one chunk through the batched engine; one metrics row per run.
 
     A closed loop that raises marks every row of the chunk (``error``) rather
-    than stopping the sweep. Pure function of ``task`` (runs anywhere).
+    than stopping the sweep: that error belongs to the configuration and
+    would come back on every rerun. Failures of the machine instead
+    (:data:`NOT_THE_RUNS_FAULT`: MemoryError, OSError, a memory refusal)
+    propagate, so the chunk is not recorded as finished and a rerun retries
+    it. Pure function of ``task`` (runs anywhere).
     """
+    from dualopt.resources import max_memory
+
+    with max_memory(task.get("max_memory")):
+        return _run_chunk(task)
+
+
+def _run_chunk(task: dict) -> list[dict]:
     from dualopt.result import compute_metrics
     from dualopt.simulate import RunConfig, simulate
 
@@ -581,6 +669,8 @@ def run_chunk(task: dict) -> list[dict]:
         kw["u_init"] = _stack_rows([r["u_init"] for r in rows], kw["u_init"], "u_init")
         kw["seed"] = [int(DEFAULT_SEED if r["seed"] is None else r["seed"]) for r in rows]
         res = simulate(plant, est, ctrl, **kw, record=RECORD)
+    except NOT_THE_RUNS_FAULT:
+        raise
     except Exception as exc:  # noqa: BLE001 - recorded in the rows, the sweep goes on
         msg = f"{type(exc).__name__}: {exc}"
         for o in out:
@@ -598,7 +688,7 @@ def run_chunk(task: dict) -> list[dict]:
         o.update({key: m[key] for key in ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u",
                                           "max_abs_y", "sum_sq_output")})
         u = res.series["u"][r, :n]
-        o["rms_u"] = float(np.sqrt(np.mean(u ** 2))) if n else 0.0
+        o["rms_u"] = float(np.sqrt(np.mean(u ** 2))) if n else np.nan  # stopped at step 0: missing
         o.update({"events": int(sum(kinds.values())),
                   "event_kinds": ";".join(f"{k}:{c}" for k, c in sorted(kinds.items())),
                   "diverged": n < steps, "error": ""})
@@ -641,24 +731,92 @@ def _csv_text(df) -> str:
 
 
 # ------------------------------------------------------------------ executors
-def _iter_results(todo: list[dict], executor: str, scheduler: str | None, workers: int | None):
-    """Yield ``(task, rows or exception)`` as chunks complete."""
-    if executor == "inprocess":
-        for t in todo:
-            yield t, run_chunk(t)
-        return
-    if executor == "processes":
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+def _watch_parent() -> None:
+    """Worker start-up: the worker ends when the sweep process that started it ends (no orphans).
 
-        with ProcessPoolExecutor(max_workers=workers or os.cpu_count()) as ex:
-            futs = {ex.submit(run_chunk, t): t for t in todo}
-            for f in as_completed(futs):
-                exc = f.exception()
-                yield futs[f], (exc if exc is not None else f.result())
+    On Linux the kernel kills the worker when its parent dies
+    (``prctl(PR_SET_PDEATHSIG, SIGKILL)``); everywhere a daemon thread also
+    watches the parent id and exits when the worker is re-parented.
+    """
+    parent = os.getppid()
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the thread below still watches
+            pass
+    if os.getppid() != parent:  # pragma: no cover - the parent died before prctl took effect
+        os._exit(1)
+
+    def watch():
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="dualopt-parent-watch", daemon=True).start()
+
+
+def _run_inprocess(todo):
+    for t in todo:
+        try:
+            yield t, run_chunk(t)
+        except Exception as exc:  # noqa: BLE001 - a lost chunk (not recorded), retried on rerun
+            yield t, exc
+
+
+def _run_windowed(todo, submit, wait_any, window: int):
+    """Keep at most ``window`` chunks in flight; yield ``(task, rows or exception)`` as they complete.
+
+    ``submit(task)`` returns a future; ``wait_any(futures)`` returns the done
+    ones. A submit that fails (a broken pool) loses that chunk and every
+    later one: they are yielded as failed, and a rerun retries them.
+    """
+    pending: dict = {}
+    todo = iter(todo)
+    broken = None
+    while True:
+        while broken is None and len(pending) < window:
+            t = next(todo, None)
+            if t is None:
+                break
+            try:
+                pending[submit(t)] = t
+            except Exception as exc:  # noqa: BLE001 - the executor is gone
+                broken = exc
+                yield t, exc
+        if not pending:
+            break
+        for f in wait_any(list(pending)):
+            t = pending.pop(f)
+            try:
+                yield t, f.result()
+            except Exception as exc:  # noqa: BLE001 - a lost chunk, retried on rerun
+                yield t, exc
+    if broken is not None:
+        for t in todo:
+            yield t, broken
+
+
+def _iter_results(todo, executor: str, scheduler: str | None, workers: int | None):
+    """Yield ``(task, rows or exception)`` as chunks complete (``todo``: an iterable of tasks, consumed lazily)."""
+    if executor == "inprocess":
+        yield from _run_inprocess(todo)
+        return
+    n = workers or os.cpu_count() or 1
+    if executor == "processes":
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        with ProcessPoolExecutor(max_workers=n, initializer=_watch_parent) as ex:
+            yield from _run_windowed(todo, lambda t: ex.submit(run_chunk, t),
+                                     lambda fs: wait(fs, return_when=FIRST_COMPLETED).done,
+                                     IN_FLIGHT_PER_WORKER * n)
         return
     if executor == "dask":
         try:
-            from dask.distributed import Client, LocalCluster, as_completed
+            from dask.distributed import Client, LocalCluster, wait
         except ImportError:  # pragma: no cover - extra not installed
             raise ConfigError("--executor", "dask needs dask[distributed] (pip install dualopt[sweep])") from None
         cluster = None
@@ -668,24 +826,93 @@ def _iter_results(todo: list[dict], executor: str, scheduler: str | None, worker
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ConfigError("--scheduler", f"cannot connect to {scheduler!r}: {exc}") from None
         else:
-            cluster = LocalCluster(n_workers=workers or os.cpu_count(), threads_per_worker=1,
-                                   dashboard_address=None)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, dashboard_address=None)
             client = Client(cluster)
         try:
-            futs = [client.submit(run_chunk, t, pure=False) for t in todo]
-            by_key = {f.key: t for f, t in zip(futs, todo)}
-            for f in as_completed(futs):
-                try:
-                    rows = f.result()
-                except Exception as exc:  # noqa: BLE001 - a lost chunk, retried on rerun
-                    rows = exc
-                yield by_key[f.key], rows
+            yield from _run_windowed(todo, lambda t: client.submit(run_chunk, t, pure=False),
+                                     lambda fs: wait(fs, return_when="FIRST_COMPLETED").done,
+                                     IN_FLIGHT_PER_WORKER * n)
         finally:
             client.close()
             if cluster is not None:
                 cluster.close()
         return
     raise ConfigError("--executor", f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
+
+
+# ------------------------------------------------------------------ the folder: lock and chunk manifests
+@contextlib.contextmanager
+def exclusive_folder(out: Path):
+    """Own ``out`` while the block runs, through an OS lock on ``out/.lock``.
+
+    The lock (``flock``) is the kernel's: it is released when this process
+    ends however it ends (SIGKILL included), so a stale lock never blocks a
+    rerun. The file keeps the owner's pid for the refusal message. Where
+    ``fcntl`` does not exist (Windows) the folder is not locked.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``--out``, when another sweep holds the folder.
+    """
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    fd = os.open(out / LOCK_NAME, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            owner = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+            raise ConfigError("--out", f"{out} is in use by another sweep (pid {owner}); wait for it to end "
+                                       "or give another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+def _chunk_paths(chunk_dir: Path, cid: int) -> tuple[Path, Path]:
+    """The chunk's table and its manifest (written second: a chunk is finished when its manifest is there)."""
+    return chunk_dir / f"chunk-{cid:06d}.csv", chunk_dir / f"chunk-{cid:06d}.json"
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _write_chunk(chunk_dir: Path, task: dict, rows: list[dict], fingerprint: str) -> None:
+    """Write a finished chunk: its table, then the manifest that vouches for it (rows, checksum, sweep)."""
+    csv_path, manifest = _chunk_paths(chunk_dir, task["chunk"])
+    text = _csv_text(_chunk_frame(task, rows))
+    write_text(csv_path, text)
+    write_json(manifest, {"chunk": task["chunk"], "sweep": fingerprint, "runs": [r["run"] for r in task["rows"]],
+                          "sha256": _sha256(text.encode("utf-8"))})
+
+
+def _chunk_state(chunk_dir: Path, task: dict, fingerprint: str) -> str | None:
+    """``"done"``, ``None`` (never finished) or why the chunk on disk cannot be trusted."""
+    csv_path, manifest = _chunk_paths(chunk_dir, task["chunk"])
+    if not manifest.exists():
+        return None
+    try:
+        doc = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return "its manifest is not readable JSON"
+    if not isinstance(doc, dict) or doc.get("sweep") != fingerprint or doc.get("chunk") != task["chunk"]:
+        return "its manifest belongs to another sweep or chunk"
+    if doc.get("runs") != [r["run"] for r in task["rows"]]:
+        return "its manifest lists other runs"
+    try:
+        data = csv_path.read_bytes()
+    except OSError:
+        return "its table is missing"
+    if _sha256(data) != doc.get("sha256"):
+        return "its table does not match the manifest's checksum"
+    return "done"
 
 
 def _versions() -> dict:
@@ -737,7 +964,17 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     -------
     pandas.DataFrame
         One row per run, sorted by ``run``. Its attribute ``attrs["failed"]``
-        lists chunks lost to the executor (rerun to retry them).
+        lists ``(chunk, error)`` of chunks lost to the executor or the machine
+        (not recorded: rerun to retry them), ``attrs["damaged"]`` the
+        ``(chunk, why)`` of finished chunks that failed verification against
+        their manifest and were recomputed.
+
+    Raises
+    ------
+    ConfigError
+        Bad options or sweep file; ``--out`` held by another running sweep
+        or holding a different sweep's results; ``--max-memory`` when the
+        grid or a chunk would not fit.
     """
     from tqdm import tqdm
 
@@ -756,34 +993,54 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     elif not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     out = Path(out)
-    chunk_dir = out / "chunks"
-    chunk_dir.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
+    with exclusive_folder(out):
+        return _run_locked(sweep, out, pd, tqdm, executor=executor, scheduler=scheduler, workers=workers,
+                           progress=progress, heatmap=heatmap)
+
+
+def _run_locked(sweep: Sweep, out: Path, pd, tqdm, *, executor, scheduler, workers, progress, heatmap):
+    """:func:`run_sweep` once ``out`` is this process's: check the folder's sweep, verify chunks, run the rest."""
+    from dualopt.resources import memory_limit
+
     manifest = out / "sweep.json"
     fp = sweep.fingerprint()
     if manifest.exists():
         try:
-            old = json.loads(manifest.read_text()).get("fingerprint")
-        except json.JSONDecodeError:
+            old = json.loads(manifest.read_text(encoding="utf-8")).get("fingerprint")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
             old = None
         if old != fp:
-            raise ConfigError("--out", f"{out} holds the results of a different sweep; use another directory")
+            raise ConfigError("--out", f"{out} holds the results of a different sweep; use another folder")
+    chunk_dir = out / "chunks"
+    chunk_dir.mkdir(exist_ok=True)
     write_json(manifest, {"fingerprint": fp, "source": sweep.source, **sweep.to_dict(),
                           "n_runs": sweep.n_runs, "versions": _versions()}, indent=1, default=str)
-    all_tasks = tasks(sweep)
-    path_of = {t["chunk"]: chunk_dir / f"chunk-{t['chunk']:06d}.csv" for t in all_tasks}
-    todo = [t for t in all_tasks if not path_of[t["chunk"]].exists()]
-    done_runs = sum(len(t["rows"]) for t in all_tasks) - sum(len(t["rows"]) for t in todo)
-    failed = []
+    limit = memory_limit()[0]
+    failed, damaged, finished = [], [], []
     t0 = time.perf_counter()
-    with tqdm(total=sweep.n_runs, initial=done_runs, unit="run", desc="sweep", disable=not progress,
-              file=sys.stderr, smoothing=0.1) as bar:
-        for task, rows in _iter_results(todo, executor, scheduler, workers):
+    with tqdm(total=sweep.n_runs, unit="run", desc="sweep", disable=not progress, file=sys.stderr,
+              smoothing=0.1) as bar:
+
+        def todo():  # the plan, streamed: finished chunks are verified and skipped, the rest is run
+            for task in iter_tasks(sweep):
+                state = _chunk_state(chunk_dir, task, fp)
+                if state == "done":
+                    finished.append(task["chunk"])
+                    bar.update(len(task["rows"]))
+                    continue
+                if state is not None:
+                    damaged.append((task["chunk"], state))
+                yield dict(task, max_memory=limit)
+
+        for task, rows in _iter_results(todo(), executor, scheduler, workers):
             if isinstance(rows, BaseException):
                 failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
             else:
-                write_text(path_of[task["chunk"]], _csv_text(_chunk_frame(task, rows)))
+                _write_chunk(chunk_dir, task, rows, fp)
+                finished.append(task["chunk"])
             bar.update(len(task["rows"]))
-    frames = [_read_csv(path_of[t["chunk"]]) for t in all_tasks if path_of[t["chunk"]].exists()]
+    frames = [_read_csv(_chunk_paths(chunk_dir, c)[0]) for c in sorted(finished)]
     table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run"])
     table = table.sort_values("run", kind="stable").reset_index(drop=True)
     write_text(out / "results.csv", _csv_text(table))
@@ -791,6 +1048,7 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         with temp_path(out / "results.parquet") as tmp:
             table.to_parquet(tmp, index=False)
     table.attrs["failed"] = failed
+    table.attrs["damaged"] = damaged
     table.attrs["seconds"] = time.perf_counter() - t0
     if heatmap and sweep.heatmap is not None and len(table):
         plot_heatmap(table, sweep, out / "heatmap.png")
@@ -903,10 +1161,13 @@ def cmd_sweep(args) -> int:
                       workers=args.workers, progress=not args.no_progress)
     div = int(table["diverged"].astype(str).str.lower().eq("true").sum()) if len(table) else 0
     err = int(table["error"].fillna("").astype(str).ne("").sum()) if len(table) else 0
-    failed = table.attrs.get("failed", [])
+    failed, damaged = table.attrs.get("failed", []), table.attrs.get("damaged", [])
     summary = {"runs": int(len(table)), "diverged": div, "errors": err, "lost_chunks": len(failed),
-               "seconds": round(table.attrs.get("seconds", 0.0), 3), "results": str(Path(args.out) / "results.csv")}
-    print(json.dumps(summary))
+               "damaged_chunks": len(damaged), "seconds": round(table.attrs.get("seconds", 0.0), 3),
+               "results": str(Path(args.out) / "results.csv")}
+    print(json_text(summary))
+    for cid, why in damaged:
+        print(f"dualopt: chunk {cid} on disk was damaged ({why}); it was recomputed", file=sys.stderr)
     for cid, msg in failed:
         print(f"dualopt: chunk {cid} lost ({msg}); rerun the same command to retry it", file=sys.stderr)
     return 1 if failed else 0
@@ -925,5 +1186,18 @@ def register_cli(subparsers) -> None:
     p.set_defaults(func=cmd_sweep)
 
 
-__all__ = ["Sweep", "PerRunWeight", "parse_sweep", "load_sweep", "plan", "tasks", "run_chunk", "run_sweep",
-           "plot_heatmap", "heatmap_matrix", "register_cli"]
+__all__ = [
+    "PerRunWeight",
+    "Sweep",
+    "exclusive_folder",
+    "heatmap_matrix",
+    "iter_tasks",
+    "load_sweep",
+    "parse_sweep",
+    "plan",
+    "plot_heatmap",
+    "register_cli",
+    "run_chunk",
+    "run_sweep",
+    "tasks",
+]
