@@ -554,6 +554,8 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunConfig":
+        if not isinstance(d, dict):
+            raise ConfigError("config", f"must be a table of RunConfig fields, got {type(d).__name__}")
         known = set(cls.__dataclass_fields__)
         for key in d:
             if key not in known:

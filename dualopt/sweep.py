@@ -318,6 +318,8 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
     """
     from dualopt.simulate import RunConfig
 
+    if not isinstance(doc, dict):
+        raise ConfigError("sweep", f"must be a table ([base], [grid], ...), got {type(doc).__name__}")
     for key in doc:
         if key not in TOP_LEVEL:
             raise ConfigError(key, f"unknown sweep section; known: {', '.join(TOP_LEVEL)}")
@@ -931,9 +933,11 @@ def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep TOML file (:func:`parse_sweep`)."""
     path = Path(path)
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError("sweep", f"no such file: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError("sweep", f"{path}: cannot read it: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("sweep", f"{path}: not valid TOML: {exc}") from None
     return parse_sweep(doc, source=str(path))
@@ -990,8 +994,10 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     check_output(out, "--out", folder=True)
     if isinstance(sweep, dict):
         sweep = parse_sweep(sweep)
-    elif not isinstance(sweep, Sweep):
+    elif isinstance(sweep, (str, os.PathLike)):
         sweep = load_sweep(sweep)
+    elif not isinstance(sweep, Sweep):
+        raise ConfigError("sweep", f"give a Sweep, a TOML file or its parsed table, got {type(sweep).__name__}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with exclusive_folder(out):

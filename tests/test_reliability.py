@@ -457,3 +457,9 @@ def test_plot_written_atomically_in_the_asked_format(tmp_path, capsys, monkeypat
     assert main(["simulate", "--steps", "5", "--plot", "f.svg", "--out", "r.json"]) == 0
     assert (tmp_path / "f.svg").read_text().lstrip().startswith("<?xml")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.svg", "r.json"]
+
+
+@pytest.mark.parametrize("doc", [None, [1, 2], "steps=5"], ids=["none", "list", "text"])
+def test_run_config_of_a_non_table_is_a_config_error(doc):
+    with pytest.raises(ConfigError):
+        run_config(doc)

@@ -274,3 +274,97 @@ def test_sweep_start_kill_resume_state_machine(reference_table):
     run = settings(max_examples=8, stateful_step_count=5, deadline=None,
                    suppress_health_check=list(HealthCheck))(SweepLifecycle)
     run.TestCase().runTest()
+
+
+@pytest.mark.skipif(__import__("multiprocessing").get_start_method() != "fork",
+                    reason="the patched chunk reaches the workers only through fork")
+def test_a_dead_worker_ends_the_sweep_cleanly_and_a_rerun_resumes(tmp_path, monkeypatch, capsys, reference):
+    import os
+
+    real = sweep_mod._run_chunk
+
+    def dies_on_chunk_1(task):
+        if task["chunk"] == 1:
+            os._exit(3)  # the worker process dies (OOM killer, segfault, ...)
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "_run_chunk", dies_on_chunk_1)
+    path = tmp_path / "s.toml"
+    path.write_text(TOML)
+    argv = ["sweep", str(path), "--out", str(tmp_path / "out"), "--no-progress"]
+    assert main(argv + ["--executor", "processes", "--workers", "2"]) == 1
+    out, err = capsys.readouterr()
+    summary = json.loads(out)
+    assert summary["lost_chunks"] >= 1 and "chunk 1 lost" in err and "rerun" in err
+    assert not (tmp_path / "out" / "chunks" / "chunk-000001.json").exists()
+    monkeypatch.setattr(sweep_mod, "_run_chunk", real)
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["runs"] == 6
+    pd.testing.assert_frame_equal(read_table(tmp_path / "out"), reference, check_exact=True)
+
+
+SWEEP_DOCS = [
+    ([1, 2], "sweep"),
+    ({"grid": {"seed": [0]}, "extra": {}}, "extra"),
+    ({"base": [1], "grid": {"seed": [0]}}, "base"),
+    ({"base": {"steps": 2.7}, "grid": {"seed": [0]}}, "base.steps"),
+    ({"base": {"steps": float("inf")}, "grid": {"seed": [0]}}, "base.steps"),
+    ({"base": {"noise_std": float("nan")}, "grid": {"seed": [0]}}, "base.noise_std"),
+    ({"base": {"diverge_limit": -1.0}, "grid": {"seed": [0]}}, "diverge_limit"),
+    ({"base": {"controller_options": [1, 2]}, "grid": {"seed": [0]}}, "base.controller_options"),
+    ({"base": {"theta0": "abcd"}, "grid": {"seed": [0]}}, "base.theta0"),
+    ({"grid": {"seed": {"range": [0, 1.5]}}}, "grid.seed"),
+    ({"grid": {"seed": {"range": []}}}, "grid.seed"),
+    ({"grid": {"alpha": {"linspace": [0, 1, -3]}}}, "grid.alpha"),
+    ({"grid": {"alpha": {"nope": [0, 1, 3]}}}, "grid.alpha"),
+    ({"grid": {"alpha": "0.1"}}, "grid.alpha"),
+    ({"grid": {"seed": [1.5]}}, "grid.seed"),
+    ({"grid": {"seed": [True]}}, "grid.seed"),
+    ({"grid": {"variant": [{"label": "a"}, {"label": "a"}]}}, "grid.variant"),
+    ({"grid": {"variant": [{"controller": "str"}]}}, "grid.variant"),
+    ({"grid": {"seed": [0]}, "sweep": {"chunk_size": 2.5}}, "sweep.chunk_size"),
+    ({"grid": {"seed": [0]}, "sweep": {"chunk_size": True}}, "sweep.chunk_size"),
+    ({"grid": {"seed": [0]}, "sweep": {"batch_weights": "yes"}}, "sweep.batch_weights"),
+    ({"grid": {"seed": [0]}, "sweep": {"workers": 2}}, "sweep.workers"),
+]
+
+
+@pytest.mark.parametrize("doc, field", SWEEP_DOCS, ids=[repr(d)[:50] for d, _ in SWEEP_DOCS])
+def test_bad_sweep_documents_name_the_field(tmp_path, doc, field):
+    with pytest.raises(ConfigError) as info:
+        sweep_mod.run_sweep(doc, tmp_path / "out", progress=False)
+    assert field in str(info.value), str(info.value)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("content", [b"\xff\xfe\x00", None], ids=["binary", "folder"])
+def test_unreadable_sweep_files_are_config_errors(tmp_path, content):
+    path = tmp_path / "s.toml"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_bytes(content)
+    with pytest.raises(ConfigError) as info:
+        sweep_mod.load_sweep(path)
+    assert str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"executor": "nope"}, "--executor"),
+    ({"workers": 0}, "--workers"),
+    ({"workers": 1.5}, "--workers"),
+    ({"scheduler": "tcp://x:1"}, "--scheduler"),
+])
+def test_bad_executor_options_are_refused_before_anything_is_written(tmp_path, kwargs, field):
+    with pytest.raises(ConfigError) as info:
+        sweep_mod.run_sweep(TINY, tmp_path / "out", progress=False, **kwargs)
+    assert info.value.field == field and not (tmp_path / "out").exists()
+
+
+def test_a_folder_holding_another_sweep_is_refused_and_left_as_it_is(tmp_path):
+    sweep_mod.run_sweep(TINY, tmp_path / "out", progress=False, heatmap=False)
+    before = snapshot(tmp_path / "out")
+    other = {**TINY, "grid": {"alpha": [0.3], "seed": [0]}}
+    with pytest.raises(ConfigError) as info:
+        sweep_mod.run_sweep(other, tmp_path / "out", progress=False)
+    assert "different sweep" in str(info.value) and snapshot(tmp_path / "out") == before
