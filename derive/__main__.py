@@ -12,7 +12,10 @@
     python -m derive --write     regenerate dualopt/_generated/ (golden vectors
                                  recomputed only where stale) and derive/*.md
 
-Subcommands (e.g. a later ``ledger``) register through :data:`SUBCOMMANDS`:
+    python -m derive golden --out DIR [--topic T]
+                                 export the golden vectors as JSON and CSV
+
+Subcommands (``ledger``, ``golden``) register through :data:`SUBCOMMANDS`:
 a mapping ``name -> (configure(subparser), run(args) -> int)``.
 """
 
@@ -44,8 +47,31 @@ def _ledger_run(args: argparse.Namespace) -> int:
 SUBCOMMANDS["ledger"] = (_ledger_configure, _ledger_run)  # issue 9: the equation ledger
 
 
+def _golden_configure(p: argparse.ArgumentParser) -> None:
+    from . import golden_export
+
+    golden_export.configure(p)
+
+
+def _golden_run(args: argparse.Namespace) -> int:
+    from . import golden_export
+
+    return golden_export.main(args)
+
+
+SUBCOMMANDS["golden"] = (_golden_configure, _golden_run)  # export the golden vectors (JSON, CSV)
+
+
+class _Parser(argparse.ArgumentParser):
+    """Bad arguments: one line on stderr and exit 2 (no usage block)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m derive", description=__doc__.split("\n")[0])
+    p = _Parser(prog="python -m derive", description=__doc__.split("\n")[0],
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     g = p.add_mutually_exclusive_group()
     g.add_argument("--check", action="store_true",
                    help="text and golden-vector check (exit 0 identical, 3 harmless, 1 value changed)")
@@ -70,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     from . import build
 
     root = args.root if args.root is not None else build.ROOT
+    if not Path(root).is_dir():
+        print(f"python -m derive: error: --root {root}: not a directory", file=sys.stderr)
+        return 2
     if args.write:
         changed = build.write(root)
         for rel in changed:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import golden
+from . import golden_accuracy as accuracy
 from .codegen import Module, render_c, render_kernels, render_python
 from .golden_check import (
     BOUND,
@@ -132,7 +133,21 @@ def generate(root: Path | str = ROOT, *, recompute: bool = True,
     out[f"{GEN_DIR}/{KERNELS}.py"] = render_kernels(mods, "derive.codegen.render_kernels")
     out[f"{GEN_DIR}/__init__.py"] = _init_text([m.name for m in mods])
     out["derive/PRINTED_VS_DERIVED.md"] = render_table()
+    acc = accuracy_state(root, out)
+    if acc.stale is not None and recompute:
+        code = {m.name: out[f"{GEN_DIR}/{m.name}.py"] for m in gmods}
+        out[accuracy.DOC] = accuracy.render(gmods, code, golds)
+    elif acc.text is not None:
+        out[accuracy.DOC] = acc.text
     return dict(sorted(out.items()))
+
+
+def accuracy_state(root: Path | str, files: dict[str, str]) -> GoldenState:
+    """The committed derive/ACCURACY.md and whether it was measured on the code in ``files``."""
+    p = Path(root) / accuracy.DOC
+    text = p.read_text(encoding="utf-8") if p.exists() else None
+    code = {m.name: files[f"{GEN_DIR}/{m.name}.py"] for m in golden_modules()}
+    return GoldenState(text, None, accuracy.stale_reason(text, accuracy.fingerprint(golden_modules(), code)))
 
 
 def check(root: Path | str = ROOT, files: dict[str, str] | None = None) -> tuple[bool, str]:
@@ -166,12 +181,12 @@ def write(root: Path | str = ROOT, files: dict[str, str] | None = None) -> list[
     for rel, new in files.items():
         p = root / rel
         if not p.exists() or p.read_text(encoding="utf-8") != new:
-            _write_text_atomic(p, new)
+            write_text_atomic(p, new)
             changed.append(rel)
     return changed
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
+def write_text_atomic(path: Path, text: str) -> None:
     """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -297,6 +312,10 @@ def semantic_check(root: Path | str = ROOT, c_check: bool = True) -> CheckResult
                 broken.append(t)
             else:
                 changed_text.append(golden_rel(t))
+    acc = accuracy_state(root, files)
+    if acc.stale is not None:
+        notes.insert(0, f"{accuracy.DOC}: {acc.stale}; `python -m derive --write` remeasures it")
+        changed_text.append(accuracy.DOC)
     failing = [r for r in results if not r.ok]
     if failing or broken:
         what = [f"{r.target} {r.topic}.{r.func}" for r in failing] + [

@@ -293,6 +293,8 @@ def cases(mod: Module, f: Func) -> list[Case]:
             continue
         point = dict(base)
         point.update({k: v for k, v in change.items() if k in point})
+        if f.name.startswith(LAM_UNIT) and not 0.0 <= point.get("lam", 0.0) <= 1.0:
+            continue  # outside the domain of (3.4), (5.9)
         key = tuple(float(point[n]) for n in names)
         if key in seen:
             continue

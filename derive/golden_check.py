@@ -171,7 +171,7 @@ def render_harness(mods: list[Module], golds: dict[str, G.Golden], stem: str) ->
         "// Regenerate with `python -m derive --write`; `python -m derive --check` verifies.",
         "//",
         f"// Test harness of {stem}.c against the golden vectors of dualopt/_generated/golden/.",
-        "// Build and run on any C99 target (docs: derive/ACCURACY.md):",
+        "// Build and run on any C99 target (steps: docs/golden.md):",
         f"//     cc -std=c99 -O2 {HARNESS}.c {stem}.c -lm -o {HARNESS} && ./{HARNESS}",
         "// Error of a result: |got - want| / scale, scale = |f| + sum_i |x_i df/dx_i| at the",
         "// case; exact values (infinities, zeros with scale 0) must be met exactly.",

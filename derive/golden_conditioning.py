@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import sympy
 
-__all__ = ["Rewrite", "REWRITTEN", "powers_of_shift", "one_fraction"]
+__all__ = ["Rewrite", "REWRITTEN", "record", "powers_of_shift", "shifted", "one_fraction"]
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,8 @@ class Rewrite:
 REWRITTEN: dict[tuple[str, str], Rewrite] = {}
 
 
-def _record(topic: str, func: str, before, after, why: str) -> tuple[sympy.Expr, ...]:
+def record(topic: str, func: str, before, after, why: str) -> tuple[sympy.Expr, ...]:
+    """Register ``after`` as the emitted form of ``before`` (checked to be an identity)."""
     before = tuple(sympy.sympify(e) for e in before)
     after = tuple(after)
     for b, a in zip(before, after):
@@ -55,7 +56,18 @@ def powers_of_shift(topic: str, func: str, exprs, var: sympy.Symbol, at: int, wh
     for e in exprs:
         p = sympy.Poly(sympy.expand(sympy.sympify(e).subs(var, w + at)), w)
         out.append(sympy.Add(*[sympy.factor_terms(c) * shift**k for (k,), c in p.terms()]))
-    return _record(topic, func, exprs, out, why)
+    return record(topic, func, exprs, out, why)
+
+
+def shifted(topic: str, func: str, exprs, var: sympy.Symbol, at: int, why: str):
+    """``exprs`` with ``var`` replaced by ``(var - at) + at``, ``var - at`` kept unevaluated.
+
+    No expansion: the structure stays, but every ``var + x - at`` becomes
+    ``(var - at) + x``, exact in floating point for ``var`` near ``at``.
+    """
+    shift = sympy.UnevaluatedExpr(var - at) + at
+    out = [sympy.sympify(e).xreplace({var: shift}) for e in exprs]
+    return record(topic, func, exprs, out, why)
 
 
 def one_fraction(topic: str, func: str, exprs, why: str):
@@ -66,4 +78,4 @@ def one_fraction(topic: str, func: str, exprs, why: str):
     Pbc_z)**2/(1 + h'Ph) = (P_bb (1 + zPccz) - Pbc_z**2)/(1 + h'Ph)``).
     """
     out = [sympy.cancel(sympy.sympify(e)) for e in exprs]
-    return _record(topic, func, exprs, out, why)
+    return record(topic, func, exprs, out, why)

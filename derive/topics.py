@@ -22,7 +22,7 @@ from sympy import Max, Poly, Rational, cancel, diff, expand, solve, sqrt
 
 from . import symbols as S
 from .codegen import Func, Module
-from .golden_conditioning import one_fraction, powers_of_shift
+from .golden_conditioning import one_fraction, powers_of_shift, record, shifted
 from .symbols import (
     Cz_m,
     Cz_p,
@@ -342,6 +342,9 @@ def derive_dual_gain() -> Module:
     quint = poly_coeffs(dV * hh**2 / 2, 5)
     quint = powers_of_shift("dual_gain", "quintic", quint, M, 1,  # derive/ACCURACY.md
                             "powers of M lose digits for z'z = M - 1 -> 0")
+    V_, dV_, d2V_ = (shifted("dual_gain", n, (e,), M, 1, "h'h formed as (M + u**2) - 1 loses "
+                             "digits for h'h -> 0")[0]
+                     for n, e in (("cost", V), ("dcost", dV), ("d2cost", d2V)))
     args = (b1, free_err, alpha, lam, M)
     uargs = (u,) + args
     return Module(
@@ -353,7 +356,7 @@ def derive_dual_gain() -> Module:
         (V, Kinv),
         (
             Func(
-                "cost", uargs, "scalar", (V,),
+                "cost", uargs, "scalar", (V_,),
                 "Correction-gain dual cost V(u).", "(3.34), (3.35)",
                 (f"V(u) = {L(V)}",),
                 notes=(
@@ -364,13 +367,13 @@ def derive_dual_gain() -> Module:
                 returns=(("V", "Cost value."),),
             ),
             Func(
-                "dcost", uargs, "scalar", (dV,),
+                "dcost", uargs, "scalar", (dV_,),
                 "Exact derivative dV/du of the correction-gain cost.", "(3.35)",
                 (f"\\frac{{dV}}{{du}} = {L(dV)}",),
                 returns=(("dV", "dV/du."),),
             ),
             Func(
-                "d2cost", uargs, "scalar", (d2V,),
+                "d2cost", uargs, "scalar", (d2V_,),
                 "Second derivative d2V/du2 of the correction-gain cost.", "(3.35)",
                 (f"\\frac{{d^2V}}{{du^2}} = {L(d2V)}",),
                 notes="Singular at h'h = 0 like the cost (z = 0 and u = 0).",
@@ -718,6 +721,9 @@ def derive_closed_forms() -> Module:
                           "P_bb - (P_bb u + Pbc_z)**2/(1 + h'Ph) cancels for large |u|")[0]
     Vw = C["wittenmark"] - lam * C["wittenmark_P_next"] + lam * P_next
     assert not Vw.has(C["wittenmark_P_next"])
+    record("closed_forms", "wittenmark_cost", (C["wittenmark"],), (Vw,), "P_bb(k) as one fraction")
+    record("closed_forms", "wittenmark_dcost", (diff(C["wittenmark"], u),), (diff(Vw, u),),
+           "P_bb(k) as one fraction")
     funcs.append(Func(
         "wittenmark_cost", wargs, "scalar", (Vw,),
         "Wittenmark criterion with V_1 = P_bb(k) as a function of u.", "(5.8)",

@@ -278,3 +278,101 @@ def test_bound_is_meaningful():
     """The bound separates rounding (measured ~1e-16) from a relative change of 1e-9."""
     assert 1e-15 < GC.BOUND < 1e-9
     assert math.isclose(GC.BOUND, 1e-11)
+
+
+# --------------------------------------------------------------------------- accuracy table
+
+
+def test_accuracy_table_is_current_and_stale_check_works(tmp_path):
+    from derive import golden_accuracy as A
+
+    files = build.generate(recompute=False)
+    assert build.accuracy_state(ROOT, files).stale is None
+    text = (ROOT / A.DOC).read_text()
+    for m in MODS:
+        for f in m.funcs:
+            assert f"| {m.name}.{f.name} |" in text
+    assert "## Better-conditioned forms (before / after)" in text
+    other = dict(files)  # other numpy code than the table was measured on
+    rel = f"{build.GEN_DIR}/dual_minmax.py"
+    other[rel] = other[rel].replace("_t0 = ", "_t0 = +", 1)
+    assert build.accuracy_state(ROOT, other).stale
+    assert A.stale_reason(None, "0" * 64) == "missing"
+    assert A.stale_reason(text.replace("fingerprint: ", "fingerprint: x"), "0" * 64)
+
+
+def test_rewritten_forms_are_identities_and_listed():
+    from derive.golden_conditioning import REWRITTEN
+
+    text = (ROOT / "derive/ACCURACY.md").read_text()
+    assert ("dual_gain", "quintic") in REWRITTEN and ("closed_forms", "wittenmark_P_next") in REWRITTEN
+    for (topic, func), rw in REWRITTEN.items():
+        assert f"| {topic}.{func} | {rw.why} |" in text
+        for b, a in zip(rw.before, rw.after):
+            assert G.sympy.cancel(b - a.doit()) == 0
+
+
+# --------------------------------------------------------------------------- export
+
+
+def test_export_json_and_csv(tmp_path, golds):
+    import csv
+    import json
+
+    from derive import golden_export
+
+    paths = golden_export.export(tmp_path / "out", ["dual_ls"])
+    g = golds["dual_ls"]
+    assert sorted(p.name for p in paths) == sorted(
+        ["dual_ls.json"] + [f"dual_ls.{f}.csv" for f in g.signatures])
+    doc = json.loads((tmp_path / "out/dual_ls.json").read_text())
+    assert doc["header"]["input_hash"] == g.header["input_hash"]
+    assert doc["bound"] == GC.BOUND
+    bounds = doc["functions"]["bounds"]
+    assert bounds["args"] == list(g.signatures["bounds"][0])
+    want = [c for c in g.cases if c.func == "bounds"]
+    assert [c["inputs"] for c in bounds["cases"]] == [list(c.inputs) for c in want]
+    assert [c["values"] for c in bounds["cases"]] == [list(c.values) for c in want]
+    rows = list(csv.DictReader((tmp_path / "out/dual_ls.bounds.csv").open()))
+    assert len(rows) == len(want)
+    assert float(rows[0]["b1"]) == want[0].inputs[0] and rows[0]["u_pol"] == want[0].values[0]
+    # a port checks itself against the export: the numpy module passes, a perturbed one fails
+    from dualopt._generated import dual_ls
+
+    x = [[float(r[a]) for a in bounds["args"]] for r in rows]
+    got = np.stack(dual_ls.bounds(*np.array(x).T), axis=-1)
+    w = np.array([[float(v) for v in c["values"]] for c in bounds["cases"]])
+    s = np.array([[float(v) for v in c["scales"]] for c in bounds["cases"]])
+    assert G.scaled_error(got, w, s).max() <= doc["bound"]
+    assert G.scaled_error(got * (1 + 1e-9), w, s).max() > doc["bound"]
+
+
+def _cli(capsys, *args):
+    """``python -m derive ARGS`` in-process: (exit status, stdout, stderr)."""
+    from derive.__main__ import main
+
+    try:
+        rc = main(list(args))
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_cli_golden_bad_input_one_line_exit_2(tmp_path, capsys):
+    rc, _, err = _cli(capsys, "golden", "--out", str(tmp_path), "--topic", "no_such_topic")
+    assert rc == 2 and err.count("\n") == 1 and "no_such_topic" in err
+    f = tmp_path / "a_file"
+    f.write_text("")
+    rc, _, err = _cli(capsys, "golden", "--out", str(f))
+    assert rc == 2 and err.count("\n") == 1 and "not a directory" in err
+    rc, _, err = _cli(capsys, "golden", "--out", str(f / "sub"))
+    assert rc == 2 and err.count("\n") == 1
+    rc, _, err = _cli(capsys, "golden")
+    assert rc == 2 and err.count("\n") == 1 and "--out" in err
+    rc, _, err = _cli(capsys, "--check", "--root", str(tmp_path / "missing"))
+    assert rc == 2 and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == [f]  # nothing written
+    rc, out, err = _cli(capsys, "golden", "--out", str(tmp_path / "ok"), "--topic", "dual_minmax")
+    assert rc == 0, err
+    assert (tmp_path / "ok/dual_minmax.json").exists() and "wrote" in out

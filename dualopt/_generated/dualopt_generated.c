@@ -248,39 +248,40 @@ void dualopt_dual_ls_bounds(double b1, double free_err, double alpha, double lam
 
 double dualopt_dual_gain_cost(double u, double b1, double free_err, double alpha, double lam, double M) {
     const double _t0 = pow(u, 2);
-    const double _t1 = M + _t0;
-    return _t0*alpha + pow(_t1, 2)*lam/(_t1 - 1) + pow(b1*u + free_err, 2);
+    const double _t1 = _t0 + (M - 1);
+    return _t0*alpha + pow(b1*u + free_err, 2) + lam*pow(_t1 + 1, 2)/_t1;
 }
 
 double dualopt_dual_gain_dcost(double u, double b1, double free_err, double alpha, double lam, double M) {
     const double _t0 = 2*u;
-    const double _t1 = M + pow(u, 2);
-    const double _t2 = _t1 - 1;
+    const double _t1 = pow(u, 2) + (M - 1);
+    const double _t2 = _t1 + 1;
     return (
-        -_t0*pow(_t1, 2)*lam/pow(_t2, 2)
-        + _t0*alpha
-        + 4*_t1*lam*u/_t2
+        _t0*alpha
+        - _t0*pow(_t2, 2)*lam/pow(_t1, 2)
         + 2*b1*(b1*u + free_err)
+        + 4*_t2*lam*u/_t1
     );
 }
 
 double dualopt_dual_gain_d2cost(double u, double b1, double free_err, double alpha, double lam, double M) {
     (void)free_err;  /* unused: uniform signature */
     const double _t0 = pow(u, 2);
-    const double _t1 = M + _t0;
-    const double _t2 = _t1 - 1;
-    const double _t3 = lam/_t2;
-    const double _t4 = 4*_t0;
-    const double _t5 = pow(_t1, 2);
-    const double _t6 = lam/pow(_t2, 2);
+    const double _t1 = _t0*lam;
+    const double _t2 = 4*_t1;
+    const double _t3 = _t0 + (M - 1);
+    const double _t4 = 1.0/_t3;
+    const double _t5 = _t3 + 1;
+    const double _t6 = pow(_t5, 2);
+    const double _t7 = pow(_t3, -2);
     return (
-        -16*_t0*_t1*_t6
-        + 4*_t1*_t3
-        + 2*_t3*_t4
-        - 2*_t5*_t6
+        -16*_t1*_t5*_t7
+        + 2*_t2*_t4
+        + 2*_t2*_t6/pow(_t3, 3)
+        + 4*_t4*_t5*lam
+        - 2*_t6*_t7*lam
         + 2*alpha
         + 2*pow(b1, 2)
-        + 2*_t4*_t5*lam/pow(_t2, 3)
     );
 }
 

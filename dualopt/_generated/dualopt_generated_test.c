@@ -2,7 +2,7 @@
 // Regenerate with `python -m derive --write`; `python -m derive --check` verifies.
 //
 // Test harness of dualopt_generated.c against the golden vectors of dualopt/_generated/golden/.
-// Build and run on any C99 target (docs: derive/ACCURACY.md):
+// Build and run on any C99 target (steps: docs/golden.md):
 //     cc -std=c99 -O2 dualopt_generated_test.c dualopt_generated.c -lm -o dualopt_generated_test && ./dualopt_generated_test
 // Error of a result: |got - want| / scale, scale = |f| + sum_i |x_i df/dx_i| at the
 // case; exact values (infinities, zeros with scale 0) must be met exactly.
@@ -655,10 +655,8 @@ static const double in_closed_forms_padilla[] = {
     1.3, 0.9, 1e-12, 0.8, 0.3,
     1.3, 1e-10, 0.4, 0.8, 0.3,
     1.3, 1000000.0, 0.4, 0.8, 0.3,
-    1.3, 0.9, 100000000.0, 0.8, 0.3,
     1.3, 0.9, 0.4, 0.8, 0.0,
     1.3, 0.9, 1.0, 0.8, 0.3,
-    1.0, 0.9, 2.0, 0.5, 0.3,
     1.3, 0.9, 0.4, 1e-08, 1e-05,
 };
 static const double want_closed_forms_padilla[] = {
@@ -666,22 +664,20 @@ static const double want_closed_forms_padilla[] = {
     -0.45583866582367616, 0.292453070667009, 0.0758042387006932, -1.7701578230762864,
     -0.6221198156682027, -0.08294930875576036, -0.5903614457831325, -0.3750000187499999,
     -0.3749999812499999, -0.5903614457832017, -0.08294930881566819, -599078.4239631336,
-    -0.3749999932968748, -0.5391705069124424, -0.6923076923076923, -1.2000000000000002,
-    -0.6923112401456406,
+    -0.5391705069124424, -0.6923076923076923, -0.6923112401456406,
 };
 static const double scale_closed_forms_padilla[] = {
     1.65, 1.51, 1.4, 0.774,
     1.38, 1.2, 0.9, 5.5,
     1.85, 0.357, 1.7, 1.13,
     1.13, 1.7, 0.357, 1750000.0,
-    1.13, 1.58, 2.23, 9.0,
-    2.08,
+    1.58, 2.23, 2.08,
 };
 static const char *const labels_closed_forms_padilla[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-free_err", "zero-lam", "tiny-b1",
-    "tiny-b1-neg", "tiny-lam", "tiny-free_err", "large-free_err", "large-lam", "zero-Pbc_z",
-    "lam-one", "goodwin-near-flat", "tiny-P_bb",
+    "tiny-b1-neg", "tiny-lam", "tiny-free_err", "large-free_err", "zero-Pbc_z", "lam-one",
+    "tiny-P_bb",
 };
 
 static void call_closed_forms_plant_model(const double *x, double *out) {
@@ -703,10 +699,8 @@ static const double in_closed_forms_plant_model[] = {
     -1e-08, 0.4, -0.3, 0.5, 0.2, 0.4,
     1.3, 0.4, -0.3, 0.5, 0.2, 1e-12,
     1.3, 0.4, -0.3, 0.5, 1e-12, 0.4,
-    1.3, 0.4, -0.3, 0.5, 0.2, 100000000.0,
     1.3, 0.4, -0.3, 0.0, 0.2, 0.4,
     1.3, 0.4, -0.3, 0.5, 0.2, 1.0,
-    1.0, 0.4, -0.3, 0.5, 9.313225746154785e-10, 2.0,
 };
 static const double want_closed_forms_plant_model[] = {
     0.21443113349447074, -0.07938922138468786, -0.8935925163968724, 0.6929232974008125,
@@ -716,9 +710,8 @@ static const double want_closed_forms_plant_model[] = {
     0.016434582437073086, 0.5178119929053926, -0.2541899441340782, 0.2541899441340782,
     0.0769230769230769, 0.6153846153846153, -1.8999999999999978e-08, 3.6999999999999974e-08,
     1.8999999999999978e-08, -3.6999999999999974e-08, -0.2541899441311461, 0.2541899441369961,
-    0.07692307692266441, 0.6153846153840037, 0.07692307619481108, 0.6153846152935821,
-    -0.28036907053096344, 0.2210083399373561, 0.06878306878306877, 0.5502645502645502,
-    0.4499999997904524, 0.4499999997904524,
+    0.07692307692266441, 0.6153846153840037, -0.28036907053096344, 0.2210083399373561,
+    0.06878306878306877, 0.5502645502645502,
 };
 static const double scale_closed_forms_plant_model[] = {
     1.74, 1.57, 2.59, 2.31,
@@ -728,15 +721,13 @@ static const double scale_closed_forms_plant_model[] = {
     0.774, 1.53, 0.748, 0.748,
     0.846, 1.85, 1.12e-07, 1.5e-07,
     1.12e-07, 1.5e-07, 0.748, 0.748,
-    0.846, 1.85, 0.846, 1.85,
-    0.82, 0.664, 0.808, 1.6,
-    752000000.0, 752000000.0,
+    0.846, 1.85, 0.82, 0.664,
+    0.808, 1.6,
 };
 static const char *const labels_closed_forms_plant_model[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-lam", "zero-alpha", "tiny-b1",
-    "tiny-b1-neg", "tiny-lam", "tiny-alpha", "large-lam", "zero-y_ref", "lam-one",
-    "goodwin-near-flat",
+    "tiny-b1-neg", "tiny-lam", "tiny-alpha", "zero-y_ref", "lam-one",
 };
 
 static void call_closed_forms_plant_model_general(const double *x, double *out) {
@@ -756,10 +747,8 @@ static const double in_closed_forms_plant_model_general[] = {
     1.1, 0.9, 0.4, -0.3, 0.5, 0.0, 0.4,
     1.1, 0.9, 0.4, -0.3, 0.5, 0.2, 1e-12,
     1.1, 0.9, 0.4, -0.3, 0.5, 1e-12, 0.4,
-    1.1, 0.9, 0.4, -0.3, 0.5, 0.2, 100000000.0,
     1.1, 0.9, 0.4, -0.3, 0.0, 0.2, 0.4,
     1.1, 0.9, 0.4, -0.3, 0.5, 0.2, 1.0,
-    1.1, 0.9, 0.4, -0.3, 0.5, 9.313225746154785e-10, 2.0,
     1.0, 1.0, 0.4, -0.3, 0.5, 0.2, 0.4,
 };
 static const double want_closed_forms_plant_model_general[] = {
@@ -769,9 +758,8 @@ static const double want_closed_forms_plant_model_general[] = {
     -1.3843633594538018, 0.6467329570753704, -1.2616411351307788, 0.2955101730596457,
     -0.02480807718732265, 0.6448158437135943, -0.34684684684684686, 0.28378378378378377,
     0.09090909090909088, 0.8888888888888888, -0.34684684684451783, 0.28378378378649577,
-    0.09090909090813173, 0.8888888888870881, 0.09090908911335574, 0.8888888887052342,
-    -0.3320339337455566, 0.28591271619320724, 0.0780141843971631, 0.7128712871287128,
-    0.4900990096750295, 0.4009900988250241, -0.011111111111111125, 0.611111111111111,
+    0.09090909090813173, 0.8888888888870881, -0.3320339337455566, 0.28591271619320724,
+    0.0780141843971631, 0.7128712871287128, -0.011111111111111125, 0.611111111111111,
 };
 static const double scale_closed_forms_plant_model_general[] = {
     2.6, 2.16, 3.25, 3.54,
@@ -780,14 +768,13 @@ static const double scale_closed_forms_plant_model_general[] = {
     4.01, 2.9, 4.16, 2.76,
     1.01, 1.88, 1.01, 0.979,
     1.0, 2.67, 1.01, 0.979,
-    1.0, 2.67, 1.0, 2.67,
-    0.976, 0.825, 0.971, 2.01,
-    832000000.0, 1020000000.0, 1.0, 1.79,
+    1.0, 2.67, 0.976, 0.825,
+    0.971, 2.01, 1.0, 1.79,
 };
 static const char *const labels_closed_forms_plant_model_general[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-lam", "zero-alpha", "tiny-lam",
-    "tiny-alpha", "large-lam", "zero-y_ref", "lam-one", "goodwin-near-flat", "equal-b1",
+    "tiny-alpha", "zero-y_ref", "lam-one", "equal-b1",
 };
 
 static void call_closed_forms_wittenmark_cost(const double *x, double *out) {
@@ -1156,10 +1143,8 @@ static const double in_closed_forms_padilla_quadratic[] = {
     1.3, 0.9, 1e-12, 0.8, 0.3, 1.1,
     1.3, 1e-10, 0.4, 0.8, 0.3, 1.1,
     1.3, 1000000.0, 0.4, 0.8, 0.3, 1.1,
-    1.3, 0.9, 100000000.0, 0.8, 0.3, 1.1,
     1.3, 0.9, 0.4, 0.8, 0.0, 1.1,
     1.3, 0.9, 1.0, 0.8, 0.3, 1.1,
-    1.0, 0.9, 2.0, 0.5, 0.3, 1.1,
     1.3, 0.9, 0.4, 1e-08, 1e-05, 1.1,
 };
 static const double want_closed_forms_padilla_quadratic[] = {
@@ -1175,10 +1160,9 @@ static const double want_closed_forms_padilla_quadratic[] = {
     0.4800000000000001, 0.359999982, 1.47, 2.4899999999992,
     2.9399999999994, 1.9099999999989001, 2.17, 0.36000000025999995,
     0.66, 2.17, 2600000.36, 1000000000000.66,
-    -79999997.51, -59999997.059999995, -109999998.09, 2.17,
-    2.3400000000000003, 1.47, 1.6900000000000002, 2.3400000000000003,
-    0.81, 0.5, 1.2000000000000002, -0.29000000000000004,
-    1.6900000060000002, 2.340012, 1.47,
+    2.17, 2.3400000000000003, 1.47, 1.6900000000000002,
+    2.3400000000000003, 0.81, 1.6900000060000002, 2.340012,
+    1.47,
 };
 static const double scale_closed_forms_padilla_quadratic[] = {
     7.28, 17.4, 26.9, 19.1,
@@ -1193,16 +1177,15 @@ static const double scale_closed_forms_padilla_quadratic[] = {
     1.28, 0.96, 4.19, 6.67,
     8.22, 4.63, 6.35, 0.96,
     1.76, 6.35, 7800000.0, 3000000000000.0,
-    240000000.0, 180000000.0, 330000000.0, 6.35,
-    7.02, 4.19, 5.87, 7.62,
-    3.53, 4.0, 6.6, 5.21,
-    5.07, 7.02, 4.19,
+    6.35, 7.02, 4.19, 5.87,
+    7.62, 3.53, 5.07, 7.02,
+    4.19,
 };
 static const char *const labels_closed_forms_padilla_quadratic[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-free_err", "zero-lam", "tiny-b1",
-    "tiny-b1-neg", "tiny-lam", "tiny-free_err", "large-free_err", "large-lam", "zero-Pbc_z",
-    "lam-one", "goodwin-near-flat", "tiny-P_bb",
+    "tiny-b1-neg", "tiny-lam", "tiny-free_err", "large-free_err", "zero-Pbc_z", "lam-one",
+    "tiny-P_bb",
 };
 
 static void call_closed_forms_taylor_quadratic(const double *x, double *out) {
@@ -2734,16 +2717,16 @@ static const struct golden GOLDEN[] = {
     {"closed_forms.cautious", 17, 4, 1, in_closed_forms_cautious, want_closed_forms_cautious, scale_closed_forms_cautious, labels_closed_forms_cautious, call_closed_forms_cautious},
     {"closed_forms.goodwin", 24, 6, 1, in_closed_forms_goodwin, want_closed_forms_goodwin, scale_closed_forms_goodwin, labels_closed_forms_goodwin, call_closed_forms_goodwin},
     {"closed_forms.goodwin_curvature", 20, 4, 1, in_closed_forms_goodwin_curvature, want_closed_forms_goodwin_curvature, scale_closed_forms_goodwin_curvature, labels_closed_forms_goodwin_curvature, call_closed_forms_goodwin_curvature},
-    {"closed_forms.padilla", 21, 5, 1, in_closed_forms_padilla, want_closed_forms_padilla, scale_closed_forms_padilla, labels_closed_forms_padilla, call_closed_forms_padilla},
-    {"closed_forms.plant_model", 19, 6, 2, in_closed_forms_plant_model, want_closed_forms_plant_model, scale_closed_forms_plant_model, labels_closed_forms_plant_model, call_closed_forms_plant_model},
-    {"closed_forms.plant_model_general", 18, 7, 2, in_closed_forms_plant_model_general, want_closed_forms_plant_model_general, scale_closed_forms_plant_model_general, labels_closed_forms_plant_model_general, call_closed_forms_plant_model_general},
+    {"closed_forms.padilla", 19, 5, 1, in_closed_forms_padilla, want_closed_forms_padilla, scale_closed_forms_padilla, labels_closed_forms_padilla, call_closed_forms_padilla},
+    {"closed_forms.plant_model", 17, 6, 2, in_closed_forms_plant_model, want_closed_forms_plant_model, scale_closed_forms_plant_model, labels_closed_forms_plant_model, call_closed_forms_plant_model},
+    {"closed_forms.plant_model_general", 16, 7, 2, in_closed_forms_plant_model_general, want_closed_forms_plant_model_general, scale_closed_forms_plant_model_general, labels_closed_forms_plant_model_general, call_closed_forms_plant_model_general},
     {"closed_forms.wittenmark_cost", 27, 8, 1, in_closed_forms_wittenmark_cost, want_closed_forms_wittenmark_cost, scale_closed_forms_wittenmark_cost, labels_closed_forms_wittenmark_cost, call_closed_forms_wittenmark_cost},
     {"closed_forms.wittenmark_dcost", 27, 8, 1, in_closed_forms_wittenmark_dcost, want_closed_forms_wittenmark_dcost, scale_closed_forms_wittenmark_dcost, labels_closed_forms_wittenmark_dcost, call_closed_forms_wittenmark_dcost},
     {"closed_forms.wittenmark_P_next", 15, 4, 1, in_closed_forms_wittenmark_P_next, want_closed_forms_wittenmark_P_next, scale_closed_forms_wittenmark_P_next, labels_closed_forms_wittenmark_P_next, call_closed_forms_wittenmark_P_next},
     {"closed_forms.weighted_one_step_quadratic", 17, 3, 3, in_closed_forms_weighted_one_step_quadratic, want_closed_forms_weighted_one_step_quadratic, scale_closed_forms_weighted_one_step_quadratic, labels_closed_forms_weighted_one_step_quadratic, call_closed_forms_weighted_one_step_quadratic},
     {"closed_forms.cautious_quadratic", 17, 5, 3, in_closed_forms_cautious_quadratic, want_closed_forms_cautious_quadratic, scale_closed_forms_cautious_quadratic, labels_closed_forms_cautious_quadratic, call_closed_forms_cautious_quadratic},
     {"closed_forms.goodwin_quadratic", 24, 7, 3, in_closed_forms_goodwin_quadratic, want_closed_forms_goodwin_quadratic, scale_closed_forms_goodwin_quadratic, labels_closed_forms_goodwin_quadratic, call_closed_forms_goodwin_quadratic},
-    {"closed_forms.padilla_quadratic", 21, 6, 3, in_closed_forms_padilla_quadratic, want_closed_forms_padilla_quadratic, scale_closed_forms_padilla_quadratic, labels_closed_forms_padilla_quadratic, call_closed_forms_padilla_quadratic},
+    {"closed_forms.padilla_quadratic", 19, 6, 3, in_closed_forms_padilla_quadratic, want_closed_forms_padilla_quadratic, scale_closed_forms_padilla_quadratic, labels_closed_forms_padilla_quadratic, call_closed_forms_padilla_quadratic},
     {"closed_forms.taylor_quadratic", 24, 5, 3, in_closed_forms_taylor_quadratic, want_closed_forms_taylor_quadratic, scale_closed_forms_taylor_quadratic, labels_closed_forms_taylor_quadratic, call_closed_forms_taylor_quadratic},
     {"dual_ls.cost", 29, 8, 1, in_dual_ls_cost, want_dual_ls_cost, scale_dual_ls_cost, labels_dual_ls_cost, call_dual_ls_cost},
     {"dual_ls.dcost", 29, 8, 1, in_dual_ls_dcost, want_dual_ls_dcost, scale_dual_ls_dcost, labels_dual_ls_dcost, call_dual_ls_dcost},

@@ -1245,8 +1245,8 @@ def dual_gain_cost(
         Cost value.
     """
     _t0 = u**2
-    _t1 = M + _t0
-    return _t0*alpha + _t1**2*lam/(_t1 - 1) + (b1*u + free_err)**2
+    _t1 = _t0 + (M - 1)
+    return _t0*alpha + (b1*u + free_err)**2 + lam*(_t1 + 1)**2/_t1
 
 
 def dual_gain_dcost(
@@ -1283,9 +1283,9 @@ def dual_gain_dcost(
         dV/du.
     """
     _t0 = 2*u
-    _t1 = M + u**2
-    _t2 = _t1 - 1
-    return -_t0*_t1**2*lam/_t2**2 + _t0*alpha + 4*_t1*lam*u/_t2 + 2*b1*(b1*u + free_err)
+    _t1 = u**2 + (M - 1)
+    _t2 = _t1 + 1
+    return _t0*alpha - _t0*_t2**2*lam/_t1**2 + 2*b1*(b1*u + free_err) + 4*_t2*lam*u/_t1
 
 
 def dual_gain_d2cost(
@@ -1322,20 +1322,21 @@ def dual_gain_d2cost(
         d2V/du2.
     """
     _t0 = u**2
-    _t1 = M + _t0
-    _t2 = _t1 - 1
-    _t3 = lam/_t2
-    _t4 = 4*_t0
-    _t5 = _t1**2
-    _t6 = lam/_t2**2
+    _t1 = _t0*lam
+    _t2 = 4*_t1
+    _t3 = _t0 + (M - 1)
+    _t4 = 1/_t3
+    _t5 = _t3 + 1
+    _t6 = _t5**2
+    _t7 = _t3**(-2)
     return (
-        -16*_t0*_t1*_t6
-        + 4*_t1*_t3
-        + 2*_t3*_t4
-        - 2*_t5*_t6
+        -16*_t1*_t5*_t7
+        + 2*_t2*_t4
+        + 2*_t2*_t6/_t3**3.0
+        + 4*_t4*_t5*lam
+        - 2*_t6*_t7*lam
         + 2*alpha
         + 2*b1**2
-        + 2*_t4*_t5*lam/_t2**3.0
     )
 
 
