@@ -639,17 +639,20 @@ PANEL_LABELS = {
 
 
 def _zoom_limits(outcome: Outcome, name: str) -> tuple[float, float] | None:
-    """y-limits that show every run but the one whose scale hides the others (None if none does)."""
-    peaks = {label: float(np.max(np.abs(r.series[name]))) if r.series[name].size else 0.0
-             for label, r in outcome.runs.items()}
+    """y-limits of a zoomed panel when one run's peak is over 10 times the smallest (None otherwise).
+
+    The zoom shows the smallest run at full height and, for outputs, twice the
+    reference's amplitude: the scale of the curves the figure compares.
+    """
+    peaks = sorted(float(np.max(np.abs(r.series[name]))) if r.series[name].size else 0.0
+                   for r in outcome.runs.values())
     if len(peaks) < 2:
         return None
-    ranked = sorted(peaks.values())
-    if ranked[-1] <= 10 * max(ranked[-2], 1e-12):
+    ref = float(np.max(np.abs(next(iter(outcome.runs.values())).series["y_ref"]))) if name == "y" else 0.0
+    base = max(peaks[0], 2.0 * ref, 1e-12)
+    if peaks[-1] <= 10 * base:
         return None
-    lim = 1.15 * max(ranked[-2], float(np.max(np.abs(next(iter(outcome.runs.values())).series["y_ref"])))
-                     if name == "y" else ranked[-2])
-    return -lim, lim
+    return -1.2 * base, 1.2 * base
 
 
 def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"), params_of=None):
@@ -802,7 +805,9 @@ def check_sentence(c: dict) -> str:
     if "op" in m and "left" in m:
         nums = (f"measured {_fmt(m['left'])}, which must be {_OP_WORDS[m['op']]} {_fmt(m['right'])}")
         by = ""
-        if c["holds"] is False and c.get("margin") is not None:
+        if c["holds"] is False and c.get("margin") == 0:
+            by = " (a tie: on the figure both values are the same line)"
+        elif c["holds"] is False and c.get("margin") is not None:
             by = f" (misses by {abs(c['margin']):.1%} of the larger value)"
         elif c["holds"] and c.get("margin") is not None:
             by = f" (margin {c['margin']:.1%})"

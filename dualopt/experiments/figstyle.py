@@ -41,7 +41,7 @@ ESTIMATOR_STYLE = {
 #: the reference y* and the true parameters
 REFERENCE_STYLE = ("0.55", "-")
 TRUE_STYLE = ("0.25", "--")
-#: extra line styles for several runs of one law (different weights): the colour stays the law's
+#: extra line styles for several runs of one law (different weights): the colour keeps the law's hue
 VARIANT_STYLES = ("-", "-.", (0, (5, 1.5)), (0, (1, 1)))
 FORMATS = ("png", "svg", "pdf")
 
@@ -59,8 +59,19 @@ def run_styles(configs: dict[str, dict]) -> dict[str, tuple[str, object]]:
             colour, ls = "0.45", "--"
         n = seen.get((colour, ls), 0)
         seen[(colour, ls)] = n + 1
-        out[label] = (colour, ls if n == 0 else VARIANT_STYLES[n % len(VARIANT_STYLES)])
+        out[label] = (shade(colour, n), ls if n == 0 else VARIANT_STYLES[n % len(VARIANT_STYLES)])
     return out
+
+
+def shade(colour: str, n: int) -> tuple[float, float, float]:
+    """The law's colour for its n-th run in one figure: itself, then darker, then lighter (same hue)."""
+    from matplotlib.colors import to_rgb
+
+    rgb = to_rgb(colour)
+    if n == 0:
+        return rgb
+    mix, target = ((0.45, 0.0) if n % 2 else (0.5, 1.0))
+    return tuple((1 - mix) * c + mix * target for c in rgb)
 
 
 def wrap(title: str, fig) -> str:
