@@ -197,7 +197,10 @@ def cmd_reproduce(args) -> int:
     for r in rows:
         counts[r["verdict"]["status"]] = counts.get(r["verdict"]["status"], 0) + 1
     summary = ", ".join(f"{v} {k}" for k, v in counts.items())
-    print(f"\n{len(rows)} experiments in {elapsed:.1f} s ({summary}); report: {Path(args.out) / 'REPORT.md'}")
+    pools = [r["pool"] for r in rows if "pool" in r]
+    runs = (f"; {sum(p['requested'] for p in pools)} run requests served by {sum(p['simulated'] for p in pools)} "
+            "simulations (shared and batched)") if pools else ""
+    print(f"\n{len(rows)} experiments in {elapsed:.1f} s ({summary}{runs}); report: {Path(args.out) / 'REPORT.md'}")
     return 0
 
 

@@ -181,7 +181,8 @@ def visible_compare(name: str, left: float, op: str, right: float, floor: float,
     with margin 0 for ``<``/``>``. The raw values stay in ``measured``.
     """
     c = compare(name, max(left, floor), op, max(right, floor), **kw)
-    c.measured.update(value_left=float(left), value_right=float(right), plot_floor=float(floor))
+    if min(left, right) < floor:  # the figure's resolution decided: keep the raw values beside it
+        c.measured.update(value_left=float(left), value_right=float(right), plot_floor=float(floor))
     return c
 
 

@@ -75,7 +75,7 @@ S35_RANGES = {
 }
 BOUNDED = ("Input signals of dual control are always bounded, that is a need of parameter convergence and system "
            "stability.")
-D_LOCATION = "conclusion d) after Figs. 3.8-3.13 (p. 66)"
+D_LOCATION = "conclusion d) after Figs. 3.8-3.13"
 LONG_TERM = "From a long term consideration, the dual control system is a better regulator than is the self-tuning control system."
 
 
@@ -190,7 +190,7 @@ READ_BETTER = ("'better results' of parameter estimates read as the final |theta
                "graphs) or its mean over the horizon (the whole graphs)")
 register(Experiment(
     id="fig3.10", caption="Fig. 3.10 Comparison of the estimated parameter for different adaptive control laws.",
-    section="3.5", location="conclusion a) after Figs. 3.8-3.13 (p. 66)",
+    section="3.5", location="conclusion a) after Figs. 3.8-3.13",
     claim="From the graphs of the estimated parameters, Fig. 3.10, dual control can obtain better results than "
           "certainty equivalence control by selecting suitable values of α and λ.",
     params=dict(S35_PARAMS, alpha=0.1, better_reading="final error", resolution=0.01),
@@ -241,7 +241,7 @@ READ_EITHER = ("'may improve either parameter estimation or transient response' 
 register(Experiment(
     id="fig3.11", caption="Fig. 3.11 A comparison of the estimated parameters for the system (3.37) and the dual "
                           "control law based on (3.16) with different alpha's.",
-    section="3.5", location="conclusion b) after Figs. 3.8-3.13 (p. 66)",
+    section="3.5", location="conclusion b) after Figs. 3.8-3.13",
     claim="Transient response changes as α does. The suitable value of the weighting scalars α and "
           "λ may improve either parameter estimation or transient response.",
     params=dict(S35_PARAMS, alphas=[0.1, 0.01, 0.001], transient_end=50, change_threshold=0.1,
@@ -293,8 +293,8 @@ def _judge_313(p, runs, data):
 register(Experiment(
     id="fig3.13", caption="Fig. 3.13 System output of dual control with least-squares estimation algorithm based "
                           "on equation (3.32).",
-    section="3.5", location="conclusions c) and d) after Figs. 3.8-3.13 (p. 66; c) points to Fig. 3.11, but Fig. "
-                            "3.13 is the only figure with least squares)",
+    section="3.5", location="conclusions c) and d) after Figs. 3.8-3.13; c) points to Fig. 3.11, but Fig. 3.13 is "
+                            "the only figure with least squares",
     claim="From parameter accuracy and convergence speed point of view the least-square algorithm works better than "
           "the projection algorithm (see Fig.3.11). ... Input signals of dual control are always bounded",
     params=dict(S35_PARAMS, alpha=0.1, P0=10.0, convergence_fraction=0.1, resolution=0.01),
@@ -442,7 +442,7 @@ for _fig, _test, _cap, _txt in (
          "||theta_hat(k) - theta_hat(k-1)||^2 < 10^-7")):
     _label = f"dual (3.6), on-line test {_test}"
     register(Experiment(
-        id=_fig, caption=_cap, section="3.2", location="summary point 1 after Fig. 3.5 (p. 39)", claim=POINT1,
+        id=_fig, caption=_cap, section="3.2", location="summary point 1 after Fig. 3.5", claim=POINT1,
         params=dict(S32_PARAMS, online_test=_test),
         notes=dict(S32_NOTES, online_test=f"stated: the test of the caption ({_txt}); 'prediction-error' compares "
                                           "y_p with the model output y_m (step iv)"),
@@ -634,7 +634,7 @@ register(Experiment(
     id="fig3.5", caption="Fig. 3.5 The comparison between the dual control and self-tuning regulator used by "
                          "Johnson and his co-workers, the solid line represents the dual control and dot line "
                          "stands for the STR (deterministic).",
-    section="3.2", location="the paragraph after step viii) (p. 38)",
+    section="3.2", location="the paragraph after step viii)",
     claim="In the first 10 steps the transient response of dual control is larger than that of the self-tuning "
           "regulator, but the total cost is less than that of the self-tuning regulator.",
     params=dict(S32_PARAMS, online_test="prediction-error", first_steps=10, transient_measure="max |y_p|",
@@ -771,7 +771,7 @@ register(Experiment(
     id="fig3.7", caption="Fig. 3.7a The case of V_c(k) - V_1(k) > 0, u_c is the best choice; Fig. 3.7b The case of "
                          "V_c(k) - V_1(k) = 0, u(k-1) is selected from the two intersections of V_c(k) and V_1(k), "
                          "the one which is further from origin is the best choice.",
-    section="3.4 b)", location="the paragraphs after Fig. 3.7 (p. 57)",
+    section="3.4 b)", location="the paragraphs after Fig. 3.7",
     claim="Fig. 3.7a is the case of V_c(k) - V_i(k) > 0, u_c is the best choice; Fig. 3.7b is the case of "
           "V_c(k) - V_i(k) = 0, u(k-1) is selected from the two intersections of V_c(k) and V_i(k). The one which is "
           "further from the origin is the best choice. ... And also we can conclude that the case of unconditional "

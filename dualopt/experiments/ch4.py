@@ -72,9 +72,10 @@ def judge_locus(phrases: tuple[str, str]):
         lo, hi = sorted((data["u_c"], data["u_l"]))
         depth = np.minimum(np.asarray(data["minimiser"]) - lo, hi - np.asarray(data["minimiser"])) / max(hi - lo,
                                                                                                           1e-300)
+        # a count of exact roots: no scale to a margin; the closest approach to an edge is reported
         inside = fraction_check("gains on the locus whose minimiser of V lies between u_c and u_l", int(np.sum(inb)),
-                                int(inb.size), phrase=phrases[0], deepest_inside=float(np.max(depth)))
-        inside.margin = float(np.min(depth))  # how far inside the bracket, as a share of its width (< 0: outside)
+                                int(inb.size), phrase=phrases[0],
+                                closest_to_an_edge_share_of_bracket=float(np.min(depth)))
         return [
             inside,
             fraction_check("gains on the locus with one and only one real root between u_c and u_l",
@@ -152,7 +153,7 @@ def _locus_experiment(fig: str, case: int, caption: str, ratio: float):
              "gains": "assumed: [smallest, largest, number] of the locus gains alpha (log grid)"}
     phrases = ("the optimal input u(k-1) lies between u_c(k-1) and u_i(k-1)", "only one solution exists between them")
     return Experiment(
-        id=fig, caption=caption, section="4.4 i)", location="after Figs. 4.1 and 4.2 (p. 81)",
+        id=fig, caption=caption, section="4.4 i)", location="after Figs. 4.1 and 4.2",
         claim="From the above root loci, we can see that 1) the optimal input u(k-1) lies between u_c(k-1) and "
               "u_i(k-1) and only one solution exists between them.",
         params=params, notes=notes, ranges=locus_ranges(case, 2.0), compute=compute, judge=judge_locus(phrases),

@@ -118,7 +118,7 @@ CLAIM = ("The solid line in these two figures represents the dual control by usi
          "control law (5.7), the point-dash line is for Padilla's control law (5.10) for λ = 0.8. We can see that "
          "the dual control law provides improved performance.")
 REQ = {"controllers": ["dual-ls", "goodwin", "padilla"], "estimators": ["rls"]}
-LOC = "the paragraph before Figs. 5.1, 5.2 (p. 100)"
+LOC = "the paragraph before Figs. 5.1, 5.2"
 
 register(Experiment(
     id="fig5.1", caption="Fig. 5.1 The comparison of the system outputs with different dual adaptive control "

@@ -69,7 +69,7 @@ def _locus_experiment(fig, case, caption, ratio):
     ranges["s1"] = ([0.25, 0.5, 1.0], "s1 > 0 (A.3) a factor 2 either side of the default")
     ranges["s0"] = ([-2.0, -1.0, 1.0], "offsets of either sign (u_c of either sign)")
     return Experiment(
-        id=fig, caption=caption, section="6.3", location="Lemma 1 (p. 114) and the conclusion after Figs. 6.1, 6.2",
+        id=fig, caption=caption, section="6.3", location="Lemma 1 and the conclusion after Figs. 6.1, 6.2",
         claim="Lemma 1: With the assumptions A.1 - A.3, the optimal control law which is calculated from (6.8), is "
               "always bounded by u_c and u_1, and there is only one real solution which is bounded by u_c and u_1. "
               "... values of u(k-1) closer to u_c will give smaller values of the total performance index V(k).",
@@ -230,7 +230,7 @@ CLAIM_63 = ("i) For a proper selection of α and λ (Fig. 6.3 and 6.4), at the b
             "the dual control algorithm yields a bigger transient response than does the conventional algorithm, but "
             "it attains a better parameter estimate. After the initial transient both the tracking response and "
             "parameter estimation are improved.")
-LOC_64 = "observation i) after (6.37) (p. 127)"
+LOC_64 = "observation i) after (6.37)"
 
 
 def _exp63(fig, caption, judge, panels, doc):
@@ -336,7 +336,7 @@ for _fig, _cap, _judge, _panels, _doc in (
                    "at k=230.", _judge_66, ("params", "error"),
          "Reproduces Fig. 6.6: parameter estimates for different K with a gain change at k = 230.")):
     register(Experiment(
-        id=_fig, caption=_cap, section="6.4", location="observation ii) after (6.37) (p. 127)", claim=CLAIM_65,
+        id=_fig, caption=_cap, section="6.4", location="observation ii) after (6.37)", claim=CLAIM_65,
         params=dict(P65), notes=dict(N65), ranges=dict(R65), build=_build_65, judge=_judge,
         plot=(lambda o, path, _p=_panels: plot_closed_loop(
             o, path, panels=_p, params_of=[_dual_label(o.params["K_large"]), PP])),

@@ -181,27 +181,27 @@ CLAIM_75 = ("The result with 'error-free' is very superior to that with the proj
 for _id, _cap, _claim, _loc, _p, _n, _r, _judge, _panels, _doc in (
         ("fig7.2a", "Fig. 7.2a The outputs of the self-tuning adaptive control with different parameter estimation "
                     "techniques for a first order system (7.30) (the solid line is for 'error free' technique and "
-                    "dash line is for projection algorithm).", CLAIM_72, "after (7.30) (p. 157)", P730, N730, R730,
+                    "dash line is for projection algorithm).", CLAIM_72, "after (7.30)", P730, N730, R730,
          _judge_outputs, ("output",),
          "Reproduces Fig. 7.2a: outputs of self-tuning control with 'error-free' vs projection estimation, (7.30)."),
         ("fig7.2b", "Fig. 7.2b The inputs of the self-tuning adaptive control with different parameter estimations "
                     "for a first order system (7.30) (the solid line is for 'error free' technique and the dash "
                     "line is for projection algorithm).", CLAIM_72,
-         "after (7.30) (p. 157); the quoted sentences claim nothing about the inputs",
+         "after (7.30); the quoted sentences claim nothing about the inputs",
          P730, N730, R730, _judge_inputs, ("input",),
          "Reproduces Fig. 7.2b: inputs of self-tuning control with 'error-free' vs projection estimation, (7.30)."),
         ("fig7.3", "Fig. 7.3 The parameter estimation comparison of self-tuning adaptive control with different "
                    "parameter estimation techniques for a first order system (7.30) (solid line represents 'error "
                    "free' technique and dash line represents projection algorithm).", CLAIM_73,
-         "after (7.30) (p. 157)", P730, N730, R730, _judge_params, ("params", "error"),
+         "after (7.30)", P730, N730, R730, _judge_params, ("params", "error"),
          "Reproduces Fig. 7.3: parameter estimates, 'error-free' vs projection, (7.30)."),
         ("fig7.4", "Fig. 7.4 The output comparison of self-tuning adaptive control with different parameter "
                    "estimation techniques for 2nd order system (7.31) (solid line is for 'error free' technique and "
-                   "dash line represents projection algorithm).", CLAIM_74, "around (7.31) (p. 157)", P731, N731,
+                   "dash line represents projection algorithm).", CLAIM_74, "around (7.31)", P731, N731,
          R731, _judge_outputs, ("output", "input"), "Reproduces Fig. 7.4: outputs, 'error-free' vs projection, (7.31)."),
         ("fig7.5", "Fig. 7.5 The parameter estimation comparison of self-tuning adaptive control with different "
                    "parameter estimation techniques for 2nd order system (7.31) (solid line represents 'error free' "
-                   "technique and dash line is for projection algorithm).", CLAIM_75, "after (7.31) (p. 157)", P731,
+                   "technique and dash line is for projection algorithm).", CLAIM_75, "after (7.31)", P731,
          N731, R731, _judge_params, ("params", "error"),
          "Reproduces Fig. 7.5: parameter estimates, 'error-free' vs projection, (7.31).")):
     register(Experiment(
