@@ -6,7 +6,9 @@ replaces the destination with :func:`os.replace`, and the folder entry is
 synced too. A reader, or a program killed mid-write, sees the old file or
 the new one, never a partial one. A write that raises removes its temporary
 file; only a process killed between the two steps (SIGKILL, power loss)
-leaves a hidden ``.NAME.*.tmp.EXT`` file next to an intact destination.
+leaves a hidden ``.NAME.*.tmp.EXT`` file next to an intact destination
+(:func:`stale_temporaries` finds them; a sweep removes those of its folder
+once it holds the folder's lock).
 
 :func:`check_output` validates an output path before any work starts
 (folder present and writable, not a folder where a file is expected, a
@@ -25,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -57,6 +60,22 @@ def _fsync_dir(folder: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+#: The names :func:`temp_path` gives (``.NAME.`` + mkstemp's 8 random characters + ``.tmp`` + extension).
+_TEMP_NAME = re.compile(r"\..+\.[A-Za-z0-9_]{8}\.tmp(\.[^./]*)?")
+
+
+def stale_temporaries(folder) -> list[Path]:
+    """Temporary files of :func:`temp_path` in ``folder``, left by a process killed mid-write.
+
+    Only a caller that owns the folder (a sweep holding its lock) may remove
+    them: elsewhere another process may be writing one right now.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.is_file() and _TEMP_NAME.fullmatch(p.name))
 
 
 @contextlib.contextmanager
@@ -237,6 +256,7 @@ __all__ = [
     "json_text",
     "plot_formats",
     "save_figure",
+    "stale_temporaries",
     "temp_path",
     "write_bytes",
     "write_json",

@@ -78,7 +78,9 @@ A running sweep owns ``DIR`` through an OS lock on ``DIR/.lock``: a second
 sweep started on the same folder is refused with one line (exit 2), and a
 folder holding another sweep's results (``sweep.json``'s fingerprint) is
 refused too. The kernel drops the lock when its holder ends, however it
-ends, so a rerun after a kill is never blocked.
+ends, so a rerun after a kill is never blocked; once it holds the lock, a
+sweep removes the hidden temporary files a killed predecessor left
+(:func:`dualopt.atomic.stale_temporaries`).
 
 Each finished chunk is written to ``DIR/chunks/chunk-NNNNNN.csv`` and then
 its manifest ``chunk-NNNNNN.json`` (the sweep's fingerprint, the runs it
@@ -124,6 +126,7 @@ from dualopt.atomic import (
     check_output,
     json_text,
     save_figure,
+    stale_temporaries,
     temp_path,
     write_json,
     write_text,
@@ -1020,6 +1023,8 @@ def _run_locked(sweep: Sweep, out: Path, pd, tqdm, *, executor, scheduler, worke
             raise ConfigError("--out", f"{out} holds the results of a different sweep; use another folder")
     chunk_dir = out / "chunks"
     chunk_dir.mkdir(exist_ok=True)
+    for tmp in stale_temporaries(out) + stale_temporaries(chunk_dir):  # left by a killed predecessor: we own DIR
+        tmp.unlink()
     write_json(manifest, {"fingerprint": fp, "source": sweep.source, **sweep.to_dict(),
                           "n_runs": sweep.n_runs, "versions": _versions()}, indent=1, default=str)
     limit = memory_limit()[0]

@@ -126,6 +126,7 @@ def test_sigkill_of_a_sweep_parent_leaves_no_live_worker_and_a_rerun_resumes(tmp
     assert rerun.returncode == 0, rerun.stderr
     summary = json.loads(rerun.stdout)
     assert summary["runs"] == 4 and summary["lost_chunks"] == 0 and summary["damaged_chunks"] == 0
+    assert not [p.name for p in out.rglob("*") if ".tmp" in p.name]  # a killed writer's temporaries are cleared
 
 
 def test_two_sweeps_started_together_on_one_folder_one_refused_one_correct(tmp_path):

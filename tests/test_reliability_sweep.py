@@ -368,3 +368,16 @@ def test_a_folder_holding_another_sweep_is_refused_and_left_as_it_is(tmp_path):
     with pytest.raises(ConfigError) as info:
         sweep_mod.run_sweep(other, tmp_path / "out", progress=False)
     assert "different sweep" in str(info.value) and snapshot(tmp_path / "out") == before
+
+
+def test_temporaries_of_a_killed_sweep_are_removed_by_the_next_one(tmp_path, reference):
+    out = tmp_path / "out"
+    sweep_mod.run_sweep(TINY, out, progress=False, heatmap=False)
+    stale = [out / "chunks" / ".chunk-000001.csv.abcd_123.tmp.csv", out / ".results.csv.zz99aa00.tmp.csv"]
+    for p in stale:
+        p.write_text("half a table")
+    keep = out / "chunks" / ".my-notes.txt"  # not a name the atomic writer gives: left alone
+    keep.write_text("mine")
+    table = sweep_mod.run_sweep(TINY, out, progress=False, heatmap=False)
+    assert not any(p.exists() for p in stale) and keep.read_text() == "mine"
+    pd.testing.assert_frame_equal(table, reference, check_exact=True)
