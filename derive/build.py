@@ -143,11 +143,18 @@ def generate(root: Path | str = ROOT, *, recompute: bool = True,
 
 
 def accuracy_state(root: Path | str, files: dict[str, str]) -> GoldenState:
-    """The committed derive/ACCURACY.md and whether it was measured on the code in ``files``."""
+    """The committed derive/ACCURACY.md and whether it was measured on the code and vectors in ``files``."""
     p = Path(root) / accuracy.DOC
     text = p.read_text(encoding="utf-8") if p.exists() else None
-    code = {m.name: files[f"{GEN_DIR}/{m.name}.py"] for m in golden_modules()}
-    return GoldenState(text, None, accuracy.stale_reason(text, accuracy.fingerprint(golden_modules(), code)))
+    mods = golden_modules()
+    code = {m.name: files[f"{GEN_DIR}/{m.name}.py"] for m in mods}
+    golds = {}
+    for m in mods:
+        try:
+            golds[m.name] = golden.parse(files.get(golden_rel(m.name), ""), m.name)
+        except ValueError:
+            pass
+    return GoldenState(text, None, accuracy.stale_reason(text, accuracy.fingerprint(mods, code, golds)))
 
 
 def check(root: Path | str = ROOT, files: dict[str, str] | None = None) -> tuple[bool, str]:
