@@ -432,12 +432,10 @@ def quadratic_minimiser(q2, q1, q0, u_free, u_max: float | None = None) -> tuple
     at_end : (R,) bool
         Rows where the non-convex branch chose a box end.
     """
+    from dualopt.decision import box_minimiser
+
     u_free = np.asarray(u_free, dtype=float)
-    q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), u_free.shape) for x in (q2, q1, q0))
-    if u_max is None:
-        return u_free.copy(), np.zeros(u_free.shape, bool)
-    u_max = float(u_max)
+    q2, q1 = (np.broadcast_to(np.asarray(x, float), u_free.shape) for x in (q2, q1))
     with np.errstate(all="ignore"):
-        ends = np.where(q1 > 0, -u_max, np.where(q1 < 0, u_max, np.where(u_free < 0, -u_max, u_max)))  # 2 q1 u_max
-        at_end = ~(q2 > 0) & np.isfinite(q2) & np.isfinite(q1)
-    return np.where(at_end, ends, np.clip(u_free, -u_max, u_max)), at_end
+        u, at_end = box_minimiser(q2, q1, u_free, u_max is not None, 0.0 if u_max is None else float(u_max))
+    return np.broadcast_to(u, u_free.shape).astype(float), np.broadcast_to(at_end, u_free.shape).astype(bool)

@@ -38,6 +38,8 @@ from typing import Callable
 
 import numpy as np
 
+from dualopt.elementwise import anyof, clip, column, finite_or_zero, land, lnot, lor, where
+
 Array = np.ndarray
 Fun = Callable[[Array], Array]
 
@@ -112,62 +114,291 @@ class SolveResult:
         return int(self.root.shape[0])
 
 
-# ------------------------------------------------------------------ helpers
-def check_bracket(f_lo: Array, f_hi: Array) -> Array:
-    """True where ``[lo, hi]`` brackets a root: finite values of opposite sign.
+# ------------------------------------------------------------------ elementwise cores
+# The functions below down to ``solve_core`` are the one definition of the solvers. They are
+# written elementwise (see dualopt.elementwise): run as Python they take (R,) arrays and
+# decide a batch; dualopt.compiled compiles the same code for scalars with numba. ``fun(u, pr)``
+# is dV/du with its parameters ``pr`` (unused by the batched wrappers, which close over them).
+# Status codes as plain ints (compile-time constants for numba); Status names them.
+CONVERGED, BRACKET_INVALID, MAX_ITERATIONS, NON_FINITE, BRACKET_ROUNDOFF, OVERRIDDEN = 0, 1, 2, 3, 4, 5
+#: method codes of :func:`solve_core`
+CHANDRUPATLA, BISECT, NEWTON = 0, 1, 2
 
-    A value exactly zero at a bound counts as bracketing (the bound is a root).
+
+def bracket_ok(lo, hi, f_lo, f_hi):
+    """Whether ``[lo, hi]`` brackets a root: finite ends, finite values of opposite sign.
+
+    .. math:: \\operatorname{sign} V'(lo)\\,\\operatorname{sign} V'(hi) \\le 0
+
+    A value exactly zero at a bound counts (the bound is a root).
     """
+    return land(land(np.isfinite(f_lo), np.isfinite(f_hi)),
+                land(np.sign(f_lo) * np.sign(f_hi) <= 0, land(np.isfinite(lo), np.isfinite(hi))))
+
+
+def _start(lo, hi, f_lo, f_hi):
+    """``(valid, root, status, active)`` before iterating: a root exactly at a bound is done."""
+    valid = bracket_ok(lo, hi, f_lo, f_hi)
+    at_lo = land(valid, f_lo == 0)
+    at_hi = land(land(valid, f_hi == 0), lnot(at_lo))
+    root = where(at_lo, lo, where(at_hi, hi, np.nan))
+    status = where(lnot(valid), BRACKET_INVALID, where(lor(at_lo, at_hi), CONVERGED, MAX_ITERATIONS))
+    return valid, root, status, land(valid, status != CONVERGED)
+
+
+def bisect_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
+    """Interval halving (Fig. 3.6): ``(root, status, iterations, bracket_valid)``.
+
+    Each iteration evaluates F(Mid) and moves the end whose F has the sign of
+    F(Mid) to Mid; stops when :math:`|u_{hi} - u_{lo}| \\le xtol + rtol|u_{mid}|`
+    or F(Mid) = 0 and returns the midpoint of the final interval.
+    """
+    valid, root, status, active = _start(lo, hi, f_lo, f_hi)
+    iters = where(valid, 0, 0)
+    a, b, fa = lo, hi, f_lo
+    for _ in range(maxiter):
+        if not anyof(active):
+            break
+        mid = 0.5 * (a + b)
+        fm = fun(mid, pr)
+        iters = iters + where(active, 1, 0)
+        bad = land(active, lnot(np.isfinite(fm)))
+        status = where(bad, NON_FINITE, status)
+        active = land(active, lnot(bad))
+        zero = land(active, fm == 0)
+        same = np.sign(fm) == np.sign(fa)
+        move_a = land(land(active, same), lnot(zero))
+        move_b = land(land(active, lnot(same)), lnot(zero))
+        a = where(move_a, mid, a)
+        fa = where(move_a, fm, fa)
+        b = where(move_b, mid, b)
+        done = land(active, lor(zero, np.abs(b - a) <= xtol + rtol * np.abs(0.5 * (a + b))))
+        root = where(done, where(zero, mid, 0.5 * (a + b)), root)
+        status = where(done, CONVERGED, status)
+        active = land(active, lnot(done))
+    root = where(active, 0.5 * (a + b), root)  # max-iterations: best estimate, flagged
+    return root, status, iters, valid
+
+
+def chandrupatla_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
+    """Chandrupatla's method (1997): ``(root, status, iterations, bracket_valid)``.
+
+    Inverse quadratic interpolation safeguarded by bisection; each iterate
+    stays inside the current bracket ``[a, b]`` at least
+    ``tol = (xtol + rtol |u|) / 2`` from its ends. Stops when
+    :math:`|b - a| \\le xtol + rtol|u_m|` (``u_m`` the end of smaller
+    :math:`|V'|`, returned) or V' is exactly zero there.
+    """
+    valid, root, status, active = _start(lo, hi, f_lo, f_hi)
+    iters = where(valid, 0, 0)
+    # Chandrupatla's notation: b, a = the two bracket ends, c the previous a.
+    b, fb = lo, f_lo
+    a, fa = hi, f_hi
+    c, fc = a, fa
+    t = where(valid, 0.5, 0.5)
+    xm = where(np.abs(fa) < np.abs(fb), a, b)
+    for _ in range(maxiter):
+        if not anyof(active):
+            break
+        xt = a + t * (b - a)
+        ft = fun(xt, pr)
+        iters = iters + where(active, 1, 0)
+        bad = land(active, lnot(np.isfinite(ft)))
+        status = where(bad, NON_FINITE, status)
+        active = land(active, lnot(bad))
+        same = land(np.sign(ft) == np.sign(fa), active)
+        other = land(active, lnot(same))
+        # same sign as a: c <- a ; otherwise c <- b, b <- a
+        c = where(same, a, where(other, b, c))
+        fc = where(same, fa, where(other, fb, fc))
+        b = where(other, a, b)
+        fb = where(other, fa, fb)
+        a = where(active, xt, a)
+        fa = where(active, ft, fa)
+        use_a = np.abs(fa) < np.abs(fb)
+        xm = where(use_a, a, b)
+        fm = where(use_a, fa, fb)
+        tol = 0.5 * (xtol + rtol * np.abs(xm))
+        width = np.abs(b - a)
+        done = land(active, lor(fm == 0, width <= 2 * tol))
+        tlim = where(width > 0, tol / width, 0.5)
+        xi = (a - b) / (c - b)
+        phi = (fa - fb) / (fc - fb)
+        iqi = land(phi**2 < xi, (1 - phi) ** 2 < 1 - xi)
+        t_iqi = fa / (fb - fa) * fc / (fb - fc) + (c - a) / (b - a) * fa / (fc - fa) * fb / (fc - fb)
+        t = clip(where(land(iqi, np.isfinite(t_iqi)), t_iqi, 0.5), tlim, 1 - tlim)
+        root = where(done, xm, root)
+        status = where(done, CONVERGED, status)
+        active = land(active, lnot(done))
+    root = where(active, xm, root)
+    return root, status, iters, valid
+
+
+def newton_core(fun, dfun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
+    """Newton on V' safeguarded by bisection: ``(root, status, iterations, bracket_valid)``.
+
+    Starts at the bracket midpoint; a step :math:`u - V'/V''` is taken when it
+    lands strictly inside the current bracket and is at most half the step
+    before, otherwise the step is a bisection. Stops when
+    :math:`|u_{hi} - u_{lo}| \\le xtol + rtol|u|`, when the Newton correction
+    is below half of that, or when V'(u) = 0.
+    """
+    valid, root, status, active = _start(lo, hi, f_lo, f_hi)
+    iters = where(valid, 0, 0)
+    a, b, fa = lo, hi, f_lo
+    x = 0.5 * (a + b)
+    dx_old = np.abs(b - a)
+    for _ in range(maxiter):
+        if not anyof(active):
+            break
+        fx = fun(x, pr)
+        dfx = dfun(x, pr)
+        iters = iters + where(active, 1, 0)
+        bad = land(active, lnot(np.isfinite(fx)))
+        status = where(bad, NON_FINITE, status)
+        active = land(active, lnot(bad))
+        zero = land(active, fx == 0)
+        root = where(zero, x, root)
+        status = where(zero, CONVERGED, status)
+        active = land(active, lnot(zero))
+        same = np.sign(fx) == np.sign(fa)
+        a = where(land(active, same), x, a)
+        fa = where(land(active, same), fx, fa)
+        b = where(land(active, lnot(same)), x, b)
+        step = fx / dfx
+        xn = x - step
+        ok = land(land(np.isfinite(xn), xn > np.minimum(a, b)),
+                  land(xn < np.maximum(a, b), np.abs(step) <= 0.5 * dx_old))
+        x_new = where(ok, xn, 0.5 * (a + b))
+        dx_old = where(ok, np.abs(step), 0.5 * np.abs(b - a))
+        tol = xtol + rtol * np.abs(x_new)
+        done = land(active, lor(np.abs(b - a) <= tol, land(ok, np.abs(step) <= 0.5 * tol)))
+        root = where(done, x_new, root)
+        status = where(done, CONVERGED, status)
+        active = land(active, lnot(done))
+        x = where(active, x_new, x)
+    root = where(active, x, root)
+    return root, status, iters, valid
+
+
+def _cheaper(cost, pr, x, u, best):
+    """Keep candidate ``x`` where its finite cost is lower than ``best`` (first wins ties)."""
+    V = cost(finite_or_zero(x), pr)
+    V = where(land(np.isfinite(x), np.isfinite(V)), V, np.inf)
+    better = V < best
+    return where(better, x, u), where(better, V, best)
+
+
+def global_min_core(cost, pr, roots, has_umax, u_max, extra, has_extra):
+    """The candidate of least cost: ``(u, V, at_bound)``.
+
+    .. math:: u^\\star = \\arg\\min \\{ V(r) : p(r) = 0,\\ |r| \\le u_{max} \\}
+              \\cup \\{\\pm u_{max}\\} \\cup \\{\\mathrm{extra}\\}
+
+    ``roots`` are the real roots of the stationarity polynomial (NaN-padded,
+    last axis); with ``has_umax`` roots outside the box are dropped, the box
+    ends are candidates and ``extra`` is clipped to the box. u is NaN where
+    no candidate has a finite cost.
+    """
+    u = np.nan
+    best = np.inf
+    for j in range(roots.shape[-1]):
+        r = column(roots, j)
+        u, best = _cheaper(cost, pr, where(land(has_umax, lnot(np.abs(r) <= u_max)), np.nan, r), u, best)
+    if has_umax:
+        u, best = _cheaper(cost, pr, -u_max, u, best)
+        u, best = _cheaper(cost, pr, u_max, u, best)
+    if has_extra:
+        u, best = _cheaper(cost, pr, where(has_umax, clip(extra, -u_max, u_max), extra), u, best)
+    u = where(np.isfinite(best), u, np.nan)
+    return u, best, land(has_umax, np.abs(u) == u_max)
+
+
+def roundoff_status(status, root, lo, hi, at_bound, roundoff_tol):
+    """``bracket-invalid`` -> ``bracket-roundoff`` where the chosen root lies between the bounds.
+
+    Within :math:`\\mathrm{roundoff\\_tol}\\,(1 + \\max(|lo|, |hi|))` and not a
+    box end: no sign change was detected only because dV/du ~ 0 at a bound.
+    """
+    a = np.minimum(lo, hi)
+    b = np.maximum(lo, hi)
+    tol = roundoff_tol * (1 + np.maximum(np.abs(a), np.abs(b)))
+    inside = land(land(np.isfinite(root), land(np.isfinite(a), np.isfinite(b))),
+                  land(root >= a - tol, root <= b + tol))
+    return where(land(land(status == BRACKET_INVALID, inside), lnot(at_bound)), BRACKET_ROUNDOFF, status)
+
+
+def solve_core(method, dcost, d2cost, cost, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax, u_max,
+               have_global, roundoff_tol):
+    """:func:`solve_bracketed` for one problem (scalars) or a batch (arrays).
+
+    Returns ``(root, status, iterations, bracket_valid, fallback, at_bound)``.
+    ``method`` is :data:`CHANDRUPATLA`, :data:`BISECT` or :data:`NEWTON`;
+    ``have_global`` whether ``cost`` and the quintic ``coeffs`` may be used.
+    """
+    f_lo = dcost(lo, pr)
+    f_hi = dcost(hi, pr)
+    if method == BISECT:
+        root, status, iters, valid = bisect_core(dcost, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+    elif method == NEWTON:
+        root, status, iters, valid = newton_core(dcost, d2cost, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+    else:
+        root, status, iters, valid = chandrupatla_core(dcost, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+    need = lor(lnot(valid), status == NON_FINITE)
+    at_bound = land(need, False)
+    if have_global and (has_umax or anyof(need)):
+        # step 3: never a midpoint -- the global minimiser; step 4: the constrained minimiser
+        extra = where(lor(need, np.abs(root) > u_max), np.nan, root)
+        g, _, g_at = global_min_core(cost, pr, real_roots(coeffs), has_umax, u_max, extra, has_umax)
+        take = lor(need, has_umax)
+        root = where(take, g, root)
+        at_bound = where(take, g_at, at_bound)
+        status = where(land(take, lnot(np.isfinite(g))), NON_FINITE, status)
+    elif anyof(need):
+        root = where(need, np.nan, root)
+    return root, roundoff_status(status, root, lo, hi, at_bound, roundoff_tol), iters, valid, need, at_bound
+
+
+# ------------------------------------------------------------------ batched wrappers
+def check_bracket(f_lo: Array, f_hi: Array) -> Array:
+    """True where ``[lo, hi]`` brackets a root: finite values of opposite sign (:func:`bracket_ok`)."""
     f_lo = np.asarray(f_lo, dtype=float)
-    f_hi = np.asarray(f_hi, dtype=float)
-    finite = np.isfinite(f_lo) & np.isfinite(f_hi)
-    with np.errstate(invalid="ignore", over="ignore"):
-        return finite & ((np.sign(f_lo) * np.sign(f_hi)) <= 0)
-
-
-def _prepare(fun: Fun, lo, hi, f_lo=None, f_hi=None):
-    lo = np.array(lo, dtype=float, copy=True).ravel()
-    hi = np.array(hi, dtype=float, copy=True).ravel()
-    lo, hi = np.broadcast_arrays(lo, hi)
-    lo, hi = lo.copy(), hi.copy()
     with np.errstate(all="ignore"):
-        f_lo = np.asarray(fun(lo) if f_lo is None else f_lo, dtype=float).copy()
-        f_hi = np.asarray(fun(hi) if f_hi is None else f_hi, dtype=float).copy()
-    valid = check_bracket(f_lo, f_hi) & np.isfinite(lo) & np.isfinite(hi)
-    return lo, hi, f_lo, f_hi, valid
+        return bracket_ok(0.0, 0.0, f_lo, np.asarray(f_hi, dtype=float))
 
 
-def _init_result(lo, f_lo, hi, f_hi, valid):
-    R = lo.shape[0]
-    root = np.full(R, np.nan)
-    status = np.full(R, int(Status.MAX_ITERATIONS), dtype=np.int8)
-    status[~valid] = Status.BRACKET_INVALID
-    # A root exactly at a bound: done before iterating.
-    at_lo = valid & (f_lo == 0)
-    at_hi = valid & (f_hi == 0) & ~at_lo
-    root[at_lo] = lo[at_lo]
-    root[at_hi] = hi[at_hi]
-    status[at_lo | at_hi] = Status.CONVERGED
-    return root, status
+def _batch(fun: Fun):
+    """``fun(u)`` on (R,) arrays as the cores call it: ``fun(u, pr)``, float, no warnings."""
+    def f(u, pr):
+        return np.asarray(fun(u), dtype=float)
+    return f
 
 
-def _tol(x, xtol, rtol):
-    return xtol + rtol * np.abs(x)
+def _bounds(lo, hi):
+    lo, hi = np.broadcast_arrays(np.array(lo, dtype=float).ravel(), np.array(hi, dtype=float).ravel())
+    return lo.copy(), hi.copy()
 
 
-# ------------------------------------------------------------------ bisection
+def _run(core, funs, method: str, lo, hi, xtol, rtol, maxiter, f_lo, f_hi, calls_per_iter: int) -> SolveResult:
+    lo, hi = _bounds(lo, hi)
+    with np.errstate(all="ignore"):
+        f_lo = np.asarray(funs[0](lo, None) if f_lo is None else f_lo, dtype=float)
+        f_hi = np.asarray(funs[0](hi, None) if f_hi is None else f_hi, dtype=float)
+        root, status, iters, valid = core(*funs, None, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+    return _result(root, status, iters, valid, method, calls_per_iter)
+
+
+def _result(root, status, iters, valid, method, calls_per_iter) -> SolveResult:
+    R = np.shape(valid)[0]
+    status = np.broadcast_to(status, (R,)).astype(np.int8)
+    iters = np.broadcast_to(iters, (R,)).astype(np.int64)
+    return SolveResult(np.broadcast_to(root, (R,)).astype(float), status == Status.CONVERGED, status, iters,
+                       2 + calls_per_iter * iters, np.asarray(valid, bool), method)
+
+
 def bisect(fun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, maxiter: int = 200,
            f_lo=None, f_hi=None) -> SolveResult:
-    """Interval halving of Fig. 3.6, for a batch of brackets.
-
-    Each iteration evaluates F(Mid) and moves the end whose F has the same
-    sign as F(Mid) to Mid (Fig. 3.6 with 'Left'/'Right' the two bounds).
-
-    Stops an element when
-
-    .. math:: |u_{hi} - u_{lo}| \\le \\mathrm{xtol} + \\mathrm{rtol}\\,|u_{mid}|
-
-    or F(Mid) = 0, and returns the midpoint of the final interval.
+    """Interval halving of Fig. 3.6 for a batch of brackets (:func:`bisect_core`).
 
     Parameters
     ----------
@@ -180,169 +411,22 @@ def bisect(fun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, max
     f_lo, f_hi : optional (R,) arrays
         ``fun(lo)``, ``fun(hi)`` if already known.
     """
-    lo, hi, f_lo, f_hi, valid = _prepare(fun, lo, hi, f_lo, f_hi)
-    root, status = _init_result(lo, f_lo, hi, f_hi, valid)
-    R = lo.shape[0]
-    iters = np.zeros(R, dtype=np.int64)
-    calls = np.full(R, 2, dtype=np.int64)
-    active = valid & (status != Status.CONVERGED)
-    a, b, fa = lo.copy(), hi.copy(), f_lo.copy()
-    for _ in range(maxiter):
-        if not active.any():
-            break
-        mid = 0.5 * (a + b)
-        with np.errstate(all="ignore"):
-            fm = np.asarray(fun(mid), dtype=float)
-        iters[active] += 1
-        calls[active] += 1
-        bad = active & ~np.isfinite(fm)
-        status[bad] = Status.NON_FINITE
-        active &= ~bad
-        zero = active & (fm == 0)
-        same = np.sign(fm) == np.sign(fa)
-        move_a = active & same & ~zero
-        move_b = active & ~same & ~zero
-        a = np.where(move_a, mid, a)
-        fa = np.where(move_a, fm, fa)
-        b = np.where(move_b, mid, b)
-        done = active & (zero | (np.abs(b - a) <= _tol(0.5 * (a + b), xtol, rtol)))
-        root[done] = np.where(zero, mid, 0.5 * (a + b))[done]
-        status[done] = Status.CONVERGED
-        active &= ~done
-    root[active] = 0.5 * (a + b)[active]  # max-iterations: best estimate, flagged
-    return SolveResult(root, status == Status.CONVERGED, status, iters, calls, valid, "bisect")
+    return _run(bisect_core, (_batch(fun),), "bisect", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 1)
 
 
-# ------------------------------------------------------------------ Chandrupatla
 def chandrupatla(fun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, maxiter: int = 100,
                  f_lo=None, f_hi=None) -> SolveResult:
-    """Chandrupatla's method (1997), vectorised over the batch.
-
-    Combines inverse quadratic interpolation with bisection; each iterate
-    stays strictly inside the current bracket ``[a, b]`` at least
-    ``tol = (xtol + rtol |u|) / 2`` away from its ends, so the bracket
-    shrinks every step and the method never leaves the bracket. An element
-    stops when
-
-    .. math:: |b - a| \\le \\mathrm{xtol} + \\mathrm{rtol}\\,|u_m|
-
-    where :math:`u_m` is the end with the smaller :math:`|dV/du|` (returned),
-    or when dV/du is exactly zero there. Parameters as :func:`bisect`.
-    """
-    lo, hi, f_lo, f_hi, valid = _prepare(fun, lo, hi, f_lo, f_hi)
-    root, status = _init_result(lo, f_lo, hi, f_hi, valid)
-    R = lo.shape[0]
-    iters = np.zeros(R, dtype=np.int64)
-    calls = np.full(R, 2, dtype=np.int64)
-    active = valid & (status != Status.CONVERGED)
-    # Chandrupatla's notation: b, a = the two bracket ends, c the previous a.
-    b, fb = lo.copy(), f_lo.copy()
-    a, fa = hi.copy(), f_hi.copy()
-    c, fc = a.copy(), fa.copy()
-    t = np.full(R, 0.5)
-    xm = np.where(np.abs(fa) < np.abs(fb), a, b)
-    for _ in range(maxiter):
-        if not active.any():
-            break
-        xt = a + t * (b - a)
-        with np.errstate(all="ignore"):
-            ft = np.asarray(fun(xt), dtype=float)
-        iters[active] += 1
-        calls[active] += 1
-        bad = active & ~np.isfinite(ft)
-        status[bad] = Status.NON_FINITE
-        active &= ~bad
-        same = (np.sign(ft) == np.sign(fa)) & active
-        other = active & ~same
-        # same sign as a: c <- a ; otherwise c <- b, b <- a
-        c = np.where(same, a, np.where(other, b, c))
-        fc = np.where(same, fa, np.where(other, fb, fc))
-        b = np.where(other, a, b)
-        fb = np.where(other, fa, fb)
-        a = np.where(active, xt, a)
-        fa = np.where(active, ft, fa)
-        use_a = np.abs(fa) < np.abs(fb)
-        xm = np.where(use_a, a, b)
-        fm = np.where(use_a, fa, fb)
-        tol = 0.5 * _tol(xm, xtol, rtol)
-        with np.errstate(all="ignore"):
-            width = np.abs(b - a)
-            done = active & ((fm == 0) | (width <= 2 * tol))
-            tlim = np.where(width > 0, tol / width, 0.5)
-            xi = (a - b) / (c - b)
-            phi = (fa - fb) / (fc - fb)
-            iqi = (phi**2 < xi) & ((1 - phi) ** 2 < 1 - xi)
-            t_iqi = fa / (fb - fa) * fc / (fb - fc) + (c - a) / (b - a) * fa / (fc - fa) * fb / (fc - fb)
-        t_new = np.where(iqi & np.isfinite(t_iqi), t_iqi, 0.5)
-        t = np.clip(t_new, tlim, 1 - tlim)
-        root[done] = xm[done]
-        status[done] = Status.CONVERGED
-        active &= ~done
-    root[active] = xm[active]
-    return SolveResult(root, status == Status.CONVERGED, status, iters, calls, valid, "chandrupatla")
+    """Chandrupatla's method, vectorised over the batch (:func:`chandrupatla_core`); parameters as :func:`bisect`."""
+    return _run(chandrupatla_core, (_batch(fun),), "chandrupatla", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 1)
 
 
-# ------------------------------------------------------------------ Newton
 def newton(fun: Fun, dfun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, maxiter: int = 100,
            f_lo=None, f_hi=None) -> SolveResult:
-    """Newton's method on dV/du, safeguarded by bisection inside the bracket.
+    """Safeguarded Newton on dV/du (:func:`newton_core`); ``dfun`` is d2V/du2.
 
-    Starts at the bracket midpoint. A Newton step :math:`u - V'(u)/V''(u)` is
-    taken when it lands strictly inside the current bracket and the bracket
-    would shrink at least by half over two steps; otherwise the step is a
-    bisection. The bracket is updated with the sign of V' at each iterate,
-    so the iterate can never leave it. Stops when
-
-    .. math:: |u_{hi} - u_{lo}| \\le \\mathrm{xtol} + \\mathrm{rtol}\\,|u|
-
-    or when the Newton correction itself satisfies
-    :math:`|\\Delta u| \\le (\\mathrm{xtol} + \\mathrm{rtol}|u|)/2` (the error
-    then is of the order of :math:`\\Delta u^2`), or V'(u) = 0.
     ``function_calls`` counts evaluations of V' and V'' separately.
     """
-    lo, hi, f_lo, f_hi, valid = _prepare(fun, lo, hi, f_lo, f_hi)
-    root, status = _init_result(lo, f_lo, hi, f_hi, valid)
-    R = lo.shape[0]
-    iters = np.zeros(R, dtype=np.int64)
-    calls = np.full(R, 2, dtype=np.int64)
-    active = valid & (status != Status.CONVERGED)
-    a, b, fa = lo.copy(), hi.copy(), f_lo.copy()
-    x = 0.5 * (a + b)
-    dx_old = np.abs(b - a)
-    for _ in range(maxiter):
-        if not active.any():
-            break
-        with np.errstate(all="ignore"):
-            fx = np.asarray(fun(x), dtype=float)
-            dfx = np.asarray(dfun(x), dtype=float)
-        iters[active] += 1
-        calls[active] += 2
-        bad = active & ~np.isfinite(fx)
-        status[bad] = Status.NON_FINITE
-        active &= ~bad
-        zero = active & (fx == 0)
-        root[zero] = x[zero]
-        status[zero] = Status.CONVERGED
-        active &= ~zero
-        same = np.sign(fx) == np.sign(fa)
-        a = np.where(active & same, x, a)
-        fa = np.where(active & same, fx, fa)
-        b = np.where(active & ~same, x, b)
-        with np.errstate(all="ignore"):
-            step = fx / dfx
-            xn = x - step
-        lo_, hi_ = np.minimum(a, b), np.maximum(a, b)
-        ok = np.isfinite(xn) & (xn > lo_) & (xn < hi_) & (np.abs(step) <= 0.5 * dx_old)
-        x_new = np.where(ok, xn, 0.5 * (a + b))
-        dx_old = np.where(ok, np.abs(step), 0.5 * np.abs(b - a))
-        tol = _tol(x_new, xtol, rtol)
-        done = active & ((np.abs(b - a) <= tol) | (ok & (np.abs(step) <= 0.5 * tol)))
-        root[done] = x_new[done]
-        status[done] = Status.CONVERGED
-        active &= ~done
-        x = np.where(active, x_new, x)
-    root[active] = x[active]
-    return SolveResult(root, status == Status.CONVERGED, status, iters, calls, valid, "newton")
+    return _run(newton_core, (_batch(fun), _batch(dfun)), "newton", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 2)
 
 
 METHODS = ("chandrupatla", "bisect", "newton")
@@ -436,9 +520,16 @@ class GlobalMin:
     at_bound: Array
 
 
+def _cost_columns(cost: Callable[[Array], Array], R: int):
+    """A ``cost(U (R, K))`` as the cores call it: ``cost(u (R,) or scalar, pr)``."""
+    def f(u, pr):
+        return np.asarray(cost(np.broadcast_to(np.asarray(u, float), (R,))[:, None]), dtype=float)[:, 0]
+    return f
+
+
 def global_minimise(cost: Fun, coeffs: Array, u_max: float | None = None, extra: Array | None = None
                     ) -> GlobalMin:
-    """Global minimiser of V over all real roots of its stationarity polynomial.
+    """Global minimiser of V over all real roots of its stationarity polynomial (:func:`global_min_core`).
 
     .. math:: u^\\star = \\arg\\min \\{ V(r) : r \\in \\mathbb{R},\\ p(r) = 0,
               |r| \\le u_{max} \\} \\cup \\{\\pm u_{max}\\}
@@ -456,32 +547,28 @@ def global_minimise(cost: Fun, coeffs: Array, u_max: float | None = None, extra:
         Quintic coefficients, highest power first.
     u_max : float, optional
         Input bound |u| <= u_max.
-    extra : (R, J) array, optional
-        Further candidates (e.g. the bracketed root), NaN allowed.
+    extra : (R,) or (R, 1) array, optional
+        A further candidate (e.g. the bracketed root), NaN allowed.
     """
     roots = real_roots(coeffs)
-    n_real = np.sum(np.isfinite(roots), axis=1)
-    cands = [roots]
     R = roots.shape[0]
-    if u_max is not None:
-        roots = np.where(np.abs(roots) <= u_max, roots, np.nan)
-        cands = [roots, np.tile([-float(u_max), float(u_max)], (R, 1))]
-    if extra is not None:
-        ex = np.asarray(extra, dtype=float).reshape(R, -1)
-        if u_max is not None:
-            ex = np.clip(ex, -u_max, u_max)
-        cands.append(ex)
-    C = np.concatenate(cands, axis=1)
+    has_umax = u_max is not None
+    umax = float(u_max) if has_umax else 0.0
+    ex = np.full(R, np.nan) if extra is None else np.asarray(extra, dtype=float).reshape(R)
     with np.errstate(all="ignore"):
-        V = np.asarray(cost(np.nan_to_num(C)), dtype=float)
-    V = np.where(np.isfinite(C) & np.isfinite(V), V, np.inf)
-    j = np.argmin(V, axis=1)
-    rows = np.arange(R)
-    u = C[rows, j]
-    Vmin = V[rows, j]
-    u = np.where(np.isfinite(Vmin), u, np.nan)
-    at_bound = np.zeros(R, dtype=bool) if u_max is None else (np.abs(u) == u_max)
-    return GlobalMin(u=u, V=Vmin, n_real=n_real, candidates=C, at_bound=at_bound)
+        u, V, at_bound = global_min_core(_cost_columns(cost, R), None, roots, has_umax, umax, ex,
+                                         extra is not None)
+    cands = [np.where(np.abs(roots) <= umax, roots, np.nan) if has_umax else roots]
+    if has_umax:
+        cands.append(np.tile([-umax, umax], (R, 1)))
+    if extra is not None:
+        cands.append((np.clip(ex, -umax, umax) if has_umax else ex)[:, None])
+    return GlobalMin(u=np.broadcast_to(u, (R,)).astype(float), V=np.broadcast_to(V, (R,)).astype(float),
+                     n_real=np.sum(np.isfinite(roots), axis=1), candidates=np.concatenate(cands, axis=1),
+                     at_bound=np.broadcast_to(at_bound, (R,)).astype(bool))
+
+
+METHOD_CODES = {"chandrupatla": CHANDRUPATLA, "bisect": BISECT, "newton": NEWTON}
 
 
 # ------------------------------------------------------------------ driver
@@ -489,9 +576,9 @@ def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost:
                     cost: Callable[[Array], Array] | None = None, coeffs: Array | None = None,
                     u_max: float | None = None, xtol: float = 1e-12, rtol: float = 4 * _EPS,
                     maxiter: int = 200, roundoff_tol: float = 1e-9) -> SolveResult:
-    """Solve dV/du = 0 inside ``[lo, hi]`` for every element, with the global fallback.
+    """Solve dV/du = 0 inside ``[lo, hi]`` for every element, with the global fallback (:func:`solve_core`).
 
-    1. Check the bracket (:func:`check_bracket`): dV/du finite at both
+    1. Check the bracket (:func:`bracket_ok`): dV/du finite at both
        bounds with ``dV(lo) dV(hi) <= 0``.
     2. Valid brackets: run ``method`` (``"chandrupatla"``, ``"bisect"`` or
        ``"newton"``, the last needs ``d2cost``), stopping when
@@ -499,15 +586,15 @@ def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost:
     3. Invalid brackets (and elements that ended ``non-finite``): never a
        midpoint -- when ``cost`` and the quintic ``coeffs`` are given, the
        root is the global minimiser over the real roots of the quintic
-       (:func:`global_minimise`); the status stays ``bracket-invalid`` /
+       (:func:`global_min_core`); the status stays ``bracket-invalid`` /
        ``non-finite`` so the caller records an event. Without them the root
        is NaN.
     3a. Round-off: an element marked ``bracket-invalid`` whose global
        minimiser lies between the bounds (within
        :math:`\\mathrm{roundoff\\_tol}\\,(1 + \\max(|lo|, |hi|))`) and is not a
-       box end ``+-u_max`` becomes ``bracket-roundoff``: no sign change was
-       detected only because dV/du ~ 0 at a bound. Re-solving the same
-       problem therefore always gives the same status.
+       box end ``+-u_max`` becomes ``bracket-roundoff`` (:func:`roundoff_status`):
+       no sign change was detected only because dV/du ~ 0 at a bound.
+       Re-solving the same problem therefore always gives the same status.
     4. With ``u_max``: the constrained minimiser of V over ``|u| <= u_max``
        for every element: the candidates are the bracketed root (if in the
        box), the real roots of the quintic in the box and the two box ends.
@@ -517,62 +604,20 @@ def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost:
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    if method == "newton":
-        if d2cost is None:
-            raise ValueError("method 'newton' needs d2cost")
-        res = newton(dcost, d2cost, lo, hi, xtol=xtol, rtol=rtol, maxiter=maxiter)
-    elif method == "bisect":
-        res = bisect(dcost, lo, hi, xtol=xtol, rtol=rtol, maxiter=maxiter)
-    else:
-        res = chandrupatla(dcost, lo, hi, xtol=xtol, rtol=rtol, maxiter=maxiter)
-    R = len(res)
-    need = ~res.bracket_valid | (res.status == Status.NON_FINITE)
-    res.extra["fallback"] = need.copy()
-    res.extra["at_bound"] = np.zeros(R, dtype=bool)
+    if method == "newton" and d2cost is None:
+        raise ValueError("method 'newton' needs d2cost")
+    lo, hi = _bounds(lo, hi)
+    R = lo.shape[0]
     have_global = cost is not None and coeffs is not None
-    if have_global and (need.any() or u_max is not None):
-        rows = np.flatnonzero(need) if u_max is None else np.arange(R)
-        if rows.size:
-            sub_cost = _row_cost(cost, rows, R)
-            extra = None
-            if u_max is not None:
-                extra = np.where(need[rows] | (np.abs(res.root[rows]) > u_max), np.nan, res.root[rows])[:, None]
-            g = global_minimise(sub_cost, np.asarray(coeffs)[rows], u_max=u_max, extra=extra)
-            res.root[rows] = g.u
-            res.extra["at_bound"][rows] = g.at_bound
-            bad = rows[~np.isfinite(g.u)]
-            res.status[bad] = Status.NON_FINITE
-            res.converged = res.status == Status.CONVERGED
-    elif need.any():
-        res.root[need] = np.nan
-    _mark_roundoff(res, lo, hi, roundoff_tol)
+    cost_f = _cost_columns(cost, R) if cost is not None else None
+    coeffs = np.zeros((R, 6)) if coeffs is None else np.asarray(coeffs, dtype=float)
+    d2 = _batch(d2cost) if d2cost is not None else None
+    with np.errstate(all="ignore"):
+        root, status, iters, valid, need, at_bound = solve_core(
+            METHOD_CODES[method], _batch(dcost), d2, cost_f, None, coeffs, lo, hi, xtol, rtol, maxiter,
+            u_max is not None, 0.0 if u_max is None else float(u_max), have_global, roundoff_tol)
+    res = _result(root, status, iters, valid, method, 2 if method == "newton" else 1)
+    res.extra["fallback"] = np.broadcast_to(need, (R,)).copy()
+    res.extra["at_bound"] = np.broadcast_to(at_bound, (R,)).astype(bool)
+    res.extra["roundoff"] = res.status == Status.BRACKET_ROUNDOFF
     return res
-
-
-def _mark_roundoff(res: SolveResult, lo, hi, roundoff_tol: float) -> None:
-    """``bracket-invalid`` -> ``bracket-roundoff`` where the chosen root lies between the bounds (step 3a)."""
-    lo = np.broadcast_to(np.asarray(lo, dtype=float).ravel(), res.root.shape)
-    hi = np.broadcast_to(np.asarray(hi, dtype=float).ravel(), res.root.shape)
-    a, b = np.minimum(lo, hi), np.maximum(lo, hi)
-    tol = roundoff_tol * (1 + np.maximum(np.abs(a), np.abs(b)))
-    with np.errstate(invalid="ignore"):
-        inside = np.isfinite(res.root) & np.isfinite(a) & np.isfinite(b) & (res.root >= a - tol) & (
-            res.root <= b + tol)
-    inside &= ~res.extra.get("at_bound", np.zeros(res.root.shape, bool))
-    rows = (res.status == Status.BRACKET_INVALID) & inside
-    res.status[rows] = Status.BRACKET_ROUNDOFF
-    res.extra["roundoff"] = rows
-    res.converged = res.status == Status.CONVERGED
-
-
-def _row_cost(cost, rows: Array, R: int):
-    """Restrict a batched ``cost(U (R, K))`` to a subset of rows."""
-    if rows.size == R:
-        return cost
-
-    def sub(U):
-        full = np.zeros((R, U.shape[1]))
-        full[rows] = U
-        return cost(full)[rows]
-
-    return sub

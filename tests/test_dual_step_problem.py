@@ -271,8 +271,8 @@ def test_newton_runs_on_dual_pole_placement():
     ub, un = base.control(c).u, newt.control(c).u
     prob = newt.last_problem
     assert prob.d2cost_ref.endswith("dual_pole_placement:d2cost")
-    assert prob.result.method == "newton"
-    ok = prob.result.converged
+    assert newt.last_decision.method == "newton"
+    ok = newt.last_decision.status == 0
     assert ok.sum() >= 10
     np.testing.assert_allclose(un[ok], ub[ok], rtol=1e-9, atol=1e-10)
 

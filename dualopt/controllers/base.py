@@ -179,15 +179,11 @@ def b1_guard(b1: np.ndarray, b1_sign: float | None, b1_min: float) -> tuple[np.n
     the caller records a ``b1-near-zero`` event. With ``b1_sign=None`` the sign
     of the current estimate (or +1 at exactly zero) is kept.
     """
+    from dualopt.decision import b1_guard_core
+
     b1 = np.asarray(b1, dtype=float)
-    if b1_sign is None:
-        sign = np.where(b1 >= 0, 1.0, -1.0)
-        bad = np.abs(b1) < b1_min
-    else:
-        sign = np.full_like(b1, float(np.sign(b1_sign)))
-        bad = (np.abs(b1) < b1_min) | (np.sign(b1) != sign)
-    used = np.where(bad, sign * b1_min, b1)
-    return used, bad
+    used, bad = b1_guard_core(b1, 0.0 if b1_sign is None else float(b1_sign), b1_min)
+    return np.broadcast_to(used, b1.shape).astype(float), np.broadcast_to(bad, b1.shape).astype(bool)
 
 
 # ------------------------------------------------------- shared per-step terms

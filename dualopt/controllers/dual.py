@@ -37,6 +37,7 @@ b1_min, b1_sign :
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 
 import numpy as np
@@ -51,6 +52,7 @@ from dualopt.controllers.base import (
     ls_terms,
     prediction_terms,
 )
+from dualopt.decision import DecideOptions, decide, decision_events
 from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_cost, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
@@ -137,67 +139,29 @@ class DualBase(Controller):
         u_ce = gen("closed_forms").one_step_ahead(b1, free_err) if self.weights.schedule == "6.21" else None
         return self.weights.evaluate(ctx, u_c=u_ce, law=self.name)
 
+    def options(self) -> DecideOptions:
+        """How this law's u is chosen (:func:`dualopt.decision.decide`)."""
+        return DecideOptions(method=self.method, xtol=self.xtol, rtol=self.rtol, maxiter=self.maxiter,
+                             u_max=self.u_max, policy=self.policy, verify_global=self.verify_global)
+
     def _solve(self, ctx: StepContext, prob: StepProblem, closed: np.ndarray, u_closed: np.ndarray,
                fallback: np.ndarray) -> tuple[np.ndarray, dict, list[Event]]:
-        """Solve ``prob``; rows ``closed`` take ``u_closed`` (lam = 0: the quadratic law).
+        """Decide u for ``prob`` (:func:`dualopt.decision.decide`); rows ``closed`` take ``u_closed``.
 
-        Returns ``(u, info, events)``. Non-finite results fall back to ``fallback``
-        (the weighted one-step-ahead law (3.7)) with the problem's event.
+        Returns ``(u, info, events)`` and keeps the solved problem as
+        :attr:`last_problem` (a new object: ``prob`` is not modified) and the
+        decision as :attr:`last_decision`.
         """
-        prob.k = ctx.k
-        if self.method == "newton" and prob.d2cost_ref is None:
-            method = "chandrupatla"
-        else:
-            method = self.method
-        res = prob.solve(method, xtol=self.xtol, rtol=self.rtol, maxiter=self.maxiter, u_max=self.u_max)
-        u = res.root.copy()
-        status = res.status.copy()
-        # lam = 0: V is the quadratic V_c + alpha u^2, its minimiser is the closed form (3.7).
-        if self.u_max is None:
-            u = np.where(closed, u_closed, u)
-        else:
-            u = np.where(closed, np.clip(u_closed, -self.u_max, self.u_max), u)
-        status = np.where(closed, np.int8(_solver.Status.CONVERGED), status).astype(np.int8)
-        prob.u, prob.status = u, status
-        events = prob.events(ctx.active)
-        # u_c = 0 (free_err = 0): both printed bounds are 0 and V is even in u ("the caller must
-        # choose the sign"): u = 0 may be a local maximum. Compare with the global minimiser.
-        degen = ~closed & (prob.bounds[0] == prob.bounds[1]) & (status == _solver.Status.CONVERGED)
-        if degen.any():
-            rows = np.flatnonzero(degen)
-            sub = prob.subset(rows)
-            g = sub.global_minimiser()
-            better = np.isfinite(g.u) & (g.V < sub.V(u[rows]) - 1e-14 * (1 + np.abs(g.V)))
-            for i, r in enumerate(rows):
-                if better[i] and ctx.active[r]:
-                    events.append(Event(ctx.k, int(r), "bracket-degenerate",
-                                        f"{self.name}: printed bounds coincide at {u[r]:.6g} (even cost, "
-                                        f"u_c = 0); used the global minimiser u = {g.u[i]:.6g}",
-                                        prob.to_dict(int(r))))
-            u[rows] = np.where(better, g.u, u[rows])
-            prob.u = u
-        if self.policy == "global" or self.verify_global:
-            g = prob.global_minimiser()
-            if self.verify_global:
-                V_u, V_g = prob.V(u), g.V
-                worse = (status == _solver.Status.CONVERGED) & np.isfinite(V_g) & (
-                    V_u > V_g + 1e-12 * (1 + np.abs(V_g))) & (np.abs(u - g.u) > 1e-9 * (1 + np.abs(g.u)))
-                for r in np.flatnonzero(worse & ctx.active):
-                    events.append(Event(ctx.k, int(r), "bracket-not-global",
-                                        f"{self.name}: bracketed root u = {u[r]:.6g} (V = {V_u[r]:.6g}) is not the "
-                                        f"global minimiser u = {g.u[r]:.6g} (V = {V_g[r]:.6g}); kept the "
-                                        f"{'global' if self.policy == 'global' else 'bracketed'} one",
-                                        prob.to_dict(int(r))))
-            if self.policy == "global":
-                u = np.where(np.isfinite(g.u), g.u, u)
-        u, replaced = _safe(u, fallback)
-        prob.u = u
+        prob = dataclasses.replace(prob, k=ctx.k, u_max=self.u_max)
+        d = decide(prob, self.options(), closed, u_closed, fallback)
+        events = decision_events(prob, d, ctx.active, self.verify_global)
+        self.last_problem = dataclasses.replace(prob, u=d.u, status=d.status)
+        self.last_decision = d
         info = {
-            "u_c": prob.bounds[0], "u_l": prob.bounds[1], "solver_status": status.astype(float),
-            "iterations": np.where(closed, 0, res.iterations).astype(float),
-            "bracket_valid": res.bracket_valid.astype(float),
+            "u_c": prob.bounds[0], "u_l": prob.bounds[1], "solver_status": d.status.astype(float),
+            "iterations": d.iterations.astype(float), "bracket_valid": d.bracket_valid.astype(float),
         }
-        return u, info, events
+        return d.u, info, events
 
 
 def _zero_lam_rows(lam: np.ndarray) -> np.ndarray:
@@ -236,7 +200,6 @@ class _QuinticLaw(DualBase):
         events += wev
         params = self._params(ctx, b1, free_err, alpha, lam)
         prob = self._problem(params)
-        self.last_problem = prob
         u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)  # (3.7)/(3.41)
         u, info, ev = self._solve(ctx, prob, _zero_lam_rows(lam), u_w, u_w)
         events += ev
@@ -396,15 +359,12 @@ class Wittenmark(_QuinticLaw):
                                 "definite); learning term dropped this step", {"N": float(N[r])}))
         lam_eff = np.where(badN, 0.0, lam * np.where(badN, 0.0, N))
         eff = dict(params, lam=lam_eff)
-        prob = self._problem(eff)
         # The problem is Wittenmark's own cost; the quintic/bounds are (5.13)/(5.15)/(5.18) at lam*N.
-        prob.cost_ref = GEN + "closed_forms:wittenmark_cost"
-        prob.dcost_ref = GEN + "closed_forms:wittenmark_dcost"
-        prob.d2cost_ref = None
-        prob.params = {k: np.asarray(v, float) for k, v in params.items()}
-        prob.params["lam"] = np.where(badN, 0.0, lam)
-        prob.meta = {"quintic": "dual_ls.quintic at lam*N", "N": "numerator of (5.8)"}
-        self.last_problem = prob
+        prob = dataclasses.replace(
+            self._problem(eff), cost_ref=GEN + "closed_forms:wittenmark_cost",
+            dcost_ref=GEN + "closed_forms:wittenmark_dcost", d2cost_ref=None,
+            params=dict(params, lam=np.where(badN, 0.0, lam)),
+            meta={"quintic": "dual_ls.quintic at lam*N", "N": "numerator of (5.8)"})
         u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)
         u, info, ev = self._solve(ctx, prob, lam_eff == 0, u_w, u_w)
         events += ev

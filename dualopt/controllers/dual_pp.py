@@ -7,6 +7,8 @@ their formulas from ``dualopt._generated`` (``dual_pole_placement``,
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from dualopt import solver as _solver
@@ -94,7 +96,6 @@ class DualPolePlacement(DualBase):
                            d2cost_ref=GEN + "dual_pole_placement:d2cost", param_names=PP_ARGS,
                            params=params, quintic=q, bounds=b, bound_names=("u_c", "u_l"),
                            meta={"a_star": self.design.a_star.tolist()})
-        self.last_problem = prob
         no_design = ~self.design.valid
         closed = (lam == 0) & (alpha == 0)
         u, info, ev = self._solve(ctx, prob, closed, u_ce, np.where(np.isfinite(u_ce), u_ce, 0.0))
@@ -103,9 +104,10 @@ class DualPolePlacement(DualBase):
         for key in ("u_c", "u_l"):
             info[key] = np.where(no_design, 0.0, info[key])
         # The problem records the u actually applied; its status says it is not the solver's.
-        prob.u = u
-        prob.status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), prob.status).astype(np.int8)
-        info["solver_status"] = prob.status.astype(float)
+        solved = self.last_problem
+        status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), solved.status).astype(np.int8)
+        self.last_problem = dataclasses.replace(solved, u=u, status=status)
+        info["solver_status"] = status.astype(float)
         info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0], "q0": Q[:, 0], "s1": s1})
         return ControlOutput(u=u, info=info, events=events, hold_estimate=singular)
 

@@ -1,0 +1,144 @@
+"""Elementwise primitives: one source for the batched and the compiled decision code.
+
+The decision logic of the laws (the bracketing solvers, the bracket check,
+the candidate rule of the global minimiser, the round-off rule, the
+lambda = 0 / degenerate-bracket / fallback / u_max rules, the box rule of the
+quadratic laws, the A3 guard) is written once, in
+:mod:`dualopt.solver` and :mod:`dualopt.decision`, as *elementwise* code: it
+uses arithmetic, ``np.abs``, ``np.sign``, ``np.isfinite`` and the primitives
+of this module, and never a masked assignment, a ``.copy()`` or a shape.
+
+* Run as Python, the primitives are numpy's (``where`` is ``np.where``, ...)
+  and every argument is a ``(R,)`` array: one call decides a whole batch.
+  That is the numpy engine, the readable reference.
+* :func:`compile_scalar` re-binds the same functions' global names to the
+  scalar forms below and compiles them with numba: every argument is then a
+  float, and the compiled engine calls them inside its loop, one run at a
+  time.
+
+So there is one definition of each rule and two ways of running it, not two
+copies. The scalar forms are trivially the scalar meaning of the numpy ones
+(``np.where(c, a, b)`` on 0-d input is ``a if c else b``).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as np
+
+__all__ = ["where", "land", "lor", "lnot", "anyof", "clip", "finite_or_zero", "column",
+           "SCALAR_FORMS", "compile_scalar"]
+
+# --------------------------------------------------------------- batched (numpy) forms
+where = np.where
+land = np.logical_and
+lor = np.logical_or
+lnot = np.logical_not
+
+
+def anyof(mask) -> bool:
+    """Whether any element is set (a scalar bool is its own answer)."""
+    return bool(np.any(mask))
+
+
+clip = np.clip
+#: NaN -> 0 and +-inf -> +-max float, as ``np.nan_to_num``.
+finite_or_zero = np.nan_to_num
+
+
+def column(C, j):
+    """Candidate ``j`` of every run: ``C[:, j]`` of a ``(R, K)`` array."""
+    return C[:, j]
+
+
+# --------------------------------------------------------------- scalar forms (numba source)
+def _where_s(c, a, b):
+    return a if c else b
+
+
+def _land_s(a, b):
+    return a and b
+
+
+def _lor_s(a, b):
+    return a or b
+
+
+def _lnot_s(a):
+    return not a
+
+
+def _anyof_s(mask):
+    return mask
+
+
+def _clip_s(x, lo, hi):
+    """``np.clip`` on scalars (NaN propagates)."""
+    if x != x:
+        return x
+    if x < lo:
+        x = lo
+    if x > hi:
+        x = hi
+    return x
+
+
+def _finite_or_zero_s(x):
+    if x != x:
+        return 0.0
+    if x == math.inf:
+        return 1.7976931348623157e308
+    if x == -math.inf:
+        return -1.7976931348623157e308
+    return x
+
+
+def _column_s(C, j):
+    return C[j]
+
+
+#: name -> scalar form, for :func:`compile_scalar`.
+SCALAR_FORMS = {"where": _where_s, "land": _land_s, "lor": _lor_s, "lnot": _lnot_s, "anyof": _anyof_s,
+                "clip": _clip_s, "finite_or_zero": _finite_or_zero_s, "column": _column_s}
+
+
+def _rebind(fn, namespace: dict):
+    """``fn`` with its global names looked up in ``namespace`` (same code object)."""
+    return types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
+
+
+def compile_scalar(functions: dict, jit, extra: dict | None = None) -> dict:
+    """Compile elementwise functions for scalars with numba.
+
+    Parameters
+    ----------
+    functions : dict
+        ``name -> function`` written with the primitives of this module. Each
+        is compiled with its own module's globals, in which the primitives and
+        every name of ``functions`` / ``extra`` are replaced by their compiled
+        scalar forms (so the functions may call one another).
+    jit : callable
+        ``numba.njit(...)`` configured by the caller (cache, error model).
+    extra : dict, optional
+        Further ``name -> function`` to compile and bind (e.g. generated kernels).
+
+    Returns
+    -------
+    dict
+        ``name -> numba dispatcher`` for the primitives, ``functions`` and ``extra``.
+    """
+    compiled: dict = {name: jit(f) for name, f in SCALAR_FORMS.items()}
+    pending = dict(extra or {})
+    pending.update(functions)
+    namespaces = []
+    for name, fn in pending.items():
+        ns = dict(fn.__globals__)
+        namespaces.append(ns)
+        compiled[name] = jit(_rebind(fn, ns))
+    # numba resolves globals lazily (at the first call), so filling the namespaces now
+    # lets every function see every other one's compiled form.
+    for ns in namespaces:
+        ns.update(compiled)
+    return compiled
