@@ -34,7 +34,7 @@ from dualopt.elementwise import anyof, clip, land, lnot, lor, where
 from dualopt.result import Event
 from dualopt.solver import CONVERGED, real_roots, global_min_core, solve_core, bracket_ok
 
-__all__ = ["DecideOptions", "StepDecision", "decide", "decide_core", "b1_guard_core", "box_minimiser",
+__all__ = ["DecideOptions", "StepDecision", "decide", "decide_core", "decision_of", "b1_guard_core", "box_minimiser",
            "decision_events"]
 
 #: relative margin by which the global minimiser must beat the bracketed root (degenerate bracket)
@@ -234,12 +234,17 @@ def decide(problem, options: DecideOptions, closed=None, u_closed=None, fallback
                           problem.bounds[0], problem.bounds[1], closed, u_closed, fallback, options.xtol,
                           options.rtol, options.maxiter, u_max is not None, 0.0 if u_max is None else float(u_max),
                           options.policy == "global", options.verify_global, options.roundoff_tol)
+    return decision_of(out, R, options.policy, method)
+
+
+def decision_of(core_out, R: int, policy: str, method: str) -> StepDecision:
+    """The :class:`StepDecision` of :func:`decide_core`'s first eight outputs (broadcast to ``(R,)``)."""
     u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = (
-        np.broadcast_to(x, (R,)).copy() for x in out)
+        np.broadcast_to(x, (R,)).copy() for x in core_out[:8])
     return StepDecision(u=u.astype(float), status=status.astype(np.int8), iterations=iters.astype(np.int64),
                         bracket_valid=valid.astype(bool), degenerate=degenerate.astype(bool),
                         u_bracket=u_bracket.astype(float), not_global=not_global.astype(bool),
-                        fell_back=fell_back.astype(bool), policy=options.policy, method=method)
+                        fell_back=fell_back.astype(bool), policy=policy, method=method)
 
 
 def decision_events(problem, decision: StepDecision, active, verify_global: bool = False) -> list[Event]:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualopt import laws
 from dualopt._generated import closed_forms as cf
 from dualopt.controllers.base import (
     ControlOutput,
@@ -37,6 +38,15 @@ from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.sylvester import solve_pole_placement
 from dualopt.validate import b1_sign_value, positive_number
+
+
+def _sign_code(b1_sign) -> float:
+    """b1_sign as the elementwise A3 guard takes it (0 = the estimate's own sign)."""
+    return 0.0 if b1_sign is None else float(b1_sign)
+
+
+def _box(u_max) -> float:
+    return 0.0 if u_max is None else float(u_max)
 
 
 def _u_max(value) -> float | None:
@@ -61,6 +71,13 @@ class _QuadraticCE(Controller):
     def get_last_problem(self) -> StepProblem | None:
         """The StepProblem of the last call of :meth:`control`."""
         return self.last_problem
+
+    def _record(self, ctx: StepContext, q, u, model: str) -> np.ndarray:
+        """u (already the box minimiser of q, :mod:`dualopt.laws`) as (R,); records ``last_problem``."""
+        q = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in q)
+        u = np.broadcast_to(np.asarray(u, float), (ctx.R,)).copy()
+        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max)
+        return u
 
     def _apply(self, ctx: StepContext, q, u_free, model: str) -> np.ndarray:
         """Constrained minimiser of q (clip: q2 > 0 for these laws); records ``last_problem``."""
@@ -98,14 +115,11 @@ class WeightedOneStepAhead(_QuadraticCE):
     def control(self, ctx: StepContext) -> ControlOutput:
         b1, free_err = prediction_terms(ctx)
         alpha, events = weight_value(self.alpha, ctx, "alpha", self.name)
-        needs_guard = alpha == 0
-        if np.any(needs_guard):
-            used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
-            changed &= needs_guard
-            events += b1_events(changed, ctx, b1, used, self.name)
-            b1 = np.where(changed, used, b1)
-        u = cf.weighted_one_step(b1, free_err, alpha)  # (3.41)
-        u = self._apply(ctx, cf.weighted_one_step_quadratic(b1, free_err, alpha), u, "(3.7)/(3.41) QP form")  # (3.7)
+        with np.errstate(all="ignore"):
+            u, used, changed, *q = laws.str_law(b1, free_err, alpha, _sign_code(self.b1_sign), self.b1_min,
+                                                self.u_max is not None, _box(self.u_max))  # (3.41), (3.7)
+        events += b1_events(np.broadcast_to(changed, (ctx.R,)), ctx, b1, np.broadcast_to(used, (ctx.R,)), self.name)
+        u = self._record(ctx, q, u, "(3.7)/(3.41) QP form")
         return ControlOutput(u=u, info={"alpha": alpha}, events=events)
 
     def config(self):
@@ -138,11 +152,12 @@ class OneStepAhead(_QuadraticCE):
 
     def control(self, ctx):
         b1, free_err = prediction_terms(ctx)
-        used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
-        u = cf.one_step_ahead(used, free_err)  # (3.12)
-        q = cf.weighted_one_step_quadratic(used, free_err, np.zeros_like(used))  # (3.12) = (3.7) at alpha = 0
-        u = self._apply(ctx, q, u, "(3.12) = (3.7) at alpha = 0, QP form")
-        return ControlOutput(u=u, events=b1_events(changed, ctx, b1, used, self.name))
+        with np.errstate(all="ignore"):
+            u, used, changed, *q = laws.one_step_ahead_law(b1, free_err, _sign_code(self.b1_sign), self.b1_min,
+                                                           self.u_max is not None, _box(self.u_max))  # (3.12)
+        u = self._record(ctx, q, u, "(3.12) = (3.7) at alpha = 0, QP form")
+        return ControlOutput(u=u, events=b1_events(np.broadcast_to(changed, (ctx.R,)), ctx, b1,
+                                                   np.broadcast_to(used, (ctx.R,)), self.name))
 
     def config(self):
         return {"name": self.name, "b1_min": self.b1_min, "b1_sign": self.b1_sign, "u_max": self.u_max}

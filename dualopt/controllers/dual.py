@@ -52,7 +52,8 @@ from dualopt.controllers.base import (
     ls_terms,
     prediction_terms,
 )
-from dualopt.decision import DecideOptions, decide, decision_events
+from dualopt import laws
+from dualopt.decision import DecideOptions, StepDecision, decide, decision_events, decision_of
 from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_cost, quadratic_minimiser, quadratic_problem
 from dualopt.registry import register_controller
@@ -148,12 +149,13 @@ class DualBase(Controller):
                fallback: np.ndarray) -> tuple[np.ndarray, dict, list[Event]]:
         """Decide u for ``prob`` (:func:`dualopt.decision.decide`); rows ``closed`` take ``u_closed``.
 
-        Returns ``(u, info, events)`` and keeps the solved problem as
-        :attr:`last_problem` (a new object: ``prob`` is not modified) and the
-        decision as :attr:`last_decision`.
+        Returns ``(u, info, events)`` (see :meth:`_record`).
         """
         prob = dataclasses.replace(prob, k=ctx.k, u_max=self.u_max)
-        d = decide(prob, self.options(), closed, u_closed, fallback)
+        return self._record(ctx, prob, decide(prob, self.options(), closed, u_closed, fallback))
+
+    def _record(self, ctx: StepContext, prob: StepProblem, d: StepDecision) -> tuple[np.ndarray, dict, list[Event]]:
+        """Events and info of a decision; keeps :attr:`last_problem` (solved copy) and :attr:`last_decision`."""
         events = decision_events(prob, d, ctx.active, self.verify_global)
         self.last_problem = dataclasses.replace(prob, u=d.u, status=d.status)
         self.last_decision = d
@@ -175,33 +177,45 @@ class _QuinticLaw(DualBase):
     args: tuple = ()
     bound_names = ("u_c", "u_l")
     requires_P = False
+    #: the elementwise step of the law (:mod:`dualopt.laws`), shared with the compiled engine
+    law = None
+    has_d2cost = True
 
     def _params(self, ctx, b1, free_err, alpha, lam) -> dict:
         raise NotImplementedError
 
-    def _problem(self, params: dict, law: str | None = None, cost_mod: str | None = None) -> StepProblem:
-        mod = gen(self.module)
+    def _problem(self, params: dict, law: str | None = None, cost_mod: str | None = None, *, quintic=None,
+                 bounds=None, k: int = -1) -> StepProblem:
+        """The law's StepProblem; ``quintic`` / ``bounds`` when already evaluated (else from the generated module)."""
         a = [params[k] for k in self.args]
-        with np.errstate(all="ignore"):
-            q = np.asarray(mod.quintic(*a), dtype=float)
-            b = mod.bounds(*a)
-        q = np.broadcast_to(q, (a[0].shape[0], 6))
+        if quintic is None or bounds is None:
+            mod = gen(self.module)
+            with np.errstate(all="ignore"):
+                quintic = np.asarray(mod.quintic(*a), dtype=float)
+                bounds = mod.bounds(*a)
+        R = a[0].shape[0]
         cm = GEN + (cost_mod or self.module)
         return StepProblem(
             law=law or self.name, cost_ref=cm + ":cost", dcost_ref=cm + ":dcost",
             d2cost_ref=cm + ":d2cost" if hasattr(importlib.import_module(cm), "d2cost") else None,
-            param_names=self.args, params=params, quintic=q,
-            bounds=tuple(np.broadcast_to(np.asarray(x, float), a[0].shape) for x in b),
-            bound_names=self.bound_names)
+            param_names=self.args, params=params, quintic=np.broadcast_to(quintic, (R, 6)),
+            bounds=tuple(np.broadcast_to(np.asarray(x, float), (R,)) for x in bounds),
+            bound_names=self.bound_names, k=k, u_max=self.u_max)
 
     def control(self, ctx: StepContext) -> ControlOutput:
         b1, free_err, events = self._b1(ctx)
         alpha, lam, wev = self._weights(ctx, b1, free_err)
         events += wev
         params = self._params(ctx, b1, free_err, alpha, lam)
-        prob = self._problem(params)
-        u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)  # (3.7)/(3.41)
-        u, info, ev = self._solve(ctx, prob, _zero_lam_rows(lam), u_w, u_w)
+        o = self.options()
+        method = "chandrupatla" if (o.method == "newton" and not self.has_d2cost) else o.method
+        with np.errstate(all="ignore"):
+            out = self.law(*[params[k] for k in self.args], _solver.METHOD_CODES[method], o.xtol, o.rtol,
+                           o.maxiter, o.u_max is not None, 0.0 if o.u_max is None else float(o.u_max),
+                           o.policy == "global", o.verify_global, o.roundoff_tol)
+        lo, hi, coeffs = (np.broadcast_to(x, (ctx.R,) + np.shape(x)[1:]) for x in out[8:])
+        prob = self._problem(params, quintic=coeffs, bounds=(lo, hi), k=ctx.k)
+        u, info, ev = self._record(ctx, prob, decision_of(out, ctx.R, o.policy, method))
         events += ev
         info.update({"alpha": alpha, "lam": lam})
         return ControlOutput(u=u, info=info, events=events)
@@ -227,6 +241,7 @@ class DualProjection(_QuinticLaw):
     name = "dual-projection"
     module = "dual_projection"
     args = PROJ_ARGS
+    law = staticmethod(laws.dual_projection_law)
 
     def _params(self, ctx, b1, free_err, alpha, lam):
         M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)  # M = 1 + z'z (3.22)
@@ -247,6 +262,7 @@ class DualLS(_QuinticLaw):
     name = "dual-ls"
     module = "dual_ls"
     args = LS_ARGS
+    law = staticmethod(laws.dual_ls_law)
     bound_names = ("u_pol", "u_zero")
     requires_P = True
 

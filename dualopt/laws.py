@@ -1,0 +1,127 @@
+"""The per-step laws, elementwise: one definition for the numpy and the compiled engine.
+
+Each function here is one law's step after its inputs are assembled (the
+prediction terms b1_hat, free_err of (3.15), M = 1 + z'z of (3.22) or the
+least-squares terms of (5.6b), the weights): the A3 guard, the generated
+cost / quintic / bounds / closed forms, and the decision
+(:func:`dualopt.decision.decide_core` or :func:`dualopt.decision.box_minimiser`).
+The controllers of :mod:`dualopt.controllers` call them on ``(R,)`` arrays;
+:mod:`dualopt.compiled` compiles the same functions for scalars (see
+:mod:`dualopt.elementwise`).
+
+The generated functions are called by their flat kernel names
+(``dual_projection_quintic`` is ``dualopt._generated.dual_projection.quintic``),
+bound below to the numpy targets and, in the compiled engine, to the scalar
+kernels of :mod:`dualopt._generated.kernels` -- both emitted by ``derive``
+from the same sympy expressions. No formula is typed here.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import numpy as np
+
+from dualopt._generated.kernels import KERNELS
+from dualopt.decision import b1_guard_core, box_minimiser, decide_core
+from dualopt.elementwise import land, where
+
+# Flat names of the generated numpy functions (the compiled engine binds the kernels instead).
+for (_module, _function), _flat in KERNELS.items():
+    globals()[_flat] = getattr(importlib.import_module(f"dualopt._generated.{_module}"), _function)
+del _module, _function, _flat
+
+
+def as_coeffs(c):
+    """The quintic's coefficients as the root finder takes them (``(R, 6)`` here; a 6-array compiled)."""
+    return np.asarray(c, dtype=float)
+
+
+# ------------------------------------------------------------------ packed costs f(u, pr)
+# V, dV/du, d2V/du2 of each law with its parameters packed in ``pr`` (the law's argument order).
+def dual_projection_V(u, pr):
+    return dual_projection_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (3.14)
+
+
+def dual_projection_dV(u, pr):
+    return dual_projection_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (4.8)
+
+
+def dual_projection_d2V(u, pr):
+    return dual_projection_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
+
+
+def dual_ls_V(u, pr):
+    return dual_ls_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.11)
+
+
+def dual_ls_dV(u, pr):
+    return dual_ls_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.12)
+
+
+def dual_ls_d2V(u, pr):
+    return dual_ls_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
+
+
+# ------------------------------------------------------------------ certainty equivalence
+def str_law(b1_hat, free_err, alpha, b1_sign, b1_min, has_umax, u_max):
+    """Weighted one-step-ahead (3.41): ``(u, b1_used, b1_changed, q2, q1, q0)``.
+
+    The A3 guard applies where alpha = 0 (the law then divides by b1_hat, (3.10));
+    u is the minimiser of the quadratic (3.7) on the box.
+    """
+    used, changed = b1_guard_core(b1_hat, b1_sign, b1_min)
+    changed = land(changed, alpha == 0)
+    b1 = where(changed, used, b1_hat)
+    u = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.41)
+    q2, q1, q0 = closed_forms_weighted_one_step_quadratic(b1, free_err, alpha)  # noqa: F821  (3.7)
+    u, _ = box_minimiser(q2, q1, u, has_umax, u_max)
+    return u, b1, changed, q2, q1, q0
+
+
+def one_step_ahead_law(b1_hat, free_err, b1_sign, b1_min, has_umax, u_max):
+    """One-step-ahead (3.12) with the A3 guard: ``(u, b1_used, b1_changed, q2, q1, q0)``."""
+    b1, changed = b1_guard_core(b1_hat, b1_sign, b1_min)
+    u = closed_forms_one_step_ahead(b1, free_err)  # noqa: F821  (3.12)
+    q2, q1, q0 = closed_forms_weighted_one_step_quadratic(b1, free_err, 0.0 * b1)  # noqa: F821  (3.7), alpha = 0
+    u, _ = box_minimiser(q2, q1, u, has_umax, u_max)
+    return u, b1, changed, q2, q1, q0
+
+
+# ------------------------------------------------------------------ quintic dual laws
+def dual_projection_law(b1, free_err, alpha, lam, M, method, xtol, rtol, maxiter, has_umax, u_max,
+                        policy_global, verify_global, roundoff_tol):
+    """Dual projection (3.14)-(3.22): the quintic (3.22) between u_c (4.10) and u_l (4.11).
+
+    ``b1`` is already guarded (A3). ``lam = 0``: (3.7). Returns
+    the eight outputs of :func:`~dualopt.decision.decide_core`, then ``(u_c, u_l, coeffs)``.
+    """
+    pr = (b1, free_err, alpha, lam, M)
+    coeffs = as_coeffs(dual_projection_quintic(b1, free_err, alpha, lam, M))  # noqa: F821  (3.22)
+    u_c, u_l = dual_projection_bounds(b1, free_err, alpha, lam, M)  # noqa: F821  (4.10), (4.11)
+    u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = decide_core(
+        method, dual_projection_V, dual_projection_dV, dual_projection_d2V, pr, coeffs, u_c, u_l, lam == 0,
+        u_w, u_w, xtol, rtol, maxiter, has_umax, u_max, policy_global, verify_global, roundoff_tol)
+    return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_c, u_l, coeffs
+
+
+def dual_ls_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, rtol, maxiter, has_umax, u_max,
+                policy_global, verify_global, roundoff_tol):
+    """Dual least squares (5.11)-(5.18): the quintic (5.13) between u_pol (5.15) and u_zero (5.18).
+
+    ``b1`` is already guarded (A3). ``lam = 0``: (3.7). Returns as :func:`dual_projection_law`.
+    """
+    pr = (b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
+    coeffs = as_coeffs(dual_ls_quintic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz))  # noqa: F821  (5.13)
+    u_pol, u_zero = dual_ls_bounds(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)  # noqa: F821  (5.15), (5.18)
+    u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = decide_core(
+        method, dual_ls_V, dual_ls_dV, dual_ls_d2V, pr, coeffs, u_pol, u_zero, lam == 0, u_w, u_w, xtol, rtol,
+        maxiter, has_umax, u_max, policy_global, verify_global, roundoff_tol)
+    return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_pol, u_zero, coeffs
+
+
+#: the elementwise functions of this module the compiled engine compiles, by name
+ELEMENTWISE = ("as_coeffs", "dual_projection_V", "dual_projection_dV", "dual_projection_d2V", "dual_ls_V",
+               "dual_ls_dV", "dual_ls_d2V", "str_law", "one_step_ahead_law", "dual_projection_law", "dual_ls_law")
