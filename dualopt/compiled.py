@@ -63,10 +63,10 @@ from __future__ import annotations
 import os
 
 import math
-import types
 
 import numpy as np
 
+from dualopt.decision import ROUNDOFF_TOL
 from dualopt.errors import ConfigError
 from dualopt.result import Event
 
@@ -81,11 +81,12 @@ EST_PROJ, EST_RLS = 0, 1
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
 EV_B1 = 10  # b1-near-zero
 EV_DEGEN = 11  # bracket-degenerate
+EV_NOTGLOBAL = 12  # bracket-not-global
 EV_U = 20  # u non-finite / diverged
 EV_Y = 21  # y non-finite / diverged
 EV_TH = 22  # theta_hat non-finite
 #: order of the event groups inside one step (as the numpy engine appends them)
-_GROUP = {EV_B1: 0, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_U: 3, EV_Y: 4, EV_TH: 5}
+_GROUP = {EV_B1: 0, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_NOTGLOBAL: 3, EV_U: 4, EV_Y: 5, EV_TH: 6}
 
 #: info series of the dual laws recorded by the kernel, in its order.
 DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid")
@@ -114,55 +115,6 @@ def available() -> bool:
 # the generated kernels (dual_projection_dcost, ...) to their compiled dispatchers.
 
 
-def _clip(x, lo, hi):
-    """``numpy.clip`` on scalars (NaN propagates)."""
-    if x != x:
-        return x
-    if x < lo:
-        x = lo
-    if x > hi:
-        x = hi
-    return x
-
-
-def _sign(x):
-    """``numpy.sign`` on scalars."""
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    if x == 0.0:
-        return 0.0
-    return x
-
-
-def _a3_guard(b1_hat, b1_sign, b1_min):
-    """:func:`dualopt.controllers.base.b1_guard` for one run: ``(b1_used, changed)``; ``b1_sign`` 0 means None."""
-    if b1_sign == 0.0:
-        sgn = 1.0 if b1_hat >= 0 else -1.0
-        bad = abs(b1_hat) < b1_min
-    else:
-        sgn = _sign(b1_sign)
-        bad = abs(b1_hat) < b1_min or _sign(b1_hat) != sgn
-    if bad:
-        return sgn * b1_min, True
-    return b1_hat, False
-
-
-def _cost(law, x, pr):
-    """V(u) of the law: (3.14) or (5.11), from the generated kernels."""
-    if law == 2:
-        return dual_projection_cost(x, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
-    return dual_ls_cost(x, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
-
-
-def _dcost(law, x, pr):
-    """dV/du of the law: (4.8) or (5.12), from the generated kernels."""
-    if law == 2:
-        return dual_projection_dcost(x, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
-    return dual_ls_dcost(x, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
-
-
 def _dot(x, ix, y, iy, cnt):
     """sum_i x[ix + i] y[iy + i] in the order numpy's einsum ``"rp,rp->r"`` adds them.
 
@@ -187,31 +139,26 @@ def _polyval(c, dg1, x):
     return out
 
 
-def _nan_to_num(x):
-    if x != x:
-        return 0.0
-    if x == math.inf:
-        return 1.7976931348623157e308
-    if x == -math.inf:
-        return -1.7976931348623157e308
-    return x
+def _real_roots_scalar(coeffs):
+    """:func:`dualopt.solver.real_roots` for one polynomial (NaN-padded, ascending; compiled as ``real_roots``).
 
-
-def _real_roots(coeffs, out):
-    """:func:`dualopt.solver.real_roots` for one polynomial of degree <= 5 (NaN-padded, ascending)."""
+    Same steps as the batched one: leading zeros lower the degree, scaling by
+    the largest coefficient, companion-matrix eigenvalues (here numba's complex
+    ``eigvals``), the real test ``|Im r| <= 1e-6 (1 + |r|)`` and three
+    Newton polishing steps kept where they reduce ``|p(r)|``.
+    """
     d1 = coeffs.shape[0]
     d = d1 - 1
-    for i in range(d):
-        out[i] = np.nan
+    out = np.full(d, np.nan)
     first = d1
     for i in range(d1):
         if not np.isfinite(coeffs[i]):
-            return
+            return out
         if first == d1 and coeffs[i] != 0.0:
             first = i
     dg = d - first
     if dg < 1:
-        return
+        return out
     c = np.empty(dg + 1)
     cmax = 0.0
     for i in range(dg + 1):
@@ -238,134 +185,22 @@ def _real_roots(coeffs, out):
         dc[i] = c[i] * (dg - i)
     for _ in range(3):
         for i in range(dg):
-            x = _nan_to_num(r[i])
+            x = finite_or_zero(r[i])  # noqa: F821  (compiled scalar form)
             p = _polyval(c, dg + 1, x)
             dp = _polyval(dc, dg, x)
             rn = r[i] - p / dp
-            pn = _polyval(c, dg + 1, _nan_to_num(rn))
+            pn = _polyval(c, dg + 1, finite_or_zero(rn))  # noqa: F821
             if np.isfinite(rn) and abs(pn) < abs(p):
                 r[i] = rn
     r = np.sort(r)
     for i in range(dg):
         out[i] = r[i]
+    return out
 
 
-def _global_min(law, pr, coeffs, has_umax, u_max, extra, cand, roots):
-    """:func:`dualopt.solver.global_minimise` for one problem: ``(u, V, at_bound)``.
-
-    ``extra`` is one further candidate (NaN for none; clipped to the box).
-    """
-    _real_roots(coeffs, roots)
-    K = 0
-    for i in range(roots.shape[0]):
-        x = roots[i]
-        if has_umax and not (abs(x) <= u_max):
-            x = np.nan
-        cand[K] = x
-        K += 1
-    if has_umax:
-        cand[K] = -u_max
-        cand[K + 1] = u_max
-        K += 2
-        cand[K] = _clip(extra, -u_max, u_max)
-        K += 1
-    best_j = 0
-    best_V = math.inf
-    for j in range(K):
-        x = cand[j]
-        V = _cost(law, _nan_to_num(x), pr)
-        if not (np.isfinite(x) and np.isfinite(V)):
-            V = math.inf
-        if V < best_V:
-            best_V = V
-            best_j = j
-    u = cand[best_j]
-    if not np.isfinite(best_V):
-        u = np.nan
-    at_bound = has_umax and abs(u) == u_max
-    return u, best_V, at_bound
-
-
-def _solve(law, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax, u_max, cand, roots):
-    """:func:`dualopt.solver.solve_bracketed` (Chandrupatla) for one problem.
-
-    Returns ``(u, status, iterations, bracket_valid)``.
-    """
-    f_lo = _dcost(law, lo, pr)
-    f_hi = _dcost(law, hi, pr)
-    valid = (np.isfinite(f_lo) and np.isfinite(f_hi) and _sign(f_lo) * _sign(f_hi) <= 0.0
-             and np.isfinite(lo) and np.isfinite(hi))
-    root = np.nan
-    status = 2
-    if not valid:
-        status = 1
-    elif f_lo == 0.0:
-        root = lo
-        status = 0
-    elif f_hi == 0.0:
-        root = hi
-        status = 0
-    iters = 0
-    active = valid and status != 0
-    b, fb = lo, f_lo
-    a, fa = hi, f_hi
-    c, fc = a, fa
-    t = 0.5
-    xm = a if abs(fa) < abs(fb) else b
-    for _ in range(maxiter):
-        if not active:
-            break
-        xt = a + t * (b - a)
-        ft = _dcost(law, xt, pr)
-        iters += 1
-        if not np.isfinite(ft):
-            status = 3
-            active = False
-            break
-        if _sign(ft) == _sign(fa):
-            c, fc = a, fa
-        else:
-            c, fc = b, fb
-            b, fb = a, fa
-        a, fa = xt, ft
-        if abs(fa) < abs(fb):
-            xm, fm = a, fa
-        else:
-            xm, fm = b, fb
-        tol = 0.5 * (xtol + rtol * abs(xm))
-        width = abs(b - a)
-        done = fm == 0.0 or width <= 2 * tol
-        tlim = tol / width if width > 0 else 0.5
-        xi = (a - b) / (c - b)
-        phi = (fa - fb) / (fc - fb)
-        iqi = phi**2 < xi and (1 - phi) ** 2 < 1 - xi
-        t_iqi = fa / (fb - fa) * fc / (fb - fc) + (c - a) / (b - a) * fa / (fc - fa) * fb / (fc - fb)
-        t_new = t_iqi if (iqi and np.isfinite(t_iqi)) else 0.5
-        t = _clip(t_new, tlim, 1 - tlim)
-        if done:
-            root = xm
-            status = 0
-            active = False
-    if active:
-        root = xm
-    need = (not valid) or status == 3
-    at_bound = False
-    if need or has_umax:
-        extra = np.nan
-        if has_umax and not (need or abs(root) > u_max):
-            extra = root
-        g, _, at_bound = _global_min(law, pr, coeffs, has_umax, u_max, extra, cand, roots)
-        root = g
-        if not np.isfinite(g):
-            status = 3
-    # step 3a: bracket-invalid -> bracket-roundoff where the root lies between the bounds
-    a_ = min(lo, hi) if (lo == lo and hi == hi) else np.nan
-    b_ = max(lo, hi) if (lo == lo and hi == hi) else np.nan
-    if status == 1 and np.isfinite(root) and np.isfinite(a_) and np.isfinite(b_) and not at_bound:
-        tol = 1e-9 * (1 + max(abs(a_), abs(b_)))
-        if root >= a_ - tol and root <= b_ + tol:
-            status = 4
-    return root, status, iters, valid
+def _as_coeffs_scalar(c):
+    """The kernels' quintic tuple as an array (compiled as ``as_coeffs``)."""
+    return np.asarray(c)
 
 
 def _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code):
@@ -377,6 +212,16 @@ def _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code):
         for i in range(ev_data.shape[1]):
             ev_data[n_ev, i] = np.nan
     return n_ev + 1
+
+
+def _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code, pr, npar, u_bracket, u):
+    """A decision event row: the law's parameters, then u of rules 1-2 (column 7) and the applied u (8)."""
+    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code)
+    for i in range(npar):
+        _put(ev_data, n_ev, i, pr[i])
+    _put(ev_data, n_ev, 7, u_bracket)
+    _put(ev_data, n_ev, 8, u)
+    return n_ev
 
 
 def _put(ev_data, n_ev, i, x):
@@ -400,6 +245,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
     has_umax = ipar[0] == 1
     maxiter = ipar[1]
     rec_y, rec_u, rec_e, rec_eta, rec_th, rec_info = ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
+    method, policy_global, verify_global = ipar[8], ipar[9] == 1, ipar[10] == 1
     has_noise = noise_std > 0.0
     n_ev = 0
     th = np.empty(p)
@@ -413,9 +259,6 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
     z = np.empty(p - 1)
     h = np.empty(p)
     pr = np.zeros(7)
-    cand = np.empty(8)
-    roots = np.empty(5)
-    coeffs = np.empty(6)
     cvec = np.empty(p - 1)
     prow = np.empty(p - 1)
     others = np.empty(p - 1, np.int64)
@@ -443,45 +286,26 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             for i in range(p - 1):
                 cvec[i] = th[others[i]]
             fe = _dot(cvec, 0, z, 0, p - 1) - yref[j]
-            # ---- the law
-            u = 0.0
+            # ---- the law (dualopt.laws, the numpy controllers' own step functions)
             uc = np.nan
             ul = np.nan
             st = 0
             its = 0
             bv = 0.0
             if law == 0 or law == 1:
-                a_w = alpha if law == 0 else 0.0
-                b1 = b1_hat
-                if law == 1 or a_w == 0.0:
-                    b1, bad = _a3_guard(b1_hat, b1_sign, b1_min)
-                    if bad:
-                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 10)
-                        _put(ev_data, n_ev, 0, b1_hat)
-                        _put(ev_data, n_ev, 1, b1)
                 if law == 0:
-                    u = closed_forms_weighted_one_step(b1, fe, a_w)  # noqa: F821  (3.41)
+                    u, b1, bad, _, _, _ = str_law(b1_hat, fe, alpha, b1_sign, b1_min, has_umax, u_max)  # noqa: F821
                 else:
-                    u = closed_forms_one_step_ahead(b1, fe)  # noqa: F821  (3.12)
-                q2, q1, q0 = closed_forms_weighted_one_step_quadratic(b1, fe, a_w)  # noqa: F821  (3.7)
-                if has_umax:
-                    at_end = (not (q2 > 0)) and np.isfinite(q2) and np.isfinite(q1)
-                    if at_end:
-                        if q1 > 0:
-                            u = -u_max
-                        elif q1 < 0:
-                            u = u_max
-                        elif u < 0:
-                            u = -u_max
-                        else:
-                            u = u_max
-                    else:
-                        u = _clip(u, -u_max, u_max)
-            else:
-                # A3 guard (always, for the dual laws)
-                b1, bad = _a3_guard(b1_hat, b1_sign, b1_min)
+                    u, b1, bad, _, _, _ = one_step_ahead_law(b1_hat, fe, b1_sign, b1_min, has_umax,  # noqa: F821
+                                                             u_max)
                 if bad:
-                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 10)
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
+                    _put(ev_data, n_ev, 0, b1_hat)
+                    _put(ev_data, n_ev, 1, b1)
+            else:
+                b1, bad = b1_guard_core(b1_hat, b1_sign, b1_min)  # noqa: F821  A3, always for the dual laws
+                if bad:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
                 pr[0] = b1
@@ -490,8 +314,10 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 pr[3] = lam
                 if law == 2:
                     pr[4] = 1.0 + _dot(z, 0, z, 0, p - 1)  # M (3.22)
-                    c5, c4, c3, c2, c1, c0 = dual_projection_quintic(b1, fe, alpha, lam, pr[4])  # noqa: F821
-                    uc, ul = dual_projection_bounds(b1, fe, alpha, lam, pr[4])  # noqa: F821
+                    npar = 5
+                    (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_projection_law(  # noqa: F821
+                        b1, fe, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
+                        verify_global, ROUNDOFF_TOL)
                 else:
                     # ls_terms (5.6b)
                     pbb = P[n, n]
@@ -505,43 +331,19 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                     pr[4] = pbb
                     pr[5] = pbcz
                     pr[6] = zpz
-                    c5, c4, c3, c2, c1, c0 = dual_ls_quintic(b1, fe, alpha, lam, pbb, pbcz, zpz)  # noqa: F821
-                    uc, ul = dual_ls_bounds(b1, fe, alpha, lam, pbb, pbcz, zpz)  # noqa: F821
-                coeffs[0], coeffs[1], coeffs[2], coeffs[3], coeffs[4], coeffs[5] = c5, c4, c3, c2, c1, c0
-                u_w = closed_forms_weighted_one_step(b1, fe, alpha)  # noqa: F821  (3.7)
-                if lam == 0.0:
-                    # V quadratic: the closed form (3.7); the bracket is only checked (info)
-                    f_lo = _dcost(law, uc, pr)
-                    f_hi = _dcost(law, ul, pr)
-                    bv = 1.0 if (np.isfinite(f_lo) and np.isfinite(f_hi) and _sign(f_lo) * _sign(f_hi) <= 0.0
-                                 and np.isfinite(uc) and np.isfinite(ul)) else 0.0
-                    u = _clip(u_w, -u_max, u_max) if has_umax else u_w
-                    st = 0
-                    its = 0
-                else:
-                    u, st, its, valid = _solve(law, pr, coeffs, uc, ul, xtol, rtol, maxiter, has_umax, u_max,
-                                               cand, roots)
-                    bv = 1.0 if valid else 0.0
-                    if st != 0:
-                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st)
-                        for i in range(7):
-                            _put(ev_data, n_ev, i, pr[i])
-                        _put(ev_data, n_ev, 7, u)
-                    elif uc == ul:
-                        # u_c = 0: even cost, both bounds 0; compare with the global minimiser
-                        g, gV, _ = _global_min(law, pr, coeffs, has_umax, u_max, np.nan, cand, roots)
-                        Vu = _cost(law, u, pr)
-                        if np.isfinite(g) and gV < Vu - 1e-14 * (1 + abs(gV)):
-                            n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 11)
-                            for i in range(7):
-                                _put(ev_data, n_ev, i, pr[i])
-                            _put(ev_data, n_ev, 7, u)
-                            _put(ev_data, n_ev, 8, g)
-                            u = g
-                if not np.isfinite(u):
-                    u = u_w
-                    if not np.isfinite(u):
-                        u = 0.0
+                    npar = 7
+                    (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_ls_law(  # noqa: F821
+                        b1, fe, alpha, lam, pbb, pbcz, zpz, method, xtol, rtol, maxiter, has_umax, u_max,
+                        policy_global, verify_global, ROUNDOFF_TOL)
+                bv = 1.0 if valid else 0.0
+                # events: the decision's flags with the step's parameters (turned into the numpy engine's
+                # events by dualopt.decision.decision_events, see _events)
+                if st != 0:
+                    n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_br, u)
+                if degen:
+                    n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_DEGEN, pr, npar, u_br, u)
+                if verify_global and not_global:
+                    n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_NOTGLOBAL, pr, npar, u_br, u)
             if rec_info == 1:
                 info_out[0, r, j] = uc
                 info_out[1, r, j] = ul
@@ -643,24 +445,20 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
     return n_ev
 
 
-_LOOP_FUNCS = ("_clip", "_sign", "_a3_guard", "_dot", "_cost", "_dcost", "_polyval", "_nan_to_num", "_real_roots",
-               "_global_min", "_solve", "_event", "_put", "_loop")
-_GEN_FUNCS = ("dual_projection_cost", "dual_projection_dcost", "dual_projection_quintic", "dual_projection_bounds",
-              "dual_ls_cost", "dual_ls_dcost", "dual_ls_quintic", "dual_ls_bounds",
-              "closed_forms_weighted_one_step", "closed_forms_one_step_ahead",
-              "closed_forms_weighted_one_step_quadratic")
-
-
-def _rebind(fn, namespace: dict):
-    return types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
+#: the loop's own scalar functions (plumbing: dot products, roots, event rows, the loop)
+_LOOP_FUNCS = {"_dot": _dot, "_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
+               "_event": _event, "_put": _put, "_law_event": _law_event, "_loop": _loop}
 
 
 def kernel():
     """The compiled loop (a numba dispatcher, built once per process).
 
-    The generated kernels and the loop functions are rebound to one namespace
-    whose names are their compiled versions, then compiled lazily by numba
-    at the first call (``cache=False``: nothing is written to disk).
+    Compiles, for scalars (:func:`dualopt.elementwise.compile_scalar`), the
+    elementwise definitions the numpy engine runs on batches -- the solver
+    cores (:data:`dualopt.solver.ELEMENTWISE`), the decision rules
+    (:data:`dualopt.decision.ELEMENTWISE`) and the laws
+    (:data:`dualopt.laws.ELEMENTWISE`) -- over the generated scalar kernels,
+    and the loop that calls them.
     """
     global _KERNEL
     if _KERNEL is not None:
@@ -669,19 +467,16 @@ def kernel():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
     import numba
 
+    from dualopt import decision, laws, solver
     from dualopt._generated import kernels as gk
+    from dualopt.elementwise import compile_scalar
 
     jit = numba.njit(cache=False, error_model="numpy", nogil=True)
-    gns = dict(vars(gk))
-    for name in gk.HELPERS:
-        gns[name] = jit(_rebind(getattr(gk, name), gns))
-    ns = dict(globals())
-    for name in _GEN_FUNCS:
-        ns[name] = jit(_rebind(getattr(gk, name), gns))
-    for name in _LOOP_FUNCS:
-        ns[name] = jit(_rebind(globals()[name], ns))
-    _JITTED.update({name: ns[name] for name in _GEN_FUNCS + _LOOP_FUNCS})
-    _KERNEL = ns["_loop"]
+    functions = {name: getattr(mod, name) for mod in (solver, decision, laws) for name in mod.ELEMENTWISE}
+    functions.update(_LOOP_FUNCS)
+    generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
+    _JITTED.update(compile_scalar(functions, jit, extra=generated))
+    _KERNEL = _JITTED["_loop"]
     return _KERNEL
 
 
@@ -714,12 +509,6 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
             return f"controller_options.schedule = {w.schedule!r} (only 'constant')"
         if callable(w.alpha) or callable(w.lam):
             return "alpha/lam as callable schedules"
-        if controller.method != "chandrupatla":
-            return f"controller_options.method = {controller.method!r} (only 'chandrupatla')"
-        if controller.policy != "bracket":
-            return f"controller_options.policy = {controller.policy!r} (only 'bracket')"
-        if controller.verify_global:
-            return "controller_options.verify_global = true"
     from dualopt.simulate import PerRunNormal
 
     if plant.noise_std > 0 and not isinstance(rng, (np.random.Generator, PerRunNormal)):
@@ -819,8 +608,12 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
     rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}
     rec_info = (not is_ce) and any(wanted(nm) for nm in DUAL_INFO)
+    from dualopt.solver import METHOD_CODES
+
     ipar = np.array([u_max is not None, getattr(controller, "maxiter", 1), rec["y"], rec["u"], rec["e"],
-                     rec["eta"], rec["theta_hat"], rec_info], dtype=np.int64)
+                     rec["eta"], rec["theta_hat"], rec_info, METHOD_CODES[getattr(controller, "method", "chandrupatla")],
+                     getattr(controller, "policy", "bracket") == "global", bool(getattr(controller, "verify_global", False))],
+                    dtype=np.int64)
 
     def buf(on, shape):
         return np.zeros(shape) if on else np.zeros((1,) * len(shape))
@@ -916,53 +709,54 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     return BatchResult(config=cfg, series=series, events=events, stop_index=stop)
 
 
+def _decision_events(controller, data, codes, ks, runs, rows) -> dict:
+    """``row -> Event`` for the decision rows (status, degenerate, not global) of one law."""
+    from dualopt.decision import StepDecision, decision_events
+
+    params = {nm: data[:, q] for q, nm in enumerate(controller.args)}
+    prob = controller._problem(params)
+    E = rows.size
+    status = np.where(codes < 10, codes, 0).astype(np.int8)
+    dec = StepDecision(u=data[:, 8].copy(), status=status, iterations=np.zeros(E, np.int64),
+                       bracket_valid=np.zeros(E, bool), degenerate=codes == EV_DEGEN, u_bracket=data[:, 7].copy(),
+                       not_global=codes == EV_NOTGLOBAL, fell_back=np.zeros(E, bool), policy=controller.policy,
+                       method=controller.method)
+    out = {}
+    for ev in decision_events(prob, dec, np.ones(E, bool), verify_global=True):
+        j = ev.run
+        k, r = int(ks[j]), int(runs[j])
+        d = dict(ev.data)
+        if "k" in d:
+            d["k"] = k
+        out[int(rows[j])] = Event(k, r, ev.kind, ev.message, d)
+    return out
+
+
 def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) -> list[Event]:
-    """Turn the kernel's (k, run, code, data) rows into :class:`Event` objects, in the numpy engine's order."""
-    from dualopt import solver as _solver
-    from dualopt.problem import _EVENT_TEXT
+    """Turn the kernel's (k, run, code, data) rows into :class:`Event` objects, in the numpy engine's order.
+
+    The decision events of the dual laws are made by the numpy engine's own
+    :func:`dualopt.decision.decision_events`, from the problem rebuilt with the
+    recorded parameters (one row per event) and the recorded decision flags.
+    """
+    from dualopt.controllers.base import b1_event
 
     if ks.size == 0:
         return []
     group = np.array([_GROUP[int(c)] for c in codes])
     order = np.lexsort((runs, group, ks))
     name = controller.name
-    if law in (LAW_PROJ, LAW_LS):
-        mod = "dual_projection" if law == LAW_PROJ else "dual_ls"
-        pnames = ("b1", "free_err", "alpha", "lam", "M") if law == LAW_PROJ else (
-            "b1", "free_err", "alpha", "lam", "P_bb", "Pbc_z", "zPccz")
-        bnames = ("u_c", "u_l") if law == LAW_PROJ else ("u_pol", "u_zero")
-        solver_rows = np.flatnonzero((codes < 10) | (codes == EV_DEGEN))
-        gen = __import__(f"dualopt._generated.{mod}", fromlist=["quintic"])
-        cols = [data[solver_rows, i] for i in range(len(pnames))]
-        with np.errstate(all="ignore"):
-            quint = np.broadcast_to(np.asarray(gen.quintic(*cols), float), (solver_rows.size, 6))
-            bnds = [np.broadcast_to(np.asarray(b, float), (solver_rows.size,)) for b in gen.bounds(*cols)]
-        where = {int(r): i for i, r in enumerate(solver_rows)}
-        base = f"dualopt._generated.{mod}:"
+    decided: dict[int, Event] = {}
+    rows = np.flatnonzero((codes < 10) | (codes == EV_DEGEN) | (codes == EV_NOTGLOBAL))
+    if rows.size and law in (LAW_PROJ, LAW_LS):
+        decided = _decision_events(controller, data[rows], codes[rows], ks[rows], runs[rows], rows)
     out = []
     for i in order:
         k, r, c, d = int(ks[i]), int(runs[i]), int(codes[i]), data[i]
         if c == EV_B1:
-            out.append(Event(k, r, "b1-near-zero",
-                             f"{name}: |b1_hat| = {abs(d[0]):.3g} too small or of the wrong sign (A3); "
-                             f"used b1 = {d[1]:.3g}", {"b1_hat": float(d[0]), "b1_used": float(d[1])}))
-        elif c < 10 or c == EV_DEGEN:
-            j = where[i]
-            params = {nm: [float(d[q])] for q, nm in enumerate(pnames)}
-            status = "converged" if c == EV_DEGEN else _solver.STATUS_NAMES[c]
-            pd = {"law": name, "k": k, "cost": base + "cost", "dcost": base + "dcost", "d2cost": base + "d2cost",
-                  "param_names": list(pnames), "params": params, "quintic": [quint[j].tolist()],
-                  "bound_names": list(bnames), "bounds": [[float(bnds[0][j])], [float(bnds[1][j])]],
-                  "u_max": u_max, "u": [float(d[7])], "status": [status], "meta": {}}
-            from dualopt.result import _jsonable
-
-            pd = _jsonable(pd)
-            if c == EV_DEGEN:
-                out.append(Event(k, r, "bracket-degenerate",
-                                 f"{name}: printed bounds coincide at {d[7]:.6g} (even cost, u_c = 0); used the "
-                                 f"global minimiser u = {d[8]:.6g}", pd))
-            else:
-                out.append(Event(k, r, status, f"{name}: {_EVENT_TEXT[status]}", pd))
+            out.append(b1_event(k, r, name, d[0], d[1]))
+        elif int(i) in decided:
+            out.append(decided[int(i)])
         elif c == EV_U:
             u = float(d[0])
             kind = "non-finite" if not np.isfinite(u) else "diverged"

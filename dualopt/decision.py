@@ -145,6 +145,10 @@ def box_minimiser(q2, q1, u_free, has_umax, u_max):
     return where(at_end, ends, where(has_umax, clip(u_free, -u_max, u_max), u_free)), at_end
 
 
+#: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
+ELEMENTWISE = ("decide_core", "b1_guard_core", "box_minimiser")
+
+
 # ------------------------------------------------------------------ batched front end
 @dataclass(frozen=True)
 class DecideOptions:

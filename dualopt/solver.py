@@ -359,6 +359,11 @@ def solve_core(method, dcost, d2cost, cost, pr, coeffs, lo, hi, xtol, rtol, maxi
     return root, roundoff_status(status, root, lo, hi, at_bound, roundoff_tol), iters, valid, need, at_bound
 
 
+#: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
+ELEMENTWISE = ("bracket_ok", "_start", "bisect_core", "chandrupatla_core", "newton_core", "_cheaper",
+               "global_min_core", "roundoff_status", "solve_core")
+
+
 # ------------------------------------------------------------------ batched wrappers
 def check_bracket(f_lo: Array, f_hi: Array) -> Array:
     """True where ``[lo, hi]`` brackets a root: finite values of opposite sign (:func:`bracket_ok`)."""

@@ -37,6 +37,18 @@ CONFIGS = {
     "divergence": dict(BASE, plant="eq3.8", controller="one-step-ahead", alpha=None, lam=None, runs=3,
                        diverge_limit=1e3, steps=200),
     "lam0-closed-form": dict(BASE, lam=0.0, runs=2, noise_std=0.05, seed=[1, 2]),
+    # every branch of dualopt.decision.decide_core, on both engines
+    "lam0-u_max": dict(BASE, lam=0.0, controller_options={"u_max": 2.0}, steps=100),
+    "bisect": dict(BASE, controller_options={"method": "bisect"}, runs=2, noise_std=0.05, seed=[1, 2]),
+    "newton-dual-ls": dict(BASE, controller="dual-ls", estimator="rls", controller_options={"method": "newton"},
+                           runs=2, noise_std=0.05, seed=[1, 2]),
+    "policy-global": dict(BASE, controller_options={"policy": "global"}, runs=2, noise_std=0.05, seed=[1, 2]),
+    "verify-global-alpha0": dict(BASE, alpha=0.0, controller_options={"verify_global": True}, runs=2,
+                                 noise_std=0.05, seed=[1, 2], steps=60),
+    "degenerate-zero-reference": dict(BASE, reference="zero", steps=30),
+    "b1-guard-sign": dict(BASE, controller_options={"b1_sign": -1.0, "b1_min": 0.5}, steps=50),
+    "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
+                             steps=50),
 }
 
 
@@ -61,18 +73,26 @@ def _assert_same(a, b, tol=1e-12):
     ka = [(e.k, e.run, e.kind) for e in a.events]
     kb = [(e.k, e.run, e.kind) for e in b.events]
     assert ka == kb
+    for ea, eb in zip(a.events, b.events):  # one definition of the event texts
+        assert ea.message.split(" = ")[0] == eb.message.split(" = ")[0], (ea.message, eb.message)
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_compiled_equals_numpy(name):
     a, b = _both(CONFIGS[name])
-    _assert_same(a, b)
+    # Newton follows d2V/du2, whose numpy and scalar generated targets differ by round-off (a few
+    # 1e-12 absolute on random inputs): the roots agree to the stopping rule, not to the last bit.
+    _assert_same(a, b, tol=1e-9 if "newton" in name else 1e-12)
     if name == "bracket-invalid-alpha0":
         assert any(e.kind == "bracket-invalid" for e in b.events)
     if name == "divergence":
         assert (b.stop_index < 200).any() and any(e.kind in ("diverged", "non-finite") for e in b.events)
-    if name == "u_max-active":
-        assert np.any(np.abs(b.series["u"]) == 2.0)
+    if name in ("u_max-active", "lam0-u_max"):
+        assert np.any(np.abs(b.series["u"]) == 2.0) and np.all(np.abs(b.series["u"]) <= 2.0)
+    if name == "degenerate-zero-reference":
+        assert any(e.kind == "bracket-degenerate" for e in a.events)
+    if name in ("b1-guard-sign", "str-alpha0-guard"):
+        assert any(e.kind == "b1-near-zero" for e in a.events)
 
 
 def test_event_data_rebuilds_the_problem():
@@ -111,8 +131,8 @@ def test_unsupported_is_a_config_error_and_auto_falls_back():
         run_config(cfg, engine="compiled")
     assert ei.value.field == "engine" and "dual-gain" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
-        run_config(dict(BASE, steps=20, controller_options={"method": "bisect"}), engine="compiled")
-    assert "method" in str(ei.value)
+        run_config(dict(BASE, steps=20, controller_options={"schedule": "4.6"}), engine="compiled")
+    assert "schedule" in str(ei.value)
     auto = run_config(cfg, engine="auto")
     ref = run_config(cfg)
     np.testing.assert_array_equal(auto.series["y"], ref.series["y"])

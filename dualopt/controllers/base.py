@@ -213,11 +213,13 @@ def ls_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return P_bb, Pbc_z, zPccz
 
 
+def b1_event(k: int, run: int, law: str, b1_hat: float, b1_used: float) -> Event:
+    """The ``b1-near-zero`` event of one run (assumption A3; both engines)."""
+    return Event(k, int(run), "b1-near-zero",
+                 f"{law}: |b1_hat| = {abs(b1_hat):.3g} too small or of the wrong sign (A3); used b1 = {b1_used:.3g}",
+                 {"b1_hat": float(b1_hat), "b1_used": float(b1_used)})
+
+
 def b1_events(changed: np.ndarray, ctx: StepContext, b1: np.ndarray, used: np.ndarray, law: str) -> list[Event]:
     """Events for runs where :func:`b1_guard` replaced b1_hat (assumption A3)."""
-    return [
-        Event(ctx.k, int(r), "b1-near-zero",
-              f"{law}: |b1_hat| = {abs(b1[r]):.3g} too small or of the wrong sign (A3); used b1 = {used[r]:.3g}",
-              {"b1_hat": float(b1[r]), "b1_used": float(used[r])})
-        for r in np.flatnonzero(changed & ctx.active)
-    ]
+    return [b1_event(ctx.k, r, law, b1[r], used[r]) for r in np.flatnonzero(changed & ctx.active)]
