@@ -61,8 +61,8 @@ Differences from the numpy engine (by design, documented)
 from __future__ import annotations
 
 import os
+import time
 
-import math
 
 import numpy as np
 
@@ -89,7 +89,7 @@ EV_TH = 22  # theta_hat non-finite
 _GROUP = {EV_B1: 0, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_NOTGLOBAL: 3, EV_U: 4, EV_Y: 5, EV_TH: 6}
 
 #: info series of the dual laws recorded by the kernel, in its order.
-DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid")
+DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid", "alpha", "lam")
 
 _NUMBA = None
 _KERNEL = None
@@ -198,6 +198,16 @@ def _real_roots_scalar(coeffs):
     return out
 
 
+def _pack7_scalar(a, b, c, d, e, f, g):
+    """A law's parameters as a float array (compiled as ``pack7``)."""
+    return np.array((a, b, c, d, e, f, g))
+
+
+def _external_scalar(u, pr):
+    """External costs are numpy-engine only (compiled as ``external_V`` ...): never reached compiled."""
+    return np.nan
+
+
 def _as_coeffs_scalar(c):
     """The kernels' quintic tuple as an array (compiled as ``as_coeffs``)."""
     return np.asarray(c)
@@ -229,7 +239,7 @@ def _put(ev_data, n_ev, i, x):
         ev_data[n_ev - 1, i] = x
 
 
-def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar,
+def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
           y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code, ev_data):
     """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
 
@@ -239,13 +249,13 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
     N = yref.shape[0]
     p = n + m
     H = y_hist0.shape[1]
-    alpha, lam, b1_min, b1_sign = fpar[0], fpar[1], fpar[2], fpar[3]
+    b1_min, b1_sign = fpar[2], fpar[3]
     u_max, xtol, rtol = fpar[4], fpar[5], fpar[6]
     est_a, est_c, mu, diverge_limit = fpar[7], fpar[8], fpar[9], fpar[10]
     has_umax = ipar[0] == 1
     maxiter = ipar[1]
     rec_y, rec_u, rec_e, rec_eta, rec_th, rec_info = ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
-    method, policy_global, verify_global = ipar[8], ipar[9] == 1, ipar[10] == 1
+    method, policy_global, verify_global, schedule = ipar[8], ipar[9] == 1, ipar[10] == 1, ipar[11]
     has_noise = noise_std > 0.0
     n_ev = 0
     th = np.empty(p)
@@ -275,6 +285,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             yh[i] = y_hist0[r, i]
             uh[i] = u_hist0[r, i]
         stop[r] = N
+        e_prev = 0.0
+        alpha, lam = gains[r, 0], gains[r, 1]  # per-run weights (constant) or schedule gains
         for j in range(N):
             k = j + 1
             for i in range(n):
@@ -308,12 +320,15 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                     n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
+                zz = _dot(z, 0, z, 0, p - 1)
+                u_ce = closed_forms_one_step_ahead(b1, fe) if schedule == 2 else np.nan  # noqa: F821  (6.21)
+                alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
                 pr[0] = b1
                 pr[1] = fe
                 pr[2] = alpha
                 pr[3] = lam
                 if law == 2:
-                    pr[4] = 1.0 + _dot(z, 0, z, 0, p - 1)  # M (3.22)
+                    pr[4] = 1.0 + zz  # M (3.22)
                     npar = 5
                     (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_projection_law(  # noqa: F821
                         b1, fe, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
@@ -350,6 +365,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 info_out[2, r, j] = st
                 info_out[3, r, j] = its
                 info_out[4, r, j] = bv
+                info_out[5, r, j] = alpha
+                info_out[6, r, j] = lam
             # ---- non-finite or diverging input: stop before the plant
             if not (abs(u) <= diverge_limit):
                 n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 20)
@@ -423,6 +440,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 u_out[r, j] = u
             if rec_e == 1:
                 e_out[r, j] = e
+            e_prev = e
             if rec_eta == 1:
                 eta_out[r, j] = eta
             if rec_th == 1:
@@ -447,7 +465,55 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
 
 #: the loop's own scalar functions (plumbing: dot products, roots, event rows, the loop)
 _LOOP_FUNCS = {"_dot": _dot, "_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
+               "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,
+               "external_d2V": _external_scalar,
                "_event": _event, "_put": _put, "_law_event": _law_event, "_loop": _loop}
+
+
+#: the sources the compiled loop is built from (their hash names the disk cache)
+_SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py", "dualopt/laws.py", "dualopt/weights.py",
+            "dualopt/compiled.py", "dualopt/_generated/kernels.py")
+#: how this process got its compiled loop: cache state, folder, seconds of the first call
+ENGINE_INFO: dict = {"cache": "not-built", "cache_dir": None, "first_call_s": None}
+
+
+def cache_dir() -> str | None:
+    """The per-user numba disk cache of this build of the engine, or None (caching off).
+
+    ``<user cache dir>/numba/<hash>``, where the user cache dir is
+    ``platformdirs.user_cache_dir("dualopt")`` (or ``$DUALOPT_CACHE_DIR``) and the hash
+    covers the engine's sources, the generated kernels and the numba, numpy and Python
+    versions: numba itself only checks a cached function's own file, so a change of a
+    callee in another file (a regenerated kernel, a decision rule) must change the
+    folder. Never inside the installed package. ``DUALOPT_NUMBA_CACHE=0`` turns caching
+    off; an unwritable folder does too.
+    """
+    if os.environ.get("DUALOPT_NUMBA_CACHE", "1") == "0":
+        return None
+    import hashlib
+    import platform
+
+    import numba
+
+    base = os.environ.get("DUALOPT_CACHE_DIR")
+    if not base:
+        try:
+            import platformdirs
+
+            base = platformdirs.user_cache_dir("dualopt")
+        except ImportError:  # pragma: no cover - platformdirs comes with the fast extra
+            base = os.path.join(os.path.expanduser("~"), ".cache", "dualopt")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    h = hashlib.sha256(f"{numba.__version__} {np.__version__} {platform.python_version()}".encode())
+    for rel in _SOURCES:
+        with open(os.path.join(root, rel), "rb") as fh:
+            h.update(fh.read())
+    path = os.path.join(base, "numba", h.hexdigest()[:16])
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    return path if os.access(path, os.W_OK) else None
 
 
 def kernel():
@@ -458,7 +524,7 @@ def kernel():
     cores (:data:`dualopt.solver.ELEMENTWISE`), the decision rules
     (:data:`dualopt.decision.ELEMENTWISE`) and the laws
     (:data:`dualopt.laws.ELEMENTWISE`) -- over the generated scalar kernels,
-    and the loop that calls them.
+    and the loop that calls them. Compiled code is kept in :func:`cache_dir`.
     """
     global _KERNEL
     if _KERNEL is not None:
@@ -467,20 +533,52 @@ def kernel():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
     import numba
 
-    from dualopt import decision, laws, solver
+    from dualopt import decision, laws, objectives, solver, weights
     from dualopt._generated import kernels as gk
     from dualopt.elementwise import compile_scalar
 
-    jit = numba.njit(cache=False, error_model="numpy", nogil=True)
-    functions = {name: getattr(mod, name) for mod in (solver, decision, laws) for name in mod.ELEMENTWISE}
-    functions.update(_LOOP_FUNCS)
-    generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
-    _JITTED.update(compile_scalar(functions, jit, extra=generated))
+    folder = cache_dir()
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = folder or previous  # read when each dispatcher is made (below)
+    try:
+        jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
+        functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights) for name in mod.ELEMENTWISE}
+        functions.update(_LOOP_FUNCS)
+        generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
+        _JITTED.update(compile_scalar(functions, jit, extra=generated))
+    finally:
+        numba.config.CACHE_DIR = previous
+    ENGINE_INFO.update(cache="off" if folder is None else "pending", cache_dir=folder)
     _KERNEL = _JITTED["_loop"]
     return _KERNEL
 
 
+def _note_first_call(seconds: float) -> None:
+    """Record how the first call of the loop went (cache hit or compile) in :data:`ENGINE_INFO`."""
+    if ENGINE_INFO["first_call_s"] is not None:
+        return
+    stats = _KERNEL.stats
+    state = ENGINE_INFO["cache"]
+    if state != "off":
+        state = "hit" if sum(stats.cache_hits.values()) else "miss (compiled and saved)"
+    ENGINE_INFO.update(cache=state, first_call_s=round(seconds, 4))
+    ENGINE_INFO["note"] = "first_call_s: compile (miss) or disk-cache load (hit) of the loop, no runs"
+
+
 # ============================================================== support check and driver
+def _per_run(w) -> bool:
+    """Whether a weight is per-run constants (a sweep's :class:`dualopt.sweep.PerRunWeight`)."""
+    return type(w).__name__ == "PerRunWeight" and isinstance(getattr(w, "values", None), np.ndarray)
+
+
+def _gains(w, R: int) -> np.ndarray:
+    """A weight (constant, or per-run constants) as an (R,) array of the loop."""
+    if _per_run(w):
+        v = np.broadcast_to(np.asarray(w.values, float), (R,))
+        return v
+    return np.full(R, float(w))
+
+
 def unsupported(plant, estimator, controller, rng=None) -> str | None:
     """Why the compiled engine cannot run this configuration (None: it can).
 
@@ -499,16 +597,17 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     t = type(controller)
     if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
-    if t is WeightedOneStepAhead and callable(controller.alpha):
+    if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
     if t in (WeightedOneStepAhead, OneStepAhead) and controller.b1_sign not in (None, 1, -1, 1.0, -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
     if t in (DualProjection, DualLS):
         w = controller.weights
-        if w.schedule != "constant":
-            return f"controller_options.schedule = {w.schedule!r} (only 'constant')"
-        if callable(w.alpha) or callable(w.lam):
-            return "alpha/lam as callable schedules"
+        for name, v in (("alpha", w.alpha), ("lam", w.lam)):
+            if callable(v) and not _per_run(v):
+                return f"{name} as a callable schedule (a user function runs on the numpy engine only)"
+            if _per_run(v) and w.schedule != "constant":
+                return f"per-run {name} values with schedule {w.schedule!r}"
     from dualopt.simulate import PerRunNormal
 
     if plant.noise_std > 0 and not isinstance(rng, (np.random.Generator, PerRunNormal)):
@@ -585,20 +684,24 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     n, m, p = plant.n, plant.m, plant.p
     law = LAW_CODES[controller.name]
     is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead))
+    from dualopt.weights import SCHEDULE_CODES
+
+    schedule = 0
     if is_ce:
-        alpha = float(controller.alpha) if isinstance(controller, WeightedOneStepAhead) else 0.0
-        lam = 0.0
-        sign = controller.b1_sign
+        alpha = _gains(controller.alpha, R) if isinstance(controller, WeightedOneStepAhead) else np.zeros(R)
+        lam = np.zeros(R)
     else:
-        alpha, lam = float(controller.weights.alpha), float(controller.weights.lam)
-        sign = controller.b1_sign
+        alpha, lam = _gains(controller.weights.alpha, R), _gains(controller.weights.lam, R)
+        schedule = SCHEDULE_CODES[controller.weights.schedule]
+    sign = controller.b1_sign
+    gains = np.ascontiguousarray(np.stack([alpha, lam], axis=1))
     u_max = controller.u_max
     est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_PROJ
     state = estimator.init(theta0)
     P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))
     if est == EST_RLS and not np.all(state.P == P0):  # pragma: no cover - P0 is one matrix for all runs
         raise ConfigError("P0", "the compiled engine needs one P(0) for every run")
-    fpar = np.array([alpha, lam, controller.b1_min, 0.0 if sign is None else float(sign),
+    fpar = np.array([0.0, 0.0, controller.b1_min, 0.0 if sign is None else float(sign),
                      0.0 if u_max is None else float(u_max),
                      getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
                      getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
@@ -610,9 +713,11 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     rec_info = (not is_ce) and any(wanted(nm) for nm in DUAL_INFO)
     from dualopt.solver import METHOD_CODES
 
+    method = METHOD_CODES[getattr(controller, "method", "chandrupatla")]
     ipar = np.array([u_max is not None, getattr(controller, "maxiter", 1), rec["y"], rec["u"], rec["e"],
-                     rec["eta"], rec["theta_hat"], rec_info, METHOD_CODES[getattr(controller, "method", "chandrupatla")],
-                     getattr(controller, "policy", "bracket") == "global", bool(getattr(controller, "verify_global", False))],
+                     rec["eta"], rec["theta_hat"], rec_info, method,
+                     getattr(controller, "policy", "bracket") == "global",
+                     bool(getattr(controller, "verify_global", False)), schedule],
                     dtype=np.int64)
 
     def buf(on, shape):
@@ -642,7 +747,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             ev_data = np.zeros((cap_c, W))
             n_ev = loop(law, est, n, m, theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
-                        *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
+                        gains[rows], *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
             if n_ev <= cap_c:
                 break
             cap_c = int(n_ev)  # deterministic: run again with room for every event
@@ -652,6 +757,10 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             info_out[:, rows] = info
         return ev_k[:n_ev], ev_run[:n_ev] + r0, ev_code[:n_ev], ev_data[:n_ev]
 
+    if ENGINE_INFO["first_call_s"] is None:  # compile or load from the disk cache, timed alone (no runs)
+        t0 = time.perf_counter()
+        run_chunk(0, 0)
+        _note_first_call(time.perf_counter() - t0)
     # Runs are independent: split the batch over threads (the kernel releases the GIL).
     n_threads = max(1, min(int(threads or 1), R // _MIN_RUNS_PER_THREAD))
     edges = np.linspace(0, R, n_threads + 1).astype(int)
@@ -686,16 +795,15 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         series["theta_hat"] = th_out
     if wanted("theta_true"):
         series["theta_true"] = np.broadcast_to(theta_true_s, (R, N, p))
-    consts = {"alpha": alpha} if isinstance(controller, WeightedOneStepAhead) else (
-        {} if is_ce else {"alpha": alpha, "lam": lam})
-    order = list(DUAL_INFO) + ["alpha", "lam"] if not is_ce else list(consts)
+    consts = {"alpha": alpha} if isinstance(controller, WeightedOneStepAhead) else {}
+    order = list(DUAL_INFO) if not is_ce else list(consts)
     for name in order:
         if not wanted(name):
             continue
         if name in consts:
-            row = np.full(N, consts[name])
-            row[j_end:] = np.nan
-            series[name] = np.broadcast_to(row, (R, N))
+            rows_ = np.repeat(np.asarray(consts[name], float)[:, None], N, axis=1)
+            rows_[:, j_end:] = np.nan
+            series[name] = rows_
         else:
             arr = info_out[DUAL_INFO.index(name)]
             if j_end < N:
@@ -706,7 +814,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     from dualopt.simulate import result_config
 
     cfg = result_config(config, plant, estimator, controller, N, R, ref_description)
-    return BatchResult(config=cfg, series=series, events=events, stop_index=stop)
+    meta = {"engine": "compiled", "threads": n_threads, "numba_cache": ENGINE_INFO["cache"],
+            "numba_cache_dir": ENGINE_INFO["cache_dir"], "compile_or_load_s": ENGINE_INFO["first_call_s"]}
+    return BatchResult(config=cfg, series=series, events=events, stop_index=stop, meta=meta)
 
 
 def _decision_events(controller, data, codes, ks, runs, rows) -> dict:

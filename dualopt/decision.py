@@ -32,7 +32,8 @@ import numpy as np
 from dualopt import solver as _solver
 from dualopt.elementwise import anyof, clip, land, lnot, lor, where
 from dualopt.result import Event
-from dualopt.solver import CONVERGED, real_roots, global_min_core, solve_core, bracket_ok
+from dualopt.objectives import EXTERNAL, external, law_dV, law_V
+from dualopt.solver import CONVERGED, bracket_ok, global_min_core, real_roots, solve_core
 
 __all__ = ["DecideOptions", "StepDecision", "decide", "decide_core", "decision_of", "b1_guard_core", "box_minimiser",
            "decision_events"]
@@ -45,18 +46,16 @@ ROUNDOFF_TOL = 1e-9
 
 
 # ------------------------------------------------------------------ elementwise rules
-def decide_core(method, cost, dcost, d2cost, pr, coeffs, lo, hi, closed, u_closed, fallback, xtol, rtol,
-                maxiter, has_umax, u_max, policy_global, verify_global, roundoff_tol):
+def decide_core(method, which, pr, coeffs, lo, hi, closed, u_closed, fallback, xtol, rtol, maxiter, has_umax,
+                u_max, policy_global, verify_global, roundoff_tol):
     """The decision rules 1-5 of the module docstring, for one problem or a batch.
 
     Parameters
     ----------
     method : int
         :data:`dualopt.solver.CHANDRUPATLA`, ``BISECT`` or ``NEWTON``.
-    cost, dcost, d2cost : callables ``f(u, pr)``
-        V, dV/du, d2V/du2 of the law (``d2cost`` used by Newton only).
-    pr
-        The law's parameters as ``cost`` takes them.
+    which, pr
+        The law and its parameters (:mod:`dualopt.objectives`: V, dV/du, d2V/du2).
     coeffs
         The stationarity quintic (highest power first).
     lo, hi
@@ -82,11 +81,11 @@ def decide_core(method, cost, dcost, d2cost, pr, coeffs, lo, hi, closed, u_close
         and where rule 5 applied.
     """
     if anyof(lnot(closed)):
-        root, status, iters, valid, _, _ = solve_core(method, dcost, d2cost, cost, pr, coeffs, lo, hi, xtol, rtol,
-                                                      maxiter, has_umax, u_max, True, roundoff_tol)
+        root, status, iters, valid, _, _ = solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter,
+                                                      has_umax, u_max, True, roundoff_tol)
     else:  # every V quadratic: only the bracket is checked (reported)
         root, status, iters = lo * np.nan, CONVERGED, 0
-        valid = bracket_ok(lo, hi, dcost(lo, pr), dcost(hi, pr))
+        valid = bracket_ok(lo, hi, law_dV(which, lo, pr), law_dV(which, hi, pr))
     # rule 2 -- lam = 0: V is the quadratic V_c + alpha u^2, its minimiser the closed form (3.7)
     u = where(closed, where(has_umax, clip(u_closed, -u_max, u_max), u_closed), root)
     status = where(closed, CONVERGED, status)
@@ -97,14 +96,14 @@ def decide_core(method, cost, dcost, d2cost, pr, coeffs, lo, hi, closed, u_close
     degen = land(land(lnot(closed), lo == hi), status == CONVERGED)
     degenerate = land(degen, False)
     if anyof(degen):
-        g, gV, _ = global_min_core(cost, pr, real_roots(coeffs), has_umax, u_max, np.nan, False)
-        degenerate = land(degen, land(np.isfinite(g), gV < cost(u, pr) - DEGENERATE_MARGIN * (1 + np.abs(gV))))
+        g, gV, _ = global_min_core(which, pr, real_roots(coeffs), has_umax, u_max, np.nan, False)
+        degenerate = land(degen, land(np.isfinite(g), gV < law_V(which, u, pr) - DEGENERATE_MARGIN * (1 + np.abs(gV))))
         u = where(degenerate, g, u)
     # rule 4
     not_global = land(degen, False)
     if policy_global or verify_global:
-        g, gV, _ = global_min_core(cost, pr, real_roots(coeffs), has_umax, u_max, np.nan, False)
-        Vu = cost(u, pr)
+        g, gV, _ = global_min_core(which, pr, real_roots(coeffs), has_umax, u_max, np.nan, False)
+        Vu = law_V(which, u, pr)
         not_global = land(land(status == CONVERGED, np.isfinite(gV)),
                           land(Vu > gV + NOT_GLOBAL_COST * (1 + np.abs(gV)),
                                np.abs(u - g) > NOT_GLOBAL_DIST * (1 + np.abs(g))))
@@ -199,17 +198,6 @@ class StepDecision:
         return out
 
 
-def _funs(problem):
-    """V, dV/du, d2V/du2 of the problem as the core calls them (``f(u, pr)``, u (R,) or a scalar)."""
-    R = problem.R
-
-    def wrap(method):
-        return lambda u, pr: method(np.broadcast_to(np.asarray(u, float), (R,)))
-
-    d2 = wrap(problem.d2V) if problem.d2cost_ref is not None else wrap(problem.dV)
-    return wrap(problem.V), wrap(problem.dV), d2
-
-
 def decide(problem, options: DecideOptions, closed=None, u_closed=None, fallback=None) -> StepDecision:
     """Choose u for every run of ``problem`` (rules 1-5, :func:`decide_core`).
 
@@ -231,10 +219,10 @@ def decide(problem, options: DecideOptions, closed=None, u_closed=None, fallback
     method = options.method
     if method == "newton" and problem.d2cost_ref is None:
         method = "chandrupatla"
-    cost, dcost, d2cost = _funs(problem)
+    pr = external(problem.V, problem.dV, problem.d2V if problem.d2cost_ref is not None else None, R)
     u_max = options.u_max
     with np.errstate(all="ignore"):
-        out = decide_core(_solver.METHOD_CODES[method], cost, dcost, d2cost, None, problem.quintic,
+        out = decide_core(_solver.METHOD_CODES[method], EXTERNAL, pr, problem.quintic,
                           problem.bounds[0], problem.bounds[1], closed, u_closed, fallback, options.xtol,
                           options.rtol, options.maxiter, u_max is not None, 0.0 if u_max is None else float(u_max),
                           options.policy == "global", options.verify_global, options.roundoff_tol)

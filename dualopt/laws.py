@@ -18,49 +18,18 @@ from the same sympy expressions. No formula is typed here.
 
 from __future__ import annotations
 
-import importlib
-
 import numpy as np
 
-from dualopt._generated.kernels import KERNELS
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
 from dualopt.elementwise import land, where
+from dualopt.objectives import DUAL_LS, DUAL_PROJECTION, GENERATED, pack7
 
-# Flat names of the generated numpy functions (the compiled engine binds the kernels instead).
-for (_module, _function), _flat in KERNELS.items():
-    globals()[_flat] = getattr(importlib.import_module(f"dualopt._generated.{_module}"), _function)
-del _module, _function, _flat
+globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
 
 
 def as_coeffs(c):
     """The quintic's coefficients as the root finder takes them (``(R, 6)`` here; a 6-array compiled)."""
     return np.asarray(c, dtype=float)
-
-
-# ------------------------------------------------------------------ packed costs f(u, pr)
-# V, dV/du, d2V/du2 of each law with its parameters packed in ``pr`` (the law's argument order).
-def dual_projection_V(u, pr):
-    return dual_projection_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (3.14)
-
-
-def dual_projection_dV(u, pr):
-    return dual_projection_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (4.8)
-
-
-def dual_projection_d2V(u, pr):
-    return dual_projection_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
-
-
-def dual_ls_V(u, pr):
-    return dual_ls_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.11)
-
-
-def dual_ls_dV(u, pr):
-    return dual_ls_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.12)
-
-
-def dual_ls_d2V(u, pr):
-    return dual_ls_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
 
 
 # ------------------------------------------------------------------ certainty equivalence
@@ -96,12 +65,12 @@ def dual_projection_law(b1, free_err, alpha, lam, M, method, xtol, rtol, maxiter
     ``b1`` is already guarded (A3). ``lam = 0``: (3.7). Returns
     the eight outputs of :func:`~dualopt.decision.decide_core`, then ``(u_c, u_l, coeffs)``.
     """
-    pr = (b1, free_err, alpha, lam, M)
+    pr = pack7(b1, free_err, alpha, lam, M, 0.0, 0.0)
     coeffs = as_coeffs(dual_projection_quintic(b1, free_err, alpha, lam, M))  # noqa: F821  (3.22)
     u_c, u_l = dual_projection_bounds(b1, free_err, alpha, lam, M)  # noqa: F821  (4.10), (4.11)
     u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
     u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = decide_core(
-        method, dual_projection_V, dual_projection_dV, dual_projection_d2V, pr, coeffs, u_c, u_l, lam == 0,
+        method, DUAL_PROJECTION, pr, coeffs, u_c, u_l, lam == 0,
         u_w, u_w, xtol, rtol, maxiter, has_umax, u_max, policy_global, verify_global, roundoff_tol)
     return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_c, u_l, coeffs
 
@@ -112,16 +81,15 @@ def dual_ls_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, rtol
 
     ``b1`` is already guarded (A3). ``lam = 0``: (3.7). Returns as :func:`dual_projection_law`.
     """
-    pr = (b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
+    pr = pack7(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
     coeffs = as_coeffs(dual_ls_quintic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz))  # noqa: F821  (5.13)
     u_pol, u_zero = dual_ls_bounds(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)  # noqa: F821  (5.15), (5.18)
     u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
     u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = decide_core(
-        method, dual_ls_V, dual_ls_dV, dual_ls_d2V, pr, coeffs, u_pol, u_zero, lam == 0, u_w, u_w, xtol, rtol,
+        method, DUAL_LS, pr, coeffs, u_pol, u_zero, lam == 0, u_w, u_w, xtol, rtol,
         maxiter, has_umax, u_max, policy_global, verify_global, roundoff_tol)
     return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_pol, u_zero, coeffs
 
 
 #: the elementwise functions of this module the compiled engine compiles, by name
-ELEMENTWISE = ("as_coeffs", "dual_projection_V", "dual_projection_dV", "dual_projection_d2V", "dual_ls_V",
-               "dual_ls_dV", "dual_ls_d2V", "str_law", "one_step_ahead_law", "dual_projection_law", "dual_ls_law")
+ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "dual_projection_law", "dual_ls_law")

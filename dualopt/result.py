@@ -284,6 +284,9 @@ class BatchResult:
     series: dict[str, np.ndarray]
     events: list[Event]
     stop_index: np.ndarray
+    #: how it was computed (engine, threads, numba cache, compile time); not part of the
+    #: result's JSON, so results stay byte-identical from run to run
+    meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         _integer_k(self.series)

@@ -430,7 +430,7 @@ def simulate(
         series["theta_true"] = np.broadcast_to(theta_true_s, (R, steps, p))
     series.update({name: buf.T for name, buf in info_s.items()})
     cfg = result_config(config, plant, estimator, controller, steps, R, getattr(ref, "description", "custom"))
-    return BatchResult(config=cfg, series=series, events=events, stop_index=stop_index)
+    return BatchResult(config=cfg, series=series, events=events, stop_index=stop_index, meta={"engine": "numpy"})
 
 
 def result_config(config: dict | None, plant, estimator, controller, steps: int, R: int,
@@ -598,7 +598,7 @@ class RunConfig:
         y_init = self.y_init if self.y_init is not None else defaults.get("y_init")
         kwargs = dict(reference=self.reference, steps=self.steps, theta0=theta0, runs=self.runs,
                       y_init=y_init, u_init=self.u_init, seed=self.seed, diverge_limit=self.diverge_limit,
-                      u_first=self.u_first)
+                      u_first=self.u_first, engine=self.engine)
         return plant, estimator, controller, kwargs
 
 
@@ -618,4 +618,4 @@ def run_config(cfg: dict | RunConfig, engine: str | None = None) -> BatchResult:
     config = rc.to_dict()
     config["resolved"] = {"plant": plant.config(), "estimator": estimator.config(),
                           "controller": controller.config(), "theta0": np.asarray(kwargs["theta0"]).tolist()}
-    return simulate(plant, estimator, controller, config=config, engine=rc.engine, **kwargs)
+    return simulate(plant, estimator, controller, config=config, **kwargs)

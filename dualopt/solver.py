@@ -39,6 +39,7 @@ from typing import Callable
 import numpy as np
 
 from dualopt.elementwise import anyof, clip, column, finite_or_zero, land, lnot, lor, where
+from dualopt.objectives import EXTERNAL, external, law_d2V, law_dV, law_V
 
 Array = np.ndarray
 Fun = Callable[[Array], Array]
@@ -146,7 +147,7 @@ def _start(lo, hi, f_lo, f_hi):
     return valid, root, status, land(valid, status != CONVERGED)
 
 
-def bisect_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
+def bisect_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     """Interval halving (Fig. 3.6): ``(root, status, iterations, bracket_valid)``.
 
     Each iteration evaluates F(Mid) and moves the end whose F has the sign of
@@ -160,7 +161,7 @@ def bisect_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
         if not anyof(active):
             break
         mid = 0.5 * (a + b)
-        fm = fun(mid, pr)
+        fm = law_dV(which, mid, pr)
         iters = iters + where(active, 1, 0)
         bad = land(active, lnot(np.isfinite(fm)))
         status = where(bad, NON_FINITE, status)
@@ -180,7 +181,7 @@ def bisect_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     return root, status, iters, valid
 
 
-def chandrupatla_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
+def chandrupatla_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     """Chandrupatla's method (1997): ``(root, status, iterations, bracket_valid)``.
 
     Inverse quadratic interpolation safeguarded by bisection; each iterate
@@ -201,7 +202,7 @@ def chandrupatla_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
         if not anyof(active):
             break
         xt = a + t * (b - a)
-        ft = fun(xt, pr)
+        ft = law_dV(which, xt, pr)
         iters = iters + where(active, 1, 0)
         bad = land(active, lnot(np.isfinite(ft)))
         status = where(bad, NON_FINITE, status)
@@ -234,7 +235,7 @@ def chandrupatla_core(fun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     return root, status, iters, valid
 
 
-def newton_core(fun, dfun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
+def newton_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     """Newton on V' safeguarded by bisection: ``(root, status, iterations, bracket_valid)``.
 
     Starts at the bracket midpoint; a step :math:`u - V'/V''` is taken when it
@@ -251,8 +252,8 @@ def newton_core(fun, dfun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     for _ in range(maxiter):
         if not anyof(active):
             break
-        fx = fun(x, pr)
-        dfx = dfun(x, pr)
+        fx = law_dV(which, x, pr)
+        dfx = law_d2V(which, x, pr)
         iters = iters + where(active, 1, 0)
         bad = land(active, lnot(np.isfinite(fx)))
         status = where(bad, NON_FINITE, status)
@@ -281,15 +282,15 @@ def newton_core(fun, dfun, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     return root, status, iters, valid
 
 
-def _cheaper(cost, pr, x, u, best):
+def _cheaper(which, pr, x, u, best):
     """Keep candidate ``x`` where its finite cost is lower than ``best`` (first wins ties)."""
-    V = cost(finite_or_zero(x), pr)
+    V = law_V(which, finite_or_zero(x), pr)
     V = where(land(np.isfinite(x), np.isfinite(V)), V, np.inf)
     better = V < best
     return where(better, x, u), where(better, V, best)
 
 
-def global_min_core(cost, pr, roots, has_umax, u_max, extra, has_extra):
+def global_min_core(which, pr, roots, has_umax, u_max, extra, has_extra):
     """The candidate of least cost: ``(u, V, at_bound)``.
 
     .. math:: u^\\star = \\arg\\min \\{ V(r) : p(r) = 0,\\ |r| \\le u_{max} \\}
@@ -304,12 +305,12 @@ def global_min_core(cost, pr, roots, has_umax, u_max, extra, has_extra):
     best = np.inf
     for j in range(roots.shape[-1]):
         r = column(roots, j)
-        u, best = _cheaper(cost, pr, where(land(has_umax, lnot(np.abs(r) <= u_max)), np.nan, r), u, best)
+        u, best = _cheaper(which, pr, where(land(has_umax, lnot(np.abs(r) <= u_max)), np.nan, r), u, best)
     if has_umax:
-        u, best = _cheaper(cost, pr, -u_max, u, best)
-        u, best = _cheaper(cost, pr, u_max, u, best)
+        u, best = _cheaper(which, pr, -u_max, u, best)
+        u, best = _cheaper(which, pr, u_max, u, best)
     if has_extra:
-        u, best = _cheaper(cost, pr, where(has_umax, clip(extra, -u_max, u_max), extra), u, best)
+        u, best = _cheaper(which, pr, where(has_umax, clip(extra, -u_max, u_max), extra), u, best)
     u = where(np.isfinite(best), u, np.nan)
     return u, best, land(has_umax, np.abs(u) == u_max)
 
@@ -328,28 +329,29 @@ def roundoff_status(status, root, lo, hi, at_bound, roundoff_tol):
     return where(land(land(status == BRACKET_INVALID, inside), lnot(at_bound)), BRACKET_ROUNDOFF, status)
 
 
-def solve_core(method, dcost, d2cost, cost, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax, u_max,
-               have_global, roundoff_tol):
+def solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax, u_max, have_global,
+               roundoff_tol):
     """:func:`solve_bracketed` for one problem (scalars) or a batch (arrays).
 
     Returns ``(root, status, iterations, bracket_valid, fallback, at_bound)``.
     ``method`` is :data:`CHANDRUPATLA`, :data:`BISECT` or :data:`NEWTON`;
-    ``have_global`` whether ``cost`` and the quintic ``coeffs`` may be used.
+    ``which`` and ``pr`` name the law (:mod:`dualopt.objectives`); ``have_global`` whether V
+    and the quintic ``coeffs`` may be used for the global minimiser.
     """
-    f_lo = dcost(lo, pr)
-    f_hi = dcost(hi, pr)
+    f_lo = law_dV(which, lo, pr)
+    f_hi = law_dV(which, hi, pr)
     if method == BISECT:
-        root, status, iters, valid = bisect_core(dcost, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+        root, status, iters, valid = bisect_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
     elif method == NEWTON:
-        root, status, iters, valid = newton_core(dcost, d2cost, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+        root, status, iters, valid = newton_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
     else:
-        root, status, iters, valid = chandrupatla_core(dcost, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+        root, status, iters, valid = chandrupatla_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
     need = lor(lnot(valid), status == NON_FINITE)
     at_bound = land(need, False)
     if have_global and (has_umax or anyof(need)):
         # step 3: never a midpoint -- the global minimiser; step 4: the constrained minimiser
         extra = where(lor(need, np.abs(root) > u_max), np.nan, root)
-        g, _, g_at = global_min_core(cost, pr, real_roots(coeffs), has_umax, u_max, extra, has_umax)
+        g, _, g_at = global_min_core(which, pr, real_roots(coeffs), has_umax, u_max, extra, has_umax)
         take = lor(need, has_umax)
         root = where(take, g, root)
         at_bound = where(take, g_at, at_bound)
@@ -372,9 +374,12 @@ def check_bracket(f_lo: Array, f_hi: Array) -> Array:
         return bracket_ok(0.0, 0.0, f_lo, np.asarray(f_hi, dtype=float))
 
 
-def _batch(fun: Fun):
-    """``fun(u)`` on (R,) arrays as the cores call it: ``fun(u, pr)``, float, no warnings."""
-    def f(u, pr):
+def _batch(fun: Fun | None):
+    """``fun(u)`` on (R,) arrays as float values, or None."""
+    if fun is None:
+        return None
+
+    def f(u):
         return np.asarray(fun(u), dtype=float)
     return f
 
@@ -384,12 +389,13 @@ def _bounds(lo, hi):
     return lo.copy(), hi.copy()
 
 
-def _run(core, funs, method: str, lo, hi, xtol, rtol, maxiter, f_lo, f_hi, calls_per_iter: int) -> SolveResult:
+def _run(core, dV, d2V, method: str, lo, hi, xtol, rtol, maxiter, f_lo, f_hi, calls_per_iter: int) -> SolveResult:
     lo, hi = _bounds(lo, hi)
+    pr = external(None, _batch(dV), _batch(d2V), lo.shape[0])
     with np.errstate(all="ignore"):
-        f_lo = np.asarray(funs[0](lo, None) if f_lo is None else f_lo, dtype=float)
-        f_hi = np.asarray(funs[0](hi, None) if f_hi is None else f_hi, dtype=float)
-        root, status, iters, valid = core(*funs, None, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
+        f_lo = np.asarray(law_dV(EXTERNAL, lo, pr) if f_lo is None else f_lo, dtype=float)
+        f_hi = np.asarray(law_dV(EXTERNAL, hi, pr) if f_hi is None else f_hi, dtype=float)
+        root, status, iters, valid = core(EXTERNAL, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter)
     return _result(root, status, iters, valid, method, calls_per_iter)
 
 
@@ -416,13 +422,13 @@ def bisect(fun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, max
     f_lo, f_hi : optional (R,) arrays
         ``fun(lo)``, ``fun(hi)`` if already known.
     """
-    return _run(bisect_core, (_batch(fun),), "bisect", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 1)
+    return _run(bisect_core, fun, None, "bisect", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 1)
 
 
 def chandrupatla(fun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, maxiter: int = 100,
                  f_lo=None, f_hi=None) -> SolveResult:
     """Chandrupatla's method, vectorised over the batch (:func:`chandrupatla_core`); parameters as :func:`bisect`."""
-    return _run(chandrupatla_core, (_batch(fun),), "chandrupatla", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 1)
+    return _run(chandrupatla_core, fun, None, "chandrupatla", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 1)
 
 
 def newton(fun: Fun, dfun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 * _EPS, maxiter: int = 100,
@@ -431,7 +437,7 @@ def newton(fun: Fun, dfun: Fun, lo, hi, *, xtol: float = 1e-12, rtol: float = 4 
 
     ``function_calls`` counts evaluations of V' and V'' separately.
     """
-    return _run(newton_core, (_batch(fun), _batch(dfun)), "newton", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 2)
+    return _run(newton_core, fun, dfun, "newton", lo, hi, xtol, rtol, maxiter, f_lo, f_hi, 2)
 
 
 METHODS = ("chandrupatla", "bisect", "newton")
@@ -525,9 +531,12 @@ class GlobalMin:
     at_bound: Array
 
 
-def _cost_columns(cost: Callable[[Array], Array], R: int):
-    """A ``cost(U (R, K))`` as the cores call it: ``cost(u (R,) or scalar, pr)``."""
-    def f(u, pr):
+def _cost_columns(cost: Callable[[Array], Array] | None, R: int):
+    """A ``cost(U (R, K))`` as a callable on ``(R,)`` arrays (one candidate per run)."""
+    if cost is None:
+        return None
+
+    def f(u):
         return np.asarray(cost(np.broadcast_to(np.asarray(u, float), (R,))[:, None]), dtype=float)[:, 0]
     return f
 
@@ -561,8 +570,8 @@ def global_minimise(cost: Fun, coeffs: Array, u_max: float | None = None, extra:
     umax = float(u_max) if has_umax else 0.0
     ex = np.full(R, np.nan) if extra is None else np.asarray(extra, dtype=float).reshape(R)
     with np.errstate(all="ignore"):
-        u, V, at_bound = global_min_core(_cost_columns(cost, R), None, roots, has_umax, umax, ex,
-                                         extra is not None)
+        u, V, at_bound = global_min_core(EXTERNAL, external(_cost_columns(cost, R), None, None, R), roots,
+                                         has_umax, umax, ex, extra is not None)
     cands = [np.where(np.abs(roots) <= umax, roots, np.nan) if has_umax else roots]
     if has_umax:
         cands.append(np.tile([-umax, umax], (R, 1)))
@@ -614,13 +623,12 @@ def solve_bracketed(dcost: Fun, lo, hi, *, method: str = "chandrupatla", d2cost:
     lo, hi = _bounds(lo, hi)
     R = lo.shape[0]
     have_global = cost is not None and coeffs is not None
-    cost_f = _cost_columns(cost, R) if cost is not None else None
     coeffs = np.zeros((R, 6)) if coeffs is None else np.asarray(coeffs, dtype=float)
-    d2 = _batch(d2cost) if d2cost is not None else None
+    pr = external(_cost_columns(cost, R), _batch(dcost), _batch(d2cost), R)
     with np.errstate(all="ignore"):
         root, status, iters, valid, need, at_bound = solve_core(
-            METHOD_CODES[method], _batch(dcost), d2, cost_f, None, coeffs, lo, hi, xtol, rtol, maxiter,
-            u_max is not None, 0.0 if u_max is None else float(u_max), have_global, roundoff_tol)
+            METHOD_CODES[method], EXTERNAL, pr, coeffs, lo, hi, xtol, rtol, maxiter, u_max is not None,
+            0.0 if u_max is None else float(u_max), have_global, roundoff_tol)
     res = _result(root, status, iters, valid, method, 2 if method == "newton" else 1)
     res.extra["fallback"] = np.broadcast_to(need, (R,)).copy()
     res.extra["at_bound"] = np.broadcast_to(at_bound, (R,)).astype(bool)

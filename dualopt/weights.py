@@ -29,14 +29,79 @@ that are negative or non-finite are replaced by 0 and reported as a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from dualopt.controllers.base import StepContext, check_weight, weight_value
+from dualopt.elementwise import where
 from dualopt.errors import ConfigError
 from dualopt.result import Event
 
+if TYPE_CHECKING:  # the controllers import this module (no import circle at run time)
+    from dualopt.controllers.base import StepContext
+
 SCHEDULES = ("constant", "4.6", "4.28", "6.21", "6.37")
+#: schedule -> code of :func:`schedule_core`
+SCHEDULE_CODES = {"constant": 0, "4.6": 1, "4.28": 1, "6.21": 2, "6.37": 3}
+
+
+def schedule_core(code, alpha_gain, lam_gain, abs_e, zz, u_c):
+    """``(alpha, lam)`` of a named schedule, elementwise (both engines, see :mod:`dualopt.elementwise`).
+
+    ``abs_e`` is |e(k-1)|, ``zz`` is z'z, ``u_c`` the certainty-equivalence input
+    (schedule 6.21 only). Non-finite values (only once the loop has diverged) give 0,
+    which keeps the law well-posed.
+    """
+    if code == 0:
+        alpha, lam = alpha_gain + 0.0 * abs_e, lam_gain + 0.0 * abs_e  # constant
+    else:
+        lam = lam_gain * abs_e  # (4.6), (6.21), (6.37): lam = gain |e(k-1)|
+        if code == 1:
+            alpha = alpha_gain * abs_e  # (4.6)/(4.28)
+        elif code == 2:
+            uc2 = where(np.isfinite(u_c), u_c * u_c, 0.0)
+            alpha = alpha_gain * abs_e / ((uc2 + zz + 1.0) * (uc2 + zz + 1.0))  # (6.21)
+        else:
+            alpha = alpha_gain * abs_e / ((1.0 + zz) * (1.0 + zz))  # (6.37) read with (6.21)
+    return where(np.isfinite(alpha), alpha, 0.0), where(np.isfinite(lam), lam, 0.0)
+
+
+#: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
+ELEMENTWISE = ("schedule_core",)
+
+
+def check_weight(value, field_name: str):
+    """Validate a constant weight (finite, >= 0) or accept a callable schedule."""
+    if callable(value):
+        return value
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(field_name, f"must be a number or a callable, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ConfigError(field_name, f"must be finite, got {v}")
+    if v < 0:
+        raise ConfigError(field_name, f"must be >= 0, got {v}")
+    return v
+
+
+def weight_value(w, ctx: StepContext, which: str = "alpha", law: str = "") -> tuple[np.ndarray, list[Event]]:
+    """Evaluate a weight (constant or user schedule) as ``((R,) array, events)``.
+
+    Values a callable returns that are negative or non-finite are replaced by 0
+    (the law stays well-posed) and reported as ``weight-invalid`` events.
+    """
+    if callable(w):
+        with np.errstate(all="ignore"):
+            v = np.broadcast_to(np.asarray(w(ctx), dtype=float), (ctx.R,)).copy()
+        bad = ~np.isfinite(v) | (v < 0)
+        events = [Event(ctx.k, int(r), "weight-invalid", f"{law}: user schedule for {which} returned {v[r]!r}; used 0",
+                        {"weight": which, "value": float(v[r]) if np.isfinite(v[r]) else str(v[r])})
+                  for r in np.flatnonzero(bad & ctx.active)]
+        v[bad] = 0.0
+        return v, events
+    return np.full(ctx.R, float(w)), []
+
 
 
 @dataclass
@@ -73,29 +138,22 @@ class Weights:
         zz = np.einsum("rp,rp->r", ctx.z, ctx.z)
         events: list[Event] = []
 
+        code = SCHEDULE_CODES[self.schedule]
+        if code == 2 and u_c is None:
+            raise ValueError("schedule 6.21 needs u_c")
+        uc = np.zeros(R) if u_c is None else np.asarray(u_c, float)
+
         def named(gain, which):
-            if self.schedule == "constant":
-                return np.full(R, float(gain))
-            if which == "lam":  # (4.6), (6.21), (6.37): lam = gain * |e(k-1)|
-                return float(gain) * abs_e
-            if self.schedule in ("4.6", "4.28"):
-                return float(gain) * abs_e  # (4.6)/(4.28)
-            if self.schedule == "6.21":
-                if u_c is None:
-                    raise ValueError("schedule 6.21 needs u_c")
-                with np.errstate(all="ignore"):
-                    uc2 = np.where(np.isfinite(u_c), np.asarray(u_c, float) ** 2, 0.0)
-                return float(gain) * abs_e * (uc2 + zz + 1.0) ** -2  # (6.21)
-            return float(gain) * abs_e * (1.0 + zz) ** -2  # (6.37) read with (6.21)
+            g_a, g_l = (float(gain), 0.0) if which == "alpha" else (0.0, float(gain))
+            with np.errstate(all="ignore"):
+                a, lam = schedule_core(code, g_a, g_l, abs_e, zz, uc)
+            return np.broadcast_to(a if which == "alpha" else lam, (R,)).copy()
 
         def value(w, which):
             if callable(w):
                 v, bad_events = weight_value(w, ctx, which, law)
                 events.extend(bad_events)
                 return v
-            v = named(w, which)
-            # |e(k-1)| may be inf/nan only if the loop already diverged; keep the law well-posed.
-            v = np.where(np.isfinite(v), v, 0.0)
-            return v
+            return named(w, which)
 
         return value(self.alpha, "alpha"), value(self.lam, "lam"), events

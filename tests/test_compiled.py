@@ -47,6 +47,11 @@ CONFIGS = {
                                  noise_std=0.05, seed=[1, 2], steps=60),
     "degenerate-zero-reference": dict(BASE, reference="zero", steps=30),
     "b1-guard-sign": dict(BASE, controller_options={"b1_sign": -1.0, "b1_min": 0.5}, steps=50),
+    "schedule-4.6": dict(BASE, controller_options={"schedule": "4.6"}, alpha=0.5, lam=2.0, runs=2,
+                         noise_std=0.05, seed=[1, 2]),
+    "schedule-6.37-dual-ls": dict(BASE, controller="dual-ls", estimator="rls", alpha=1.0, lam=0.5,
+                                  controller_options={"schedule": "6.37"}, runs=2, noise_std=0.05, seed=[1, 2]),
+    "schedule-6.21": dict(BASE, controller_options={"schedule": "6.21"}, alpha=1.0, lam=0.5, steps=100),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }
@@ -95,6 +100,21 @@ def test_compiled_equals_numpy(name):
         assert any(e.kind == "b1-near-zero" for e in a.events)
 
 
+def test_per_run_weights_run_compiled():
+    """Per-run constant weights (how sweeps batch an alpha/lam grid) on both engines, and equal to single runs."""
+    from dualopt.sweep import PerRunWeight
+
+    cfg = dict(BASE, runs=3, noise_std=0.05, seed=[1, 2, 3], steps=100)
+    alphas, lams = [0.05, 0.1, 0.2], [0.5, 1.0, 2.0]
+    a, b = _both(dict(cfg, alpha=PerRunWeight(alphas), lam=PerRunWeight(lams)))
+    assert b.meta["engine"] == "compiled"
+    _assert_same(a, b)
+    for r in range(3):
+        one = run_config(dict(cfg, runs=1, seed=cfg["seed"][r], alpha=alphas[r], lam=lams[r]), engine="compiled")
+        np.testing.assert_allclose(b.run(r)["u"], one.run(0)["u"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(b.run(r)["alpha"], alphas[r])
+
+
 def test_event_data_rebuilds_the_problem():
     from dualopt.problem import StepProblem
 
@@ -119,7 +139,8 @@ def test_record_subset_and_auto():
     cfg = dict(CONFIGS["noise-per-run-seeds"])
     rc = RunConfig.from_dict(cfg)
     plant, est, ctrl, kw = rc.build()
-    a = simulate(plant, est, ctrl, **kw, record=("y", "u"), engine="auto")
+    kw["engine"] = "auto"
+    a = simulate(plant, est, ctrl, **kw, record=("y", "u"))
     b = run_config(cfg, engine="numpy")
     assert set(a.series) == {"y", "u"}
     np.testing.assert_allclose(a.series["y"], b.series["y"], rtol=1e-12, atol=1e-12)
@@ -131,8 +152,8 @@ def test_unsupported_is_a_config_error_and_auto_falls_back():
         run_config(cfg, engine="compiled")
     assert ei.value.field == "engine" and "dual-gain" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
-        run_config(dict(BASE, steps=20, controller_options={"schedule": "4.6"}), engine="compiled")
-    assert "schedule" in str(ei.value)
+        run_config(dict(BASE, steps=20, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref), engine="compiled")
+    assert "alpha as a callable" in str(ei.value)
     auto = run_config(cfg, engine="auto")
     ref = run_config(cfg)
     np.testing.assert_array_equal(auto.series["y"], ref.series["y"])

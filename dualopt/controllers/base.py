@@ -13,6 +13,7 @@ import numpy as np
 
 from dualopt.errors import ConfigError
 from dualopt.result import Event
+from dualopt.weights import check_weight, weight_value  # noqa: F401  (re-exported: the controllers use them)
 
 
 @dataclass
@@ -135,39 +136,6 @@ class Controller:
 
 # ---------------------------------------------------------------- weights
 Schedule = Callable[[StepContext], np.ndarray]
-
-
-def check_weight(value, field_name: str):
-    """Validate a constant weight (finite, >= 0) or accept a callable schedule."""
-    if callable(value):
-        return value
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(field_name, f"must be a number or a callable, got {value!r}") from None
-    if not np.isfinite(v):
-        raise ConfigError(field_name, f"must be finite, got {v}")
-    if v < 0:
-        raise ConfigError(field_name, f"must be >= 0, got {v}")
-    return v
-
-
-def weight_value(w, ctx: StepContext, which: str = "alpha", law: str = "") -> tuple[np.ndarray, list[Event]]:
-    """Evaluate a weight (constant or user schedule) as ``((R,) array, events)``.
-
-    Values a callable returns that are negative or non-finite are replaced by 0
-    (the law stays well-posed) and reported as ``weight-invalid`` events.
-    """
-    if callable(w):
-        with np.errstate(all="ignore"):
-            v = np.broadcast_to(np.asarray(w(ctx), dtype=float), (ctx.R,)).copy()
-        bad = ~np.isfinite(v) | (v < 0)
-        events = [Event(ctx.k, int(r), "weight-invalid", f"{law}: user schedule for {which} returned {v[r]!r}; used 0",
-                        {"weight": which, "value": float(v[r]) if np.isfinite(v[r]) else str(v[r])})
-                  for r in np.flatnonzero(bad & ctx.active)]
-        v[bad] = 0.0
-        return v, events
-    return np.full(ctx.R, float(w)), []
 
 
 def b1_guard(b1: np.ndarray, b1_sign: float | None, b1_min: float) -> tuple[np.ndarray, np.ndarray]:
