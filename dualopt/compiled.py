@@ -1,21 +1,26 @@
-"""The compiled closed-loop engine: numba over the generated scalar kernels.
+"""The compiled closed-loop engine: numba over the numpy engine's own definitions.
 
 ``simulate(..., engine="compiled")`` (or ``"auto"``) runs the loop of
 :func:`dualopt.simulate.simulate` as one ``numba.njit`` function for a
-supported subset of configurations. Every control-law formula it evaluates
--- the dual costs V(u), dV/du (4.8)/(5.12), the quintics (3.22)/(5.13), the
-Lemma-1 bounds (4.10)-(4.11)/(5.15)-(5.18) and the closed forms (3.7), (3.12)
--- is a function of ``dualopt/_generated/kernels.py``, emitted by ``derive``
-from the same sympy expressions as the numpy modules (no formula is typed
-twice). What is written here is the loop itself: the solver of
-:func:`dualopt.solver.solve_bracketed` (Chandrupatla, the bracket check, the
-global minimiser over the quintic's real roots, the round-off rule), the
-estimators (2.5)/(3.13) and (2.6'), the plant (3.2) and the stop rules, each
-a scalar transcription of the numpy code, which stays the reference
-(``tests/test_compiled.py`` checks the two engines against each other).
+supported subset of configurations. It holds no decision logic of its own:
+the laws' steps (:mod:`dualopt.laws`), the decision rules
+(:mod:`dualopt.decision`: bracketed solve, lambda = 0 closed form, degenerate
+bracket, global policy, fallback, u_max, the A3 guard, the box rule of the
+quadratic laws), the solvers (:mod:`dualopt.solver`: Chandrupatla, bisection,
+Newton, the bracket check, the global minimiser's candidate rule, the
+round-off rule), the weight schedules (:func:`dualopt.weights.schedule_core`)
+and the costs (:mod:`dualopt.objectives`) are the elementwise functions the
+numpy engine runs on ``(R,)`` arrays, compiled here for scalars
+(:func:`dualopt.elementwise.compile_scalar`) over the generated scalar
+kernels of ``dualopt/_generated/kernels.py`` (emitted by ``derive`` from the
+same sympy expressions as the numpy modules). What is written here is the
+loop's plumbing: the plant (3.2), the regressor, the estimator updates
+(2.5)/(3.13) and (2.6'), the stop rules and the event rows.
 
 numba is an optional dependency (``pip install dualopt[fast]``); it is
-imported on first use and the dispatcher is compiled once per process.
+imported on first use. The compiled loop is kept on disk in a per-user cache
+folder (:func:`cache_dir`), so a fresh process loads it instead of compiling;
+:attr:`dualopt.result.BatchResult.meta` says which happened and how long it took.
 
 Supported
 ---------
@@ -28,14 +33,14 @@ Supported
 * references: any (precomputed for k = 1..N).
 * estimators: ``projection``, ``modified-projection``, ``general-projection``
   (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting.
-* controllers: ``str`` (3.41) and ``one-step-ahead`` (3.12) with constant
-  alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``dual-projection``
-  (3.14)-(3.22) and ``dual-ls`` (5.11)-(5.18) with schedule ``"constant"``,
-  method ``"chandrupatla"``, policy ``"bracket"``, ``verify_global=False``
-  and any ``xtol``, ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``.
+* controllers: ``str`` (3.41) and ``one-step-ahead`` (3.12) with constant or
+  per-run alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``dual-projection``
+  (3.14)-(3.22) and ``dual-ls`` (5.11)-(5.18) with every schedule, constant or
+  per-run weights, every method and policy, ``verify_global``, ``xtol``,
+  ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``.
 
-Anything else (weight schedules or callables, other laws or methods, the
-error-free estimator of ch. 7, ...) is reported by :func:`unsupported`;
+Anything else (user callables as weights, the other laws, the error-free
+estimator of ch. 7, ...) is reported by :func:`unsupported`;
 ``engine="auto"`` then uses the numpy engine.
 
 Differences from the numpy engine (by design, documented)
@@ -46,14 +51,12 @@ Differences from the numpy engine (by design, documented)
   call (numba's ``eigvals`` on the companion matrix) instead of a real one;
   after the three Newton polishing steps the roots agree to round-off.
 * Controller info series (``u_c``, ``u_l``, ``solver_status``,
-  ``iterations``, ``bracket_valid``) are NaN after a run's stop index (the
-  numpy engine evaluates the law on the frozen state there); ``y_ref``,
-  ``alpha`` and ``lam`` are read-only broadcast arrays.
-* Event ``data`` is lighter: solver events carry the step's parameters, the
-  printed bounds, the quintic, u and status (the keys of
-  :meth:`dualopt.problem.StepProblem.to_dict`, enough to rebuild the problem
-  with :meth:`~dualopt.problem.StepProblem.from_dict`), built from the values
-  recorded in the kernel; the other kinds carry what the numpy engine's do.
+  ``iterations``, ``bracket_valid``, ``alpha``, ``lam``) are NaN after a run's
+  stop index (the numpy engine evaluates the law on the frozen state there);
+  ``y_ref`` is a read-only broadcast array.
+* The decision events are made by the numpy engine's own
+  :func:`dualopt.decision.decision_events` from the problem rebuilt with the
+  parameters recorded in the kernel (same kinds, texts and ``data`` keys).
 * A user-supplied Generator is advanced by N R draws (all steps), the numpy
   engine's by R per step until every run has stopped.
 """
