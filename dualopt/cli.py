@@ -141,6 +141,16 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    help="controller option, typed as the controller declares it (repeatable; "
                         "`dualopt list options CONTROLLER`)")
     p.add_argument("--est-opt", action="append", metavar="KEY=VALUE", help="estimator option (repeatable)")
+    add_engine_option(p)
+
+
+def add_engine_option(p: argparse.ArgumentParser) -> None:
+    """``--engine``: which closed-loop engine runs (simulate, crosscheck, reproduce, sweep)."""
+    from dualopt.simulate import ENGINES
+
+    p.add_argument("--engine", choices=ENGINES, default="auto",
+                   help="closed loop: numpy (the reference), compiled (numba; an error where unsupported) or "
+                        "auto (compiled where supported)")
 
 
 def plant_from_args(args):
@@ -175,7 +185,7 @@ def run_config_from_args(args):
         alpha=alpha, lam=lam, controller_options=copts,
         estimator_options=_key_values(args.est_opt, "--est-opt", lookup(ESTIMATORS, args.estimator, "--estimator")),
         theta0=_number_list(args.theta0, "--theta0"), P0=args.P0, reference=args.reference,
-        noise_std=args.noise_std, seed=args.seed,
+        noise_std=args.noise_std, seed=args.seed, engine=args.engine,
     )
 
 
@@ -309,8 +319,10 @@ def main(argv=None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         from dualopt.resources import max_memory
+        from dualopt.simulate import engine_default
 
-        with max_memory(args.max_memory):
+        # reproduce and sweep workers inherit the engine (environment); memory bounds as --max-memory says
+        with max_memory(args.max_memory), engine_default(getattr(args, "engine", None)):
             return int(args.func(args) or 0)
     except (UsageError, ConfigError, MissingDependency) as exc:  # MissingDependency names the pip install
         print(f"dualopt: error: {exc}", file=sys.stderr)

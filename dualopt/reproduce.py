@@ -221,4 +221,7 @@ def register_cli(subparsers) -> None:
     p.add_argument("--format", default="png", choices=["png", "svg", "pdf"], help="figure format (default png)")
     p.add_argument("--dpi", type=int, default=100, help="figure resolution in dots per inch (default 100)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from dualopt.cli import add_engine_option
+
+    add_engine_option(p)
     p.set_defaults(func=cmd_reproduce)

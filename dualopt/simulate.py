@@ -17,7 +17,9 @@ format of ``dualopt simulate``, experiments and sweeps).
 
 from __future__ import annotations
 
+import contextlib
 import inspect
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -145,6 +147,36 @@ def make_rng(rng=None, seed=None, runs: int = 1, block: int = 1024):
 
 
 ENGINES = ("numpy", "compiled", "auto")
+#: environment variable naming the engine used when none is given (set by the CLI's ``--engine``,
+#: inherited by worker processes of reproduce and sweep)
+ENGINE_ENV = "DUALOPT_ENGINE"
+
+
+def default_engine() -> str:
+    """The engine used when a call names none: ``$DUALOPT_ENGINE``, else ``"numpy"`` (the reference)."""
+    name = os.environ.get(ENGINE_ENV) or "numpy"
+    if name not in ENGINES:
+        raise ConfigError("engine", f"{ENGINE_ENV}={name!r} is not an engine; known: {', '.join(ENGINES)}")
+    return name
+
+
+@contextlib.contextmanager
+def engine_default(name: str | None):
+    """Within the block, runs that name no engine use ``name`` (also in worker processes started inside)."""
+    if name is None:
+        yield
+        return
+    if name not in ENGINES:
+        raise ConfigError("engine", f"unknown engine {name!r}; known: {', '.join(ENGINES)}")
+    old = os.environ.get(ENGINE_ENV)
+    os.environ[ENGINE_ENV] = name
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(ENGINE_ENV, None)
+        else:
+            os.environ[ENGINE_ENV] = old
 
 
 def choose_engine(engine: str, plant, estimator, controller, rng=None) -> str:
@@ -191,7 +223,7 @@ def simulate(
     diverge_limit: float = 1e8,
     config: dict | None = None,
     record=None,
-    engine: str = "numpy",
+    engine: str | None = None,
     u_first=None,
 ) -> BatchResult:
     """Simulate ``runs`` closed loops for ``steps`` steps.
@@ -226,8 +258,9 @@ def simulate(
         ``theta_hat``, ``theta_true`` and controller info names); all when
         None. Skipping series saves memory for large batches; the loop itself
         (and so every recorded value) is the same.
-    engine : {"numpy", "compiled", "auto"}
-        ``"numpy"`` (default): this loop, the reference. ``"compiled"``: the
+    engine : {"numpy", "compiled", "auto"}, optional
+        Default :func:`default_engine` (``"numpy"`` unless ``$DUALOPT_ENGINE`` or
+        :func:`engine_default` say otherwise). ``"numpy"``: this loop, the reference. ``"compiled"``: the
         numba loop of :mod:`dualopt.compiled` over the generated scalar
         kernels (same trajectories to round-off; needs the optional numba and
         a supported configuration, else ConfigError naming ``engine`` and the
@@ -273,6 +306,8 @@ def simulate(
     def wanted(name):
         return keep is None or name in keep
 
+    if engine is None:
+        engine = default_engine()
     forced = None if u_first is None else _initial_history(u_first, R, np.shape(u_first)[-1], "u_first")
     if forced is not None and engine == "compiled":
         raise ConfigError("u_first", "imposed first inputs run on the numpy engine only")
@@ -549,8 +584,9 @@ class RunConfig:
     seed: int | None = 0
     runs: int = 1
     diverge_limit: float = 1e8
-    #: closed-loop engine: "numpy" (the reference), "compiled" or "auto" (see :func:`simulate`)
-    engine: str = "numpy"
+    #: closed-loop engine: "numpy" (the reference), "compiled" or "auto" (see :func:`simulate`);
+    #: None: :func:`default_engine`
+    engine: str | None = None
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunConfig":
@@ -612,8 +648,8 @@ def run_config(cfg: dict | RunConfig, engine: str | None = None) -> BatchResult:
         Overrides the configuration's ``engine`` field (see :func:`simulate`).
     """
     rc = cfg if isinstance(cfg, RunConfig) else RunConfig.from_dict(cfg)
-    if engine is not None:
-        rc = RunConfig(**{**rc.to_dict(), "engine": engine})
+    engine = engine or rc.engine or default_engine()
+    rc = RunConfig(**{**rc.to_dict(), "engine": engine})
     plant, estimator, controller, kwargs = rc.build()
     config = rc.to_dict()
     config["resolved"] = {"plant": plant.config(), "estimator": estimator.config(),

@@ -1194,6 +1194,9 @@ def register_cli(subparsers) -> None:
     p.add_argument("--scheduler", default=None, help="dask scheduler address tcp://HOST:PORT (executor dask)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (processes / local dask cluster)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from dualopt.cli import add_engine_option
+
+    add_engine_option(p)
     p.set_defaults(func=cmd_sweep)
 
 
