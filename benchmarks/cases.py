@@ -40,13 +40,22 @@ reproduce-all
     target < 30 s).
 sweep-throughput
     ``run_sweep`` in process on a small alpha x lam x seed grid (runs/s).
-closed-loop-batch-compiled, closed-loop-single-compiled
+closed-loop-batch-compiled, compiled-first-call, compiled-cache-load, cli-simulate-10^4-steps
     Only when numba is importable (optional extra ``dualopt[fast]``): the
-    same batch (sweep recording) and the same single run through
-    ``simulate(..., engine="compiled")`` / ``run_config(cfg, engine="compiled")``
-    (:mod:`dualopt.compiled`, numba over the generated scalar kernels), with
-    the largest difference from the numpy engine; ratios to the numpy cases
-    of the same run. Targets as above.
+    same batch (sweep recording) through ``simulate(..., engine="compiled")``
+    with 1 thread and with every core (``$DUALOPT_THREADS``; batches under
+    1024 runs per thread use fewer, the row says how many ran), the largest
+    difference from the numpy engine, the first call in this process (compile
+    or disk-cache load), the load alone in a fresh process with the cache warm,
+    and the wall time of a whole ``dualopt simulate --steps 10000 --engine
+    compiled`` command. Targets: <= 1 s load, <= 2 s for the command.
+engine / hand-written anchor
+    ``benchmarks/anchor.py``: the (3.37) + projection (3.13) + dual projection
+    loop written by hand for that one case, on the same runs and thread counts;
+    the two are checked to agree and the ratio is printed (target <= 1.3x).
+single-run-compiled LAW
+    One run of 10^4 steps of every law the compiled engine runs (target
+    <= 5 us/step), and the list of laws that run on the numpy engine only.
 """
 
 from __future__ import annotations
@@ -264,9 +273,32 @@ def case_sweep(p, log):
                                                                            "chunk_size": sw.chunk_size})]
 
 
+def _with_threads(n: int, fn):
+    """``fn()`` with the compiled batch split over ``n`` threads (``$DUALOPT_THREADS``)."""
+    old = os.environ.get("DUALOPT_THREADS")
+    os.environ["DUALOPT_THREADS"] = str(n)
+    try:
+        return fn()
+    finally:
+        if old is None:
+            os.environ.pop("DUALOPT_THREADS", None)
+        else:
+            os.environ["DUALOPT_THREADS"] = old
+
+
+#: one single-run configuration per law the compiled engine runs (the others: ``unsupported``)
+LAW_CONFIGS = {
+    "str": dict(BASE, controller="str", lam=None),
+    "one-step-ahead": dict(BASE, controller="one-step-ahead", alpha=None, lam=None),
+    "dual-projection": dict(BASE),
+    "dual-ls": dict(BASE, controller="dual-ls", estimator="rls"),
+}
+
+
 def case_compiled(p, log, batch_us, single_us):
-    """The compiled engine (``engine="compiled"``, numba over the generated kernels), next to the numpy cases."""
+    """The compiled engine next to the numpy cases, its thread count, cache load and the hand-written anchor."""
     from dualopt import compiled
+    from dualopt.registry import CONTROLLERS
     from dualopt.simulate import RunConfig, run_config, simulate
 
     if not compiled.available():
@@ -275,36 +307,121 @@ def case_compiled(p, log, batch_us, single_us):
     import numba
 
     t0 = time.perf_counter()
-    run_config(dict(BASE, steps=20), engine="compiled")  # compiles the kernel (once per process)
-    t_compile = time.perf_counter() - t0
-    out = []
+    first = run_config(dict(BASE, steps=20), engine="compiled")  # compiles or loads the kernel (once per process)
+    t_first = time.perf_counter() - t0
+    out = [CaseResult("compiled-first-call (this process)", 1, 20, t_first, t_first * 1e6, "us",
+                      notes={"numba_cache": first.meta.get("numba_cache"),
+                             "compile_or_load_s": first.meta.get("compile_or_load_s"),
+                             "cache_dir": first.meta.get("numba_cache_dir")})]
+    log(f"  compiled first call: {t_first:.2f} s ({first.meta.get('numba_cache')}, "
+        f"loop {first.meta.get('compile_or_load_s')} s)")
+    # a fresh process with the cache warm now: the load alone, and a whole CLI command of 10^4 steps
+    code = ("import json; from dualopt.simulate import run_config; "
+            "r = run_config(dict(plant='eq3.37', controller='dual-projection', alpha=0.1, lam=1.0, steps=20), "
+            "engine='compiled'); print(json.dumps(r.meta))")
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    t_proc = time.perf_counter() - t0
+    meta = {}
+    if proc.returncode == 0:
+        import json
+
+        meta = json.loads(proc.stdout.strip().splitlines()[-1])
+    load = meta.get("compile_or_load_s")
+    out.append(CaseResult("compiled-cache-load (fresh process)", 1, 20, t_proc, (load or float("nan")) * 1e6, "us",
+                          target="<= 1 s load", met=None if load is None else load <= 1.0,
+                          notes={"numba_cache": meta.get("numba_cache"), "process_wall_s": t_proc}))
+    log(f"  fresh process, warm cache: loop load {load} s ({meta.get('numba_cache')}), process {t_proc:.2f} s")
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "dualopt", "simulate", "--controller", "dual-projection", "--alpha", "0.1",
+               "--lam", "1", "--steps", "10000", "--engine", "compiled", "--out", os.path.join(tmp, "r.json")]
+        walls = []
+        for _ in range(max(1, p["repeat"])):
+            t0 = time.perf_counter()
+            ok = subprocess.run(cmd, capture_output=True, timeout=600).returncode == 0
+            walls.append(time.perf_counter() - t0)
+        wall = float(np.median(walls))
+    out.append(CaseResult("cli-simulate-10^4-steps (fresh process, warm cache)", 1, 10_000, wall, wall * 1e6, "us",
+                          target="<= 2 s wall", met=ok and wall <= 2.0, notes={"command": " ".join(cmd[1:-2])}))
+    log(f"  dualopt simulate --steps 10000 --engine compiled: {wall:.2f} s wall")
+
     R, N = p["batch_runs"], p["batch_steps"]
     rec = ("y", "y_ref", "u", "theta_hat", "theta_true")
     cfg = dict(BASE, steps=N, runs=R, noise_std=0.02, seed=list(range(R)))
     plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
-    kw["theta0"] = _random_theta0(R)
-    t_b, res_c = timed(lambda: simulate(plant, est, ctrl, **kw, record=rec, engine="compiled"), repeat=p["repeat"])
-    b_us = t_b / (R * N) * 1e6
+    kw.update(theta0=_random_theta0(R), engine="compiled")
+    threads = compiled.default_threads()
+    rows = {}
+    for n in sorted({1, threads}):
+        t_b, res_c = _with_threads(n, lambda: timed(lambda: simulate(plant, est, ctrl, **kw, record=rec),
+                                                    repeat=p["repeat"]))
+        rows[n] = (t_b, res_c.meta.get("threads"))
     check_R = min(R, 200)
-    kw_c = dict(kw, theta0=kw["theta0"][:check_R], runs=check_R, seed=list(range(check_R)))
+    kw_c = dict(kw, theta0=kw["theta0"][:check_R], runs=check_R, seed=list(range(check_R)), engine="numpy")
     ref = simulate(plant, est, ctrl, **kw_c, record=("y", "u"))
-    diff = float(max(np.max(np.abs(res_c.series["y"][:check_R] - ref.series["y"])),
-                     np.max(np.abs(res_c.series["u"][:check_R] - ref.series["u"]))))
-    del res_c
-    log(f"  closed-loop-batch-compiled: {b_us:.3f} us/run-step (numpy {batch_us:.3f}); "
-        f"max |compiled - numpy| = {diff:.2g} over {check_R} runs")
-    out.append(CaseResult("closed-loop-batch-compiled", R, N, t_b, b_us, reference="closed-loop-batch-metrics",
-                          ratio=batch_us / b_us, target="<= 0.5 us/run-step", met=b_us <= 0.5,
-                          notes={"engine": "compiled", "numba": numba.__version__, "threads": 1, "record": list(rec),
-                                 "max_abs_diff_vs_numpy": diff, "compared_runs": check_R,
-                                 "compile_seconds": t_compile}))
-    cfg1 = dict(BASE, steps=p["single_steps"])
-    t_s, _ = timed(lambda: run_config(cfg1, engine="compiled"), repeat=max(3, p["repeat"]))
-    s_us = t_s / p["single_steps"] * 1e6
-    log(f"  closed-loop-single-compiled: {s_us:.2f} us/step (numpy {single_us:.1f})")
-    out.append(CaseResult("closed-loop-single-compiled", 1, p["single_steps"], t_s, s_us, "us/step",
-                          reference="closed-loop-single", ratio=single_us / s_us, target="<= 10 us/step",
-                          met=s_us <= 10.0, notes={"engine": "compiled", "api": "run_config(cfg, engine='compiled')"}))
+    res_c = simulate(plant, est, ctrl, **dict(kw_c, engine="compiled"), record=("y", "u"))
+    diff = float(max(np.max(np.abs(res_c.series["y"] - ref.series["y"])),
+                     np.max(np.abs(res_c.series["u"] - ref.series["u"]))))
+    for n, (t_n, used_n) in rows.items():
+        us = t_n / (R * N) * 1e6
+        log(f"  closed-loop-batch-compiled, {n} thread(s) asked, {used_n} used: {us:.3f} us/run-step "
+            f"(numpy {batch_us:.3f})")
+        out.append(CaseResult(f"closed-loop-batch-compiled ({n} thread(s) asked, {used_n} used)", R, N,
+                              t_n, us, reference="closed-loop-batch-metrics (numpy, 1 thread)",
+                              ratio=batch_us / us, target="<= 0.5 us/run-step", met=us <= 0.5,
+                              notes={"engine": "compiled", "numba": numba.__version__, "threads": used_n,
+                                     "record": list(rec), "max_abs_diff_vs_numpy": diff,
+                                     "compared_runs": check_R}))
+    log(f"  max |compiled - numpy| = {diff:.2g} over {check_R} runs")
+    # the hand-written anchor: same problem, same runs, same thread counts
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import anchor
+
+    y_ref = simulate(plant, est, ctrl, **dict(kw, runs=1, theta0=kw["theta0"][:1], seed=[0]),
+                     record=("y_ref",)).series["y_ref"][0]
+    th0 = kw["theta0"]
+    anchor.run(th0[:2], y_ref[:5], 0.1, 1.0)  # compile
+    ya, ua = anchor.run(th0[:check_R], y_ref, 0.1, 1.0)
+    noiseless = dict(cfg, noise_std=0.0, runs=check_R, seed=list(range(check_R)))
+    pl0, es0, ct0, kw0 = RunConfig.from_dict(noiseless).build()
+    kw0.update(theta0=th0[:check_R], engine="compiled")
+    eng = simulate(pl0, es0, ct0, **kw0, record=("y", "u"))
+    diff_a = float(max(np.max(np.abs(ya - eng.series["y"])), np.max(np.abs(ua - eng.series["u"]))))
+    pl1, es1, ct1, kw1 = RunConfig.from_dict(dict(noiseless, runs=R, seed=list(range(R)))).build()
+    kw1.update(theta0=th0, engine="compiled")
+    for n in sorted({1, threads}):
+        t_a, _ = timed(lambda: anchor.run(th0, y_ref, 0.1, 1.0, threads=n), repeat=p["repeat"])
+        t_e, _ = _with_threads(n, lambda: timed(lambda: simulate(pl1, es1, ct1, **kw1, record=("y", "u")),
+                                                repeat=p["repeat"]))
+        a_us, e_us = t_a / (R * N) * 1e6, t_e / (R * N) * 1e6
+        log(f"  anchor (hand-written numba, {n} thread(s)): {a_us:.3f} us/run-step; engine {e_us:.3f}: "
+            f"{e_us / a_us:.2f}x the anchor; max |engine - anchor| = {diff_a:.2g}")
+        out.append(CaseResult(f"engine / hand-written anchor ({n} thread{'s' if n != 1 else ''})", R, N, t_e, e_us,
+                              reference=f"anchor {a_us:.3f} us/run-step", ratio=e_us / a_us,
+                              target="<= 1.3x the anchor", met=e_us / a_us <= 1.3,
+                              notes={"anchor_us": a_us, "max_abs_diff_vs_anchor": diff_a, "record": ["y", "u"],
+                                     "lower_is_better": True}))
+    # every law on the fast engine, single run of 10^4 steps (the others run on the numpy engine only)
+    steps = 2000 if p is QUICK else 10_000
+    for name, c in LAW_CONFIGS.items():
+        c = {k: v for k, v in c.items() if v is not None}
+        run_config(dict(c, steps=20), engine="compiled")
+        t_s, _ = timed(lambda: run_config(dict(c, steps=steps), engine="compiled"), repeat=max(3, p["repeat"]))
+        s_us = t_s / steps * 1e6
+        log(f"  single run, {name}: {s_us:.2f} us/step")
+        out.append(CaseResult(f"single-run-compiled {name}", 1, steps, t_s, s_us, "us/step",
+                              reference="closed-loop-single (numpy)", ratio=single_us / s_us,
+                              target="<= 5 us/step", met=s_us <= 5.0,
+                              notes={"api": "run_config(cfg, engine='compiled')"}))
+    numpy_only = []
+    for name in sorted(CONTROLLERS):
+        if name in LAW_CONFIGS or name == "certainty-equivalence":
+            continue
+        numpy_only.append(name)
+    out.append(CaseResult("laws not on the fast engine", 0, 0, 0.0, float("nan"), "",
+                          target="every law <= 5 us/step", met=False if numpy_only else True,
+                          notes={"numpy_engine_only": numpy_only}))
+    log(f"  numpy engine only: {', '.join(numpy_only)}")
     return out
 
 

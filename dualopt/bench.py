@@ -40,7 +40,7 @@ class CaseResult:
     runs, steps : int
         Batch size and number of steps (``steps = 1`` for per-problem cases).
     seconds : float
-        Wall time of the timed part (best of the repeats).
+        Wall time of the timed part (median of the repeats).
     per_unit_us : float
         Microseconds per run-step (or per problem / per step, see ``unit``).
     unit : str
@@ -71,16 +71,22 @@ class CaseResult:
 
 
 def timed(fn, repeat: int = 1, warmup: int = 0):
-    """Best wall time of ``repeat`` calls of ``fn()`` after ``warmup`` calls; returns ``(seconds, last value)``."""
+    """Median wall time of ``repeat`` calls of ``fn()`` after ``warmup`` calls; returns ``(seconds, last value)``.
+
+    The median, not the best: a best-of hides the machine's noise and flatters
+    whichever side happened to get a quiet moment.
+    """
     out = None
     for _ in range(warmup):
         out = fn()
-    best = float("inf")
+    times = []
     for _ in range(max(1, repeat)):
         t = time.perf_counter()
         out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
+        times.append(time.perf_counter() - t)
+    times.sort()
+    mid = len(times) // 2
+    return (times[mid] if len(times) % 2 else 0.5 * (times[mid - 1] + times[mid])), out
 
 
 def find_cases(path: str | Path | None = None) -> Path:

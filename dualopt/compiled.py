@@ -636,7 +636,16 @@ _MIN_RUNS_PER_THREAD = 1024
 
 
 def default_threads() -> int:
-    """Threads for the compiled batch: the cores this process may use."""
+    """Threads for the compiled batch: ``$DUALOPT_THREADS``, else the cores this process may use."""
+    env = os.environ.get("DUALOPT_THREADS")
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            raise ConfigError("DUALOPT_THREADS", f"must be a positive integer, got {env!r}") from None
+        if n < 1:
+            raise ConfigError("DUALOPT_THREADS", f"must be a positive integer, got {env!r}")
+        return n
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
