@@ -292,6 +292,10 @@ LAW_CONFIGS = {
     "one-step-ahead": dict(BASE, controller="one-step-ahead", alpha=None, lam=None),
     "dual-projection": dict(BASE),
     "dual-ls": dict(BASE, controller="dual-ls", estimator="rls"),
+    "cautious": dict(BASE, controller="cautious", estimator="rls", alpha=None, lam=None),
+    "padilla": dict(BASE, controller="padilla", estimator="rls", alpha=None, lam=0.8),
+    "goodwin": dict(BASE, controller="goodwin", estimator="rls"),
+    "dual-taylor": dict(BASE, controller="dual-taylor"),
 }
 
 

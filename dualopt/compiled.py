@@ -37,7 +37,9 @@ Supported
   per-run alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``dual-projection``
   (3.14)-(3.22) and ``dual-ls`` (5.11)-(5.18) with every schedule, constant or
   per-run weights, every method and policy, ``verify_global``, ``xtol``,
-  ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``.
+  ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``; the closed-form laws
+  ``cautious`` (5.3), ``padilla`` (5.10), ``goodwin`` (5.7) and ``dual-taylor``
+  (3.25) with every schedule, ``u_max`` and their events.
 
 Anything else (user callables as weights, the other laws, the error-free
 estimator of ch. 7, ...) is reported by :func:`unsupported`;
@@ -76,20 +78,23 @@ from dualopt.result import Event
 __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
 # Controller and estimator codes of the kernel.
-LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS = 0, 1, 2, 3
+LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
 LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
-             "dual-projection": LAW_PROJ, "dual-ls": LAW_LS}
+             "dual-projection": LAW_PROJ, "dual-ls": LAW_LS, "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
+             "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR}
 EST_PROJ, EST_RLS = 0, 1
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
 EV_B1 = 10  # b1-near-zero
 EV_DEGEN = 11  # bracket-degenerate
 EV_NOTGLOBAL = 12  # bracket-not-global
+EV_LAW = 30  # a closed-form law's own events (its outputs recorded; the controller's step_events)
 EV_U = 20  # u non-finite / diverged
 EV_Y = 21  # y non-finite / diverged
 EV_TH = 22  # theta_hat non-finite
 #: order of the event groups inside one step (as the numpy engine appends them)
-_GROUP = {EV_B1: 0, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_NOTGLOBAL: 3, EV_U: 4, EV_Y: 5, EV_TH: 6}
+_GROUP = {EV_B1: 0, EV_LAW: 1, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_NOTGLOBAL: 3, EV_U: 4, EV_Y: 5,
+          EV_TH: 6}
 
 #: info series of the dual laws recorded by the kernel, in its order.
 DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid", "alpha", "lam")
@@ -243,7 +248,7 @@ def _put(ev_data, n_ev, i, x):
 
 
 def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
-          y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code, ev_data):
+          law_idx, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code, ev_data):
     """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
 
     Returns the number of events (rows beyond ``ev_k.size`` were counted, not written).
@@ -259,6 +264,15 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
     maxiter = ipar[1]
     rec_y, rec_u, rec_e, rec_eta, rec_th, rec_info = ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
     method, policy_global, verify_global, schedule = ipar[8], ipar[9] == 1, ipar[10] == 1, ipar[11]
+    needs_p, n_out, lam_src = ipar[12] == 1, ipar[13], ipar[14]
+    # law_idx: the closed-form law's event-flag outputs, then its info outputs (-1: NaN), -2 separated
+    n_flags = 0
+    while n_flags < law_idx.shape[0] and law_idx[n_flags] != -2:
+        n_flags += 1
+    flag_idx = law_idx[:n_flags]
+    info_src = law_idx[n_flags + 1:]
+    lv = np.zeros(16)
+    iv = np.zeros(16)
     has_noise = noise_std > 0.0
     n_ev = 0
     th = np.empty(p)
@@ -302,13 +316,20 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 cvec[i] = th[others[i]]
             fe = _dot(cvec, 0, z, 0, p - 1) - yref[j]
             # ---- the law (dualopt.laws, the numpy controllers' own step functions)
-            uc = np.nan
-            ul = np.nan
+            if needs_p:  # ls_terms (5.6b)
+                pbb = P[n, n]
+                for i in range(p - 1):
+                    prow[i] = P[n, others[i]]
+                pbcz = _dot(prow, 0, z, 0, p - 1)
+                zpz = 0.0
+                for i in range(p - 1):
+                    for jj in range(p - 1):
+                        zpz += z[i] * P[others[i], others[jj]] * z[jj]
+            else:
+                pbb = pbcz = zpz = 0.0
             st = 0
-            its = 0
-            bv = 0.0
-            if law == 0 or law == 1:
-                if law == 0:
+            if law == LAW_STR or law == LAW_OSA:
+                if law == LAW_STR:
                     u, b1, bad, _, _, _ = str_law(b1_hat, fe, alpha, b1_sign, b1_min, has_umax, u_max)  # noqa: F821
                 else:
                     u, b1, bad, _, _, _ = one_step_ahead_law(b1_hat, fe, b1_sign, b1_min, has_umax,  # noqa: F821
@@ -317,6 +338,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                     n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
+            elif law == LAW_CAUTIOUS:
+                u, _, _, _ = cautious_law(b1_hat, fe, pbb, pbcz, zpz, has_umax, u_max)  # noqa: F821  (5.3)
             else:
                 b1, bad = b1_guard_core(b1_hat, b1_sign, b1_min)  # noqa: F821  A3, always for the dual laws
                 if bad:
@@ -326,50 +349,62 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 zz = _dot(z, 0, z, 0, p - 1)
                 u_ce = closed_forms_one_step_ahead(b1, fe) if schedule == 2 else np.nan  # noqa: F821  (6.21)
                 alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
-                pr[0] = b1
-                pr[1] = fe
-                pr[2] = alpha
-                pr[3] = lam
-                if law == 2:
-                    pr[4] = 1.0 + zz  # M (3.22)
-                    npar = 5
-                    (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_projection_law(  # noqa: F821
-                        b1, fe, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
-                        verify_global, ROUNDOFF_TOL)
+                if law == LAW_PROJ or law == LAW_LS:
+                    pr[0] = b1
+                    pr[1] = fe
+                    pr[2] = alpha
+                    pr[3] = lam
+                    if law == LAW_PROJ:
+                        pr[4] = 1.0 + zz  # M (3.22)
+                        npar = 5
+                        (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_projection_law(  # noqa: F821
+                            b1, fe, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
+                            verify_global, ROUNDOFF_TOL)
+                    else:
+                        pr[4] = pbb
+                        pr[5] = pbcz
+                        pr[6] = zpz
+                        npar = 7
+                        (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_ls_law(  # noqa: F821
+                            b1, fe, alpha, lam, pbb, pbcz, zpz, method, xtol, rtol, maxiter, has_umax, u_max,
+                            policy_global, verify_global, ROUNDOFF_TOL)
+                    # events: the decision's flags with the step's parameters (turned into the numpy engine's
+                    # events by dualopt.decision.decision_events, see _events)
+                    if st != 0:
+                        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_br, u)
+                    if degen:
+                        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_DEGEN, pr, npar, u_br, u)
+                    if verify_global and not_global:
+                        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_NOTGLOBAL, pr, npar, u_br,
+                                          u)
+                    iv[0], iv[1], iv[2], iv[3], iv[4], iv[5], iv[6] = uc, ul, st, its, 1.0 if valid else 0.0, alpha, lam
                 else:
-                    # ls_terms (5.6b)
-                    pbb = P[n, n]
-                    for i in range(p - 1):
-                        prow[i] = P[n, others[i]]
-                    pbcz = _dot(prow, 0, z, 0, p - 1)
-                    zpz = 0.0
-                    for i in range(p - 1):
-                        for jj in range(p - 1):
-                            zpz += z[i] * P[others[i], others[jj]] * z[jj]
-                    pr[4] = pbb
-                    pr[5] = pbcz
-                    pr[6] = zpz
-                    npar = 7
-                    (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_ls_law(  # noqa: F821
-                        b1, fe, alpha, lam, pbb, pbcz, zpz, method, xtol, rtol, maxiter, has_umax, u_max,
-                        policy_global, verify_global, ROUNDOFF_TOL)
-                bv = 1.0 if valid else 0.0
-                # events: the decision's flags with the step's parameters (turned into the numpy engine's
-                # events by dualopt.decision.decision_events, see _events)
-                if st != 0:
-                    n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_br, u)
-                if degen:
-                    n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_DEGEN, pr, npar, u_br, u)
-                if verify_global and not_global:
-                    n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_NOTGLOBAL, pr, npar, u_br, u)
+                    # the closed-form dual laws: their outputs in the controller's OUTPUTS order
+                    if law == LAW_PADILLA:
+                        (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], lv[7]) = padilla_law(  # noqa: F821
+                            b1, fe, lam, pbb, pbcz, zpz, has_umax, u_max)
+                    elif law == LAW_GOODWIN:
+                        (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], lv[7], lv[8], lv[9]) = goodwin_law(  # noqa: F821
+                            b1, fe, alpha, lam, pbb, pbcz, zpz, has_umax, u_max)
+                    else:
+                        (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], lv[7], lv[8], lv[9], lv[10],
+                         lv[11]) = taylor_law(b1, fe, alpha, lam, 1.0 + zz, has_umax, u_max)  # noqa: F821
+                    u = lv[0]
+                    st = 3 if lv[1] != 0 else 0
+                    flagged = False
+                    for i in range(flag_idx.shape[0]):
+                        if lv[flag_idx[i]] != 0:
+                            flagged = True
+                    if flagged:
+                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_LAW)
+                        for i in range(n_out):
+                            _put(ev_data, n_ev, i, lv[i])
+                    iv[0], iv[1], iv[2], iv[3] = alpha, lv[lam_src] if lam_src >= 0 else lam, st, 0.0
+                    for i in range(info_src.shape[0]):
+                        iv[4 + i] = lv[info_src[i]] if info_src[i] >= 0 else np.nan
             if rec_info == 1:
-                info_out[0, r, j] = uc
-                info_out[1, r, j] = ul
-                info_out[2, r, j] = st
-                info_out[3, r, j] = its
-                info_out[4, r, j] = bv
-                info_out[5, r, j] = alpha
-                info_out[6, r, j] = lam
+                for i in range(info_out.shape[0]):
+                    info_out[i, r, j] = iv[i]
             # ---- non-finite or diverging input: stop before the plant
             if not (abs(u) <= diverge_limit):
                 n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 20)
@@ -582,14 +617,27 @@ def _gains(w, R: int) -> np.ndarray:
     return np.full(R, float(w))
 
 
+def _info_layout(controller) -> tuple[tuple, np.ndarray]:
+    """The law's info series (in the loop's order) and ``law_idx`` (closed-form laws' output indices)."""
+    outputs = getattr(controller, "OUTPUTS", ())
+    if controller.name in ("str", "one-step-ahead", "certainty-equivalence", "cautious"):
+        return (), np.array([-2], np.int64)
+    if not outputs:  # the quintic laws
+        return DUAL_INFO, np.array([-2], np.int64)
+    flags = [outputs.index(f) for f in controller.EVENT_FLAGS]
+    info = [outputs.index(src) if src else -1 for src in controller.INFO.values()]
+    return (("alpha", "lam", "solver_status", "iterations") + tuple(controller.INFO),
+            np.array(flags + [-2] + info, np.int64))
+
+
 def unsupported(plant, estimator, controller, rng=None) -> str | None:
     """Why the compiled engine cannot run this configuration (None: it can).
 
     Returns a short text naming the unsupported part, e.g.
     ``"controller 'dual-gain'"`` or ``"controller_options.method = 'bisect'"``.
     """
-    from dualopt.controllers.certainty import OneStepAhead, WeightedOneStepAhead
-    from dualopt.controllers.dual import DualLS, DualProjection
+    from dualopt.controllers.certainty import Cautious, OneStepAhead, WeightedOneStepAhead
+    from dualopt.controllers.dual import DualLS, DualProjection, DualTaylor, Goodwin, Padilla
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
     from dualopt.plants import DARMAPlant
 
@@ -598,13 +646,13 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     if type(estimator) not in (Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares):
         return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
     t = type(controller)
-    if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS):
+    if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
     if t in (WeightedOneStepAhead, OneStepAhead) and controller.b1_sign not in (None, 1, -1, 1.0, -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
-    if t in (DualProjection, DualLS):
+    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor):
         w = controller.weights
         for name, v in (("alpha", w.alpha), ("lam", w.lam)):
             if callable(v) and not _per_run(v):
@@ -695,7 +743,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     N = steps
     n, m, p = plant.n, plant.m, plant.p
     law = LAW_CODES[controller.name]
-    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead))
+    from dualopt.controllers.certainty import Cautious
+
+    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious))
     from dualopt.weights import SCHEDULE_CODES
 
     schedule = 0
@@ -705,7 +755,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     else:
         alpha, lam = _gains(controller.weights.alpha, R), _gains(controller.weights.lam, R)
         schedule = SCHEDULE_CODES[controller.weights.schedule]
-    sign = controller.b1_sign
+    sign = getattr(controller, "b1_sign", None)
     gains = np.ascontiguousarray(np.stack([alpha, lam], axis=1))
     u_max = controller.u_max
     est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_PROJ
@@ -713,7 +763,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))
     if est == EST_RLS and not np.all(state.P == P0):  # pragma: no cover - P0 is one matrix for all runs
         raise ConfigError("P0", "the compiled engine needs one P(0) for every run")
-    fpar = np.array([0.0, 0.0, controller.b1_min, 0.0 if sign is None else float(sign),
+    outputs = getattr(controller, "OUTPUTS", ())
+    fpar = np.array([0.0, 0.0, getattr(controller, "b1_min", 1e-6), 0.0 if sign is None else float(sign),
                      0.0 if u_max is None else float(u_max),
                      getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
                      getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
@@ -722,14 +773,17 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     dist = np.array([plant.disturbance_at(k) for k in range(1, N + 1)], dtype=float)
     noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
     rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}
-    rec_info = (not is_ce) and any(wanted(nm) for nm in DUAL_INFO)
+    info_names, law_idx = _info_layout(controller)
+    rec_info = bool(info_names) and any(wanted(nm) for nm in info_names)
     from dualopt.solver import METHOD_CODES
 
     method = METHOD_CODES[getattr(controller, "method", "chandrupatla")]
     ipar = np.array([u_max is not None, getattr(controller, "maxiter", 1), rec["y"], rec["u"], rec["e"],
                      rec["eta"], rec["theta_hat"], rec_info, method,
                      getattr(controller, "policy", "bracket") == "global",
-                     bool(getattr(controller, "verify_global", False)), schedule],
+                     bool(getattr(controller, "verify_global", False)), schedule,
+                     bool(getattr(controller, "requires_P", False)), len(outputs),
+                     outputs.index("lam") if "lam" in outputs else -1],
                     dtype=np.int64)
 
     def buf(on, shape):
@@ -738,9 +792,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     y_out, u_out = buf(rec["y"], (R, N)), buf(rec["u"], (R, N))
     e_out, eta_out = buf(rec["e"], (R, N)), buf(rec["eta"], (R, N))
     th_out = buf(rec["theta_hat"], (R, N, p))
-    info_out = np.zeros((len(DUAL_INFO), R, N)) if rec_info else np.zeros((len(DUAL_INFO), 1, 1))
+    info_out = np.zeros((len(info_names), R, N)) if rec_info else np.zeros((max(1, len(info_names)), 1, 1))
     stop = np.zeros(R, np.int64)
-    W = max(10, 2 * p + 1)
+    W = max(16, 2 * p + 1)
     def c(x):  # C-contiguous, writable float64: one numba signature for every call (no recompiles)
         return np.require(x, dtype=np.float64, requirements=["C", "W"])
 
@@ -752,14 +806,14 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         rows = slice(r0, r1)
         outs = [a[rows] if on else a for a, on in ((y_out, rec["y"]), (u_out, rec["u"]), (e_out, rec["e"]),
                                                   (eta_out, rec["eta"]), (th_out, rec["theta_hat"]))]
-        info = np.zeros((len(DUAL_INFO), r1 - r0, N)) if rec_info else info_out
+        info = np.zeros((len(info_names), r1 - r0, N)) if rec_info else info_out
         cap_c = 4 * (r1 - r0) + 1024
         while True:
             ev_k, ev_run, ev_code = np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64)
             ev_data = np.zeros((cap_c, W))
             n_ev = loop(law, est, n, m, theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
-                        gains[rows], *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
+                        gains[rows], law_idx, *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
             if n_ev <= cap_c:
                 break
             cap_c = int(n_ev)  # deterministic: run again with room for every event
@@ -808,7 +862,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     if wanted("theta_true"):
         series["theta_true"] = np.broadcast_to(theta_true_s, (R, N, p))
     consts = {"alpha": alpha} if isinstance(controller, WeightedOneStepAhead) else {}
-    order = list(DUAL_INFO) if not is_ce else list(consts)
+    order = list(info_names) if not is_ce else list(consts)
     for name in order:
         if not wanted(name):
             continue
@@ -817,7 +871,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             rows_[:, j_end:] = np.nan
             series[name] = rows_
         else:
-            arr = info_out[DUAL_INFO.index(name)]
+            arr = info_out[info_names.index(name)]
             if j_end < N:
                 arr[:, j_end:] = np.nan
             series[name] = arr
@@ -879,6 +933,9 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
             out.append(b1_event(k, r, name, d[0], d[1]))
         elif int(i) in decided:
             out.append(decided[int(i)])
+        elif c == EV_LAW:
+            names = controller.OUTPUTS
+            out.extend(controller.step_events(k, r, {nm: float(d[q]) for q, nm in enumerate(names)}))
         elif c == EV_U:
             u = float(d[0])
             kind = "non-finite" if not np.isfinite(u) else "diverged"

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
-from dualopt.elementwise import land, where
+from dualopt.elementwise import clip, land, lnot, where
 from dualopt.objectives import DUAL_LS, DUAL_PROJECTION, GENERATED, pack7
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
@@ -55,6 +55,72 @@ def one_step_ahead_law(b1_hat, free_err, b1_sign, b1_min, has_umax, u_max):
     q2, q1, q0 = closed_forms_weighted_one_step_quadratic(b1, free_err, 0.0 * b1)  # noqa: F821  (3.7), alpha = 0
     u, _ = box_minimiser(q2, q1, u, has_umax, u_max)
     return u, b1, changed, q2, q1, q0
+
+
+def cautious_law(b1, free_err, P_bb, Pbc_z, zPccz, has_umax, u_max):
+    """Cautious control (5.3) on the box: ``(u, q2, q1, q0)``."""
+    u = closed_forms_cautious(b1, free_err, P_bb, Pbc_z)  # noqa: F821  (5.3)
+    q2, q1, q0 = closed_forms_cautious_quadratic(b1, free_err, P_bb, Pbc_z, zPccz)  # noqa: F821
+    u, _ = box_minimiser(q2, q1, u, has_umax, u_max)
+    return u, q2, q1, q0
+
+
+# ------------------------------------------------------------------ closed-form dual laws
+def finite_or(u, fallback):
+    """``(u, replaced)``: non-finite u -> ``fallback`` (then 0), the closed-form laws' fallback rule."""
+    bad = lnot(np.isfinite(u))
+    u = where(bad, fallback, u)
+    return where(np.isfinite(u), u, 0.0), bad
+
+
+def padilla_law(b1, free_err, lam, P_bb, Pbc_z, zPccz, has_umax, u_max):
+    """Padilla (5.9)-(5.10), lam clipped to [0, 1], on the box.
+
+    Returns ``(u, nonfinite, at_end, lam, u_ce, q2, q1, q0)``; a non-finite
+    (5.10) falls back to (3.12).
+    """
+    lam = clip(lam, 0.0, 1.0)
+    u_p = closed_forms_padilla(b1, free_err, lam, P_bb, Pbc_z)  # noqa: F821  (5.10)
+    q2, q1, q0 = closed_forms_padilla_quadratic(b1, free_err, lam, P_bb, Pbc_z, zPccz)  # noqa: F821  (5.9)
+    u_ce = closed_forms_one_step_ahead(b1, free_err)  # noqa: F821  (3.12)
+    u, bad = finite_or(u_p, u_ce)
+    u, at_end = box_minimiser(q2, q1, u, has_umax, u_max)
+    return u, bad, at_end, lam, u_ce, q2, q1, q0
+
+
+def goodwin_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, has_umax, u_max):
+    """Goodwin (5.5)-(5.7) on the box.
+
+    Where the curvature :math:`\hat b_1^2 + \alpha - \lambda P_{bb}` is not
+    positive, (5.7) is no minimum: u falls back to (3.7) (on the box: the end of
+    lower V). Returns ``(u, nonfinite, at_end, nonconvex, curvature, u_g, u_w, q2, q1, q0)``.
+    """
+    curv = closed_forms_goodwin_curvature(b1, alpha, lam, P_bb)  # noqa: F821
+    u_g = closed_forms_goodwin(b1, free_err, alpha, lam, P_bb, Pbc_z)  # noqa: F821  (5.7)
+    q2, q1, q0 = closed_forms_goodwin_quadratic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)  # noqa: F821
+    u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    nonconvex = lnot(curv > 0)
+    u, bad = finite_or(where(nonconvex, u_w, u_g), u_w)
+    u, at_end = box_minimiser(q2, q1, u, has_umax, u_max)
+    return u, bad, at_end, nonconvex, curv, u_g, u_w, q2, q1, q0
+
+
+def taylor_law(b1, free_err, alpha, lam, M, has_umax, u_max):
+    """Taylor-expanded dual control (3.23)-(3.25) on the box.
+
+    Where the curvature of (3.24) is not positive, u falls back to the
+    expansion point u_c (3.7). Returns
+    ``(u, nonfinite, at_end, negative_F, nonconvex, D, E, F, u_c, q2, q1, q0)``.
+    """
+    D, E, F = dual_taylor_coefficients(b1, free_err, alpha, lam, M)  # noqa: F821  (3.23)
+    q2, q1, q0 = dual_taylor_quadratic(b1, free_err, alpha, lam, M)  # noqa: F821  (3.24)
+    u_law = dual_taylor_law(b1, free_err, alpha, lam, M)  # noqa: F821  (3.25)
+    u_c = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    negative_F = lam * F < 0  # F as it enters V (F of (3.23) is lam-free)
+    nonconvex = lnot(q2 > 0)
+    u, bad = finite_or(where(nonconvex, u_c, u_law), u_c)
+    u, at_end = box_minimiser(q2, q1, u, has_umax, u_max)
+    return u, bad, at_end, negative_F, nonconvex, D, E, F, u_c, q2, q1, q0
 
 
 # ------------------------------------------------------------------ quintic dual laws
@@ -92,4 +158,5 @@ def dual_ls_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, rtol
 
 
 #: the elementwise functions of this module the compiled engine compiles, by name
-ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "dual_projection_law", "dual_ls_law")
+ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "cautious_law", "finite_or", "padilla_law",
+               "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law")

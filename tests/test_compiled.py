@@ -52,6 +52,17 @@ CONFIGS = {
     "schedule-6.37-dual-ls": dict(BASE, controller="dual-ls", estimator="rls", alpha=1.0, lam=0.5,
                                   controller_options={"schedule": "6.37"}, runs=2, noise_std=0.05, seed=[1, 2]),
     "schedule-6.21": dict(BASE, controller_options={"schedule": "6.21"}, alpha=1.0, lam=0.5, steps=100),
+    "cautious": dict(BASE, controller="cautious", estimator="rls", alpha=None, lam=None, runs=2, noise_std=0.05,
+                     seed=[1, 2]),
+    "padilla": dict(BASE, controller="padilla", estimator="rls", alpha=None, lam=0.8, runs=2, noise_std=0.05,
+                    seed=[1, 2], controller_options={"u_max": 5.0}),
+    "goodwin-nonconvex": dict(BASE, plant="eq5.19", controller="goodwin", estimator="rls", P0=100.0, alpha=0.1,
+                              lam=1.0, runs=2, noise_std=0.05, seed=[1, 2], steps=150),
+    "goodwin-u_max": dict(BASE, plant="eq5.19", controller="goodwin", estimator="rls", P0=100.0, alpha=0.1, lam=1.0,
+                          controller_options={"u_max": 3.0}, steps=150),
+    "dual-taylor": dict(BASE, controller="dual-taylor", runs=2, noise_std=0.05, seed=[1, 2]),
+    "dual-taylor-schedule": dict(BASE, controller="dual-taylor", controller_options={"schedule": "4.6"}, lam=5.0,
+                                 steps=150),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }
@@ -96,6 +107,10 @@ def test_compiled_equals_numpy(name):
         assert np.any(np.abs(b.series["u"]) == 2.0) and np.all(np.abs(b.series["u"]) <= 2.0)
     if name == "degenerate-zero-reference":
         assert any(e.kind == "bracket-degenerate" for e in a.events)
+    if name.startswith("goodwin"):
+        assert any(e.kind == "goodwin-nonconvex" for e in b.events)
+    if name == "dual-taylor":
+        assert any(e.kind == "taylor-negative-F" for e in b.events)
     if name in ("b1-guard-sign", "str-alpha0-guard"):
         assert any(e.kind == "b1-near-zero" for e in a.events)
 

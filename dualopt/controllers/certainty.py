@@ -33,7 +33,7 @@ from dualopt.controllers.base import (
     weight_value,
 )
 from dualopt.errors import ConfigError
-from dualopt.problem import StepProblem, quadratic_minimiser, quadratic_problem
+from dualopt.problem import StepProblem, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.sylvester import solve_pole_placement
@@ -76,13 +76,6 @@ class _QuadraticCE(Controller):
         """u (already the box minimiser of q, :mod:`dualopt.laws`) as (R,); records ``last_problem``."""
         q = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in q)
         u = np.broadcast_to(np.asarray(u, float), (ctx.R,)).copy()
-        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max)
-        return u
-
-    def _apply(self, ctx: StepContext, q, u_free, model: str) -> np.ndarray:
-        """Constrained minimiser of q (clip: q2 > 0 for these laws); records ``last_problem``."""
-        q = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in q)
-        u, _ = quadratic_minimiser(*q, u_free, self.u_max)
         self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max)
         return u
 
@@ -187,10 +180,9 @@ class Cautious(_QuadraticCE):
 
     def control(self, ctx):
         b1, free_err = prediction_terms(ctx)
-        P_bb, Pbc_z, zPccz = ls_terms(ctx)
-        u = cf.cautious(b1, free_err, P_bb, Pbc_z)  # (5.3)
-        u = self._apply(ctx, cf.cautious_quadratic(b1, free_err, P_bb, Pbc_z, zPccz), u, "(5.3) QP form")
-        return ControlOutput(u=u)
+        with np.errstate(all="ignore"):
+            u, *q = laws.cautious_law(b1, free_err, *ls_terms(ctx), self.u_max is not None, _box(self.u_max))  # (5.3)
+        return ControlOutput(u=self._record(ctx, q, u, "(5.3) QP form"))
 
     def config(self):
         return {"name": self.name, "u_max": self.u_max}

@@ -55,7 +55,7 @@ from dualopt.controllers.base import (
 from dualopt import laws
 from dualopt.decision import DecideOptions, StepDecision, decide, decision_events, decision_of
 from dualopt.errors import ConfigError
-from dualopt.problem import StepProblem, quadratic_cost, quadratic_minimiser, quadratic_problem
+from dualopt.problem import StepProblem, quadratic_cost, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.validate import b1_sign_value, positive_number
@@ -393,47 +393,71 @@ class _ClosedFormBase(DualBase):
     """Closed-form (quadratic) laws: the bracketing options are accepted but unused.
 
     Every such law has a quadratic cost :math:`V = q_2u^2 + q_1u + q_0` and
-    applies its constrained minimiser (:func:`dualopt.problem.quadratic_minimiser`):
+    applies its constrained minimiser (:func:`dualopt.decision.box_minimiser`):
     without ``u_max`` the closed form (or the law's documented fallback where
     :math:`q_2 \\le 0`); with ``u_max`` the closed form clipped where
     :math:`q_2 > 0` and the box end of lower V where :math:`q_2 \\le 0`. Its
     :attr:`last_problem` (:func:`dualopt.problem.quadratic_problem`) carries
     the same ``u_max``, so every cross-check solver minimises the problem the
     law solved.
+
+    A subclass names its elementwise step (:attr:`law`, in :mod:`dualopt.laws`,
+    shared with the compiled engine), the step's outputs (:attr:`OUTPUTS`), which
+    of them raise events (:attr:`EVENT_FLAGS`, see :meth:`step_events`) and which
+    are reported as info series (:attr:`INFO`).
     """
 
-    def _constrain(self, ctx, q, u, fallback, events):
-        """``(u, at_end, bad)``: non-finite u -> ``fallback`` (event), then the constrained minimiser of q."""
-        u, bad = _safe(u, fallback)
-        for r in np.flatnonzero(bad & ctx.active):
-            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: non-finite u; used (3.7)", {}))
-        u, at_end = quadratic_minimiser(*q, u, self.u_max)
-        return u, at_end, bad
+    law = None
+    OUTPUTS: tuple = ()
+    EVENT_FLAGS: tuple = ("nonfinite",)
+    #: info series name -> output name (None: NaN)
+    INFO: dict = {}
+    model = ""
 
-    def _out(self, ctx, u, bad, q, model, alpha, lam, events, extra_info=None):
+    def _inputs(self, ctx, b1, free_err, alpha, lam) -> tuple:
+        raise NotImplementedError
+
+    def control(self, ctx):
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        with np.errstate(all="ignore"):
+            out = self.law(*self._inputs(ctx, b1, free_err, alpha, lam), self.u_max is not None,
+                           0.0 if self.u_max is None else float(self.u_max))
+        v = {name: np.broadcast_to(np.asarray(x, float), (ctx.R,)) for name, x in zip(self.OUTPUTS, out)}
+        flagged = np.zeros(ctx.R, bool)
+        for name in self.EVENT_FLAGS:
+            flagged |= v[name] != 0
+        for r in np.flatnonzero(flagged & ctx.active):
+            events += self.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
+        u, bad = v["u"].copy(), v["nonfinite"] != 0
         status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
-        info = {"alpha": alpha, "lam": lam, "solver_status": status.astype(float), "iterations": np.zeros(ctx.R)}
-        info.update(extra_info or {})
-        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max,
+        info = {"alpha": alpha, "lam": v.get("lam", lam), "solver_status": status.astype(float),
+                "iterations": np.zeros(ctx.R)}
+        info.update({key: (v[src].copy() if src else np.full(ctx.R, np.nan)) for key, src in self.INFO.items()})
+        q = (v["q2"], v["q1"], v["q0"])
+        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": self.model}, u_max=self.u_max,
                                               status=status)
         return ControlOutput(u=u, info=info, events=events)
 
-    def _nonconvex_text(self, r, u, at_end, q, fallback: str) -> str:
+    def step_events(self, k: int, r: int, v: dict) -> list[Event]:
+        """The events of run ``r`` at step k from the law's outputs ``v`` (floats; both engines)."""
+        if v["nonfinite"]:
+            return [Event(k, r, "non-finite", f"{self.name}: non-finite u; used the fallback", {})]
+        return []
+
+    def _nonconvex_text(self, v: dict, fallback: str) -> str:
         """What a non-convex step used: the fallback, or (bounded) the box end of lower V."""
-        if not at_end[r]:
+        if not v["at_end"]:
             return f"used {fallback}"
-        V = quadratic_cost(np.array([-self.u_max, self.u_max]), q[0][r], q[1][r], q[2][r])
-        return (f"|u| <= u_max = {self.u_max:g}: used the constrained minimiser, the box end u = {u[r]:.6g} "
+        V = quadratic_cost(np.array([-self.u_max, self.u_max]), v["q2"], v["q1"], v["q0"])
+        return (f"|u| <= u_max = {self.u_max:g}: used the constrained minimiser, the box end u = {v['u']:.6g} "
                 f"(V(-u_max) = {V[0]:.6g}, V(+u_max) = {V[1]:.6g})")
-
-
-def _q(q, R):
-    return tuple(np.broadcast_to(np.asarray(x, float), (R,)) for x in q)
 
 
 @register_controller("dual-taylor")
 class DualTaylor(_ClosedFormBase):
-    """Taylor-expanded dual control (3.23)-(3.25).
+    """Taylor-expanded dual control (3.23)-(3.25) (:func:`dualopt.laws.taylor_law`).
 
     (3.20) is expanded to second order about the weighted one-step-ahead
     input u_c (3.7), giving the quadratic model (3.24) and the explicit law
@@ -450,41 +474,32 @@ class DualTaylor(_ClosedFormBase):
     """
 
     name = "dual-taylor"
+    law = staticmethod(laws.taylor_law)
+    OUTPUTS = ("u", "nonfinite", "at_end", "negative_F", "nonconvex", "D", "E", "F", "u_c", "q2", "q1", "q0")
+    EVENT_FLAGS = ("nonfinite", "negative_F", "nonconvex")
+    INFO = {"u_c": "u_c", "u_l": None, "taylor_F": "F", "taylor_curvature": "q2"}
+    model = "(3.24) quadratic Taylor model"
 
-    def control(self, ctx):
-        b1, free_err, events = self._b1(ctx)
-        alpha, lam, wev = self._weights(ctx, b1, free_err)
-        events += wev
-        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
-        tay = gen("dual_taylor")
-        cf = gen("closed_forms")
-        with np.errstate(all="ignore"):
-            D, E, F = _q(tay.coefficients(b1, free_err, alpha, lam, M), ctx.R)  # (3.23)
-            q = _q(tay.quadratic(b1, free_err, alpha, lam, M), ctx.R)  # (3.24)
-            u_law = np.asarray(tay.law(b1, free_err, alpha, lam, M), float)  # (3.25)
-        q2 = q[0]
-        u_c = cf.weighted_one_step(b1, free_err, alpha)  # (3.7), the expansion point
-        # F as it enters V, i.e. multiplied by lam (F of (3.23) is lam-free).
-        negF = (lam * F < 0)
-        nonconvex = ~(q2 > 0)
-        u, at_end, bad = self._constrain(ctx, q, np.where(nonconvex, u_c, u_law), u_c, events)
-        for r in np.flatnonzero(negF & ~nonconvex & ctx.active):
-            events.append(Event(ctx.k, int(r), "taylor-negative-F",
-                                f"{self.name}: F = {F[r]:.3g} < 0 in (3.23); (3.25) may be large (thesis 3.4a iii)",
-                                {"D": float(D[r]), "E": float(E[r]), "F": float(F[r]), "curvature": float(q2[r])}))
-        for r in np.flatnonzero(nonconvex & ctx.active):
-            events.append(Event(ctx.k, int(r), "taylor-nonconvex",
-                                f"{self.name}: curvature of (3.24) = {q2[r]:.3g} <= 0 (F = {F[r]:.3g}); "
-                                + self._nonconvex_text(r, u, at_end, q, "u_c (3.7)"),
-                                {"D": float(D[r]), "E": float(E[r]), "F": float(F[r]), "curvature": float(q2[r]),
-                                 "u": float(u[r])}))
-        return self._out(ctx, u, bad, q, "(3.24) quadratic Taylor model", alpha, lam, events,
-                         {"u_c": u_c, "u_l": np.full(ctx.R, np.nan), "taylor_F": F, "taylor_curvature": q2})
+    def _inputs(self, ctx, b1, free_err, alpha, lam):
+        return b1, free_err, alpha, lam, 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)  # M (3.22)
+
+    def step_events(self, k, r, v):
+        out = super().step_events(k, r, v)
+        terms = {"D": v["D"], "E": v["E"], "F": v["F"], "curvature": v["q2"]}
+        if v["negative_F"] and not v["nonconvex"]:
+            out.append(Event(k, r, "taylor-negative-F",
+                             f"{self.name}: F = {v['F']:.3g} < 0 in (3.23); (3.25) may be large (thesis 3.4a iii)",
+                             terms))
+        if v["nonconvex"]:
+            out.append(Event(k, r, "taylor-nonconvex",
+                             f"{self.name}: curvature of (3.24) = {v['q2']:.3g} <= 0 (F = {v['F']:.3g}); "
+                             + self._nonconvex_text(v, "u_c (3.7)"), dict(terms, u=v["u"])))
+        return out
 
 
 @register_controller("goodwin")
 class Goodwin(_ClosedFormBase):
-    """Goodwin's active adaptive control (5.5)-(5.7).
+    """Goodwin's active adaptive control (5.5)-(5.7) (:func:`dualopt.laws.goodwin_law`).
 
     With :math:`V_1 = -[1 + h^TPh]` (5.6a,b) the cost is quadratic and
 
@@ -504,33 +519,28 @@ class Goodwin(_ClosedFormBase):
 
     name = "goodwin"
     requires_P = True
+    law = staticmethod(laws.goodwin_law)
+    OUTPUTS = ("u", "nonfinite", "at_end", "nonconvex", "curvature", "u_g", "u_w", "q2", "q1", "q0")
+    EVENT_FLAGS = ("nonfinite", "nonconvex")
+    INFO = {"u_c": "u_w", "u_l": "u_g", "goodwin_curvature": "curvature"}
+    model = "(5.5)-(5.7) QP form"
 
-    def control(self, ctx):
-        b1, free_err, events = self._b1(ctx)
-        alpha, lam, wev = self._weights(ctx, b1, free_err)
-        events += wev
-        P_bb, Pbc_z, zPccz = ls_terms(ctx)
-        cf = gen("closed_forms")
-        with np.errstate(all="ignore"):
-            curv = np.broadcast_to(np.asarray(cf.goodwin_curvature(b1, alpha, lam, P_bb), float), (ctx.R,))
-            u_g = np.asarray(cf.goodwin(b1, free_err, alpha, lam, P_bb, Pbc_z), float)  # (5.7)
-            q = _q(cf.goodwin_quadratic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz), ctx.R)  # (5.5)-(5.6b)
-        u_w = cf.weighted_one_step(b1, free_err, alpha)  # (3.7)
-        bad = ~(curv > 0)
-        u, at_end, nonfinite = self._constrain(ctx, q, np.where(bad, u_w, u_g), u_w, events)
-        for r in np.flatnonzero(bad & ctx.active):
-            events.append(Event(ctx.k, int(r), "goodwin-nonconvex",
-                                f"{self.name}: b1^2 + alpha - lam P_bb = {curv[r]:.3g} <= 0, (5.7) is not a "
-                                "minimum; " + self._nonconvex_text(r, u, at_end, q, "(3.7)"),
-                                {"curvature": float(curv[r]), "P_bb": float(P_bb[r]), "b1": float(b1[r]),
-                                 "u": float(u[r]), "at_box_end": bool(at_end[r])}))
-        return self._out(ctx, u, nonfinite, q, "(5.5)-(5.7) QP form", alpha, lam, events,
-                         {"u_c": u_w, "u_l": u_g, "goodwin_curvature": curv})
+    def _inputs(self, ctx, b1, free_err, alpha, lam):
+        return (b1, free_err, alpha, lam) + tuple(ls_terms(ctx))  # (5.6b)
+
+    def step_events(self, k, r, v):
+        out = super().step_events(k, r, v)
+        if v["nonconvex"]:
+            out.append(Event(k, r, "goodwin-nonconvex",
+                             f"{self.name}: b1^2 + alpha - lam P_bb = {v['curvature']:.3g} <= 0, (5.7) is not a "
+                             "minimum; " + self._nonconvex_text(v, "(3.7)"),
+                             {"curvature": v["curvature"], "u": v["u"], "at_box_end": bool(v["at_end"])}))
+        return out
 
 
 @register_controller("padilla")
 class Padilla(_ClosedFormBase):
-    """Padilla's innovation dual control (5.9)-(5.10).
+    """Padilla's innovation dual control (5.9)-(5.10) (:func:`dualopt.laws.padilla_law`).
 
     .. math:: u_p(k-1) = -\\frac{(1-\\lambda)P_{bc}^Tz + \\hat b_1[\\hat C^Tz - y^*]}
               {(1-\\lambda)P_{bb} + \\hat b_1^2} \\quad (5.10)
@@ -545,6 +555,10 @@ class Padilla(_ClosedFormBase):
     requires_P = True
     default_alpha = 0.0
     default_lam = 0.8
+    law = staticmethod(laws.padilla_law)
+    OUTPUTS = ("u", "nonfinite", "at_end", "lam", "u_ce", "q2", "q1", "q0")
+    INFO = {"u_c": "u_ce", "u_l": None}
+    model = "(5.9) QP form"
 
     def __init__(self, **kw):
         super().__init__(**kw)
@@ -554,20 +568,8 @@ class Padilla(_ClosedFormBase):
         if not callable(lam) and lam > 1:
             raise ConfigError("lam", f"padilla needs 0 <= lam <= 1 (section 5.4), got {lam}")
 
-    def control(self, ctx):
-        b1, free_err, events = self._b1(ctx)
-        alpha, lam, wev = self._weights(ctx, b1, free_err)
-        events += wev
-        lam = np.clip(lam, 0.0, 1.0)
-        P_bb, Pbc_z, zPccz = ls_terms(ctx)
-        cf = gen("closed_forms")
-        with np.errstate(all="ignore"):
-            u_p = np.asarray(cf.padilla(b1, free_err, lam, P_bb, Pbc_z), float)  # (5.10)
-            q = _q(cf.padilla_quadratic(b1, free_err, lam, P_bb, Pbc_z, zPccz), ctx.R)  # (5.9)
-        u_ce = cf.one_step_ahead(b1, free_err)
-        u, _, bad = self._constrain(ctx, q, u_p, u_ce, events)
-        return self._out(ctx, u, bad, q, "(5.9) QP form", alpha, lam, events,
-                         {"u_c": u_ce, "u_l": np.full(ctx.R, np.nan)})
+    def _inputs(self, ctx, b1, free_err, alpha, lam):
+        return (b1, free_err, lam) + tuple(ls_terms(ctx))  # (5.6b)
 
 
 # ------------------------------------------------------------------ minmax
