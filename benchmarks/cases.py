@@ -296,6 +296,7 @@ LAW_CONFIGS = {
     "padilla": dict(BASE, controller="padilla", estimator="rls", alpha=None, lam=0.8),
     "goodwin": dict(BASE, controller="goodwin", estimator="rls"),
     "dual-taylor": dict(BASE, controller="dual-taylor"),
+    "wittenmark": dict(BASE, controller="wittenmark", estimator="rls"),
 }
 
 

@@ -79,22 +79,24 @@ __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
 # Controller and estimator codes of the kernel.
 LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
+LAW_WITTENMARK = 8
 LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
              "dual-projection": LAW_PROJ, "dual-ls": LAW_LS, "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
-             "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR}
+             "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK}
 EST_PROJ, EST_RLS = 0, 1
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
 EV_B1 = 10  # b1-near-zero
 EV_DEGEN = 11  # bracket-degenerate
 EV_NOTGLOBAL = 12  # bracket-not-global
+EV_WNUM = 13  # wittenmark-numerator
 EV_LAW = 30  # a closed-form law's own events (its outputs recorded; the controller's step_events)
 EV_U = 20  # u non-finite / diverged
 EV_Y = 21  # y non-finite / diverged
 EV_TH = 22  # theta_hat non-finite
 #: order of the event groups inside one step (as the numpy engine appends them)
-_GROUP = {EV_B1: 0, EV_LAW: 1, 1: 1, 2: 1, 3: 1, 4: 1, 5: 1, EV_DEGEN: 2, EV_NOTGLOBAL: 3, EV_U: 4, EV_Y: 5,
-          EV_TH: 6}
+_GROUP = {EV_B1: 0, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_U: 5,
+          EV_Y: 6, EV_TH: 7}
 
 #: info series of the dual laws recorded by the kernel, in its order.
 DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid", "alpha", "lam")
@@ -349,7 +351,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 zz = _dot(z, 0, z, 0, p - 1)
                 u_ce = closed_forms_one_step_ahead(b1, fe) if schedule == 2 else np.nan  # noqa: F821  (6.21)
                 alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
-                if law == LAW_PROJ or law == LAW_LS:
+                if law == LAW_PROJ or law == LAW_LS or law == LAW_WITTENMARK:
                     pr[0] = b1
                     pr[1] = fe
                     pr[2] = alpha
@@ -360,7 +362,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                         (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_projection_law(  # noqa: F821
                             b1, fe, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
                             verify_global, ROUNDOFF_TOL)
-                    else:
+                    elif law == LAW_LS:
                         pr[4] = pbb
                         pr[5] = pbcz
                         pr[6] = zpz
@@ -368,6 +370,20 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                         (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_ls_law(  # noqa: F821
                             b1, fe, alpha, lam, pbb, pbcz, zpz, method, xtol, rtol, maxiter, has_umax, u_max,
                             policy_global, verify_global, ROUNDOFF_TOL)
+                    else:
+                        npar = 7
+                        (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _, wN) = wittenmark_law(  # noqa: F821
+                            b1, fe, alpha, lam, pbb, pbcz, zpz, method, xtol, rtol, maxiter, has_umax, u_max,
+                            policy_global, verify_global, ROUNDOFF_TOL)
+                        w_bad = not (np.isfinite(wN) and wN > 0)
+                        if w_bad and lam > 0:
+                            n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_WNUM)
+                            _put(ev_data, n_ev, 0, wN)
+                        pr[3] = 0.0 if w_bad else lam  # the problem's lam (5.8)
+                        pr[4] = pbb
+                        pr[5] = pbcz
+                        pr[6] = zpz
+                        iv[7] = wN
                     # events: the decision's flags with the step's parameters (turned into the numpy engine's
                     # events by dualopt.decision.decision_events, see _events)
                     if st != 0:
@@ -622,6 +638,8 @@ def _info_layout(controller) -> tuple[tuple, np.ndarray]:
     outputs = getattr(controller, "OUTPUTS", ())
     if controller.name in ("str", "one-step-ahead", "certainty-equivalence", "cautious"):
         return (), np.array([-2], np.int64)
+    if controller.name == "wittenmark":
+        return DUAL_INFO + ("N",), np.array([-2], np.int64)
     if not outputs:  # the quintic laws
         return DUAL_INFO, np.array([-2], np.int64)
     flags = [outputs.index(f) for f in controller.EVENT_FLAGS]
@@ -637,7 +655,7 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     ``"controller 'dual-gain'"`` or ``"controller_options.method = 'bisect'"``.
     """
     from dualopt.controllers.certainty import Cautious, OneStepAhead, WeightedOneStepAhead
-    from dualopt.controllers.dual import DualLS, DualProjection, DualTaylor, Goodwin, Padilla
+    from dualopt.controllers.dual import DualLS, DualProjection, DualTaylor, Goodwin, Padilla, Wittenmark
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
     from dualopt.plants import DARMAPlant
 
@@ -646,13 +664,14 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     if type(estimator) not in (Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares):
         return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
     t = type(controller)
-    if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor):
+    if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor,
+                 Wittenmark):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
     if t in (WeightedOneStepAhead, OneStepAhead) and controller.b1_sign not in (None, 1, -1, 1.0, -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
-    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor):
+    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor, Wittenmark):
         w = controller.weights
         for name, v in (("alpha", w.alpha), ("lam", w.lam)):
             if callable(v) and not _per_run(v):
@@ -924,7 +943,7 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
     name = controller.name
     decided: dict[int, Event] = {}
     rows = np.flatnonzero((codes < 10) | (codes == EV_DEGEN) | (codes == EV_NOTGLOBAL))
-    if rows.size and law in (LAW_PROJ, LAW_LS):
+    if rows.size and law in (LAW_PROJ, LAW_LS, LAW_WITTENMARK):
         decided = _decision_events(controller, data[rows], codes[rows], ks[rows], runs[rows], rows)
     out = []
     for i in order:
@@ -933,6 +952,8 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
             out.append(b1_event(k, r, name, d[0], d[1]))
         elif int(i) in decided:
             out.append(decided[int(i)])
+        elif c == EV_WNUM:
+            out.append(controller.numerator_event(k, r, float(d[0])))
         elif c == EV_LAW:
             names = controller.OUTPUTS
             out.extend(controller.step_events(k, r, {nm: float(d[q]) for q, nm in enumerate(names)}))

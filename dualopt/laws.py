@@ -22,7 +22,7 @@ import numpy as np
 
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
 from dualopt.elementwise import clip, land, lnot, where
-from dualopt.objectives import DUAL_LS, DUAL_PROJECTION, GENERATED, pack7
+from dualopt.objectives import DUAL_LS, DUAL_PROJECTION, GENERATED, WITTENMARK, pack7
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
 
@@ -157,6 +157,38 @@ def dual_ls_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, rtol
     return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_pol, u_zero, coeffs
 
 
+def wittenmark_numerator(P_bb, Pbc_z, zPccz):
+    """N of (5.8) from the generated costs: :math:`N = V_W(0)/V_{LS}(0)` at b1 = e = alpha = 0, lam = 1."""
+    z = 0.0 * P_bb
+    one = z + 1.0
+    return (closed_forms_wittenmark_cost(z, z, z, z, one, P_bb, Pbc_z, zPccz)  # noqa: F821  (5.8)
+            / dual_ls_cost(z, z, z, z, one, P_bb, Pbc_z, zPccz))  # noqa: F821  (5.11)
+
+
+def wittenmark_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, rtol, maxiter, has_umax, u_max,
+                   policy_global, verify_global, roundoff_tol):
+    """Wittenmark (5.8): V of (5.8), its stationary points the dual-ls quintic (5.13) at lam N.
+
+    "In the sense of minimization (3.32) and (5.8) are equivalent" (section 5.3):
+    V of (5.8) is (5.11) with lam N for lam, so the quintic and the bounds
+    (5.15)/(5.18) are dual-ls's at lam N. Where N is not positive (P not
+    positive definite) the learning term is dropped. Returns the outputs of
+    :func:`dual_ls_law`, then N.
+    """
+    N = wittenmark_numerator(P_bb, Pbc_z, zPccz)
+    bad = lnot(land(np.isfinite(N), N > 0))
+    lam_eff = where(bad, 0.0, lam * where(bad, 0.0, N))
+    pr = pack7(b1, free_err, alpha, where(bad, 0.0, lam), P_bb, Pbc_z, zPccz)
+    coeffs = as_coeffs(dual_ls_quintic(b1, free_err, alpha, lam_eff, P_bb, Pbc_z, zPccz))  # noqa: F821  (5.13)
+    u_pol, u_zero = dual_ls_bounds(b1, free_err, alpha, lam_eff, P_bb, Pbc_z, zPccz)  # noqa: F821
+    u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = decide_core(
+        method, WITTENMARK, pr, coeffs, u_pol, u_zero, lam_eff == 0, u_w, u_w, xtol, rtol, maxiter, has_umax,
+        u_max, policy_global, verify_global, roundoff_tol)
+    return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_pol, u_zero, coeffs, N
+
+
 #: the elementwise functions of this module the compiled engine compiles, by name
 ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "cautious_law", "finite_or", "padilla_law",
-               "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law")
+               "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law", "wittenmark_numerator",
+               "wittenmark_law")

@@ -23,7 +23,7 @@ import numpy as np
 from dualopt._generated.kernels import KERNELS
 
 #: law codes of :func:`law_V` / :func:`law_dV` / :func:`law_d2V`
-EXTERNAL, DUAL_PROJECTION, DUAL_LS = 0, 1, 2
+EXTERNAL, DUAL_PROJECTION, DUAL_LS, WITTENMARK = 0, 1, 2, 3
 
 #: flat kernel name -> the generated numpy function (``dual_projection_quintic`` is
 #: ``dualopt._generated.dual_projection.quintic``); the compiled engine binds the scalar kernels instead
@@ -55,11 +55,13 @@ def external(V, dV, d2V, R: int) -> tuple:
 
 
 def law_V(which, u, pr):
-    """V(u) of law ``which``: (3.14) dual projection, (5.11) dual least squares, or external."""
+    """V(u) of law ``which``: (3.14) dual projection, (5.11) dual least squares, (5.8) Wittenmark, or external."""
     if which == DUAL_PROJECTION:
         return dual_projection_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (3.14)
     if which == DUAL_LS:
         return dual_ls_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.11)
+    if which == WITTENMARK:
+        return closed_forms_wittenmark_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.8)
     return external_V(u, pr)
 
 
@@ -69,6 +71,8 @@ def law_dV(which, u, pr):
         return dual_projection_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (4.8)
     if which == DUAL_LS:
         return dual_ls_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.12)
+    if which == WITTENMARK:
+        return closed_forms_wittenmark_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
     return external_dV(u, pr)
 
 
@@ -78,6 +82,8 @@ def law_d2V(which, u, pr):
         return dual_projection_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
     if which == DUAL_LS:
         return dual_ls_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
+    if which == WITTENMARK:  # no generated d2V: Newton is never used for (5.8)
+        return np.nan * u
     return external_d2V(u, pr)
 
 

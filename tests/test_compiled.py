@@ -63,6 +63,10 @@ CONFIGS = {
     "dual-taylor": dict(BASE, controller="dual-taylor", runs=2, noise_std=0.05, seed=[1, 2]),
     "dual-taylor-schedule": dict(BASE, controller="dual-taylor", controller_options={"schedule": "4.6"}, lam=5.0,
                                  steps=150),
+    "wittenmark": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0, alpha=0.1, lam=0.5,
+                       runs=2, noise_std=0.05, seed=[1, 2], steps=200),
+    "wittenmark-bad-P": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls",
+                             estimator_options={"forgetting": 0.5}, P0=100.0, alpha=0.1, lam=0.5, steps=200),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }

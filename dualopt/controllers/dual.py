@@ -202,20 +202,25 @@ class _QuinticLaw(DualBase):
             bounds=tuple(np.broadcast_to(np.asarray(x, float), (R,)) for x in bounds),
             bound_names=self.bound_names, k=k, u_max=self.u_max)
 
-    def control(self, ctx: StepContext) -> ControlOutput:
-        b1, free_err, events = self._b1(ctx)
-        alpha, lam, wev = self._weights(ctx, b1, free_err)
-        events += wev
-        params = self._params(ctx, b1, free_err, alpha, lam)
+    def _run_law(self, ctx: StepContext, params: dict):
+        """The law's elementwise step on the batch: ``(outputs, StepProblem, StepDecision)``."""
         o = self.options()
         method = "chandrupatla" if (o.method == "newton" and not self.has_d2cost) else o.method
         with np.errstate(all="ignore"):
             out = self.law(*[params[k] for k in self.args], _solver.METHOD_CODES[method], o.xtol, o.rtol,
                            o.maxiter, o.u_max is not None, 0.0 if o.u_max is None else float(o.u_max),
                            o.policy == "global", o.verify_global, o.roundoff_tol)
-        lo, hi, coeffs = (np.broadcast_to(x, (ctx.R,) + np.shape(x)[1:]) for x in out[8:])
+        lo, hi, coeffs = (np.broadcast_to(x, (ctx.R,) + np.shape(x)[1:]) for x in out[8:11])
         prob = self._problem(params, quintic=coeffs, bounds=(lo, hi), k=ctx.k)
-        u, info, ev = self._record(ctx, prob, decision_of(out, ctx.R, o.policy, method))
+        return out, prob, decision_of(out, ctx.R, o.policy, method)
+
+    def control(self, ctx: StepContext) -> ControlOutput:
+        b1, free_err, events = self._b1(ctx)
+        alpha, lam, wev = self._weights(ctx, b1, free_err)
+        events += wev
+        params = self._params(ctx, b1, free_err, alpha, lam)
+        _, prob, d = self._run_law(ctx, params)
+        u, info, ev = self._record(ctx, prob, d)
         events += ev
         info.update({"alpha": alpha, "lam": lam})
         return ControlOutput(u=u, info=info, events=events)
@@ -343,6 +348,8 @@ class Wittenmark(_QuinticLaw):
     name = "wittenmark"
     module = "dual_ls"
     args = LS_ARGS
+    law = staticmethod(laws.wittenmark_law)
+    has_d2cost = False
     bound_names = ("u_pol", "u_zero")
     requires_P = True
     default_lam = 1.0
@@ -354,37 +361,41 @@ class Wittenmark(_QuinticLaw):
 
     @staticmethod
     def numerator(P_bb, Pbc_z, zPccz) -> np.ndarray:
-        """N of (5.8) from the generated costs: :math:`N = V_W(0)/V_{LS}(0)` (b1 = e = alpha = 0, lam = 1)."""
-        cf, ls = gen("closed_forms"), gen("dual_ls")
-        z0 = np.zeros_like(P_bb)
-        one = np.ones_like(P_bb)
+        """N of (5.8) (:func:`dualopt.laws.wittenmark_numerator`)."""
         with np.errstate(all="ignore"):
-            return cf.wittenmark_cost(z0, z0, z0, z0, one, P_bb, Pbc_z, zPccz) / ls.cost(
-                z0, z0, z0, z0, one, P_bb, Pbc_z, zPccz)
+            return np.broadcast_to(laws.wittenmark_numerator(P_bb, Pbc_z, zPccz), np.shape(P_bb)).astype(float)
+
+    def _problem(self, params: dict, law: str | None = None, cost_mod: str | None = None, *, quintic=None,
+                 bounds=None, k: int = -1) -> StepProblem:
+        """Wittenmark's own cost (5.8), with the quintic and bounds of dual-ls at lam N (lam 0 where N <= 0)."""
+        N = self.numerator(params["P_bb"], params["Pbc_z"], params["zPccz"])
+        bad = ~(np.isfinite(N) & (N > 0))
+        lam = np.where(bad, 0.0, params["lam"])
+        eff = dict(params, lam=np.where(bad, 0.0, lam * np.where(bad, 0.0, N)))
+        prob = super()._problem(eff, law, cost_mod, quintic=quintic, bounds=bounds, k=k)
+        return dataclasses.replace(prob, cost_ref=GEN + "closed_forms:wittenmark_cost",
+                                   dcost_ref=GEN + "closed_forms:wittenmark_dcost", d2cost_ref=None,
+                                   params=dict(params, lam=lam),
+                                   meta={"quintic": "dual_ls.quintic at lam*N", "N": "numerator of (5.8)"})
+
+    def numerator_event(self, k: int, r: int, N: float) -> Event:
+        """The ``wittenmark-numerator`` event of run r (both engines)."""
+        return Event(k, int(r), "wittenmark-numerator",
+                     f"{self.name}: numerator of (5.8) N = {N!r} not positive (P not positive definite); learning "
+                     "term dropped this step", {"N": float(N)})
 
     def control(self, ctx):
         b1, free_err, events = self._b1(ctx)
         alpha, lam, wev = self._weights(ctx, b1, free_err)
         events += wev
         params = self._params(ctx, b1, free_err, alpha, lam)
-        N = self.numerator(params["P_bb"], params["Pbc_z"], params["zPccz"])
-        badN = ~(np.isfinite(N) & (N > 0))
-        for r in np.flatnonzero(badN & ctx.active & (lam > 0)):
-            events.append(Event(ctx.k, int(r), "wittenmark-numerator",
-                                f"{self.name}: numerator of (5.8) N = {N[r]!r} not positive (P not positive "
-                                "definite); learning term dropped this step", {"N": float(N[r])}))
-        lam_eff = np.where(badN, 0.0, lam * np.where(badN, 0.0, N))
-        eff = dict(params, lam=lam_eff)
-        # The problem is Wittenmark's own cost; the quintic/bounds are (5.13)/(5.15)/(5.18) at lam*N.
-        prob = dataclasses.replace(
-            self._problem(eff), cost_ref=GEN + "closed_forms:wittenmark_cost",
-            dcost_ref=GEN + "closed_forms:wittenmark_dcost", d2cost_ref=None,
-            params=dict(params, lam=np.where(badN, 0.0, lam)),
-            meta={"quintic": "dual_ls.quintic at lam*N", "N": "numerator of (5.8)"})
-        u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)
-        u, info, ev = self._solve(ctx, prob, lam_eff == 0, u_w, u_w)
+        out, prob, d = self._run_law(ctx, params)
+        N = np.broadcast_to(np.asarray(out[11], float), (ctx.R,))
+        bad = ~(np.isfinite(N) & (N > 0))
+        events += [self.numerator_event(ctx.k, r, N[r]) for r in np.flatnonzero(bad & ctx.active & (lam > 0))]
+        u, info, ev = self._record(ctx, prob, d)
         events += ev
-        info.update({"alpha": alpha, "lam": lam, "N": N})
+        info.update({"alpha": alpha, "lam": lam, "N": N.copy()})
         return ControlOutput(u=u, info=info, events=events)
 
 
