@@ -91,7 +91,7 @@ def padilla_law(b1, free_err, lam, P_bb, Pbc_z, zPccz, has_umax, u_max):
 def goodwin_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, has_umax, u_max):
     """Goodwin (5.5)-(5.7) on the box.
 
-    Where the curvature :math:`\hat b_1^2 + \alpha - \lambda P_{bb}` is not
+    Where the curvature :math:`\\hat b_1^2 + \\alpha - \\lambda P_{bb}` is not
     positive, (5.7) is no minimum: u falls back to (3.7) (on the box: the end of
     lower V). Returns ``(u, nonfinite, at_end, nonconvex, curvature, u_g, u_w, q2, q1, q0)``.
     """
