@@ -111,16 +111,11 @@ def test_stepproblem_json_round_trip():
     assert sp["dV"](prob.u[0]) == pytest.approx(0.0, abs=1e-9)
 
 
-def test_batched_solve_speed():
-    """R = 10^4 projection problems in one call (measured ~16 ms Chandrupatla, ~20 ms bisection)."""
-    import time
-
+def test_batched_solve_large():
+    """R = 10^4 projection problems in one call all converge (its speed is measured by ``dualopt bench``)."""
     rng = np.random.default_rng(2)
     R = 10_000
     prob = _proj_problem(b1=rng.uniform(0.1, 3, R), free_err=rng.normal(size=R), alpha=rng.uniform(1e-3, 1, R),
                          lam=rng.uniform(0, 10, R), M=1 + rng.uniform(0, 10, R))
-    t = time.perf_counter()
     res = prob.solve("chandrupatla")
-    dt = time.perf_counter() - t
     assert res.converged.all()
-    assert dt < 2.0
