@@ -297,6 +297,7 @@ LAW_CONFIGS = {
     "goodwin": dict(BASE, controller="goodwin", estimator="rls"),
     "dual-taylor": dict(BASE, controller="dual-taylor"),
     "wittenmark": dict(BASE, controller="wittenmark", estimator="rls"),
+    "dual-gain": dict(BASE, controller="dual-gain"),
 }
 
 

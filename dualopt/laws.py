@@ -22,7 +22,9 @@ import numpy as np
 
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
 from dualopt.elementwise import clip, land, lnot, where
-from dualopt.objectives import DUAL_LS, DUAL_PROJECTION, GENERATED, WITTENMARK, pack7
+from dualopt.elementwise import column
+from dualopt.objectives import DUAL_GAIN, DUAL_LS, DUAL_PROJECTION, GENERATED, WITTENMARK, pack7
+from dualopt.solver import global_min_core, real_roots
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
 
@@ -188,7 +190,27 @@ def wittenmark_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, r
     return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_pol, u_zero, coeffs, N
 
 
+def dual_gain_law(b1, free_err, alpha, lam, M, has_umax, u_max):
+    """Correction-gain dual control (3.34)-(3.35): the global minimiser over the quintic's real roots.
+
+    The thesis gives no bounds for (3.35); ``lam = 0`` is (3.7); a non-finite u
+    falls back to (3.7). Returns ``(u, nonfinite, n_real_roots, u_ce, coeffs)``.
+    """
+    pr = pack7(b1, free_err, alpha, lam, M, 0.0, 0.0)
+    coeffs = as_coeffs(dual_gain_quintic(b1, free_err, alpha, lam, M))  # noqa: F821
+    roots = real_roots(coeffs)
+    g, _, _ = global_min_core(DUAL_GAIN, pr, roots, has_umax, u_max, np.nan, False)
+    n_real = 0.0 * b1
+    for j in range(roots.shape[-1]):
+        n_real = n_real + where(np.isfinite(column(roots, j)), 1.0, 0.0)
+    u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    u = where(lam == 0, where(has_umax, clip(u_w, -u_max, u_max), u_w), g)
+    nonfinite = lnot(np.isfinite(u))
+    u, _ = finite_or(u, u_w)
+    return u, nonfinite, n_real, closed_forms_one_step_ahead(b1, free_err), coeffs  # noqa: F821
+
+
 #: the elementwise functions of this module the compiled engine compiles, by name
 ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "cautious_law", "finite_or", "padilla_law",
                "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law", "wittenmark_numerator",
-               "wittenmark_law")
+               "wittenmark_law", "dual_gain_law")

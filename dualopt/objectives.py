@@ -23,7 +23,7 @@ import numpy as np
 from dualopt._generated.kernels import KERNELS
 
 #: law codes of :func:`law_V` / :func:`law_dV` / :func:`law_d2V`
-EXTERNAL, DUAL_PROJECTION, DUAL_LS, WITTENMARK = 0, 1, 2, 3
+EXTERNAL, DUAL_PROJECTION, DUAL_LS, WITTENMARK, DUAL_GAIN = 0, 1, 2, 3, 4
 
 #: flat kernel name -> the generated numpy function (``dual_projection_quintic`` is
 #: ``dualopt._generated.dual_projection.quintic``); the compiled engine binds the scalar kernels instead
@@ -62,6 +62,8 @@ def law_V(which, u, pr):
         return dual_ls_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.11)
     if which == WITTENMARK:
         return closed_forms_wittenmark_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.8)
+    if which == DUAL_GAIN:
+        return dual_gain_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (3.35)
     return external_V(u, pr)
 
 
@@ -73,6 +75,8 @@ def law_dV(which, u, pr):
         return dual_ls_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.12)
     if which == WITTENMARK:
         return closed_forms_wittenmark_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
+    if which == DUAL_GAIN:
+        return dual_gain_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
     return external_dV(u, pr)
 
 
@@ -84,6 +88,8 @@ def law_d2V(which, u, pr):
         return dual_ls_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
     if which == WITTENMARK:  # no generated d2V: Newton is never used for (5.8)
         return np.nan * u
+    if which == DUAL_GAIN:
+        return dual_gain_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
     return external_d2V(u, pr)
 
 

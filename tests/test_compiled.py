@@ -67,6 +67,8 @@ CONFIGS = {
                        runs=2, noise_std=0.05, seed=[1, 2], steps=200),
     "wittenmark-bad-P": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls",
                              estimator_options={"forgetting": 0.5}, P0=100.0, alpha=0.1, lam=0.5, steps=200),
+    "dual-gain": dict(BASE, controller="dual-gain", runs=2, noise_std=0.05, seed=[1, 2]),
+    "dual-gain-u_max-lam0": dict(BASE, controller="dual-gain", lam=0.0, controller_options={"u_max": 2.0}, steps=100),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }
@@ -166,10 +168,10 @@ def test_record_subset_and_auto():
 
 
 def test_unsupported_is_a_config_error_and_auto_falls_back():
-    cfg = dict(BASE, controller="dual-gain", steps=20)
+    cfg = dict(BASE, controller="dual-minmax", steps=20)
     with pytest.raises(ConfigError) as ei:
         run_config(cfg, engine="compiled")
-    assert ei.value.field == "engine" and "dual-gain" in str(ei.value)
+    assert ei.value.field == "engine" and "dual-minmax" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
         run_config(dict(BASE, steps=20, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref), engine="compiled")
     assert "alpha as a callable" in str(ei.value)

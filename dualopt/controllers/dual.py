@@ -293,6 +293,10 @@ class DualGain(DualBase):
 
     name = "dual-gain"
     module = "dual_gain"
+    law = staticmethod(laws.dual_gain_law)
+    OUTPUTS = ("u", "nonfinite", "n_real_roots", "u_ce")
+    EVENT_FLAGS = ("nonfinite",)
+    INFO = {"u_c": "u_ce", "u_l": None, "n_real_roots": "n_real_roots"}
 
     def control(self, ctx):
         b1, free_err, events = self._b1(ctx)
@@ -300,30 +304,31 @@ class DualGain(DualBase):
         events += wev
         M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
         params = {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
-        mod = gen(self.module)
         with np.errstate(all="ignore"):
-            q = np.broadcast_to(np.asarray(mod.quintic(*[params[k] for k in PROJ_ARGS]), float), (ctx.R, 6))
-        cf = gen("closed_forms")
-        u_w = cf.weighted_one_step(b1, free_err, alpha)  # (3.7)
+            *out, q = self.law(b1, free_err, alpha, lam, M, self.u_max is not None,
+                               0.0 if self.u_max is None else float(self.u_max))
+        v = {name: np.broadcast_to(np.asarray(x, float), (ctx.R,)) for name, x in zip(self.OUTPUTS, out)}
+        u, bad = v["u"].copy(), v["nonfinite"] != 0
+        for r in np.flatnonzero(bad & ctx.active):
+            events += self.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
+        status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
         nan = np.full(ctx.R, np.nan)
-        prob = StepProblem(law=self.name, cost_ref=GEN + "dual_gain:cost", dcost_ref=GEN + "dual_gain:dcost",
-                           d2cost_ref=GEN + "dual_gain:d2cost", param_names=PROJ_ARGS, params=params, quintic=q, bounds=(nan, nan),
-                           bound_names=("none", "none"), k=ctx.k, u_max=self.u_max,
-                           meta={"solver": "global minimiser over the real roots of the quintic (no printed bounds)"})
-        self.last_problem = prob
-        g = prob.global_minimiser()
-        closed = lam == 0
-        u = np.where(closed, u_w if self.u_max is None else np.clip(u_w, -self.u_max, self.u_max), g.u)
-        status = np.where(np.isfinite(u), _solver.Status.CONVERGED, _solver.Status.NON_FINITE).astype(np.int8)
-        for r in np.flatnonzero(~np.isfinite(u) & ctx.active):
-            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: no finite minimiser; used (3.7)",
-                                prob.to_dict(int(r))))
-        u, _ = _safe(u, u_w)
-        prob.u, prob.status = u, status
-        info = {"alpha": alpha, "lam": lam, "u_c": cf.one_step_ahead(b1, free_err), "u_l": nan,
+        self.last_problem = StepProblem(
+            law=self.name, cost_ref=GEN + "dual_gain:cost", dcost_ref=GEN + "dual_gain:dcost",
+            d2cost_ref=GEN + "dual_gain:d2cost", param_names=PROJ_ARGS, params=params,
+            quintic=np.broadcast_to(q, (ctx.R, 6)), bounds=(nan, nan), bound_names=("none", "none"), k=ctx.k,
+            u_max=self.u_max, u=u, status=status,
+            meta={"solver": "global minimiser over the real roots of the quintic (no printed bounds)"})
+        info = {"alpha": alpha, "lam": lam, "u_c": v["u_ce"].copy(), "u_l": nan,
                 "solver_status": status.astype(float), "iterations": np.zeros(ctx.R),
-                "n_real_roots": g.n_real.astype(float)}
+                "n_real_roots": v["n_real_roots"].copy()}
         return ControlOutput(u=u, info=info, events=events)
+
+    def step_events(self, k: int, r: int, v: dict) -> list[Event]:
+        """The ``non-finite`` event of run r (both engines)."""
+        if v["nonfinite"]:
+            return [Event(k, r, "non-finite", f"{self.name}: no finite minimiser; used (3.7)", {})]
+        return []
 
 
 @register_controller("wittenmark")
