@@ -530,7 +530,8 @@ _LOOP_FUNCS = {"_dot": _dot, "_polyval": _polyval, "real_roots": _real_roots_sca
 
 
 #: the sources the compiled loop is built from (their hash names the disk cache)
-_SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py", "dualopt/laws.py", "dualopt/weights.py",
+_SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
+            "dualopt/laws.py", "dualopt/weights.py",
             "dualopt/compiled.py", "dualopt/_generated/kernels.py")
 #: how this process got its compiled loop: cache state, folder, seconds of the first call
 ENGINE_INFO: dict = {"cache": "not-built", "cache_dir": None, "first_call_s": None}
@@ -601,7 +602,8 @@ def kernel():
     numba.config.CACHE_DIR = folder or previous  # read when each dispatcher is made (below)
     try:
         jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
-        functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights) for name in mod.ELEMENTWISE}
+        functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights)
+                     for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
         _JITTED.update(compile_scalar(functions, jit, extra=generated))
