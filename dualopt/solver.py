@@ -147,6 +147,12 @@ def _start(lo, hi, f_lo, f_hi):
     return valid, root, status, land(valid, status != CONVERGED)
 
 
+def _counted(f, active, status, iters):
+    """Count an evaluation for every active element; a non-finite value ends it as ``non-finite``."""
+    bad = land(active, lnot(np.isfinite(f)))
+    return iters + where(active, 1, 0), where(bad, NON_FINITE, status), land(active, lnot(bad))
+
+
 def bisect_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     """Interval halving (Fig. 3.6): ``(root, status, iterations, bracket_valid)``.
 
@@ -162,10 +168,7 @@ def bisect_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
             break
         mid = 0.5 * (a + b)
         fm = law_dV(which, mid, pr)
-        iters = iters + where(active, 1, 0)
-        bad = land(active, lnot(np.isfinite(fm)))
-        status = where(bad, NON_FINITE, status)
-        active = land(active, lnot(bad))
+        iters, status, active = _counted(fm, active, status, iters)
         zero = land(active, fm == 0)
         same = np.sign(fm) == np.sign(fa)
         move_a = land(land(active, same), lnot(zero))
@@ -203,10 +206,7 @@ def chandrupatla_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
             break
         xt = a + t * (b - a)
         ft = law_dV(which, xt, pr)
-        iters = iters + where(active, 1, 0)
-        bad = land(active, lnot(np.isfinite(ft)))
-        status = where(bad, NON_FINITE, status)
-        active = land(active, lnot(bad))
+        iters, status, active = _counted(ft, active, status, iters)
         same = land(np.sign(ft) == np.sign(fa), active)
         other = land(active, lnot(same))
         # same sign as a: c <- a ; otherwise c <- b, b <- a
@@ -254,10 +254,7 @@ def newton_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
             break
         fx = law_dV(which, x, pr)
         dfx = law_d2V(which, x, pr)
-        iters = iters + where(active, 1, 0)
-        bad = land(active, lnot(np.isfinite(fx)))
-        status = where(bad, NON_FINITE, status)
-        active = land(active, lnot(bad))
+        iters, status, active = _counted(fx, active, status, iters)
         zero = land(active, fx == 0)
         root = where(zero, x, root)
         status = where(zero, CONVERGED, status)
@@ -362,7 +359,7 @@ def solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax,
 
 
 #: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
-ELEMENTWISE = ("bracket_ok", "_start", "bisect_core", "chandrupatla_core", "newton_core", "_cheaper",
+ELEMENTWISE = ("bracket_ok", "_start", "_counted", "bisect_core", "chandrupatla_core", "newton_core", "_cheaper",
                "global_min_core", "roundoff_status", "solve_core")
 
 
