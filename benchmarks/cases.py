@@ -298,6 +298,7 @@ LAW_CONFIGS = {
     "dual-taylor": dict(BASE, controller="dual-taylor"),
     "wittenmark": dict(BASE, controller="wittenmark", estimator="rls"),
     "dual-gain": dict(BASE, controller="dual-gain"),
+    "dual-minmax": dict(BASE, controller="dual-minmax"),
 }
 
 

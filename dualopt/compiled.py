@@ -39,7 +39,8 @@ Supported
   per-run weights, every method and policy, ``verify_global``, ``xtol``,
   ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``; the closed-form laws
   ``cautious`` (5.3), ``padilla`` (5.10), ``goodwin`` (5.7) and ``dual-taylor``
-  (3.25), ``wittenmark`` (5.8) and ``dual-gain`` (3.35) with every schedule,
+  (3.25), ``wittenmark`` (5.8), ``dual-gain`` (3.35) and ``dual-minmax``
+  (3.26)-(3.29) with every schedule,
   ``u_max`` and their events.
 
 Anything else (user callables as weights, the other laws, the error-free
@@ -80,11 +81,11 @@ __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
 # Controller and estimator codes of the kernel.
 LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
-LAW_WITTENMARK, LAW_GAIN = 8, 9
+LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX = 8, 9, 10
 LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
              "dual-projection": LAW_PROJ, "dual-ls": LAW_LS, "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
              "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK,
-             "dual-gain": LAW_GAIN}
+             "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX}
 EST_PROJ, EST_RLS = 0, 1
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
@@ -401,6 +402,10 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                     if law == LAW_PADILLA:
                         (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], lv[7]) = padilla_law(  # noqa: F821
                             b1, fe, lam, pbb, pbcz, zpz, has_umax, u_max)
+                    elif law == LAW_MINMAX:
+                        (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], _) = dual_minmax_law(  # noqa: F821
+                            b1, fe, alpha, lam, 1.0 + zz, has_umax, u_max)  # (3.26)-(3.29)
+                        lv[7], lv[8], lv[9], lv[10], lv[11] = b1, fe, alpha, lam, 1.0 + zz
                     elif law == LAW_GAIN:
                         (lv[0], lv[1], lv[2], lv[3], _) = dual_gain_law(  # noqa: F821  (3.35)
                             b1, fe, alpha, lam, 1.0 + zz, has_umax, u_max)
@@ -662,7 +667,8 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     ``"controller 'dual-gain'"`` or ``"controller_options.method = 'bisect'"``.
     """
     from dualopt.controllers.certainty import Cautious, OneStepAhead, WeightedOneStepAhead
-    from dualopt.controllers.dual import DualGain, DualLS, DualProjection, DualTaylor, Goodwin, Padilla, Wittenmark
+    from dualopt.controllers.dual import (DualGain, DualLS, DualMinmax, DualProjection, DualTaylor, Goodwin, Padilla,
+                                          Wittenmark)
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
     from dualopt.plants import DARMAPlant
 
@@ -672,13 +678,13 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
         return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
     t = type(controller)
     if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor,
-                 Wittenmark, DualGain):
+                 Wittenmark, DualGain, DualMinmax):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
     if t in (WeightedOneStepAhead, OneStepAhead) and controller.b1_sign not in (None, 1, -1, 1.0, -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
-    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor, Wittenmark, DualGain):
+    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor, Wittenmark, DualGain, DualMinmax):
         w = controller.weights
         for name, v in (("alpha", w.alpha), ("lam", w.lam)):
             if callable(v) and not _per_run(v):

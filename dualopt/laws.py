@@ -22,7 +22,7 @@ import numpy as np
 
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
 from dualopt.elementwise import clip, land, lnot, where
-from dualopt.elementwise import column
+from dualopt.elementwise import column, finite_or_zero
 from dualopt.objectives import DUAL_GAIN, DUAL_LS, DUAL_PROJECTION, GENERATED, WITTENMARK, pack7
 from dualopt.solver import global_min_core, real_roots
 
@@ -210,7 +210,63 @@ def dual_gain_law(b1, free_err, alpha, lam, M, has_umax, u_max):
     return u, nonfinite, n_real, closed_forms_one_step_ahead(b1, free_err), coeffs  # noqa: F821
 
 
+def _minmax_candidate(x, b1, free_err, alpha, lam, M, has_umax, u_max, j, best, u, vc_u, v1_u, j_u):
+    """Keep candidate ``x`` (index j) where its max(V_c, V_1) is lower (3.27)-(3.28); first wins ties."""
+    x = where(land(has_umax, lnot(np.abs(x) <= u_max)), np.nan, x)
+    c = finite_or_zero(x)
+    vc = dual_minmax_vc(c, b1, free_err, alpha, lam, M)  # noqa: F821
+    v1 = dual_minmax_v1(c, b1, free_err, alpha, lam, M)  # noqa: F821
+    V = where(land(np.isfinite(x), land(np.isfinite(vc), np.isfinite(v1))), np.maximum(vc, v1), np.inf)
+    better = V < best
+    return (where(better, V, best), where(better, x, u), where(better, vc, vc_u), where(better, v1, v1_u),
+            where(better, j, j_u))
+
+
+def dual_minmax_law(b1, free_err, alpha, lam, M, has_umax, u_max):
+    """Minmax dual control (3.26)-(3.29): min over u of max(V_c, V_1).
+
+    Candidates: the real roots of the crossing quartic (3.29), u_c, +-u_l (4.10)-(4.11)
+    and 0 (the stationary points of V_1), and with ``u_max`` the box ends; u is the one
+    of least max(V_c, V_1). ``branch``: 0 = V_1 dominant, 1 = V_c dominant (Fig. 3.7a),
+    2 = a crossing (Fig. 3.7b). ``differs`` where the thesis's rule for Fig. 3.7b -- the
+    crossing farther from the origin, ``u_far`` -- is another point. A non-finite u falls
+    back to (3.7). Returns ``(u, nonfinite, branch, differs, u_far, u_c, u_l, quartic)``.
+    """
+    quart = as_coeffs(dual_minmax_crossing_poly(b1, free_err, alpha, lam, M))  # noqa: F821  (3.29)
+    u_c, u_l = dual_projection_bounds(b1, free_err, alpha, lam, M)  # noqa: F821  (4.10), (4.11)
+    crossings = real_roots(quart)
+    K = crossings.shape[-1]
+    best, u, vc_u, v1_u, j_u = np.inf, np.nan, np.nan, np.nan, -1
+    far_a, u_far = -np.inf, np.nan
+    for j in range(K):
+        x = column(crossings, j)
+        best, u, vc_u, v1_u, j_u = _minmax_candidate(x, b1, free_err, alpha, lam, M, has_umax, u_max, j, best, u,
+                                                     vc_u, v1_u, j_u)
+        a = where(np.isfinite(x), np.abs(x), -1.0)  # the Fig. 3.7b rule: the farther crossing
+        u_far = where(a > far_a, x, u_far)
+        far_a = where(a > far_a, a, far_a)
+    best, u, vc_u, v1_u, j_u = _minmax_candidate(u_c, b1, free_err, alpha, lam, M, has_umax, u_max, K, best, u,
+                                                 vc_u, v1_u, j_u)
+    best, u, vc_u, v1_u, j_u = _minmax_candidate(u_l, b1, free_err, alpha, lam, M, has_umax, u_max, K + 1, best, u,
+                                                 vc_u, v1_u, j_u)
+    best, u, vc_u, v1_u, j_u = _minmax_candidate(-u_l, b1, free_err, alpha, lam, M, has_umax, u_max, K + 2, best,
+                                                 u, vc_u, v1_u, j_u)
+    best, u, vc_u, v1_u, j_u = _minmax_candidate(0.0 * u_c, b1, free_err, alpha, lam, M, has_umax, u_max, K + 3,
+                                                 best, u, vc_u, v1_u, j_u)
+    if has_umax:
+        best, u, vc_u, v1_u, j_u = _minmax_candidate(0.0 * u_c - u_max, b1, free_err, alpha, lam, M, has_umax,
+                                                     u_max, K + 4, best, u, vc_u, v1_u, j_u)
+        best, u, vc_u, v1_u, j_u = _minmax_candidate(0.0 * u_c + u_max, b1, free_err, alpha, lam, M, has_umax,
+                                                     u_max, K + 5, best, u, vc_u, v1_u, j_u)
+    at_cross = land(j_u >= 0, j_u < K)
+    branch = where(at_cross, 2.0, where(vc_u > v1_u, 1.0, 0.0))
+    differs = land(land(at_cross, np.isfinite(u_far)), np.abs(u_far - u) > 1e-9 * (1 + np.abs(u)))
+    nonfinite = lnot(np.isfinite(u))
+    u, _ = finite_or(u, closed_forms_weighted_one_step(b1, free_err, alpha))  # noqa: F821  (3.7)
+    return u, nonfinite, branch, differs, u_far, u_c, u_l, quart
+
+
 #: the elementwise functions of this module the compiled engine compiles, by name
 ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "cautious_law", "finite_or", "padilla_law",
                "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law", "wittenmark_numerator",
-               "wittenmark_law", "dual_gain_law")
+               "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law")

@@ -69,6 +69,11 @@ CONFIGS = {
                              estimator_options={"forgetting": 0.5}, P0=100.0, alpha=0.1, lam=0.5, steps=200),
     "dual-gain": dict(BASE, controller="dual-gain", runs=2, noise_std=0.05, seed=[1, 2]),
     "dual-gain-u_max-lam0": dict(BASE, controller="dual-gain", lam=0.0, controller_options={"u_max": 2.0}, steps=100),
+    # the minmax closed loop amplifies round-off (the crossing roots differ by ~1e-15 between numpy's and
+    # numba's eigenvalue routines; the difference grows about tenfold every ten steps): 20 steps here, and
+    # test_laws_agree_on_identical_inputs compares the law itself
+    "dual-minmax": dict(BASE, controller="dual-minmax", runs=2, noise_std=0.05, seed=[1, 2], steps=20),
+    "dual-minmax-u_max": dict(BASE, controller="dual-minmax", controller_options={"u_max": 2.0}, steps=20),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }
@@ -136,6 +141,35 @@ def test_per_run_weights_run_compiled():
         np.testing.assert_array_equal(b.run(r)["alpha"], alphas[r])
 
 
+@pytest.mark.parametrize("law", ["dual_projection_law", "dual_minmax_law", "goodwin_law", "taylor_law",
+                                 "dual_gain_law"])
+def test_laws_agree_on_identical_inputs(law):
+    """Each law's one definition, run by numpy on a batch and compiled for scalars, on the same random inputs."""
+    from dualopt import compiled as C
+    from dualopt import laws
+
+    C.kernel()
+    rng = np.random.default_rng(3)
+    R = 300
+    b1, fe = rng.uniform(0.2, 2.0, R) * rng.choice([-1, 1], R), rng.normal(size=R)
+    alpha, lam, M = rng.uniform(0.01, 1.0, R), rng.uniform(0.0, 5.0, R), 1.0 + rng.uniform(0, 5, R)
+    P = rng.uniform(0.01, 1.0, R), rng.normal(scale=0.1, size=R), rng.uniform(0.0, 1.0, R)
+    tail = {"dual_projection_law": (0, 1e-12, 4 * np.finfo(float).eps, 200, False, 0.0, False, False, 1e-9)}
+    args = {"dual_projection_law": (b1, fe, alpha, lam, M), "dual_minmax_law": (b1, fe, alpha, lam, M),
+            "goodwin_law": (b1, fe, alpha, lam) + P, "taylor_law": (b1, fe, alpha, lam, M),
+            "dual_gain_law": (b1, fe, alpha, lam, M)}[law]
+    extra = tail.get(law, (True, 1.5))
+    with np.errstate(all="ignore"):
+        batch = getattr(laws, law)(*args, *extra)
+    scalar = C._JITTED[law]
+    for r in range(R):
+        one = scalar(*[float(a[r]) for a in args], *extra)
+        for q, (x, y) in enumerate(zip(batch, one)):
+            if np.ndim(y) == 0:
+                xr, y = float(np.broadcast_to(x, (R,))[r]), float(y)
+                assert (np.isnan(xr) and np.isnan(y)) or abs(xr - y) <= 1e-12 * (1 + abs(xr)), (law, q, r, xr, y)
+
+
 def test_event_data_rebuilds_the_problem():
     from dualopt.problem import StepProblem
 
@@ -168,10 +202,10 @@ def test_record_subset_and_auto():
 
 
 def test_unsupported_is_a_config_error_and_auto_falls_back():
-    cfg = dict(BASE, controller="dual-minmax", steps=20)
+    cfg = dict(BASE, controller="model-reference", alpha=None, lam=None, steps=20)
     with pytest.raises(ConfigError) as ei:
         run_config(cfg, engine="compiled")
-    assert ei.value.field == "engine" and "dual-minmax" in str(ei.value)
+    assert ei.value.field == "engine" and "model-reference" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
         run_config(dict(BASE, steps=20, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref), engine="compiled")
     assert "alpha as a callable" in str(ei.value)

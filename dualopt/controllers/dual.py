@@ -629,6 +629,11 @@ class DualMinmax(DualBase):
     """
 
     name = "dual-minmax"
+    law = staticmethod(laws.dual_minmax_law)
+    #: the law's outputs, then its inputs (what the events report; the compiled engine records both)
+    OUTPUTS = ("u", "nonfinite", "branch", "differs", "u_far", "u_c", "u_l") + PROJ_ARGS
+    EVENT_FLAGS = ("differs", "nonfinite")
+    INFO = {"u_c": "u_c", "u_l": "u_l", "minmax_branch": "branch"}
 
     def control(self, ctx):
         b1, free_err, events = self._b1(ctx)
@@ -637,54 +642,38 @@ class DualMinmax(DualBase):
         R = ctx.R
         M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
         args = (b1, free_err, alpha, lam, M)
-        mm, dp = gen("dual_minmax"), gen("dual_projection")
         with np.errstate(all="ignore"):
-            quart = np.broadcast_to(np.asarray(mm.crossing_poly(*args), float), (R, 5))
-            u_c, u_l = (np.broadcast_to(np.asarray(x, float), (R,)) for x in dp.bounds(*args))
-        crossings = _solver.real_roots(quart)  # (3.29)
-        cand = np.concatenate([crossings, np.stack([u_c, u_l, -u_l, np.zeros(R)], axis=1)], axis=1)
-        if self.u_max is not None:
-            cand = np.where(np.abs(cand) <= self.u_max, cand, np.nan)
-            cand = np.concatenate([cand, np.tile([-self.u_max, self.u_max], (R, 1))], axis=1)
-        p = [np.asarray(a, float)[:, None] for a in args]
-        with np.errstate(all="ignore"):
-            C = np.nan_to_num(cand)
-            Vc, V1 = mm.vc(C, *p), mm.v1(C, *p)
-        Vmax = np.where(np.isfinite(cand) & np.isfinite(Vc) & np.isfinite(V1), np.maximum(Vc, V1), np.inf)
-        j = np.argmin(Vmax, axis=1)
-        rows = np.arange(R)
-        u = cand[rows, j]
-        vc_u, v1_u = Vc[rows, j], V1[rows, j]
-        at_cross = j < crossings.shape[1]
-        branch = np.where(at_cross, 2, np.where(vc_u > v1_u, 1, 0)).astype(float)
-        # The thesis's rule for Fig. 3.7b: the crossing further from the origin.
-        with np.errstate(all="ignore"):
-            far = np.nanargmax(np.where(np.isfinite(crossings), np.abs(crossings), -1.0), axis=1)
-        u_far = crossings[rows, far]
-        differs = at_cross & np.isfinite(u_far) & (np.abs(u_far - u) > 1e-9 * (1 + np.abs(u)))
-        for r in np.flatnonzero(differs & ctx.active):
-            events.append(Event(ctx.k, int(r), "minmax-rule-differs",
-                                f"{self.name}: Fig. 3.7b rule (farther crossing) gives {u_far[r]:.6g}, the "
-                                f"minmax optimum is the crossing {u[r]:.6g}; used the latter",
-                                {"b1": float(b1[r]), "free_err": float(free_err[r]), "alpha": float(alpha[r]),
-                                 "lam": float(lam[r]), "M": float(M[r])}))
-        u_w = gen("closed_forms").weighted_one_step(b1, free_err, alpha)
-        bad = ~np.isfinite(u)
-        for r in np.flatnonzero(bad & ctx.active):
-            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: no finite candidate; used (3.7)", {}))
-        u, _ = _safe(u, u_w)
+            *out, quart = self.law(*args, self.u_max is not None, 0.0 if self.u_max is None else float(self.u_max))
+        v = {name: np.broadcast_to(np.asarray(x, float), (R,)) for name, x in zip(self.OUTPUTS, list(out) + list(args))}
+        flagged = (v["differs"] != 0) | (v["nonfinite"] != 0)
+        for r in np.flatnonzero(flagged & ctx.active):
+            events += self.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
+        u, bad = v["u"].copy(), v["nonfinite"] != 0
         status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
         params = {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
+        quart = np.broadcast_to(np.asarray(quart, float), (R, 5))
         self.last_problem = StepProblem(
             law=self.name, cost_ref="dualopt.controllers.dual:minmax_cost",
             dcost_ref="dualopt.controllers.dual:minmax_dcost", d2cost_ref=None, param_names=PROJ_ARGS,
-            params=params, quintic=np.concatenate([np.zeros((R, 1)), quart], axis=1), bounds=(u_c, u_l),
+            params=params, quintic=np.concatenate([np.zeros((R, 1)), quart], axis=1), bounds=(v["u_c"], v["u_l"]),
             k=ctx.k, u_max=self.u_max, u=u, status=status,
             meta={"quintic": "crossing quartic (3.29), V_c - V_1 times (M + u^2)",
                   "solver": "min over crossings and stationary points of V_1"})
-        info = {"alpha": alpha, "lam": lam, "u_c": u_c, "u_l": u_l, "solver_status": status.astype(float),
-                "iterations": np.zeros(R), "minmax_branch": branch}
+        info = {"alpha": alpha, "lam": lam, "u_c": v["u_c"].copy(), "u_l": v["u_l"].copy(),
+                "solver_status": status.astype(float), "iterations": np.zeros(R), "minmax_branch": v["branch"].copy()}
         return ControlOutput(u=u, info=info, events=events)
+
+    def step_events(self, k: int, r: int, v: dict) -> list[Event]:
+        """The events of run r (both engines): the Fig. 3.7b rule differing, a non-finite u."""
+        out = []
+        if v["differs"]:
+            out.append(Event(k, r, "minmax-rule-differs",
+                             f"{self.name}: Fig. 3.7b rule (farther crossing) gives {v['u_far']:.6g}, the minmax "
+                             f"optimum is the crossing {v['u']:.6g}; used the latter",
+                             {name: v[name] for name in PROJ_ARGS}))
+        if v["nonfinite"]:
+            out.append(Event(k, r, "non-finite", f"{self.name}: no finite candidate; used (3.7)", {}))
+        return out
 
 
 from dualopt.controllers import dual_pp  # noqa: E402,F401  (registers dual-pole-placement, dual-plant-model)
