@@ -299,6 +299,7 @@ LAW_CONFIGS = {
     "wittenmark": dict(BASE, controller="wittenmark", estimator="rls"),
     "dual-gain": dict(BASE, controller="dual-gain"),
     "dual-minmax": dict(BASE, controller="dual-minmax"),
+    "model-reference": dict(BASE, controller="model-reference", alpha=None, lam=None),
 }
 
 

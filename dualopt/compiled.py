@@ -34,7 +34,8 @@ Supported
 * estimators: ``projection``, ``modified-projection``, ``general-projection``
   (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting.
 * controllers: ``str`` (3.41) and ``one-step-ahead`` (3.12) with constant or
-  per-run alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``dual-projection``
+  per-run alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``model-reference``
+  (2.16)-(2.20); ``dual-projection``
   (3.14)-(3.22) and ``dual-ls`` (5.11)-(5.18) with every schedule, constant or
   per-run weights, every method and policy, ``verify_global``, ``xtol``,
   ``rtol``, ``maxiter``, ``u_max``, ``b1_min``, ``b1_sign``; the closed-form laws
@@ -81,11 +82,11 @@ __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
 # Controller and estimator codes of the kernel.
 LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
-LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX = 8, 9, 10
+LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX, LAW_MODEL_REF = 8, 9, 10, 11
 LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
              "dual-projection": LAW_PROJ, "dual-ls": LAW_LS, "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
              "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK,
-             "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX}
+             "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX, "model-reference": LAW_MODEL_REF}
 EST_PROJ, EST_RLS = 0, 1
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
@@ -253,7 +254,7 @@ def _put(ev_data, n_ev, i, x):
 
 
 def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
-          law_idx, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code, ev_data):
+          law_idx, ref_pre, law_par, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code, ev_data):
     """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
 
     Returns the number of events (rows beyond ``ev_k.size`` were counted, not written).
@@ -343,6 +344,23 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                     n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
+            elif law == LAW_MODEL_REF:
+                # y_m(k) of (2.16) with the measured past outputs (2.20): law_par = [e0, e1.., h0, h1..] with
+                # the lengths in ipar; references before k = 1 from ref_pre (times -H..0)
+                n_e, n_h = ipar[15], ipar[16]
+                num = 0.0
+                for i in range(min(n_h, H)):
+                    t = k - 1 - i
+                    num += law_par[n_e + i] * (yref[t - 1] if t >= 1 else ref_pre[t + H])
+                for i in range(min(n_e - 1, H)):
+                    num -= law_par[1 + i] * yh[i]
+                y_m = num / law_par[0]
+                u, b1, bad = model_reference_law(b1_hat, fe, yref[j], y_m, b1_sign, b1_min)  # noqa: F821
+                if bad:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
+                    _put(ev_data, n_ev, 0, b1_hat)
+                    _put(ev_data, n_ev, 1, b1)
+                iv[0] = y_m
             elif law == LAW_CAUTIOUS:
                 u, _, _, _ = cautious_law(b1_hat, fe, pbb, pbcz, zpz, has_umax, u_max)  # noqa: F821  (5.3)
             else:
@@ -650,6 +668,8 @@ def _info_layout(controller) -> tuple[tuple, np.ndarray]:
     outputs = getattr(controller, "OUTPUTS", ())
     if controller.name in ("str", "one-step-ahead", "certainty-equivalence", "cautious"):
         return (), np.array([-2], np.int64)
+    if controller.name == "model-reference":
+        return ("y_model",), np.array([-2], np.int64)
     if controller.name == "wittenmark":
         return DUAL_INFO + ("N",), np.array([-2], np.int64)
     if not outputs:  # the quintic laws
@@ -666,7 +686,7 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     Returns a short text naming the unsupported part, e.g.
     ``"controller 'dual-gain'"`` or ``"controller_options.method = 'bisect'"``.
     """
-    from dualopt.controllers.certainty import Cautious, OneStepAhead, WeightedOneStepAhead
+    from dualopt.controllers.certainty import Cautious, ModelReference, OneStepAhead, WeightedOneStepAhead
     from dualopt.controllers.dual import (DualGain, DualLS, DualMinmax, DualProjection, DualTaylor, Goodwin, Padilla,
                                           Wittenmark)
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
@@ -678,11 +698,12 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
         return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
     t = type(controller)
     if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor,
-                 Wittenmark, DualGain, DualMinmax):
+                 Wittenmark, DualGain, DualMinmax, ModelReference):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
-    if t in (WeightedOneStepAhead, OneStepAhead) and controller.b1_sign not in (None, 1, -1, 1.0, -1.0):
+    if t in (WeightedOneStepAhead, OneStepAhead, ModelReference) and controller.b1_sign not in (None, 1, -1, 1.0,
+                                                                                               -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
     if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor, Wittenmark, DualGain, DualMinmax):
         w = controller.weights
@@ -734,6 +755,7 @@ def default_threads() -> int:
 
 def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
                       y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
+                      ref_pre: np.ndarray | None = None,
                       wanted, config: dict, ref_description: str, threads: int | None = None):
     """Run the compiled loop; the arguments are those :func:`dualopt.simulate.simulate` prepared.
 
@@ -777,7 +799,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     law = LAW_CODES[controller.name]
     from dualopt.controllers.certainty import Cautious
 
-    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious))
+    from dualopt.controllers.certainty import ModelReference
+
+    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference))
     from dualopt.weights import SCHEDULE_CODES
 
     schedule = 0
@@ -789,7 +813,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         schedule = SCHEDULE_CODES[controller.weights.schedule]
     sign = getattr(controller, "b1_sign", None)
     gains = np.ascontiguousarray(np.stack([alpha, lam], axis=1))
-    u_max = controller.u_max
+    u_max = getattr(controller, "u_max", None)
     est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_PROJ
     state = estimator.init(theta0)
     P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))
@@ -815,7 +839,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
                      getattr(controller, "policy", "bracket") == "global",
                      bool(getattr(controller, "verify_global", False)), schedule,
                      bool(getattr(controller, "requires_P", False)), len(outputs),
-                     outputs.index("lam") if "lam" in outputs else -1],
+                     outputs.index("lam") if "lam" in outputs else -1,
+                     len(getattr(controller, "E", ())), len(getattr(controller, "H", ()))],
                     dtype=np.int64)
 
     def buf(on, shape):
@@ -833,6 +858,10 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     theta0, y_hist, u_hist, noise = c(theta0), c(y_hist), c(u_hist), c(noise)
     shared = (c(y_ref), c(theta_true), c(dist))
 
+    law_par = np.ascontiguousarray(np.concatenate([np.atleast_1d(getattr(controller, "E", [1.0])),
+                                                   np.atleast_1d(getattr(controller, "H", [0.0]))]).astype(float))
+    ref_pre = c(np.zeros(y_hist.shape[1] + 1) if ref_pre is None else ref_pre)
+
     def run_chunk(r0: int, r1: int):
         """Runs r0..r1-1 (independent of the other runs): their outputs and event rows."""
         rows = slice(r0, r1)
@@ -845,7 +874,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             ev_data = np.zeros((cap_c, W))
             n_ev = loop(law, est, n, m, theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
-                        gains[rows], law_idx, *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
+                        gains[rows], law_idx, ref_pre, law_par, *outs, info, stop[rows], ev_k, ev_run, ev_code,
+                        ev_data)
             if n_ev <= cap_c:
                 break
             cap_c = int(n_ev)  # deterministic: run again with room for every event
@@ -894,7 +924,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     if wanted("theta_true"):
         series["theta_true"] = np.broadcast_to(theta_true_s, (R, N, p))
     consts = {"alpha": alpha} if isinstance(controller, WeightedOneStepAhead) else {}
-    order = list(info_names) if not is_ce else list(consts)
+    order = list(info_names) if info_names else list(consts)
     for name in order:
         if not wanted(name):
             continue

@@ -59,6 +59,15 @@ def one_step_ahead_law(b1_hat, free_err, b1_sign, b1_min, has_umax, u_max):
     return u, b1, changed, q2, q1, q0
 
 
+def model_reference_law(b1_hat, free_err, y_ref, y_model, b1_sign, b1_min):
+    """Model reference (2.16)-(2.20): the one-step-ahead law (3.12) toward the model output y_m(k).
+
+    Returns ``(u, b1_used, b1_changed)``.
+    """
+    u, b1, changed, _, _, _ = one_step_ahead_law(b1_hat, free_err + y_ref - y_model, b1_sign, b1_min, False, 0.0)
+    return u, b1, changed
+
+
 def cautious_law(b1, free_err, P_bb, Pbc_z, zPccz, has_umax, u_max):
     """Cautious control (5.3) on the box: ``(u, q2, q1, q0)``."""
     u = closed_forms_cautious(b1, free_err, P_bb, Pbc_z)  # noqa: F821  (5.3)
@@ -267,6 +276,6 @@ def dual_minmax_law(b1, free_err, alpha, lam, M, has_umax, u_max):
 
 
 #: the elementwise functions of this module the compiled engine compiles, by name
-ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "cautious_law", "finite_or", "padilla_law",
+ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law", "finite_or", "padilla_law",
                "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law", "wittenmark_numerator",
                "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law")

@@ -315,7 +315,7 @@ def simulate(
         from dualopt.compiled import simulate_compiled
 
         return simulate_compiled(plant, estimator, controller, steps=steps, R=R, theta0=theta0, y_hist=y_hist,
-                                 u_hist=u_hist, y_ref=ref_all[H + 1: H + 1 + steps], rng=rng,
+                                 u_hist=u_hist, y_ref=ref_all[H + 1: H + 1 + steps], ref_pre=ref_all[:H + 1], rng=rng,
                                  diverge_limit=diverge_limit, wanted=wanted, config=config,
                                  ref_description=getattr(ref, "description", "custom"))
 

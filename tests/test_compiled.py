@@ -74,6 +74,10 @@ CONFIGS = {
     # test_laws_agree_on_identical_inputs compares the law itself
     "dual-minmax": dict(BASE, controller="dual-minmax", runs=2, noise_std=0.05, seed=[1, 2], steps=20),
     "dual-minmax-u_max": dict(BASE, controller="dual-minmax", controller_options={"u_max": 2.0}, steps=20),
+    "model-reference": dict(BASE, controller="model-reference", alpha=None, lam=None, runs=2, noise_std=0.05,
+                            seed=[1, 2]),
+    "model-reference-long-H": dict(BASE, controller="model-reference", alpha=None, lam=None,
+                                   controller_options={"E": [1.0, -0.5, 0.06], "H": [0.3, 0.2, 0.06]}, steps=100),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }
@@ -202,10 +206,10 @@ def test_record_subset_and_auto():
 
 
 def test_unsupported_is_a_config_error_and_auto_falls_back():
-    cfg = dict(BASE, controller="model-reference", alpha=None, lam=None, steps=20)
+    cfg = dict(BASE, controller="pole-placement", alpha=None, lam=None, steps=20)
     with pytest.raises(ConfigError) as ei:
         run_config(cfg, engine="compiled")
-    assert ei.value.field == "engine" and "model-reference" in str(ei.value)
+    assert ei.value.field == "engine" and "pole-placement" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
         run_config(dict(BASE, steps=20, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref), engine="compiled")
     assert "alpha as a callable" in str(ei.value)

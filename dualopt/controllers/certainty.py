@@ -236,10 +236,12 @@ class ModelReference(Controller):
     def control(self, ctx):
         b1, free_err = prediction_terms(ctx)
         y_m = self.model_output(ctx)
-        free_err_m = free_err + ctx.y_ref - y_m  # C'z - y_m(k)
-        used, changed = b1_guard(b1, self.b1_sign, self.b1_min)
-        u = cf.one_step_ahead(used, free_err_m)  # (2.20) via (3.12)
-        return ControlOutput(u=u, info={"y_model": y_m}, events=b1_events(changed, ctx, b1, used, self.name))
+        with np.errstate(all="ignore"):
+            u, used, changed = laws.model_reference_law(b1, free_err, ctx.y_ref, y_m, _sign_code(self.b1_sign),
+                                                        self.b1_min)  # (2.20) via (3.12)
+        used, changed = (np.broadcast_to(x, (ctx.R,)) for x in (used, changed))
+        return ControlOutput(u=np.broadcast_to(u, (ctx.R,)).astype(float), info={"y_model": y_m},
+                             events=b1_events(changed, ctx, b1, used, self.name))
 
     def config(self):
         return {"name": self.name, "E": self.E.tolist(), "H": self.H.tolist()}
