@@ -20,13 +20,11 @@ from __future__ import annotations
 import numpy as np
 
 from dualopt import laws
-from dualopt._generated import closed_forms as cf
 from dualopt.controllers.base import (
     ControlOutput,
     Controller,
     StepContext,
     b1_events,
-    b1_guard,
     check_weight,
     ls_terms,
     prediction_terms,
