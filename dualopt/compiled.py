@@ -14,8 +14,10 @@ numpy engine runs on ``(R,)`` arrays, compiled here for scalars
 (:func:`dualopt.elementwise.compile_scalar`) over the generated scalar
 kernels of ``dualopt/_generated/kernels.py`` (emitted by ``derive`` from the
 same sympy expressions as the numpy modules). What is written here is the
-loop's plumbing: the plant (3.2), the regressor, the estimator updates
-(2.5)/(3.13) and (2.6'), the stop rules and the event rows.
+loop's plumbing: the plant (3.2), the regressor, the update (3.33) with the
+estimators' gains (:func:`dualopt.estimators.projection_gain`,
+:func:`~dualopt.estimators.rls_gain`, compiled the same way), the stop rules
+and the event rows.
 
 numba is an optional dependency (``pip install dualopt[fast]``); it is
 imported on first use. The compiled loop is kept on disk in a per-user cache
@@ -479,18 +481,9 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             # ---- estimator (3.17), (3.33), (3.18)
             e = y - _dot(h, 0, th, 0, p)
             if est == 0:
-                den = est_c + _dot(h, 0, h, 0, p)
-                for i in range(p):
-                    K[i] = est_a * h[i] / den if den > 0 else 0.0  # (2.5)
+                projection_gain(h, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
             else:
-                for i in range(p):
-                    Ph[i] = _dot(P[i], 0, h, 0, p)
-                den = mu + _dot(h, 0, Ph, 0, p)
-                for i in range(p):
-                    K[i] = Ph[i] / den  # (2.6')
-                for i in range(p):
-                    for jj in range(p):
-                        Pn[i, jj] = (P[i, jj] - Ph[i] * Ph[jj] / den) / mu  # (2.6'), minus sign
+                rls_gain(P, h, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
             fin = True
             for i in range(p):
                 thn[i] = th[i] + K[i] * e
@@ -516,7 +509,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             if est == 1:
                 for i in range(p):
                     for jj in range(p):
-                        P[i, jj] = 0.5 * (Pn[i, jj] + Pn[jj, i])
+                        P[i, jj] = Pn[i, jj]
             if rec_y == 1:
                 y_out[r, j] = y
             if rec_u == 1:
@@ -555,7 +548,7 @@ _LOOP_FUNCS = {"_dot": _dot, "_polyval": _polyval, "real_roots": _real_roots_sca
 
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
-            "dualopt/laws.py", "dualopt/weights.py",
+            "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py",
             "dualopt/compiled.py", "dualopt/_generated/kernels.py")
 #: how this process got its compiled loop: cache state, folder, seconds of the first call
 ENGINE_INFO: dict = {"cache": "not-built", "cache_dir": None, "first_call_s": None}
@@ -617,7 +610,7 @@ def kernel():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
     import numba
 
-    from dualopt import decision, laws, objectives, solver, weights
+    from dualopt import decision, estimators, laws, objectives, solver, weights
     from dualopt._generated import kernels as gk
     from dualopt.elementwise import compile_scalar
 
@@ -626,7 +619,7 @@ def kernel():
     numba.config.CACHE_DIR = folder or previous  # read when each dispatcher is made (below)
     try:
         jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
-        functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights)
+        functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights, estimators)
                      for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}

@@ -28,7 +28,8 @@ import types
 
 import numpy as np
 
-__all__ = ["where", "land", "lor", "lnot", "anyof", "clip", "finite_or_zero", "column",
+__all__ = ["where", "land", "lor", "lnot", "anyof", "clip", "finite_or_zero", "column", "set_column", "entry",
+           "set_entry", "row", "rowdot",
            "SCALAR_FORMS", "compile_scalar"]
 
 # --------------------------------------------------------------- batched (numpy) forms
@@ -49,8 +50,33 @@ finite_or_zero = np.nan_to_num
 
 
 def column(C, j):
-    """Candidate ``j`` of every run: ``C[:, j]`` of a ``(R, K)`` array."""
+    """Entry ``j`` of every run: ``C[:, j]`` of a ``(R, K)`` array."""
     return C[:, j]
+
+
+def set_column(C, j, v):
+    """``C[:, j] = v`` (a fresh output array; compiled: ``C[j] = v``)."""
+    C[:, j] = v
+
+
+def entry(P, i, j):
+    """``P[:, i, j]`` of every run's matrix (compiled: ``P[i, j]``)."""
+    return P[:, i, j]
+
+
+def set_entry(P, i, j, v):
+    """``P[:, i, j] = v`` (compiled: ``P[i, j] = v``)."""
+    P[:, i, j] = v
+
+
+def row(P, i):
+    """Row ``i`` of every run's matrix, ``(R, p)`` (compiled: ``P[i]``)."""
+    return P[:, i, :]
+
+
+def rowdot(x, y):
+    """Per run ``sum_i x_i y_i`` over the last axis (numpy's einsum order; compiled: the same order)."""
+    return np.einsum("rp,rp->r", x, y)
 
 
 # --------------------------------------------------------------- scalar forms (numba source)
@@ -99,9 +125,41 @@ def _column_s(C, j):
     return C[j]
 
 
+def _set_column_s(C, j, v):
+    C[j] = v
+
+
+def _entry_s(P, i, j):
+    return P[i, j]
+
+
+def _set_entry_s(P, i, j, v):
+    P[i, j] = v
+
+
+def _row_s(P, i):
+    return P[i]
+
+
+def _rowdot_s(x, y):
+    """``rowdot`` for one run: the even and odd terms summed in two lanes, then added -- the order numpy's
+    einsum ``"rp,rp->r"`` uses (measured for p <= 7 on x86-64), so both engines agree to the last bit."""
+    cnt = x.shape[0]
+    s0 = 0.0
+    s1 = 0.0
+    for i in range(0, cnt - 1, 2):
+        s0 += x[i] * y[i]
+        s1 += x[i + 1] * y[i + 1]
+    if cnt % 2 == 1:
+        s0 += x[cnt - 1] * y[cnt - 1]
+    return s0 + s1
+
+
 #: name -> scalar form, for :func:`compile_scalar`.
 SCALAR_FORMS = {"where": _where_s, "land": _land_s, "lor": _lor_s, "lnot": _lnot_s, "anyof": _anyof_s,
-                "clip": _clip_s, "finite_or_zero": _finite_or_zero_s, "column": _column_s}
+                "clip": _clip_s, "finite_or_zero": _finite_or_zero_s, "column": _column_s,
+                "set_column": _set_column_s, "entry": _entry_s, "set_entry": _set_entry_s, "row": _row_s,
+                "rowdot": _rowdot_s}
 
 
 def _rebind(fn, namespace: dict):

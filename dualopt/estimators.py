@@ -14,9 +14,50 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dualopt.elementwise import column, entry, row, rowdot, set_column, set_entry, where
 from dualopt.errors import ConfigError
 from dualopt.registry import register_estimator
 from dualopt.validate import finite_number
+
+
+# ------------------------------------------------------------------ elementwise gains (both engines)
+def projection_gain(h, a, c, K):
+    """(2.5): writes :math:`K = a\\,h / (c + h^Th)` into ``K`` (0 where :math:`c + h^Th = 0`).
+
+    ``h`` and ``K`` are ``(R, p)`` here (one row per run); compiled, one run's ``(p,)``.
+    """
+    den = c + rowdot(h, h)
+    safe = den > 0
+    for i in range(h.shape[-1]):
+        set_column(K, i, where(safe, a * column(h, i) / where(safe, den, 1.0), 0.0))
+
+
+def rls_gain(P, h, mu, K, Ph, P_new):
+    """(2.6'), with the minus sign: writes K, P h and the new P.
+
+    .. math:: K = \\frac{Ph}{\\mu + h^TPh}, \\qquad
+              P(k) = \\frac{1}{\\mu}\\Big[P - \\frac{Ph\\,h^TP}{\\mu + h^TPh}\\Big]
+
+    symmetrised against round-off; ``P`` and ``P_new`` are ``(R, p, p)`` here, ``(p, p)`` compiled.
+    """
+    p = h.shape[-1]
+    for i in range(p):
+        set_column(Ph, i, rowdot(row(P, i), h))
+    den = mu + rowdot(h, Ph)  # mu + h'Ph > 0 for P > 0
+    for i in range(p):
+        set_column(K, i, column(Ph, i) / den)
+    for i in range(p):
+        for j in range(p):
+            set_entry(P_new, i, j, (entry(P, i, j) - column(Ph, i) * column(Ph, j) / den) / mu)
+    for i in range(p):
+        for j in range(i + 1, p):
+            sym = 0.5 * (entry(P_new, i, j) + entry(P_new, j, i))  # keep symmetric against round-off
+            set_entry(P_new, i, j, sym)
+            set_entry(P_new, j, i, sym)
+
+
+#: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
+ELEMENTWISE = ("projection_gain", "rls_gain")
 
 
 @dataclass
@@ -122,9 +163,9 @@ class ProjectionEstimator(Estimator):
             raise ConfigError(c_field, f"must be >= 0 (2.5), got {self.c}")
 
     def gain(self, state, h):
-        den = self.c + np.einsum("rp,rp->r", h, h)
-        safe = den > 0
-        K = np.where(safe[:, None], self.a * h / np.where(safe, den, 1.0)[:, None], 0.0)  # (2.5)
+        K = np.empty_like(h)
+        with np.errstate(all="ignore"):
+            projection_gain(h, self.a, self.c, K)  # (2.5)
         return K, None
 
     def config(self):
@@ -222,12 +263,9 @@ class RecursiveLeastSquares(Estimator):
         return st
 
     def gain(self, state, h):
-        P = state.P
-        Ph = np.einsum("rij,rj->ri", P, h)
-        den = self.forgetting + np.einsum("ri,ri->r", h, Ph)  # mu + h'Ph > 0 for P > 0
-        K = Ph / den[:, None]  # (2.6')
-        P_new = (P - np.einsum("ri,rj->rij", Ph, Ph) / den[:, None, None]) / self.forgetting  # (2.6'), minus sign
-        P_new = 0.5 * (P_new + np.swapaxes(P_new, 1, 2))  # keep symmetric against round-off
+        K, Ph, P_new = np.empty_like(h), np.empty_like(h), np.empty_like(state.P)
+        with np.errstate(all="ignore"):
+            rls_gain(state.P, h, self.forgetting, K, Ph, P_new)  # (2.6'), minus sign
         return K, P_new
 
     def config(self):
