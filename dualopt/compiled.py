@@ -325,15 +325,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 cvec[i] = th[others[i]]
             fe = _dot(cvec, 0, z, 0, p - 1) - yref[j]
             # ---- the law (dualopt.laws, the numpy controllers' own step functions)
-            if needs_p:  # ls_terms (5.6b)
-                pbb = P[n, n]
-                for i in range(p - 1):
-                    prow[i] = P[n, others[i]]
-                pbcz = _dot(prow, 0, z, 0, p - 1)
-                zpz = 0.0
-                for i in range(p - 1):
-                    for jj in range(p - 1):
-                        zpz += z[i] * P[others[i], others[jj]] * z[jj]
+            if needs_p:  # (5.6b), dualopt.laws
+                pbb, pbcz, zpz = ls_terms_core(P, z, n, others, prow)  # noqa: F821
             else:
                 pbb = pbcz = zpz = 0.0
             st = 0

@@ -22,7 +22,7 @@ import numpy as np
 
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
 from dualopt.elementwise import clip, land, lnot, where
-from dualopt.elementwise import column, finite_or_zero
+from dualopt.elementwise import column, entry, finite_or_zero, rowdot, set_column
 from dualopt.objectives import DUAL_GAIN, DUAL_LS, DUAL_PROJECTION, GENERATED, WITTENMARK, pack7
 from dualopt.solver import global_min_core, real_roots
 
@@ -32,6 +32,25 @@ globals().update(GENERATED)  # the generated functions by their flat kernel name
 def as_coeffs(c):
     """The quintic's coefficients as the root finder takes them (``(R, 6)`` here; a 6-array compiled)."""
     return np.asarray(c, dtype=float)
+
+
+# ------------------------------------------------------------------ least-squares terms
+def ls_terms_core(P, z, n, others, prow):
+    """``(P_bb, P_bc'z, z'P_cc z)`` of (5.3)/(5.6b): h'Ph = P_bb u^2 + 2 (P_bc'z) u + z'P_cc z.
+
+    ``others`` are the indices of theta other than b1 (position ``n``); ``prow`` a work array
+    shaped like ``z`` (receives P_bc). Summed in a fixed order per run, so a run's bits do
+    not depend on the batch it is in.
+    """
+    P_bb = entry(P, n, n)
+    m1 = others.shape[0]
+    for i in range(m1):
+        set_column(prow, i, entry(P, n, others[i]))
+    zPccz = 0.0 * P_bb
+    for i in range(m1):
+        for j in range(m1):
+            zPccz = zPccz + column(z, i) * entry(P, others[i], others[j]) * column(z, j)
+    return P_bb, rowdot(prow, z), zPccz
 
 
 # ------------------------------------------------------------------ certainty equivalence
@@ -276,6 +295,6 @@ def dual_minmax_law(b1, free_err, alpha, lam, M, has_umax, u_max):
 
 
 #: the elementwise functions of this module the compiled engine compiles, by name
-ELEMENTWISE = ("as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law", "finite_or", "padilla_law",
+ELEMENTWISE = ("ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law", "finite_or", "padilla_law",
                "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law", "wittenmark_numerator",
                "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law")

@@ -171,14 +171,12 @@ def ls_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     if ctx.P is None:
         raise ConfigError("estimator", "this control law needs a least-squares estimator (P); use --estimator rls")
+    from dualopt.laws import ls_terms_core
+
     n = ctx.n
-    others = [i for i in range(ctx.theta_hat.shape[1]) if i != n]
-    P = ctx.P
-    P_bb = P[:, n, n]
-    Pbc_z = np.einsum("rp,rp->r", P[:, n, others], ctx.z)
-    Pcc = P[:, others][:, :, others]
-    zPccz = np.einsum("ri,rij,rj->r", ctx.z, Pcc, ctx.z)
-    return P_bb, Pbc_z, zPccz
+    others = np.array([i for i in range(ctx.theta_hat.shape[1]) if i != n], dtype=np.int64)
+    P_bb, Pbc_z, zPccz = ls_terms_core(ctx.P, ctx.z, n, others, np.empty_like(ctx.z))
+    return P_bb.copy(), Pbc_z, np.broadcast_to(zPccz, P_bb.shape).copy()
 
 
 def b1_event(k: int, run: int, law: str, b1_hat: float, b1_used: float) -> Event:
