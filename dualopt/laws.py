@@ -295,6 +295,6 @@ def dual_minmax_law(b1, free_err, alpha, lam, M, has_umax, u_max):
 
 
 #: the elementwise functions of this module the compiled engine compiles, by name
-ELEMENTWISE = ("ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law", "finite_or", "padilla_law",
-               "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law", "wittenmark_numerator",
-               "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law")
+ELEMENTWISE = ("ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law",
+               "finite_or", "padilla_law", "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law",
+               "wittenmark_numerator", "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law")
