@@ -306,14 +306,11 @@ LAW_CONFIGS = {
 def case_compiled(p, log, batch_us, single_us):
     """The compiled engine next to the numpy cases, its thread count, cache load and the hand-written anchor."""
     from dualopt import compiled
-    from dualopt.registry import CONTROLLERS
-    from dualopt.simulate import RunConfig, run_config, simulate
+    from dualopt.simulate import run_config
 
     if not compiled.available():
         log("  compiled: skipped (numba not installed; pip install 'dualopt[fast]')")
         return []
-    import numba
-
     t0 = time.perf_counter()
     first = run_config(dict(BASE, steps=20), engine="compiled")  # compiles or loads the kernel (once per process)
     t_first = time.perf_counter() - t0
@@ -323,7 +320,16 @@ def case_compiled(p, log, batch_us, single_us):
                              "cache_dir": first.meta.get("numba_cache_dir")})]
     log(f"  compiled first call: {t_first:.2f} s ({first.meta.get('numba_cache')}, "
         f"loop {first.meta.get('compile_or_load_s')} s)")
-    # a fresh process with the cache warm now: the load alone, and a whole CLI command of 10^4 steps
+    if p is QUICK:  # the smoke test of the suite: no subprocesses (the full run measures them)
+        log("  fresh-process rows: full run only")
+    else:
+        out += _fresh_process_rows(p, log)
+    return out + _compiled_rows(p, log, batch_us, single_us)
+
+
+def _fresh_process_rows(p, log):
+    """A fresh process with the cache warm: the loop load alone, and a whole CLI command of 10^4 steps."""
+    out = []
     code = ("import json; from dualopt.simulate import run_config; "
             "r = run_config(dict(plant='eq3.37', controller='dual-projection', alpha=0.1, lam=1.0, steps=20), "
             "engine='compiled'); print(json.dumps(r.meta))")
@@ -352,7 +358,18 @@ def case_compiled(p, log, batch_us, single_us):
     out.append(CaseResult("cli-simulate-10^4-steps (fresh process, warm cache)", 1, 10_000, wall, wall * 1e6, "us",
                           target="<= 2 s wall", met=ok and wall <= 2.0, notes={"command": " ".join(cmd[1:-2])}))
     log(f"  dualopt simulate --steps 10000 --engine compiled: {wall:.2f} s wall")
+    return out
 
+
+def _compiled_rows(p, log, batch_us, single_us):
+    """The compiled batch (1 thread, every core), the anchor, and a single run of every law."""
+    from dualopt import compiled
+    from dualopt.registry import CONTROLLERS
+    from dualopt.simulate import RunConfig, run_config, simulate
+
+    import numba
+
+    out = []
     R, N = p["batch_runs"], p["batch_steps"]
     rec = ("y", "y_ref", "u", "theta_hat", "theta_true")
     cfg = dict(BASE, steps=N, runs=R, noise_std=0.02, seed=list(range(R)))
@@ -410,11 +427,11 @@ def case_compiled(p, log, batch_us, single_us):
                               notes={"anchor_us": a_us, "max_abs_diff_vs_anchor": diff_a, "record": ["y", "u"],
                                      "lower_is_better": True}))
     # every law on the fast engine, single run of 10^4 steps (the others run on the numpy engine only)
-    steps = 2000 if p is QUICK else 10_000
+    steps = 500 if p is QUICK else 10_000
     for name, c in LAW_CONFIGS.items():
         c = {k: v for k, v in c.items() if v is not None}
         run_config(dict(c, steps=20), engine="compiled")
-        t_s, _ = timed(lambda: run_config(dict(c, steps=steps), engine="compiled"), repeat=max(3, p["repeat"]))
+        t_s, _ = timed(lambda: run_config(dict(c, steps=steps), engine="compiled"), repeat=1 if p is QUICK else 3)
         s_us = t_s / steps * 1e6
         log(f"  single run, {name}: {s_us:.2f} us/step")
         out.append(CaseResult(f"single-run-compiled {name}", 1, steps, t_s, s_us, "us/step",
