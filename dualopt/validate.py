@@ -94,6 +94,8 @@ def check_run_config(rc) -> None:
     TypeError/ValueError/OverflowError deep inside, or be silently coerced.
     """
     for name in ("estimator", "controller", "engine"):  # the plant may also be a spec, a file or a system
+        if name == "engine" and rc.engine is None:  # the default engine (dualopt.simulate.default_engine)
+            continue
         if not isinstance(getattr(rc, name), str):
             raise ConfigError(name, f"must be a name (string), got {getattr(rc, name)!r}")
     rc.steps = count(rc.steps, "steps")
