@@ -828,6 +828,8 @@ def load_docs(out_dir) -> list[dict]:
     """Every experiment ``ID.json`` in ``out_dir`` (without the run series), in thesis order."""
     docs = []
     for path in sorted(Path(out_dir).glob("*.json")):
+        if path.name.startswith("."):  # a temporary file of an interrupted write
+            continue
         try:
             doc = json.loads(path.read_text())
         except (OSError, ValueError):

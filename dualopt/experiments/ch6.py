@@ -39,11 +39,16 @@ def _locus_experiment(fig, case, caption, ratio):
         data = root_locus(dpp.quintic, dpp.bounds, dpp.cost, {"s1": p["s1"], "s0": p["s0"], "M": p["M"]},
                           p["lam_over_alpha"], gains)
         roots = np.asarray(data["roots_real"]) + 1j * np.asarray(data["roots_imag"])
+        args = {"s1": p["s1"], "s0": p["s0"], "M": p["M"]}
         closest = []
         for i, r in enumerate(roots):
             real = r[np.abs(r.imag) < 1e-7 * (1 + np.abs(r.real))].real
-            closest.append(bool(abs(real[np.argmin(np.abs(real - data["u_c"]))] - data["minimiser"][i]) <= 1e-9 *
-                                (1 + abs(data["minimiser"][i]))))
+            K = gains[i]
+            h = 1e-6 * (1 + np.abs(real))
+            v = [dpp.cost(real + d, **args, alpha=K, lam=K * p["lam_over_alpha"]) for d in (-h, 0.0, h)]
+            minima = real[(v[0] > v[1]) & (v[2] > v[1])]  # the candidates for u(k-1): local minima of V
+            nearest = minima[np.argmin(np.abs(minima - data["u_c"]))] if minima.size else np.nan
+            closest.append(bool(abs(nearest - data["minimiser"][i]) <= 1e-9 * (1 + abs(data["minimiser"][i]))))
         data["minimiser_closest_to_u_c"] = np.array(closest)
         return data
 
@@ -51,7 +56,7 @@ def _locus_experiment(fig, case, caption, ratio):
         checks = judge_locus(("the optimal control law which is calculated from (6.8), is always bounded by u_c and "
                               "u_1", "there is only one real solution which is bounded by u_c and u_1"))(p, runs, data)
         close = np.asarray(data["minimiser_closest_to_u_c"])
-        checks.insert(2, fraction_check("gains where the real stationary point closest to u_c is the minimiser of V",
+        checks.insert(2, fraction_check("gains where the local minimum of V closest to u_c is its global minimiser",
                                         int(close.sum()), int(close.size),
                                         phrase="values of u(k-1) closer to u_c will give smaller values of the total "
                                                "performance index V(k)"))
