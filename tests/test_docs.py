@@ -1,0 +1,71 @@
+"""The documentation site builds with warnings as errors, documents every public definition,
+and its gallery shows a reproduced figure with its verdict."""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    pytest.importorskip("sphinx")
+    pytest.importorskip("numpydoc")
+    pytest.importorskip("myst_parser")
+    pytest.importorskip("jupytext")
+    from dualopt.cli import main
+
+    results = tmp_path_factory.mktemp("results")
+    assert main(["reproduce", "fig3.8", "--out", str(results)]) == 0
+    out = tmp_path_factory.mktemp("html")
+    env = dict(os.environ, DUALOPT_RESULTS=str(results), MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-E", "-b", "html",
+                           str(ROOT / "docs"), str(out)], capture_output=True, text=True, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return out
+
+
+def test_every_public_definition_is_in_the_api_reference(site):
+    from sphinx.util.inventory import InventoryFile
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        from build_pages import public_modules
+    finally:
+        sys.path.remove(str(ROOT / "docs"))
+    with open(site / "objects.inv", "rb") as f:
+        inv = InventoryFile.load(f, "", lambda base, uri: uri)
+    documented = {name for table in inv.data.values() for name in table} if hasattr(inv, "data") else \
+        {name for table in inv.values() for name in table}
+    missing = []
+    for mod_name in public_modules():
+        mod = importlib.import_module(mod_name)
+        assert mod_name in documented, mod_name
+        for name, obj in vars(mod).items():
+            if name.startswith("_") or not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            if getattr(obj, "__module__", None) == mod_name and f"{mod_name}.{name}" not in documented:
+                missing.append(f"{mod_name}.{name}")
+    assert not missing, missing
+
+
+def test_gallery_shows_verdict_and_figure(site):
+    page = (site / "generated" / "gallery.html").read_text()
+    assert "Verdict: holds" in page and "fig3.8.png" in page
+    assert (site / "_images" / "fig3.8.png").exists()
+    assert "Not reproduced in this build" in page  # the others, said so rather than left out
+
+
+def test_notebook_pages_explain_before_the_code(site):
+    for ch in ("ch3", "ch4", "ch5", "ch6", "ch7"):
+        page = (site / "generated" / "notebooks" / f"{ch}.html").read_text()
+        head = page[: page.find('<div class="highlight')]
+        assert head.count("<p>") >= 4, f"{ch}: the text before the first code cell is too short"
