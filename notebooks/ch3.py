@@ -27,6 +27,42 @@
 # `DUALOPT_NOTEBOOK_STEPS` (environment) shortens the horizons (the test
 # suite uses it); unset, the thesis horizons are used.
 
+# %% [markdown]
+# ## The method
+#
+# A self-tuning regulator (STR) treats the current estimate as if it were the
+# plant: with the chapter-3 layout $\hat\theta = [\hat a_1..\hat a_n, \hat b_1..\hat b_m]$,
+# $\hat b_1$ the coefficient of $u(k-1)$ and $\hat C$ the rest, the weighted
+# one-step-ahead law is
+#
+# $$u_s(k-1) = -\frac{\hat b_1 [\hat C^T z(k-1) - y^*(k)]}{\hat b_1^2 + \alpha} \qquad (3.41)$$
+#
+# It ignores that the input also decides how much the next measurement teaches
+# the estimator. The projection estimator
+#
+# $$\hat\theta(k) = \hat\theta(k-1) + \frac{h(k-1)[y(k) - h^T(k-1)\hat\theta(k-1)]}{1 + h^T(k-1)h(k-1)} \qquad (3.13)$$
+#
+# shrinks the a-posteriori error by the factor $\eta(k)/e(k) = 1/(1 + h^Th)$
+# (3.20), so a larger $|u(k-1)|$ means better identification. The dual law
+# minimises, one step ahead, the tracking error of the prediction plus a
+# learning term and an input penalty:
+#
+# $$V(k) = [\hat y(k) - y^*(k)]^2 + \lambda [1 + h^T(k-1)h(k-1)]^{-1} + \alpha u(k-1)^2 \qquad (3.14)-(3.16)$$
+#
+# Setting $dV/du = 0$ gives a fifth-order polynomial in $u(k-1)$ (3.22). The
+# thesis finds its root by bisection (Fig. 3.6) between the certainty-equivalence
+# input $u_c$ and a bound $u_l$ (Lemma 1, (4.10)-(4.11)); `dualopt` derives the
+# quintic and the bounds with sympy (`derive/` to `dualopt/_generated/`) and
+# solves all runs of a batch at once. Section 3.4 gives variants: the gain form
+# (3.35), the Taylor approximation (3.23)-(3.25), the minmax form (3.26)-(3.29)
+# and the least-squares form (3.32); section 3.2 opens the chapter with a
+# plant/model dual law (3.6) on the flutter model (3.8).
+#
+# The experiments below put these laws against the STR on the double
+# integrator (3.37) with the square-wave reference (3.40), and check the
+# thesis's conclusions: the dual input stays bounded, it loses some tracking at
+# first and identifies the parameters faster, and tracks better in the long run.
+
 # %%
 from dualopt.experiments.notebook import output_dir, show
 

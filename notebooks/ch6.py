@@ -27,6 +27,36 @@
 # `DUALOPT_NOTEBOOK_STEPS` (environment) shortens the horizons (the test
 # suite uses it); unset, the thesis horizons are used.
 
+# %% [markdown]
+# ## The method
+#
+# Chapter 6 extends the dual law to nonminimum-phase plants, where the
+# one-step-ahead laws of chapters 3-5 would cancel an unstable zero. The plant
+# is written with polynomials in the delay operator,
+# $A(q^{-1})y(k) = B(q^{-1})u(k)$ (6.1), and the certainty-equivalence part is
+# a pole placement: from the estimated $\hat A$, $\hat B$ the controller
+# polynomials $\hat P$, $\hat Q$ solve the Diophantine (Sylvester) equation
+#
+# $$\hat P(q^{-1})\hat B(q^{-1}) + \hat Q(q^{-1})\hat A(q^{-1}) = A^* \qquad (6.9)$$
+#
+# for the desired closed-loop polynomial $A^*$ ($A^* = 1$ in section 6.4).
+# The dual law adds the learning term of chapter 3 to the pole-placement
+# cost; its stationarity equation is
+#
+# $$[1 + h^Th]^2 \{\hat P[\hat y(k) - y^*] + \hat Q u(k-1) + \alpha u(k-1)\} - \lambda u(k-1) = 0 \qquad (6.8)$$
+#
+# As in chapter 4, a root-locus argument (6.12) places its root between the
+# pole-placement input $u_c$ of (6.14) and a bound, in the two cases of (6.16)
+# and (6.19) (Figs. 6.1 and 6.2). Stability is proved with weights that
+# vanish with the prediction error, (6.21); section 6.4 uses (6.37)
+# (`--schedule 6.37`), read with the exponent of (6.21) because the printed
+# form would make $\alpha$ grow.
+#
+# The experiments run dual and conventional adaptive pole placement on the
+# nonminimum-phase plant (6.36) (poles 1.1 and 0.9, zero $-2$) with the
+# projection estimator and the initial values of Table 1 (Figs. 6.3, 6.4), and
+# again with a gain change at $k = 230$ (Figs. 6.5, 6.6).
+
 # %%
 from dualopt.experiments.notebook import output_dir, show
 

@@ -27,6 +27,39 @@
 # `DUALOPT_NOTEBOOK_STEPS` (environment) shortens the horizons (the test
 # suite uses it); unset, the thesis horizons are used.
 
+# %% [markdown]
+# ## The method
+#
+# The one-step dual laws improve identification but cannot make the estimate
+# converge to the true parameters. Chapter 7 changes the estimator instead.
+# Every conventional estimator is
+# $\hat\theta(k) = \hat\theta(k-1) + K(k-1)e(k)$ with
+# $e(k) = h^T(k-1)\tilde\theta(k-1)$ (7.1)-(7.2); chapter 7 chooses the gains
+# so that the error vanishes after $n + m$ steps. With $H_{n+m}$ the matrix of
+# the $n + m$ regressors of a window, the gains are its inverse's columns
+#
+# $$K(k-1) = H_{n+m}^{-1} e_1, \quad \dots, \quad K(k+n+m-2) = H_{n+m}^{-1} e_{n+m} \qquad (7.20)$$
+#
+# and the $(n+m)$-step update
+#
+# $$\hat\theta(k+n+m-1) = \hat\theta(k-1) + K(k-1)e(k) + \dots + K(k+n+m-2)e(k+n+m-1) \qquad (7.21)$$
+#
+# gives the true parameters of the noise-free plant (7.19) at the end of the
+# window, provided $H_{n+m}$ is nonsingular.
+#
+# The input makes $H_{n+m}$ nonsingular: the self-tuning input
+# $u_c(k) = [y^* - \hat C^T(k)z(k)]/\hat b_1(k)$ is modified,
+# $u(k) = u_c(k) + \delta(k)$ (7.25), so that the predicted output
+# $\hat y(k+1) = y^* + \hat b_1\delta(k)$ (7.26) stays near the reference while
+# each new regressor keeps the rank of the window full (the on-line test of
+# section 7.3 and Fig. 7.1, (7.27)-(7.29)). `dualopt`'s `error-free`
+# estimator shapes the input that way and records an event whenever the test
+# fails.
+#
+# The experiments compare it with the projection estimator under the
+# self-tuning law on the first-order plant (7.30) and the second-order plant
+# (7.31), both with a parameter jump after $k = 230$ (Figs. 7.2a-7.5).
+
 # %%
 from dualopt.experiments.notebook import output_dir, show
 

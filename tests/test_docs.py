@@ -68,4 +68,7 @@ def test_notebook_pages_explain_before_the_code(site):
     for ch in ("ch3", "ch4", "ch5", "ch6", "ch7"):
         page = (site / "generated" / "notebooks" / f"{ch}.html").read_text()
         head = page[: page.find('<div class="highlight')]
-        assert head.count("<p>") >= 4, f"{ch}: the text before the first code cell is too short"
+        method = head[head.find("The method"):]
+        assert "The method" in head, f"{ch}: no method section before the code"
+        assert method.count("<p>") >= 3 and method.count("math notranslate") >= 2, \
+            f"{ch}: the method section needs a few paragraphs and its equations"
