@@ -69,17 +69,17 @@ _SHADOWED = frozenset(name for name, target in _LAZY.items() if target == f"dual
 
 __all__ = sorted([*_LAZY, "list_names", "__version__"])
 
-if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
-    from dualopt import (controllers, crosscheck, estimators, experiments, plants, references, registry,
-                         result, weights)
-    from dualopt.errors import ConfigError
-    from dualopt.extras import MissingDependency
-    from dualopt.plants import DARMAPlant, from_system, make_plant
-    from dualopt.problem import StepProblem
-    from dualopt.references import make_reference
-    from dualopt.result import BatchResult, Event, SimulationResult
-    from dualopt.simulate import RunConfig, run_config, simulate
-    from dualopt.sweep import load_sweep, run_sweep
+if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs  # noqa: F401 below: re-exports
+    from dualopt import (controllers, crosscheck, estimators, experiments, plants, references,  # noqa: F401
+                         registry, result, weights)
+    from dualopt.errors import ConfigError  # noqa: F401
+    from dualopt.extras import MissingDependency  # noqa: F401
+    from dualopt.plants import DARMAPlant, from_system, make_plant  # noqa: F401
+    from dualopt.problem import StepProblem  # noqa: F401
+    from dualopt.references import make_reference  # noqa: F401
+    from dualopt.result import BatchResult, Event, SimulationResult  # noqa: F401
+    from dualopt.simulate import RunConfig, run_config, simulate  # noqa: F401
+    from dualopt.sweep import load_sweep, run_sweep  # noqa: F401
 
 
 def __getattr__(name: str) -> Any:

@@ -12,9 +12,13 @@ import argparse
 import importlib
 import json
 import sys
+from typing import TYPE_CHECKING, Any, Callable, NoReturn
 
 from dualopt.errors import ConfigError
 from dualopt.extras import MissingDependency
+
+if TYPE_CHECKING:
+    from dualopt.simulate import RunConfig
 
 SUBCOMMAND_MODULES = [
     "dualopt.reproduce",
@@ -31,7 +35,7 @@ class UsageError(Exception):
 class _HelpFormatter(argparse.HelpFormatter):
     """Help that shows every option's default (argparse shows them only when asked per option)."""
 
-    def _get_help_string(self, action):
+    def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
         if (action.option_strings and "%(default)" not in text and action.default is not None
                 and action.default is not argparse.SUPPRESS and action.default is not False
@@ -53,11 +57,11 @@ class _StoreOnce(argparse._StoreAction):
 
 
 class _Parser(argparse.ArgumentParser):
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         kwargs.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*args, **kwargs)
 
-    def error(self, message):  # one line, no usage dump
+    def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise UsageError(message)
 
     def add_argument(self, *args, **kwargs):
@@ -66,15 +70,7 @@ class _Parser(argparse.ArgumentParser):
         return super().add_argument(*args, **kwargs)
 
 
-def _parse_value(text: str):
-    """Option values: JSON (numbers, lists, true/false, strings in quotes) or a bare string."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def _key_values(items, flag: str, factory=None) -> dict:
+def _key_values(items: list[str] | None, flag: str, factory: Callable[..., Any] | None = None) -> dict:
     """``KEY=VALUE`` items as options, each value typed by ``factory``'s declaration of KEY."""
     from dualopt.options import declared_options, parse_option
 
@@ -92,7 +88,7 @@ def _key_values(items, flag: str, factory=None) -> dict:
     return out
 
 
-def _one_value(options: dict, key: str, value, flag: str) -> None:
+def _one_value(options: dict, key: str, value: Any, flag: str) -> None:
     """Put ``--flag``'s value into ``options[key]``; the same setting given both ways must agree."""
     if value is None:
         return
@@ -101,7 +97,7 @@ def _one_value(options: dict, key: str, value, flag: str) -> None:
     options[key] = value
 
 
-def _number_list(text: str | None, field: str):
+def _number_list(text: str | None, field: str) -> list[float] | None:
     if text is None:
         return None
     try:
@@ -153,7 +149,7 @@ def add_engine_option(p: argparse.ArgumentParser) -> None:
                         "auto (compiled where supported)")
 
 
-def plant_from_args(args):
+def plant_from_args(args: argparse.Namespace) -> Any:
     """The ``plant`` field of the run: a name or spec file (``--plant``) or ``--plant-a/--plant-b``."""
     if args.plant_a is None and args.plant_b is None:
         return args.plant or "eq3.37"
@@ -165,7 +161,7 @@ def plant_from_args(args):
     return {"a": _number_list(args.plant_a, "--plant-a"), "b": _number_list(args.plant_b, "--plant-b")}
 
 
-def run_config_from_args(args):
+def run_config_from_args(args: argparse.Namespace) -> RunConfig:
     """RunConfig from the options of :func:`add_run_options`."""
     from dualopt.registry import CONTROLLERS, ESTIMATORS, lookup
     from dualopt.simulate import RunConfig
@@ -189,7 +185,7 @@ def run_config_from_args(args):
     )
 
 
-def _natural_key(name: str):
+def _natural_key(name: str) -> list[tuple[int, int, str]]:
     """Sort ``fig3.3`` before ``fig3.10`` (numbers compared as numbers)."""
     import re
 
@@ -208,7 +204,7 @@ SCHEDULE_CAPTIONS = {
 LIST_SECTIONS = ("plants", "estimators", "controllers", "experiments", "references", "schedules", "options")
 
 
-def _first_line(obj) -> str:
+def _first_line(obj: Any) -> str:
     doc = (getattr(obj, "__doc__", None) or "").strip().splitlines()
     return getattr(obj, "caption", None) or (doc[0] if doc else "")
 
@@ -232,7 +228,7 @@ def _list_options(name: str | None) -> int:
     raise ConfigError("list options", f"unknown name {name!r}; known: {', '.join(known)}")
 
 
-def cmd_list(args) -> int:
+def cmd_list(args: argparse.Namespace) -> int:
     """``dualopt list [SECTION [NAME]]``: what exists, one line each."""
     from dualopt import registry
 
@@ -263,7 +259,7 @@ def cmd_list(args) -> int:
     return 0
 
 
-def cmd_simulate(args) -> int:
+def cmd_simulate(args: argparse.Namespace) -> int:
     from dualopt.atomic import check_distinct, check_output, json_text
     from dualopt.simulate import run_config
 
@@ -314,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

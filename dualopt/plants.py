@@ -26,7 +26,7 @@ from dualopt.errors import ConfigError
 from dualopt.registry import PLANTS, lookup, register_plant
 
 
-def _finite_vector(value, field_name: str, min_len: int = 1) -> np.ndarray:
+def _finite_vector(value: Any, field_name: str, min_len: int = 1) -> np.ndarray:
     try:
         arr = np.atleast_1d(np.asarray(value, dtype=float))
     except (TypeError, ValueError):
@@ -104,7 +104,7 @@ class DARMAPlant:
     name: str = "custom"
     defaults: dict = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self.a = _finite_vector(self.a, "plant.a")
         self.b = _finite_vector(self.b, "plant.b")
         self.n, self.m = self.a.size, self.b.size
@@ -176,7 +176,8 @@ class DARMAPlant:
             y = y + self.noise_std * rng.standard_normal(h.shape[0])
         return y
 
-    def open_loop(self, u: np.ndarray, y_init=None, u_init=None, rng=None) -> np.ndarray:
+    def open_loop(self, u: np.ndarray, y_init: Any = None, u_init: Any = None,
+                  rng: np.random.Generator | None = None) -> np.ndarray:
         """Simulate y(1..N) for a given input sequence u(0..N-1) (one run).
 
         ``y_init = [y(0), y(-1), ...]`` and ``u_init = [u(-1), u(-2), ...]``
@@ -217,11 +218,12 @@ class DARMAPlant:
 
 
 # --------------------------------------------------------------------- catalogue
-def _catalogue(name: str, a, b, schedule=(), **defaults):
+def _catalogue(name: str, a: list[float], b: list[float], schedule: Sequence[Any] = (),
+               **defaults: Any) -> Callable[..., DARMAPlant]:
     """Register a thesis plant; ``defaults`` are the thesis's run settings."""
 
     @register_plant(name)
-    def make(noise_std: float = 0.0, disturbance=0.0, schedule_override=None) -> DARMAPlant:
+    def make(noise_std: float = 0.0, disturbance: Any = 0.0, schedule_override: Any = None) -> DARMAPlant:
         sched = schedule if schedule_override is None else schedule_override
         return DARMAPlant(a, b, schedule=sched, noise_std=noise_std, disturbance=disturbance,
                           name=name, defaults=dict(defaults))

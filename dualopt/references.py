@@ -33,12 +33,11 @@ def square_wave(period: int = 50, amplitude: float = 1.0) -> Reference:
     period = _positive_int(period, "reference.period")
     amplitude = _finite(amplitude, "reference.amplitude")
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         k = np.asarray(k)
         return amplitude * np.where((k // period) % 2 == 0, 1.0, -1.0)  # (3.40)
 
-    ref.description = f"square wave (3.40), period {period}, amplitude {amplitude}"
-    return ref
+    return _described(ref, f"square wave (3.40), period {period}, amplitude {amplitude}")
 
 
 def unit_pulse(period: int = 50) -> Reference:
@@ -50,23 +49,21 @@ def unit_pulse(period: int = 50) -> Reference:
     """
     period = _positive_int(period, "reference.period")
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         k = np.asarray(k)
         return np.where((k // period) % 2 == 0, 1.0, 0.0)
 
-    ref.description = f"unit pulse train, {period} on / {period} off (section 6.4, assumed reading)"
-    return ref
+    return _described(ref, f"unit pulse train, {period} on / {period} off (section 6.4, assumed reading)")
 
 
 def constant(value: float = 1.0) -> Reference:
     """y*(k) = value."""
     value = _finite(value, "reference.value")
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         return np.full(np.shape(k), value)
 
-    ref.description = f"constant {value}"
-    return ref
+    return _described(ref, f"constant {value}")
 
 
 def sine(period: int = 50, amplitude: float = 1.0, phase: float = 0.0) -> Reference:
@@ -75,11 +72,10 @@ def sine(period: int = 50, amplitude: float = 1.0, phase: float = 0.0) -> Refere
     amplitude = _finite(amplitude, "reference.amplitude")
     phase = _finite(phase, "reference.phase")
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         return amplitude * np.sin(2.0 * np.pi * np.asarray(k) / period + phase)
 
-    ref.description = f"sine, period {period}, amplitude {amplitude}, phase {phase}"
-    return ref
+    return _described(ref, f"sine, period {period}, amplitude {amplitude}, phase {phase}")
 
 
 def step(value: float = 1.0, from_k: int = 1) -> Reference:
@@ -90,21 +86,18 @@ def step(value: float = 1.0, from_k: int = 1) -> Reference:
     except (TypeError, ValueError):
         raise ConfigError("reference.from_k", f"must be an integer, got {from_k!r}") from None
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         return np.where(np.asarray(k) >= from_k, value, 0.0)
 
-    ref.description = f"step to {value} at k = {from_k}"
-    return ref
+    return _described(ref, f"step to {value} at k = {from_k}")
 
 
 def zero() -> Reference:
     """y*(k) = 0 (regulation, as in (3.4) and (3.7))."""
-    r = constant(0.0)
-    r.description = "zero (regulation)"
-    return r
+    return _described(constant(0.0), "zero (regulation)")
 
 
-def from_array(values) -> Reference:
+def from_array(values: Any) -> Reference:
     """y*(k) = values[k-1] for k = 1..len(values) (k = 0 and beyond the end: edge value)."""
     arr = np.asarray(values, dtype=float)
     if arr.ndim != 1 or arr.size == 0:
@@ -112,18 +105,17 @@ def from_array(values) -> Reference:
     if not np.all(np.isfinite(arr)):
         raise ConfigError("reference", "array reference must be finite")
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         idx = np.clip(np.asarray(k) - 1, 0, arr.size - 1)
         return arr[idx]
 
-    ref.description = f"user array of length {arr.size}"
-    return ref
+    return _described(ref, f"user array of length {arr.size}")
 
 
 def from_callable(fn: Callable) -> Reference:
     """Wrap a user callable ``k -> y*(k)`` (scalar or vectorised)."""
 
-    def ref(k):
+    def ref(k: np.ndarray) -> np.ndarray:
         k = np.asarray(k)
         try:
             out = np.asarray(fn(k), dtype=float)
@@ -133,8 +125,7 @@ def from_callable(fn: Callable) -> Reference:
             out = np.array([float(fn(int(kk))) for kk in k.ravel()]).reshape(k.shape)
         return out
 
-    ref.description = getattr(fn, "__name__", "user callable")
-    return ref
+    return _described(ref, getattr(fn, "__name__", "user callable"))
 
 
 REFERENCES: dict[str, Callable[..., Reference]] = {
@@ -237,6 +228,12 @@ def make_reference(spec: Any) -> Reference:
     raise ConfigError("reference", f"cannot make a reference from {spec!r}")
 
 
+def _described(ref: Callable[[np.ndarray], np.ndarray], text: str) -> Reference:
+    """``ref`` with its ``description`` (stored in the result's config)."""
+    setattr(ref, "description", text)  # noqa: B010 - functions take attributes; mypy only knows setattr
+    return ref
+
+
 def _finite(v: Any, field_name: str) -> float:
     try:
         value = float(v)
@@ -247,7 +244,7 @@ def _finite(v: Any, field_name: str) -> float:
     return value
 
 
-def _positive_int(v, field_name):
+def _positive_int(v: Any, field_name: str) -> int:
     try:
         iv = int(v)
     except (TypeError, ValueError):

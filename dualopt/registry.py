@@ -8,14 +8,14 @@ every module that registers something.
 from __future__ import annotations
 
 import importlib
-from typing import Callable
+from typing import Any, Callable
 
 from dualopt.errors import ConfigError
 
 PLANTS: dict[str, Callable] = {}
 ESTIMATORS: dict[str, Callable] = {}
 CONTROLLERS: dict[str, Callable] = {}
-EXPERIMENTS: dict[str, object] = {}
+EXPERIMENTS: dict[str, Any] = {}
 
 # Modules whose import fills the registries. New modules add their name here.
 REGISTERING_MODULES = [
@@ -27,9 +27,9 @@ REGISTERING_MODULES = [
 ]
 
 
-def _register(table: dict, kind: str):
-    def deco_factory(name: str):
-        def deco(obj):
+def _register(table: dict, kind: str) -> Callable[[str], Callable[[Any], Any]]:
+    def deco_factory(name: str) -> Callable[[Any], Any]:
+        def deco(obj: Any) -> Any:
             if name in table and table[name] is not obj:
                 raise RuntimeError(f"{kind} {name!r} registered twice")
             table[name] = obj
@@ -52,7 +52,7 @@ def load_all() -> None:
         importlib.import_module(mod)
 
 
-def lookup(table: dict, name: str, field: str):
+def lookup(table: dict, name: str, field: str) -> Any:
     """``table[name]`` or a ConfigError naming ``field`` and the known names."""
     load_all()
     try:

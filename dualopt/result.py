@@ -153,7 +153,7 @@ class SimulationResult:
         return self.series[name]
 
     # ------------------------------------------------------------------ tables
-    def to_pandas(self, layout: str = "wide"):
+    def to_pandas(self, layout: str = "wide") -> Any:
         """The series as a pandas DataFrame (needs pandas: ``pip install 'dualopt[data]'``).
 
         Parameters
@@ -262,7 +262,7 @@ class SimulationResult:
             raise ConfigError(str(path), str(exc)) from None
 
     # ------------------------------------------------------------------ plot
-    def plot(self, path: str | Path | None = None, title: str | None = None, label: str | None = None):
+    def plot(self, path: str | Path | None = None, title: str | None = None, label: str | None = None) -> Any:
         """Plot output vs reference, input, and parameter estimates.
 
         Returns the matplotlib Figure; saves it when ``path`` is given.
@@ -308,7 +308,7 @@ class BatchResult:
         """One dict of metrics per run."""
         return [self.run(i).metrics for i in range(self.n_runs)]
 
-    def to_xarray(self):
+    def to_xarray(self) -> Any:
         """The batch as an xarray Dataset (needs xarray: ``pip install 'dualopt[data]'``).
 
         Dimensions ``run`` (0..R-1), ``k`` (1..N) and, for the vector series

@@ -11,7 +11,7 @@ from scipy import signal
 
 from dualopt.cli import SCHEDULE_CAPTIONS, main
 from dualopt.errors import ConfigError
-from dualopt.plants import from_system, load_plant_file, make_plant, plant_from_spec
+from dualopt.plants import from_system, load_plant_file, make_plant
 from dualopt.references import make_reference
 from dualopt.simulate import run_config
 
