@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import sys
 from typing import TYPE_CHECKING, Any, Callable, NoReturn
 
@@ -47,7 +46,8 @@ class _HelpFormatter(argparse.HelpFormatter):
 class _StoreOnce(argparse._StoreAction):
     """``store``, but an option given twice with different values is an error, not "the last one wins"."""
 
-    def __call__(self, parser, namespace, values, option_string=None):
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
         given = namespace.__dict__.setdefault("_given_options", {})
         if self.dest in given and given[self.dest] != values:
             raise UsageError(f"{option_string}: given twice with different values "
@@ -64,7 +64,7 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise UsageError(message)
 
-    def add_argument(self, *args, **kwargs):
+    def add_argument(self, *args: Any, **kwargs: Any) -> argparse.Action:
         if "action" not in kwargs and args and str(args[0]).startswith("-"):
             kwargs["action"] = _StoreOnce
         return super().add_argument(*args, **kwargs)
@@ -75,7 +75,7 @@ def _key_values(items: list[str] | None, flag: str, factory: Callable[..., Any] 
     from dualopt.options import declared_options, parse_option
 
     declared = declared_options(factory) if factory is not None else {}
-    out = {}
+    out: dict[str, Any] = {}
     for item in items or []:
         key, sep, val = item.partition("=")
         if not sep or not key:
