@@ -48,7 +48,7 @@ class NewtonResult:
     iterations : (R,) int array
         Newton iterations, summed over the starts.
     start : (R,) int array
-        Index of the winning start.
+        Index of the winning start (``len(starts)``: the tail-flip run of :func:`solve_plan`).
     grad_norm : (R,) array
         Largest projected-gradient entry at U.
     V_starts : (R, S) array
@@ -185,21 +185,75 @@ MODIFICATIONS = ("abs", "shift")
 
 
 def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None = None, gtol: float = 1e-10,
-               max_iter: int = 50, modifications=MODIFICATIONS) -> NewtonResult:
+               max_iter: int = 50, modifications=MODIFICATIONS, flips: bool = True) -> NewtonResult:
     """Newton from every start and modification (stacked rows); the lowest V_N wins.
 
+    With ``flips``, three last Newton runs start from the best plan with the sign of its
+    tail u_t, ..., u_{N-1} reversed (t = 1, t = N // 2 and the t giving the lowest V_N):
+    local minima of V_N differ mainly by such sign patterns (the identification term
+    rewards |u| of either sign), and this finds a lower one where all starts led to the
+    same basin (found necessary on (6.36), N = 10: see benchmarks/horizon.py).
+
     Since the line search never increases V_N, the result is never worse than
-    the best start. ``start`` in the result is the index into ``starts``.
+    the best start. ``start`` in the result is the index into ``starts`` (``len(starts)``:
+    the tail-flip run).
     """
     R = data.R
     S = len(starts)
-    K = S * len(modifications)
-    U0 = np.concatenate([np.asarray(s, float) for s in starts] * len(modifications), axis=0)
-    mods = np.repeat(np.asarray(modifications), S * R)
-    U, V, st, it, gn = newton(data.rows(np.tile(np.arange(R), K)), U0, u_max, gtol, max_iter, mods)
+    M = len(modifications)
+    K = S * M
+    U0 = np.concatenate([np.asarray(s, float) for s in starts], axis=0)
+    if u_max is not None:
+        U0 = np.clip(U0, -u_max, u_max)
+    base = data.rows(np.tile(np.arange(R), S))
+    # where the Hessian at a start is positive definite every modification takes the same first
+    # step: solve those starts once (the first modification), the others with each modification
+    with np.errstate(all="ignore"):
+        H0 = derivatives(base, U0)[2]
+        pd = np.zeros(S * R, bool)
+        fin = np.all(np.isfinite(H0), axis=(1, 2))
+        pd[fin] = np.linalg.eigvalsh(H0[fin])[:, 0] > 0
+    todo = [np.arange(S * R)] + [np.flatnonzero(~pd)] * (M - 1)
+    idx = np.concatenate([t for t in todo])
+    mods = np.concatenate([np.full(t.size, mod) for t, mod in zip(todo, modifications)])
+    Ur, Vr_, st_r, it_r, gn_r = newton(base.rows(idx), U0[idx], u_max, gtol, max_iter, mods)
+    U = np.zeros((K * R, U0.shape[1]))
+    V = np.full(K * R, np.inf)
+    st = np.full(K * R, STATUS.index("converged"))
+    it = np.zeros(K * R, int)
+    gn = np.full(K * R, np.inf)
+    dest = np.concatenate([t + i * S * R for i, t in enumerate(todo)])
+    U[dest], V[dest], st[dest], it[dest], gn[dest] = Ur, Vr_, st_r, it_r, gn_r
     Vs = np.where(np.isfinite(V), V, np.inf).reshape(K, R).T  # (R, K): start-major within a modification
     best = np.argmin(Vs, axis=1)
     pick = best * R + np.arange(R)
     V_starts = Vs.reshape(R, len(modifications), S).min(axis=1)
-    return NewtonResult(U=U[pick], V=V[pick], status=st[pick], iterations=it.reshape(K, R).sum(axis=0),
-                        start=best % S, grad_norm=gn[pick], V_starts=V_starts)
+    U_b, V_b, st_b, gn_b = U[pick], V[pick], st[pick], gn[pick]
+    its = it.reshape(K, R).sum(axis=0)
+    start = best % S
+    N = U_b.shape[1]
+    if flips and N > 1:
+        # the local minima differ by the sign pattern of the plan's tail: from the best plan with
+        # its tail u_t.. negated, for t = 1, t = N // 2 and the t of lowest V_N, one more Newton run each
+        cands = np.repeat(U_b[:, None, :], N - 1, axis=1)
+        tail = np.arange(N)[None, :] >= np.arange(1, N)[:, None]  # (N-1, N): row t-1 flips u_t..
+        cands = np.where(tail[None], -cands, cands)
+        with np.errstate(all="ignore"):
+            Vc = value(data.rows(np.repeat(np.arange(R), N - 1)), cands.reshape(-1, N)).reshape(R, N - 1)
+        Vc = np.where(np.isfinite(Vc), Vc, np.inf)
+        picks = [np.zeros(R, int), np.full(R, N // 2 - 1), np.argmin(Vc, axis=1)]
+        F = len(picks)
+        U_f = np.concatenate([cands[np.arange(R), t] for t in picks])
+        Uf, Vf, stf, itf, gnf = newton(data.rows(np.tile(np.arange(R), F)), U_f, u_max, gtol, max_iter, "abs")
+        Vf = np.where(np.isfinite(Vf), Vf, np.inf).reshape(F, R)
+        bf = np.argmin(Vf, axis=0)
+        pf = bf * R + np.arange(R)
+        better = Vf[bf, np.arange(R)] < V_b
+        U_b = np.where(better[:, None], Uf[pf], U_b)
+        V_b = np.where(better, Vf[bf, np.arange(R)], V_b)
+        st_b = np.where(better, stf[pf], st_b)
+        gn_b = np.where(better, gnf[pf], gn_b)
+        its = its + itf.reshape(F, R).sum(axis=0)
+        start = np.where(better, S, start)
+    return NewtonResult(U=U_b, V=V_b, status=st_b, iterations=its, start=start, grad_norm=gn_b,
+                        V_starts=V_starts)
