@@ -90,7 +90,7 @@ def _direction(H, pg, free, modification):
     return np.where(free, d, 0.0)
 
 
-def newton(data: HorizonData, U0: np.ndarray, u_max: float | None = None, gtol: float = 1e-10,
+def newton(data: HorizonData, U0: np.ndarray, u_max: float | None = None, gtol: float = 1e-12,
            max_iter: int = 50, modification="abs") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Damped projected Newton from ``U0 (R, N)`` for the R problems of ``data``.
 
@@ -139,10 +139,19 @@ def _newton(data, U0, u_max, gtol, max_iter, modification):
         cap = 10.0 * (1.0 + np.max(np.abs(U[rows]), axis=1))
         dn = np.max(np.abs(d), axis=1)
         d = d * np.minimum(1.0, cap / np.maximum(dn, 1e-300))[:, None]
-        # no representable decrease left along a descent direction: converged to precision
+        # no representable decrease left along a descent direction: take the (tiny) Newton step
+        # if V_N does not rise beyond round-off (it sharpens U, which V_N cannot resolve), stop
         flat = -np.einsum("ri,ri->r", g, d) <= 1e-13 * (1.0 + np.abs(Vr))
-        status[rows[flat]] = STATUS.index("converged")
-        active[rows[flat]] = False
+        if np.any(flat):
+            fr = rows[flat]
+            Ut = U[fr] + d[flat]
+            if u_max is not None:
+                Ut = np.clip(Ut, -u_max, u_max)
+            Vt = value(data.rows(fr), Ut)
+            ok = np.isfinite(Vt) & (Vt <= Vr[flat] + 4 * np.finfo(float).eps * (1.0 + np.abs(Vr[flat])))
+            U[fr[ok]], V[fr[ok]] = Ut[ok], Vt[ok]
+            status[fr] = STATUS.index("converged")
+            active[fr] = False
         rows, Vr, g, d = rows[~flat], Vr[~flat], g[~flat], d[~flat]
         if rows.size == 0:
             break
@@ -184,7 +193,7 @@ def _newton(data, U0, u_max, gtol, max_iter, modification):
 MODIFICATIONS = ("abs", "shift")
 
 
-def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None = None, gtol: float = 1e-10,
+def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None = None, gtol: float = 1e-12,
                max_iter: int = 50, modifications=MODIFICATIONS, flips: bool = True) -> NewtonResult:
     """Newton from every start and modification (stacked rows); the lowest V_N wins.
 

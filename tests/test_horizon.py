@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualopt.controllers.base import StepContext
 from dualopt import horizon_model as hm
 from dualopt import horizon_newton as hn
+from dualopt.controllers.base import StepContext
 from dualopt.controllers.horizon import (
     IPOPT_STATUS,
     DualHorizon,
@@ -47,14 +47,14 @@ class _Twin:
 @pytest.mark.parametrize("plant, estimator, law", [("eq3.37", "projection", "dual-projection"),
                                                    ("eq5.19", "rls", "dual-ls")])
 def test_horizon_one_equals_one_step_law(plant, estimator, law):
-    """At every step of a 400-step run of the one-step law, dual-horizon N=1 gives the same u (1e-6)."""
+    """At every step of a 400-step run of the one-step law, dual-horizon N=1 gives the same u (1e-9)."""
     plant_o, est, ctrl, kw = RunConfig(plant=plant, estimator=estimator, controller=law, steps=400).build()
     twin = _Twin(ctrl, DualHorizon(horizon=1))
     res = simulate(plant_o, est, twin, **kw)
     assert res.stop_index[0] == 400 and not any(e.kind in ("diverged", "non-finite") for e in res.events)
     diff = np.concatenate(twin.diff)
     assert diff.size == 400
-    assert diff.max() <= 1e-6, (diff.max(), int(np.argmax(diff)))
+    assert diff.max() <= 1e-9, (diff.max(), int(np.argmax(diff)))
 
 
 def test_horizon_one_equals_global_quintic_minimiser():
@@ -400,3 +400,26 @@ def test_new_options_rejected():
         run_config(dict(plant="eq3.37", controller="dual-horizon", steps=5,
                         controller_options={"horizon": 2, "cost": "expected"}))
     assert "cost" in str(exc.value)
+
+
+# Two (6.36), N = 10 problems of the agreement study (benchmarks/horizon.py) where every start led
+# Newton to a higher local minimum than IPOPT's; the tail-flip runs of solve_plan find IPOPT's.
+_LOWER_BY_IPOPT = [
+    ([1.81140969260016, -0.8559090050158181, 0.3223127019906454, 0.8515487420588009],
+     [1.681206263853528, 0.4283352085540252, -1.6382787221383885], [1.0] * 10),
+    ([1.8752052846685205, -0.9122108028095143, 0.44484833965976045, 0.9194378698208634],
+     [0.15419784155764216, -0.158877889400883, -1.2477474225312442], [0.0] * 5 + [1.0] * 5),
+]
+
+
+@pytest.mark.parametrize("theta, z, y_ref", _LOWER_BY_IPOPT)
+def test_tail_flips_reach_the_lower_minimum(theta, z, y_ref):
+    data = hm.HorizonData(np.array([theta]), np.array([z]), np.array([y_ref]), 0.1, 1.0, None, 2, 2)
+    U_os = one_step_plan(data.theta, data.z, data.y_ref, 2, 2, 0.1, 1.0)
+    starts = [U_os, np.zeros((1, 10))]
+    nlp = get_nlp(10, "projection", 2, 2)
+    par = nlp.params(data.theta, data.z, data.y_ref, np.array([0.1]), np.array([1.0]))[:, 0]
+    v_ipopt = min(nlp.solve(U0[0], par, -np.inf, np.inf)[1] for U0 in starts)
+    tol = 1e-9 * max(1.0, abs(v_ipopt))
+    assert hn.solve_plan(data, starts, flips=False).V[0] > v_ipopt + tol  # the starts alone: higher minimum
+    assert hn.solve_plan(data, starts).V[0] <= v_ipopt + tol

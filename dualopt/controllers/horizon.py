@@ -375,7 +375,7 @@ class DualHorizon(Controller):
     def __init__(self, horizon: int = 1, alpha=0.1, lam=1.0, schedule: str = "constant", u_max: float | None = None,
                  preview=None, estimator_kind: str | None = None, cost: str = "dual", solver: str = "newton",
                  verify_every: int = 0, starts=STARTS, tol: float = 1e-10, max_iter: int = 100,
-                 newton_gtol: float = 1e-10, newton_max_iter: int = 50, b1_min: float = 1e-6,
+                 newton_gtol: float = 1e-12, newton_max_iter: int = 50, b1_min: float = 1e-6,
                  b1_sign: float | None = None):
         self.horizon = _int_horizon(horizon)
         self.weights = Weights(schedule, 0.1 if alpha is None else alpha, 1.0 if lam is None else lam)
