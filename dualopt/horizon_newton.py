@@ -198,10 +198,11 @@ def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None 
     """Newton from every start and modification (stacked rows); the lowest V_N wins.
 
     With ``flips``, three last Newton runs start from the best plan with the sign of its
-    tail u_t, ..., u_{N-1} reversed (t = 1, t = N // 2 and the t giving the lowest V_N):
-    local minima of V_N differ mainly by such sign patterns (the identification term
-    rewards |u| of either sign), and this finds a lower one where all starts led to the
-    same basin (found necessary on (6.36), N = 10: see benchmarks/horizon.py).
+    tail u_t, ..., u_{N-1} reversed (t = 1 and t = N // 2) and from the best plan delayed
+    by one step: local minima of V_N differ by such sign patterns and phases (the
+    identification term rewards |u| of either sign), and this finds a lower one where
+    all starts led to the same basin (found necessary on (6.36), N = 10, in 3 of 20016
+    sampled problems: see benchmarks/horizon.py and tests/test_horizon.py).
 
     Since the line search never increases V_N, the result is never worse than
     the best start. ``start`` in the result is the index into ``starts`` (``len(starts)``:
@@ -242,17 +243,15 @@ def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None 
     start = best % S
     N = U_b.shape[1]
     if flips and N > 1:
-        # the local minima differ by the sign pattern of the plan's tail: from the best plan with
-        # its tail u_t.. negated, for t = 1, t = N // 2 and the t of lowest V_N, one more Newton run each
-        cands = np.repeat(U_b[:, None, :], N - 1, axis=1)
-        tail = np.arange(N)[None, :] >= np.arange(1, N)[:, None]  # (N-1, N): row t-1 flips u_t..
-        cands = np.where(tail[None], -cands, cands)
-        with np.errstate(all="ignore"):
-            Vc = value(data.rows(np.repeat(np.arange(R), N - 1)), cands.reshape(-1, N)).reshape(R, N - 1)
-        Vc = np.where(np.isfinite(Vc), Vc, np.inf)
-        picks = [np.zeros(R, int), np.full(R, N // 2 - 1), np.argmin(Vc, axis=1)]
-        F = len(picks)
-        U_f = np.concatenate([cands[np.arange(R), t] for t in picks])
+        # the local minima differ by the sign pattern of the plan's tail and by its phase: from the
+        # best plan with its tail u_t.. negated (t = 1 and t = N // 2) and from it delayed by one
+        # step ((0, u_0, .., u_{N-2})), one more Newton run each
+        flip1 = np.concatenate([U_b[:, :1], -U_b[:, 1:]], axis=1)
+        h = N // 2
+        flip2 = np.concatenate([U_b[:, :h], -U_b[:, h:]], axis=1)
+        delay = np.concatenate([np.zeros((R, 1)), U_b[:, :-1]], axis=1)
+        U_f = np.concatenate([flip1, flip2, delay])
+        F = 3
         Uf, Vf, stf, itf, gnf = newton(data.rows(np.tile(np.arange(R), F)), U_f, u_max, gtol, max_iter, "abs")
         Vf = np.where(np.isfinite(Vf), Vf, np.inf).reshape(F, R)
         bf = np.argmin(Vf, axis=0)

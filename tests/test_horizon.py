@@ -402,13 +402,15 @@ def test_new_options_rejected():
     assert "cost" in str(exc.value)
 
 
-# Two (6.36), N = 10 problems of the agreement study (benchmarks/horizon.py) where every start led
-# Newton to a higher local minimum than IPOPT's; the tail-flip runs of solve_plan find IPOPT's.
+# Three (6.36), N = 10 problems of the agreement study (benchmarks/horizon.py) where every start led
+# Newton to a higher local minimum than IPOPT's; the tail-flip / delay runs of solve_plan find IPOPT's.
 _LOWER_BY_IPOPT = [
     ([1.81140969260016, -0.8559090050158181, 0.3223127019906454, 0.8515487420588009],
      [1.681206263853528, 0.4283352085540252, -1.6382787221383885], [1.0] * 10),
     ([1.8752052846685205, -0.9122108028095143, 0.44484833965976045, 0.9194378698208634],
      [0.15419784155764216, -0.158877889400883, -1.2477474225312442], [0.0] * 5 + [1.0] * 5),
+    ([1.650804135771246, -0.6533818999628196, 0.24797746203270893, 0.6878233314760588],
+     [1.0636847712037492, 1.2868016957882156, 0.40606852742264343], [1.0] * 10),
 ]
 
 
