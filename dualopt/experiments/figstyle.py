@@ -96,5 +96,5 @@ def finish(fig, path, title: str | None = None) -> None:
         fig.set_layout_engine("constrained")
     if title:
         fig.suptitle(wrap(title, fig), fontsize=9)
-    fig.savefig(path, bbox_inches="tight")
+    fig.savefig(path)  # constrained layout keeps the outside legends in the figure: one draw, not two
     plt.close(fig)
