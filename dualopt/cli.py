@@ -260,6 +260,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``dualopt simulate``: run one closed loop, print its metrics, write ``--out`` / ``--plot``."""
     from dualopt.atomic import check_distinct, check_output, json_text
     from dualopt.simulate import run_config
 
@@ -286,6 +287,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``dualopt`` parser: ``list``, ``simulate`` and the subcommands of ``SUBCOMMAND_MODULES``."""
     from dualopt import __version__
 
     parser = _Parser(prog="dualopt", description="Dual adaptive control (He, 1989): simulate, reproduce, check.")
@@ -311,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); bad input prints one line and returns 2."""
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
