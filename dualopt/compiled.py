@@ -163,6 +163,7 @@ def _real_roots_scalar(coeffs):
     ``eigvals``), the real test ``|Im r| <= 1e-6 (1 + |r|)`` and three
     Newton polishing steps kept where they reduce ``|p(r)|``.
     """
+    coeffs = np.asarray(coeffs)
     d1 = coeffs.shape[0]
     d = d1 - 1
     out = np.full(d, np.nan)
@@ -215,8 +216,8 @@ def _real_roots_scalar(coeffs):
 
 
 def _pack7_scalar(a, b, c, d, e, f, g):
-    """A law's parameters as a float array (compiled as ``pack7``)."""
-    return np.array((a, b, c, d, e, f, g))
+    """A law's parameters as a tuple of floats (compiled as ``pack7``; no allocation per step)."""
+    return (float(a), float(b), float(c), float(d), float(e), float(f), float(g))
 
 
 def _external_scalar(u, pr):
@@ -225,8 +226,9 @@ def _external_scalar(u, pr):
 
 
 def _as_coeffs_scalar(c):
-    """The kernels' quintic tuple as an array (compiled as ``as_coeffs``)."""
-    return np.asarray(c)
+    """The kernels' coefficient tuple, kept as a tuple (compiled as ``as_coeffs``): :func:`_real_roots_scalar`
+    makes the array only when a step needs the roots."""
+    return c
 
 
 def _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code):
