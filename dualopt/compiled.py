@@ -258,7 +258,7 @@ def _put(ev_data, n_ev, i, x):
 
 
 def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
-          law_idx, ref_pre, law_par, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code,
+          law_idx, ref_pre, law_par, forced, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code,
           ev_data):
     """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
 
@@ -447,6 +447,8 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             if rec_info == 1:
                 for i in range(info_out.shape[0]):
                     info_out[i, r, j] = iv[i]
+            if j < forced.shape[1]:
+                u = forced[r, j]  # a stated first input (u_first), not the law's
             # ---- non-finite or diverging input: stop before the plant
             if not (abs(u) <= diverge_limit):
                 n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, 20)
@@ -744,7 +746,7 @@ def default_threads() -> int:
 
 def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
                       y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
-                      ref_pre: np.ndarray | None = None,
+                      ref_pre: np.ndarray | None = None, u_first: np.ndarray | None = None,
                       wanted, config: dict, ref_description: str, threads: int | None = None):
     """Run the compiled loop; the arguments are those :func:`dualopt.simulate.simulate` prepared.
 
@@ -850,6 +852,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     law_par = np.ascontiguousarray(np.concatenate([np.atleast_1d(getattr(controller, "E", [1.0])),
                                                    np.atleast_1d(getattr(controller, "H", [0.0]))]).astype(float))
     ref_pre = c(np.zeros(y_hist.shape[1] + 1) if ref_pre is None else ref_pre)
+    forced = c(np.zeros((R, 0)) if u_first is None else u_first)  # u(0), u(1), ... imposed (u_first)
 
     def run_chunk(r0: int, r1: int):
         """Runs r0..r1-1 (independent of the other runs): their outputs and event rows."""
@@ -863,8 +866,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             ev_data = np.zeros((cap_c, W))
             n_ev = loop(law, est, n, m, theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
-                        gains[rows], law_idx, ref_pre, law_par, *outs, info, stop[rows], ev_k, ev_run, ev_code,
-                        ev_data)
+                        gains[rows], law_idx, ref_pre, law_par, forced[rows] if u_first is not None else forced,
+                        *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
             if n_ev <= cap_c:
                 break
             cap_c = int(n_ev)  # deterministic: run again with room for every event

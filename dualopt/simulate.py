@@ -309,13 +309,12 @@ def simulate(
     if engine is None:
         engine = default_engine()
     forced = None if u_first is None else _initial_history(u_first, R, np.shape(u_first)[-1], "u_first")
-    if forced is not None and engine == "compiled":
-        raise ConfigError("u_first", "imposed first inputs run on the numpy engine only")
-    if forced is None and choose_engine(engine, plant, estimator, controller, rng) == "compiled":
+    if choose_engine(engine, plant, estimator, controller, rng) == "compiled":
         from dualopt.compiled import simulate_compiled
 
         return simulate_compiled(plant, estimator, controller, steps=steps, R=R, theta0=theta0, y_hist=y_hist,
-                                 u_hist=u_hist, y_ref=ref_all[H + 1: H + 1 + steps], ref_pre=ref_all[:H + 1], rng=rng,
+                                 u_hist=u_hist, y_ref=ref_all[H + 1: H + 1 + steps], ref_pre=ref_all[:H + 1],
+                                 u_first=forced, rng=rng,
                                  diverge_limit=diverge_limit, wanted=wanted, config=config,
                                  ref_description=getattr(ref, "description", "custom"))
 

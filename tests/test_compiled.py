@@ -78,6 +78,8 @@ CONFIGS = {
                             seed=[1, 2]),
     "model-reference-long-H": dict(BASE, controller="model-reference", alpha=None, lam=None,
                                    controller_options={"E": [1.0, -0.5, 0.06], "H": [0.3, 0.2, 0.06]}, steps=100),
+    "u_first": dict(BASE, plant="eq7.30", controller="one-step-ahead", alpha=None, lam=None, theta0=[1.0, 0.2],
+                    y_init=[0.5], u_first=[0.5, -0.25], steps=50),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
 }
@@ -122,6 +124,8 @@ def test_compiled_equals_numpy(name):
         assert np.any(np.abs(b.series["u"]) == 2.0) and np.all(np.abs(b.series["u"]) <= 2.0)
     if name == "degenerate-zero-reference":
         assert any(e.kind == "bracket-degenerate" for e in a.events)
+    if name == "u_first":
+        assert b.series["u"][0, 0] == 0.5 and b.series["u"][0, 1] == -0.25
     if name.startswith("goodwin"):
         assert any(e.kind == "goodwin-nonconvex" for e in b.events)
     if name == "dual-taylor":

@@ -225,7 +225,7 @@ def test_u_first_imposes_the_stated_first_input():
     r = run_config(dict(cfg)).run(0)
     assert r.series["u"][0] == 0.5 and r.series["y"][0] == pytest.approx(0.7 * 0.5 + 0.5 * 0.5)
     assert run_config(dict(cfg, u_first=None)).run(0).series["u"][0] != 0.5
-    with pytest.raises(ConfigError, match="u_first"):
+    with pytest.raises(ConfigError, match="error-free"):  # the estimator runs on the numpy engine only
         run_config(dict(cfg, engine="compiled"))
 
 
