@@ -258,8 +258,8 @@ def _put(ev_data, n_ev, i, x):
 
 
 def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
-          law_idx, ref_pre, law_par, forced, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run, ev_code,
-          ev_data):
+          law_idx, ref_pre, law_par, forced, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run,
+          ev_code, ev_data):
     """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
 
     Returns the number of events (rows beyond ``ev_k.size`` were counted, not written).
