@@ -129,3 +129,41 @@ def test_pinned_printed_5_18_derived_bounds_bracket():
         assert prob.bracket_valid()[0]
         res = prob.solve()
         assert res.root[0] == pytest.approx(d["recorded"]["global_u"], rel=1e-9)
+
+
+def independent_minimum(prob, r: int) -> tuple[float, float]:
+    """min of V for run r by a dense grid then a bounded scalar minimiser on V itself (no quintic)."""
+    from scipy.optimize import minimize_scalar
+
+    sub = prob.subset([r])
+
+    def V(u):
+        return float(sub.V(np.array([float(u)]))[0])
+
+    scale = max(1.0, *(abs(float(b[0])) for b in sub.bounds if np.isfinite(b[0])))
+    grid = np.concatenate([np.linspace(-4 * scale, 4 * scale, 4001), np.geomspace(1e-8, 4 * scale, 400),
+                           -np.geomspace(1e-8, 4 * scale, 400)])
+    with np.errstate(all="ignore"):
+        vals = sub.V(grid)
+    vals = np.where(np.isfinite(vals), vals, np.inf)
+    j = int(np.argmin(vals))
+    lo, hi = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    if lo > hi:
+        lo, hi = hi, lo
+    res = minimize_scalar(V, bounds=(min(lo, grid[j]), max(hi, grid[j])), method="bounded",
+                          options={"xatol": 1e-12 * (1 + abs(grid[j]))})
+    return (float(res.x), float(res.fun)) if res.fun < vals[j] else (float(grid[j]), float(vals[j]))
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_bracketed_root_against_an_independent_minimiser(law, seed):
+    """The decided u is not beaten by a dense grid plus a bounded minimiser on V (the quintic not used)."""
+    module, args, gen_inputs = LAWS[law]
+    prob = make(module, args, law, gen_inputs(np.random.default_rng(seed), 25))
+    res = prob.solve("chandrupatla")
+    for r in np.flatnonzero(res.converged):
+        u_ind, V_ind = independent_minimum(prob, int(r))
+        V_u = float(prob.subset([int(r)]).V(np.array([res.root[r]]))[0])
+        assert V_u <= V_ind + 1e-9 * (1 + abs(V_ind)), (law, prob.to_dict(int(r)), u_ind, V_ind)
