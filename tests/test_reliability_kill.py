@@ -101,7 +101,10 @@ chunk_size = 1
 
 
 def sweep_cmd(file, out, *extra):
-    return [sys.executable, "-m", "dualopt", "sweep", str(file), "--out", str(out), "--no-progress", *extra]
+    # --engine numpy: these tests need a sweep that is still running when they look at it; the compiled
+    # engine (what the default "auto" picks for str) finishes the whole grid in milliseconds once cached
+    return [sys.executable, "-m", "dualopt", "sweep", str(file), "--out", str(out), "--no-progress",
+            "--engine", "numpy", *extra]
 
 
 def test_sigkill_of_a_sweep_parent_leaves_no_live_worker_and_a_rerun_resumes(tmp_path):
