@@ -160,6 +160,9 @@ def sym(name):
 @check("projection_props")
 def projection_props(which):
     """(4.17)-(4.19), (6.25): properties of the projection estimator (3.13)."""
+    from dualopt.estimators import Projection
+
+    est = Projection()
     r = rng(29)
     sums_ok, steps_ok, mono_strict_fail, mono_weak, cs = True, True, 0, 0.0, 0.0
     for run in range(40):
@@ -175,7 +178,7 @@ def projection_props(which):
                 h = h - (h @ d) / (d @ d) * d
             e = h @ (theta - th)
             cs = max(cs, abs(e) - np.linalg.norm(h) * np.linalg.norm(theta - th) - 1e-12)
-            new = th + h * e / (1 + h @ h)
+            new = est.update(est.init(th[None]), h[None], np.array([h @ theta])).theta_hat[0]  # (3.13)
             S1 += e**2 / (1 + h @ h)
             S2 += np.sum((new - th) ** 2)
             dn = np.linalg.norm(theta - new) - np.linalg.norm(theta - th)
@@ -185,7 +188,7 @@ def projection_props(which):
             th = new
         sums_ok &= S1 <= e0 + 1e-9
         steps_ok &= S2 <= e0 + 1e-9
-    samp = ("40 runs of (3.13), p in 2..4, 80 steps, half with regressors growing like k, every 17th "
+    samp = ("40 runs of dualopt's Projection estimator (3.13), p in 2..4, 80 steps, half with regressors growing like k, every 17th "
             "regressor orthogonal to theta_err (seed 29)")
     if which == "4.17":
         return Result("verified" if sums_ok else "fails",

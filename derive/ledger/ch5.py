@@ -14,6 +14,8 @@ from .transcription import SYMBOLS, parse
 
 @check("rls_inverse")
 def rls_inverse():
+    from dualopt.estimators import RecursiveLeastSquares
+
     r = rng(30)
     worst = 0.0
     for _ in range(N_POINTS):
@@ -21,11 +23,12 @@ def rls_inverse():
         A = r.normal(size=(p, p))
         P = A @ A.T + 0.1 * np.eye(p)
         h = r.normal(size=p)
-        Pk = P - np.outer(P @ h, P @ h) / (1 + h @ P @ h)  # ch. 5 update
+        est = RecursiveLeastSquares(P0=P)
+        Pk = est.update(est.init(np.zeros((1, p))), h[None], np.zeros(1)).state.P[0]  # section 5.1 update
         worst = max(worst, np.max(np.abs(np.linalg.inv(Pk) - np.linalg.inv(P) - np.outer(h, h))))
     return Result("verified" if worst < 1e-7 else "fails",
-                  f"{N_POINTS} random SPD P, h (seed 30): the section 5.1 update (minus sign) satisfies "
-                  f"P(k)^-1 = P(k-1)^-1 + h h' (5.2); max diff {g(worst)}.")
+                  f"{N_POINTS} random SPD P, h (seed 30): the update of dualopt's RecursiveLeastSquares "
+                  f"(section 5.1, minus sign) satisfies P(k)^-1 = P(k-1)^-1 + h h' (5.2); max diff {g(worst)}.")
 
 
 @check("wittenmark")
