@@ -1,13 +1,52 @@
-"""Shared test settings."""
+"""Shared test settings.
+
+With ``CI=true`` (``.ci/run`` exports it) a test that would be *skipped* because
+something the ``test`` extra installs is missing -- an optional dependency
+(numba, casadi, dask, pandas, ...), gcc, a controller that does not import, or
+the thesis at ``../shared/thesis.md`` -- fails instead: in CI such a skip
+would hide that a whole part of the suite did not run.  Locally the skip stays
+a skip.  Other skips (a test that does not apply to a parameter) are unaffected.
+"""
 
 import os
+import re
 
 import matplotlib
+import pytest
 
 matplotlib.use("Agg")
 
-from hypothesis import settings
+from hypothesis import settings  # noqa: E402
 
 settings.register_profile("ci", deadline=None, derandomize=True, max_examples=60)
 settings.register_profile("dev", deadline=None, max_examples=60)
 settings.load_profile("ci" if os.environ.get("CI") else "dev")
+
+#: skip reasons that mean "a dependency or file CI provides is missing"
+MISSING = re.compile(r"could not import|no module named|not installed|not found|not available|thesis", re.I)
+
+
+def strict_ci(env=None) -> bool:
+    """True when CI skips of missing dependencies must fail (``CI`` set to true/1/yes)."""
+    return (env if env is not None else os.environ).get("CI", "").strip().lower() in ("1", "true", "yes")
+
+
+def must_fail(reason: str, env=None) -> bool:
+    """Whether a skip with this reason fails the run under :func:`strict_ci`."""
+    return strict_ci(env) and bool(MISSING.search(reason or ""))
+
+
+def _skip_reason(rep) -> str:
+    lr = rep.longrepr
+    return lr[2] if isinstance(lr, tuple) and len(lr) == 3 else str(lr)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    rep = outcome.get_result()
+    if rep.skipped and not hasattr(rep, "wasxfail"):
+        reason = _skip_reason(rep)
+        if must_fail(reason):
+            rep.outcome = "failed"
+            rep.longrepr = f"CI=true: a skip that hides a missing dependency or file fails here: {reason}"
