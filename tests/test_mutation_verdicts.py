@@ -1,0 +1,110 @@
+"""Verdict code of dualopt.experiments.base: a small change of a measured number flips the verdict.
+
+Each helper is fed hand-made series whose answer is known, then the same data
+moved by a hair across the threshold, so a changed comparison operator, window
+bound or fold rule is seen.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from dualopt.experiments.base import (
+    FAILS,
+    HOLDS,
+    UNCHECKABLE,
+    Check,
+    Verdict,
+    compare,
+    first_k_below,
+    max_abs_error,
+    mean_param_error,
+    param_error,
+    param_error_at,
+    tracking_sse,
+)
+
+
+@pytest.mark.parametrize("op, left, right, holds", [
+    ("<", 1.0, 1.0, False), ("<", 1.0 - 1e-12, 1.0, True), ("<=", 1.0, 1.0, True), ("<=", 1.0 + 1e-12, 1.0, False),
+    (">", 1.0, 1.0, False), (">", 1.0 + 1e-12, 1.0, True), (">=", 1.0, 1.0, True), (">=", 1.0 - 1e-12, 1.0, False),
+])
+def test_compare_at_the_threshold(op, left, right, holds):
+    c = compare("x", left, op, right, run=3)
+    assert c.holds is holds and c.name == "x"
+    assert c.measured == {"left": left, "op": op, "right": right, "run": 3}
+
+
+@pytest.mark.parametrize("left, right", [(np.nan, 1.0), (1.0, np.inf), (-np.inf, 0.0)])
+def test_compare_non_finite_is_not_measurable(left, right):
+    c = compare("x", left, "<", right)
+    assert c.holds is None and c.detail == "non-finite value"
+    assert set(c.measured) == {"left", "right"}
+
+
+def test_verdict_folding():
+    ok, bad, unk = Check("a", True), Check("b", False, detail="why"), Check("c", None, detail="nan")
+    v = Verdict.from_checks([ok, ok])
+    assert (v.status, v.reason) == (HOLDS, "all checks hold: a; a")
+    v = Verdict.from_checks([ok, bad, unk])
+    assert (v.status, v.reason) == (FAILS, "fails: b (why)")  # a failure outranks an unknown
+    v = Verdict.from_checks([ok, unk])
+    assert (v.status, v.reason) == (UNCHECKABLE, "not measurable: c (nan)")
+    v = Verdict.from_checks([Check("d", False), Check("e", False)])
+    assert v.reason == "fails: d; fails: e"
+    v = Verdict.from_checks([Check("f", None)])
+    assert v.reason == "not measurable: f"
+    v = Verdict.from_checks([])
+    assert (v.status, v.reason, v.checks) == (UNCHECKABLE, "no measurable check", [])
+    assert Verdict.from_checks([ok]).to_dict() == {"status": HOLDS, "reason": "all checks hold: a",
+                                                   "checks": [ok.to_dict()]}
+    assert ok.to_dict() == {"name": "a", "holds": True, "measured": {}, "detail": ""}
+
+
+def test_a_hair_flips_a_claim():
+    """'dual < STR' from measured sums: equal sums do not hold; one ulp less does."""
+    assert Verdict.from_checks([compare("dual < STR", 10.0, "<", 10.0)]).status == FAILS
+    assert Verdict.from_checks([compare("dual < STR", np.nextafter(10.0, 0), "<", 10.0)]).status == HOLDS
+
+
+def _res(y, y_ref, k=None, theta_hat=None, theta_true=None):
+    y = np.asarray(y, float)
+    s = {"k": np.arange(1, y.size + 1) if k is None else np.asarray(k), "y": y, "y_ref": np.asarray(y_ref, float)}
+    if theta_hat is not None:
+        s["theta_hat"], s["theta_true"] = np.asarray(theta_hat, float), np.asarray(theta_true, float)
+    return SimpleNamespace(series=s)
+
+
+def test_tracking_sse_and_max_error_windows():
+    r = _res([1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 0.0])  # k = 1..4, errors 1, 2, 3, 4
+    assert tracking_sse(r) == 30.0
+    assert tracking_sse(r, k_from=2) == 29.0 and tracking_sse(r, k_from=2, k_to=3) == 13.0
+    assert tracking_sse(r, k_to=1) == 1.0
+    assert max_abs_error(r) == 4.0 and max_abs_error(r, 1, 3) == 3.0 and max_abs_error(r, 2, 2) == 2.0
+    assert np.isnan(max_abs_error(r, 5))
+    r2 = _res([-1.0, 0.5], [0.0, 1.0])
+    assert max_abs_error(r2) == 1.0 and tracking_sse(r2) == 1.25
+
+
+def test_param_errors():
+    th = [[1.0, 0.0], [3.0, 4.0], [0.0, 0.0]]
+    r = _res([0, 0, 0], [0, 0, 0], theta_hat=th, theta_true=[[0.0, 0.0]] * 3)
+    np.testing.assert_array_equal(param_error(r), [1.0, 5.0, 0.0])
+    assert mean_param_error(r) == 2.0 and mean_param_error(r, 2) == 2.5 and mean_param_error(r, 1, 2) == 3.0
+    assert np.isnan(mean_param_error(r, 4))
+    assert param_error_at(r, 2) == 5.0 and param_error_at(r, 3) == 0.0 and np.isnan(param_error_at(r, 9))
+
+
+def test_first_k_below():
+    k = np.arange(1, 8)
+    v = np.array([5.0, 0.5, 2.0, 0.9, 0.8, 0.1, 0.05])
+    assert first_k_below(v, k, 1.0) == 4.0  # below from k = 4 on (k = 2 dips but comes back)
+    assert first_k_below(v, k, 0.9) == 5.0  # 0.9 is not below 0.9
+    assert first_k_below(v, k, 1.0, k_from=5) == 5.0
+    assert first_k_below(v, k, 10.0) == 1.0 and first_k_below(v, k, 10.0, k_from=3) == 3.0
+    assert np.isnan(first_k_below(v, k, 0.01))  # never
+    assert np.isnan(first_k_below(v, k, 1.0, k_from=9))
+    assert np.isnan(first_k_below(np.array([1.0, np.nan]), np.array([1, 2]), 2.0))
