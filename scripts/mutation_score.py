@@ -39,7 +39,7 @@ MODULES: dict[str, list[str]] = {
     "weights": ["tests/test_mutation_weights.py"],
     "references": ["tests/test_mutation_references.py"],
     "estimators": ["tests/test_mutation_estimators.py"],
-    "plants": ["tests/test_mutation_plants.py", "tests/test_plants.py"],
+    "plants": ["tests/test_mutation_plants.py", "tests/test_plants.py", "tests/test_any_plant.py"],
     "error_free": ["tests/test_error_free.py"],
     "crosscheck": ["tests/test_mutation_crosscheck.py"],
     "experiments/base": ["tests/test_mutation_verdicts.py"],
