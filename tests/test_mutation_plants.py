@@ -299,3 +299,42 @@ def test_trim_leading():
     np.testing.assert_array_equal(P._trim_leading([2e-12, 1.0]), [2e-12, 1.0])
     np.testing.assert_array_equal(P._trim_leading([1e-12, 1.0]), [1.0])  # exactly 1e-12 of the scale: dropped
     assert P._trim_leading([0.5]).tolist() == [0.5] and P._trim_leading([3]).dtype == float
+
+
+def test_small_P0_is_accepted():
+    assert plant_from_spec({"a": [1], "b": [1], "P0": 0.5}).defaults == {"P0": 0.5}
+
+
+def test_make_plant_with_a_scipy_system_and_look_alikes():
+    from types import SimpleNamespace
+
+    from scipy import signal
+
+    pl = make_plant(signal.dlti([2.0, 1.0], [2.0, -1.0, 0.5], dt=1), {"noise_std": 0.1})
+    np.testing.assert_allclose(pl.b, [1.0, 0.5])
+    assert pl.noise_std == 0.1
+    with pytest.raises(ConfigError) as ei:
+        make_plant(SimpleNamespace(dt=1.0))  # has a dt but is no python-control/scipy system
+    assert ei.value.field == "plant" and ei.value.message.endswith("got SimpleNamespace")
+
+
+def test_scipy_state_space_siso_and_mimo():
+    from scipy import signal
+
+    num, den = [1.0, 0.5], [1.0, -1.2, 0.35]
+    ss = signal.dlti(*signal.tf2ss(num, den), dt=1)
+    pl = P.from_system(ss)
+    np.testing.assert_allclose(pl.a, [1.2, -0.35], atol=1e-12)
+    np.testing.assert_allclose(pl.b, [1.0, 0.5], atol=1e-12)
+    A, B, C, D = signal.tf2ss(num, den)
+    mimo = signal.dlti(A, B, np.vstack([C, 2 * C]), np.zeros((2, 1)), dt=1)  # two outputs
+    with pytest.raises(ConfigError) as ei:
+        P.from_system(mimo)
+    assert (ei.value.field, ei.value.message) == ("plant", "must be SISO, got 2 outputs")
+
+
+def test_python_control_unspecified_timebase_is_not_discrete():
+    control = pytest.importorskip("control")
+    with pytest.raises(ConfigError) as ei:
+        P.from_system(control.tf([1.0], [1.0, -0.5], dt=None))
+    assert ei.value.message.startswith("must be a discrete-time system")
