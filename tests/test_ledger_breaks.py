@@ -16,6 +16,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import sympy
 
 from derive import ledger
 from derive.ledger import common
@@ -91,13 +92,13 @@ def _darma_output_off(orig):
     return output
 
 
-def _derived_scaled(key, s=1.001):
-    """Break the derived side of S's comparison ``key`` (the form the generated code comes from)."""
+def _derived_shifted(key, d=sympy.Rational(1, 1000)):
+    """Break the derived side of S's comparison ``key`` (the form the generated code comes from) by + 1/1000."""
     def patch(_):
         real = {c.key: c for c in common._E.comparisons()}
         c = real[key]
-        d = tuple(x * s for x in c.derived) if isinstance(c.derived, tuple) else c.derived * s
-        real[key] = dataclasses.replace(c, derived=d)
+        d_ = (c.derived[0] + d,) + tuple(c.derived[1:]) if isinstance(c.derived, tuple) else c.derived + d
+        real[key] = dataclasses.replace(c, derived=d_)
         return lambda: real
     return patch
 
@@ -142,7 +143,7 @@ BREAKS = {
 }
 for _key in ("(3.12) one-step-ahead", "(3.22) quintic", "(3.25) law", "(3.41) weighted one-step", "(4.10) u_c",
              "(4.11) u_l", "(5.10) Padilla", "(5.15) u_pol"):
-    BREAKS[f"s_compare:{_key}"] = ("derive.ledger.common", "_comparisons", _derived_scaled(_key))
+    BREAKS[f"s_compare:{_key}"] = ("derive.ledger.common", "_comparisons", _derived_shifted(_key))
 
 #: verified checks that call no implementation: they test the thesis's mathematics
 #: (identities, properties, the derivation in derive.topics) by a computation of their own

@@ -327,10 +327,10 @@ def test_scipy_state_space_siso_and_mimo():
     np.testing.assert_allclose(pl.a, [1.2, -0.35], atol=1e-12)
     np.testing.assert_allclose(pl.b, [1.0, 0.5], atol=1e-12)
     A, B, C, D = signal.tf2ss(num, den)
-    mimo = signal.dlti(A, B, np.vstack([C, 2 * C]), np.zeros((2, 1)), dt=1)  # two outputs
+    mimo = signal.dlti(A, B, np.vstack([C, 2 * C, 3 * C]), np.zeros((3, 1)), dt=1)  # three outputs
     with pytest.raises(ConfigError) as ei:
         P.from_system(mimo)
-    assert (ei.value.field, ei.value.message) == ("plant", "must be SISO, got 2 outputs")
+    assert (ei.value.field, ei.value.message) == ("plant", "must be SISO, got 3 outputs")
 
 
 def test_python_control_unspecified_timebase_is_not_discrete():
