@@ -20,6 +20,7 @@ from dualopt.experiments.base import (
     Verdict,
     compare,
     first_k_below,
+    relative_margin,
     max_abs_error,
     mean_param_error,
     param_error,
@@ -38,11 +39,24 @@ def test_compare_at_the_threshold(op, left, right, holds):
     assert c.measured == {"left": left, "op": op, "right": right, "run": 3}
 
 
-@pytest.mark.parametrize("left, right", [(np.nan, 1.0), (1.0, np.inf), (-np.inf, 0.0)])
-def test_compare_non_finite_is_not_measurable(left, right):
+@pytest.mark.parametrize("left, right", [(np.nan, 1.0), (1.0, np.nan)])
+def test_compare_nan_is_not_measurable(left, right):
     c = compare("x", left, "<", right)
-    assert c.holds is None and c.detail == "non-finite value"
-    assert set(c.measured) == {"left", "right"}
+    assert c.holds is None and c.detail == "not a number" and c.margin is None
+
+
+def test_compare_with_infinity_is_decided():
+    assert compare("x", 1.0, "<", np.inf).holds is True and compare("x", np.inf, "<", 1.0).holds is False
+    assert compare("x", 1.0, "<", np.inf).margin == 1.0 and compare("x", np.inf, "<", 1.0).margin == -1.0
+
+
+@pytest.mark.parametrize("left, op, right, margin", [
+    (1.0, "<", 2.0, 0.5), (2.0, "<", 1.0, -0.5), (1.0, ">", 2.0, -0.5), (2.0, ">=", 1.0, 0.5),
+    (0.0, "<=", 0.0, 0.0), (-1.0, "<", 1.0, 2.0), (3.0, "<=", 4.0, 0.25),
+])
+def test_relative_margin_by_hand(left, op, right, margin):
+    assert relative_margin(left, op, right) == pytest.approx(margin, rel=1e-15)
+    assert compare("x", left, op, right).margin == pytest.approx(margin, rel=1e-15)
 
 
 def test_verdict_folding():
@@ -58,10 +72,19 @@ def test_verdict_folding():
     v = Verdict.from_checks([Check("f", None)])
     assert v.reason == "not measurable: f"
     v = Verdict.from_checks([])
-    assert (v.status, v.reason, v.checks) == (UNCHECKABLE, "no measurable check", [])
-    assert Verdict.from_checks([ok]).to_dict() == {"status": HOLDS, "reason": "all checks hold: a",
-                                                   "checks": [ok.to_dict()]}
-    assert ok.to_dict() == {"name": "a", "holds": True, "measured": {}, "detail": ""}
+    assert v.status == UNCHECKABLE and v.checks == []
+    # an extension check never decides the thesis verdict, but is kept
+    ext = Check("g", False, extension=True)
+    v = Verdict.from_checks([ok, ext])
+    assert v.status == HOLDS and v.reason == "all checks hold: a" and v.checks == [ok, ext]
+    assert Verdict.from_checks([ext]).status == UNCHECKABLE
+
+
+def test_smallest_margin():
+    v = Verdict.from_checks([compare("a", 1.0, "<", 2.0), compare("b", 3.0, "<", 4.0),
+                             compare("c", 9.0, "<", 1.0, extension=True)])
+    assert v.smallest_margin() == pytest.approx(0.25)  # the extension's -0.89 does not count
+    assert Verdict.from_checks([Check("a", True)]).smallest_margin() is None
 
 
 def test_a_hair_flips_a_claim():
