@@ -131,3 +131,49 @@ def test_first_k_below():
     assert np.isnan(first_k_below(v, k, 0.01))  # never
     assert np.isnan(first_k_below(v, k, 1.0, k_from=9))
     assert np.isnan(first_k_below(np.array([1.0, np.nan]), np.array([1, 2]), 2.0))
+
+
+def test_compare_keeps_what_it_was_given():
+    c = compare("dual < STR", np.nan, "<", 2.0, phrase="smaller error", extension=True, run=1)
+    assert (c.name, c.phrase, c.extension) == ("dual < STR", "smaller error", True)
+    assert c.measured == {"left": None, "op": "<", "right": 2.0, "run": 1} or (
+        np.isnan(c.measured["left"]) and {k: v for k, v in c.measured.items() if k != "left"}
+        == {"op": "<", "right": 2.0, "run": 1})
+    d = compare("x", 1.0, "<", 2.0, phrase="p")
+    assert d.detail == "" and d.phrase == "p" and d.extension is False
+
+
+def test_first_k_below_at_the_last_step():
+    assert first_k_below(np.array([5.0, 0.1]), np.array([1, 2]), 1.0) == 2.0
+
+
+def test_empty_windows_do_not_warn():
+    import warnings
+
+    r = _res([0, 0], [0, 0], theta_hat=[[1.0], [2.0]], theta_true=[[0.0], [0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.isnan(mean_param_error(r, 5))
+
+
+def test_param_error_is_a_difference():
+    r = _res([0, 0], [0, 0], theta_hat=[[1.0, 1.0], [2.0, 0.0]], theta_true=[[1.0, 0.0], [0.0, 0.0]])
+    np.testing.assert_array_equal(param_error(r), [1.0, 2.0])
+
+
+def test_relative_margin_with_infinities():
+    assert relative_margin(np.inf, ">", 1.0) == 1.0 and relative_margin(1.0, ">", np.inf) == -1.0
+    assert relative_margin(1.0, "<=", np.inf) == 1.0 and relative_margin(np.inf, ">=", 1.0) == 1.0
+    assert np.isnan(relative_margin(np.inf, "<", np.inf)) and np.isnan(relative_margin(np.inf, ">", np.inf))
+    assert relative_margin(0.0, ">", 0.0) == 0.0
+
+
+def test_verdict_reasons_and_kept_checks():
+    unk1, unk2, bad = Check("u1", None), Check("u2", None, detail="d"), Check("b", False)
+    v = Verdict.from_checks([unk1, unk2])
+    assert v.reason == "not measurable: u1; not measurable: u2 (d)" and v.checks == [unk1, unk2]
+    v = Verdict.from_checks([bad, unk1])
+    assert v.checks == [bad, unk1]
+    ext = Check("e", True, extension=True)
+    v = Verdict.from_checks([ext])
+    assert v.reason == "no measurable check of the quoted claim" and v.checks == [ext]
