@@ -22,6 +22,7 @@ with its reason) are left out of the denominator and counted separately.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import os
 import shutil
@@ -43,6 +44,15 @@ MODULES: dict[str, list[str]] = {
     "error_free": ["tests/test_error_free.py"],
     "crosscheck": ["tests/test_mutation_crosscheck.py"],
     "experiments/base": ["tests/test_mutation_verdicts.py"],
+}
+
+#: modules scored on part of their functions only (fnmatch patterns on the mutant's function):
+#: for experiments/base, the verdict code (checks, their fold, the measured helpers), not the
+#: report writing and plotting that share the file
+FUNCTIONS: dict[str, list[str]] = {
+    "experiments/base": ["x_compare", "x_relative_margin", "xǁVerdictǁ*", "xǁCheckǁto_dict", "x_tracking_sse",
+                         "x_max_abs_error", "x_param_error", "x_mean_param_error", "x_param_error_at",
+                         "x_first_k_below"],
 }
 
 #: mutmut exit codes (mutmut.stats.status_by_exit_code), grouped for the score
@@ -100,10 +110,18 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None) -
         if not meta.exists():
             return {"module": module, "error": (proc.stdout + proc.stderr)[-2000:]}
         codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
+        if module in FUNCTIONS:
+            codes = {k: v for k, v in codes.items()
+                     if any(fnmatch.fnmatchcase(_function(k), pat) for pat in FUNCTIONS[module])}
         return {"module": module, "tests": tests, **count(codes)}
     finally:
         if keep is None:
             shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _function(mutant: str) -> str:
+    """``dualopt.m.x_f__mutmut_3`` -> ``x_f`` (the mangled function the mutant belongs to)."""
+    return mutant.rsplit(".", 1)[-1].rsplit("__mutmut_", 1)[0]
 
 
 def count(codes: dict) -> dict:
@@ -148,7 +166,8 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     if a.list:
         for m, t in MODULES.items():
-            print(f"{m}: {' '.join(t)}")
+            only = f" (functions {', '.join(FUNCTIONS[m])})" if m in FUNCTIONS else ""
+            print(f"{m}: {' '.join(t)}{only}")
         return 0
     mods = a.modules or list(MODULES)
     unknown = [m for m in mods if m not in MODULES]
