@@ -177,3 +177,13 @@ def test_verdict_reasons_and_kept_checks():
     ext = Check("e", True, extension=True)
     v = Verdict.from_checks([ext])
     assert v.reason == "no measurable check of the quoted claim" and v.checks == [ext]
+
+
+def test_to_dict():
+    c = compare("a", 1.0, "<", 2.0)
+    assert c.phrase == "" and c.to_dict() == {"name": "a", "holds": True,
+                                              "measured": {"left": 1.0, "op": "<", "right": 2.0}, "detail": "",
+                                              "phrase": "", "extension": False, "margin": 0.5}
+    v = Verdict.from_checks([c])
+    assert v.to_dict() == {"status": HOLDS, "reason": "all checks hold: a", "smallest_margin": 0.5,
+                           "checks": [c.to_dict()]}
