@@ -53,6 +53,8 @@ FUNCTIONS: dict[str, list[str]] = {
     "experiments/base": ["x_compare", "x_relative_margin", "xǁVerdictǁ*", "xǁCheckǁto_dict", "x_tracking_sse",
                          "x_max_abs_error", "x_param_error", "x_mean_param_error", "x_param_error_at",
                          "x_first_k_below"],
+    # the cross-check's own logic: the wrapper that collects each step's problem and the agreement table
+    "crosscheck": ["xǁCrossCheckControllerǁ*", "x_summarise"],
 }
 
 #: mutmut exit codes (mutmut.stats.status_by_exit_code), grouped for the score
@@ -105,6 +107,9 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None) -
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "CI")}
         mutmut = Path(sys.executable).with_name("mutmut")
         cmd = [str(mutmut), "run", "--max-children", str(workers)]
+        if module in FUNCTIONS:  # run only the mutants of the listed functions
+            dotted = "dualopt." + module.replace("/", ".")
+            cmd += [f"{dotted}.{pat}__mutmut_*" for pat in FUNCTIONS[module]]
         proc = subprocess.run(cmd, cwd=scratch, env=env, capture_output=True, text=True)
         meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
         if not meta.exists():
