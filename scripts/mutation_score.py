@@ -42,7 +42,7 @@ MODULES: dict[str, list[str]] = {
     "estimators": ["tests/test_mutation_estimators.py"],
     "plants": ["tests/test_mutation_plants.py", "tests/test_plants.py", "tests/test_any_plant.py"],
     "error_free": ["tests/test_error_free.py"],
-    "crosscheck": ["tests/test_mutation_crosscheck.py"],
+    "crosscheck": ["tests/test_mutation_crosscheck.py", "tests/test_mutation_crosscheck_table.py"],
     "experiments/base": ["tests/test_mutation_verdicts.py"],
 }
 
