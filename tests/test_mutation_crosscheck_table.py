@@ -122,3 +122,107 @@ def test_wrapper_passes_through_and_counts_missing_problems():
     assert cc.records == []
     with pytest.raises(AttributeError):
         cc.no_such_attribute
+
+
+# ------------------------------------------------------------------ the wrapper on a real law's problems
+class _Solver:
+    """Records what the wrapper hands it; agrees with the law."""
+
+    def __init__(self, name="fake", applicable=True):
+        self.name, self._ok, self.calls = name, applicable, []
+
+    def applicable(self, sub):
+        return (True, "") if self._ok else (False, "not for this law")
+
+    def solve(self, sub, u_max=None):
+        self.calls.append({"R": sub.R, "u_max": u_max, "u": np.array(sub.u, float)})
+        R = sub.R
+        return Outcome(self.name, np.array(sub.u, float), sub.V(np.array(sub.u, float)), np.full(R, "ok", object),
+                       np.ones(R, bool), np.full(R, 0.01))
+
+
+def _law_and_ctx(R=3):
+    from dualopt.controllers.base import StepContext
+    from dualopt.simulate import RunConfig
+
+    rc = RunConfig.from_dict({"plant": "eq3.37", "controller": "dual-projection", "estimator": "projection",
+                              "alpha": 0.1, "lam": 1.0, "steps": 5})
+    law = rc.build()[2]
+    law.reset(R, 2, 2)
+    rng = np.random.default_rng(4)
+    th = np.c_[rng.uniform(1, 2, (R, 2)), rng.uniform(0.5, 1.5, (R, 2))]
+    ctx = StepContext.from_arrays(th, rng.normal(size=(R, 3)), rng.normal(size=R), 2, 2, k=7)
+    return law, ctx
+
+
+def test_wrapper_hands_each_step_problem_to_the_solvers(monkeypatch):
+    import dualopt.crosscheck as CC
+
+    monkeypatch.setattr(CC, "cvxpy_full_dual", lambda sub: {"status": "seen", "R": sub.R})
+    law, ctx = _law_and_ctx()
+    s, na = _Solver(), _Solver("skip", applicable=False)
+    cc = CrossCheckController(law, solvers=[s, na], u_max=0.7)
+    out = cc.control(ctx)
+    assert len(cc.records) == 1 and len(s.calls) == 1
+    rec = cc.records[0]
+    assert rec["k"] == 7 and rec["rows"].tolist() == [0, 1, 2]
+    np.testing.assert_array_equal(rec["u"], out.u)
+    np.testing.assert_allclose(rec["V"], rec["problem"].V(np.asarray(out.u, float)))
+    assert s.calls[0]["u_max"] == 0.7 and s.calls[0]["R"] == 3  # the override reaches the solver
+    assert set(rec["outcomes"]) == {"fake"} and cc.not_applicable["skip"] == Counter({"not for this law": 1})
+    assert cc.reports["cvxpy-full-dual"] == {"status": "seen", "R": 1}  # one run of the full dual cost
+    # the same problem object again (the law built none this step) is stale: not re-solved
+    cc._last = law.last_problem
+    monkeypatch.setattr(law, "control", lambda c: out)
+    cc.control(ctx)
+    assert len(cc.records) == 1
+    assert cc.not_applicable["fake"] == Counter({"no per-step problem exposed by the controller": 1})
+
+
+def test_wrapper_solves_only_active_runs_and_survives_errors(monkeypatch):
+    import dualopt.crosscheck as CC
+
+    def boom(sub):
+        raise RuntimeError("no cvxpy here")
+
+    monkeypatch.setattr(CC, "cvxpy_full_dual", boom)
+    law, ctx = _law_and_ctx()
+    ctx.active = np.array([True, False, True])
+    s = _Solver()
+    cc = CrossCheckController(law, solvers=[s])
+    out = cc.control(ctx)
+    rec = cc.records[0]
+    assert rec["rows"].tolist() == [0, 2] and s.calls[0]["R"] == 2 and s.calls[0]["u_max"] is None
+    np.testing.assert_array_equal(rec["u"], np.asarray(out.u)[[0, 2]])
+    assert cc.reports["cvxpy-full-dual"] == {"status": "error", "error": "RuntimeError"}
+    ctx.active = np.zeros(3, bool)  # nothing active: nothing recorded
+    cc.control(ctx)
+    assert len(cc.records) == 1
+
+    class Broken:
+        name = "broken"
+
+        @property
+        def last_problem(self):
+            raise ValueError("bad problem")
+
+        def control(self, c):
+            return SimpleNamespace(u=np.zeros(c.R))
+
+    cb = CrossCheckController(Broken(), solvers=[_Solver()])
+    cb.control(SimpleNamespace(R=2, k=3, active=np.ones(2, bool)))
+    assert cb.reports["problem-errors"] == [{"k": 3, "error": "ValueError('bad problem')"}]
+    assert cb.records == []
+
+
+def test_wrapper_defaults():
+    class Bare:
+        def control(self, c):
+            return SimpleNamespace(u=np.zeros(1))
+
+    cc = CrossCheckController(Bare(), solvers=[])
+    assert cc.name == "controller" and cc.requires_P is False and cc._last is None
+    assert [s.name for s in CrossCheckController(Bare()).solvers] == ["bracket", "global-roots", "ipopt", "osqp",
+                                                                      "cvxpy"]
+    with pytest.raises(AttributeError, match="inner"):
+        CrossCheckController.__getattr__(cc, "inner")

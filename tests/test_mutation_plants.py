@@ -331,6 +331,9 @@ def test_scipy_state_space_siso_and_mimo():
     with pytest.raises(ConfigError) as ei:
         P.from_system(mimo)
     assert (ei.value.field, ei.value.message) == ("plant", "must be SISO, got 3 outputs")
+    two = signal.dlti(A, B, np.vstack([C, 2 * C]), np.zeros((2, 1)), dt=1)
+    with pytest.raises(ConfigError, match="must be SISO, got 2 outputs"):
+        P.from_system(two)
 
 
 def test_python_control_unspecified_timebase_is_not_discrete():
