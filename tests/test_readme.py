@@ -20,6 +20,9 @@ COVERED_ELSEWHERE = {
     "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/python -m pytest -q":
         "the Quick start: what CI runs",
     "dualopt bench --quick": "tests/test_bench.py runs it",
+    "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && nice -n 10 .venv/bin/python "
+    "scripts/mutation_score.py weights references estimators plants":
+        "minutes of mutmut; tests/test_mutation_score.py tests the script's table and counting",
     "python -m derive --check": "tests/test_derive.py runs the check",
     "python -m derive ledger": "tests/test_ledger.py runs the ledger (this command rewrites derive/ERRATA.md)",
     "python -m sphinx -W --keep-going -q -b html docs docs/_build/html": "tests/test_docs.py builds the site",
