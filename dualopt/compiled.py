@@ -77,6 +77,7 @@ import time
 import numpy as np
 
 from dualopt.decision import ROUNDOFF_TOL
+from dualopt.elementwise import rowdot  # rebound to its scalar form when the loop is compiled
 from dualopt.errors import ConfigError
 from dualopt.result import Event
 
@@ -129,23 +130,6 @@ def available() -> bool:
 # ============================================================== scalar loop (numba source)
 # Plain Python below; :func:`kernel` compiles it with numba after binding the names of
 # the generated kernels (dual_projection_dcost, ...) to their compiled dispatchers.
-
-
-def _dot(x, ix, y, iy, cnt):
-    """sum_i x[ix + i] y[iy + i] in the order numpy's einsum ``"rp,rp->r"`` adds them.
-
-    numpy accumulates even and odd terms in two lanes and adds the lanes
-    (measured for p <= 7 on x86-64); the same order here keeps the engines
-    equal to the last bit on every step, not only to round-off.
-    """
-    s0 = 0.0
-    s1 = 0.0
-    for i in range(0, cnt - 1, 2):
-        s0 += x[ix + i] * y[iy + i]
-        s1 += x[ix + i + 1] * y[iy + i + 1]
-    if cnt % 2 == 1:
-        s0 += x[ix + cnt - 1] * y[iy + cnt - 1]
-    return s0 + s1
 
 
 def _polyval(c, dg1, x):
@@ -325,7 +309,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             b1_hat = th[n]
             for i in range(p - 1):
                 cvec[i] = th[others[i]]
-            fe = _dot(cvec, 0, z, 0, p - 1) - yref[j]
+            fe = rowdot(cvec, z) - yref[j]
             # ---- the law (dualopt.laws, the numpy controllers' own step functions)
             if needs_p:  # (5.6b), dualopt.laws
                 pbb, pbcz, zpz = ls_terms_core(P, z, n, others, prow)  # noqa: F821
@@ -367,7 +351,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                     n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
-                zz = _dot(z, 0, z, 0, p - 1)
+                zz = rowdot(z, z)
                 u_ce = closed_forms_one_step_ahead(b1, fe) if schedule == 2 else np.nan  # noqa: F821  (6.21)
                 alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
                 if law == LAW_PROJ or law == LAW_LS or law == LAW_WITTENMARK:
@@ -465,7 +449,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
             h[n] = u
             for i in range(m - 1):
                 h[n + 1 + i] = z[n + i]
-            y = _dot(h, 0, theta_true[j], 0, p) + dist[j]
+            y = rowdot(h, theta_true[j]) + dist[j]
             if has_noise:
                 y = y + noise_std * noise[r, j]
             if not (abs(y) <= diverge_limit):
@@ -476,7 +460,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                 stop[r] = j
                 break
             # ---- estimator (3.17), (3.33), (3.18)
-            e = y - _dot(h, 0, th, 0, p)
+            e = y - rowdot(h, th)
             if est == 0:
                 projection_gain(h, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
             else:
@@ -500,7 +484,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
                         th_out[r, j, i] = th[i]
                 stop[r] = j
                 break
-            eta = y - _dot(h, 0, thn, 0, p)
+            eta = y - rowdot(h, thn)
             for i in range(p):
                 th[i] = thn[i]
             if est == 1:
@@ -537,7 +521,7 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
 
 
 #: the loop's own scalar functions (plumbing: dot products, roots, event rows, the loop)
-_LOOP_FUNCS = {"_dot": _dot, "_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
+_LOOP_FUNCS = {"_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,
                "external_d2V": _external_scalar,
                "_event": _event, "_put": _put, "_law_event": _law_event, "_loop": _loop}
