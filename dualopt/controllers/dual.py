@@ -93,6 +93,19 @@ def _safe(u: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, bad
 
 
+def _outputs_and_events(law, ctx: StepContext, values) -> tuple[dict, list[Event]]:
+    """A law's outputs by name (``law.OUTPUTS``, (R,) each) and the events of the runs its
+    ``EVENT_FLAGS`` mark, from ``law.step_events`` (the same function the compiled engine's rows use)."""
+    v = {name: np.broadcast_to(np.asarray(x, float), (ctx.R,)) for name, x in zip(law.OUTPUTS, values)}
+    flagged = np.zeros(ctx.R, bool)
+    for name in law.EVENT_FLAGS:
+        flagged |= v[name] != 0
+    events = []
+    for r in np.flatnonzero(flagged & ctx.active):
+        events += law.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
+    return v, events
+
+
 # ------------------------------------------------------------------ base
 class DualBase(Controller):
     """Shared configuration and helpers of the dual laws (see the module docstring)."""
@@ -307,10 +320,9 @@ class DualGain(DualBase):
         with np.errstate(all="ignore"):
             *out, q = self.law(b1, free_err, alpha, lam, M, self.u_max is not None,
                                0.0 if self.u_max is None else float(self.u_max))
-        v = {name: np.broadcast_to(np.asarray(x, float), (ctx.R,)) for name, x in zip(self.OUTPUTS, out)}
+        v, law_events = _outputs_and_events(self, ctx, out)
+        events += law_events
         u, bad = v["u"].copy(), v["nonfinite"] != 0
-        for r in np.flatnonzero(bad & ctx.active):
-            events += self.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
         status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
         nan = np.full(ctx.R, np.nan)
         self.last_problem = StepProblem(
@@ -440,12 +452,8 @@ class _ClosedFormBase(DualBase):
         with np.errstate(all="ignore"):
             out = self.law(*self._inputs(ctx, b1, free_err, alpha, lam), self.u_max is not None,
                            0.0 if self.u_max is None else float(self.u_max))
-        v = {name: np.broadcast_to(np.asarray(x, float), (ctx.R,)) for name, x in zip(self.OUTPUTS, out)}
-        flagged = np.zeros(ctx.R, bool)
-        for name in self.EVENT_FLAGS:
-            flagged |= v[name] != 0
-        for r in np.flatnonzero(flagged & ctx.active):
-            events += self.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
+        v, law_events = _outputs_and_events(self, ctx, out)
+        events += law_events
         u, bad = v["u"].copy(), v["nonfinite"] != 0
         status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
         info = {"alpha": alpha, "lam": v.get("lam", lam), "solver_status": status.astype(float),
@@ -644,10 +652,8 @@ class DualMinmax(DualBase):
         args = (b1, free_err, alpha, lam, M)
         with np.errstate(all="ignore"):
             *out, quart = self.law(*args, self.u_max is not None, 0.0 if self.u_max is None else float(self.u_max))
-        v = {name: np.broadcast_to(np.asarray(x, float), (R,)) for name, x in zip(self.OUTPUTS, list(out) + list(args))}
-        flagged = (v["differs"] != 0) | (v["nonfinite"] != 0)
-        for r in np.flatnonzero(flagged & ctx.active):
-            events += self.step_events(ctx.k, int(r), {name: float(x[r]) for name, x in v.items()})
+        v, law_events = _outputs_and_events(self, ctx, list(out) + list(args))
+        events += law_events
         u, bad = v["u"].copy(), v["nonfinite"] != 0
         status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(np.int8)
         params = {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
