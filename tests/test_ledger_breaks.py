@@ -188,13 +188,12 @@ MATH_ONLY = {
     "trivial_bound": "norm identity",
     "uc_7_25": "symbolic identity",
     "weyl_sum": "eigenvalue inequality",
-    "plant_catalogue:eq3.37": "data check of the registry (broken below separately)",
-    "plant_catalogue:eq3.8": "data check of the registry (broken below separately)",
-    "plant_catalogue:eq5.19": "data check of the registry (broken below separately)",
-    "plant_catalogue:eq6.36": "data check of the registry (broken below separately)",
-    "plant_catalogue:eq7.30": "data check of the registry (broken below separately)",
-    "plant_catalogue:eq7.31": "data check of the registry (broken below separately)",
 }
+
+
+#: the registry's thesis plants, each broken by a wrong coefficient (registry entries, not attributes)
+CATALOGUE = ("eq3.8", "eq3.37", "eq5.19", "eq6.36", "eq7.30", "eq7.31")
+REGISTRY_BREAKS = {f"plant_catalogue:{name}" for name in CATALOGUE}
 
 
 def _verified_specs():
@@ -202,10 +201,35 @@ def _verified_specs():
 
 
 def test_every_verified_check_is_broken_or_justified():
-    missing = [s for s in _verified_specs() if s not in BREAKS and s not in MATH_ONLY]
+    missing = [s for s in _verified_specs() if s not in BREAKS and s not in MATH_ONLY and s not in REGISTRY_BREAKS]
     assert missing == []
-    stale = [s for s in list(BREAKS) + list(MATH_ONLY) if s not in _verified_specs()]
+    stale = [s for s in list(BREAKS) + list(MATH_ONLY) + list(REGISTRY_BREAKS) if s not in _verified_specs()]
     assert stale == []
+
+
+def test_implemented_in_names_only_exercised_code():
+    """A check of the mathematics alone names no dualopt code as tested: ``not exercised`` (+ ``used_in``)."""
+    wrong = []
+    for e in ledger.load():
+        if e["status"] != "verified":
+            continue
+        impl, math_only = e["implemented_in"], e["check"] in MATH_ONLY
+        if math_only and impl not in ("not used", "not exercised"):
+            wrong.append(f"{e.id}: {e['check']} calls no dualopt code, but implemented_in = {impl!r}")
+        if not math_only and impl == "not exercised":
+            wrong.append(f"{e.id}: {e['check']} is broken at a dualopt site, but marked 'not exercised'")
+    assert wrong == []
+
+
+def test_used_in_only_with_not_exercised():
+    bad = ledger.validate([ledger.Entry("9.9", {"section": "9", "meaning": "m", "kind": "definition",
+                                               "status": "not-checkable", "reason": "r", "method": "none",
+                                               "implemented_in": "not exercised"})])
+    assert any("used_in is stated for, and only for" in m for m in bad)
+    bad = ledger.validate([ledger.Entry("9.9", {"section": "9", "meaning": "m", "kind": "definition",
+                                               "status": "not-checkable", "reason": "r", "method": "none",
+                                               "implemented_in": "not exercised", "used_in": "nonsense"})])
+    assert any("used_in must be 'module:function'" in m for m in bad)
 
 
 def _resolve(path):
@@ -235,7 +259,7 @@ def test_check_fails_with_its_site_broken(spec, monkeypatch):
     assert got.status != "verified", f"{spec} still verifies with {path}.{attr} broken: {got.detail}"
 
 
-@pytest.mark.parametrize("name", ["eq3.8", "eq6.36", "eq7.31"])
+@pytest.mark.parametrize("name", CATALOGUE)
 def test_plant_catalogue_fails_with_a_wrong_coefficient(name, monkeypatch):
     from dualopt import registry
     from dualopt.plants import DARMAPlant

@@ -41,7 +41,14 @@ chapter N of He (1989) (``[eq."2.6'"]``, ``[eq."5.6b"]``, ...) plus a few unnumb
 ``reason``
     for ``not-checkable``: why;
 ``implemented_in``
-    ``module:function`` in dualopt, or ``not used``.
+    ``module:function`` in dualopt that this entry's check exercises (calls, so that
+    the check fails with that site broken: ``tests/test_ledger_breaks.py``), or
+    ``not used`` (dualopt does not compute the equation itself), or ``not exercised``:
+    the check tests the thesis's mathematics with a computation of its own and calls
+    no dualopt code, although dualopt relies on the equation;
+``used_in``
+    for ``not exercised`` (and only then): the dualopt ``module:function`` that
+    relies on the equation, which this entry's check does not test.
 
 One rule decides between ``verified``, ``erratum`` and ``notation``, for every
 entry: the printed formula is read literally, in the project's conventions
@@ -87,6 +94,8 @@ KINDS = ("definition", "derived", "claim", "setup")
 STATUSES = ("verified", "erratum", "notation", "fails", "not-checkable")
 METHODS = ("symbolic", "numeric", "property", "experiment", "none")
 REQUIRED = ("section", "meaning", "kind", "status", "method", "implemented_in")
+#: ``implemented_in`` / ``used_in``: one or more ``module:function``, comma separated
+_SITES_RE = re.compile(r"^[\w.]+:[\w.]+(, [\w.]+:[\w.]+)*$")
 
 #: An equation tag in thesis.md: ``(N.M[letter][']``) right after ``\dots``, ``...``,
 #: ``\quad``/``\qquad`` or a ``$`` (end of a display or inline formula).  Plain
@@ -176,8 +185,12 @@ def validate(entries: list[Entry]) -> list[str]:
             except Exception as exc:  # noqa: BLE001
                 errs.append(f"{e.id}: printed does not parse: {exc}")
         impl = d.get("implemented_in", "")
-        if impl != "not used" and not re.match(r"^[\w.]+:[\w.]+(, [\w.]+:[\w.]+)*$", impl):
-            errs.append(f"{e.id}: implemented_in must be 'module:function' or 'not used': {impl!r}")
+        if impl not in ("not used", "not exercised") and not _SITES_RE.match(impl):
+            errs.append(f"{e.id}: implemented_in must be 'module:function', 'not used' or 'not exercised': {impl!r}")
+        if (impl == "not exercised") != ("used_in" in d):
+            errs.append(f"{e.id}: used_in is stated for, and only for, implemented_in = 'not exercised'")
+        elif "used_in" in d and not _SITES_RE.match(d["used_in"]):
+            errs.append(f"{e.id}: used_in must be 'module:function': {d['used_in']!r}")
     return errs
 
 
@@ -208,6 +221,13 @@ def _esc(s) -> str:
     return str(s).replace("|", "\\|").replace("\n", " ")
 
 
+def _implemented(e: Entry) -> str:
+    """The ``implemented in`` text: what the check exercises, or where dualopt uses what it does not test."""
+    if e["implemented_in"] == "not exercised":
+        return f"not exercised by the check (mathematics only); used in {e['used_in']}"
+    return e["implemented_in"]
+
+
 def render(entries: list[Entry]) -> str:
     kinds = {k: 0 for k in KINDS}
     stats = {s: 0 for s in STATUSES}
@@ -233,6 +253,10 @@ def render(entries: list[Entry]) -> str:
         "is an erratum however small the slip; `notation` marks a form that is right",
         "only under a stated convention of its section (regulator y* = 0, a sign",
         "convention).  The code in `dualopt/` implements the derived (corrected) forms.",
+        "\"Implemented in\" names the dualopt code an entry's check calls (the test suite",
+        "breaks it there and watches the check fail); \"not exercised\" marks a check of the",
+        "mathematics alone, with the dualopt code that relies on the equation but is not",
+        "tested by that check.",
         "Unnumbered claims checked as well are listed with descriptive ids.",
         "",
         f"{len(entries)} entries ({sum(1 for e in entries if not e.get('unnumbered'))} numbered "
@@ -269,7 +293,7 @@ def render(entries: list[Entry]) -> str:
             out.append(f"- check result: {r.detail}")
         if e.get("note"):
             out.append(f"- note: {e['note']}")
-        out.append(f"- implemented in: {e['implemented_in']}")
+        out.append(f"- implemented in: {_implemented(e)}")
         out.append("")
         return out
 
@@ -294,7 +318,7 @@ def render(entries: list[Entry]) -> str:
           "|---|---|---|---|---|---|---|"]
     for e in entries:
         L.append(f"| {_esc(e.id)} | {_esc(e['section'])} | {e['kind']} | {e['status']} | {_esc(e['meaning'])} | "
-                 f"`{_esc(e.get('check', '') or '-')}` | {_esc(e['implemented_in'])} |")
+                 f"`{_esc(e.get('check', '') or '-')}` | {_esc(_implemented(e))} |")
     return "\n".join(L) + "\n"
 
 
