@@ -401,12 +401,13 @@ def _tf_coefficients(system: Any) -> tuple[np.ndarray, np.ndarray, Any]:
     if not isinstance(system, signal.dlti):
         raise ConfigError("plant", "a scipy system must be discrete-time (scipy.signal.dlti); "
                                    "discretise it first (cont2discrete or lti.to_discrete(dt))")
+    if isinstance(system, signal.StateSpace) and system.B.shape[1] != 1:
+        # to_tf() would silently keep the first input only
+        raise ConfigError("plant", f"must be SISO, got {system.B.shape[1]} inputs")
     tf = system.to_tf()
     num = np.asarray(tf.num, float)
-    if num.ndim > 1:
-        if num.shape[0] != 1:
-            raise ConfigError("plant", f"must be SISO, got {num.shape[0]} outputs")
-        num = num[0]
+    if num.ndim > 1:  # scipy keeps one numerator row per output, and squeezes a single one to 1-D
+        raise ConfigError("plant", f"must be SISO, got {num.shape[0]} outputs")
     return num, np.asarray(tf.den, float), tf.dt
 
 
@@ -449,7 +450,8 @@ def from_system(system: Any, *, allow_delay: bool = False, name: str = "from-sys
     ConfigError
         For a continuous-time, MIMO or improper system, direct feedthrough
         (delay 0), a delay above one step without ``allow_delay``, or a zero
-        denominator.
+        numerator. (A zero denominator is refused by python-control and scipy
+        when the system is built.)
     """
     for key in ("a", "b"):
         if key in spec:
@@ -459,8 +461,6 @@ def from_system(system: Any, *, allow_delay: bool = False, name: str = "from-sys
         raise ConfigError("plant", "must be a discrete-time system (dt > 0 or True); discretise it first "
                                    "(control.c2d / scipy cont2discrete)")
     num, den = _trim_leading(num), _trim_leading(den)
-    if den.size == 0:
-        raise ConfigError("plant", "the denominator is zero")
     if num.size == 0:
         raise ConfigError("plant", "the numerator is zero: the input does not reach the output")
     n = den.size - 1

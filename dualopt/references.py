@@ -146,9 +146,8 @@ def reference_options(name: str) -> dict[str, Any]:
     return {p.name: p.default for p in inspect.signature(REFERENCES[name]).parameters.values()}
 
 
-def _by_name(name: Any, opts: dict, where: str) -> Reference:
-    if name not in REFERENCES:
-        raise ConfigError(where, f"unknown reference {name!r}; known: {', '.join(REFERENCES)}")
+def _by_name(name: str, opts: dict) -> Reference:
+    """The catalogue reference ``name`` (already checked to exist) with options ``opts``."""
     accepted = reference_options(name)
     for key in opts:
         if key not in accepted:
@@ -160,7 +159,7 @@ def _by_name(name: Any, opts: dict, where: str) -> Reference:
 def _parse_arguments(name: str, arg: str, spec: str) -> dict:
     """``"100"`` (the first option) or ``"period=100,amplitude=2"`` -> keyword options (numbers)."""
     opts: dict[str, Any] = {}
-    first = next(iter(reference_options(name)), None) if name in REFERENCES else None
+    first = next(iter(reference_options(name)), None)  # name is a checked catalogue name
     for i, part in enumerate(arg.split(",")):
         key, sep, text = part.partition("=")
         if not sep:
@@ -216,7 +215,10 @@ def make_reference(spec: Any) -> Reference:
             if set(opts) != {"values"}:
                 raise ConfigError("reference", "an array reference is {values = [...]} alone")
             return from_array(opts["values"])
-        return _by_name(opts.pop("name", None), opts, "reference.name")
+        name = opts.pop("name", None)
+        if name not in REFERENCES:
+            raise ConfigError("reference.name", f"unknown reference {name!r}; known: {', '.join(REFERENCES)}")
+        return _by_name(name, opts)
     if isinstance(spec, str):
         if Path(spec).suffix.lower() in REFERENCE_FILES:
             return load_reference_file(spec)
@@ -224,7 +226,7 @@ def make_reference(spec: Any) -> Reference:
         if name not in REFERENCES:
             raise ConfigError("reference", f"unknown reference {spec!r}; known: {', '.join(REFERENCES)} "
                                            f"(or a {'/'.join(REFERENCE_FILES)} file)")
-        return _by_name(name, _parse_arguments(name, arg, spec) if arg else {}, "reference")
+        return _by_name(name, _parse_arguments(name, arg, spec) if arg else {})
     raise ConfigError("reference", f"cannot make a reference from {spec!r}")
 
 

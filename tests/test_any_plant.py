@@ -113,6 +113,25 @@ def test_from_system_checks_delay_and_time_domain():
         from_system(control.ss(np.eye(2) * 0.5, np.eye(2), np.eye(2), np.zeros((2, 2)), dt=1))
 
 
+def test_scipy_state_space_with_two_inputs_is_refused():
+    """scipy's to_tf() keeps the first input only; a two-input system must not pass as SISO."""
+    A, B, C, D = signal.tf2ss([1.0, 0.5], [1.0, -1.2, 0.35])
+    with pytest.raises(ConfigError) as ei:
+        from_system(signal.dlti(A, np.hstack([B, 2 * B]), C, np.zeros((1, 2)), dt=1))
+    assert (ei.value.field, ei.value.message) == ("plant", "must be SISO, got 2 inputs")
+    assert from_system(signal.dlti(A, B, C, D, dt=1)).b.tolist() == pytest.approx([1.0, 0.5])
+
+
+def test_unknown_reference_names_its_field():
+    """A spec string names ``reference``; a table's name names ``reference.name``."""
+    with pytest.raises(ConfigError) as ei:
+        make_reference("no-such:period=3")
+    assert ei.value.field == "reference" and "or a .toml/.json/.csv/.txt file" in ei.value.message
+    with pytest.raises(ConfigError) as ei:
+        make_reference({"name": "no-such", "period": 3})
+    assert ei.value.field == "reference.name"
+    assert make_reference("sine:40")(np.array([10]))[0] == pytest.approx(1.0)  # first option positionally
+
 def test_references_from_every_form(tmp_path):
     k = np.arange(0, 120)
     sq = make_reference("square-wave")(k)
