@@ -25,6 +25,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 from dualopt.errors import ConfigError
 
@@ -107,7 +108,7 @@ def find_cases(path: str | Path | None = None) -> Path:
 
 def load_cases(path: Path):
     """Import the cases file as a module (it defines ``run_all(quick, log) -> list[CaseResult]``)."""
-    spec = importlib.util.spec_from_file_location("dualopt_benchmark_cases", path)
+    spec: Any = importlib.util.spec_from_file_location("dualopt_benchmark_cases", path)
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod
     spec.loader.exec_module(mod)
@@ -120,7 +121,7 @@ def machine() -> dict:
     """What the numbers were measured on."""
     import numpy as np
 
-    info = {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+    info: dict[str, object] = {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
             "cpu_count": os.cpu_count(), "python": sys.version.split()[0], "numpy": np.__version__}
     try:
         info["cpu_affinity"] = len(os.sched_getaffinity(0))
@@ -133,7 +134,7 @@ def machine() -> dict:
     try:
         import casadi
 
-        info["casadi"] = casadi.__version__
+        info["casadi"] = getattr(casadi, "__version__")  # casadi's stubs do not declare it
     except ImportError:
         pass
     return info

@@ -37,6 +37,7 @@ solver, and nothing a solver raises leaves the simulation.
 from __future__ import annotations
 
 from collections import Counter
+from typing import Any
 
 import numpy as np
 
@@ -136,7 +137,7 @@ class CrossCheckController(Controller):
         if sub.u is None:
             sub.u = np.asarray(out.u, float)[rows]
         um = self.u_max  # None: the problem's own u_max (every law's StepProblem carries its bound)
-        rec = {"k": ctx.k, "rows": rows, "problem": sub, "u": np.asarray(sub.u, float).copy(),
+        rec: dict = {"k": ctx.k, "rows": rows, "problem": sub, "u": np.asarray(sub.u, float).copy(),
                "V": sub.V(np.asarray(sub.u, float)), "outcomes": {}}
         for s in self.solvers:
             try:
@@ -166,6 +167,11 @@ def summarise(cc: CrossCheckController, tol_u: dict | None = None, tol_V: float 
     out = {}
     for s in cc.solvers:
         name = s.name
+        du: Any  # lists of per-record arrays, then (below) their concatenation
+        dV: Any
+        succ: Any
+        secs: Any
+        status: Any
         du, dV, succ, secs, status, where = [], [], [], [], [], []
         for i, rec in enumerate(cc.records):
             o = rec["outcomes"].get(name)

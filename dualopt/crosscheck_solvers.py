@@ -275,7 +275,7 @@ def ipopt_solver(cost_ref: str, param_names: tuple, options: dict | None = None)
     key = (cost_ref, tuple(param_names), tuple(sorted(opts.items())))
     if key not in _IPOPT_CACHE:
         u, p, f = casadi_cost(cost_ref, len(param_names))
-        nlp_opts = {"print_time": False, "error_on_fail": False, "verbose": False}
+        nlp_opts: dict[str, object] = {"print_time": False, "error_on_fail": False, "verbose": False}
         nlp_opts.update({f"ipopt.{k}": v for k, v in opts.items()})
         tag = re.sub("_+", "_", re.sub("[^A-Za-z0-9]", "_", cost_ref)).strip("_")
         S = ca.nlpsol(f"cc_{tag}", "ipopt", {"x": u, "p": p, "f": f}, nlp_opts)
@@ -322,7 +322,7 @@ class IpoptCheck:
             xs += [s * scale, -s * scale]
         if u_max is not None and u_max > 0:
             xs = [float(np.clip(x, -u_max, u_max)) for x in xs]
-        out = []
+        out: list[float] = []
         for x in xs:
             if not any(abs(x - y) <= 1e-12 * (1 + abs(y)) for y in out):
                 out.append(x)

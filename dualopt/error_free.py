@@ -236,12 +236,13 @@ class ErrorFreeState(EstimatorState):
         Windows completed.
     """
 
-    rows: np.ndarray | None = None
-    ys: np.ndarray | None = None
-    count: np.ndarray | None = None
-    identified: np.ndarray | None = None
-    delta_sum: np.ndarray | None = None
-    windows: np.ndarray | None = None
+    # None only as dataclass defaults (they follow P's default); init() sets every one
+    rows: np.ndarray = None  # type: ignore[assignment]
+    ys: np.ndarray = None  # type: ignore[assignment]
+    count: np.ndarray = None  # type: ignore[assignment]
+    identified: np.ndarray = None  # type: ignore[assignment]
+    delta_sum: np.ndarray = None  # type: ignore[assignment]
+    windows: np.ndarray = None  # type: ignore[assignment]
 
 
 def _fractions(T: int) -> np.ndarray:
@@ -458,7 +459,7 @@ class ErrorFreeEstimator(Estimator):
     def gain(self, state, h):  # pragma: no cover - the multistep update does not use a one-step gain
         raise NotImplementedError("the error-free estimator updates once per window; see update()")
 
-    def update(self, state: ErrorFreeState, h, y, active=None, k: int | None = None) -> EstimatorUpdate:
+    def update(self, state: ErrorFreeState, h, y, active=None, k: int | None = None) -> EstimatorUpdate:  # type: ignore[override]
         """Collect the row h(k-1), y(k); at a window end apply (7.20)-(7.21).
 
         Runs with ``active=False`` keep their state. See the module docstring

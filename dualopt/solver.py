@@ -564,7 +564,7 @@ def global_minimise(cost: Fun, coeffs: Array, u_max: float | None = None, extra:
     roots = real_roots(coeffs)
     R = roots.shape[0]
     has_umax = u_max is not None
-    umax = float(u_max) if has_umax else 0.0
+    umax = float(u_max) if u_max is not None else 0.0
     ex = np.full(R, np.nan) if extra is None else np.asarray(extra, dtype=float).reshape(R)
     with np.errstate(all="ignore"):
         u, V, at_bound = global_min_core(EXTERNAL, external(_cost_columns(cost, R), None, None, R), roots,

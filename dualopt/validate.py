@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+from typing import Literal, overload
+
 import numpy as np
 
 from dualopt.errors import ConfigError
 
 
+@overload
+def positive_number(value, field: str, allow_none: Literal[False] = False, allow_zero: bool = False) -> float: ...
+@overload
+def positive_number(value, field: str, allow_none: bool, allow_zero: bool = False) -> float | None: ...
 def positive_number(value, field: str, allow_none: bool = False, allow_zero: bool = False) -> float | None:
     """``value`` as a finite float > 0 (>= 0 with ``allow_zero``; None passes with ``allow_none``)."""
     if value is None and allow_none:

@@ -19,12 +19,55 @@ def test_ruff():
     assert proc.returncode == 0, proc.stdout[-4000:]
 
 
+def _mypy_ini_without_pins(mypy: dict) -> tuple[str, list[str]]:
+    """pyproject's [tool.mypy] as a mypy.ini with the pinned (ignore_errors) overrides left out, and the pins."""
+    def ini(value):
+        return ",".join(map(str, value)) if isinstance(value, list) else str(value)
+
+    lines = ["[mypy]"] + [f"{k} = {ini(v)}" for k, v in mypy.items() if k != "overrides"]
+    pinned: list[str] = []
+    for override in mypy.get("overrides", []):
+        modules = override["module"] if isinstance(override["module"], list) else [override["module"]]
+        if override.get("ignore_errors"):
+            pinned += modules
+            continue
+        lines += [f"[mypy-{','.join(modules)}]"] + [f"{k} = {ini(v)}" for k, v in override.items() if k != "module"]
+    return "\n".join(lines) + "\n", pinned
+
+
 @pytest.mark.slow
 def test_mypy(tmp_path):
+    """mypy on all of dualopt/ (excluding _generated): no error outside the pinned modules of pyproject.toml.
+
+    One mypy run reports every module's errors; those of the pinned modules (``ignore_errors``) are
+    counted and shown as a warning, the others fail the test -- the same verdict as a plain ``mypy``
+    with pyproject's configuration.
+    """
     pytest.importorskip("mypy")
-    proc = subprocess.run([sys.executable, "-m", "mypy", "--cache-dir", str(tmp_path / "cache")],
+    import tomllib
+    import warnings
+
+    config, pinned = _mypy_ini_without_pins(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"])
+    (tmp_path / "mypy.ini").write_text(config)
+    proc = subprocess.run([sys.executable, "-m", "mypy", "--config-file", str(tmp_path / "mypy.ini"),
+                           "--cache-dir", str(tmp_path / "cache"), "--no-error-summary"],
                           capture_output=True, text=True, cwd=ROOT)
-    assert proc.returncode == 0, proc.stdout[-4000:]
+    errors = [line for line in proc.stdout.splitlines() if ": error:" in line]
+    assert proc.returncode in (0, 1) and (errors or proc.returncode == 0), proc.stdout[-4000:] + proc.stderr[-2000:]
+
+    def module(line):
+        return line.split(":")[0].removesuffix(".py").removesuffix("/__init__").replace("/", ".")
+
+    reported = [e for e in errors if module(e) not in pinned]
+    assert not reported, (f"{len(reported)} mypy errors in modules that must pass (fix the annotations; "
+                          f"see [tool.mypy] in pyproject.toml):\n" + "\n".join(reported[:40]))
+    left = {m: sum(module(e) == m for e in errors) for m in pinned}
+    warnings.warn(f"mypy: {sum(left.values())} errors left in the {len(pinned)} pinned modules "
+                  f"({', '.join(f'{m} {n}' for m, n in left.items())})", stacklevel=1)
+    clean = [m for m, n in left.items() if n == 0]
+    if clean:
+        warnings.warn(f"mypy: pinned modules without errors (unpin them in pyproject.toml): {', '.join(clean)}",
+                      stacklevel=1)
 
 
 def test_project_files_agree_on_the_version():

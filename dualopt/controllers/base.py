@@ -179,7 +179,7 @@ def ls_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return P_bb.copy(), Pbc_z, np.broadcast_to(zPccz, P_bb.shape).copy()
 
 
-def b1_event(k: int, run: int, law: str, b1_hat: float, b1_used: float) -> Event:
+def b1_event(k: int, run: int | np.integer, law: str, b1_hat: float, b1_used: float) -> Event:
     """The ``b1-near-zero`` event of one run (assumption A3; both engines)."""
     return Event(k, int(run), "b1-near-zero",
                  f"{law}: |b1_hat| = {abs(b1_hat):.3g} too small or of the wrong sign (A3); used b1 = {b1_used:.3g}",

@@ -18,6 +18,7 @@ its suffix (png, svg, pdf) and the resolution ``savefig.dpi``, which
 from __future__ import annotations
 
 import textwrap
+from typing import Any
 
 #: controller -> (colour, line style)
 CONTROLLER_STYLE = {
@@ -46,11 +47,13 @@ VARIANT_STYLES = ("-", "-.", (0, (5, 1.5)), (0, (1, 1)))
 FORMATS = ("png", "svg", "pdf")
 
 
-def run_styles(configs: dict[str, dict]) -> dict[str, tuple[str, object]]:
+def run_styles(configs: dict[str, dict]) -> dict[str, tuple[tuple[float, ...], object]]:
     """Label -> (colour, line style) for the runs of one figure, from their configurations."""
     ctrls = {cfg.get("controller") for cfg in configs.values()}
     by_estimator = len(ctrls) == 1 and len({cfg.get("estimator") for cfg in configs.values()}) > 1
-    out, seen = {}, {}
+    out: dict[str, tuple[tuple[float, ...], object]] = {}
+    seen: dict[tuple[str, str], int] = {}
+    key: Any  # the run's controller or estimator name, None when its config has none
     for label, cfg in configs.items():
         table, key = (ESTIMATOR_STYLE, cfg.get("estimator")) if by_estimator else (CONTROLLER_STYLE,
                                                                                    cfg.get("controller"))
@@ -63,7 +66,7 @@ def run_styles(configs: dict[str, dict]) -> dict[str, tuple[str, object]]:
     return out
 
 
-def shade(colour: str, n: int) -> tuple[float, float, float]:
+def shade(colour: str, n: int) -> tuple[float, ...]:
     """The law's colour for its n-th run in one figure: itself, then darker, then lighter (same hue)."""
     from matplotlib.colors import to_rgb
 
