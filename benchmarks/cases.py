@@ -60,6 +60,7 @@ single-run-compiled LAW
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -203,14 +204,61 @@ def case_dual_solve(p, log):
     ip_lower = int(np.sum(~agree & (V_i < V_b - 1e-12 * (1 + np.abs(V_b)))))
     log(f"  dual-solve-batch: {b_us:.3f} us/problem; ipopt {ip_us:.0f} us/problem; agree {agree.mean():.3f}")
     ip = CaseResult("ipopt-per-problem", 1, 1, t_ip, ip_us, "us/problem",
-                    notes={"problems": n, "builder": builder, "start": "u_c (first printed bound)"})
+                    notes={"problems": n, "builder": builder, "start": "u_c (first printed bound)",
+                           "calls": "one nlpsol call per problem"})
+    rows_out = [ip]
+    batched = _ipopt_batched(prob, P[rows], x0[rows])
+    if batched is not None:
+        t_ipb, u_ipb, n_iter = batched
+        ipb_us = t_ipb / n * 1e6
+        agree_b = np.abs(u_ipb - ub) <= 1e-6 * (1 + np.abs(ub))
+        log(f"  ipopt batched (one NLP of {n} problems): {ipb_us:.0f} us/problem; agree {agree_b.mean():.3f}")
+        rows_out.append(CaseResult("ipopt-batched (one NLP for the batch)", n, 1, t_ipb, ipb_us, "us/problem",
+                                   reference="ipopt-per-problem", ratio=ip_us / ipb_us,
+                                   notes={"problems": n, "ipopt_iterations": n_iter,
+                                          "agree_with_batch_solve": float(agree_b.mean()),
+                                          "what": "sum of the n costs over n variables (a block-diagonal NLP), "
+                                                  "one nlpsol call; same starts u_c; the ratio is the per-call "
+                                                  "overhead of IPOPT that one-at-a-time pays n times"}))
+        rows_out.append(CaseResult("dual-solve-batch vs ipopt-batched", R, 1, t_b, b_us, "us/problem",
+                                   reference="ipopt-batched (one NLP for the batch)", ratio=ipb_us / b_us))
     return [CaseResult("dual-solve-batch", R, 1, t_b, b_us, "us/problem", reference="ipopt-per-problem",
                        ratio=ip_us / b_us, target=">= 1000x", met=ip_us / b_us >= 1000,
                        notes={"method": "chandrupatla", "mean_iterations": float(np.mean(res.iterations)),
                               "agree_with_ipopt": float(agree.mean()), "compared": n,
                               "ipopt_lower_cost_where_different": ip_lower,
                               "status_counts": {int(s): int(c) for s, c in
-                                                zip(*np.unique(res.status, return_counts=True))}}), ip]
+                                                zip(*np.unique(res.status, return_counts=True))}})] + rows_out
+
+
+def _ipopt_batched(prob, P, x0):
+    """One IPOPT solve of the n problems together: ``(seconds, u, iterations)``, or None without casadi.
+
+    The NLP is min over u_1..u_n of sum_i V(u_i; p_i): the problems are independent, so its
+    minimisers are theirs; this is IPOPT given the whole batch at once (its per-call set-up paid
+    once), the fairest batched comparison with the batched solve.
+    """
+    try:
+        import casadi as ca
+
+        from dualopt.crosscheck_solvers import casadi_cost
+    except ImportError:  # pragma: no cover - casadi is in the crosscheck extra
+        return None
+    n, q = P.shape
+    u, p, f = casadi_cost(prob.cost_ref, q)
+    V = ca.Function("V_one", [u, p], [f])
+    U = ca.SX.sym("U", n)
+    Pm = ca.SX.sym("P", q, n)
+    total = ca.sum2(V.map(n)(U.T, Pm))
+    S = ca.nlpsol("bench_batched", "ipopt", {"x": U, "p": ca.vec(Pm), "f": total},
+                  {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+                   "ipopt.max_iter": 500})
+    pv = np.asarray(P, float).reshape(-1)  # vec(Pm) stacks its columns: problem i's parameters in turn
+    S(x0=x0, p=pv)  # first call builds the solver
+    t = time.perf_counter()
+    sol = S(x0=x0, p=pv)
+    dt = time.perf_counter() - t
+    return dt, np.asarray(sol["x"]).ravel(), int(S.stats().get("iter_count", -1))
 
 
 def case_equality(p, log):
@@ -271,6 +319,21 @@ def case_sweep(p, log):
     log(f"  sweep-throughput: {len(table) / t:.0f} runs/s ({per:.3f} us/run-step)")
     return [CaseResult("sweep-throughput", len(table), 200, t, per, notes={"runs_per_second": len(table) / t,
                                                                            "chunk_size": sw.chunk_size})]
+
+
+def _interleaved(fn_a, fn_b, repeat: int):
+    """Median seconds of ``fn_a()`` and of ``fn_b()``, called alternately ``repeat`` times each (after one
+    untimed call of each), so that both see the same load of a shared machine."""
+    fn_a(), fn_b()
+    ta, tb = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn_a()
+        ta.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        fn_b()
+        tb.append(time.perf_counter() - t)
+    return float(np.median(ta)), float(np.median(tb))
 
 
 def _with_threads(n: int, fn):
@@ -338,8 +401,6 @@ def _fresh_process_rows(p, log):
     t_proc = time.perf_counter() - t0
     meta = {}
     if proc.returncode == 0:
-        import json
-
         meta = json.loads(proc.stdout.strip().splitlines()[-1])
     load = meta.get("compile_or_load_s")
     out.append(CaseResult("compiled-cache-load (fresh process)", 1, 20, t_proc, (load or float("nan")) * 1e6, "us",
@@ -415,9 +476,10 @@ def _compiled_rows(p, log, batch_us, single_us):
     pl1, es1, ct1, kw1 = RunConfig.from_dict(dict(noiseless, runs=R, seed=list(range(R)))).build()
     kw1.update(theta0=th0, engine="compiled")
     for n in sorted({1, threads}):
-        t_a, _ = timed(lambda: anchor.run(th0, y_ref, 0.1, 1.0, threads=n), repeat=p["repeat"])
-        t_e, _ = _with_threads(n, lambda: timed(lambda: simulate(pl1, es1, ct1, **kw1, record=("y", "u")),
-                                                repeat=p["repeat"]))
+        # interleaved (anchor, engine, anchor, engine, ...): both sides see the same moments of a shared machine
+        t_a, t_e = _interleaved(lambda: anchor.run(th0, y_ref, 0.1, 1.0, threads=n),
+                                lambda: _with_threads(n, lambda: simulate(pl1, es1, ct1, **kw1, record=("y", "u"))),
+                                max(3, p["repeat"]))
         a_us, e_us = t_a / (R * N) * 1e6, t_e / (R * N) * 1e6
         log(f"  anchor (hand-written numba, {n} thread(s)): {a_us:.3f} us/run-step; engine {e_us:.3f}: "
             f"{e_us / a_us:.2f}x the anchor; max |engine - anchor| = {diff_a:.2g}")
@@ -425,19 +487,30 @@ def _compiled_rows(p, log, batch_us, single_us):
                               reference=f"anchor {a_us:.3f} us/run-step", ratio=e_us / a_us,
                               target="<= 1.3x the anchor", met=e_us / a_us <= 1.3,
                               notes={"anchor_us": a_us, "max_abs_diff_vs_anchor": diff_a, "record": ["y", "u"],
-                                     "lower_is_better": True}))
+                                     "threads": n, "repeats": max(3, p["repeat"]), "timing": "interleaved medians",
+                                     "specialisation": eng.meta.get("specialisation"), "lower_is_better": True}))
     # every law on the fast engine, single run of 10^4 steps (the others run on the numpy engine only)
     steps = 500 if p is QUICK else 10_000
     for name, c in LAW_CONFIGS.items():
         c = {k: v for k, v in c.items() if v is not None}
-        run_config(dict(c, steps=20), engine="compiled")
+        meta = run_config(dict(c, steps=20), engine="compiled").meta  # this law's specialisation: compile or load
         t_s, _ = timed(lambda: run_config(dict(c, steps=steps), engine="compiled"), repeat=1 if p is QUICK else 3)
         s_us = t_s / steps * 1e6
-        log(f"  single run, {name}: {s_us:.2f} us/step")
+        log(f"  single run, {name}: {s_us:.2f} us/step ({meta['specialisation']}: {meta['numba_cache']}, "
+            f"{meta['compile_or_load_s']} s)")
         out.append(CaseResult(f"single-run-compiled {name}", 1, steps, t_s, s_us, "us/step",
                               reference="closed-loop-single (numpy)", ratio=single_us / s_us,
                               target="<= 5 us/step", met=s_us <= 5.0,
-                              notes={"api": "run_config(cfg, engine='compiled')"}))
+                              notes={"api": "run_config(cfg, engine='compiled')",
+                                     "specialisation": meta["specialisation"], "numba_cache": meta["numba_cache"],
+                                     "compile_or_load_s": meta["compile_or_load_s"]}))
+        out.append(CaseResult(f"specialisation {name}: {'load' if meta['numba_cache'] == 'hit' else 'compile'}",
+                              1, 0, meta["compile_or_load_s"] or 0.0, meta["compile_or_load_s"] or float("nan"),
+                              f"s ({meta['numba_cache']})",
+                              notes={"specialisation": meta["specialisation"],
+                                     "what": "first call of this (law, estimator, n, m) loop in this process: "
+                                             "a disk-cache load (hit) or a compile (miss; callees another "
+                                             "specialisation compiled already are shared)"}))
     numpy_only = []
     for name in sorted(CONTROLLERS):
         if name in LAW_CONFIGS or name == "certainty-equivalence":
@@ -447,6 +520,54 @@ def _compiled_rows(p, log, batch_us, single_us):
                           target="every law <= 5 us/step", met=False if numpy_only else True,
                           notes={"numpy_engine_only": numpy_only}))
     log(f"  numpy engine only: {', '.join(numpy_only)}")
+    return out
+
+
+_SPECIALISE_CODE = """
+import json, sys, time
+t0 = time.perf_counter()
+from dualopt.simulate import run_config
+sys.path.insert(0, {here!r})
+import cases
+print(json.dumps({{"import_s": time.perf_counter() - t0}}), flush=True)
+for name, c in cases.LAW_CONFIGS.items():
+    c = {{k: v for k, v in c.items() if v is not None}}
+    t = time.perf_counter()
+    meta = run_config(dict(c, steps=20), engine="compiled").meta
+    print(json.dumps(dict(meta, law=name, wall_s=time.perf_counter() - t)), flush=True)
+"""
+
+
+def case_compile_times(p, log):
+    """Every law's specialisation compiled with an empty disk cache, then loaded in a fresh process.
+
+    Two subprocesses on a temporary ``$DUALOPT_CACHE_DIR``: the first compiles the laws in
+    :data:`LAW_CONFIGS` order (a law's callees that an earlier law compiled are loaded, not
+    compiled again), the second loads each from the then warm cache. Only with
+    ``dualopt bench --compile-times`` (a few minutes on two cores).
+    """
+    out = []
+    code = _SPECIALISE_CODE.format(here=str(Path(__file__).resolve().parent))
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, DUALOPT_CACHE_DIR=tmp)
+        for phase in ("compile (empty cache)", "load (fresh process, warm cache)"):
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=1800)
+            wall = time.perf_counter() - t0
+            if proc.returncode != 0:
+                log(f"  {phase}: failed: {proc.stderr.strip().splitlines()[-1:]}")
+                continue
+            lines = [json.loads(x) for x in proc.stdout.strip().splitlines()]
+            total = 0.0
+            for d in lines[1:]:
+                total += d["compile_or_load_s"]
+                out.append(CaseResult(f"{phase}: {d['law']}", 1, 0, d["compile_or_load_s"], d["compile_or_load_s"],
+                                      f"s ({d['numba_cache']})", notes={"specialisation": d["specialisation"],
+                                                                        "first_run_wall_s": d["wall_s"]}))
+            log(f"  {phase}: {total:.1f} s over {len(lines) - 1} specialisations; process {wall:.1f} s "
+                f"(import {lines[0]['import_s']:.2f} s)")
+            out.append(CaseResult(f"{phase}: all laws", len(lines) - 1, 0, total, total, "s",
+                                  notes={"process_wall_s": wall, "import_s": lines[0]["import_s"]}))
     return out
 
 
@@ -460,10 +581,17 @@ def _horizon_cases(p, log):
     return mod.cases(log, quick=p is QUICK)
 
 
-def run_all(quick: bool = False, log=print) -> list:
-    """Every case, in order; returns the list of :class:`dualopt.bench.CaseResult`."""
+def run_all(quick: bool = False, log=print, compile_times: bool = False) -> list:
+    """Every case, in order; returns the list of :class:`dualopt.bench.CaseResult`.
+
+    ``compile_times``: also compile every law's specialisation with an empty cache and load
+    it in a fresh process (:func:`case_compile_times`).
+    """
     p = QUICK if quick else FULL
     out = []
+    if compile_times:
+        log("compiled engine: every specialisation, empty cache then warm")
+        out += case_compile_times(p, log)
     log(f"dualopt bench ({'quick' if quick else 'full'}): closed loop")
     out += case_closed_loop(p, log)
     log("dual solve vs IPOPT")

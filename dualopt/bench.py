@@ -7,6 +7,7 @@ and runs them, prints the table and writes ``bench.json``::
     dualopt bench                 # full suite (about a minute on two cores)
     dualopt bench --quick         # small sizes, < 20 s
     dualopt bench --out bench.json --cases path/to/cases.py
+    dualopt bench --compile-times # also: every law's specialisation compiled from an empty cache, then loaded
 
 Every case reports its size (runs, steps), the wall time, the time per
 run-step (or per problem), the reference it is compared with -- measured in
@@ -165,7 +166,7 @@ def format_table(results: list[CaseResult]) -> str:
 
 
 def run_bench(quick: bool = False, out: str | Path | None = "bench.json", cases: str | Path | None = None,
-              log=None) -> dict:
+              log=None, compile_times: bool = False) -> dict:
     """Run the benchmark cases; write ``out`` (JSON) and return its content.
 
     Parameters
@@ -178,11 +179,14 @@ def run_bench(quick: bool = False, out: str | Path | None = "bench.json", cases:
         A cases file other than ``benchmarks/cases.py``.
     log : callable, optional
         ``log(str)`` for progress lines (default: stderr).
+    compile_times : bool
+        Also compile every law's specialisation of the compiled engine with an
+        empty disk cache and load it in a fresh process (a few minutes).
     """
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     mod = load_cases(find_cases(cases))
     t0 = time.perf_counter()
-    results = mod.run_all(quick=quick, log=log)
+    results = mod.run_all(quick=quick, log=log, **({"compile_times": True} if compile_times else {}))
     doc = {
         "suite": "dualopt bench", "quick": bool(quick), "cases_file": str(find_cases(cases).name),
         "machine": machine(), "wall_seconds": time.perf_counter() - t0,
@@ -214,7 +218,8 @@ def cmd_bench(args) -> int:
         from dualopt.atomic import check_output
 
         check_output(args.out, "--out")
-    doc = run_bench(quick=args.quick, out=args.out, cases=args.cases)
+    doc = run_bench(quick=args.quick, out=args.out, cases=args.cases,
+                    compile_times=getattr(args, "compile_times", False))
     m = doc["machine"]
     print(f"dualopt bench{' --quick' if args.quick else ''}: {m['cpu_count']} cores, {m['processor']}, "
           f"numpy {m['numpy']}, load {m.get('loadavg_1min', float('nan')):.2f}; "
@@ -231,4 +236,6 @@ def register_cli(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="small sizes (< 20 s)")
     p.add_argument("--out", default="bench.json", help="JSON output (default: bench.json)")
     p.add_argument("--cases", default=None, help="cases file (default: benchmarks/cases.py of the checkout)")
+    p.add_argument("--compile-times", action="store_true",
+                   help="also compile every law's specialisation from an empty cache, then load it (minutes)")
     p.set_defaults(func=cmd_bench)

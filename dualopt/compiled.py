@@ -20,9 +20,13 @@ estimators' gains (:func:`dualopt.estimators.projection_gain`,
 and the event rows.
 
 numba is an optional dependency (``pip install dualopt[fast]``); it is
-imported on first use. The compiled loop is kept on disk in a per-user cache
-folder (:func:`cache_dir`), so a fresh process loads it instead of compiling;
-:attr:`dualopt.result.BatchResult.meta` says which happened and how long it took.
+imported on first use. The loop is compiled once per *specialisation*
+(law, estimator, n, m), which are compile-time constants of it (:func:`kernel`):
+only the laws a user runs are compiled, and each runs without the others'
+branches. The compiled loops are kept on disk in a per-user cache folder
+(:func:`cache_dir`), so a fresh process loads them instead of compiling;
+:attr:`dualopt.result.BatchResult.meta` names the specialisation and says which
+happened and how long it took.
 
 Supported
 ---------
@@ -241,10 +245,18 @@ def _put(ev_data, n_ev, i, x):
         ev_data[n_ev - 1, i] = x
 
 
-def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
+#: The loop's specialisation constants -- the law code, the estimator code, n and m. They are not arguments but
+#: globals of each compiled loop's own namespace (:func:`kernel` binds them per specialisation): numba freezes a
+#: global at compile time, so its dead-branch pruning drops the other laws' and estimator's branches before typing
+#: (only the used law is compiled) and LLVM sees constant loop bounds. The module values are placeholders.
+law = est = n = m = None
+
+
+def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
           law_idx, ref_pre, law_par, forced, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run,
           ev_code, ev_data):
-    """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major).
+    """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major), for one specialisation
+    (``law``, ``est``, ``n``, ``m``: compile-time constants, see above).
 
     Returns the number of events (rows beyond ``ev_k.size`` were counted, not written).
     """
@@ -524,15 +536,15 @@ def _loop(law, est, n, m, theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, 
 _LOOP_FUNCS = {"_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,
                "external_d2V": _external_scalar,
-               "_event": _event, "_put": _put, "_law_event": _law_event, "_loop": _loop}
+               "_event": _event, "_put": _put, "_law_event": _law_event}
 
 
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
             "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py",
             "dualopt/compiled.py", "dualopt/_generated/kernels.py")
-#: how this process got its compiled loop: cache state, folder, seconds of the first call
-ENGINE_INFO: dict = {"cache": "not-built", "cache_dir": None, "first_call_s": None}
+#: how this process got each compiled loop: ``(law, est, n, m) -> {cache state, folder, seconds of its first call}``
+ENGINE_INFO: dict = {}
 
 
 def cache_dir() -> str | None:
@@ -574,54 +586,127 @@ def cache_dir() -> str | None:
     return path if os.access(path, os.W_OK) else None
 
 
-def kernel():
-    """The compiled loop (a numba dispatcher, built once per process).
+def _jit():
+    """``numba.njit`` as the engine compiles (disk cache in :func:`cache_dir`, numpy error model, no GIL).
+
+    Returns ``(jit, folder)``; call ``jit`` inside :func:`_cache_folder_set`, which numba reads when a
+    dispatcher is made.
+    """
+    import numba
+
+    folder = cache_dir()
+    return numba.njit(cache=folder is not None, error_model="numpy", nogil=True), folder
+
+
+class _cache_folder_set:
+    """``with _cache_folder_set(folder):`` numba's cache folder is ``folder`` (restored after)."""
+
+    def __init__(self, folder):
+        self.folder = folder
+
+    def __enter__(self):
+        import numba
+
+        self.previous = numba.config.CACHE_DIR
+        numba.config.CACHE_DIR = self.folder or self.previous
+
+    def __exit__(self, *exc):
+        import numba
+
+        numba.config.CACHE_DIR = self.previous
+
+
+def scalar_functions() -> dict:
+    """The compiled scalar forms of every elementwise definition the loop calls (numba dispatchers, made once
+    per process; each compiles on its first call, or loads from :func:`cache_dir`).
 
     Compiles, for scalars (:func:`dualopt.elementwise.compile_scalar`), the
     elementwise definitions the numpy engine runs on batches -- the solver
     cores (:data:`dualopt.solver.ELEMENTWISE`), the decision rules
     (:data:`dualopt.decision.ELEMENTWISE`) and the laws
     (:data:`dualopt.laws.ELEMENTWISE`) -- over the generated scalar kernels,
-    and the loop that calls them. Compiled code is kept in :func:`cache_dir`.
+    and the loop's helpers. Returns ``name -> dispatcher``.
     """
-    global _KERNEL
-    if _KERNEL is not None:
-        return _KERNEL
+    if _JITTED:
+        return _JITTED
     if not available():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
-    import numba
-
     from dualopt import decision, estimators, laws, objectives, solver, weights
     from dualopt._generated import kernels as gk
     from dualopt.elementwise import compile_scalar
 
-    folder = cache_dir()
-    previous = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = folder or previous  # read when each dispatcher is made (below)
-    try:
-        jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
+    jit, folder = _jit()
+    with _cache_folder_set(folder):
         functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights, estimators)
                      for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
         _JITTED.update(compile_scalar(functions, jit, extra=generated))
-    finally:
-        numba.config.CACHE_DIR = previous
-    ENGINE_INFO.update(cache="off" if folder is None else "pending", cache_dir=folder)
-    _KERNEL = _JITTED["_loop"]
-    return _KERNEL
+    return _JITTED
 
 
-def _note_first_call(seconds: float) -> None:
-    """Record how the first call of the loop went (cache hit or compile) in :data:`ENGINE_INFO`."""
-    if ENGINE_INFO["first_call_s"] is not None:
+#: ``(law, est, n, m) -> compiled loop`` of this process
+_LOOPS: dict = {}
+
+
+def specialisation_name(law: int, est: int, n: int, m: int) -> str:
+    """The compiled loop's name for one specialisation (it names its disk-cache files)."""
+    return f"_loop_law{law}_est{est}_n{n}_m{m}"
+
+
+def kernel(law: int, est: int, n: int, m: int):
+    """The compiled loop of one specialisation (a numba dispatcher, made once per process).
+
+    Parameters
+    ----------
+    law, est : int
+        The law code (:data:`LAW_CODES`) and the estimator code (``EST_PROJ``, ``EST_RLS``).
+    n, m : int
+        The plant's orders.
+
+    Notes
+    -----
+    One source, :func:`_loop`, gives every specialisation: its code object is
+    bound to a namespace holding the compiled callees and the four constants
+    (``law``, ``est``, ``n``, ``m`` as globals, which numba freezes), so only the
+    branches of this law and estimator are typed and compiled, and the loop
+    bounds are constants. Its own name (:func:`specialisation_name`) gives each
+    specialisation its own disk-cache file: numba's cache index is keyed by a
+    function's name, code and signature, not by its globals' values. The callees
+    (laws, decision rules, solvers, kernels) are shared by the specialisations
+    and cached once.
+    """
+    key = (int(law), int(est), int(n), int(m))
+    loop = _LOOPS.get(key)
+    if loop is not None:
+        return loop
+    import types
+
+    callees = scalar_functions()
+    jit, folder = _jit()
+    ns = dict(_loop.__globals__)
+    ns.update(callees)
+    ns.update(law=key[0], est=key[1], n=key[2], m=key[3])
+    name = specialisation_name(*key)
+    fn = types.FunctionType(_loop.__code__, ns, name, _loop.__defaults__, _loop.__closure__)
+    fn.__qualname__ = name
+    with _cache_folder_set(folder):
+        loop = jit(fn)
+    ENGINE_INFO[key] = {"cache": "off" if folder is None else "pending", "cache_dir": folder,
+                        "first_call_s": None, "specialisation": name}
+    _LOOPS[key] = loop
+    return loop
+
+
+def _note_first_call(key, seconds: float) -> None:
+    """Record how the first call of one specialisation went (cache hit or compile) in :data:`ENGINE_INFO`."""
+    info = ENGINE_INFO[key]
+    if info["first_call_s"] is not None:
         return
-    stats = _KERNEL.stats
-    state = ENGINE_INFO["cache"]
+    state = info["cache"]
     if state != "off":
-        state = "hit" if sum(stats.cache_hits.values()) else "miss (compiled and saved)"
-    ENGINE_INFO.update(cache=state, first_call_s=round(seconds, 4))
-    ENGINE_INFO["note"] = "first_call_s: compile (miss) or disk-cache load (hit) of the loop, no runs"
+        state = "hit" if sum(_LOOPS[key].stats.cache_hits.values()) else "miss (compiled and saved)"
+    info.update(cache=state, first_call_s=round(seconds, 4))
 
 
 # ============================================================== support check and driver
@@ -768,7 +853,6 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     from dualopt.estimators import RecursiveLeastSquares
     from dualopt.result import BatchResult
 
-    loop = kernel()
     N = steps
     n, m, p = plant.n, plant.m, plant.p
     law = LAW_CODES[controller.name]
@@ -790,6 +874,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     gains = np.ascontiguousarray(np.stack([alpha, lam], axis=1))
     u_max = getattr(controller, "u_max", None)
     est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_PROJ
+    spec = (law, est, n, m)
+    loop = kernel(*spec)
     state = estimator.init(theta0)
     P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))
     if est == EST_RLS and not np.all(state.P == P0):  # pragma: no cover - P0 is one matrix for all runs
@@ -848,7 +934,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         while True:
             ev_k, ev_run, ev_code = np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64)
             ev_data = np.zeros((cap_c, W))
-            n_ev = loop(law, est, n, m, theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
+            n_ev = loop(theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
                         gains[rows], law_idx, ref_pre, law_par, forced[rows] if u_first is not None else forced,
                         *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
@@ -861,10 +947,11 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             info_out[:, rows] = info
         return ev_k[:n_ev], ev_run[:n_ev] + r0, ev_code[:n_ev], ev_data[:n_ev]
 
-    if ENGINE_INFO["first_call_s"] is None:  # compile or load from the disk cache, timed alone (no runs)
+    info = ENGINE_INFO[spec]
+    if info["first_call_s"] is None:  # compile or load from the disk cache, timed alone (no runs)
         t0 = time.perf_counter()
         run_chunk(0, 0)
-        _note_first_call(time.perf_counter() - t0)
+        _note_first_call(spec, time.perf_counter() - t0)
     # Runs are independent: split the batch over threads (the kernel releases the GIL).
     n_threads = max(1, min(int(threads or 1), R // _MIN_RUNS_PER_THREAD))
     edges = np.linspace(0, R, n_threads + 1).astype(int)
@@ -918,8 +1005,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     from dualopt.simulate import result_config
 
     cfg = result_config(config, plant, estimator, controller, N, R, ref_description)
-    meta = {"engine": "compiled", "threads": n_threads, "numba_cache": ENGINE_INFO["cache"],
-            "numba_cache_dir": ENGINE_INFO["cache_dir"], "compile_or_load_s": ENGINE_INFO["first_call_s"]}
+    meta = {"engine": "compiled", "threads": n_threads, "specialisation": info["specialisation"],
+            "numba_cache": info["cache"], "numba_cache_dir": info["cache_dir"],
+            "compile_or_load_s": info["first_call_s"]}
     return BatchResult(config=cfg, series=series, events=events, stop_index=stop, meta=meta)
 
 

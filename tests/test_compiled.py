@@ -156,7 +156,7 @@ def test_laws_agree_on_identical_inputs(law):
     from dualopt import compiled as C
     from dualopt import laws
 
-    C.kernel()
+    C.scalar_functions()
     rng = np.random.default_rng(3)
     R = 300
     b1, fe = rng.uniform(0.2, 2.0, R) * rng.choice([-1, 1], R), rng.normal(size=R)
@@ -243,7 +243,7 @@ def test_jitted_kernels_equal_numpy():
     import dualopt.compiled as C
     from dualopt._generated import dual_ls, dual_projection
 
-    C.kernel()
+    C.scalar_functions()
     rng = np.random.default_rng(3)
     for mod, name, nargs in ((dual_projection, "dual_projection", 6), (dual_ls, "dual_ls", 8)):
         names = ["u", "b1", "free_err", "alpha", "lam"] + (["M"] if nargs == 6 else ["P_bb", "Pbc_z", "zPccz"])
