@@ -813,6 +813,26 @@ def default_threads() -> int:
         return os.cpu_count() or 1
 
 
+def _plant_series(plant, N: int) -> tuple[np.ndarray, np.ndarray]:
+    """theta(k) and d(k) for k = 1..N: ``(N, p)`` and ``(N,)``, the values of ``plant.theta_at(k)`` and
+    ``plant.disturbance_at(k)``.
+
+    theta is piecewise constant: it changes only where a scheduled change starts, so it is
+    asked for once per piece (not once per step: 10^4 calls of ``theta_at`` cost more than the
+    compiled run of 10^4 steps). A constant disturbance is one value.
+    """
+    starts = sorted({1} | {int(k) for k, _, _ in plant.schedule if 1 < int(k) <= N})
+    theta = np.empty((N, plant.p))
+    for i, k0 in enumerate(starts):
+        k1 = starts[i + 1] if i + 1 < len(starts) else N + 1
+        theta[k0 - 1:k1 - 1] = plant.theta_at(k0)
+    if callable(plant.disturbance):
+        dist = np.array([plant.disturbance_at(k) for k in range(1, N + 1)], dtype=float)
+    else:
+        dist = np.full(N, float(plant.disturbance_at(1)))
+    return theta, dist
+
+
 def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
                       y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
                       ref_pre: np.ndarray | None = None, u_first: np.ndarray | None = None,
@@ -886,8 +906,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
                      getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
                      getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
                      getattr(estimator, "forgetting", 1.0), float(diverge_limit)])
-    theta_true = np.ascontiguousarray(np.stack([plant.theta_at(k) for k in range(1, N + 1)]))
-    dist = np.array([plant.disturbance_at(k) for k in range(1, N + 1)], dtype=float)
+    theta_true, dist = _plant_series(plant, N)
     noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
     rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}
     info_names, law_idx = _info_layout(controller)
