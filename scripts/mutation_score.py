@@ -44,6 +44,9 @@ MODULES: dict[str, list[str]] = {
     "error_free": ["tests/test_error_free.py"],
     "crosscheck": ["tests/test_mutation_crosscheck.py", "tests/test_mutation_crosscheck_table.py"],
     "experiments/base": ["tests/test_mutation_verdicts.py"],
+    "objectives": ["tests/test_mutation_objectives.py"],
+    "decision": ["tests/test_mutation_decision.py"],
+    "laws": ["tests/test_mutation_laws.py"],
 }
 
 #: modules scored on part of their functions only (fnmatch patterns on the mutant's function):

@@ -1,0 +1,309 @@
+"""Value tests of :mod:`dualopt.laws`: every per-step law against hand-written formulas or an independent minimiser.
+
+The closed forms are typed here from the thesis ((3.7)/(3.41), (3.12), (5.3),
+(5.7), (5.10)), in the notation e = free_err, g = P_bc'z, c = z'P_cc z; the
+quintic laws are compared with a dense grid plus a bounded scalar minimiser
+on the generated cost V itself, never with the quintic they solve.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from dualopt import laws
+from dualopt import solver
+from dualopt._generated import closed_forms as cf
+from dualopt._generated import dual_gain as dg
+from dualopt._generated import dual_ls as dl
+from dualopt._generated import dual_minmax as dm
+from dualopt._generated import dual_projection as dp
+from dualopt._generated import dual_taylor as dt
+
+R = 5
+rng = np.random.default_rng(1616)
+B1 = rng.uniform(0.5, 1.5, R) * np.array([1, -1, 1, -1, 1])
+E = rng.uniform(-1.5, 1.5, R)
+ALPHA = rng.uniform(0.05, 0.4, R)
+LAM = rng.uniform(0.1, 0.9, R)
+M = 1.0 + rng.uniform(0.2, 2.0, R)
+PBB = rng.uniform(0.05, 0.5, R)
+G = rng.uniform(-0.2, 0.2, R)
+C = rng.uniform(0.1, 1.0, R)
+SOLVE = (solver.CHANDRUPATLA, 1e-12, 4 * np.finfo(float).eps, 200)
+
+
+def argmin(f, lo, hi, n=20001):
+    """Minimiser of the scalar-in, vector-out f (one run) on [lo, hi]: a dense grid, then a bounded minimiser."""
+    grid = np.linspace(lo, hi, n)
+    vals = f(grid)
+    i = int(np.nanargmin(vals))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
+    return minimize_scalar(lambda x: float(f(np.array([x]))[0]), bounds=(a, b), method="bounded",
+                           options={"xatol": 1e-13}).x
+
+
+def test_ls_terms_core():
+    P = rng.normal(size=(R, 4, 4))
+    z = rng.normal(size=(R, 3))
+    others = np.array([0, 2, 3])
+    n = 1
+    P_bb, Pbc_z, zPccz = laws.ls_terms_core(P, z, n, others, np.zeros((R, 3)))
+    np.testing.assert_array_equal(P_bb, P[:, 1, 1])
+    np.testing.assert_allclose(Pbc_z, np.einsum("ri,ri->r", P[:, 1, others], z), rtol=1e-13)
+    Pcc = P[:, others][:, :, others]
+    np.testing.assert_allclose(zPccz, np.einsum("ri,rij,rj->r", z, Pcc, z), rtol=1e-12)
+
+
+def test_as_coeffs():
+    c = laws.as_coeffs([[1, 2, 3, 4, 5, 6]])
+    assert c.dtype == float and c.shape == (1, 6)
+
+
+def test_str_law_is_3_41_with_the_guard_only_at_alpha_0():
+    u, b1, changed, q2, q1, q0 = laws.str_law(B1, E, ALPHA, 0.0, 10.0, False, 0.0)  # b1_min above every |b1|
+    np.testing.assert_allclose(u, -B1 * E / (B1**2 + ALPHA), rtol=1e-13)
+    np.testing.assert_array_equal(b1, B1)
+    assert not changed.any()
+    np.testing.assert_allclose((q2, q1, q0), (B1**2 + ALPHA, 2 * B1 * E, E**2), rtol=1e-13)
+    a0 = np.array([0.0, 0.0, 0.3])
+    u, b1, changed, *_ = laws.str_law(np.array([0.01, 0.5, 0.01]), np.array([0.2, 0.2, 0.2]), a0, 1.0, 0.1, False,
+                                      0.0)
+    assert changed.tolist() == [True, False, False]
+    np.testing.assert_allclose(b1, [0.1, 0.5, 0.01])
+    np.testing.assert_allclose(u, [-2.0, -0.4, -0.01 * 0.2 / (0.01**2 + 0.3)], rtol=1e-13)
+    u, *_ = laws.str_law(B1, E, ALPHA, 0.0, 0.0, True, 0.1)
+    np.testing.assert_allclose(u, np.clip(-B1 * E / (B1**2 + ALPHA), -0.1, 0.1), rtol=1e-13)
+
+
+def test_one_step_ahead_and_model_reference():
+    u, b1, changed, q2, q1, q0 = laws.one_step_ahead_law(B1, E, 0.0, 0.0, False, 0.0)
+    np.testing.assert_allclose(u, -E / B1, rtol=1e-13)
+    np.testing.assert_allclose((q2, q1, q0), (B1**2, 2 * B1 * E, E**2), rtol=1e-13)
+    assert not changed.any()
+    u, b1, changed, *_ = laws.one_step_ahead_law(np.array([0.01, -2.0]), np.array([0.3, 0.3]), -1.0, 0.1, True, 1.0)
+    np.testing.assert_allclose(b1, [-0.1, -2.0])
+    assert changed.tolist() == [True, False]
+    np.testing.assert_allclose(u, [1.0, 0.15])  # 3.0 clipped to u_max
+    y_ref, y_model = rng.normal(size=R), rng.normal(size=R)
+    u, b1, changed = laws.model_reference_law(B1, E, y_ref, y_model, 0.0, 0.0)
+    np.testing.assert_allclose(u, -(E + y_ref - y_model) / B1, rtol=1e-12)
+    u, b1, changed = laws.model_reference_law(np.array([0.01]), np.array([0.0]), np.array([1.0]), np.array([0.5]),
+                                              1.0, 0.1)
+    assert b1[0] == 0.1 and changed[0] and u[0] == pytest.approx(-5.0)
+
+
+def test_cautious_is_5_3():
+    u, q2, q1, q0 = laws.cautious_law(B1, E, PBB, G, C, False, 0.0)
+    np.testing.assert_allclose(u, -(G + B1 * E) / (PBB + B1**2), rtol=1e-13)
+    np.testing.assert_allclose((q2, q1, q0), (PBB + B1**2, 2 * (G + B1 * E), C + E**2), rtol=1e-13)
+    u2, *_ = laws.cautious_law(B1, E, PBB, G, C, True, 0.05)
+    np.testing.assert_allclose(u2, np.clip(u, -0.05, 0.05))
+
+
+def test_finite_or():
+    u, bad = laws.finite_or(np.array([1.0, np.nan, np.inf, np.nan]), np.array([5.0, 6.0, 7.0, np.nan]))
+    assert u.tolist() == [1.0, 6.0, 7.0, 0.0] and bad.tolist() == [False, True, True, True]
+
+
+def test_padilla_is_5_10_with_lam_clipped():
+    lam = np.array([0.3, 1.5, -0.5, 0.7, 0.0])
+    u, bad, at_end, lam_used, u_ce, q2, q1, q0 = laws.padilla_law(B1, E, lam, PBB, G, C, False, 0.0)
+    lc = np.clip(lam, 0, 1)
+    np.testing.assert_array_equal(lam_used, lc)
+    np.testing.assert_allclose(u, -((1 - lc) * G + B1 * E) / ((1 - lc) * PBB + B1**2), rtol=1e-12)
+    np.testing.assert_allclose(u_ce, -E / B1, rtol=1e-13)
+    np.testing.assert_allclose((q2, q1, q0), ((1 - lc) * PBB + B1**2, 2 * ((1 - lc) * G + B1 * E),
+                                              (1 - lc) * C + E**2), rtol=1e-12)
+    assert not bad.any() and not at_end.any()
+    # b1 = 0 and lam = 1: (5.10) is 0/0, the fallback (3.12) is -e/0: both non-finite -> 0
+    with np.errstate(all="ignore"):
+        u, bad, *_ = laws.padilla_law(np.array([0.0]), np.array([0.5]), np.array([1.0]), np.array([0.2]),
+                                      np.array([0.0]), np.array([0.3]), False, 0.0)
+    assert bad[0] and u[0] == 0.0
+    # q2 = 0 (b1 = 0, lam = 1) with a bound: the end of lower V (q1 = 2 b1 e = 0 ties: the sign of u_free)
+    with np.errstate(all="ignore"):
+        u, bad, at_end, *_ = laws.padilla_law(np.array([0.0]), np.array([0.5]), np.array([1.0]), np.array([0.2]),
+                                              np.array([0.0]), np.array([0.3]), True, 2.0)
+    assert at_end[0] and u[0] == 2.0
+
+
+def test_goodwin_is_5_7_and_falls_back_where_not_convex():
+    lam = np.array([0.2, 0.3, 50.0, 0.1, 0.4])
+    u, bad, at_end, nonconvex, curv, u_g, u_w, q2, q1, q0 = laws.goodwin_law(B1, E, ALPHA, lam, PBB, G, C, False, 0.0)
+    want_curv = B1**2 + ALPHA - lam * PBB
+    np.testing.assert_allclose(curv, want_curv, rtol=1e-12)
+    np.testing.assert_allclose(u_g, -(B1 * E - lam * G) / want_curv, rtol=1e-12)
+    np.testing.assert_allclose(u_w, -B1 * E / (B1**2 + ALPHA), rtol=1e-13)
+    assert nonconvex.tolist() == [False, False, True, False, False]
+    np.testing.assert_allclose(u, np.where(nonconvex, u_w, u_g), rtol=1e-13)
+    np.testing.assert_allclose((q2, q1, q0), (want_curv, 2 * (B1 * E - lam * G), E**2 - lam * (C + 1)), rtol=1e-12)
+    u, bad, at_end, *_ = laws.goodwin_law(B1, E, ALPHA, lam, PBB, G, C, True, 0.5)
+    q1b = 2 * (B1 * E - lam * G)
+    assert at_end.tolist() == [False, False, True, False, False]
+    assert u[2] == (-0.5 if q1b[2] > 0 else 0.5)
+
+
+def test_taylor_law_and_its_fallbacks():
+    u, bad, at_end, negF, nonconvex, D, E_, F, u_c, q2, q1, q0 = laws.taylor_law(B1, E, ALPHA, LAM, M, False, 0.0)
+    np.testing.assert_allclose(np.stack([D, E_, F]), np.stack(dt.coefficients(B1, E, ALPHA, LAM, M)), rtol=1e-13)
+    np.testing.assert_allclose(np.stack([q2, q1, q0]), np.stack(dt.quadratic(B1, E, ALPHA, LAM, M)), rtol=1e-13)
+    np.testing.assert_allclose(u_c, -B1 * E / (B1**2 + ALPHA), rtol=1e-13)
+    law = dt.law(B1, E, ALPHA, LAM, M)
+    np.testing.assert_allclose(u, np.where(q2 > 0, law, u_c), rtol=1e-13)
+    np.testing.assert_array_equal(nonconvex, ~(q2 > 0))
+    np.testing.assert_array_equal(negF, LAM * F < 0)
+    # the minimiser of the quadratic (3.24) where it is convex
+    conv = q2 > 0
+    np.testing.assert_allclose(u[conv], (-q1 / (2 * q2))[conv], rtol=1e-10)
+    # a large lam makes (3.24) non-convex somewhere: u falls back to u_c there
+    big = np.full(R, 40.0)
+    u, bad, at_end, negF, nonconvex, D, E_, F, u_c, q2, q1, q0 = laws.taylor_law(B1, E, ALPHA, big, M, False, 0.0)
+    assert nonconvex.any()
+    np.testing.assert_allclose(u[nonconvex], u_c[nonconvex], rtol=1e-13)
+    u2, *_, q2b, q1b, q0b = laws.taylor_law(B1, E, ALPHA, big, M, True, 0.01)
+    np.testing.assert_array_equal(np.abs(u2[nonconvex]), 0.01)
+
+
+def test_dual_projection_law_is_the_minimiser_of_3_14():
+    out = laws.dual_projection_law(B1, E, ALPHA, LAM, M, *SOLVE, False, 0.0, False, False, 1e-9)
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_c, u_l, coeffs = out
+    np.testing.assert_allclose(np.stack([u_c, u_l]), np.stack(dp.bounds(B1, E, ALPHA, LAM, M)), rtol=1e-14)
+    np.testing.assert_allclose(coeffs, dp.quintic(B1, E, ALPHA, LAM, M), rtol=1e-14)
+    assert (status == 0).all() and valid.all() and (iters > 0).all()
+    for r in range(R):
+        want = argmin(lambda x: dp.cost(x, B1[r], E[r], ALPHA[r], LAM[r], M[r]), -4, 4)
+        assert abs(u[r] - want) < 1e-7
+    lam0 = np.where(np.arange(R) == 2, 0.0, LAM)
+    u0, status0, iters0, *_ = laws.dual_projection_law(B1, E, ALPHA, lam0, M, *SOLVE, True, 0.05, False, False, 1e-9)
+    assert u0[2] == np.clip(-B1[2] * E[2] / (B1[2]**2 + ALPHA[2]), -0.05, 0.05) and iters0[2] == 0
+    np.testing.assert_allclose(np.abs(u0), np.minimum(np.abs(u), 0.05), rtol=1e-9)
+
+
+def test_dual_ls_law_is_the_minimiser_of_5_11():
+    out = laws.dual_ls_law(B1, E, ALPHA, LAM, PBB, G, C, *SOLVE, False, 0.0, False, False, 1e-9)
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_pol, u_zero, coeffs = out
+    np.testing.assert_allclose(np.stack([u_pol, u_zero]), np.stack(dl.bounds(B1, E, ALPHA, LAM, PBB, G, C)),
+                               rtol=1e-14)
+    np.testing.assert_allclose(coeffs, dl.quintic(B1, E, ALPHA, LAM, PBB, G, C), rtol=1e-14)
+    for r in range(R):
+        want = argmin(lambda x: dl.cost(x, B1[r], E[r], ALPHA[r], LAM[r], PBB[r], G[r], C[r]), -4, 4)
+        assert abs(u[r] - want) < 1e-7
+    lam0 = np.where(np.arange(R) == 1, 0.0, LAM)
+    u0, _, iters0, *_ = laws.dual_ls_law(B1, E, ALPHA, lam0, PBB, G, C, *SOLVE, False, 0.0, False, False, 1e-9)
+    assert u0[1] == pytest.approx(-B1[1] * E[1] / (B1[1]**2 + ALPHA[1]), rel=1e-13) and iters0[1] == 0
+    assert (iters0[[0, 2, 3, 4]] > 0).all()
+
+
+def test_wittenmark_numerator_and_law():
+    N = laws.wittenmark_numerator(PBB, G, C)
+    np.testing.assert_allclose(N, PBB * (C + 1) - G**2, rtol=1e-12)
+    out = laws.wittenmark_law(B1, E, ALPHA, LAM, PBB, G, C, *SOLVE, False, 0.0, False, False, 1e-9)
+    u, N2 = out[0], out[-1]
+    np.testing.assert_array_equal(N2, N)
+    for r in range(R):
+        want = argmin(lambda x: cf.wittenmark_cost(x, B1[r], E[r], ALPHA[r], LAM[r], PBB[r], G[r], C[r]), -4, 4)
+        assert abs(u[r] - want) < 1e-7
+    lam_eff = LAM * N
+    np.testing.assert_allclose(np.stack(out[8:10]), np.stack(dl.bounds(B1, E, ALPHA, lam_eff, PBB, G, C)),
+                               rtol=1e-13)
+    # P not positive definite (g^2 > P_bb (c + 1)): N <= 0, the learning term is dropped -> (3.7)
+    g_bad = np.sqrt(PBB * (C + 1)) * 1.5
+    out = laws.wittenmark_law(B1, E, ALPHA, LAM, PBB, g_bad, C, *SOLVE, False, 0.0, False, False, 1e-9)
+    assert (out[-1] < 0).all()
+    np.testing.assert_allclose(out[0], -B1 * E / (B1**2 + ALPHA), rtol=1e-13)
+    assert (out[2] == 0).all()
+
+
+def test_dual_gain_law_is_the_global_minimiser_of_3_35():
+    u, nonfinite, n_real, u_ce, coeffs = laws.dual_gain_law(B1, E, ALPHA, LAM, M, False, 0.0)
+    np.testing.assert_allclose(u_ce, -E / B1, rtol=1e-13)
+    np.testing.assert_allclose(coeffs, dg.quintic(B1, E, ALPHA, LAM, M), rtol=1e-14)
+    assert not nonfinite.any()
+    for r in range(R):
+        # the gain cost has poles where M + u^2 = 1: M > 1 here, so it is smooth; search wide
+        want = argmin(lambda x: dg.cost(x, B1[r], E[r], ALPHA[r], LAM[r], M[r]), -6, 6, n=60001)
+        assert abs(u[r] - want) < 1e-6
+        roots = np.roots(coeffs[r])
+        assert n_real[r] == np.sum(np.abs(roots.imag) < 1e-6)
+    lam0 = np.where(np.arange(R) == 0, 0.0, LAM)
+    u0, *_ = laws.dual_gain_law(B1, E, ALPHA, lam0, M, True, 0.1)
+    assert u0[0] == np.clip(-B1[0] * E[0] / (B1[0]**2 + ALPHA[0]), -0.1, 0.1)
+    assert (np.abs(u0) <= 0.1 + 1e-15).all()
+    ub, *_ = laws.dual_gain_law(B1, E, ALPHA, LAM, M, True, 0.1)
+    for r in range(R):
+        want = argmin(lambda x: dg.cost(x, B1[r], E[r], ALPHA[r], LAM[r], M[r]), -0.1, 0.1)
+        assert abs(ub[r] - want) < 1e-7
+    with np.errstate(all="ignore"):
+        u, nonfinite, *_ = laws.dual_gain_law(np.array([np.nan]), E[:1], ALPHA[:1], LAM[:1], M[:1], False, 0.0)
+    assert nonfinite[0] and u[0] == 0.0
+
+
+def _minmax(x, r):
+    args = (B1[r], E[r], ALPHA[r], LAM[r], M[r])
+    return np.maximum(dm.vc(x, *args), dm.v1(x, *args))
+
+
+@pytest.mark.parametrize("umax", [None, 0.2])
+def test_dual_minmax_law_minimises_the_max(umax):
+    has, um = umax is not None, 0.0 if umax is None else umax
+    u, nonfinite, branch, differs, u_far, u_c, u_l, quart = laws.dual_minmax_law(B1, E, ALPHA, LAM, M, has, um)
+    np.testing.assert_allclose(np.stack([u_c, u_l]), np.stack(dp.bounds(B1, E, ALPHA, LAM, M)), rtol=1e-14)
+    np.testing.assert_allclose(quart, dm.crossing_poly(B1, E, ALPHA, LAM, M), rtol=1e-14)
+    lim = 4.0 if umax is None else umax
+    for r in range(R):
+        grid = np.linspace(-lim, lim, 40001)
+        vals = _minmax(grid, r)
+        assert _minmax(np.array([u[r]]), r)[0] <= vals.min() + 1e-12
+        args = (B1[r], E[r], ALPHA[r], LAM[r], M[r])
+        vc, v1 = float(dm.vc(u[r], *args)), float(dm.v1(u[r], *args))
+        if abs(vc - v1) < 1e-9 * (1 + abs(vc)):
+            assert branch[r] == 2.0
+        else:
+            assert branch[r] == (1.0 if vc > v1 else 0.0)
+    if umax is not None:
+        assert (np.abs(u) <= umax).all()
+
+
+def test_dual_minmax_branches_and_far_crossing():
+    # (b1, e, alpha, lam, M): V_1 dominant at the optimum; a crossing that is not the farther one; one that is
+    runs = np.array([[0.758, -0.057, 0.889, 46.8, 2.073], [1.347, -0.921, 0.041, 0.001, 3.44],
+                     [1.439, -0.444, 0.135, 4.05, 2.576]]).T
+    u, nonfinite, branch, differs, u_far, u_c, u_l, quart = laws.dual_minmax_law(*runs, False, 0.0)
+    assert branch.tolist() == [0.0, 2.0, 2.0] and differs.tolist() == [False, True, False]
+    roots = solver.real_roots(quart)
+    for r in (1, 2):
+        fin = roots[r][np.isfinite(roots[r])]
+        assert np.min(np.abs(fin - u[r])) < 1e-9  # u is a crossing
+        assert u_far[r] == fin[np.argmax(np.abs(fin))]
+    assert abs(u_far[2] - u[2]) <= 1e-9 * (1 + abs(u[2])) < abs(u_far[1] - u[1])
+    assert not nonfinite.any()
+    # V_c dominant: a small box keeps u far from u_c = -e/b1, where (b1 u + e)^2 exceeds V_1
+    u, nonfinite, branch, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (1.0, 2.0, 0.1, 0.1, 1.5)), True, 0.1)
+    assert branch[0] == 1.0 and u[0] == -0.1
+    with np.errstate(all="ignore"):
+        u, nonfinite, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (np.nan, 0.8, 0.1, 0.8, 1.5)), False, 0.0)
+    assert nonfinite[0] and u[0] == 0.0
+
+
+def test_minmax_candidate_rejects_outside_the_box_and_keeps_ties_first():
+    r = 0
+    args = (B1[r:r + 1], E[r:r + 1], ALPHA[r:r + 1], LAM[r:r + 1], M[r:r + 1])
+    inf = np.array([np.inf])
+    best, u, vc, v1, j = laws._minmax_candidate(np.array([0.5]), *args, True, 0.4, 3, inf, np.array([np.nan]),
+                                                np.array([np.nan]), np.array([np.nan]), np.array([-1]))
+    assert best[0] == np.inf and np.isnan(u[0]) and j[0] == -1  # |0.5| > u_max: rejected
+    best, u, vc, v1, j = laws._minmax_candidate(np.array([0.3]), *args, True, 0.4, 3, inf, np.array([np.nan]),
+                                                np.array([np.nan]), np.array([np.nan]), np.array([-1]))
+    assert u[0] == 0.3 and j[0] == 3 and best[0] == max(vc[0], v1[0])
+    assert vc[0] == dm.vc(0.3, *[x[0] for x in args]) and v1[0] == dm.v1(0.3, *[x[0] for x in args])
+    b2, u2, *_, j2 = laws._minmax_candidate(np.array([0.3]), *args, False, 0.0, 4, best, u, vc, v1, j)
+    assert j2[0] == 3 and u2[0] == 0.3  # a tie keeps the first
+    b3, u3, *_ = laws._minmax_candidate(np.array([np.nan]), *args, False, 0.0, 5, inf, u, vc, v1, j)
+    assert b3[0] == np.inf
+
+
+def test_elementwise_names_are_functions():
+    assert all(callable(getattr(laws, n)) for n in laws.ELEMENTWISE)
+    assert len(laws.ELEMENTWISE) == 17
