@@ -307,3 +307,167 @@ def test_minmax_candidate_rejects_outside_the_box_and_keeps_ties_first():
 def test_elementwise_names_are_functions():
     assert all(callable(getattr(laws, n)) for n in laws.ELEMENTWISE)
     assert len(laws.ELEMENTWISE) == 17
+
+
+# ---- edges of the branches, and the solver options passed through
+def test_ls_terms_with_a_zero_P_bb():
+    P = np.zeros((1, 2, 2))
+    P[0, 0, 0], P[0, 0, 1], P[0, 1, 0], P[0, 1, 1] = 0.0, 0.5, 0.5, 2.0
+    P_bb, Pbc_z, zPccz = laws.ls_terms_core(P, np.array([[3.0]]), 0, np.array([1]), np.zeros((1, 1)))
+    assert (P_bb[0], Pbc_z[0], zPccz[0]) == (0.0, 1.5, 18.0)
+
+
+def test_one_step_ahead_quadratic_at_b1_0():
+    with np.errstate(all="ignore"):
+        u, b1, changed, q2, q1, q0 = laws.one_step_ahead_law(np.array([0.0]), np.array([0.5]), 0.0, 0.0, False, 0.0)
+    assert (q2[0], q1[0], q0[0]) == (0.0, 0.0, 0.25) and np.isinf(u[0]) and not changed[0]
+
+
+def test_goodwin_curvature_exactly_zero_is_not_convex():
+    # b1^2 + alpha = lam P_bb: (5.7) divides by zero, u is (3.7)
+    with np.errstate(all="ignore"):
+        out = laws.goodwin_law(np.array([1.0]), np.array([0.5]), np.array([0.0]), np.array([2.0]), np.array([0.5]),
+                               np.array([0.1]), np.array([0.2]), False, 0.0)
+    u, bad, at_end, nonconvex, curv = out[:5]
+    assert curv[0] == 0.0 and nonconvex[0] and u[0] == -0.5
+
+
+def test_taylor_negative_F_needs_lam_and_q2_0_is_not_convex():
+    u, bad, at_end, negF, nonconvex, D, E_, F, u_c, q2, q1, q0 = laws.taylor_law(
+        B1, E, ALPHA, np.zeros(R), M, False, 0.0)
+    assert not negF.any()  # lam = 0: no learning term, whatever the sign of F
+    np.testing.assert_allclose(u, u_c, rtol=1e-13)
+    # e = 0, b1 = 1, alpha = 0, M = 2: F = -1/4 at v = u_c = 0, so lam = 4 makes q2 = F lam + alpha + b1^2 = 0
+    with np.errstate(all="ignore"):
+        out = laws.taylor_law(*(np.array([x]) for x in (1.0, 0.0, 0.0, 4.0, 2.0)), False, 0.0)
+    assert out[9][0] == 0.0 and out[4][0] and out[0][0] == 0.0  # q2 = 0: not convex, u = u_c
+
+
+def _ls_args(b1=B1, e=E, alpha=ALPHA, lam=LAM, P_bb=PBB, g=G, c=C):
+    return b1, e, alpha, lam, P_bb, g, c
+
+
+@pytest.mark.parametrize("law", [laws.dual_ls_law, laws.wittenmark_law])
+def test_ls_laws_pass_method_box_and_policy_through(law):
+    base = law(*_ls_args(), *SOLVE, False, 0.0, False, False, 1e-9)
+    bis = law(*_ls_args(), solver.BISECT, 1e-12, 4 * np.finfo(float).eps, 200, False, 0.0, False, False, 1e-9)
+    np.testing.assert_allclose(bis[0], base[0], atol=1e-10)
+    assert (bis[2] > base[2]).all()  # bisection: more iterations than Chandrupatla
+    # the box: u is the minimiser of V on [-u_max, u_max] (the cost of the law: (5.11), or (5.8))
+    V = dl.cost if law is laws.dual_ls_law else cf.wittenmark_cost
+    umax = 0.5 * float(np.abs(base[0]).max())
+    boxed = law(*_ls_args(), *SOLVE, True, umax, False, False, 1e-9)
+    for r in range(R):
+        want = argmin(lambda x: V(x, B1[r], E[r], ALPHA[r], LAM[r], PBB[r], G[r], C[r]), -umax, umax)
+        assert abs(boxed[0][r] - want) < 1e-7
+    # policy global: u is the global minimiser over the real roots of the law's quintic, to the bit
+    pol = law(*_ls_args(), *SOLVE, False, 0.0, True, False, 1e-9)
+    lam_eff = LAM if law is laws.dual_ls_law else LAM * laws.wittenmark_numerator(PBB, G, C)
+    coeffs = dl.quintic(B1, E, ALPHA, lam_eff, PBB, G, C)
+    g = solver.global_minimise(lambda u: V(u, B1, E, ALPHA, LAM, PBB, G, C), coeffs)
+    np.testing.assert_array_equal(pol[0], g.u)
+    assert (pol[0] != base[0]).any()  # the bracketed roots differ from it in the last bits somewhere
+
+
+def test_dual_ls_verify_global_is_passed_through():
+    # P not positive definite (g^2 > P_bb (c + 1)): (5.15)-(5.18) give no guarantee, and here the bracketed
+    # root is not the global minimiser
+    run = [np.array([x]) for x in (1.6378, 1.3883, 0.0543, 1.0523, 1.6256, 1.6244, 0.1482)]
+    with np.errstate(all="ignore"):
+        on = laws.dual_ls_law(*run, *SOLVE, False, 0.0, False, True, 1e-9)
+        off = laws.dual_ls_law(*run, *SOLVE, False, 0.0, False, False, 1e-9)
+    assert bool(on[6][0]) and not bool(off[6][0])
+
+
+def test_wittenmark_numerator_at_P_bb_0_and_its_closed_rows():
+    with np.errstate(all="ignore"):
+        N = laws.wittenmark_numerator(np.array([0.0]), np.array([0.5]), np.array([0.3]))
+    assert N[0] == pytest.approx(-0.25, rel=1e-14)
+    g_bad = np.sqrt(PBB * (C + 1)) * 1.5
+    with np.errstate(all="ignore"):  # V of (5.8) has poles at the real roots of h'Ph + 1 when P is not definite
+        out = laws.wittenmark_law(B1, E, ALPHA, LAM, PBB, g_bad, C, *SOLVE, False, 0.0, True, True, 1e-9)
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = out[:8]
+    np.testing.assert_allclose(u, -B1 * E / (B1**2 + ALPHA), rtol=1e-12)  # (3.7), also under policy global
+    assert (status == solver.CONVERGED).all() and not fell_back.any() and (iters == 0).all()
+
+
+def _draws(n, seed):
+    r = np.random.default_rng(seed)
+    b1 = r.uniform(0.2, 2.0, n) * r.choice([-1.0, 1.0], n)
+    return (b1, r.uniform(-2.0, 2.0, n), r.uniform(0.0, 1.0, n) * (r.random(n) < 0.8), 10 ** r.uniform(-3, 2, n),
+            1.0 + r.uniform(0.0, 3.0, n))
+
+
+@pytest.mark.parametrize("umax", [None, 0.3])
+def test_dual_minmax_law_on_many_draws(umax):
+    """u minimises max(V_c, V_1) (a grid) on 301 draws; branch, u_far and differs as (3.26)-(3.29) say."""
+    b1, e, a, lam, M_ = (np.r_[x, y] for x, y in zip(_draws(300, 7), (1.0, 0.0, 0.1, 0.8, 1.5)))  # + an even V
+    has, um = umax is not None, 0.0 if umax is None else umax
+    with np.errstate(all="ignore"):  # large candidates of (3.29) overflow V_c, V_1 to inf, which are not taken
+        u, nonfinite, branch, differs, u_far, u_c, u_l, quart = laws.dual_minmax_law(b1, e, a, lam, M_, has, um)
+    reach = np.maximum(np.abs(u_c), np.where(np.isfinite(u_l), np.abs(u_l), 0.0))  # u_l = inf where alpha = 0
+    L = np.maximum(reach, np.abs(u)) * 1.5 + 1.0 if umax is None else np.full(b1.shape, umax)
+    grid = np.linspace(-1.0, 1.0, 4001)[None, :] * L[:, None]
+    args = [x[:, None] for x in (b1, e, a, lam, M_)]
+    best = np.maximum(dm.vc(grid, *args), dm.v1(grid, *args)).min(axis=1)
+    at_u = np.maximum(dm.vc(u, b1, e, a, lam, M_), dm.v1(u, b1, e, a, lam, M_))
+    assert (at_u <= best + 1e-12 * (1 + np.abs(best))).all()
+    assert not nonfinite.any()
+    if umax is not None:
+        assert (np.abs(u) <= umax).all()
+    # the branch from u: a crossing (V_c = V_1 at u, u a root of (3.29)), else which of the two dominates
+    vc, v1 = dm.vc(u, b1, e, a, lam, M_), dm.v1(u, b1, e, a, lam, M_)
+    roots = solver.real_roots(quart)
+    is_root = np.nanmin(np.abs(roots - u[:, None]), axis=1, initial=np.inf) == 0.0
+    np.testing.assert_array_equal(branch == 2.0, is_root)
+    np.testing.assert_array_equal(branch[~is_root], np.where(vc > v1, 1.0, 0.0)[~is_root])
+    far = np.array([row[np.isfinite(row)][np.argmax(np.abs(row[np.isfinite(row)]))] if np.isfinite(row).any()
+                    else np.nan for row in roots])
+    np.testing.assert_array_equal(np.isnan(u_far), np.isnan(far))
+    np.testing.assert_array_equal(u_far[np.isfinite(far)], far[np.isfinite(far)])
+    np.testing.assert_array_equal(differs, is_root & np.isfinite(far) & (np.abs(far - u) > 1e-9 * (1 + np.abs(u))))
+    # which candidate won: the crossings and u_l (and with a box, 0 and the box ends) each somewhere; u_c and -u_l
+    # never win alone: max(V_c, V_1) = V_1 at u_c decreases toward a crossing or a stationary point of V_1, and
+    # V_c(-u_l) >= V_c(u_l) (u_l has the sign of u_c) while V_1 is even
+    kinds = {"crossing": is_root, "u_l": (u == u_l) & (u_l != 0) & ~is_root}
+    if umax is not None:
+        kinds.update({"0": (u == 0.0) & ~is_root, "box end": np.abs(u) == umax})
+    assert all(m.any() for m in kinds.values()), str({k: int(m.sum()) for k, m in kinds.items()})
+
+
+def test_dual_gain_law_on_many_draws():
+    b1, e, a, lam, M_ = _draws(7, 11)  # R = 7: not the five roots of the quintic
+    lam[0], lam[1] = 0.0, 1.0
+    u, nonfinite, n_real, u_ce, coeffs = laws.dual_gain_law(b1, e, a, lam, M_, False, 0.0)
+    assert u[0] == -b1[0] * e[0] / (b1[0] ** 2 + a[0])  # lam = 0: (3.7) itself
+    for r in range(7):
+        want = argmin(lambda x: dg.cost(x, b1[r], e[r], a[r], lam[r], M_[r]), -8, 8, n=80001)
+        assert abs(u[r] - want) < 1e-6
+        assert n_real[r] == np.sum(np.abs(np.roots(coeffs[r]).imag) < 1e-6)
+    ub, *_ = laws.dual_gain_law(np.array([1.0, 1.0]), np.array([-0.05, 3.0]), np.array([0.0, 0.0]), np.zeros(2),
+                                np.array([2.0, 2.0]), True, 0.5)
+    assert ub.tolist() == [0.05, -0.5]  # lam = 0: (3.7) inside the box, and clipped from below
+    with np.errstate(all="ignore"):
+        out = laws.dual_gain_law(np.array([0.0]), np.array([0.5]), np.array([0.2]), np.array([0.5]), np.array([2.0]),
+                                 False, 0.0)
+    assert np.isfinite(out[2][0])
+
+
+def test_dual_minmax_all_non_finite_is_branch_0():
+    with np.errstate(all="ignore"):
+        u, nonfinite, branch, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (np.nan, 0.8, 0.1, 0.8, 1.5)),
+                                                        False, 0.0)
+    assert nonfinite[0] and branch[0] == 0.0
+
+
+def test_dual_minmax_box_ends_and_the_fallback():
+    # e = 0 (V_c, V_1 even) and a box inside the crossings: both ends tie, the first (-u_max) is kept
+    u, nonfinite, branch, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (1.0, 0.0, 0.1, 0.8, 1.5)), True, 0.05)
+    assert u[0] == -0.05 and branch[0] == 0.0
+    # e < 0: u_c = 2 lies beyond the box, V_c dominates at the nearer end +u_max
+    u, nonfinite, branch, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (1.0, -2.0, 0.1, 0.1, 1.5)), True, 0.1)
+    assert u[0] == 0.1 and branch[0] == 1.0
+    # M = nan: every candidate's V_1 is nan, u falls back to (3.7) of the finite b1, e, alpha
+    with np.errstate(all="ignore"):
+        u, nonfinite, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (1.0, 0.5, 0.25, 0.8, np.nan)), False, 0.0)
+    assert nonfinite[0] and u[0] == -0.5 / 1.25
