@@ -76,6 +76,7 @@ from __future__ import annotations
 
 import os
 import time
+from typing import Any
 
 
 import numpy as np
@@ -113,7 +114,7 @@ _GROUP = {EV_B1: 0, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGE
 DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid", "alpha", "lam")
 
 _NUMBA = None
-_KERNEL = None
+_KERNEL: Any = None  # the compiled loop (a numba dispatcher), set by kernel()
 #: name -> compiled dispatcher (generated kernels and loop functions), filled by :func:`kernel`
 _JITTED: dict = {}
 
@@ -836,7 +837,7 @@ def _plant_series(plant, N: int) -> tuple[np.ndarray, np.ndarray]:
 def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
                       y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
                       ref_pre: np.ndarray | None = None, u_first: np.ndarray | None = None,
-                      wanted, config: dict, ref_description: str, threads: int | None = None):
+                      wanted, config: dict | None, ref_description: str, threads: int | None = None):
     """Run the compiled loop; the arguments are those :func:`dualopt.simulate.simulate` prepared.
 
     Parameters
@@ -854,7 +855,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     diverge_limit : float
     wanted : callable
         ``wanted(name)`` -> whether to record that series.
-    config : dict
+    config : dict or None
         The result's configuration (completed here as the numpy engine does).
     ref_description : str
     threads : int, optional

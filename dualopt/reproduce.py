@@ -182,7 +182,7 @@ def cmd_reproduce(args) -> int:
     if jobs < 1:
         raise ConfigError("--jobs", f"must be >= 1, got {jobs}")
     t0 = time.perf_counter()
-    kwargs = {}
+    kwargs: dict = {}
     if args.no_sensitivity:
         kwargs["sensitivity"] = False
     if args.format != "png" or args.dpi != 100:

@@ -75,7 +75,7 @@ class PerRunNormal:
         if (rngs is None) == (seeds is None):
             raise ValueError("give rngs or seeds")
         if rngs is not None:
-            self.rngs = list(rngs)
+            self.rngs: list[np.random.Generator] | None = list(rngs)  # None: made from the seeds on first use
             for g in self.rngs:
                 if not isinstance(g, np.random.Generator):
                     raise ConfigError("rng", f"per-run rngs must be numpy Generators, got {type(g).__name__}")

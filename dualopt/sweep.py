@@ -119,6 +119,7 @@ import tomllib
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -1084,7 +1085,7 @@ def heatmap_matrix(table, sweep: Sweep):
     (x, y), every other axis and seed pooled; diverged runs are left out of
     the aggregate and counted in the diverged fraction.
     """
-    hm = sweep.heatmap
+    hm = cast(dict, sweep.heatmap)  # called only for a sweep that has one
     xs, ys = _axis_values(sweep, hm["x"]), _axis_values(sweep, hm["y"])
     M = np.full((len(ys), len(xs)), np.nan)
     D = np.zeros((len(ys), len(xs)))
@@ -1099,7 +1100,7 @@ def heatmap_matrix(table, sweep: Sweep):
     for x, y, v, d, e in zip(xcol, ycol, metric, div, err):
         key = (yi.get(_cast_like(y, ys)), xi.get(_cast_like(x, xs)))
         cells.setdefault(key, []).append((v, d or e))
-    agg = {"mean": np.mean, "median": np.median, "max": np.max, "min": np.min}[hm["agg"]]
+    agg: Any = {"mean": np.mean, "median": np.median, "max": np.max, "min": np.min}[hm["agg"]]
     for (r, c), items in cells.items():
         if r is None or c is None:
             continue
@@ -1132,7 +1133,7 @@ def plot_heatmap(table, sweep: Sweep, path: str | Path):
     from dualopt.plotting import _pyplot
 
     plt = _pyplot()
-    hm = sweep.heatmap
+    hm = cast(dict, sweep.heatmap)  # called only for a sweep that has one
     M, xs, ys, D = heatmap_matrix(table, sweep)
     finite = M[np.isfinite(M)]
     log = hm["log"]

@@ -29,7 +29,7 @@ that are negative or non-finite are replaced by 0 and reported as a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -109,8 +109,8 @@ class Weights:
     """A validated (schedule, alpha, lam) triple; :meth:`evaluate` gives (R,) arrays."""
 
     schedule: str
-    alpha: object
-    lam: object
+    alpha: float | Callable[..., Any]  # a number >= 0, or a callable schedule (validated in __post_init__)
+    lam: float | Callable[..., Any]
 
     def __post_init__(self):
         if not isinstance(self.schedule, str) or self.schedule not in SCHEDULES:

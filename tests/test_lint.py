@@ -35,6 +35,15 @@ def _mypy_ini_without_pins(mypy: dict) -> tuple[str, list[str]]:
     return "\n".join(lines) + "\n", pinned
 
 
+def test_mypy_pins_are_left_out_of_the_config():
+    ini, pinned = _mypy_ini_without_pins({
+        "files": ["dualopt"], "ignore_missing_imports": True,
+        "overrides": [{"module": ["dualopt.a", "dualopt.b"], "disallow_untyped_defs": True},
+                      {"module": "dualopt.c", "ignore_errors": True}]})
+    assert pinned == ["dualopt.c"]
+    assert ini.splitlines() == ["[mypy]", "files = dualopt", "ignore_missing_imports = True",
+                                "[mypy-dualopt.a,dualopt.b]", "disallow_untyped_defs = True"]
+
 @pytest.mark.slow
 def test_mypy(tmp_path):
     """mypy on all of dualopt/ (excluding _generated): no error outside the pinned modules of pyproject.toml.
@@ -59,11 +68,12 @@ def test_mypy(tmp_path):
         return line.split(":")[0].removesuffix(".py").removesuffix("/__init__").replace("/", ".")
 
     reported = [e for e in errors if module(e) not in pinned]
-    assert not reported, (f"{len(reported)} mypy errors in modules that must pass (fix the annotations; "
-                          f"see [tool.mypy] in pyproject.toml):\n" + "\n".join(reported[:40]))
+    assert not reported, (f"{len(reported)} mypy errors (fix the annotations, or pin the module as [tool.mypy] "
+                          f"in pyproject.toml describes):\n" + "\n".join(reported[:40]))
     left = {m: sum(module(e) == m for e in errors) for m in pinned}
-    warnings.warn(f"mypy: {sum(left.values())} errors left in the {len(pinned)} pinned modules "
-                  f"({', '.join(f'{m} {n}' for m, n in left.items())})", stacklevel=1)
+    if pinned:
+        warnings.warn(f"mypy: {sum(left.values())} errors left in the {len(pinned)} pinned modules "
+                      f"({', '.join(f'{m} {n}' for m, n in left.items())})", stacklevel=1)
     clean = [m for m, n in left.items() if n == 0]
     if clean:
         warnings.warn(f"mypy: pinned modules without errors (unpin them in pyproject.toml): {', '.join(clean)}",

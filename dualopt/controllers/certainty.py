@@ -17,6 +17,8 @@ solved.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from dualopt import laws
@@ -72,9 +74,9 @@ class _QuadraticCE(Controller):
 
     def _record(self, ctx: StepContext, q, u, model: str) -> np.ndarray:
         """u (already the box minimiser of q, :mod:`dualopt.laws`) as (R,); records ``last_problem``."""
-        q = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in q)
+        q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in q)
         u = np.broadcast_to(np.asarray(u, float), (ctx.R,)).copy()
-        self.last_problem = quadratic_problem(self.name, ctx.k, *q, u, {"model": model}, u_max=self.u_max)
+        self.last_problem = quadratic_problem(self.name, ctx.k, q2, q1, q0, u, {"model": model}, u_max=self.u_max)
         return u
 
 
@@ -273,7 +275,8 @@ class PolePlacementDesign:
     def __init__(self, a_star, rcond_tol: float = 1e-10):
         self.a_star = np.atleast_1d(np.asarray(a_star, dtype=float))
         self.rcond_tol = float(rcond_tol)
-        self.P = self.Q = None
+        self.P: Any = None  # (R, n) and (R, m) once reset() has run
+        self.Q: Any = None
 
     def reset(self, R, n, m):
         if self.a_star.size > n + m:

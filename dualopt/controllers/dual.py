@@ -40,6 +40,8 @@ from __future__ import annotations
 import dataclasses
 import importlib
 
+from typing import Any, cast
+
 import numpy as np
 
 from dualopt import solver as _solver
@@ -191,7 +193,7 @@ class _QuinticLaw(DualBase):
     bound_names = ("u_c", "u_l")
     requires_P = False
     #: the elementwise step of the law (:mod:`dualopt.laws`), shared with the compiled engine
-    law = None
+    law: Any = None  # staticmethod(the law's step), set by each subclass
     has_d2cost = True
 
     def _params(self, ctx, b1, free_err, alpha, lam) -> dict:
@@ -435,7 +437,7 @@ class _ClosedFormBase(DualBase):
     are reported as info series (:attr:`INFO`).
     """
 
-    law = None
+    law: Any = None  # staticmethod(the law's step), set by each subclass
     OUTPUTS: tuple = ()
     EVENT_FLAGS: tuple = ("nonfinite",)
     #: info series name -> output name (None: NaN)
@@ -474,7 +476,8 @@ class _ClosedFormBase(DualBase):
         """What a non-convex step used: the fallback, or (bounded) the box end of lower V."""
         if not v["at_end"]:
             return f"used {fallback}"
-        V = quadratic_cost(np.array([-self.u_max, self.u_max]), v["q2"], v["q1"], v["q0"])
+        u_max = cast(float, self.u_max)  # a step ends at the box only when it is bounded
+        V = quadratic_cost(np.array([-u_max, u_max]), v["q2"], v["q1"], v["q0"])
         return (f"|u| <= u_max = {self.u_max:g}: used the constrained minimiser, the box end u = {v['u']:.6g} "
                 f"(V(-u_max) = {V[0]:.6g}, V(+u_max) = {V[1]:.6g})")
 

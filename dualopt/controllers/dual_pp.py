@@ -8,6 +8,7 @@ their formulas from ``dualopt._generated`` (``dual_pole_placement``,
 from __future__ import annotations
 
 import dataclasses
+from typing import Any, cast
 
 import numpy as np
 
@@ -104,8 +105,8 @@ class DualPolePlacement(DualBase):
         for key in ("u_c", "u_l"):
             info[key] = np.where(no_design, 0.0, info[key])
         # The problem records the u actually applied; its status says it is not the solver's.
-        solved = self.last_problem
-        status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), solved.status).astype(np.int8)
+        solved = cast(StepProblem, self.last_problem)  # set by _solve just above
+        status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), cast(np.ndarray, solved.status)).astype(np.int8)
         self.last_problem = dataclasses.replace(solved, u=u, status=status)
         info["solver_status"] = status.astype(float)
         info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0], "q0": Q[:, 0], "s1": s1})
@@ -170,7 +171,7 @@ class DualPlantModel(DualBase):
         if model_init not in ("plant", "zero"):
             raise ConfigError("model_init", f"must be 'plant' or 'zero', got {model_init!r}")
         self.model_init = model_init
-        self._state = None
+        self._state: Any = None  # the model's state, a dict made by _init_state at the first step
 
     def config(self):
         return {"name": self.name, **self.weights.config(), "online_test": self.online_test, "eps": self.eps,

@@ -300,7 +300,7 @@ class HorizonProblem:
     kind: str
     n: int
     m: int
-    params: np.ndarray
+    params: np.ndarray | None  # None when the step built no casadi NLP (Newton without verification)
     U: np.ndarray
     V: np.ndarray
     U_onestep: np.ndarray

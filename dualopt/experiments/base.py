@@ -46,7 +46,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, cast
 
 import numpy as np
 
@@ -273,7 +273,7 @@ class RunPool:
     """
 
     def __init__(self):
-        self._done: dict[str, SimulationResult] = {}
+        self._done: dict[str, SimulationResult | None] = {}  # None: placeholder while a group runs
         self.simulated = 0
         self.requested = 0
 
@@ -301,7 +301,7 @@ class RunPool:
                 self._done[_key(only)] = run_config(dict(only)).run(0)
                 continue
             steps = max(int(c.get("steps", 400)) for c in members)
-            rows = {}
+            rows: dict[str, dict] = {}
             for c in members:
                 rows.setdefault(_key({f: c[f] for f in BATCH_FIELDS}), c)
             order = list(rows)
@@ -316,7 +316,7 @@ class RunPool:
                 resolved = dict(res.config.get("resolved", {}), theta0=np.asarray(c["theta0"], float).tolist())
                 res.config = dict(res.config, **c, runs=1, resolved=resolved)
                 self._done[_key(c)] = truncate(res, int(c.get("steps", 400)))
-        return [self._done[k] for k in keys]
+        return [cast(SimulationResult, self._done[k]) for k in keys]  # every placeholder is filled above
 
 
 # ------------------------------------------------------------------ the experiment type
@@ -345,7 +345,7 @@ class Outcome:
         """The final verdict: status over the assumption ranges, fragility, smallest margin."""
         sens = self.sensitivity
         base = self.verdict
-        out = {"status": base.status, "status_at_defaults": base.status, "reason": base.reason,
+        out: dict[str, Any] = {"status": base.status, "status_at_defaults": base.status, "reason": base.reason,
                "smallest_margin": base.smallest_margin(), "swept": sens is not None}
         if sens is not None:
             out["status"] = sens["status"]
@@ -555,7 +555,7 @@ class Experiment:
         if self.build is not None:  # every configuration of the sweep in one batched pass
             cfgs = [c for pt in points for c in self.build(self.resolve(pt)).values()]
             pool.run_all(cfgs)
-        rows = []
+        rows: list[dict[str, Any]] = []
         for pt in points:
             o = self.run(pool, explore=False, **pt)
             rows.append({"values": pt, "status": o.verdict.status, "smallest_margin": o.verdict.smallest_margin(),
@@ -718,7 +718,7 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
                         ax.annotate(names[i], (s["k"][-1], tt[-1, i]), xytext=(3, 0), textcoords="offset points",
                                     fontsize=7, va="center", color="0.25")
         if panel.endswith("-zoom"):
-            ax.set_ylim(*_zoom_limits(outcome, "y" if base == "output" else "u"))
+            ax.set_ylim(*cast(tuple, _zoom_limits(outcome, "y" if base == "output" else "u")))  # panel added only with limits
         ax.set_ylabel(PANEL_LABELS[panel], fontsize=8)
         ax.grid(alpha=0.3)
         figstyle.legend_outside(ax, fontsize=6.5)

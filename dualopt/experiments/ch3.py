@@ -459,7 +459,7 @@ THESIS_DUAL, THESIS_STR = 471.5, 758.1
 F35_DUAL = "dual control (3.6)"
 F35_STR = "STR (3.7), deterministic"
 
-F35_GRID = {
+F35_GRID: dict[str, list] = {
     "y0": [0.5, 1.0, 2.0, 5.0, 10.0],
     "y_minus1": ["0", "y0"],
     "u_minus1": [0.0, 1.0],
