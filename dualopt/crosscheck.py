@@ -277,6 +277,7 @@ def to_json(report: dict, path) -> None:
 
 # ------------------------------------------------------------------ CLI
 def cmd_crosscheck(args) -> int:
+    """``dualopt crosscheck``: a run's per-step problems solved again by independent solvers, or (``--lemmas``) the printed bounds on random problems; prints the table, returns the exit status."""
     from dualopt.atomic import check_output
     from dualopt.cli import run_config_from_args
 

@@ -96,6 +96,7 @@ class Outcome:
 
     @classmethod
     def empty(cls, solver: str, R: int, status: str) -> "Outcome":
+        """An outcome of R runs none of which was solved, all with ``status``."""
         return cls(solver, np.full(R, np.nan), np.full(R, np.nan), np.full(R, status, dtype=object),
                    np.zeros(R, bool), np.zeros(R))
 
@@ -135,6 +136,7 @@ class BracketCheck:
         self.solve_kw = solve_kw
 
     def applicable(self, prob: StepProblem):
+        """``(True, "")`` when this solver can check ``prob``, else ``(False, why)``."""
         if quadratic_form(prob) is not None:
             return False, "closed-form law (no bracket to solve)"
         if not np.any(np.isfinite(prob.bounds[0]) | np.isfinite(prob.bounds[1])):
@@ -142,6 +144,7 @@ class BracketCheck:
         return True, ""
 
     def solve(self, prob: StepProblem, u_max=None) -> Outcome:
+        """Minimise ``prob``'s V per run (within ``u_max``, default the problem's own bound)."""
         R = prob.R
         um = _effective_u_max(prob, u_max)
         if um is not None and not um > 0:
@@ -165,9 +168,11 @@ class GlobalRootsCheck:
     name = "global-roots"
 
     def applicable(self, prob: StepProblem):
+        """``(True, "")`` when this solver can check ``prob``, else ``(False, why)``."""
         return True, ""
 
     def solve(self, prob: StepProblem, u_max=None) -> Outcome:
+        """Minimise ``prob``'s V per run (within ``u_max``, default the problem's own bound)."""
         R = prob.R
         um = _effective_u_max(prob, u_max)
         if um is not None and not um > 0:
@@ -303,6 +308,7 @@ class IpoptCheck:
         self._untraceable: dict = {}
 
     def applicable(self, prob: StepProblem):
+        """``(True, "")`` when this solver can check ``prob``, else ``(False, why)``."""
         if prob.cost_ref in self._untraceable:
             return False, self._untraceable[prob.cost_ref]
         try:
@@ -329,6 +335,7 @@ class IpoptCheck:
         return out
 
     def solve(self, prob: StepProblem, u_max=None) -> Outcome:
+        """Minimise ``prob``'s V per run (within ``u_max``, default the problem's own bound)."""
         R = prob.R
         um = _effective_u_max(prob, u_max)
         try:
@@ -393,6 +400,7 @@ class OsqpCheck:
         self._ws: dict = {}
 
     def applicable(self, prob: StepProblem):
+        """``(True, "")`` when this solver can check ``prob``, else ``(False, why)``."""
         if quadratic_form(prob) is None:
             return False, "not a quadratic program (the dual cost lam/(1+h'h) is not convex)"
         return True, ""
@@ -409,6 +417,7 @@ class OsqpCheck:
         return self._ws[law]
 
     def solve(self, prob: StepProblem, u_max=None) -> Outcome:
+        """Minimise ``prob``'s V per run (within ``u_max``, default the problem's own bound)."""
         R = prob.R
         q = quadratic_form(prob)
         if q is None:
@@ -467,6 +476,7 @@ class CvxpyCheck:
         self._rejected: dict = {}
 
     def applicable(self, prob: StepProblem):
+        """``(True, "")`` when this solver can check ``prob``, else ``(False, why)``."""
         if quadratic_form(prob) is None:
             if prob.law not in self._rejected:
                 self._rejected[prob.law] = cvxpy_full_dual(prob)
@@ -491,6 +501,7 @@ class CvxpyCheck:
         return self._problems[key]
 
     def solve(self, prob: StepProblem, u_max=None) -> Outcome:
+        """Minimise ``prob``'s V per run (within ``u_max``, default the problem's own bound)."""
         R = prob.R
         q = quadratic_form(prob)
         if q is None:

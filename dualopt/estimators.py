@@ -81,6 +81,7 @@ class EstimatorUpdate:
 
     @property
     def theta_hat(self) -> np.ndarray:
+        """The new estimate theta_hat(k), (R, p)."""
         return self.state.theta_hat
 
 
@@ -96,6 +97,7 @@ class Estimator:
     uses_P = False
 
     def init(self, theta0: np.ndarray) -> EstimatorState:
+        """The state at k = 0 from the initial estimates theta0 (R, p)."""
         theta0 = np.array(theta0, dtype=float)
         if theta0.ndim != 2:
             raise ConfigError("theta0", f"must have shape (runs, p), got {theta0.shape}")
@@ -104,6 +106,7 @@ class Estimator:
         return EstimatorState(theta_hat=theta0)
 
     def shape_input(self, ctx, u):
+        """``(u, events)``: the input the estimator applies instead of the law's u (here u itself)."""
         return u, []
 
     def gain(self, state: EstimatorState, h: np.ndarray):
@@ -131,6 +134,7 @@ class Estimator:
         return EstimatorUpdate(EstimatorState(th_new, P_new), e, eta, K)
 
     def config(self) -> dict:
+        """The estimator's settings, for the result's config."""
         return {"name": self.name}
 
 

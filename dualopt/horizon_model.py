@@ -89,14 +89,17 @@ class HorizonData:
 
     @property
     def R(self) -> int:
+        """Number of runs."""
         return self.theta.shape[0]
 
     @property
     def N(self) -> int:
+        """Horizon length (steps planned)."""
         return self.y_ref.shape[1]
 
     @property
     def kind(self) -> str:
+        """``"projection"`` (no P) or ``"ls"`` (least squares, with P)."""
         return "projection" if self.P is None else "ls"
 
     def rows(self, idx) -> HorizonData:

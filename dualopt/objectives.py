@@ -38,14 +38,17 @@ def pack7(a, b, c, d, e, f, g):
 
 
 def external_V(u, pr):
+    """V(u) of an external cost: ``pr[0]`` on u broadcast to the runs (``pr`` from :func:`external`)."""
     return np.asarray(pr[0](np.broadcast_to(np.asarray(u, float), np.shape(pr[3]))), dtype=float)
 
 
 def external_dV(u, pr):
+    """dV/du of an external cost: ``pr[1]`` on u broadcast to the runs."""
     return np.asarray(pr[1](np.broadcast_to(np.asarray(u, float), np.shape(pr[3]))), dtype=float)
 
 
 def external_d2V(u, pr):
+    """d2V/du2 of an external cost: ``pr[2]`` on u broadcast to the runs."""
     return np.asarray(pr[2](np.broadcast_to(np.asarray(u, float), np.shape(pr[3]))), dtype=float)
 
 

@@ -52,6 +52,7 @@ class StepDisturbance:
 
     @classmethod
     def from_dict(cls, d: dict) -> "StepDisturbance":
+        """From its table ``{step = <number>, from_k = <int>}``; ConfigError naming ``disturbance`` otherwise."""
         if set(d) != {"step", "from_k"}:
             raise ConfigError("disturbance", f"a step disturbance is {{step = <number>, from_k = <int>}}, got {d!r}")
         try:
@@ -66,6 +67,7 @@ class StepDisturbance:
         return self.step if k >= self.from_k else 0.0
 
     def to_dict(self) -> dict:
+        """Its table, as :meth:`from_dict` reads it."""
         return {"step": self.step, "from_k": self.from_k}
 
 

@@ -125,14 +125,17 @@ class StepProblem:
 
     @property
     def R(self) -> int:
+        """Number of runs."""
         return int(self.quintic.shape[0])
 
     @property
     def lo(self) -> np.ndarray:
+        """Lower end of each run's bracket (R,)."""
         return np.minimum(*self.bounds)
 
     @property
     def hi(self) -> np.ndarray:
+        """Upper end of each run's bracket (R,)."""
         return np.maximum(*self.bounds)
 
     def _args(self, u):
@@ -154,6 +157,7 @@ class StepProblem:
         return self._call(self.dcost_ref, u)
 
     def d2V(self, u) -> np.ndarray:
+        """d2V/du2 at ``u`` (R,) from the generated second derivative; ValueError if the law has none."""
         if self.d2cost_ref is None:
             raise ValueError(f"{self.law}: no generated d2cost")
         return self._call(self.d2cost_ref, u)

@@ -37,6 +37,8 @@ def _register(table: dict, kind: str) -> Callable[[str], Callable[[Any], Any]]:
 
         return deco
 
+    deco_factory.__doc__ = (f"Decorator registering a {kind} under ``name`` (``dualopt list`` shows it); "
+                            f"a second, different {kind} of that name is a RuntimeError.")
     return deco_factory
 
 

@@ -166,6 +166,7 @@ _COST = {"fig3.5": 6.0, "fig3.3": 3.0, "fig3.4": 3.0, "fig3.11": 4.0, "fig6.5": 
 
 
 def cmd_reproduce(args) -> int:
+    """``dualopt reproduce``: run the experiments named (or ``--all`` / ``--extensions``) into ``--out``, print the summary table; returns the exit status."""
     from dualopt.experiments import extension_ids, ordered_ids
     from dualopt.experiments.base import load_docs, summary_table
 

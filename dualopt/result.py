@@ -43,6 +43,7 @@ class Event:
     data: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
+        """The event as JSON-ready values (k, run, kind, message, data)."""
         return _jsonable(asdict(self))
 
 
@@ -185,6 +186,7 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
+        """Config, series, metrics, events and the stop flag as JSON-ready values."""
         return {
             "config": _jsonable(self.config),
             "series": {k: _jsonable(v) for k, v in self.series.items()},
@@ -194,6 +196,7 @@ class SimulationResult:
         }
 
     def to_json(self, path: str | Path | None = None) -> str:
+        """The result as JSON text, also written (atomically) to ``path`` when given."""
         from dualopt.atomic import json_text, write_text
 
         text = json_text(self.to_dict(), indent=1)

@@ -589,6 +589,7 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunConfig":
+        """From a table of the fields above; an unknown key is a ConfigError naming it."""
         if not isinstance(d, dict):
             raise ConfigError("config", f"must be a table of RunConfig fields, got {type(d).__name__}")
         known = set(cls.__dataclass_fields__)
@@ -598,6 +599,7 @@ class RunConfig:
         return cls(**d)
 
     def to_dict(self) -> dict:
+        """Every field by name (the inverse of :meth:`from_dict`)."""
         return {name: getattr(self, name) for name in self.__dataclass_fields__}
 
     def build(self):

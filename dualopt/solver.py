@@ -109,6 +109,7 @@ class SolveResult:
 
     @property
     def flag(self) -> Array:
+        """The status codes as names (``status_names``)."""
         return status_names(self.status)
 
     def __len__(self) -> int:

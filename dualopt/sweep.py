@@ -204,6 +204,7 @@ class Sweep:
 
     @property
     def n_runs(self) -> int:
+        """Runs in the grid: the product of its axes' lengths."""
         return math.prod(len(v) for v in self.grid.values())
 
     def rows(self):
@@ -221,11 +222,13 @@ class Sweep:
         return {name: values[name] for name in self.grid}
 
     def to_dict(self) -> dict:
+        """Base, grid and sweep settings: what defines the sweep's results."""
         return {"base": self.base, "grid": self.grid,
                 "sweep": {"chunk_size": self.chunk_size, "batch_weights": self.batch_weights},
                 "heatmap": self.heatmap}
 
     def fingerprint(self) -> str:
+        """First 16 hex digits of the SHA-256 of :meth:`to_dict` (a folder's results belong to one sweep)."""
         text = json.dumps(self.to_dict(), sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 

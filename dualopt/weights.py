@@ -119,9 +119,11 @@ class Weights:
         self.lam = check_weight(self.lam, "lam")
 
     def is_zero(self) -> bool:
+        """Both weights are the constant 0."""
         return (not callable(self.alpha) and self.alpha == 0) and (not callable(self.lam) and self.lam == 0)
 
     def config(self) -> dict:
+        """Schedule, alpha and lam for the result's config (a callable by its name)."""
         def show(w):
             return getattr(w, "__name__", "callable") if callable(w) else w
 

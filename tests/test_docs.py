@@ -72,3 +72,35 @@ def test_notebook_pages_explain_before_the_code(site):
         assert "The method" in head, f"{ch}: no method section before the code"
         assert method.count("<p>") >= 3 and method.count("math notranslate") >= 2, \
             f"{ch}: the method section needs a few paragraphs and its equations"
+
+
+def test_every_public_function_and_class_has_a_docstring():
+    """The API reference is made from docstrings: none of the public module-level definitions may lack one.
+
+    Methods are counted and shown as a warning (an override inherits its base's docstring, as in help()).
+    """
+    import warnings
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        from build_pages import public_modules
+    finally:
+        sys.path.remove(str(ROOT / "docs"))
+    missing, methods = [], []
+    for mod_name in public_modules():
+        mod = importlib.import_module(mod_name)
+        for name, obj in vars(mod).items():
+            if name.startswith("_") or getattr(obj, "__module__", None) != mod_name:
+                continue
+            if not (inspect.isfunction(obj) or inspect.isclass(obj)):
+                continue
+            if not inspect.getdoc(obj):
+                missing.append(f"{mod_name}.{name}")
+            if inspect.isclass(obj):
+                methods += [f"{mod_name}.{name}.{m}" for m, v in vars(obj).items()
+                            if not m.startswith("_") and (inspect.isfunction(v) or isinstance(v, property))
+                            and not inspect.getdoc(getattr(obj, m))]
+    assert not missing, f"public definitions without a docstring: {missing}"
+    if methods:
+        warnings.warn(f"{len(methods)} public methods without a docstring: {', '.join(methods[:12])}, ...",
+                      stacklevel=1)

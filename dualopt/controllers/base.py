@@ -63,6 +63,7 @@ class StepContext:
 
     @property
     def R(self) -> int:
+        """Number of runs simulated together."""
         return self.theta_hat.shape[0]
 
     @classmethod
@@ -124,9 +125,11 @@ class Controller:
     requires_P = False
 
     def reset(self, R: int, n: int, m: int) -> None:
+        """Prepare for a run of R closed loops of a plant with n a- and m b-coefficients."""
         self.R, self.n, self.m = R, n, m
 
     def control(self, ctx: StepContext) -> ControlOutput:  # pragma: no cover - interface
+        """The input u(k-1) of every run (with info series and events) from the step's context."""
         raise NotImplementedError
 
     def config(self) -> dict:

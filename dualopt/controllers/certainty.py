@@ -279,6 +279,7 @@ class PolePlacementDesign:
         self.Q: Any = None
 
     def reset(self, R, n, m):
+        """No design yet for R runs: (P, Q) zero; A* must have degree <= n + m - 1."""
         if self.a_star.size > n + m:
             raise ConfigError("a_star", f"degree of A* must be <= n + m - 1 = {n + m - 1}")
         self.P = np.zeros((R, n))
@@ -286,6 +287,7 @@ class PolePlacementDesign:
         self.valid = np.zeros(R, bool)
 
     def design(self, ctx: StepContext, law: str):
+        """``(P, Q, singular, events)`` of (6.9) for every run; a singular run keeps its last (P, Q)."""
         sol = solve_pole_placement(ctx.theta_hat, ctx.n, ctx.m, self.a_star, self.rcond_tol)
         ok = ~sol.singular
         self.P = np.where(ok[:, None], sol.P, self.P)

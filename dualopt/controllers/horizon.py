@@ -423,6 +423,7 @@ class DualHorizon(Controller):
                 "b1_min": self.b1_min, "b1_sign": self.b1_sign}
 
     def get_last_problem(self) -> HorizonProblem | None:
+        """The HorizonProblem solved at the last call of :meth:`control`."""
         return self.last_problem
 
     # ------------------------------------------------------------------

@@ -97,6 +97,7 @@ class Check:
     margin: float | None = None
 
     def to_dict(self) -> dict:
+        """The check as JSON-ready values."""
         return _jsonable({"name": self.name, "holds": self.holds, "measured": self.measured, "detail": self.detail,
                           "phrase": self.phrase, "extension": self.extension, "margin": self.margin})
 
@@ -131,6 +132,7 @@ class Verdict:
         return min(vals) if vals else None
 
     def to_dict(self) -> dict:
+        """Status, reason, smallest margin and the checks, as JSON-ready values."""
         return {"status": self.status, "reason": self.reason, "smallest_margin": self.smallest_margin(),
                 "checks": [c.to_dict() for c in self.checks]}
 
@@ -278,9 +280,11 @@ class RunPool:
         self.requested = 0
 
     def run(self, cfg: dict) -> SimulationResult:
+        """The run of one configuration (simulated once per pool)."""
         return self.run_all([cfg])[0]
 
     def run_all(self, cfgs: list[dict]) -> list[SimulationResult]:
+        """The runs of ``cfgs``, in order: new ones simulated in batches of compatible configurations."""
         from dualopt.simulate import run_config
 
         keys = [_key(c) for c in cfgs]
@@ -335,6 +339,7 @@ class Outcome:
 
     @property
     def id(self) -> str:
+        """The experiment's id (``fig3.8``, ...)."""
         return self.experiment.id
 
     def measured(self) -> dict:
@@ -356,6 +361,7 @@ class Outcome:
         return out
 
     def to_dict(self) -> dict:
+        """The outcome as JSON-ready values: the experiment, its parameters, configs, runs, metrics and final verdict."""
         exp = self.experiment
         verdict = dict(self.verdict.to_dict(), **self.final(), sensitivity=self.sensitivity)
         verdict["status"] = self.final()["status"]

@@ -90,6 +90,7 @@ def judge_locus(phrases: tuple[str, str]):
 
 
 def plot_locus(outcome, path, title: str):
+    """Root locus of the stationarity polynomial over the locus gain (``outcome.data``), with its poles, zeros, u_c and u_l; written to ``path``."""
     from dualopt.experiments import figstyle
 
     plt = pyplot()

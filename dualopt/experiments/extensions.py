@@ -306,6 +306,7 @@ def horizon_metrics(res) -> dict:
 
 
 def horizon_table(metrics: dict[str, dict], plant: str) -> str:
+    """Markdown table of the horizon runs of ``plant``: one row per label ``"N=..."`` of ``metrics``."""
     lines = ["| plant | N | SSE | mean ‖θ̂−θ‖ | ‖θ̂−θ‖ k=100 | ‖θ̂−θ‖ k=400 | IPOPT ms/step (mean, p95) | "
              "iters/step | steps improved on one-step plan | fallbacks |",
              "|---|---|---|---|---|---|---|---|---|---|"]
