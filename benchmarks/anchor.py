@@ -87,16 +87,18 @@ _COMPILED = None
 
 
 def compiled_loop():
-    """The anchor compiled by numba (``nogil``, like the engine; cached in memory per process)."""
+    """The anchor compiled by numba (``nogil``, like the engine), kept in the engine's disk cache
+    (:func:`dualopt.compiled.cache_dir`) and in memory per process."""
     global _COMPILED
     if _COMPILED is None:
-        import numba
+        from dualopt.compiled import _cache_folder_set, _jit
 
-        jit = numba.njit(cache=False, error_model="numpy", nogil=True)
-        ns = {"math": math, "np": np}
-        ns["_dV"] = jit(_dV)
-        ns["_solve"] = jit(type(_solve)(_solve.__code__, ns))
-        _COMPILED = jit(type(_loop)(_loop.__code__, ns))
+        jit, folder = _jit()
+        with _cache_folder_set(folder):
+            ns = {"math": math, "np": np}
+            ns["_dV"] = jit(_dV)
+            ns["_solve"] = jit(type(_solve)(_solve.__code__, ns))
+            _COMPILED = jit(type(_loop)(_loop.__code__, ns))
     return _COMPILED
 
 

@@ -322,18 +322,18 @@ def case_sweep(p, log):
 
 
 def _interleaved(fn_a, fn_b, repeat: int):
-    """Median seconds of ``fn_a()`` and of ``fn_b()``, called alternately ``repeat`` times each (after one
-    untimed call of each), so that both see the same load of a shared machine."""
+    """Median wall seconds of ``fn_a()`` and of ``fn_b()``, called alternately ``repeat`` times each (after
+    one untimed call of each), so that both see the same load of a shared machine; then the two medians of
+    this process's CPU seconds (all its threads)."""
     fn_a(), fn_b()
-    ta, tb = [], []
+    times: dict = {"a": [], "b": [], "ca": [], "cb": []}
     for _ in range(repeat):
-        t = time.perf_counter()
-        fn_a()
-        ta.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        fn_b()
-        tb.append(time.perf_counter() - t)
-    return float(np.median(ta)), float(np.median(tb))
+        for key, fn in (("a", fn_a), ("b", fn_b)):
+            c, t = time.process_time(), time.perf_counter()
+            fn()
+            times[key].append(time.perf_counter() - t)
+            times["c" + key].append(time.process_time() - c)
+    return tuple(float(np.median(times[k])) for k in ("a", "b", "ca", "cb"))
 
 
 def _with_threads(n: int, fn):
@@ -477,31 +477,42 @@ def _compiled_rows(p, log, batch_us, single_us):
     kw1.update(theta0=th0, engine="compiled")
     for n in sorted({1, threads}):
         # interleaved (anchor, engine, anchor, engine, ...): both sides see the same moments of a shared machine
-        t_a, t_e = _interleaved(lambda: anchor.run(th0, y_ref, 0.1, 1.0, threads=n),
+        t_a, t_e, c_a, c_e = _interleaved(lambda: anchor.run(th0, y_ref, 0.1, 1.0, threads=n),
                                 lambda: _with_threads(n, lambda: simulate(pl1, es1, ct1, **kw1, record=("y", "u"))),
                                 max(3, p["repeat"]))
         a_us, e_us = t_a / (R * N) * 1e6, t_e / (R * N) * 1e6
         log(f"  anchor (hand-written numba, {n} thread(s)): {a_us:.3f} us/run-step; engine {e_us:.3f}: "
-            f"{e_us / a_us:.2f}x the anchor; max |engine - anchor| = {diff_a:.2g}")
+            f"{e_us / a_us:.2f}x the anchor (CPU time: {c_e / c_a:.2f}x); max |engine - anchor| = {diff_a:.2g}")
         out.append(CaseResult(f"engine / hand-written anchor ({n} thread{'s' if n != 1 else ''})", R, N, t_e, e_us,
                               reference=f"anchor {a_us:.3f} us/run-step", ratio=e_us / a_us,
                               target="<= 1.3x the anchor", met=e_us / a_us <= 1.3,
                               notes={"anchor_us": a_us, "max_abs_diff_vs_anchor": diff_a, "record": ["y", "u"],
                                      "threads": n, "repeats": max(3, p["repeat"]), "timing": "interleaved medians",
+                                     "cpu_ratio": c_e / c_a, "anchor_cpu_s": c_a, "engine_cpu_s": c_e,
                                      "specialisation": eng.meta.get("specialisation"), "lower_is_better": True}))
     # every law on the fast engine, single run of 10^4 steps (the others run on the numpy engine only)
     steps = 500 if p is QUICK else 10_000
     for name, c in LAW_CONFIGS.items():
         c = {k: v for k, v in c.items() if v is not None}
         meta = run_config(dict(c, steps=20), engine="compiled").meta  # this law's specialisation: compile or load
-        t_s, _ = timed(lambda: run_config(dict(c, steps=steps), engine="compiled"), repeat=1 if p is QUICK else 3)
+        cpu = []
+
+        def one_run():
+            c0 = time.process_time()
+            run_config(dict(c, steps=steps), engine="compiled")
+            cpu.append(time.process_time() - c0)
+
+        t_s, _ = timed(one_run, repeat=1 if p is QUICK else 5)
         s_us = t_s / steps * 1e6
-        log(f"  single run, {name}: {s_us:.2f} us/step ({meta['specialisation']}: {meta['numba_cache']}, "
-            f"{meta['compile_or_load_s']} s)")
+        cpu_us = float(np.median(cpu)) / steps * 1e6
+        log(f"  single run, {name}: {s_us:.2f} us/step wall, {cpu_us:.2f} CPU ({meta['specialisation']}: "
+            f"{meta['numba_cache']}, {meta['compile_or_load_s']} s)")
         out.append(CaseResult(f"single-run-compiled {name}", 1, steps, t_s, s_us, "us/step",
                               reference="closed-loop-single (numpy)", ratio=single_us / s_us,
                               target="<= 5 us/step", met=s_us <= 5.0,
-                              notes={"api": "run_config(cfg, engine='compiled')",
+                              notes={"api": "run_config(cfg, engine='compiled')", "cpu_us_per_step": cpu_us,
+                                     "cpu_vs_wall": "CPU time of this process: what the run costs on a core "
+                                                    "of its own; wall time includes waiting on a loaded machine",
                                      "specialisation": meta["specialisation"], "numba_cache": meta["numba_cache"],
                                      "compile_or_load_s": meta["compile_or_load_s"]}))
         out.append(CaseResult(f"specialisation {name}: {'load' if meta['numba_cache'] == 'hit' else 'compile'}",

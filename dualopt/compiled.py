@@ -540,6 +540,10 @@ _LOOP_FUNCS = {"_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeff
                "_event": _event, "_put": _put, "_law_event": _law_event}
 
 
+#: functions numba inlines into the loop (besides the array primitives, :data:`dualopt.elementwise.INLINE`): the
+#: estimators' gains and the (5.6b) terms take arrays (see there why that matters)
+_INLINE = ("projection_gain", "rls_gain", "ls_terms_core")
+
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
             "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py",
@@ -587,8 +591,9 @@ def cache_dir() -> str | None:
     return path if os.access(path, os.W_OK) else None
 
 
-def _jit():
-    """``numba.njit`` as the engine compiles (disk cache in :func:`cache_dir`, numpy error model, no GIL).
+def _jit(**options):
+    """``numba.njit`` as the engine compiles (disk cache in :func:`cache_dir`, numpy error model, no GIL),
+    with further ``options`` (e.g. ``inline="always"``).
 
     Returns ``(jit, folder)``; call ``jit`` inside :func:`_cache_folder_set`, which numba reads when a
     dispatcher is made.
@@ -596,7 +601,7 @@ def _jit():
     import numba
 
     folder = cache_dir()
-    return numba.njit(cache=folder is not None, error_model="numpy", nogil=True), folder
+    return numba.njit(cache=folder is not None, error_model="numpy", nogil=True, **options), folder
 
 
 class _cache_folder_set:
@@ -642,7 +647,8 @@ def scalar_functions() -> dict:
                      for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
-        _JITTED.update(compile_scalar(functions, jit, extra=generated))
+        _JITTED.update(compile_scalar(functions, jit, extra=generated, jit_inline=_jit(inline="always")[0],
+                                      inline=_INLINE))
     return _JITTED
 
 

@@ -167,7 +167,13 @@ def _rebind(fn, namespace: dict):
     return types.FunctionType(fn.__code__, namespace, fn.__name__, fn.__defaults__, fn.__closure__)
 
 
-def compile_scalar(functions: dict, jit, extra: dict | None = None) -> dict:
+#: the scalar forms that take arrays: compiled, :func:`compile_scalar` has numba inline them into their callers
+#: (in its IR, before typing) -- as functions of their own each call would count references to its array
+#: arguments (atomic operations) and stay a call the optimiser cannot see through
+INLINE = ("column", "set_column", "entry", "set_entry", "row", "rowdot")
+
+
+def compile_scalar(functions: dict, jit, extra: dict | None = None, jit_inline=None, inline=()) -> dict:
     """Compile elementwise functions for scalars with numba.
 
     Parameters
@@ -181,20 +187,31 @@ def compile_scalar(functions: dict, jit, extra: dict | None = None) -> dict:
         ``numba.njit(...)`` configured by the caller (cache, error model).
     extra : dict, optional
         Further ``name -> function`` to compile and bind (e.g. generated kernels).
+    jit_inline : callable, optional
+        ``numba.njit(..., inline="always")`` for the names in :data:`INLINE` and
+        ``inline``: numba inlines those into their callers (without it, every
+        function is compiled with ``jit``).
+    inline : sequence of str
+        Names of ``functions`` / ``extra`` to inline as well.
 
     Returns
     -------
     dict
         ``name -> numba dispatcher`` for the primitives, ``functions`` and ``extra``.
     """
-    compiled: dict = {name: jit(f) for name, f in SCALAR_FORMS.items()}
+    inline = set(INLINE) | set(inline)
+
+    def jit_for(name):
+        return jit_inline if jit_inline is not None and name in inline else jit
+
+    compiled: dict = {name: jit_for(name)(f) for name, f in SCALAR_FORMS.items()}
     pending = dict(extra or {})
     pending.update(functions)
     namespaces = []
     for name, fn in pending.items():
         ns = dict(fn.__globals__)
         namespaces.append(ns)
-        compiled[name] = jit(_rebind(fn, ns))
+        compiled[name] = jit_for(name)(_rebind(fn, ns))
     # numba resolves globals lazily (at the first call), so filling the namespaces now
     # lets every function see every other one's compiled form.
     for ns in namespaces:
