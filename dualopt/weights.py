@@ -19,6 +19,11 @@ Schedules (``schedule=`` of every dual controller):
     i.e. a *growing* alpha, which contradicts Lemma 3's requirement (6.21);
     we take the exponent as in (6.21). ``rho = alpha`` (1 in section 6.4),
     ``K = lam``.
+``"6.37-printed"``
+    .. math:: \\alpha(k-1) = \\rho |e(k-1)| (1 + z^Tz)^{2}
+    (6.37) exactly as printed (the growing alpha). Not a schedule to use: it
+    is kept (in :data:`PRINTED_READINGS`, not :data:`SCHEDULES`) so that the
+    section 6.4 figures can be judged under the printed reading too.
 
 Either weight may instead be a callable ``f(ctx) -> (R,)`` (a user schedule);
 it overrides the named schedule for that weight. Values a callable returns
@@ -42,7 +47,9 @@ if TYPE_CHECKING:  # the controllers import this module (no import circle at run
 
 SCHEDULES = ("constant", "4.6", "4.28", "6.21", "6.37")
 #: schedule -> code of :func:`schedule_core`
-SCHEDULE_CODES = {"constant": 0, "4.6": 1, "4.28": 1, "6.21": 2, "6.37": 3}
+SCHEDULE_CODES = {"constant": 0, "4.6": 1, "4.28": 1, "6.21": 2, "6.37": 3, "6.37-printed": 4}
+#: schedules that follow a printed formula the text contradicts (an erratum), for sweeping that reading only
+PRINTED_READINGS = ("6.37-printed",)
 
 
 def schedule_core(code, alpha_gain, lam_gain, abs_e, zz, u_c):
@@ -61,8 +68,10 @@ def schedule_core(code, alpha_gain, lam_gain, abs_e, zz, u_c):
         elif code == 2:
             uc2 = where(np.isfinite(u_c), u_c * u_c, 0.0)
             alpha = alpha_gain * abs_e / ((uc2 + zz + 1.0) * (uc2 + zz + 1.0))  # (6.21)
-        else:
+        elif code == 3:
             alpha = alpha_gain * abs_e / ((1.0 + zz) * (1.0 + zz))  # (6.37) read with (6.21)
+        else:
+            alpha = alpha_gain * abs_e * (1.0 + zz) * (1.0 + zz)  # (6.37) as printed: |e| / [1 + z'z]^-2
     return where(np.isfinite(alpha), alpha, 0.0), where(np.isfinite(lam), lam, 0.0)
 
 
@@ -113,7 +122,7 @@ class Weights:
     lam: float | Callable[..., Any]
 
     def __post_init__(self):
-        if not isinstance(self.schedule, str) or self.schedule not in SCHEDULES:
+        if not isinstance(self.schedule, str) or self.schedule not in SCHEDULES + PRINTED_READINGS:
             raise ConfigError("schedule", f"unknown schedule {self.schedule!r}; known: {', '.join(SCHEDULES)}")
         self.alpha = check_weight(self.alpha, "alpha")
         self.lam = check_weight(self.lam, "lam")

@@ -90,6 +90,8 @@ register(_locus_experiment("fig6.2", 2, "Fig. 6.2 The root locus for case two in
 
 
 # ------------------------------------------------------------------ section 6.4
+#: reading of the exponent in (6.37) -> the weights schedule (dualopt.weights) that implements it
+ALPHA_READINGS = {"decaying, as (6.21)": "6.37", "growing, as printed": "6.37-printed"}
 PP = "conventional pole placement"
 IDEAL = "pole placement with true theta (reference)"
 
@@ -101,7 +103,7 @@ PARAMS = {
     "reference": "pulse",
     "rho": 1.0,
     "K": 1.0,
-    "schedule": "6.37",
+    "alpha_reading": "decaying, as (6.21)",
     "y_rest": 0.0,
     "u_minus1": 0.0,
     "steps": 400,
@@ -116,11 +118,11 @@ NOTES = {
     "a_star": "stated: 'A*=1'",
     "reference": "assumed: 'y* is a unit squared pulse for each 50 steps': a 0/1 pulse train (50 on, 50 off) or "
                  "the +-1 square wave (3.40) with the same 50-step halves",
-    "rho": "stated: alpha(k-1) = |e(k-1)| / [1 + z'z]^-2 (6.37), gain 1; the printed exponent is read as in "
-           "(6.21) (a decaying alpha, as Lemma 3 requires) by the controller's '6.37' schedule; the printed "
-           "growing alpha is not swept (no such schedule)",
+    "rho": "stated: alpha(k-1) = |e(k-1)| / [1 + z'z]^-2 (6.37), gain 1 (the exponent: alpha_reading)",
     "K": "assumed: K of lambda(k-1) = K |e(k-1)| for Figs. 6.3/6.4 ('a proper selection') is not stated",
-    "schedule": "stated: weights (6.37)",
+    "alpha_reading": "assumed: the weights are (6.37) (stated), which prints alpha(k-1) = |e(k-1)| / "
+                     "[1 + z'z]^-2, a growing alpha that breaks Lemma 3's bound (6.21); read with the exponent of "
+                     "(6.21) (decaying) or as printed (growing)",
     "y_rest": "assumed: y(0) = y(-1) are not stated",
     "u_minus1": "assumed: u(-1) is not stated",
     "steps": "assumed: the horizon is not stated",
@@ -136,6 +138,8 @@ RANGES = {
     "steps": ([300, 400, 600], "3 to 6 pulse periods, the gain change at k = 230 inside"),
     "transient_end": ([25, 50, 100], "half the first pulse, the first pulse, the first period"),
     "resolution": RESOLUTION_RANGE,
+    "alpha_reading": (list(ALPHA_READINGS), "the two readings of the exponent of (6.37): the corrected one that "
+                                           "(6.21) requires, and the printed one"),
 }
 
 
@@ -156,12 +160,17 @@ def _plant_options(p):
 
     plant = PLANTS[p["plant"]]()
     g = float(p["gain_factor"])
-    return {"schedule_override": [(int(p["gain_change_k"]) + 1, plant.a.tolist(), (g * plant.b).tolist())]}
+    return {"schedule_override": [(_last_before_change(p) + 1, plant.a.tolist(), (g * plant.b).tolist())]}
+
+
+def _last_before_change(p) -> int:
+    """The last k whose output y(k) the old gain produces (230 or 229, by ``change_reading``)."""
+    return int(p["gain_change_k"]) + CHANGE_READINGS[p["change_reading"]] - 1
 
 
 def _dual_cfg(p, K):
     return dict(_base(p), controller="dual-pole-placement", alpha=p["rho"], lam=K,
-                controller_options={"schedule": p["schedule"], "a_star": p["a_star"]})
+                controller_options={"schedule": ALPHA_READINGS[p["alpha_reading"]], "a_star": p["a_star"]})
 
 
 def _pp_cfg(p):
@@ -254,12 +263,17 @@ _exp63("fig6.4", "Fig. 6.4 The comparison of the parameter estimation between th
 
 
 # Figs. 6.5 / 6.6: gain change at k = 230 and different K
-P65 = dict(PARAMS, K_large=100.0, K_small=1.0, gain_change_k=230, gain_factor=2.0, compared_with="conventional",
+#: reading of "the system gain change at k=230" -> offset of the first output y(k) the new gain produces
+CHANGE_READINGS = {"from y(231) on": 1, "from y(230) on": 0}
+P65 = dict(PARAMS, K_large=100.0, K_small=1.0, gain_change_k=230, change_reading="from y(231) on", gain_factor=2.0,
+           compared_with="conventional",
            settle_tol=0.05, good_fraction=0.1, good_reading="absolute")
 P65.pop("K")
 N65 = dict(NOTES, K_large="assumed: 'a very large value of K' is not given",
            K_small="display: the moderate K of Fig. 6.3 drawn beside it ('different selection of K')",
-           gain_change_k="stated: 'with the system gain change at k=230' (from y(231) on)",
+           gain_change_k="stated: 'with the system gain change at k=230' (which output first: change_reading)",
+           change_reading="assumed: 'the system gain change at k=230' does not say whether y(230) or y(231) is the "
+                          "first output of the new gain",
            gain_factor="assumed: the size of the gain change is not given; b1, b2 multiplied by it",
            compared_with="assumed: 'a larger transient response ... a longer time to settle' does not say than what: "
                          "the conventional algorithm (as in i)) or the dual control with the moderate K",
@@ -272,6 +286,8 @@ N65 = dict(NOTES, K_large="assumed: 'a very large value of K' is not given",
 N65.pop("K")
 R65 = dict(RANGES, K_large=([30.0, 100.0, 1000.0], "'very large' against K = 1: 1.5 to 3 decades above it"),
            gain_factor=([1.5, 2.0, 3.0], "a gain change a figure shows: +50% to x3"),
+           change_reading=(list(CHANGE_READINGS), "both readings of 'at k=230': the convention of (7.30) (a change "
+                                                  "at k acts from y(k+1)) and the literal one (from y(k))"),
            compared_with=(["conventional", "small K"], "the two comparisons the sentence can mean"),
            settle_tol=([0.02, 0.05, 0.1], "2% to 10% of the unit pulse"),
            good_fraction=([0.05, 0.1, 0.2], "an error reduction a plot shows as 'good': to 5%-20% of the initial"),
@@ -289,7 +305,7 @@ def _judge_65(p, runs, data):
     d, ideal = runs[_dual_label(p["K_large"])], runs[IDEAL]
     other = runs[PP] if p["compared_with"] == "conventional" else runs[_dual_label(p["K_small"])]
     t = int(p["transient_end"])
-    kc = int(p["gain_change_k"])
+    kc = _last_before_change(p)
     sd = settle_k(d, ideal, p["settle_tol"], kc)
     so = settle_k(other, ideal, p["settle_tol"], kc)
     return [
@@ -305,7 +321,7 @@ def _judge_65(p, runs, data):
 
 def _judge_66(p, runs, data):
     d, c = runs[_dual_label(p["K_large"])], runs[PP]
-    kc = int(p["gain_change_k"])
+    kc = _last_before_change(p)
     good = p["good_fraction"] * float(np.linalg.norm(np.asarray(p["theta0"]) - d.series["theta_true"][0]))
     phrase = "Later it achieves good parameter estimates"
     absolute = [
