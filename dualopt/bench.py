@@ -187,6 +187,8 @@ def run_bench(quick: bool = False, out: str | Path | None = "bench.json", cases:
     mod = load_cases(find_cases(cases))
     t0 = time.perf_counter()
     results = mod.run_all(quick=quick, log=log, **({"compile_times": True} if compile_times else {}))
+    if not quick:
+        results += reproduce_timings(log)
     doc = {
         "suite": "dualopt bench", "quick": bool(quick), "cases_file": str(find_cases(cases).name),
         "machine": machine(), "wall_seconds": time.perf_counter() - t0,
@@ -200,6 +202,45 @@ def run_bench(quick: bool = False, out: str | Path | None = "bench.json", cases:
         write_json(out, doc, indent=1)
     doc["table"] = format_table(results)
     return doc
+
+
+#: issue 15's limits for ``dualopt reproduce --all`` on two cores: (extra arguments, row name, limit in seconds)
+REPRODUCE_LIMITS: tuple[tuple[list[str], str, float], ...] = (
+    (["--no-sensitivity"], "reproduce-defaults", 15.0), ([], "reproduce-sensitivity", 90.0))
+
+
+def reproduce_timings(log, repeat: int = 3, ids: list[str] | None = None) -> list[CaseResult]:
+    """Median wall time of ``dualopt reproduce --all`` at the defaults and with the sweep (fresh processes).
+
+    Each repeat is a new process into a new folder, as a user runs it (imports
+    and figure drawing included); the median of ``repeat`` runs is reported, the
+    sweep's ratio is against the defaults measured beside it. ``ids`` replaces
+    ``--all`` (for a quick test of the row).
+    """
+    import subprocess
+    import tempfile
+
+    which = ids if ids else ["--all"]
+    rows = []
+    for extra, name, limit in REPRODUCE_LIMITS:
+        cmd = [sys.executable, "-m", "dualopt", "reproduce", *which, "--no-progress", *extra]
+        codes: list[int] = []
+
+        def once():
+            with tempfile.TemporaryDirectory() as tmp:
+                proc = subprocess.run([*cmd, "--out", tmp], capture_output=True, text=True,
+                                      env=dict(os.environ, MPLBACKEND="Agg"))
+                codes.append(proc.returncode)
+
+        dt, _ = timed(once, repeat=repeat)
+        ok = all(c == 0 for c in codes)
+        log(f"  {name}: median {dt:.1f} s of {len(codes)} runs (exit codes {codes})")
+        rows.append(CaseResult(name, 1, 1, dt, dt * 1e6, "us (wall)", target=f"<= {limit:g} s",
+                               met=ok and dt <= limit, notes={"repeats": len(codes), "exit_codes": codes,
+                                                             "command": " ".join(["dualopt", *cmd[3:]])}))
+    base = rows[0]
+    rows[1].reference, rows[1].ratio = base.case, base.per_unit_us / rows[1].per_unit_us
+    return rows
 
 
 def _json_default(o):
