@@ -13,9 +13,11 @@ Usage::
 horizons, and a 200-seed Monte Carlo that takes a quarter of an hour or more
 on two cores); explicit ids run any registered experiment.
 
-Each thesis experiment runs at its defaults and then over every assumption's
-range (one at a time, the full grid for at most three assumptions; skip with
-``--no-sensitivity``). Experiments that show the same runs (Figs. 6.5/6.6,
+Each thesis experiment, and each extension with ranges, runs at its defaults
+and then over every assumption's range (one at a time, the full grid for at
+most three assumptions; skip with ``--no-sensitivity``; the multistep-horizon
+extensions' sweeps take several minutes each, the Monte Carlo holds its
+assumptions and says why). Experiments that show the same runs (Figs. 6.5/6.6,
 5.1/5.2, 7.2a/7.2b/7.3, ...) run in one worker with one
 :class:`~dualopt.experiments.base.RunPool`, so each run is simulated once per
 reproduce. Each experiment writes ``ID.json`` (series of every run,
@@ -50,7 +52,8 @@ def _run_group(exp_ids: list[str], out: str, sensitivity: bool, fmt: str, dpi: i
         t0 = time.perf_counter()
         exp = EXPERIMENTS[exp_id]
         outcome = exp.run(pool)
-        if sensitivity and exp_id.startswith("fig") and outcome.verdict.status != "not checkable":
+        swept = exp_id.startswith("fig") or bool(exp.sweep_points())  # thesis figures, and extensions with ranges
+        if sensitivity and swept and outcome.verdict.status != "not checkable":
             outcome.sensitivity = exp.sensitivity(pool, outcome)
         outcome.elapsed_s = time.perf_counter() - t0
         write_outcome(outcome, out, fmt=fmt, dpi=dpi)

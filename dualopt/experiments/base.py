@@ -5,10 +5,13 @@ thesis's claim about it **quoted verbatim** (``claim``) with the section and
 the sentence's location (``section``, ``location``), the full configuration
 and every quantity the text leaves open as a *named* parameter (``params``).
 Each parameter has a note (``notes``): ``"stated: ..."`` (with the sentence
-that states it), ``"assumed: ..."`` (the text does not give it) or
-``"display: ..."`` (drawing only, never part of a verdict). Every assumed
-parameter of a thesis figure has a plausible range or set of readings with
-the reason for it (``ranges``).
+that states it), ``"assumed: ..."`` (the text does not give it),
+``"display: ..."`` (drawing only, never part of a verdict) or ``"run: ..."``
+(how it runs: a folder, an executor, workers; never changes a result, never
+swept). Every assumed parameter of a thesis figure (and of the extensions of
+:mod:`dualopt.experiments.extensions`) has a plausible range or set of
+readings with the reason for it (``ranges``); a range of one value says why
+that assumption is held.
 
 :meth:`Experiment.run` simulates (or, for the analytic figures of chapters 3,
 4 and 6, computes) it and judges the claim **from the data**: a list of
@@ -59,6 +62,8 @@ DEPENDS = "depends on assumptions"
 FAILS = "does not hold"
 UNCHECKABLE = "not checkable"
 STATUSES = (HOLDS, DEPENDS, FAILS, UNCHECKABLE)
+#: the kinds of a parameter's note (see the module docstring)
+NOTE_KINDS = ("stated", "assumed", "display", "run")
 #: a thesis check whose relative margin is below this makes the verdict fragile
 FRAGILE_MARGIN = 0.05
 
@@ -400,7 +405,7 @@ class Experiment:
     params : dict
         Every setting of the experiment, by name. Overridable in :meth:`run`.
     notes : dict
-        ``param name -> "stated: ..." | "assumed: ..." | "display: ..."``.
+        ``param name -> "stated: ..." | "assumed: ..." | "display: ..." | "run: ..."``.
     judge : callable
         ``judge(params, runs, data) -> list[Check]``.
     plot : callable
@@ -445,9 +450,9 @@ class Experiment:
         missing_notes = [k for k in self.params if k not in self.notes]
         if missing_notes:
             raise ValueError(f"{self.id}: params without a note: {missing_notes}")
-        bad = [k for k in self.params if not self.notes[k].startswith(("stated", "assumed", "display"))]
+        bad = [k for k in self.params if not self.notes[k].startswith(NOTE_KINDS)]
         if bad:
-            raise ValueError(f"{self.id}: notes must start with stated/assumed/display: {bad}")
+            raise ValueError(f"{self.id}: notes must start with {'/'.join(NOTE_KINDS)}: {bad}")
         stray = [k for k in self.ranges if k not in self.params or not self.notes[k].startswith("assumed")]
         if stray:
             raise ValueError(f"{self.id}: ranges for names that are not assumed params: {stray}")
@@ -469,11 +474,11 @@ class Experiment:
         return [default] + rest
 
     def assumption_table(self) -> list[dict]:
-        """Every parameter as ``{name, default, range, stated, note, reason}`` (display-only ones left out)."""
+        """Every parameter as ``{name, default, range, stated, note, reason}`` (display and run ones left out)."""
         out = []
         for k, v in self.params.items():
             note = self.notes[k]
-            if note.startswith("display"):
+            if note.startswith(("display", "run")):
                 continue
             stated = note.startswith("stated")
             out.append({"name": k, "default": v, "range": [v] if stated else self.range_of(k), "stated": stated,
@@ -830,8 +835,12 @@ def _cell(text: str) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
-def load_docs(out_dir) -> list[dict]:
-    """Every experiment ``ID.json`` in ``out_dir`` (without the run series), in thesis order."""
+def load_docs(out_dir, stale: list[str] | None = None) -> list[dict]:
+    """Every experiment ``ID.json`` in ``out_dir`` (without the run series), in thesis order.
+
+    An ``ID.json`` an older dualopt wrote (assumptions as text lines, no
+    checks) is left out, and its file name appended to ``stale`` when given.
+    """
     docs = []
     for path in sorted(Path(out_dir).glob("*.json")):
         if path.name.startswith("."):  # a temporary file of an interrupted write
@@ -841,6 +850,12 @@ def load_docs(out_dir) -> list[dict]:
         except (OSError, ValueError):
             continue
         if isinstance(doc, dict) and "verdict" in doc and "id" in doc:
+            current = (isinstance(doc["verdict"], dict) and "checks" in doc["verdict"]
+                       and all(isinstance(a, dict) for a in doc.get("assumptions", [])))
+            if not current:
+                if stale is not None:
+                    stale.append(path.name)
+                continue
             doc.pop("runs", None)
             docs.append(doc)
     return sorted(docs, key=lambda d: _order_key(d["id"]))
@@ -941,7 +956,8 @@ def write_report(out_dir, extra_sections: list[str] | None = None) -> Path:
     """Write ``REPORT.md`` from every ``ID.json`` in ``out_dir`` (a subset run merges with what is there)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    docs = load_docs(out)
+    stale: list[str] = []
+    docs = load_docs(out, stale)
     counts = {s: sum(d["verdict"]["status"] == s for d in docs) for s in STATUSES}
     fragile = sum(bool(d["verdict"].get("fragile")) for d in docs)
     parts = [
@@ -957,6 +973,7 @@ def write_report(out_dir, extra_sections: list[str] | None = None) -> Path:
         "",
         report_table(docs),
         "",
+        *([f"Left out, written by an older dualopt (reproduce them again): {', '.join(stale)}.", ""] if stale else []),
         "## Experiments",
         "",
     ]

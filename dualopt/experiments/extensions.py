@@ -264,17 +264,30 @@ def plot_box(table, path, metric: str = "sum_sq_tracking_error") -> None:
 
 # --------------------------------------------------------------------------- horizon comparison
 HORIZONS = (1, 2, 5, 10)
+#: ``preview`` value of :func:`horizon_configs` for a controller that knows the reference one step ahead only
+NO_PREVIEW = "none"
+
+
+def _gain_change_636(factor: float) -> list:
+    """(6.36)'s b = [0.5, 1.0] multiplied by ``factor`` for k > 230 (the schedule entry of the plant)."""
+    return [(231, [2.0, -0.99], [0.5 * factor, 1.0 * factor])]
+
+
 #: (6.36) with "the system gain change at k = 230" (Fig. 6.5): the thesis does not give the new
-#: gain; assumed: b doubles, b = [1.0, 2.0] for k > 230.
-GAIN_CHANGE_636 = [(231, [2.0, -0.99], [1.0, 2.0])]
+#: gain; assumed: b doubles, b = [1.0, 2.0] for k > 230 (swept over factors 1.5, 2, 3).
+GAIN_CHANGE_636 = _gain_change_636(2.0)
 
 
 def horizon_configs(plant: str, horizons=HORIZONS, steps: int = 400, alpha: float = 0.1, lam: float = 1.0,
                     estimator: str | None = None, schedule_override=None, preview=None) -> dict:
-    """``{"N=..": RunConfig dict}`` of ``dual-horizon`` for each horizon on one plant."""
+    """``{"N=..": RunConfig dict}`` of ``dual-horizon`` for each horizon on one plant.
+
+    ``preview`` is the reference the controller knows over the horizon: None = the
+    plant's own reference, :data:`NO_PREVIEW` = none (it knows y* one step ahead only).
+    """
     est = estimator or PLANT_ESTIMATOR.get(plant, "projection")
     ref = PLANT_REFERENCE.get(plant, "square-wave")
-    preview = ref if preview is None else preview
+    preview = ref if preview is None else (None if preview == NO_PREVIEW else preview)
     out = {}
     for N in horizons:
         cfg = {"plant": plant, "estimator": est, "controller": "dual-horizon", "steps": int(steps),
@@ -372,6 +385,19 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
                  "preview": "assumed: the run's reference ((3.40) or the pulse of 6.4) is known over the horizon",
                  "schedule_override": ("assumed: gain change at k = 230 is b -> 2 b (value not given; as fig6.5)"
                                        if schedule_override else "stated: constant plant")}
+        other_estimator = "rls" if PLANT_ESTIMATOR[plant] == "projection" else "projection"
+        ranges = {"steps": ([200, 400, 600], "2 to 6 periods of the reference: N = 10 against N = 1 over shorter and "
+                                             "longer runs"),
+                  "alpha": ([0.01, 0.1, 1.0], "the alphas of section 3.5 (0.01, 0.1) and a decade above"),
+                  "lam": ([0.1, 1.0, 10.0], "a decade either side of lambda = 1 of section 3.5"),
+                  "estimator": ([PLANT_ESTIMATOR[plant], other_estimator], "the two estimators the thesis pairs with "
+                                                                           "dual control: projection (3.13) and least "
+                                                                           "squares (3.32)"),
+                  "preview": ([PLANT_REFERENCE[plant], NO_PREVIEW], "the reference known over the horizon, or only as the "
+                                                             "one-step law knows it (no preview)")}
+        if schedule_override:
+            ranges["schedule_override"] = ([_gain_change_636(f) for f in (1.5, 2.0, 3.0)],
+                                           "b multiplied by 1.5, 2 or 3 at k = 230: Fig. 6.5's range of the change")
 
         def build(p):
             return horizon_configs(p["plant"], p["horizons"], p["steps"], p["alpha"], p["lam"], p["estimator"],
@@ -396,7 +422,7 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
             plot_horizon(outcome.runs, path, f"{eid}: {caption}")
 
         register(Experiment(id=eid, caption=caption, section="8.2", claim=claim_h, params=params, notes=notes,
-                            build=build, compute=compute, judge=judge, plot=plot,
+                            ranges=ranges, build=build, compute=compute, judge=judge, plot=plot,
                             requires={"controllers": ["dual-horizon"]}, chapter=8),
                  doc=f"Extension (section 8.2): {caption}")
 
@@ -418,8 +444,19 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
                             "the study run with `dualopt sweep FILE --out results/montecarlo/PLANT` is summarised "
                             "without simulating; a folder of a different sweep is refused); None = a temporary "
                             "folder"),
-                "executor": "assumed: dualopt.sweep executor (does not change results)",
-                "workers": "assumed: worker processes of the executor (does not change results)"}
+                "executor": "run: dualopt.sweep executor (does not change results)",
+                "workers": "run: worker processes of the executor (does not change results)"}
+    mc_notes["out_dir"] = "run: " + mc_notes["out_dir"].removeprefix("assumed: ")
+    # each setting of a sweep reruns the whole 200-seed study (a quarter of an hour or more on two cores): the
+    # assumptions are declared, with the reason each is held at its value
+    mc_ranges = {"seeds": ([None], "not swept: the sample size of the study (200 seeds), not a reading of the "
+                                   "claim; the spread of each rate is reported beside it"),
+                 "steps": ([None], "not swept: 400 steps as in the thesis's figures; each other horizon reruns the "
+                                   "whole study"),
+                 "noise_levels": ([None], "not swept: the noise level is already an axis of the study (0.01, 0.05, "
+                                          "0.2), each level reported on its own rows"),
+                 "controllers": ([None], "not swept: the laws compared; the claim names the dual laws and the STR, "
+                                         "which are all in it")}
 
     def mc_compute(p, runs):
         import tempfile
@@ -454,7 +491,8 @@ def _register_experiments() -> None:  # noqa: C901 - one block per entry kind
     register(Experiment(id="ext-montecarlo", caption="Monte Carlo: six controllers, three noise levels, (3.37), (5.19)",
                         section="8.2", claim=("dual control of processes with measurement noise (8.2): measured as "
                                               "divergence rates no higher for the dual laws than for the STR"),
-                        params=mc_params, notes=mc_notes, compute=mc_compute, judge=mc_judge, plot=mc_plot,
+                        params=mc_params, notes=mc_notes, ranges=mc_ranges, compute=mc_compute, judge=mc_judge,
+                        plot=mc_plot,
                         requires={"controllers": ["str", "dual-projection", "dual-ls", "dual-horizon", "cautious",
                                                   "padilla"]}, chapter=8),
              doc="Extension (section 8.2): noisy plants, Monte Carlo through the sweep machinery")
