@@ -124,8 +124,9 @@ def generate(root: Path | str = ROOT, *, recompute: bool = True,
                 golds[m.name] = st.parsed
     for m in mods:
         out[f"{GEN_DIR}/{m.name}.py"] = render_python(m)
-    for m in derive_python_only():  # numpy only: no C, no kernels (derive.topics.PYTHON_ONLY)
+    for m in derive_python_only():  # numpy and scalar kernels only: no C (derive.topics.PYTHON_ONLY)
         out[f"{GEN_DIR}/{m.name}.py"] = render_python(m)
+        out[f"{GEN_DIR}/{m.name}_{KERNELS}.py"] = render_kernels([m], "derive.codegen.render_kernels")
     h, c = render_c(mods, C_STEM, "derive.codegen.render_c")
     out[f"{GEN_DIR}/{C_STEM}.h"] = h
     out[f"{GEN_DIR}/{C_STEM}.c"] = c

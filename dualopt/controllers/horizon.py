@@ -35,8 +35,8 @@ exactly the one-step cost (3.14)/(4.4) resp. (5.11), so ``dual-horizon`` with
 
 The cost is stated once in :mod:`derive.horizon` (stage functions with
 their generated gradients and Hessians) and assembled over the horizon by
-:func:`dualopt.horizon_model.recursion`, the one place that builds V_N for
-numpy values, for its exact gradient and Hessian in U, and for the casadi
+:func:`dualopt.horizon_kernel.plan_terms`, the one place that builds V_N, its
+exact gradient and Hessian in U (numpy batches and compiled), and the casadi
 model IPOPT solves. ``cost="expected"`` (least squares only) replaces the
 tracking term of every stage by its expectation under
 theta ~ N(theta_hat, P), i.e. adds the cautious term h'Ph (5.3).
@@ -365,6 +365,10 @@ class DualHorizon(Controller):
         IPOPT ``tol`` and ``max_iter``.
     newton_gtol, newton_max_iter : float, int
         Newton's projected-gradient tolerance (relative to 1 + |V|) and iteration limit.
+    newton_engine : {"auto", "numpy", "compiled"}
+        How Newton runs (:data:`dualopt.horizon_newton.ENGINES`): on numpy batches, or
+        compiled with numba (the same definition, :mod:`dualopt.horizon_kernel`);
+        ``"auto"``: compiled where numba is installed.
     b1_min, b1_sign : float
         Assumption A3 guard on b1_hat (as the one-step laws).
     """
@@ -375,7 +379,8 @@ class DualHorizon(Controller):
     def __init__(self, horizon: int = 1, alpha=0.1, lam=1.0, schedule: str = "constant", u_max: float | None = None,
                  preview=None, estimator_kind: str | None = None, cost: str = "dual", solver: str = "newton",
                  verify_every: int = 0, starts=STARTS, tol: float = 1e-10, max_iter: int = 100,
-                 newton_gtol: float = 1e-12, newton_max_iter: int = 50, b1_min: float = 1e-6,
+                 newton_gtol: float = 1e-12, newton_max_iter: int = 50, newton_engine: str = "auto",
+                 b1_min: float = 1e-6,
                  b1_sign: float | None = None):
         self.horizon = _int_horizon(horizon)
         self.weights = Weights(schedule, 0.1 if alpha is None else alpha, 1.0 if lam is None else lam)
@@ -405,6 +410,8 @@ class DualHorizon(Controller):
         self.max_iter = _count(max_iter, "max_iter")
         self.newton_gtol = positive_number(newton_gtol, "newton_gtol")
         self.newton_max_iter = _count(newton_max_iter, "newton_max_iter")
+        _newton.resolve_engine(newton_engine)  # ConfigError naming the field
+        self.newton_engine = newton_engine
         self.b1_min = positive_number(b1_min, "b1_min")
         self.b1_sign = b1_sign_value(b1_sign)
         self.last_problem: HorizonProblem | None = None
@@ -420,6 +427,7 @@ class DualHorizon(Controller):
                 "estimator_kind": self.estimator_kind, "cost": self.cost, "solver": self.solver,
                 "verify_every": self.verify_every, "starts": list(self.starts), "tol": self.tol,
                 "max_iter": self.max_iter, "newton_gtol": self.newton_gtol, "newton_max_iter": self.newton_max_iter,
+                "newton_engine": self.newton_engine,
                 "b1_min": self.b1_min, "b1_sign": self.b1_sign}
 
     def get_last_problem(self) -> HorizonProblem | None:
@@ -530,7 +538,7 @@ class DualHorizon(Controller):
         won = np.full(R, -1.0)
         if rows.size:
             res = _newton.solve_plan(data.rows(rows), [cands[s][rows] for s in names], self.u_max,
-                                     self.newton_gtol, self.newton_max_iter)
+                                     self.newton_gtol, self.newton_max_iter, engine=self.newton_engine)
             V_os_r = np.asarray(_model.value(data.rows(rows), U_os[rows]))
             # the recursive one-step plan itself if Newton ended above it (cannot happen: monotone line search)
             worse = ~(res.V <= V_os_r)

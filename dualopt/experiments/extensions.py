@@ -300,7 +300,7 @@ def horizon_configs(plant: str, horizons=HORIZONS, steps: int = 400, alpha: floa
 
 
 def horizon_metrics(res) -> dict:
-    """Tracking SSE, parameter error at k = 50, 100, 200, 400 and its mean, IPOPT statistics of one run."""
+    """Tracking SSE, parameter error at k = 50, 100, 200, 400 and its mean, solver statistics of one run."""
     s = res.series
     k = s["k"]
     err = np.linalg.norm(s["theta_hat"] - s["theta_true"], axis=1)
@@ -309,7 +309,9 @@ def horizon_metrics(res) -> dict:
     return {"sse": float(np.sum((s["y"] - s["y_ref"]) ** 2)), "mean_param_err": float(np.mean(err)), **at,
             "solve_ms_mean": float(np.nanmean(st) * 1e3) if st is not None else float("nan"),
             "solve_ms_p95": float(np.nanpercentile(st, 95) * 1e3) if st is not None else float("nan"),
-            "ipopt_iter_mean": float(np.nanmean(s["ipopt_iterations"])) if "ipopt_iterations" in s else float("nan"),
+            # the solver's own iteration count: Newton (default) or IPOPT (solver="ipopt")
+            "solver_iter_mean": next((float(np.nanmean(s[key])) for key in ("newton_iterations", "ipopt_iterations")
+                                      if key in s), float("nan")),
             "improved_steps": float(np.mean(s["improvement"] > 1e-12)) if "improvement" in s else float("nan"),
             # relative: V_onestep - V_opt >= 0 up to round-off of |V| (V reaches 1e28 in a diverging run)
             "min_improvement": float(np.nanmin(s["improvement"] / (1.0 + np.abs(s["V_onestep"]))))
@@ -320,19 +322,19 @@ def horizon_metrics(res) -> dict:
 
 def horizon_table(metrics: dict[str, dict], plant: str) -> str:
     """Markdown table of the horizon runs of ``plant``: one row per label ``"N=..."`` of ``metrics``."""
-    lines = ["| plant | N | SSE | mean ‖θ̂−θ‖ | ‖θ̂−θ‖ k=100 | ‖θ̂−θ‖ k=400 | IPOPT ms/step (mean, p95) | "
-             "iters/step | steps improved on one-step plan | fallbacks |",
+    lines = ["| plant | N | SSE | mean ‖θ̂−θ‖ | ‖θ̂−θ‖ k=100 | ‖θ̂−θ‖ k=400 | solver ms/step (mean, p95) | "
+             "solver iters/step | steps improved on one-step plan | fallbacks |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for label, m in metrics.items():
         lines.append(f"| {plant} | {label[2:]} | {m['sse']:.4g} | {m['mean_param_err']:.3g} | "
                      f"{m.get('param_err_k100', float('nan')):.3g} | {m.get('param_err_k400', float('nan')):.3g} | "
-                     f"{m['solve_ms_mean']:.2f}, {m['solve_ms_p95']:.2f} | {m['ipopt_iter_mean']:.1f} | "
+                     f"{m['solve_ms_mean']:.2f}, {m['solve_ms_p95']:.2f} | {m['solver_iter_mean']:.1f} | "
                      f"{100 * m['improved_steps']:.0f}% | {m['fallbacks']} |")
     return "\n".join(lines)
 
 
 def plot_horizon(runs: dict, path, title: str = "") -> None:
-    """Output, parameter error (log) and IPOPT time per step for each horizon."""
+    """Output, parameter error (log) and solver time per step for each horizon."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -350,7 +352,7 @@ def plot_horizon(runs: dict, path, title: str = "") -> None:
             axes[2].semilogy(s["k"], np.maximum(s["solve_time"] * 1e3, 1e-3), lw=0.6, color=f"C{idx}", label=label)
     axes[0].set_ylabel("output y(k)")
     axes[1].set_ylabel("|theta_hat(k) - theta(k)|")
-    axes[2].set_ylabel("IPOPT ms / step")
+    axes[2].set_ylabel("solver ms / step")
     axes[2].set_xlabel("k")
     for ax in axes:
         ax.grid(alpha=0.3)

@@ -1,0 +1,879 @@
+r"""V_N of ``dual-horizon`` and its Newton solve, written once per run, run batched or compiled.
+
+This module is the one definition of
+
+* :func:`plan_terms`: the assembly of V_N over the horizon (section 8.2) from the
+  generated stage functions (``dualopt/_generated/dual_horizon.py``, stated in
+  :mod:`derive.horizon`): predicted regressors (3.11), their Gram matrix with the
+  least-squares update (2.6') of every later pair at every stage, the stage
+  costs (3.14); with ``order`` 1 or 2 also the exact gradient and Hessian in
+  the plan U (first-order forward tangents, then one second-order adjoint sweep
+  (forward-over-reverse) over the recorded pair updates);
+* :func:`newton_run`: the damped projected Newton method of
+  :mod:`dualopt.horizon_newton` from one start;
+* :func:`solve_run`: every start and Hessian modification plus the tail-flip and
+  delay runs, the lowest V_N kept.
+
+The functions are written for *one run* in the style of
+:mod:`dualopt.elementwise`: per-run scalars (V, alpha, a status) go through the
+primitives ``where``/``land``/``lor``/``lnot``/``anyof``, per-run arrays (the plan
+``(N,)``, the Hessian ``(N, N)``) are indexed from the front only, and the batch
+axis, when there is one, is the *last* axis. So the same code runs two ways:
+
+* batched in numpy (the reference, :func:`solve_batched`): every array has a
+  trailing run axis ``R`` (``U (N, R)``, ``H (N, N, R)``, scalars ``(R,)``), and
+  ``A[j, i]`` is then a ``(R,)`` row of all runs;
+* compiled (:func:`solve_compiled`): :func:`kernels` re-binds the functions'
+  global names to scalar forms with
+  :func:`dualopt.elementwise.compile_scalar` (the generated scalar kernels of
+  ``dualopt/_generated/dual_horizon_kernels.py`` for the stage functions) and
+  compiles them with numba; a compiled loop solves one run after another.
+
+The casadi model of the IPOPT cross-check runs :func:`plan_terms` a third way,
+on casadi SX entries (:func:`casadi_value`), so V_N is assembled in one place.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dualopt._generated import dual_horizon as _gen
+from dualopt._generated.dual_horizon import pair_update, pair_update_grad, pair_update_hess
+from dualopt._generated.dual_horizon import stage as stage_dual
+from dualopt._generated.dual_horizon import stage_expected, stage_expected_grad, stage_expected_hess
+from dualopt._generated.dual_horizon import stage_grad as stage_dual_grad
+from dualopt._generated.dual_horizon import stage_hess as stage_dual_hess
+from dualopt.elementwise import anyof, land, lnot, lor, where
+
+__all__ = ["STATUS", "plan_terms", "newton_run", "solve_run", "solve_batched", "solve_compiled", "kernels",
+           "casadi_value"]
+
+#: Outcome codes of :func:`newton_run` (index = code).
+STATUS = ("converged", "max-iterations", "line-search-failed", "non-finite")
+_CONVERGED, _MAX_ITER, _LINE_SEARCH_FAILED, _NON_FINITE = 0.0, 1.0, 2.0, 3.0
+_ARMIJO = 1e-4
+_EPS = float(np.finfo(float).eps)
+#: Armijo halvings per Newton iteration.
+_BACKTRACKS = 40
+#: Hessian modifications: 0 -> |eigenvalues|, 1 -> H + delta I (IPOPT's inertia correction).
+_ABS, _SHIFT = 0, 1
+
+
+# --------------------------------------------------------------- batched forms of the array primitives
+def zeros(shape, like):
+    """Zeros of ``shape`` per run (batched: ``shape + (R,)``, the run axis last)."""
+    return np.zeros(shape + np.shape(like))
+
+
+def fill(like, value):
+    """``value`` for every run (a per-run scalar)."""
+    return np.full(np.shape(like), value)
+
+
+def allfinite(x):
+    """Whether every entry of a per-run array is finite, per run."""
+    return np.all(np.isfinite(x.reshape((-1,) + x.shape[-1:])), axis=0)
+
+
+def eigh(H):
+    """Eigenvalues (ascending, ``(N,)`` per run) and eigenvectors (columns) of a symmetric ``(N, N)`` per run."""
+    w, Q = np.linalg.eigh(np.moveaxis(H, -1, 0))
+    return np.moveaxis(w, 0, -1), np.moveaxis(Q, 0, -1)
+
+
+def axpy(y, c, x):
+    """``y += c x`` in place (per-run vectors or matrices; ``c`` a per-run scalar)."""
+    y += c * x
+
+
+def outer_acc(H, c, a, b):
+    """``H += c a b'`` in place (per-run ``(N, N)``; ``a``, ``b`` per-run ``(N,)``)."""
+    H += c * (a[:, None] * b[None, :])
+
+
+def sym_outer_acc(H, c, a, b):
+    """``H += c (a b' + b a')`` in place."""
+    ab = a[:, None] * b[None, :]
+    H += c * (ab + np.swapaxes(ab, 0, 1))
+
+
+def scale(y, c):
+    """``y *= c`` in place."""
+    y *= c
+
+
+def symmetrize(H):
+    """``(H + H') / 2`` of a per-run matrix (a new array)."""
+    return 0.5 * (H + np.swapaxes(H, 0, 1))
+
+
+def assign(dst, src):
+    """``dst[...] = src`` (per-run vectors)."""
+    dst[...] = src
+
+
+def absmax(x):
+    """max_i |x_i| of a per-run vector (NaN if any entry is NaN)."""
+    return np.max(np.abs(x), axis=0)
+
+
+def absmax_diff(x, y):
+    """max_i |x_i - y_i| of two per-run vectors."""
+    return np.max(np.abs(x - y), axis=0)
+
+
+def dot(x, y):
+    """sum_i x_i y_i of two per-run vectors."""
+    return np.sum(x * y, axis=0)
+
+
+def dot_diff(g, x, y):
+    """sum_i g_i (x_i - y_i)."""
+    return np.sum(g * (x - y), axis=0)
+
+
+def add_scaled(x, t, d):
+    """``x + t d`` (a new per-run vector)."""
+    return x + t * d
+
+
+def clip_plan(U, u_max):
+    """``U`` clipped to [-u_max, u_max] entry by entry (NaN stays NaN)."""
+    return np.minimum(np.maximum(U, -u_max), u_max)
+
+
+def projected_gradient(U, g, u_max):
+    """The gradient with the components held at an active bound zeroed (non-finite entries too), and the
+    free mask: a component is held where it sits at -u_max with g > 0 or at u_max with g < 0."""
+    held = np.logical_or(np.logical_and(U <= -u_max, g > 0), np.logical_and(U >= u_max, g < 0))
+    return np.where(np.logical_or(held, ~np.isfinite(g)), 0.0, g), ~held
+
+
+def free_block(H, free):
+    """H with the rows and columns of held components replaced by those of the identity."""
+    N = H.shape[0]
+    eye = np.eye(N).reshape((N, N) + (1,) * (H.ndim - 2))
+    return np.where(np.logical_and(free[:, None], free[None, :]), H, eye)
+
+
+def masked(d, free):
+    """``d`` with the held components zeroed."""
+    return np.where(free, d, 0.0)
+
+
+def plain(x):
+    """The integer ``x`` itself (compiled: typed as a plain int64, not as its literal, so numba
+    builds one version of the callee for every value instead of one per value)."""
+    return x
+
+
+def plain_bool(x):
+    """The flag ``x`` itself (compiled: typed as a plain bool, see :func:`plain`)."""
+    return x
+
+
+def copy(x):
+    """A per-run scalar that no later write into its source changes (batched: a copy of the row)."""
+    return np.array(x)
+
+
+# --------------------------------------------------------------- scalar forms (numba source)
+def _zeros_s(shape, like):
+    return np.zeros(shape)
+
+
+def _fill_s(like, value):
+    return value
+
+
+def _eigh_s(H):
+    return np.linalg.eigh(H)
+
+
+def _axpy_s(y, c, x):
+    for i in range(y.shape[0]):
+        y[i] += c * x[i]
+
+
+def _outer_acc_s(H, c, a, b):
+    for i in range(a.shape[0]):
+        ca = c * a[i]
+        for j in range(b.shape[0]):
+            H[i, j] += ca * b[j]
+
+
+def _sym_outer_acc_s(H, c, a, b):
+    for i in range(a.shape[0]):
+        for j in range(b.shape[0]):
+            H[i, j] += c * (a[i] * b[j] + b[i] * a[j])
+
+
+def _scale_s(y, c):
+    for i in range(y.shape[0]):
+        y[i] *= c
+
+
+def _symmetrize_s(H):
+    N = H.shape[0]
+    out = np.empty((N, N))
+    for i in range(N):
+        for j in range(N):
+            out[i, j] = 0.5 * (H[i, j] + H[j, i])
+    return out
+
+
+def _assign_s(dst, src):
+    for i in range(dst.shape[0]):
+        dst[i] = src[i]
+
+
+def _absmax_s(x):
+    out = 0.0
+    for i in range(x.shape[0]):
+        a = abs(x[i])
+        if a != a:
+            return a
+        if a > out:
+            out = a
+    return out
+
+
+def _absmax_diff_s(x, y):
+    out = 0.0
+    for i in range(x.shape[0]):
+        a = abs(x[i] - y[i])
+        if a != a:
+            return a
+        if a > out:
+            out = a
+    return out
+
+
+def _dot_s(x, y):
+    out = 0.0
+    for i in range(x.shape[0]):
+        out += x[i] * y[i]
+    return out
+
+
+def _dot_diff_s(g, x, y):
+    out = 0.0
+    for i in range(x.shape[0]):
+        out += g[i] * (x[i] - y[i])
+    return out
+
+
+def _add_scaled_s(x, t, d):
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        out[i] = x[i] + t * d[i]
+    return out
+
+
+def _clip_plan_s(U, u_max):
+    out = np.empty(U.shape[0])
+    for i in range(U.shape[0]):
+        out[i] = min(max(U[i], -u_max), u_max) if U[i] == U[i] else U[i]
+    return out
+
+
+def _projected_gradient_s(U, g, u_max):
+    N = U.shape[0]
+    pg = np.empty(N)
+    free = np.empty(N, np.bool_)
+    for i in range(N):
+        held = (U[i] <= -u_max and g[i] > 0) or (U[i] >= u_max and g[i] < 0)
+        free[i] = not held
+        pg[i] = 0.0 if held or not math.isfinite(g[i]) else g[i]
+    return pg, free
+
+
+def _free_block_s(H, free):
+    N = H.shape[0]
+    out = np.empty((N, N))
+    for i in range(N):
+        for j in range(N):
+            out[i, j] = H[i, j] if free[i] and free[j] else (1.0 if i == j else 0.0)
+    return out
+
+
+def _masked_s(d, free):
+    out = np.empty(d.shape[0])
+    for i in range(d.shape[0]):
+        out[i] = d[i] if free[i] else 0.0
+    return out
+
+
+def _allfinite_s(x):
+    for v in x.ravel():
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def _plain_s(x):
+    return x + 0
+
+
+def _plain_bool_s(x):
+    return x != 0
+
+
+def _copy_s(x):
+    return x
+
+
+#: name -> scalar form (bound by :func:`kernels` besides the primitives of :mod:`dualopt.elementwise`).
+SCALAR_FORMS = {"zeros": _zeros_s, "fill": _fill_s, "allfinite": _allfinite_s,
+                "eigh": _eigh_s, "axpy": _axpy_s, "outer_acc": _outer_acc_s,
+                "sym_outer_acc": _sym_outer_acc_s, "scale": _scale_s, "symmetrize": _symmetrize_s, "assign": _assign_s,
+                "absmax": _absmax_s, "absmax_diff": _absmax_diff_s, "dot": _dot_s, "dot_diff": _dot_diff_s,
+                "add_scaled": _add_scaled_s, "clip_plan": _clip_plan_s, "projected_gradient": _projected_gradient_s,
+                "free_block": _free_block_s, "masked": _masked_s, "plain": _plain_s, "plain_bool": _plain_bool_s, "copy": _copy_s}
+
+
+# --------------------------------------------------------------- V_N and its derivatives
+def _sym4(t, k, mm):
+    """Entry (k, mm) of a symmetric 4 x 4 given as its upper triangle by rows (10 entries)."""
+    lo = min(k, mm)
+    hi = max(k, mm)
+    return t[lo * 4 - lo * (lo - 1) // 2 + hi - lo]
+
+
+def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
+    """V_N(U) of section 8.2 for one run (batched: trailing run axis), with derivatives up to ``order``.
+
+    Parameters
+    ----------
+    theta : (p,) array
+        theta_hat(k-1) (b1 after the A3 guard), layout [a, b].
+    z : (p-1,) array
+        z(k-1) = [y(k-1)..y(k-n), u(k-2)..u(k-m)].
+    U : (N,) array
+        The plan u(k-1), ..., u(k+N-2).
+    y_ref : (N,) array
+        y*(k), ..., y*(k+N-1).
+    alpha, lam : float
+        Weights of (3.14).
+    P : (p, p) array
+        P(k-1) (read only when ``ls``).
+    ls, expected : bool
+        Least-squares term h'P h (5.11) with P propagated by (2.6') (else the projection
+        term h'h (3.16)); stage index with the expected tracking error (cautious term, (5.3)).
+    n, m : int
+        Plant orders (p = n + m).
+    order : int
+        0: V only; 1: and the gradient; 2: and the Hessian.
+
+    Returns
+    -------
+    V : float
+    g : (N,) array
+        dV/dU (zeros below ``order`` 1).
+    H : (N, N) array
+        d2V/dU2, symmetric (zeros below ``order`` 2).
+    """
+    N = U.shape[0]
+    p = n + m
+    D = N if order > 0 else 0  # gradient directions carried
+    # (3.11): predicted regressors h_j = h(k-2+j) (affine in U) and their U-gradients Hg[j, a] (D,)
+    Hv = zeros((N, p), alpha)
+    Hg = zeros((N, p, D), alpha)
+    yh = zeros((N,), alpha)
+    gy = zeros((N, D), alpha)
+    for j in range(N):
+        for a in range(p):
+            if a == n:
+                Hv[j, a] = U[j]  # the planned input at position n
+                if order > 0:
+                    Hg[j, a, j] = 1.0
+            elif j == 0:
+                Hv[0, a] = z[a] if a < n else z[a - 1]
+            elif a == 0:
+                Hv[j, 0] = yh[j - 1]  # the predicted output shifted in
+                if order > 0:
+                    assign(Hg[j, 0], gy[j - 1])
+            else:
+                Hv[j, a] = Hv[j - 1, a - 1]  # older outputs / inputs shift by one
+                if order > 0:
+                    assign(Hg[j, a], Hg[j - 1, a - 1])
+        for a in range(p):
+            yh[j] = yh[j] + Hv[j, a] * theta[a]  # (3.11) with theta_hat(k-1)
+            if order > 0:
+                axpy(gy[j], theta[a], Hg[j, a])
+    # Gram matrix S[j, i] = h_j' P(k-1) h_i (lower triangle; projection: the diagonal h_j'h_j)
+    S = zeros((N, N), alpha)
+    gS = zeros((N, N, D), alpha)
+    PH = zeros((N, p), alpha)
+    PHg = zeros((N, p, D), alpha)
+    if ls:
+        for i in range(N):
+            for a in range(p):
+                for b in range(p):
+                    PH[i, a] = PH[i, a] + P[a, b] * Hv[i, b]
+                    if order > 0:
+                        axpy(PHg[i, a], P[a, b], Hg[i, b])
+        for j in range(N):
+            for i in range(j + 1):
+                for a in range(p):
+                    S[j, i] = S[j, i] + Hv[j, a] * PH[i, a]
+                    if order > 0:
+                        axpy(gS[j, i], PH[i, a], Hg[j, a])
+                        axpy(gS[j, i], Hv[j, a], PHg[i, a])
+    else:
+        for j in range(N):
+            for a in range(p):
+                S[j, j] = S[j, j] + Hv[j, a] * Hv[j, a]  # (3.16)
+                if order > 0:
+                    axpy(gS[j, j], 2.0 * Hv[j, a], Hg[j, a])
+    # (2.6') at stage l seen from every later pair j >= i > l; the inputs are kept for the adjoint sweep
+    E = (N - 1) * N * (N + 1) // 6 if ls and order > 1 else 0
+    tape_v = zeros((E, 4), alpha)
+    tape_g = zeros((E, 4, D), alpha)
+    g0 = gS.copy() if order > 1 else gS
+    e = 0
+    for l in range(N - 1 if ls else 0):
+        for j in range(l + 1, N):
+            for i in range(l + 1, j + 1):
+                x0, x1, x2, x3 = S[j, i], S[j, l], S[i, l], S[l, l]
+                if order > 0:
+                    f0, f1, f2, f3 = pair_update_grad(x0, x1, x2, x3)
+                    if order > 1:
+                        tape_v[e, 0], tape_v[e, 1], tape_v[e, 2], tape_v[e, 3] = x0, x1, x2, x3
+                        tape_g[e, 0], tape_g[e, 1], tape_g[e, 2], tape_g[e, 3] = gS[j, i], gS[j, l], gS[i, l], gS[
+                            l, l]
+                        e += 1
+                    scale(gS[j, i], f0)
+                    axpy(gS[j, i], f1, gS[j, l])
+                    axpy(gS[j, i], f2, gS[i, l])
+                    axpy(gS[j, i], f3, gS[l, l])
+                S[j, i] = pair_update(x0, x1, x2, x3)  # (2.6')
+    # V_N = sum_j stage(y_hat_j, u_j, s_j): (3.14) at every stage
+    V = fill(alpha, 0.0)
+    g = zeros((D,), alpha)
+    H = zeros((D, D), alpha)
+    w = zeros((D,), alpha)
+    for j in range(N):
+        if expected:
+            V = V + stage_expected(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
+        else:
+            V = V + stage_dual(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
+        if order > 0:
+            if expected:
+                c0, c1, c2 = stage_expected_grad(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
+            else:
+                c0, c1, c2 = stage_dual_grad(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
+            axpy(g, c0, gy[j])
+            axpy(g, c2, gS[j, j])
+            g[j] = g[j] + c1
+            w[j] = c2
+        if order > 1:  # J' l'' J with J = the gradients of (y_hat_j, u_j = U_j, s_j)
+            if expected:
+                e00, e01, e02, e11, e12, e22 = stage_expected_hess(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
+            else:
+                e00, e01, e02, e11, e12, e22 = stage_dual_hess(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
+            outer_acc(H, e00, gy[j], gy[j])
+            outer_acc(H, e22, gS[j, j], gS[j, j])
+            sym_outer_acc(H, e02, gy[j], gS[j, j])
+            H[j, j] = H[j, j] + e11
+            axpy(H[j], e01, gy[j])  # the u_j row and column: dU_j/dU is the unit vector e_j
+            axpy(H[:, j], e01, gy[j])
+            axpy(H[j], e12, gS[j, j])
+            axpy(H[:, j], e12, gS[j, j])
+    if order > 1:
+        _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha)
+        H = symmetrize(H)
+    return V, g, H
+
+
+def _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha):
+    r"""Add the Hessian of sum_j w_j s_j at fixed w to ``H`` (the second-order adjoint sweep).
+
+    Projection: 2 sum_j w_j Hg_j' Hg_j. Least squares: the adjoints ``bar`` of the Gram
+    slots and their tangents ``dbar`` (N directions) swept back over the pair updates
+    (each through its generated gradient and Hessian), then
+    sum_e [dK0_e (x) dbar_e + bar_e d2K0_e] with K0 the Gram entries before the updates,
+    d2K0_ji = Hg_j' P Hg_i + Hg_i' P Hg_j.
+    """
+    N = Hg.shape[0]
+    p = Hg.shape[1]
+    if not ls:
+        for j in range(N):
+            for a in range(p):
+                outer_acc(H, 2.0 * w[j], Hg[j, a], Hg[j, a])
+        return
+    bar = zeros((N, N), alpha)
+    dbar = zeros((N, N, N), alpha)
+    dy = zeros((N,), alpha)
+    for j in range(N):
+        bar[j, j] = w[j]
+    e = tape_v.shape[0]
+    for l in range(N - 2, -1, -1):
+        for j in range(N - 1, l, -1):
+            for i in range(j, l, -1):
+                e -= 1
+                x0, x1, x2, x3 = tape_v[e, 0], tape_v[e, 1], tape_v[e, 2], tape_v[e, 3]
+                f = pair_update_grad(x0, x1, x2, x3)
+                fh = pair_update_hess(x0, x1, x2, x3)
+                yb = copy(bar[j, i])
+                assign(dy, dbar[j, i])
+                scale(dbar[j, i], 0.0)  # the old value's only use is this update: its slot is overwritten
+                bar[j, i] = 0.0 * yb
+                for k in range(4):
+                    # the k-th input's slot: (j, i), (j, l), (i, l), (l, l)
+                    r0 = j if k < 2 else (i if k == 2 else l)
+                    r1 = i if k == 0 else l
+                    bar[r0, r1] = bar[r0, r1] + yb * f[k]
+                    axpy(dbar[r0, r1], f[k], dy)
+                    for mm in range(4):
+                        axpy(dbar[r0, r1], yb * _sym4(fh, k, mm), tape_g[e, mm])
+    Wg = zeros((p, N), alpha)
+    for j in range(N):
+        for a in range(p):
+            scale(Wg[a], 0.0)
+        for i in range(j + 1):
+            outer_acc(H, 1.0, g0[j, i], dbar[j, i])
+            for a in range(p):
+                axpy(Wg[a], bar[j, i], PHg[i, a])  # sum_i bar_ji P Hg_i, row a
+        for a in range(p):
+            sym_outer_acc(H, 1.0, Hg[j, a], Wg[a])
+
+
+# --------------------------------------------------------------- Newton from one start
+def _eye(N, like):
+    E = zeros((N, N), like)
+    for i in range(N):
+        E[i, i] = 1.0
+    return E
+
+
+def _cholesky_step(A, pg, like):
+    """``(d, pd)``: d = -A^{-1} pg by a Cholesky factorisation, pd whether every pivot is above
+    1e-10 (1 + max |A_ii|) (positive definite with room; otherwise d is not used)."""
+    N = pg.shape[0]
+    top = fill(like, 0.0)
+    for j in range(N):
+        top = np.maximum(top, np.abs(A[j, j]))
+    floor = 1e-10 * (1.0 + top)
+    L = zeros((N, N), like)
+    pd = fill(like, True)
+    for j in range(N):
+        piv = A[j, j]
+        for k in range(j):
+            piv = piv - L[j, k] * L[j, k]
+        pd = land(pd, piv > floor)
+        L[j, j] = np.sqrt(np.maximum(piv, floor))
+        for i in range(j + 1, N):
+            acc = A[i, j]
+            for k in range(j):
+                acc = acc - L[i, k] * L[j, k]
+            L[i, j] = acc / L[j, j]
+    y = zeros((N,), like)
+    for i in range(N):  # L y = -pg
+        acc = -pg[i]
+        for k in range(i):
+            acc = acc - L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    d = zeros((N,), like)
+    for i in range(N - 1, -1, -1):  # L' d = y
+        acc = y[i]
+        for k in range(i + 1, N):
+            acc = acc - L[k, i] * d[k]
+        d[i] = acc / L[i, i]
+    return d, pd
+
+
+def _direction(H, pg, free, shift, like):
+    """Newton direction for the modified Hessian: a descent direction for any symmetric H.
+
+    Held components get identity rows (their gradient is 0). Where the Hessian is positive
+    definite with room (:func:`_cholesky_step`) the plain Newton step; otherwise, by the
+    eigenvalues, ``shift`` (per run) False: eigenvalues replaced by their absolute values;
+    True: H + delta I with the smallest delta making it positive definite (the inertia
+    correction of IPOPT); both floored at a relative 1e-10.
+    """
+    N = pg.shape[0]
+    Hf = free_block(H, free)
+    d, pd = _cholesky_step(Hf, pg, like)
+    if anyof(lnot(pd)):
+        w, Q = eigh(Hf)
+        floor = 1e-10 * (1.0 + absmax(w))
+        for i in range(N):  # the modified eigenvalues
+            w[i] = where(shift, w[i] + np.maximum(floor - w[0], 0.0), np.maximum(np.abs(w[i]), floor))
+        c = zeros((N,), like)
+        for i in range(N):
+            for j in range(N):
+                c[i] = c[i] + Q[j, i] * pg[j]
+            c[i] = c[i] / w[i]
+        de = zeros((N,), like)
+        for j in range(N):
+            for i in range(N):
+                de[j] = de[j] - Q[j, i] * c[i]
+        d = where(pd, d, de)
+    return masked(d, free)
+
+
+def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, shift, run):
+    """Damped projected Newton from ``U0`` for one run (``run`` False: not solved, V = inf).
+
+    Converged when the projected gradient is <= ``gtol * (1 + |V|)`` in every entry, or
+    when a full line search moves U by less than 1e-14 relative without increasing V (no
+    further progress at double precision). Armijo backtracking on the projected path
+    ``clip(U + t d, -u_max, u_max)``: V never increases from the start.
+
+    Returns ``(U, V, status, iterations, grad_norm)`` (status: a code into :data:`STATUS`).
+    """
+    N = U0.shape[0]
+    like = alpha
+    U = clip_plan(U0, u_max)
+    V = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
+    finite = np.isfinite(V)
+    status = where(finite, _MAX_ITER, _NON_FINITE)
+    active = land(run, finite)
+    iters = fill(like, 0.0)
+    gnorm = fill(like, np.inf)
+    for _it in range(max_iter):
+        if not anyof(active):
+            break
+        Vr, g, H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))
+        pg, free = projected_gradient(U, g, u_max)
+        gn = absmax(pg)
+        gnorm = where(active, gn, gnorm)
+        bad = lnot(land(allfinite(g), allfinite(H)))
+        done = gn <= gtol * (1.0 + np.abs(Vr))
+        status = where(land(active, done), _CONVERGED, status)
+        status = where(land(active, bad), _NON_FINITE, status)
+        active = land(active, lnot(lor(done, bad)))
+        if not anyof(active):
+            break
+        iters = iters + where(active, 1.0, 0.0)
+        d = _direction(where(active, H, _eye(N, like)), pg, free, shift, like)
+        # a step far beyond the current plan is a near-flat direction: cap it (|d| <= 10 (1 + |U|))
+        cap = 10.0 * (1.0 + absmax(U))
+        scale(d, np.minimum(1.0, cap / np.maximum(absmax(d), 1e-300)))
+        # no representable decrease left along a descent direction: take the (tiny) Newton step
+        # if V_N does not rise beyond round-off (it sharpens U, which V_N cannot resolve), stop
+        flat = land(active, -dot(g, d) <= 1e-13 * (1.0 + np.abs(Vr)))
+        if anyof(flat):
+            Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
+            Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
+            ok = land(flat, land(np.isfinite(Vt), Vt <= Vr + 4.0 * _EPS * (1.0 + np.abs(Vr))))
+            U = where(ok, Ut, U)
+            V = where(ok, Vt, V)
+            status = where(flat, _CONVERGED, status)
+            active = land(active, lnot(flat))
+        t = fill(like, 1.0)
+        accepted = lnot(active)
+        U_new, V_new = U, V
+        for _ls in range(_BACKTRACKS):  # Armijo backtracking on the projected path
+            if not anyof(lnot(accepted)):
+                break
+            Ut = clip_plan(add_scaled(U, t, d), u_max)
+            Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
+            ok = land(lnot(accepted), land(np.isfinite(Vt), Vt <= Vr + _ARMIJO * dot_diff(g, Ut, U)))
+            U_new = where(ok, Ut, U_new)
+            V_new = where(ok, Vt, V_new)
+            accepted = lor(accepted, ok)
+            t = where(accepted, t, 0.5 * t)
+        stalled = land(active, land(accepted, absmax_diff(U_new, U) <= 1e-14 * (1.0 + absmax(U))))
+        failed = land(active, lnot(accepted))
+        U = where(active, U_new, U)
+        V = where(active, V_new, V)
+        status = where(stalled, _CONVERGED, status)
+        status = where(failed, _LINE_SEARCH_FAILED, status)
+        active = land(active, lnot(lor(stalled, failed)))
+    if anyof(active):  # max_iter reached: report the gradient at the final plan
+        g = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))[1]
+        gnorm = where(active, absmax(projected_gradient(U, g, u_max)[0]), gnorm)
+    V = where(land(run, np.isfinite(V)), V, np.inf)
+    return U, V, status, iters, gnorm
+
+
+def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, flips):
+    """Newton from every start (the lowest V_N wins) for one run; see :func:`dualopt.horizon_newton.solve_plan`.
+
+    Every start is solved with the |eigenvalue| modification and, where its Hessian is not
+    positive definite, also with the shift (two descent paths reach different minima; at a
+    positive definite start both take the same first step). With ``flips``, three more runs
+    from the best plan: its tail u_t.. negated (t = 1 and t = N // 2) and it delayed by one step.
+
+    Returns ``(U, V, status, iterations, start, grad_norm, V_starts)``; ``start`` indexes
+    ``starts`` (``len(starts)``: a flip run won).
+    """
+    S = starts.shape[0]
+    N = starts.shape[1]
+    like = alpha
+    V_starts = zeros((S,), like)
+    U_b, V_b, st_b, its, gn_b = newton_run(theta, z, starts[0], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
+                                           gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)))
+    start = fill(like, 0.0)
+    V_starts[0] = V_b
+    for s in range(1, S):
+        U, V, st, it, gn = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
+                                      max_iter, plain_bool(False), plain_bool(fill(like, True)))
+        V_starts[s] = V
+        its = its + it
+        better = V < V_b  # strict: the first of equal minima wins
+        U_b, V_b, st_b, gn_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
+            better, gn, gn_b)
+        start = where(better, 1.0 * s, start)
+    for s in range(S):
+        U0 = clip_plan(starts[s], u_max)
+        H0 = plan_terms(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))[2]
+        finite = allfinite(H0)
+        w0 = eigh(where(finite, H0, _eye(N, like)))[0]
+        U, V, st, it, gn = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
+                                      max_iter, plain_bool(True), lnot(land(finite, w0[0] > 0)))
+        V_starts[s] = np.minimum(V_starts[s], V)
+        its = its + it
+        better = V < V_b
+        U_b, V_b, st_b, gn_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
+            better, gn, gn_b)
+        start = where(better, 1.0 * s, start)
+    if flips and N > 1:
+        # local minima differ by the sign pattern of the plan's tail and by its phase
+        h = N // 2
+        U_f = zeros((N,), like)
+        V_f = fill(like, np.inf)
+        st_f = fill(like, 0.0)
+        gn_f = fill(like, np.inf)
+        for f in range(3):
+            U0 = U_b.copy()
+            for j in range(N):
+                if f == 0 and j >= 1 or f == 1 and j >= h:
+                    U0[j] = -U_b[j]
+                elif f == 2:
+                    U0[j] = U_b[j - 1] if j >= 1 else 0.0 * U_b[0]
+            U, V, st, it, gn = newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
+                                          max_iter, plain_bool(False), plain_bool(fill(like, True)))
+            its = its + it
+            better = V < V_f
+            U_f, V_f, st_f, gn_f = where(better, U, U_f), where(better, V, V_f), where(better, st, st_f), where(
+                better, gn, gn_f)
+        better = V_f < V_b
+        U_b, V_b, st_b, gn_b = where(better, U_f, U_b), where(better, V_f, V_b), where(better, st_f, st_b), where(
+            better, gn_f, gn_b)
+        start = where(better, 1.0 * S, start)
+    return U_b, V_b, st_b, its, start, gn_b, V_starts
+
+
+# --------------------------------------------------------------- drivers
+def _inputs(data):
+    R, p = data.theta.shape
+    P = np.zeros((R, p, p)) if data.P is None else data.P
+    return R, p, P
+
+
+def solve_batched(data, starts, u_max, gtol, max_iter, flips):
+    """:func:`solve_run` in numpy on all runs at once (run axis last). ``starts (S, R, N)``."""
+    R, p, P = _inputs(data)
+    um = np.inf if u_max is None else float(u_max)
+    with np.errstate(all="ignore"):  # overflowing trial plans give inf/NaN costs: rejected, never applied
+        out = solve_run(data.theta.T, data.z.T, np.moveaxis(starts, 1, -1), data.y_ref.T, np.asarray(data.alpha, float),
+                        np.asarray(data.lam, float), np.moveaxis(P, 0, -1), data.P is not None,
+                        data.cost == "expected", data.n, data.m, np.full(R, um), gtol, max_iter, flips)
+    U, V, st, its, start, gn, Vs = out
+    return U.T, V, st, its, start, gn, Vs.T
+
+
+_KERNELS: dict = {}
+
+
+def kernels() -> dict:
+    """The compiled forms (numba dispatchers, built once per process): ``"_solve_all"`` and the rest."""
+    if _KERNELS:
+        return _KERNELS
+    from dualopt.compiled import available
+    from dualopt.errors import ConfigError
+
+    if not available():
+        raise ConfigError("engine", "the compiled Newton solver of dual-horizon needs numba (pip install 'dualopt[fast]')")
+    import numba
+
+    from dualopt._generated import dual_horizon_kernels as hk
+    from dualopt.elementwise import compile_scalar
+
+    folder = _cache_folder()
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = folder or previous  # read when each dispatcher is made (below)
+    try:
+        jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
+        gen = {"stage_dual": hk.dual_horizon_stage, "stage_dual_grad": hk.dual_horizon_stage_grad,
+               "stage_dual_hess": hk.dual_horizon_stage_hess, "stage_expected": hk.dual_horizon_stage_expected,
+               "stage_expected_grad": hk.dual_horizon_stage_expected_grad,
+               "stage_expected_hess": hk.dual_horizon_stage_expected_hess, "pair_update": hk.dual_horizon_pair_update,
+               "pair_update_grad": hk.dual_horizon_pair_update_grad, "pair_update_hess": hk.dual_horizon_pair_update_hess}
+        gen.update({name: getattr(hk, name) for name in hk.HELPERS})
+        gen.update(SCALAR_FORMS)
+        functions = {f.__name__: f for f in (plan_terms, _identification_hessian, _sym4, _eye, _cholesky_step, _direction, newton_run, solve_run, _solve_all)}
+        _KERNELS.update(compile_scalar(functions, jit, extra=gen))
+    finally:
+        numba.config.CACHE_DIR = previous
+    return _KERNELS
+
+
+#: the sources the compiled solver is built from (their hash names its disk cache)
+_SOURCES = ("dualopt/horizon_kernel.py", "dualopt/elementwise.py", "dualopt/_generated/dual_horizon_kernels.py")
+
+
+def _cache_folder() -> str | None:
+    """``<compiled engine's cache folder>/horizon-<hash of _SOURCES>``, or None (caching off).
+
+    numba checks a cached function against its own file only; the hash makes a change of a
+    callee (a regenerated stage function, a primitive) a new folder. See
+    :func:`dualopt.compiled.cache_dir` (``DUALOPT_NUMBA_CACHE=0`` turns caching off).
+    """
+    import hashlib
+    import os
+
+    from dualopt.compiled import cache_dir
+
+    base = cache_dir()
+    if base is None:
+        return None
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    h = hashlib.sha256()
+    for rel in _SOURCES:
+        with open(os.path.join(root, rel), "rb") as fh:
+            h.update(fh.read())
+    path = os.path.join(base, "horizon-" + h.hexdigest()[:16])
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    return path if os.access(path, os.W_OK) else None
+
+
+def _solve_all(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, flips,
+               U, V, st, its, start, gn, Vs):
+    """The compiled loop over runs (outputs written into the arrays passed)."""
+    for r in range(theta.shape[0]):
+        out = solve_run(theta[r], z[r], starts[r], y_ref[r], alpha[r], lam[r], P[r], ls, expected, n, m, u_max,
+                        gtol, max_iter, flips)
+        U[r] = out[0]
+        V[r], st[r], its[r], start[r], gn[r] = out[1], out[2], out[3], out[4], out[5]
+        Vs[r] = out[6]
+
+
+def solve_compiled(data, starts, u_max, gtol, max_iter, flips):
+    """:func:`solve_run` compiled, one run after another. ``starts (S, R, N)``."""
+    R, p, P = _inputs(data)
+    S, _, N = starts.shape
+    U, V, st, its, start, gn = (np.zeros((R, N)), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R), np.zeros(R))
+    Vs = np.zeros((R, S))
+    kernels()["_solve_all"](np.ascontiguousarray(data.theta, float), np.ascontiguousarray(data.z, float),
+                            np.ascontiguousarray(np.moveaxis(starts, 1, 0), float),
+                            np.ascontiguousarray(data.y_ref, float), np.ascontiguousarray(data.alpha, float),
+                            np.ascontiguousarray(data.lam, float), np.ascontiguousarray(P, float), data.P is not None,
+                            data.cost == "expected", data.n, data.m, np.inf if u_max is None else float(u_max),
+                            float(gtol), int(max_iter), bool(flips), U, V, st, its, start, gn, Vs)
+    return U, V, st, its, start, gn, Vs
+
+
+def casadi_value(*args):  # placeholder, see horizon_model
+    raise NotImplementedError
+
+
+_ = (math, _gen)

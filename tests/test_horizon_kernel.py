@@ -1,0 +1,77 @@
+"""dual-horizon's Newton solve written once (dualopt.horizon_kernel): numpy batches and compiled agree."""
+
+import numpy as np
+import pytest
+
+from dualopt import horizon_kernel as hk
+from dualopt import horizon_model as hm
+from dualopt import horizon_newton as hn
+from dualopt.compiled import available
+from dualopt.errors import ConfigError
+from dualopt.horizon_model import HorizonData
+
+needs_numba = pytest.mark.skipif(not available(), reason="numba not installed")
+
+
+def _problems(kind: str, N: int, R: int = 12, cost: str = "dual", seed: int = 0):
+    """Random horizon problems near a second-order plant (n = m = 2), with three starts."""
+    rng = np.random.default_rng(seed)
+    n, m = 2, 2
+    p = n + m
+    theta = np.array([1.5, -0.7, 1.0, 0.5]) + rng.normal(scale=0.3, size=(R, p))
+    z = rng.normal(size=(R, p - 1))
+    P = None
+    if kind == "ls":
+        A = rng.normal(scale=0.5, size=(R, p, p))
+        P = np.einsum("rij,rkj->rik", A, A) + 0.05 * np.eye(p)
+    y_ref = np.where(rng.random((R, N)) < 0.5, -1.0, 1.0)
+    data = HorizonData(theta, z, y_ref, rng.uniform(0.05, 0.3, R), rng.uniform(0.5, 2.0, R), P, n, m, cost)
+    starts = [rng.normal(size=(R, N)), np.zeros((R, N)), rng.normal(scale=0.3, size=(R, N))]
+    return data, starts
+
+
+CASES = [("ls", 5, "dual", None), ("projection", 5, "dual", None), ("ls", 4, "expected", 0.7),
+         ("projection", 3, "dual", 0.5), ("ls", 1, "dual", None)]
+
+
+@needs_numba
+@pytest.mark.parametrize("kind,N,cost,u_max", CASES)
+def test_compiled_newton_equals_numpy(kind, N, cost, u_max):
+    """Same definition, two engines: the optimum and its cost agree to round-off, run for run."""
+    data, starts = _problems(kind, N, cost=cost)
+    a = hn.solve_plan(data, starts, u_max, engine="numpy")
+    b = hn.solve_plan(data, starts, u_max, engine="compiled")
+    assert np.all(np.isfinite(a.V))
+    np.testing.assert_allclose(b.V, a.V, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(b.U, a.U, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.V_starts, a.V_starts, rtol=1e-9, atol=1e-12)
+    assert np.mean(a.status == b.status) >= 0.9
+    if u_max is not None:
+        assert np.all(np.abs(b.U) <= u_max)
+
+
+@needs_numba
+@pytest.mark.parametrize("kind,cost", [("ls", "dual"), ("ls", "expected"), ("projection", "dual")])
+def test_compiled_derivatives_equal_numpy(kind, cost):
+    """plan_terms compiled, one run at a time, against the numpy batch (V, gradient, Hessian)."""
+    data, starts = _problems(kind, 6, R=5, cost=cost, seed=3)
+    U = starts[0]
+    V, g, H = hm.derivatives(data, U)
+    f = hk.kernels()["plan_terms"]
+    P = np.zeros((data.R, 4, 4)) if data.P is None else data.P
+    for r in range(data.R):
+        Vr, gr, Hr = f(data.theta[r], data.z[r], U[r].copy(), data.y_ref[r], float(data.alpha[r]),
+                       float(data.lam[r]), P[r].copy(), data.P is not None, cost == "expected", 2, 2, 2)
+        assert Vr == pytest.approx(V[r], rel=1e-14)
+        np.testing.assert_allclose(gr, g[r], rtol=1e-12, atol=1e-12 * (1 + np.abs(g[r]).max()))
+        np.testing.assert_allclose(Hr, H[r], rtol=1e-12, atol=1e-12 * (1 + np.abs(H[r]).max()))
+
+
+def test_newton_engine_option_checked():
+    data, starts = _problems("ls", 2, R=2)
+    with pytest.raises(ConfigError, match="newton_engine"):
+        hn.solve_plan(data, starts, engine="gpu")
+    from dualopt.controllers.horizon import DualHorizon
+
+    with pytest.raises(ConfigError, match="newton_engine"):
+        DualHorizon(horizon=2, newton_engine="fast")
