@@ -796,8 +796,8 @@ def kernels() -> dict:
     from dualopt.elementwise import compile_scalar
 
     folder = _cache_folder()
-    previous = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = folder or previous  # read when each dispatcher is made (below)
+    previous = numba.config.CACHE_DIR  # type: ignore[attr-defined]
+    numba.config.CACHE_DIR = folder or previous  # type: ignore[attr-defined]  # read when each dispatcher is made
     try:
         jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
         gen = {"stage_dual": hk.dual_horizon_stage, "stage_dual_grad": hk.dual_horizon_stage_grad,
@@ -810,7 +810,7 @@ def kernels() -> dict:
         functions = {f.__name__: f for f in (plan_terms, _identification_hessian, _sym4, _eye, _cholesky_step, _direction, newton_run, solve_run, _solve_all)}
         _KERNELS.update(compile_scalar(functions, jit, extra=gen))
     finally:
-        numba.config.CACHE_DIR = previous
+        numba.config.CACHE_DIR = previous  # type: ignore[attr-defined]
     return _KERNELS
 
 

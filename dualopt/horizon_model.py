@@ -101,22 +101,22 @@ class HorizonData:
 
 
 # ----------------------------------------------------------------------------- numpy values and derivatives
-def _batched(data: HorizonData, U):
+def _batched(data: HorizonData, U, order: int) -> tuple:
     """The arguments of :func:`dualopt.horizon_kernel.plan_terms` with the run axis last."""
     R, p = data.theta.shape
     P = np.zeros((p, p, R)) if data.P is None else np.moveaxis(data.P, 0, -1)
     return (data.theta.T, data.z.T, np.asarray(U, float).T, data.y_ref.T, np.asarray(data.alpha, float),
-            np.asarray(data.lam, float), P, data.P is not None, data.cost == "expected", data.n, data.m)
+            np.asarray(data.lam, float), P, data.P is not None, data.cost == "expected", data.n, data.m, order)
 
 
 def value(data: HorizonData, U: np.ndarray) -> np.ndarray:
     """V_N(U) for R plans ``U (R, N)``."""
-    return _kernel.plan_terms(*_batched(data, U), 0)[0]
+    return _kernel.plan_terms(*_batched(data, U, 0))[0]
 
 
 def derivatives(data: HorizonData, U: np.ndarray):
     """``(V, grad, Hess)`` of V_N at plans ``U (R, N)``: ``(R,)``, ``(R, N)``, ``(R, N, N)``."""
-    V, g, H = _kernel.plan_terms(*_batched(data, U), 2)
+    V, g, H = _kernel.plan_terms(*_batched(data, U, 2))
     return V, g.T, np.moveaxis(H, -1, 0)
 
 
