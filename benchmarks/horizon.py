@@ -10,12 +10,15 @@ get exactly these starts.
 Two uses:
 
 * ``dualopt bench`` calls :func:`cases` (hooked into ``benchmarks/cases.py``):
-  ``horizon-newton-batch`` (all R problems of one step in one batched solve),
-  ``horizon-newton-single`` (the same problems one at a time) and their
+  ``horizon-newton-compile`` (seconds to build the compiled solver: a numba
+  compile, or a load from its disk cache), ``horizon-newton-compiled`` (the
+  R problems of one step, compiled engine, one run after another),
+  ``horizon-newton-batch`` (numpy engine, all R problems in one batched
+  solve), ``horizon-newton-single`` (compiled, one problem per call) and their
   reference ``horizon-ipopt-per-run`` (casadi/IPOPT from every start, one
-  problem at a time, the ``solver="ipopt"`` path), in us per run-step, at
-  R = 200, N = 5 on (5.19) (least squares: P propagated) and (3.37)
-  (projection). Target >= 100x.
+  problem at a time, the ``solver="ipopt"`` path), medians in us per
+  run-step, at R = 200, N = 5 on (5.19) (least squares: P propagated) and
+  (3.37) (projection). Target >= 100x.
 * ``python benchmarks/horizon.py --problems 10000 --out horizon_agreement.json``:
   the agreement study: over (3.37), (5.19), (6.36) and N in {2, 5, 10}, Newton's
   V_N against IPOPT's best of the same starts; every problem where IPOPT is
@@ -94,21 +97,37 @@ def ipopt_best(prob, r: int) -> tuple[float, np.ndarray]:
     return best, best_u
 
 
-def _newton(prob, rows=None):
+def _newton(prob, rows=None, engine="numpy"):
     d = prob.data if rows is None else prob.data.rows(rows)
     starts = [U0 if rows is None else U0[rows] for U0 in prob.starts.values()]
-    return hn.solve_plan(d, starts, prob.u_max)
+    return hn.solve_plan(d, starts, prob.u_max, engine=engine)
+
+
+def compile_seconds() -> dict:
+    """Seconds to build the compiled Newton solver in this process (a disk-cache load or a compile)."""
+    from dualopt import horizon_kernel as hk
+    from dualopt.horizon_model import HorizonData
+
+    t0 = time.perf_counter()
+    hk.kernels()
+    rng = np.random.default_rng(0)
+    for P in (np.eye(4)[None], None):  # least squares and projection: one version of each function
+        d = HorizonData(rng.normal(size=(1, 4)), rng.normal(size=(1, 3)), np.ones((1, 2)), 0.1, 1.0, P, 2, 2)
+        hn.solve_plan(d, [np.zeros((1, 2))], engine="compiled")
+    return {"seconds": time.perf_counter() - t0, "folder": hk._cache_folder()}
 
 
 def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = None, k: int = 30) -> dict:
-    """Per run-step times of batched Newton, Newton one at a time, IPOPT per run, on the R problems of step k."""
+    """Per run-step times (medians) of Newton (numpy batch, compiled, compiled one problem per call) and IPOPT
+    per run, on the R problems of step k; the two engines' costs compared."""
     probs = sample_problems(plant, N, R, k + 1, k)
     prob = probs[-1]
-    t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)
+    t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)  # numpy engine
+    t_c, res_c = timed(lambda: _newton(prob, engine="compiled"), repeat=max(repeat, 5), warmup=1)
     n_single = min(R, n_ipopt or R)
     t0 = time.perf_counter()
     for r in range(n_single):
-        _newton(prob, np.array([r]))
+        _newton(prob, np.array([r]), engine="compiled")
     t_s = (time.perf_counter() - t0) / n_single
     n_ip = min(R, n_ipopt or R)
     ipopt_best(prob, 0)  # builds the casadi model (cached), not timed
@@ -118,26 +137,37 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
         best, _ = ipopt_best(prob, r)
         worse += int(res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)))
     t_i = (time.perf_counter() - t0) / n_ip
-    return {"plant": plant, "N": N, "R": R, "newton_batch_us": t_b / R * 1e6, "newton_single_us": t_s * 1e6,
-            "ipopt_us": t_i * 1e6, "ratio_batch": t_i / (t_b / R), "ratio_single": t_i / t_s,
+    return {"plant": plant, "N": N, "R": R, "newton_batch_us": t_b / R * 1e6, "newton_compiled_us": t_c / R * 1e6,
+            "newton_single_us": t_s * 1e6, "ipopt_us": t_i * 1e6, "ratio_batch": t_i / (t_b / R),
+            "ratio_compiled": t_i / (t_c / R), "ratio_single": t_i / t_s,
+            "engines_max_dV": float(np.max(np.abs(res_c.V - res.V) / (1.0 + np.abs(res.V)))),
             "ipopt_lower": worse, "compared": n_ip, "newton_iterations_mean": float(res.iterations.mean()),
             "newton_status": {hn.STATUS[k]: int(v) for k, v in zip(*np.unique(res.status, return_counts=True))}}
 
 
 def cases(log, quick: bool = False) -> list:
-    """Bench rows: R = 200 (quick: 20), N = 5, on (5.19) and (3.37)."""
+    """Bench rows: R = 200 (quick: 10), N = 5, on (5.19) and (3.37); the compiled solver's build time first."""
     R = 10 if quick else 200
-    out = []
+    build = compile_seconds()
+    log(f"  compiled Newton solver built in {build['seconds']:.2f} s (disk cache {build['folder'] or 'off'}: "
+        "a compile on the first use of a build, a cache load after)")
+    out = [CaseResult("horizon-newton-compile", 1, 1, build["seconds"], build["seconds"] * 1e6, unit="us per build",
+                      notes={"cache_folder": build["folder"]})]
     for plant in ("eq5.19", "eq3.37"):
         m = speed(plant, 5, R, repeat=1, k=10) if quick else speed(plant, 5, R)
-        log(f"  {plant} N=5 R={R}: Newton batch {m['newton_batch_us']:.0f} us, single {m['newton_single_us']:.0f} us, "
-            f"IPOPT {m['ipopt_us']:.0f} us per run-step (x{m['ratio_batch']:.1f} / x{m['ratio_single']:.1f})")
+        log(f"  {plant} N=5 R={R}: Newton compiled {m['newton_compiled_us']:.0f} us, numpy batch "
+            f"{m['newton_batch_us']:.0f} us, compiled one at a time {m['newton_single_us']:.0f} us, IPOPT "
+            f"{m['ipopt_us']:.0f} us per run-step (x{m['ratio_compiled']:.1f} / x{m['ratio_batch']:.1f} / "
+            f"x{m['ratio_single']:.1f}); engines agree to {m['engines_max_dV']:.1e}")
         ref = f"horizon-ipopt-per-run-{plant}"
-        notes = {k: m[k] for k in ("ipopt_lower", "compared", "newton_iterations_mean", "newton_status")}
+        notes = {k: m[k] for k in ("ipopt_lower", "compared", "newton_iterations_mean", "newton_status",
+                                   "engines_max_dV")}
         out += [
+            CaseResult(f"horizon-newton-compiled-{plant}", R, 1, m["newton_compiled_us"] * R * 1e-6,
+                       m["newton_compiled_us"], reference=ref, ratio=m["ratio_compiled"], target=">= 100x",
+                       met=m["ratio_compiled"] >= 100, notes=notes),
             CaseResult(f"horizon-newton-batch-{plant}", R, 1, m["newton_batch_us"] * R * 1e-6, m["newton_batch_us"],
-                       reference=ref, ratio=m["ratio_batch"], target=">= 100x", met=m["ratio_batch"] >= 100,
-                       notes=notes),
+                       reference=ref, ratio=m["ratio_batch"]),
             CaseResult(f"horizon-newton-single-{plant}", R, 1, m["newton_single_us"] * R * 1e-6,
                        m["newton_single_us"], reference=ref, ratio=m["ratio_single"]),
             CaseResult(ref, R, 1, m["ipopt_us"] * R * 1e-6, m["ipopt_us"]),
@@ -160,7 +190,7 @@ def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
             t_newton = t_ipopt = 0.0
             for prob in probs:
                 tn = time.perf_counter()
-                res = _newton(prob)
+                res = _newton(prob, engine="auto")
                 t_newton += time.perf_counter() - tn
                 for r in range(prob.data.R):
                     if count >= per:
@@ -193,9 +223,11 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="horizon_agreement.json")
     ap.add_argument("--speed", action="store_true", help="only the speed rows (R = 200, N = 2, 5, 10)")
+    ap.add_argument("--n-ipopt", type=int, default=None, help="--speed: IPOPT on the first K problems only")
     a = ap.parse_args(argv)
     if a.speed:
-        doc = {"speed": [speed(pl, N, 200) for pl in ("eq5.19", "eq3.37") for N in (2, 5, 10)]}
+        doc = {"compile": compile_seconds(),
+               "speed": [speed(pl, N, 200, n_ipopt=a.n_ipopt) for pl in ("eq5.19", "eq3.37") for N in (2, 5, 10)]}
     else:
         doc = agreement(a.problems, a.seed)
     tmp = Path(a.out).with_suffix(".tmp")

@@ -30,7 +30,8 @@ axis, when there is one, is the *last* axis. So the same code runs two ways:
   compiles them with numba; a compiled loop solves one run after another.
 
 The casadi model of the IPOPT cross-check runs :func:`plan_terms` a third way,
-on casadi SX entries (:func:`casadi_value`), so V_N is assembled in one place.
+on casadi SX entries (:func:`dualopt.horizon_model.casadi_cost`), so V_N is
+assembled in one place.
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ import math
 
 import numpy as np
 
-from dualopt._generated import dual_horizon as _gen
 from dualopt._generated.dual_horizon import pair_update, pair_update_grad, pair_update_hess
 from dualopt._generated.dual_horizon import stage as stage_dual
 from dualopt._generated.dual_horizon import stage_expected, stage_expected_grad, stage_expected_hess
@@ -47,8 +47,8 @@ from dualopt._generated.dual_horizon import stage_grad as stage_dual_grad
 from dualopt._generated.dual_horizon import stage_hess as stage_dual_hess
 from dualopt.elementwise import anyof, land, lnot, lor, where
 
-__all__ = ["STATUS", "plan_terms", "newton_run", "solve_run", "solve_batched", "solve_compiled", "kernels",
-           "casadi_value"]
+__all__ = ["STATUS", "SCALAR_FORMS", "plan_terms", "newton_run", "solve_run", "solve_batched", "solve_compiled",
+           "kernels"]
 
 #: Outcome codes of :func:`newton_run` (index = code).
 STATUS = ("converged", "max-iterations", "line-search-failed", "non-finite")
@@ -394,15 +394,15 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
             elif a == 0:
                 Hv[j, 0] = yh[j - 1]  # the predicted output shifted in
                 if order > 0:
-                    assign(Hg[j, 0], gy[j - 1])
+                    assign(Hg[j, 0, :j], gy[j - 1, :j])  # h_j depends on U_0..U_j only
             else:
                 Hv[j, a] = Hv[j - 1, a - 1]  # older outputs / inputs shift by one
                 if order > 0:
-                    assign(Hg[j, a], Hg[j - 1, a - 1])
+                    assign(Hg[j, a, :j], Hg[j - 1, a - 1, :j])
         for a in range(p):
             yh[j] = yh[j] + Hv[j, a] * theta[a]  # (3.11) with theta_hat(k-1)
             if order > 0:
-                axpy(gy[j], theta[a], Hg[j, a])
+                axpy(gy[j, :j + 1], theta[a], Hg[j, a, :j + 1])
     # Gram matrix S[j, i] = h_j' P(k-1) h_i (lower triangle; projection: the diagonal h_j'h_j)
     S = zeros((N, N), alpha)
     gS = zeros((N, N, D), alpha)
@@ -414,20 +414,20 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
                 for b in range(p):
                     PH[i, a] = PH[i, a] + P[a, b] * Hv[i, b]
                     if order > 0:
-                        axpy(PHg[i, a], P[a, b], Hg[i, b])
+                        axpy(PHg[i, a, :i + 1], P[a, b], Hg[i, b, :i + 1])
         for j in range(N):
             for i in range(j + 1):
                 for a in range(p):
                     S[j, i] = S[j, i] + Hv[j, a] * PH[i, a]
                     if order > 0:
-                        axpy(gS[j, i], PH[i, a], Hg[j, a])
-                        axpy(gS[j, i], Hv[j, a], PHg[i, a])
+                        axpy(gS[j, i, :j + 1], PH[i, a], Hg[j, a, :j + 1])
+                        axpy(gS[j, i, :i + 1], Hv[j, a], PHg[i, a, :i + 1])
     else:
         for j in range(N):
             for a in range(p):
                 S[j, j] = S[j, j] + Hv[j, a] * Hv[j, a]  # (3.16)
                 if order > 0:
-                    axpy(gS[j, j], 2.0 * Hv[j, a], Hg[j, a])
+                    axpy(gS[j, j, :j + 1], 2.0 * Hv[j, a], Hg[j, a, :j + 1])
     # (2.6') at stage l seen from every later pair j >= i > l; the inputs are kept for the adjoint sweep
     E = (N - 1) * N * (N + 1) // 6 if ls and order > 1 else 0
     tape_v = zeros((E, 4), alpha)
@@ -445,10 +445,10 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
                         tape_g[e, 0], tape_g[e, 1], tape_g[e, 2], tape_g[e, 3] = gS[j, i], gS[j, l], gS[i, l], gS[
                             l, l]
                         e += 1
-                    scale(gS[j, i], f0)
-                    axpy(gS[j, i], f1, gS[j, l])
-                    axpy(gS[j, i], f2, gS[i, l])
-                    axpy(gS[j, i], f3, gS[l, l])
+                    scale(gS[j, i, :j + 1], f0)
+                    axpy(gS[j, i, :j + 1], f1, gS[j, l, :j + 1])
+                    axpy(gS[j, i, :j + 1], f2, gS[i, l, :j + 1])
+                    axpy(gS[j, i, :j + 1], f3, gS[l, l, :j + 1])
                 S[j, i] = pair_update(x0, x1, x2, x3)  # (2.6')
     # V_N = sum_j stage(y_hat_j, u_j, s_j): (3.14) at every stage
     V = fill(alpha, 0.0)
@@ -465,8 +465,8 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
                 c0, c1, c2 = stage_expected_grad(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
             else:
                 c0, c1, c2 = stage_dual_grad(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
-            axpy(g, c0, gy[j])
-            axpy(g, c2, gS[j, j])
+            axpy(g[:j + 1], c0, gy[j, :j + 1])
+            axpy(g[:j + 1], c2, gS[j, j, :j + 1])
             g[j] = g[j] + c1
             w[j] = c2
         if order > 1:  # J' l'' J with J = the gradients of (y_hat_j, u_j = U_j, s_j)
@@ -474,14 +474,16 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
                 e00, e01, e02, e11, e12, e22 = stage_expected_hess(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
             else:
                 e00, e01, e02, e11, e12, e22 = stage_dual_hess(yh[j], U[j], S[j, j], y_ref[j], alpha, lam)
-            outer_acc(H, e00, gy[j], gy[j])
-            outer_acc(H, e22, gS[j, j], gS[j, j])
-            sym_outer_acc(H, e02, gy[j], gS[j, j])
+            Hj = H[:j + 1, :j + 1]
+            yj, sj = gy[j, :j + 1], gS[j, j, :j + 1]
+            outer_acc(Hj, e00, yj, yj)
+            outer_acc(Hj, e22, sj, sj)
+            sym_outer_acc(Hj, e02, yj, sj)
             H[j, j] = H[j, j] + e11
-            axpy(H[j], e01, gy[j])  # the u_j row and column: dU_j/dU is the unit vector e_j
-            axpy(H[:, j], e01, gy[j])
-            axpy(H[j], e12, gS[j, j])
-            axpy(H[:, j], e12, gS[j, j])
+            axpy(H[j, :j + 1], e01, yj)  # the u_j row and column: dU_j/dU is the unit vector e_j
+            axpy(H[:j + 1, j], e01, yj)
+            axpy(H[j, :j + 1], e12, sj)
+            axpy(H[:j + 1, j], e12, sj)
     if order > 1:
         _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha)
         H = symmetrize(H)
@@ -502,7 +504,7 @@ def _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha):
     if not ls:
         for j in range(N):
             for a in range(p):
-                outer_acc(H, 2.0 * w[j], Hg[j, a], Hg[j, a])
+                outer_acc(H[:j + 1, :j + 1], 2.0 * w[j], Hg[j, a, :j + 1], Hg[j, a, :j + 1])
         return
     bar = zeros((N, N), alpha)
     dbar = zeros((N, N, N), alpha)
@@ -528,17 +530,17 @@ def _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha):
                     bar[r0, r1] = bar[r0, r1] + yb * f[k]
                     axpy(dbar[r0, r1], f[k], dy)
                     for mm in range(4):
-                        axpy(dbar[r0, r1], yb * _sym4(fh, k, mm), tape_g[e, mm])
+                        axpy(dbar[r0, r1, :j + 1], yb * _sym4(fh, k, mm), tape_g[e, mm, :j + 1])
     Wg = zeros((p, N), alpha)
     for j in range(N):
         for a in range(p):
             scale(Wg[a], 0.0)
         for i in range(j + 1):
-            outer_acc(H, 1.0, g0[j, i], dbar[j, i])
+            outer_acc(H[:j + 1], 1.0, g0[j, i, :j + 1], dbar[j, i])
             for a in range(p):
-                axpy(Wg[a], bar[j, i], PHg[i, a])  # sum_i bar_ji P Hg_i, row a
+                axpy(Wg[a, :i + 1], bar[j, i], PHg[i, a, :i + 1])  # sum_i bar_ji P Hg_i, row a
         for a in range(p):
-            sym_outer_acc(H, 1.0, Hg[j, a], Wg[a])
+            sym_outer_acc(H[:j + 1, :j + 1], 1.0, Hg[j, a, :j + 1], Wg[a, :j + 1])
 
 
 # --------------------------------------------------------------- Newton from one start
@@ -623,7 +625,8 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     further progress at double precision). Armijo backtracking on the projected path
     ``clip(U + t d, -u_max, u_max)``: V never increases from the start.
 
-    Returns ``(U, V, status, iterations, grad_norm)`` (status: a code into :data:`STATUS`).
+    Returns ``(U, V, status, iterations, grad_norm, pd0)`` (status: a code into :data:`STATUS`;
+    pd0: whether the Hessian at the (clipped) start is positive definite by :func:`_cholesky_step`).
     """
     N = U0.shape[0]
     like = alpha
@@ -634,18 +637,28 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     active = land(run, finite)
     iters = fill(like, 0.0)
     gnorm = fill(like, np.inf)
+    pd0 = lnot(active)
     for _it in range(max_iter):
         if not anyof(active):
             break
-        Vr, g, H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))
+        # the gradient first: the last iteration of a run (its convergence check) needs no Hessian
+        Vr, g, H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))
         pg, free = projected_gradient(U, g, u_max)
         gn = absmax(pg)
         gnorm = where(active, gn, gnorm)
-        bad = lnot(land(allfinite(g), allfinite(H)))
         done = gn <= gtol * (1.0 + np.abs(Vr))
+        bad = lnot(allfinite(g))
         status = where(land(active, done), _CONVERGED, status)
         status = where(land(active, bad), _NON_FINITE, status)
         active = land(active, lnot(lor(done, bad)))
+        if not anyof(active):
+            break
+        H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))[2]
+        bad = lnot(allfinite(H))
+        if _it == 0:  # a start that is already converged counts as positive definite (a shift run stops at once)
+            pd0 = lor(lnot(active), land(lnot(bad), _cholesky_step(where(bad, _eye(N, like), H), pg, like)[1]))
+        status = where(land(active, bad), _NON_FINITE, status)
+        active = land(active, lnot(bad))
         if not anyof(active):
             break
         iters = iters + where(active, 1.0, 0.0)
@@ -688,7 +701,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
         g = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))[1]
         gnorm = where(active, absmax(projected_gradient(U, g, u_max)[0]), gnorm)
     V = where(land(run, np.isfinite(V)), V, np.inf)
-    return U, V, status, iters, gnorm
+    return U, V, status, iters, gnorm, land(run, pd0)
 
 
 def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, flips):
@@ -706,26 +719,25 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
     N = starts.shape[1]
     like = alpha
     V_starts = zeros((S,), like)
-    U_b, V_b, st_b, its, gn_b = newton_run(theta, z, starts[0], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
-                                           gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)))
+    pd_starts = zeros((S,), like)  # 1.0 where the Hessian at start s is positive definite
     start = fill(like, 0.0)
+    U_b, V_b, st_b, its, gn_b, pd = newton_run(theta, z, starts[0], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
+                                               gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)))
     V_starts[0] = V_b
+    pd_starts[0] = where(pd, 1.0, 0.0)
     for s in range(1, S):
-        U, V, st, it, gn = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                      max_iter, plain_bool(False), plain_bool(fill(like, True)))
+        U, V, st, it, gn, pd = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
+                                          max_iter, plain_bool(False), plain_bool(fill(like, True)))
         V_starts[s] = V
+        pd_starts[s] = where(pd, 1.0, 0.0)
         its = its + it
         better = V < V_b  # strict: the first of equal minima wins
         U_b, V_b, st_b, gn_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
             better, gn, gn_b)
         start = where(better, 1.0 * s, start)
-    for s in range(S):
-        U0 = clip_plan(starts[s], u_max)
-        H0 = plan_terms(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))[2]
-        finite = allfinite(H0)
-        w0 = eigh(where(finite, H0, _eye(N, like)))[0]
-        U, V, st, it, gn = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                      max_iter, plain_bool(True), lnot(land(finite, w0[0] > 0)))
+    for s in range(S):  # at a positive definite start both modifications take the same first step
+        U, V, st, it, gn, pd = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
+                                          max_iter, plain_bool(True), pd_starts[s] < 0.5)
         V_starts[s] = np.minimum(V_starts[s], V)
         its = its + it
         better = V < V_b
@@ -746,7 +758,7 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
                     U0[j] = -U_b[j]
                 elif f == 2:
                     U0[j] = U_b[j - 1] if j >= 1 else 0.0 * U_b[0]
-            U, V, st, it, gn = newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
+            U, V, st, it, gn, pd = newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
                                           max_iter, plain_bool(False), plain_bool(fill(like, True)))
             its = its + it
             better = V < V_f
@@ -870,10 +882,3 @@ def solve_compiled(data, starts, u_max, gtol, max_iter, flips):
                             data.cost == "expected", data.n, data.m, np.inf if u_max is None else float(u_max),
                             float(gtol), int(max_iter), bool(flips), U, V, st, its, start, gn, Vs)
     return U, V, st, its, start, gn, Vs
-
-
-def casadi_value(*args):  # placeholder, see horizon_model
-    raise NotImplementedError
-
-
-_ = (math, _gen)
