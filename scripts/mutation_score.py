@@ -47,6 +47,8 @@ MODULES: dict[str, list[str]] = {
     "objectives": ["tests/test_mutation_objectives.py"],
     "decision": ["tests/test_mutation_decision.py"],
     "laws": ["tests/test_mutation_laws.py"],
+    "problem": ["tests/test_mutation_problem.py"],
+    "solver": ["tests/test_solver.py", "tests/test_mutation_decision.py", "tests/test_mutation_problem.py"],
 }
 
 #: modules scored on part of their functions only (fnmatch patterns on the mutant's function):

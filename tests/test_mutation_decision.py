@@ -144,7 +144,7 @@ def test_degenerate_bracket_takes_the_global_minimiser_where_lower():
     np.testing.assert_array_equal(pr.bounds[0], pr.bounds[1])
     d = dc.decide(pr, dc.DecideOptions())
     g = scipy_min(pr, 0, 0.0, 3.0)
-    assert d.degenerate.tolist() == [True, False]
+    assert d.degenerate.tolist() == [True, False] and not d.not_global.any()
     assert abs(abs(d.u[0]) - g) < 1e-7 and d.u[1] == 0.0 and d.u_bracket[0] == 0.0
     assert d.reason[0] == "global minimiser (degenerate bracket)" and d.reason[1] == "bracketed root"
     ev = dc.decision_events(pr, d, np.array([True, True]))
@@ -301,6 +301,7 @@ def test_not_global_events_only_for_the_flagged_runs():
     assert d.not_global.tolist() == [True, False]
     ev = dc.decision_events(pr, d, [True, True], verify_global=True)
     assert [(e.kind, e.run) for e in ev] == [("bracket-not-global", 0)]
+    assert ev[0].data["params"]["lam"] == [5.0] and ev[0].data["u"] == [d.u_bracket[0]]  # that run's problem only
     assert dc.decision_events(pr, d, [False, True], verify_global=True) == []
 
 
@@ -375,6 +376,8 @@ def test_law_code_gives_the_external_decision(case):
         for a, b in zip(got, ext):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         assert all(np.asarray(x).dtype == bool for i, x in enumerate(got) if i in (3, 4, 6, 7))
+        quiet = _core(which, law_pr, pr.quintic, *pr.bounds, closed=closed, verify=False)
+        assert np.asarray(quiet[6]).dtype == bool and np.shape(quiet[6]) == (pr.R,) and not np.any(quiet[6])
         assert all(np.shape(x) == (pr.R,) for i, x in enumerate(got) if i in (0, 4, 6, 7))
     if case == "bimodal":
         assert bool(got[6][0])

@@ -426,12 +426,12 @@ def test_dual_minmax_law_on_many_draws(umax):
     np.testing.assert_array_equal(np.isnan(u_far), np.isnan(far))
     np.testing.assert_array_equal(u_far[np.isfinite(far)], far[np.isfinite(far)])
     np.testing.assert_array_equal(differs, is_root & np.isfinite(far) & (np.abs(far - u) > 1e-9 * (1 + np.abs(u))))
-    # which candidate won: the crossings and u_l (and with a box, 0 and the box ends) each somewhere; u_c and -u_l
-    # never win alone: max(V_c, V_1) = V_1 at u_c decreases toward a crossing or a stationary point of V_1, and
-    # V_c(-u_l) >= V_c(u_l) (u_l has the sign of u_c) while V_1 is even
-    kinds = {"crossing": is_root, "u_l": (u == u_l) & (u_l != 0) & ~is_root}
+    # which candidate won: the crossings and u_l (and with a box, its ends) each somewhere. u_c, -u_l and 0 never
+    # win alone: max(V_c, V_1) = V_1 at u_c decreases toward a crossing or a stationary point of V_1;
+    # V_c(-u_l) >= V_c(u_l) (u_l has the sign of u_c) while V_1 is even; 0 is a local maximum of V_1 unless u_l = 0
+    kinds = {"crossing": is_root, "u_l": (u == u_l) & ~is_root}
     if umax is not None:
-        kinds.update({"0": (u == 0.0) & ~is_root, "box end": np.abs(u) == umax})
+        kinds["box end"] = np.abs(u) == umax
     assert all(m.any() for m in kinds.values()), str({k: int(m.sum()) for k, m in kinds.items()})
 
 
@@ -471,3 +471,28 @@ def test_dual_minmax_box_ends_and_the_fallback():
     with np.errstate(all="ignore"):
         u, nonfinite, *_ = laws.dual_minmax_law(*(np.array([x]) for x in (1.0, 0.5, 0.25, 0.8, np.nan)), False, 0.0)
     assert nonfinite[0] and u[0] == -0.5 / 1.25
+
+
+def test_dual_projection_law_passes_method_box_and_policy_through():
+    args = (B1, E, ALPHA, LAM, M)
+    base = laws.dual_projection_law(*args, *SOLVE, False, 0.0, False, False, 1e-9)
+    bis = laws.dual_projection_law(*args, solver.BISECT, 1e-12, 4 * np.finfo(float).eps, 200, False, 0.0, False,
+                                   False, 1e-9)
+    np.testing.assert_allclose(bis[0], base[0], atol=1e-10)
+    assert (bis[2] > base[2]).all()
+    umax = 0.5 * float(np.abs(base[0]).max())
+    boxed = laws.dual_projection_law(*args, *SOLVE, True, umax, False, False, 1e-9)
+    for r in range(R):
+        want = argmin(lambda x: dp.cost(x, B1[r], E[r], ALPHA[r], LAM[r], M[r]), -umax, umax)
+        assert abs(boxed[0][r] - want) < 1e-7
+    pol = laws.dual_projection_law(*args, *SOLVE, False, 0.0, True, False, 1e-9)
+    g = solver.global_minimise(lambda u: dp.cost(u, *args), dp.quintic(*args))
+    np.testing.assert_array_equal(pol[0], g.u)
+    assert (pol[0] != base[0]).any()
+
+
+def test_dual_gain_at_lam_0_is_3_7_to_the_bit():
+    # (3.7) itself, not the quintic's root near it (which differs from it in the last bits in about 1 draw of 3)
+    b1, e, a, lam, M_ = _draws(60, 13)
+    u, *_ = laws.dual_gain_law(b1, e, a, np.zeros(60), M_, False, 0.0)
+    np.testing.assert_array_equal(u, -b1 * e / (b1**2 + a))

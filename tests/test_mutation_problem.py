@@ -278,6 +278,10 @@ def test_quadratic_cost_family():
     np.testing.assert_allclose(pm.quadratic_cost(u, q2, q1, q0), q2 * u**2 + q1 * u + q0)
     np.testing.assert_allclose(pm.quadratic_dcost(u, q2, q1, q0), 2 * q2 * u + q1)
     np.testing.assert_allclose(pm.quadratic_d2cost(u, q2, q1, q0), 2 * q2)
+    # the zero terms that only broadcast stay zero where q0 (or u + q1 + q0) is 0
+    z = np.array([0.0])
+    assert pm.quadratic_dcost(np.array([1.0]), np.array([2.0]), np.array([3.0]), z).tolist() == [7.0]
+    assert pm.quadratic_d2cost(np.array([1.0]), np.array([2.0]), np.array([-1.0]), z).tolist() == [4.0]
 
 
 def test_quadratic_problem():
@@ -294,6 +298,8 @@ def test_quadratic_problem():
     assert p.V(np.array([1.0, 1.0])).tolist() == [3.5, 3.5] and p.d2V(np.zeros(2)).tolist() == [4.0, -2.0]
     p.bounds[0][0] = 7.0
     assert p.u[0] == -0.25  # the bounds and u are separate copies
+    i = pm.quadratic_problem("x", 1, 1, 2, 3, np.array([1, 2]))
+    assert i.u.dtype == float and i.bounds[0].dtype == float and i.params["q2"].dtype == float
     q = pm.quadratic_problem("x", 1, 1.0, 0.0, 0.0, np.zeros(2), status=solver.OVERRIDDEN)
     assert q.status.tolist() == [5, 5] and q.status.dtype == np.int8 and q.u_max is None and q.meta == {}
 
