@@ -246,6 +246,7 @@ def test_events_field_by_field():
     assert [e.run for e in ev] == [0, 2] and {e.kind for e in ev} == {"bracket-invalid"}
     assert p.events(np.array([False, True, True]))[0].run == 2
     assert p.events(np.array([False, True, False])) == []
+    assert [e.run for e in p.events(np.array([0, 1, 1]))] == [2]  # a 0/1 mask reads as booleans
     e = ev[1]
     assert e.k == 11 and e.message == "dual-projection: " + pm._EVENT_TEXT["bracket-invalid"]
     d = e.data
