@@ -1,0 +1,98 @@
+"""``optimal-dual``: the Bellman-optimal dual control of the integrator with unknown gain.
+
+Applies the tabulated policy of :func:`dualopt.optimal.solve` in the closed loop. The plant must be
+the integrator y(k) = y(k-1) + b u(k-1) + e(k) (n = m = 1 with a1 = 1 held known by the estimator),
+y* = 0, and the estimator least squares with ``P(0) = P_b(0) / sigma^2`` (then it is the exact Kalman
+filter for b, :func:`dualopt.optimal.kalman_estimator`): the law reads b_hat = theta_hat[b1] and
+P = sigma^2 P[b1, b1], forms eta = y(k-1)/sigma, beta = b_hat/sqrt(P) and applies
+u(k-1) = sigma w_n(eta, beta) / sqrt(b_hat^2 + P) with n = T - k + 1 steps to go.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dualopt.controllers.base import ControlOutput, Controller, StepContext
+from dualopt.errors import ConfigError
+from dualopt.optimal import Grid, Solution, solve
+from dualopt.registry import register_controller
+from dualopt.validate import count, positive_number
+
+#: solved tables by (horizon, grid), shared by every controller of the process (a T = 100 solve takes seconds)
+_SOLVED: dict = {}
+
+
+def solution_for(horizon: int, grid: Grid) -> Solution:
+    """The solved tables for (horizon, grid), solved once per process."""
+    key = (int(horizon), grid)
+    if key not in _SOLVED:
+        _SOLVED[key] = solve(horizon, grid)
+    return _SOLVED[key]
+
+
+def _grid(value) -> Grid:
+    if value is None:
+        return Grid()
+    if isinstance(value, Grid):
+        return value
+    if isinstance(value, dict):
+        known = set(Grid.__dataclass_fields__)
+        for key in value:
+            if key not in known:
+                raise ConfigError(f"grid.{key}", f"unknown grid setting; known: {', '.join(sorted(known))}")
+        return Grid(**value)
+    raise ConfigError("grid", f"must be a table of grid settings, got {type(value).__name__}")
+
+
+@register_controller("optimal-dual")
+class OptimalDual(Controller):
+    """Optimal dual control of the integrator with unknown gain (Bellman's recursion, tabulated).
+
+    Parameters
+    ----------
+    horizon : int
+        T: the policy minimises E sum_{k=1}^T y(k)^2; a run may have at most T steps.
+    sigma : float
+        Standard deviation of the plant's noise e(k) (the law's scaling; must equal the plant's).
+    grid : dict or Grid, optional
+        Settings of :class:`dualopt.optimal.Grid` (its defaults when None).
+    """
+
+    name = "optimal-dual"
+    requires_P = True
+
+    def __init__(self, horizon: int = 100, sigma: float = 1.0, grid=None):
+        self.horizon = count(horizon, "horizon")
+        self.sigma = positive_number(sigma, "sigma")
+        self.grid = _grid(grid)
+        self.solution: Solution | None = None
+
+    def reset(self, R: int, n: int, m: int) -> None:
+        super().reset(R, n, m)
+        if (n, m) != (1, 1):
+            raise ConfigError("plant", f"optimal-dual is solved for the integrator (n = m = 1), got n = {n}, m = {m}")
+        if self.solution is None:
+            self.solution = solution_for(self.horizon, self.grid)
+
+    def control(self, ctx: StepContext) -> ControlOutput:
+        if ctx.P is None:
+            raise ConfigError("estimator", "optimal-dual needs the least-squares estimator (rls) with a1 known")
+        steps_to_go = self.horizon - ctx.k + 1
+        if steps_to_go < 1:
+            raise ConfigError("steps", f"the run is longer than the policy's horizon T = {self.horizon}")
+        a1, b_hat = ctx.theta_hat[:, 0], ctx.theta_hat[:, 1]
+        if np.any(ctx.active & (a1 != 1.0)):
+            raise ConfigError("known", "optimal-dual needs a1 = 1 held known by the estimator (known = ['a1'], "
+                                       "theta0 = [1, b_hat(0)])")
+        if np.any(ctx.y_ref != 0.0):
+            raise ConfigError("reference", "optimal-dual regulates to y* = 0 (reference 'constant:0')")
+        P = self.sigma ** 2 * ctx.P[:, 1, 1]  # the Kalman P of b: least squares P times sigma^2
+        y = ctx.y_hist[:, 0]  # y(k-1)
+        u = self.solution.u_at(steps_to_go, y, b_hat, P, self.sigma)
+        with np.errstate(divide="ignore"):
+            beta = b_hat / np.sqrt(P)
+        return ControlOutput(u=u, info={"steps_to_go": np.full(ctx.R, float(steps_to_go)), "beta": beta})
+
+    def config(self) -> dict:
+        return {"name": self.name, "horizon": self.horizon, "sigma": self.sigma,
+                "grid": {k: getattr(self.grid, k) for k in Grid.__dataclass_fields__}}

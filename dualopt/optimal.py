@@ -1,0 +1,547 @@
+"""Bellman-optimal dual control of the integrator with an unknown gain (a yardstick for every law).
+
+The problem (Åström & Helmersson 1986; Åström & Wittenmark, *Adaptive Control*, ch. on dual control):
+
+.. math::
+
+    y(k) = y(k-1) + b\\,u(k-1) + e(k), \\qquad e(k) \\sim N(0, \\sigma^2)\\ \\text{i.i.d.}, \\qquad
+    b \\sim N(\\hat b(0), P(0)),
+
+loss :math:`E \\sum_{k=1}^{T} y(k)^2` (y* = 0, no input penalty). The Kalman filter for b is exact,
+
+.. math::
+
+    \\varepsilon = y(k) - y(k-1) - \\hat b u, \\quad
+    \\hat b' = \\hat b + \\frac{P u}{\\sigma^2 + u^2 P}\\,\\varepsilon, \\quad
+    P' = \\frac{\\sigma^2 P}{\\sigma^2 + u^2 P},
+
+so the hyperstate (y, b_hat, P) is sufficient. In the normalised variables
+
+.. math::
+
+    \\eta = y/\\sigma, \\qquad \\beta = \\hat b/\\sqrt{P}, \\qquad v = \\sqrt{P}\\,u/\\sigma
+
+one step is, with :math:`\\xi = \\varepsilon / (\\sigma\\sqrt{1+v^2}) \\sim N(0, 1)`
+(derivation in :func:`transition`),
+
+.. math::
+
+    \\eta' = \\eta + \\beta v + \\sqrt{1+v^2}\\,\\xi, \\qquad
+    \\beta' = \\beta\\sqrt{1+v^2} + v\\,\\xi,
+
+and the loss in units of sigma^2 obeys Bellman's recursion with n steps to go
+
+.. math::
+
+    V_0 = 0, \\qquad V_n(\\eta, \\beta) = \\min_v \\Big[(\\eta + \\beta v)^2 + 1 + v^2
+        + E_\\xi\\, V_{n-1}(\\eta', \\beta')\\Big].
+
+:func:`solve` tabulates :math:`V_n` and the optimal policy on a grid (class :class:`Grid`), the
+expectation by Gauss-Hermite quadrature, the minimisation by a coarse input grid followed by a
+golden-section search per grid point (vectorised numpy over the whole grid).
+
+Symmetries used (exact): :math:`V_n(\\eta,\\beta) = V_n(-\\eta,\\beta) = V_n(\\eta,-\\beta)` (v -> -v,
+xi -> -xi), so the grid covers eta >= 0, beta >= 0, and the policy is odd in eta and in beta.
+The policy is tabulated as :math:`w = v\\sqrt{1+\\beta^2}`, which is finite at both ends of the
+beta axis: at beta = 0 it is the probing input v, at beta -> infinity (b known) it tends to the
+minimum-variance value -eta; in the plant's units :math:`u = \\sigma w / \\sqrt{\\hat b^2 + P}`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from dualopt.elementwise import clip, where
+from dualopt.errors import ConfigError
+from dualopt.plants import DARMAPlant
+from dualopt.validate import count, finite_number
+
+#: golden ratio conjugate, the golden-section step
+_GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The normalised (eta, beta) grid, quadrature and input search of :func:`solve`.
+
+    Grid bounds and rules (all stated here, used nowhere else):
+
+    * eta nodes: ``n_eta`` equally spaced on [0, ``eta_max``] (|eta| is used, V is even in eta).
+      Between nodes V is interpolated **linearly in eta^2** (exact for V = a + c eta^2, the form of
+      V_1 and of the large-|eta| growth); beyond ``eta_max`` it is extrapolated linearly in eta^2
+      from the last two nodes. The policy w is interpolated and extrapolated linearly in eta.
+    * beta nodes: ``n_beta`` nodes equally spaced in asinh(beta) on [0, ``beta_max``], plus the
+      node beta = infinity (b known). Along beta both V and w are interpolated **linearly in
+      t = beta^2 / (1 + beta^2)**, t in [0, 1] (V_1 = 1 + eta^2 (1 - t) is linear in t), so no
+      extrapolation is needed in beta. At t = 1: V_n = n (the minimum-variance loss, reached with
+      known b from any eta) and w = -eta (u = -y/b).
+    * quadrature: ``n_quad``-point Gauss-Hermite rule (probabilists', weight exp(-xi^2/2)) for
+      E over xi ~ N(0, 1).
+    * input search at each point: ``n_v`` inputs v = v_c + H c, c equally spaced on [-1, 1], with
+      v_c = -beta eta / (1 + beta^2) the cautious input and half-width
+      H = ``v_scale`` (1 + |eta| + sqrt(n)) / (1 + |beta|); then ``golden_iters`` golden-section
+      steps on the bracket around the best coarse input. A minimiser on the edge of the coarse
+      range is counted (:attr:`Solution.edge_hits`): it means H was too small there.
+    """
+
+    eta_max: float = 8.0
+    n_eta: int = 41
+    beta_max: float = 30.0
+    n_beta: int = 31
+    n_quad: int = 20
+    n_v: int = 41
+    v_scale: float = 2.0
+    golden_iters: int = 30
+
+    def __post_init__(self) -> None:
+        for name in ("eta_max", "beta_max", "v_scale"):
+            value = finite_number(getattr(self, name), f"grid.{name}")
+            if value <= 0:
+                raise ConfigError(f"grid.{name}", f"must be > 0, got {value}")
+        for name, least in (("n_eta", 3), ("n_beta", 3), ("n_quad", 2), ("n_v", 5), ("golden_iters", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise ConfigError(f"grid.{name}", f"must be an integer >= {least}, got {value!r}")
+
+    @property
+    def eta_nodes(self) -> np.ndarray:
+        """(n_eta,) the eta nodes on [0, eta_max]."""
+        return np.linspace(0.0, self.eta_max, self.n_eta)
+
+    @property
+    def beta_nodes(self) -> np.ndarray:
+        """(n_beta + 1,) the finite beta nodes (equally spaced in asinh beta) and infinity."""
+        return np.append(np.sinh(np.linspace(0.0, math.asinh(self.beta_max), self.n_beta)), np.inf)
+
+    @property
+    def t_nodes(self) -> np.ndarray:
+        """(n_beta + 1,) t = beta^2 / (1 + beta^2) at the beta nodes (the last is 1)."""
+        b = self.beta_nodes[:-1]
+        return np.append(b * b / (1.0 + b * b), 1.0)
+
+    def refined(self, factor: int = 2) -> "Grid":
+        """The grid with about ``factor`` times as many state nodes on each axis (same bounds)."""
+        return Grid(self.eta_max, (self.n_eta - 1) * factor + 1, self.beta_max, (self.n_beta - 1) * factor + 1,
+                    self.n_quad, self.n_v, self.v_scale, self.golden_iters)
+
+
+def transition(eta, beta, v, xi):
+    """One step of the normalised hyperstate for input v and standardised innovation xi.
+
+    Derivation (plant units first). The prediction of y(k) given y(k-1), b_hat, P and u is
+    y + b_hat u with innovation eps = (b - b_hat) u + e, var(eps) = u^2 P + sigma^2. The Kalman gain
+    is K = P u / (u^2 P + sigma^2), b_hat' = b_hat + K eps, P' = sigma^2 P / (u^2 P + sigma^2).
+    With u = sigma v / sqrt(P): u^2 P + sigma^2 = sigma^2 (1 + v^2), so eps = sigma sqrt(1+v^2) xi,
+    xi ~ N(0, 1), and
+
+    * eta' = (y + b_hat u + eps) / sigma = eta + beta v + sqrt(1+v^2) xi;
+    * P' = P / (1 + v^2);
+    * K eps = sqrt(P) sigma v eps / (sigma^2 (1+v^2)) = sqrt(P) v xi / sqrt(1+v^2), hence
+      beta' = b_hat' / sqrt(P') = (beta + v xi / sqrt(1+v^2)) sqrt(1+v^2) = beta sqrt(1+v^2) + v xi.
+
+    Returns ``(eta', beta')`` (broadcast arrays).
+    """
+    s = np.sqrt(1.0 + v * v)  # sqrt of the predictive variance of eta', in sigma units
+    return eta + beta * v + s * xi, beta * s + v * xi  # eta', beta'
+
+
+def kalman_step(y, b_hat, P, u, y_next, sigma):
+    """The exact Kalman filter for b after observing y(k) = ``y_next`` (plant units).
+
+    Returns ``(b_hat', P')``: eps = y_next - y - b_hat u, K = P u / (sigma^2 + u^2 P),
+    b_hat' = b_hat + K eps, P' = sigma^2 P / (sigma^2 + u^2 P).
+    """
+    den = sigma * sigma + u * u * P
+    eps = y_next - y - b_hat * u
+    return b_hat + P * u / den * eps, sigma * sigma * P / den
+
+
+def _cell(x, width, last):
+    """The cell index min(floor(x / width), last) of x >= 0 (elementwise; compiled: scalar)."""
+    return np.minimum((x / width).astype(np.intp), last)
+
+
+def _cell_s(x, width, last):
+    """Scalar form of :func:`_cell` (the compiled quadrature)."""
+    i = int(x / width)
+    return i if i < last else last
+
+
+def _t_weight(beta_abs, t_nodes, d_asinh, n_beta):
+    """``(j, r)``: the t-cell of |beta| and the weight of node j + 1 (linear in t = beta^2/(1+beta^2))."""
+    j = _cell(np.arcsinh(beta_abs), d_asinh, n_beta - 1)
+    t = 1.0 - 1.0 / (1.0 + beta_abs * beta_abs)  # 1 at beta = inf
+    return j, clip((t - t_nodes[j]) / (t_nodes[j + 1] - t_nodes[j]), 0.0, 1.0)
+
+
+def value_lookup(V, eta, beta, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta):
+    """V at (eta, beta) by the rules of :class:`Grid`: linear in eta^2 (extrapolated beyond eta_max), linear in t.
+
+    Elementwise: arrays of states here, one state in the compiled quadrature (:func:`_expectation`).
+    """
+    ea = np.abs(eta)
+    i = _cell(ea, d_eta, n_eta - 2)
+    a = (ea * ea - eta_sq[i]) / (eta_sq[i + 1] - eta_sq[i])  # > 1 beyond eta_max: extrapolation in eta^2
+    j, r = _t_weight(np.abs(beta), t_nodes, d_asinh, n_beta)
+    low = V[i, j] + a * (V[i + 1, j] - V[i, j])
+    high = V[i, j + 1] + a * (V[i + 1, j + 1] - V[i, j + 1])
+    return low + r * (high - low)
+
+
+def policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta):
+    """w at (eta, beta): linear in eta (extrapolated beyond eta_max), linear in t, odd in eta and in beta."""
+    ea = np.abs(eta)
+    i = _cell(ea, d_eta, n_eta - 2)
+    a = (ea - eta_nodes[i]) / d_eta
+    j, r = _t_weight(np.abs(beta), t_nodes, d_asinh, n_beta)
+    low = W[i, j] + a * (W[i + 1, j] - W[i, j])
+    high = W[i, j + 1] + a * (W[i + 1, j + 1] - W[i, j + 1])
+    sign = where(eta < 0, -1.0, 1.0) * where(beta < 0, -1.0, 1.0)
+    return sign * (low + r * (high - low))
+
+
+def _expectation_loop(V, eta, beta, v, xi, wq, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta, out):
+    """out[p] = sum_q wq[q] V(eta'_pq, beta'_pq) for flat arrays of states and inputs (numba source)."""
+    for p in range(eta.shape[0]):
+        acc = 0.0
+        for q in range(xi.shape[0]):
+            eta_n, beta_n = transition(eta[p], beta[p], v[p], xi[q])
+            acc += wq[q] * value_lookup(V, eta_n, beta_n, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta)
+        out[p] = acc
+
+
+_COMPILED: dict = {}
+
+
+def _compiled_loop():
+    """The numba form of :func:`_expectation_loop` (None without numba); built once per process."""
+    if "loop" not in _COMPILED:
+        from dualopt import compiled
+
+        loop = None
+        if compiled.available():
+            import numba
+
+            from dualopt.elementwise import compile_scalar
+
+            jit = numba.njit(cache=False, error_model="numpy", nogil=True)
+            funcs = {"transition": transition, "value_lookup": value_lookup, "_t_weight": _t_weight,
+                     "_expectation_loop": _expectation_loop}
+            loop = compile_scalar(funcs, jit, extra={"_cell": _cell_s})["_expectation_loop"]
+        _COMPILED["loop"] = loop
+    return _COMPILED["loop"]
+
+
+class _Table:
+    """The (eta, t) grid of :class:`Grid` as lookup parameters, and E over xi of a tabulated V."""
+
+    def __init__(self, grid: Grid, engine: str = "auto"):
+        self.grid = grid
+        self.d_eta = grid.eta_max / (grid.n_eta - 1)
+        self.eta = grid.eta_nodes
+        self.eta_sq = self.eta ** 2
+        self.d_asinh = math.asinh(grid.beta_max) / (grid.n_beta - 1)
+        self.t = grid.t_nodes
+        if engine not in ("auto", "numpy", "compiled"):
+            raise ConfigError("engine", f"unknown engine {engine!r}; known: auto, numpy, compiled")
+        self.loop = None if engine == "numpy" else _compiled_loop()
+        if engine == "compiled" and self.loop is None:
+            raise ConfigError("engine", "'compiled' needs numba (pip install 'dualopt[fast]')")
+
+    def value(self, V, eta, beta):
+        return value_lookup(V, eta, beta, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh, self.t,
+                            self.grid.n_beta)
+
+    def policy(self, W, eta, beta):
+        return policy_lookup(W, eta, beta, self.d_eta, self.eta, self.grid.n_eta, self.d_asinh, self.t,
+                             self.grid.n_beta)
+
+    def expectation(self, V, eta, beta, v, xi, wq):
+        """E_xi V(eta', beta') after input v at (eta, beta) (broadcast arrays), Gauss-Hermite."""
+        if self.loop is None:
+            eta_n, beta_n = transition(eta[..., None], beta[..., None], v[..., None], xi)
+            return self.value(V, eta_n, beta_n) @ wq
+        e, b, u = (np.ascontiguousarray(x, dtype=float).ravel() for x in np.broadcast_arrays(eta, beta, v))
+        out = np.empty(e.size)
+        self.loop(np.ascontiguousarray(V), e, b, u, xi, wq, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh,
+                  self.t, self.grid.n_beta, out)
+        return out.reshape(np.broadcast(eta, beta, v).shape)
+
+
+def _quadrature(n_quad: int) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Hermite nodes and weights for E over N(0, 1) (weights sum to 1)."""
+    xi, w = np.polynomial.hermite_e.hermegauss(n_quad)
+    return xi, w / w.sum()
+
+
+def _cost_to_go(eta, beta, v, V_prev, table: _Table, xi, wq):
+    """Q(v) = (eta + beta v)^2 + 1 + v^2 + E V_prev(eta', beta') for broadcast arrays (V_prev None: V_0 = 0)."""
+    mean = eta + beta * v
+    q = mean * mean + 1.0 + v * v  # E eta'^2 (the stage cost, sigma^2 units)
+    if V_prev is None:
+        return q
+    return q + table.expectation(V_prev, eta, beta, v, xi, wq)  # Gauss-Hermite E over xi
+
+
+def _minimise(eta, beta, n: int, V_prev, table: _Table, xi, wq):
+    """The minimising v at each (eta, beta) (1-D arrays) with n steps to go; returns ``(v, Q, edge)``.
+
+    Coarse search on the input grid of :class:`Grid`, then golden section on the bracket of
+    the best coarse input; ``edge`` flags points whose coarse minimiser was an end of the range.
+    """
+    g = table.grid
+    v_c = -beta * eta / (1.0 + beta * beta)  # the cautious input, (5.3) in normalised form
+    half = g.v_scale * (1.0 + np.abs(eta) + math.sqrt(n)) / (1.0 + np.abs(beta))
+    c = np.linspace(-1.0, 1.0, g.n_v)
+    cand = v_c[:, None] + half[:, None] * c  # (P, n_v)
+    Q = _cost_to_go(eta[:, None], beta[:, None], cand, V_prev, table, xi, wq)
+    best = np.argmin(Q, axis=1)
+    edge = (best == 0) | (best == g.n_v - 1)
+    rows = np.arange(eta.size)
+    lo = cand[rows, np.maximum(best - 1, 0)]
+    hi = cand[rows, np.minimum(best + 1, g.n_v - 1)]
+    x1 = hi - _GOLD * (hi - lo)
+    x2 = lo + _GOLD * (hi - lo)
+    f1 = _cost_to_go(eta, beta, x1, V_prev, table, xi, wq)
+    f2 = _cost_to_go(eta, beta, x2, V_prev, table, xi, wq)
+    for _ in range(g.golden_iters):
+        left = f1 < f2  # the minimum lies in [lo, x2]: drop (x2, hi]; else drop [lo, x1)
+        hi = np.where(left, x2, hi)
+        lo = np.where(left, lo, x1)
+        x1_new = np.where(left, hi - _GOLD * (hi - lo), x2)
+        x2_new = np.where(left, x1, lo + _GOLD * (hi - lo))
+        f_new = _cost_to_go(eta, beta, np.where(left, x1_new, x2_new), V_prev, table, xi, wq)
+        f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
+        x1, x2 = x1_new, x2_new
+    v = 0.5 * (lo + hi)
+    q = _cost_to_go(eta, beta, v, V_prev, table, xi, wq)
+    q_best = Q[rows, best]
+    better = q_best < q  # never return worse than the best coarse input
+    return np.where(better, cand[rows, best], v), np.where(better, q_best, q), edge
+
+
+@dataclass
+class Solution:
+    """The tabulated optimal dual control of :func:`solve`.
+
+    Attributes
+    ----------
+    grid : Grid
+    horizon : int
+        T, the number of outputs y(1)..y(T) in the loss.
+    value : ndarray (T + 1, n_eta, n_beta + 1)
+        V_n at the grid nodes (sigma^2 units), n = 0..T steps to go; ``value[n, :, -1] = n``.
+    policy : ndarray (T + 1, n_eta, n_beta + 1)
+        w_n = v sqrt(1 + beta^2) at the nodes (``policy[0]`` unused, zero).
+    edge_hits : ndarray (T + 1,)
+        Grid points per stage whose coarse input minimiser lay on the edge of the input range.
+    """
+
+    grid: Grid
+    horizon: int
+    value: np.ndarray
+    policy: np.ndarray
+    edge_hits: np.ndarray
+    #: "auto", "numpy" or "compiled": how the Bellman steps of :meth:`bellman` take the expectation
+    engine: str = "auto"
+
+    def __post_init__(self) -> None:
+        self._table = _Table(self.grid, self.engine)
+        self._xi, self._wq = _quadrature(self.grid.n_quad)
+
+    def _stage(self, steps_to_go: int) -> int:
+        n = int(steps_to_go)
+        if not 1 <= n <= self.horizon:
+            raise ConfigError("steps_to_go", f"must be in 1..{self.horizon} (the solved horizon), got {steps_to_go}")
+        return n
+
+    def value_at(self, steps_to_go: int, eta, beta) -> np.ndarray:
+        """V_n(eta, beta) interpolated on the grid (sigma^2 units); n = 0 gives 0."""
+        if steps_to_go == 0:
+            return np.zeros(np.broadcast(np.asarray(eta), np.asarray(beta)).shape)
+        n = self._stage(steps_to_go)
+        return self._table.value(self.value[n], np.asarray(eta, float), np.asarray(beta, float))
+
+    def v_at(self, steps_to_go: int, eta, beta) -> np.ndarray:
+        """The tabulated optimal normalised input v*(n, eta, beta) (interpolated)."""
+        n = self._stage(steps_to_go)
+        beta = np.asarray(beta, float)
+        return self._table.policy(self.policy[n], np.asarray(eta, float), beta) / np.sqrt(1.0 + beta * beta)
+
+    def u_at(self, steps_to_go: int, y, b_hat, P, sigma: float) -> np.ndarray:
+        """The optimal input u* in plant units at hyperstate (y, b_hat, P), n steps to go (tabulated policy).
+
+        u = sigma w(eta, beta) / sqrt(b_hat^2 + P) with eta = y / sigma, beta = b_hat / sqrt(P).
+        """
+        n = self._stage(steps_to_go)
+        y, b_hat, P = (np.asarray(x, float) for x in (y, b_hat, P))
+        with np.errstate(divide="ignore"):
+            beta = np.where(P > 0, b_hat / np.sqrt(P), np.copysign(np.inf, b_hat))
+        w = self._table.policy(self.policy[n], y / sigma, beta)
+        return sigma * w / np.sqrt(b_hat * b_hat + P)
+
+    def bellman(self, steps_to_go: int, eta, beta) -> tuple[np.ndarray, np.ndarray]:
+        """The Bellman step at exact states: ``(v*, V_n)`` minimised with the tabulated V_{n-1}.
+
+        More accurate than interpolating the tables at a state off the grid (used for the optimal
+        loss from a prior, and to check the tables).
+        """
+        n = self._stage(steps_to_go)
+        eta, beta = np.broadcast_arrays(np.atleast_1d(np.asarray(eta, float)),
+                                        np.atleast_1d(np.asarray(beta, float)))
+        shape = eta.shape
+        e, b = eta.ravel(), beta.ravel()
+        sign = np.where(e < 0, -1.0, 1.0) * np.where(b < 0, -1.0, 1.0)
+        v, q, _ = _minimise(np.abs(e), np.abs(b), n, None if n == 1 else self.value[n - 1], self._table,
+                            self._xi, self._wq)
+        return (sign * v).reshape(shape), q.reshape(shape)
+
+    def optimal_loss(self, beta0: float, eta0: float = 0.0) -> float:
+        """The optimal expected loss E sum_{k=1}^T y(k)^2 / sigma^2 from the prior (eta0, beta0).
+
+        beta0 = b_hat(0) / sqrt(P(0)), eta0 = y(0) / sigma.
+        """
+        return float(self.bellman(self.horizon, eta0, beta0)[1][0])
+
+
+def solve(horizon: int, grid: Grid | None = None, engine: str = "auto") -> Solution:
+    """Solve Bellman's recursion for the integrator with unknown gain over ``horizon`` steps.
+
+    Parameters
+    ----------
+    horizon : int
+        T >= 1: the loss is E sum_{k=1}^{T} y(k)^2.
+    grid : Grid, optional
+        Grid, quadrature and input search (default :class:`Grid`()).
+    engine : {"auto", "numpy", "compiled"}
+        How the expectation over xi is taken: numpy arrays over the whole grid, or a numba loop
+        compiled from the same elementwise lookup (:func:`value_lookup`); "auto" uses numba when
+        it is importable. Both give the same tables to round-off.
+
+    Returns
+    -------
+    Solution
+        V_n and the policy w_n at the grid nodes for n = 1..T steps to go.
+    """
+    T = count(horizon, "horizon")
+    grid = Grid() if grid is None else grid
+    if not isinstance(grid, Grid):
+        raise ConfigError("grid", f"must be a dualopt.optimal.Grid, got {type(grid).__name__}")
+    table = _Table(grid, engine)
+    xi, wq = _quadrature(grid.n_quad)
+    eta_g, beta_g = np.meshgrid(grid.eta_nodes, grid.beta_nodes[:-1], indexing="ij")
+    e, b = eta_g.ravel(), beta_g.ravel()
+    shape = (grid.n_eta, grid.n_beta + 1)
+    value = np.zeros((T + 1,) + shape)
+    policy = np.zeros((T + 1,) + shape)
+    edges = np.zeros(T + 1, dtype=np.int64)
+    for n in range(1, T + 1):
+        v, q, edge = _minimise(e, b, n, None if n == 1 else value[n - 1], table, xi, wq)
+        value[n, :, :-1] = q.reshape(grid.n_eta, grid.n_beta)
+        policy[n, :, :-1] = (v * np.sqrt(1.0 + b * b)).reshape(grid.n_eta, grid.n_beta)  # w = v sqrt(1+beta^2)
+        value[n, :, -1] = n  # b known: minimum variance, loss n sigma^2
+        policy[n, :, -1] = -grid.eta_nodes  # b known: u = -y/b, w = -eta
+        edges[n] = int(edge.sum())
+    return Solution(grid=grid, horizon=T, value=value, policy=policy, edge_hits=edges, engine=engine)
+
+
+def grid_config(grid: Grid) -> dict:
+    """The grid's settings as a plain dict (for results' configs)."""
+    return asdict(grid)
+
+
+# --------------------------------------------------------------------------- Monte Carlo
+@dataclass
+class PriorGainIntegrator(DARMAPlant):
+    """The integrator y(k) = y(k-1) + b_r u(k-1) + e(k) with one true gain b_r per run.
+
+    The Bayesian loss of the DP averages over b ~ N(b_hat(0), P(0)); a Monte Carlo draws one b per
+    run (``gains``, shape (R,)). ``b`` is the nominal gain b_hat(0) (what ``theta_at`` reports, the
+    per-run gains are in ``gains``). Runs on the numpy engine (the compiled engine has one theta
+    for every run).
+    """
+
+    gains: Any = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.gains = np.asarray(self.gains, dtype=float)
+        if self.gains.ndim != 1 or not np.all(np.isfinite(self.gains)):
+            raise ConfigError("gains", "must be a finite (runs,) array of true gains")
+        if self.n != 1 or self.m != 1:
+            raise ConfigError("plant", "the prior-gain integrator has n = m = 1")
+
+    def output(self, k: int, h: np.ndarray, rng=None) -> np.ndarray:
+        """y(k) = a1 y(k-1) + b_r u(k-1) + d(k) + e(k), run r with its own gain b_r."""
+        if h.shape[0] != self.gains.size:
+            raise ConfigError("runs", f"the plant has {self.gains.size} gains, the batch {h.shape[0]} runs")
+        y = self.a[0] * h[:, 0] + self.gains * h[:, 1] + self.disturbance_at(k)  # (3.2), per-run b
+        if self.noise_std > 0:
+            if rng is None:
+                raise ConfigError("seed", "a noisy plant needs an rng or seed")
+            y = y + self.noise_std * rng.standard_normal(h.shape[0])
+        return y
+
+    def config(self) -> dict:
+        cfg = super().config()
+        cfg["gains"] = {"runs": int(self.gains.size), "mean": float(self.gains.mean()),
+                        "std": float(self.gains.std())}
+        return cfg
+
+
+def kalman_estimator(P0: float, sigma: float):
+    """Least squares on theta = [a1, b1] with a1 known: the exact Kalman filter for b.
+
+    RLS (2.6') with mu = 1 and P_rls(0) = P(0)/sigma^2 gives K = P h / (sigma^2 + h'P h) and
+    P_rls(k) = P_Kalman(k)/sigma^2 (divide the Kalman update by sigma^2), with a1's row and
+    column of P held at zero.
+    """
+    from dualopt.estimators import RecursiveLeastSquares
+
+    if hasattr(RecursiveLeastSquares, "hold_known"):
+        return RecursiveLeastSquares(P0=P0 / sigma ** 2).hold_known(np.array([True, False]))
+    # before the known-parameter mask: a P(0) entry of a1 far below round-off keeps a1 = 1 exactly
+    return RecursiveLeastSquares(P0=np.diag([1e-300, P0 / sigma ** 2]))
+
+
+@dataclass
+class MonteCarlo:
+    """Per-run losses of one law from one prior (:func:`monte_carlo`)."""
+
+    cumulative: np.ndarray  #: (R, N) sum_{j<=k} y(j)^2 / sigma^2
+    gains: np.ndarray  #: (R,) the true b of each run
+    b_hat: np.ndarray  #: (R, N) the estimate of b after y(k)
+    stopped: int  #: runs that stopped early (diverged or non-finite)
+    result: Any = None
+
+    def loss(self, horizon: int) -> tuple[float, float]:
+        """Mean and standard error of sum_{k=1}^{T} y(k)^2 / sigma^2 over the runs."""
+        x = self.cumulative[:, horizon - 1]
+        return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
+
+
+def monte_carlo(controller, beta0: float, steps: int, runs: int, seed: int, *, eta0: float = 0.0,
+                sigma: float = 1.0, P0: float = 1.0, engine: str | None = None) -> MonteCarlo:
+    """Simulate ``runs`` closed loops of ``controller`` from the prior b ~ N(beta0 sqrt(P0), P0).
+
+    Common random numbers: the gains come from the first child of ``SeedSequence(seed)`` and the
+    noise e(k) from the second, so every law sees the same gains and noise for the same seed.
+    y(0) = eta0 sigma, theta_hat(0) = [1, b_hat(0)], y* = 0, the Kalman estimator of
+    :func:`kalman_estimator`.
+    """
+    from dualopt.simulate import simulate
+
+    gains_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
+    b_hat0 = beta0 * math.sqrt(P0)
+    gains = b_hat0 + math.sqrt(P0) * np.random.default_rng(gains_seq).standard_normal(runs)
+    plant = PriorGainIntegrator(a=[1.0], b=[b_hat0], noise_std=sigma, gains=gains, name="integrator-prior-gain")
+    res = simulate(plant, kalman_estimator(P0, sigma), controller, "constant:0", steps, [1.0, b_hat0], runs=runs,
+                   y_init=[eta0 * sigma], rng=np.random.default_rng(noise_seq), record=("y", "theta_hat"),
+                   engine=engine)
+    y = res.series["y"] / sigma
+    stopped = int(np.sum(res.stop_index < steps))
+    return MonteCarlo(np.cumsum(y * y, axis=1), gains, res.series["theta_hat"][:, :, 1], stopped, res)
