@@ -416,7 +416,7 @@ def solve(horizon: int, grid: Grid | None = None, engine: str = "auto") -> Solut
     horizon : int
         T >= 1: the loss is E sum_{k=1}^{T} y(k)^2.
     grid : Grid, optional
-        Grid, quadrature and input search (default :class:`Grid`()).
+        Grid, quadrature and input search (default ``Grid()``).
     engine : {"auto", "numpy", "compiled"}
         How the expectation over xi is taken: numpy arrays over the whole grid, or a numba loop
         compiled from the same elementwise lookup (:func:`value_lookup`); "auto" uses numba when
