@@ -582,14 +582,20 @@ def case_compile_times(p, log):
     return out
 
 
-def _horizon_cases(p, log):
-    """The dual-horizon rows of benchmarks/horizon.py (loaded beside this file)."""
+def _beside(filename: str):
+    """A benchmark module loaded from beside this file (benchmarks/horizon.py, benchmarks/optimal.py)."""
     import importlib.util
 
-    spec = importlib.util.spec_from_file_location("dualopt_benchmark_horizon", Path(__file__).with_name("horizon.py"))
+    spec = importlib.util.spec_from_file_location(f"dualopt_benchmark_{Path(filename).stem}",
+                                                  Path(__file__).with_name(filename))
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    return mod.cases(log, quick=p is QUICK)
+    return mod
+
+
+def _horizon_cases(p, log):
+    """The dual-horizon rows of benchmarks/horizon.py (loaded beside this file)."""
+    return _beside("horizon.py").cases(log, quick=p is QUICK)
 
 
 def run_all(quick: bool = False, log=print, compile_times: bool = False) -> list:
@@ -614,6 +620,8 @@ def run_all(quick: bool = False, log=print, compile_times: bool = False) -> list
     out += case_compiled(p, log, by["closed-loop-batch-metrics"], by["closed-loop-single"])
     log("dual-horizon: batched Newton vs IPOPT (benchmarks/horizon.py, issue 14)")
     out += _horizon_cases(p, log)
+    log("optimal dual control: DP and study (benchmarks/optimal.py, issue 19)")
+    out += _beside("optimal.py").cases(log, quick=p is QUICK)
     if p["sweep"]:
         out += case_sweep(p, log)
     if p["reproduce"]:

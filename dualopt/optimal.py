@@ -321,7 +321,11 @@ def _minimise(eta, beta, n: int, V_prev, table: _Table, xi, wq):
     q = _cost_to_go(eta, beta, v, V_prev, table, xi, wq)
     q_best = Q[rows, best]
     better = q_best < q  # never return worse than the best coarse input
-    return np.where(better, cand[rows, best], v), np.where(better, q_best, q), edge
+    v = np.where(better, cand[rows, best], v)
+    # On eta = 0 or beta = 0, Q is even in v (xi -> -xi), so +v and -v are both minimisers: take v <= 0,
+    # the limit from eta, beta > 0, so that the policy is continuous into the quadrant (odd outside it).
+    v = np.where((eta == 0) | (beta == 0), -np.abs(v), v)
+    return v, np.where(better, q_best, q), edge
 
 
 @dataclass
@@ -503,7 +507,7 @@ def kalman_estimator(P0: float, sigma: float):
     from dualopt.estimators import RecursiveLeastSquares
 
     if hasattr(RecursiveLeastSquares, "hold_known"):
-        return RecursiveLeastSquares(P0=P0 / sigma ** 2).hold_known(np.array([True, False]))
+        return getattr(RecursiveLeastSquares(P0=P0 / sigma ** 2), "hold_known")(np.array([True, False]))
     # before the known-parameter mask: a P(0) entry of a1 far below round-off keeps a1 = 1 exactly
     return RecursiveLeastSquares(P0=np.diag([1e-300, P0 / sigma ** 2]))
 
@@ -540,7 +544,7 @@ def monte_carlo(controller, beta0: float, steps: int, runs: int, seed: int, *, e
     gains = b_hat0 + math.sqrt(P0) * np.random.default_rng(gains_seq).standard_normal(runs)
     plant = PriorGainIntegrator(a=[1.0], b=[b_hat0], noise_std=sigma, gains=gains, name="integrator-prior-gain")
     res = simulate(plant, kalman_estimator(P0, sigma), controller, "constant:0", steps, [1.0, b_hat0], runs=runs,
-                   y_init=[eta0 * sigma], rng=np.random.default_rng(noise_seq), record=("y", "theta_hat"),
+                   y_init=[eta0 * sigma], rng=np.random.default_rng(noise_seq), record=("y", "u", "theta_hat"),
                    engine=engine)
     y = res.series["y"] / sigma
     stopped = int(np.sum(res.stop_index < steps))

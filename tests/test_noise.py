@@ -159,5 +159,5 @@ def test_reproduce_all_is_thesis_only_and_extensions_flag(monkeypatch, capsys):
     assert main(["reproduce", "ext-horizon-eq3.37", "--out", "unused"]) == 0
     assert seen[0] == ordered_ids() and all(i.startswith("fig") for i in seen[0])
     assert seen[1] == extension_ids() == ["ext-horizon-eq3.37", "ext-horizon-eq5.19", "ext-horizon-eq6.36",
-                                           "ext-horizon-eq6.36-gain", "ext-montecarlo"]
+                                           "ext-horizon-eq6.36-gain", "ext-montecarlo", "ext-optimal-integrator"]
     assert seen[2] == ["ext-horizon-eq3.37"]

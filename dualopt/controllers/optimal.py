@@ -63,7 +63,7 @@ class OptimalDual(Controller):
 
     def __init__(self, horizon: int = 100, sigma: float = 1.0, grid=None):
         self.horizon = count(horizon, "horizon")
-        self.sigma = positive_number(sigma, "sigma")
+        self.sigma = float(positive_number(sigma, "sigma") or 0.0)
         self.grid = _grid(grid)
         self.solution: Solution | None = None
 
@@ -77,6 +77,7 @@ class OptimalDual(Controller):
     def control(self, ctx: StepContext) -> ControlOutput:
         if ctx.P is None:
             raise ConfigError("estimator", "optimal-dual needs the least-squares estimator (rls) with a1 known")
+        solution = self.solution if self.solution is not None else solution_for(self.horizon, self.grid)
         steps_to_go = self.horizon - ctx.k + 1
         if steps_to_go < 1:
             raise ConfigError("steps", f"the run is longer than the policy's horizon T = {self.horizon}")
@@ -88,7 +89,7 @@ class OptimalDual(Controller):
             raise ConfigError("reference", "optimal-dual regulates to y* = 0 (reference 'constant:0')")
         P = self.sigma ** 2 * ctx.P[:, 1, 1]  # the Kalman P of b: least squares P times sigma^2
         y = ctx.y_hist[:, 0]  # y(k-1)
-        u = self.solution.u_at(steps_to_go, y, b_hat, P, self.sigma)
+        u = solution.u_at(steps_to_go, y, b_hat, P, self.sigma)
         with np.errstate(divide="ignore"):
             beta = b_hat / np.sqrt(P)
         return ControlOutput(u=u, info={"steps_to_go": np.full(ctx.R, float(steps_to_go)), "beta": beta})

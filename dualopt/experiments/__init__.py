@@ -11,6 +11,7 @@ the thesis's figures only, ``--extensions`` the extensions
 """
 
 from dualopt.experiments import ch3, ch4, ch5, ch6, ch7, extensions  # noqa: F401  (register the experiments)
+from dualopt.experiments import ext_optimal  # noqa: F401  (ext-optimal-integrator, issue 19)
 from dualopt.experiments.base import (  # noqa: F401
     Check,
     Experiment,

@@ -1,0 +1,74 @@
+"""The Bellman-optimal dual control (issue 19): DP solve time and the whole ``ext-optimal-integrator`` study.
+
+``dualopt bench`` calls :func:`cases` (hooked into ``benchmarks/cases.py``):
+
+* ``optimal-dp-T100``: :func:`dualopt.optimal.solve` for T = 100 on the default grid (numba quadrature when
+  numba is importable), target <= 20 s on 2 cores;
+* ``optimal-dp-T10-numpy`` / ``optimal-dp-T10``: the same grid for T = 10 on the numpy expectation and on
+  the compiled one, side by side (their ratio);
+* ``ext-optimal-integrator``: the whole study (default parameters), target <= 10 minutes.
+
+Quick mode (``dualopt bench --quick``, a smoke test) times the T = 3 solve on both engines only.
+
+Run alone: ``python benchmarks/optimal.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+try:
+    from dualopt.bench import CaseResult, timed
+except ImportError:  # pragma: no cover - run as a script outside the package
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    from dualopt.bench import CaseResult, timed
+
+from dualopt import optimal
+
+def _points(grid: optimal.Grid) -> int:
+    return grid.n_eta * grid.n_beta
+
+
+def cases(log, quick: bool = False) -> list:
+    """Bench rows of the DP and the study (see the module docstring); quick: the DP for T = 3 only."""
+    grid = optimal.Grid()
+    out = []
+    optimal.solve(2, grid)  # compiles the quadrature loop (first used at n = 2) before timing: a one-off cost
+    T = 3 if quick else 10
+    sn, _ = timed(lambda: optimal.solve(T, grid, engine="numpy"))
+    sc, _ = timed(lambda: optimal.solve(T, grid))
+    unit, points = "us/grid-point-stage", _points(grid)
+    engine = "compiled" if optimal._compiled_loop() is not None else "numpy"
+    out.append(CaseResult(f"optimal-dp-T{T}-numpy", points, T, sn, sn / (T * points) * 1e6, unit))
+    out.append(CaseResult(f"optimal-dp-T{T}", points, T, sc, sc / (T * points) * 1e6, unit,
+                          reference=f"optimal-dp-T{T}-numpy", ratio=sn / sc, notes={"engine": engine}))
+    log(f"  DP T={T}: numpy {sn:.2f} s, {engine} {sc:.2f} s (x{sn / sc:.1f})")
+    if quick:
+        log("  (quick: the T = 100 solve and the study are left out)")
+        return out
+    s100, sol = timed(lambda: optimal.solve(100, grid))
+    out.append(CaseResult("optimal-dp-T100", points, 100, s100, s100 / (100 * points) * 1e6, unit,
+                          target="<= 20 s", met=s100 <= 20.0,
+                          notes={"grid": optimal.grid_config(grid), "edge_hits": int(sol.edge_hits.sum()),
+                                 "engine": engine}))
+    log(f"  DP T=100: {s100:.2f} s (target <= 20 s)")
+    from dualopt.registry import EXPERIMENTS, load_all
+
+    load_all()
+    st, outcome = timed(lambda: EXPERIMENTS["ext-optimal-integrator"].run())
+    out.append(CaseResult("ext-optimal-integrator", int(outcome.params["runs"]), 100, st, st, "s/study",
+                          target="<= 600 s", met=st <= 600.0,
+                          notes={"verdict": outcome.verdict.status, "seconds": outcome.data.get("seconds")}))
+    log(f"  study: {st:.1f} s (target <= 600 s)")
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    for row in cases(print, quick=a.quick):
+        print(row)

@@ -1,0 +1,342 @@
+"""``ext-optimal-integrator``: how far from optimal is every law? (issue 19, section 8.2).
+
+Not a thesis figure: a yardstick. For the integrator with unknown gain
+
+    y(k) = y(k-1) + b u(k-1) + e(k),  e(k) ~ N(0, sigma^2),  b ~ N(b_hat(0), P(0)),
+
+the Bellman-optimal dual control is computable (:mod:`dualopt.optimal`). Every law runs on the
+same plant with the same exact Kalman filter for b (least squares with a1 = 1 known,
+:func:`dualopt.optimal.kalman_estimator`), from the same priors, with common random numbers
+(gains and noise from one seed, :func:`dualopt.optimal.monte_carlo`), and its Monte Carlo loss
+E sum_{k=1}^T y(k)^2 is compared with the DP value: ``excess_loss_pct = 100 (mc / dp - 1)``.
+
+Settings (every one a parameter, see ``notes``): priors beta0 = b_hat(0)/sqrt(P(0)) in
+{0.25, 0.5, 1, 2, 4} with P(0) = 1, sigma = 1, y(0) = 0; horizons T in {10, 30, 100} (a law that
+does not depend on T is simulated once for 100 steps and its loss summed to 10, 30, 100);
+``optimal-dual`` solved and simulated per T. dual-projection and dual-ls at the thesis's
+alpha = 0.1, lambda = 1 and at their best (alpha, lambda) on the stated grid, the best chosen
+per (beta0, T) on a pilot Monte Carlo with its own seed (so the selection does not favour the
+evaluation sample). Goodwin, Wittenmark and Padilla at their defaults (alpha = 0.1, lambda = 1).
+dual-horizon (N, cost) in ``horizon_variants`` with fewer runs (``horizon_runs``; its batched Newton solve costs
+about 1.4 ms per run-step at N = 5 on this machine, so 10^4 runs of 100 steps per prior do not
+fit the study's 10 minutes), not paired with the others' random numbers.
+
+Why not the sweep machinery: a sweep row is one run of a RunConfig with one plant; the Bayesian
+loss needs one true gain per run, drawn from the prior (:class:`dualopt.optimal.PriorGainIntegrator`),
+which a RunConfig cannot express, and 10^4 one-run rows per point would be orders of magnitude
+slower than one batch. The study runs :func:`dualopt.simulate.simulate` batches of R runs instead.
+
+Turn-off: with a1 known the Kalman P of b after k steps is P(0) / (1 + P(0) sum u^2 / sigma^2),
+so a run's estimate has *stalled* at k while |b_hat(k)| / sqrt(P(k)) < ``stall_beta`` (the hyperstate
+stays where the estimate does not give the gain's sign and a cautious input is small); the study
+reports the stalled fraction at T (``stall_rate``) and over k (``turnoff``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from dualopt.errors import ConfigError
+
+#: the laws of the table: label -> (controller name, options); tuned ones are added per prior
+BASE_LAWS = {
+    "one-step-ahead (CE)": ("one-step-ahead", {}),
+    "cautious": ("cautious", {}),
+    "dual-projection a=0.1 l=1": ("dual-projection", {"alpha": 0.1, "lam": 1.0}),
+    "dual-ls a=0.1 l=1": ("dual-ls", {"alpha": 0.1, "lam": 1.0}),
+    "goodwin": ("goodwin", {}),
+    "wittenmark": ("wittenmark", {}),
+    "padilla": ("padilla", {}),
+}
+TUNED = ("dual-projection", "dual-ls")
+OPTIMAL = "optimal-dual"
+
+
+def _law(name: str, options: dict):
+    from dualopt.registry import CONTROLLERS, lookup
+
+    return lookup(CONTROLLERS, name, "controller")(**options)
+
+
+def _stalled(mc, P0: float, sigma: float, threshold: float) -> np.ndarray:
+    """(R, N) bool: |beta(k)| = |b_hat(k)| / sqrt(P(k)) < threshold (turn-off: the gain's sign still unknown).
+
+    With a1 known the Kalman P of b is P(k) = P(0) / (1 + P(0) sum_{j<=k} u(j-1)^2 / sigma^2).
+    """
+    u = mc.result.series["u"]
+    P = P0 / (1.0 + np.cumsum(u * u, axis=1) * P0 / sigma ** 2)
+    return np.abs(mc.b_hat) / np.sqrt(P) < threshold
+
+
+def _row(label, beta0, T, mc, dp, paired=None, **extra) -> dict:
+    mean, se = mc.loss(T)
+    row = {"controller": label, "beta0": beta0, "T": T, "runs": int(mc.gains.size), "mc_value": mean, "mc_se": se,
+           "excess_loss_pct": 100.0 * (mean / dp - 1.0), "se": 100.0 * se / dp, "stopped": mc.stopped,
+           "lower_bound": bool(mc.stopped > 0)}
+    if paired is not None:  # common random numbers: the per-run difference to optimal-dual's run
+        d = mc.cumulative[:, T - 1] - paired.cumulative[:, T - 1]
+        row["paired_excess_pct"] = 100.0 * float(d.mean()) / dp
+        row["paired_se"] = 100.0 * float(d.std(ddof=1)) / math.sqrt(d.size) / dp
+    row.update(extra)
+    return row
+
+
+def run_study(p: dict, log=None) -> dict:
+    """The whole study; returns the data of the experiment (rows, DP values, maps, curves, timing)."""
+    from dualopt import optimal
+    from dualopt.controllers.optimal import OptimalDual, _grid, solution_for
+
+    t_start = time.perf_counter()
+    beta0s, horizons = [float(b) for b in p["beta0s"]], sorted(int(T) for T in p["horizons"])
+    if not beta0s or not horizons:
+        raise ConfigError("beta0s", "needs at least one prior and one horizon")
+    steps = max(horizons)
+    grid = _grid(p["grid"])
+    sigma, P0, eta0, R = float(p["sigma"]), float(p["P0"]), float(p["eta0"]), int(p["runs"])
+    seed, stall_beta = int(p["seed"]), float(p["stall_beta"])
+
+    def mc(ctrl, beta0, n_steps, runs=R, s=seed):
+        return optimal.monte_carlo(ctrl, beta0, n_steps, runs, s, eta0=eta0, sigma=sigma, P0=P0, engine="auto")
+
+    t0 = time.perf_counter()
+    sols, dp_seconds = {}, {}
+    for T in horizons:
+        t1 = time.perf_counter()
+        sols[T] = solution_for(T, grid)
+        dp_seconds[T] = time.perf_counter() - t1
+    t_dp = time.perf_counter() - t0
+
+    optimal_rows, rows, tuning, turnoff = [], [], [], {}
+    spent = {"optimal_mc": 0.0, "tuning": 0.0, "laws": 0.0, "dual_horizon": 0.0}
+    for beta0 in beta0s:
+        if log:
+            log(f"  beta0 = {beta0:g}")
+        dp = {T: sols[T].optimal_loss(beta0, eta0) for T in horizons}
+        opt = {}
+        t1 = time.perf_counter()
+        for T in horizons:
+            opt[T] = mc(OptimalDual(horizon=T, sigma=sigma, grid=grid), beta0, T)
+            mean, se = opt[T].loss(T)
+            optimal_rows.append({"beta0": beta0, "T": T, "dp_value": dp[T], "mc_value": mean, "mc_se": se,
+                                 "runs": R, "z": (mean - dp[T]) / se, "stopped": opt[T].stopped})
+            rows.append(_row(OPTIMAL, beta0, T, opt[T], dp[T], stall_rate=float(
+                _stalled(opt[T], P0, sigma, stall_beta)[:, T - 1].mean())))
+        curves = {OPTIMAL: _stalled(opt[steps], P0, sigma, stall_beta).mean(axis=0).tolist()}
+        spent["optimal_mc"] += time.perf_counter() - t1
+        t1 = time.perf_counter()
+
+        laws = dict(BASE_LAWS)
+        for name in TUNED:  # best (alpha, lambda) per T on the pilot seed
+            pilot = {}
+            for a in p["tune_alpha"]:
+                for lam in p["tune_lam"]:
+                    run = mc(_law(name, {"alpha": a, "lam": lam}), beta0, steps, runs=int(p["tune_runs"]),
+                             s=seed + 1)
+                    pilot[(a, lam)] = {T: run.loss(T)[0] for T in horizons}
+            for T in horizons:
+                best = min(pilot, key=lambda key: pilot[key][T])
+                tuning.append({"controller": name, "beta0": beta0, "T": T, "alpha": best[0], "lam": best[1],
+                               "pilot_loss": pilot[best][T], "pilot_runs": int(p["tune_runs"])})
+                laws.setdefault(f"{name} best a={best[0]:g} l={best[1]:g}", (name, {"alpha": best[0], "lam": best[1]}))
+        spent["tuning"] += time.perf_counter() - t1
+        t1 = time.perf_counter()
+        best_of = {(t["controller"], t["T"]): f"{t['controller']} best a={t['alpha']:g} l={t['lam']:g}"
+                   for t in tuning if t["beta0"] == beta0}
+        for label, (name, opts) in laws.items():
+            run = mc(_law(name, opts), beta0, steps)
+            stalled = _stalled(run, P0, sigma, stall_beta)
+            curves[label] = stalled.mean(axis=0).tolist()
+            for T in horizons:
+                tuned_for = [f"{c} best" for (c, t), lab in best_of.items() if lab == label and t == T]
+                if " best " in label and not tuned_for:
+                    continue  # this (alpha, lambda) was the best for another T only
+                shown = label.split(" best ")[0] + " best" if tuned_for else label
+                rows.append(_row(shown, beta0, T, run, dp[T], paired=opt[T],
+                                 stall_rate=float(stalled[:, T - 1].mean()), name=name, **opts))
+        spent["laws"] += time.perf_counter() - t1
+        t1 = time.perf_counter()
+        for N, cost in p["horizon_variants"]:
+            label = f"dual-horizon N={N}" + ("" if cost == "dual" else f" {cost}")
+            run = mc(_law("dual-horizon", {"horizon": int(N), "cost": cost, "alpha": p["thesis_alpha"],
+                                           "lam": p["thesis_lam"]}), beta0, steps, runs=int(p["horizon_runs"]))
+            stalled = _stalled(run, P0, sigma, stall_beta)
+            curves[label] = stalled.mean(axis=0).tolist()
+            for T in horizons:
+                rows.append(_row(label, beta0, T, run, dp[T], stall_rate=float(stalled[:, T - 1].mean()),
+                                 name="dual-horizon", horizon=int(N), cost=cost))
+        spent["dual_horizon"] += time.perf_counter() - t1
+        turnoff[str(beta0)] = curves
+    t_total = time.perf_counter() - t_start
+    return {"optimal": optimal_rows, "rows": rows, "tuning": tuning, "turnoff": turnoff,
+            "policy_map": policy_maps(sols[30 if 30 in sols else steps], 30 if 30 in sols else steps, p),
+            "dp_seconds": dp_seconds, "seconds": {"dp": t_dp, **spent, "total": t_total},
+            "grid": {k: getattr(grid, k) for k in grid.__dataclass_fields__}}
+
+
+def policy_maps(sol, steps_to_go: int, p: dict) -> dict:
+    """Normalised inputs v = sqrt(P) u / sigma over (eta, beta): optimal (``steps_to_go``), cautious, dual-ls."""
+    from dualopt.controllers.base import StepContext
+
+    eta = np.linspace(-4.0, 4.0, 81)
+    beta = np.linspace(0.0, 4.0, 41)
+    E, B = np.meshgrid(eta, beta, indexing="ij")
+    v_opt = sol.v_at(steps_to_go, E, B)
+    v_cautious = -B * E / (1.0 + B * B)  # (5.3) normalised
+    e, b = E.ravel(), B.ravel()
+    P = np.zeros((e.size, 2, 2))
+    P[:, 1, 1] = 1.0  # P(b) = 1, sigma = 1: v = u
+    ctx = StepContext.from_arrays(np.stack([np.ones_like(b), b], 1), e[:, None], np.zeros(e.size), 1, 1, P=P,
+                                  estimator="rls")
+    law = _law("dual-ls", {"alpha": p["thesis_alpha"], "lam": p["thesis_lam"]})
+    law.reset(e.size, 1, 1)
+    v_dual = law.control(ctx).u.reshape(E.shape)
+    return {"eta": eta.tolist(), "beta": beta.tolist(), "steps_to_go": steps_to_go, "optimal": v_opt.tolist(),
+            "cautious": v_cautious.tolist(), "dual-ls a=0.1 l=1": v_dual.tolist()}
+
+
+def markdown_table(data: dict) -> str:
+    """Excess loss over the optimum, % (SE), one line per law and T, one column per prior."""
+    beta0s = sorted({r["beta0"] for r in data["rows"]})
+    lines = ["| law | T | " + " | ".join(f"beta0={b:g}" for b in beta0s) + " |",
+             "|---|---|" + "---|" * len(beta0s)]
+    keys = list(dict.fromkeys((r["controller"], r["T"]) for r in data["rows"]))
+    for label, T in sorted(keys, key=lambda k: (k[1], k[0])):
+        cells = []
+        for b in beta0s:
+            r = [x for x in data["rows"] if x["controller"] == label and x["T"] == T and x["beta0"] == b]
+            if not r:
+                cells.append("")
+                continue
+            r = r[0]
+            mark = " (stopped runs: lower bound)" if r["lower_bound"] else ""
+            cells.append(f"{r['excess_loss_pct']:.3g} ({r['se']:.2g}){mark}")
+        lines.append(f"| {label} | {T} | " + " | ".join(cells) + " |")
+    opt = ["", "| beta0 | T | DP value | MC optimal-dual | MC SE | z |", "|---|---|---|---|---|---|"]
+    for o in data["optimal"]:
+        opt.append(f"| {o['beta0']:g} | {o['T']} | {o['dp_value']:.4g} | {o['mc_value']:.4g} | {o['mc_se']:.2g} | "
+                   f"{o['z']:+.2f} |")
+    return "\n".join(lines + opt)
+
+
+def plot(outcome, path) -> None:
+    """Excess loss vs beta0 per law (one panel per T), the policy maps, the turn-off curves."""
+    from dualopt.experiments.base import pyplot
+
+    plt = pyplot()
+    d = outcome.data
+    horizons = sorted({r["T"] for r in d["rows"]})
+    fig, axes = plt.subplots(3, max(3, len(horizons)), figsize=(15, 13))
+    labels = list(dict.fromkeys(r["controller"] for r in d["rows"]))
+    for col, T in enumerate(horizons):
+        ax = axes[0, col]
+        for i, label in enumerate(labels):
+            rs = sorted((r for r in d["rows"] if r["controller"] == label and r["T"] == T), key=lambda r: r["beta0"])
+            if not rs:
+                continue
+            x = [r["beta0"] for r in rs]
+            y = [max(r["excess_loss_pct"], 0.01) for r in rs]
+            ax.errorbar(x, y, yerr=[r["se"] for r in rs], marker="o", ms=3, lw=1, capsize=2, label=label,
+                        color=f"C{i % 10}", ls="-" if i < 10 else "--")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xticks(sorted({r["beta0"] for r in d["rows"]}))
+        ax.set_xticklabels([f"{b:g}" for b in sorted({r["beta0"] for r in d["rows"]})])
+        ax.minorticks_off()
+        ax.set_xlabel("beta0 = b_hat(0)/sqrt(P(0))")
+        ax.set_ylabel("excess loss over the DP optimum, % (floor 0.01)")
+        ax.set_title(f"T = {T}")
+        ax.grid(alpha=0.3, which="both")
+        if col == 0:
+            ax.legend(fontsize=6)
+    pm = d["policy_map"]
+    extent = [pm["beta"][0], pm["beta"][-1], pm["eta"][0], pm["eta"][-1]]
+    for col, key in enumerate(("optimal", "cautious", "dual-ls a=0.1 l=1")):
+        ax = axes[1, col]
+        im = ax.imshow(np.asarray(pm[key]), origin="lower", aspect="auto", extent=extent, cmap="RdBu", vmin=-4, vmax=4)
+        ax.set_title(f"v = sqrt(P) u / sigma: {key}" + (f" ({pm['steps_to_go']} steps to go)" if key == "optimal"
+                                                        else ""), fontsize=9)
+        ax.set_xlabel("beta = b_hat / sqrt(P)")
+        ax.set_ylabel("eta = y / sigma")
+        fig.colorbar(im, ax=ax)
+    priors = list(d["turnoff"])
+    for col, b in enumerate([priors[0], priors[len(priors) // 2], priors[-1]][: axes.shape[1]]):
+        ax = axes[2, col]
+        for i, (label, curve) in enumerate(d["turnoff"][b].items()):
+            ax.plot(np.arange(1, len(curve) + 1), curve, lw=1, label=label, color=f"C{i % 10}",
+                    ls="-" if i < 10 else "--")
+        ax.set_title(f"turn-off: fraction of runs with |b_hat|/sqrt(P) < {outcome.params['stall_beta']:g}, "
+                     f"beta0 = {b}", fontsize=9)
+        ax.set_xlabel("k")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+        if col == 0:
+            ax.legend(fontsize=6)
+    fig.suptitle(f"{outcome.id}: excess loss over the Bellman optimum, policy, turn-off", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _register() -> None:
+    try:
+        from dualopt.experiments.base import Check, Experiment, register
+    except ImportError:  # pragma: no cover
+        return
+
+    params = {"beta0s": [0.25, 0.5, 1.0, 2.0, 4.0], "horizons": [10, 30, 100], "runs": 10_000, "seed": 0,
+              "sigma": 1.0, "P0": 1.0, "eta0": 0.0, "grid": None,
+              "tune_alpha": [0.001, 0.01, 0.1, 1.0], "tune_lam": [0.0, 0.01, 0.1, 1.0], "tune_runs": 1000,
+              "thesis_alpha": 0.1, "thesis_lam": 1.0,
+              "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [2, "expected"]], "horizon_runs": 200, "stall_beta": 1.0}
+    notes = {"beta0s": "stated: issue 19 (beta0 = b_hat(0)/sqrt(P(0)) in {0.25, 0.5, 1, 2, 4})",
+             "horizons": "stated: issue 19 (T in {10, 30, 100})",
+             "runs": "stated: issue 19 (>= 10^4 runs, common random numbers)",
+             "seed": "assumed: seed of the gains and noise (SeedSequence children)",
+             "sigma": "assumed: sigma = 1 (the DP is scale-free; the thesis laws are not, and their least-squares "
+                      "P is the Kalman P only for sigma = 1)",
+             "P0": "assumed: P(0) = 1, so b_hat(0) = beta0",
+             "eta0": "assumed: y(0) = 0",
+             "grid": "assumed: None = the default dualopt.optimal.Grid (bounds and rules in its docstring)",
+             "tune_alpha": "assumed: the alpha grid of the best-tuned dual-projection and dual-ls",
+             "tune_lam": "assumed: the lambda grid of the best-tuned dual-projection and dual-ls",
+             "tune_runs": "assumed: pilot runs per grid point (seed + 1, not the evaluation runs)",
+             "thesis_alpha": "stated: alpha = 0.1 of section 3.5",
+             "thesis_lam": "stated: lambda = 1 of section 3.5",
+             "horizon_variants": ("assumed: dual-horizon (N, cost) with N in {1, 2, 5} and the 'dual' cost, and N = 2 "
+                                  "with the 'expected' cost; N = 10 (about 25 ms per run-step, over 10 minutes for "
+                                  "the priors) is not affordable in the study's budget"),
+             "horizon_runs": "assumed: 200 runs for dual-horizon (its solve is ~1000x slower than a one-step law)",
+             "stall_beta": ("assumed: a run's b estimate has stalled (turned off) at k while |b_hat(k)|/sqrt(P(k)) "
+                            "< 1: the estimate does not yet give the gain's sign at one standard deviation")}
+
+    def compute(p, runs):
+        data = run_study(p)
+        data["report"] = markdown_table(data)
+        return data
+
+    def judge(p, runs, data):
+        z = [o["z"] for o in data["optimal"]]
+        checks = [Check("optimal-dual Monte Carlo within 3 SE of the DP value at every (beta0, T)",
+                        bool(max(abs(x) for x in z) < 3), {"max |z|": max(abs(x) for x in z)})]
+        others = [r for r in data["rows"] if r["controller"] != OPTIMAL and not r["lower_bound"]]
+        worst = min((r["excess_loss_pct"] / r["se"] if r["se"] > 0 else math.inf) for r in others)
+        checks.append(Check("no law's Monte Carlo loss below the DP value by more than 3 SE",
+                            bool(worst > -3), {"min excess / se": worst}))
+        return checks
+
+    register(Experiment(id="ext-optimal-integrator", section="8.2",
+                        caption="Excess loss of every law over the Bellman-optimal dual control, integrator with "
+                                "unknown gain",
+                        claim="The combined performance index may be extended from one step to multistep. That may "
+                              "approach the case of optimal adaptive control.",
+                        params=params, notes=notes, compute=compute, judge=judge, plot=plot,
+                        requires={"controllers": ["optimal-dual", "one-step-ahead", "cautious", "dual-projection",
+                                                  "dual-ls", "goodwin", "wittenmark", "padilla", "dual-horizon"]},
+                        chapter=8),
+             doc="Extension (section 8.2, issue 19): every law against the Bellman-optimal dual control")
+
+
+_register()

@@ -1,0 +1,49 @@
+"""The ext-optimal-integrator study (issue 19 item 4) on a reduced setting: its JSON and figure."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dualopt.experiments.base import write_outcome
+from dualopt.registry import EXPERIMENTS, load_all
+
+SMALL = {"beta0s": [0.5], "horizons": [10], "runs": 2000, "tune_alpha": [0.01, 0.1], "tune_lam": [1.0],
+         "tune_runs": 200, "horizon_variants": [[1, "dual"]], "horizon_runs": 20}
+
+
+@pytest.fixture(scope="module")
+def outcome():
+    load_all()
+    return EXPERIMENTS["ext-optimal-integrator"].run(**SMALL)
+
+
+def test_study_writes_the_dp_value_and_one_row_per_law(outcome, tmp_path):
+    jpath, ppath = write_outcome(outcome, tmp_path)
+    doc = json.loads(jpath.read_text())
+    assert ppath.stat().st_size > 10_000
+    opt = doc["data"]["optimal"]
+    assert [(o["beta0"], o["T"]) for o in opt] == [(0.5, 10)]
+    assert {"dp_value", "mc_value", "mc_se"} <= set(opt[0])
+    assert abs(opt[0]["mc_value"] - opt[0]["dp_value"]) < 3 * opt[0]["mc_se"]
+    rows = doc["data"]["rows"]
+    labels = {r["controller"] for r in rows}
+    assert {"optimal-dual", "one-step-ahead (CE)", "cautious", "dual-projection a=0.1 l=1", "dual-ls a=0.1 l=1",
+            "dual-projection best", "dual-ls best", "goodwin", "wittenmark", "padilla",
+            "dual-horizon N=1"} == labels
+    assert len(rows) == len(labels)  # one row per (controller, beta0, T)
+    for r in rows:
+        assert {"excess_loss_pct", "se", "stall_rate"} <= set(r)
+        assert r["excess_loss_pct"] == pytest.approx(100 * (r["mc_value"] / opt[0]["dp_value"] - 1))
+    cautious = next(r for r in rows if r["controller"] == "cautious")
+    assert cautious["excess_loss_pct"] > 3 * cautious["se"]  # turn-off at beta0 = 0.5, measurably suboptimal
+    names = [c["name"] for c in doc["verdict"]["checks"]]
+    assert names == ["optimal-dual Monte Carlo within 3 SE of the DP value at every (beta0, T)",
+                     "no law's Monte Carlo loss below the DP value by more than 3 SE"]
+
+
+def test_best_tuning_is_chosen_on_the_pilot_runs(outcome):
+    tuning = outcome.data["tuning"]
+    assert {t["controller"] for t in tuning} == {"dual-projection", "dual-ls"}
+    assert all(t["alpha"] in SMALL["tune_alpha"] and t["lam"] == 1.0 for t in tuning)
