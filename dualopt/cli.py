@@ -127,6 +127,8 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=400, help="number of steps N")
     p.add_argument("--theta0", default=None, help="initial estimate, comma separated [a1..an,b1..bm]")
     p.add_argument("--P0", type=float, default=None, help="least-squares P(0) = P0 * I")
+    p.add_argument("--known", default=None, metavar="NAME,...",
+                   help="parameters known a priori, held at their --theta0 values, e.g. a1 (layout [a1..an,b1..bm])")
     p.add_argument("--reference", default="square-wave",
                    help="NAME[:ARGS] (`dualopt list references`), e.g. constant:2.5, sine:period=40; "
                         "or FILE.toml / .json / .csv")
@@ -180,7 +182,7 @@ def run_config_from_args(args: argparse.Namespace) -> RunConfig:
         plant=plant_from_args(args), estimator=args.estimator, controller=args.controller, steps=args.steps,
         alpha=alpha, lam=lam, controller_options=copts,
         estimator_options=_key_values(args.est_opt, "--est-opt", lookup(ESTIMATORS, args.estimator, "--estimator")),
-        theta0=_number_list(args.theta0, "--theta0"), P0=args.P0, reference=args.reference,
+        theta0=_number_list(args.theta0, "--theta0"), P0=args.P0, known=args.known, reference=args.reference,
         noise_std=args.noise_std, seed=args.seed, engine=args.engine,
     )
 

@@ -38,7 +38,8 @@ Supported
   give run r the first N values of its own stream -- the same numbers.
 * references: any (precomputed for k = 1..N).
 * estimators: ``projection``, ``modified-projection``, ``general-projection``
-  (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting.
+  (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting, each with or without
+  a known-parameter mask (:func:`dualopt.estimators.free_regressor`).
 * controllers: ``str`` (3.41) and ``one-step-ahead`` (3.12) with constant or
   per-run alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``model-reference``
   (2.16)-(2.20); ``dual-projection``
@@ -268,6 +269,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     b1_min, b1_sign = fpar[2], fpar[3]
     u_max, xtol, rtol = fpar[4], fpar[5], fpar[6]
     est_a, est_c, mu, diverge_limit = fpar[7], fpar[8], fpar[9], fpar[10]
+    free = fpar[11:11 + p]  # 1.0: estimated, 0.0: known (held at theta0), dualopt.estimators.free_regressor
     has_umax = ipar[0] == 1
     maxiter = ipar[1]
     rec_y, rec_u, rec_e, rec_eta, rec_th, rec_info = ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
@@ -293,6 +295,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     uh = np.empty(H)
     z = np.empty(p - 1)
     h = np.empty(p)
+    hf = np.empty(p)
     pr = np.zeros(7)
     cvec = np.empty(p - 1)
     prow = np.empty(p - 1)
@@ -474,10 +477,11 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                 break
             # ---- estimator (3.17), (3.33), (3.18)
             e = y - rowdot(h, th)
+            free_regressor(h, free, hf)  # noqa: F821  the estimated parameters' regressor (known: zero gain)
             if est == 0:
-                projection_gain(h, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
+                projection_gain(hf, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
             else:
-                rls_gain(P, h, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
+                rls_gain(P, hf, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
             fin = True
             for i in range(p):
                 thn[i] = th[i] + K[i] * e
@@ -912,7 +916,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
                      0.0 if u_max is None else float(u_max),
                      getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
                      getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
-                     getattr(estimator, "forgetting", 1.0), float(diverge_limit)])
+                     getattr(estimator, "forgetting", 1.0), float(diverge_limit), *estimator.free(p)])
     theta_true, dist = _plant_series(plant, N)
     noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
     rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}

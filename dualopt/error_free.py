@@ -298,6 +298,9 @@ class ErrorFreeEstimator(Estimator):
     """
 
     name = "error-free"
+    #: the window (7.20)-(7.21) solves for all p parameters from p independent rows; holding some at known
+    #: values would need a reduced window (p_f rows of the free columns) and a reduced on-line test
+    supports_known = False
 
     def __init__(self, rtol: float = 1e-6, change_tol: float = 1e-8, restart: str = "on-change",
                  max_tries: int = 9, fraction: float = 0.05, b1_min: float = 1e-6, escalate: bool = True):

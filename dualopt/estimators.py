@@ -56,8 +56,76 @@ def rls_gain(P, h, mu, K, Ph, P_new):
             set_entry(P_new, j, i, sym)
 
 
+def free_regressor(h, free, hf):
+    """Writes into ``hf`` the regressor of the parameters still to estimate: ``h`` with the known entries set to 0.
+
+    ``free`` is ``(p,)``, 1.0 where theta_i is estimated and 0.0 where it is held at its known value.
+    With known entries the model (3.2) reads :math:`y - h_k^T\\theta_k = h_f^T\\theta_f + w`; every
+    gain computed from ``hf`` (the reduced model's regressor) is zero on the known entries, and the
+    projection denominator :math:`c + h_f^Th_f` of (2.5) is the reduced model's.
+    """
+    for i in range(h.shape[-1]):
+        set_column(hf, i, where(free[i] > 0.0, column(h, i), 0.0))
+
+
 #: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
-ELEMENTWISE = ("projection_gain", "rls_gain")
+ELEMENTWISE = ("projection_gain", "rls_gain", "free_regressor")
+
+
+def parameter_names(n: int, m: int) -> list[str]:
+    """Names of the (3.2) layout ``[a1..an, b1..bm]``."""
+    return [f"a{i + 1}" for i in range(n)] + [f"b{j + 1}" for j in range(m)]
+
+
+def known_mask(known, n: int, m: int, field_name: str = "known") -> np.ndarray | None:
+    """The known-parameter mask as a ``(p,)`` bool array (True: held at its theta0 value), or None.
+
+    Parameters
+    ----------
+    known : None, sequence of str, sequence of bool, or str
+        Names of the (3.2) layout (``["a1"]``, or ``"a1,b2"``), or one bool per
+        entry of ``[a1..an, b1..bm]``. None or an empty list: every parameter is estimated.
+    n, m : int
+        Orders of the plant.
+    field_name : str
+        Named in the ConfigError.
+
+    Raises
+    ------
+    ConfigError
+        Unknown names, repeated names, a bool list of the wrong length, or every parameter known.
+    """
+    if known is None:
+        return None
+    names = parameter_names(n, m)
+    if isinstance(known, str):
+        known = [s.strip() for s in known.split(",") if s.strip()]
+    try:
+        items = list(known)
+    except TypeError:
+        raise ConfigError(field_name, f"must be a list of parameter names ({', '.join(names)}) or of "
+                                      f"{len(names)} booleans, got {known!r}") from None
+    if not items:
+        return None
+    if all(isinstance(x, (bool, np.bool_)) for x in items):
+        if len(items) != len(names):
+            raise ConfigError(field_name, f"needs one boolean per parameter [{', '.join(names)}] "
+                                          f"({len(names)}), got {len(items)}")
+        mask = np.array(items, bool)
+    elif all(isinstance(x, str) for x in items):
+        unknown = [x for x in items if x not in names]
+        if unknown:
+            raise ConfigError(field_name, f"unknown parameter {unknown[0]!r}; the layout (3.2) has "
+                                          f"{', '.join(names)}")
+        if len(set(items)) != len(items):
+            raise ConfigError(field_name, f"names a parameter twice: {items!r}")
+        mask = np.array([nm in items for nm in names], bool)
+    else:
+        raise ConfigError(field_name, f"must be a list of parameter names ({', '.join(names)}) or of "
+                                      f"{len(names)} booleans, got {known!r}")
+    if mask.all():
+        raise ConfigError(field_name, "every parameter is known: nothing is left to estimate")
+    return mask
 
 
 @dataclass
@@ -95,6 +163,34 @@ class Estimator:
 
     name = "estimator"
     uses_P = False
+    #: (p,) bool, True where the parameter is known (held at its theta0 value); None: all estimated
+    known: np.ndarray | None = None
+    #: whether :meth:`hold_known` is supported (the error-free estimator of ch. 7 is not)
+    supports_known = True
+
+    def hold_known(self, mask, field_name: str = "known") -> "Estimator":
+        """Hold the parameters where ``mask`` is True at their initial values (theta0); returns self.
+
+        The gain is computed from :func:`free_regressor` (zero on known entries) and, for
+        least squares, P(0) has zero rows and columns on them, so they stay fixed while the
+        (3.2) layout of theta_hat, h and P is unchanged downstream.
+        """
+        if mask is None:
+            self.known = None
+            return self
+        mask = np.asarray(mask)
+        if mask.ndim != 1 or mask.dtype != bool:
+            raise ConfigError(field_name, f"must be a (p,) boolean mask, got {mask!r}")
+        if not self.supports_known:
+            raise ConfigError(field_name, f"the {self.name!r} estimator does not support known parameters")
+        if mask.all():
+            raise ConfigError(field_name, "every parameter is known: nothing is left to estimate")
+        self.known = mask.copy() if mask.any() else None
+        return self
+
+    def free(self, p: int) -> np.ndarray:
+        """``(p,)`` floats: 1.0 where the parameter is estimated, 0.0 where it is known."""
+        return np.ones(p) if self.known is None else (~self.known).astype(float)
 
     def init(self, theta0: np.ndarray) -> EstimatorState:
         """The state at k = 0 from the initial estimates theta0 (R, p)."""
@@ -103,7 +199,17 @@ class Estimator:
             raise ConfigError("theta0", f"must have shape (runs, p), got {theta0.shape}")
         if not np.all(np.isfinite(theta0)):
             raise ConfigError("theta0", "must be finite")
+        if self.known is not None and self.known.size != theta0.shape[1]:
+            raise ConfigError("known", f"needs one entry per parameter (p = {theta0.shape[1]}), "
+                                       f"got {self.known.size}")
         return EstimatorState(theta_hat=theta0)
+
+    def settings(self) -> dict:
+        """:meth:`config` plus the known-parameter mask (one bool per entry of the (3.2) layout), when set."""
+        cfg = self.config()
+        if self.known is not None:
+            cfg["known"] = self.known.tolist()
+        return cfg
 
     def shape_input(self, ctx, u):
         """``(u, events)``: the input the estimator applies instead of the law's u (here u itself)."""
@@ -122,7 +228,12 @@ class Estimator:
         if h.shape != th.shape:
             raise ConfigError("h", f"regressor shape {h.shape} does not match theta_hat {th.shape}")
         e = y - np.einsum("rp,rp->r", h, th)  # (3.17)
-        K, P_new = self.gain(state, h)
+        if self.known is not None:  # the reduced model's regressor: zero gain on the known entries
+            hf = np.empty_like(h)
+            free_regressor(h, self.free(h.shape[1]), hf)
+        else:
+            hf = h
+        K, P_new = self.gain(state, hf)
         th_new = th + K * e[:, None]  # (3.33)
         if active is not None and not np.all(active):
             keep = ~np.asarray(active, bool)
@@ -263,6 +374,9 @@ class RecursiveLeastSquares(Estimator):
         if self.P0.ndim == 2 and self.P0.shape != (p, p):
             raise ConfigError("P0", f"must be {p}x{p} for p = n + m = {p}, got {self.P0.shape}")
         P0 = self.P0 * np.eye(p) if self.P0.ndim == 0 else self.P0
+        if self.known is not None:  # known entries: no uncertainty, zero rows and columns of P
+            free = self.free(p)
+            P0 = P0 * np.outer(free, free)
         st.P = np.broadcast_to(P0, (R, p, p)).copy()
         return st
 

@@ -29,7 +29,7 @@ from dualopt import validate
 from dualopt.controllers.base import Controller, StepContext
 from dualopt.conventions import h_from_z
 from dualopt.errors import ConfigError
-from dualopt.estimators import Estimator
+from dualopt.estimators import Estimator, known_mask
 from dualopt.plants import DARMAPlant, make_plant
 from dualopt.references import make_reference
 from dualopt.registry import CONTROLLERS, ESTIMATORS, lookup
@@ -472,7 +472,7 @@ def result_config(config: dict | None, plant, estimator, controller, steps: int,
     """The result's configuration: ``config`` completed with the parts' own settings (both engines)."""
     cfg = dict(config or {})
     cfg.setdefault("plant", plant.config())
-    cfg.setdefault("estimator", estimator.config())
+    cfg.setdefault("estimator", estimator.settings())
     cfg.setdefault("controller", controller.config())
     cfg.setdefault("steps", steps)
     cfg.setdefault("runs", R)
@@ -541,6 +541,12 @@ class RunConfig:
         row per run); the plant's default, else 0.1 each.
     P0 : float, optional
         Least-squares P(0) = P0 * I (estimators with a P only).
+    known : list of str or list of bool, optional
+        Parameters known a priori, held at their ``theta0`` values: names of the
+        (3.2) layout (e.g. ``["a1"]`` for the integrator y(k) = y(k-1) + b u(k-1) + e(k)
+        with theta0 = [1, b_hat(0)]) or one bool per entry of ``[a1..an, b1..bm]``.
+        The estimator's gain is zero on them and P(0) has zero rows and columns
+        there (:meth:`dualopt.estimators.Estimator.hold_known`). Not for ``error-free``.
     reference : str, list, dict or callable
         y*(k): ``"square-wave"``, ``"constant:2.5"``, ``"sine:period=40"``,
         a list of values, ``{name = ..., ...}``, a file, or ``k -> y*(k)``
@@ -575,6 +581,7 @@ class RunConfig:
     plant_options: dict = field(default_factory=dict)
     theta0: list | None = None
     P0: Any = None
+    known: Any = None
     reference: Any = "square-wave"
     y_init: list | None = None
     u_init: list | None = None
@@ -620,6 +627,7 @@ class RunConfig:
         elif self.P0 is not None:
             raise ConfigError("P0", f"estimator {self.estimator!r} has no P")
         estimator = construct(est_factory, eopts, "estimator_options")
+        estimator.hold_known(known_mask(self.known, plant.n, plant.m, "known"))
         ctrl_factory = lookup(CONTROLLERS, self.controller, "controller")
         copts = dict(self.controller_options)
         for wname in ("alpha", "lam"):
@@ -653,6 +661,6 @@ def run_config(cfg: dict | RunConfig, engine: str | None = None) -> BatchResult:
     rc = RunConfig(**{**rc.to_dict(), "engine": engine})
     plant, estimator, controller, kwargs = rc.build()
     config = rc.to_dict()
-    config["resolved"] = {"plant": plant.config(), "estimator": estimator.config(),
+    config["resolved"] = {"plant": plant.config(), "estimator": estimator.settings(),
                           "controller": controller.config(), "theta0": np.asarray(kwargs["theta0"]).tolist()}
     return simulate(plant, estimator, controller, config=config, **kwargs)

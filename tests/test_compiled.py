@@ -82,6 +82,14 @@ CONFIGS = {
                     y_init=[0.5], u_first=[0.5, -0.25], steps=50),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
+    # known-parameter masks (issue 19 item 1): the integrator with a1 = 1 known, and b2 of (3.37) known
+    "known-a1-integrator-rls": dict(BASE, plant={"a": [1.0], "b": [0.5]}, controller="cautious", estimator="rls",
+                                    alpha=None, lam=None, theta0=[1.0, 0.2], P0=4.0, known=["a1"], runs=2,
+                                    noise_std=0.1, seed=[1, 2], steps=100),
+    "known-b2-projection": dict(BASE, known=["b2"], theta0=[0.1, 0.1, 0.1, 1.0], runs=2, noise_std=0.05,
+                                seed=[1, 2]),
+    "known-a2-dual-ls": dict(BASE, controller="dual-ls", estimator="rls", known=[False, True, False, False],
+                             theta0=[0.1, -1.0, 0.1, 0.1], runs=2, noise_std=0.05, seed=[1, 2]),
 }
 
 
