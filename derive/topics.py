@@ -715,6 +715,19 @@ def derive_closed_forms() -> Module:
             ),
             returns=(("u_p", "Plant input u_p(k-1)."), ("u_m", "Model input u_m(k-1).")),
         ))
+    # (3.4) as a problem over the applied input u = u_p: the model input is a second stage, u_m*(u_p) from
+    # dV/du_m = 0, and V(u_p, u_m*(u_p)) is a quadratic in u_p whose minimiser is u_p of (3.6)
+    pm_args = (b1, Cz_p, Cz_m, y_ref, alpha, lam)
+    um_star = unique_linear_root(diff(C["plant_model"], u_m), u_m).subs(u_p, u)
+    funcs.append(Func(
+        "plant_model_second_stage", (u,) + pm_args, "scalar", (um_star,),
+        "Model input u_m minimising (3.4) for a given plant input u = u_p.", "(3.4), (3.6)",
+        (f"u_m^*(u_p) = {L(um_star)}",),
+        notes="dV/du_m = 0 of (3.4) with u_p held; at u_p of (3.6) it is u_m of (3.6).",
+        returns=(("u_m", "Model input u_m(k-1)."),),
+    ))
+    quad("plant_model_reduced_quadratic", C["plant_model"].subs(u_p, u).subs(u_m, um_star), pm_args,
+         "(3.4), (3.6)", "QP form of (3.4) over the plant input u = u_p, the model input at its second stage.")
     wargs = (u, b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
     # P_bb(k) as one fraction: P_bb - (P_bb u + Pbc_z)**2/(1 + h'Ph) cancels for large |u|
     P_next = one_fraction("closed_forms", "wittenmark_P_next", (C["wittenmark_P_next"],),

@@ -49,10 +49,14 @@ Supported
   ``cautious`` (5.3), ``padilla`` (5.10), ``goodwin`` (5.7) and ``dual-taylor``
   (3.25), ``wittenmark`` (5.8), ``dual-gain`` (3.35) and ``dual-minmax``
   (3.26)-(3.29) with every schedule,
-  ``u_max`` and their events.
+  ``u_max`` and their events; ``pole-placement`` (6.9)-(6.10) and
+  ``dual-pole-placement`` (6.3)-(6.19) with the Sylvester design and Remark 1
+  (:mod:`dualopt.sylvester`: the design kept, theta_hat held where singular);
+  ``dual-plant-model`` (3.1)-(3.6) with its model, every on-line test and the
+  stop rule (reported or ending the run).
 
-Anything else (user callables as weights, the other laws, the error-free
-estimator of ch. 7, ...) is reported by :func:`unsupported`;
+Anything else (user callables as weights, the error-free estimator of ch. 7,
+``dual-horizon``, other plant types, ...) is reported by :func:`unsupported`;
 ``engine="auto"`` then uses the numpy engine.
 
 Differences from the numpy engine (by design, documented)
@@ -83,6 +87,7 @@ from typing import Any
 import numpy as np
 
 from dualopt.decision import ROUNDOFF_TOL
+from dualopt.solver import OVERRIDDEN
 from dualopt.elementwise import rowdot  # rebound to its scalar form when the loop is compiled
 from dualopt.errors import ConfigError
 from dualopt.result import Event
@@ -91,11 +96,12 @@ __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
 # Controller and estimator codes of the kernel.
 LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
-LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX, LAW_MODEL_REF = 8, 9, 10, 11
+LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX, LAW_MODEL_REF, LAW_PP, LAW_DPP, LAW_DPM = 8, 9, 10, 11, 12, 13, 14
 LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
              "dual-projection": LAW_PROJ, "dual-ls": LAW_LS, "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
              "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK,
-             "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX, "model-reference": LAW_MODEL_REF}
+             "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX, "model-reference": LAW_MODEL_REF,
+             "pole-placement": LAW_PP, "dual-pole-placement": LAW_DPP, "dual-plant-model": LAW_DPM}
 EST_PROJ, EST_RLS = 0, 1
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
@@ -103,12 +109,16 @@ EV_B1 = 10  # b1-near-zero
 EV_DEGEN = 11  # bracket-degenerate
 EV_NOTGLOBAL = 12  # bracket-not-global
 EV_WNUM = 13  # wittenmark-numerator
+EV_SYLV = 14  # sylvester-singular (Remark 1, ch. 6)
+EV_PPDEG = 15  # pole-placement-degenerate
+EV_STOPRULE = 16  # stop-rule (step viii of Fig. 3.2)
+EV_PMNF = 17  # dual-plant-model: (3.6) not finite
 EV_LAW = 30  # a closed-form law's own events (its outputs recorded; the controller's step_events)
 EV_U = 20  # u non-finite / diverged
 EV_Y = 21  # y non-finite / diverged
 EV_TH = 22  # theta_hat non-finite
 #: order of the event groups inside one step (as the numpy engine appends them)
-_GROUP = {EV_B1: 0, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_U: 5,
+_GROUP = {EV_STOPRULE: -1, EV_B1: 0, EV_SYLV: 0, EV_PPDEG: 2, EV_PMNF: 2, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_U: 5,
           EV_Y: 6, EV_TH: 7}
 
 #: info series of the dual laws recorded by the kernel, in its order.
@@ -242,6 +252,19 @@ def _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code, pr, npar, u_bra
     return n_ev
 
 
+def _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global, not_global, pr, npar,
+                   u_bracket, u):
+    """A decision's flagged rows with the step's parameters (turned into the numpy engine's events by
+    :func:`dualopt.decision.decision_events`, see :func:`_events`)."""
+    if st != 0:
+        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_bracket, u)
+    if degen:
+        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_DEGEN, pr, npar, u_bracket, u)
+    if verify_global and not_global:
+        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_NOTGLOBAL, pr, npar, u_bracket, u)
+    return n_ev
+
+
 def _put(ev_data, n_ev, i, x):
     if n_ev - 1 < ev_data.shape[0]:
         ev_data[n_ev - 1, i] = x
@@ -300,6 +323,17 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     cvec = np.empty(p - 1)
     prow = np.empty(p - 1)
     others = np.empty(p - 1, np.int64)
+    # pole placement (ch. 6): law_par = [rcond_tol, A* padded to p]; the design (P, Q) of each run
+    Pp = np.zeros(n)
+    Qp = np.zeros(m)
+    S = np.empty((p, p))
+    xs = np.empty(p)
+    pe = np.empty(max(n - 1, 0))
+    up = np.empty(max(m - 1, 0))
+    # plant and model (section 3.2): law_par = [test, eps, y_limit, delta, stop_at_rule, model_init_plant];
+    # the model's own regressor z_m = [y_m(k-1).., u_m(k-2)..] and the switch state of each run
+    zm = np.empty(p - 1)
+    th_prev = np.empty(p)
     for i in range(p - 1):
         others[i] = i if i < n else i + 1
     for r in range(R):
@@ -314,6 +348,14 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
             uh[i] = u_hist0[r, i]
         stop[r] = N
         e_prev = 0.0
+        for i in range(n):
+            Pp[i] = 0.0
+        for i in range(m):
+            Qp[i] = 0.0
+        has_design = False
+        for i in range(p - 1):  # model_init: the plant's initial regressor, or zeros
+            zm[i] = (yh[i] if i < n else uh[i - n]) if law_par[5] == 1.0 else 0.0
+        has_last, y_m_last, pm_lam, armed, stopped = False, 0.0, 0.0, False, False
         alpha, lam = gains[r, 0], gains[r, 1]  # per-run weights (constant) or schedule gains
         for j in range(N):
             k = j + 1
@@ -332,6 +374,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
             else:
                 pbb = pbcz = zpz = 0.0
             st = 0
+            hold = False  # the law asks the estimator to keep theta_hat (Remark 1, ch. 6)
             if law == LAW_STR or law == LAW_OSA:
                 if law == LAW_STR:
                     u, b1, bad, _, _, _ = str_law(b1_hat, fe, alpha, b1_sign, b1_min, has_umax, u_max)  # noqa: F821
@@ -359,6 +402,86 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
                 iv[0] = y_m
+            elif law == LAW_PP or law == LAW_DPP:
+                # (6.9) with Remark 1 (dualopt.sylvester), the affine part (6.4') and the law (dualopt.laws)
+                singular, rc = pole_placement_core(th, n, m, law_par[1:1 + p], law_par[0], S, xs)  # noqa: F821
+                has_design = keep_design(singular, xs, Pp, Qp, has_design)  # noqa: F821
+                hold = singular
+                if singular:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_SYLV)
+                    for i in range(p):
+                        _put(ev_data, n_ev, i, th[i])
+                    _put(ev_data, n_ev, p, rc)
+                    _put(ev_data, n_ev, p + 1, 1.0 if has_design else 0.0)
+                for i in range(n - 1):  # y(k-1-i) - y*(k-1-i)
+                    t = k - 1 - i
+                    pe[i] = yh[i] - (yref[t - 1] if t >= 1 else ref_pre[t + H])
+                for i in range(m - 1):
+                    up[i] = uh[i]
+                s1, s0 = pole_placement_affine_core(Pp, Qp, b1_hat, fe, pe, up)  # noqa: F821  (6.4')
+                if law == LAW_PP:
+                    u, pp_bad = pole_placement_law(s1, s0, has_design)  # noqa: F821  (6.10)
+                    if pp_bad:
+                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_PPDEG)
+                        _put(ev_data, n_ev, 0, s1)
+                    iv[0], iv[1] = Pp[0], Qp[0]
+                else:
+                    zz = rowdot(z, z)
+                    u_ce, _ = dual_pole_placement_bounds(s1, s0, 1.0, 0.0, 1.0 + zz)  # noqa: F821  (6.14)
+                    alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
+                    pr[0], pr[1], pr[2], pr[3], pr[4] = s1, s0, alpha, lam, 1.0 + zz
+                    (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_pole_placement_law(  # noqa: F821
+                        s1, s0, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
+                        verify_global, ROUNDOFF_TOL)
+                    n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
+                                          not_global, pr, 5, u_br, u)
+                    st_info = st
+                    if not has_design:  # Remark 1: no (P, Q) yet -> u = 0, status overridden
+                        u, uc, ul, st_info = 0.0, 0.0, 0.0, OVERRIDDEN
+                    iv[0], iv[1], iv[2], iv[3], iv[4], iv[5], iv[6] = uc, ul, st_info, its, 1.0 if valid else 0.0, \
+                        alpha, lam
+                    iv[7], iv[8], iv[9] = Pp[0], Qp[0], s1
+            elif law == LAW_DPM:
+                y_p = yh[0]
+                hit = False
+                if has_last:  # steps iv) and viii) of Fig. 3.2 (dualopt.laws)
+                    pm_lam, armed, hit, stopped = plant_model_switch(  # noqa: F821
+                        law_par[0], y_p, y_m_last, e_prev, th, th_prev, law_par[1], law_par[2], law_par[3], armed,
+                        stopped)
+                    if hit:
+                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_STOPRULE)
+                        _put(ev_data, n_ev, 0, y_p)
+                lam = pm_lam
+                zz = rowdot(z, z)
+                alpha, _ = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, 0.0)  # noqa: F821
+                b1, bad = b1_guard_core(b1_hat, b1_sign, b1_min)  # noqa: F821  A3
+                if bad:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_B1)
+                    _put(ev_data, n_ev, 0, b1_hat)
+                    _put(ev_data, n_ev, 1, b1)
+                u, u_m, pm_bad, u_w, y_m_last, _, _, _ = plant_model_law(  # noqa: F821  (3.4)-(3.6)
+                    b1, b1_hat, fe, fe + yref[j], rowdot(cvec, zm), yref[j], alpha, lam)
+                if pm_bad:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_PMNF)
+                for i in range(n - 1, 0, -1):  # the model's regressor (3.3): y_m(k), then u_m(k-1)
+                    zm[i] = zm[i - 1]
+                if n > 0:
+                    zm[0] = y_m_last
+                for i in range(m - 2, 0, -1):
+                    zm[n + i] = zm[n + i - 1]
+                if m > 1:
+                    zm[n] = u_m
+                for i in range(p):
+                    th_prev[i] = th[i]
+                has_last = True
+                iv[0], iv[1], iv[2], iv[3], iv[4], iv[5] = alpha, lam, u_m, y_m_last, u_w, np.nan
+                iv[6], iv[7], iv[8] = 3.0 if pm_bad else 0.0, 0.0, 1.0 if stopped else 0.0
+                if hit and law_par[4] == 1.0:  # stop_at_rule: the run ends before u(k-1) is applied
+                    if rec_info == 1:
+                        for i in range(info_out.shape[0]):
+                            info_out[i, r, j] = iv[i]
+                    stop[r] = j
+                    break
             elif law == LAW_CAUTIOUS:
                 u, _, _, _ = cautious_law(b1_hat, fe, pbb, pbcz, zpz, has_umax, u_max)  # noqa: F821  (5.3)
             else:
@@ -403,15 +526,8 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                         pr[5] = pbcz
                         pr[6] = zpz
                         iv[7] = wN
-                    # events: the decision's flags with the step's parameters (turned into the numpy engine's
-                    # events by dualopt.decision.decision_events, see _events)
-                    if st != 0:
-                        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_br, u)
-                    if degen:
-                        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_DEGEN, pr, npar, u_br, u)
-                    if verify_global and not_global:
-                        n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_NOTGLOBAL, pr, npar, u_br,
-                                          u)
+                    n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
+                                          not_global, pr, npar, u_br, u)
                     iv[0], iv[1], iv[2], iv[3], iv[4], iv[5], iv[6] = uc, ul, st, its, 1.0 if valid else 0.0, alpha, lam
                 else:
                     # the closed-form dual laws: their outputs in the controller's OUTPUTS order
@@ -477,11 +593,15 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                 break
             # ---- estimator (3.17), (3.33), (3.18)
             e = y - rowdot(h, th)
-            free_regressor(h, free, hf)  # noqa: F821  the estimated parameters' regressor (known: zero gain)
-            if est == 0:
-                projection_gain(hf, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
+            if hold:  # the numpy engine's inactive update: theta_hat and P kept, K = 0
+                for i in range(p):
+                    K[i] = 0.0
             else:
-                rls_gain(P, hf, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
+                free_regressor(h, free, hf)  # noqa: F821  the estimated parameters' regressor (known: zero gain)
+                if est == 0:
+                    projection_gain(hf, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
+                else:
+                    rls_gain(P, hf, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
             fin = True
             for i in range(p):
                 thn[i] = th[i] + K[i] * e
@@ -504,7 +624,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
             eta = y - rowdot(h, thn)
             for i in range(p):
                 th[i] = thn[i]
-            if est == 1:
+            if est == 1 and not hold:
                 for i in range(p):
                     for jj in range(p):
                         P[i, jj] = Pn[i, jj]
@@ -537,8 +657,20 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     return n_ev
 
 
-#: the loop's own scalar functions (plumbing: dot products, roots, event rows, the loop)
+def _singular_values_scalar(S):
+    """:func:`dualopt.sylvester.singular_values` for one matrix (compiled as ``singular_values``)."""
+    return np.linalg.svd(S)[1]
+
+
+def _linear_solve_scalar(S, rhs):
+    """:func:`dualopt.sylvester.linear_solve` for one system (compiled as ``linear_solve``)."""
+    return np.linalg.solve(S, rhs)
+
+
+#: the loop's own scalar functions (plumbing: dot products, roots, linear algebra, event rows, the loop)
 _LOOP_FUNCS = {"_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
+               "singular_values": _singular_values_scalar, "linear_solve": _linear_solve_scalar,
+               "_decision_rows": _decision_rows,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,
                "external_d2V": _external_scalar,
                "_event": _event, "_put": _put, "_law_event": _law_event}
@@ -550,7 +682,7 @@ _INLINE = ("projection_gain", "rls_gain", "ls_terms_core")
 
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
-            "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py",
+            "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py", "dualopt/sylvester.py",
             "dualopt/compiled.py", "dualopt/_generated/kernels.py")
 #: how this process got each compiled loop: ``(law, est, n, m) -> {cache state, folder, seconds of its first call}``
 ENGINE_INFO: dict = {}
@@ -641,13 +773,14 @@ def scalar_functions() -> dict:
         return _JITTED
     if not available():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
-    from dualopt import decision, estimators, laws, objectives, solver, weights
+    from dualopt import decision, estimators, laws, objectives, solver, sylvester, weights
     from dualopt._generated import kernels as gk
     from dualopt.elementwise import compile_scalar
 
     jit, folder = _jit()
     with _cache_folder_set(folder):
-        functions = {name: getattr(mod, name) for mod in (objectives, solver, decision, laws, weights, estimators)
+        functions = {name: getattr(mod, name)
+                     for mod in (objectives, solver, decision, laws, weights, estimators, sylvester)
                      for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
@@ -743,6 +876,13 @@ def _info_layout(controller) -> tuple[tuple, np.ndarray]:
         return ("y_model",), np.array([-2], np.int64)
     if controller.name == "wittenmark":
         return DUAL_INFO + ("N",), np.array([-2], np.int64)
+    if controller.name == "pole-placement":
+        return ("p0", "q0"), np.array([-2], np.int64)
+    if controller.name == "dual-plant-model":
+        return (("alpha", "lam", "u_m", "y_m", "u_c", "u_l", "solver_status", "iterations", "stop_rule"),
+                np.array([-2], np.int64))
+    if controller.name == "dual-pole-placement":
+        return DUAL_INFO + ("p0", "q0", "s1"), np.array([-2], np.int64)
     if not outputs:  # the quintic laws
         return DUAL_INFO, np.array([-2], np.int64)
     flags = [outputs.index(f) for f in controller.EVENT_FLAGS]
@@ -757,9 +897,11 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
     Returns a short text naming the unsupported part, e.g.
     ``"controller 'dual-gain'"`` or ``"controller_options.method = 'bisect'"``.
     """
-    from dualopt.controllers.certainty import Cautious, ModelReference, OneStepAhead, WeightedOneStepAhead
+    from dualopt.controllers.certainty import (Cautious, ModelReference, OneStepAhead, PolePlacement,
+                                               WeightedOneStepAhead)
     from dualopt.controllers.dual import (DualGain, DualLS, DualMinmax, DualProjection, DualTaylor, Goodwin, Padilla,
                                           Wittenmark)
+    from dualopt.controllers.dual_pp import DualPlantModel, DualPolePlacement
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
     from dualopt.plants import DARMAPlant
 
@@ -769,14 +911,17 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
         return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
     t = type(controller)
     if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor,
-                 Wittenmark, DualGain, DualMinmax, ModelReference):
+                 Wittenmark, DualGain, DualMinmax, ModelReference, PolePlacement, DualPolePlacement, DualPlantModel):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
     if t in (WeightedOneStepAhead, OneStepAhead, ModelReference) and controller.b1_sign not in (None, 1, -1, 1.0,
                                                                                                -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
-    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor, Wittenmark, DualGain, DualMinmax):
+    if t is DualPlantModel and controller.weights.schedule == "6.21":
+        return "schedule '6.21' for dual-plant-model (it has no certainty-equivalence input u_c)"
+    if t in (DualProjection, DualLS, Padilla, Goodwin, DualTaylor, Wittenmark, DualGain, DualMinmax,
+             DualPolePlacement, DualPlantModel):
         w = controller.weights
         for name, v in (("alpha", w.alpha), ("lam", w.lam)):
             if callable(v) and not _per_run(v):
@@ -889,9 +1034,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     law = LAW_CODES[controller.name]
     from dualopt.controllers.certainty import Cautious
 
-    from dualopt.controllers.certainty import ModelReference
+    from dualopt.controllers.certainty import ModelReference, PolePlacement
 
-    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference))
+    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference, PolePlacement))
     from dualopt.weights import SCHEDULE_CODES
 
     schedule = 0
@@ -949,8 +1094,17 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     theta0, y_hist, u_hist, noise = c(theta0), c(y_hist), c(u_hist), c(noise)
     shared = (c(y_ref), c(theta_true), c(dist))
 
-    law_par = np.ascontiguousarray(np.concatenate([np.atleast_1d(getattr(controller, "E", [1.0])),
-                                                   np.atleast_1d(getattr(controller, "H", [0.0]))]).astype(float))
+    if law in (LAW_PP, LAW_DPP):  # [rcond_tol, A* padded to n + m] of (6.9)
+        law_par = np.concatenate([[controller.design.rcond_tol], controller.design.rhs(n, m)])
+    elif law == LAW_DPM:  # the on-line test and the stop rule of Fig. 3.2, the model's initial state
+        from dualopt.controllers.dual_pp import ONLINE_TESTS
+
+        law_par = np.array([ONLINE_TESTS.index(controller.online_test), controller.eps, controller.y_limit,
+                            controller.delta, controller.stop_at_rule, controller.model_init == "plant"], float)
+    else:  # model reference: [E..., H...] of (2.16)
+        law_par = np.concatenate([np.atleast_1d(getattr(controller, "E", [1.0])),
+                                  np.atleast_1d(getattr(controller, "H", [0.0]))]).astype(float)
+    law_par = np.ascontiguousarray(law_par, dtype=float)
     ref_pre = c(np.zeros(y_hist.shape[1] + 1) if ref_pre is None else ref_pre)
     forced = c(np.zeros((R, 0)) if u_first is None else u_first)  # u(0), u(1), ... imposed (u_first)
 
@@ -1072,6 +1226,8 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
     recorded parameters (one row per event) and the recorded decision flags.
     """
     from dualopt.controllers.base import b1_event
+    from dualopt.controllers.certainty import pole_placement_degenerate_event, sylvester_event
+    from dualopt.controllers.dual_pp import plant_model_nonfinite_event, stop_rule_event
 
     if ks.size == 0:
         return []
@@ -1080,13 +1236,21 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
     name = controller.name
     decided: dict[int, Event] = {}
     rows = np.flatnonzero((codes < 10) | (codes == EV_DEGEN) | (codes == EV_NOTGLOBAL))
-    if rows.size and law in (LAW_PROJ, LAW_LS, LAW_WITTENMARK):
+    if rows.size and law in (LAW_PROJ, LAW_LS, LAW_WITTENMARK, LAW_DPP):
         decided = _decision_events(controller, data[rows], codes[rows], ks[rows], runs[rows], rows)
     out = []
     for i in order:
         k, r, c, d = int(ks[i]), int(runs[i]), int(codes[i]), data[i]
         if c == EV_B1:
             out.append(b1_event(k, r, name, d[0], d[1]))
+        elif c == EV_SYLV:
+            out.append(sylvester_event(k, r, name, d[:p], d[p], bool(d[p + 1] != 0)))
+        elif c == EV_PPDEG:
+            out.append(pole_placement_degenerate_event(k, r, float(d[0])))
+        elif c == EV_STOPRULE:
+            out.append(stop_rule_event(k, r, name, float(d[0]), controller.delta))
+        elif c == EV_PMNF:
+            out.append(plant_model_nonfinite_event(k, r, name))
         elif int(i) in decided:
             out.append(decided[int(i)])
         elif c == EV_WNUM:

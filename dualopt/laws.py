@@ -21,9 +21,10 @@ from __future__ import annotations
 import numpy as np
 
 from dualopt.decision import b1_guard_core, box_minimiser, decide_core
-from dualopt.elementwise import clip, land, lnot, where
+from dualopt.elementwise import clip, land, lnot, lor, where
 from dualopt.elementwise import column, entry, finite_or_zero, rowdot, set_column
-from dualopt.objectives import DUAL_GAIN, DUAL_LS, DUAL_PROJECTION, GENERATED, WITTENMARK, pack7
+from dualopt.objectives import (DUAL_GAIN, DUAL_LS, DUAL_POLE_PLACEMENT, DUAL_PROJECTION, GENERATED, WITTENMARK,
+                                pack7)
 from dualopt.solver import global_min_core, real_roots
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
@@ -294,7 +295,101 @@ def dual_minmax_law(b1, free_err, alpha, lam, M, has_umax, u_max):
     return u, nonfinite, branch, differs, u_far, u_c, u_l, quart
 
 
+# ------------------------------------------------------------------ plant and model (section 3.2)
+def plant_model_law(b1, b1_hat, free_err, Cz_p, Cz_m, y_ref, alpha, lam):
+    """The plant/model dual law (3.4)-(3.6): ``(u_p, u_m, nonfinite, u_w, y_m, q2, q1, q0)``.
+
+    ``u_p``, ``u_m`` minimise (3.4) jointly (3.6); where they are not finite both fall back to
+    (3.7), ``u_w``. ``y_m`` is the model output (3.3) with theta_hat(k-1) (b1 unguarded).
+    ``q2 u^2 + q1 u + q0`` is (3.4) over the applied input u = u_p with the model input at its
+    second stage u_m*(u_p) (generated ``plant_model_reduced_quadratic``): what the law
+    minimises in u_p, its minimiser u_p of (3.6).
+    """
+    u_p, u_m = closed_forms_plant_model(b1, Cz_p, Cz_m, y_ref, alpha, lam)  # noqa: F821  (3.6)
+    u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7)
+    bad = lnot(land(np.isfinite(u_p), np.isfinite(u_m)))
+    u_p = where(bad, u_w, u_p)
+    u_m = where(bad, u_w, u_m)
+    y_m = Cz_m + b1_hat * u_m  # (3.3)
+    q2, q1, q0 = closed_forms_plant_model_reduced_quadratic(b1, Cz_p, Cz_m, y_ref, alpha, lam)  # noqa: F821
+    return u_p, u_m, bad, u_w, y_m, q2, q1, q0
+
+
+#: on-line tests of step iv), Fig. 3.2 (codes of :func:`plant_model_switch`)
+PM_PREDICTION_ERROR, PM_PARAMETER_CHANGE, PM_A_PRIORI_ERROR = 0, 1, 2
+
+
+def plant_model_switch(test, y_p, y_m_last, e_prev, theta, theta_prev, eps, y_limit, delta, armed, stopped):
+    """Steps iv) and viii) of Fig. 3.2 on the outputs just measured: ``(lam, armed, hit, stopped)``.
+
+    lambda = 1 where the test's quantity is below ``eps`` -- :math:`[y_p(k) - y_m(k)]^2`
+    (``PM_PREDICTION_ERROR``), :math:`\\|\\hat\\theta(k) - \\hat\\theta(k-1)\\|^2` (``PM_PARAMETER_CHANGE``,
+    Fig. 3.4) or :math:`e(k)^2` (``PM_A_PRIORI_ERROR``, Fig. 3.3's caption) -- or where
+    :math:`y_p^2 >` ``y_limit``; else 0. The stop rule (viii) is armed once :math:`y_p^2 \\ge \\delta`
+    was seen and ``hit`` where :math:`y_p^2 < \\delta` afterwards (once per run).
+    """
+    dth = 0.0 * y_p
+    for i in range(theta.shape[-1]):
+        dth = dth + (column(theta, i) - column(theta_prev, i)) ** 2
+    d = where(test == PM_PREDICTION_ERROR, (y_p - y_m_last) ** 2, where(test == PM_PARAMETER_CHANGE, dth,
+                                                                          e_prev ** 2))
+    lam = where(lor(d < eps, y_p ** 2 > y_limit), 1.0, 0.0)
+    armed = lor(armed, y_p ** 2 >= delta)
+    hit = land(land(armed, y_p ** 2 < delta), lnot(stopped))
+    return lam, armed, hit, lor(stopped, hit)
+
+
+# ------------------------------------------------------------------ pole placement (ch. 6)
+def pole_placement_affine_core(P, Q, b1_hat, free_err, past_err, u_past):
+    """``(s1, s0)`` of :math:`\\hat P[\\hat y(k) - y^*(k)] + \\hat Q u(k-1) = s_1 u(k-1) + s_0` (6.4'), (6.10).
+
+    :math:`s_1 = p_0 \\hat b_1 + q_0`; :math:`s_0 = p_0[\\hat C^Tz - y^*(k)] + \\sum_{i\\ge1} p_i [y(k-i) - y^*(k-i)]
+    + \\sum_{j\\ge1} q_j u(k-1-j)`, with ``past_err`` = [y(k-1) - y*(k-1), ...] and ``u_past`` = [u(k-2), ...]
+    (the past terms of P use measured outputs; only y(k) is predicted). Summed in index order.
+    """
+    s1 = column(P, 0) * b1_hat + column(Q, 0)
+    s0 = column(P, 0) * free_err
+    for i in range(1, P.shape[-1]):
+        s0 = s0 + column(P, i) * column(past_err, i - 1)
+    for j in range(1, Q.shape[-1]):
+        s0 = s0 + column(Q, j) * column(u_past, j - 1)
+    return s1, s0
+
+
+#: below this |s1| = |p0 b1_hat + q0|, (6.10) has no solution
+PP_S1_MIN = 1e-12
+
+
+def pole_placement_law(s1, s0, has_design):
+    """Certainty-equivalence pole placement (6.10): ``s1 u + s0 = 0``. Returns ``(u, degenerate)``.
+
+    No design yet (Remark 1) or :math:`|s_1| <` :data:`PP_S1_MIN`: u = 0; ``degenerate`` marks the latter.
+    """
+    bad = lor(np.abs(s1) < PP_S1_MIN, lnot(has_design))
+    u = where(bad, 0.0, -s0 / where(bad, 1.0, s1))  # (6.10)
+    return u, land(bad, has_design)
+
+
+def dual_pole_placement_law(s1, s0, alpha, lam, M, method, xtol, rtol, maxiter, has_umax, u_max,
+                            policy_global, verify_global, roundoff_tol):
+    """Dual pole placement (6.3)-(6.19): the quintic (6.8) between u_c (6.14) and u_l (6.16)-(6.19).
+
+    ``alpha = lam = 0`` is the CE law (6.10), u = u_c, which is also the fallback. Returns as
+    :func:`dual_projection_law`.
+    """
+    pr = pack7(s1, s0, alpha, lam, M, 0.0, 0.0)
+    coeffs = as_coeffs(dual_pole_placement_quintic(s1, s0, alpha, lam, M))  # noqa: F821  (6.8)
+    u_c, u_l = dual_pole_placement_bounds(s1, s0, alpha, lam, M)  # noqa: F821  (6.14)-(6.19)
+    u_ce, _ = dual_pole_placement_bounds(s1, s0, 1.0 + 0.0 * s1, 0.0 * s1, M)  # noqa: F821  (6.14): -s0/s1
+    u, status, iters, valid, degenerate, u_bracket, not_global, fell_back = decide_core(
+        method, DUAL_POLE_PLACEMENT, pr, coeffs, u_c, u_l, land(lam == 0, alpha == 0), u_ce,
+        where(np.isfinite(u_ce), u_ce, 0.0), xtol, rtol, maxiter, has_umax, u_max, policy_global, verify_global,
+        roundoff_tol)
+    return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_c, u_l, coeffs
+
+
 #: the elementwise functions of this module the compiled engine compiles, by name
 ELEMENTWISE = ("ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law",
                "finite_or", "padilla_law", "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law",
-               "wittenmark_numerator", "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law")
+               "wittenmark_numerator", "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law",
+               "plant_model_law", "plant_model_switch", "pole_placement_affine_core", "pole_placement_law", "dual_pole_placement_law")

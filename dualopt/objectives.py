@@ -23,7 +23,7 @@ import numpy as np
 from dualopt._generated.kernels import KERNELS
 
 #: law codes of :func:`law_V` / :func:`law_dV` / :func:`law_d2V`
-EXTERNAL, DUAL_PROJECTION, DUAL_LS, WITTENMARK, DUAL_GAIN = 0, 1, 2, 3, 4
+EXTERNAL, DUAL_PROJECTION, DUAL_LS, WITTENMARK, DUAL_GAIN, DUAL_POLE_PLACEMENT = 0, 1, 2, 3, 4, 5
 
 #: flat kernel name -> the generated numpy function (``dual_projection_quintic`` is
 #: ``dualopt._generated.dual_projection.quintic``); the compiled engine binds the scalar kernels instead
@@ -58,7 +58,8 @@ def external(V, dV, d2V, R: int) -> tuple:
 
 
 def law_V(which, u, pr):
-    """V(u) of law ``which``: (3.14) dual projection, (5.11) dual least squares, (5.8) Wittenmark, or external."""
+    """V(u) of law ``which``: (3.14) dual projection, (5.11) dual least squares, (5.8) Wittenmark, (3.35)
+    dual gain, (6.3) dual pole placement, or external."""
     if which == DUAL_PROJECTION:
         return dual_projection_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (3.14)
     if which == DUAL_LS:
@@ -67,6 +68,8 @@ def law_V(which, u, pr):
         return closed_forms_wittenmark_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821  (5.8)
     if which == DUAL_GAIN:
         return dual_gain_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (3.35)
+    if which == DUAL_POLE_PLACEMENT:
+        return dual_pole_placement_cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (6.3)
     return external_V(u, pr)
 
 
@@ -80,6 +83,8 @@ def law_dV(which, u, pr):
         return closed_forms_wittenmark_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4], pr[5], pr[6])  # noqa: F821
     if which == DUAL_GAIN:
         return dual_gain_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
+    if which == DUAL_POLE_PLACEMENT:
+        return dual_pole_placement_dcost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821  (6.4')
     return external_dV(u, pr)
 
 
@@ -93,6 +98,8 @@ def law_d2V(which, u, pr):
         return np.nan * u
     if which == DUAL_GAIN:
         return dual_gain_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
+    if which == DUAL_POLE_PLACEMENT:
+        return dual_pole_placement_d2cost(u, pr[0], pr[1], pr[2], pr[3], pr[4])  # noqa: F821
     return external_d2V(u, pr)
 
 

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualopt.elementwise import column, entry, lnot, lor, set_column, set_entry, where
 from dualopt.errors import ConfigError
 
 
@@ -41,17 +42,83 @@ def bprime_poly(theta: np.ndarray, n: int) -> np.ndarray:
 def sylvester_matrix(A: np.ndarray, Bp: np.ndarray) -> np.ndarray:
     """Matrix S with S @ [q_0..q_{m-1}, p_0..p_{n-1}] = coefficients of Q A + P B'.
 
-    ``A`` is (R, n+1), ``Bp`` is (R, m); S is (R, n+m, n+m).
+    ``A`` is (R, n+1) and monic (:func:`a_poly`), ``Bp`` is (R, m); S is (R, n+m, n+m)
+    (:func:`fill_sylvester`).
     """
-    R, n1 = A.shape
-    n, m = n1 - 1, Bp.shape[1]
-    N = n + m
-    S = np.zeros((R, N, N))
-    for j in range(m):  # columns for q_j: A shifted by j
-        S[:, j : j + n + 1, j] = A
-    for i in range(n):  # columns for p_i: B' shifted by i
-        S[:, i : i + m, m + i] = Bp
+    n, m = A.shape[1] - 1, Bp.shape[1]
+    S = np.empty((A.shape[0], n + m, n + m))
+    fill_sylvester(np.concatenate([-A[:, 1:], Bp], axis=1), n, m, S)
     return S
+
+
+def singular_values(S):
+    """Singular values of every run's matrix, largest first (compiled: numba's ``svd`` of one matrix)."""
+    return np.linalg.svd(S, compute_uv=False)
+
+
+def linear_solve(S, rhs):
+    """``x`` with ``S x = rhs`` for every run (``(R, N)``; compiled: numba's ``solve`` of one system)."""
+    return np.linalg.solve(S, np.broadcast_to(rhs, S.shape[:-1])[..., None])[..., 0]
+
+
+def fill_sylvester(theta, n, m, S):
+    """Writes the Sylvester matrix of A and B' of ``theta`` into ``S`` (elementwise, both engines).
+
+    Columns q_j: A = [1, -a1, ..., -an] shifted by j; columns p_i: B' = [b1, ..., bm] shifted by i, so that
+    S [q_0..q_{m-1}, p_0..p_{n-1}] are the coefficients of Q A + P B' (6.9).
+    """
+    N = n + m
+    for i in range(N):
+        for j in range(N):
+            set_entry(S, i, j, 0.0 * column(theta, 0))
+    for j in range(m):
+        set_entry(S, j, j, 1.0 + 0.0 * column(theta, 0))
+        for i in range(n):
+            set_entry(S, j + 1 + i, j, -column(theta, i))
+    for i in range(n):
+        for q in range(m):
+            set_entry(S, i + q, m + i, column(theta, n + q))
+
+
+def pole_placement_core(theta, n, m, rhs, rcond_tol, S, x):
+    """Solves P B' + Q A = A* (6.9) into ``x = [q_0..q_{m-1}, p_0..p_{n-1}]``; returns ``(singular, rcond)``.
+
+    Elementwise (:mod:`dualopt.elementwise`): the numpy engine runs it on ``(R, ...)`` arrays,
+    the compiled engine on one run's. ``rhs`` is A* padded to n + m entries; ``S`` a work matrix
+    (overwritten). Singular (rcond = smallest / largest singular value below ``rcond_tol``,
+    Remark 1): x = 0.
+    """
+    N = n + m
+    fill_sylvester(theta, n, m, S)
+    sv = singular_values(S)
+    top = column(sv, 0)
+    rc = where(top > 0, column(sv, N - 1) / where(top > 0, top, 1.0), 0.0)
+    singular = lnot(rc >= rcond_tol)
+    for i in range(N):
+        for j in range(N):
+            set_entry(S, i, j, where(singular, 1.0 if i == j else 0.0, entry(S, i, j)))
+    sol = linear_solve(S, rhs)
+    for i in range(N):
+        set_column(x, i, where(singular, 0.0, column(sol, i)))
+    return singular, rc
+
+
+def keep_design(singular, x, P, Q, valid):
+    """Remark 1 of ch. 6: the new (P, Q) from ``x`` where (6.9) was solvable, the previous one where not.
+
+    Updates ``P`` (``(R, n)``) and ``Q`` (``(R, m)``) in place; returns ``valid`` (a design exists) updated.
+    """
+    m = Q.shape[-1]
+    for j in range(m):
+        set_column(Q, j, where(singular, column(Q, j), column(x, j)))
+    for i in range(P.shape[-1]):
+        set_column(P, i, where(singular, column(P, i), column(x, m + i)))
+    return lor(valid, lnot(singular))
+
+
+#: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
+#: (``singular_values`` and ``linear_solve`` get scalar forms there)
+ELEMENTWISE = ("fill_sylvester", "pole_placement_core", "keep_design")
 
 
 @dataclass
@@ -94,14 +161,11 @@ def solve_pole_placement(theta: np.ndarray, n: int, m: int, a_star=(1.0,), rcond
         raise ConfigError("a_star", "must be finite")
     rhs = np.zeros(N)
     rhs[: a_star.size] = a_star
-    S = sylvester_matrix(a_poly(theta, n), bprime_poly(theta, n))
-    sv = np.linalg.svd(S, compute_uv=False)
+    R = theta.shape[0]
+    S, x = np.empty((R, N, N)), np.empty((R, N))
     with np.errstate(divide="ignore", invalid="ignore"):
-        rc = np.where(sv[:, 0] > 0, sv[:, -1] / sv[:, 0], 0.0)
-    singular = ~(rc >= rcond_tol)
-    S_safe = np.where(singular[:, None, None], np.eye(N), S)
-    x = np.linalg.solve(S_safe, np.broadcast_to(rhs, (theta.shape[0], N))[..., None])[..., 0]
-    x = np.where(singular[:, None], 0.0, x)
+        singular, rc = pole_placement_core(theta, n, m, rhs, rcond_tol, S, x)
+    S = sylvester_matrix(a_poly(theta, n), bprime_poly(theta, n))
     residual = np.linalg.norm(np.einsum("rij,rj->ri", S, x) - rhs, axis=1)
     residual = np.where(singular, np.inf, residual)
     return PolePlacementSolution(P=x[:, m:], Q=x[:, :m], singular=singular, residual=residual, rcond=rc)

@@ -19,6 +19,12 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
 
 BASE = dict(plant="eq3.37", controller="dual-projection", estimator="projection", alpha=0.1, lam=1.0, steps=300)
 SERIES = ("y", "u", "e", "eta", "theta_hat")
+PM_OPTS = {"online_test": "prediction-error", "eps": 1e-4, "delta": 1e-4, "y_limit": 20.0, "model_init": "plant"}
+PM = dict(BASE, plant="eq3.8", estimator="rls", controller="dual-plant-model", alpha=0.1, lam=None, P0=10000.0,
+          theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0], reference="zero", steps=150,
+          controller_options=PM_OPTS)
+PP = dict(BASE, plant="eq6.36", controller="dual-pole-placement", theta0=[1.0, -0.5, 0.1, 0.2], alpha=1.0, lam=10.0,
+          steps=200)
 
 CONFIGS = {
     "dual-projection": dict(BASE),
@@ -82,6 +88,25 @@ CONFIGS = {
                     y_init=[0.5], u_first=[0.5, -0.25], steps=50),
     "str-alpha0-guard": dict(BASE, controller="str", alpha=0.0, lam=None, controller_options={"b1_min": 2.0},
                              steps=50),
+    # pole placement (ch. 6) on the ch. 6 plant, with the (6.37) weights of section 6.4; theta0 = 0 makes the
+    # Sylvester matrix singular (Remark 1: no design, u = 0, theta_hat held)
+    "pole-placement": dict(PP, controller="pole-placement", alpha=None, lam=None, runs=2, noise_std=0.05,
+                           seed=[1, 2]),
+    "pole-placement-singular": dict(PP, controller="pole-placement", alpha=None, lam=None,
+                                    theta0=[0.0, 0.0, 0.0, 0.0], y_init=[0.5, 0.2], steps=30),
+    "dual-pole-placement": dict(PP, controller_options={"schedule": "6.37"}, runs=2, noise_std=0.05, seed=[1, 2]),
+    "dual-pole-placement-singular-u_max": dict(PP, theta0=[0.0, 0.0, 0.0, 0.0], y_init=[0.5, 0.2], steps=30,
+                                               controller_options={"u_max": 0.5}),
+    "dual-pole-placement-ce": dict(PP, alpha=0.0, lam=0.0, steps=100),
+    # plant and model (section 3.2) on the plant of section 3.5: every on-line test, the stop rule (reported, and
+    # ending the run), a model started from zeros, a schedule, A3 on a wrong sign
+    "dual-plant-model": dict(PM, runs=2, noise_std=0.02, seed=[1, 2]),
+    "dual-plant-model-parameter-change": dict(PM, controller_options=dict(PM_OPTS, online_test="parameter-change")),
+    "dual-plant-model-a-priori-stop": dict(PM, controller_options=dict(PM_OPTS, online_test="a-priori-error",
+                                                                         stop_at_rule=True),
+                                           runs=2, y_init=[[0.5, 0.5], [1.0, 1.0]]),
+    "dual-plant-model-zero-4.6-b1": dict(PM, alpha=0.5, controller_options=dict(PM_OPTS, model_init="zero",
+                                                                                schedule="4.6", b1_sign=-1.0)),
     # known-parameter masks (issue 19 item 1): the integrator with a1 = 1 known, and b2 of (3.37) known
     "known-a1-integrator-rls": dict(BASE, plant={"a": [1.0], "b": [0.5]}, controller="cautious", estimator="rls",
                                     alpha=None, lam=None, theta0=[1.0, 0.2], P0=4.0, known=["a1"], runs=2,
@@ -138,6 +163,15 @@ def test_compiled_equals_numpy(name):
         assert any(e.kind == "goodwin-nonconvex" for e in b.events)
     if name == "dual-taylor":
         assert any(e.kind == "taylor-negative-F" for e in b.events)
+    if name.endswith("-singular") or "singular-" in name:
+        assert any(e.kind == "sylvester-singular" for e in b.events)
+        assert np.all(b.series["u"] == 0.0) and np.all(b.series["theta_hat"] == 0.0)
+    if name.startswith("dual-plant-model"):
+        assert any(e.kind == ("b1-near-zero" if name.endswith("-b1") else "stop-rule") for e in b.events)
+    if name == "dual-plant-model-a-priori-stop":
+        assert np.all(b.stop_index < 150)
+    if name == "dual-pole-placement-ce":
+        assert np.all(b.series["solver_status"] == 0)
     if name in ("b1-guard-sign", "str-alpha0-guard"):
         assert any(e.kind == "b1-near-zero" for e in a.events)
 
@@ -186,6 +220,34 @@ def test_laws_agree_on_identical_inputs(law):
                 assert (np.isnan(xr) and np.isnan(y)) or abs(xr - y) <= 1e-12 * (1 + abs(xr)), (law, q, r, xr, y)
 
 
+def test_pole_placement_laws_agree_on_identical_inputs():
+    """(6.10) and (6.8) run batched and compiled on the same inputs: no design, s1 = 0 (degenerate), u_max."""
+    from dualopt import compiled as C
+    from dualopt import laws
+
+    C.scalar_functions()
+    rng = np.random.default_rng(5)
+    R = 200
+    s1, s0 = rng.normal(size=R), rng.normal(size=R)
+    s1[:20] = 0.0  # (6.10) has no solution
+    has_design = rng.uniform(size=R) > 0.2
+    alpha, lam, M = rng.uniform(0.0, 1.0, R), rng.uniform(0.0, 5.0, R), 1.0 + rng.uniform(0, 5, R)
+    lam[:30] = 0.0
+    alpha[:10] = 0.0
+    with np.errstate(all="ignore"):
+        u, bad = laws.pole_placement_law(s1, s0, has_design)
+        dual = laws.dual_pole_placement_law(s1, s0, alpha, lam, M, 0, 1e-12, 0.0, 200, True, 1.5, False, False, 1e-9)
+    assert bad[:20][has_design[:20]].all() and np.all(u[~has_design] == 0)
+    for r in range(R):
+        ur, br = C._JITTED["pole_placement_law"](float(s1[r]), float(s0[r]), bool(has_design[r]))
+        assert ur == u[r] and br == bad[r]
+        one = C._JITTED["dual_pole_placement_law"](float(s1[r]), float(s0[r]), float(alpha[r]), float(lam[r]),
+                                                   float(M[r]), 0, 1e-12, 0.0, 200, True, 1.5, False, False, 1e-9)
+        for q in range(10):
+            x, y = float(np.broadcast_to(dual[q], (R,))[r]), float(one[q])
+            assert (np.isnan(x) and np.isnan(y)) or x == y or abs(x - y) <= 1e-12 * (1 + abs(x)), (q, r, x, y)
+
+
 def test_event_data_rebuilds_the_problem():
     from dualopt.problem import StepProblem
 
@@ -218,10 +280,10 @@ def test_record_subset_and_auto():
 
 
 def test_unsupported_is_a_config_error_and_auto_falls_back():
-    cfg = dict(BASE, controller="pole-placement", alpha=None, lam=None, steps=20)
+    cfg = dict(BASE, controller="one-step-ahead", estimator="error-free", alpha=None, lam=None, steps=20)
     with pytest.raises(ConfigError) as ei:
         run_config(cfg, engine="compiled")
-    assert ei.value.field == "engine" and "pole-placement" in str(ei.value)
+    assert ei.value.field == "engine" and "error-free" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
         run_config(dict(BASE, steps=20, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref), engine="compiled")
     assert "alpha as a callable" in str(ei.value)

@@ -287,3 +287,43 @@ def test_dual_gain_problem_has_d2cost_and_newton_solves():
     res = prob.subset(np.arange(c.R)).solve("newton")
     assert res.method == "newton"
     np.testing.assert_allclose(res.root, out.u, rtol=1e-9, atol=1e-12)  # no bounds: the global minimiser
+
+
+def test_plant_model_exposes_its_problem_over_the_applied_input():
+    """dual-plant-model (3.4)-(3.6): its StepProblem is (3.4) over u_p with u_m at its second stage.
+
+    Checked against (3.4) typed here from its definition: the reduced cost equals
+    V(u, u_m*(u)) at random u, u_m*(u) is where dV/du_m = 0, and the problem's minimiser is
+    the u_p the law applies, with u_m*(u_p) the model input it records.
+    """
+    from dualopt._generated import closed_forms as cf
+    from dualopt.simulate import RunConfig, simulate
+
+    rc = RunConfig(plant="eq3.8", estimator="rls", controller="dual-plant-model", alpha=0.1, steps=40,
+                   noise_std=0.05, seed=3, runs=3)
+    plant, est, ctrl, kw = rc.build()
+    res = simulate(plant, est, ctrl, **dict(kw, engine="numpy"))
+    prob = ctrl.last_problem
+    assert prob is not None and prob.law == "dual-plant-model" and prob.R == 3
+    np.testing.assert_allclose(prob.global_minimiser().u, res.series["u"][:, -1], rtol=1e-9)
+    assert np.all(prob.params["q2"] > 0)
+    # the same problem at random parameters, against (3.4) itself
+    rng = np.random.default_rng(1)
+    R = 50
+    b1, Czp, Czm, yr = rng.uniform(0.2, 2, R), rng.normal(size=R), rng.normal(size=R), rng.normal(size=R)
+    alpha, lam = rng.uniform(0.01, 1, R), rng.uniform(0, 1, R)
+
+    def V34(up, um):  # (3.4) with y_p = b1 u_p + C'z_p, y_m = b1 u_m + C'z_m and a reference
+        yp, ym = b1 * up + Czp, b1 * um + Czm
+        return lam * ((yp - yr) ** 2 + (ym - yr) ** 2) + (1 - lam) * (yp - ym) ** 2 + alpha * (up ** 2 + um ** 2)
+
+    q2, q1, q0 = cf.plant_model_reduced_quadratic(b1, Czp, Czm, yr, alpha, lam)
+    u = rng.normal(size=R)
+    um = cf.plant_model_second_stage(u, b1, Czp, Czm, yr, alpha, lam)
+    np.testing.assert_allclose(q2 * u ** 2 + q1 * u + q0, V34(u, um), rtol=1e-10)
+    h = 1e-5
+    np.testing.assert_allclose((V34(u, um + h) - V34(u, um - h)) / (2 * h), 0.0, atol=1e-6)
+    up_star, um_star = cf.plant_model(b1, Czp, Czm, yr, alpha, lam)  # (3.6)
+    np.testing.assert_allclose(-q1 / (2 * q2), up_star, rtol=1e-10)
+    np.testing.assert_allclose(cf.plant_model_second_stage(up_star, b1, Czp, Czm, yr, alpha, lam), um_star,
+                               rtol=1e-10)

@@ -23,6 +23,8 @@ __all__ = [
     "padilla",
     "plant_model",
     "plant_model_general",
+    "plant_model_second_stage",
+    "plant_model_reduced_quadratic",
     "wittenmark_cost",
     "wittenmark_dcost",
     "wittenmark_P_next",
@@ -482,6 +484,149 @@ def plant_model_general(
     _r0 = -_t6*b1_p*(Cz_p*_t3 - Cz_p*_t5 + _t10 - _t2*_t9 + _t5*y_ref + _t7 + _t8*lam - _t8)
     _r1 = -_t6*b1_m*(Cz_m*_t11*lam - Cz_m*_t12 + _t10 - _t11*_t9 + _t12*y_ref + _t7*lam - _t7 + _t8)
     return (_full(_r0, _shape), _full(_r1, _shape))
+
+
+def plant_model_second_stage(
+    u: ArrayLike,
+    b1: ArrayLike,
+    Cz_p: ArrayLike,
+    Cz_m: ArrayLike,
+    y_ref: ArrayLike,
+    alpha: ArrayLike,
+    lam: ArrayLike,
+) -> NDArray[numpy.float64]:
+    r"""Model input u_m minimising (3.4) for a given plant input u = u_p. (3.4), (3.6)
+
+    .. math::
+
+        u_m^*(u_p) = - \frac{b_{1} \left(\hat{C}^T z_m + \hat{C}^T z_p \lambda - \hat{C}^T z_p + b_{1} \lambda u - b_{1} u - \lambda y^*\right)}{\alpha + b_{1}^{2}}
+
+    Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
+
+    Parameters
+    ----------
+    u : array_like
+        Candidate control u(k-1).
+    b1 : array_like
+        Estimated leading input coefficient b1_hat(k-1).
+    Cz_p : array_like
+        C_hat' z_p(k-1), plant-side regressor term of (3.6).
+    Cz_m : array_like
+        C_hat' z_m(k-1), model-side regressor term of (3.6).
+    y_ref : array_like
+        Reference y*(k); 0 reproduces the regulator (3.4).
+    alpha : array_like
+        Input weight alpha(k-1) >= 0.
+    lam : array_like
+        Learning weight lambda(k-1) >= 0.
+
+    Returns
+    -------
+    u_m : numpy.ndarray
+        Model input u_m(k-1). Shape: broadcast of the inputs.
+
+    Notes
+    -----
+    dV/du_m = 0 of (3.4) with u_p held; at u_p of (3.6) it is u_m of (3.6).
+    """
+    u = numpy.asarray(u, dtype=numpy.float64)
+    b1 = numpy.asarray(b1, dtype=numpy.float64)
+    Cz_p = numpy.asarray(Cz_p, dtype=numpy.float64)
+    Cz_m = numpy.asarray(Cz_m, dtype=numpy.float64)
+    y_ref = numpy.asarray(y_ref, dtype=numpy.float64)
+    alpha = numpy.asarray(alpha, dtype=numpy.float64)
+    lam = numpy.asarray(lam, dtype=numpy.float64)
+    _shape = numpy.broadcast_shapes(
+        u.shape,
+        b1.shape,
+        Cz_p.shape,
+        Cz_m.shape,
+        y_ref.shape,
+        alpha.shape,
+        lam.shape,
+    )
+    _t0 = b1*u
+    _r0 = -b1*(Cz_m + Cz_p*lam - Cz_p + _t0*lam - _t0 - lam*y_ref)/(alpha + b1**2)
+    return _full(_r0, _shape)
+
+
+def plant_model_reduced_quadratic(
+    b1: ArrayLike,
+    Cz_p: ArrayLike,
+    Cz_m: ArrayLike,
+    y_ref: ArrayLike,
+    alpha: ArrayLike,
+    lam: ArrayLike,
+) -> tuple[NDArray[numpy.float64], NDArray[numpy.float64], NDArray[numpy.float64]]:
+    r"""QP form of (3.4) over the plant input u = u_p, the model input at its second stage. (3.4), (3.6)
+
+    .. math::
+
+        V(u) = \alpha \left(\frac{b_{1}^{2} \left(\hat{C}^T z_m + \hat{C}^T z_p \lambda - \hat{C}^T z_p + b_{1} \lambda u - b_{1} u - \lambda y^*\right)^{2}}{\left(\alpha + b_{1}^{2}\right)^{2}} + u^{2}\right) + \lambda \left(\left(\hat{C}^T z_m - \frac{b_{1}^{2} \left(\hat{C}^T z_m + \hat{C}^T z_p \lambda - \hat{C}^T z_p + b_{1} \lambda u - b_{1} u - \lambda y^*\right)}{\alpha + b_{1}^{2}} - y^*\right)^{2} + \left(\hat{C}^T z_p + b_{1} u - y^*\right)^{2}\right) + \left(1 - \lambda\right) \left(- \hat{C}^T z_m + \hat{C}^T z_p + \frac{b_{1}^{2} \left(\hat{C}^T z_m + \hat{C}^T z_p \lambda - \hat{C}^T z_p + b_{1} \lambda u - b_{1} u - \lambda y^*\right)}{\alpha + b_{1}^{2}} + b_{1} u\right)^{2} = q_2 u^2 + q_1 u + q_0
+
+    Notation: :math:`\epsilon` = free_err, :math:`g` = Pbc_z, :math:`c` = zPccz.
+
+    Parameters
+    ----------
+    b1 : array_like
+        Estimated leading input coefficient b1_hat(k-1).
+    Cz_p : array_like
+        C_hat' z_p(k-1), plant-side regressor term of (3.6).
+    Cz_m : array_like
+        C_hat' z_m(k-1), model-side regressor term of (3.6).
+    y_ref : array_like
+        Reference y*(k); 0 reproduces the regulator (3.4).
+    alpha : array_like
+        Input weight alpha(k-1) >= 0.
+    lam : array_like
+        Learning weight lambda(k-1) >= 0.
+
+    Returns
+    -------
+    q2 : numpy.ndarray
+        u**2 coefficient. Shape: broadcast of the inputs.
+    q1 : numpy.ndarray
+        u coefficient. Shape: broadcast of the inputs.
+    q0 : numpy.ndarray
+        Constant. Shape: broadcast of the inputs.
+
+    Notes
+    -----
+    QP form for OSQP/cvxpy cross-checks (convex iff q2 > 0).
+    """
+    b1 = numpy.asarray(b1, dtype=numpy.float64)
+    Cz_p = numpy.asarray(Cz_p, dtype=numpy.float64)
+    Cz_m = numpy.asarray(Cz_m, dtype=numpy.float64)
+    y_ref = numpy.asarray(y_ref, dtype=numpy.float64)
+    alpha = numpy.asarray(alpha, dtype=numpy.float64)
+    lam = numpy.asarray(lam, dtype=numpy.float64)
+    _shape = numpy.broadcast_shapes(
+        b1.shape,
+        Cz_p.shape,
+        Cz_m.shape,
+        y_ref.shape,
+        alpha.shape,
+        lam.shape,
+    )
+    _t0 = b1**2
+    _t1 = (_t0 + alpha)**(-1.0)
+    _t2 = 2*_t0
+    _t3 = b1**4
+    _t4 = 2*lam
+    _t5 = lam**2
+    _t6 = Cz_p*alpha
+    _t7 = Cz_m*alpha
+    _t8 = lam*y_ref
+    _t9 = _t2*lam
+    _t10 = _t0*_t5
+    _t11 = Cz_p**2
+    _t12 = Cz_m*_t6
+    _t13 = _t4*y_ref
+    _t14 = y_ref**2
+    _r0 = _t1*(_t2*alpha + _t3*_t4 - _t3*_t5 + alpha**2)
+    _r1 = 2*_t1*b1*(-Cz_p*_t10 + Cz_p*_t9 + _t10*y_ref - _t2*_t8 + _t6 + _t7*lam - _t7 - _t8*alpha)
+    _r2 = _t1*(Cz_m**2*alpha - 4*Cz_p*_t0*_t8 + Cz_p*_t2*_t5*y_ref - _t10*_t11 - _t10*_t14 + _t11*_t9 + _t11*alpha + _t12*_t4 - 2*_t12 - _t13*_t6 - _t13*_t7 + _t14*_t4*alpha + _t14*_t9)
+    return (_full(_r0, _shape), _full(_r1, _shape), _full(_r2, _shape))
 
 
 def wittenmark_cost(

@@ -110,6 +110,32 @@ void dualopt_closed_forms_plant_model_general(double b1_p, double b1_m, double C
     out[1] = -_t6*b1_m*(Cz_m*_t11*lam - Cz_m*_t12 + _t10 - _t11*_t9 + _t12*y_ref + _t7*lam - _t7 + _t8);
 }
 
+double dualopt_closed_forms_plant_model_second_stage(double u, double b1, double Cz_p, double Cz_m, double y_ref, double alpha, double lam) {
+    const double _t0 = b1*u;
+    return -b1*(Cz_m + Cz_p*lam - Cz_p + _t0*lam - _t0 - lam*y_ref)/(alpha + pow(b1, 2));
+}
+
+void dualopt_closed_forms_plant_model_reduced_quadratic(double b1, double Cz_p, double Cz_m, double y_ref, double alpha, double lam, double *out) {
+    const double _t0 = pow(b1, 2);
+    const double _t1 = 1.0/(_t0 + alpha);
+    const double _t2 = 2*_t0;
+    const double _t3 = pow(b1, 4);
+    const double _t4 = 2*lam;
+    const double _t5 = pow(lam, 2);
+    const double _t6 = Cz_p*alpha;
+    const double _t7 = Cz_m*alpha;
+    const double _t8 = lam*y_ref;
+    const double _t9 = _t2*lam;
+    const double _t10 = _t0*_t5;
+    const double _t11 = pow(Cz_p, 2);
+    const double _t12 = Cz_m*_t6;
+    const double _t13 = _t4*y_ref;
+    const double _t14 = pow(y_ref, 2);
+    out[0] = _t1*(_t2*alpha + _t3*_t4 - _t3*_t5 + pow(alpha, 2));
+    out[1] = 2*_t1*b1*(-Cz_p*_t10 + Cz_p*_t9 + _t10*y_ref - _t2*_t8 + _t6 + _t7*lam - _t7 - _t8*alpha);
+    out[2] = _t1*(pow(Cz_m, 2)*alpha - 4*Cz_p*_t0*_t8 + Cz_p*_t2*_t5*y_ref - _t10*_t11 - _t10*_t14 + _t11*_t9 + _t11*alpha + _t12*_t4 - 2*_t12 - _t13*_t6 - _t13*_t7 + _t14*_t4*alpha + _t14*_t9);
+}
+
 double dualopt_closed_forms_wittenmark_cost(double u, double b1, double free_err, double alpha, double lam, double P_bb, double Pbc_z, double zPccz) {
     const double _t0 = pow(u, 2);
     return (

@@ -71,6 +71,15 @@ void dualopt_closed_forms_plant_model(double b1, double Cz_p, double Cz_m, doubl
  */
 void dualopt_closed_forms_plant_model_general(double b1_p, double b1_m, double Cz_p, double Cz_m, double y_ref, double alpha, double lam, double *out);
 
+/* closed_forms.plant_model_second_stage: Model input u_m minimising (3.4) for a given plant input u = u_p. (3.4), (3.6)
+ */
+double dualopt_closed_forms_plant_model_second_stage(double u, double b1, double Cz_p, double Cz_m, double y_ref, double alpha, double lam);
+
+/* closed_forms.plant_model_reduced_quadratic: QP form of (3.4) over the plant input u = u_p, the model input at its second stage. (3.4), (3.6)
+ * out[0..2]: q2, q1, q0.
+ */
+void dualopt_closed_forms_plant_model_reduced_quadratic(double b1, double Cz_p, double Cz_m, double y_ref, double alpha, double lam, double *out);
+
 /* closed_forms.wittenmark_cost: Wittenmark criterion with V_1 = P_bb(k) as a function of u. (5.8)
  */
 double dualopt_closed_forms_wittenmark_cost(double u, double b1, double free_err, double alpha, double lam, double P_bb, double Pbc_z, double zPccz);

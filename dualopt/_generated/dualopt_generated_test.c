@@ -777,6 +777,116 @@ static const char *const labels_closed_forms_plant_model_general[] = {
     "tiny-alpha", "zero-y_ref", "lam-one", "equal-b1",
 };
 
+static void call_closed_forms_plant_model_second_stage(const double *x, double *out) {
+    out[0] = dualopt_closed_forms_plant_model_second_stage(x[0], x[1], x[2], x[3], x[4], x[5], x[6]);
+}
+static const double in_closed_forms_plant_model_second_stage[] = {
+    -0.3873683803373362, -2.062163255252308, -1.5725335096259396, -2.7595897833553, -1.237271958549789, 1.188103312941009, 0.7090220430812949,
+    3.271873456596869, 2.0142822518534076, -2.9697422328883034, -0.2685477919221819, 1.4610114964403462, 1.5544674899221638, 0.8332503908782032,
+    1.3809503502024407, 1.0684882419036392, 2.92696295964008, -3.660690982846986, -1.359742265256851, 0.4131142833946194, 0.018922507383892673,
+    -3.9686449470083334, -0.13368604730068895, 3.5003199680899915, 0.4421753694374928, -1.1343296976874435, 0.18388775962943832, 0.1790727168736871,
+    3.851628491011528, 0.5936734648803442, -3.36149407238356, 2.7429895893169975, -1.6316569472172109, 0.6149264709371614, 0.25325198461679754,
+    2.293202206879549, -1.0476000940298396, 2.5578774551136316, -0.6334348754445518, 0.298990163923031, 1.8192365680705935, 0.854723271867203,
+    -0.030641801220840037, 2.633004934069951, -1.414316524196293, -0.3647463870167744, 0.7715126824686074, 1.4043984567439587, 0.9926705399265098,
+    2.8850277192949054, -2.673744283501078, 3.2224723555398507, -1.6877126619350529, 0.49512313973455635, 0.7351388352130871, 0.7941001683354912,
+    0.7, 1.3, 0.4, -0.3, 0.5, 0.2, 0.4,
+    0.0, 1.3, 0.4, -0.3, 0.5, 0.2, 0.4,
+    0.7, 1.3, 0.4, -0.3, 0.5, 0.2, 0.0,
+    0.7, 1.3, 0.4, -0.3, 0.5, 0.0, 0.4,
+    0.7, 1.3, 0.4, -0.3, 0.5, 0.0, 0.0,
+    0.7, 1e-08, 0.4, -0.3, 0.5, 0.2, 0.4,
+    0.7, -1e-08, 0.4, -0.3, 0.5, 0.2, 0.4,
+    0.7, 1.3, 0.4, -0.3, 0.5, 0.2, 1e-12,
+    0.7, 1.3, 0.4, -0.3, 0.5, 1e-12, 0.4,
+    1e-09, 1.3, 0.4, -0.3, 0.5, 0.2, 0.4,
+    1000000.0, 1.3, 0.4, -0.3, 0.5, 0.2, 0.4,
+    0.7, 1.3, 0.4, -0.3, 0.0, 0.2, 0.4,
+    0.7, 1.3, 0.4, -0.3, 0.5, 0.2, 1.0,
+};
+static const double want_closed_forms_plant_model_second_stage[] = {
+    -0.6281308187381381, 0.7500676481355867, 5.466307195916723, -1.7650016940822337,
+    -2.429545445262335, -0.32741540830087146, 0.3536038605238619, -0.39207931806566504,
+    0.8845502645502645, 0.508994708994709, 1.1074074074074074, 0.9892307692307691,
+    1.2384615384615385, 3.700000020999998e-08, -3.699999978999998e-08, 1.1074074074068503,
+    0.9892307692301838, 0.508994709531217, 536508.4455026455, 0.746984126984127,
+    0.5502645502645502,
+};
+static const double scale_closed_forms_plant_model_second_stage[] = {
+    2.8, 2.77, 14.1, 8.35,
+    8.97, 1.2, 1.72, 4.1,
+    2.41, 1.5, 2.58, 2.8,
+    3.02, 1.5e-07, 1.5e-07, 2.58,
+    2.8, 1.5, 1600000.0, 2.15,
+    2.15,
+};
+static const char *const labels_closed_forms_plant_model_second_stage[] = {
+    "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
+    "random-6", "random-7", "base", "zero-u", "zero-lam", "zero-alpha",
+    "zero-alpha-lam", "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha", "tiny-u",
+    "large-u", "zero-y_ref", "lam-one",
+};
+
+static void call_closed_forms_plant_model_reduced_quadratic(const double *x, double *out) {
+    dualopt_closed_forms_plant_model_reduced_quadratic(x[0], x[1], x[2], x[3], x[4], x[5], out);
+}
+static const double in_closed_forms_plant_model_reduced_quadratic[] = {
+    -1.1434366192685281, -1.6886101592538711, 0.4311039793007412, -1.500270229538522, 1.4442586687738588, 0.96140762363201,
+    -1.062940428164595, -2.058065840222296, -1.9272722408285388, -0.5667571833731002, 1.1403707264021592, 0.2579851796064534,
+    0.10868450206486355, -2.267278858102091, -0.9561491276707139, -0.13112803628506065, 0.755269045030482, 0.7638222988546247,
+    -1.0176210890079127, 2.655295605556825, 1.3012119717501802, 1.9231394519795115, 0.5512824323134102, 0.562152095517991,
+    -1.4429784920534514, 0.5581554070744845, 2.534249234532207, -0.47672130783536026, 1.7935589152606497, 0.18610667827672067,
+    -2.425605194319225, -1.7704411499115338, -0.4559972352432853, 0.6402319134485932, 0.11690644901586353, 0.4030793091780378,
+    -2.784839560279373, -1.707014971821378, -1.9726212463798154, -1.264607034517709, 1.5569739073334148, 0.9956910434779735,
+    1.1138672920370674, 0.469170420400534, -0.6494605241705997, 1.221929032954015, 0.8797791578819087, 0.008552144681008955,
+    1.3, 0.4, -0.3, 0.5, 0.2, 0.4,
+    1.3, 0.4, -0.3, 0.5, 0.2, 0.0,
+    1.3, 0.4, -0.3, 0.5, 0.0, 0.4,
+    1.3, 0.4, -0.3, 0.5, 0.0, 0.0,
+    1e-08, 0.4, -0.3, 0.5, 0.2, 0.4,
+    -1e-08, 0.4, -0.3, 0.5, 0.2, 0.4,
+    1.3, 0.4, -0.3, 0.5, 0.2, 1e-12,
+    1.3, 0.4, -0.3, 0.5, 1e-12, 0.4,
+    1.3, 0.4, -0.3, 0.0, 0.2, 0.4,
+    1.3, 0.4, -0.3, 0.5, 0.2, 1.0,
+};
+static const double want_closed_forms_plant_model_reduced_quadratic[] = {
+    2.7507807417026946, 0.5198697140863815, 2.008016707705325, 1.9606178655031707,
+    1.2235799146251125, 1.0318902129156502, 0.7670712197398947, -0.42223166154549535,
+    4.409753497393059, 1.4572786319462698, -1.4962291878723477, 0.7418923997727285,
+    3.1347443022882766, 1.3490904139709816, 2.5380212430300007, 3.9449140526524644,
+    7.547037036738227, 3.742968186372771, 9.312185364902298, 2.461191168398821,
+    0.27908279174545786, 1.4069047388764386, 1.00242370068572, 0.5348178728718185,
+    1.3459809523809525, -0.04424126984126982, 0.06434708994708994, 0.37883597883597886,
+    0.1925925925925926, 0.05185185185185185, 1.0816000000000001, -0.16639999999999996,
+    0.006399999999999998, 0.0, 0.0, 0.0,
+    0.20000000000000012, 7.599999999999995e-09, 0.5539999999999997, 0.20000000000000012,
+    -7.599999999999995e-09, 0.5539999999999997, 0.37883597883900116, 0.19259259259190753,
+    0.05185185185188667, 1.0816000000013601, -0.1663999999993169, 0.0064000000003240215,
+    1.3459809523809525, 0.7547428571428573, 0.13325714285714288, 1.8900000000000001,
+    -0.25999999999999995, 0.07772486772486772,
+};
+static const double scale_closed_forms_plant_model_reduced_quadratic[] = {
+    6.85, 10.4, 9.2, 4.8,
+    8.86, 5.69, 1.55, 1.55,
+    17.1, 4.11, 11.0, 7.68,
+    7.61, 9.19, 12.9, 14.5,
+    28.2, 14.0, 26.4, 22.2,
+    3.98, 3.06, 2.92, 2.54,
+    4.51, 2.17, 0.387, 0.777,
+    0.709, 0.295, 4.06, 1.96,
+    0.126, 0.0, 0.0, 0.0,
+    0.4, 3.72e-08, 1.73, 0.4,
+    3.72e-08, 1.73, 0.777, 0.709,
+    0.295, 4.06, 1.96, 0.126,
+    4.51, 2.6, 0.541, 5.47,
+    3.08, 0.592,
+};
+static const char *const labels_closed_forms_plant_model_reduced_quadratic[] = {
+    "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
+    "random-6", "random-7", "base", "zero-lam", "zero-alpha", "zero-alpha-lam",
+    "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha", "zero-y_ref", "lam-one",
+};
+
 static void call_closed_forms_wittenmark_cost(const double *x, double *out) {
     out[0] = dualopt_closed_forms_wittenmark_cost(x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7]);
 }
@@ -2720,6 +2830,8 @@ static const struct golden GOLDEN[] = {
     {"closed_forms.padilla", 19, 5, 1, in_closed_forms_padilla, want_closed_forms_padilla, scale_closed_forms_padilla, labels_closed_forms_padilla, call_closed_forms_padilla},
     {"closed_forms.plant_model", 17, 6, 2, in_closed_forms_plant_model, want_closed_forms_plant_model, scale_closed_forms_plant_model, labels_closed_forms_plant_model, call_closed_forms_plant_model},
     {"closed_forms.plant_model_general", 16, 7, 2, in_closed_forms_plant_model_general, want_closed_forms_plant_model_general, scale_closed_forms_plant_model_general, labels_closed_forms_plant_model_general, call_closed_forms_plant_model_general},
+    {"closed_forms.plant_model_second_stage", 21, 7, 1, in_closed_forms_plant_model_second_stage, want_closed_forms_plant_model_second_stage, scale_closed_forms_plant_model_second_stage, labels_closed_forms_plant_model_second_stage, call_closed_forms_plant_model_second_stage},
+    {"closed_forms.plant_model_reduced_quadratic", 18, 6, 3, in_closed_forms_plant_model_reduced_quadratic, want_closed_forms_plant_model_reduced_quadratic, scale_closed_forms_plant_model_reduced_quadratic, labels_closed_forms_plant_model_reduced_quadratic, call_closed_forms_plant_model_reduced_quadratic},
     {"closed_forms.wittenmark_cost", 27, 8, 1, in_closed_forms_wittenmark_cost, want_closed_forms_wittenmark_cost, scale_closed_forms_wittenmark_cost, labels_closed_forms_wittenmark_cost, call_closed_forms_wittenmark_cost},
     {"closed_forms.wittenmark_dcost", 27, 8, 1, in_closed_forms_wittenmark_dcost, want_closed_forms_wittenmark_dcost, scale_closed_forms_wittenmark_dcost, labels_closed_forms_wittenmark_dcost, call_closed_forms_wittenmark_dcost},
     {"closed_forms.wittenmark_P_next", 15, 4, 1, in_closed_forms_wittenmark_P_next, want_closed_forms_wittenmark_P_next, scale_closed_forms_wittenmark_P_next, labels_closed_forms_wittenmark_P_next, call_closed_forms_wittenmark_P_next},

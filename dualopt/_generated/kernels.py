@@ -31,6 +31,8 @@ __all__ = [
     "closed_forms_padilla",
     "closed_forms_plant_model",
     "closed_forms_plant_model_general",
+    "closed_forms_plant_model_second_stage",
+    "closed_forms_plant_model_reduced_quadratic",
     "closed_forms_wittenmark_cost",
     "closed_forms_wittenmark_dcost",
     "closed_forms_wittenmark_P_next",
@@ -77,6 +79,8 @@ KERNELS = {
     ("closed_forms", "padilla"): "closed_forms_padilla",
     ("closed_forms", "plant_model"): "closed_forms_plant_model",
     ("closed_forms", "plant_model_general"): "closed_forms_plant_model_general",
+    ("closed_forms", "plant_model_second_stage"): "closed_forms_plant_model_second_stage",
+    ("closed_forms", "plant_model_reduced_quadratic"): "closed_forms_plant_model_reduced_quadratic",
     ("closed_forms", "wittenmark_cost"): "closed_forms_wittenmark_cost",
     ("closed_forms", "wittenmark_dcost"): "closed_forms_wittenmark_dcost",
     ("closed_forms", "wittenmark_P_next"): "closed_forms_wittenmark_P_next",
@@ -614,6 +618,104 @@ def closed_forms_plant_model_general(
     _r0 = -_t6*b1_p*(Cz_p*_t3 - Cz_p*_t5 + _t10 - _t2*_t9 + _t5*y_ref + _t7 + _t8*lam - _t8)
     _r1 = -_t6*b1_m*(Cz_m*_t11*lam - Cz_m*_t12 + _t10 - _t11*_t9 + _t12*y_ref + _t7*lam - _t7 + _t8)
     return (_r0, _r1)
+
+
+def closed_forms_plant_model_second_stage(
+    u: float,
+    b1: float,
+    Cz_p: float,
+    Cz_m: float,
+    y_ref: float,
+    alpha: float,
+    lam: float,
+) -> float:
+    r"""Model input u_m minimising (3.4) for a given plant input u = u_p. (3.4), (3.6)
+
+    Scalar version of :func:`dualopt._generated.closed_forms.plant_model_second_stage` (same
+    expressions, same common subexpressions, same order of operations).
+
+    Parameters
+    ----------
+    u : float
+        Candidate control u(k-1).
+    b1 : float
+        Estimated leading input coefficient b1_hat(k-1).
+    Cz_p : float
+        C_hat' z_p(k-1), plant-side regressor term of (3.6).
+    Cz_m : float
+        C_hat' z_m(k-1), model-side regressor term of (3.6).
+    y_ref : float
+        Reference y*(k); 0 reproduces the regulator (3.4).
+    alpha : float
+        Input weight alpha(k-1) >= 0.
+    lam : float
+        Learning weight lambda(k-1) >= 0.
+
+    Returns
+    -------
+    u_m : float
+        Model input u_m(k-1).
+    """
+    _t0 = b1*u
+    return -b1*(Cz_m + Cz_p*lam - Cz_p + _t0*lam - _t0 - lam*y_ref)/(alpha + b1**2)
+
+
+def closed_forms_plant_model_reduced_quadratic(
+    b1: float,
+    Cz_p: float,
+    Cz_m: float,
+    y_ref: float,
+    alpha: float,
+    lam: float,
+) -> tuple[float, float, float]:
+    r"""QP form of (3.4) over the plant input u = u_p, the model input at its second stage. (3.4), (3.6)
+
+    Scalar version of :func:`dualopt._generated.closed_forms.plant_model_reduced_quadratic` (same
+    expressions, same common subexpressions, same order of operations).
+
+    Parameters
+    ----------
+    b1 : float
+        Estimated leading input coefficient b1_hat(k-1).
+    Cz_p : float
+        C_hat' z_p(k-1), plant-side regressor term of (3.6).
+    Cz_m : float
+        C_hat' z_m(k-1), model-side regressor term of (3.6).
+    y_ref : float
+        Reference y*(k); 0 reproduces the regulator (3.4).
+    alpha : float
+        Input weight alpha(k-1) >= 0.
+    lam : float
+        Learning weight lambda(k-1) >= 0.
+
+    Returns
+    -------
+    q2 : float
+        u**2 coefficient.
+    q1 : float
+        u coefficient.
+    q0 : float
+        Constant.
+    """
+    _t0 = b1**2
+    _t1 = 1/(_t0 + alpha)
+    _t2 = 2*_t0
+    _t3 = b1**4.0
+    _t4 = 2*lam
+    _t5 = lam**2
+    _t6 = Cz_p*alpha
+    _t7 = Cz_m*alpha
+    _t8 = lam*y_ref
+    _t9 = _t2*lam
+    _t10 = _t0*_t5
+    _t11 = Cz_p**2
+    _t12 = Cz_m*_t6
+    _t13 = _t4*y_ref
+    _t14 = y_ref**2
+    _r0 = _t1*(_t2*alpha + _t3*_t4 - _t3*_t5 + alpha**2)
+    _r1 = 2*_t1*b1*(-Cz_p*_t10 + Cz_p*_t9 + _t10*y_ref - _t2*_t8 + _t6 + _t7*lam - _t7 - _t8*alpha)
+    _r2 = _t1*(Cz_m**2*alpha - 4*Cz_p*_t0*_t8 + Cz_p*_t2*_t5*y_ref - _t10*_t11 - _t10*_t14 + _t11*_t9 + _t11*alpha + _t12*_t4 - 2*_t12 - _t13*_t6 - _t13*_t7 + _t14*_t4*alpha + _t14*_t9)
+    return (_r0, _r1, _r2)
 
 
 def closed_forms_wittenmark_cost(

@@ -36,7 +36,7 @@ from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
-from dualopt.sylvester import solve_pole_placement
+from dualopt.sylvester import keep_design, solve_pole_placement
 from dualopt.validate import b1_sign_value, positive_number
 
 
@@ -250,24 +250,33 @@ class ModelReference(Controller):
 def pole_placement_affine(ctx: StepContext, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(s1, s0)`` with :math:`P[\\hat y(k) - y^*(k)] + Q u(k-1) = s_1 u(k-1) + s_0` (6.4'), (6.10).
 
-    :math:`s_1 = p_0 \\hat b_1 + q_0`; :math:`s_0 = p_0[\\hat C^Tz - y^*(k)]
-    + \\sum_{i\\ge1} p_i [y(k-i) - y^*(k-i)] + \\sum_{j\\ge1} q_j u(k-1-j)`.
-    The past terms of P use measured outputs (only y(k) is predicted).
+    :func:`dualopt.laws.pole_placement_affine_core` on the context's histories.
     """
     b1, free_err = prediction_terms(ctx)
     n_p, n_q = P.shape[1], Q.shape[1]
     past_err = ctx.y_hist[:, : n_p - 1] - ctx.y_ref_hist[:, : n_p - 1]
-    s1 = P[:, 0] * b1 + Q[:, 0]
-    s0 = P[:, 0] * free_err + np.einsum("ri,ri->r", P[:, 1:], past_err) + np.einsum(
-        "rj,rj->r", Q[:, 1:], ctx.u_hist[:, : n_q - 1])
-    return s1, s0
+    return laws.pole_placement_affine_core(P, Q, b1, free_err, past_err, ctx.u_hist[:, : n_q - 1])
+
+
+def sylvester_event(k: int, r: int, law: str, theta_hat, rcond: float, reused: bool) -> Event:
+    """The ``sylvester-singular`` event of Remark 1, ch. 6 (both engines)."""
+    return Event(k, r, "sylvester-singular",
+                 f"{law}: Sylvester matrix of theta_hat singular (rcond {rcond:.2e}); "
+                 + ("previous P, Q reused" if reused else "no design yet, u = 0")
+                 + ", theta_hat held (Remark 1, ch. 6)",
+                 {"theta_hat": [float(x) for x in theta_hat], "rcond": float(rcond)})
+
+
+def pole_placement_degenerate_event(k: int, r: int, s1: float) -> Event:
+    """The ``pole-placement-degenerate`` event: (6.10) has no solution (both engines)."""
+    return Event(k, r, "pole-placement-degenerate", f"p0 b1_hat + q0 = {s1:.3g}: (6.10) has no solution, u = 0", {})
 
 
 class PolePlacementDesign:
     """Per-step solve of (6.9) with Remark 1 of ch. 6 (shared by CE and dual laws).
 
-    Keeps the last nonsingular (P, Q) per run. Where the Sylvester matrix of
-    the current estimate is singular (common factor of A_hat and B_hat'),
+    Keeps the last nonsingular (P, Q) per run (:func:`dualopt.sylvester.keep_design`). Where the
+    Sylvester matrix of the current estimate is singular (common factor of A_hat and B_hat'),
     the previous design is reused and the estimator is told to hold
     theta_hat(k) = theta_hat(k-1) (Remark 1), with an event.
     """
@@ -286,21 +295,19 @@ class PolePlacementDesign:
         self.Q = np.zeros((R, m))
         self.valid = np.zeros(R, bool)
 
+    def rhs(self, n: int, m: int) -> np.ndarray:
+        """A* padded to n + m coefficients (the right side of (6.9))."""
+        out = np.zeros(n + m)
+        out[: self.a_star.size] = self.a_star
+        return out
+
     def design(self, ctx: StepContext, law: str):
         """``(P, Q, singular, events)`` of (6.9) for every run; a singular run keeps its last (P, Q)."""
         sol = solve_pole_placement(ctx.theta_hat, ctx.n, ctx.m, self.a_star, self.rcond_tol)
-        ok = ~sol.singular
-        self.P = np.where(ok[:, None], sol.P, self.P)
-        self.Q = np.where(ok[:, None], sol.Q, self.Q)
-        self.valid |= ok
-        events = [
-            Event(ctx.k, int(r), "sylvester-singular",
-                  f"{law}: Sylvester matrix of theta_hat singular (rcond {sol.rcond[r]:.2e}); "
-                  + ("previous P, Q reused" if self.valid[r] else "no design yet, u = 0")
-                  + ", theta_hat held (Remark 1, ch. 6)",
-                  {"theta_hat": ctx.theta_hat[r].tolist(), "rcond": float(sol.rcond[r])})
-            for r in np.flatnonzero(sol.singular & ctx.active)
-        ]
+        x = np.concatenate([sol.Q, sol.P], axis=1)
+        self.valid = keep_design(sol.singular, x, self.P, self.Q, self.valid)
+        events = [sylvester_event(ctx.k, int(r), law, ctx.theta_hat[r], sol.rcond[r], bool(self.valid[r]))
+                  for r in np.flatnonzero(sol.singular & ctx.active)]
         return self.P, self.Q, sol.singular, events
 
 
@@ -311,7 +318,8 @@ class PolePlacement(Controller):
     Each step solves :math:`\\hat P\\hat B' + \\hat Q\\hat A = A^*` (6.9)
     through the Sylvester matrix and applies
     :math:`\\hat P[\\hat y(k) - y^*(k)] + \\hat Q u(k-1) = 0` (6.10), solved
-    for u(k-1) (a linear equation :math:`s_1 u + s_0 = 0`). A zero s1
+    for u(k-1) (a linear equation :math:`s_1 u + s_0 = 0`,
+    :func:`dualopt.laws.pole_placement_law`). A zero s1
     (p0 b1_hat + q0 = 0) is an event and u = 0.
 
     Parameters
@@ -332,13 +340,12 @@ class PolePlacement(Controller):
     def control(self, ctx):
         P, Q, singular, events = self.design.design(ctx, self.name)
         s1, s0 = pole_placement_affine(ctx, P, Q)
-        no_design = ~self.design.valid  # singular from the start: u = 0 (event already recorded)
-        bad = (np.abs(s1) < 1e-12) | no_design
-        for r in np.flatnonzero(bad & ~no_design & ctx.active):
-            events.append(Event(ctx.k, int(r), "pole-placement-degenerate",
-                                f"p0 b1_hat + q0 = {s1[r]:.3g}: (6.10) has no solution, u = 0", {}))
-        u = np.where(bad, 0.0, -s0 / np.where(bad, 1.0, s1))  # (6.10): s1 u + s0 = 0
-        return ControlOutput(u=u, info={"p0": P[:, 0], "q0": Q[:, 0]}, events=events, hold_estimate=singular)
+        with np.errstate(all="ignore"):
+            u, degenerate = laws.pole_placement_law(s1, s0, self.design.valid)  # (6.10)
+        for r in np.flatnonzero(degenerate & ctx.active):
+            events.append(pole_placement_degenerate_event(ctx.k, int(r), s1[r]))
+        return ControlOutput(u=u, info={"p0": P[:, 0].copy(), "q0": Q[:, 0].copy()}, events=events,
+                             hold_estimate=singular)
 
     def config(self):
         return {"name": self.name, "a_star": self.design.a_star.tolist()}

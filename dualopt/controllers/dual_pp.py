@@ -15,9 +15,10 @@ import numpy as np
 from dualopt import solver as _solver
 from dualopt.controllers.base import ControlOutput, StepContext, b1_events, b1_guard, prediction_terms
 from dualopt.controllers.certainty import PolePlacementDesign, pole_placement_affine
-from dualopt.controllers.dual import GEN, DualBase, gen
+from dualopt import laws
+from dualopt.controllers.dual import GEN, DualBase, _QuinticLaw, gen
 from dualopt.errors import ConfigError
-from dualopt.problem import StepProblem
+from dualopt.problem import StepProblem, quadratic_problem
 from dualopt.registry import register_controller
 from dualopt.result import Event
 from dualopt.validate import positive_number
@@ -26,7 +27,7 @@ PP_ARGS = ("s1", "s0", "alpha", "lam", "M")
 
 
 @register_controller("dual-pole-placement")
-class DualPolePlacement(DualBase):
+class DualPolePlacement(_QuinticLaw):
     """Dual adaptive pole placement for nonminimum-phase plants, (6.3)-(6.19).
 
     Each step: :math:`\\hat P, \\hat Q` from :math:`\\hat P\\hat B' + \\hat Q\\hat A = A^*`
@@ -37,7 +38,8 @@ class DualPolePlacement(DualBase):
 
     .. math:: (M + u^2)^2 [s_1 u + s_0 + \\alpha u] - \\lambda u = 0
 
-    between u_c (6.14) and u_l (6.16)-(6.19) (generated). Remark 1: where
+    between u_c (6.14) and u_l (6.16)-(6.19) (generated;
+    :func:`dualopt.laws.dual_pole_placement_law`, shared with the compiled engine). Remark 1: where
     the Sylvester matrix is singular the previous (P, Q) is reused, the
     estimator is told to hold theta_hat (``hold_estimate``) and a
     ``sylvester-singular`` event is recorded; with no design yet u = 0, and
@@ -57,6 +59,9 @@ class DualPolePlacement(DualBase):
     """
 
     name = "dual-pole-placement"
+    module = "dual_pole_placement"
+    args = PP_ARGS
+    law = staticmethod(laws.dual_pole_placement_law)
 
     def __init__(self, a_star=(1.0,), rcond_tol: float = 1e-10, **kw):
         super().__init__(**kw)
@@ -76,31 +81,26 @@ class DualPolePlacement(DualBase):
     def config(self):
         return {**super().config(), "a_star": self.design.a_star.tolist()}
 
+    def _problem(self, params: dict, law: str | None = None, cost_mod: str | None = None, *, quintic=None,
+                 bounds=None, k: int = -1) -> StepProblem:
+        prob = super()._problem(params, law, cost_mod, quintic=quintic, bounds=bounds, k=k)
+        return dataclasses.replace(prob, meta={"a_star": self.design.a_star.tolist()})
+
     def control(self, ctx: StepContext) -> ControlOutput:
         if self.design.P is None or self.design.P.shape[0] != ctx.R:
             self.design.reset(ctx.R, ctx.n, ctx.m)
         P, Q, singular, events = self.design.design(ctx, self.name)  # (6.9), Remark 1
         s1, s0 = pole_placement_affine(ctx, P, Q)  # (6.4'): S(u) = s1 u + s0
         M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
-        mod = gen("dual_pole_placement")
-        with np.errstate(all="ignore"):
-            u_ce = np.asarray(mod.bounds(s1, s0, np.ones(ctx.R), np.zeros(ctx.R), M)[0], float)  # (6.14)
+        with np.errstate(all="ignore"):  # (6.14): the CE input u_c = -s0/s1, what schedule (6.21) weighs
+            u_ce = np.asarray(gen(self.module).bounds(s1, s0, np.ones(ctx.R), np.zeros(ctx.R), M)[0], float)
         alpha, lam, wev = self.weights.evaluate(ctx, u_c=u_ce, law=self.name)
         events += wev
         params = {"s1": s1, "s0": s0, "alpha": alpha, "lam": lam, "M": M}
-        a = [params[k] for k in PP_ARGS]
-        with np.errstate(all="ignore"):
-            q = np.broadcast_to(np.asarray(mod.quintic(*a), float), (ctx.R, 6))  # (6.8)
-            b = tuple(np.broadcast_to(np.asarray(x, float), (ctx.R,)) for x in mod.bounds(*a))  # (6.14)-(6.19)
-        prob = StepProblem(law=self.name, cost_ref=GEN + "dual_pole_placement:cost",
-                           dcost_ref=GEN + "dual_pole_placement:dcost",
-                           d2cost_ref=GEN + "dual_pole_placement:d2cost", param_names=PP_ARGS,
-                           params=params, quintic=q, bounds=b, bound_names=("u_c", "u_l"),
-                           meta={"a_star": self.design.a_star.tolist()})
-        no_design = ~self.design.valid
-        closed = (lam == 0) & (alpha == 0)
-        u, info, ev = self._solve(ctx, prob, closed, u_ce, np.where(np.isfinite(u_ce), u_ce, 0.0))
+        _, prob, d = self._run_law(ctx, params)
+        u, info, ev = self._record(ctx, prob, d)
         events += ev
+        no_design = ~self.design.valid
         u = np.where(no_design, 0.0, u)  # Remark 1: no (P, Q) yet -> u = 0
         for key in ("u_c", "u_l"):
             info[key] = np.where(no_design, 0.0, info[key])
@@ -109,11 +109,27 @@ class DualPolePlacement(DualBase):
         status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), cast(np.ndarray, solved.status)).astype(np.int8)
         self.last_problem = dataclasses.replace(solved, u=u, status=status)
         info["solver_status"] = status.astype(float)
-        info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0], "q0": Q[:, 0], "s1": s1})
+        info.update({"alpha": alpha, "lam": lam, "p0": P[:, 0].copy(), "q0": Q[:, 0].copy(), "s1": s1})
         return ControlOutput(u=u, info=info, events=events, hold_estimate=singular)
 
 
+#: the on-line tests, in the order of their codes in :func:`dualopt.laws.plant_model_switch`
 ONLINE_TESTS = ("prediction-error", "parameter-change", "a-priori-error")
+
+
+def stop_rule_event(k: int, r: int, law: str, y_p: float, delta: float) -> Event:
+    """The ``stop-rule`` event of step viii), Fig. 3.2 (both engines)."""
+    return Event(k, r, "stop-rule", f"{law}: y_p^2 = {y_p ** 2:.3g} < delta = {delta:g} "
+                                    "(step viii of Fig. 3.2: the thesis ends the process here)",
+                 {"y_p": y_p, "delta": delta})
+
+
+def plant_model_nonfinite_event(k: int, r: int, law: str) -> Event:
+    """(3.6) not finite: the law used (3.7) (both engines)."""
+    return Event(k, r, "non-finite", f"{law}: (3.6) not finite; used (3.7)", {})
+#: how the plant/model problem's second input is obtained from the first (for readers of ``last_problem``)
+SECOND_STAGE = {"model": "(3.4) over u = u_p with u_m = u_m*(u_p) (dV/du_m = 0); its minimiser is u_p of (3.6)",
+                "second_stage_ref": GEN + "closed_forms:plant_model_second_stage"}
 
 
 @register_controller("dual-plant-model")
@@ -200,25 +216,13 @@ class DualPlantModel(DualBase):
         events: list[Event] = []
         hit_now = np.zeros(ctx.R, bool)
         y_p = ctx.y_hist[:, 0]  # y_p(k-1), just measured
-        # Step iv): on-line test on the outputs just measured (lambda for this step).
+        # Steps iv) and viii): on-line test and stop rule on the outputs just measured (lambda for this step).
         if st["y_m_last"] is not None:
-            if self.online_test == "prediction-error":
-                small = (y_p - st["y_m_last"]) ** 2 < self.eps
-            elif self.online_test == "a-priori-error":
-                small = np.asarray(ctx.e_prev, float) ** 2 < self.eps
-            else:
-                small = (np.sum((ctx.theta_hat - st["theta_prev"]) ** 2, axis=1) < self.eps
-                         if st["theta_prev"] is not None else np.zeros(ctx.R, bool))
-            st["lam"] = np.where(small | (y_p**2 > self.y_limit), 1.0, 0.0)
-            # Step viii): stop rule, reported.
-            st["armed"] |= y_p**2 >= self.delta
-            hit = st["armed"] & (y_p**2 < self.delta) & ~st["stopped"]
+            st["lam"], st["armed"], hit, st["stopped"] = laws.plant_model_switch(
+                ONLINE_TESTS.index(self.online_test), y_p, st["y_m_last"], np.asarray(ctx.e_prev, float),
+                ctx.theta_hat, st["theta_prev"], self.eps, self.y_limit, self.delta, st["armed"], st["stopped"])
             for r in np.flatnonzero(hit & ctx.active):
-                events.append(Event(ctx.k, int(r), "stop-rule",
-                                    f"{self.name}: y_p^2 = {y_p[r] ** 2:.3g} < delta = {self.delta:g} "
-                                    "(step viii of Fig. 3.2: the thesis ends the process here)",
-                                    {"y_p": float(y_p[r]), "delta": self.delta}))
-            st["stopped"] |= hit
+                events.append(stop_rule_event(ctx.k, int(r), self.name, float(y_p[r]), self.delta))
             hit_now = hit
         lam = st["lam"].copy()
         alpha, _, wev = self.weights.evaluate(ctx, law=self.name)
@@ -230,17 +234,12 @@ class DualPlantModel(DualBase):
         z_m = np.concatenate([st["y_m_hist"], st["u_m_hist"]], axis=1)
         Cz_p = free_err + ctx.y_ref  # C_hat' z_p(k-1)
         Cz_m = np.einsum("rp,rp->r", C, z_m)  # C_hat' z_m(k-1)
-        cf = gen("closed_forms")
         with np.errstate(all="ignore"):
-            u_p, u_m = (np.asarray(x, float) for x in cf.plant_model(b1, Cz_p, Cz_m, ctx.y_ref, alpha, lam))  # (3.6)
-        u_w = cf.weighted_one_step(b1, free_err, alpha)
-        bad = ~(np.isfinite(u_p) & np.isfinite(u_m))
+            u_p, u_m, bad, u_w, y_m_new, q2, q1, q0 = laws.plant_model_law(  # (3.4)-(3.6)
+                b1, b1_hat, free_err, Cz_p, Cz_m, ctx.y_ref, alpha, lam)
         for r in np.flatnonzero(bad & ctx.active):
-            events.append(Event(ctx.k, int(r), "non-finite", f"{self.name}: (3.6) not finite; used (3.7)", {}))
-        u_p = np.where(bad, u_w, u_p)
-        u_m = np.where(bad, u_w, u_m)
+            events.append(plant_model_nonfinite_event(ctx.k, int(r), self.name))
         # Model step (3.3) with theta_hat(k-1): y_m(k).
-        y_m_new = Cz_m + b1_hat * u_m
         st["y_m_last"] = y_m_new
         if ctx.n:
             st["y_m_hist"] = np.concatenate([y_m_new[:, None], st["y_m_hist"][:, :-1]], axis=1)
@@ -251,5 +250,7 @@ class DualPlantModel(DualBase):
         status = np.where(bad, _solver.Status.NON_FINITE, _solver.Status.CONVERGED).astype(float)
         info = {"alpha": alpha, "lam": lam, "u_m": u_m, "y_m": y_m_new, "u_c": u_w, "u_l": np.full(R, np.nan),
                 "solver_status": status, "iterations": np.zeros(R), "stop_rule": st["stopped"].astype(float)}
-        self.last_problem = None  # closed form (3.6): two inputs, no scalar problem
+        # (3.6) chooses two inputs; the problem is (3.4) over the applied u_p, u_m at its second stage
+        self.last_problem = quadratic_problem(self.name, ctx.k, q2, q1, q0, u_p, meta=dict(SECOND_STAGE),
+                                              status=status.astype(np.int8))
         return ControlOutput(u=u_p, info=info, events=events, stop=hit_now if self.stop_at_rule else None)
