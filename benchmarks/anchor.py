@@ -95,7 +95,7 @@ def compiled_loop():
 
         jit, folder = _jit()
         with _cache_folder_set(folder):
-            ns = {"math": math, "np": np}
+            ns = {"math": math, "np": np, "__name__": __name__}  # numba's disk cache re-imports the module by name
             ns["_dV"] = jit(_dV)
             ns["_solve"] = jit(type(_solve)(_solve.__code__, ns))
             _COMPILED = jit(type(_loop)(_loop.__code__, ns))
