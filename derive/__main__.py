@@ -5,7 +5,8 @@
                                    0  identical (lines recording a sympy/mpmath
                                       version are ignored)
                                    3  text differs, but every target (numpy, scalar
-                                      kernels, C99) reproduces the golden vectors:
+                                      kernels, numba-compiled kernels, C99)
+                                      reproduces the golden vectors:
                                       harmless; the diff is printed
                                    1  a value changed: table of the functions that
                                       miss, with their worst input
@@ -80,6 +81,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="repository root to check/write (default: this checkout)")
     p.add_argument("--no-c", action="store_true",
                    help="--check: do not compile and run the C99 harness")
+    p.add_argument("--no-numba", action="store_true",
+                   help="--check: do not compile the kernels with numba (checked when numba is installed)")
     if SUBCOMMANDS:
         sub = p.add_subparsers(dest="command")
         for name, (configure, _run) in SUBCOMMANDS.items():
@@ -106,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{len(changed)} file(s) changed")
         return 0
     if args.check:
-        res = build.semantic_check(root, c_check=not args.no_c)
+        res = build.semantic_check(root, c_check=not args.no_c, numba_check=not args.no_numba)
         if res.status != build.IDENTICAL and res.diff:
             sys.stdout.write(res.diff)
         if res.status == build.VALUE_CHANGED:

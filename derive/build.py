@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import importlib.util
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from .golden_check import (
     HARNESS,
     FuncResult,
     load_module,
+    numba_results,
     numpy_results,
     render_harness,
     run_harness,
@@ -195,16 +195,11 @@ def write(root: Path | str = ROOT, files: dict[str, str] | None = None) -> list[
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path`` and rename it over ``path``."""
+    """Write a generated file atomically (:func:`dualopt.atomic.write_text`), ``\\n`` line ends, folders made."""
+    from dualopt.atomic import write_text
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_text(path, text, newline="\n")
 
 
 # --------------------------------------------------------------------------- semantic check
@@ -233,13 +228,15 @@ def _without_versions(text: str) -> list[str]:
 
 
 def target_results(files: dict[str, str], golds: dict[str, golden.Golden], c_check: bool = True,
-                   only: set[str] | None = None, tag: str = "") -> tuple[list[FuncResult], list[str]]:
-    """Every target in ``files`` (generated texts) against ``golds``: numpy, kernels, C99.
+                   only: set[str] | None = None, tag: str = "", numba_check: bool = True
+                   ) -> tuple[list[FuncResult], list[str]]:
+    """Every target in ``files`` (generated texts) against ``golds``: numpy, kernels, numba, C99.
 
     ``only``: evaluate just the targets whose files are in it (``None``: all); ``tag`` is
     appended to the target names (``" (committed)"``).  A target whose file is empty (a
-    missing file) fails with an infinite error.  The numba target needs a compiler run
-    per kernel (tens of seconds), so it is left to tests/test_golden.py.
+    missing file) fails with an infinite error.  ``c_check=False`` skips the C compiler,
+    ``numba_check=False`` the numba compile of the kernels (a few seconds); where numba or
+    a C compiler is not installed, that target is skipped with a note, not failed.
     Returns ``(results, notes)``.
     """
     results: list[FuncResult] = []
@@ -267,6 +264,11 @@ def target_results(files: dict[str, str], golds: dict[str, golden.Golden], c_che
             if m.name in golds:
                 results += scalar_results(m, golds[m.name], lambda n: getattr(kern, n),
                                           "kernels" + tag)
+        if numba_check:
+            if importlib.util.find_spec("numba") is None:
+                notes.append(f"numba target{tag} not checked: numba is not installed")
+            else:
+                results += numba_results(derive_all(), golds, files[rel], "numba" + tag)
     c_rels = tuple(f"{GEN_DIR}/{n}" for n in (f"{C_STEM}.c", f"{C_STEM}.h", f"{HARNESS}.c"))
     if c_check and wanted(*c_rels) and not any(missing("c99", r) for r in c_rels):
         got, msg = run_harness(*(files[r] for r in c_rels), C_STEM, golds)
@@ -280,7 +282,7 @@ def target_results(files: dict[str, str], golds: dict[str, golden.Golden], c_che
     return results, notes
 
 
-def semantic_check(root: Path | str = ROOT, c_check: bool = True) -> CheckResult:
+def semantic_check(root: Path | str = ROOT, c_check: bool = True, numba_check: bool = True) -> CheckResult:
     """Text and values of a fresh derivation against the committed tree under ``root``.
 
     Three outcomes: :data:`IDENTICAL` (every file equal, apart from lines recording a
@@ -300,17 +302,18 @@ def semantic_check(root: Path | str = ROOT, c_check: bool = True) -> CheckResult
         if _without_versions(old) != _without_versions(new):
             changed_text.append(rel)
     golds = {t: st.parsed for t, st in state.items() if st.parsed is not None}
-    results, notes = target_results(files, golds, c_check)
+    results, notes = target_results(files, golds, c_check, numba_check=numba_check)
     # the committed code is what users run: evaluate it too where its text is not the fresh one
     committed = {rel: (root / rel).read_text(encoding="utf-8") if (root / rel).exists() else ""
                  for rel in files}
     differ = {rel for rel in files if committed[rel] != files[rel]}
     if differ:
         more, more_notes = target_results({**files, **committed}, golds, c_check,
-                                          only=differ, tag=" (committed)")
+                                          only=differ, tag=" (committed)", numba_check=numba_check)
         results += more
         notes += more_notes
-    notes.append("numba target: checked by tests/test_golden.py (compiles every kernel)")
+    counts = {t: sum(r.target == t for r in results) for t in dict.fromkeys(r.target for r in results)}
+    notes.append("checked: " + ", ".join(f"{t} {n} function(s)" for t, n in counts.items()))
     broken = []
     for t, st in state.items():
         if st.stale is not None:

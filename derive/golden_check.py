@@ -30,7 +30,7 @@ from . import golden as G
 from .codegen import Func, Module, c_name, kernel_name
 
 __all__ = ["BOUND", "TARGETS", "FuncResult", "load_module", "results", "numpy_evaluator",
-           "scalar_evaluator", "numpy_results", "scalar_results",
+           "scalar_evaluator", "numpy_results", "scalar_results", "numba_lookup", "numba_results",
            "render_harness", "run_harness", "C_FLAGS", "format_table"]
 
 #: The bound each target states on the scaled error (see the module docstring).
@@ -140,6 +140,33 @@ def scalar_results(mod: Module, gold: G.Golden, lookup: Callable[[str], Callable
                    target: str) -> list[FuncResult]:
     """Each kernel ``lookup(kernel_name)`` called once per golden input."""
     return results(mod, gold, scalar_evaluator(mod, lookup), target)
+
+
+def numba_lookup(kernels_text: str) -> Callable[[str], Callable]:
+    """The kernels of ``kernels_text`` (generated ``kernels.py``) compiled as the compiled engine does.
+
+    Options as :mod:`dualopt.compiled` jits them (``error_model="numpy"``, ``nogil``); the
+    helpers are compiled first, in a fresh module namespace, so nothing of the engine is
+    reused.  Each kernel is compiled on its first lookup (about 0.2 s each).
+    """
+    import numba
+
+    jit = numba.njit(error_model="numpy", nogil=True)
+    ns = load_module(kernels_text, "dualopt._generated.kernels (numba)")
+    for h in ns.HELPERS:
+        setattr(ns, h, jit(getattr(ns, h)))
+    return lambda name: jit(getattr(ns, name))
+
+
+def numba_results(mods: list[Module], golds: dict[str, G.Golden], kernels_text: str,
+                  target: str = "numba") -> list[FuncResult]:
+    """Every kernel of ``mods`` compiled with numba (:func:`numba_lookup`) against ``golds``."""
+    lookup = numba_lookup(kernels_text)
+    out = []
+    for m in mods:
+        if m.name in golds:
+            out += scalar_results(m, golds[m.name], lookup, target)
+    return out
 
 
 # --------------------------------------------------------------------------- C harness

@@ -6,9 +6,14 @@ replaces the destination with :func:`os.replace`, and the folder entry is
 synced too. A reader, or a program killed mid-write, sees the old file or
 the new one, never a partial one. A write that raises removes its temporary
 file; only a process killed between the two steps (SIGKILL, power loss)
-leaves a hidden ``.NAME.*.tmp.EXT`` file next to an intact destination
-(:func:`stale_temporaries` finds them; a sweep removes those of its folder
-once it holds the folder's lock).
+leaves a hidden ``.NAME.PID-HOST.XXXXXXXX.tmp.EXT`` file next to an intact
+destination. The name records who was writing it (process id and a short
+tag of the host name), so the next write of the same destination removes
+the temporaries whose writer is provably gone: same host, and no process
+with that id is alive (:func:`remove_dead_temporaries`). A temporary of a
+live process, of another host sharing the folder, or in the old format
+without a pid is left alone. A sweep also removes every temporary of its
+folder once it holds the folder's lock (:func:`stale_temporaries`).
 
 :func:`check_output` validates an output path before any work starts
 (folder present and writable, not a folder where a file is expected, a
@@ -25,9 +30,11 @@ leftover non-finite float an error rather than a ``NaN`` token.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
+import socket
 import tempfile
 from pathlib import Path
 
@@ -64,6 +71,52 @@ def _fsync_dir(folder: Path) -> None:
 
 #: The names :func:`temp_path` gives (``.NAME.`` + mkstemp's 8 random characters + ``.tmp`` + extension).
 _TEMP_NAME = re.compile(r"\..+\.[A-Za-z0-9_]{8}\.tmp(\.[^./]*)?")
+#: The writer's tag in those names: ``PID-HOST`` (HOST: 6 hex digits of the host name's SHA-1).
+_WRITER = re.compile(r"\.(?P<pid>[0-9]+)-(?P<host>[0-9a-f]{6})\.[A-Za-z0-9_]{8}\.tmp(\.[^./]*)?")
+
+
+def _host_tag() -> str:
+    return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:6]
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (one of another user counts as alive)."""
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError, OverflowError):
+        return True  # exists but is not ours, or cannot be asked: keep its file
+    return True
+
+
+def remove_dead_temporaries(path) -> list[Path]:
+    """Remove the temporaries of ``path`` whose writer is gone (killed mid-write); return them.
+
+    Only names of :func:`temp_path` for this very destination are looked at,
+    and only those written on this host by a process id that no longer
+    exists: a live writer's file, another host's, or one without a pid in its
+    name is never touched.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    head, host = f".{path.name}", _host_tag()
+    removed = []
+    try:
+        entries = [e for e in os.scandir(folder) if e.name.startswith(head)]
+    except OSError:
+        return removed
+    for e in entries:
+        m = _WRITER.fullmatch(e.name[len(head):])
+        if (m is None or m["host"] != host or (m.group(3) or "") != path.suffix or _alive(int(m["pid"]))
+                or not e.is_file(follow_symlinks=False)):
+            continue
+        with contextlib.suppress(OSError):
+            os.unlink(e.path)
+            removed.append(Path(e.path))
+    return removed
 
 
 def stale_temporaries(folder) -> list[Path]:
@@ -79,16 +132,21 @@ def stale_temporaries(folder) -> list[Path]:
 
 
 @contextlib.contextmanager
-def temp_path(path, allow_empty: bool = False):
+def temp_path(path, allow_empty: bool = False, tidy: bool = True):
     """A temporary path next to ``path`` (same extension) for writers that take a path (``savefig``).
 
     On a clean exit the file written there is fsync-ed and replaces ``path``;
     an exception (or, unless ``allow_empty``, an empty file) leaves ``path``
-    as it was and removes the temporary file.
+    as it was and removes the temporary file. With ``tidy`` (the default) a
+    successful write also removes the temporaries of ``path`` that killed
+    writers left (:func:`remove_dead_temporaries`); a sweep's chunk files
+    skip that (one folder scan per chunk) since the sweep tidies its folder
+    under its lock.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-{_host_tag()}.", suffix=f".tmp{path.suffix}",
+                               dir=folder)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -103,10 +161,12 @@ def temp_path(path, allow_empty: bool = False):
             os.unlink(tmp)
         raise
     _fsync_dir(folder)
+    if tidy:
+        remove_dead_temporaries(path)
 
 
 @contextlib.contextmanager
-def atomic_open(path, mode: str = "w", encoding: str = "utf-8"):
+def atomic_open(path, mode: str = "w", encoding: str = "utf-8", newline: str | None = None, tidy: bool = True):
     """Open a temporary file next to ``path``; on a clean exit it replaces ``path`` (:func:`temp_path`).
 
     Parameters
@@ -116,6 +176,11 @@ def atomic_open(path, mode: str = "w", encoding: str = "utf-8"):
     mode : {"w", "wb"}
     encoding : str
         For text mode.
+    newline : str, optional
+        For text mode, as :func:`open` takes it (``"\\n"``: the same bytes on every
+        platform, as generated files need).
+    tidy : bool
+        Remove temporaries of ``path`` left by killed writers (:func:`temp_path`).
 
     Yields
     ------
@@ -126,13 +191,16 @@ def atomic_open(path, mode: str = "w", encoding: str = "utf-8"):
     """
     if mode not in ("w", "wb"):
         raise ValueError(f"atomic_open writes whole files: mode 'w' or 'wb', got {mode!r}")
-    with temp_path(path, allow_empty=True) as tmp, open(tmp, mode, encoding=None if "b" in mode else encoding) as fh:
+    text = "b" not in mode
+    with temp_path(path, allow_empty=True, tidy=tidy) as tmp, open(tmp, mode, encoding=encoding if text else None,
+                                                        newline=newline if text else None) as fh:
         yield fh
 
 
-def write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically; returns the path."""
-    with atomic_open(path, "w") as fh:
+def write_text(path, text: str, newline: str | None = None, tidy: bool = True) -> Path:
+    """Write ``text`` to ``path`` atomically (``newline`` as :func:`open` takes it; ``tidy``:
+    :func:`temp_path`); returns the path."""
+    with atomic_open(path, "w", newline=newline, tidy=tidy) as fh:
         fh.write(text)
     return Path(path)
 
@@ -151,9 +219,9 @@ def json_text(obj, **kwargs) -> str:
     return json.dumps(_jsonable(obj), allow_nan=False, **kwargs)
 
 
-def write_json(path, obj, **kwargs) -> Path:
-    """Write ``obj`` as strict JSON (:func:`json_text`) to ``path`` atomically."""
-    return write_text(path, json_text(obj, **kwargs))
+def write_json(path, obj, tidy: bool = True, **kwargs) -> Path:
+    """Write ``obj`` as strict JSON (:func:`json_text`) to ``path`` atomically (``tidy``: :func:`temp_path`)."""
+    return write_text(path, json_text(obj, **kwargs), tidy=tidy)
 
 
 def save_figure(fig, path, **kwargs) -> Path:
@@ -255,6 +323,7 @@ __all__ = [
     "check_output",
     "json_text",
     "plot_formats",
+    "remove_dead_temporaries",
     "save_figure",
     "stale_temporaries",
     "temp_path",

@@ -897,9 +897,9 @@ def _write_chunk(chunk_dir: Path, task: dict, rows: list[dict], fingerprint: str
     """Write a finished chunk: its table, then the manifest that vouches for it (rows, checksum, sweep)."""
     csv_path, manifest = _chunk_paths(chunk_dir, task["chunk"])
     text = _csv_text(_chunk_frame(task, rows))
-    write_text(csv_path, text)
+    write_text(csv_path, text, tidy=False)  # no folder scan per chunk: the sweep tidies chunks/ under its lock
     write_json(manifest, {"chunk": task["chunk"], "sweep": fingerprint, "runs": [r["run"] for r in task["rows"]],
-                          "sha256": _sha256(text.encode("utf-8"))})
+                          "sha256": _sha256(text.encode("utf-8"))}, tidy=False)
 
 
 def _chunk_state(chunk_dir: Path, task: dict, fingerprint: str) -> str | None:

@@ -46,7 +46,7 @@ def test_check_fails_with_diff_after_tampering(tmp_path):
     text = target.read_text()
     target.write_text(text.replace("2*b1", "3*b1", 1))
     (tmp_path / "dualopt/_generated/dual_ls.py").unlink()
-    r = _run("--check", "--root", str(tmp_path))
+    r = _run("--check", "--no-numba", "--root", str(tmp_path))
     assert r.returncode == 1
     assert "--- a/dualopt/_generated/dual_projection.py" in r.stdout
     assert "+++ b/dualopt/_generated/dual_projection.py" in r.stdout
@@ -222,3 +222,23 @@ def test_generated_init_lists_modules():
 
     assert set(g.MODULES) == {m.name for m in derive_all()}
     np.testing.assert_equal(len(g.MODULES), 7)
+
+
+def test_write_goes_through_the_shared_atomic_writer(tmp_path, monkeypatch):
+    """``derive --write`` writes like every other writer (dualopt.atomic): mode from the umask,
+    ``\\n`` line ends, and a write that fails leaves the old file and no temporary."""
+    from dualopt import atomic
+
+    p = tmp_path / "gen" / "mod.py"
+    build.write_text_atomic(p, "a = 1\n")
+    assert p.read_bytes() == b"a = 1\n"
+    assert p.stat().st_mode & 0o777 == 0o666 & ~atomic._umask()  # mkstemp's 0600 would not be readable by others
+
+    def fail(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(atomic.os, "replace", fail)
+    with pytest.raises(OSError, match="disk full"):
+        build.write_text_atomic(p, "a = 2\n")
+    assert p.read_text() == "a = 1\n"
+    assert sorted(x.name for x in p.parent.iterdir()) == ["mod.py"]

@@ -87,17 +87,20 @@ def test_scalar_kernels_reproduce_vectors(golds):
     _assert_all_ok(res, len(kernels.__all__))
 
 
-def test_numba_compiled_kernels_reproduce_vectors(golds):
-    """Each kernel of kernels.py compiled here with numba.njit (helpers first)."""
-    numba = pytest.importorskip("numba")
-    ns = GC.load_module((GEN / "kernels.py").read_text(encoding="utf-8"), "kernels_for_numba")
-    for h in ns.HELPERS:
-        setattr(ns, h, numba.njit(getattr(ns, h)))
-    res = []
-    for m in derive_all():
-        res += GC.scalar_results(
-            m, golds[m.name], lambda n: numba.njit(error_model="numpy")(getattr(ns, n)), "numba")
-    _assert_all_ok(res, len(ns.__all__))
+def test_numba_compiled_kernels_reproduce_vectors_and_catch_a_changed_kernel(golds):
+    """The kernels compiled with numba as ``derive --check`` does (one compile, ~6 s): all pass,
+    except one kernel whose formula was changed in the text handed to the compiler."""
+    pytest.importorskip("numba")
+    text = (GEN / "kernels.py").read_text(encoding="utf-8")
+    fn = "def dual_projection_cost("
+    head, tail = text.split(fn, 1)
+    body, rest = tail.split("\n\n\n", 1)
+    assert "b1*u" in body
+    changed = head + fn + body.replace("b1*u", "1.0000001*b1*u", 1) + "\n\n\n" + rest
+    res = GC.numba_results(derive_all(), golds, changed)
+    assert len(res) == len(GC.load_module(text, "k").__all__)
+    assert {(r.topic, r.func) for r in res if not r.ok} == {("dual_projection", "cost")}
+    assert all(r.target == "numba" for r in res)
 
 
 needs_cc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not found")
@@ -200,14 +203,14 @@ def _edit(path, old, new, count=1):
 
 def test_check_identical_and_version_lines(tmp_path):
     root = _tree(tmp_path)
-    res = build.semantic_check(root, c_check=False)
+    res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.IDENTICAL, res.summary
     # another sympy/mpmath version recorded in the headers: still identical, not a failure
     for p in list((root / build.GEN_DIR).rglob("*.py")) + list((root / G.GOLDEN_DIR).glob("*.csv")):
         text = p.read_text()
         text = text.replace(f"# sympy {G.sympy.__version__}\n", "# sympy 1.13.3\n")
         p.write_text(text.replace(f"# mpmath {G.mpmath.__version__}\n", "# mpmath 1.2.1\n"))
-    res = build.semantic_check(root, c_check=False)
+    res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.IDENTICAL, res.summary
     assert "only sympy/mpmath version lines differ" in res.summary
     assert "# sympy 1.13.3" in res.diff
@@ -217,7 +220,7 @@ def test_check_harmless_text_change(tmp_path):
     root = _tree(tmp_path)
     p = root / build.GEN_DIR / "dual_projection.py"
     _edit(p, "_t0 = ", "_t0 = +")  # same value, different text
-    res = build.semantic_check(root, c_check=False)
+    res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.HARMLESS, res.summary
     assert "harmless" in res.summary and len(res.summary.splitlines()) == 1
     assert "a/dualopt/_generated/dual_projection.py" in res.diff
@@ -227,7 +230,7 @@ def test_check_harmless_text_change(tmp_path):
 def test_check_value_changed_names_function_and_input(tmp_path):
     root = _tree(tmp_path)
     _edit(root / build.GEN_DIR / "dual_ls.py", "2*Pbc_z", "2.001*Pbc_z")
-    r = subprocess.run([sys.executable, "-m", "derive", "--check", "--no-c", "--root", str(root)],
+    r = subprocess.run([sys.executable, "-m", "derive", "--check", "--no-c", "--no-numba", "--root", str(root)],
                        cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == build.VALUE_CHANGED, r.stdout + r.stderr
     assert r.stderr.strip().count("\n") == 0 and "VALUES CHANGED" in r.stderr
@@ -246,7 +249,7 @@ def test_check_changed_golden_value(tmp_path):
     parts[3] = repr(float(v) * (1 + 1e-9))
     lines[i] = ",".join(parts)
     p.write_text("\n".join(lines) + "\n")
-    res = build.semantic_check(root, c_check=False)
+    res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.VALUE_CHANGED
     assert {(r.topic, r.func) for r in res.failing} == {("dual_taylor", "law")}
     assert {r.target for r in res.failing} == {"numpy", "kernels"}
@@ -258,11 +261,11 @@ def test_stale_vectors_detected_without_high_precision(tmp_path):
     _edit(p, "sha256 of the evaluated expressions: ", "sha256 of the evaluated expressions: 0")
     st = build.golden_state(root)
     assert st["dual_minmax"].stale == "expressions hash differs"
-    res = build.semantic_check(root, c_check=False)
+    res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.HARMLESS  # values still reproduced
     assert any("dual_minmax" in n and "--write" in n for n in res.notes)
     (root / build.golden_rel("dual_gain")).unlink()
-    res = build.semantic_check(root, c_check=False)
+    res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.VALUE_CHANGED
     assert "golden dual_gain missing" in res.summary
 

@@ -445,6 +445,79 @@ def test_a_figure_that_fails_to_draw_keeps_the_old_file(tmp_path):
     assert path.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["f.png"]
 
 
+def test_experiment_figure_functions_write_atomically(tmp_path, monkeypatch):
+    """figstyle.finish (every chapter figure) called directly, not through write_outcome: a save that
+    fails leaves the old figure and no temporary; a good one lands in the format of the extension."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dualopt.experiments import figstyle
+
+    path = tmp_path / "fig.svg"
+    path.write_bytes(b"old")
+    real_replace = os.replace
+
+    def fail(src, dst):
+        raise OSError("disk full, say")
+
+    monkeypatch.setattr(atomic.os, "replace", fail)
+    fig, ax = plt.subplots()
+    ax.plot([0, 1])
+    with pytest.raises(OSError):
+        figstyle.finish(fig, path, "title")
+    assert path.read_bytes() == b"old" and [p.name for p in tmp_path.iterdir()] == ["fig.svg"]
+    monkeypatch.setattr(atomic.os, "replace", real_replace)
+    fig, ax = plt.subplots()
+    figstyle.finish(fig, path)
+    assert path.read_text().lstrip().startswith("<?xml") and [p.name for p in tmp_path.iterdir()] == ["fig.svg"]
+
+
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_a_write_removes_only_temporaries_of_dead_writers_of_the_same_file(tmp_path):
+    """Temporaries a killed writer left are removed by the next write of that file, and nothing else:
+    a live writer's (this process, pid 1), another host's, an old-format one, another file's all stay."""
+    dest = tmp_path / "r.json"
+    host = atomic._host_tag()
+    other_host = "000000" if host != "000000" else "111111"
+    dead = _dead_pid()
+    names = {
+        f".r.json.{dead}-{host}.abcd_123.tmp.json": False,  # removed: this host, writer gone
+        f".r.json.{os.getpid()}-{host}.abcd_124.tmp.json": True,  # a live writer (this process)
+        f".r.json.1-{host}.abcd_125.tmp.json": True,  # pid 1 is alive (not ours to signal)
+        f".r.json.{dead}-{other_host}.abcd_126.tmp.json": True,  # another host sharing the folder
+        ".r.json.abcd_127.tmp.json": True,  # old format: the writer cannot be told
+        f".s.json.{dead}-{host}.abcd_128.tmp.json": True,  # another destination's
+        f".r.json.{dead}-{host}.abcd_129.tmp.csv": True,  # another extension: not a temporary of r.json
+    }
+    for n in names:
+        (tmp_path / n).write_text("partial")
+    atomic.write_json(dest, {"a": 1})
+    kept = {p.name for p in tmp_path.iterdir()}
+    assert kept == {"r.json"} | {n for n, keep in names.items() if keep}
+    assert json.loads(dest.read_text()) == {"a": 1}
+
+
+def test_temporaries_name_their_writer(tmp_path):
+    seen = []
+    with atomic.temp_path(tmp_path / "f.png") as tmp:
+        tmp.write_bytes(b"x")
+        seen.append(tmp.name)
+    assert seen[0].startswith(f".f.png.{os.getpid()}-{atomic._host_tag()}.") and seen[0].endswith(".tmp.png")
+    assert atomic.stale_temporaries(tmp_path) == []  # and the sweep's pattern still recognises the name
+    (tmp_path / seen[0]).write_bytes(b"x")
+    assert [p.name for p in atomic.stale_temporaries(tmp_path)] == [seen[0]]
+
+
 def test_atomic_writes_keep_the_usual_file_mode(tmp_path):
     path = atomic.write_text(tmp_path / "a.txt", "x")
     umask = os.umask(0)

@@ -80,10 +80,13 @@ def test_sigkill_during_a_result_write_keeps_the_old_file(tmp_path):
     finally:
         child.kill()
     assert path.read_text() == '{"earlier": "result"}'
-    # and a run that is not killed replaces it with a complete, strict result
+    left = [p.name for p in tmp_path.iterdir() if p.name != "good.json"]
+    assert len(left) == 1 and left[0].startswith(f".good.json.{child.pid}-")  # the killed writer's temporary
+    # and a run that is not killed replaces it with a complete, strict result, and removes the dead writer's file
     rc = subprocess.run([sys.executable, "-m", "dualopt", "simulate", "--steps", "30", "--out", str(path)], env=ENV,
                         capture_output=True, text=True, check=False).returncode
     assert rc == 0 and len(json.loads(path.read_text())["series"]["y"]) == 30
+    assert [p.name for p in tmp_path.iterdir()] == ["good.json"]
 
 
 SLOW = """

@@ -40,20 +40,26 @@ def table(out):
 
 
 def test_rows_equal_single_runs_and_chunking_does_not_matter(tmp_path):
-    a = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=5), "a.toml"), tmp_path / "a", progress=False)
-    b = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=1000), "b.toml"), tmp_path / "b", progress=False)
-    assert len(a) == 24 and a["chunk"].nunique() == 5 and b["chunk"].nunique() == 1
+    """Issue 18 item 6: a row is the single run ``dualopt simulate`` gives, bit for bit, at any chunk size."""
+    a = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=1), "a.toml"), tmp_path / "a", progress=False)
+    b = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=1024), "b.toml"), tmp_path / "b", progress=False)
+    c = sweep_mod.run_sweep(write(tmp_path, SMALL.format(chunk=5), "c.toml"), tmp_path / "c", progress=False)
+    assert len(a) == 24 and a["chunk"].nunique() == 24 and b["chunk"].nunique() == 1 and c["chunk"].nunique() == 5
     pd.testing.assert_frame_equal(a.drop(columns="chunk"), b.drop(columns="chunk"), check_exact=True)
+    pd.testing.assert_frame_equal(a.drop(columns="chunk"), c.drop(columns="chunk"), check_exact=True)
     assert list(a["run"]) == list(range(24))
-    # each row is the single run `dualopt simulate` gives with the row's values and seed
-    for i in (0, 7, 23):
-        row = a.iloc[i]
+    metrics = ("sum_sq_tracking_error", "final_param_error", "max_abs_u", "max_abs_y", "sum_sq_output")
+    for i in range(0, 24, 3):
+        row = b.iloc[i]
         cfg = {"plant": "eq3.37", "controller": "dual-projection", "steps": 60, "noise_std": 0.05,
                "alpha": float(row["alpha"]), "lam": float(row["lam"]), "theta0": json.loads(row["theta0"]),
                "seed": int(row["seed"])}
-        m = run_config(cfg).run(0).metrics
-        for key in ("sum_sq_tracking_error", "final_param_error", "max_abs_u"):
-            assert row[key] == pytest.approx(m[key], rel=1e-12, abs=1e-12), key
+        one = run_config(cfg)
+        m = one.run(0).metrics
+        for key in metrics:
+            assert row[key] == m[key], (i, key, row[key] - m[key])  # bit for bit, not approximately
+        u = one.series["u"][0]
+        assert row["rms_u"] == float(np.sqrt(np.mean(u ** 2)))
 
 
 def test_per_run_seeds_match_single_runs():

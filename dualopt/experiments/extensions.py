@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dualopt.atomic import save_figure
 from dualopt.errors import ConfigError
 
 # --------------------------------------------------------------------------- Monte Carlo
@@ -258,7 +259,7 @@ def plot_box(table, path, metric: str = "sum_sq_tracking_error") -> None:
                 ax.set_ylabel({"sum_sq_tracking_error": "sum of squared tracking error",
                                "final_param_error": "|theta_hat(N) - theta|"}.get(metric, metric))
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    save_figure(fig, path, dpi=80)
     plt.close(fig)
 
 
@@ -359,7 +360,7 @@ def plot_horizon(runs: dict, path, title: str = "") -> None:
         ax.legend(fontsize=7, ncol=5)
     fig.suptitle(title[:110], fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=72)
+    save_figure(fig, path, dpi=72)
     plt.close(fig)
 
 

@@ -99,5 +99,7 @@ def finish(fig, path, title: str | None = None) -> None:
         fig.set_layout_engine("constrained")
     if title:
         fig.suptitle(wrap(title, fig), fontsize=9)
-    fig.savefig(path)  # constrained layout keeps the outside legends in the figure: one draw, not two
+    from dualopt.atomic import save_figure
+
+    save_figure(fig, path)  # atomic; constrained layout keeps the outside legends in the figure: one draw
     plt.close(fig)
