@@ -137,10 +137,16 @@ def generate(root: Path | str = ROOT, *, recompute: bool = True,
     acc = accuracy_state(root, out)
     if acc.stale is not None and recompute:
         code = {m.name: out[f"{GEN_DIR}/{m.name}.py"] for m in gmods}
-        out[accuracy.DOC] = accuracy.render(gmods, code, golds)
+        out[accuracy.DOC] = accuracy.render(gmods, code, golds, accuracy_targets(out), mods)
     elif acc.text is not None:
         out[accuracy.DOC] = acc.text
     return dict(sorted(out.items()))
+
+
+def accuracy_targets(files: dict[str, str]) -> dict[str, str]:
+    """The code of the kernels and C99 targets in ``files``, as derive/ACCURACY.md measures it."""
+    return {"kernels": files.get(f"{GEN_DIR}/{KERNELS}.py", ""), "c99": files.get(f"{GEN_DIR}/{C_STEM}.c", ""),
+            "c99.h": files.get(f"{GEN_DIR}/{C_STEM}.h", "")}
 
 
 def accuracy_state(root: Path | str, files: dict[str, str]) -> GoldenState:
@@ -155,7 +161,8 @@ def accuracy_state(root: Path | str, files: dict[str, str]) -> GoldenState:
             golds[m.name] = golden.parse(files.get(golden_rel(m.name), ""), m.name)
         except ValueError:
             pass
-    return GoldenState(text, None, accuracy.stale_reason(text, accuracy.fingerprint(mods, code, golds)))
+    fp = accuracy.fingerprint(mods, code, golds, accuracy_targets(files))
+    return GoldenState(text, None, accuracy.stale_reason(text, fp))
 
 
 def check(root: Path | str = ROOT, files: dict[str, str] | None = None) -> tuple[bool, str]:

@@ -19,7 +19,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.numpy import NumPyPrinter
 from sympy.printing.pycode import PythonCodePrinter
 
-from .symbols import DESCRIPTIONS, ratio_inf
+from .symbols import DESCRIPTIONS, ratio_inf, sub_sq
 
 __all__ = ["Func", "Module", "render_python", "render_c", "render_kernels", "kernel_name", "input_hash"]
 
@@ -97,6 +97,9 @@ class _PyPrinter(NumPyPrinter):
         a, x = (self._print(y) for y in expr.args)
         return f"numpy.where({a} == 0, 0.0, numpy.copysign({x}, {a}))"
 
+    def _print_sub_sq(self, expr):
+        return "_sub_sq({}, {}, {})".format(*(self._print(x) for x in expr.args))
+
 
 class _CPrinter(C99CodePrinter):
     def _print_ratio_inf(self, expr):
@@ -106,6 +109,9 @@ class _CPrinter(C99CodePrinter):
     def _print_signed(self, expr):
         a, x = (self._print(y) for y in expr.args)
         return f"(({a}) == 0 ? 0.0 : copysign({x}, {a}))"
+
+    def _print_sub_sq(self, expr):
+        return "dualopt_sub_sq({}, {}, {})".format(*(self._print(x) for x in expr.args))
 
 
 class _KernelPrinter(PythonCodePrinter):
@@ -133,6 +139,9 @@ class _KernelPrinter(PythonCodePrinter):
         a, x = (self._print(y) for y in expr.args)
         return f"_signed({a}, {x})"
 
+    def _print_sub_sq(self, expr):
+        return "_sub_sq({}, {}, {})".format(*(self._print(x) for x in expr.args))
+
     def _print_Pow(self, expr, rational=False):
         # x**3, x**4, ...: a float exponent, so numba calls pow() like numpy and CPython do
         # (an integer exponent would be expanded into multiplications, rounded differently).
@@ -159,6 +168,10 @@ def _cse(exprs: tuple[sympy.Expr, ...]):
 
 def _uses_ratio(exprs) -> bool:
     return any(sympy.sympify(e).has(ratio_inf) for e in exprs)
+
+
+def _uses_sub_sq(exprs) -> bool:
+    return any(sympy.sympify(e).has(sub_sq) for e in exprs)
 
 
 # --------------------------------------------------------------------------- wrapping
@@ -321,6 +334,43 @@ def _ratio_inf(num: ArrayLike, den: ArrayLike) -> NDArray[numpy.float64]:
     return out
 '''
 
+#: Veltkamp's splitting constant 2**27 + 1: ``hi = t - (t - x)`` with ``t = C*x`` keeps 26 bits of x.
+_SPLIT = 134217729.0
+#: The steps of :class:`derive.golden_conditioning.sub_sq` (Dekker's TwoProduct twice): one text
+#: for the numpy helper and the scalar kernel, which must give the same bits.
+_SUB_SQ_BODY = f"""    t = {_SPLIT!r} * x
+    xh = t - (t - x)
+    xl = x - xh
+    s = x * x
+    es = ((xh * xh - s) + 2.0 * (xh * xl)) + xl * xl
+    t = {_SPLIT!r} * a
+    ah = t - (t - a)
+    al = a - ah
+    t = {_SPLIT!r} * s
+    sh = t - (t - s)
+    sl = s - sh
+    q = a * s
+    eq = ((ah * sh - q) + ah * sl + al * sh) + al * sl
+    out = (c - q) - (eq + a * es)"""
+
+_PY_HELPERS_SUB_SQ = '''
+def _sub_sq(c: ArrayLike, a: ArrayLike, x: ArrayLike) -> NDArray[numpy.float64]:
+    """``c - a*x**2`` from exact parts (Dekker's TwoProduct): accurate however much it cancels.
+
+    ``x*x = s + es`` and ``a*s = q + eq`` exactly; ``c - q`` is exact where it cancels
+    (Sterbenz); what remains is rounded once.  Where the splitting overflows (``x*x`` or
+    ``|a|`` beyond about 1e300) the plain expression is returned.
+    """
+    c, a, x = (numpy.asarray(v, dtype=numpy.float64) for v in (c, a, x))
+    with numpy.errstate(over="ignore", invalid="ignore"):
+        out = _sub_sq_parts(c, a, x)
+        return numpy.where(numpy.isfinite(out), out, c - a * (x * x))
+
+
+def _sub_sq_parts(c: NDArray[numpy.float64], a: NDArray[numpy.float64],
+                  x: NDArray[numpy.float64]) -> NDArray[numpy.float64]:
+''' + _SUB_SQ_BODY + "\n    return out\n"
+
 
 def header_lines(generator: str, digest: str, comment: str) -> list[str]:
     return [
@@ -353,6 +403,8 @@ def render_python(mod: Module) -> str:
     text = "\n".join(lines) + "\n" + _PY_HELPERS_FULL
     if any(_uses_ratio(f.exprs) for f in mod.funcs):
         text += "\n" + _PY_HELPERS_RATIO
+    if any(_uses_sub_sq(f.exprs) for f in mod.funcs):
+        text += "\n" + _PY_HELPERS_SUB_SQ
     for f in mod.funcs:
         text += "\n\n" + "\n".join(_py_func(f)) + "\n"
     return text
@@ -424,6 +476,27 @@ _C_RATIO = """static inline double dualopt_ratio_inf(double num, double den) {
     return num > 0.0 ? INFINITY : 0.0;
 }
 """
+_C_SUB_SQ = f"""static inline double dualopt_sub_sq(double c, double a, double x) {{
+    /* c - a*x*x from exact parts (Dekker's TwoProduct, Veltkamp's split): accurate however
+       much it cancels; the plain expression where the splitting overflows. */
+    double t = {_SPLIT!r} * x;
+    double xh = t - (t - x), xl = x - xh;
+    double s = x * x;
+    double es = ((xh * xh - s) + 2.0 * (xh * xl)) + xl * xl;
+    double ah, al, sh, sl, q, eq, out;
+    t = {_SPLIT!r} * a;
+    ah = t - (t - a);
+    al = a - ah;
+    t = {_SPLIT!r} * s;
+    sh = t - (t - s);
+    sl = s - sh;
+    q = a * s;
+    eq = ((ah * sh - q) + ah * sl + al * sh) + al * sl;
+    out = (c - q) - (eq + a * es);
+    return isfinite(out) ? out : c - a * (x * x);
+}}
+"""
+
 
 
 def render_c(mods: list[Module], stem: str, generator: str) -> tuple[str, str]:
@@ -448,7 +521,7 @@ def render_c(mods: list[Module], stem: str, generator: str) -> tuple[str, str]:
         "",
     ]
     src = header_lines(generator, digest, "//")
-    src += ["", "#include <math.h>", "", f'#include "{stem}.h"', "", _C_RATIO]
+    src += ["", "#include <math.h>", "", f'#include "{stem}.h"', "", _C_RATIO, _C_SUB_SQ]
     for m in mods:
         h.append(f"/* ---- {m.name}: {m.title} */")
         src.append(f"/* ---- {m.name}: {m.title} */")
@@ -500,8 +573,15 @@ def _signed(a: float, x: float) -> float:
     return math.copysign(x, a)
 '''
 
+_KERNEL_HELPERS += '''
+
+def _sub_sq(c: float, a: float, x: float) -> float:
+    """``c - a*x**2`` from exact parts (Dekker's TwoProduct): the numpy module's ``_sub_sq``, same steps."""
+''' + _SUB_SQ_BODY + "\n    return out if math.isfinite(out) else c - a * (x * x)\n"
+
+
 #: The helpers above, in the order they are defined (``dualopt.compiled`` jit-compiles them first).
-KERNEL_HELPERS = ("_maximum", "_minimum", "_ratio_inf", "_signed")
+KERNEL_HELPERS = ("_maximum", "_minimum", "_ratio_inf", "_signed", "_sub_sq")
 
 
 def _kernel_docstring(mod: Module, f: Func) -> list[str]:

@@ -160,6 +160,23 @@ COMMON_EDGES: tuple[tuple[str, dict[str, float]], ...] = (
     ("large-M", {"M": 1e8}),
     ("huge-M", {"M": 1e15}),
 )
+def _near_learning_threshold(seed: int, n: int = 8) -> tuple[tuple[str, dict[str, float]], ...]:
+    """``n`` seeded points just above the learning threshold ``lam = alpha M**2 (1 + d)``.
+
+    ``alpha``, ``M`` and the relative distance ``d`` (1e-13 to 1e-3) are drawn log-uniform,
+    so ``alpha*M**2`` is not exactly representable (as it is at ``learning-just-above``):
+    the learning bound's accuracy there is shown on general points, not on one lucky one.
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        alpha = float(10 ** rng.uniform(-3, 1))
+        M = float(1 + 10 ** rng.uniform(-2, 2))
+        lam = float(alpha * M * M * (1 + 10 ** rng.uniform(-13, -3)))
+        out.append((f"near-threshold-{k}", {"alpha": alpha, "M": M, "lam": lam}))
+    return tuple(out)
+
+
 #: The degenerate branches each topic names.
 TOPIC_EDGES: dict[str, tuple[tuple[str, dict[str, float]], ...]] = {
     "dual_projection": (
@@ -168,7 +185,7 @@ TOPIC_EDGES: dict[str, tuple[tuple[str, dict[str, float]], ...]] = {
         ("learning-just-above", {"alpha": 1.0, "M": 2.0, "lam": 4.000001}),
         ("learning-far-above", {"alpha": 1e-3, "M": 1.5, "lam": 50.0}),
         ("zero-free_err-alpha", {"free_err": 0.0, "alpha": 0.0}),
-    ),
+    ) + _near_learning_threshold(411),
     "dual_ls": (
         ("zero-Pbc_z", {"Pbc_z": 0.0}),
         ("zero-zPccz", {"zPccz": 0.0, "Pbc_z": 0.0}),
@@ -194,7 +211,7 @@ TOPIC_EDGES: dict[str, tuple[tuple[str, dict[str, float]], ...]] = {
         ("tiny-s1", {"s1": 1e-8}),
         ("learning-threshold", {"alpha": 1.0, "M": 2.0, "lam": 4.0}),
         ("zero-s0-alpha", {"s0": 0.0, "alpha": 0.0}),
-    ),
+    ) + _near_learning_threshold(619),
     "closed_forms": (
         ("zero-Pbc_z", {"Pbc_z": 0.0}),
         ("zero-y_ref", {"y_ref": 0.0}),
@@ -326,8 +343,12 @@ def _mp_min(*xs):
     return min(xs)
 
 
+def _mp_sub_sq(c, a, x):  # derive.symbols.sub_sq: its exact value
+    return c - a * x**2
+
+
 _MP_NAMESPACE = {"ratio_inf": _mp_ratio_inf, "signed": _mp_signed, "Max": _mp_max,
-                 "Min": _mp_min}
+                 "Min": _mp_min, "sub_sq": _mp_sub_sq}
 _LAMBDAS: dict = {}
 
 

@@ -1,6 +1,7 @@
-"""Measured floating-point accuracy of the generated numpy functions -> derive/ACCURACY.md.
+"""Measured floating-point accuracy of every generated target -> derive/ACCURACY.md.
 
-Per function: the max and the 99th percentile of the error in ULPs (``|got - want| /
+Per target (numpy modules, scalar kernels, the kernels compiled with numba, the C99 code)
+and function: the max and the 99th percentile of the error in ULPs (``|got - want| /
 ulp(want)``, ``want`` the high-precision value of the symbolic expression) over the golden
 vectors and over a larger seeded random sample (:data:`N_SAMPLE` points per function from
 the declared ranges), and the largest relative error.  Functions that lose more than
@@ -26,10 +27,10 @@ import numpy as np
 
 from . import golden as G
 from .codegen import Func, Module, render_python
-from .golden_check import load_module, numpy_evaluator
+from .golden_check import c_evaluations, load_module, numba_lookup, numpy_evaluator, scalar_evaluator
 from .golden_conditioning import REWRITTEN
 
-__all__ = ["N_SAMPLE", "LOSS", "render", "stale_reason", "fingerprint", "measure"]
+__all__ = ["N_SAMPLE", "LOSS", "OTHER_TARGETS", "render", "stale_reason", "fingerprint", "measure"]
 
 #: Random points per function on top of the golden vectors.
 N_SAMPLE = 400
@@ -40,16 +41,18 @@ DOC = "derive/ACCURACY.md"
 _FP_LINE = "<!-- derivation fingerprint: "
 
 
-def fingerprint(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden]) -> str:
-    """sha256 of what the table depends on: the numpy code of ``mods`` and their golden
+def fingerprint(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden],
+                targets: dict[str, str] | None = None) -> str:
+    """sha256 of what the table depends on: the numpy code of ``mods``, the code of the other
+    targets (``targets``: name -> text, e.g. the kernels and the C source), their golden
     vectors (version lines dropped), the sample size and seeds, and this module's source
     (so a change of the measurement or of the layout remeasures)."""
     h = hashlib.sha256(f"{N_SAMPLE} {SAMPLE_SEED} {LOSS}\n".encode())
     h.update(Path(__file__).read_bytes())
-    for m in mods:
-        for text in (code[m.name], G.render(golds[m.name]) if m.name in golds else "missing"):
-            h.update("\n".join(ln for ln in text.splitlines()
-                               if not G.VERSION_LINE.match(ln)).encode() + b"\n")
+    texts = [t for m in mods for t in (code[m.name], G.render(golds[m.name]) if m.name in golds else "missing")]
+    texts += [targets[k] for k in sorted(targets or {})]
+    for text in texts:
+        h.update("\n".join(ln for ln in text.splitlines() if not G.VERSION_LINE.match(ln)).encode() + b"\n")
     return h.hexdigest()
 
 
@@ -83,9 +86,10 @@ def _ulps(got: np.ndarray, cases: list[G.Case]) -> np.ndarray:
                      for row, c in zip(got, cases)])
 
 
-def _stats(f: Func, evaluate, cases: list[G.Case]) -> dict:
-    x = np.array([c.inputs for c in cases], dtype=np.float64)
-    got = evaluate(f, x)
+def _stats(f: Func, evaluate, cases: list[G.Case], got: np.ndarray | None = None) -> dict:
+    """ULP and relative errors of ``got`` (default: ``evaluate(f, inputs)``) at ``cases``."""
+    if got is None:
+        got = evaluate(f, np.array([c.inputs for c in cases], dtype=np.float64))
     ulps = _ulps(got, cases).max(axis=1)
     want = np.array([[float(v) for v in c.values] for c in cases])
     rel = G.relative_error(got, want).max(axis=1)
@@ -114,9 +118,69 @@ def _before_module(mod: Module) -> types.ModuleType | None:
     return load_module(render_python(m), f"before.{mod.name}")
 
 
-def measure(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden]) -> list[dict]:
-    """One row per function: stats over the golden vectors and over vectors + sample."""
+#: Targets measured besides numpy, in the order they are reported (derive.golden_check.TARGETS).
+OTHER_TARGETS = ("kernels", "numba", "c99")
+
+
+def _other_targets(kmods: list[Module], targets: dict[str, str],
+                   cases: dict[tuple[str, str], list[G.Case]]) -> tuple[dict, dict[str, str]]:
+    """Outputs of the kernels, numba and C99 targets at ``cases``: ``({target: {(topic, func):
+    outputs}}, {target: why it was not measured})``.  ``targets``: ``"kernels"`` -> kernels.py,
+    ``"c99"`` / ``"c99.h"`` -> the C source and header."""
+    import importlib.util
+
+    got: dict[str, dict] = {}
+    skipped: dict[str, str] = {}
+    lookups = {"kernels": None, "numba": None}
+    if "kernels" in targets:
+        kern = load_module(targets["kernels"], "measure.kernels")
+        lookups["kernels"] = lambda n: getattr(kern, n)
+        if importlib.util.find_spec("numba") is not None:
+            lookups["numba"] = numba_lookup(targets["kernels"])
+        else:
+            skipped["numba"] = "numba is not installed where the table was written"
+    else:
+        skipped["kernels"] = skipped["numba"] = "no kernels given"
+    for t, lookup in lookups.items():
+        if lookup is None:
+            continue
+        got[t] = {}
+        for m in kmods:
+            ev = scalar_evaluator(m, lookup)
+            for f in m.funcs:
+                x = np.array([c.inputs for c in cases[(m.name, f.name)]], dtype=np.float64)
+                got[t][(m.name, f.name)] = ev(f, x)
+    if "c99" in targets:
+        req = [(m.name, f.name, np.array([c.inputs for c in cases[(m.name, f.name)]], dtype=np.float64))
+               for m in kmods for f in m.funcs]
+        from .build import C_STEM
+
+        c = c_evaluations(targets["c99"], targets["c99.h"], C_STEM, kmods, req)
+        if c is None:
+            skipped["c99"] = "no C compiler where the table was written"
+        else:
+            got["c99"] = c
+    else:
+        skipped["c99"] = "no C code given"
+    return got, skipped
+
+
+def measure(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden],
+            targets: dict[str, str] | None = None, kmods: list[Module] | None = None
+            ) -> tuple[list[dict], dict[str, str]]:
+    """One row per function: numpy stats over the golden vectors and over vectors + sample,
+    and (``row["targets"][name]``) the same for the kernels, numba and C99 targets of the
+    functions of ``kmods`` (the topics with kernels and C code).  Returns ``(rows, skipped)``,
+    ``skipped``: target -> why it was not measured."""
     rows = []
+    cases = {}
+    for m in mods:
+        by = golds[m.name].by_func()
+        for f in m.funcs:
+            vec = by.get(f.name, [])
+            cases[(m.name, f.name)] = vec + _sample_cases(m, f)
+    kmods = kmods or []
+    other, skipped = _other_targets(kmods, targets or {}, cases)
     for m in mods:
         gold = golds[m.name]
         module = load_module(code[m.name], f"measure.{m.name}")
@@ -125,31 +189,39 @@ def measure(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden]
         by = gold.by_func()
         for f in m.funcs:
             vec = by.get(f.name, [])
-            allc = vec + _sample_cases(m, f)
+            allc = cases[(m.name, f.name)]
             row = dict(topic=m.name, func=f.name, vec=_stats(f, evaluate, vec),
-                       all=_stats(f, evaluate, allc))
+                       all=_stats(f, evaluate, allc), targets={})
             want, scale = G.want_arrays(vec)
             row["scaled"] = float(G.scaled_error(row["vec"]["got"], want, scale).max())
+            for t in OTHER_TARGETS:
+                got = other.get(t, {}).get((m.name, f.name))
+                if got is not None:
+                    row["targets"][t] = dict(vec=_stats(f, None, vec, got[:len(vec)]),
+                                             all=_stats(f, None, allc, got),
+                                             same=bool(np.array_equal(got, row["all"]["got"], equal_nan=True)))
             if before is not None and (m.name, f.name) in REWRITTEN:
                 row["before"] = _stats(f, numpy_evaluator(before), allc)
                 row["before_vec"] = _stats(f, numpy_evaluator(before), vec)
                 row["why"] = REWRITTEN[(m.name, f.name)].why
             rows.append(row)
-    return rows
+    return rows, skipped
 
 
 def _case_text(c: G.Case, f_args: tuple[str, ...]) -> str:
     return f"{c.label} ({', '.join(f'{a}={x!r}' for a, x in zip(f_args, c.inputs))})"
 
 
-def render(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden]) -> str:
-    """Text of derive/ACCURACY.md (measures, so takes seconds).
+def render(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden],
+           targets: dict[str, str] | None = None, kmods: list[Module] | None = None) -> str:
+    """Text of derive/ACCURACY.md (measures, so takes seconds; numba compiles every kernel).
 
-    ``code``: topic -> numpy module text; ``golds``: topic -> golden vectors.
+    ``code``: topic -> numpy module text; ``golds``: topic -> golden vectors; ``targets``:
+    the other targets' code (``"kernels"``, ``"c99"``, ``"c99.h"``) for the topics ``kmods``.
     """
-    rows = measure(mods, code, golds)
+    rows, skipped = measure(mods, code, golds, targets, kmods)
     args = {(m.name, f.name): tuple(a.name for a in f.args) for m in mods for f in m.funcs}
-    fp = fingerprint(mods, code, golds)
+    fp = fingerprint(mods, code, golds, targets)
     out = [
         "# Accuracy of the generated code",
         "",
@@ -159,11 +231,13 @@ def render(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden])
         "",
         f"{_FP_LINE}{fp} -->",
         "",
-        "Errors of the generated **numpy** functions against the high-precision values of the",
-        "symbolic expressions (mpmath, >= 45 digits, derive/golden.py), in ULPs of the exact",
-        "value: `|got - want| / ulp(want)` (a correctly rounded result is <= 0.5 ULP).  The scalar",
-        "kernels, their numba compilation and the C99 code evaluate the same operations and are",
-        "checked against the same vectors (tests/test_golden.py, `python -m derive --check`).",
+        "Errors of the generated code against the high-precision values of the symbolic",
+        "expressions (mpmath, >= 45 digits, derive/golden.py), in ULPs of the exact value:",
+        "`|got - want| / ulp(want)` (a correctly rounded result is <= 0.5 ULP).  The first table",
+        "is the **numpy** modules; the next ones are the other targets on the same points: the",
+        "scalar **kernels** (plain CPython), the same kernels compiled with **numba** as the",
+        "compiled engine compiles them, and the **C99** library (gcc, `-std=c99 -O2`, no",
+        "`-ffast-math`).",
         "",
         f"* *vectors*: the committed golden vectors (dualopt/_generated/golden/, {G.N_RANDOM} seeded",
         "  draws per function plus the named edge cases: zeros, degenerate branches, extreme",
@@ -183,10 +257,26 @@ def render(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden])
         out.append(f"| {r['topic']}.{r['func']} | {_fmt_ulps(v['max'])} | {_fmt_ulps(v['p99'])} | "
                    f"{_fmt_ulps(a['max'])} | {_fmt_ulps(a['p99'])} | {a['rel']:.2g} | "
                    f"{r['scaled']:.2g} |")
-    lossy = [r for r in rows if r["all"]["rel"] > LOSS]
+    for t in OTHER_TARGETS:
+        out += ["", f"### Target {t}", ""]
+        if t in skipped:
+            out.append(f"Not measured: {skipped[t]}.")
+            continue
+        trows = [r for r in rows if t in r["targets"]]
+        same = sum(r["targets"][t]["same"] for r in trows)
+        out += [f"{same} of {len(trows)} functions give the numpy module's bits at every point.", "",
+                "| function | vectors max | vectors p99 | all max | all p99 | max rel | same bits as numpy |",
+                "| --- | ---: | ---: | ---: | ---: | ---: | :---: |"]
+        for r in trows:
+            v, a = r["targets"][t]["vec"], r["targets"][t]["all"]
+            out.append(f"| {r['topic']}.{r['func']} | {_fmt_ulps(v['max'])} | {_fmt_ulps(v['p99'])} | "
+                       f"{_fmt_ulps(a['max'])} | {_fmt_ulps(a['p99'])} | {a['rel']:.2g} | "
+                       f"{'yes' if r['targets'][t]['same'] else 'no'} |")
+    lossy = [(t, r, st) for r in rows for t, st in [("numpy", r)] + [(k, v) for k, v in r["targets"].items()]
+             if st["all"]["rel"] > LOSS]
     out += ["", f"## Functions losing more than {LOSS:g} relative", ""]
     if not lossy:
-        out.append("None.")
+        out.append("None, on any target.")
     else:
         out += [
             "Where the scaled error stays at rounding level, the loss is the problem's own",
@@ -194,14 +284,14 @@ def render(mods: list[Module], code: dict[str, str], golds: dict[str, G.Golden])
             "terms: any evaluation in double precision of rounded intermediate quantities",
             "loses it), not the formula's; the case is a degenerate one the vectors name.",
             "",
-            "| function | max rel | worst case | scaled | cause |",
-            "| --- | ---: | --- | ---: | --- |",
+            "| target | function | max rel | worst case | scaled | cause |",
+            "| --- | --- | ---: | --- | ---: | --- |",
         ]
-        for r in lossy:
+        for t, r, st in lossy:
             cause = ("conditioning of the problem" if r["scaled"] <= 1e-13
                      else "formula (rounding far above the condition scale)")
-            out.append(f"| {r['topic']}.{r['func']} | {r['all']['rel']:.2g} | "
-                       f"{_case_text(r['all']['worst'], args[(r['topic'], r['func'])])} | "
+            out.append(f"| {t} | {r['topic']}.{r['func']} | {st['all']['rel']:.2g} | "
+                       f"{_case_text(st['all']['worst'], args[(r['topic'], r['func'])])} | "
                        f"{r['scaled']:.2g} | {cause} |")
     out += ["", "## Better-conditioned forms (before / after)", ""]
     rw = [r for r in rows if "before" in r]

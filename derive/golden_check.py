@@ -31,7 +31,7 @@ from .codegen import Func, Module, c_name, kernel_name
 
 __all__ = ["BOUND", "TARGETS", "FuncResult", "load_module", "results", "numpy_evaluator",
            "scalar_evaluator", "numpy_results", "scalar_results", "numba_lookup", "numba_results",
-           "render_harness", "run_harness", "C_FLAGS", "format_table"]
+           "render_harness", "render_evaluator", "c_evaluations", "run_harness", "C_FLAGS", "format_table"]
 
 #: The bound each target states on the scaled error (see the module docstring).
 BOUND = 1e-11
@@ -187,6 +187,90 @@ def _c_array(name: str, values: list[str], per_line: int = 4) -> list[str]:
     return out
 
 
+def _c_call(m: Module, f: Func, ident: str) -> list[str]:
+    """``call_IDENT(x, out)``: the function with its inputs in ``x[]`` and outputs in ``out[]``."""
+    args = ", ".join(f"x[{i}]" for i in range(len(f.args)))
+    body = (f"    out[0] = {c_name(m, f)}({args});" if f.kind == "scalar"
+            else f"    {c_name(m, f)}({args}, out);")
+    return [f"static void call_{ident}(const double *x, double *out) {{", body, "}"]
+
+
+def render_evaluator(mods: list[Module], stem: str) -> str:
+    """C99 program evaluating any function of ``stem.h`` at points read from stdin.
+
+    Input: per request a line ``K N`` (``K``: the function's index in ``mods`` order, ``N``:
+    points) then ``N * nin`` numbers; output: ``N * nout`` numbers, ``%.17g`` (exact round
+    trip).  Used to measure the C target on points that are not in the harness
+    (derive/golden_accuracy.py); not committed.
+    """
+    funcs = [(m, f) for m in mods for f in m.funcs]
+    lines = ["#include <stdio.h>", "#include <stdlib.h>", "", f'#include "{stem}.h"', "",
+             "typedef void (*call_fn)(const double *x, double *out);", ""]
+    for k, (m, f) in enumerate(funcs):
+        lines += _c_call(m, f, str(k))
+    nmax = max((len(f.exprs) for _, f in funcs), default=1)
+    lines += ["static const call_fn CALL[] = {" + ", ".join(f"call_{k}" for k in range(len(funcs))) + "};",
+              "static const int NIN[] = {" + ", ".join(str(len(f.args)) for _, f in funcs) + "};",
+              "static const int NOUT[] = {" + ", ".join(str(len(f.exprs)) for _, f in funcs) + "};",
+              "",
+              "int main(void) {",
+              "    int k, n, i, j;",
+              "    while (scanf(\"%d %d\", &k, &n) == 2) {",
+              "        for (i = 0; i < n; ++i) {",
+              f"            double x[{max((len(f.args) for _, f in funcs), default=1)}], out[{nmax}];",
+              "            for (j = 0; j < NIN[k]; ++j) {",
+              "                if (scanf(\"%lf\", &x[j]) != 1) {",
+              "                    return EXIT_FAILURE;",
+              "                }",
+              "            }",
+              "            CALL[k](x, out);",
+              "            for (j = 0; j < NOUT[k]; ++j) {",
+              "                printf(\"%.17g\\n\", out[j]);",
+              "            }",
+              "        }",
+              "    }",
+              "    return EXIT_SUCCESS;",
+              "}",
+              ""]
+    return "\n".join(lines)
+
+
+def _c_compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+
+
+def c_evaluations(c_source: str, header: str, stem: str, mods: list[Module],
+                  requests: list[tuple[str, str, np.ndarray]]) -> dict[tuple[str, str], np.ndarray] | None:
+    """Outputs of the C99 code at ``requests`` (``(topic, function, (n, nin) inputs)``), one program run.
+
+    ``None`` when no C compiler is found.  Compiled with the strict flags and ``-O2``.
+    """
+    cc = _c_compiler()
+    if not cc:
+        return None
+    index = {(m.name, f.name): (k, len(f.exprs)) for k, (m, f) in enumerate((m, f) for m in mods for f in m.funcs)}
+    stdin = []
+    for topic, func, x in requests:
+        stdin.append(f"{index[(topic, func)][0]} {len(x)}")
+        stdin += [" ".join(repr(float(v)) for v in row) for row in x]
+    with tempfile.TemporaryDirectory(prefix="derive-c-") as d:
+        dp = Path(d)
+        (dp / f"{stem}.c").write_text(c_source, encoding="utf-8")
+        (dp / f"{stem}.h").write_text(header, encoding="utf-8")
+        (dp / "evaluate.c").write_text(render_evaluator(mods, stem), encoding="utf-8")
+        exe = dp / "evaluate"
+        subprocess.run([cc, *C_FLAGS, "-O2", f"-I{dp}", str(dp / "evaluate.c"), str(dp / f"{stem}.c"), "-o",
+                        str(exe), "-lm"], capture_output=True, text=True, timeout=300, check=True)
+        r = subprocess.run([str(exe)], input="\n".join(stdin) + "\n", capture_output=True, text=True,
+                           timeout=300, check=True)
+    values = iter(r.stdout.split())
+    out = {}
+    for topic, func, x in requests:
+        nout = index[(topic, func)][1]
+        out[(topic, func)] = np.array([float(next(values)) for _ in range(len(x) * nout)]).reshape(len(x), nout)
+    return out
+
+
 def render_harness(mods: list[Module], golds: dict[str, G.Golden], stem: str) -> str:
     """C99 program checking every function of ``stem.h`` against the golden vectors.
 
@@ -247,13 +331,7 @@ def render_harness(mods: list[Module], golds: dict[str, G.Golden], stem: str) ->
             if not cs:
                 continue
             ident = f"{m.name}_{f.name}"
-            args = ", ".join(f"x[{i}]" for i in range(len(f.args)))
-            lines.append(f"static void call_{ident}(const double *x, double *out) {{")
-            if f.kind == "scalar":
-                lines.append(f"    out[0] = {c_name(m, f)}({args});")
-            else:
-                lines.append(f"    {c_name(m, f)}({args}, out);")
-            lines.append("}")
+            lines += _c_call(m, f, ident)
             lines += _c_array(f"in_{ident}", [_c_double(v) for c in cs for v in c.inputs],
                               len(f.args))
             lines += _c_array(f"want_{ident}", [_c_double(v) for c in cs for v in c.values])
@@ -315,7 +393,7 @@ def run_harness(c_source: str, header: str, harness: str, stem: str,
     Returns ``(results, message)``; ``results`` is ``None`` when no C compiler is found
     (``message`` says so) or compilation fails (``message`` is the compiler's output).
     """
-    cc = compiler or os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    cc = compiler or _c_compiler()
     if not cc:
         return None, "no C compiler (gcc/cc) found"
     with tempfile.TemporaryDirectory(prefix="derive-c-") as d:

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import sympy
 
-__all__ = ["Rewrite", "REWRITTEN", "record", "powers_of_shift", "shifted", "one_fraction"]
+__all__ = ["Rewrite", "REWRITTEN", "record", "powers_of_shift", "shifted", "one_fraction",
+           "compensated_learning_bound", "positive_identity"]
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,20 @@ class Rewrite:
     before: tuple[sympy.Expr, ...]
     after: tuple[sympy.Expr, ...]
     why: str
+    #: For a rewrite of one subexpression (``after = before.xreplace({old: new})``): ``(old, new)``,
+    #: an identity for positive symbols (checked with :func:`positive_identity`); None: whole expressions.
+    part: tuple[sympy.Expr, sympy.Expr] | None = None
+
+
+def positive_identity(old: sympy.Expr, new: sympy.Expr) -> bool:
+    """Whether ``old == new`` for positive values of their symbols (``ratio_inf`` read as ``/``)."""
+    from .symbols import ratio_inf
+
+    def plain(e):
+        return sympy.sympify(e).doit().replace(ratio_inf, lambda a, b: a / b)
+
+    pos = {x: sympy.Symbol(x.name + "_pos", positive=True) for x in (old.free_symbols | new.free_symbols)}
+    return sympy.simplify((plain(old) - plain(new)).xreplace(pos)) == 0
 
 
 #: ``(topic, function) -> Rewrite`` for every function emitted in a rewritten form.
@@ -79,3 +94,28 @@ def one_fraction(topic: str, func: str, exprs, why: str):
     """
     out = [sympy.cancel(sympy.sympify(e)) for e in exprs]
     return record(topic, func, exprs, out, why)
+
+
+def compensated_learning_bound(topic: str, func: str, exprs, why: str):
+    """``sqrt(lam/alpha) - M`` in ``exprs`` replaced by ``(lam - alpha M**2)/(sqrt(lam alpha) + alpha M)``.
+
+    The difference of two nearly equal O(1) numbers at the learning threshold
+    ``sqrt(lam/alpha) = M`` loses about ``M/(sqrt(lam/alpha) - M)`` units of roundoff,
+    since ``sqrt`` rounds before the subtraction.  The new numerator is :class:`sub_sq`
+    (exact parts), the denominator a sum of non-negative terms, so the new form is
+    accurate to a few units of roundoff wherever both are defined.  For ``alpha = 0``
+    both read ``lam/alpha`` as its limit (:class:`derive.symbols.ratio_inf`): ``+inf``
+    for ``lam > 0``; for ``lam = alpha = 0`` the old difference is ``-M`` and the new one
+    ``0``, and the callers clip it with ``Max(0, .)``, so the bound is 0 in both.  The
+    identity is checked by sympy for ``lam, alpha, M > 0``.
+    """
+    from .symbols import M, alpha, lam, ratio_inf, sub_sq
+
+    old = sympy.sqrt(ratio_inf(lam, alpha)) - M
+    new = ratio_inf(sub_sq(lam, alpha, M), sympy.sqrt(lam * alpha) + alpha * M)
+    assert positive_identity(old, new)
+    before = tuple(sympy.sympify(e) for e in exprs)
+    after = tuple(e.xreplace({old: new}) for e in before)
+    assert after != before, (topic, func, "no sqrt(lam/alpha) - M to rewrite")
+    REWRITTEN[(topic, func)] = Rewrite(topic, func, before, after, why, part=(old, new))
+    return after

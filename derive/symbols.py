@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sympy
 
-__all__ = ["DESCRIPTIONS", "ratio_inf", "signed", "plain"]
+__all__ = ["DESCRIPTIONS", "ratio_inf", "signed", "sub_sq", "plain"]
 
 
 def _s(name: str) -> sympy.Symbol:
@@ -65,9 +65,36 @@ class signed(sympy.Function):  # noqa: N801
     nargs = 2
 
 
+class sub_sq(sympy.Function):  # noqa: N801  (sympy function naming)
+    """``c - a*x**2``, emitted as an evaluation with error-free products.
+
+    ``x*x`` and ``a*(x*x)`` are split into their rounded value and its exact error
+    (Dekker's TwoProduct with Veltkamp's splitting: plain double operations, no FMA
+    needed), so that for ``a*x**2`` close to ``c`` the difference is formed from exact
+    parts: the result is within a few units of roundoff *of the result*, however much
+    ``c`` and ``a*x**2`` cancel (errors of order ``eps**2 * a*x**2`` remain).  Printed
+    as the helper ``_sub_sq`` (numpy, kernels) / ``dualopt_sub_sq`` (C); its value, for
+    the golden vectors and for sympy, is the plain expression (:meth:`doit`, :func:`plain`).
+    Used by :func:`derive.golden_conditioning.compensated_learning_bound`.
+    """
+
+    nargs = 3
+
+    @classmethod
+    def eval(cls, c, a, x):
+        if all(v.is_Number for v in (c, a, x)):  # numbers (a substituted point): the value itself
+            return c - a * x**2
+        return None
+
+    def doit(self, deep=True, **hints):
+        c, a, x = (arg.doit(deep=deep, **hints) if deep else arg for arg in self.args)
+        return c - a * x**2
+
+
 def plain(expr: sympy.Expr) -> sympy.Expr:
-    """Replace :class:`ratio_inf` and :class:`signed` by plain sympy (finite inputs)."""
+    """Replace :class:`ratio_inf`, :class:`signed` and :class:`sub_sq` by plain sympy (finite inputs)."""
     expr = sympy.sympify(expr)
+    expr = expr.replace(sub_sq, lambda c, a, x: c - a * x**2)
     expr = expr.replace(ratio_inf, lambda a, b: a / b)
     return expr.replace(signed, lambda a, x: sympy.sign(a) * x)
 

@@ -22,7 +22,7 @@ from sympy import Max, Poly, Rational, cancel, diff, expand, solve, sqrt
 
 from . import symbols as S
 from .codegen import Func, Module
-from .golden_conditioning import one_fraction, powers_of_shift, record, shifted
+from .golden_conditioning import compensated_learning_bound, one_fraction, powers_of_shift, record, shifted
 from .symbols import (
     Cz_m,
     Cz_p,
@@ -126,6 +126,11 @@ def learning_bound_square() -> sympy.Expr:
     return _pick_positive(sols, {M: 1, rho: 4})
 
 
+#: Why the learning bounds are emitted in the form of :func:`derive.golden_conditioning.compensated_learning_bound`.
+_LEARNING_THRESHOLD_WHY = ("sqrt(lam/alpha) - M as (lam - alpha M**2)/(sqrt(lam alpha) + alpha M), the numerator "
+                           "from exact products (near the learning threshold)")
+
+
 def learning_bound(u_c: sympy.Expr) -> sympy.Expr:
     """u_l of (4.11) / (6.16)-(6.19): sign(u_c) sqrt(max(sqrt(lam/alpha) - M, 0))."""
     r = learning_bound_square().subs(rho, ratio_inf(lam, alpha))
@@ -204,7 +209,8 @@ def derive_dual_projection() -> Module:
             returns=(("coeffs", "Coefficients [c5, c4, c3, c2, c1, c0]."),),
         ),
         Func(
-            "bounds", args, "tuple", (u_c, u_l),
+            "bounds", args, "tuple",
+            compensated_learning_bound("dual_projection", "bounds", (u_c, u_l), _LEARNING_THRESHOLD_WHY),
             "Bracket (u_c, u_l) of Lemma 1 for the projection dual law.",
             "(4.10), (4.11)",
             (f"u_c = {L(u_c)}", f"u_l = {L(u_l)}"),
@@ -593,7 +599,8 @@ def derive_dual_pole_placement() -> Module:
                 returns=(("coeffs", "Coefficients [c5, ..., c0]."),),
             ),
             Func(
-                "bounds", args, "tuple", (u_c, u_l),
+                "bounds", args, "tuple",
+                compensated_learning_bound("dual_pole_placement", "bounds", (u_c, u_l), _LEARNING_THRESHOLD_WHY),
                 "Bracket (u_c, u_l) of Lemma 1, chapter 6.", "(6.14)-(6.19)",
                 (f"u_c = {L(u_c)}", f"u_l = {L(u_l)}"),
                 notes=(

@@ -276,6 +276,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from dualopt.resources import check_loop_memory
 
         check_loop_memory(rc.steps, rc.runs, rc.build()[0].p, json_out=True)
+    from dualopt.resources import check_loop_time
+
+    check_loop_time(rc)  # long runs: measured on a pilot, printed, refused past --max-time
     batch = run_config(rc)
     res = batch.run(0)
     if args.out:
@@ -311,6 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-memory", default=None, metavar="SIZE",
                        help="refuse work estimated to need more memory (e.g. 8G, 75%%; default: half of physical "
                             "memory, or DUALOPT_MAX_MEMORY)")
+        p.add_argument("--max-time", default=None, metavar="DURATION",
+                       help="refuse a run or sweep whose time, measured on a short pilot, is estimated over "
+                            "DURATION (e.g. 90s, 15m, 2h; default: no limit, or DUALOPT_MAX_TIME)")
     return parser
 
 
@@ -319,11 +325,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
-        from dualopt.resources import max_memory
+        from dualopt.resources import max_memory, max_time
         from dualopt.simulate import engine_default
 
         # reproduce and sweep workers inherit the engine (environment); memory bounds as --max-memory says
-        with max_memory(args.max_memory), engine_default(getattr(args, "engine", None)):
+        with max_memory(args.max_memory), max_time(args.max_time), engine_default(getattr(args, "engine", None)):
             return int(args.func(args) or 0)
     except (UsageError, ConfigError, MissingDependency) as exc:  # MissingDependency names the pip install
         print(f"dualopt: error: {exc}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Memory estimates checked before work starts, and the limit they are checked against.
+"""Memory and time estimates checked before work starts, and the limits they are checked against.
 
 Every command that allocates in proportion to what the user asked for (the
 closed loop: steps x runs x recorded series; the lemma cross-check: random
@@ -17,6 +17,25 @@ The estimates are upper-bound-minded counts of the arrays and JSON text the
 code builds (their constants are measured with tracemalloc, see
 ``tests/test_reliability.py``), not exact: they are meant to turn "killed by
 the OS after minutes" into "refused at once", not to police a few percent.
+
+Time
+----
+How long a closed loop takes depends on the law, the engine, the machine
+and its load (0.4 ms per step for ``str`` and 1.2 ms for ``dual-projection``
+were measured on one loaded machine), so no table of constants could be
+trusted: time is *measured* on a short pilot of the same configuration
+(:func:`measure_loop_rate`, a warm-up call that also compiles the compiled
+engine, then :data:`PILOT_STEPS` steps at 1 run and at up to
+:data:`PILOT_RUNS` runs, so the estimate follows the batched engine's cost
+``steps x (a + b x runs)``), and only for work of at least
+:data:`PILOT_MIN_WORK` step-runs, so small runs pay nothing. An estimate of
+:data:`NOTICE_SECONDS` or more is printed on stderr before the work starts
+(``dualopt simulate``, ``dualopt sweep``); past ``--max-time DURATION`` (or
+``DUALOPT_MAX_TIME``; no limit by default: a long run someone asked for is
+not refused unasked) the work is refused with one line giving the estimate,
+how it was measured and the value that lifts the limit. An estimate is a
+guide, not a promise: runs that stop early (diverged) take less, a machine
+that gets busier takes more.
 """
 
 from __future__ import annotations
@@ -26,6 +45,10 @@ import contextvars
 import math
 import os
 import re
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from dualopt.errors import ConfigError
 
@@ -45,11 +68,25 @@ LEMMA_BYTES_PER_SAMPLE = 2048
 #: margin, 0.8 to 1.5 KiB in all, measured with tracemalloc on 4e3 and 1.6e4-run sweeps; headroom on top).
 SWEEP_BYTES_PER_RUN = 2048
 
+#: Time: options, environment variable, and when a pilot is run / an estimate printed.
+TIME_OPTION = "--max-time"
+TIME_ENV = "DUALOPT_MAX_TIME"
+#: Step-runs (steps x runs) from which the work's time is measured on a pilot before it starts.
+PILOT_MIN_WORK = 200_000
+#: Steps and (at most) runs of the pilot's measured calls.
+PILOT_STEPS = 100
+PILOT_RUNS = 32
+#: Estimates from this many seconds on are printed before the work starts.
+NOTICE_SECONDS = 10.0
+
+
 class ResourceError(ConfigError):
-    """Work refused before it starts because its memory estimate is over the limit (names ``--max-memory``)."""
+    """Work refused before it starts: its memory (``--max-memory``) or time (``--max-time``) estimate is over the
+    limit."""
 
 
 _LIMIT: contextvars.ContextVar = contextvars.ContextVar("dualopt_max_memory", default=None)
+_TIME_LIMIT: contextvars.ContextVar = contextvars.ContextVar("dualopt_max_time", default=None)
 _UNITS = {"": 1, "b": 1, "k": 1e3, "kb": 1e3, "m": 1e6, "mb": 1e6, "g": 1e9, "gb": 1e9, "t": 1e12, "tb": 1e12,
           "kib": 2 ** 10, "mib": 2 ** 20, "gib": 2 ** 30, "tib": 2 ** 40}
 
@@ -143,6 +180,151 @@ def check_memory(estimate: float, what: str, reduce: str) -> None:
                                   f"{format_bytes(need).replace(' ', '')} ({ENV} for the API) or reduce {reduce}")
 
 
+_DURATION_UNITS = {"": 1, "s": 1, "sec": 1, "m": 60, "min": 60, "h": 3600, "d": 86400}
+
+
+def parse_duration(text, field: str = TIME_OPTION) -> float:
+    """Seconds from ``90``, ``90s``, ``15m``, ``1.5h`` or ``2d``."""
+    if isinstance(text, (int, float)) and not isinstance(text, bool):
+        value, unit = float(text), ""
+    else:
+        m = re.fullmatch(r"\s*([0-9]*\.?[0-9]+(?:[eE][+-]?[0-9]+)?)\s*([A-Za-z]*)\s*", str(text))
+        if not m:
+            raise ConfigError(field, f"expected a duration such as 90s, 15m or 2h, got {text!r}")
+        value, unit = float(m.group(1)), m.group(2).lower()
+    if unit not in _DURATION_UNITS:
+        raise ConfigError(field, f"unknown unit {unit!r} in {text!r}; use s, m, h or d")
+    seconds = value * _DURATION_UNITS[unit]
+    if not math.isfinite(seconds) or seconds <= 0:
+        raise ConfigError(field, f"must be a positive duration, got {text!r}")
+    return seconds
+
+
+def time_limit() -> tuple[float | None, str]:
+    """The time limit in seconds (None: none), and where it comes from."""
+    set_value = _TIME_LIMIT.get()
+    if set_value is not None:
+        return set_value, TIME_OPTION
+    env = os.environ.get(TIME_ENV)
+    if env:
+        return parse_duration(env, TIME_ENV), TIME_ENV
+    return None, "no limit"
+
+
+@contextlib.contextmanager
+def max_time(duration):
+    """Set the time limit (seconds or a duration text, None = the default) inside the ``with`` block."""
+    token = _TIME_LIMIT.set(None if duration is None else parse_duration(duration))
+    try:
+        yield
+    finally:
+        _TIME_LIMIT.reset(token)
+
+
+def format_seconds(s: float) -> str:
+    """``42 s``, ``3.5 min``, ``2.1 h``, ``3.2 days``."""
+    if s < 90:
+        return f"{s:.2g} s" if s < 10 else f"{s:.0f} s"
+    if s < 5400:
+        return f"{s / 60:.2g} min"
+    if s < 2 * 86400:
+        return f"{s / 3600:.2g} h"
+    return f"{s / 86400:.3g} days"
+
+
+@dataclass(frozen=True)
+class LoopRate:
+    """Measured cost of the batched closed loop: ``seconds = steps x (per_step + per_step_run x runs)``."""
+
+    per_step: float
+    per_step_run: float
+    how: str  # how it was measured, for the messages
+
+    def seconds(self, steps: int, runs: int) -> float:
+        return steps * (self.per_step + self.per_step_run * runs)
+
+
+def measure_loop_rate(run: Callable[[int, int], object], runs: int) -> LoopRate:
+    """Time ``run(steps, runs)`` (the work itself, shortened) on a pilot: a warm-up call (it also compiles
+    the compiled engine), then :data:`PILOT_STEPS` steps at 1 run and at ``min(runs, PILOT_RUNS)`` runs."""
+    run(2, 1)
+    r2 = max(1, min(int(runs), PILOT_RUNS))
+
+    def timed(r: int) -> float:
+        t0 = time.perf_counter()
+        run(PILOT_STEPS, r)
+        return time.perf_counter() - t0
+
+    t1 = timed(1)
+    t2 = timed(r2) if r2 > 1 else t1
+    b = max(t2 - t1, 0.0) / (r2 - 1) if r2 > 1 else 0.0
+    a = max(t1 - b, 0.0)
+    how = f"pilot of {PILOT_STEPS} steps at 1 and {r2} run(s): {t1:.3g} s and {t2:.3g} s"
+    return LoopRate(a / PILOT_STEPS, b / PILOT_STEPS, how)
+
+
+def check_time(estimate: float, what: str, how: str, reduce: str, file=None) -> None:
+    """Print an estimate of :data:`NOTICE_SECONDS` or more on ``file`` (stderr), and refuse one over the limit.
+
+    Raises
+    ------
+    ResourceError
+        Naming ``--max-time``, with the estimate, how it was measured, the limit and the value that lifts it.
+    """
+    limit, source = time_limit()
+    if limit is not None and estimate > limit:
+        need = 2 ** math.ceil(math.log2(max(1.5 * estimate, 1)))  # headroom: an estimate is not a promise
+        need = f"{need}s" if need < 120 else f"{math.ceil(need / 60)}m" if need < 7200 else f"{math.ceil(need / 3600)}h"
+        raise ResourceError(TIME_OPTION, f"{what} is estimated to take about {format_seconds(estimate)} ({how}), "
+                                         f"over the limit of {format_seconds(limit)} ({source}); lift it with "
+                                         f"{TIME_OPTION} {need} ({TIME_ENV} for the API) or reduce {reduce}")
+    if estimate >= NOTICE_SECONDS:
+        print(f"dualopt: {what} is estimated to take about {format_seconds(estimate)} ({how}; "
+              f"{TIME_OPTION} refuses longer work)", file=file or sys.stderr, flush=True)
+
+
+def pilot_wanted(work: float) -> bool:
+    """Whether work of ``work`` step-runs is measured before it starts (large, or a time limit is set)."""
+    return work >= PILOT_MIN_WORK or time_limit()[0] is not None
+
+
+def check_loop_time(rc, file=None) -> LoopRate | None:
+    """Measure, print and check the time of the closed loop of ``rc`` (a RunConfig) before it runs.
+
+    Nothing is measured for small work (:func:`pilot_wanted`), nor for work its memory estimate refuses (that
+    refusal comes first, at once). A pilot that raises gives no estimate (the run itself then reports the
+    error). Returns the measured rate, or None.
+    """
+    from dualopt.simulate import RunConfig, run_config
+
+    steps, runs = int(rc.steps), int(rc.runs)
+    if not pilot_wanted(steps * runs):
+        return None
+    check_loop_memory(steps, runs, rc.build()[0].p)
+    base = rc.to_dict()
+
+    def per_run(key, value, r):  # per-run values (a list of seeds, rows of theta0) cut to the pilot's runs
+        if not isinstance(value, (list, tuple)) or len(value) != runs or runs < 2:
+            return value
+        if key == "seed" or all(isinstance(v, (list, tuple)) for v in value):
+            return list(value[:r])
+        return value
+
+    def run(s, r):
+        cfg = {k: per_run(k, v, r) for k, v in base.items()}
+        run_config(RunConfig.from_dict({**cfg, "steps": s, "runs": r}))
+
+    try:
+        rate = measure_loop_rate(run, runs)
+    except ConfigError:
+        raise
+    except Exception:  # noqa: BLE001 - the run itself will report what is wrong
+        return None
+    check_time(rate.seconds(steps, runs), f"the closed loop ({steps:,} steps x {runs:,} run(s))", rate.how,
+               "--steps or runs", file)
+    return rate
+
+
 def loop_values(steps: int, runs: int, p: int, record=None) -> int:
     """Values the closed loop records: steps x runs x (series), series counted from ``record``."""
     scalar = ("y", "y_ref", "u", "e", "eta")
@@ -167,13 +349,24 @@ def check_loop_memory(steps: int, runs: int, p: int, record=None, json_out: bool
 __all__ = [
     "DEFAULT_FRACTION",
     "ENV",
+    "LoopRate",
     "ResourceError",
+    "TIME_ENV",
+    "TIME_OPTION",
     "check_loop_memory",
+    "check_loop_time",
     "check_memory",
+    "check_time",
     "format_bytes",
+    "format_seconds",
     "loop_values",
     "max_memory",
+    "max_time",
+    "measure_loop_rate",
     "memory_limit",
+    "parse_duration",
     "parse_size",
     "physical_memory",
+    "pilot_wanted",
+    "time_limit",
 ]

@@ -99,8 +99,15 @@ watching the parent), so killing the sweep leaves no orphan.
 
 Sizes are checked before anything is planned: the grid's runs are counted
 without expanding it, and a grid or a chunk whose memory estimate is over
-``--max-memory`` is refused (:mod:`dualopt.resources`); the tasks are then
-built as workers free up (at most ``2 x workers`` in flight).
+``--max-memory`` is refused (:mod:`dualopt.resources`). The plan is built
+from the axes, never by walking the rows (:func:`plan`: its cost is the
+number of groups), and the tasks are built from it as workers free up (at
+most ``2 x workers`` in flight). The finished table is still gathered in
+memory to be returned and written (its rows are in the 2 KiB-per-run
+estimate). A long sweep (:data:`dualopt.resources.PILOT_MIN_WORK` step-runs
+or more) is timed on a pilot of its first groups before anything is
+written; the estimate is printed, and refused past ``--max-time``
+(:func:`check_sweep_time`).
 """
 
 from __future__ import annotations
@@ -220,6 +227,13 @@ class Sweep:
             i, j = divmod(i, len(self.grid[name]))
             values[name] = self.grid[name][j]
         return {name: values[name] for name in self.grid}
+
+    def row_index(self, digits) -> int:
+        """The run index of the grid point with these positions on the axes (the inverse of :meth:`row`)."""
+        i = 0
+        for name, d in zip(self.grid, digits):
+            i = i * len(self.grid[name]) + d
+        return i
 
     def to_dict(self) -> dict:
         """Base, grid and sweep settings: what defines the sweep's results."""
@@ -529,13 +543,13 @@ def _check_groups(sw: Sweep) -> None:
     from dualopt.simulate import RunConfig
 
     for g in sw.plan_groups:
-        values = sw.row(g["chunks"][0][0])
+        values = sw.row(sw.row_index([d[0] for d in g["digits"]]))
         try:
             plant = _check_run(_row_config(sw.base, values))
         except ConfigError as exc:
             raise ConfigError(exc.field, f"{exc.message} (grid point {values})") from None
         steps = g["config"].get("steps", RunConfig.steps)
-        check_loop_memory(steps, max(len(c) for c in g["chunks"]), plant.p, RECORD)
+        check_loop_memory(steps, min(sw.chunk_size, g["n_runs"]), plant.p, RECORD)
 
 
 def _check_run(cfg: dict):
@@ -567,50 +581,128 @@ def _weights_batchable(cfg: dict) -> bool:
 
 
 def plan(sw: Sweep) -> list[dict]:
-    """Groups of rows sharing a loop, each cut into chunks (deterministic, executor-free).
+    """Groups of rows sharing a loop, each cut into chunks (deterministic, executor-free), without walking the rows.
 
-    Returns a list of ``{"config": group RunConfig dict, "weights": bool,
-    "chunks": [[run, ...], ...]}``.
+    Rows whose non-batchable axes (and, where the weights cannot be batched, ``alpha``/``lam``)
+    hold equal values form a group. A group is a product: on each of those *key* axes the
+    digits (positions) of one value, on every other axis all of its digits; so groups are
+    built from the axes (their number, not the grid's runs, sets the cost), and a group's
+    runs, in ascending order, are decoded from a position in that product when a chunk is
+    built (:func:`chunk_runs`). Groups are ordered by their first run, chunks are
+    ``chunk_size`` consecutive runs of a group: the same plan as grouping the rows one by one.
+
+    Returns a list of ``{"config": group RunConfig dict, "weights": bool, "digits": [per
+    axis: the digits of the group], "n_runs": int, "n_chunks": int, "first_chunk": int}``.
     """
-    groups: dict[tuple, dict] = {}
-    batch_ok: dict[tuple, bool] = {}
-    # The base is shared: rows differ only in their grid values, so keys are built from those.
-    fixed = [k for k in sw.grid if k.partition(".")[0] not in BATCHABLE + WEIGHTS]
-    weights = [k for k in sw.grid if k in WEIGHTS]
-    for i, values in sw.rows():
-        k0 = tuple(json.dumps(values[k], sort_keys=True, default=str) for k in fixed)
-        ok = batch_ok.get(k0)
-        if ok is None:
-            ok = batch_ok[k0] = sw.batch_weights and _weights_batchable(_row_config(sw.base, values))
-        key = k0 if ok else k0 + tuple(json.dumps(values[k]) for k in weights)
-        g = groups.get(key)
-        if g is None:
+    names = list(sw.grid)
+    sizes = [len(sw.grid[n]) for n in names]
+
+    def classes(i: int) -> list[list[int]]:  # the digits of each distinct value of axis i, by first digit
+        out: dict[str, list[int]] = {}
+        for d, v in enumerate(sw.grid[names[i]]):
+            out.setdefault(json.dumps(v, sort_keys=True, default=str), []).append(d)
+        return list(out.values())
+
+    fixed = [i for i, n in enumerate(names) if n.partition(".")[0] not in BATCHABLE + WEIGHTS]
+    weights = [i for i, n in enumerate(names) if n in WEIGHTS]
+    groups = []
+    for combo in itertools.product(*(classes(i) for i in fixed)):
+        key = dict(zip(fixed, combo))
+        values = {n: sw.grid[n][key[i][0] if i in key else 0] for i, n in enumerate(names)}
+        ok = sw.batch_weights and _weights_batchable(_row_config(sw.base, values))
+        for wcombo in itertools.product(*([] if ok else (classes(i) for i in weights))):
+            digits = [{**key, **dict(zip(weights, wcombo))}.get(i, range(sizes[i])) for i in range(len(names))]
+            first = sw.row_index([d[0] for d in digits])
+            cfg = _row_config(sw.base, sw.row(first))
             batch = BATCHABLE + WEIGHTS if ok else BATCHABLE
-            cfg = _row_config(sw.base, values)
-            g = groups[key] = {"config": {k: v for k, v in cfg.items() if k not in batch}, "weights": ok,
-                               "runs": []}
-        g["runs"].append(i)
+            n = math.prod(len(d) for d in digits)
+            groups.append({"config": {k: v for k, v in cfg.items() if k not in batch}, "weights": ok,
+                           "digits": digits, "n_runs": n, "n_chunks": -(-n // sw.chunk_size), "first": first})
+    groups.sort(key=lambda g: g["first"])
+    cid = 0
+    for g in groups:
+        del g["first"]
+        g["first_chunk"] = cid
+        cid += g["n_chunks"]
+    return groups
+
+
+def chunk_runs(sw: Sweep, g: dict, j: int) -> list[int]:
+    """The runs of chunk ``j`` of group ``g`` (ascending): positions ``j*chunk_size ...`` of the group's product."""
+    digits = g["digits"]
     out = []
-    for g in groups.values():
-        runs = g.pop("runs")
-        g["chunks"] = [runs[s: s + sw.chunk_size] for s in range(0, len(runs), sw.chunk_size)]
-        out.append(g)
+    for k in range(j * sw.chunk_size, min((j + 1) * sw.chunk_size, g["n_runs"])):
+        pos = []
+        for d in reversed(digits):  # the last axis varies fastest
+            k, r = divmod(k, len(d))
+            pos.append(d[r])
+        out.append(sw.row_index(pos[::-1]))
     return out
+
+
+def _task(sw: Sweep, g: dict, chunk: list[int], cid: int) -> dict:
+    """The task of one chunk of group ``g`` (see :func:`tasks`)."""
+    batch = BATCHABLE + (WEIGHTS if g["weights"] else ())
+    grid = {i: sw.row(i) for i in chunk}
+    task_rows = []
+    for i in chunk:
+        cfg = _row_config(sw.base, grid[i])
+        task_rows.append({"run": i, **{k: cfg.get(k) for k in batch}})
+    return {"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows, "grid": grid}
 
 
 def iter_tasks(sw: Sweep):
     """The tasks of :func:`tasks`, built one at a time (a large grid is never held as tasks)."""
-    cid = 0
     for g in sw.plan_groups:
-        batch = BATCHABLE + (WEIGHTS if g["weights"] else ())
-        for chunk in g["chunks"]:
-            grid = {i: sw.row(i) for i in chunk}
-            task_rows = []
-            for i in chunk:
-                cfg = _row_config(sw.base, grid[i])
-                task_rows.append({"run": i, **{k: cfg.get(k) for k in batch}})
-            yield {"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows, "grid": grid}
-            cid += 1
+        for j in range(g["n_chunks"]):
+            yield _task(sw, g, chunk_runs(sw, g, j), g["first_chunk"] + j)
+
+
+#: Groups whose loop is timed on a pilot before a long sweep (the others get their mean per-step cost).
+PILOT_GROUPS = 4
+
+
+def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers: int | None = None,
+                     file=None) -> float | None:
+    """Estimate the time of the chunks of ``sw`` not yet finished in ``out``, print it, refuse it past ``--max-time``.
+
+    Measured (:func:`dualopt.resources.measure_loop_rate`) on the first chunk of each of the first
+    :data:`PILOT_GROUPS` groups, through :func:`run_chunk` with fewer steps and runs; a finished chunk
+    (its manifest is there) costs nothing; ``processes`` and ``dask`` divide by the workers. Small
+    sweeps are not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in seconds, or None.
+    """
+    from dualopt.resources import check_time, measure_loop_rate, pilot_wanted
+    from dualopt.simulate import RunConfig
+
+    chunk_dir = Path(out) / "chunks"
+    todo = []  # (group index, steps, runs) of the chunks still to run
+    for gi, g in enumerate(sw.plan_groups):
+        steps = int(g["config"].get("steps", RunConfig.steps))
+        for j in range(g["n_chunks"]):
+            if not _chunk_paths(chunk_dir, g["first_chunk"] + j)[1].exists():
+                todo.append((gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
+    if not todo or not pilot_wanted(sum(s * r for _, s, r in todo)):
+        return None
+    rates = {}
+    for gi, g in enumerate(sw.plan_groups):
+        if len(rates) < PILOT_GROUPS and any(t[0] == gi for t in todo):
+            task = _task(sw, g, chunk_runs(sw, g, 0), g["first_chunk"])
+
+            def run(s, r, task=task):
+                run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
+
+            rates[gi] = measure_loop_rate(run, len(task["rows"]))
+    a = sum(r.per_step for r in rates.values()) / len(rates)
+    b = sum(r.per_step_run for r in rates.values()) / len(rates)
+    seconds = sum(s * (rates[gi].per_step + rates[gi].per_step_run * r) if gi in rates else s * (a + b * r)
+                  for gi, s, r in todo)
+    n = 1 if executor == "inprocess" else max(1, min(workers or os.cpu_count() or 1, len(todo)))
+    seconds /= n
+    first = next(iter(rates.values()))
+    how = (f"{len(rates)} of {len(sw.plan_groups)} group(s) timed, e.g. {first.how}"
+           + (f"; {n} workers" if n > 1 else ""))
+    check_time(seconds, f"the sweep ({len(todo):,} chunk(s) to run)", how, "the grid or the steps", file)
+    return seconds
 
 
 def tasks(sw: Sweep) -> list[dict]:
@@ -985,7 +1077,9 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     ConfigError
         Bad options or sweep file; ``--out`` held by another running sweep
         or holding a different sweep's results; ``--max-memory`` when the
-        grid or a chunk would not fit.
+        grid or a chunk would not fit; ``--max-time`` when the measured
+        estimate of the chunks still to run is over it
+        (:func:`check_sweep_time`).
     """
     from tqdm import tqdm
 
@@ -1006,6 +1100,7 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     elif not isinstance(sweep, Sweep):
         raise ConfigError("sweep", f"give a Sweep, a TOML file or its parsed table, got {type(sweep).__name__}")
     out = Path(out)
+    check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
     out.mkdir(parents=True, exist_ok=True)
     with exclusive_folder(out):
         return _run_locked(sweep, out, pd, tqdm, executor=executor, scheduler=scheduler, workers=workers,

@@ -74,10 +74,16 @@ def test_deterministic_in_process():
 
 @pytest.mark.slow
 def test_deterministic_across_processes(tmp_path):
+    """--write into empty roots under two hash seeds: byte-identical code, golden vectors and harness.
+    The committed accuracy table is copied in: it stays current exactly when the recomputed vectors equal
+    the committed ones (its fingerprint), and remeasuring it (numba, C, mpmath) would cost a minute."""
     a, b = tmp_path / "a", tmp_path / "b"
     for d, seed in ((a, "1"), (b, "12345")):
-        d.mkdir()
-        assert _run("--write", "--root", str(d), env={"PYTHONHASHSEED": seed}).returncode == 0
+        (d / "derive").mkdir(parents=True)
+        shutil.copyfile(ROOT / "derive" / "ACCURACY.md", d / "derive" / "ACCURACY.md")
+        r = _run("--write", "--root", str(d), env={"PYTHONHASHSEED": seed})
+        assert r.returncode == 0, r.stderr
+        assert "wrote derive/ACCURACY.md" not in r.stdout  # the vectors came out as committed: table current
     files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
     assert files
     for rel in files:

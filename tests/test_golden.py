@@ -300,8 +300,35 @@ def test_accuracy_table_is_current_and_stale_check_works(tmp_path):
     rel = f"{build.GEN_DIR}/dual_minmax.py"
     other[rel] = other[rel].replace("_t0 = ", "_t0 = +", 1)
     assert build.accuracy_state(ROOT, other).stale
+    for rel in (f"{build.GEN_DIR}/{build.KERNELS}.py", f"{build.GEN_DIR}/{build.C_STEM}.c"):
+        other = dict(files)  # other kernels or C code: every target is in the table, so it is stale too
+        other[rel] = other[rel].replace("_t0", "_t00")
+        assert build.accuracy_state(ROOT, other).stale, rel
+    for t in A.OTHER_TARGETS:  # every target measured, in ULPs, not only numpy
+        section = text.split(f"### Target {t}\n", 1)[1].split("\n## ", 1)[0].split("\n### ", 1)[0]
+        if "Not measured" not in section:
+            assert sum(f"| {m.name}.{f.name} |" in section for m in derive_all() for f in m.funcs) == \
+                sum(len(m.funcs) for m in derive_all()), t
     assert A.stale_reason(None, "0" * 64) == "missing"
     assert A.stale_reason(text.replace("fingerprint: ", "fingerprint: x"), "0" * 64)
+
+
+@needs_cc
+def test_c_evaluator_gives_the_harness_values(golds):
+    """The C program that measures the C target at any point (derive/ACCURACY.md) returns the C
+    library's values: within the bound of the golden values at their inputs."""
+    mods = derive_all()
+    req = []
+    for m in mods[:2]:
+        by = golds[m.name].by_func()
+        req += [(m.name, f.name, np.array([c.inputs for c in by[f.name]])) for f in m.funcs]
+    got = GC.c_evaluations((GEN / f"{build.C_STEM}.c").read_text(), (GEN / f"{build.C_STEM}.h").read_text(),
+                           build.C_STEM, mods, req)
+    for topic, func, x in req:
+        cases = golds[topic].by_func()[func]
+        want, scale = G.want_arrays(cases)
+        assert got[(topic, func)].shape == want.shape
+        assert G.scaled_error(got[(topic, func)], want, scale).max() <= GC.BOUND, (topic, func)
 
 
 def test_rewritten_forms_are_identities_and_listed():
@@ -309,8 +336,16 @@ def test_rewritten_forms_are_identities_and_listed():
 
     text = (ROOT / "derive/ACCURACY.md").read_text()
     assert ("dual_gain", "quintic") in REWRITTEN and ("closed_forms", "wittenmark_P_next") in REWRITTEN
+    from derive.golden_conditioning import positive_identity
+
+    assert ("dual_projection", "bounds") in REWRITTEN and ("dual_pole_placement", "bounds") in REWRITTEN
     for (topic, func), rw in REWRITTEN.items():
         assert f"| {topic}.{func} | {rw.why} |" in text
+        if rw.part is not None:  # one subexpression replaced by an equal one (for positive symbols)
+            old, new = rw.part
+            assert positive_identity(old, new) and not positive_identity(old, new + 1e-9)
+            assert tuple(b.xreplace({old: new}) for b in rw.before) == rw.after
+            continue
         for b, a in zip(rw.before, rw.after):
             assert G.sympy.cancel(b - a.doit()) == 0
 

@@ -128,6 +128,13 @@ CLI_CASES = [
     (SIM + ["--max-memory", "100B"], "--max-memory"),
     (SIM + ["--max-memory", "20x"], "--max-memory"),
     (SIM + ["--max-memory", "0"], "--max-memory"),
+    (SIM + ["--max-time", "soon"], "--max-time"),
+    (SIM + ["--max-time", "0"], "--max-time"),
+    (SIM + ["--max-time", "5y"], "--max-time"),
+    (SIM + ["--max-time", "-1m"], "--max-time"),
+    # a long run measured on a pilot and refused before it starts (nothing written)
+    (["simulate", "--controller", "str", "--engine", "numpy", "--steps", "300000", "--max-time", "1s",
+      "--out", "long.json"], "--max-time"),
     (SIM + ["--max-memory", "-1G"], "--max-memory"),
     (SIM + ["--max-memory", "lots"], "--max-memory"),
     (SIM + ["--max-memory", "10T", "--max-memory", "5G"], "--max-memory"),
@@ -516,6 +523,54 @@ def test_temporaries_name_their_writer(tmp_path):
     assert atomic.stale_temporaries(tmp_path) == []  # and the sweep's pattern still recognises the name
     (tmp_path / seen[0]).write_bytes(b"x")
     assert [p.name for p in atomic.stale_temporaries(tmp_path)] == [seen[0]]
+
+
+# ------------------------------------------------------------------ time estimates
+@pytest.mark.parametrize("text, seconds", [("90", 90), ("90s", 90), ("1.5m", 90), ("2h", 7200), ("1d", 86400),
+                                           (30, 30)])
+def test_durations(text, seconds):
+    from dualopt.resources import parse_duration
+
+    assert parse_duration(text) == seconds
+
+
+def test_pilot_fits_the_batched_cost_and_the_estimate_is_printed_or_refused(monkeypatch, capsys):
+    """The pilot recovers steps x (a + b x runs) from its timings (a fake clock: no timing in tests);
+    an estimate over --max-time is refused naming the option, the estimate and the value that lifts it."""
+    import io
+
+    from dualopt import resources as R
+
+    clock = [0.0]
+    a, b = 2e-4, 3e-6  # seconds per step, per step and run
+    monkeypatch.setattr(R.time, "perf_counter", lambda: clock[0])
+
+    def run(steps, runs):
+        clock[0] += steps * (a + b * runs)
+
+    rate = R.measure_loop_rate(run, 1000)
+    assert rate.per_step == pytest.approx(a) and rate.per_step_run == pytest.approx(b)
+    assert rate.seconds(10_000, 1000) == pytest.approx(10_000 * (a + b * 1000))  # 32 s
+    err = io.StringIO()
+    R.check_time(32.0, "the work", rate.how, "steps", file=err)
+    assert "about 32 s" in err.getvalue() and "--max-time" in err.getvalue()
+    err = io.StringIO()
+    R.check_time(3.0, "the work", rate.how, "steps", file=err)
+    assert err.getvalue() == ""  # short work: nothing printed
+    with R.max_time("10s"), pytest.raises(R.ResourceError) as info:
+        R.check_time(32.0, "the work", rate.how, "steps", file=err)
+    assert info.value.field == "--max-time"
+    assert "about 32 s" in str(info.value) and "--max-time 64s" in str(info.value) and "pilot" in str(info.value)
+    monkeypatch.setenv(R.TIME_ENV, "1m")
+    assert R.time_limit() == (60.0, R.TIME_ENV)
+
+
+def test_small_runs_pay_no_pilot(monkeypatch):
+    from dualopt import resources as R
+
+    calls = []
+    monkeypatch.setattr(R, "measure_loop_rate", lambda run, runs: calls.append(runs))
+    assert R.check_loop_time(RunConfig(steps=1000, runs=10)) is None and calls == []
 
 
 def test_atomic_writes_keep_the_usual_file_mode(tmp_path):

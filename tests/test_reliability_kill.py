@@ -110,29 +110,51 @@ def sweep_cmd(file, out, *extra):
             "--engine", "numpy", *extra]
 
 
-def test_sigkill_of_a_sweep_parent_leaves_no_live_worker_and_a_rerun_resumes(tmp_path):
+def kill_sweep_and_rerun(tmp_path, executor: str, started, timeout: float):
+    """Start a 4-run sweep on ``executor``, SIGKILL it once ``started(parent)`` holds, expect every process it
+    started to end within ``timeout`` s, then a rerun to finish with nothing lost or damaged."""
     file = tmp_path / "s.toml"
     file.write_text(SLOW.format(steps=1500, alpha="[0.1, 1.0]"))
     out = tmp_path / "out"
-    parent = subprocess.Popen(sweep_cmd(file, out, "--executor", "processes", "--workers", "2"), env=ENV,
+    parent = subprocess.Popen(sweep_cmd(file, out, "--executor", executor, "--workers", "2"), env=ENV,
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    workers = []
+    procs = []
     try:
-        wait_for(lambda: len(children(parent.pid)) >= 2, 60, "the sweep's workers")
-        workers = children(parent.pid)
+        wait_for(lambda: started(parent), 120, f"the {executor} sweep's workers")
+        procs = children(parent.pid)
         parent.send_signal(signal.SIGKILL)
         parent.wait(10)
-        wait_for(lambda: not any(alive(w) for w in workers), 15, f"workers {workers} to end with their parent")
+        wait_for(lambda: not any(alive(p) for p in procs), timeout, f"processes {procs} to end with their parent")
     finally:
         parent.kill()
-        for w in workers:  # if the test failed: leave no orphan behind it either
+        for p in procs:  # if the test failed: leave no orphan behind it either
             with contextlib.suppress(OSError):
-                os.kill(w, signal.SIGKILL)
+                os.kill(p, signal.SIGKILL)
     rerun = subprocess.run(sweep_cmd(file, out), env=ENV, capture_output=True, text=True, check=False)
     assert rerun.returncode == 0, rerun.stderr
     summary = json.loads(rerun.stdout)
     assert summary["runs"] == 4 and summary["lost_chunks"] == 0 and summary["damaged_chunks"] == 0
     assert not [p.name for p in out.rglob("*") if ".tmp" in p.name]  # a killed writer's temporaries are cleared
+
+
+def test_sigkill_of_a_sweep_parent_leaves_no_live_worker_and_a_rerun_resumes(tmp_path):
+    kill_sweep_and_rerun(tmp_path, "processes", lambda parent: len(children(parent.pid)) >= 2, 15)
+
+
+@pytest.mark.slow  # a dask local cluster starts in 5 to 30 s
+def test_sigkill_of_a_dask_sweep_parent_leaves_no_live_worker_and_a_rerun_resumes(tmp_path):
+    """The dask executor's local cluster: its worker processes are dask's (a nanny per worker, each
+    watching its parent), not ours; killing the sweep must still leave none of them running."""
+    pytest.importorskip("dask.distributed")
+
+    def dask_workers_up(parent):
+        found = 0
+        for c in children(parent.pid):
+            with contextlib.suppress(OSError):
+                found += Path(f"/proc/{c}/cmdline").read_bytes().startswith(b"dask worker")
+        return found >= 2
+
+    kill_sweep_and_rerun(tmp_path, "dask", dask_workers_up, 30)
 
 
 def test_two_sweeps_started_together_on_one_folder_one_refused_one_correct(tmp_path):

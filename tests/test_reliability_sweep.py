@@ -181,6 +181,16 @@ def test_max_memory_lifts_the_limit_for_a_sweep(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--max-memory", "1G", "--no-progress"]) == 0
 
 
+def test_a_long_sweep_is_measured_and_refused_past_max_time_before_anything_is_written(tmp_path, capsys):
+    path = tmp_path / "long.toml"
+    path.write_text('[base]\ncontroller = "str"\nsteps = 5000\nengine = "numpy"\n'
+                    '[grid]\nseed = {range = [0, 100]}\n[sweep]\nchunk_size = 50\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--max-time", "1s", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--max-time" in err[0] and "estimated" in err[0] and "2 chunk(s)" in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
 def test_rows_and_their_manifests_agree(tmp_path, reference):
     out = tmp_path / "out"
     sweep_mod.run_sweep(TINY, out, progress=False, heatmap=False)

@@ -241,3 +241,59 @@ def test_bad_variants_name_the_field(tmp_path, variants, field):
     with pytest.raises(sweep_mod.ConfigError) as exc:
         sweep_mod.load_sweep(write(tmp_path, text))
     assert exc.value.field.startswith(field), exc.value.field
+
+
+def _plan_by_walking_the_rows(sw):
+    """The plan as grouping every row one by one (the reference :func:`sweep.plan` must equal)."""
+    groups, batch_ok = {}, {}
+    fixed = [k for k in sw.grid if k.partition(".")[0] not in sweep_mod.BATCHABLE + sweep_mod.WEIGHTS]
+    weights = [k for k in sw.grid if k in sweep_mod.WEIGHTS]
+    for i, values in sw.rows():
+        k0 = tuple(json.dumps(values[k], sort_keys=True, default=str) for k in fixed)
+        if k0 not in batch_ok:
+            batch_ok[k0] = sw.batch_weights and sweep_mod._weights_batchable(sweep_mod._row_config(sw.base, values))
+        ok = batch_ok[k0]
+        key = k0 if ok else k0 + tuple(json.dumps(values[k]) for k in weights)
+        if key not in groups:
+            batch = sweep_mod.BATCHABLE + (sweep_mod.WEIGHTS if ok else ())
+            cfg = sweep_mod._row_config(sw.base, values)
+            groups[key] = ({k: v for k, v in cfg.items() if k not in batch}, ok, [])
+        groups[key][2].append(i)
+    return [(cfg, ok, [runs[s: s + sw.chunk_size] for s in range(0, len(runs), sw.chunk_size)])
+            for cfg, ok, runs in groups.values()]
+
+
+@pytest.mark.parametrize("doc", [
+    {"base": {"steps": 5}, "grid": {"controller": ["dual-projection", "str", "dual-projection"],
+                                    "alpha": [0.1, 1.0, 0.1], "seed": [0, 1, 2]},
+     "sweep": {"chunk_size": 2}},
+    {"base": {"steps": 5, "controller": "dual-projection"},
+     "grid": {"alpha": [0.1, 1.0, 0.1], "seed": [0, 1, 2], "controller_options.method": ["chandrupatla", "bisect"],
+              "lam": [1.0, 2.0]},
+     "sweep": {"chunk_size": 4, "batch_weights": False}},
+    {"base": {"steps": 5, "controller": "dual-projection"},
+     "grid": {"theta0": [[0.1, 0.1, 0.1, 0.1], [1.0, -0.5, 0.5, 0.5]], "seed": {"range": [0, 7]},
+              "alpha": [0.1, 1.0]}, "sweep": {"chunk_size": 3}},
+], ids=["duplicate-values", "weights-not-batched", "one-group"])
+def test_plan_is_built_from_the_axes_and_equals_grouping_the_rows(doc):
+    """plan() never walks the rows (its cost is the number of groups), yet gives the same groups, order and
+    chunks as grouping every row one by one."""
+    sw = sweep_mod.parse_sweep(doc)
+    want = _plan_by_walking_the_rows(sw)
+    assert len(sw.plan_groups) == len(want)
+    cid = 0
+    for g, (cfg, ok, chunks) in zip(sw.plan_groups, want):
+        assert (g["config"], g["weights"], g["first_chunk"]) == (cfg, ok, cid)
+        assert [sweep_mod.chunk_runs(sw, g, j) for j in range(g["n_chunks"])] == chunks
+        cid += len(chunks)
+    assert [t["chunk"] for t in sweep_mod.iter_tasks(sw)] == list(range(cid))
+
+
+def test_a_large_grid_is_planned_without_walking_it(monkeypatch):
+    """10^6 runs in a handful of groups: planning touches no row (rows() is never called)."""
+    monkeypatch.setattr(sweep_mod.Sweep, "rows", lambda self: pytest.fail("plan walked the rows"))
+    sw = sweep_mod.parse_sweep({"base": {"steps": 5, "controller": "dual-projection"}, "grid": {
+        "controller_options.method": ["chandrupatla", "bisect"], "seed": {"range": [0, 500_000]}}})
+    assert sw.n_runs == 10 ** 6 and [g["n_runs"] for g in sw.plan_groups] == [500_000, 500_000]
+    assert sweep_mod.chunk_runs(sw, sw.plan_groups[1], 100)[-1] == 500_000 + 101 * sweep_mod.DEFAULT_CHUNK - 1
+    assert sweep_mod.chunk_runs(sw, sw.plan_groups[1], 488)[-1] == 999_999  # the last, shorter chunk

@@ -37,6 +37,38 @@ def _ratio_inf(num: ArrayLike, den: ArrayLike) -> NDArray[numpy.float64]:
     return out
 
 
+def _sub_sq(c: ArrayLike, a: ArrayLike, x: ArrayLike) -> NDArray[numpy.float64]:
+    """``c - a*x**2`` from exact parts (Dekker's TwoProduct): accurate however much it cancels.
+
+    ``x*x = s + es`` and ``a*s = q + eq`` exactly; ``c - q`` is exact where it cancels
+    (Sterbenz); what remains is rounded once.  Where the splitting overflows (``x*x`` or
+    ``|a|`` beyond about 1e300) the plain expression is returned.
+    """
+    c, a, x = (numpy.asarray(v, dtype=numpy.float64) for v in (c, a, x))
+    with numpy.errstate(over="ignore", invalid="ignore"):
+        out = _sub_sq_parts(c, a, x)
+        return numpy.where(numpy.isfinite(out), out, c - a * (x * x))
+
+
+def _sub_sq_parts(c: NDArray[numpy.float64], a: NDArray[numpy.float64],
+                  x: NDArray[numpy.float64]) -> NDArray[numpy.float64]:
+    t = 134217729.0 * x
+    xh = t - (t - x)
+    xl = x - xh
+    s = x * x
+    es = ((xh * xh - s) + 2.0 * (xh * xl)) + xl * xl
+    t = 134217729.0 * a
+    ah = t - (t - a)
+    al = a - ah
+    t = 134217729.0 * s
+    sh = t - (t - s)
+    sl = s - sh
+    q = a * s
+    eq = ((ah * sh - q) + ah * sl + al * sh) + al * sl
+    out = (c - q) - (eq + a * es)
+    return out
+
+
 def cost(
     u: ArrayLike,
     b1: ArrayLike,
@@ -356,5 +388,5 @@ def bounds(
     )
     _t0 = -free_err/b1
     _r0 = _t0
-    _r1 = numpy.where(_t0 == 0, 0.0, numpy.copysign(numpy.sqrt(numpy.maximum(0, -M + numpy.sqrt(_ratio_inf(lam, alpha)))), _t0))
+    _r1 = numpy.where(_t0 == 0, 0.0, numpy.copysign(numpy.sqrt(numpy.maximum(0, _ratio_inf(_sub_sq(lam, alpha, M), M*alpha + numpy.sqrt(alpha*lam)))), _t0))
     return (_full(_r0, _shape), _full(_r1, _shape))

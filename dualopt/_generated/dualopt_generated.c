@@ -15,6 +15,26 @@ static inline double dualopt_ratio_inf(double num, double den) {
     return num > 0.0 ? INFINITY : 0.0;
 }
 
+static inline double dualopt_sub_sq(double c, double a, double x) {
+    /* c - a*x*x from exact parts (Dekker's TwoProduct, Veltkamp's split): accurate however
+       much it cancels; the plain expression where the splitting overflows. */
+    double t = 134217729.0 * x;
+    double xh = t - (t - x), xl = x - xh;
+    double s = x * x;
+    double es = ((xh * xh - s) + 2.0 * (xh * xl)) + xl * xl;
+    double ah, al, sh, sl, q, eq, out;
+    t = 134217729.0 * a;
+    ah = t - (t - a);
+    al = a - ah;
+    t = 134217729.0 * s;
+    sh = t - (t - s);
+    sl = s - sh;
+    q = a * s;
+    eq = ((ah * sh - q) + ah * sl + al * sh) + al * sl;
+    out = (c - q) - (eq + a * es);
+    return isfinite(out) ? out : c - a * (x * x);
+}
+
 /* ---- dual_projection: Projection-estimator dual cost (3.14)-(3.22), (4.4)-(4.15). */
 
 double dualopt_dual_projection_cost(double u, double b1, double free_err, double alpha, double lam, double M) {
@@ -50,7 +70,7 @@ void dualopt_dual_projection_quintic(double b1, double free_err, double alpha, d
 void dualopt_dual_projection_bounds(double b1, double free_err, double alpha, double lam, double M, double *out) {
     const double _t0 = -free_err/b1;
     out[0] = _t0;
-    out[1] = ((_t0) == 0 ? 0.0 : copysign(sqrt(fmax(0, -M + sqrt(dualopt_ratio_inf(lam, alpha)))), _t0));
+    out[1] = ((_t0) == 0 ? 0.0 : copysign(sqrt(fmax(0, dualopt_ratio_inf(dualopt_sub_sq(lam, alpha, M), M*alpha + sqrt(alpha*lam)))), _t0));
 }
 
 /* ---- closed_forms: Closed-form laws, each derived by minimising its stated cost. */
@@ -430,5 +450,5 @@ void dualopt_dual_pole_placement_quintic(double s1, double s0, double alpha, dou
 void dualopt_dual_pole_placement_bounds(double s1, double s0, double alpha, double lam, double M, double *out) {
     const double _t0 = -s0/s1;
     out[0] = _t0;
-    out[1] = ((_t0) == 0 ? 0.0 : copysign(sqrt(fmax(0, -M + sqrt(dualopt_ratio_inf(lam, alpha)))), _t0));
+    out[1] = ((_t0) == 0 ? 0.0 : copysign(sqrt(fmax(0, dualopt_ratio_inf(dualopt_sub_sq(lam, alpha, M), M*alpha + sqrt(alpha*lam)))), _t0));
 }

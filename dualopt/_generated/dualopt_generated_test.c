@@ -72,6 +72,14 @@ static const double in_dual_projection_cost[] = {
     0.7, 1.3, 0.9, 1.0, 4.000001, 2.0,
     0.7, 1.3, 0.9, 0.001, 50.0, 1.5,
     0.7, 1.3, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.3, 0.9, 0.0029405293407263264, 4.938970827876702, 40.96379149346356,
+    0.7, 1.3, 0.9, 1.0105519864383192, 1476.3962206729727, 38.2227677919139,
+    0.7, 1.3, 0.9, 1.310609931588015, 12700.978687546822, 98.44225249404359,
+    0.7, 1.3, 0.9, 0.02485295728761063, 0.16992902630665305, 2.6148374465376416,
+    0.7, 1.3, 0.9, 0.0018690007179817767, 0.14801251057893514, 8.899067039776568,
+    0.7, 1.3, 0.9, 1.771297348095629, 1.8339945887857005, 1.0175442131355645,
+    0.7, 1.3, 0.9, 0.2532426134984495, 1.038216945243339, 2.0247697374845077,
+    0.7, 1.3, 0.9, 0.025268946627565205, 0.07036642030672659, 1.668741849219293,
 };
 static const double want_dual_projection_cost[] = {
     35.292295231476395, 4.052669329859016, 115.83060367446487, 6.989233898476989,
@@ -81,7 +89,9 @@ static const double want_dual_projection_cost[] = {
     3.3741000000003343, 3.7777722408031655, 1.4277722409846756, 1.4100000023400001,
     1890002340000.81, 1000001820001.4277, 33444819.427611705, 3.374100015,
     3.3741000000000017, 5.372525702811245, 5.372526104417671, 28.402218140703518,
-    1.3297722408026755,
+    1.3297722408026755, 3.3966848664735196, 41.90846150574988, 132.2988660461399,
+    3.3430083590304425, 3.2927801573259976, 5.3605801792001895, 3.8130365977503047,
+    3.3210778167322053,
 };
 static const double scale_dual_projection_cost[] = {
     131.0, 16.2, 514.0, 21.8,
@@ -91,14 +101,18 @@ static const double scale_dual_projection_cost[] = {
     13.5, 14.4, 5.79, 4.23,
     9250000000000.0, 3000000000000.0, 106000000.0, 13.5,
     13.5, 19.0, 19.0, 88.1,
-    5.4,
+    5.4, 13.5, 128.0, 399.0,
+    13.3, 13.2, 19.1, 14.6,
+    13.2,
 };
 static const char *const labels_dual_projection_cost[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-free_err", "zero-lam",
     "zero-alpha", "zero-alpha-lam", "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha",
     "tiny-free_err", "tiny-u", "large-u", "large-free_err", "large-lam", "large-M",
-    "huge-M", "learning-threshold", "learning-just-above", "learning-far-above", "zero-free_err-alpha",
+    "huge-M", "learning-threshold", "learning-just-above", "learning-far-above", "zero-free_err-alpha", "near-threshold-0",
+    "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5", "near-threshold-6",
+    "near-threshold-7",
 };
 
 static void call_dual_projection_dcost(const double *x, double *out) {
@@ -134,6 +148,14 @@ static const double in_dual_projection_dcost[] = {
     0.7, 1.3, 0.9, 1.0, 4.000001, 2.0,
     0.7, 1.3, 0.9, 0.001, 50.0, 1.5,
     0.7, 1.3, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.3, 0.9, 0.0029405293407263264, 4.938970827876702, 40.96379149346356,
+    0.7, 1.3, 0.9, 1.0105519864383192, 1476.3962206729727, 38.2227677919139,
+    0.7, 1.3, 0.9, 1.310609931588015, 12700.978687546822, 98.44225249404359,
+    0.7, 1.3, 0.9, 0.02485295728761063, 0.16992902630665305, 2.6148374465376416,
+    0.7, 1.3, 0.9, 0.0018690007179817767, 0.14801251057893514, 8.899067039776568,
+    0.7, 1.3, 0.9, 1.771297348095629, 1.8339945887857005, 1.0175442131355645,
+    0.7, 1.3, 0.9, 0.2532426134984495, 1.038216945243339, 2.0247697374845077,
+    0.7, 1.3, 0.9, 0.025268946627565205, 0.07036642030672659, 1.668741849219293,
 };
 static const double want_dual_projection_dcost[] = {
     25.674214121777432, 16.424538730214813, -15.087541939220245, 2.734158232065793,
@@ -143,7 +165,9 @@ static const double want_dual_projection_dcost[] = {
     4.9859999999998434, 4.471103298622221, 2.4111032988808208, 2.3400000033,
     3780002.3400000003, 2600002.411103299, -15659775.10594528, 4.986,
     4.986, 5.202788761471589, 5.2027885356687795, -12.96892130501755,
-    2.131103298620821,
+    2.131103298620821, 4.706092944846906, 4.741587812056058, 4.724127917292441,
+    4.71611569076281, 4.706265985585095, 6.056056871161117, 4.830702789392376,
+    4.720237153725165,
 };
 static const double scale_dual_projection_dcost[] = {
     130.0, 76.3, 99.5, 30.0,
@@ -153,14 +177,18 @@ static const double scale_dual_projection_dcost[] = {
     17.3, 16.8, 10.6, 7.02,
     14700000.0, 7800000.0, 62900000.0, 17.3,
     17.3, 21.9, 21.9, 68.8,
-    9.78,
+    9.78, 16.5, 22.1, 23.8,
+    16.6, 16.5, 25.8, 17.9,
+    16.6,
 };
 static const char *const labels_dual_projection_dcost[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-free_err", "zero-lam",
     "zero-alpha", "zero-alpha-lam", "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha",
     "tiny-free_err", "tiny-u", "large-u", "large-free_err", "large-lam", "large-M",
-    "huge-M", "learning-threshold", "learning-just-above", "learning-far-above", "zero-free_err-alpha",
+    "huge-M", "learning-threshold", "learning-just-above", "learning-far-above", "zero-free_err-alpha", "near-threshold-0",
+    "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5", "near-threshold-6",
+    "near-threshold-7",
 };
 
 static void call_dual_projection_d2cost(const double *x, double *out) {
@@ -196,6 +224,14 @@ static const double in_dual_projection_d2cost[] = {
     0.7, 1.3, 0.9, 1.0, 4.000001, 2.0,
     0.7, 1.3, 0.9, 0.001, 50.0, 1.5,
     0.7, 1.3, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.3, 0.9, 0.0029405293407263264, 4.938970827876702, 40.96379149346356,
+    0.7, 1.3, 0.9, 1.0105519864383192, 1476.3962206729727, 38.2227677919139,
+    0.7, 1.3, 0.9, 1.310609931588015, 12700.978687546822, 98.44225249404359,
+    0.7, 1.3, 0.9, 0.02485295728761063, 0.16992902630665305, 2.6148374465376416,
+    0.7, 1.3, 0.9, 0.0018690007179817767, 0.14801251057893514, 8.899067039776568,
+    0.7, 1.3, 0.9, 1.771297348095629, 1.8339945887857005, 1.0175442131355645,
+    0.7, 1.3, 0.9, 0.2532426134984495, 1.038216945243339, 2.0247697374845077,
+    0.7, 1.3, 0.9, 0.025268946627565205, 0.07036642030672659, 1.668741849219293,
 };
 static const double want_dual_projection_d2cost[] = {
     4.205161296817854, 9.998307506166645, 8.41591182242049, 20.13299112091773,
@@ -205,7 +241,9 @@ static const double want_dual_projection_d2cost[] = {
     3.779999999999923, 3.264403438883723, 3.664403438881723, 3.3000000000000003,
     3.7800000000000002, 3.664403438881723, -7706433.627885161, 3.78,
     3.7800000000000002, 5.1053574547217115, 5.105357386061074, 3.0013182777095984,
-    3.2644034388817227,
+    3.2644034388817227, 3.380404566023728, 3.5305928138467206, 3.45731435964906,
+    3.416706470262133, 3.3810809780420032, 7.406983413718981, 3.8140522734179907,
+    3.427757650947801,
 };
 static const double scale_dual_projection_d2cost[] = {
     11.0, 27.0, 23.3, 57.7,
@@ -215,14 +253,18 @@ static const double scale_dual_projection_d2cost[] = {
     10.9, 10.6, 11.4, 11.9,
     10.9, 11.4, 45600000.0, 10.9,
     10.9, 16.4, 16.4, 66.2,
-    10.6,
+    10.6, 10.2, 18.1, 20.5,
+    10.3, 10.2, 22.5, 11.7,
+    10.3,
 };
 static const char *const labels_dual_projection_d2cost[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-free_err", "zero-lam",
     "zero-alpha", "zero-alpha-lam", "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha",
     "tiny-free_err", "tiny-u", "large-u", "large-free_err", "large-lam", "large-M",
-    "huge-M", "learning-threshold", "learning-just-above", "learning-far-above", "zero-free_err-alpha",
+    "huge-M", "learning-threshold", "learning-just-above", "learning-far-above", "zero-free_err-alpha", "near-threshold-0",
+    "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5", "near-threshold-6",
+    "near-threshold-7",
 };
 
 static void call_dual_projection_quintic(const double *x, double *out) {
@@ -255,6 +297,14 @@ static const double in_dual_projection_quintic[] = {
     1.3, 0.9, 1.0, 4.000001, 2.0,
     1.3, 0.9, 0.001, 50.0, 1.5,
     1.3, 0.0, 0.0, 1.5, 2.5,
+    1.3, 0.9, 0.0029405293407263264, 4.938970827876702, 40.96379149346356,
+    1.3, 0.9, 1.0105519864383192, 1476.3962206729727, 38.2227677919139,
+    1.3, 0.9, 1.310609931588015, 12700.978687546822, 98.44225249404359,
+    1.3, 0.9, 0.02485295728761063, 0.16992902630665305, 2.6148374465376416,
+    1.3, 0.9, 0.0018690007179817767, 0.14801251057893514, 8.899067039776568,
+    1.3, 0.9, 1.771297348095629, 1.8339945887857005, 1.0175442131355645,
+    1.3, 0.9, 0.2532426134984495, 1.038216945243339, 2.0247697374845077,
+    1.3, 0.9, 0.025268946627565205, 0.07036642030672659, 1.668741849219293,
 };
 static const double want_dual_projection_quintic[] = {
     8.259989350586695, -4.745922927796731, 95.81006056384622, -55.04936433256467,
@@ -296,6 +346,18 @@ static const double want_dual_projection_quintic[] = {
     1.691, 1.1700000000000002, 5.073, 3.5100000000000002,
     -46.19525, 2.6325000000000003, 1.6900000000000002, 0.0,
     8.450000000000001, 0.0, 9.0625, 0.0,
+    1.6929405293407265, 1.1700000000000002, 138.6985257094947, 95.85527209470473,
+    2835.869772979391, 1963.2976898183504, 2.7005519864383194, 1.1700000000000002,
+    206.4451429752474, 89.44127663307854, 2469.0561601827008, 1709.346573879248,
+    3.000609931588015, 1.1700000000000002, 590.7736010430444, 230.35487083606202,
+    16377.563312800557, 11338.326179038206, 1.7148529572876108, 1.1700000000000002,
+    8.96812345604292, 6.118719624898081, 11.555163492710145, 7.999728600024128,
+    1.691869000717982, 1.1700000000000002, 30.112111319818222, 20.82381687307717,
+    133.8368361615597, 92.65627118877211, 3.4612973480956293, 1.1700000000000002,
+    7.044046172992367, 2.381053458737221, 1.7498196214083506, 1.21141358405224,
+    1.9432426134984497, 1.1700000000000002, 7.869237672803929, 4.737961185713749,
+    6.928480203239866, 4.796640213104706, 1.7152689466275652, 1.1700000000000002,
+    5.724682147807424, 3.904855927173146, 4.706141916455691, 3.2580982504229157,
 };
 static const double scale_dual_projection_quintic[] = {
     22.9, 14.2, 361.0, 220.0,
@@ -337,13 +399,26 @@ static const double scale_dual_projection_quintic[] = {
     5.07, 3.51, 20.3, 14.0,
     111.0, 13.2, 5.07, 0.0,
     33.8, 0.0, 52.8, 0.0,
+    5.08, 3.51, 555.0, 383.0,
+    14200.0, 9820.0, 7.09, 3.51,
+    749.0, 358.0, 18300.0, 8550.0,
+    7.69, 3.51, 2110.0, 921.0,
+    133000.0, 56700.0, 5.12, 3.51,
+    35.7, 24.5, 58.5, 40.0,
+    5.07, 3.51, 120.0, 83.3,
+    670.0, 463.0, 8.61, 3.51,
+    24.6, 9.52, 16.1, 6.06,
+    5.58, 3.51, 30.5, 19.0,
+    38.8, 24.0, 5.12, 3.51,
+    22.8, 15.6, 23.8, 16.3,
 };
 static const char *const labels_dual_projection_quintic[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-free_err", "zero-lam", "zero-alpha",
     "zero-alpha-lam", "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha", "tiny-free_err",
     "large-free_err", "large-lam", "large-M", "huge-M", "learning-threshold", "learning-just-above",
-    "learning-far-above", "zero-free_err-alpha",
+    "learning-far-above", "zero-free_err-alpha", "near-threshold-0", "near-threshold-1", "near-threshold-2", "near-threshold-3",
+    "near-threshold-4", "near-threshold-5", "near-threshold-6", "near-threshold-7",
 };
 
 static void call_dual_projection_bounds(const double *x, double *out) {
@@ -376,6 +451,14 @@ static const double in_dual_projection_bounds[] = {
     1.3, 0.9, 1.0, 4.000001, 2.0,
     1.3, 0.9, 0.001, 50.0, 1.5,
     1.3, 0.0, 0.0, 1.5, 2.5,
+    1.3, 0.9, 0.0029405293407263264, 4.938970827876702, 40.96379149346356,
+    1.3, 0.9, 1.0105519864383192, 1476.3962206729727, 38.2227677919139,
+    1.3, 0.9, 1.310609931588015, 12700.978687546822, 98.44225249404359,
+    1.3, 0.9, 0.02485295728761063, 0.16992902630665305, 2.6148374465376416,
+    1.3, 0.9, 0.0018690007179817767, 0.14801251057893514, 8.899067039776568,
+    1.3, 0.9, 1.771297348095629, 1.8339945887857005, 1.0175442131355645,
+    1.3, 0.9, 0.2532426134984495, 1.038216945243339, 2.0247697374845077,
+    1.3, 0.9, 0.025268946627565205, 0.07036642030672659, 1.668741849219293,
 };
 static const double want_dual_projection_bounds[] = {
     5.734202700393134, 0.0, -1.4528938945875678, 0.0,
@@ -391,6 +474,10 @@ static const double want_dual_projection_bounds[] = {
     -0.6923076923076923, 0.0, -0.6923076923076923, 0.0,
     -0.6923076923076923, 0.0, -0.6923076923076923, -0.0004999999844099462,
     -0.6923076923076923, -14.903247892656788, 0.0, 0.0,
+    -0.6923076923076923, -0.1391810723265803, -0.6923076923076923, -0.0001643764257990804,
+    -0.6923076923076923, -0.008568681762703872, -0.6923076923076923, -0.0005593025841515494,
+    -0.6923076923076923, -7.988998224164228e-07, -0.6923076923076923, -3.4960529584738335e-07,
+    -0.6923076923076923, -0.0003193368515179406, -0.6923076923076923, -9.871754536934805e-05,
 };
 static const double scale_dual_projection_bounds[] = {
     17.2, 0.0, 4.36, 0.0,
@@ -406,13 +493,18 @@ static const double scale_dual_projection_bounds[] = {
     2.08, 0.0, 2.08, 0.0,
     2.08, 1710000.0, 2.08, 4000.0,
     2.08, 22.5, 0.0, 0.0,
+    2.08, 295.0, 2.08, 233000.0,
+    2.08, 11500.0, 2.08, 4680.0,
+    2.08, 3800000.0, 2.08, 1330000.0,
+    2.08, 6340.0, 2.08, 16900.0,
 };
 static const char *const labels_dual_projection_bounds[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-free_err", "zero-lam", "zero-alpha",
     "zero-alpha-lam", "tiny-b1", "tiny-b1-neg", "tiny-lam", "tiny-alpha", "tiny-free_err",
     "large-free_err", "large-lam", "large-M", "huge-M", "learning-threshold", "learning-just-above",
-    "learning-far-above", "zero-free_err-alpha",
+    "learning-far-above", "zero-free_err-alpha", "near-threshold-0", "near-threshold-1", "near-threshold-2", "near-threshold-3",
+    "near-threshold-4", "near-threshold-5", "near-threshold-6", "near-threshold-7",
 };
 
 static void call_closed_forms_weighted_one_step(const double *x, double *out) {
@@ -2476,6 +2568,14 @@ static const double in_dual_pole_placement_stationarity[] = {
     0.7, 1e-08, -0.6, 0.2, 1.5, 2.5,
     0.7, 1.2, -0.6, 1.0, 4.0, 2.0,
     0.7, 1.2, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.2, -0.6, 0.003721862407194124, 0.013901249746144916, 1.9322203659063673,
+    0.7, 1.2, -0.6, 0.025279896472595945, 0.4740214372494845, 4.330233802201767,
+    0.7, 1.2, -0.6, 0.07683604014967586, 0.08417603886485402, 1.0466747664319331,
+    0.7, 1.2, -0.6, 3.1127097738052836, 3.832554943037043, 1.1096215434870638,
+    0.7, 1.2, -0.6, 0.1331714122759747, 0.13968840469950294, 1.024073281713777,
+    0.7, 1.2, -0.6, 0.5548837081719865, 1.3185410960631088, 1.5415082110897167,
+    0.7, 1.2, -0.6, 0.01533887159386655, 1.6355413390104732, 10.326046034951021,
+    0.7, 1.2, -0.6, 4.673255800646924, 5.255861876156159, 1.0605037160197286,
 };
 static const double want_dual_pole_placement_stationarity[] = {
     3.8465036381354407, 1.1857894858232076, 5.950506759215705, -5.301319013691618,
@@ -2484,6 +2584,8 @@ static const double want_dual_pole_placement_stationarity[] = {
     0.23999999999999994, 0.3799999999999216, 0.12255164931111034, -0.59999999884,
     1399999.4, -7829889.66597264, 0.37999999999999984, 0.37999999999999995,
     0.8625516493104103, -0.5774483436895895, 0.4883943807357945, 0.7225516493104103,
+    0.240946768905318, 0.2434148882095478, 0.2688322373707704, 1.3704366623579955,
+    0.29056551307748263, 0.4047759886520021, 0.2409508202830332, 1.9809093528060056,
 };
 static const double scale_dual_pole_placement_stationarity[] = {
     10.3, 3.49, 19.5, 12.0,
@@ -2492,12 +2594,16 @@ static const double scale_dual_pole_placement_stationarity[] = {
     2.52, 2.94, 2.68, 1.2,
     4200000.0, 31500000.0, 2.94, 2.94,
     3.1, 1.73, 5.25, 2.68,
+    2.53, 2.59, 2.72, 10.7,
+    2.87, 4.02, 2.56, 14.8,
 };
 static const char *const labels_dual_pole_placement_stationarity[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-lam", "zero-alpha",
     "zero-alpha-lam", "tiny-lam", "tiny-alpha", "tiny-u", "large-u", "large-lam",
     "large-M", "huge-M", "zero-s0", "tiny-s1", "learning-threshold", "zero-s0-alpha",
+    "near-threshold-0", "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5",
+    "near-threshold-6", "near-threshold-7",
 };
 
 static void call_dual_pole_placement_cost(const double *x, double *out) {
@@ -2528,6 +2634,14 @@ static const double in_dual_pole_placement_cost[] = {
     0.7, 1e-08, -0.6, 0.2, 1.5, 2.5,
     0.7, 1.2, -0.6, 1.0, 4.0, 2.0,
     0.7, 1.2, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.2, -0.6, 0.003721862407194124, 0.013901249746144916, 1.9322203659063673,
+    0.7, 1.2, -0.6, 0.025279896472595945, 0.4740214372494845, 4.330233802201767,
+    0.7, 1.2, -0.6, 0.07683604014967586, 0.08417603886485402, 1.0466747664319331,
+    0.7, 1.2, -0.6, 3.1127097738052836, 3.832554943037043, 1.1096215434870638,
+    0.7, 1.2, -0.6, 0.1331714122759747, 0.13968840469950294, 1.024073281713777,
+    0.7, 1.2, -0.6, 0.5548837081719865, 1.3185410960631088, 1.5415082110897167,
+    0.7, 1.2, -0.6, 0.01533887159386655, 1.6355413390104732, 10.326046034951021,
+    0.7, 1.2, -0.6, 4.673255800646924, 5.255861876156159, 1.0605037160197286,
 };
 static const double want_dual_pole_placement_cost[] = {
     3.230127623263453, 1.2908569592817793, 0.22125626392642384, -3.909845215284388,
@@ -2536,6 +2650,8 @@ static const double want_dual_pole_placement_cost[] = {
     -0.126, -0.07699999999983279, 0.12483612040158279, 0.2999999994,
     699999400000.0, 16722407.949755853, -0.07699999250000004, -0.07699999999999926,
     0.5938361204013377, -0.12016387714866217, 0.9222128514056225, 0.5448361204013378,
+    -0.12221861748095417, -0.07063646217353195, -0.07978614787193535, 1.8345706733720886,
+    -0.047243002761075306, 0.3344692175085239, -0.046634802926523215, 2.713836184437391,
 };
 static const double scale_dual_pole_placement_cost[] = {
     33.5, 23.1, 0.671, 14.1,
@@ -2544,12 +2660,16 @@ static const double scale_dual_pole_placement_cost[] = {
     1.01, 1.11, 1.39, 0.9,
     2800000000000.0, 52900000.0, 1.11, 1.11,
     2.0, 1.45, 3.67, 1.81,
+    1.01, 1.05, 1.05, 6.3,
+    1.07, 2.04, 1.08, 8.81,
 };
 static const char *const labels_dual_pole_placement_cost[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-lam", "zero-alpha",
     "zero-alpha-lam", "tiny-lam", "tiny-alpha", "tiny-u", "large-u", "large-lam",
     "large-M", "huge-M", "zero-s0", "tiny-s1", "learning-threshold", "zero-s0-alpha",
+    "near-threshold-0", "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5",
+    "near-threshold-6", "near-threshold-7",
 };
 
 static void call_dual_pole_placement_dcost(const double *x, double *out) {
@@ -2580,6 +2700,14 @@ static const double in_dual_pole_placement_dcost[] = {
     0.7, 1e-08, -0.6, 0.2, 1.5, 2.5,
     0.7, 1.2, -0.6, 1.0, 4.0, 2.0,
     0.7, 1.2, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.2, -0.6, 0.003721862407194124, 0.013901249746144916, 1.9322203659063673,
+    0.7, 1.2, -0.6, 0.025279896472595945, 0.4740214372494845, 4.330233802201767,
+    0.7, 1.2, -0.6, 0.07683604014967586, 0.08417603886485402, 1.0466747664319331,
+    0.7, 1.2, -0.6, 3.1127097738052836, 3.832554943037043, 1.1096215434870638,
+    0.7, 1.2, -0.6, 0.1331714122759747, 0.13968840469950294, 1.024073281713777,
+    0.7, 1.2, -0.6, 0.5548837081719865, 1.3185410960631088, 1.5415082110897167,
+    0.7, 1.2, -0.6, 0.01533887159386655, 1.6355413390104732, 10.326046034951021,
+    0.7, 1.2, -0.6, 4.673255800646924, 5.255861876156159, 1.0605037160197286,
 };
 static const double want_dual_pole_placement_dcost[] = {
     -0.4145026131587482, -10.72576537564008, 4.166517905578296, 11.029779854423214,
@@ -2588,6 +2716,8 @@ static const double want_dual_pole_placement_dcost[] = {
     0.23999999999999994, 0.3799999999999216, 0.12255164931111034, -0.59999999884,
     1399999.4, -7829889.66597264, 0.37999999999999984, 0.37999999999999995,
     0.8625516493104103, -0.5774483436895895, 0.4883943807357945, 0.7225516493104103,
+    0.240946768905318, 0.2434148882095478, 0.2688322373707704, 1.3704366623579955,
+    0.29056551307748263, 0.4047759886520021, 0.2409508202830332, 1.9809093528060056,
 };
 static const double scale_dual_pole_placement_dcost[] = {
     0.996, 28.6, 11.5, 36.1,
@@ -2596,12 +2726,16 @@ static const double scale_dual_pole_placement_dcost[] = {
     2.52, 2.94, 2.68, 1.2,
     4200000.0, 31500000.0, 2.94, 2.94,
     3.1, 1.73, 5.25, 2.68,
+    2.53, 2.59, 2.72, 10.7,
+    2.87, 4.02, 2.56, 14.8,
 };
 static const char *const labels_dual_pole_placement_dcost[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-lam", "zero-alpha",
     "zero-alpha-lam", "tiny-lam", "tiny-alpha", "tiny-u", "large-u", "large-lam",
     "large-M", "huge-M", "zero-s0", "tiny-s1", "learning-threshold", "zero-s0-alpha",
+    "near-threshold-0", "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5",
+    "near-threshold-6", "near-threshold-7",
 };
 
 static void call_dual_pole_placement_d2cost(const double *x, double *out) {
@@ -2632,6 +2766,14 @@ static const double in_dual_pole_placement_d2cost[] = {
     0.7, 1e-08, -0.6, 0.2, 1.5, 2.5,
     0.7, 1.2, -0.6, 1.0, 4.0, 2.0,
     0.7, 1.2, 0.0, 0.0, 1.5, 2.5,
+    0.7, 1.2, -0.6, 0.003721862407194124, 0.013901249746144916, 1.9322203659063673,
+    0.7, 1.2, -0.6, 0.025279896472595945, 0.4740214372494845, 4.330233802201767,
+    0.7, 1.2, -0.6, 0.07683604014967586, 0.08417603886485402, 1.0466747664319331,
+    0.7, 1.2, -0.6, 3.1127097738052836, 3.832554943037043, 1.1096215434870638,
+    0.7, 1.2, -0.6, 0.1331714122759747, 0.13968840469950294, 1.024073281713777,
+    0.7, 1.2, -0.6, 0.5548837081719865, 1.3185410960631088, 1.5415082110897167,
+    0.7, 1.2, -0.6, 0.01533887159386655, 1.6355413390104732, 10.326046034951021,
+    0.7, 1.2, -0.6, 4.673255800646924, 5.255861876156159, 1.0605037160197286,
 };
 static const double want_dual_pole_placement_d2cost[] = {
     2.5664908881587603, 2.9644591893546774, 3.5764940096767486, 2.024536565894782,
@@ -2640,6 +2782,8 @@ static const double want_dual_pole_placement_d2cost[] = {
     1.2, 1.3999999999999615, 1.1422017194418612, 1.16,
     1.4, -3853217.3039425807, 1.4, 1.4,
     1.3422017194408613, 0.1422017294408613, 2.0626787273608556, 1.1422017194408614,
+    1.2032697338185772, 1.2131740487738483, 1.2866561594111237, 4.650148930382099,
+    1.3511180528445081, 1.7436378180020264, 1.2038917628135983, 6.450654065226106,
 };
 static const double scale_dual_pole_placement_d2cost[] = {
     5.15, 5.99, 7.34, 4.07,
@@ -2648,12 +2792,16 @@ static const double scale_dual_pole_placement_d2cost[] = {
     2.4, 2.8, 2.63, 3.28,
     2.8, 22800000.0, 2.8, 2.8,
     3.03, 0.627, 5.51, 2.63,
+    2.41, 2.48, 2.67, 13.2,
+    2.86, 4.21, 2.46, 18.6,
 };
 static const char *const labels_dual_pole_placement_d2cost[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-u", "zero-lam", "zero-alpha",
     "zero-alpha-lam", "tiny-lam", "tiny-alpha", "tiny-u", "large-u", "large-lam",
     "large-M", "huge-M", "zero-s0", "tiny-s1", "learning-threshold", "zero-s0-alpha",
+    "near-threshold-0", "near-threshold-1", "near-threshold-2", "near-threshold-3", "near-threshold-4", "near-threshold-5",
+    "near-threshold-6", "near-threshold-7",
 };
 
 static void call_dual_pole_placement_quintic(const double *x, double *out) {
@@ -2681,6 +2829,14 @@ static const double in_dual_pole_placement_quintic[] = {
     1e-08, -0.6, 0.2, 1.5, 2.5,
     1.2, -0.6, 1.0, 4.0, 2.0,
     1.2, 0.0, 0.0, 1.5, 2.5,
+    1.2, -0.6, 0.003721862407194124, 0.013901249746144916, 1.9322203659063673,
+    1.2, -0.6, 0.025279896472595945, 0.4740214372494845, 4.330233802201767,
+    1.2, -0.6, 0.07683604014967586, 0.08417603886485402, 1.0466747664319331,
+    1.2, -0.6, 3.1127097738052836, 3.832554943037043, 1.1096215434870638,
+    1.2, -0.6, 0.1331714122759747, 0.13968840469950294, 1.024073281713777,
+    1.2, -0.6, 0.5548837081719865, 1.3185410960631088, 1.5415082110897167,
+    1.2, -0.6, 0.01533887159386655, 1.6355413390104732, 10.326046034951021,
+    1.2, -0.6, 4.673255800646924, 5.255861876156159, 1.0605037160197286,
 };
 static const double want_dual_pole_placement_quintic[] = {
     3.7272251063502195, -3.7762651983550155, 16.685277097735977, -16.904809726072376,
@@ -2714,7 +2870,19 @@ static const double want_dual_pole_placement_quintic[] = {
     -0.24999993749999994, -3.75, 2.2, -0.6,
     8.8, -2.4, 4.8, -2.4,
     1.2, 0.0, 6.0, 0.0,
-    6.0, 0.0,
+    6.0, 0.0, 1.2037218624071941, -0.6,
+    4.651711794859845, -2.3186644390876405, 4.480164883431382, -2.240085325454001,
+    1.225279896472596, -0.6, 10.611496849727832, -5.19628056264212,
+    22.50110973807503, -11.250554869038464, 1.2768360401496759, -0.6,
+    2.6728641281910726, -1.2560097197183198, 1.3146336796744877, -0.657316840011205,
+    4.312709773805284, -0.6, 9.570951351643128, -1.3315458521844765,
+    1.4775119626878808, -0.7387559818623682, 1.3331714122759746, -0.6,
+    2.7305304465128963, -1.2288879380565323, 1.2584432328904203, -0.6292356517920149,
+    1.7548837081719864, -0.6, 5.410335291309375, -1.84980985330766,
+    2.851497042087829, -1.425748538914211, 1.2153388715938664, -0.6,
+    25.099290272287387, -12.391255241941225, 127.9526720591085, -63.97633602955663,
+    5.873255800646924, -0.6, 12.457219203440978, -1.2726044592236743,
+    1.3496017521045818, -0.6748008790149919,
 };
 static const double scale_dual_pole_placement_quintic[] = {
     7.45, 7.55, 50.1, 50.7,
@@ -2748,13 +2916,26 @@ static const double scale_dual_pole_placement_quintic[] = {
     5.5, 15.0, 4.4, 1.2,
     26.4, 7.2, 35.2, 9.6,
     2.4, 0.0, 18.0, 0.0,
-    30.0, 0.0,
+    30.0, 0.0, 2.41, 1.2,
+    14.0, 6.96, 18.0, 8.96,
+    2.45, 1.2, 31.8, 15.6,
+    91.9, 45.0, 2.55, 1.2,
+    8.02, 3.77, 5.6, 2.63,
+    8.63, 1.2, 28.7, 3.99,
+    21.2, 2.96, 2.67, 1.2,
+    8.19, 3.69, 5.59, 2.52,
+    3.51, 1.2, 16.2, 5.55,
+    16.7, 5.7, 2.43, 1.2,
+    75.3, 37.2, 518.0, 256.0,
+    11.7, 1.2, 37.4, 3.82,
+    26.4, 2.7,
 };
 static const char *const labels_dual_pole_placement_quintic[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-lam", "zero-alpha", "zero-alpha-lam",
     "tiny-lam", "tiny-alpha", "large-lam", "large-M", "huge-M", "zero-s0",
-    "tiny-s1", "learning-threshold", "zero-s0-alpha",
+    "tiny-s1", "learning-threshold", "zero-s0-alpha", "near-threshold-0", "near-threshold-1", "near-threshold-2",
+    "near-threshold-3", "near-threshold-4", "near-threshold-5", "near-threshold-6", "near-threshold-7",
 };
 
 static void call_dual_pole_placement_bounds(const double *x, double *out) {
@@ -2782,6 +2963,14 @@ static const double in_dual_pole_placement_bounds[] = {
     1e-08, -0.6, 0.2, 1.5, 2.5,
     1.2, -0.6, 1.0, 4.0, 2.0,
     1.2, 0.0, 0.0, 1.5, 2.5,
+    1.2, -0.6, 0.003721862407194124, 0.013901249746144916, 1.9322203659063673,
+    1.2, -0.6, 0.025279896472595945, 0.4740214372494845, 4.330233802201767,
+    1.2, -0.6, 0.07683604014967586, 0.08417603886485402, 1.0466747664319331,
+    1.2, -0.6, 3.1127097738052836, 3.832554943037043, 1.1096215434870638,
+    1.2, -0.6, 0.1331714122759747, 0.13968840469950294, 1.024073281713777,
+    1.2, -0.6, 0.5548837081719865, 1.3185410960631088, 1.5415082110897167,
+    1.2, -0.6, 0.01533887159386655, 1.6355413390104732, 10.326046034951021,
+    1.2, -0.6, 4.673255800646924, 5.255861876156159, 1.0605037160197286,
 };
 static const double want_dual_pole_placement_bounds[] = {
     2.15218280481161, 0.0, 6.7109981133384435, 0.0,
@@ -2794,7 +2983,11 @@ static const double want_dual_pole_placement_bounds[] = {
     0.5, 149.52651863464854, 0.5, 0.0,
     0.5, 0.0, 0.0, 0.0,
     60000000.0, 0.4884800789447104, 0.5, 0.0,
-    0.0, 0.0,
+    0.0, 0.0, 0.5, 0.02002381896410915,
+    0.5, 2.9434644708787627e-06, 0.5, 4.6509083557721226e-05,
+    0.5, 1.2251447823524747e-05, 0.5, 0.010144476566073563,
+    0.5, 0.00014454130494781682, 0.5, 3.876797112130001e-06,
+    0.5, 2.4449953320086012e-05,
 };
 static const double scale_dual_pole_placement_bounds[] = {
     6.46, 0.0, 20.1, 0.0,
@@ -2807,21 +3000,26 @@ static const double scale_dual_pole_placement_bounds[] = {
     1.5, 224.0, 1.5, 0.0,
     1.5, 0.0, 0.0, 0.0,
     180000000.0, 5.85, 1.5, 1710000.0,
-    0.0, 0.0,
+    0.0, 0.0, 1.5, 96.5,
+    1.5, 1500000.0, 1.5, 22500.0,
+    1.5, 90600.0, 1.5, 101.0,
+    1.5, 10700.0, 1.5, 2790000.0,
+    1.5, 43400.0,
 };
 static const char *const labels_dual_pole_placement_bounds[] = {
     "random-0", "random-1", "random-2", "random-3", "random-4", "random-5",
     "random-6", "random-7", "base", "zero-lam", "zero-alpha", "zero-alpha-lam",
     "tiny-lam", "tiny-alpha", "large-lam", "large-M", "huge-M", "zero-s0",
-    "tiny-s1", "learning-threshold", "zero-s0-alpha",
+    "tiny-s1", "learning-threshold", "zero-s0-alpha", "near-threshold-0", "near-threshold-1", "near-threshold-2",
+    "near-threshold-3", "near-threshold-4", "near-threshold-5", "near-threshold-6", "near-threshold-7",
 };
 
 static const struct golden GOLDEN[] = {
-    {"dual_projection.cost", 29, 6, 1, in_dual_projection_cost, want_dual_projection_cost, scale_dual_projection_cost, labels_dual_projection_cost, call_dual_projection_cost},
-    {"dual_projection.dcost", 29, 6, 1, in_dual_projection_dcost, want_dual_projection_dcost, scale_dual_projection_dcost, labels_dual_projection_dcost, call_dual_projection_dcost},
-    {"dual_projection.d2cost", 29, 6, 1, in_dual_projection_d2cost, want_dual_projection_d2cost, scale_dual_projection_d2cost, labels_dual_projection_d2cost, call_dual_projection_d2cost},
-    {"dual_projection.quintic", 26, 5, 6, in_dual_projection_quintic, want_dual_projection_quintic, scale_dual_projection_quintic, labels_dual_projection_quintic, call_dual_projection_quintic},
-    {"dual_projection.bounds", 26, 5, 2, in_dual_projection_bounds, want_dual_projection_bounds, scale_dual_projection_bounds, labels_dual_projection_bounds, call_dual_projection_bounds},
+    {"dual_projection.cost", 37, 6, 1, in_dual_projection_cost, want_dual_projection_cost, scale_dual_projection_cost, labels_dual_projection_cost, call_dual_projection_cost},
+    {"dual_projection.dcost", 37, 6, 1, in_dual_projection_dcost, want_dual_projection_dcost, scale_dual_projection_dcost, labels_dual_projection_dcost, call_dual_projection_dcost},
+    {"dual_projection.d2cost", 37, 6, 1, in_dual_projection_d2cost, want_dual_projection_d2cost, scale_dual_projection_d2cost, labels_dual_projection_d2cost, call_dual_projection_d2cost},
+    {"dual_projection.quintic", 34, 5, 6, in_dual_projection_quintic, want_dual_projection_quintic, scale_dual_projection_quintic, labels_dual_projection_quintic, call_dual_projection_quintic},
+    {"dual_projection.bounds", 34, 5, 2, in_dual_projection_bounds, want_dual_projection_bounds, scale_dual_projection_bounds, labels_dual_projection_bounds, call_dual_projection_bounds},
     {"closed_forms.weighted_one_step", 17, 3, 1, in_closed_forms_weighted_one_step, want_closed_forms_weighted_one_step, scale_closed_forms_weighted_one_step, labels_closed_forms_weighted_one_step, call_closed_forms_weighted_one_step},
     {"closed_forms.one_step_ahead", 15, 2, 1, in_closed_forms_one_step_ahead, want_closed_forms_one_step_ahead, scale_closed_forms_one_step_ahead, labels_closed_forms_one_step_ahead, call_closed_forms_one_step_ahead},
     {"closed_forms.cautious", 17, 4, 1, in_closed_forms_cautious, want_closed_forms_cautious, scale_closed_forms_cautious, labels_closed_forms_cautious, call_closed_forms_cautious},
@@ -2855,12 +3053,12 @@ static const struct golden GOLDEN[] = {
     {"dual_minmax.vc", 26, 6, 1, in_dual_minmax_vc, want_dual_minmax_vc, scale_dual_minmax_vc, labels_dual_minmax_vc, call_dual_minmax_vc},
     {"dual_minmax.v1", 26, 6, 1, in_dual_minmax_v1, want_dual_minmax_v1, scale_dual_minmax_v1, labels_dual_minmax_v1, call_dual_minmax_v1},
     {"dual_minmax.crossing_poly", 23, 5, 5, in_dual_minmax_crossing_poly, want_dual_minmax_crossing_poly, scale_dual_minmax_crossing_poly, labels_dual_minmax_crossing_poly, call_dual_minmax_crossing_poly},
-    {"dual_pole_placement.stationarity", 24, 6, 1, in_dual_pole_placement_stationarity, want_dual_pole_placement_stationarity, scale_dual_pole_placement_stationarity, labels_dual_pole_placement_stationarity, call_dual_pole_placement_stationarity},
-    {"dual_pole_placement.cost", 24, 6, 1, in_dual_pole_placement_cost, want_dual_pole_placement_cost, scale_dual_pole_placement_cost, labels_dual_pole_placement_cost, call_dual_pole_placement_cost},
-    {"dual_pole_placement.dcost", 24, 6, 1, in_dual_pole_placement_dcost, want_dual_pole_placement_dcost, scale_dual_pole_placement_dcost, labels_dual_pole_placement_dcost, call_dual_pole_placement_dcost},
-    {"dual_pole_placement.d2cost", 24, 6, 1, in_dual_pole_placement_d2cost, want_dual_pole_placement_d2cost, scale_dual_pole_placement_d2cost, labels_dual_pole_placement_d2cost, call_dual_pole_placement_d2cost},
-    {"dual_pole_placement.quintic", 21, 5, 6, in_dual_pole_placement_quintic, want_dual_pole_placement_quintic, scale_dual_pole_placement_quintic, labels_dual_pole_placement_quintic, call_dual_pole_placement_quintic},
-    {"dual_pole_placement.bounds", 21, 5, 2, in_dual_pole_placement_bounds, want_dual_pole_placement_bounds, scale_dual_pole_placement_bounds, labels_dual_pole_placement_bounds, call_dual_pole_placement_bounds},
+    {"dual_pole_placement.stationarity", 32, 6, 1, in_dual_pole_placement_stationarity, want_dual_pole_placement_stationarity, scale_dual_pole_placement_stationarity, labels_dual_pole_placement_stationarity, call_dual_pole_placement_stationarity},
+    {"dual_pole_placement.cost", 32, 6, 1, in_dual_pole_placement_cost, want_dual_pole_placement_cost, scale_dual_pole_placement_cost, labels_dual_pole_placement_cost, call_dual_pole_placement_cost},
+    {"dual_pole_placement.dcost", 32, 6, 1, in_dual_pole_placement_dcost, want_dual_pole_placement_dcost, scale_dual_pole_placement_dcost, labels_dual_pole_placement_dcost, call_dual_pole_placement_dcost},
+    {"dual_pole_placement.d2cost", 32, 6, 1, in_dual_pole_placement_d2cost, want_dual_pole_placement_d2cost, scale_dual_pole_placement_d2cost, labels_dual_pole_placement_d2cost, call_dual_pole_placement_d2cost},
+    {"dual_pole_placement.quintic", 29, 5, 6, in_dual_pole_placement_quintic, want_dual_pole_placement_quintic, scale_dual_pole_placement_quintic, labels_dual_pole_placement_quintic, call_dual_pole_placement_quintic},
+    {"dual_pole_placement.bounds", 29, 5, 2, in_dual_pole_placement_bounds, want_dual_pole_placement_bounds, scale_dual_pole_placement_bounds, labels_dual_pole_placement_bounds, call_dual_pole_placement_bounds},
 };
 
 int main(int argc, char **argv) {
