@@ -103,7 +103,7 @@ def remove_dead_temporaries(path) -> list[Path]:
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     head, host = f".{path.name}", _host_tag()
-    removed = []
+    removed: list[Path] = []
     try:
         entries = [e for e in os.scandir(folder) if e.name.startswith(head)]
     except OSError:

@@ -25,9 +25,9 @@ and its load (0.4 ms per step for ``str`` and 1.2 ms for ``dual-projection``
 were measured on one loaded machine), so no table of constants could be
 trusted: time is *measured* on a short pilot of the same configuration
 (:func:`measure_loop_rate`, a warm-up call that also compiles the compiled
-engine, then :data:`PILOT_STEPS` steps at 1 run and at up to
-:data:`PILOT_RUNS` runs, so the estimate follows the batched engine's cost
-``steps x (a + b x runs)``), and only for work of at least
+engine, then the median of :data:`PILOT_REPEATS` calls of :data:`PILOT_STEPS`
+steps at 1 run and at up to :data:`PILOT_RUNS` runs, so the estimate follows
+the batched engine's cost ``steps x (a + b x runs)``), and only for work of at least
 :data:`PILOT_MIN_WORK` step-runs, so small runs pay nothing. An estimate of
 :data:`NOTICE_SECONDS` or more is printed on stderr before the work starts
 (``dualopt simulate``, ``dualopt sweep``); past ``--max-time DURATION`` (or
@@ -74,8 +74,10 @@ TIME_ENV = "DUALOPT_MAX_TIME"
 #: Step-runs (steps x runs) from which the work's time is measured on a pilot before it starts.
 PILOT_MIN_WORK = 200_000
 #: Steps and (at most) runs of the pilot's measured calls.
-PILOT_STEPS = 100
+PILOT_STEPS = 50
 PILOT_RUNS = 32
+#: Calls per pilot size (their median is used).
+PILOT_REPEATS = 3
 #: Estimates from this many seconds on are printed before the work starts.
 NOTICE_SECONDS = 10.0
 
@@ -246,14 +248,18 @@ class LoopRate:
 
 def measure_loop_rate(run: Callable[[int, int], object], runs: int) -> LoopRate:
     """Time ``run(steps, runs)`` (the work itself, shortened) on a pilot: a warm-up call (it also compiles
-    the compiled engine), then :data:`PILOT_STEPS` steps at 1 run and at ``min(runs, PILOT_RUNS)`` runs."""
+    the compiled engine), then :data:`PILOT_STEPS` steps at 1 run and at ``min(runs, PILOT_RUNS)`` runs
+    (each the median of :data:`PILOT_REPEATS` calls)."""
     run(2, 1)
     r2 = max(1, min(int(runs), PILOT_RUNS))
 
-    def timed(r: int) -> float:
-        t0 = time.perf_counter()
-        run(PILOT_STEPS, r)
-        return time.perf_counter() - t0
+    def timed(r: int) -> float:  # the median of PILOT_REPEATS calls: one call is easily preempted on a busy machine
+        times = []
+        for _ in range(PILOT_REPEATS):
+            t0 = time.perf_counter()
+            run(PILOT_STEPS, r)
+            times.append(time.perf_counter() - t0)
+        return sorted(times)[len(times) // 2]
 
     t1 = timed(1)
     t2 = timed(r2) if r2 > 1 else t1
