@@ -243,6 +243,7 @@ class LoopRate:
     how: str  # how it was measured, for the messages
 
     def seconds(self, steps: int, runs: int) -> float:
+        """Estimated seconds of ``steps`` steps of ``runs`` runs batched together."""
         return steps * (self.per_step + self.per_step_run * runs)
 
 

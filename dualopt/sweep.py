@@ -605,7 +605,7 @@ def plan(sw: Sweep) -> list[dict]:
 
     fixed = [i for i, n in enumerate(names) if n.partition(".")[0] not in BATCHABLE + WEIGHTS]
     weights = [i for i, n in enumerate(names) if n in WEIGHTS]
-    groups = []
+    groups: list[dict[str, Any]] = []
     for combo in itertools.product(*(classes(i) for i in fixed)):
         key = dict(zip(fixed, combo))
         values = {n: sw.grid[n][key[i][0] if i in key else 0] for i, n in enumerate(names)}
@@ -671,7 +671,7 @@ def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers:
     (its manifest is there) costs nothing; ``processes`` and ``dask`` divide by the workers. Small
     sweeps are not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in seconds, or None.
     """
-    from dualopt.resources import check_time, measure_loop_rate, pilot_wanted
+    from dualopt.resources import LoopRate, check_time, measure_loop_rate, pilot_wanted
     from dualopt.simulate import RunConfig
 
     chunk_dir = Path(out) / "chunks"
@@ -683,7 +683,7 @@ def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers:
                 todo.append((gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
     if not todo or not pilot_wanted(sum(s * r for _, s, r in todo)):
         return None
-    rates = {}
+    rates: dict[int, LoopRate] = {}
     for gi, g in enumerate(sw.plan_groups):
         if len(rates) < PILOT_GROUPS and any(t[0] == gi for t in todo):
             task = _task(sw, g, chunk_runs(sw, g, 0), g["first_chunk"])
