@@ -49,7 +49,7 @@ KERNELS = {
 }
 
 #: Helper functions the kernels call (jit-compiled first by dualopt.compiled).
-HELPERS = ("_maximum", "_minimum", "_ratio_inf", "_signed")
+HELPERS = ("_maximum", "_minimum", "_ratio_inf", "_signed", "_sub_sq")
 
 
 def _maximum(a: float, b: float) -> float:
@@ -78,6 +78,25 @@ def _signed(a: float, x: float) -> float:
     if a == 0.0:
         return 0.0
     return math.copysign(x, a)
+
+
+def _sub_sq(c: float, a: float, x: float) -> float:
+    """``c - a*x**2`` from exact parts (Dekker's TwoProduct): the numpy module's ``_sub_sq``, same steps."""
+    t = 134217729.0 * x
+    xh = t - (t - x)
+    xl = x - xh
+    s = x * x
+    es = ((xh * xh - s) + 2.0 * (xh * xl)) + xl * xl
+    t = 134217729.0 * a
+    ah = t - (t - a)
+    al = a - ah
+    t = 134217729.0 * s
+    sh = t - (t - s)
+    sl = s - sh
+    q = a * s
+    eq = ((ah * sh - q) + ah * sl + al * sh) + al * sl
+    out = (c - q) - (eq + a * es)
+    return out if math.isfinite(out) else c - a * (x * x)
 
 
 # ---- dual_horizon: N-step horizon of the dual cost (section 8.2): stage functions.
