@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from dualopt.bench import CaseResult, format_table
 from dualopt.cli import main
 
@@ -30,3 +32,23 @@ def test_table_format():
 def test_missing_cases_file_exits_2(tmp_path, capsys):
     assert main(["bench", "--quick", "--cases", str(tmp_path / "nope.py"), "--out", str(tmp_path / "b.json")]) == 2
     assert "--cases" in capsys.readouterr().err
+
+
+def test_anchor_loads_from_the_disk_cache_in_a_second_process(tmp_path):
+    """The hand-written anchor is compiled into the disk cache by one process and loaded by the next
+    (numba pickles its globals' module name; a namespace without ``__name__`` failed to load)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("numba")
+    root = Path(__file__).resolve().parent.parent
+    code = ("import sys, numpy as np; sys.path.insert(0, 'benchmarks'); import anchor; "
+            "y, u = anchor.run(np.tile([1.0, 1.0], (2, 1)), np.ones(5), 0.1, 1.0); print(repr(float(u.sum())))")
+    env = dict(os.environ, DUALOPT_CACHE_DIR=str(tmp_path), PYTHONPATH=str(root))
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, env=env)
+            for _ in range(2)]
+    assert [r.returncode for r in runs] == [0, 0], runs[1].stderr[-2000:]
+    assert runs[0].stdout == runs[1].stdout
+    assert any(tmp_path.rglob("*.nbi")), "the anchor was not written to the disk cache"
