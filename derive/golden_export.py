@@ -88,10 +88,13 @@ def export(out: Path, topics: list[str] | None = None) -> list[Path]:
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise OSError(f"--out {out}: not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    probe = out / ".derive-golden-write-test"
-    probe.write_text("")  # raises OSError for a folder that cannot be written
-    probe.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".derive-golden-write-test"
+        probe.write_text("")  # raises OSError for a folder that cannot be written
+        probe.unlink()
+    except OSError as exc:  # name the option, not only the OS's words
+        raise OSError(f"--out {out}: cannot create or write this folder ({exc.strerror or exc})") from exc
     files: dict[Path, str] = {}
     for t in names:
         g = state[t].parsed

@@ -405,7 +405,7 @@ def test_cli_golden_bad_input_one_line_exit_2(tmp_path, capsys):
     rc, _, err = _cli(capsys, "golden", "--out", str(f))
     assert rc == 2 and err.count("\n") == 1 and "not a directory" in err
     rc, _, err = _cli(capsys, "golden", "--out", str(f / "sub"))
-    assert rc == 2 and err.count("\n") == 1
+    assert rc == 2 and err.count("\n") == 1 and "--out" in err and "cannot create or write" in err
     rc, _, err = _cli(capsys, "golden")
     assert rc == 2 and err.count("\n") == 1 and "--out" in err
     rc, _, err = _cli(capsys, "--check", "--root", str(tmp_path / "missing"))
