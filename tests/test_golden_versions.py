@@ -19,11 +19,11 @@ import pytest
 import sympy
 
 from derive import build
+from conftest import strict_ci  # tests/ is on sys.path under pytest: CI's one reading of CI=true
 from derive.golden_versions import DEFAULT_VERSIONS, run_version
 
-_IN_CI = os.environ.get("CI", "").strip().lower() in ("1", "true", "yes")
 VERSIONS = ([v for v in os.environ.get("DUALOPT_SYMPY_VERSIONS", "").split(",") if v]
-            or (list(DEFAULT_VERSIONS) if _IN_CI else []))
+            or (list(DEFAULT_VERSIONS) if strict_ci() else []))
 
 pytestmark = [
     pytest.mark.slow,
