@@ -322,10 +322,32 @@ def render(entries: list[Entry]) -> str:
     return "\n".join(L) + "\n"
 
 
+def write_atomic(out: Path, text: str) -> None:
+    """Write ``text`` to ``out`` atomically (a reader or a killed run sees the old file or the new one).
+
+    Parameters
+    ----------
+    out : Path
+        The destination (derive/ERRATA.md by default); its folder is made if missing.
+    text : str
+        The rendered ledger.
+
+    Notes
+    -----
+    The ledger checks the implementation and may import dualopt; it goes through
+    :func:`derive.build.write_text_atomic` (:func:`dualopt.atomic.write_text`), the one
+    atomic write of ``derive``, which imports dualopt only when it writes.
+    """
+    from ..build import write_text_atomic
+
+    write_text_atomic(Path(out), text)
+
+
 def write(out: Path = ERRATA) -> tuple[str, list[Entry]]:
+    """Run every check, render the ledger and write it atomically to ``out``; return the text and entries."""
     entries = run_all()
     text = render(entries)
-    out.write_text(text, encoding="utf-8")
+    write_atomic(out, text)
     return text, entries
 
 
@@ -338,7 +360,25 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", default=None, help="comma-separated ids: run only these (no file written)")
 
 
+def _unwritable(out: Path) -> str | None:
+    """Why ``--out`` cannot be written (checked before the checks run, which take minutes), or None."""
+    import os
+
+    folder = out.parent if str(out.parent) else Path(".")
+    if out.is_dir():
+        return "is a folder, not a file"
+    if not folder.is_dir():
+        return f"its folder {folder} does not exist"
+    if not os.access(folder, os.W_OK):
+        return f"its folder {folder} is not writable"
+    return None
+
+
 def main(args: argparse.Namespace) -> int:
+    why = None if args.only else _unwritable(Path(args.out))
+    if why:
+        print(f"--out {args.out}: {why}", file=sys.stderr)
+        return 2
     entries = load()
     errs = validate(entries)
     if errs:
@@ -356,7 +396,11 @@ def main(args: argparse.Namespace) -> int:
         return 1 if bad else 0
     entries = run_all(entries)
     text = render(entries)
-    args.out.write_text(text, encoding="utf-8")
+    try:
+        write_atomic(args.out, text)
+    except OSError as exc:
+        print(f"--out {args.out}: cannot write it ({exc.strerror or exc})", file=sys.stderr)
+        return 2
     mism = [e for e in entries if e.result.status != e["status"]]
     for e in mism:
         print(f"({e.id}) computed {e.result.status}, ledger says {e['status']}: {e.result.detail}",
