@@ -17,11 +17,24 @@ The score is ``killed / (killed + survived + no tests + timeout + suspicious)``:
 a mutant that no selected test runs counts as a survivor, not as excluded.
 Mutants listed in ``scripts/mutation_exclusions.toml`` (equivalent mutants, each
 with its reason) are left out of the denominator and counted separately.
+
+An exclusion is keyed by the text of the change, not only by mutmut's number: its
+``line`` is the source line(s) the mutant changes and ``mutant`` what it makes of
+them (whitespace-normalised, from the diff of the mutant and the unmutated copy of
+its function).  mutmut numbers mutants per function, so an edit of the function
+renumbers them; an entry whose number now names another change is matched by its
+text instead (reported as renumbered), and an entry whose text no mutant of its
+function makes any more is reported as stale and excludes nothing.  Check the list
+against the current source without running any test (it only generates mutants)::
+
+    nice -n 19 python scripts/mutation_score.py --check-exclusions laws decision
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
+import difflib
 import fnmatch
 import json
 import os
@@ -42,7 +55,8 @@ MODULES: dict[str, list[str]] = {
     "estimators": ["tests/test_mutation_estimators.py"],
     "plants": ["tests/test_mutation_plants.py", "tests/test_plants.py", "tests/test_any_plant.py"],
     "error_free": ["tests/test_error_free.py"],
-    "crosscheck": ["tests/test_mutation_crosscheck.py", "tests/test_mutation_crosscheck_table.py"],
+    "crosscheck": ["tests/test_mutation_crosscheck_wiring.py", "tests/test_mutation_crosscheck_table.py",
+                   "tests/test_mutation_crosscheck.py"],
     "experiments/base": ["tests/test_mutation_verdicts.py"],
     "objectives": ["tests/test_mutation_objectives.py"],
     "decision": ["tests/test_mutation_decision.py"],
@@ -70,12 +84,130 @@ TIMEOUT = {36, -24, 24, 152, 255}
 NOT_CHECKED = {None, 2, 34}
 
 
-def exclusions() -> dict[str, str]:
-    """Equivalent mutants ``{mutant name: reason}``."""
+def exclusions() -> dict[str, dict]:
+    """Equivalent mutants ``{mutant name: {"reason", "line", "mutant"}}`` (a bare reason string reads as unkeyed)."""
     if not EXCLUSIONS.exists():
         return {}
     with open(EXCLUSIONS, "rb") as f:
-        return dict(tomllib.load(f).get("equivalent", {}))
+        raw = tomllib.load(f).get("equivalent", {})
+    return {k: (dict(v) if isinstance(v, dict) else {"reason": v}) for k, v in raw.items()}
+
+
+def _norm(lines: list[str]) -> str:
+    """Source lines as one whitespace-normalised string (`` / `` between lines)."""
+    return " / ".join(" ".join(x.split()) for x in lines if x.strip())
+
+
+def change_of(orig: str, mutant: str) -> tuple[str, str]:
+    """``(line, mutant)``: the lines of ``orig`` that ``mutant`` changes, and what it makes of them."""
+    a, b = orig.splitlines(), mutant.splitlines()
+    removed: list[str] = []
+    added: list[str] = []
+    for op, i1, i2, j1, j2 in difflib.SequenceMatcher(a=a, b=b, autojunk=False).get_opcodes():
+        if op != "equal":
+            removed += a[i1:i2]
+            added += b[j1:j2]
+    return _norm(removed), _norm(added)
+
+
+def mutant_changes(code: str, module: str) -> dict[str, dict]:
+    """``{mutant name: {"function", "line", "mutant"}}`` from mutmut's mutated file ``code`` of ``dualopt/<module>.py``.
+
+    The mutated file holds, for each function ``x_f`` (``xǁCǁm`` for a method), an unmutated copy
+    ``x_f__mutmut_orig`` and one copy per mutant ``x_f__mutmut_N``, each with its own name.
+    """
+    dotted = "dualopt." + module.replace("/", ".")
+    lines = code.splitlines()
+    funcs: dict[str, str] = {}
+    for node in ast.walk(ast.parse(code)):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and "__mutmut_" in node.name:
+            text = "\n".join(lines[node.lineno - 1:node.end_lineno])
+            funcs[node.name] = text.replace(node.name, "F", 1)  # the def line carries the copy's own name
+    out = {}
+    for name, text in funcs.items():
+        fn, _, num = name.rpartition("__mutmut_")
+        if num == "orig" or fn + "__mutmut_orig" not in funcs:
+            continue
+        line, mut = change_of(funcs[fn + "__mutmut_orig"], text)
+        out[f"{dotted}.{name}"] = {"function": fn, "line": line, "mutant": mut}
+    return out
+
+
+def only_functions(source: str, functions: set[str]) -> str:
+    """The part of ``source`` that defines ``functions`` (mangled: ``x_f``, ``xǁCǁm``), each method in its class.
+
+    mutmut numbers the mutants of each function on their own, so the functions mutated alone get the
+    numbers they get in the whole file, in a fraction of the time (libcst is slow on a large file).
+    """
+    tree = ast.parse(source)
+    lines = source.splitlines()
+
+    def seg(node) -> list[str]:
+        start = min([node.lineno] + [d.lineno for d in node.decorator_list])
+        return lines[start - 1:node.end_lineno]
+
+    out: list[str] = []
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and "x_" + node.name in functions:
+            out += seg(node) + [""]
+        elif isinstance(node, ast.ClassDef):
+            methods = [sub for sub in node.body if isinstance(sub, (ast.FunctionDef, ast.AsyncFunctionDef))
+                       and f"xǁ{node.name}ǁ{sub.name}" in functions]
+            if methods:
+                out.append(f"class {node.name}:")
+                for sub in methods:
+                    out += seg(sub) + [""]
+    return "\n".join(out) + "\n"
+
+
+def generate_changes(module: str, source: str | None = None, functions: set[str] | None = None) -> dict[str, dict]:
+    """Generate the mutants of ``dualopt/<module>.py`` (no test runs); of ``functions`` only, if given."""
+    from mutmut.mutation.file_mutation import mutate_file_contents
+
+    path = f"dualopt/{module}.py"
+    text = (ROOT / path).read_text(encoding="utf-8") if source is None else source
+    if functions is not None:
+        text = only_functions(text, functions)
+    return mutant_changes(mutate_file_contents(path, text).code, module)
+
+
+def resolve(excl: dict[str, dict], changes: dict[str, dict], module: str) -> dict:
+    """Match the exclusions of ``module`` with the mutants made now (``changes``, :func:`mutant_changes`).
+
+    Returns ``{"excluded": {mutant now: entry name}, "renumbered": {entry: mutant now},
+    "stale": {entry: why}, "unkeyed": [entries without line/mutant, matched by number]}``.
+    """
+    prefix = "dualopt." + module.replace("/", ".") + "."
+    by_key: dict[tuple, list[str]] = {}
+    for name, c in changes.items():
+        by_key.setdefault((c["function"], c["line"], c["mutant"]), []).append(name)
+    res: dict = {"excluded": {}, "renumbered": {}, "stale": {}, "unkeyed": []}
+    for entry, e in excl.items():
+        if not entry.startswith(prefix) or "__mutmut_" not in entry:
+            continue
+        if "line" not in e or "mutant" not in e:
+            res["unkeyed"].append(entry)
+            if entry in changes:
+                res["excluded"][entry] = entry
+            else:
+                res["stale"][entry] = "no such mutant now (and no line/mutant text to find it by)"
+            continue
+        fn = entry[len(prefix):].rsplit("__mutmut_", 1)[0]
+        here = changes.get(entry)
+        if here is not None and (here["line"], here["mutant"]) == (e["line"], e["mutant"]):
+            res["excluded"][entry] = entry
+            continue
+        matches = [m for m in by_key.get((fn, e["line"], e["mutant"]), []) if m not in res["excluded"]]
+        if len(matches) == 1:
+            res["excluded"][matches[0]] = entry
+            res["renumbered"][entry] = matches[0]
+        elif matches:
+            res["stale"][entry] = f"its change is made by {len(matches)} mutants now: {', '.join(sorted(matches))}"
+        else:
+            res["stale"][entry] = ("no mutant of its function makes this change now"
+                                   + (f" (that number is now: {here['line']!r} -> {here['mutant']!r})"
+                                      if here else ""))
+    return res
 
 
 def _scratch_pyproject(module: str, tests: list[str]) -> str:
@@ -119,14 +251,46 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None) -
         meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
         if not meta.exists():
             return {"module": module, "error": (proc.stdout + proc.stderr)[-2000:]}
-        codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
-        if module in FUNCTIONS:
-            codes = {k: v for k, v in codes.items()
-                     if any(fnmatch.fnmatchcase(_function(k), pat) for pat in FUNCTIONS[module])}
-        return {"module": module, "tests": tests, **count(codes)}
+        return score_scratch(module, scratch, tests)
     finally:
         if keep is None:
             shutil.rmtree(scratch, ignore_errors=True)
+
+
+def score_scratch(module: str, scratch: Path, tests: list[str] | None = None) -> dict:
+    """Score a finished (or interrupted) mutmut run in ``scratch``; also what the exclusion list matched."""
+    meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
+    codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
+    if module in FUNCTIONS:
+        codes = {k: v for k, v in codes.items()
+                 if any(fnmatch.fnmatchcase(_function(k), pat) for pat in FUNCTIONS[module])}
+    code = (scratch / "mutants" / "dualopt" / f"{module}.py").read_text(encoding="utf-8")
+    res = resolve(exclusions(), mutant_changes(code, module), module)
+    out = {"module": module, "tests": tests or MODULES.get(module, []), **count(codes, res["excluded"])}
+    out |= {"renumbered": res["renumbered"], "stale": res["stale"], "unkeyed": res["unkeyed"]}
+    return out
+
+
+def check_exclusions(modules: list[str]) -> int:
+    """Print, per module, the exclusions matched, renumbered, stale or unkeyed; 1 if any is stale or unkeyed."""
+    excl = exclusions()
+    bad = 0
+    for m in modules:
+        prefix = "dualopt." + m.replace("/", ".") + "."
+        mine = {k: v for k, v in excl.items() if k.startswith(prefix)}
+        if not mine:
+            continue
+        res = resolve(mine, generate_changes(m, functions={_function(k) for k in mine}), m)
+        print(f"{m}: {len(mine)} listed, {len(res['excluded'])} matched, {len(res['renumbered'])} renumbered, "
+              f"{len(res['stale'])} stale, {len(res['unkeyed'])} unkeyed", flush=True)
+        for k, v in res["renumbered"].items():
+            print(f"    renumbered: {k} -> {v}")
+        for k, v in res["stale"].items():
+            print(f"    stale: {k}: {v}")
+        for k in res["unkeyed"]:
+            print(f"    unkeyed: {k}")
+        bad += len(res["stale"]) + len(res["unkeyed"])
+    return 1 if bad else 0
 
 
 def _function(mutant: str) -> str:
@@ -134,9 +298,13 @@ def _function(mutant: str) -> str:
     return mutant.rsplit(".", 1)[-1].rsplit("__mutmut_", 1)[0]
 
 
-def count(codes: dict) -> dict:
-    """Counts and score from mutmut's ``{mutant: exit code}``, leaving out the listed equivalents."""
-    excl = exclusions()
+def count(codes: dict, excluded=None) -> dict:
+    """Counts and score from mutmut's ``{mutant: exit code}``, leaving out the listed equivalents.
+
+    ``excluded``: the mutant names to leave out (:func:`resolve`'s ``"excluded"``); by default the
+    exclusion list's names as they stand.
+    """
+    excl = exclusions() if excluded is None else excluded
     groups = {"killed": KILLED, "survived": SURVIVED, "no_tests": NO_TESTS, "timeout": TIMEOUT,
               "not_checked": NOT_CHECKED}
     out = {g: 0 for g in groups} | {"suspicious": 0, "equivalent": 0}
@@ -173,6 +341,10 @@ def main(argv=None) -> int:
     p.add_argument("--keep", type=Path, default=None, help="scratch directory to keep (one module only)")
     p.add_argument("--json", type=Path, default=None, help="also write the scores as JSON here")
     p.add_argument("--list", action="store_true", help="print the modules and their tests")
+    p.add_argument("--check-exclusions", action="store_true",
+                   help="match the exclusion list with the mutants of the current source (runs no test)")
+    p.add_argument("--rescore", type=Path, default=None,
+                   help="score a kept scratch directory (--keep) again, e.g. after editing the exclusions")
     a = p.parse_args(argv)
     if a.list:
         for m, t in MODULES.items():
@@ -184,14 +356,16 @@ def main(argv=None) -> int:
     if unknown:
         print(f"unknown module(s): {', '.join(unknown)}; known: {', '.join(MODULES)}", file=sys.stderr)
         return 2
-    if a.keep is not None and len(mods) != 1:
-        print("--keep needs exactly one module", file=sys.stderr)
+    if (a.keep is not None or a.rescore is not None) and len(mods) != 1:
+        print("--keep and --rescore need exactly one module", file=sys.stderr)
         return 2
+    if a.check_exclusions:
+        return check_exclusions(mods)
     rows = []
     print(f"{'module':<20} {'score':>7} {'killed':>7} {'survived':>9} {'no tests':>9} {'timeout':>8} "
           f"{'equiv.':>7}")
     for m in mods:
-        r = run_module(m, MODULES[m], a.workers, a.keep)
+        r = score_scratch(m, a.rescore) if a.rescore is not None else run_module(m, MODULES[m], a.workers, a.keep)
         rows.append(r)
         if "error" in r:
             print(f"{m:<20} mutmut failed: {r['error']}")
@@ -201,6 +375,12 @@ def main(argv=None) -> int:
         if a.survivors:
             for s in r["survivors"]:
                 print(f"    survived: {s}")
+        for k, v in r["renumbered"].items():
+            print(f"    exclusion renumbered: {k} is now {v}")
+        for k, v in r["stale"].items():
+            print(f"    stale exclusion: {k}: {v}")
+        for k in r["unkeyed"]:
+            print(f"    exclusion without line/mutant text (matched by number only): {k}")
     if a.json:
         _write_json(a.json, rows)
     return 1 if any("error" in r for r in rows) else 0

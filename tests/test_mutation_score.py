@@ -25,7 +25,9 @@ def test_count_and_score():
 def test_exclusions_have_reasons_and_known_modules():
     with open(ms.EXCLUSIONS, "rb") as f:
         eq = tomllib.load(f)["equivalent"]
-    assert eq and all(isinstance(v, str) and len(v) > 10 for v in eq.values())
+    assert eq and all(isinstance(v, dict) and len(v.get("reason", "")) > 10 for v in eq.values())
+    # keyed by the text of the change, so that a renumbering cannot silently exclude another mutant
+    assert all(v.get("line") and "mutant" in v and set(v) == {"reason", "line", "mutant"} for v in eq.values())
     mods = {m.replace("/", ".") for m in ms.MODULES}
     assert all(any(k.startswith(f"dualopt.{m}.") for m in mods) for k in eq), "an exclusion of an unknown module"
 
@@ -39,3 +41,52 @@ def test_list_and_unknown_module():
     assert bad.returncode == 2 and "unknown module" in bad.stderr
     for tests in ms.MODULES.values():
         assert all((ROOT / t).exists() for t in tests)
+
+
+TOY = """
+import numpy as np
+
+
+def f(a, b):
+    c = a + 1
+    return np.where(a > b, c, 2 * b)
+"""
+
+#: the same function with a statement put first: mutmut renumbers every mutant after it
+TOY_EDITED = TOY.replace("    c = a + 1\n", "    b = b * 5\n    c = a + 1\n")
+
+
+def _number_of(changes, line, mutant):
+    names = [k for k, v in changes.items() if (v["line"], v["mutant"]) == (line, mutant)]
+    assert len(names) == 1, names
+    return names[0]
+
+
+def test_mutant_changes_name_the_changed_line_and_what_it_becomes():
+    ch = ms.generate_changes("toy", TOY)
+    name = _number_of(ch, "c = a + 1", "c = a - 1")
+    assert name.startswith("dualopt.toy.x_f__mutmut_") and ch[name]["function"] == "x_f"
+    assert ms.change_of("x = 1\ny = a > b\n", "x = 1\ny = a >= b\n") == ("y = a > b", "y = a >= b")
+    assert ms.change_of("y = (a +\n     b)", "y = (a -\n     b)") == ("y = (a +", "y = (a -")
+
+
+def test_resolve_follows_a_renumbered_mutant_and_reports_a_stale_one():
+    before, after = ms.generate_changes("toy", TOY), ms.generate_changes("toy", TOY_EDITED)
+    old = _number_of(before, "c = a + 1", "c = a - 1")
+    new = _number_of(after, "c = a + 1", "c = a - 1")
+    assert old != new  # the edit shifted the numbers: a number alone would now name another mutant
+    gone = _number_of(before, "return np.where(a > b, c, 2 * b)", "return np.where(a > b, c, 3 * b)")
+    entries = {old: {"reason": "r", "line": "c = a + 1", "mutant": "c = a - 1"},
+               gone: {"reason": "r", "line": "return np.where(a > b, c, 2 * b)",
+                      "mutant": "return np.where(a > b, c, 3 * b)"},
+               "dualopt.toy.x_f__mutmut_1": {"reason": "r"}}
+    res = ms.resolve(entries, before, "toy")
+    assert set(res["excluded"]) == {old, gone, "dualopt.toy.x_f__mutmut_1"} and not res["stale"]
+    assert res["unkeyed"] == ["dualopt.toy.x_f__mutmut_1"]
+    edited = TOY_EDITED.replace("2 * b", "2 + b")  # the listed change of that line cannot be made any more
+    res = ms.resolve(entries, ms.generate_changes("toy", edited), "toy")
+    assert res["renumbered"] == {old: new} and res["excluded"][new] == old
+    assert set(res["stale"]) == {gone}
+    # an exclusion only ever leaves out the mutant it describes: the score counts the others
+    r = ms.count({new: 1, old: 0}, res["excluded"])
+    assert (r["equivalent"], r["survived"], r["killed"]) == (1, 1, 0)
