@@ -110,7 +110,7 @@ class CrossCheckController(Controller):
             raise AttributeError(name)
         return getattr(self.inner, name)
 
-    def _problem(self, ctx, out) -> StepProblem | None:
+    def _problem(self, out) -> StepProblem | None:
         prob = getattr(self.inner, "last_problem", None)
         if prob is not None and prob is not self._last:
             self._last = prob
@@ -122,7 +122,7 @@ class CrossCheckController(Controller):
     def control(self, ctx: StepContext) -> ControlOutput:
         out = self.inner.control(ctx)
         try:
-            prob = self._problem(ctx, out)
+            prob = self._problem(out)
         except Exception as exc:  # never out of the loop
             self.reports.setdefault("problem-errors", []).append({"k": ctx.k, "error": repr(exc)})
             prob = None
@@ -133,12 +133,10 @@ class CrossCheckController(Controller):
         rows = np.flatnonzero(np.asarray(ctx.active, bool))
         if rows.size == 0:
             return out
-        sub = prob if rows.size == prob.R else prob.subset(rows)
-        if sub.u is None:
-            sub.u = np.asarray(out.u, float)[rows]
+        sub = prob if rows.size == prob.R else prob.subset(rows)  # subset keeps u, which _problem has set
         um = self.u_max  # None: the problem's own u_max (every law's StepProblem carries its bound)
-        rec: dict = {"k": ctx.k, "rows": rows, "problem": sub, "u": np.asarray(sub.u, float).copy(),
-               "V": sub.V(np.asarray(sub.u, float)), "outcomes": {}}
+        u = np.asarray(sub.u, float).copy()
+        rec: dict = {"k": ctx.k, "rows": rows, "problem": sub, "u": u, "V": sub.V(u), "outcomes": {}}
         for s in self.solvers:
             try:
                 ok, why = s.applicable(sub)
