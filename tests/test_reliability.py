@@ -255,7 +255,7 @@ API_CASES = [
 ]
 
 
-@pytest.mark.parametrize("cfg, field", API_CASES, ids=[repr(c)[:60] for c, _ in API_CASES])
+@pytest.mark.parametrize("cfg, field", API_CASES, ids=[repr(c).split(" at 0x")[0][:60] for c, _ in API_CASES])
 def test_run_config_raises_config_error_naming_the_field(cfg, field):
     with pytest.raises(ConfigError) as info:
         run_config({"steps": 5, **cfg})
