@@ -35,9 +35,9 @@ dual-solve-batch
 batch-equals-single
     Not a timing: the largest difference between the batched trajectories and
     the single runs with the same seeds (target <= 1e-12).
-reproduce-all
-    ``dualopt reproduce --all`` wall time in a subprocess (full suite only;
-    target < 30 s).
+reproduce-defaults, reproduce-sensitivity
+    ``dualopt reproduce --all`` in fresh processes (full suite only; added by
+    :func:`dualopt.bench.reproduce_timings`, medians of three).
 sweep-throughput
     ``run_sweep`` in process on a small alpha x lam x seed grid (runs/s).
 closed-loop-batch-compiled, compiled-first-call, compiled-cache-load, cli-simulate-10^4-steps
@@ -80,9 +80,9 @@ PLANT = "eq3.37"
 BASE = {"plant": PLANT, "controller": "dual-projection", "estimator": "projection", "alpha": 0.1, "lam": 1.0}
 
 FULL = {"batch_runs": 10_000, "batch_steps": 1000, "single_steps": 1000, "solve_runs": 10_000, "ipopt_n": 200,
-        "eq_runs": 8, "eq_steps": 300, "repeat": 2, "reproduce": True, "sweep": True}
+        "eq_runs": 8, "eq_steps": 300, "repeat": 2, "sweep": True}
 QUICK = {"batch_runs": 1000, "batch_steps": 100, "single_steps": 300, "solve_runs": 2000, "ipopt_n": 25,
-         "eq_runs": 4, "eq_steps": 80, "repeat": 1, "reproduce": False, "sweep": False}
+         "eq_runs": 4, "eq_steps": 80, "repeat": 1, "sweep": False}
 
 
 def _random_theta0(R: int, seed: int = 7) -> np.ndarray:
@@ -288,24 +288,6 @@ def case_equality(p, log):
                                                    "series": ["y", "u", "theta_hat"], "noise_std": 0.05})]
 
 
-def case_reproduce(p, log):
-    import importlib.util
-
-    if importlib.util.find_spec("dualopt.reproduce") is None:
-        return [CaseResult("reproduce-all", 0, 0, float("nan"), float("nan"), "s", target="< 30 s",
-                           notes={"skipped": "dualopt.reproduce not present"})]
-    with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "dualopt", "reproduce", "--all", "--out", tmp, "--no-progress"],
-                              capture_output=True, text=True, env=dict(os.environ, MPLBACKEND="Agg"))
-        dt = time.perf_counter() - t
-    log(f"  reproduce-all: {dt:.1f} s (exit {proc.returncode})")
-    return [CaseResult("reproduce-all", 1, 1, dt, dt * 1e6, "us (wall)", target="< 30 s",
-                       met=(dt < 30.0 and proc.returncode == 0),
-                       notes={"exit_code": proc.returncode, "seconds": dt,
-                              "stderr_tail": proc.stderr.strip().splitlines()[-3:]})]
-
-
 def case_sweep(p, log):
     from dualopt.sweep import parse_sweep, run_sweep
 
@@ -363,6 +345,13 @@ LAW_CONFIGS = {
     "dual-gain": dict(BASE, controller="dual-gain"),
     "dual-minmax": dict(BASE, controller="dual-minmax"),
     "model-reference": dict(BASE, controller="model-reference", alpha=None, lam=None),
+    # chapter 6 on its plant (6.36), and the plant/model law of section 3.2 on (3.8), as in the experiments
+    "pole-placement": dict(BASE, plant="eq6.36", controller="pole-placement", alpha=None, lam=None,
+                           theta0=[1.0, -0.5, 0.1, 0.2]),
+    "dual-pole-placement": dict(BASE, plant="eq6.36", controller="dual-pole-placement", alpha=1.0, lam=10.0,
+                                theta0=[1.0, -0.5, 0.1, 0.2]),
+    "dual-plant-model": dict(BASE, plant="eq3.8", controller="dual-plant-model", estimator="rls", lam=None,
+                             P0=10000.0, theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0]),
 }
 
 
@@ -624,8 +613,6 @@ def run_all(quick: bool = False, log=print, compile_times: bool = False) -> list
     out += _beside("optimal.py").cases(log, quick=p is QUICK)
     if p["sweep"]:
         out += case_sweep(p, log)
-    if p["reproduce"]:
-        out += case_reproduce(p, log)
     return out
 
 

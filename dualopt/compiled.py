@@ -121,6 +121,11 @@ EV_TH = 22  # theta_hat non-finite
 _GROUP = {EV_STOPRULE: -1, EV_B1: 0, EV_SYLV: 0, EV_PPDEG: 2, EV_PMNF: 2, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_U: 5,
           EV_Y: 6, EV_TH: 7}
 
+#: event code -> its group (99: unused code), for sorting the rows of many events at once
+_GROUP_OF = np.full(max(_GROUP) + 1, 99, np.int64)
+for _c, _g in _GROUP.items():
+    _GROUP_OF[_c] = _g
+
 #: info series of the dual laws recorded by the kernel, in its order.
 DUAL_INFO = ("u_c", "u_l", "solver_status", "iterations", "bracket_valid", "alpha", "lam")
 
@@ -1114,7 +1119,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         outs = [a[rows] if on else a for a, on in ((y_out, rec["y"]), (u_out, rec["u"]), (e_out, rec["e"]),
                                                   (eta_out, rec["eta"]), (th_out, rec["theta_hat"]))]
         info = np.zeros((len(info_names), r1 - r0, N)) if rec_info else info_out
-        cap_c = 4 * (r1 - r0) + 1024
+        # room for an event row at almost every step of a run (the closed-form laws' flags): a second pass
+        # of the loop, when the rows do not fit, costs as much as the first
+        cap_c = 4 * (r1 - r0) + 2 * N + 1024
         while True:
             ev_k, ev_run, ev_code = np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64)
             ev_data = np.zeros((cap_c, W))
@@ -1231,16 +1238,24 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
 
     if ks.size == 0:
         return []
-    group = np.array([_GROUP[int(c)] for c in codes])
+    group = _GROUP_OF[codes]
     order = np.lexsort((runs, group, ks))
     name = controller.name
     decided: dict[int, Event] = {}
     rows = np.flatnonzero((codes < 10) | (codes == EV_DEGEN) | (codes == EV_NOTGLOBAL))
     if rows.size and law in (LAW_PROJ, LAW_LS, LAW_WITTENMARK, LAW_DPP):
         decided = _decision_events(controller, data[rows], codes[rows], ks[rows], runs[rows], rows)
-    out = []
-    for i in order:
-        k, r, c, d = int(ks[i]), int(runs[i]), int(codes[i]), data[i]
+    out: list[Event] = []
+    # Python ints and floats once for all rows (indexing numpy arrays row by row costs more than the events)
+    ks_l, runs_l, codes_l = ks.tolist(), runs.tolist(), codes.tolist()
+    names = getattr(controller, "OUTPUTS", ())
+    law_rows = data[:, :len(names)].tolist()
+    for i in order.tolist():
+        k, r, c = ks_l[i], runs_l[i], codes_l[i]
+        if c == EV_LAW:  # the closed-form laws' own events, from their outputs (the controller's step_events)
+            out.extend(controller.step_events(k, r, dict(zip(names, law_rows[i]))))
+            continue
+        d = data[i]
         if c == EV_B1:
             out.append(b1_event(k, r, name, d[0], d[1]))
         elif c == EV_SYLV:
@@ -1255,9 +1270,6 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
             out.append(decided[int(i)])
         elif c == EV_WNUM:
             out.append(controller.numerator_event(k, r, float(d[0])))
-        elif c == EV_LAW:
-            names = controller.OUTPUTS
-            out.extend(controller.step_events(k, r, {nm: float(d[q]) for q, nm in enumerate(names)}))
         elif c == EV_U:
             u = float(d[0])
             kind = "non-finite" if not np.isfinite(u) else "diverged"
