@@ -175,9 +175,9 @@ def closed_loop_polynomial(theta: np.ndarray, n: int, P: np.ndarray, Q: np.ndarr
     """Coefficients of P B' + Q A (ascending powers), to compare with A*."""
     theta = np.atleast_2d(theta)
     A, Bp = a_poly(theta, n), bprime_poly(theta, n)
-    out = []
+    out: list[np.ndarray] = []
     for r in range(theta.shape[0]):
-        c = np.polynomial.polynomial.polyadd(np.polynomial.polynomial.polymul(P[r], Bp[r]),
+        c: np.ndarray = np.polynomial.polynomial.polyadd(np.polynomial.polynomial.polymul(P[r], Bp[r]),
                                              np.polynomial.polynomial.polymul(Q[r], A[r]))
         out.append(c)
     width = max(len(c) for c in out)
