@@ -181,9 +181,13 @@ def projection_props(which):
             new = est.update(est.init(th[None]), h[None], np.array([h @ theta])).theta_hat[0]  # (3.13)
             S1 += e**2 / (1 + h @ h)
             S2 += np.sum((new - th) ** 2)
-            dn = np.linalg.norm(theta - new) - np.linalg.norm(theta - th)
+            before = np.linalg.norm(theta - th)
+            dn = np.linalg.norm(theta - new) - before
             mono_weak = max(mono_weak, dn)
-            if dn >= 0:
+            # Count a strict failure only above the round-off floor of theta_err and with a
+            # relative margin: below it the sign of dn is round-off, and the count would then
+            # depend on the BLAS and numpy build (ERRATA.md is compared byte for byte).
+            if before > 1e-9 * np.linalg.norm(theta) and dn >= -1e-12 * before:
                 mono_strict_fail += 1
             th = new
         sums_ok &= S1 <= e0 + 1e-9
@@ -207,7 +211,7 @@ def projection_props(which):
     st = "fails" if mono_strict_fail > 0 and mono_weak <= 1e-12 else "verified" if mono_strict_fail == 0 else "fails"
     return Result(st,
                   f"{samp}: ||theta_err(k)|| never increases (max change {g(mono_weak)}), but the strict "
-                  f"'<' fails in {mono_strict_fail} steps: whenever e(k) = h'(k-1) theta_err(k-1) = 0 the "
+                  f"'<' fails in {mono_strict_fail} steps (counted where ||theta_err|| > 1e-9 ||theta||, change >= -1e-12 relative): whenever e(k) = h'(k-1) theta_err(k-1) = 0 the "
                   f"estimate does not move.  Holds as '<=' always, and strictly iff e(k) != 0 "
                   f"(||theta_err(k)||^2 = ||theta_err(k-1)||^2 - e^2 (2 + h'h)/(1 + h'h)^2).",
                   input="theta_err(k-1) = [1, 0], h(k-1) = [0, 1] (e(k) = 0)",
