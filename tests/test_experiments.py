@@ -288,6 +288,71 @@ def test_zoom_panel_when_one_curve_hides_the_others():
     assert lim is not None and lim[1] < peak / 10
 
 
+def test_zoomed_panel_asked_for_where_no_zoom_applies_is_the_full_panel(monkeypatch, tmp_path):
+    from dualopt.experiments import figstyle
+    from dualopt.experiments.base import Outcome, Verdict, plot_closed_loop
+    from dualopt.result import SimulationResult
+
+    k = np.arange(1, 41)
+    ref = np.where((k // 10) % 2 == 0, 1.0, -1.0)
+
+    def res(scale):
+        return SimulationResult(config={}, series={"k": k, "y": scale * ref, "y_ref": ref, "u": scale * ref})
+
+    drawn = []
+    monkeypatch.setattr(figstyle, "finish", lambda fig, path, title=None: drawn.append(
+        [ax.get_ylabel() for ax in fig.axes]))
+    exp = EXPERIMENTS["fig3.8"]
+    alike = Outcome(exp, {}, {"a": res(1.0), "b": res(1.5)}, {"a": {}, "b": {}}, {}, Verdict(HOLDS, ""), 0.0)
+    plot_closed_loop(alike, tmp_path / "a.png", panels=("output-zoom", "input"))  # raised TypeError
+    plot_closed_loop(alike, tmp_path / "b.png", panels=("output", "output-zoom"))
+    hidden = Outcome(exp, {}, {"a": res(1.0), "b": res(1000.0)}, {"a": {}, "b": {}}, {}, Verdict(HOLDS, ""), 0.0)
+    plot_closed_loop(hidden, tmp_path / "c.png", panels=("output-zoom",))
+    plot_closed_loop(hidden, tmp_path / "d.png", panels=("output",))
+    assert drawn == [["output y(k)", "input u(k-1)"], ["output y(k)"], ["output y(k), zoomed"],
+                     ["output y(k)", "output y(k), zoomed"]]
+
+
+def test_zoom_when_a_first_transient_hides_the_tracking_and_busy_curves_below(monkeypatch, tmp_path):
+    from dualopt.experiments import figstyle
+    from dualopt.experiments.base import Outcome, Verdict, _same_values, _zoom_limits, plot_closed_loop
+    from dualopt.result import SimulationResult
+
+    k = np.arange(1, 101)
+    ref = np.where((k // 10) % 2 == 0, 1.0, -1.0)
+    burst = np.where(k < 10, 60.0, 0.0) * np.sin(k)
+
+    def out(y):
+        return Outcome(EXPERIMENTS["fig3.8"], {}, {"a": SimulationResult(
+            config={}, series={"k": k, "y": y, "y_ref": ref, "u": ref})}, {"a": {}}, {}, Verdict(HOLDS, ""), 0.0)
+
+    assert _zoom_limits(out(ref + burst), "y") == pytest.approx((-2.4, 2.4))  # tracking at twice y*'s amplitude
+    assert _zoom_limits(out(ref + burst / 10), "y") is None  # a peak of 6: under 10 x 2|y*|
+    assert _zoom_limits(out(ref + burst), "u") is None  # one run's input: nothing to compare
+    zs = []
+    monkeypatch.setattr(figstyle, "finish", lambda fig, path, title=None: zs.append(
+        {ln.get_label(): ln.get_zorder() for ln in fig.axes[0].get_lines()}))
+    two = out(ref + 0.3 * (-1.0) ** k)  # "a", drawn first, chatters
+    two.runs["b"] = SimulationResult(config={}, series={"k": k, "y": 1.1 * ref, "y_ref": ref, "u": ref})
+    plot_closed_loop(two, tmp_path / "z.png", panels=("output",))
+    assert zs[0]["b"] > zs[0]["a"] > zs[0]["y*(k)"]  # the smooth curve over the chattering one
+    assert _same_values([2.0, -0.99, 1.0, 1.0], ["a1", "a2", "b1", "b2"]) == [
+        (2.0, ["a1"]), (-0.99, ["a2"]), (1.0, ["b1", "b2"])]
+
+
+def test_fig65_a_dual_law_that_never_settles_does_not_take_longer_to_settle():
+    """Under the printed (6.37) the large-K dual law diverges: 'takes a longer time to settle down' fails
+    (it held under the old rule, which read 'never settles' as 'settles later')."""
+    from dualopt.experiments.base import NEVER_SETTLES_RULE
+
+    o = EXPERIMENTS["fig6.5"].run(alpha_reading="growing, as printed", explore=False)
+    c = next(c for c in o.verdict.checks if c.phrase == "and also takes a longer time to settle down")
+    assert c.measured["never_settles"] == ["described"] and c.measured["left"] == np.inf
+    assert c.holds is False and c.margin == -1.0 and "never settles by k = 230" in c.detail
+    assert o.verdict.status == FAILS
+    assert "never settles" in NEVER_SETTLES_RULE
+
+
 # ------------------------------------------------------------------ reproduce: subsets, sweep, formats
 def test_reproduce_subset_merges_report_and_sweeps(tmp_path):
     rc, stdout = _cli(["reproduce", "fig4.1", "--out", str(tmp_path), "--jobs", "1"])

@@ -20,7 +20,9 @@ from dualopt.experiments.base import (
     Verdict,
     compare,
     first_k_below,
+    check_sentence,
     relative_margin,
+    settle_compare,
     max_abs_error,
     mean_param_error,
     param_error,
@@ -85,6 +87,11 @@ def test_smallest_margin():
                              compare("c", 9.0, "<", 1.0, extension=True)])
     assert v.smallest_margin() == pytest.approx(0.25)  # the extension's -0.89 does not count
     assert Verdict.from_checks([Check("a", True)]).smallest_margin() is None
+    # a failed check without a margin: the verdict's margin is not the passing check's +50%
+    failing = Verdict.from_checks([compare("a", 1.0, "<", 2.0), Check("b", False)])
+    assert failing.status == FAILS and failing.smallest_margin() is None
+    mixed = Verdict.from_checks([compare("a", 1.0, "<", 2.0), Check("b", False), compare("c", 2.0, "<", 1.6)])
+    assert mixed.smallest_margin() == pytest.approx(-0.2)
 
 
 def test_a_hair_flips_a_claim():
@@ -147,6 +154,40 @@ def test_first_k_below_at_the_last_step():
     assert first_k_below(np.array([5.0, 0.1]), np.array([1, 2]), 1.0) == 2.0
 
 
+def test_first_k_below_up_to_k_to():
+    k = np.arange(1, 8)
+    v = np.array([5.0, 0.5, 2.0, 0.9, 0.8, 3.0, 4.0])  # settles at k = 4, leaves again at k = 6
+    assert np.isnan(first_k_below(v, k, 1.0))
+    assert first_k_below(v, k, 1.0, k_to=5) == 4.0 and np.isnan(first_k_below(v, k, 1.0, k_to=6))
+    assert first_k_below(v, k, 1.0, k_to=2) == 2.0
+
+
+@pytest.mark.parametrize("subject, op, other, holds, margin", [
+    (np.nan, ">", 120.0, False, -1.0),   # "takes a longer time to settle down": it never settles (old rule: held)
+    (np.nan, ">", np.nan, False, -1.0),  # neither settles (old rule: inf > inf, failed as a tie, margin nan)
+    (np.nan, "<=", np.nan, False, -1.0),  # "converges faster", neither converges (old rule: inf <= inf held)
+    (np.nan, "<=", 50.0, False, -1.0),
+    (80.0, ">", np.nan, False, -1.0),    # the compared run never settles: the subject is not the later one
+    (80.0, "<=", np.nan, True, 1.0),     # the subject settles, the compared run never does: it is the faster
+    (80.0, ">", 60.0, True, 0.25), (80.0, ">", 80.0, False, 0.0), (60.0, "<=", 80.0, True, 0.25),
+])
+def test_settle_rule_a_run_that_never_settles(subject, op, other, holds, margin):
+    c = settle_compare("settle", subject, op, other, window="by k = 230", phrase="settle down")
+    assert c.holds is holds and c.margin == pytest.approx(margin) and c.phrase == "settle down"
+    assert (c.measured["left"], c.measured["right"]) == (np.inf if np.isnan(subject) else subject,
+                                                         np.inf if np.isnan(other) else other)
+    assert c.measured["never_settles"] == [r for r, v in (("described", subject), ("compared", other)) if np.isnan(v)]
+    if np.isnan(subject):
+        assert c.detail.startswith("the run the sentence describes never settles by k = 230")
+    elif np.isnan(other):
+        assert "the compared run never settles by k = 230" in c.detail
+    else:
+        assert c.detail == ""
+    assert Verdict.from_checks([c]).status == (HOLDS if holds else FAILS)
+    sentence = check_sentence(c.to_dict())
+    assert ("measured never" in sentence) == bool(np.isnan(subject)) and "never_settles" not in sentence
+
+
 def test_empty_windows_do_not_warn():
     import warnings
 
@@ -187,3 +228,12 @@ def test_to_dict():
     v = Verdict.from_checks([c])
     assert v.to_dict() == {"status": HOLDS, "reason": "all checks hold: a", "smallest_margin": 0.5,
                            "checks": [c.to_dict()]}
+
+
+def test_fig311_tradeoff_margin():
+    from dualopt.experiments.ch3 import _tradeoff_margin
+
+    errs = {"a": 1.0, "b": 2.0, "c": 3.0}
+    assert _tradeoff_margin(errs, {"a": 5.0, "b": 4.0, "c": 6.0}) == pytest.approx(0.2)  # b's transient lead on a
+    assert _tradeoff_margin(errs, {"a": 3.0, "b": 4.0, "c": 6.0}) == pytest.approx(-0.25)  # a wins both, by 25%
+    assert _tradeoff_margin(errs, {"a": 3.0, "b": 9.0, "c": 3.3}) == pytest.approx(-1 / 11)

@@ -132,8 +132,14 @@ class Verdict:
         return cls(HOLDS, "all checks hold: " + "; ".join(c.name for c in thesis), list(checks))
 
     def smallest_margin(self) -> float | None:
-        """The smallest signed margin of the thesis checks: negative = the worst failure (None when none has one)."""
-        vals = [c.margin for c in self.checks if not c.extension and c.margin is not None and np.isfinite(c.margin)]
+        """The smallest signed margin of the thesis checks: negative = the worst failure (None when none has one).
+
+        When a thesis check fails, only the failed checks count: a failure
+        without a margin is never shown beside another check's positive one.
+        """
+        thesis = [c for c in self.checks if not c.extension]
+        failed = [c for c in thesis if c.holds is False]
+        vals = [c.margin for c in (failed or thesis) if c.margin is not None and np.isfinite(c.margin)]
         return min(vals) if vals else None
 
     def to_dict(self) -> dict:
@@ -238,15 +244,66 @@ def param_error_at(res: SimulationResult, k: int) -> float:
     return float(param_error(res)[idx[0]]) if idx.size else float("nan")
 
 
-def first_k_below(values: np.ndarray, k: np.ndarray, level: float, k_from: int = 1) -> float:
-    """First k >= k_from with values[k] < level and staying below up to the end of the window (nan if never)."""
-    sel = k >= k_from
+def first_k_below(values: np.ndarray, k: np.ndarray, level: float, k_from: int = 1,
+                  k_to: int | None = None) -> float:
+    """First k in ``[k_from, k_to]`` with values[k] < level and staying below up to ``k_to`` (nan if never).
+
+    ``k_to`` = None: up to the end of the run. A value that is nan counts as not below.
+    """
+    sel = (k >= k_from) & (k <= (k_to if k_to is not None else np.inf))
     v, kk = values[sel], k[sel]
     above = np.flatnonzero(~(v < level))
     if above.size == 0:
         return float(kk[0]) if kk.size else float("nan")
     last = above[-1]
     return float(kk[last + 1]) if last + 1 < kk.size else float("nan")
+
+
+#: the one rule every settle-type check follows ("takes a longer time to settle down", "convergence speed")
+NEVER_SETTLES_RULE = (
+    "a settle-type sentence says the run it describes settles: if that run never settles within the window, the "
+    "check does not hold (margin -100%); a compared run that never settles counts as settling later than any "
+    "run that does")
+
+
+def settle_compare(name: str, k_subject: float, op: str, k_other: float, *, window: str, phrase: str = "",
+                   extension: bool = False, **extra) -> Check:
+    """A settle-type check ``k_subject op k_other`` on two settling times, under :data:`NEVER_SETTLES_RULE`.
+
+    Parameters
+    ----------
+    name : str
+        What is compared (the check's name).
+    k_subject : float
+        Settling time of the run the sentence describes (nan: it never settles in the window).
+    op : {"<", "<=", ">", ">="}
+        The relation the sentence states between the two settling times.
+    k_other : float
+        Settling time of the run it is compared with (nan: it never settles in the window).
+    window : str
+        The window the settling times are measured in, in words (for the report).
+    phrase, extension, **extra
+        As for :func:`compare`; ``extra`` is kept in ``measured``.
+
+    Returns
+    -------
+    Check
+        ``holds`` False with margin -1 when the described run never settles ("takes a longer time to settle
+        down" is not "never settles down"); otherwise :func:`compare` with a compared run that never settles
+        at +inf, the reason in ``detail``.
+    """
+    never_s, never_o = not np.isfinite(k_subject), not np.isfinite(k_other)
+    never = [run for run, no in (("described", never_s), ("compared", never_o)) if no]
+    left, right = np.inf if never_s else float(k_subject), np.inf if never_o else float(k_other)
+    if never_s:
+        detail = f"the run the sentence describes never settles {window}" + (
+            ", nor does the compared run" if never_o else f"; the compared run settles at k = {k_other:g}")
+        return Check(name, False, {"left": left, "op": op, "right": right, "never_settles": never, **extra}, detail,
+                     phrase, extension, -1.0)
+    c = compare(name, left, op, right, phrase=phrase, extension=extension, never_settles=never, **extra)
+    if never_o:
+        c.detail = f"the compared run never settles {window}: counted as settling later than k = {k_subject:g}"
+    return c
 
 
 # ------------------------------------------------------------------ runs, shared and batched
@@ -651,18 +708,29 @@ PANEL_LABELS = {
 
 
 def _zoom_limits(outcome: Outcome, name: str) -> tuple[float, float] | None:
-    """y-limits of a zoomed panel when one run's peak is over 10 times the smallest (None otherwise).
+    """y-limits of a zoomed panel when one scale hides the curves a figure compares (None otherwise).
 
-    The zoom shows the smallest run at full height and, for outputs, twice the
-    reference's amplitude: the scale of the curves the figure compares.
+    Two scales hide curves: one run's peak far above the others' (Goodwin's
+    +-1000 transient in Fig. 5.1 flattens the other laws), and, for outputs,
+    a first transient far above what the runs then track (Fig. 3.9). The
+    zoom's half-height is the smallest run's peak (inputs, and outputs with
+    several runs), for outputs at most the largest value over the runs' last
+    halves, and for outputs at least twice the reference's amplitude; a zoom
+    is drawn when some run's peak is over 10 times that.
     """
-    peaks = sorted(float(np.max(np.abs(r.series[name]))) if r.series[name].size else 0.0
-                   for r in outcome.runs.values())
-    if len(peaks) < 2:
+    series = [r.series[name] for r in outcome.runs.values() if r.series[name].size]
+    if not series:
         return None
-    ref = float(np.max(np.abs(next(iter(outcome.runs.values())).series["y_ref"]))) if name == "y" else 0.0
-    base = max(peaks[0], 2.0 * ref, 1e-12)
-    if peaks[-1] <= 10 * base:
+    peaks = [float(np.max(np.abs(x))) for x in series]
+    if name == "y":
+        ref = float(np.max(np.abs(next(iter(outcome.runs.values())).series["y_ref"])))
+        settled = max(float(np.max(np.abs(x[x.size // 2:]))) for x in series)
+        base = max(min(min(peaks), settled), 2.0 * ref, 1e-12)
+    elif len(series) >= 2:
+        base = max(min(peaks), 1e-12)
+    else:
+        return None
+    if max(peaks) <= 10 * base:
         return None
     return -1.2 * base, 1.2 * base
 
@@ -678,7 +746,9 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
     ----------
     outcome : Outcome
     path : str or Path
-    panels : sequence of {"output", "input", "params", "error", "lam", "model"}
+    panels : sequence of {"output", "input", "params", "error", "lam", "model", "output-zoom", "input-zoom"}
+        A zoomed panel asked for where no run's scale hides the others is drawn as the full panel
+        (once); "output" / "input" bring their zoomed panel along when one applies.
     params_of : list of str, optional
         Labels whose parameter estimates are drawn (default: all runs).
     """
@@ -686,48 +756,56 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
 
     plt = pyplot()
     exp = outcome.experiment
-    full = []
+    full: list[str] = []
     for panel in panels:
-        full.append(panel)
-        if panel in ("output", "input") and _zoom_limits(outcome, "y" if panel == "output" else "u"):
-            full.append(panel + "-zoom")
+        base = panel.replace("-zoom", "")
+        zoom = base in ("output", "input") and _zoom_limits(outcome, "y" if base == "output" else "u") is not None
+        if panel.endswith("-zoom") and not zoom:  # asked for, but no curve hides the others: the full panel
+            panel = base
+        if panel not in full:
+            full.append(panel)
+        if panel == base and zoom and base + "-zoom" not in full:
+            full.append(base + "-zoom")
     fig, axes = plt.subplots(len(full), 1, figsize=(9, 2.3 * len(full) + 0.8), sharex=True, squeeze=False,
                              layout="constrained")
     axes = axes[:, 0]
     labels = list(outcome.runs)
     styles = figstyle.run_styles(outcome.run_configs)
+    layer = {base: _layers(outcome, base) for base in {p.replace("-zoom", "") for p in full}}
     for ax, panel in zip(axes, full):
         base = panel.replace("-zoom", "")
         for idx, label in enumerate(labels):
             s = outcome.runs[label].series
             col, ls = styles.get(label, (f"C{idx}", "-"))
             ls = exp.styles.get(label, ls) if label not in styles else ls
+            z = layer[base].get(label, 2.0)
             if base == "output":
                 if idx == 0:
                     ax.plot(s["k"], s["y_ref"], color=figstyle.REFERENCE_STYLE[0], lw=0.8, label="y*(k)")
-                ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=label)
+                ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=label, zorder=z)
             elif base == "input":
-                ax.plot(s["k"], s["u"], ls=ls, color=col, lw=1.0, label=label)
-            elif panel == "error":
+                ax.plot(s["k"], s["u"], ls=ls, color=col, lw=1.0, label=label, zorder=z)
+            elif panel == "error" and not figstyle.is_reference_run(label):  # its estimates start at the truth
                 ax.semilogy(s["k"], np.maximum(param_error(outcome.runs[label]), 1e-16), ls=ls, color=col, lw=1.0,
-                            label=label)
+                            label=label, zorder=z)
             elif panel == "lam" and "lam" in s:
-                ax.plot(s["k"], s["lam"], ls=ls, color=col, lw=1.0, label=label)
+                ax.plot(s["k"], s["lam"], ls=ls, color=col, lw=1.0, label=label, zorder=z)
             elif panel == "model":
-                ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=f"{label}: plant y_p")
+                ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=f"{label}: plant y_p", zorder=z)
                 if "y_m" in s:
                     ax.plot(s["k"], s["y_m"], ls="--", color="0.35", lw=0.9, label=f"{label}: model y_m")
             elif panel == "params" and (params_of is None or label in params_of):
                 th, tt = s["theta_hat"], s["theta_true"]
                 for i in range(th.shape[1]):
-                    ax.plot(s["k"], th[:, i], ls=ls, color=col, lw=1.0, label=label if i == 0 else None)
-                if idx == 0:  # the true values, named at the right edge
+                    ax.plot(s["k"], th[:, i], ls=ls, color=col, lw=1.0, label=label if i == 0 else None, zorder=z)
+                if idx == 0:  # the true values, named at the right edge (one label for equal final values)
                     names = _param_names(outcome.runs[label], th.shape[1])
                     for i in range(tt.shape[1]):
                         ax.plot(s["k"], tt[:, i], color=figstyle.TRUE_STYLE[0], lw=0.6, ls=figstyle.TRUE_STYLE[1],
                                 label="true values" if i == 0 else None)
-                        ax.annotate(names[i], (s["k"][-1], tt[-1, i]), xytext=(3, 0), textcoords="offset points",
-                                    fontsize=7, va="center", color="0.25")
+                    for value, group in _same_values(tt[-1], names):  # inside the axis: clear of the legend
+                        ax.annotate(" = ".join(group), (s["k"][-1], value), xytext=(-2, 2),
+                                    textcoords="offset points", fontsize=7, ha="right", va="bottom", color="0.25")
         if panel.endswith("-zoom"):
             ax.set_ylim(*cast(tuple, _zoom_limits(outcome, "y" if base == "output" else "u")))  # panel added only with limits
         ax.set_ylabel(PANEL_LABELS[panel], fontsize=8)
@@ -747,6 +825,41 @@ def plot_message(outcome: Outcome, path) -> None:
     ax.text(0.5, 0.5, figstyle.wrap(f"{outcome.id}: {outcome.verdict.status}. {outcome.verdict.reason}", fig),
             ha="center", va="center", fontsize=9)
     figstyle.finish(fig, path)
+
+
+#: the series a panel draws, for :func:`_layers`
+_PANEL_SERIES = {"output": "y", "input": "u", "lam": "lam", "model": "y", "params": "theta_hat"}
+
+
+def _layers(outcome: Outcome, panel: str) -> dict[str, float]:
+    """Label -> zorder of the runs on one panel: the busiest curve (largest total variation) lowest.
+
+    A curve that chatters (Padilla's input in Fig. 5.1, the probing large-K
+    dual law in Fig. 6.5) hides whatever is drawn beneath it; smooth curves on
+    top of it hide little, so every run stays visible.
+    """
+    name = _PANEL_SERIES.get(panel)
+    tv = {}
+    for label, res in outcome.runs.items():
+        x = param_error(res) if panel == "error" else res.series.get(name) if name else None
+        x = np.asarray(x, float) if x is not None else np.zeros(1)
+        d = np.abs(np.diff(x, axis=0)) if x.shape[0] > 1 else np.zeros(1)
+        tv[label] = float(np.sum(d[np.isfinite(d)]))
+    order = sorted(tv, key=lambda lab: -tv[lab])  # busiest first = lowest
+    return {lab: 2.0 + (i + 1) / 100 for i, lab in enumerate(order)}
+
+
+def _same_values(values, names: list[str]) -> list[tuple[float, list[str]]]:
+    """``(value, names)`` with the names of equal values (to 1e-9 relative) together, in first-seen order."""
+    groups: list[tuple[float, list[str]]] = []
+    for v, n in zip(np.asarray(values, float), names):
+        for gv, g in groups:
+            if abs(gv - v) <= 1e-9 * max(1.0, abs(v)):
+                g.append(n)
+                break
+        else:
+            groups.append((float(v), [n]))
+    return groups
 
 
 def _param_names(res: SimulationResult, p: int) -> list[str]:
@@ -815,7 +928,12 @@ def check_sentence(c: dict) -> str:
     outcome = {True: "holds", False: "does not hold", None: "cannot be measured"}[c["holds"]]
     said = f"\u201c{c['phrase']}\u201d: " if c.get("phrase") else ""
     if "op" in m and "left" in m:
-        nums = (f"measured {_fmt(m['left'])}, which must be {_OP_WORDS[m['op']]} {_fmt(m['right'])}")
+        settle = "never_settles" in m  # a settling time: infinite = never settles (see NEVER_SETTLES_RULE)
+
+        def num(v):
+            return "never" if settle and v in (np.inf, "inf") else _fmt(v)
+
+        nums = f"measured {num(m['left'])}, which must be {_OP_WORDS[m['op']]} {num(m['right'])}"
         by = ""
         if c["holds"] is False and c.get("margin") == 0:
             by = " (a tie: on the figure both values are the same line)"
@@ -823,9 +941,10 @@ def check_sentence(c: dict) -> str:
             by = f" (misses by {abs(c['margin']):.1%} of the larger value)"
         elif c["holds"] and c.get("margin") is not None:
             by = f" (margin {c['margin']:.1%})"
-        extra = {k: v for k, v in m.items() if k not in ("left", "op", "right")}
+        extra = {k: v for k, v in m.items() if k not in ("left", "op", "right", "never_settles")}
         tail = f"; also {_fmt(extra)}" if extra else ""
-        return f"{said}{c['name']}: {nums}; it {outcome}{by}{tail}."
+        why = f" ({c['detail']})" if c.get("detail") else ""
+        return f"{said}{c['name']}: {nums}; it {outcome}{by}{why}{tail}."
     detail = f" ({c['detail']})" if c.get("detail") else ""
     margin = f", margin {_pct(c.get('margin'))}" if c.get("margin") is not None else ""
     return f"{said}{c['name']}: {_fmt(m)}; it {outcome}{margin}{detail}."
@@ -967,7 +1086,8 @@ def write_report(out_dir, extra_sections: list[str] | None = None) -> Path:
         "the phrase it measures and its relative margin (positive: holds by that share of the larger value). "
         "Every quantity the thesis does not state is an assumption with a range; the status is over the whole "
         "ranges (one assumption at a time, the full grid for at most three). Checks of comparisons the quote "
-        "does not make are listed as extension checks and never decide a verdict. "
+        "does not make are listed as extension checks and never decide a verdict. Settling times: "
+        + NEVER_SETTLES_RULE + ". "
         + ", ".join(f"{counts[s]} {s}" for s in STATUSES) + f"; {fragile} fragile (a margin under "
         f"{FRAGILE_MARGIN:.0%} or a single in-range change flips it).",
         "",

@@ -28,6 +28,7 @@ from dualopt.experiments.base import (
     pyplot,
     register,
     relative_margin,
+    settle_compare,
     tracking_sse,
     visible_compare,
 )
@@ -214,6 +215,29 @@ def _spread(values: dict) -> float:
     return float(v.max() / v.min() - 1.0) if v.size and v.min() > 0 else float("inf")
 
 
+def _tradeoff_margin(errs: dict, trans: dict) -> float:
+    """Signed margin of "the alpha best for the estimates is not the one best for the transient".
+
+    Holds: the smaller of the two relative gaps between the two winners (the
+    transient winner's lead on the estimates' winner, and the estimates'
+    winner's lead on the transient winner), i.e. how far one number must move
+    for one alpha to win both. Fails (one alpha wins both): minus the smaller
+    of its two relative leads over the runner-up.
+    """
+    best_est, best_tr = min(errs, key=lambda lab: errs[lab]), min(trans, key=lambda lab: trans[lab])
+
+    def gap(values, winner, other):
+        return relative_margin(values[winner], "<", values[other])
+
+    if best_est != best_tr:
+        return min(gap(errs, best_est, best_tr), gap(trans, best_tr, best_est))
+    if len(errs) < 2:
+        return float("nan")
+    rest = [k for k in errs if k != best_est]
+    return -min(gap(errs, best_est, min(rest, key=lambda lab: errs[lab])),
+                gap(trans, best_tr, min(rest, key=lambda lab: trans[lab])))
+
+
 def _judge_311(p, runs, data):
     t = int(p["transient_end"])
     trans = {label: max_abs_error(r, 1, t) for label, r in runs.items()}
@@ -226,7 +250,8 @@ def _judge_311(p, runs, data):
         checks.append(Check("the alpha with the best parameter estimates is not the one with the best transient "
                             "(either one or the other is improved)", best_est != best_tr,
                             {"best_for_estimates": best_est, "best_for_transient": best_tr, "mean_param_error": errs},
-                            phrase="may improve either parameter estimation or transient response"))
+                            phrase="may improve either parameter estimation or transient response",
+                            margin=_tradeoff_margin(errs, trans)))
     else:
         checks.append(compare(f"mean |theta_hat - theta| changes with alpha: relative spread > "
                               f"{p['change_threshold']:g}", _spread(errs), ">", p["change_threshold"],
@@ -281,10 +306,10 @@ def _judge_313(p, runs, data):
         visible_compare("final |theta_hat - theta|: least squares < projection", ls.metrics["final_param_error"], "<",
                         pr.metrics["final_param_error"], p["resolution"] * e0, phrase="From parameter accuracy ... point of view the least-square "
                                                        "algorithm works better than the projection algorithm"),
-        compare(f"first k after which |theta_hat - theta| stays below {p['convergence_fraction']:g} x its initial "
-                "value: least squares <= projection (never = inf)", k_ls if np.isfinite(k_ls) else np.inf, "<=",
-                k_pr if np.isfinite(k_pr) else np.inf, k_ls=k_ls, k_projection=k_pr,
-                phrase="From ... convergence speed point of view the least-square algorithm works better than the "
+        settle_compare(f"first k after which |theta_hat - theta| stays below {p['convergence_fraction']:g} x its "
+                       "initial value: least squares <= projection", k_ls, "<=", k_pr,
+                       window=f"by the end of the run (k = {int(p['steps'])})",
+                       phrase="From ... convergence speed point of view the least-square algorithm works better than the "
                        "projection algorithm"),
         bounded_check(ls, "dual LS", p["bounded_reading"]),
     ]
@@ -612,10 +637,10 @@ def _plot_35(outcome, path):
     axes[0].set_xlabel("k")
     axes[0].set_ylabel("plant output y_p(k)")
     rows = outcome.data.get("search", {}).get("rows", [])
-    for rule, mk in (("delta", "o"), ("horizon", "x")):
+    for rule, mk, ms, colour in (("delta", "o", 6, "C0"), ("horizon", "x", 3.5, "C1")):  # an x inside an o: both
         sel = [r for r in rows if r["stop_rule"] == rule]
-        axes[1].loglog([r["str_index"] for r in sel], [r["dual_index"] for r in sel], mk, ms=3, alpha=0.6,
-                       label=f"search grid, stop rule {rule}")
+        axes[1].loglog([r["str_index"] for r in sel], [r["dual_index"] for r in sel], mk, ms=ms, mfc="none",
+                       mec=colour, alpha=0.8, label=f"search grid, stop rule {rule}")
     axes[1].loglog([THESIS_STR], [THESIS_DUAL], "r*", ms=12, label="printed (758.1, 471.5)")
     if rows:
         lim = [min(r["str_index"] for r in rows) * 0.5, max(max(r["dual_index"], r["str_index"]) for r in rows) * 2]

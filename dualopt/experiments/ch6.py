@@ -17,12 +17,14 @@ from dualopt.experiments.base import (
     RESOLUTION_RANGE,
     Experiment,
     compare,
+    first_k_below,
     fraction_check,
     max_abs_error,
     mean_param_error,
     param_error_at,
     plot_closed_loop,
     register,
+    settle_compare,
     tracking_sse,
     visible_compare,
 )
@@ -185,14 +187,9 @@ def _ideal_cfg(p):
 
 
 def settle_k(res, ideal, tol: float, k_to: int) -> float:
-    """First k after which |y(k) - y_ideal(k)| <= tol up to k_to (nan if it never settles)."""
+    """First k after which |y(k) - y_ideal(k)| < tol up to k_to (nan if it never settles)."""
     n = min(res.series["y"].size, ideal.series["y"].size)
-    k = res.series["k"][:n]
-    sel = k <= k_to
-    bad = np.flatnonzero(np.abs(res.series["y"][:n][sel] - ideal.series["y"][:n][sel]) > tol)
-    if bad.size == 0:
-        return 1.0
-    return float(k[sel][bad[-1]] + 1) if bad[-1] + 1 < np.sum(sel) else float("nan")
+    return first_k_below(np.abs(res.series["y"][:n] - ideal.series["y"][:n]), res.series["k"][:n], tol, k_to=k_to)
 
 
 def _build_63(p):
@@ -277,7 +274,7 @@ N65 = dict(NOTES, K_large="assumed: 'a very large value of K' is not given",
            gain_factor="assumed: the size of the gain change is not given; b1, b2 multiplied by it",
            compared_with="assumed: 'a larger transient response ... a longer time to settle' does not say than what: "
                          "the conventional algorithm (as in i)) or the dual control with the moderate K",
-           settle_tol="assumed: settled once |y(k) - y_ideal(k)| <= this for good up to the gain change (y_ideal = "
+           settle_tol="assumed: settled once |y(k) - y_ideal(k)| < this for good up to the gain change (y_ideal = "
                       "pole placement with the true parameters)",
            good_fraction="assumed: 'good parameter estimates' = |theta_hat - theta| below this fraction of its "
                          "initial value (reading 'absolute')",
@@ -312,10 +309,9 @@ def _judge_65(p, runs, data):
         compare(f"max|y - y*| for k <= {t}: K={p['K_large']:g} > {p['compared_with']}", max_abs_error(d, 1, t), ">",
                 max_abs_error(other, 1, t), phrase="The dual control with a very large value of K generates a larger "
                                                    "transient response"),
-        compare(f"k after which |y - y_ideal| <= {p['settle_tol']:g} up to k = {kc}: K={p['K_large']:g} > "
-                f"{p['compared_with']} (never = inf)", sd if np.isfinite(sd) else np.inf, ">",
-                so if np.isfinite(so) else np.inf, settle_dual=sd, settle_other=so,
-                phrase="and also takes a longer time to settle down"),
+        settle_compare(f"k after which |y - y_ideal| < {p['settle_tol']:g} up to k = {kc}: K={p['K_large']:g} > "
+                       f"{p['compared_with']}", sd, ">", so, window=f"by k = {kc} (the gain change)",
+                       phrase="and also takes a longer time to settle down"),
     ]
 
 

@@ -58,12 +58,17 @@ def run_styles(configs: dict[str, dict]) -> dict[str, tuple[tuple[float, ...], o
         table, key = (ESTIMATOR_STYLE, cfg.get("estimator")) if by_estimator else (CONTROLLER_STYLE,
                                                                                    cfg.get("controller"))
         colour, ls = table.get(key, ("0.4", "-"))
-        if "true theta" in label:  # the known-parameter reference run (chapter 6)
+        if is_reference_run(label):
             colour, ls = "0.45", "--"
         n = seen.get((colour, ls), 0)
         seen[(colour, ls)] = n + 1
         out[label] = (shade(colour, n), ls if n == 0 else VARIANT_STYLES[n % len(VARIANT_STYLES)])
     return out
+
+
+def is_reference_run(label: str) -> bool:
+    """True for the known-parameter reference run of a figure (chapter 6): drawn grey, no estimates to compare."""
+    return "true theta" in label
 
 
 def shade(colour: str, n: int) -> tuple[float, ...]:
