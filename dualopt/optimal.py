@@ -58,7 +58,8 @@ import numpy as np
 from dualopt.elementwise import clip, where
 from dualopt.errors import ConfigError
 from dualopt.plants import DARMAPlant
-from dualopt.validate import count, finite_number
+from dualopt.registry import register_plant
+from dualopt.validate import count, finite_number, positive_number
 
 #: golden ratio conjugate, the golden-section step
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
@@ -459,42 +460,88 @@ def grid_config(grid: Grid) -> dict:
 
 
 # --------------------------------------------------------------------------- Monte Carlo
+#: the registered name of :class:`PriorGainIntegrator` (``plant = "integrator-prior-gain"``)
+PLANT = "integrator-prior-gain"
+
+
 @dataclass
 class PriorGainIntegrator(DARMAPlant):
-    """The integrator y(k) = y(k-1) + b_r u(k-1) + e(k) with one true gain b_r per run.
+    """The integrator y(k) = y(k-1) + b_r u(k-1) + e(k), one true gain b_r per run drawn from the prior.
 
-    The Bayesian loss of the DP averages over b ~ N(b_hat(0), P(0)); a Monte Carlo draws one b per
-    run (``gains``, shape (R,)). ``b`` is the nominal gain b_hat(0) (what ``theta_at`` reports, the
-    per-run gains are in ``gains``). Runs on the numpy engine (the compiled engine has one theta
-    for every run).
+    The Bayesian loss of the DP averages over b ~ N(b_hat(0), P(0)), so a Monte Carlo needs one true
+    gain per run. Run r draws its gain from **its own random stream**, once, at k = 1 and before its
+    first noise value: b_r = b_hat(0) + sqrt(P(0)) z_r, z_r the stream's first standard normal. So the
+    gain is part of the run's seeded randomness: a run with seed s (``dualopt simulate --seed s``, a
+    sweep row with ``seed = s``, run r of a batch with per-run seeds) has the same gain and noise in
+    any batch, every law sees the same gains and noise for the same seeds (common random numbers),
+    and the sweep machinery (:mod:`dualopt.sweep`) needs nothing beyond a grid over ``seed``.
+
+    Parameters (besides :class:`dualopt.plants.DARMAPlant`'s; ``a = [1]``, ``b = [b_hat(0)]``)
+    ------------------------------------------------------------------------------------------
+    prior_var : float
+        P(0) > 0, the prior variance of b (the prior mean is ``b[0]``).
+
+    Notes
+    -----
+    ``theta_at`` (and so a result's ``theta_true`` and ``final_param_error``) reports the prior
+    mean [1, b_hat(0)]; the gains drawn in the last simulation are in :attr:`gains`. The
+    compiled engine has one theta for every run, so this plant runs on the numpy engine
+    (``engine = "auto"`` chooses it). The plant's defaults are the exact Kalman filter's settings:
+    theta0 = [1, b_hat(0)], least-squares P0 = P(0) / sigma^2 (with ``known = ["a1"]``, see
+    :func:`kalman_estimator`).
     """
 
+    prior_var: float = 1.0
+    #: (R,) the true gains of the last simulation (drawn at k = 1)
     gains: Any = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        self.gains = np.asarray(self.gains, dtype=float)
-        if self.gains.ndim != 1 or not np.all(np.isfinite(self.gains)):
-            raise ConfigError("gains", "must be a finite (runs,) array of true gains")
-        if self.n != 1 or self.m != 1:
-            raise ConfigError("plant", "the prior-gain integrator has n = m = 1")
+        if self.n != 1 or self.m != 1 or float(self.a[0]) != 1.0:
+            raise ConfigError("plant", "the prior-gain integrator has n = m = 1 and a1 = 1")
+        self.prior_var = positive_number(self.prior_var, "plant_options.P0")  # P(0) of b
+        if not self.noise_std > 0:
+            raise ConfigError("noise_std", f"the prior-gain integrator needs sigma > 0, got {self.noise_std}")
+        b0 = float(self.b[0])
+        self.defaults = {**self.defaults, "theta0": [1.0, b0], "P0": self.prior_var / self.noise_std ** 2}
 
     def output(self, k: int, h: np.ndarray, rng=None) -> np.ndarray:
-        """y(k) = a1 y(k-1) + b_r u(k-1) + d(k) + e(k), run r with its own gain b_r."""
-        if h.shape[0] != self.gains.size:
-            raise ConfigError("runs", f"the plant has {self.gains.size} gains, the batch {h.shape[0]} runs")
-        y = self.a[0] * h[:, 0] + self.gains * h[:, 1] + self.disturbance_at(k)  # (3.2), per-run b
-        if self.noise_std > 0:
-            if rng is None:
-                raise ConfigError("seed", "a noisy plant needs an rng or seed")
-            y = y + self.noise_std * rng.standard_normal(h.shape[0])
-        return y
+        """y(k) = y(k-1) + b_r u(k-1) + d(k) + e(k), run r with its own gain b_r (drawn at k = 1)."""
+        if rng is None:
+            raise ConfigError("seed", "the prior-gain integrator needs an rng or seed (it draws the gains)")
+        R = h.shape[0]
+        if k == 1:  # a new simulation: each run's gain is the first draw of its stream
+            self.gains = float(self.b[0]) + math.sqrt(float(self.prior_var)) * rng.standard_normal(R)
+        elif self.gains is None or self.gains.shape != (R,):
+            raise ConfigError("runs", "the prior-gain integrator draws its gains at k = 1; start at k = 1")
+        y = h[:, 0] + self.gains * h[:, 1] + self.disturbance_at(k)  # (3.2) with a1 = 1, per-run b
+        return y + self.noise_std * rng.standard_normal(R)
 
     def config(self) -> dict:
+        """The plant as plain data, with the prior of its gain."""
         cfg = super().config()
-        cfg["gains"] = {"runs": int(self.gains.size), "mean": float(self.gains.mean()),
-                        "std": float(self.gains.std())}
+        cfg["prior"] = {"mean": float(self.b[0]), "var": float(self.prior_var)}
         return cfg
+
+
+@register_plant(PLANT)
+def prior_gain_integrator(b_hat0: float = 1.0, P0: float = 1.0, noise_std: float = 1.0,
+                          disturbance: Any = 0.0) -> PriorGainIntegrator:
+    """The integrator with unknown gain b ~ N(b_hat0, P0), one gain per run (:class:`PriorGainIntegrator`).
+
+    Parameters
+    ----------
+    b_hat0 : float
+        Prior mean of b (and theta_hat(0)'s b1).
+    P0 : float
+        Prior variance of b (> 0); the run's least-squares P(0) defaults to P0 / noise_std^2.
+    noise_std : float
+        sigma of e(k) (> 0). A RunConfig's ``noise_std`` replaces it when nonzero.
+    disturbance : float or callable
+        d(k), as for any plant.
+    """
+    return PriorGainIntegrator(a=[1.0], b=[float(finite_number(b_hat0, "plant_options.b_hat0"))],
+                               noise_std=float(noise_std), disturbance=disturbance, prior_var=P0, name=PLANT)
 
 
 def kalman_estimator(P0: float, sigma: float):
@@ -502,14 +549,24 @@ def kalman_estimator(P0: float, sigma: float):
 
     RLS (2.6') with mu = 1 and P_rls(0) = P(0)/sigma^2 gives K = P h / (sigma^2 + h'P h) and
     P_rls(k) = P_Kalman(k)/sigma^2 (divide the Kalman update by sigma^2), with a1's row and
-    column of P held at zero.
+    column of P held at zero (:meth:`dualopt.estimators.Estimator.hold_known`).
     """
     from dualopt.estimators import RecursiveLeastSquares
 
-    if hasattr(RecursiveLeastSquares, "hold_known"):
-        return getattr(RecursiveLeastSquares(P0=P0 / sigma ** 2), "hold_known")(np.array([True, False]))
-    # before the known-parameter mask: a P(0) entry of a1 far below round-off keeps a1 = 1 exactly
-    return RecursiveLeastSquares(P0=np.diag([1e-300, P0 / sigma ** 2]))
+    return RecursiveLeastSquares(P0=P0 / sigma ** 2).hold_known(np.array([True, False]))
+
+
+def loop_config(beta0: float, steps: int, *, sigma: float = 1.0, P0: float = 1.0, eta0: float = 0.0) -> dict:
+    """The RunConfig fields of one closed loop of the yardstick (everything but the controller and the seeds).
+
+    The plant :data:`PLANT` with prior b ~ N(beta0 sqrt(P0), P0) and noise sigma, least squares
+    with a1 = 1 known (its P0 and theta0 are the plant's defaults: the exact Kalman filter for b),
+    y* = 0, y(0) = eta0 sigma. :func:`monte_carlo` and the sweeps of ``ext-optimal-integrator``
+    both run this configuration, so a sweep row with seed s is run s of :func:`monte_carlo`.
+    """
+    return {"plant": PLANT, "plant_options": {"b_hat0": float(beta0) * math.sqrt(P0), "P0": float(P0)},
+            "noise_std": float(sigma), "estimator": "rls", "known": ["a1"], "reference": "constant:0",
+            "y_init": [float(eta0) * float(sigma)], "steps": int(steps)}
 
 
 @dataclass
@@ -532,20 +589,18 @@ def monte_carlo(controller, beta0: float, steps: int, runs: int, seed: int, *, e
                 sigma: float = 1.0, P0: float = 1.0, engine: str | None = None) -> MonteCarlo:
     """Simulate ``runs`` closed loops of ``controller`` from the prior b ~ N(beta0 sqrt(P0), P0).
 
-    Common random numbers: the gains come from the first child of ``SeedSequence(seed)`` and the
-    noise e(k) from the second, so every law sees the same gains and noise for the same seed.
-    y(0) = eta0 sigma, theta_hat(0) = [1, b_hat(0)], y* = 0, the Kalman estimator of
-    :func:`kalman_estimator`.
+    The loop of :func:`loop_config`; run r has its own stream ``default_rng(seed + r)``, which
+    draws its gain and then its noise (:class:`PriorGainIntegrator`): common random numbers for
+    every law with the same ``seed``, and run r is the sweep row with ``seed = seed + r``.
     """
-    from dualopt.simulate import simulate
+    from dualopt.simulate import RunConfig, simulate
 
-    gains_seq, noise_seq = np.random.SeedSequence(seed).spawn(2)
-    b_hat0 = beta0 * math.sqrt(P0)
-    gains = b_hat0 + math.sqrt(P0) * np.random.default_rng(gains_seq).standard_normal(runs)
-    plant = PriorGainIntegrator(a=[1.0], b=[b_hat0], noise_std=sigma, gains=gains, name="integrator-prior-gain")
-    res = simulate(plant, kalman_estimator(P0, sigma), controller, "constant:0", steps, [1.0, b_hat0], runs=runs,
-                   y_init=[eta0 * sigma], rng=np.random.default_rng(noise_seq), record=("y", "u", "theta_hat"),
-                   engine=engine)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError("seed", f"must be an integer >= 0, got {seed!r}")
+    cfg = dict(loop_config(beta0, steps, sigma=sigma, P0=P0, eta0=eta0), controller="one-step-ahead", runs=runs,
+               seed=list(range(int(seed), int(seed) + int(runs))), engine=engine)
+    plant, est, _, kw = RunConfig.from_dict(cfg).build()
+    res = simulate(plant, est, controller, **kw, record=("y", "u", "theta_hat"))
     y = res.series["y"] / sigma
     stopped = int(np.sum(res.stop_index < steps))
-    return MonteCarlo(np.cumsum(y * y, axis=1), gains, res.series["theta_hat"][:, :, 1], stopped, res)
+    return MonteCarlo(np.cumsum(y * y, axis=1), plant.gains, res.series["theta_hat"][:, :, 1], stopped, res)

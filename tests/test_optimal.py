@@ -148,13 +148,56 @@ def test_grid_and_controller_settings_are_checked():
 
 def test_controller_refuses_a1_estimated_and_runs_longer_than_the_horizon():
     ctrl = OptimalDual(horizon=3)
-    plant = optimal.PriorGainIntegrator(a=[1.0], b=[1.0], noise_std=1.0, gains=np.ones(2))
+    plant = optimal.prior_gain_integrator(b_hat0=1.0, P0=1e-12)
     from dualopt.simulate import simulate
 
     with pytest.raises(ConfigError, match="known"):
         simulate(plant, RecursiveLeastSquares(P0=1.0), ctrl, "constant:0", 3, [1.0, 1.0], runs=2, seed=0)
     with pytest.raises(ConfigError, match="steps"):
         simulate(plant, optimal.kalman_estimator(1.0, 1.0), ctrl, "constant:0", 4, [1.0, 1.0], runs=2, seed=0)
+
+
+# ----------------------------------------------------------------- the prior-gain plant
+def test_each_run_draws_its_gain_from_its_own_stream_before_its_noise():
+    """Run r's gain is b_hat(0) + sqrt(P(0)) z, z the first draw of default_rng(seed + r), then its noise."""
+    mc = optimal.monte_carlo(Cautious(), 0.5, 6, 5, seed=40, P0=2.0, sigma=0.5)
+    for r in range(5):
+        z = np.random.default_rng(40 + r).standard_normal(7)
+        assert mc.gains[r] == 0.5 * math.sqrt(2.0) + math.sqrt(2.0) * z[0]
+    # the same run alone, and inside a larger batch, has the same gain and losses (no dependence on the batch)
+    alone = optimal.monte_carlo(Cautious(), 0.5, 6, 1, seed=42, P0=2.0, sigma=0.5)
+    assert alone.gains[0] == mc.gains[2]
+    assert np.array_equal(alone.cumulative[0], mc.cumulative[2])
+
+
+def test_prior_gain_plant_is_registered_with_the_kalman_settings():
+    from dualopt.plants import make_plant
+
+    plant = make_plant(optimal.PLANT, {"b_hat0": 0.7, "P0": 2.0, "noise_std": 0.5})
+    assert isinstance(plant, optimal.PriorGainIntegrator)
+    assert plant.defaults["theta0"] == [1.0, 0.7]
+    assert plant.defaults["P0"] == pytest.approx(2.0 / 0.25)  # least-squares P(0) = P(0) / sigma^2
+    for bad, field in (({"P0": 0.0}, "P0"), ({"noise_std": 0.0}, "noise_std")):
+        with pytest.raises(ConfigError, match=field):
+            make_plant(optimal.PLANT, bad)
+
+
+def test_a_sweep_row_is_the_monte_carlo_run_of_its_seed(tmp_path):
+    """The study's sweeps and monte_carlo run one loop: row (law, seed s) equals run s - seed bit for bit."""
+    from dualopt.sweep import run_sweep
+
+    doc = {"base": optimal.loop_config(0.5, 8, sigma=0.5, P0=2.0),
+           "grid": {"variant": [{"label": "c", "controller": "cautious"},
+                                {"label": "o", "controller": "optimal-dual", "controller_options": {"horizon": 8,
+                                                                                                     "sigma": 0.5}}],
+                    "seed": {"range": [20, 26]}}}
+    table = run_sweep(doc, tmp_path / "s", progress=False, heatmap=False).sort_values("seed")
+    for label, ctrl in (("c", Cautious()), ("o", OptimalDual(horizon=8, sigma=0.5))):
+        mc = optimal.monte_carlo(ctrl, 0.5, 8, 6, seed=20, sigma=0.5, P0=2.0)
+        rows = table[table["variant"] == label]
+        assert list(rows["seed"]) == list(range(20, 26))
+        # the same y(k); only the order of the sums differs (sum y^2 / sigma^2 against sum (y / sigma)^2)
+        assert np.allclose(rows["sum_sq_output"].to_numpy() / 0.25, mc.cumulative[:, -1], rtol=1e-13, atol=0)
 
 
 # ----------------------------------------------------------------- Monte Carlo against the DP value

@@ -43,6 +43,19 @@ def test_study_writes_the_dp_value_and_one_row_per_law(outcome, tmp_path):
                      "no law's Monte Carlo loss below the DP value by more than 3 SE"]
 
 
+def test_the_study_runs_through_the_sweep_machinery(outcome):
+    """Every (law, T) is a sweep variant with one row per seed; optimal-dual has every evaluation seed."""
+    sweeps = outcome.data["sweeps"]
+    laws = {r["controller"] for r in outcome.data["rows"] if r["controller"] != "dual-horizon N=1"}
+    assert sweeps["laws"] >= SMALL["runs"] * len(laws)
+    assert sweeps["horizon"] == SMALL["horizon_runs"]
+    assert sweeps["pilot"] == SMALL["tune_runs"] * 2 * len(SMALL["tune_alpha"])
+    rows = outcome.data["rows"]
+    assert all(r["runs"] == SMALL["runs"] for r in rows if not r["controller"].startswith("dual-horizon"))
+    hor = next(r for r in rows if r["controller"] == "dual-horizon N=1")
+    assert hor["paired_runs"] == SMALL["horizon_runs"]  # the first seeds of the evaluation: paired
+
+
 def test_best_tuning_is_chosen_on_the_pilot_runs(outcome):
     tuning = outcome.data["tuning"]
     assert {t["controller"] for t in tuning} == {"dual-projection", "dual-ls"}

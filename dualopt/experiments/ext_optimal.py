@@ -11,20 +11,21 @@ same plant with the same exact Kalman filter for b (least squares with a1 = 1 kn
 E sum_{k=1}^T y(k)^2 is compared with the DP value: ``excess_loss_pct = 100 (mc / dp - 1)``.
 
 Settings (every one a parameter, see ``notes``): priors beta0 = b_hat(0)/sqrt(P(0)) in
-{0.25, 0.5, 1, 2, 4} with P(0) = 1, sigma = 1, y(0) = 0; horizons T in {10, 30, 100} (a law that
-does not depend on T is simulated once for 100 steps and its loss summed to 10, 30, 100);
+{0.25, 0.5, 1, 2, 4} with P(0) = 1, sigma = 1, y(0) = 0; horizons T in {10, 30, 100};
 ``optimal-dual`` solved and simulated per T. dual-projection and dual-ls at the thesis's
 alpha = 0.1, lambda = 1 and at their best (alpha, lambda) on the stated grid, the best chosen
-per (beta0, T) on a pilot Monte Carlo with its own seed (so the selection does not favour the
-evaluation sample). Goodwin, Wittenmark and Padilla at their defaults (alpha = 0.1, lambda = 1).
-dual-horizon (N, cost) in ``horizon_variants`` with fewer runs (``horizon_runs``; its batched Newton solve costs
-about 1.4 ms per run-step at N = 5 on this machine, so 10^4 runs of 100 steps per prior do not
-fit the study's 10 minutes), not paired with the others' random numbers.
+per (beta0, T) on a pilot with its own seeds (so the selection does not favour the evaluation
+sample). Goodwin, Wittenmark and Padilla at their defaults (alpha = 0.1, lambda = 1).
+dual-horizon (N, cost) in ``horizon_variants`` on the first ``horizon_runs`` seeds (its Newton
+solve is ~1000x dearer per run-step than a one-step law).
 
-Why not the sweep machinery: a sweep row is one run of a RunConfig with one plant; the Bayesian
-loss needs one true gain per run, drawn from the prior (:class:`dualopt.optimal.PriorGainIntegrator`),
-which a RunConfig cannot express, and 10^4 one-run rows per point would be orders of magnitude
-slower than one batch. The study runs :func:`dualopt.simulate.simulate` batches of R runs instead.
+Through the sweep machinery: the true gain of each run is drawn from the run's own seeded stream
+by the registered plant ``integrator-prior-gain`` (:class:`dualopt.optimal.PriorGainIntegrator`),
+so one sweep row is one run of one RunConfig (:func:`dualopt.optimal.loop_config`) with its seed,
+and the study is sweeps over (prior, law and T as a ``grid.variant``, seed)
+(:func:`sweep_doc`, :func:`dualopt.sweep.run_sweep`). A row keeps metrics, not series: the loss
+is the row's ``sum_sq_output``; the turn-off curves come from the first ``trace_runs`` seeds run
+again with their series (the same runs, bit for bit).
 
 Turn-off: with a1 known the Kalman P of b after k steps is P(0) / (1 + P(0) sum u^2 / sigma^2),
 so a run's estimate has *stalled* at k while |b_hat(k)| / sqrt(P(k)) < ``stall_beta`` (the hyperstate
@@ -71,23 +72,100 @@ def _stalled(mc, P0: float, sigma: float, threshold: float) -> np.ndarray:
     return np.abs(mc.b_hat) / np.sqrt(P) < threshold
 
 
-def _row(label, beta0, T, mc, dp, paired=None, **extra) -> dict:
-    mean, se = mc.loss(T)
-    row = {"controller": label, "beta0": beta0, "T": T, "runs": int(mc.gains.size), "mc_value": mean, "mc_se": se,
-           "excess_loss_pct": 100.0 * (mean / dp - 1.0), "se": 100.0 * se / dp, "stopped": mc.stopped,
-           "lower_bound": bool(mc.stopped > 0)}
-    if paired is not None:  # common random numbers: the per-run difference to optimal-dual's run
-        d = mc.cumulative[:, T - 1] - paired.cumulative[:, T - 1]
+def variant(label: str, name: str, options: dict, T: int) -> dict:
+    """The sweep variant of one law at horizon T: label ``"LAW | T=T"``, its controller, options and steps."""
+    return {"label": f"{label} | T={T}", "controller": name, "controller_options": dict(options), "steps": int(T)}
+
+
+def sweep_doc(p: dict, variants: list, first_seed: int, n_seeds: int, beta0s=None) -> dict:
+    """The sweep of ``variants`` over the priors ``beta0s`` (default ``p["beta0s"]``) and seeds first_seed.. (one run per row).
+
+    The base is :func:`dualopt.optimal.loop_config` (the prior-gain integrator, exact Kalman filter);
+    the axes are the prior mean ``plant_options.b_hat0`` = beta0 sqrt(P0), the variants (law and T)
+    and ``seed``. Row (b_hat0, variant, seed) is :func:`dualopt.optimal.monte_carlo` run ``seed``.
+    """
+    from dualopt.optimal import loop_config
+
+    P0 = float(p["P0"])
+    beta0s = p["beta0s"] if beta0s is None else beta0s
+    base = loop_config(beta0s[0], max(p["horizons"]), sigma=float(p["sigma"]), P0=P0, eta0=float(p["eta0"]))
+    del base["steps"]  # per variant
+    return {"base": base,
+            "grid": {"plant_options.b_hat0": [float(b) * math.sqrt(P0) for b in beta0s], "variant": variants,
+                     "seed": {"range": [int(first_seed), int(first_seed) + int(n_seeds)]}},
+            "sweep": {"chunk_size": int(p["chunk_size"])}}
+
+
+#: sweep tables of this process by their document (an assumption point that leaves a sweep unchanged reuses it)
+_TABLES: dict = {}
+
+
+def run_sweep_doc(doc: dict, p: dict, name: str):
+    """The table of one sweep of the study (through :func:`dualopt.sweep.run_sweep`), cached per process.
+
+    ``p["sweep_dir"]`` None: a temporary folder; else ``SWEEP_DIR/NAME`` (resumable, see
+    :mod:`dualopt.sweep`).
+    """
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from dualopt.sweep import run_sweep
+
+    key = json.dumps(doc, sort_keys=True)
+    if key not in _TABLES:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) if p["sweep_dir"] is None else Path(p["sweep_dir"]) / name
+            _TABLES[key] = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False,
+                                     heatmap=False)
+    return _TABLES[key]
+
+
+class SweepCell:
+    """The runs of one (variant, prior) of a sweep table: per-run losses sum y^2 / sigma^2, by seed."""
+
+    def __init__(self, table, label: str, b_hat0: float, sigma: float):
+        t = table[(table["variant"] == label) & (table["plant_options.b_hat0"] == b_hat0)].sort_values("seed")
+        if t.empty:
+            raise ConfigError("sweep", f"no rows for {label!r} at b_hat0 = {b_hat0}")
+        self.seeds = t["seed"].to_numpy()
+        self.loss_runs = t["sum_sq_output"].to_numpy(dtype=float) / sigma ** 2
+        self.stopped = int(t["diverged"].astype(bool).sum())
+        self.errors = int((t["error"].fillna("").astype(str) != "").sum())
+
+    def loss(self) -> tuple[float, float]:
+        """Mean and standard error of the loss over the runs."""
+        x = self.loss_runs
+        return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
+
+
+def _row(label, beta0, T, cell: SweepCell, dp, paired: SweepCell | None = None, **extra) -> dict:
+    mean, se = cell.loss()
+    row = {"controller": label, "beta0": beta0, "T": T, "runs": int(cell.seeds.size), "mc_value": mean, "mc_se": se,
+           "excess_loss_pct": 100.0 * (mean / dp - 1.0), "se": 100.0 * se / dp, "stopped": cell.stopped,
+           "errors": cell.errors, "lower_bound": bool(cell.stopped > 0)}
+    if paired is not None:  # common random numbers: the per-run difference to optimal-dual's run of the same seed
+        common, i, j = np.intersect1d(cell.seeds, paired.seeds, return_indices=True)
+        d = cell.loss_runs[i] - paired.loss_runs[j]
         row["paired_excess_pct"] = 100.0 * float(d.mean()) / dp
         row["paired_se"] = 100.0 * float(d.std(ddof=1)) / math.sqrt(d.size) / dp
+        row["paired_runs"] = int(common.size)
     row.update(extra)
     return row
 
 
 def run_study(p: dict, log=None) -> dict:
-    """The whole study; returns the data of the experiment (rows, DP values, maps, curves, timing)."""
+    """The whole study through the sweep machinery; returns the data of the experiment.
+
+    Four sweeps (:func:`sweep_doc`, each one run per row): the laws and ``optimal-dual`` at every
+    T (seeds ``seed``..``seed + runs - 1``), dual-horizon (the first ``horizon_runs`` of those
+    seeds, so paired with the others), the tuning pilot of dual-projection and dual-ls (seeds from
+    ``pilot_seed``, disjoint). The turn-off curves come from ``trace_runs`` of the same runs
+    simulated once more with their series (:func:`dualopt.optimal.monte_carlo`, the same seeds:
+    the same runs bit for bit, tested), since a sweep row keeps metrics, not series.
+    """
     from dualopt import optimal
-    from dualopt.controllers.optimal import OptimalDual, _grid, solution_for
+    from dualopt.controllers.optimal import _grid, solution_for
 
     t_start = time.perf_counter()
     beta0s, horizons = [float(b) for b in p["beta0s"]], sorted(int(T) for T in p["horizons"])
@@ -95,85 +173,116 @@ def run_study(p: dict, log=None) -> dict:
         raise ConfigError("beta0s", "needs at least one prior and one horizon")
     steps = max(horizons)
     grid = _grid(p["grid"])
+    grid_opts = {k: getattr(grid, k) for k in grid.__dataclass_fields__}
     sigma, P0, eta0, R = float(p["sigma"]), float(p["P0"]), float(p["eta0"]), int(p["runs"])
     seed, stall_beta = int(p["seed"]), float(p["stall_beta"])
+    b_hat0 = {b: b * math.sqrt(P0) for b in beta0s}
+    spent: dict = {}
 
-    def mc(ctrl, beta0, n_steps, runs=R, s=seed):
-        return optimal.monte_carlo(ctrl, beta0, n_steps, runs, s, eta0=eta0, sigma=sigma, P0=P0, engine="auto")
+    def clock(key, t1):
+        spent[key] = spent.get(key, 0.0) + time.perf_counter() - t1
 
-    t0 = time.perf_counter()
+    t1 = time.perf_counter()
     sols, dp_seconds = {}, {}
     for T in horizons:
-        t1 = time.perf_counter()
+        t2 = time.perf_counter()
         sols[T] = solution_for(T, grid)
-        dp_seconds[T] = time.perf_counter() - t1
-    t_dp = time.perf_counter() - t0
+        dp_seconds[T] = time.perf_counter() - t2
+    clock("dp", t1)
 
-    optimal_rows, rows, tuning, turnoff = [], [], [], {}
-    spent = {"optimal_mc": 0.0, "tuning": 0.0, "laws": 0.0, "dual_horizon": 0.0}
+    # tuning pilot: dual-projection and dual-ls on the (alpha, lambda) grid, its own seeds
+    t1 = time.perf_counter()
+    pilot_variants = [variant(f"{name} a={a:g} l={lam:g}", name, {"alpha": a, "lam": lam}, T)
+                      for name in TUNED for a in p["tune_alpha"] for lam in p["tune_lam"] for T in horizons]
+    pilot = run_sweep_doc(sweep_doc(p, pilot_variants, p["pilot_seed"], p["tune_runs"]), p, "pilot")
+    tuning, best = [], {}
+    for beta0 in beta0s:
+        for name in TUNED:
+            for T in horizons:
+                scores = {(a, lam): SweepCell(pilot, f"{name} a={a:g} l={lam:g} | T={T}", b_hat0[beta0], sigma).loss()[0]
+                          for a in p["tune_alpha"] for lam in p["tune_lam"]}
+                a, lam = min(scores, key=lambda key: scores[key])
+                best[(name, beta0, T)] = (a, lam)
+                tuning.append({"controller": name, "beta0": beta0, "T": T, "alpha": a, "lam": lam,
+                               "pilot_loss": scores[(a, lam)], "pilot_runs": int(p["tune_runs"]),
+                               "pilot_seed": int(p["pilot_seed"])})
+    clock("tuning", t1)
+
+    # per prior, one sweep: the laws, their best settings for that prior and optimal-dual at every T
+    t1 = time.perf_counter()
+    tables, laws_of = {}, {}
+    for beta0 in beta0s:
+        laws = dict(BASE_LAWS)
+        for (name, b, _), (a, lam) in best.items():
+            if b == beta0:
+                laws.setdefault(f"{name} a={a:g} l={lam:g}", (name, {"alpha": a, "lam": lam}))
+        variants = [variant(label, name, opts, T) for label, (name, opts) in laws.items() for T in horizons]
+        variants += [variant(OPTIMAL, OPTIMAL, {"horizon": T, "sigma": sigma, "grid": grid_opts}, T)
+                     for T in horizons]
+        tables[beta0] = run_sweep_doc(sweep_doc(p, variants, seed, R, [beta0]), p, f"laws-beta0-{beta0:g}")
+        laws_of[beta0] = laws
+    clock("laws_and_optimal", t1)
+
+    t1 = time.perf_counter()
+    hor_laws = {}
+    for N, cost in p["horizon_variants"]:
+        hor_laws[f"dual-horizon N={N}" + ("" if cost == "dual" else f" {cost}")] = (
+            "dual-horizon", {"horizon": int(N), "cost": cost, "alpha": p["thesis_alpha"], "lam": p["thesis_lam"]})
+    hor_table = None
+    if hor_laws:
+        hor_variants = [variant(label, name, opts, T) for label, (name, opts) in hor_laws.items() for T in horizons]
+        hor_table = run_sweep_doc(sweep_doc(p, hor_variants, seed, p["horizon_runs"]), p, "horizon")
+    clock("dual_horizon", t1)
+
+    optimal_rows, rows, turnoff = [], [], {}
+    t1 = time.perf_counter()
     for beta0 in beta0s:
         if log:
             log(f"  beta0 = {beta0:g}")
         dp = {T: sols[T].optimal_loss(beta0, eta0) for T in horizons}
-        opt = {}
-        t1 = time.perf_counter()
+        opt = {T: SweepCell(tables[beta0], f"{OPTIMAL} | T={T}", b_hat0[beta0], sigma) for T in horizons}
+        curves = {}
+
+        def trace(label, name, opts, n_steps, runs):
+            mc = optimal.monte_carlo(_law(name, opts), beta0, n_steps, runs, seed, eta0=eta0, sigma=sigma, P0=P0,
+                                     engine="auto")
+            return _stalled(mc, P0, sigma, stall_beta)
+
         for T in horizons:
-            opt[T] = mc(OptimalDual(horizon=T, sigma=sigma, grid=grid), beta0, T)
-            mean, se = opt[T].loss(T)
+            mean, se = opt[T].loss()
             optimal_rows.append({"beta0": beta0, "T": T, "dp_value": dp[T], "mc_value": mean, "mc_se": se,
                                  "runs": R, "z": (mean - dp[T]) / se, "stopped": opt[T].stopped})
-            rows.append(_row(OPTIMAL, beta0, T, opt[T], dp[T], stall_rate=float(
-                _stalled(opt[T], P0, sigma, stall_beta)[:, T - 1].mean())))
-        curves = {OPTIMAL: _stalled(opt[steps], P0, sigma, stall_beta).mean(axis=0).tolist()}
-        spent["optimal_mc"] += time.perf_counter() - t1
-        t1 = time.perf_counter()
-
-        laws = dict(BASE_LAWS)
-        for name in TUNED:  # best (alpha, lambda) per T on the pilot seed
-            pilot = {}
-            for a in p["tune_alpha"]:
-                for lam in p["tune_lam"]:
-                    run = mc(_law(name, {"alpha": a, "lam": lam}), beta0, steps, runs=int(p["tune_runs"]),
-                             s=seed + 1)
-                    pilot[(a, lam)] = {T: run.loss(T)[0] for T in horizons}
-            for T in horizons:
-                best = min(pilot, key=lambda key: pilot[key][T])
-                tuning.append({"controller": name, "beta0": beta0, "T": T, "alpha": best[0], "lam": best[1],
-                               "pilot_loss": pilot[best][T], "pilot_runs": int(p["tune_runs"])})
-                laws.setdefault(f"{name} best a={best[0]:g} l={best[1]:g}", (name, {"alpha": best[0], "lam": best[1]}))
-        spent["tuning"] += time.perf_counter() - t1
-        t1 = time.perf_counter()
-        best_of = {(t["controller"], t["T"]): f"{t['controller']} best a={t['alpha']:g} l={t['lam']:g}"
-                   for t in tuning if t["beta0"] == beta0}
-        for label, (name, opts) in laws.items():
-            run = mc(_law(name, opts), beta0, steps)
-            stalled = _stalled(run, P0, sigma, stall_beta)
-            curves[label] = stalled.mean(axis=0).tolist()
-            for T in horizons:
-                tuned_for = [f"{c} best" for (c, t), lab in best_of.items() if lab == label and t == T]
-                if " best " in label and not tuned_for:
-                    continue  # this (alpha, lambda) was the best for another T only
-                shown = label.split(" best ")[0] + " best" if tuned_for else label
-                rows.append(_row(shown, beta0, T, run, dp[T], paired=opt[T],
-                                 stall_rate=float(stalled[:, T - 1].mean()), name=name, **opts))
-        spent["laws"] += time.perf_counter() - t1
-        t1 = time.perf_counter()
-        for N, cost in p["horizon_variants"]:
-            label = f"dual-horizon N={N}" + ("" if cost == "dual" else f" {cost}")
-            run = mc(_law("dual-horizon", {"horizon": int(N), "cost": cost, "alpha": p["thesis_alpha"],
-                                           "lam": p["thesis_lam"]}), beta0, steps, runs=int(p["horizon_runs"]))
-            stalled = _stalled(run, P0, sigma, stall_beta)
-            curves[label] = stalled.mean(axis=0).tolist()
-            for T in horizons:
-                rows.append(_row(label, beta0, T, run, dp[T], stall_rate=float(stalled[:, T - 1].mean()),
-                                 name="dual-horizon", horizon=int(N), cost=cost))
-        spent["dual_horizon"] += time.perf_counter() - t1
+            stalled = trace(OPTIMAL, OPTIMAL, {"horizon": T, "sigma": sigma, "grid": grid_opts}, T,
+                            min(int(p["trace_runs"]), R))
+            if T == steps:
+                curves[OPTIMAL] = stalled.mean(axis=0).tolist()
+            rows.append(_row(OPTIMAL, beta0, T, opt[T], dp[T], stall_rate=float(stalled[:, T - 1].mean()),
+                             stall_runs=int(stalled.shape[0])))
+        table = tables[beta0]
+        tuned_label = {(name, T): f"{name} a={best[(name, beta0, T)][0]:g} l={best[(name, beta0, T)][1]:g}"
+                       for name in TUNED for T in horizons}
+        for source, group, runs in ((table, laws_of[beta0], R), (hor_table, hor_laws, int(p["horizon_runs"]))):
+            for label, (name, opts) in group.items():
+                best_for = {T: n for n in TUNED for T in horizons if tuned_label[(n, T)] == label}
+                listed = label in BASE_LAWS or label in hor_laws  # else a best setting only
+                n_trace = min(int(p["trace_runs"] if source is table else p["horizon_trace_runs"]), runs)
+                stalled = trace(label, name, opts, steps, n_trace)
+                curves[label] = stalled.mean(axis=0).tolist()
+                for T in horizons:
+                    cell = SweepCell(source, f"{label} | T={T}", b_hat0[beta0], sigma)
+                    shown = ([label] if listed else []) + ([f"{best_for[T]} best"] if T in best_for else [])
+                    for lab in shown:
+                        rows.append(_row(lab, beta0, T, cell, dp[T], paired=opt[T],
+                                         stall_rate=float(stalled[:, T - 1].mean()),
+                                         stall_runs=int(stalled.shape[0]), name=name, **opts))
         turnoff[str(beta0)] = curves
-    t_total = time.perf_counter() - t_start
+    clock("traces", t1)
+    spent["total"] = time.perf_counter() - t_start
     return {"optimal": optimal_rows, "rows": rows, "tuning": tuning, "turnoff": turnoff,
             "policy_map": policy_maps(sols[30 if 30 in sols else steps], 30 if 30 in sols else steps, p),
-            "dp_seconds": dp_seconds, "seconds": {"dp": t_dp, **spent, "total": t_total},
-            "grid": {k: getattr(grid, k) for k in grid.__dataclass_fields__}}
+            "dp_seconds": dp_seconds, "seconds": spent, "grid": grid_opts,
+            "sweeps": {"laws": int(sum(len(t) for t in tables.values())), "horizon": 0 if hor_table is None else int(len(hor_table)),
+                       "pilot": int(len(pilot))}}
 
 
 def policy_maps(sol, steps_to_go: int, p: dict) -> dict:
@@ -290,7 +399,9 @@ def _register() -> None:
               "sigma": 1.0, "P0": 1.0, "eta0": 0.0, "grid": None,
               "tune_alpha": [0.001, 0.01, 0.1, 1.0], "tune_lam": [0.0, 0.01, 0.1, 1.0], "tune_runs": 1000,
               "thesis_alpha": 0.1, "thesis_lam": 1.0,
-              "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [2, "expected"]], "horizon_runs": 200, "stall_beta": 1.0}
+              "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [2, "expected"]], "horizon_runs": 200, "stall_beta": 1.0,
+              "pilot_seed": 1_000_000, "trace_runs": 1000, "horizon_trace_runs": 50, "chunk_size": 10_000,
+              "sweep_dir": None, "executor": "inprocess", "workers": None}
     notes = {"beta0s": "stated: issue 19 (beta0 = b_hat(0)/sqrt(P(0)) in {0.25, 0.5, 1, 2, 4})",
              "horizons": "stated: issue 19 (T in {10, 30, 100})",
              "runs": "stated: issue 19 (>= 10^4 runs, common random numbers)",
@@ -309,6 +420,17 @@ def _register() -> None:
                                   "with the 'expected' cost; N = 10 (about 25 ms per run-step, over 10 minutes for "
                                   "the priors) is not affordable in the study's budget"),
              "horizon_runs": "assumed: 200 runs for dual-horizon (its solve is ~1000x slower than a one-step law)",
+             "pilot_seed": ("assumed: first seed of the tuning pilot's runs (seeds pilot_seed.., disjoint from the "
+                            "evaluation seeds seed..seed + runs - 1, so the selection does not favour the evaluation "
+                            "sample)"),
+             "trace_runs": ("assumed: runs (the first seeds of the evaluation) simulated again with their series for "
+                            "the turn-off curves and stall rates"),
+             "horizon_trace_runs": "assumed: the same for dual-horizon (its runs are ~1000x dearer)",
+             "chunk_size": "run: runs per engine call of the sweeps (results are the same for any chunk size)",
+             "sweep_dir": ("run: None = the sweeps in a temporary folder; a folder keeps them (SWEEP_DIR/NAME, "
+                           "resumable through dualopt.sweep)"),
+             "executor": "run: dualopt.sweep executor (inprocess, processes, dask; does not change results)",
+             "workers": "run: worker processes of the executor (does not change results)",
              "stall_beta": ("assumed: a run's b estimate has stalled (turned off) at k while |b_hat(k)|/sqrt(P(k)) "
                             "< 1: the estimate does not yet give the gain's sign at one standard deviation")}
 
