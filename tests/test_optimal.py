@@ -228,3 +228,20 @@ def test_cautious_law_is_strictly_worse_where_the_prior_is_vague(sol10):
     cautious law is measurably above the optimum (its turn-off)."""
     mean, se = optimal.monte_carlo(Cautious(), 0.5, 10, RUNS, seed=13).loss(10)
     assert mean - sol10.optimal_loss(0.5) > 3 * se
+
+
+def test_constant_reference_is_the_regulation_problem_of_y_minus_y_star():
+    """y* = 2 with y(0) = 2.5 gives the inputs of y* = 0 with y(0) = 0.5 (same gains and noise)."""
+    from dualopt.simulate import RunConfig, simulate
+
+    def run(y_star, y0, reference):
+        cfg = dict(optimal.loop_config(0.5, 6), controller="optimal-dual", controller_options={"horizon": 6},
+                   reference=reference, y_init=[y0], runs=40, seed=list(range(40)))
+        plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
+        return simulate(plant, est, ctrl, **kw, record=("y", "u"))
+
+    shifted, base = run(2.0, 2.5, "constant:2"), run(0.0, 0.5, "constant:0")
+    assert np.allclose(shifted.series["u"], base.series["u"], rtol=1e-9, atol=1e-12)
+    assert np.allclose(shifted.series["y"] - 2.0, base.series["y"], rtol=1e-9, atol=1e-12)
+    with pytest.raises(ConfigError, match="reference"):
+        run(0.0, 0.0, [0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0])

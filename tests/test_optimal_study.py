@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from dualopt.experiments.base import write_outcome
 from dualopt.registry import EXPERIMENTS, load_all
 
-SMALL = {"beta0s": [0.5], "horizons": [10], "runs": 2000, "tune_alpha": [0.01, 0.1], "tune_lam": [1.0],
-         "tune_runs": 200, "horizon_variants": [[1, "dual"]], "horizon_runs": 20}
+SMALL = {"beta0s": [0.5], "horizons": [10], "runs": 1000, "trace_runs": 200, "tune_alpha": [0.01, 0.1], "tune_lam": [1.0],
+         "tune_padilla_lam": [0.8, 1.0], "tune_runs": 200, "horizon_variants": [[1, "dual"]], "horizon_runs": 20}
 
 
 @pytest.fixture(scope="module")
@@ -30,9 +31,12 @@ def test_study_writes_the_dp_value_and_one_row_per_law(outcome, tmp_path):
     rows = doc["data"]["rows"]
     labels = {r["controller"] for r in rows}
     assert {"optimal-dual", "one-step-ahead (CE)", "cautious", "dual-projection a=0.1 l=1", "dual-ls a=0.1 l=1",
-            "dual-projection best", "dual-ls best", "goodwin", "wittenmark", "padilla",
-            "dual-horizon N=1"} == labels
+            "goodwin a=0.1 l=1", "wittenmark a=0.1 l=1", "padilla a=0 l=0.8", "dual-projection best", "dual-ls best",
+            "goodwin best", "wittenmark best", "padilla best", "dual-horizon N=1"} == labels
     assert len(rows) == len(labels)  # one row per (controller, beta0, T)
+    for r in rows:  # a best setting is a row of its own even when it is the thesis's setting
+        if r["controller"].endswith(" best"):
+            assert r["name"] == r["controller"].removesuffix(" best")
     for r in rows:
         assert {"excess_loss_pct", "se", "stall_rate"} <= set(r)
         assert r["excess_loss_pct"] == pytest.approx(100 * (r["mc_value"] / opt[0]["dp_value"] - 1))
@@ -46,10 +50,12 @@ def test_study_writes_the_dp_value_and_one_row_per_law(outcome, tmp_path):
 def test_the_study_runs_through_the_sweep_machinery(outcome):
     """Every (law, T) is a sweep variant with one row per seed; optimal-dual has every evaluation seed."""
     sweeps = outcome.data["sweeps"]
-    laws = {r["controller"] for r in outcome.data["rows"] if r["controller"] != "dual-horizon N=1"}
-    assert sweeps["laws"] >= SMALL["runs"] * len(laws)
+    from dualopt.experiments.ext_optimal import BASE_LAWS
+
+    assert sweeps["laws"] % SMALL["runs"] == 0 and sweeps["laws"] >= SMALL["runs"] * len(BASE_LAWS)
     assert sweeps["horizon"] == SMALL["horizon_runs"]
-    assert sweeps["pilot"] == SMALL["tune_runs"] * 2 * len(SMALL["tune_alpha"])
+    assert sweeps["pilot"] == SMALL["tune_runs"] * (4 * len(SMALL["tune_alpha"]) + len(SMALL["tune_padilla_lam"]))
+    assert sweeps["optimal"] == SMALL["runs"]
     rows = outcome.data["rows"]
     assert all(r["runs"] == SMALL["runs"] for r in rows if not r["controller"].startswith("dual-horizon"))
     hor = next(r for r in rows if r["controller"] == "dual-horizon N=1")
@@ -58,5 +64,9 @@ def test_the_study_runs_through_the_sweep_machinery(outcome):
 
 def test_best_tuning_is_chosen_on_the_pilot_runs(outcome):
     tuning = outcome.data["tuning"]
-    assert {t["controller"] for t in tuning} == {"dual-projection", "dual-ls"}
-    assert all(t["alpha"] in SMALL["tune_alpha"] and t["lam"] == 1.0 for t in tuning)
+    assert {t["controller"] for t in tuning} == {"dual-projection", "dual-ls", "wittenmark", "goodwin", "padilla"}
+    assert all(t["alpha"] in SMALL["tune_alpha"] and t["lam"] == 1.0 for t in tuning if t["controller"] != "padilla")
+    assert all(t["alpha"] == 0.0 and t["lam"] in SMALL["tune_padilla_lam"] for t in tuning
+               if t["controller"] == "padilla")
+    pilot = [t["pilot_loss"] for t in tuning]
+    assert all(np.isfinite(pilot))

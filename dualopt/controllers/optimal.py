@@ -2,10 +2,15 @@
 
 Applies the tabulated policy of :func:`dualopt.optimal.solve` in the closed loop. The plant must be
 the integrator y(k) = y(k-1) + b u(k-1) + e(k) (n = m = 1 with a1 = 1 held known by the estimator),
-y* = 0, and the estimator least squares with ``P(0) = P_b(0) / sigma^2`` (then it is the exact Kalman
+y* constant, and the estimator least squares with ``P(0) = P_b(0) / sigma^2`` (then it is the exact Kalman
 filter for b, :func:`dualopt.optimal.kalman_estimator`): the law reads b_hat = theta_hat[b1] and
-P = sigma^2 P[b1, b1], forms eta = y(k-1)/sigma, beta = b_hat/sqrt(P) and applies
+P = sigma^2 P[b1, b1], forms eta = (y(k-1) - y*)/sigma, beta = b_hat/sqrt(P) and applies
 u(k-1) = sigma w_n(eta, beta) / sqrt(b_hat^2 + P) with n = T - k + 1 steps to go.
+
+A constant y* is the y* = 0 problem exactly: with e(k) = y(k) - y*, e(k) = e(k-1) + b u(k-1) + e(k)
+and the Kalman innovation y(k) - y(k-1) - b_hat u = e(k) - e(k-1) - b_hat u are unchanged, so the
+tables of y* = 0 apply to y - y* (the DP value from y(0) is that from eta0 = (y(0) - y*)/sigma).
+A y* that changes during the run is refused (it would need tables solved for that schedule).
 """
 
 from __future__ import annotations
@@ -66,6 +71,7 @@ class OptimalDual(Controller):
         self.sigma = float(positive_number(sigma, "sigma") or 0.0)
         self.grid = _grid(grid)
         self.solution: Solution | None = None
+        self._y_star: np.ndarray | None = None
 
     def reset(self, R: int, n: int, m: int) -> None:
         super().reset(R, n, m)
@@ -73,6 +79,7 @@ class OptimalDual(Controller):
             raise ConfigError("plant", f"optimal-dual is solved for the integrator (n = m = 1), got n = {n}, m = {m}")
         if self.solution is None:
             self.solution = solution_for(self.horizon, self.grid)
+        self._y_star = None
 
     def control(self, ctx: StepContext) -> ControlOutput:
         if ctx.P is None:
@@ -85,10 +92,14 @@ class OptimalDual(Controller):
         if np.any(ctx.active & (a1 != 1.0)):
             raise ConfigError("known", "optimal-dual needs a1 = 1 held known by the estimator (known = ['a1'], "
                                        "theta0 = [1, b_hat(0)])")
-        if np.any(ctx.y_ref != 0.0):
-            raise ConfigError("reference", "optimal-dual regulates to y* = 0 (reference 'constant:0')")
+        y_star = np.broadcast_to(np.asarray(ctx.y_ref, float), (ctx.R,))
+        if self._y_star is None:
+            self._y_star = y_star.copy()
+        elif np.any(ctx.active & (y_star != self._y_star)):
+            raise ConfigError("reference", "optimal-dual is solved for a constant y* (e.g. reference 'constant:0'); "
+                                           "this one changes during the run")
         P = self.sigma ** 2 * ctx.P[:, 1, 1]  # the Kalman P of b: least squares P times sigma^2
-        y = ctx.y_hist[:, 0]  # y(k-1)
+        y = ctx.y_hist[:, 0] - y_star  # y(k-1) - y*: the y* = 0 problem
         u = solution.u_at(steps_to_go, y, b_hat, P, self.sigma)
         with np.errstate(divide="ignore"):
             beta = b_hat / np.sqrt(P)

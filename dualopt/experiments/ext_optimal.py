@@ -13,9 +13,10 @@ E sum_{k=1}^T y(k)^2 is compared with the DP value: ``excess_loss_pct = 100 (mc 
 Settings (every one a parameter, see ``notes``): priors beta0 = b_hat(0)/sqrt(P(0)) in
 {0.25, 0.5, 1, 2, 4} with P(0) = 1, sigma = 1, y(0) = 0; horizons T in {10, 30, 100};
 ``optimal-dual`` solved and simulated per T. dual-projection and dual-ls at the thesis's
-alpha = 0.1, lambda = 1 and at their best (alpha, lambda) on the stated grid, the best chosen
+alpha = 0.1, lambda = 1 and at their best (alpha, lambda) on the stated grid (:func:`tuning_grid`), the best chosen
 per (beta0, T) on a pilot with its own seeds (so the selection does not favour the evaluation
-sample). Goodwin, Wittenmark and Padilla at their defaults (alpha = 0.1, lambda = 1).
+sample); Goodwin, Wittenmark (thesis setting alpha = 0.1, lambda = 1) and Padilla (alpha = 0,
+lambda = 0.8 of section 5.5) the same way, Padilla on its own lambda grid in [0, 1].
 dual-horizon (N, cost) in ``horizon_variants`` on the first ``horizon_runs`` seeds (its Newton
 solve is ~1000x dearer per run-step than a one-step law).
 
@@ -35,6 +36,7 @@ reports the stalled fraction at T (``stall_rate``) and over k (``turnoff``).
 
 from __future__ import annotations
 
+import json
 import math
 import time
 
@@ -48,11 +50,21 @@ BASE_LAWS = {
     "cautious": ("cautious", {}),
     "dual-projection a=0.1 l=1": ("dual-projection", {"alpha": 0.1, "lam": 1.0}),
     "dual-ls a=0.1 l=1": ("dual-ls", {"alpha": 0.1, "lam": 1.0}),
-    "goodwin": ("goodwin", {}),
-    "wittenmark": ("wittenmark", {}),
-    "padilla": ("padilla", {}),
+    "goodwin a=0.1 l=1": ("goodwin", {"alpha": 0.1, "lam": 1.0}),
+    "wittenmark a=0.1 l=1": ("wittenmark", {"alpha": 0.1, "lam": 1.0}),
+    "padilla a=0 l=0.8": ("padilla", {"alpha": 0.0, "lam": 0.8}),  # section 5.5's lambda; (5.10) has no alpha
 }
-TUNED = ("dual-projection", "dual-ls")
+#: the laws tuned on a stated grid (:func:`tuning_grid`), each also at its thesis setting above
+TUNED = ("dual-projection", "dual-ls", "wittenmark", "goodwin", "padilla")
+
+
+def tuning_grid(name: str, p: dict) -> list[tuple[float, float]]:
+    """The (alpha, lambda) settings tried for ``name``: tune_alpha x tune_lam, Padilla alpha = 0 x tune_padilla_lam."""
+    if name == "padilla":  # (5.10): no input weight, 0 <= lambda <= 1
+        return [(0.0, float(lam)) for lam in p["tune_padilla_lam"]]
+    return [(float(a), float(lam)) for a in p["tune_alpha"] for lam in p["tune_lam"]]
+
+
 OPTIMAL = "optimal-dual"
 
 
@@ -62,14 +74,18 @@ def _law(name: str, options: dict):
     return lookup(CONTROLLERS, name, "controller")(**options)
 
 
-def _stalled(mc, P0: float, sigma: float, threshold: float) -> np.ndarray:
-    """(R, N) bool: |beta(k)| = |b_hat(k)| / sqrt(P(k)) < threshold (turn-off: the gain's sign still unknown).
+def _beta_abs(mc, P0: float, sigma: float) -> np.ndarray:
+    """(R, N) |beta(k)| = |b_hat(k)| / sqrt(P(k)); a run has stalled (turn-off) while it is below ``stall_beta``.
 
     With a1 known the Kalman P of b is P(k) = P(0) / (1 + P(0) sum_{j<=k} u(j-1)^2 / sigma^2).
     """
     u = mc.result.series["u"]
     P = P0 / (1.0 + np.cumsum(u * u, axis=1) * P0 / sigma ** 2)
-    return np.abs(mc.b_hat) / np.sqrt(P) < threshold
+    return np.abs(mc.b_hat) / np.sqrt(P)
+
+
+#: |beta(k)| of the trace runs by their loop (a stall threshold reuses them)
+_TRACES: dict = {}
 
 
 def variant(label: str, name: str, options: dict, T: int) -> dict:
@@ -96,6 +112,8 @@ def sweep_doc(p: dict, variants: list, first_seed: int, n_seeds: int, beta0s=Non
             "sweep": {"chunk_size": int(p["chunk_size"])}}
 
 
+#: the columns of a sweep table the study reads
+KEEP = ("variant", "plant_options.b_hat0", "seed", "sum_sq_output", "diverged", "error")
 #: sweep tables of this process by their document (an assumption point that leaves a sweep unchanged reuses it)
 _TABLES: dict = {}
 
@@ -106,18 +124,19 @@ def run_sweep_doc(doc: dict, p: dict, name: str):
     ``p["sweep_dir"]`` None: a temporary folder; else ``SWEEP_DIR/NAME`` (resumable, see
     :mod:`dualopt.sweep`).
     """
-    import json
     import tempfile
     from pathlib import Path
 
     from dualopt.sweep import run_sweep
 
-    key = json.dumps(doc, sort_keys=True)
+    key = json.dumps([doc, p["sweep_dir"], name], sort_keys=True)
     if key not in _TABLES:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) if p["sweep_dir"] is None else Path(p["sweep_dir"]) / name
-            _TABLES[key] = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False,
-                                     heatmap=False)
+            table = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False, heatmap=False)
+        kept = table[list(KEEP)].copy()  # the columns the study reads (the folder has them all)
+        kept["variant"] = kept["variant"].astype("category")
+        _TABLES[key] = kept
     return _TABLES[key]
 
 
@@ -190,17 +209,17 @@ def run_study(p: dict, log=None) -> dict:
         dp_seconds[T] = time.perf_counter() - t2
     clock("dp", t1)
 
-    # tuning pilot: dual-projection and dual-ls on the (alpha, lambda) grid, its own seeds
+    # tuning pilot: every law of TUNED on its (alpha, lambda) grid, its own seeds
     t1 = time.perf_counter()
     pilot_variants = [variant(f"{name} a={a:g} l={lam:g}", name, {"alpha": a, "lam": lam}, T)
-                      for name in TUNED for a in p["tune_alpha"] for lam in p["tune_lam"] for T in horizons]
+                      for name in TUNED for a, lam in tuning_grid(name, p) for T in horizons]
     pilot = run_sweep_doc(sweep_doc(p, pilot_variants, p["pilot_seed"], p["tune_runs"]), p, "pilot")
     tuning, best = [], {}
     for beta0 in beta0s:
         for name in TUNED:
             for T in horizons:
                 scores = {(a, lam): SweepCell(pilot, f"{name} a={a:g} l={lam:g} | T={T}", b_hat0[beta0], sigma).loss()[0]
-                          for a in p["tune_alpha"] for lam in p["tune_lam"]}
+                          for a, lam in tuning_grid(name, p)}
                 a, lam = min(scores, key=lambda key: scores[key])
                 best[(name, beta0, T)] = (a, lam)
                 tuning.append({"controller": name, "beta0": beta0, "T": T, "alpha": a, "lam": lam,
@@ -208,7 +227,13 @@ def run_study(p: dict, log=None) -> dict:
                                "pilot_seed": int(p["pilot_seed"])})
     clock("tuning", t1)
 
-    # per prior, one sweep: the laws, their best settings for that prior and optimal-dual at every T
+    # optimal-dual at every T and prior: one sweep (a grid or quadrature setting reruns only this one)
+    t1 = time.perf_counter()
+    opt_variants = [variant(OPTIMAL, OPTIMAL, {"horizon": T, "sigma": sigma, "grid": grid_opts}, T) for T in horizons]
+    opt_table = run_sweep_doc(sweep_doc(p, opt_variants, seed, R), p, "optimal")
+    clock("optimal", t1)
+
+    # per prior, one sweep: the laws and their best settings for that prior at every T
     t1 = time.perf_counter()
     tables, laws_of = {}, {}
     for beta0 in beta0s:
@@ -217,11 +242,9 @@ def run_study(p: dict, log=None) -> dict:
             if b == beta0:
                 laws.setdefault(f"{name} a={a:g} l={lam:g}", (name, {"alpha": a, "lam": lam}))
         variants = [variant(label, name, opts, T) for label, (name, opts) in laws.items() for T in horizons]
-        variants += [variant(OPTIMAL, OPTIMAL, {"horizon": T, "sigma": sigma, "grid": grid_opts}, T)
-                     for T in horizons]
         tables[beta0] = run_sweep_doc(sweep_doc(p, variants, seed, R, [beta0]), p, f"laws-beta0-{beta0:g}")
         laws_of[beta0] = laws
-    clock("laws_and_optimal", t1)
+    clock("laws", t1)
 
     t1 = time.perf_counter()
     hor_laws = {}
@@ -240,13 +263,16 @@ def run_study(p: dict, log=None) -> dict:
         if log:
             log(f"  beta0 = {beta0:g}")
         dp = {T: sols[T].optimal_loss(beta0, eta0) for T in horizons}
-        opt = {T: SweepCell(tables[beta0], f"{OPTIMAL} | T={T}", b_hat0[beta0], sigma) for T in horizons}
+        opt = {T: SweepCell(opt_table, f"{OPTIMAL} | T={T}", b_hat0[beta0], sigma) for T in horizons}
         curves = {}
 
         def trace(label, name, opts, n_steps, runs):
-            mc = optimal.monte_carlo(_law(name, opts), beta0, n_steps, runs, seed, eta0=eta0, sigma=sigma, P0=P0,
-                                     engine="auto")
-            return _stalled(mc, P0, sigma, stall_beta)
+            key = json.dumps([name, opts, beta0, n_steps, runs, seed, eta0, sigma, P0], sort_keys=True)
+            if key not in _TRACES:
+                mc = optimal.monte_carlo(_law(name, opts), beta0, n_steps, runs, seed, eta0=eta0, sigma=sigma, P0=P0,
+                                         engine="auto")
+                _TRACES[key] = _beta_abs(mc, P0, sigma)
+            return _TRACES[key] < stall_beta
 
         for T in horizons:
             mean, se = opt[T].loss()
@@ -281,7 +307,7 @@ def run_study(p: dict, log=None) -> dict:
     return {"optimal": optimal_rows, "rows": rows, "tuning": tuning, "turnoff": turnoff,
             "policy_map": policy_maps(sols[30 if 30 in sols else steps], 30 if 30 in sols else steps, p),
             "dp_seconds": dp_seconds, "seconds": spent, "grid": grid_opts,
-            "sweeps": {"laws": int(sum(len(t) for t in tables.values())), "horizon": 0 if hor_table is None else int(len(hor_table)),
+            "sweeps": {"optimal": int(len(opt_table)), "laws": int(sum(len(t) for t in tables.values())), "horizon": 0 if hor_table is None else int(len(hor_table)),
                        "pilot": int(len(pilot))}}
 
 
@@ -397,9 +423,11 @@ def _register() -> None:
 
     params = {"beta0s": [0.25, 0.5, 1.0, 2.0, 4.0], "horizons": [10, 30, 100], "runs": 10_000, "seed": 0,
               "sigma": 1.0, "P0": 1.0, "eta0": 0.0, "grid": None,
-              "tune_alpha": [0.001, 0.01, 0.1, 1.0], "tune_lam": [0.0, 0.01, 0.1, 1.0], "tune_runs": 1000,
+              "tune_alpha": [0.001, 0.01, 0.1, 1.0], "tune_lam": [0.0, 0.01, 0.1, 1.0],
+              "tune_padilla_lam": [0.0, 0.2, 0.4, 0.6, 0.8, 1.0], "tune_runs": 1000,
               "thesis_alpha": 0.1, "thesis_lam": 1.0,
-              "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [2, "expected"]], "horizon_runs": 200, "stall_beta": 1.0,
+              "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [10, "dual"], [2, "expected"]],
+              "horizon_runs": 200, "stall_beta": 1.0,
               "pilot_seed": 1_000_000, "trace_runs": 1000, "horizon_trace_runs": 50, "chunk_size": 10_000,
               "sweep_dir": None, "executor": "inprocess", "workers": None}
     notes = {"beta0s": "stated: issue 19 (beta0 = b_hat(0)/sqrt(P(0)) in {0.25, 0.5, 1, 2, 4})",
@@ -411,14 +439,15 @@ def _register() -> None:
              "P0": "assumed: P(0) = 1, so b_hat(0) = beta0",
              "eta0": "assumed: y(0) = 0",
              "grid": "assumed: None = the default dualopt.optimal.Grid (bounds and rules in its docstring)",
-             "tune_alpha": "assumed: the alpha grid of the best-tuned dual-projection and dual-ls",
-             "tune_lam": "assumed: the lambda grid of the best-tuned dual-projection and dual-ls",
+             "tune_alpha": "assumed: the alpha grid of the best-tuned dual-projection, dual-ls, Wittenmark, Goodwin",
+             "tune_lam": "assumed: the lambda grid of the best-tuned dual-projection, dual-ls, Wittenmark, Goodwin",
+             "tune_padilla_lam": ("assumed: Padilla's lambda grid (alpha = 0: (5.10) has no input weight); "
+                                  "lambda = 0 is cautious control, 1 certainty equivalence, 0.8 section 5.5's"),
              "tune_runs": "assumed: pilot runs per grid point (seed + 1, not the evaluation runs)",
              "thesis_alpha": "stated: alpha = 0.1 of section 3.5",
              "thesis_lam": "stated: lambda = 1 of section 3.5",
-             "horizon_variants": ("assumed: dual-horizon (N, cost) with N in {1, 2, 5} and the 'dual' cost, and N = 2 "
-                                  "with the 'expected' cost; N = 10 (about 25 ms per run-step, over 10 minutes for "
-                                  "the priors) is not affordable in the study's budget"),
+             "horizon_variants": ("assumed: dual-horizon (N, cost) with N in {1, 2, 5, 10} and the 'dual' cost (the "
+                                  "issue's N), and N = 2 with the 'expected' cost"),
              "horizon_runs": "assumed: 200 runs for dual-horizon (its solve is ~1000x slower than a one-step law)",
              "pilot_seed": ("assumed: first seed of the tuning pilot's runs (seeds pilot_seed.., disjoint from the "
                             "evaluation seeds seed..seed + runs - 1, so the selection does not favour the evaluation "
@@ -433,6 +462,31 @@ def _register() -> None:
              "workers": "run: worker processes of the executor (does not change results)",
              "stall_beta": ("assumed: a run's b estimate has stalled (turned off) at k while |b_hat(k)|/sqrt(P(k)) "
                             "< 1: the estimate does not yet give the gain's sign at one standard deviation")}
+
+    whole = "not swept: each value reruns every law's sweep, i.e. the whole study"
+    ranges = {
+        "grid": ([None, {"n_eta": 81, "n_beta": 61}, {"n_quad": 40}, {"eta_max": 12.0, "n_eta": 61}],
+                 "the DP's state grid refined 2x on both axes, the Gauss-Hermite order doubled, the eta bound raised "
+                 "to 12 at the same spacing: the settings the validation bounds (< 0.5 % on the loss); each reruns the "
+                 "DP and the optimal-dual sweep only (the laws' sweeps are reused)"),
+        "stall_beta": ([1.0, 0.5, 2.0], "the gain's sign given at half, one and two standard deviations; reads the "
+                                        "same traces"),
+        "sigma": ([1.0], whole + " (plausible: 0.1-10; the DP is scale-free, the thesis laws' fixed alpha, lambda "
+                                 "are not, so their excess depends on it)"),
+        "P0": ([1.0], whole + " (plausible: 0.1-10 at the same beta0; it scales the gain, like sigma)"),
+        "eta0": ([0.0], whole + " (plausible: |y(0)| up to 3 sigma; y(0) = 0 is the regulation problem's start)"),
+        "seed": ([0], "not swept: the sample, not a reading of the claim; every mean has its SE beside it"),
+        "tune_alpha": ([[0.001, 0.01, 0.1, 1.0]], whole + " (plausible: any grid over 1e-4..1)"),
+        "tune_lam": ([[0.0, 0.01, 0.1, 1.0]], whole + " (plausible: 0..10)"),
+        "tune_padilla_lam": ([[0.0, 0.2, 0.4, 0.6, 0.8, 1.0]], whole + " (the whole admissible range [0, 1] in "
+                                                                       "steps of 0.2)"),
+        "tune_runs": ([1000], whole + " (the pilot's sample; 500-5000 plausible)"),
+        "pilot_seed": ([1_000_000], "not swept: any seeds disjoint from the evaluation's"),
+        "trace_runs": ([1000], "not swept: the sample of the turn-off curves (a proportion's SE <= 1.6 % at 1000)"),
+        "horizon_trace_runs": ([50], "not swept: the sample of dual-horizon's turn-off curves"),
+        "horizon_variants": ([params["horizon_variants"]], "not swept: the variants compared (each its own row)"),
+        "horizon_runs": ([params["horizon_runs"]], "not swept: dual-horizon's sample (its SE is reported)"),
+    }
 
     def compute(p, runs):
         data = run_study(p)
@@ -454,7 +508,7 @@ def _register() -> None:
                                 "unknown gain",
                         claim="The combined performance index may be extended from one step to multistep. That may "
                               "approach the case of optimal adaptive control.",
-                        params=params, notes=notes, compute=compute, judge=judge, plot=plot,
+                        params=params, notes=notes, ranges=ranges, compute=compute, judge=judge, plot=plot,
                         requires={"controllers": ["optimal-dual", "one-step-ahead", "cautious", "dual-projection",
                                                   "dual-ls", "goodwin", "wittenmark", "padilla", "dual-horizon"]},
                         chapter=8),
