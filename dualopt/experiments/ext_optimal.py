@@ -385,7 +385,7 @@ def plot(outcome, path) -> None:
         ax.set_title(f"T = {T}")
         ax.grid(alpha=0.3, which="both")
         if col == 0:
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=6, loc="upper right")
     pm = d["policy_map"]
     extent = [pm["beta"][0], pm["beta"][-1], pm["eta"][0], pm["eta"][-1]]
     for col, key in enumerate(("optimal", "cautious", "dual-ls a=0.1 l=1")):
@@ -408,7 +408,7 @@ def plot(outcome, path) -> None:
         ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         if col == 0:
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=6, loc="upper right")
     fig.suptitle(f"{outcome.id}: excess loss over the Bellman optimum, policy, turn-off", fontsize=10)
     fig.tight_layout()
     fig.savefig(path)
