@@ -69,6 +69,7 @@ class HorizonData:
     cost: str = "dual"
 
     def __post_init__(self):
+        """Convert the fields to float arrays; broadcast ``y_ref`` to ``(R, N)`` and ``alpha``, ``lam`` to ``(R,)``."""
         self.theta = np.asarray(self.theta, float)
         R = self.theta.shape[0]
         self.z = np.asarray(self.z, float)
@@ -95,7 +96,18 @@ class HorizonData:
         return "projection" if self.P is None else "ls"
 
     def rows(self, idx) -> HorizonData:
-        """The problems of the rows ``idx`` (an index array; repeats allowed)."""
+        """The problems of some runs.
+
+        Parameters
+        ----------
+        idx : int array
+            Run indices (repeats allowed).
+
+        Returns
+        -------
+        HorizonData
+            The same problems restricted to ``idx``, in that order.
+        """
         return HorizonData(self.theta[idx], self.z[idx], self.y_ref[idx], self.alpha[idx], self.lam[idx],
                            None if self.P is None else self.P[idx], self.n, self.m, self.cost)
 
@@ -110,19 +122,62 @@ def _batched(data: HorizonData, U, order: int) -> tuple:
 
 
 def value(data: HorizonData, U: np.ndarray) -> np.ndarray:
-    """V_N(U) for R plans ``U (R, N)``."""
+    """V_N(U) of section 8.2 on a numpy batch.
+
+    Parameters
+    ----------
+    data : HorizonData
+        The R problems.
+    U : (R, N) array
+        One plan per run.
+
+    Returns
+    -------
+    (R,) array
+        V_N of each run's plan (:func:`dualopt.horizon_kernel.plan_terms`, order 0).
+    """
     return _kernel.plan_terms(*_batched(data, U, 0))[0]
 
 
 def derivatives(data: HorizonData, U: np.ndarray):
-    """``(V, grad, Hess)`` of V_N at plans ``U (R, N)``: ``(R,)``, ``(R, N)``, ``(R, N, N)``."""
+    """V_N with its exact gradient and Hessian in the plan, on a numpy batch.
+
+    Parameters
+    ----------
+    data : HorizonData
+        The R problems.
+    U : (R, N) array
+        One plan per run.
+
+    Returns
+    -------
+    V : (R,) array
+        V_N(U).
+    grad : (R, N) array
+        dV_N/dU.
+    hess : (R, N, N) array
+        d2V_N/dU2 (symmetric).
+    """
     V, g, H = _kernel.plan_terms(*_batched(data, U, 2))
     return V, g.T, np.moveaxis(H, -1, 0)
 
 
 # ----------------------------------------------------------------------------- P propagation
 def propagate_P(P: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """P(+) = P - P h h'P/(1 + h'P h) (2.6') for a batch, entry by entry through ``pair_update``."""
+    """The least-squares update (2.6') of P along a regressor, for a batch.
+
+    Parameters
+    ----------
+    P : (R, p, p) array
+        P before the update.
+    h : (R, p) array
+        The regressor of the stage.
+
+    Returns
+    -------
+    (R, p, p) array
+        P - P h h'P / (1 + h'P h), entry by entry through the generated ``pair_update``.
+    """
     q = np.einsum("rij,rj->ri", P, h)
     s = np.einsum("ri,ri->r", h, q)
     return _gen.pair_update(P, q[:, :, None], q[:, None, :], s[:, None, None])  # (2.6')
@@ -143,6 +198,7 @@ def _casadi_plan_terms(cost: str):
     from derive import horizon as dh
 
     def lam(args, expr):
+        """``expr`` as a plain Python function of ``args`` (math module: works on casadi SX)."""
         return sympy.lambdify(args, expr, modules="math")
 
     forms = {"zeros": lambda shape, like: np.zeros(shape, dtype=object), "fill": lambda like, v: v,
@@ -154,10 +210,28 @@ def _casadi_plan_terms(cost: str):
 
 
 def casadi_cost(N: int, kind: str, n: int, m: int, cost: str = "dual"):
-    """``(V, U, par)``: casadi SX of V_N with the plan ``U`` (N) and parameter vector ``par``.
+    """V_N as a casadi SX expression for the IPOPT model.
 
-    ``par`` = ``theta (p), z (p-1), y_ref (N), alpha, lam`` and, for ``kind="ls"``,
-    ``vec(P) (p*p, column-major)``. V_N is :func:`dualopt.horizon_kernel.plan_terms` run on SX.
+    Parameters
+    ----------
+    N : int
+        Horizon.
+    kind : {"projection", "ls"}
+        Identification term (:data:`KINDS`).
+    n, m : int
+        Plant orders.
+    cost : {"dual", "expected"}
+        Stage index (:data:`COSTS`).
+
+    Returns
+    -------
+    V : casadi.SX
+        V_N: :func:`dualopt.horizon_kernel.plan_terms` run on SX entries.
+    U : casadi.SX
+        The plan (N symbols).
+    par : casadi.SX
+        The parameter vector ``theta (p), z (p-1), y_ref (N), alpha, lam`` and, for
+        ``kind="ls"``, ``vec(P) (p*p, column-major)``.
     """
     from dualopt.extras import require
 
@@ -178,6 +252,7 @@ def casadi_cost(N: int, kind: str, n: int, m: int, cost: str = "dual"):
             for b in range(p):
                 P[a, b] = Pv[a + p * b]  # column-major
     def entries(x, k):
+        """The first ``k`` entries of the SX vector ``x`` as an object array (the kernel indexes entries)."""
         out = np.empty(k, dtype=object)
         for i in range(k):
             out[i] = x[i]

@@ -507,7 +507,7 @@ class DualHorizon(Controller):
         par = None if nlp is None else nlp.params(theta0, z0, y_ref, alpha, lam, P0)
         info = {"alpha": alpha, "lam": lam}
         if self.solver == "newton":
-            U_best, V_best, sinfo = self._newton(ctx, data, starts, U_os, ok_rows, events)
+            U_best, V_best, sinfo = self._newton(ctx, data, starts, U_os, V_os, ok_rows, events)
             if self.verify_every and ctx.k % self.verify_every == 0:
                 self._verify(ctx, data, nlp, par, starts, U_os, V_os, U_best, V_best, ok_rows, events)
         else:
@@ -523,8 +523,8 @@ class DualHorizon(Controller):
         return ControlOutput(u=U_best[:, 0].copy(), info=info, events=events)
 
     # ------------------------------------------------------------------ solvers
-    def _newton(self, ctx, data, starts, U_os, ok_rows, events):
-        """Batched Newton from every start plus the one-step plan (all runs at once)."""
+    def _newton(self, ctx, data, starts, U_os, V_os, ok_rows, events):
+        """Batched Newton from every start plus the one-step plan (all runs at once); ``V_os`` = V_N(U_os)."""
         R = ctx.R
         t0 = time.perf_counter()
         cands = dict(starts)
@@ -532,14 +532,14 @@ class DualHorizon(Controller):
         names = list(cands)
         rows = np.flatnonzero(ok_rows)
         U_best = U_os.copy()
-        V_best = np.asarray(_model.value(data, U_os), float)
+        V_best = np.array(V_os, float)
         status = np.full(R, -1.0)
         iters = np.zeros(R)
         won = np.full(R, -1.0)
         if rows.size:
             res = _newton.solve_plan(data.rows(rows), [cands[s][rows] for s in names], self.u_max,
                                      self.newton_gtol, self.newton_max_iter, engine=self.newton_engine)
-            V_os_r = np.asarray(_model.value(data.rows(rows), U_os[rows]))
+            V_os_r = V_best[rows]
             # the recursive one-step plan itself if Newton ended above it (cannot happen: monotone line search)
             worse = ~(res.V <= V_os_r)
             U_best[rows] = np.where(worse[:, None], U_os[rows], res.U)
