@@ -67,6 +67,10 @@ LEMMA_BYTES_PER_SAMPLE = 2048
 #: Bytes per grid point of a sweep (plan, task rows, table row and CSV text: about 0.6 KiB per run at the
 #: margin, 0.8 to 1.5 KiB in all, measured with tracemalloc on 4e3 and 1.6e4-run sweeps; headroom on top).
 SWEEP_BYTES_PER_RUN = 2048
+#: Bytes per run of a sweep's table when it is also loaded into memory (``run_sweep(load_table=True)``; on top
+#: of SWEEP_BYTES_PER_RUN): about 0.15 KiB per row of 16 columns by ``memory_usage(deep=True)``, with room
+#: for the CSV reader's transients and wide grid cells. ``dualopt sweep`` streams the table and never loads it.
+TABLE_BYTES_PER_RUN = 1024
 
 #: Time: options, environment variable, and when a pilot is run / an estimate printed.
 TIME_OPTION = "--max-time"

@@ -102,9 +102,12 @@ without expanding it, and a grid or a chunk whose memory estimate is over
 ``--max-memory`` is refused (:mod:`dualopt.resources`). The plan is built
 from the axes, never by walking the rows (:func:`plan`: its cost is the
 number of groups), and the tasks are built from it as workers free up (at
-most ``2 x workers`` in flight). The finished table is still gathered in
-memory to be returned and written (its rows are in the 2 KiB-per-run
-estimate). A long sweep (:data:`dualopt.resources.PILOT_MIN_WORK` step-runs
+most ``2 x workers`` in flight). The final table is streamed from the
+chunk files to ``results.csv`` (and ``results.parquet``) without ever
+holding its rows: an index of 16 bytes per run puts them in run order
+(:func:`write_table`). ``dualopt sweep`` never loads the table;
+:func:`run_sweep` reads it back only when asked (``load_table``, checked
+against ``--max-memory`` first). A long sweep (:data:`dualopt.resources.PILOT_MIN_WORK` step-runs
 or more) is timed on a pilot of its first groups before anything is
 written; the estimate is printed, and refused past ``--max-time``
 (:func:`check_sweep_time`).
@@ -113,24 +116,30 @@ written; the estimate is printed, and refused past ``--max-time``
 from __future__ import annotations
 
 import contextlib
+import csv
 import hashlib
 import importlib.util
+import io
 import itertools
 import json
 import math
 import os
+import shutil
 import sys
+import tempfile
 import threading
 import time
 import tomllib
+from array import array
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Literal, cast, overload
 
 import numpy as np
 
 from dualopt.atomic import (
+    atomic_open,
     check_output,
     json_text,
     save_figure,
@@ -817,18 +826,172 @@ def _chunk_frame(task: dict, rows: list[dict]):
     return pd.DataFrame.from_records(recs)
 
 
-def _read_csv(path):
+def _csv_text(df) -> str:
+    """A table as the CSV text the sweep writes (NaN as ``nan``; floats round-trip exactly)."""
+    return df.to_csv(index=False, na_rep="nan")
+
+
+# ------------------------------------------------------------------ the final table, streamed
+#: Rows per block when the final table is put in run order, read back for the heatmap, or written as a
+#: Parquet row group: what bounds the memory of the final table, whatever the sweep's size.
+TABLE_BLOCK = 65_536
+
+
+class _Spool:
+    """A file-like sink for :class:`csv.writer` that appends each row to ``file`` and records where it starts."""
+
+    def __init__(self, file):
+        self.file = file
+        self.at = 0
+        self.offsets = array("q")
+
+    def write(self, line: str) -> None:
+        data = line.encode("utf-8")
+        self.file.write(data)
+        self.offsets.append(self.at)
+        self.at += len(data)
+
+
+def _header(path: Path) -> list[str]:
+    with open(path, encoding="utf-8", newline="") as fh:
+        return next(csv.reader(fh), [])
+
+
+def write_table(chunk_dir: str | Path, chunks, out: str | Path) -> dict:
+    """Write the sweep's final table from its chunk files, in run order, without holding its rows in memory.
+
+    The table is the chunks' rows (cells copied as the chunk files have them), their columns united in the
+    order of first appearance (a cell a chunk does not have reads ``nan``), sorted by ``run``. It is built
+    in two streamed passes: each chunk's rows go, in chunk order, to an unnamed spool file, with a small
+    index (run and offset: 16 bytes per run, and 8 more to sort them) kept in memory; then the rows are copied from the spool
+    to ``out/results.csv`` in run order, :data:`TABLE_BLOCK` rows at a time (one contiguous copy when the
+    chunks already are in run order). Both the CSV and, when pyarrow is installed, ``out/results.parquet``
+    (:func:`_write_parquet`) are atomic writes. Besides the index, at most one row or one block is in memory.
+
+    Parameters
+    ----------
+    chunk_dir : path
+        The sweep's ``chunks/`` folder.
+    chunks : iterable of int
+        The ids of the finished chunks to put in the table.
+    out : path
+        The sweep's folder.
+
+    Returns
+    -------
+    dict
+        ``runs`` (rows written), ``diverged`` and ``errors`` (rows marked so) and ``results`` (the CSV's path).
+    """
+    chunk_dir, out = Path(chunk_dir), Path(out)
+    paths = [_chunk_paths(chunk_dir, c)[0] for c in chunks]
+    columns: dict[str, None] = {"run": None}
+    for p in paths:
+        columns.update(dict.fromkeys(_header(p)))
+    names = list(columns)
+    runs = array("q")
+    n_div = n_err = 0
+    in_order = True  # the chunks' rows already in run order (one group, or groups one after the other)
+    with tempfile.TemporaryFile(dir=out) as spool:  # unnamed: nothing is left behind if the process is killed
+        sink = _Spool(spool)
+        writer = csv.writer(sink, lineterminator="\n")
+        for p in paths:
+            with open(p, encoding="utf-8", newline="") as fh:
+                reader = csv.reader(fh)
+                head = next(reader, [])
+                where = [head.index(n) if n in head else -1 for n in names]
+                i_run, i_div, i_err = (head.index(n) if n in head else -1 for n in ("run", "diverged", "error"))
+                for row in reader:
+                    writer.writerow([row[i] if i >= 0 else "nan" for i in where])
+                    run = int(row[i_run])
+                    in_order = in_order and (not runs or run > runs[-1])
+                    runs.append(run)
+                    n_div += i_div >= 0 and row[i_div].lower() == "true"
+                    n_err += i_err >= 0 and row[i_err] not in ("", "nan", "NaN")
+        sink.offsets.append(sink.at)  # row i is spool[offsets[i]:offsets[i + 1]]
+        spool.flush()
+        head_line = io.StringIO()
+        csv.writer(head_line, lineterminator="\n").writerow(names)
+        with atomic_open(out / "results.csv", "wb") as dst:
+            dst.write(head_line.getvalue().encode("utf-8"))
+            spool.seek(0)
+            if in_order:
+                shutil.copyfileobj(spool, dst)
+            else:
+                off = np.frombuffer(sink.offsets, dtype=np.int64)
+                order = np.argsort(np.frombuffer(runs, dtype=np.int64), kind="stable")
+                for lo in range(0, len(order), TABLE_BLOCK):
+                    idx = order[lo:lo + TABLE_BLOCK]
+                    start, stop = off[idx], off[idx + 1]
+                    cut = np.flatnonzero(start[1:] != stop[:-1]) + 1  # coalesce rows that follow each other
+                    for i, j in zip(np.r_[0, cut], np.r_[cut, len(idx)] - 1):
+                        spool.seek(int(start[i]))
+                        dst.write(spool.read(int(stop[j] - start[i])))
+    if importlib.util.find_spec("pyarrow") is not None:  # the same table, typed, for pandas/polars/duckdb users
+        _write_parquet(out / "results.csv", out / "results.parquet")
+    return {"runs": len(runs), "diverged": int(n_div), "errors": int(n_err), "results": out / "results.csv"}
+
+
+def read_table(path: str | Path, columns=None, block: int | None = None, dtype=None):
+    """Read a sweep's ``results.csv`` (floats exactly as written, ``nan`` as missing, empty text as text).
+
+    Parameters
+    ----------
+    path : path
+        The CSV file.
+    columns : list of str, optional
+        Only these columns.
+    block : int, optional
+        Read it in blocks of this many rows: an iterator of DataFrames (for tables too large to hold).
+    dtype : dict, optional
+        Column types, as :func:`pandas.read_csv` takes them.
+
+    Returns
+    -------
+    pandas.DataFrame or iterator of DataFrame
+    """
     import pandas as pd
 
     # Floats are written with repr (shortest round trip) and must be read back exactly:
     # pandas >= 3 parses precisely by default, older versions need "round_trip".
-    extra = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    extra: dict[str, Any] = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+    if columns is not None:
+        extra["usecols"] = list(columns)
+    if block is not None:
+        extra["chunksize"] = block
+    if dtype is not None:
+        extra["dtype"] = dtype
     return pd.read_csv(path, keep_default_na=False, na_values=["nan", "NaN"], **extra)
 
 
-def _csv_text(df) -> str:
-    """A table as the CSV text the sweep writes (NaN as ``nan``; floats round-trip exactly)."""
-    return df.to_csv(index=False, na_rep="nan")
+_read_csv = read_table  # the name the tests and chunk checks use
+
+
+def _kind(dtype) -> str:
+    """A column's type class for the Parquet schema: bool, int, float, or text (anything else)."""
+    if not isinstance(dtype, np.dtype):  # pandas' own string and extension types
+        return "O"
+    return {"b": "b", "i": "i", "u": "i", "f": "f"}.get(dtype.kind, "O")
+
+
+def _write_parquet(csv_path: Path, path: Path) -> None:
+    """``results.csv`` as Parquet, streamed: one pass over the CSV finds each column's type (the types
+    pandas gives each block, united: int with float is float, any other mix is text), the next writes
+    it, one row group per :data:`TABLE_BLOCK` rows, through ``pyarrow.parquet.ParquetWriter``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    kinds: dict[str, str] = {}
+    for frame in read_table(csv_path, block=TABLE_BLOCK):
+        for name in frame.columns:
+            k, old = _kind(frame[name].dtype), kinds.get(name)
+            kinds[name] = k if old in (None, k) else "f" if {k, old} == {"i", "f"} else "O"
+    types = {"b": (bool, pa.bool_()), "i": ("int64", pa.int64()), "f": ("float64", pa.float64()),
+             "O": (object, pa.string())}
+    schema = pa.schema([(name, types[k][1]) for name, k in kinds.items()])
+    dtypes = {name: types[k][0] for name, k in kinds.items()}
+    with temp_path(path) as tmp, pq.ParquetWriter(tmp, schema) as writer:
+        for frame in read_table(csv_path, block=TABLE_BLOCK, dtype=dtypes):
+            writer.write_table(pa.Table.from_pandas(frame, schema=schema, preserve_index=False))
 
 
 # ------------------------------------------------------------------ executors
@@ -1042,10 +1205,49 @@ def load_sweep(path: str | Path) -> Sweep:
     return parse_sweep(doc, source=str(path))
 
 
+@dataclass(frozen=True)
+class SweepSummary:
+    """What a sweep did, without its table (:func:`run_sweep` with ``load_table=False``).
+
+    Attributes
+    ----------
+    runs, diverged, errors : int
+        Rows in ``results.csv``, and those marked diverged / with an error.
+    failed : list of (int, str)
+        ``(chunk, error)`` of chunks lost to the executor or the machine (rerun to retry them).
+    damaged : list of (int, str)
+        ``(chunk, why)`` of finished chunks that failed verification and were recomputed.
+    seconds : float
+        Wall time of the sweep.
+    results : Path
+        The table, ``results.csv`` (:func:`read_table` reads it, whole or in blocks).
+    """
+
+    runs: int
+    diverged: int
+    errors: int
+    failed: list
+    damaged: list
+    seconds: float
+    results: Path
+
+    def table(self):
+        """The table as a pandas DataFrame (all of it in memory)."""
+        return read_table(self.results)
+
+
+@overload
+def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = ...,
+              scheduler: str | None = ..., workers: int | None = ..., progress: bool = ...,
+              heatmap: bool = ..., load_table: Literal[True] = ...) -> Any: ...
+@overload
+def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = ...,
+              scheduler: str | None = ..., workers: int | None = ..., progress: bool = ...,
+              heatmap: bool = ..., load_table: Literal[False]) -> SweepSummary: ...
 def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = "inprocess",
               scheduler: str | None = None, workers: int | None = None, progress: bool = True,
-              heatmap: bool = True):
-    """Run a sweep into ``out`` (resumable) and return its table.
+              heatmap: bool = True, load_table: bool = True):
+    """Run a sweep into ``out`` (resumable) and return its table (or, with ``load_table=False``, a summary).
 
     Parameters
     ----------
@@ -1062,15 +1264,21 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         Show a tqdm progress bar (runs done) on stderr.
     heatmap : bool
         Draw ``heatmap.png`` when the sweep has two axes for it.
+    load_table : bool
+        Return the table, read back from ``results.csv`` into memory (its
+        size is checked against ``--max-memory`` before the sweep starts).
+        With False the table is only written (streamed, never whole in
+        memory: :func:`write_table`) and a :class:`SweepSummary` is returned;
+        ``dualopt sweep`` works so.
 
     Returns
     -------
-    pandas.DataFrame
+    pandas.DataFrame or SweepSummary
         One row per run, sorted by ``run``. Its attribute ``attrs["failed"]``
         lists ``(chunk, error)`` of chunks lost to the executor or the machine
         (not recorded: rerun to retry them), ``attrs["damaged"]`` the
         ``(chunk, why)`` of finished chunks that failed verification against
-        their manifest and were recomputed.
+        their manifest and were recomputed, ``attrs["seconds"]`` the wall time.
 
     Raises
     ------
@@ -1085,7 +1293,7 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
 
     from dualopt.extras import require
 
-    pd = require("pandas", "sweep", "dualopt sweep")
+    require("pandas", "sweep", "dualopt sweep")
     if executor not in EXECUTORS:
         raise ConfigError("--executor", f"unknown executor {executor!r}; known: {', '.join(EXECUTORS)}")
     if scheduler and executor != "dask":
@@ -1100,15 +1308,29 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
     elif not isinstance(sweep, Sweep):
         raise ConfigError("sweep", f"give a Sweep, a TOML file or its parsed table, got {type(sweep).__name__}")
     out = Path(out)
+    if load_table:
+        from dualopt.resources import SWEEP_BYTES_PER_RUN, TABLE_BYTES_PER_RUN, check_memory
+
+        per_run = SWEEP_BYTES_PER_RUN + TABLE_BYTES_PER_RUN
+        check_memory(sweep.n_runs * per_run,
+                     f"the sweep with its table in memory ({sweep.n_runs:,} runs x {per_run} B)",
+                     "the grid, or call run_sweep with load_table=False (the table is then only written, "
+                     "streamed; dualopt sweep works so)")
     check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
     out.mkdir(parents=True, exist_ok=True)
     with exclusive_folder(out):
-        return _run_locked(sweep, out, pd, tqdm, executor=executor, scheduler=scheduler, workers=workers,
-                           progress=progress, heatmap=heatmap)
+        summary = _run_locked(sweep, out, tqdm, executor=executor, scheduler=scheduler, workers=workers,
+                              progress=progress, heatmap=heatmap)
+        if not load_table:
+            return SweepSummary(**summary)
+        table = read_table(summary["results"])
+    table.attrs.update(failed=summary["failed"], damaged=summary["damaged"], seconds=summary["seconds"])
+    return table
 
 
-def _run_locked(sweep: Sweep, out: Path, pd, tqdm, *, executor, scheduler, workers, progress, heatmap):
-    """:func:`run_sweep` once ``out`` is this process's: check the folder's sweep, verify chunks, run the rest."""
+def _run_locked(sweep: Sweep, out: Path, tqdm, *, executor, scheduler, workers, progress, heatmap) -> dict:
+    """:func:`run_sweep` once ``out`` is this process's: check the folder's sweep, verify chunks, run the rest,
+    write the table; returns the :class:`SweepSummary` fields."""
     from dualopt.resources import memory_limit
 
     manifest = out / "sweep.json"
@@ -1150,19 +1372,11 @@ def _run_locked(sweep: Sweep, out: Path, pd, tqdm, *, executor, scheduler, worke
                 _write_chunk(chunk_dir, task, rows, fp)
                 finished.append(task["chunk"])
             bar.update(len(task["rows"]))
-    frames = [_read_csv(_chunk_paths(chunk_dir, c)[0]) for c in sorted(finished)]
-    table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=["run"])
-    table = table.sort_values("run", kind="stable").reset_index(drop=True)
-    write_text(out / "results.csv", _csv_text(table))
-    if importlib.util.find_spec("pyarrow") is not None:  # the same table, typed, for pandas/polars/duckdb users
-        with temp_path(out / "results.parquet") as tmp:
-            table.to_parquet(tmp, index=False)
-    table.attrs["failed"] = failed
-    table.attrs["damaged"] = damaged
-    table.attrs["seconds"] = time.perf_counter() - t0
-    if heatmap and sweep.heatmap is not None and len(table):
-        plot_heatmap(table, sweep, out / "heatmap.png")
-    return table
+    summary = write_table(chunk_dir, sorted(finished), out)
+    summary.update(failed=failed, damaged=damaged, seconds=time.perf_counter() - t0)
+    if heatmap and sweep.heatmap is not None and summary["runs"]:
+        plot_heatmap(read_table(out / "results.csv", columns=_heatmap_columns(sweep)), sweep, out / "heatmap.png")
+    return summary
 
 
 # ------------------------------------------------------------------ heatmap
@@ -1176,37 +1390,56 @@ def _axis_values(sweep: Sweep, name: str) -> list:
     return out
 
 
+def _heatmap_columns(sweep: Sweep) -> list[str]:
+    """The table columns the heatmap reads."""
+    hm = cast(dict, sweep.heatmap)
+    return list(dict.fromkeys([hm["x"], hm["y"], hm["metric"], "diverged", "error"]))
+
+
 def heatmap_matrix(table, sweep: Sweep):
     """The heatmap's values: ``(matrix (ny, nx), x values, y values, diverged fraction (ny, nx))``.
 
     Each cell aggregates (``heatmap.agg``) the metric over the runs at that
     (x, y), every other axis and seed pooled; diverged runs are left out of
-    the aggregate and counted in the diverged fraction.
+    the aggregate and counted in the diverged fraction. ``table`` is the
+    results table, or an iterable of its blocks (:func:`read_table` with
+    ``block``): only the metric's good values are kept, 8 bytes per run.
     """
+    return _heatmap(table, sweep)[:4]
+
+
+def _heatmap(table, sweep: Sweep):
+    """:func:`heatmap_matrix`, and the number of rows it read."""
     hm = cast(dict, sweep.heatmap)  # called only for a sweep that has one
     xs, ys = _axis_values(sweep, hm["x"]), _axis_values(sweep, hm["y"])
-    M = np.full((len(ys), len(xs)), np.nan)
-    D = np.zeros((len(ys), len(xs)))
-    xcol = table[hm["x"]].tolist()
-    ycol = table[hm["y"]].tolist()
-    metric = table[hm["metric"]].to_numpy(dtype=float)
-    div = table["diverged"].astype(str).str.lower().eq("true").to_numpy()
-    err = table["error"].fillna("").astype(str).ne("").to_numpy()
+    nx = len(xs)
     xi = {v: i for i, v in enumerate(xs)}
     yi = {v: i for i, v in enumerate(ys)}
-    cells: dict[tuple, list] = {}
-    for x, y, v, d, e in zip(xcol, ycol, metric, div, err):
-        key = (yi.get(_cast_like(y, ys)), xi.get(_cast_like(x, xs)))
-        cells.setdefault(key, []).append((v, d or e))
+    count, bad = np.zeros(len(ys) * nx), np.zeros(len(ys) * nx)
+    good: dict[int, list] = {}
+    n = 0
+    for frame in [table] if hasattr(table, "columns") else table:
+        n += len(frame)
+        xcell = np.array([xi.get(_cast_like(x, xs), -1) for x in frame[hm["x"]].tolist()], dtype=np.int64)
+        ycell = np.array([yi.get(_cast_like(y, ys), -1) for y in frame[hm["y"]].tolist()], dtype=np.int64)
+        metric = frame[hm["metric"]].to_numpy(dtype=float)
+        div = frame["diverged"].astype(str).str.lower().eq("true").to_numpy()
+        err = frame["error"].fillna("").astype(str).ne("").to_numpy()
+        known = (xcell >= 0) & (ycell >= 0)
+        key = (ycell * nx + xcell)[known]
+        worse = (div | err)[known]
+        np.add.at(count, key, 1)
+        np.add.at(bad, key, worse)
+        ok = ~worse & np.isfinite(metric[known])
+        k_ok, v_ok = key[ok], metric[known][ok]
+        for cell in np.unique(k_ok):
+            good.setdefault(int(cell), []).append(v_ok[k_ok == cell])
     agg: Any = {"mean": np.mean, "median": np.median, "max": np.max, "min": np.min}[hm["agg"]]
-    for (r, c), items in cells.items():
-        if r is None or c is None:
-            continue
-        good = [v for v, d in items if not d and np.isfinite(v)]
-        D[r, c] = np.mean([d for _, d in items])
-        if good:
-            M[r, c] = agg(good)
-    return M, xs, ys, D
+    M = np.full(len(ys) * nx, np.nan)
+    for cell, parts in good.items():
+        M[cell] = agg(np.concatenate(parts))
+    D = np.divide(bad, count, out=np.zeros_like(bad), where=count > 0)
+    return M.reshape(len(ys), nx), xs, ys, D.reshape(len(ys), nx), n
 
 
 def _cast_like(v, values):
@@ -1232,7 +1465,7 @@ def plot_heatmap(table, sweep: Sweep, path: str | Path):
 
     plt = _pyplot()
     hm = cast(dict, sweep.heatmap)  # called only for a sweep that has one
-    M, xs, ys, D = heatmap_matrix(table, sweep)
+    M, xs, ys, D, n = _heatmap(table, sweep)
     finite = M[np.isfinite(M)]
     log = hm["log"]
     if log == "auto":
@@ -1251,7 +1484,7 @@ def plot_heatmap(table, sweep: Sweep, path: str | Path):
                 ax.text(c, r, f"div {100 * D[r, c]:.0f}%", ha="center", va="center", color="red", fontsize=7)
     base = sweep.base
     ax.set_title(f"{base.get('controller', 'str')} on {base.get('plant', 'eq3.37')} "
-                 f"({len(table)} runs)", fontsize=9)
+                 f"({n} runs)", fontsize=9)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
@@ -1267,20 +1500,17 @@ def _fmt(v) -> str:
 # ------------------------------------------------------------------ CLI
 def cmd_sweep(args) -> int:
     """``dualopt sweep FILE --out DIR``: run (or resume) a sweep, print a summary line."""
-    table = run_sweep(args.file, args.out, executor=args.executor, scheduler=args.scheduler,
-                      workers=args.workers, progress=not args.no_progress)
-    div = int(table["diverged"].astype(str).str.lower().eq("true").sum()) if len(table) else 0
-    err = int(table["error"].fillna("").astype(str).ne("").sum()) if len(table) else 0
-    failed, damaged = table.attrs.get("failed", []), table.attrs.get("damaged", [])
-    summary = {"runs": int(len(table)), "diverged": div, "errors": err, "lost_chunks": len(failed),
-               "damaged_chunks": len(damaged), "seconds": round(table.attrs.get("seconds", 0.0), 3),
-               "results": str(Path(args.out) / "results.csv")}
+    done = run_sweep(args.file, args.out, executor=args.executor, scheduler=args.scheduler,
+                     workers=args.workers, progress=not args.no_progress, load_table=False)
+    summary = {"runs": done.runs, "diverged": done.diverged, "errors": done.errors,
+               "lost_chunks": len(done.failed), "damaged_chunks": len(done.damaged),
+               "seconds": round(done.seconds, 3), "results": str(Path(args.out) / "results.csv")}
     print(json_text(summary))
-    for cid, why in damaged:
+    for cid, why in done.damaged:
         print(f"dualopt: chunk {cid} on disk was damaged ({why}); it was recomputed", file=sys.stderr)
-    for cid, msg in failed:
+    for cid, msg in done.failed:
         print(f"dualopt: chunk {cid} lost ({msg}); rerun the same command to retry it", file=sys.stderr)
-    return 1 if failed else 0
+    return 1 if done.failed else 0
 
 
 def register_cli(subparsers) -> None:
@@ -1302,6 +1532,7 @@ def register_cli(subparsers) -> None:
 __all__ = [
     "PerRunWeight",
     "Sweep",
+    "SweepSummary",
     "exclusive_folder",
     "heatmap_matrix",
     "iter_tasks",
@@ -1309,8 +1540,10 @@ __all__ = [
     "parse_sweep",
     "plan",
     "plot_heatmap",
+    "read_table",
     "register_cli",
     "run_chunk",
     "run_sweep",
     "tasks",
+    "write_table",
 ]
