@@ -237,3 +237,13 @@ def test_fig311_tradeoff_margin():
     assert _tradeoff_margin(errs, {"a": 5.0, "b": 4.0, "c": 6.0}) == pytest.approx(0.2)  # b's transient lead on a
     assert _tradeoff_margin(errs, {"a": 3.0, "b": 4.0, "c": 6.0}) == pytest.approx(-0.25)  # a wins both, by 25%
     assert _tradeoff_margin(errs, {"a": 3.0, "b": 9.0, "c": 3.3}) == pytest.approx(-1 / 11)
+
+
+def test_fraction_check_sentence_in_words():
+    from dualopt.experiments.base import fraction_check
+
+    bad = check_sentence(fraction_check("case b", 120, 314, phrase="further from the origin", width=2).to_dict())
+    assert bad == ("\u201cfurther from the origin\u201d: case b: 120 of 314 cases satisfy it; it does not hold "
+                   "(fails in 61.8% of them); also width: 2.")
+    ok = check_sentence(fraction_check("locus", 121, 121).to_dict())
+    assert ok == "locus: 121 of 121 cases satisfy it; it holds."

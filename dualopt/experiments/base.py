@@ -946,6 +946,13 @@ def check_sentence(c: dict) -> str:
         why = f" ({c['detail']})" if c.get("detail") else ""
         return f"{said}{c['name']}: {nums}; it {outcome}{by}{why}{tail}."
     detail = f" ({c['detail']})" if c.get("detail") else ""
+    if "cases" in m and "satisfied" in m:  # a fraction check: "every one of the cases satisfies it"
+        extra = {k: v for k, v in m.items() if k not in ("cases", "satisfied")}
+        tail = f"; also {_fmt(extra)}" if extra else ""
+        share = (f" (fails in {abs(c['margin']):.1%} of them)" if c["holds"] is False and c.get("margin") is not None
+                 else "")
+        return (f"{said}{c['name']}: {_fmt(m['satisfied'])} of {_fmt(m['cases'])} cases satisfy it; it "
+                f"{outcome}{share}{detail}{tail}.")
     margin = f", margin {_pct(c.get('margin'))}" if c.get("margin") is not None else ""
     return f"{said}{c['name']}: {_fmt(m)}; it {outcome}{margin}{detail}."
 
