@@ -15,7 +15,9 @@ Run alone: ``python benchmarks/optimal.py [--quick]``.
 
 from __future__ import annotations
 
+import os
 import sys
+import time
 from pathlib import Path
 
 try:
@@ -47,19 +49,23 @@ def cases(log, quick: bool = False) -> list:
     if quick:
         log("  (quick: the T = 100 solve and the study are left out)")
         return out
+    c0 = time.process_time()
     s100, sol = timed(lambda: optimal.solve(100, grid))
+    cpu = time.process_time() - c0  # on a shared machine the wall time is mostly waiting: both are reported
     out.append(CaseResult("optimal-dp-T100", points, 100, s100, s100 / (100 * points) * 1e6, unit,
                           target="<= 20 s", met=s100 <= 20.0,
                           notes={"grid": optimal.grid_config(grid), "edge_hits": int(sol.edge_hits.sum()),
-                                 "engine": engine}))
-    log(f"  DP T=100: {s100:.2f} s (target <= 20 s)")
+                                 "engine": engine, "cpu_s": cpu, "load_average": list(os.getloadavg())}))
+    log(f"  DP T=100: {s100:.2f} s wall, {cpu:.2f} s CPU, load {os.getloadavg()[0]:.1f} (target <= 20 s)")
     from dualopt.registry import EXPERIMENTS, load_all
 
     load_all()
+    c0 = time.process_time()
     st, outcome = timed(lambda: EXPERIMENTS["ext-optimal-integrator"].run())
     out.append(CaseResult("ext-optimal-integrator", int(outcome.params["runs"]), 100, st, st, "s/study",
                           target="<= 600 s", met=st <= 600.0,
-                          notes={"verdict": outcome.verdict.status, "seconds": outcome.data.get("seconds")}))
+                          notes={"verdict": outcome.verdict.status, "seconds": outcome.data.get("seconds"),
+                                 "cpu_s": time.process_time() - c0, "load_average": list(os.getloadavg())}))
     log(f"  study: {st:.1f} s (target <= 600 s)")
     return out
 
