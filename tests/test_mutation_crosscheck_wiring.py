@@ -140,3 +140,52 @@ def test_attributes_pass_through_and_an_uninitialised_wrapper_does_not_recurse()
     with pytest.raises(AttributeError):
         bare.inner  # noqa: B018
     assert not hasattr(bare, "helper")  # AttributeError, not a RecursionError
+
+
+class Inapplicable(Solver):
+    def applicable(self, sub):
+        return False, "not a quadratic program"
+
+
+class Raising(Solver):
+    def solve(self, sub, u_max=None):
+        raise RuntimeError("solver blew up")
+
+
+def test_an_inapplicable_solver_is_counted_and_the_next_one_still_runs():
+    first, second = Inapplicable("first"), Solver("second")
+    cc = _steps(CrossCheckController(Law(), solvers=[first, second]), n=3)
+    assert cc.not_applicable["first"] == Counter({"not a quadratic program": 3})
+    assert first.solved == [] and len(second.solved) == 3
+    assert all(set(r["outcomes"]) == {"second"} for r in cc.records)
+
+
+def test_a_solver_that_raises_gives_an_empty_outcome_naming_the_exception():
+    cc = _steps(CrossCheckController(Law(), solvers=[Raising("boom"), Solver("after")]), n=2,
+                active=(True, False, True))
+    for r in cc.records:
+        o = r["outcomes"]["boom"]
+        assert o.solver == "boom" and o.u.shape == (2,) and np.all(np.isnan(o.u))
+        assert list(o.status) == ["error:RuntimeError"] * 2 and not np.any(o.success)
+        assert "after" in r["outcomes"]
+
+
+def test_the_full_dual_report_once_on_run_0_of_the_first_non_quadratic_problem(monkeypatch):
+    import dualopt.crosscheck as cc_mod
+
+    seen = []
+    monkeypatch.setattr(cc_mod, "cvxpy_full_dual", lambda p: seen.append(p) or {"status": "optimal"})
+    _steps(CrossCheckController(Law(), solvers=[Solver()]), n=2)
+    assert seen == []  # quadratic problems: no full-dual report
+
+    class Rows(Law):  # three runs with different costs, so that run 0 is recognisable
+        def control(self, ctx):
+            out = super().control(ctx)
+            self.last_problem = quadratic_problem("str", ctx.k, np.array([1.0, 2.0, 3.0]), np.zeros(3),
+                                                  np.zeros(3), np.zeros(3))
+            return out
+
+    monkeypatch.setattr(cc_mod, "quadratic_form", lambda sub: None)  # as for a dual law's problem
+    cc = _steps(CrossCheckController(Rows(), solvers=[Solver()]), n=3)
+    assert len(seen) == 1 and cc.reports["cvxpy-full-dual"] == {"status": "optimal"}
+    assert seen[0].R == 1 and float(seen[0].V(np.array([1.0]))[0]) == pytest.approx(1.0)  # run 0: V = u^2
