@@ -221,6 +221,59 @@ def check_law(law: str, samples: int, rng: np.random.Generator, keep: int = 20, 
     }
 
 
+#: Random problems per law from which the lemma cross-check is timed on a pilot before it starts
+#: (a smaller one is timed only when a time limit is set).
+LEMMA_PILOT_MIN = 200_000
+#: The pilot's two sizes (random problems of one law); the cost is fitted as ``a + b x samples``.
+LEMMA_PILOT_SAMPLES = (500, 4000)
+#: The pilot's own seed: its draws never touch the cross-check's generator.
+LEMMA_PILOT_SEED = 12345
+
+
+def check_lemma_time(samples: int, laws, file=None) -> float | None:
+    """Measure, print and check the time of :func:`lemma_crosscheck` before any problem is drawn.
+
+    Each law is timed on :data:`LEMMA_PILOT_SAMPLES` random problems (median of
+    :data:`dualopt.resources.PILOT_REPEATS` calls each, its own generator), fitted
+    as ``a + b x samples``; ``dual-ls`` counts twice (its printed-bounds mode).
+    Only for :data:`LEMMA_PILOT_MIN` samples or more, or when a time limit is set
+    (:func:`dualopt.resources.time_limit`). Returns the estimate in seconds, or None.
+
+    Raises
+    ------
+    ResourceError
+        Naming ``--max-time``, when the estimate is over the limit.
+    """
+    import time
+
+    from dualopt.resources import PILOT_REPEATS, check_time, time_limit
+
+    if samples < LEMMA_PILOT_MIN and time_limit()[0] is None:
+        return None
+    rng = np.random.default_rng(LEMMA_PILOT_SEED)
+    n1, n2 = LEMMA_PILOT_SAMPLES
+
+    def timed(law: str, n: int) -> float:
+        times = []
+        for _ in range(PILOT_REPEATS):
+            t0 = time.perf_counter()
+            check_law(law, n, rng, keep=0)
+            times.append(time.perf_counter() - t0)
+        return sorted(times)[len(times) // 2]
+
+    seconds, parts = 0.0, []
+    for law in laws:
+        check_law(law, 8, rng, keep=0)  # warm-up
+        t1, t2 = timed(law, n1), timed(law, n2)
+        b = max(t2 - t1, 0.0) / (n2 - n1)
+        one = max(t1 - b * n1, 0.0) + b * samples
+        seconds += one * (2 if law == "dual-ls" else 1)
+        parts.append(f"{law} {t1:.3g} s and {t2:.3g} s")
+    how = f"pilot of {n1} and {n2} problems per law: " + ", ".join(parts)
+    check_time(seconds, f"the lemma cross-check ({samples:,} random problems per law)", how, "--samples", file)
+    return seconds
+
+
 def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int = 20) -> dict:
     """Lemma statistics for every law (one seeded generator, laws in order).
 
@@ -228,7 +281,9 @@ def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int =
     ------
     ConfigError
         ``samples`` not a count >= 1, or (naming ``--max-memory``) more
-        samples than the memory limit allows (checked before drawing any).
+        samples than the memory limit allows (checked before drawing any), or
+        (naming ``--max-time``) an estimate over the time limit
+        (:func:`check_lemma_time`, measured before drawing any).
     """
     from dualopt.resources import LEMMA_BYTES_PER_SAMPLE, check_memory
     from dualopt.validate import count
@@ -237,8 +292,9 @@ def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int =
     check_memory(samples * LEMMA_BYTES_PER_SAMPLE,
                  f"the lemma cross-check ({samples:,} random problems per law x {LEMMA_BYTES_PER_SAMPLE} B)",
                  "--samples")
-    rng = np.random.default_rng(seed)
     laws = list(LAWS) if laws is None else list(laws)
+    check_lemma_time(samples, laws)
+    rng = np.random.default_rng(seed)
     out = {law: check_law(law, samples, rng, keep=keep) for law in laws}
     if "dual-ls" in laws:
         printed = printed_ls_problem(random_problem("dual-ls", samples, rng))

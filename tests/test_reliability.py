@@ -135,6 +135,8 @@ CLI_CASES = [
     # a long run measured on a pilot and refused before it starts (nothing written)
     (["simulate", "--controller", "str", "--engine", "numpy", "--steps", "300000", "--max-time", "1s",
       "--out", "long.json"], "--max-time"),
+    (["crosscheck", "--lemmas", "--samples", "100000000", "--laws", "dual-projection", "--max-time", "1s",
+      "--max-memory", "1T", "--out", "lemmas.json"], "--max-time"),
     (SIM + ["--max-memory", "-1G"], "--max-memory"),
     (SIM + ["--max-memory", "lots"], "--max-memory"),
     (SIM + ["--max-memory", "10T", "--max-memory", "5G"], "--max-memory"),
@@ -571,6 +573,33 @@ def test_small_runs_pay_no_pilot(monkeypatch):
     calls = []
     monkeypatch.setattr(R, "measure_loop_rate", lambda run, runs: calls.append(runs))
     assert R.check_loop_time(RunConfig(steps=1000, runs=10)) is None and calls == []
+
+
+def test_the_lemma_cross_check_is_timed_on_a_pilot_and_refused_past_max_time(monkeypatch):
+    """A fake clock (no timing in tests): each law's pilot costs 0.01 s + 1e-5 s per problem; dual-ls
+    counts twice (its printed-bounds mode). Small work with no limit pays no pilot."""
+    import time
+
+    from dualopt import crosscheck_lemmas as L
+    from dualopt import resources as R
+
+    clock = [0.0]
+    calls = []
+    monkeypatch.setattr(time, "perf_counter", lambda: clock[0])
+
+    def fake_check_law(law, n, rng, keep=20):
+        calls.append((law, n))
+        clock[0] += 0.01 + 1e-5 * n
+
+    monkeypatch.setattr(L, "check_law", fake_check_law)
+    assert L.check_lemma_time(1000, list(L.LAWS)) is None and calls == []
+    with R.max_time("1h"), R.max_memory("1T"), pytest.raises(R.ResourceError) as info:
+        L.lemma_crosscheck(10 ** 8, laws=list(L.LAWS))
+    expected = 4 * (0.01 + 1e-5 * 10 ** 8)  # three laws, dual-ls twice: 4000 s
+    assert info.value.field == "--max-time" and "about 67 min" in str(info.value), str(info.value)
+    with open(os.devnull, "w") as quiet:
+        assert L.check_lemma_time(10 ** 8, list(L.LAWS), file=quiet) == pytest.approx(expected)
+    assert {law for law, _ in calls} == set(L.LAWS) and all(n in (8, 500, 4000) for _, n in calls)
 
 
 def test_atomic_writes_keep_the_usual_file_mode(tmp_path):
