@@ -45,6 +45,8 @@ import tempfile
 import tomllib
 from pathlib import Path
 
+from dualopt.atomic import write_json
+
 ROOT = Path(__file__).resolve().parents[1]
 EXCLUSIONS = ROOT / "scripts" / "mutation_exclusions.toml"
 
@@ -283,14 +285,22 @@ def check_exclusions(modules: list[str]) -> int:
         res = resolve(mine, generate_changes(m, functions={_function(k) for k in mine}), m)
         print(f"{m}: {len(mine)} listed, {len(res['excluded'])} matched, {len(res['renumbered'])} renumbered, "
               f"{len(res['stale'])} stale, {len(res['unkeyed'])} unkeyed", flush=True)
-        for k, v in res["renumbered"].items():
-            print(f"    renumbered: {k} -> {v}")
-        for k, v in res["stale"].items():
-            print(f"    stale: {k}: {v}")
-        for k in res["unkeyed"]:
-            print(f"    unkeyed: {k}")
+        print_exclusion_report(res)
         bad += len(res["stale"]) + len(res["unkeyed"])
     return 1 if bad else 0
+
+
+def print_exclusion_report(res: dict) -> None:
+    """Print what :func:`resolve` found beyond the matched exclusions: renumbered, stale and unkeyed entries.
+
+    One wording for ``--check-exclusions`` and for a scored run, so the two reports read the same.
+    """
+    for k, v in res["renumbered"].items():
+        print(f"    exclusion renumbered: {k} is now {v}")
+    for k, v in res["stale"].items():
+        print(f"    stale exclusion: {k}: {v}")
+    for k in res["unkeyed"]:
+        print(f"    exclusion without line/mutant text (matched by number only): {k}")
 
 
 def _function(mutant: str) -> str:
@@ -327,10 +337,6 @@ def count(codes: dict, excluded=None) -> dict:
     return out
 
 
-def _write_json(path: Path, data) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def main(argv=None) -> int:
@@ -375,14 +381,9 @@ def main(argv=None) -> int:
         if a.survivors:
             for s in r["survivors"]:
                 print(f"    survived: {s}")
-        for k, v in r["renumbered"].items():
-            print(f"    exclusion renumbered: {k} is now {v}")
-        for k, v in r["stale"].items():
-            print(f"    stale exclusion: {k}: {v}")
-        for k in r["unkeyed"]:
-            print(f"    exclusion without line/mutant text (matched by number only): {k}")
+        print_exclusion_report(r)
     if a.json:
-        _write_json(a.json, rows)
+        write_json(a.json, rows, indent=2)  # atomic: a killed run never leaves half a file
     return 1 if any("error" in r for r in rows) else 0
 
 

@@ -90,3 +90,21 @@ def test_resolve_follows_a_renumbered_mutant_and_reports_a_stale_one():
     # an exclusion only ever leaves out the mutant it describes: the score counts the others
     r = ms.count({new: 1, old: 0}, res["excluded"])
     assert (r["equivalent"], r["survived"], r["killed"]) == (1, 1, 0)
+
+
+def test_check_exclusions_and_a_scored_run_report_in_the_same_words(capsys, monkeypatch):
+    # one printer serves both paths: what --check-exclusions prints under a module line is what a scored run prints
+    res = {"excluded": {}, "renumbered": {"dualopt.m.x_f__mutmut_3": "dualopt.m.x_f__mutmut_5"},
+           "stale": {"dualopt.m.x_f__mutmut_9": "its line is gone"}, "unkeyed": ["dualopt.m.x_g__mutmut_1"]}
+    ms.print_exclusion_report(res)
+    direct = capsys.readouterr().out.splitlines()
+    assert direct == ["    exclusion renumbered: dualopt.m.x_f__mutmut_3 is now dualopt.m.x_f__mutmut_5",
+                      "    stale exclusion: dualopt.m.x_f__mutmut_9: its line is gone",
+                      "    exclusion without line/mutant text (matched by number only): dualopt.m.x_g__mutmut_1"]
+    monkeypatch.setattr(ms, "exclusions", lambda: {"dualopt.m.x_f__mutmut_3": {}})
+    monkeypatch.setattr(ms, "generate_changes", lambda m, functions: {})
+    monkeypatch.setattr(ms, "resolve", lambda excl, changes, m: res)
+    assert ms.check_exclusions(["m"]) == 1  # a stale or unkeyed entry fails the check
+    checked = capsys.readouterr().out.splitlines()
+    assert checked[0].startswith("m: 1 listed, 0 matched, 1 renumbered, 1 stale, 1 unkeyed")
+    assert checked[1:] == direct
