@@ -57,6 +57,16 @@ _ARMIJO = 1e-4
 _EPS = float(np.finfo(float).eps)
 #: Armijo halvings per Newton iteration.
 _BACKTRACKS = 40
+#: A full Newton step at most this long (relative to 1 + max |U|) lets the next iterate reuse the Hessian ...
+_REUSE_STEP = 1e-2
+#: ... as long as each step cuts the projected gradient by this factor at least.
+_REUSE_RATE = 0.1
+#: A later run within this distance (relative) of an earlier run's minimum stops (it converges to it).
+_SAME_MINIMUM = 1e-3
+#: The tail-flip and delay runs of :func:`solve_run` are made from this horizon on: the agreement study
+#: (benchmarks/horizon.py, seed 0) found problems that need them at N = 10 only; without them it found no
+#: problem where IPOPT was lower among the 6672 with N = 2 and 5, where they were more than half the work.
+_FLIPS_FROM_N = 6
 #: Hessian modifications: 0 -> |eigenvalues|, 1 -> H + delta I (IPOPT's inertia correction).
 _ABS, _SHIFT = 0, 1
 
@@ -594,7 +604,8 @@ def _direction(H, pg, free, shift, like):
     definite with room (:func:`_cholesky_step`) the plain Newton step; otherwise, by the
     eigenvalues, ``shift`` (per run) False: eigenvalues replaced by their absolute values;
     True: H + delta I with the smallest delta making it positive definite (the inertia
-    correction of IPOPT); both floored at a relative 1e-10.
+    correction of IPOPT); both floored at a relative 1e-10. Returns ``(d, pd)``, pd: whether
+    the plain Newton step was taken.
     """
     N = pg.shape[0]
     Hf = free_block(H, free)
@@ -614,10 +625,11 @@ def _direction(H, pg, free, shift, like):
             for i in range(N):
                 de[j] = de[j] - Q[j, i] * c[i]
         d = where(pd, d, de)
-    return masked(d, free)
+    return masked(d, free), pd
 
 
-def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, shift, run):
+def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, shift, run, U_ref,
+               V_ref, dedupe):
     """Damped projected Newton from ``U0`` for one run (``run`` False: not solved, V = inf).
 
     Converged when the projected gradient is <= ``gtol * (1 + |V|)`` in every entry, or
@@ -625,80 +637,130 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     further progress at double precision). Armijo backtracking on the projected path
     ``clip(U + t d, -u_max, u_max)``: V never increases from the start.
 
+    Work per iteration: the first trial point of the line search is evaluated with its
+    gradient (it is the next iterate almost always, and its gradient is the convergence
+    check); the exact Hessian is evaluated at every iterate except after a full step that
+    was small (<= ``_REUSE_STEP`` relative) from a positive definite Hessian, where the
+    previous one is used again (the chord step of Shamanskii's method: superlinear there;
+    the exact Hessian is evaluated again as soon as the gradient fails to fall by
+    ``_REUSE_RATE``). Where ``dedupe`` (per run; ``U_ref``, ``V_ref``: the best minimum found
+    before), the run stops as soon as U is within ``_SAME_MINIMUM`` (relative) of ``U_ref`` (it
+    converges to that minimum), or when it is in the quadratic regime of a basin whose minimum
+    is above ``V_ref`` (dominated): the Hessian positive definite, the last step a full one that
+    cut the gradient by ``_REUSE_RATE``, and V_N minus four times the decrease the quadratic
+    model predicts (V + 2 g'd) still above ``V_ref``.
+
     Returns ``(U, V, status, iterations, grad_norm, pd0)`` (status: a code into :data:`STATUS`;
     pd0: whether the Hessian at the (clipped) start is positive definite by :func:`_cholesky_step`).
     """
     N = U0.shape[0]
     like = alpha
     U = clip_plan(U0, u_max)
-    V = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
+    V = fill(like, np.inf)
+    g = zeros((N,), like)
+    if anyof(run):  # a run not asked for costs nothing
+        V, g, _H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))
     finite = np.isfinite(V)
     status = where(finite, _MAX_ITER, _NON_FINITE)
     active = land(run, finite)
     iters = fill(like, 0.0)
     gnorm = fill(like, np.inf)
     pd0 = lnot(active)
+    fresh = fill(like, True)  # g is the gradient at U (False after a backtracked step: trials carry V only)
+    reuse = fill(like, False)  # the Hessian Hc of the previous iterate may serve again
+    quadratic = fill(like, False)  # the last step was a full one from a positive definite Hessian
+    Hc = _eye(N, like)
     for _it in range(max_iter):
         if not anyof(active):
             break
-        # the gradient first: the last iteration of a run (its convergence check) needs no Hessian
-        Vr, g, H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))
+        if anyof(land(active, lnot(fresh))):
+            g_new = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))[1]
+            g = where(fresh, g, g_new)
         pg, free = projected_gradient(U, g, u_max)
         gn = absmax(pg)
+        fast = gn <= _REUSE_RATE * gnorm
+        reuse = land(reuse, fast)  # the chord step did not pay: a new Hessian
+        quadratic = land(quadratic, fast)
         gnorm = where(active, gn, gnorm)
-        done = gn <= gtol * (1.0 + np.abs(Vr))
+        done = gn <= gtol * (1.0 + np.abs(V))
         bad = lnot(allfinite(g))
         status = where(land(active, done), _CONVERGED, status)
         status = where(land(active, bad), _NON_FINITE, status)
         active = land(active, lnot(lor(done, bad)))
+        if anyof(dedupe):  # on the way into a minimum found before
+            same = land(active, land(dedupe, absmax_diff(U, U_ref) <= _SAME_MINIMUM * (1.0 + absmax(U_ref))))
+            status = where(same, _CONVERGED, status)
+            active = land(active, lnot(same))
         if not anyof(active):
             break
-        H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))[2]
-        bad = lnot(allfinite(H))
+        need = land(active, lnot(reuse))
+        if anyof(need):
+            H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))[2]
+            Hc = where(need, H, Hc)
+        bad = lnot(allfinite(Hc))
         if _it == 0:  # a start that is already converged counts as positive definite (a shift run stops at once)
-            pd0 = lor(lnot(active), land(lnot(bad), _cholesky_step(where(bad, _eye(N, like), H), pg, like)[1]))
+            pd0 = lor(lnot(active), land(lnot(bad), _cholesky_step(where(bad, _eye(N, like), Hc), pg, like)[1]))
         status = where(land(active, bad), _NON_FINITE, status)
         active = land(active, lnot(bad))
         if not anyof(active):
             break
         iters = iters + where(active, 1.0, 0.0)
-        d = _direction(where(active, H, _eye(N, like)), pg, free, shift, like)
+        d, pd = _direction(where(active, Hc, _eye(N, like)), pg, free, shift, like)
+        if anyof(dedupe):  # in the quadratic regime of a basin whose minimum is above the best one: dominated
+            dom = land(land(active, dedupe), land(land(pd, quadratic),
+                                                  V + 2.0 * dot(g, d) > V_ref + 1e-9 * (1.0 + np.abs(V_ref))))
+            status = where(dom, _CONVERGED, status)
+            active = land(active, lnot(dom))
         # a step far beyond the current plan is a near-flat direction: cap it (|d| <= 10 (1 + |U|))
         cap = 10.0 * (1.0 + absmax(U))
         scale(d, np.minimum(1.0, cap / np.maximum(absmax(d), 1e-300)))
         # no representable decrease left along a descent direction: take the (tiny) Newton step
         # if V_N does not rise beyond round-off (it sharpens U, which V_N cannot resolve), stop
-        flat = land(active, -dot(g, d) <= 1e-13 * (1.0 + np.abs(Vr)))
+        flat = land(active, -dot(g, d) <= 1e-13 * (1.0 + np.abs(V)))
         if anyof(flat):
             Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
             Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
-            ok = land(flat, land(np.isfinite(Vt), Vt <= Vr + 4.0 * _EPS * (1.0 + np.abs(Vr))))
+            ok = land(flat, land(np.isfinite(Vt), Vt <= V + 4.0 * _EPS * (1.0 + np.abs(V))))
             U = where(ok, Ut, U)
             V = where(ok, Vt, V)
             status = where(flat, _CONVERGED, status)
             active = land(active, lnot(flat))
-        t = fill(like, 1.0)
-        accepted = lnot(active)
-        U_new, V_new = U, V
-        for _ls in range(_BACKTRACKS):  # Armijo backtracking on the projected path
+        # Armijo backtracking on the projected path; the full step with its gradient
+        Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
+        Vt, gt, _H = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))
+        ok = land(active, land(np.isfinite(Vt), Vt <= V + _ARMIJO * dot_diff(g, Ut, U)))
+        U_new = where(ok, Ut, U)
+        V_new = where(ok, Vt, V)
+        g_new = where(ok, gt, g)
+        full = ok
+        accepted = lor(lnot(active), ok)
+        t = where(accepted, 1.0, 0.5)
+        for _ls in range(1, _BACKTRACKS):
             if not anyof(lnot(accepted)):
                 break
             Ut = clip_plan(add_scaled(U, t, d), u_max)
             Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
-            ok = land(lnot(accepted), land(np.isfinite(Vt), Vt <= Vr + _ARMIJO * dot_diff(g, Ut, U)))
+            ok = land(lnot(accepted), land(np.isfinite(Vt), Vt <= V + _ARMIJO * dot_diff(g, Ut, U)))
             U_new = where(ok, Ut, U_new)
             V_new = where(ok, Vt, V_new)
             accepted = lor(accepted, ok)
             t = where(accepted, t, 0.5 * t)
-        stalled = land(active, land(accepted, absmax_diff(U_new, U) <= 1e-14 * (1.0 + absmax(U))))
+        step = absmax_diff(U_new, U)
+        stalled = land(active, land(accepted, step <= 1e-14 * (1.0 + absmax(U))))
         failed = land(active, lnot(accepted))
+        quadratic = land(active, land(full, pd))
+        reuse = land(quadratic, step <= _REUSE_STEP * (1.0 + absmax(U)))
+        fresh = lor(lnot(active), full)
         U = where(active, U_new, U)
         V = where(active, V_new, V)
+        g = where(full, g_new, g)
         status = where(stalled, _CONVERGED, status)
         status = where(failed, _LINE_SEARCH_FAILED, status)
         active = land(active, lnot(lor(stalled, failed)))
-    if anyof(active):  # max_iter reached: report the gradient at the final plan
-        g = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))[1]
+    if anyof(land(active, lnot(fresh))):  # max_iter reached: report the gradient at the final plan
+        g_new = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))[1]
+        g = where(fresh, g, g_new)
+    if anyof(active):
         gnorm = where(active, absmax(projected_gradient(U, g, u_max)[0]), gnorm)
     V = where(land(run, np.isfinite(V)), V, np.inf)
     return U, V, status, iters, gnorm, land(run, pd0)
@@ -709,8 +771,11 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
 
     Every start is solved with the |eigenvalue| modification and, where its Hessian is not
     positive definite, also with the shift (two descent paths reach different minima; at a
-    positive definite start both take the same first step). With ``flips``, three more runs
-    from the best plan: its tail u_t.. negated (t = 1 and t = N // 2) and it delayed by one step.
+    positive definite start both take the same first step). With ``flips`` and N >= ``_FLIPS_FROM_N``,
+    three more runs from the best plan: its tail u_t.. negated (t = 1 and t = N // 2) and it
+    delayed by one step.
+    Every run after the first stops when it reaches the best plan found so far (``dedupe`` of
+    :func:`newton_run`): it would converge to that minimum.
 
     Returns ``(U, V, status, iterations, start, grad_norm, V_starts)``; ``start`` indexes
     ``starts`` (``len(starts)``: a flip run won).
@@ -722,12 +787,14 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
     pd_starts = zeros((S,), like)  # 1.0 where the Hessian at start s is positive definite
     start = fill(like, 0.0)
     U_b, V_b, st_b, its, gn_b, pd = newton_run(theta, z, starts[0], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
-                                               gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)))
+                                               gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)),
+                                               starts[0], V_starts[0], plain_bool(fill(like, False)))
     V_starts[0] = V_b
     pd_starts[0] = where(pd, 1.0, 0.0)
     for s in range(1, S):
         U, V, st, it, gn, pd = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                          max_iter, plain_bool(False), plain_bool(fill(like, True)))
+                                          max_iter, plain_bool(False), plain_bool(fill(like, True)), U_b, V_b,
+                                          plain_bool(np.isfinite(V_b)))
         V_starts[s] = V
         pd_starts[s] = where(pd, 1.0, 0.0)
         its = its + it
@@ -737,14 +804,15 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
         start = where(better, 1.0 * s, start)
     for s in range(S):  # at a positive definite start both modifications take the same first step
         U, V, st, it, gn, pd = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                          max_iter, plain_bool(True), pd_starts[s] < 0.5)
+                                          max_iter, plain_bool(True), pd_starts[s] < 0.5, U_b, V_b,
+                                          plain_bool(np.isfinite(V_b)))
         V_starts[s] = np.minimum(V_starts[s], V)
         its = its + it
         better = V < V_b
         U_b, V_b, st_b, gn_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
             better, gn, gn_b)
         start = where(better, 1.0 * s, start)
-    if flips and N > 1:
+    if flips and N >= _FLIPS_FROM_N:
         # local minima differ by the sign pattern of the plan's tail and by its phase
         h = N // 2
         U_f = zeros((N,), like)
@@ -759,7 +827,8 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
                 elif f == 2:
                     U0[j] = U_b[j - 1] if j >= 1 else 0.0 * U_b[0]
             U, V, st, it, gn, pd = newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                          max_iter, plain_bool(False), plain_bool(fill(like, True)))
+                                              max_iter, plain_bool(False), plain_bool(fill(like, True)), U_b, V_b,
+                                              plain_bool(np.isfinite(V_b)))
             its = its + it
             better = V < V_f
             U_f, V_f, st_f, gn_f = where(better, U, U_f), where(better, V, V_f), where(better, st, st_f), where(

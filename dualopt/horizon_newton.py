@@ -15,6 +15,11 @@ damped Newton method (:func:`dualopt.horizon_kernel.newton_run`):
 * the bound |u| <= u_max is an active set: a component at its bound whose
   gradient points outwards is held there.
 
+Work is saved where it cannot change the result: the exact Hessian is reused
+after a small full step while the gradient falls tenfold per step (a chord
+step), and every run after the first stops as soon as it reaches the best
+minimum found so far or a basin whose minimum lies above it.
+
 Every start is solved and the lowest V_N wins, so the result is never worse
 than any start, in particular the recursive one-step plan. Per run the
 solver reports a status (:data:`STATUS`), the Newton iterations of all starts
@@ -66,7 +71,8 @@ class NewtonResult:
     grad_norm : (R,) array
         Largest projected-gradient entry at U.
     V_starts : (R, S) array
-        V_N of each start's final plan.
+        V_N where each start's run ended (a run that stopped early at the best minimum found
+        before it, or in a basin above it, ends above that minimum).
     """
 
     U: np.ndarray
@@ -93,12 +99,15 @@ def solve_plan(data: HorizonData, starts: list[np.ndarray], u_max: float | None 
                max_iter: int = 50, flips: bool = True, engine: str = "numpy") -> NewtonResult:
     """Newton from every start (and modification); the lowest V_N wins.
 
-    With ``flips``, three last Newton runs start from the best plan with the sign of its
-    tail u_t, ..., u_{N-1} reversed (t = 1 and t = N // 2) and from the best plan delayed
-    by one step: local minima of V_N differ by such sign patterns and phases (the
+    With ``flips`` and N >= 6, three last Newton runs start from the best plan with the sign
+    of its tail u_t, ..., u_{N-1} reversed (t = 1 and t = N // 2) and from the best plan
+    delayed by one step: local minima of V_N differ by such sign patterns and phases (the
     identification term rewards |u| of either sign), and this finds a lower one where
     all starts led to the same basin (found necessary on (6.36), N = 10, in 3 of 20016
-    sampled problems: see benchmarks/horizon.py and tests/test_horizon.py).
+    sampled problems; none with N = 2 or 5: see benchmarks/horizon.py and tests/test_horizon.py).
+    Every run after the first stops early when it reaches the best minimum found so far or
+    a basin whose minimum is above it (:func:`dualopt.horizon_kernel.newton_run`); Newton
+    evaluates the exact Hessian only where the previous one does not serve.
 
     Since the line search never increases V_N, the result is never worse than
     the best start. ``start`` in the result is the index into ``starts`` (``len(starts)``:

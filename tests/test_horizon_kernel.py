@@ -75,3 +75,33 @@ def test_newton_engine_option_checked():
 
     with pytest.raises(ConfigError, match="newton_engine"):
         DualHorizon(horizon=2, newton_engine="fast")
+
+
+@needs_numba
+@pytest.mark.parametrize("kind,N,cost,u_max", [("ls", 5, "dual", None), ("projection", 4, "dual", 0.6),
+                                               ("ls", 3, "expected", None)])
+def test_early_stops_never_lose_a_start_s_minimum(kind, N, cost, u_max):
+    """The runs after the first stop early (at the best minimum so far, or in a basin above it) and reuse
+    Hessians; the result is still no worse than any start's own Newton run carried to convergence, also
+    with each run's starts ordered worst first (so the best minimum is found by the last run)."""
+    data, starts = _problems(kind, N, R=24, cost=cost, seed=5)
+    # large plans of either sign and alternating: starts that reach different local minima
+    starts = starts + [np.full((24, N), 2.0), np.full((24, N), -2.0), 2.0 * (-1.0) ** np.arange(N) * np.ones((24, 1))]
+    run = hk.kernels()["newton_run"]
+    p = data.theta.shape[1]
+    P = np.zeros((data.R, p, p)) if data.P is None else data.P
+    um = np.inf if u_max is None else float(u_max)
+    alone = np.zeros((len(starts), data.R))
+    for r in range(data.R):
+        for s, U0 in enumerate(starts):  # each start alone: nothing to stop against (dedupe off)
+            alone[s, r] = run(data.theta[r], data.z[r], U0[r].copy(), data.y_ref[r].copy(), float(data.alpha[r]),
+                              float(data.lam[r]), P[r].copy(), data.P is not None, cost == "expected", 2, 2, um,
+                              1e-12, 50, False, True, U0[r].copy(), np.inf, False)[1]
+    best = alone.min(axis=0)
+    assert np.any(alone.max(axis=0) > best + 1e-6 * (1 + np.abs(best)))  # some runs' starts reach different minima
+    order = np.argsort(-alone, axis=0)  # worst start first
+    S = np.stack(starts)
+    worst_first = [S[order[s], np.arange(data.R)] for s in range(len(starts))]
+    for st in (starts, worst_first):
+        res = hn.solve_plan(data, st, u_max, engine="compiled")
+        assert np.all(res.V <= best + 1e-9 * (1 + np.abs(best))), (res.V - best)
