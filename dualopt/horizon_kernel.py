@@ -717,6 +717,11 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
         # no representable decrease left along a descent direction: take the (tiny) Newton step
         # if V_N does not rise beyond round-off (it sharpens U, which V_N cannot resolve), stop
         flat = land(active, -dot(g, d) <= 1e-13 * (1.0 + np.abs(V)))
+        # a run ends only on a step from the exact Hessian (a full Newton step lands on the minimum to
+        # round-off; a chord step would leave U ~1e-8 off): with a reused one it takes no step now and
+        # evaluates the exact Hessian in the next iteration
+        redo = land(flat, lnot(need))
+        flat = land(flat, need)
         if anyof(flat):
             Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
             Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
@@ -725,15 +730,16 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             V = where(ok, Vt, V)
             status = where(flat, _CONVERGED, status)
             active = land(active, lnot(flat))
+        move = land(active, lnot(redo))
         # Armijo backtracking on the projected path; the full step with its gradient
         Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
         Vt, gt, _H = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))
-        ok = land(active, land(np.isfinite(Vt), Vt <= V + _ARMIJO * dot_diff(g, Ut, U)))
+        ok = land(move, land(np.isfinite(Vt), Vt <= V + _ARMIJO * dot_diff(g, Ut, U)))
         U_new = where(ok, Ut, U)
         V_new = where(ok, Vt, V)
         g_new = where(ok, gt, g)
         full = ok
-        accepted = lor(lnot(active), ok)
+        accepted = lor(lnot(move), ok)
         t = where(accepted, 1.0, 0.5)
         for _ls in range(1, _BACKTRACKS):
             if not anyof(lnot(accepted)):
@@ -746,13 +752,14 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             accepted = lor(accepted, ok)
             t = where(accepted, t, 0.5 * t)
         step = absmax_diff(U_new, U)
-        stalled = land(active, land(accepted, step <= 1e-14 * (1.0 + absmax(U))))
-        failed = land(active, lnot(accepted))
-        quadratic = land(active, land(full, pd))
-        reuse = land(quadratic, step <= _REUSE_STEP * (1.0 + absmax(U)))
-        fresh = lor(lnot(active), full)
-        U = where(active, U_new, U)
-        V = where(active, V_new, V)
+        tiny = land(move, land(accepted, step <= 1e-14 * (1.0 + absmax(U))))
+        stalled = land(tiny, need)  # (after a chord step: the exact Hessian first, as above)
+        failed = land(move, lnot(accepted))
+        quadratic = land(move, land(full, pd))
+        reuse = land(land(quadratic, lnot(tiny)), step <= _REUSE_STEP * (1.0 + absmax(U)))
+        fresh = lor(lnot(move), full)
+        U = where(move, U_new, U)
+        V = where(move, V_new, V)
         g = where(full, g_new, g)
         status = where(stalled, _CONVERGED, status)
         status = where(failed, _LINE_SEARCH_FAILED, status)
