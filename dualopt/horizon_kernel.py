@@ -645,7 +645,10 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     the exact Hessian is evaluated again as soon as the gradient fails to fall by
     ``_REUSE_RATE``). Where ``dedupe`` (per run; ``U_ref``, ``V_ref``: the best minimum found
     before), the run stops as soon as U is within ``_SAME_MINIMUM`` (relative) of ``U_ref`` (it
-    converges to that minimum), or when it is in the quadratic regime of a basin whose minimum
+    converges to that minimum) and ends at ``(U_ref, V_ref)`` itself, so it never wins against
+    that minimum on round-off (short of a minimiser V_N is flat to ~eps: a plan 1e-8 off it can
+    have a V_N a few ulps lower, and dual-horizon N = 1 would then leave the one-step law by
+    1e-8), or when it is in the quadratic regime of a basin whose minimum
     is above ``V_ref`` (dominated): the Hessian positive definite, the last step a full one that
     cut the gradient by ``_REUSE_RATE``, and V_N minus four times the decrease the quadratic
     model predicts (V + 2 g'd) still above ``V_ref``.
@@ -689,6 +692,10 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
         active = land(active, lnot(lor(done, bad)))
         if anyof(dedupe):  # on the way into a minimum found before
             same = land(active, land(dedupe, absmax_diff(U, U_ref) <= _SAME_MINIMUM * (1.0 + absmax(U_ref))))
+            # the run ends *at* that minimum, not where it stands: short of it V_N is flat to round-off,
+            # and a V a few ulps below V_ref would let a plan ~1e-8 off the minimiser win
+            U = where(same, U_ref, U)
+            V = where(same, V_ref, V)
             status = where(same, _CONVERGED, status)
             active = land(active, lnot(same))
         if not anyof(active):
@@ -782,7 +789,7 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
     three more runs from the best plan: its tail u_t.. negated (t = 1 and t = N // 2) and it
     delayed by one step.
     Every run after the first stops when it reaches the best plan found so far (``dedupe`` of
-    :func:`newton_run`): it would converge to that minimum.
+    :func:`newton_run`): it would converge to that minimum, and it ends at it.
 
     Returns ``(U, V, status, iterations, start, grad_norm, V_starts)``; ``start`` indexes
     ``starts`` (``len(starts)``: a flip run won).

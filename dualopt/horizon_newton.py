@@ -71,8 +71,9 @@ class NewtonResult:
     grad_norm : (R,) array
         Largest projected-gradient entry at U.
     V_starts : (R, S) array
-        V_N where each start's run ended (a run that stopped early at the best minimum found
-        before it, or in a basin above it, ends above that minimum).
+        V_N where each start's run ended (a run that reached the best minimum found before it
+        ends at that minimum; one that stopped in a basin above it ends above that basin's
+        minimum).
     """
 
     U: np.ndarray

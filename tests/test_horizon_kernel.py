@@ -107,3 +107,17 @@ def test_early_stops_never_lose_a_start_s_minimum(kind, N, cost, u_max):
     for st in (starts, worst_first):
         res = hn.solve_plan(data, st, u_max, engine="compiled")
         assert np.all(res.V <= best + 1e-9 * (1 + np.abs(best))), (res.V - best)
+
+
+@pytest.mark.parametrize("kind,N", [("ls", 1), ("projection", 1), ("ls", 3)])
+def test_a_start_next_to_the_minimum_found_never_wins_on_round_off(kind, N):
+    """A later run that comes within reach of the best minimum so far stops and ends *at* it: a start
+    1e-8 off that minimiser, where V_N is flat to round-off and can be a few ulps lower, never replaces
+    it (dual-horizon N = 1 left dual-ls by 1e-8 this way)."""
+    data, starts = _problems(kind, N, R=200, seed=7)
+    first = hn.solve_plan(data, starts, None, engine="numpy")
+    assert np.all(first.status == hn.STATUS.index("converged"))
+    near = first.U + 1e-8 * np.random.default_rng(1).normal(size=first.U.shape)
+    res = hn.solve_plan(data, [first.U, near], None, engine="numpy")
+    assert np.all(res.start == 0), int(np.sum(res.start != 0))
+    np.testing.assert_array_equal(res.U, first.U)
