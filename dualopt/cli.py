@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES = [
     "dualopt.crosscheck",
     "dualopt.bench",
     "dualopt.sweep",
+    "dualopt.engine_cache",
 ]
 
 

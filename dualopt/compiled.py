@@ -711,20 +711,14 @@ def cache_dir() -> str | None:
 
     import numba
 
-    base = os.environ.get("DUALOPT_CACHE_DIR")
-    if not base:
-        try:
-            import platformdirs
+    from dualopt.engine_cache import cache_root  # the folder of every build's folder (dualopt cache lists them)
 
-            base = platformdirs.user_cache_dir("dualopt")
-        except ImportError:  # pragma: no cover - platformdirs comes with the fast extra
-            base = os.path.join(os.path.expanduser("~"), ".cache", "dualopt")
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     h = hashlib.sha256(f"{numba.__version__} {np.__version__} {platform.python_version()}".encode())
     for rel in _SOURCES:
         with open(os.path.join(root, rel), "rb") as fh:
             h.update(fh.read())
-    path = os.path.join(base, "numba", h.hexdigest()[:16])
+    path = os.path.join(cache_root(), h.hexdigest()[:16])
     try:
         os.makedirs(path, exist_ok=True)
     except OSError:

@@ -1,0 +1,81 @@
+"""dualopt.engine_cache and `dualopt cache`: the per-user numba folders are listed and cleared, nothing else."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from dualopt import engine_cache
+from dualopt.cli import main
+
+
+@pytest.fixture
+def root(tmp_path, monkeypatch):
+    monkeypatch.setenv("DUALOPT_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("DUALOPT_NUMBA_CACHE", raising=False)
+    r = tmp_path / "numba"
+    for name, nbytes in (("0123456789abcdef", 10), ("fedcba9876543210", 300)):
+        (r / name / "sub").mkdir(parents=True)
+        (r / name / "sub" / "f.nbc").write_bytes(b"x" * nbytes)
+    (r / "not-a-build").mkdir()  # never listed nor removed: not named like a build
+    (r / "not-a-build" / "keep").write_text("mine")
+    (r / "0123456789abcdeX").mkdir()
+    return r
+
+
+def test_cache_root_follows_the_variable(tmp_path, monkeypatch):
+    monkeypatch.setenv("DUALOPT_CACHE_DIR", str(tmp_path / "c"))
+    assert engine_cache.cache_root() == tmp_path / "c" / "numba"
+
+
+def test_builds_lists_build_folders_only_with_their_size(root):
+    found = {b.path.name: b for b in engine_cache.builds()}
+    assert {"0123456789abcdef", "fedcba9876543210"} <= set(found)
+    assert "not-a-build" not in found and "0123456789abcdeX" not in found
+    assert (found["0123456789abcdef"].size, found["0123456789abcdef"].files) == (10, 1)
+    assert found["fedcba9876543210"].size == 300 and not found["fedcba9876543210"].current
+
+
+def test_the_current_build_is_the_engines_own_folder_and_is_kept_by_clear_old(root):
+    pytest.importorskip("numba")
+    current = engine_cache.current_build()
+    assert current is not None and current.parent == root  # the engine compiles under the root
+    listed = engine_cache.builds()
+    assert listed[0].current and listed[0].path == current and sum(b.current for b in listed) == 1
+    gone = engine_cache.clear("old")
+    assert {b.path.name for b in gone} == {"0123456789abcdef", "fedcba9876543210"}
+    assert current.is_dir() and (root / "not-a-build" / "keep").read_text() == "mine"
+    assert [b.path for b in engine_cache.builds()] == [current]
+    assert [b.path for b in engine_cache.clear("all")] == [current] and not current.exists()
+    assert (root / "not-a-build" / "keep").exists() and (root / "0123456789abcdeX").is_dir()
+
+
+def test_clear_refuses_an_unknown_choice(root):
+    with pytest.raises(ValueError, match="'old' or 'all'"):
+        engine_cache.clear("everything")
+    assert len(os.listdir(root)) == 4  # nothing removed
+
+
+def test_missing_root_lists_nothing(tmp_path, monkeypatch):
+    monkeypatch.setenv("DUALOPT_CACHE_DIR", str(tmp_path / "absent"))
+    monkeypatch.setenv("DUALOPT_NUMBA_CACHE", "0")  # no current folder is made either
+    assert engine_cache.builds() == [] and engine_cache.clear("all") == []
+
+
+def test_cli_lists_then_clears(root, capsys):
+    assert main(["cache"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"{root}: ") and "build folder(s)" in out[0]
+    assert any("fedcba9876543210" in line and "300 B" in line for line in out)
+    assert main(["cache", "--clear", "old"]) == 0
+    line = capsys.readouterr().out.strip()
+    assert line.startswith("removed ") and "freed" in line
+    assert not (root / "fedcba9876543210").exists()
+
+
+def test_cli_bad_choice_is_one_line_exit_2(root, capsys):
+    assert main(["cache", "--clear", "some"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--clear" in err[0]
+    assert (root / "fedcba9876543210").is_dir()
