@@ -49,7 +49,6 @@ from dualopt.crosscheck_solvers import (
     default_solvers,
     quadratic_form,
 )
-from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_problem  # noqa: F401  (re-exported for the cross-check API)
 
 TOL_U = {"bracket": 1e-9, "global-roots": 1e-9, "ipopt": 1e-6, "osqp": 1e-5, "cvxpy": 1e-5}
@@ -282,14 +281,9 @@ def cmd_crosscheck(args) -> int:
     if args.out is not None:
         check_output(args.out, "--out")
     if args.lemmas:
-        from dualopt.crosscheck_lemmas import LAWS, format_lemmas, lemma_crosscheck
+        from dualopt.crosscheck_lemmas import format_lemmas, lemma_crosscheck
 
-        if args.samples < 1:
-            raise ConfigError("--samples", f"must be >= 1, got {args.samples}")
         laws = None if not args.laws else [x.strip() for x in args.laws.split(",")]
-        for law in laws or []:
-            if law not in LAWS:
-                raise ConfigError("--laws", f"unknown law {law!r}; known: {', '.join(LAWS)}")
         rep = lemma_crosscheck(args.samples, args.seed, laws=laws, keep=args.keep)
         print(format_lemmas(rep))
         if args.out:

@@ -39,6 +39,7 @@ import importlib
 import numpy as np
 
 from dualopt import solver as _solver
+from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem
 
 GEN = "dualopt._generated."
@@ -280,7 +281,8 @@ def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int =
     Raises
     ------
     ConfigError
-        ``samples`` not a count >= 1, or (naming ``--max-memory``) more
+        ``samples`` not a count >= 1, a law not in :data:`LAWS` (naming
+        ``--laws``), or (naming ``--max-memory``) more
         samples than the memory limit allows (checked before drawing any), or
         (naming ``--max-time``) an estimate over the time limit
         (:func:`check_lemma_time`, measured before drawing any).
@@ -293,6 +295,9 @@ def lemma_crosscheck(samples: int = 10000, seed: int = 0, laws=None, keep: int =
                  f"the lemma cross-check ({samples:,} random problems per law x {LEMMA_BYTES_PER_SAMPLE} B)",
                  "--samples")
     laws = list(LAWS) if laws is None else list(laws)
+    for law in laws:  # every argument is checked here, once, before any work (the CLI passes them on)
+        if law not in LAWS:
+            raise ConfigError("--laws", f"unknown law {law!r}; known: {', '.join(LAWS)}")
     check_lemma_time(samples, laws)
     rng = np.random.default_rng(seed)
     out = {law: check_law(law, samples, rng, keep=keep) for law in laws}
