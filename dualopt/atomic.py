@@ -7,7 +7,10 @@ synced too. A reader, or a program killed mid-write, sees the old file or
 the new one, never a partial one. A write that raises removes its temporary
 file; only a process killed between the two steps (SIGKILL, power loss)
 leaves a hidden ``.NAME.PID-HOST.XXXXXXXX.tmp.EXT`` file next to an intact
-destination. The name records who was writing it (process id and a short
+destination. A destination that is a device, FIFO or socket (``/dev/stdout``,
+a named pipe) is written in place, since there is no file to replace; a
+symbolic link is followed, so the file it names is replaced and the link
+kept. The name records who was writing it (process id and a short
 tag of the host name), so the next write of the same destination removes
 the temporaries whose writer is provably gone: same host, and no process
 with that id is alive (:func:`remove_dead_temporaries`). A temporary of a
@@ -35,6 +38,7 @@ import json
 import os
 import re
 import socket
+import stat
 import tempfile
 from pathlib import Path
 
@@ -131,6 +135,20 @@ def stale_temporaries(folder) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.is_file() and _TEMP_NAME.fullmatch(p.name))
 
 
+def is_special_file(path) -> bool:
+    """True when ``path`` (a symbolic link followed) exists and is a device, FIFO or socket.
+
+    Such a destination (``--out /dev/stdout``, a named pipe) is written in place:
+    it holds no file to keep intact, and renaming a temporary file onto it would
+    replace the special file itself.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
 @contextlib.contextmanager
 def temp_path(path, allow_empty: bool = False, tidy: bool = True):
     """A temporary path next to ``path`` (same extension) for writers that take a path (``savefig``).
@@ -144,6 +162,13 @@ def temp_path(path, allow_empty: bool = False, tidy: bool = True):
     under its lock.
     """
     path = Path(path)
+    if is_special_file(path):
+        # /dev/stdout, /dev/null, a named pipe: nothing to replace atomically, and a rename onto it
+        # would replace the device node or pipe itself with a regular file (as root: /dev/null)
+        yield path
+        return
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))  # replace the file the link names and keep the link
     folder = path.parent if str(path.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-{_host_tag()}.", suffix=f".tmp{path.suffix}",
                                dir=folder)
@@ -283,13 +308,19 @@ def check_output(path, field: str, *, plot: bool = False, folder: bool = False) 
         return p
     if p.is_dir():
         raise ConfigError(field, f"{p} is a folder; give a file name")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.is_dir():
-        raise ConfigError(field, f"folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(field, f"folder {parent} is not writable")
-    if p.exists() and not os.access(p, os.W_OK):
-        raise ConfigError(field, f"{p} is read-only; it is left as it is")
+    if is_special_file(p):  # written in place (temp_path): only the file itself must be writable
+        if not os.access(p, os.W_OK):
+            raise ConfigError(field, f"{p} is not writable")
+    else:
+        # a symbolic link: the write replaces the file it names, in that file's folder
+        target = Path(os.path.realpath(p)) if p.is_symlink() else p
+        parent = target.parent if str(target.parent) else Path(".")
+        if not parent.is_dir():
+            raise ConfigError(field, f"folder {parent} does not exist")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise ConfigError(field, f"folder {parent} is not writable")
+        if target.exists() and not os.access(target, os.W_OK):
+            raise ConfigError(field, f"{p} is read-only; it is left as it is")
     if plot:
         fmt = p.suffix.lstrip(".").lower()
         formats = plot_formats()

@@ -109,6 +109,8 @@ class DARMAPlant:
     def __post_init__(self) -> None:
         self.a = _finite_vector(self.a, "plant.a")
         self.b = _finite_vector(self.b, "plant.b")
+        if not np.any(self.b):  # as from_system refuses a zero numerator: no law can act on such a plant
+            raise ConfigError("plant.b", f"all zero, got {self.b.tolist()}: the input never reaches the output")
         self.n, self.m = self.a.size, self.b.size
         changes = []
         for i, entry in enumerate(self.schedule):

@@ -124,6 +124,8 @@ CLI_CASES = [
     (SIM + ["--out", "keep.json", "--steps", "0"], "steps"),
     (SIM + ["--out", "keep.json", "--plot", "r.xyz"], "--plot"),
     (SIM + ["--out", "keep.json", "--plant", "nope"], "plant"),
+    (SIM + ["--plant-a", "2,-1", "--plant-b", "0,0"], "plant.b"),  # the input never reaches the output
+    (SIM + ["--plant-a", "2,nan", "--plant-b", "1,1"], "plant.a"),
     # memory option
     (SIM + ["--max-memory", "100B"], "--max-memory"),
     (SIM + ["--max-memory", "20x"], "--max-memory"),
