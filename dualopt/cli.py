@@ -321,6 +321,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def one_line(exc: BaseException) -> str:
+    """``exc``'s message on one line: a refusal is one line on stderr even when a library's message
+    (dask's, numpy's) spans several."""
+    return " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``); bad input prints one line and returns 2."""
     try:
@@ -333,10 +339,10 @@ def main(argv: list[str] | None = None) -> int:
         with max_memory(args.max_memory), max_time(args.max_time), engine_default(getattr(args, "engine", None)):
             return int(args.func(args) or 0)
     except (UsageError, ConfigError, MissingDependency) as exc:  # MissingDependency names the pip install
-        print(f"dualopt: error: {exc}", file=sys.stderr)
+        print(f"dualopt: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # an --out / --plot path that cannot be written, a file that cannot be read
-        print(f"dualopt: error: {exc}", file=sys.stderr)
+        print(f"dualopt: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("dualopt: interrupted", file=sys.stderr)

@@ -24,6 +24,7 @@ import numpy as np
 from dualopt.conventions import theta_from_ab
 from dualopt.errors import ConfigError
 from dualopt.registry import PLANTS, lookup, register_plant
+from dualopt.validate import read_text_file
 
 
 def _finite_vector(value: Any, field_name: str, min_len: int = 1) -> np.ndarray:
@@ -326,10 +327,7 @@ def load_plant_file(path: str | Path) -> dict:
     (see :func:`plant_from_spec`). The spec is validated here.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError("plant", f"no such file: {path}") from None
+    text = read_text_file(path, "plant")
     try:
         doc = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:

@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from dualopt.errors import ConfigError
+from dualopt.validate import read_text_file
 
 Reference = Callable[[np.ndarray], np.ndarray]
 
@@ -176,10 +177,7 @@ def _parse_arguments(name: str, arg: str, spec: str) -> dict:
 def load_reference_file(path: str | Path) -> Reference:
     """A reference from a file: TOML/JSON holding a reference table, or CSV/text of numbers."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError("reference", f"no such file: {path}") from None
+    text = read_text_file(path, "reference")
     suffix = path.suffix.lower()
     if suffix in (".csv", ".txt"):
         try:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal, overload
 
 import numpy as np
@@ -24,6 +25,22 @@ def positive_number(value, field: str, allow_none: bool = False, allow_zero: boo
     if not np.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         raise ConfigError(field, f"must be a finite {'non-negative' if allow_zero else 'positive'} number, got {value!r}")
     return v
+
+
+def read_text_file(path, field: str) -> str:
+    """The text of a configuration file, read as UTF-8 (TOML's and JSON's encoding, whatever the locale).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``field``: no such file, or one that cannot be read (a folder, no permission, not UTF-8).
+    """
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(field, f"no such file: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(field, f"{path}: cannot read it: {exc}") from None
 
 
 def finite_number(value, field: str) -> float:

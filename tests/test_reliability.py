@@ -34,6 +34,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "adir").mkdir()
     (tmp_path / "bad.json").write_text('{"config": {}, "series": {"y": [1, 2')
     (tmp_path / "bad.toml").write_text("[grid]\nseed = [0\n")
+    (tmp_path / "latin1.toml").write_bytes("a = 'caf\u00e9'\n".encode("latin-1"))  # not UTF-8
+    (tmp_path / "latin1.csv").write_bytes("1.0\n\xe9\n".encode("latin-1"))
     ro = tmp_path / "readonly.json"
     ro.write_text(KEEP)
     ro.chmod(0o444)
@@ -124,7 +126,11 @@ CLI_CASES = [
     (SIM + ["--out", "keep.json", "--steps", "0"], "steps"),
     (SIM + ["--out", "keep.json", "--plot", "r.xyz"], "--plot"),
     (SIM + ["--out", "keep.json", "--plant", "nope"], "plant"),
-    (SIM + ["--plant-a", "2,-1", "--plant-b", "0,0"], "plant.b"),  # the input never reaches the output
+    (SIM + ["--plant-a", "2,-1", "--plant-b", "0,0"], "plant.b"),
+    (SIM + ["--plant", "latin1.toml"], "cannot read it"),  # files not in UTF-8, a folder for a file
+    (SIM + ["--reference", "latin1.toml"], "cannot read it"),
+    (SIM + ["--reference", "latin1.csv"], "reference"),
+    (["sweep", "latin1.toml", "--out", "s"], "cannot read it"),  # the input never reaches the output
     (SIM + ["--plant-a", "2,nan", "--plant-b", "1,1"], "plant.a"),
     # memory option
     (SIM + ["--max-memory", "100B"], "--max-memory"),
