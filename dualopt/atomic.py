@@ -83,6 +83,27 @@ def _host_tag() -> str:
     return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:6]
 
 
+def _name_max(folder) -> int:
+    """The longest file name (bytes) the file system of ``folder`` takes (255 where it cannot be asked)."""
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return 255
+
+
+def _temp_head(path: Path, folder) -> str:
+    """How the temporary names of ``path`` begin: ``.NAME``, or, when a temporary name would be longer
+    than the file system allows, a shortened NAME ending in ``~`` and 8 hex digits of its SHA-1 (so that a
+    name near the limit can still be written). The same for every writer, whatever its process id."""
+    name = path.name
+    # ".NAME" + ".PID-HOST." (pid up to 10 digits) + 8 random characters + ".tmp" + the extension
+    room = _name_max(folder) - 1 - 19 - 8 - 4 - len(path.suffix.encode())
+    if len(name.encode()) <= room:
+        return f".{name}"
+    short = name.encode()[: max(room - 9, 1)].decode(errors="ignore")
+    return f".{short}~{hashlib.sha1(name.encode()).hexdigest()[:8]}"
+
+
 def _alive(pid: int) -> bool:
     """Whether a process ``pid`` exists on this host (one of another user counts as alive)."""
     if pid == os.getpid():
@@ -106,7 +127,7 @@ def remove_dead_temporaries(path) -> list[Path]:
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    head, host = f".{path.name}", _host_tag()
+    head, host = _temp_head(path, folder), _host_tag()
     removed: list[Path] = []
     try:
         entries = [e for e in os.scandir(folder) if e.name.startswith(head)]
@@ -170,8 +191,8 @@ def temp_path(path, allow_empty: bool = False, tidy: bool = True):
     if path.is_symlink():
         path = Path(os.path.realpath(path))  # replace the file the link names and keep the link
     folder = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}-{_host_tag()}.", suffix=f".tmp{path.suffix}",
-                               dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=f"{_temp_head(path, folder)}.{os.getpid()}-{_host_tag()}.",
+                               suffix=f".tmp{path.suffix}", dir=folder)
     os.close(fd)
     try:
         yield Path(tmp)
@@ -306,6 +327,10 @@ def check_output(path, field: str, *, plot: bool = False, folder: bool = False) 
         if not os.access(probe, os.W_OK | os.X_OK):
             raise ConfigError(field, f"folder {probe} is not writable")
         return p
+    try:
+        p.exists()
+    except OSError as exc:  # a name too long for the file system, a loop of links: before any work
+        raise ConfigError(field, f"cannot use {p}: {exc.strerror or exc}") from None
     if p.is_dir():
         raise ConfigError(field, f"{p} is a folder; give a file name")
     if is_special_file(p):  # written in place (temp_path): only the file itself must be writable
