@@ -53,7 +53,7 @@ from typing import Any, Callable, cast
 
 import numpy as np
 
-from dualopt.atomic import json_text, temp_path, write_text
+from dualopt.atomic import temp_path, write_text
 from dualopt.errors import ConfigError
 from dualopt.result import SimulationResult, _jsonable
 
@@ -427,7 +427,7 @@ class Outcome:
         exp = self.experiment
         verdict = dict(self.verdict.to_dict(), **self.final(), sensitivity=self.sensitivity)
         verdict["status"] = self.final()["status"]
-        return _jsonable({
+        doc = _jsonable({
             "id": exp.id,
             "caption": exp.caption,
             "section": exp.section,
@@ -436,12 +436,14 @@ class Outcome:
             "params": self.params,
             "assumptions": exp.assumption_table(),
             "config": self.run_configs,
-            "runs": {label: res.to_dict() for label, res in self.runs.items()},
+            "runs": None,  # below: SimulationResult.to_dict is JSON-ready (its long series converted once)
             "metrics": {label: res.metrics for label, res in self.runs.items()},
             "data": self.data,
             "verdict": verdict,
             "elapsed_s": self.elapsed_s,
         })
+        doc["runs"] = {label: res.to_dict() for label, res in self.runs.items()}
+        return doc
 
 
 @dataclass
@@ -884,7 +886,8 @@ def write_outcome(outcome: Outcome, out_dir, fmt: str = "png", dpi: int = 100) -
     jpath, ppath = out / f"{outcome.id}.json", out / f"{outcome.id}.{fmt}"
     doc = outcome.to_dict()
     doc["figure"] = ppath.name
-    write_text(jpath, json_text(doc, indent=None, separators=(",", ":")))
+    # doc is JSON-ready (to_dict converted every value once); strict as json_text: a NaN token is refused
+    write_text(jpath, json.dumps(doc, allow_nan=False, indent=None, separators=(",", ":")))
     import matplotlib
 
     pyplot()
