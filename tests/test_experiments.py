@@ -393,3 +393,23 @@ def test_missing_controller_gives_not_checkable_at_run_time(tmp_path):
     assert o.verdict.status == UNCHECKABLE and o.verdict.reason == "controller no-such-law not available"
     j, p = write_outcome(o, tmp_path)
     assert j.exists() and p.exists()
+
+
+def test_fig5_weight_schedule_is_an_assumption_applied_to_the_designed_dual_only():
+    """5.5 leaves open whether alpha, lambda of (5.11) vary with time: both readings are swept, (4.6) changes the
+    designed dual's run and nothing else."""
+    from dualopt.experiments.ch5 import DUAL, GOODWIN, PADILLA
+
+    for fig in ("fig5.1", "fig5.2"):
+        exp = EXPERIMENTS[fig]
+        assert exp.notes["dual_schedule"].startswith("assumed:") and exp.range_of("dual_schedule") == ["constant",
+                                                                                                        "4.6"]
+        assert {"dual_schedule": "4.6"} in exp.sweep_points()
+    exp = EXPERIMENTS["fig5.1"]
+    const, varying = exp.build(exp.resolve({})), exp.build(exp.resolve({"dual_schedule": "4.6"}))
+    assert varying[DUAL]["controller_options"] == {"schedule": "4.6"} and "controller_options" not in const[DUAL]
+    assert varying[GOODWIN] == const[GOODWIN] and varying[PADILLA] == const[PADILLA]
+    pool = RunPool()
+    y_const = exp.run(pool, steps=60).runs[DUAL].series["y"]
+    y_varying = exp.run(pool, steps=60, dual_schedule="4.6").runs[DUAL].series["y"]
+    assert not np.allclose(y_const, y_varying)  # alpha = 0.1 |e|, lambda = |e| is not alpha = 0.1, lambda = 1

@@ -34,6 +34,7 @@ PARAMS = {
     "padilla_lam": 0.8,
     "dual_alpha": 0.1,
     "dual_lam": 1.0,
+    "dual_schedule": "constant",
     "reference": "square-wave",
     "y_rest": 0.0,
     "u_minus1": 0.0,
@@ -51,6 +52,8 @@ NOTES = {
     "padilla_lam": "stated: 'Padilla's control law (5.10) for lambda = 0.8'",
     "dual_alpha": "assumed: the weights of (5.13) are not given in chapter 5",
     "dual_lam": "assumed: the weights of (5.13) are not given in chapter 5",
+    "dual_schedule": "assumed: whether alpha, lambda of (5.11) are constant or vary with time is not stated in 5.5 "
+                     "((5.11) writes them without k; 5.6 (3) credits 'the time varying parameters alpha and lambda')",
     "reference": "assumed: y* is not stated in 5.5",
     "y_rest": "assumed: y(0) = y(-1) are not stated ('the same initial conditions' for every law)",
     "u_minus1": "assumed: u(-1) is not stated",
@@ -66,6 +69,9 @@ RANGES = {
     "dual_alpha": ([0.01, 0.1, 1.0], "the alphas of section 3.5 (0.01, 0.1) and a decade above; 5.6 (2) asks for "
                                      "'proper selection'"),
     "dual_lam": ([0.1, 1.0, 10.0], "a decade either side of lambda = 1 of section 3.5"),
+    "dual_schedule": (["constant", "4.6"], "constant as in section 3.5, or the thesis's one time-varying choice for "
+                                           "a minimum-phase plant, (4.6): alpha = dual_alpha |e(k-1)|, lambda = "
+                                           "dual_lam |e(k-1)| (chapter 4's design step 3)"),
     "reference": (["square-wave", "pulse"], "the thesis's two references: (3.40) for the same plant (3.37) = (5.19), "
                                             "and the pulse train of 6.4"),
     "y_rest": ([-1.0, 0.0, 1.0], "at rest at zero, or at the reference amplitude of either sign"),
@@ -82,7 +88,10 @@ def _build(p):
     base = {"plant": p["plant"], "estimator": p["estimator"], "P0": p["P0"], "theta0": p["theta0"],
             "reference": p["reference"], "y_init": [p["y_rest"], p["y_rest"]], "u_init": [p["u_minus1"]],
             "steps": int(p["steps"]), "noise_std": p["noise_std"]}
-    return {DUAL: dict(base, controller="dual-ls", alpha=p["dual_alpha"], lam=p["dual_lam"]),
+    dual = dict(base, controller="dual-ls", alpha=p["dual_alpha"], lam=p["dual_lam"])
+    if p["dual_schedule"] != "constant":  # (4.6); the constant weights keep the configuration they always had
+        dual["controller_options"] = {"schedule": p["dual_schedule"]}
+    return {DUAL: dual,
             GOODWIN: dict(base, controller="goodwin"),
             PADILLA: dict(base, controller="padilla", lam=p["padilla_lam"])}
 
