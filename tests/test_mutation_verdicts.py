@@ -13,10 +13,13 @@ import numpy as np
 import pytest
 
 from dualopt.experiments.base import (
+    COUNT_NO_SLACK,
     FAILS,
     HOLDS,
     UNCHECKABLE,
+    YES_NO,
     Check,
+    RunPool,
     Verdict,
     compare,
     first_k_below,
@@ -224,7 +227,7 @@ def test_to_dict():
     c = compare("a", 1.0, "<", 2.0)
     assert c.phrase == "" and c.to_dict() == {"name": "a", "holds": True,
                                               "measured": {"left": 1.0, "op": "<", "right": 2.0}, "detail": "",
-                                              "phrase": "", "extension": False, "margin": 0.5}
+                                              "phrase": "", "extension": False, "margin": 0.5, "no_margin": ""}
     v = Verdict.from_checks([c])
     assert v.to_dict() == {"status": HOLDS, "reason": "all checks hold: a", "smallest_margin": 0.5,
                            "checks": [c.to_dict()]}
@@ -244,6 +247,69 @@ def test_fraction_check_sentence_in_words():
 
     bad = check_sentence(fraction_check("case b", 120, 314, phrase="further from the origin", width=2).to_dict())
     assert bad == ("\u201cfurther from the origin\u201d: case b: 120 of 314 cases satisfy it; it does not hold "
-                   "(fails in 61.8% of them); also width: 2.")
+                   "(fails in 61.8% of them); also: width = 2.")
     ok = check_sentence(fraction_check("locus", 121, 121).to_dict())
-    assert ok == "locus: 121 of 121 cases satisfy it; it holds."
+    assert ok == f"locus: 121 of 121 cases satisfy it; it holds; no margin: {COUNT_NO_SLACK}."
+
+
+def test_every_check_kind_has_a_margin_or_says_why_not():
+    """A comparison has a margin; a yes/no check and a count that holds say in words why they have none."""
+    from dualopt.experiments.base import fraction_check
+
+    assert compare("c", 1.0, "<", 2.0).margin == 0.5 and compare("c", 1.0, "<", 2.0).no_margin == ""
+    held, failed = fraction_check("n", 5, 5), fraction_check("n", 4, 5)
+    assert held.margin is None and held.no_margin == COUNT_NO_SLACK
+    assert failed.margin == pytest.approx(-0.2) and failed.no_margin == ""  # a failing count has its share
+    yes = Check("switch", True, {"first_k_lambda_1": 7.0, "steps_with_lambda_1": 145}, no_margin=YES_NO)
+    sentence = check_sentence(yes.to_dict())
+    assert sentence == (f"switch: it holds; no margin: {YES_NO}; measured: lambda is first 1 at k = 7 and is 1 "
+                        "for 145 steps.")
+    assert "first_k" not in sentence
+
+
+@pytest.mark.parametrize("measured, words", [
+    ({"value_left": 0.001932, "value_right": 4.761e-08, "plot_floor": 0.02538},
+     "the values themselves are 0.001932 and 4.761e-08; the figure cannot tell values below 0.02538 apart and "
+     "shows each of those at that level"),
+    ({"dual_total": 132.5, "str_total": 515.0},
+     "over the whole run the tracking SSE is 132.5 for the dual law and 515 for the STR"),
+    ({"dual": 1205.0, "str": 13.24, "dual_steps": 208, "str_steps": 67},
+     "the dual law accumulates 1205 over 208 steps, the STR 13.24 over 67 steps"),
+    ({"first_k_exact": 2.0}, "the error is first within the tolerance at k = 2"),
+    ({"first_k_exact": float("nan")}, "the error is never within the tolerance"),
+    ({"min_count": 1, "max_count": 1}, "every gain has exactly 1 real root there"),
+    ({"min_count": 0, "max_count": 2}, "the gains have between 0 and 2 real roots there"),
+    ({"min_count": 2, "max_count": 2}, "every gain has exactly 2 real roots there"),
+    ({"max_abs_u": 10.0, "stopped": False, "divergence_stop": 1e8},
+     "max|u| = 10, 7.0 decades below the divergence stop (|u| or |y| > 1e+08)"),
+    ({"max_abs_u": 3e8, "stopped": True, "divergence_stop": 1e8},
+     "max|u| = 3e+08, and the run was stopped as divergent"),
+    ({"max_abs_u": {"a": 3.4, "b": 3.98}}, "max|u| is 3.4 (a), 3.98 (b)"),
+    ({"k_stop": 208.0, "accumulated_index": 1205.04}, "the count stops at k = 208 with an accumulated index of 1205"),
+    ({"odd_thing": 3}, "odd thing = 3"),
+    ({}, ""),
+])
+def test_measured_numbers_read_as_words(measured, words):
+    from dualopt.experiments.base import measured_words
+
+    assert measured_words(measured) == words
+
+
+def test_no_report_sentence_prints_a_measured_key():
+    """Every measured key the experiments write reads as words: no sentence shows a key with underscores."""
+    from dualopt.experiments.base import _WORDS
+
+    known = {k for keys, _ in _WORDS for k in keys}
+    from dualopt.registry import EXPERIMENTS
+
+    pool = RunPool()
+    for exp_id in ("fig3.3", "fig3.8", "fig3.11", "fig4.1", "fig5.2", "fig7.2b", "fig7.3"):
+        exp = EXPERIMENTS[exp_id]
+        o = exp.run(pool, steps=120) if "steps" in exp.params else exp.run(pool)
+        for c in o.verdict.checks:
+            extra = set(c.measured) - {"left", "op", "right", "cases", "satisfied", "never_settles"}
+            assert extra <= known, (exp_id, extra - known)
+            sentence = check_sentence(c.to_dict())
+            keys = extra - {"u_c", "u_l"}  # the thesis's own symbols may be named
+            assert not any(f"{k}: " in sentence or f"{k} = " in sentence for k in keys), sentence  # key: value
+            assert c.margin is not None or c.no_margin or c.holds is None, (exp_id, c.name)

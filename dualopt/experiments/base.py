@@ -91,6 +91,9 @@ class Check:
     margin : float or None
         Relative margin, positive when the check holds: for ``a < b``,
         ``(b - a) / max(|a|, |b|)``; ``None`` for a yes/no check without a scale.
+    no_margin : str
+        Why a measured check has no margin, in words (:data:`YES_NO`,
+        :data:`COUNT_NO_SLACK`); empty when it has one.
     """
 
     name: str
@@ -100,11 +103,20 @@ class Check:
     phrase: str = ""
     extension: bool = False
     margin: float | None = None
+    no_margin: str = ""
 
     def to_dict(self) -> dict:
         """The check as JSON-ready values."""
         return _jsonable({"name": self.name, "holds": self.holds, "measured": self.measured, "detail": self.detail,
-                          "phrase": self.phrase, "extension": self.extension, "margin": self.margin})
+                          "phrase": self.phrase, "extension": self.extension, "margin": self.margin,
+                          "no_margin": self.no_margin})
+
+
+#: why a yes/no check has no margin
+YES_NO = "a yes/no outcome, with no scale on which to measure how near the other answer was"
+#: why a fraction check whose cases all satisfy it has no margin
+COUNT_NO_SLACK = ("a count in which every case must satisfy it: there is no slack to measure (a single failing "
+                  "case would make it fail)")
 
 
 @dataclass
@@ -205,7 +217,7 @@ def fraction_check(name: str, n_ok: int, n_total: int, *, phrase: str = "", exte
     holds = n_total > 0 and n_ok == n_total
     margin = None if (n_total == 0 or holds) else -(n_total - n_ok) / n_total  # counts: no scale when all hold
     return Check(name, bool(holds) if n_total else None, {"cases": n_total, "satisfied": n_ok, **extra}, detail,
-                 phrase, extension, margin)
+                 phrase, extension, margin, COUNT_NO_SLACK if holds else "")
 
 
 # ------------------------------------------------------------------ helpers on results
@@ -926,10 +938,17 @@ _OP_WORDS = {"<": "below", "<=": "at most", ">": "above", ">=": "at least"}
 
 
 def check_sentence(c: dict) -> str:
-    """One sentence in words, with the numbers, for a check of an ID.json."""
+    """One sentence in words, with the numbers, for a check of an ID.json.
+
+    The comparison (or the count) first, then whether it holds and by what
+    margin (or why it has none, ``no_margin``), then the other numbers the
+    check measured, in words (:func:`measured_words`).
+    """
     m = c.get("measured", {})
     outcome = {True: "holds", False: "does not hold", None: "cannot be measured"}[c["holds"]]
     said = f"\u201c{c['phrase']}\u201d: " if c.get("phrase") else ""
+    why = f" ({c['detail']})" if c.get("detail") else ""
+    no_margin = f"; no margin: {c['no_margin']}" if c.get("no_margin") and c.get("margin") is None else ""
     if "op" in m and "left" in m:
         settle = "never_settles" in m  # a settling time: infinite = never settles (see NEVER_SETTLES_RULE)
 
@@ -944,20 +963,81 @@ def check_sentence(c: dict) -> str:
             by = f" (misses by {abs(c['margin']):.1%} of the larger value)"
         elif c["holds"] and c.get("margin") is not None:
             by = f" (margin {c['margin']:.1%})"
-        extra = {k: v for k, v in m.items() if k not in ("left", "op", "right", "never_settles")}
-        tail = f"; also {_fmt(extra)}" if extra else ""
-        why = f" ({c['detail']})" if c.get("detail") else ""
-        return f"{said}{c['name']}: {nums}; it {outcome}{by}{why}{tail}."
-    detail = f" ({c['detail']})" if c.get("detail") else ""
+        tail = measured_words({k: v for k, v in m.items() if k not in ("left", "op", "right", "never_settles")})
+        return f"{said}{c['name']}: {nums}; it {outcome}{by}{why}{no_margin}{_also(tail)}."
     if "cases" in m and "satisfied" in m:  # a fraction check: "every one of the cases satisfies it"
-        extra = {k: v for k, v in m.items() if k not in ("cases", "satisfied")}
-        tail = f"; also {_fmt(extra)}" if extra else ""
+        tail = measured_words({k: v for k, v in m.items() if k not in ("cases", "satisfied")})
         share = (f" (fails in {abs(c['margin']):.1%} of them)" if c["holds"] is False and c.get("margin") is not None
                  else "")
         return (f"{said}{c['name']}: {_fmt(m['satisfied'])} of {_fmt(m['cases'])} cases satisfy it; it "
-                f"{outcome}{share}{detail}{tail}.")
+                f"{outcome}{share}{why}{no_margin}{_also(tail)}.")
     margin = f", margin {_pct(c.get('margin'))}" if c.get("margin") is not None else ""
-    return f"{said}{c['name']}: {_fmt(m)}; it {outcome}{margin}{detail}."
+    tail = measured_words(m)
+    return f"{said}{c['name']}: it {outcome}{margin}{why}{no_margin}{_also(tail, 'measured')}."
+
+
+def _also(words: str, lead: str = "also") -> str:
+    return f"; {lead}: {words}" if words else ""
+
+
+def _by_run(values: dict) -> str:
+    return ", ".join(f"{_fmt(v)} ({label})" for label, v in values.items())
+
+
+#: (keys measured together, their words): :func:`measured_words` uses the first entry whose keys are all there
+_WORDS: tuple[tuple[tuple[str, ...], Any], ...] = (
+    (("value_left", "value_right", "plot_floor"),
+     lambda a, b, f: f"the values themselves are {_fmt(a)} and {_fmt(b)}; the figure cannot tell values below "
+                     f"{_fmt(f)} apart and shows each of those at that level"),
+    (("dual_total", "str_total"),
+     lambda d, s: f"over the whole run the tracking SSE is {_fmt(d)} for the dual law and {_fmt(s)} for the STR"),
+    (("dual", "str", "dual_steps", "str_steps"),
+     lambda d, s, nd, ns: f"the dual law accumulates {_fmt(d)} over {_fmt(nd)} steps, the STR {_fmt(s)} over "
+                          f"{_fmt(ns)} steps"),
+    (("dual", "str"), lambda d, s: f"the accumulated indices are {_fmt(d)} (dual) and {_fmt(s)} (STR)"),
+    (("closest_dual", "closest_str"),
+     lambda d, s: f"the closest configuration gives {_fmt(d)} (dual) and {_fmt(s)} (STR)"),
+    (("first_k_exact",), lambda k: "the error is never within the tolerance" if k is None or k != k
+     else f"the error is first within the tolerance at k = {_fmt(int(k))}"),
+    (("max_abs_error_transient",), lambda v: f"the transients' max|y - y*| are {_by_run(v)}"),
+    (("closest_to_an_edge_share_of_bracket",),
+     lambda v: f"no minimiser comes closer to an edge of the bracket than {100 * v:.3g}% of its width"),
+    (("min_count", "max_count"), lambda a, b: f"every gain has exactly {_fmt(a)} real root{'' if a == 1 else 's'} "
+     "there" if a == b
+     else f"the gains have between {_fmt(a)} and {_fmt(b)} real roots there"),
+    (("examples_b1_eps_alpha_lam_M",),
+     lambda v: "failing samples, as (b1, eps, alpha, lambda, M): " + ", ".join(
+         "(" + ", ".join(_fmt(x) for x in e) + ")" for e in v)),
+    (("max_abs_u_minmax",), lambda v: f"the largest minmax input is |u| = {_fmt(v)}"),
+    (("best_for_estimates", "best_for_transient"),
+     lambda a, b: f"the best estimates come with {a}, the best transient with {b}"),
+    (("mean_param_error",), lambda v: f"the mean |theta_hat - theta| are {_by_run(v)}"),
+    (("max_abs_u", "stopped", "divergence_stop"), lambda u, stop, lim: f"max|u| = {_fmt(u)}, " + (
+        "and the run was stopped as divergent" if stop else
+        f"{np.log10(lim / max(float(u), 1e-300)):.1f} decades below the divergence stop (|u| or |y| > {lim:g})")),
+    (("max_abs_u",), lambda v: f"max|u| is {_by_run(v)}" if isinstance(v, dict) else f"max|u| = {_fmt(v)}"),
+    (("first_k_lambda_1", "steps_with_lambda_1"),
+     lambda k, n: "lambda is never 1" if k is None or k != k
+     else f"lambda is first 1 at k = {_fmt(int(k))} and is 1 for {_fmt(n)} steps"),
+    (("k_stop", "accumulated_index"),
+     lambda k, v: f"the count stops at k = {_fmt(int(k))} with an accumulated index of {_fmt(v)}"),
+    (("u_c", "u_l"), lambda a, b: f"the bracket is u_c = {_fmt(a)}, u_l = {_fmt(b)}"),
+)
+
+
+def measured_words(measured: dict) -> str:
+    """The numbers a check measured beside its comparison or count, in words (``""`` when there are none).
+
+    Known groups of keys read as a phrase (:data:`_WORDS`); any other key reads
+    ``"name = value"`` with its underscores as spaces.
+    """
+    m = dict(measured)
+    parts = []
+    for keys, words in _WORDS:
+        if all(k in m for k in keys):
+            parts.append(words(*(m.pop(k) for k in keys)))
+    parts += [f"{k.replace('_', ' ')} = {_by_run(v) if isinstance(v, dict) else _fmt(v)}" for k, v in m.items()]
+    return "; ".join(parts)
 
 
 def _cell(text: str) -> str:
@@ -1096,7 +1176,9 @@ def write_report(out_dir, extra_sections: list[str] | None = None) -> Path:
         "the phrase it measures and its relative margin (positive: holds by that share of the larger value). "
         "Every quantity the thesis does not state is an assumption with a range; the status is over the whole "
         "ranges (one assumption at a time, the full grid for at most three). Checks of comparisons the quote "
-        "does not make are listed as extension checks and never decide a verdict. Settling times: "
+        "does not make are listed as extension checks and never decide a verdict. A margin is n/a where no "
+        "check of the verdict has a scale: a yes/no outcome, or a count in which every case satisfies the claim "
+        "(each check's sentence says which). Settling times: "
         + NEVER_SETTLES_RULE + ". "
         + ", ".join(f"{counts[s]} {s}" for s in STATUSES) + f"; {fragile} fragile (a margin under "
         f"{FRAGILE_MARGIN:.0%} or a single in-range change flips it).",

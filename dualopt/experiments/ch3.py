@@ -31,6 +31,7 @@ from dualopt.experiments.base import (
     settle_compare,
     tracking_sse,
     visible_compare,
+    YES_NO,
 )
 
 # ------------------------------------------------------------------ section 3.5 common settings
@@ -93,10 +94,14 @@ def _s35(p: dict, controller: str, alpha: float, **extra) -> dict:
 def bounded_check(res, label: str, reading: str, phrase: str = "Input signals of dual control are always bounded") -> Check:
     """Conclusion d) on one run, under one of the two readings of 'always bounded'."""
     m = res.metrics
-    if reading == "no divergence":
-        return Check(f"{label}: the run ends without a divergence stop (|u| <= 1e8)", not m["stopped"],
-                     {"max_abs_u": m["max_abs_u"], "stopped": m["stopped"]}, phrase=phrase,
-                     margin=None if m["stopped"] else relative_margin(m["max_abs_u"], "<=", 1e8))
+    if reading == "no divergence":  # yes/no: the stop is the engine's, not a scale of the claim
+        from dualopt.simulate import RunConfig
+
+        limit = float(res.config.get("diverge_limit", RunConfig.diverge_limit))
+        return Check(f"{label}: the run ends without a divergence stop (|u|, |y| <= {limit:g})", not m["stopped"],
+                     {"max_abs_u": m["max_abs_u"], "stopped": m["stopped"], "divergence_stop": limit}, phrase=phrase,
+                     no_margin=YES_NO + " (the distance to the engine's divergence stop is not a scale of the claim; "
+                                        "the 'not growing' reading, swept, has a margin)")
     u = np.abs(res.series["u"])
     half = u.size // 2
     return compare(f"{label}: max|u| over the second half of the horizon <= over the first half",
@@ -442,13 +447,14 @@ def _judge_online(label):
                   bool(s["lam"][0] == 0 and lam_on.size > 0),
                   {"first_k_lambda_1": float(s["k"][first_on]) if first_on is not None else float("nan"),
                    "steps_with_lambda_1": int(lam_on.size)},
-                  phrase="the dual control law emphasizes the goal of parameter identification"),
+                  phrase="the dual control law emphasizes the goal of parameter identification",
+                  no_margin=YES_NO + " (lambda is a switch, 0 or 1)"),
             compare("|theta_hat - theta| when control is switched on < at k = 0", e_switch, "<", e0,
                     phrase="so as to improve the parameter estimation first"),
             compare("extension (the caption's comparison): max|y_p - y_m| over the last 10 counted steps < 1% of "
                     "max|y_p|", gap, "<", 0.01 * scale, extension=True),
             Check("extension (step viii): the stop rule y_p(k)^2 < delta is reached within the horizon", bool(reached),
-                  {"k_stop": float(n), "accumulated_index": idx}, extension=True),
+                  {"k_stop": float(n), "accumulated_index": idx}, extension=True, no_margin=YES_NO),
         ]
 
     return judge

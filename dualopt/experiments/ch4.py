@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualopt.experiments.base import Check, Experiment, fraction_check, pyplot, register
+from dualopt.experiments.base import Experiment, compare, fraction_check, pyplot, register
 
 
 def root_locus(quintic, bounds, cost, args: dict, ratio: float, gains: np.ndarray) -> dict:
@@ -68,7 +68,6 @@ def judge_locus(phrases: tuple[str, str]):
     def judge(p, runs, data):
         n_in = np.asarray(data["n_in_bracket"])
         inb = np.asarray(data["minimiser_in_bracket"])
-        case_ok = (np.sqrt(p["lam_over_alpha"]) < p["M"]) == (p["case"] == 1)
         lo, hi = sorted((data["u_c"], data["u_l"]))
         depth = np.minimum(np.asarray(data["minimiser"]) - lo, hi - np.asarray(data["minimiser"])) / max(hi - lo,
                                                                                                           1e-300)
@@ -81,9 +80,9 @@ def judge_locus(phrases: tuple[str, str]):
             fraction_check("gains on the locus with one and only one real root between u_c and u_l",
                            int(np.sum(n_in == 1)), int(n_in.size), phrase=phrases[1],
                            min_count=int(n_in.min()), max_count=int(n_in.max())),
-            Check(f"extension (set-up): case {p['case']} condition on sqrt(lambda/alpha) vs M", bool(case_ok),
-                  {"sqrt_lam_over_alpha": float(np.sqrt(p["lam_over_alpha"])), "M": p["M"], "u_c": data["u_c"],
-                   "u_l": data["u_l"]}, extension=True),
+            compare(f"extension (set-up): case {p['case']}'s condition sqrt(lambda/alpha) "
+                    f"{'<' if p['case'] == 1 else '>='} M", float(np.sqrt(p["lam_over_alpha"])),
+                    "<" if p["case"] == 1 else ">=", float(p["M"]), extension=True, u_c=data["u_c"], u_l=data["u_l"]),
         ]
 
     return judge

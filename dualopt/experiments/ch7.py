@@ -27,6 +27,7 @@ from dualopt.experiments.base import (
     register,
     tracking_sse,
     visible_compare,
+    YES_NO,
 )
 
 EF = "self-tuning + 'error-free' (7.21)"
@@ -162,7 +163,8 @@ def _judge_inputs(p, runs, data):
                 worst, "<=", 0.05 + 1e-9, extension=True),
         Check("extension: inputs bounded (both estimators)", bool(all(np.isfinite(r.metrics["max_abs_u"]) and
                                                                       not r.metrics["stopped"] for r in runs.values())),
-              {label: r.metrics["max_abs_u"] for label, r in runs.items()}, extension=True),
+              {"max_abs_u": {label: r.metrics["max_abs_u"] for label, r in runs.items()}}, extension=True,
+              no_margin=YES_NO),
     ]
 
 
