@@ -413,3 +413,28 @@ def test_fig5_weight_schedule_is_an_assumption_applied_to_the_designed_dual_only
     y_const = exp.run(pool, steps=60).runs[DUAL].series["y"]
     y_varying = exp.run(pool, steps=60, dual_schedule="4.6").runs[DUAL].series["y"]
     assert not np.allclose(y_const, y_varying)  # alpha = 0.1 |e|, lambda = |e| is not alpha = 0.1, lambda = 1
+
+
+def test_true_value_labels_sit_above_their_lines_inside_the_frame(monkeypatch, tmp_path):
+    """The label of the topmost true value has room under the frame (Fig. 6.6's 'a1 = b2' touched it)."""
+    from dualopt.experiments import figstyle
+    from dualopt.experiments.base import Outcome, Verdict, plot_closed_loop
+    from dualopt.result import SimulationResult
+
+    k = np.arange(1, 51)
+    truth = np.tile([2.0, -1.0, 1.0, 2.0], (k.size, 1))
+    est = truth * (1 - np.exp(-k / 5.0))[:, None]
+    res = SimulationResult(config={}, series={"k": k, "y": 0 * k, "y_ref": 0 * k, "u": 0 * k, "theta_hat": est,
+                                              "theta_true": truth})
+    seen = []
+
+    def finish(fig, path, title=None):
+        ax = fig.axes[0]
+        seen.append((ax.get_ylim(), [(t.get_text(), t.xy[1]) for t in ax.texts]))
+
+    monkeypatch.setattr(figstyle, "finish", finish)
+    o = Outcome(EXPERIMENTS["fig3.10"], {}, {"a": res}, {"a": {}}, {}, Verdict(HOLDS, ""), 0.0)
+    plot_closed_loop(o, tmp_path / "p.png", panels=("params",))
+    (lo, hi), texts = seen[0]
+    assert sorted(texts) == [("a1 = b2", 2.0), ("a2", -1.0), ("b1", 1.0)]
+    assert hi >= 2.0 + 0.1 * (hi - lo) * 0.9  # headroom for the label above the top line

@@ -788,6 +788,7 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
     layer = {base: _layers(outcome, base) for base in {p.replace("-zoom", "") for p in full}}
     for ax, panel in zip(axes, full):
         base = panel.replace("-zoom", "")
+        true_labels: list[tuple[float, float, str]] = []  # (k, value, names) of the true values, for the params panel
         for idx, label in enumerate(labels):
             s = outcome.runs[label].series
             col, ls = styles.get(label, (f"C{idx}", "-"))
@@ -817,9 +818,16 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
                     for i in range(tt.shape[1]):
                         ax.plot(s["k"], tt[:, i], color=figstyle.TRUE_STYLE[0], lw=0.6, ls=figstyle.TRUE_STYLE[1],
                                 label="true values" if i == 0 else None)
-                    for value, group in _same_values(tt[-1], names):  # inside the axis: clear of the legend
-                        ax.annotate(" = ".join(group), (s["k"][-1], value), xytext=(-2, 2),
-                                    textcoords="offset points", fontsize=7, ha="right", va="bottom", color="0.25")
+                    true_labels = [(s["k"][-1], value, " = ".join(group)) for value, group in
+                                   _same_values(tt[-1], names)]
+        if panel == "params" and true_labels:  # above its line, inside the axis (clear of the legend and the frame)
+            lo, hi = ax.get_ylim()
+            top = max(value for _, value, _ in true_labels)
+            if top > hi - 0.1 * (hi - lo):  # room for the top line's label under the frame
+                ax.set_ylim(lo, top + 0.12 * (hi - lo))
+            for k_end, value, text in true_labels:
+                ax.annotate(text, (k_end, value), xytext=(-2, 2), textcoords="offset points", fontsize=7, ha="right",
+                            va="bottom", color="0.25")
         if panel.endswith("-zoom"):
             ax.set_ylim(*cast(tuple, _zoom_limits(outcome, "y" if base == "output" else "u")))  # panel added only with limits
         ax.set_ylabel(PANEL_LABELS[panel], fontsize=8)
