@@ -715,6 +715,7 @@ PANEL_LABELS = {
     "input": "input u(k-1)",
     "input-zoom": "input u(k-1), zoomed",
     "params": "parameter estimates",
+    "params-early": "parameter estimates, first steps",
     "error": "|theta_hat(k) - theta(k)|",
     "lam": "lambda(k-1)",
     "model": "plant / model output",
@@ -780,14 +781,20 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
             full.append(panel)
         if panel == base and zoom and base + "-zoom" not in full:
             full.append(base + "-zoom")
-    fig, axes = plt.subplots(len(full), 1, figsize=(9, 2.3 * len(full) + 0.8), sharex=True, squeeze=False,
-                             layout="constrained")
+    early = _early_limit(outcome, params_of) if "params" in full else None
+    if early is not None:  # last: its own k axis, after the panels that share one
+        full.append("params-early")
+    fig, axes = plt.subplots(len(full), 1, figsize=(9, 2.3 * len(full) + 0.8), squeeze=False, layout="constrained")
     axes = axes[:, 0]
+    timeline = [ax for ax, panel in zip(axes, full) if panel != "params-early"]  # one k axis, labelled once
+    for ax in timeline[:-1]:
+        ax.sharex(timeline[-1])
+        ax.tick_params(labelbottom=False)
     labels = list(outcome.runs)
     styles = figstyle.run_styles(outcome.run_configs)
-    layer = {base: _layers(outcome, base) for base in {p.replace("-zoom", "") for p in full}}
+    layer = {base: _layers(outcome, base) for base in {_panel_base(p) for p in full}}
     for ax, panel in zip(axes, full):
-        base = panel.replace("-zoom", "")
+        base = _panel_base(panel)
         true_labels: list[tuple[float, float, str]] = []  # (k, value, names) of the true values, for the params panel
         for idx, label in enumerate(labels):
             s = outcome.runs[label].series
@@ -809,7 +816,7 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
                 ax.plot(s["k"], s["y"], ls=ls, color=col, lw=1.1, label=f"{label}: plant y_p", zorder=z)
                 if "y_m" in s:
                     ax.plot(s["k"], s["y_m"], ls="--", color="0.35", lw=0.9, label=f"{label}: model y_m")
-            elif panel == "params" and (params_of is None or label in params_of):
+            elif base == "params" and (params_of is None or label in params_of):
                 th, tt = s["theta_hat"], s["theta_true"]
                 for i in range(th.shape[1]):
                     ax.plot(s["k"], th[:, i], ls=ls, color=col, lw=1.0, label=label if i == 0 else None, zorder=z)
@@ -818,9 +825,12 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
                     for i in range(tt.shape[1]):
                         ax.plot(s["k"], tt[:, i], color=figstyle.TRUE_STYLE[0], lw=0.6, ls=figstyle.TRUE_STYLE[1],
                                 label="true values" if i == 0 else None)
-                    true_labels = [(s["k"][-1], value, " = ".join(group)) for value, group in
-                                   _same_values(tt[-1], names)]
-        if panel == "params" and true_labels:  # above its line, inside the axis (clear of the legend and the frame)
+                    k_end = s["k"][-1] if early is None or panel == "params" else min(s["k"][-1], early)
+                    true_labels = [(k_end, value, " = ".join(group)) for value, group in _same_values(tt[-1], names)]
+        if panel == "params-early" and early is not None:
+            ax.set_xlim(s["k"][0] - 0.5, early)
+            ax.set_xlabel("k")
+        if base == "params" and true_labels:  # above its line, inside the axis (clear of the legend and the frame)
             lo, hi = ax.get_ylim()
             top = max(value for _, value, _ in true_labels)
             if top > hi - 0.1 * (hi - lo):  # room for the top line's label under the frame
@@ -833,8 +843,39 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
         ax.set_ylabel(PANEL_LABELS[panel], fontsize=8)
         ax.grid(alpha=0.3)
         figstyle.legend_outside(ax, fontsize=6.5)
-    axes[-1].set_xlabel("k")
+    timeline[-1].set_xlabel("k")
     figstyle.finish(fig, path, f"{exp.id}: {exp.caption}")
+
+
+def _panel_base(panel: str) -> str:
+    """The quantity a panel draws: ``"output-zoom"`` -> ``"output"``, ``"params-early"`` -> ``"params"``."""
+    return panel.replace("-zoom", "").replace("-early", "")
+
+
+def _early_limit(outcome: Outcome, params_of=None) -> float | None:
+    """Right end of a second parameter panel when every run's estimates settle in the first tenth of the run.
+
+    Estimates that all reach 5% of their initial error (and stay there) within
+    the first 10% of the horizon leave the comparison in a sliver at the left of
+    the full panel (Fig. 5.2: every law within 20 of 400 steps). The early
+    panel shows k up to twice the latest such settling time (at least 10
+    steps); None when some run settles later, never, or the figure has one run.
+    """
+    from dualopt.experiments import figstyle
+
+    runs = [r for label, r in outcome.runs.items() if (params_of is None or label in params_of)
+            and not figstyle.is_reference_run(label) and "theta_hat" in r.series
+            and r.series["theta_hat"].shape[0] > 1]
+    if len(runs) < 2:
+        return None
+    settle = []
+    for r in runs:
+        err, k = param_error(r), r.series["k"]
+        settle.append(first_k_below(err, k, 0.05 * err[0]) if err[0] > 0 else float("nan"))
+    horizon = float(runs[0].series["k"][-1])
+    if not all(np.isfinite(settle)) or max(settle) > 0.1 * horizon:
+        return None
+    return float(max(2 * max(settle), 10.0))
 
 
 def plot_message(outcome: Outcome, path) -> None:
