@@ -438,3 +438,59 @@ def test_true_value_labels_sit_above_their_lines_inside_the_frame(monkeypatch, t
     (lo, hi), texts = seen[0]
     assert sorted(texts) == [("a1 = b2", 2.0), ("a2", -1.0), ("b1", 1.0)]
     assert hi >= 2.0 + 0.1 * (hi - lo) * 0.9  # headroom for the label above the top line
+
+
+@pytest.mark.parametrize("reading, fraction", [("convergence to 10%", 0.1), ("convergence to 5%", 0.05),
+                                               ("convergence to 20%", 0.2)])
+def test_fig52_convergence_speed_reading_compares_first_settling_k(reading, fraction):
+    """'improved performance' read as convergence speed: the designed dual's first k below the fraction, against
+    each rival's, under the one settle rule."""
+    from dualopt.experiments.base import first_k_below, param_error
+    from dualopt.experiments.ch5 import DUAL, GOODWIN, PADILLA
+
+    exp = EXPERIMENTS["fig5.2"]
+    assert reading in exp.range_of("estimate_reading")
+    o = exp.run(RunPool(), steps=60, estimate_reading=reading)
+    e0 = float(np.linalg.norm(np.asarray(exp.params["theta0"]) - o.runs[DUAL].series["theta_true"][0]))
+
+    def k_conv(label):
+        r = o.runs[label]
+        k = first_k_below(param_error(r), r.series["k"], fraction * e0)
+        return np.inf if np.isnan(k) else k
+
+    checks = [c for c in o.verdict.checks if not c.extension]
+    assert len(checks) == 2 and all("never_settles" in c.measured and c.measured["op"] == "<" for c in checks)
+    assert [c.measured["left"] for c in checks] == [k_conv(DUAL)] * 2
+    assert [c.measured["right"] for c in checks] == [k_conv(GOODWIN), k_conv(PADILLA)]
+
+
+def test_early_parameter_panel_when_every_run_settles_in_the_first_tenth(monkeypatch, tmp_path):
+    """Fig. 5.2: all three laws' estimates settle within 20 of 400 steps; a last panel shows those first steps."""
+    from dualopt.experiments import figstyle
+    from dualopt.experiments.base import Outcome, Verdict, _early_limit, plot_closed_loop
+    from dualopt.result import SimulationResult
+
+    k = np.arange(1, 101)
+    truth = np.tile([1.0, 2.0], (k.size, 1))
+
+    def res(k_settle):
+        est = truth * np.where(k < k_settle, 0.0, 1.0)[:, None]
+        return SimulationResult(config={}, series={"k": k, "y": 0 * k, "y_ref": 0 * k, "u": 0 * k,
+                                                   "theta_hat": est, "theta_true": truth})
+
+    def out(*ks):
+        runs = {f"r{i}": res(s) for i, s in enumerate(ks)}
+        return Outcome(EXPERIMENTS["fig3.10"], {}, runs, {lab: {} for lab in runs}, {}, Verdict(HOLDS, ""), 0.0)
+
+    assert _early_limit(out(3, 8)) == 16.0  # twice the latest settling k
+    assert _early_limit(out(2, 3)) == 10.0  # at least 10 steps
+    assert _early_limit(out(3, 11)) is None  # one run settles after the first tenth
+    assert _early_limit(out(3)) is None  # nothing to compare
+    assert _early_limit(out(3, 50), params_of=["r0"]) is None
+    drawn = []
+    monkeypatch.setattr(figstyle, "finish", lambda fig, path, title=None: drawn.append(
+        [(ax.get_ylabel(), ax.get_xlim()[1]) for ax in fig.axes]))
+    plot_closed_loop(out(3, 8), tmp_path / "p.png", panels=("params", "error"))
+    assert [lab for lab, _ in drawn[0]] == ["parameter estimates", "|theta_hat(k) - theta(k)|",
+                                            "parameter estimates, first steps"]
+    assert drawn[0][2][1] == 16.0 and drawn[0][0][1] == drawn[0][1][1] > 90  # the others share the whole k axis

@@ -15,9 +15,12 @@ from dualopt.experiments.base import (
     RESOLUTION_RANGE,
     Experiment,
     compare,
+    first_k_below,
     mean_param_error,
+    param_error,
     plot_closed_loop,
     register,
+    settle_compare,
     tracking_sse,
     visible_compare,
 )
@@ -61,10 +64,13 @@ NOTES = {
     "noise_std": "stated: (5.19) has no noise term (deterministic)",
     "window_from": "assumed: 'improved performance' in output tracking measured as the SSE from this k on (1 = the "
                    "whole run, 51 = after the first half period)",
-    "estimate_reading": "assumed: 'improved performance' of the estimates read as the final |theta_hat - theta| or its "
-                        "mean over the horizon",
+    "estimate_reading": "assumed: 'improved performance' of the estimates read as the final |theta_hat - theta|, its "
+                        "mean over the horizon, or the convergence speed: the first k after which it stays below a "
+                        "fraction of its initial value (as Fig. 3.13 measures 'convergence speed')",
     "resolution": RESOLUTION_NOTE,
 }
+#: the convergence-speed readings of 'improved performance' of the estimates: reading -> fraction of the initial error
+CONVERGENCE_READINGS = {"convergence to 10%": 0.1, "convergence to 5%": 0.05, "convergence to 20%": 0.2}
 RANGES = {
     "dual_alpha": ([0.01, 0.1, 1.0], "the alphas of section 3.5 (0.01, 0.1) and a decade above; 5.6 (2) asks for "
                                      "'proper selection'"),
@@ -78,7 +84,10 @@ RANGES = {
     "u_minus1": ([-1.0, 0.0, 1.0], "at rest, or an input of the reference amplitude (b1 = 1)"),
     "steps": ([200, 400, 600], "2 to 6 periods of (3.40)"),
     "window_from": ([1, 51], "the whole run or after the first half period"),
-    "estimate_reading": (["final error", "mean error"], "the end of the graphs or the whole graphs"),
+    "estimate_reading": (["final error", "mean error", *CONVERGENCE_READINGS],
+                         "the end of the graphs, the whole graphs, or how fast they converge (5.1 a) names 'the "
+                         "convergence speed of parameter estimation' as what caution slows down), to 5%-20% of the "
+                         "initial error as for Fig. 3.13"),
     "resolution": RESOLUTION_RANGE,
 }
 STYLES = {DUAL: "-", GOODWIN: ":", PADILLA: "-."}
@@ -114,8 +123,19 @@ def _estimate(res, reading):
 
 def _judge_52(p, runs, data):
     r = p["estimate_reading"]
-    d = _estimate(runs[DUAL], r)
     e0 = float(np.linalg.norm(np.asarray(p["theta0"]) - runs[DUAL].series["theta_true"][0]))
+    if r in CONVERGENCE_READINGS:  # convergence speed: the designed dual settles first (the one settle rule)
+        f = CONVERGENCE_READINGS[r]
+
+        def k_conv(res):
+            return first_k_below(param_error(res), res.series["k"], f * e0)
+
+        k_d = k_conv(runs[DUAL])
+        return [settle_compare(f"first k after which |theta_hat - theta| stays below {f:g} x its initial value: "
+                               f"designed dual < {name}", k_d, "<", k_conv(runs[other]),
+                               window=f"by k = {int(p['steps'])}", phrase=PHRASE)
+                for name, other in (("Goodwin", GOODWIN), ("Padilla", PADILLA))]
+    d = _estimate(runs[DUAL], r)
     floor = p["resolution"] * e0
     return [visible_compare(f"|theta_hat - theta| ({r}): designed dual < Goodwin", d, "<",
                             _estimate(runs[GOODWIN], r), floor, phrase=PHRASE),
