@@ -87,33 +87,18 @@ def _from_jsonable(obj: Any) -> Any:
 
 
 def compute_metrics(series: dict[str, np.ndarray]) -> dict[str, float]:
-    """Metrics of one run.
+    """Metrics of one run: ``steps``, ``sum_sq_tracking_error``, ``sum_sq_output``, ``max_abs_u``, ``max_abs_y``,
+    ``final_param_error`` over its recorded steps (missing, NaN, when it has none).
 
-    ``sum_sq_tracking_error`` is :math:`\\sum_k (y(k) - y^*(k))^2` over the
-    recorded steps; ``final_param_error`` is
-    :math:`\\|\\hat\\theta(N) - \\theta(N)\\|_2`; ``sum_sq_output`` is
-    :math:`\\sum_k y(k)^2` (the accumulated index of Fig. 3.5).
+    They are :func:`dualopt.metrics.batch_metrics` for a batch of one run, where each is defined.
     """
+    from dualopt.metrics import batch_metrics
+
     y = np.asarray(series["y"], dtype=float)
-    y_ref = np.asarray(series["y_ref"], dtype=float)
-    u = np.asarray(series["u"], dtype=float)
-    th = np.asarray(series["theta_hat"], dtype=float)
-    tt = np.asarray(series["theta_true"], dtype=float)
-    if not y.shape[0]:  # a run stopped at step 0 measured nothing: its metrics are missing (NaN, JSON null), not 0
-        return {"steps": 0, **{name: float("nan") for name in ("sum_sq_tracking_error", "sum_sq_output", "max_abs_u",
-                                                                "max_abs_y", "final_param_error")}}
-    out = {
-        "steps": int(y.shape[0]),
-        "sum_sq_tracking_error": float(np.sum((y - y_ref) ** 2)),
-        "sum_sq_output": float(np.sum(y**2)),
-        "max_abs_u": float(np.max(np.abs(u))) if u.size else 0.0,
-        "max_abs_y": float(np.max(np.abs(y))) if y.size else 0.0,
-    }
-    if th.shape[0]:
-        out["final_param_error"] = float(np.linalg.norm(th[-1] - tt[-1]))
-    else:
-        out["final_param_error"] = float("nan")
-    return out
+    one = {k: np.asarray(series[k], dtype=float)[None] for k in ("y", "y_ref", "u", "theta_hat", "theta_true")}
+    m = batch_metrics(one, [y.shape[0]])
+    return {"steps": int(m["steps"][0]), **{name: float(m[name][0]) for name in (
+        "sum_sq_tracking_error", "sum_sq_output", "max_abs_u", "max_abs_y", "final_param_error")}}
 
 
 @dataclass

@@ -26,6 +26,7 @@ A sweep file (TOML) fixes a base experiment and a grid over any
 
     [sweep]
     chunk_size = 1024           # runs per engine call / per task
+    partial_sums = [10, 30]     # optional: sums over the first k steps too
 
     [heatmap]                   # optional; default: first two non-seed axes
     metric = "sum_sq_tracking_error"
@@ -47,7 +48,16 @@ its grid values and metrics ``sum_sq_tracking_error``,
 ``final_param_error``, ``max_abs_u``, ``rms_u``, ``events``, ``diverged``, ...),
 ``DIR/results.parquet`` (the same table, when pyarrow is installed),
 ``DIR/heatmap.png``, and ``DIR/sweep.json`` (the sweep as run, with its
-fingerprint and the package versions).
+fingerprint and the package versions). The metrics are those of
+:mod:`dualopt.metrics`, computed for a whole chunk at once (one numpy pass per
+metric), equal bit for bit to :func:`dualopt.result.compute_metrics` of each
+run alone. ``sweep.partial_sums = [k, ...]`` adds the columns
+``sum_sq_output@k`` and ``sum_sq_tracking_error@k``: the same sums over the
+first k steps of the same run. A run's random numbers are one stream read in
+step order, so these are the sums of the k-step run with the same seed
+whenever the law does not depend on the number of steps (it is not so for a
+law that knows the steps to go, such as ``optimal-dual``): one run serves
+several horizons.
 
 How the work is cut
 -------------------
@@ -214,6 +224,7 @@ class Sweep:
     grid: dict
     chunk_size: int = DEFAULT_CHUNK
     batch_weights: bool = True
+    partial_sums: tuple = ()
     heatmap: dict | None = None
     source: str = ""
     plan_groups: list = field(default_factory=list, repr=False)
@@ -246,9 +257,10 @@ class Sweep:
 
     def to_dict(self) -> dict:
         """Base, grid and sweep settings: what defines the sweep's results."""
-        return {"base": self.base, "grid": self.grid,
-                "sweep": {"chunk_size": self.chunk_size, "batch_weights": self.batch_weights},
-                "heatmap": self.heatmap}
+        opts: dict[str, Any] = {"chunk_size": self.chunk_size, "batch_weights": self.batch_weights}
+        if self.partial_sums:  # only when set: the fingerprints of the sweeps without them stay as they were
+            opts["partial_sums"] = list(self.partial_sums)
+        return {"base": self.base, "grid": self.grid, "sweep": opts, "heatmap": self.heatmap}
 
     def fingerprint(self) -> str:
         """First 16 hex digits of the SHA-256 of :meth:`to_dict` (a folder's results belong to one sweep)."""
@@ -396,15 +408,20 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
     if not isinstance(opts, dict):
         raise ConfigError("sweep", "must be a table")
     for key in opts:
-        if key not in ("chunk_size", "batch_weights"):
-            raise ConfigError(f"sweep.{key}", "unknown option; known: chunk_size, batch_weights")
+        if key not in ("chunk_size", "batch_weights", "partial_sums"):
+            raise ConfigError(f"sweep.{key}", "unknown option; known: chunk_size, batch_weights, partial_sums")
     chunk = opts.get("chunk_size", DEFAULT_CHUNK)
     if not (_is_int(chunk) and chunk >= 1):
         raise ConfigError("sweep.chunk_size", f"must be an integer >= 1, got {chunk!r}")
     batch_weights = opts.get("batch_weights", True)
     if not isinstance(batch_weights, bool):
         raise ConfigError("sweep.batch_weights", f"must be true or false, got {batch_weights!r}")
-    sw = Sweep(base=dict(base), grid=grid, chunk_size=chunk, batch_weights=batch_weights, source=source)
+    partial = opts.get("partial_sums", [])
+    if not (isinstance(partial, list) and all(_is_int(k) and k >= 1 for k in partial)
+            and len(set(partial)) == len(partial)):
+        raise ConfigError("sweep.partial_sums", f"must be a list of distinct integers >= 1 (steps), got {partial!r}")
+    sw = Sweep(base=dict(base), grid=grid, chunk_size=chunk, batch_weights=batch_weights,
+               partial_sums=tuple(partial), source=source)
     sw.heatmap = _parse_heatmap(doc.get("heatmap"), sw)
     _validate_values(sw)
     sw.plan_groups = plan(sw)
@@ -636,35 +653,61 @@ def plan(sw: Sweep) -> list[dict]:
     return groups
 
 
+def _chunk_digits(sw: Sweep, g: dict, j: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The runs of chunk ``j`` of group ``g`` (ascending) and, per axis, each run's digit (position on the axis).
+
+    Positions ``j*chunk_size ...`` of the group's product, decoded for the whole chunk at once.
+    """
+    k = np.arange(j * sw.chunk_size, min((j + 1) * sw.chunk_size, g["n_runs"]), dtype=np.int64)
+    digits: list[np.ndarray] = []
+    for d in reversed(g["digits"]):  # the last axis varies fastest
+        k, r = np.divmod(k, len(d))
+        digits.append(np.asarray(d, dtype=np.int64)[r])
+    digits.reverse()
+    runs = np.zeros(len(digits[0]) if digits else 0, dtype=np.int64)
+    for name, d in zip(sw.grid, digits):  # the inverse of Sweep.row (Sweep.row_index), vectorised
+        runs = runs * len(sw.grid[name]) + d
+    return runs, digits
+
+
 def chunk_runs(sw: Sweep, g: dict, j: int) -> list[int]:
     """The runs of chunk ``j`` of group ``g`` (ascending): positions ``j*chunk_size ...`` of the group's product."""
-    digits = g["digits"]
-    out = []
-    for k in range(j * sw.chunk_size, min((j + 1) * sw.chunk_size, g["n_runs"])):
-        pos = []
-        for d in reversed(digits):  # the last axis varies fastest
-            k, r = divmod(k, len(d))
-            pos.append(d[r])
-        out.append(sw.row_index(pos[::-1]))
-    return out
+    return _chunk_digits(sw, g, j)[0].tolist()
 
 
-def _task(sw: Sweep, g: dict, chunk: list[int], cid: int) -> dict:
-    """The task of one chunk of group ``g`` (see :func:`tasks`)."""
+def _task(sw: Sweep, g: dict, j: int, cid: int) -> dict:
+    """The task of chunk ``j`` of group ``g`` (see :func:`tasks`), built per axis, not per row.
+
+    A batchable field is the same for the whole group unless it is an axis (a variant sets it for the
+    whole group): its value per run is the axis value at the run's digit, else the group's value.
+    """
+    runs, digits = _chunk_digits(sw, g, j)
     batch = BATCHABLE + (WEIGHTS if g["weights"] else ())
-    grid = {i: sw.row(i) for i in chunk}
-    task_rows = []
-    for i in chunk:
-        cfg = _row_config(sw.base, grid[i])
-        task_rows.append({"run": i, **{k: cfg.get(k) for k in batch}})
-    return {"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows, "grid": grid}
+    names = list(sw.grid)
+    first = _row_config(sw.base, sw.row(int(runs[0])))
+    columns: dict[str, list] = {}
+    for f in batch:
+        if f in sw.grid:
+            values = sw.grid[f]
+            columns[f] = [values[d] for d in digits[names.index(f)].tolist()]
+        else:
+            columns[f] = [first.get(f)] * len(runs)
+    run_list = runs.tolist()
+    task_rows = [{"run": i, **{f: columns[f][r] for f in batch}} for r, i in enumerate(run_list)]
+    grid = {}
+    for name, d in zip(names, digits):  # the table cells of each axis, one per distinct digit of the chunk
+        uniq, inverse = np.unique(d, return_inverse=True)
+        cells = [_cell_of(name, sw.grid[name][u]) for u in uniq.tolist()]
+        grid[name] = [cells[i] for i in inverse.tolist()]
+    return {"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows, "grid": grid,
+            "partial_sums": list(sw.partial_sums)}
 
 
 def iter_tasks(sw: Sweep):
     """The tasks of :func:`tasks`, built one at a time (a large grid is never held as tasks)."""
     for g in sw.plan_groups:
         for j in range(g["n_chunks"]):
-            yield _task(sw, g, chunk_runs(sw, g, j), g["first_chunk"] + j)
+            yield _task(sw, g, j, g["first_chunk"] + j)
 
 
 #: Groups whose loop is timed on a pilot before a long sweep (the others get their mean per-step cost).
@@ -695,7 +738,7 @@ def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers:
     rates: dict[int, LoopRate] = {}
     for gi, g in enumerate(sw.plan_groups):
         if len(rates) < PILOT_GROUPS and any(t[0] == gi for t in todo):
-            task = _task(sw, g, chunk_runs(sw, g, 0), g["first_chunk"])
+            task = _task(sw, g, 0, g["first_chunk"])
 
             def run(s, r, task=task):
                 run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
@@ -715,10 +758,11 @@ def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers:
 
 
 def tasks(sw: Sweep) -> list[dict]:
-    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows", "grid"}``.
+    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows", "grid", "partial_sums"}``.
 
     ``rows`` holds, for every run of the chunk, its index and its values of
-    the batchable fields (resolved against the base).
+    the batchable fields (resolved against the base); ``grid`` the table
+    cells of each axis, one per row (the same order).
     """
     return list(iter_tasks(sw))
 
@@ -737,10 +781,13 @@ def _stack_rows(values: list, default, field_name: str) -> np.ndarray | None:
     return out
 
 
-def run_chunk(task: dict) -> list[dict]:
-    """Simulate one chunk through the batched engine; one metrics row per run.
+def run_chunk(task: dict) -> dict:
+    """Simulate one chunk through the batched engine; its metrics, one column per metric (a value per run).
 
-    A closed loop that raises marks every row of the chunk (``error``) rather
+    Returns ``{"run": [...], "chunk": id, metric: (R,) values, ...}`` with the metrics of
+    :data:`METRICS` (:func:`dualopt.metrics.batch_metrics`, computed for the whole chunk at
+    once) and the partial sums the task asks for (``partial_sums``). A closed loop that raises
+    marks every row of the chunk (``error``) rather
     than stopping the sweep: that error belongs to the configuration and
     would come back on every rerun. Failures of the machine instead
     (:data:`NOT_THE_RUNS_FAULT`: MemoryError, OSError, a memory refusal)
@@ -753,13 +800,21 @@ def run_chunk(task: dict) -> list[dict]:
         return _run_chunk(task)
 
 
-def _run_chunk(task: dict) -> list[dict]:
-    from dualopt.result import compute_metrics
+def metric_columns(partial_sums=()) -> tuple[str, ...]:
+    """The metric columns of a sweep's table: :data:`METRICS`, then the partial sums at each step asked for."""
+    from dualopt.metrics import PARTIAL_SUMS, partial_name
+
+    return METRICS + tuple(partial_name(m, k) for k in partial_sums for m in PARTIAL_SUMS)
+
+
+def _run_chunk(task: dict) -> dict:
+    from dualopt.metrics import batch_metrics
     from dualopt.simulate import RunConfig, simulate
 
     rows = task["rows"]
     R = len(rows)
-    out = [{"run": r["run"], "chunk": task["chunk"]} for r in rows]
+    partial = task.get("partial_sums", [])
+    out: dict[str, Any] = {"run": [r["run"] for r in rows], "chunk": task["chunk"]}
     try:
         cfg = dict(task["config"], runs=R)
         if task["weights"]:
@@ -782,26 +837,21 @@ def _run_chunk(task: dict) -> list[dict]:
     except NOT_THE_RUNS_FAULT:
         raise
     except Exception as exc:  # noqa: BLE001 - recorded in the rows, the sweep goes on
-        msg = f"{type(exc).__name__}: {exc}"
-        for o in out:
-            o.update({m: np.nan for m in METRICS})
-            o.update({"events": 0, "event_kinds": "", "diverged": False, "error": msg})
+        out.update({m: np.full(R, np.nan) for m in metric_columns(partial)})
+        out.update({"events": np.zeros(R, dtype=np.int64), "event_kinds": [""] * R, "diverged": np.zeros(R, bool),
+                    "error": [f"{type(exc).__name__}: {exc}"] * R})
         return out
-    steps = res.series["y"].shape[1]
+    stop = np.asarray(res.stop_index, dtype=np.int64)
+    out.update(batch_metrics(res.series, stop, partial))
+    counts, kinds = np.zeros(R, dtype=np.int64), [""] * R
     by_run: dict[int, Counter] = {}
-    for ev in res.events:
+    for ev in res.events:  # a few events, not one per row
         by_run.setdefault(ev.run, Counter())[ev.kind] += 1
-    for r, o in enumerate(out):
-        n = int(res.stop_index[r])
-        m = compute_metrics({k: res.series[k][r, :n] for k in RECORD})
-        kinds = by_run.get(r, Counter())
-        o.update({key: m[key] for key in ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_u",
-                                          "max_abs_y", "sum_sq_output")})
-        u = res.series["u"][r, :n]
-        o["rms_u"] = float(np.sqrt(np.mean(u ** 2))) if n else np.nan  # stopped at step 0: missing
-        o.update({"events": int(sum(kinds.values())),
-                  "event_kinds": ";".join(f"{k}:{c}" for k, c in sorted(kinds.items())),
-                  "diverged": n < steps, "error": ""})
+    for r, c in by_run.items():
+        counts[r] = sum(c.values())
+        kinds[r] = ";".join(f"{k}:{n}" for k, n in sorted(c.items()))
+    out.update({"events": counts, "event_kinds": kinds, "diverged": stop < res.series["y"].shape[1],
+                "error": [""] * R})
     return out
 
 
@@ -813,17 +863,17 @@ def _cell(v):
     return v
 
 
-def _chunk_frame(task: dict, rows: list[dict]):
+def _chunk_frame(task: dict, cols: dict):
+    """The chunk's table: ``run``, ``chunk``, the grid's axes (the task's cells), then the metric columns."""
     import pandas as pd
 
-    grid = task["grid"]
-    recs = []
-    for o in rows:
-        rec = {"run": o["run"], "chunk": o["chunk"]}
-        rec.update({k: _cell_of(k, v) for k, v in grid[o["run"]].items()})
-        rec.update({m: o.get(m) for m in METRICS})
-        recs.append(rec)
-    return pd.DataFrame.from_records(recs)
+    R = len(cols["run"])
+    frame: dict[str, Any] = {"run": np.asarray(cols["run"], dtype=np.int64), "chunk": np.full(R, cols["chunk"])}
+    for name, cells in task["grid"].items():
+        frame[name] = cells  # a list of cells: pandas infers the column's type from the values
+    for m in metric_columns(task.get("partial_sums", [])):
+        frame[m] = cols[m]
+    return pd.DataFrame(frame)
 
 
 def _csv_text(df) -> str:
@@ -1148,10 +1198,10 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _write_chunk(chunk_dir: Path, task: dict, rows: list[dict], fingerprint: str) -> None:
-    """Write a finished chunk: its table, then the manifest that vouches for it (rows, checksum, sweep)."""
+def _write_chunk(chunk_dir: Path, task: dict, cols: dict, fingerprint: str) -> None:
+    """Write a finished chunk (its columns, :func:`run_chunk`): its table, then the manifest that vouches for it."""
     csv_path, manifest = _chunk_paths(chunk_dir, task["chunk"])
-    text = _csv_text(_chunk_frame(task, rows))
+    text = _csv_text(_chunk_frame(task, cols))
     write_text(csv_path, text, tidy=False)  # no folder scan per chunk: the sweep tidies chunks/ under its lock
     write_json(manifest, {"chunk": task["chunk"], "sweep": fingerprint, "runs": [r["run"] for r in task["rows"]],
                           "sha256": _sha256(text.encode("utf-8"))}, tidy=False)

@@ -297,3 +297,104 @@ def test_a_large_grid_is_planned_without_walking_it(monkeypatch):
     assert sw.n_runs == 10 ** 6 and [g["n_runs"] for g in sw.plan_groups] == [500_000, 500_000]
     assert sweep_mod.chunk_runs(sw, sw.plan_groups[1], 100)[-1] == 500_000 + 101 * sweep_mod.DEFAULT_CHUNK - 1
     assert sweep_mod.chunk_runs(sw, sw.plan_groups[1], 488)[-1] == 999_999  # the last, shorter chunk
+
+
+# ------------------------------------------------------------------ metrics per chunk (issue 19)
+DIVERGING = {"base": {"plant": "eq6.36", "steps": 40, "noise_std": 0.05},
+             "grid": {"controller": ["one-step-ahead", "dual-projection"], "seed": [0, 1, 2, 3]},
+             "sweep": {"chunk_size": 3, "partial_sums": [1, 7, 25, 40, 90]}}
+
+
+def _by_definition(series, n, k=None):
+    """The metrics of one run, written out from their definitions (the oracle of the chunk's columns)."""
+    m = n if k is None else min(n, k)
+    y, y_ref, u = series["y"][:m], series["y_ref"][:m], series["u"][:m]
+    if not m:
+        return {"sum_sq_output": np.nan, "sum_sq_tracking_error": np.nan}
+    out = {"sum_sq_output": float(np.sum(y ** 2)), "sum_sq_tracking_error": float(np.sum((y - y_ref) ** 2))}
+    if k is None:
+        out.update(steps=n, max_abs_u=float(np.max(np.abs(u))), max_abs_y=float(np.max(np.abs(y))),
+                   rms_u=float(np.sqrt(np.mean(u ** 2))),
+                   final_param_error=float(np.linalg.norm(series["theta_hat"][n - 1] - series["theta_true"][n - 1])))
+    return out
+
+
+def test_chunk_metrics_equal_each_rows_definition_with_diverged_runs_and_partial_sums(tmp_path, monkeypatch):
+    """The metrics are computed per chunk (no per-row metric call), yet each row has its run's metrics by
+    their definition, bit for bit, stopped runs included; a partial sum over k steps uses min(k, n) steps."""
+    import dualopt.result
+
+    monkeypatch.setattr(dualopt.result, "compute_metrics", lambda s: pytest.fail("a metric call per row"))
+    t = sweep_mod.run_sweep(DIVERGING, tmp_path / "o", progress=False, heatmap=False)
+    assert t["diverged"].any() and not t["diverged"].all()
+    assert list(t.columns[-10:]) == [f"{m}@{k}" for k in (1, 7, 25, 40, 90)
+                                     for m in ("sum_sq_output", "sum_sq_tracking_error")]
+    for _, row in t.iterrows():
+        cfg = {"plant": "eq6.36", "steps": 40, "noise_std": 0.05, "controller": row["controller"],
+               "seed": int(row["seed"])}
+        res = run_config(cfg)
+        n = int(res.stop_index[0])
+        series = {key: res.series[key][0] for key in ("y", "y_ref", "u", "theta_hat", "theta_true")}
+        assert row["steps"] == n and row["diverged"] == (n < 40)
+        for key, want in _by_definition(series, n).items():
+            assert row[key] == want, (key, row[key], want)
+        for k in (1, 7, 25, 40):
+            for key, want in _by_definition(series, n, k).items():
+                assert row[f"{key}@{k}"] == want or (np.isnan(want) and np.isnan(row[f"{key}@{k}"]))
+        assert np.isnan(row["sum_sq_output@90"])  # beyond the run's 40 steps: not a prefix of it
+
+
+def test_a_partial_sum_is_the_loss_of_the_shorter_run_with_the_same_seed(tmp_path):
+    """One 30-step run serves T = 10: its sum over the first 10 steps is the 10-step run's sum, bit for bit."""
+    base = {"plant": "integrator-prior-gain", "plant_options": {"b_hat0": 0.5, "P0": 1.0}, "noise_std": 1.0,
+            "estimator": "rls", "known": ["a1"], "reference": "constant:0", "controller": "dual-ls",
+            "alpha": 0.1, "lam": 1.0}
+    grid = {"seed": {"range": [0, 40]}}
+    long = sweep_mod.run_sweep({"base": dict(base, steps=30), "grid": grid, "sweep": {"partial_sums": [10]}},
+                               tmp_path / "long", progress=False, heatmap=False)
+    short = sweep_mod.run_sweep({"base": dict(base, steps=10), "grid": grid}, tmp_path / "short", progress=False,
+                                heatmap=False)
+    assert (long["sum_sq_output@10"].to_numpy() == short["sum_sq_output"].to_numpy()).all()
+    assert (long["sum_sq_tracking_error@10"].to_numpy() == short["sum_sq_tracking_error"].to_numpy()).all()
+    assert (long["sum_sq_output@10"] < long["sum_sq_output"]).all()
+
+
+def test_partial_sums_are_checked_and_leave_other_sweeps_fingerprints_alone():
+    doc = {"base": {"steps": 5}, "grid": {"seed": [0, 1]}}
+    plain = sweep_mod.parse_sweep(doc)
+    assert "partial_sums" not in plain.to_dict()["sweep"]  # a folder of a sweep without them still resumes
+    with_sums = sweep_mod.parse_sweep(dict(doc, sweep={"partial_sums": [2, 4]}))
+    assert with_sums.to_dict()["sweep"]["partial_sums"] == [2, 4] and with_sums.fingerprint() != plain.fingerprint()
+    for bad in ([0], [2, 2], 3, [1.5], [True]):
+        with pytest.raises(sweep_mod.ConfigError) as exc:
+            sweep_mod.parse_sweep(dict(doc, sweep={"partial_sums": bad}))
+        assert exc.value.field == "sweep.partial_sums"
+
+
+def test_batch_metrics_of_a_run_do_not_depend_on_its_batch():
+    """Runs of different lengths in one batch: each run's metrics are those of the run alone (bit for bit)."""
+    from dualopt.metrics import batch_metrics
+    from dualopt.result import compute_metrics
+
+    rng = np.random.default_rng(7)
+    R, N = 6, 300
+    series = {"y": rng.standard_normal((N, R)).T, "y_ref": rng.standard_normal((R, N)),  # one step-major, as engines
+              "u": rng.standard_normal((R, N)), "theta_hat": rng.standard_normal((R, N, 3)),
+              "theta_true": rng.standard_normal((R, N, 3))}
+    stop = np.array([300, 0, 12, 300, 1, 200])
+    m = batch_metrics(series, stop, partial=[5, 300])
+    for r, n in enumerate(stop):
+        one = compute_metrics({k: v[r, :n] for k, v in series.items()})
+        for key, v in one.items():
+            assert m[key][r] == v or (np.isnan(v) and np.isnan(m[key][r])), (r, key)
+        run = {k: v[r] for k, v in series.items()}
+        wants = {**_by_definition(run, int(n)), **{f"{key}@5": v for key, v in _by_definition(run, int(n), 5).items()}}
+        for key, want in wants.items():
+            assert m[key][r] == want or (np.isnan(want) and np.isnan(m[key][r])), (r, key)
+    assert np.isnan(m["rms_u"][1]) and m["steps"].tolist() == stop.tolist()
+    full = batch_metrics(series, np.full(R, N))  # one length: reduced as one block, not run by run
+    for r in range(R):
+        for key, want in _by_definition({k: v[r] for k, v in series.items()}, N).items():
+            assert full[key][r] == want, (r, key)
+    with pytest.raises(ValueError):
+        batch_metrics(series, stop + 1)
