@@ -639,12 +639,15 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
 
     Work per iteration: the first trial point of the line search is evaluated with its
     gradient (it is the next iterate almost always, and its gradient is the convergence
-    check); the exact Hessian is evaluated at every iterate except after a full step that
+    check), and also with its Hessian where the next iterate will need the exact one (one
+    evaluation of order 2 instead of one of order 1 and one of order 2); the exact Hessian
+    is evaluated at every iterate except after a full step that
     was small (<= ``_REUSE_STEP`` relative) from a positive definite Hessian, where the
     previous one is used again (the chord step of Shamanskii's method: superlinear there;
     the exact Hessian is evaluated again as soon as the gradient fails to fall by
     ``_REUSE_RATE``). Where ``dedupe`` (per run; ``U_ref``, ``V_ref``: the best minimum found
-    before), the run stops as soon as U is within ``_SAME_MINIMUM`` (relative) of ``U_ref`` (it
+    before), the run stops as soon as U, or the full step's trial point before it is
+    evaluated, is within ``_SAME_MINIMUM`` (relative) of ``U_ref`` (it
     converges to that minimum) and ends at ``(U_ref, V_ref)`` itself, so it never wins against
     that minimum on round-off (short of a minimiser V_N is flat to ~eps: a plan 1e-8 off it can
     have a V_N a few ulps lower, and dual-horizon N = 1 would then leave the one-step law by
@@ -672,6 +675,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     fresh = fill(like, True)  # g is the gradient at U (False after a backtracked step: trials carry V only)
     reuse = fill(like, False)  # the Hessian Hc of the previous iterate may serve again
     quadratic = fill(like, False)  # the last step was a full one from a positive definite Hessian
+    carried = fill(like, False)  # Hc is the exact Hessian at U, evaluated with the trial point that became U
     Hc = _eye(N, like)
     for _it in range(max_iter):
         if not anyof(active):
@@ -700,7 +704,8 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             active = land(active, lnot(same))
         if not anyof(active):
             break
-        need = land(active, lnot(reuse))
+        exact = land(active, lnot(reuse))  # Hc is (or is now made) the exact Hessian at U
+        need = land(exact, lnot(carried))
         if anyof(need):
             H = plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, plain(2))[2]
             Hc = where(need, H, Hc)
@@ -727,8 +732,8 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
         # a run ends only on a step from the exact Hessian (a full Newton step lands on the minimum to
         # round-off; a chord step would leave U ~1e-8 off): with a reused one it takes no step now and
         # evaluates the exact Hessian in the next iteration
-        redo = land(flat, lnot(need))
-        flat = land(flat, need)
+        redo = land(flat, lnot(exact))
+        flat = land(flat, exact)
         if anyof(flat):
             Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
             Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
@@ -738,14 +743,36 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             status = where(flat, _CONVERGED, status)
             active = land(active, lnot(flat))
         move = land(active, lnot(redo))
-        # Armijo backtracking on the projected path; the full step with its gradient
         Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
-        Vt, gt, _H = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))
+        if anyof(dedupe):  # the full step lands next to the best minimum so far: the run ends at it (as above)
+            same = land(move, land(dedupe, absmax_diff(Ut, U_ref) <= _SAME_MINIMUM * (1.0 + absmax(U_ref))))
+            U = where(same, U_ref, U)
+            V = where(same, V_ref, V)
+            status = where(same, _CONVERGED, status)
+            active = land(active, lnot(same))
+            move = land(move, lnot(same))
+        carried = fill(like, False)
+        if not anyof(move):  # no run takes a step (it ended, or it evaluates its exact Hessian first)
+            reuse = land(reuse, move)
+            quadratic = land(quadratic, move)
+            fresh = lor(fresh, lnot(move))
+            continue
+        # Armijo backtracking on the projected path; the full step with its gradient, and with its Hessian
+        # where the next iterate needs the exact one (the step is not a small one from a positive definite
+        # Hessian, see reuse below): one evaluation instead of two when the full step is taken
+        size = absmax_diff(Ut, U)
+        want = land(move, lnot(land(pd, land(size > 1e-14 * (1.0 + absmax(U)), size <= _REUSE_STEP * (
+            1.0 + absmax(U))))))
+        Vt, gt, Ht = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m,
+                                plain(2) if anyof(want) else plain(1))
         ok = land(move, land(np.isfinite(Vt), Vt <= V + _ARMIJO * dot_diff(g, Ut, U)))
         U_new = where(ok, Ut, U)
         V_new = where(ok, Vt, V)
         g_new = where(ok, gt, g)
         full = ok
+        carried = land(ok, want)
+        if anyof(carried):
+            Hc = where(carried, Ht, Hc)
         accepted = lor(lnot(move), ok)
         t = where(accepted, 1.0, 0.5)
         for _ls in range(1, _BACKTRACKS):
@@ -760,7 +787,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             t = where(accepted, t, 0.5 * t)
         step = absmax_diff(U_new, U)
         tiny = land(move, land(accepted, step <= 1e-14 * (1.0 + absmax(U))))
-        stalled = land(tiny, need)  # (after a chord step: the exact Hessian first, as above)
+        stalled = land(tiny, exact)  # (after a chord step: the exact Hessian first, as above)
         failed = land(move, lnot(accepted))
         quadratic = land(move, land(full, pd))
         reuse = land(land(quadratic, lnot(tiny)), step <= _REUSE_STEP * (1.0 + absmax(U)))
