@@ -63,9 +63,9 @@ Differences from the numpy engine (by design, documented)
 ---------------------------------------------------------
 * ``y``, ``u``, ``e``, ``eta``, ``theta_hat``, events (kind, k, run) and
   ``stop_index`` are the numpy engine's to round-off (1e-12 in the tests).
-  The eigenvalues behind the global minimiser come from a complex LAPACK
-  call (numba's ``eigvals`` on the companion matrix) instead of a real one;
-  after the three Newton polishing steps the roots agree to round-off.
+  The polynomial roots behind the global minimiser, dual-gain and dual-minmax
+  are :func:`dualopt.solver.real_roots_core` on both engines (the same
+  operations, so the same bits; no LAPACK call per step).
 * Controller info series (``u_c``, ``u_l``, ``solver_status``,
   ``iterations``, ``bracket_valid``, ``alpha``, ``lam``) are NaN after a run's
   stop index (the numpy engine evaluates the law on the frozen state there);
@@ -153,73 +153,6 @@ def available() -> bool:
 # the generated kernels (dual_projection_dcost, ...) to their compiled dispatchers.
 
 
-def _polyval(c, dg1, x):
-    out = 0.0
-    for j in range(dg1):
-        out = out * x + c[j]
-    return out
-
-
-def _real_roots_scalar(coeffs):
-    """:func:`dualopt.solver.real_roots` for one polynomial (NaN-padded, ascending; compiled as ``real_roots``).
-
-    Same steps as the batched one: leading zeros lower the degree, scaling by
-    the largest coefficient, companion-matrix eigenvalues (here numba's complex
-    ``eigvals``), the real test ``|Im r| <= 1e-6 (1 + |r|)`` and three
-    Newton polishing steps kept where they reduce ``|p(r)|``.
-    """
-    coeffs = np.asarray(coeffs)
-    d1 = coeffs.shape[0]
-    d = d1 - 1
-    out = np.full(d, np.nan)
-    first = d1
-    for i in range(d1):
-        if not np.isfinite(coeffs[i]):
-            return out
-        if first == d1 and coeffs[i] != 0.0:
-            first = i
-    dg = d - first
-    if dg < 1:
-        return out
-    c = np.empty(dg + 1)
-    cmax = 0.0
-    for i in range(dg + 1):
-        c[i] = coeffs[first + i]
-        if abs(c[i]) > cmax:
-            cmax = abs(c[i])
-    for i in range(dg + 1):
-        c[i] = c[i] / cmax
-    comp = np.zeros((dg, dg), dtype=np.complex128)
-    for i in range(dg):
-        comp[0, i] = -c[i + 1] / c[0]
-    for i in range(dg - 1):
-        comp[i + 1, i] = 1.0
-    ev = np.linalg.eigvals(comp)
-    r = np.empty(dg)
-    for i in range(dg):
-        re = ev[i].real
-        if abs(ev[i].imag) <= 1e-6 * (1.0 + abs(re)):
-            r[i] = re
-        else:
-            r[i] = np.nan
-    dc = np.empty(dg)
-    for i in range(dg):
-        dc[i] = c[i] * (dg - i)
-    for _ in range(3):
-        for i in range(dg):
-            x = finite_or_zero(r[i])  # noqa: F821  (compiled scalar form)
-            p = _polyval(c, dg + 1, x)
-            dp = _polyval(dc, dg, x)
-            rn = r[i] - p / dp
-            pn = _polyval(c, dg + 1, finite_or_zero(rn))  # noqa: F821
-            if np.isfinite(rn) and abs(pn) < abs(p):
-                r[i] = rn
-    r = np.sort(r)
-    for i in range(dg):
-        out[i] = r[i]
-    return out
-
-
 def _pack7_scalar(a, b, c, d, e, f, g):
     """A law's parameters as a tuple of floats (compiled as ``pack7``; no allocation per step)."""
     return (float(a), float(b), float(c), float(d), float(e), float(f), float(g))
@@ -231,8 +164,8 @@ def _external_scalar(u, pr):
 
 
 def _as_coeffs_scalar(c):
-    """The kernels' coefficient tuple, kept as a tuple (compiled as ``as_coeffs``): :func:`_real_roots_scalar`
-    makes the array only when a step needs the roots."""
+    """The kernels' coefficient tuple, kept as a tuple (compiled as ``as_coeffs``; no allocation per step):
+    :func:`dualopt.solver.real_roots_core` reads it entry by entry."""
     return c
 
 
@@ -673,7 +606,7 @@ def _linear_solve_scalar(S, rhs):
 
 
 #: the loop's own scalar functions (plumbing: dot products, roots, linear algebra, event rows, the loop)
-_LOOP_FUNCS = {"_polyval": _polyval, "real_roots": _real_roots_scalar, "as_coeffs": _as_coeffs_scalar,
+_LOOP_FUNCS = {"as_coeffs": _as_coeffs_scalar,
                "singular_values": _singular_values_scalar, "linear_solve": _linear_solve_scalar,
                "_decision_rows": _decision_rows,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,

@@ -33,7 +33,7 @@ from dualopt import solver as _solver
 from dualopt.elementwise import anyof, clip, land, lnot, lor, where
 from dualopt.result import Event
 from dualopt.objectives import EXTERNAL, external, law_dV, law_V
-from dualopt.solver import CONVERGED, bracket_ok, global_min_core, real_roots, solve_core
+from dualopt.solver import CONVERGED, bracket_ok, global_min_core, real_roots_core, real_roots_where, solve_core
 
 __all__ = ["DecideOptions", "StepDecision", "decide", "decide_core", "decision_of", "b1_guard_core", "box_minimiser",
            "decision_events"]
@@ -96,13 +96,13 @@ def decide_core(method, which, pr, coeffs, lo, hi, closed, u_closed, fallback, x
     degen = land(land(lnot(closed), lo == hi), status == CONVERGED)
     degenerate = land(degen, False)
     if anyof(degen):
-        g, gV, _ = global_min_core(which, pr, real_roots(coeffs), has_umax, u_max, np.nan, False)
+        g, gV, _ = global_min_core(which, pr, real_roots_where(degen, coeffs), has_umax, u_max, np.nan, False)
         degenerate = land(degen, land(np.isfinite(g), gV < law_V(which, u, pr) - DEGENERATE_MARGIN * (1 + np.abs(gV))))
         u = where(degenerate, g, u)
     # rule 4
     not_global = land(degen, False)
     if policy_global or verify_global:
-        g, gV, _ = global_min_core(which, pr, real_roots(coeffs), has_umax, u_max, np.nan, False)
+        g, gV, _ = global_min_core(which, pr, real_roots_core(coeffs), has_umax, u_max, np.nan, False)
         Vu = law_V(which, u, pr)
         not_global = land(land(status == CONVERGED, np.isfinite(gV)),
                           land(Vu > gV + NOT_GLOBAL_COST * (1 + np.abs(gV)),

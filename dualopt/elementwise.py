@@ -29,7 +29,7 @@ import types
 import numpy as np
 
 __all__ = ["where", "land", "lor", "lnot", "anyof", "clip", "finite_or_zero", "column", "set_column", "entry",
-           "set_entry", "row", "rowdot",
+           "set_entry", "row", "rowdot", "ncols", "nan_columns", "take_rows", "put_rows",
            "SCALAR_FORMS", "compile_scalar"]
 
 # --------------------------------------------------------------- batched (numpy) forms
@@ -77,6 +77,33 @@ def row(P, i):
 def rowdot(x, y):
     """Per run ``sum_i x_i y_i`` over the last axis (numpy's einsum order; compiled: the same order)."""
     return np.einsum("rp,rp->r", x, y)
+
+
+def ncols(C):
+    """How many entries each run has: ``C.shape[-1]`` of a ``(R, K)`` array (compiled: ``len(C)``)."""
+    return C.shape[-1]
+
+
+def nan_columns(like, K):
+    """A fresh ``(R, K)`` array of NaN, one row per run of ``like`` (R,) (compiled: ``np.full(K, nan)``)."""
+    return np.full(np.shape(like) + (K,), np.nan)
+
+
+def take_rows(mask, C):
+    """The rows of the runs ``mask`` marks, ``C[mask]`` of a ``(R, K)`` array (compiled: ``C``, the one run's
+    row): a batch then computes something only for the runs that need it."""
+    C = np.asarray(C)
+    shape = np.broadcast_shapes(np.shape(mask), C.shape[:-1])
+    return np.broadcast_to(C, shape + C.shape[-1:])[np.broadcast_to(mask, shape)]
+
+
+def put_rows(mask, V, like):
+    """The inverse of :func:`take_rows`: a ``(R, K)`` array (R of ``mask`` and ``like``, K of ``V``) with
+    ``V``'s rows where ``mask`` is set and NaN elsewhere (compiled: ``V`` where the run is marked, else NaN)."""
+    shape = np.broadcast_shapes(np.shape(mask), np.shape(like))
+    out = np.full(shape + V.shape[-1:], np.nan)
+    out[np.broadcast_to(mask, shape)] = V
+    return out
 
 
 # --------------------------------------------------------------- scalar forms (numba source)
@@ -155,11 +182,28 @@ def _rowdot_s(x, y):
     return s0 + s1
 
 
+def _ncols_s(C):
+    return len(C)
+
+
+def _nan_columns_s(like, K):
+    return np.full(K, np.nan)
+
+
+def _take_rows_s(mask, C):
+    return C
+
+
+def _put_rows_s(mask, V, like):
+    return V if mask else np.full(V.shape[0], np.nan)
+
+
 #: name -> scalar form, for :func:`compile_scalar`.
 SCALAR_FORMS = {"where": _where_s, "land": _land_s, "lor": _lor_s, "lnot": _lnot_s, "anyof": _anyof_s,
                 "clip": _clip_s, "finite_or_zero": _finite_or_zero_s, "column": _column_s,
                 "set_column": _set_column_s, "entry": _entry_s, "set_entry": _set_entry_s, "row": _row_s,
-                "rowdot": _rowdot_s}
+                "rowdot": _rowdot_s, "ncols": _ncols_s, "nan_columns": _nan_columns_s,
+                "take_rows": _take_rows_s, "put_rows": _put_rows_s}
 
 
 def _rebind(fn, namespace: dict):
@@ -170,7 +214,7 @@ def _rebind(fn, namespace: dict):
 #: the scalar forms that take arrays: compiled, :func:`compile_scalar` has numba inline them into their callers
 #: (in its IR, before typing) -- as functions of their own each call would count references to its array
 #: arguments (atomic operations) and stay a call the optimiser cannot see through
-INLINE = ("column", "set_column", "entry", "set_entry", "row", "rowdot")
+INLINE = ("column", "set_column", "entry", "set_entry", "row", "rowdot", "ncols")
 
 
 def compile_scalar(functions: dict, jit, extra: dict | None = None, jit_inline=None, inline=()) -> dict:

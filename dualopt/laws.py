@@ -25,7 +25,7 @@ from dualopt.elementwise import clip, land, lnot, lor, where
 from dualopt.elementwise import column, entry, finite_or_zero, rowdot, set_column
 from dualopt.objectives import (DUAL_GAIN, DUAL_LS, DUAL_POLE_PLACEMENT, DUAL_PROJECTION, GENERATED, WITTENMARK,
                                 pack7)
-from dualopt.solver import global_min_core, real_roots
+from dualopt.solver import global_min_core, real_roots_core
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
 
@@ -227,7 +227,7 @@ def dual_gain_law(b1, free_err, alpha, lam, M, has_umax, u_max):
     """
     pr = pack7(b1, free_err, alpha, lam, M, 0.0, 0.0)
     coeffs = as_coeffs(dual_gain_quintic(b1, free_err, alpha, lam, M))  # noqa: F821
-    roots = real_roots(coeffs)
+    roots = real_roots_core(coeffs)
     g, _, _ = global_min_core(DUAL_GAIN, pr, roots, has_umax, u_max, np.nan, False)
     n_real = 0.0 * b1
     for j in range(roots.shape[-1]):
@@ -263,7 +263,7 @@ def dual_minmax_law(b1, free_err, alpha, lam, M, has_umax, u_max):
     """
     quart = as_coeffs(dual_minmax_crossing_poly(b1, free_err, alpha, lam, M))  # noqa: F821  (3.29)
     u_c, u_l = dual_projection_bounds(b1, free_err, alpha, lam, M)  # noqa: F821  (4.10), (4.11)
-    crossings = real_roots(quart)
+    crossings = real_roots_core(quart)
     K = crossings.shape[-1]
     best, u, vc_u, v1_u, j_u = np.inf, np.nan, np.nan, np.nan, -1
     far_a, u_far = -np.inf, np.nan

@@ -11,7 +11,8 @@ lies between the bounds of the thesis's Lemma 1 ((4.10)-(4.11), (5.15)-(5.18),
 * :func:`newton` -- Newton's method on dV/du using d2V/du2, safeguarded by
   bisection so that every iterate stays inside the bracket;
 * :func:`real_roots` / :func:`global_minimise` -- every real root of the
-  stationarity quintic (batched companion-matrix eigenvalues) and the one of
+  stationarity quintic (isolated by the roots of its derivatives, elementwise:
+  one definition for both engines) and the one of
   lowest cost, optionally inside a box ``|u| <= u_max``; this is the fallback
   when the printed bounds do not bracket, and the reference of the tests.
 
@@ -38,7 +39,8 @@ from typing import Callable
 
 import numpy as np
 
-from dualopt.elementwise import anyof, clip, column, finite_or_zero, land, lnot, lor, where
+from dualopt.elementwise import (anyof, clip, column, finite_or_zero, land, lnot, lor, nan_columns, ncols, put_rows,
+                                 set_column, take_rows, where)
 from dualopt.objectives import EXTERNAL, external, law_d2V, law_dV, law_V
 
 Array = np.ndarray
@@ -349,8 +351,8 @@ def solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax,
     if have_global and (has_umax or anyof(need)):
         # step 3: never a midpoint -- the global minimiser; step 4: the constrained minimiser
         extra = where(lor(need, np.abs(root) > u_max), np.nan, root)
-        g, _, g_at = global_min_core(which, pr, real_roots(coeffs), has_umax, u_max, extra, has_umax)
         take = lor(need, has_umax)
+        g, _, g_at = global_min_core(which, pr, real_roots_where(take, coeffs), has_umax, u_max, extra, has_umax)
         root = where(take, g, root)
         at_bound = where(take, g_at, at_bound)
         status = where(land(take, lnot(np.isfinite(g))), NON_FINITE, status)
@@ -359,9 +361,133 @@ def solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax,
     return root, roundoff_status(status, root, lo, hi, at_bound, roundoff_tol), iters, valid, need, at_bound
 
 
+# ------------------------------------------------------------------ polynomial roots (elementwise)
+#: real roots of magnitude above this are not looked for (the bound keeps every power of x finite)
+ROOT_BOUND = 1e50
+#: most safeguarded Newton steps per isolating interval (bisection alone needs < 2200 on [-1e50, 1e50])
+ROOT_MAXITER = 300
+
+
+def _level_coefficients(c, d, L, inv, out):
+    """``out[0..L]``: the coefficients of :math:`q_L = p^{(d-L)}` (degree <= L, highest power first) of
+    :math:`p(x) = \\sum_i c_i x^{d-i}`, scaled by ``inv``."""
+    for i in range(L + 1):
+        f = inv * column(c, i)
+        for j in range(d - L):
+            f = f * (d - i - j)
+        set_column(out, i, f)
+
+
+def _horner(lc, L, x):
+    """:math:`q(x)`, :math:`q'(x)` and :math:`\\sum_i |lc_i| |x|^{L-i}` (the scale of the rounding
+    error of q) of the degree-L coefficients ``lc`` (Horner)."""
+    q = 0.0 * x
+    dq = 0.0 * x
+    qa = 0.0 * x
+    ax = np.abs(x)
+    for i in range(L + 1):
+        dq = dq * x + q
+        q = q * x + column(lc, i)
+        qa = qa * ax + np.abs(column(lc, i))
+    return q, dq, qa
+
+
+def _same_sign(a, b):
+    return lor(land(a > 0, b > 0), land(a < 0, b < 0))
+
+
+def _interval_root(lc, L, a, b, fa, fb):
+    """The root of :math:`q_L` in :math:`(a, b]`, NaN where it has none (no sign change, or a >= b).
+
+    :math:`q_L` is monotone there (a and b are consecutive roots of :math:`q_L' = q_{L-1}`, or the
+    root bound), so there is at most one. Newton's steps from the midpoint, each kept only inside the
+    bracket (a bisection step otherwise), until q(x) is at the level of its rounding error, or the step
+    or the bracket is at round-off.
+    """
+    has = land(a < b, lor(land(lnot(_same_sign(fa, fb)), fa != 0), fb == 0))
+    root = where(land(has, fb == 0), b, np.nan)
+    active = land(has, fb != 0)
+    lo, hi, flo = a, b, fa
+    x = 0.5 * a + 0.5 * b
+    for _ in range(ROOT_MAXITER):
+        if not anyof(active):
+            break
+        q, dq, qa = _horner(lc, L, x)
+        up = _same_sign(q, flo)  # q(x) has the sign of q(lo): the root is above x
+        lo = where(land(active, up), x, lo)
+        flo = where(land(active, up), q, flo)
+        hi = where(land(active, lnot(up)), x, hi)
+        step = q / where(dq == 0, 1.0, dq)
+        xn = x - step
+        newton = land(dq != 0, land(xn > lo, xn < hi))
+        mid = 0.5 * lo + 0.5 * hi
+        resolved = lnot(land(mid > lo, mid < hi))  # the bracket is two adjacent floats
+        noise = np.abs(q) <= 4.0 * _EPS * qa  # q(x) is at the level of its own rounding error: x is the root
+        small = land(newton, np.abs(step) <= 4.0 * _EPS * np.abs(x))
+        conv = land(active, lor(lor(q == 0, noise), lor(resolved, small)))
+        root = where(conv, where(lor(q == 0, noise), x, where(newton, xn, mid)), root)
+        active = land(active, lnot(conv))
+        x = where(active, where(newton, xn, mid), x)
+    return where(active, x, root)
+
+
+def real_roots_core(coeffs):
+    """Every real root of the polynomial ``coeffs`` (highest power first), in ascending order, NaN where an
+    isolating interval holds none (one definition for both engines; :func:`real_roots` sorts NaN last).
+
+    The roots of :math:`p` are separated by those of :math:`p'` (Rolle), so the roots of the derivatives
+    :math:`q_L = p^{(d-L)}` are found from L = 1 (linear) up to L = d: the roots of :math:`q_{L-1}`, with
+    :math:`\\pm B`, cut the line into intervals on which :math:`q_L` is monotone, and each interval with a
+    sign change holds exactly one root (:func:`_interval_root`). :math:`B = 1 + \\max_j |c_j / c_{lead}|`
+    (Cauchy's bound; by Gauss-Lucas it bounds the derivatives' roots too), at most :data:`ROOT_BOUND`.
+    Where an interval holds no root its left end stands in for the root in the next level's cuts
+    (an extra cut only splits an interval of monotony). Exactly zero leading coefficients lower the
+    degree; a non-finite or all-zero row has no roots. A double root of p is found to about
+    sqrt(eps), once or as a close pair where round-off makes p change sign near it, and missed where
+    p keeps its sign (the eigenvalue method this replaces reported a near-real complex pair there:
+    for the minimisers such a point is an inflection, not a minimum). Real arithmetic only, and the
+    same operations on a batch and on one polynomial, so both engines get the same bits.
+    """
+    d = ncols(coeffs) - 1
+    c0 = column(coeffs, 0)
+    ok = np.isfinite(c0)
+    cmax = 0.0 * c0
+    lead = 0.0 * c0
+    for i in range(d + 1):
+        ci = column(coeffs, i)
+        ok = land(ok, np.isfinite(ci))
+        cmax = np.maximum(cmax, np.abs(ci))
+        lead = where(lead == 0, ci, lead)
+    good = land(ok, cmax > 0)
+    inv = 1.0 / where(good, cmax, 1.0)
+    lead_s = np.maximum(where(good, np.abs(lead) * inv, 1.0), 1.0 / ROOT_BOUND)
+    B = where(good, np.minimum(1.0 + 1.0 / lead_s, ROOT_BOUND), 0.0)  # Cauchy's bound
+    roots = nan_columns(c0, d)
+    lc = nan_columns(c0, d + 1)
+    for L in range(1, d + 1):
+        _level_coefficients(coeffs, d, L, inv, lc)
+        a = -B
+        fa, _, _ = _horner(lc, L, a)
+        for t in range(L):
+            # the cuts: the roots of q_(L-1), overwritten in place by q_L's (a value, not a view of the column)
+            b = B if t == L - 1 else 1.0 * column(roots, t)
+            fb, _, _ = _horner(lc, L, b)
+            r = _interval_root(lc, L, a, b, fa, fb)
+            set_column(roots, t, where(np.isfinite(r), r, a) if L < d else r)
+            a, fa = b, fb
+    return roots
+
+
+def real_roots_where(want, coeffs):
+    """:func:`real_roots_core` for the runs ``want`` marks, NaN rows for the others (a batch finds the roots
+    of those runs only: :func:`dualopt.elementwise.take_rows`)."""
+    return put_rows(want, real_roots_core(take_rows(want, coeffs)), column(coeffs, 0))
+
+
 #: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
 ELEMENTWISE = ("bracket_ok", "_start", "_counted", "bisect_core", "chandrupatla_core", "newton_core", "_cheaper",
-               "global_min_core", "roundoff_status", "solve_core")
+               "global_min_core", "roundoff_status", "solve_core", "_level_coefficients", "_horner",
+               "_same_sign", "_interval_root", "real_roots_core", "real_roots_where")
 
 
 # ------------------------------------------------------------------ batched wrappers
@@ -453,64 +579,23 @@ def polyval(coeffs: Array, u: Array) -> Array:
     return out
 
 
-def real_roots(coeffs: Array, imag_tol: float = 1e-6, polish: int = 3) -> Array:
-    """All real roots of a batch of polynomials (NaN-padded), by companion eigenvalues.
+def real_roots(coeffs: Array) -> Array:
+    """All real roots of a batch of polynomials (NaN-padded, ascending): :func:`real_roots_core`.
 
     Parameters
     ----------
     coeffs : (R, d+1) array
         Coefficients, highest power first (the generated ``quintic`` layout).
-        Leading coefficients that are exactly zero lower the degree of that
-        row (rows are grouped by degree; each group is one batched
-        ``np.linalg.eigvals`` call on ``(R_d, d, d)`` companion matrices).
-    imag_tol : float
-        An eigenvalue counts as real when ``|Im r| <= imag_tol (1 + |r|)``.
-        Generous on purpose: a near-real complex pair (near a double root)
-        adds a harmless candidate, a missed real root would not be.
-    polish : int
-        Newton steps on the polynomial applied to each real root (kept only
-        where they reduce ``|p(r)|``).
+        Leading coefficients that are exactly zero lower the degree of that row.
 
     Returns
     -------
     (R, d) array of real roots, ascending, NaN where fewer than d.
     """
     coeffs = np.atleast_2d(np.asarray(coeffs, dtype=float))
-    R, d1 = coeffs.shape
-    d = d1 - 1
-    out = np.full((R, d), np.nan)
-    finite = np.all(np.isfinite(coeffs), axis=1)
-    nz = coeffs != 0
-    first = np.where(nz.any(axis=1), np.argmax(nz, axis=1), d1)  # index of leading nonzero
-    deg = d - first
-    for dg in range(1, d + 1):
-        rows = np.flatnonzero(finite & (deg == dg))
-        if rows.size == 0:
-            continue
-        c = coeffs[rows][:, d1 - dg - 1:]  # (r, dg+1), leading nonzero
-        # Scale to reduce over/underflow: divide by the max |coefficient| first.
-        c = c / np.max(np.abs(c), axis=1, keepdims=True)
-        comp = np.zeros((rows.size, dg, dg))
-        comp[:, 0, :] = -c[:, 1:] / c[:, :1]
-        if dg > 1:
-            idx = np.arange(dg - 1)
-            comp[:, idx + 1, idx] = 1.0
-        ev = np.linalg.eigvals(comp)
-        is_real = np.abs(ev.imag) <= imag_tol * (1 + np.abs(ev.real))
-        r = np.where(is_real, ev.real, np.nan)
-        if polish:
-            dc = c[:, :-1] * np.arange(dg, 0, -1)[None, :]
-            for _ in range(polish):
-                with np.errstate(all="ignore"):
-                    p = polyval(c, np.nan_to_num(r))
-                    dp = polyval(dc, np.nan_to_num(r))
-                    rn = r - p / dp
-                    pn = polyval(c, np.nan_to_num(rn))
-                    better = np.isfinite(rn) & (np.abs(pn) < np.abs(p))
-                r = np.where(better, rn, r)
-        r = np.sort(r, axis=1)  # NaN last
-        out[rows, :dg] = r
-    return out
+    with np.errstate(all="ignore"):
+        roots = real_roots_core(coeffs)
+    return np.sort(roots, axis=1)  # the core leaves NaN where an isolating interval holds no root
 
 
 @dataclass

@@ -75,11 +75,10 @@ CONFIGS = {
                              estimator_options={"forgetting": 0.5}, P0=100.0, alpha=0.1, lam=0.5, steps=200),
     "dual-gain": dict(BASE, controller="dual-gain", runs=2, noise_std=0.05, seed=[1, 2]),
     "dual-gain-u_max-lam0": dict(BASE, controller="dual-gain", lam=0.0, controller_options={"u_max": 2.0}, steps=100),
-    # the minmax closed loop amplifies round-off (the crossing roots differ by ~1e-15 between numpy's and
-    # numba's eigenvalue routines; the difference grows about tenfold every ten steps): 20 steps here, and
-    # test_laws_agree_on_identical_inputs compares the law itself
-    "dual-minmax": dict(BASE, controller="dual-minmax", runs=2, noise_std=0.05, seed=[1, 2], steps=20),
-    "dual-minmax-u_max": dict(BASE, controller="dual-minmax", controller_options={"u_max": 2.0}, steps=20),
+    # the minmax closed loop amplifies round-off about tenfold every ten steps: the full 300 steps agree because
+    # both engines find the crossing roots with the same operations (dualopt.solver.real_roots_core)
+    "dual-minmax": dict(BASE, controller="dual-minmax", runs=2, noise_std=0.05, seed=[1, 2]),
+    "dual-minmax-u_max": dict(BASE, controller="dual-minmax", controller_options={"u_max": 2.0}),
     "model-reference": dict(BASE, controller="model-reference", alpha=None, lam=None, runs=2, noise_std=0.05,
                             seed=[1, 2]),
     "model-reference-long-H": dict(BASE, controller="model-reference", alpha=None, lam=None,

@@ -78,6 +78,33 @@ def test_real_roots_match_numpy():
         assert np.allclose(got, ref, rtol=1e-7, atol=1e-9)
 
 
+def test_real_roots_edge_cases():
+    """Exact double root at a critical point, lower degree, a zero and a non-finite row, roots far apart."""
+    co = np.array([[0.0, 0.0, 1.0, 0.0, -3.0, 2.0],  # (x - 1)^2 (x + 2), degree 3
+                   [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                   [1.0, np.nan, 0.0, 0.0, 0.0, 0.0],
+                   [0.0, 0.0, 0.0, 0.0, 2.0, -1.0],  # linear
+                   [1e-6, -1.0, 0.0, 0.0, 0.0, 0.0],  # x^4 (1e-6 x - 1): a root at 1e6 and a fourfold one at 0
+                   [1.0, 0.0, -5.0, 0.0, 4.0, 0.0]])  # x (x^2 - 1)(x^2 - 4)
+    rr = S.real_roots(co)
+    fin = rr[0][np.isfinite(rr[0])]  # the double root to sqrt(eps), once or as a close pair (as eigenvalues)
+    assert fin[0] == pytest.approx(-2.0, rel=1e-12) and fin.size in (2, 3)
+    np.testing.assert_allclose(fin[1:], 1.0, rtol=1e-7)
+    assert np.isnan(rr[1]).all() and np.isnan(rr[2]).all()
+    assert rr[3, 0] == 0.5 and np.isnan(rr[3, 1:]).all()
+    assert rr[4, 0] == 0.0 and rr[4, 1] == pytest.approx(1e6, rel=1e-12) and np.isnan(rr[4, 2:]).all()
+    np.testing.assert_allclose(rr[5], [-2.0, -1.0, 0.0, 1.0, 2.0], rtol=1e-12, atol=1e-12)
+
+
+def test_real_roots_where_computes_only_the_marked_runs():
+    rng = np.random.default_rng(4)
+    co = rng.normal(size=(40, 6))
+    want = rng.uniform(size=40) < 0.5
+    part = S.real_roots_where(want, co)
+    assert np.isnan(part[~want]).all()
+    np.testing.assert_array_equal(part[want], S.real_roots_core(co)[want])
+
+
 def _proj_problem(**kw):
     p = {k: np.atleast_1d(np.asarray(v, float)) for k, v in kw.items()}
     m = gen("dual_projection")
