@@ -37,6 +37,10 @@ def test_minmax_closed_loop_pinned():
                reference="square-wave")
     m = run_config(cfg).run(0).metrics
     got = (m["sum_sq_tracking_error"], m["max_abs_u"], m["max_abs_y"], m["final_param_error"])
-    np.testing.assert_allclose(got, (186.8184302754214, 17.566458560244225, 6.586660945668102, 0.0005820853462830329),
-                               rtol=1e-6)  # measured when written: a regression pin, not the thesis's numbers
+    # measured with the shared root finder (solver.real_roots_core): a regression pin, not the thesis's numbers.
+    # The companion-eigenvalue roots it replaced gave 186.81843..., 0.00058208534...: the two loops agree to
+    # 2e-12 over the first 25 steps and 5.5e-10 over 40, then the min-max loop's round-off growth (about x1.7
+    # a step) reaches 1e-3 in y by step 75
+    np.testing.assert_allclose(got, (186.81805590479726, 17.566458560244282, 6.586660945668102, 0.000582089815761987),
+                               rtol=1e-6)
     assert m["events"] == 124 and m["stopped"] is False
