@@ -56,6 +56,8 @@ engine / hand-written anchor
 single-run-compiled LAW
     One run of 10^4 steps of every law the compiled engine runs (target
     <= 5 us/step), and the list of laws that run on the numpy engine only.
+    The engine builds a run's events when they are first read; the row's
+    time leaves them unread, its notes give the time with them read.
 """
 
 from __future__ import annotations
@@ -484,18 +486,25 @@ def _compiled_rows(p, log, batch_us, single_us):
     for name, c in LAW_CONFIGS.items():
         c = {k: v for k, v in c.items() if v is not None}
         meta = run_config(dict(c, steps=20), engine="compiled").meta  # this law's specialisation: compile or load
-        cpu = []
+        cpu: list[float] = []
+        n_events: list[int] = []
 
-        def one_run():
+        def one_run(read_events=False):
             c0 = time.process_time()
-            run_config(dict(c, steps=steps), engine="compiled")
+            res = run_config(dict(c, steps=steps), engine="compiled")
+            if read_events:  # the events are built when first read (EventList): a user who reads them pays this
+                n_events.append(len(res.events))
             cpu.append(time.process_time() - c0)
 
         t_s, _ = timed(one_run, repeat=1 if p is QUICK else 5)
         s_us = t_s / steps * 1e6
         cpu_us = float(np.median(cpu)) / steps * 1e6
+        cpu.clear()
+        t_ev, _ = timed(lambda: one_run(read_events=True), repeat=1 if p is QUICK else 5)
+        ev_us, ev_cpu_us = t_ev / steps * 1e6, float(np.median(cpu)) / steps * 1e6
         log(f"  single run, {name}: {s_us:.2f} us/step wall, {cpu_us:.2f} CPU ({meta['specialisation']}: "
-            f"{meta['numba_cache']}, {meta['compile_or_load_s']} s)")
+            f"{meta['numba_cache']}, {meta['compile_or_load_s']} s); its {n_events[-1]} events read too: "
+            f"{ev_us:.2f} us/step wall, {ev_cpu_us:.2f} CPU")
         out.append(CaseResult(f"single-run-compiled {name}", 1, steps, t_s, s_us, "us/step",
                               reference="closed-loop-single (numpy)", ratio=single_us / s_us,
                               target="<= 5 us/step", met=s_us <= 5.0,
@@ -503,7 +512,10 @@ def _compiled_rows(p, log, batch_us, single_us):
                                      "cpu_vs_wall": "CPU time of this process: what the run costs on a core "
                                                     "of its own; wall time includes waiting on a loaded machine",
                                      "specialisation": meta["specialisation"], "numba_cache": meta["numba_cache"],
-                                     "compile_or_load_s": meta["compile_or_load_s"]}))
+                                     "compile_or_load_s": meta["compile_or_load_s"],
+                                     "events": "built when first read; not read in this row",
+                                     "with_events_read_us_per_step": ev_us,
+                                     "with_events_read_cpu_us_per_step": ev_cpu_us, "n_events": n_events[-1]}))
         out.append(CaseResult(f"specialisation {name}: {'load' if meta['numba_cache'] == 'hit' else 'compile'}",
                               1, 0, meta["compile_or_load_s"] or 0.0, meta["compile_or_load_s"] or float("nan"),
                               f"s ({meta['numba_cache']})",

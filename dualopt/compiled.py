@@ -90,7 +90,7 @@ from dualopt.decision import ROUNDOFF_TOL
 from dualopt.solver import OVERRIDDEN
 from dualopt.elementwise import rowdot  # rebound to its scalar form when the loop is compiled
 from dualopt.errors import ConfigError
-from dualopt.result import Event
+from dualopt.result import Event, EventList
 
 __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
@@ -1118,8 +1118,13 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             if j_end < N:
                 arr[:, j_end:] = np.nan
             series[name] = arr
-    events = _events(controller, law, n, p, ev_k[:n_ev], ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev],
-                     u_max, diverge_limit)
+    # the events are built when first read (EventList): their texts cost more than the loop of a law that
+    # records one at most steps; the controller is copied, so that a later change of it cannot change them
+    import copy
+    import functools
+
+    events = EventList(build=functools.partial(_events, copy.copy(controller), law, n, p, ev_k[:n_ev],
+                                               ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev], u_max, diverge_limit))
     from dualopt.simulate import result_config
 
     cfg = result_config(config, plant, estimator, controller, N, R, ref_description)

@@ -29,7 +29,8 @@ import types
 import numpy as np
 
 __all__ = ["where", "land", "lor", "lnot", "anyof", "clip", "finite_or_zero", "column", "set_column", "entry",
-           "set_entry", "row", "rowdot", "ncols", "nan_columns", "take_rows", "put_rows",
+           "set_entry", "row", "rowdot", "ncols", "nan_columns", "take_rows", "put_rows", "rows_of", "take", "put_at",
+           "stacked_count", "stacked_rows", "stacked_left", "stacked_right", "unstack",
            "SCALAR_FORMS", "compile_scalar"]
 
 # --------------------------------------------------------------- batched (numpy) forms
@@ -93,6 +94,8 @@ def take_rows(mask, C):
     """The rows of the runs ``mask`` marks, ``C[mask]`` of a ``(R, K)`` array (compiled: ``C``, the one run's
     row): a batch then computes something only for the runs that need it."""
     C = np.asarray(C)
+    if np.shape(mask) == C.shape[:-1]:
+        return C[mask]
     shape = np.broadcast_shapes(np.shape(mask), C.shape[:-1])
     return np.broadcast_to(C, shape + C.shape[-1:])[np.broadcast_to(mask, shape)]
 
@@ -104,6 +107,62 @@ def put_rows(mask, V, like):
     out = np.full(shape + V.shape[-1:], np.nan)
     out[np.broadcast_to(mask, shape)] = V
     return out
+
+
+def rows_of(mask):
+    """The numbers of the runs ``mask`` (R,) marks, ``np.flatnonzero(mask)`` (compiled: 0, the one run).
+
+    With :func:`take` and :func:`put_at` a batch iterates on the runs still active only (a loop whose
+    runs finish at different steps), where the compiled engine iterates on its one run."""
+    return np.flatnonzero(mask)
+
+
+def take(mask, x):
+    """The entries of the runs ``mask`` (R,) marks, ``x[mask]`` (x broadcast to R; compiled: ``x``, the
+    one run's value -- only called where the run is marked, or its value is not used)."""
+    if np.shape(x) == np.shape(mask):
+        return x[mask]
+    return np.broadcast_to(x, np.shape(mask))[mask]
+
+
+def put_at(into, at, mask, v):
+    """``into`` (R,) with ``v``'s marked entries written at their runs: ``into[at[mask]] = v[mask]`` on a
+    fresh copy, where ``at`` (from :func:`rows_of`) numbers the runs of ``v`` (compiled: ``v`` if ``mask``,
+    else ``into``)."""
+    out = np.array(into, dtype=float)
+    out[at[mask]] = v[mask]
+    return out
+
+
+def stacked_count(L):
+    """How many passes :func:`stacked_left` needs for L intervals per run: 1, the L intervals of all R runs
+    as one batch of R L (compiled: L, one interval per pass).
+
+    ``for t in range(stacked_count(L))`` with :func:`stacked_rows`, :func:`stacked_left` /
+    :func:`stacked_right` and :func:`unstack` solves L independent problems per run in one batched pass
+    (a batch's cost is mostly its number of numpy calls) and one after the other on the compiled engine."""
+    return 1
+
+
+def stacked_rows(C, L):
+    """Each run's row of ``C`` (R, K) once per interval, (R L, K), run after run (compiled: ``C``)."""
+    return np.repeat(C, L, axis=0)
+
+
+def stacked_left(cuts, L, t):
+    """The left ends ``cuts[:, :L]`` of the L intervals of every run, flattened run after run (R L,)
+    (compiled: ``cuts[t]``)."""
+    return cuts[:, :L].reshape(-1)
+
+
+def stacked_right(cuts, L, t):
+    """The right ends ``cuts[:, 1:L+1]``, flattened as :func:`stacked_left` (compiled: ``cuts[t + 1]``)."""
+    return cuts[:, 1:L + 1].reshape(-1)
+
+
+def unstack(out, L, t, v):
+    """``out[:, :L] = v`` of the stacked values (R L,) (compiled: ``out[t] = v``)."""
+    out[:, :L] = v.reshape(-1, L)
 
 
 # --------------------------------------------------------------- scalar forms (numba source)
@@ -198,12 +257,47 @@ def _put_rows_s(mask, V, like):
     return V if mask else np.full(V.shape[0], np.nan)
 
 
+def _rows_of_s(mask):
+    return 0
+
+
+def _take_s(mask, x):
+    return x
+
+
+def _put_at_s(into, at, mask, v):
+    return v if mask else into
+
+
+def _stacked_count_s(L):
+    return L
+
+
+def _stacked_rows_s(C, L):
+    return C
+
+
+def _stacked_left_s(cuts, L, t):
+    return cuts[t]
+
+
+def _stacked_right_s(cuts, L, t):
+    return cuts[t + 1]
+
+
+def _unstack_s(out, L, t, v):
+    out[t] = v
+
+
 #: name -> scalar form, for :func:`compile_scalar`.
 SCALAR_FORMS = {"where": _where_s, "land": _land_s, "lor": _lor_s, "lnot": _lnot_s, "anyof": _anyof_s,
                 "clip": _clip_s, "finite_or_zero": _finite_or_zero_s, "column": _column_s,
                 "set_column": _set_column_s, "entry": _entry_s, "set_entry": _set_entry_s, "row": _row_s,
                 "rowdot": _rowdot_s, "ncols": _ncols_s, "nan_columns": _nan_columns_s,
-                "take_rows": _take_rows_s, "put_rows": _put_rows_s}
+                "take_rows": _take_rows_s, "put_rows": _put_rows_s, "rows_of": _rows_of_s,
+                "take": _take_s, "put_at": _put_at_s, "stacked_count": _stacked_count_s,
+                "stacked_rows": _stacked_rows_s, "stacked_left": _stacked_left_s, "stacked_right": _stacked_right_s,
+                "unstack": _unstack_s}
 
 
 def _rebind(fn, namespace: dict):
@@ -214,7 +308,8 @@ def _rebind(fn, namespace: dict):
 #: the scalar forms that take arrays: compiled, :func:`compile_scalar` has numba inline them into their callers
 #: (in its IR, before typing) -- as functions of their own each call would count references to its array
 #: arguments (atomic operations) and stay a call the optimiser cannot see through
-INLINE = ("column", "set_column", "entry", "set_entry", "row", "rowdot", "ncols")
+INLINE = ("column", "set_column", "entry", "set_entry", "row", "rowdot", "ncols", "take_rows", "stacked_rows",
+          "stacked_left", "stacked_right", "unstack")
 
 
 def compile_scalar(functions: dict, jit, extra: dict | None = None, jit_inline=None, inline=()) -> dict:

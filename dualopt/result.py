@@ -8,9 +8,10 @@ the :class:`SimulationResult` of run ``i``, truncated where that run stopped.
 from __future__ import annotations
 
 import json
+from collections import UserList
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -45,6 +46,52 @@ class Event:
     def to_dict(self) -> dict:
         """The event as JSON-ready values (k, run, kind, message, data)."""
         return _jsonable(asdict(self))
+
+
+class EventList(UserList):
+    """A list of :class:`Event` that may be built when first read.
+
+    ``EventList(build=f)`` holds no events until something reads it (``len``, iteration, indexing,
+    comparison, JSON): then ``f()`` makes them, once, and the list behaves as the plain list of those
+    events from then on (appending included). The compiled engine returns its events this way: turning
+    its recorded rows into :class:`Event` objects (their texts are the controllers' own, one definition
+    for both engines) costs more than the closed loop of a law that records an event at most steps, and a
+    run whose events are never read need not pay for them. ``EventList(events)`` is an ordinary list.
+
+    Parameters
+    ----------
+    initlist : iterable of Event, optional
+        The events (an ordinary list).
+    build : callable, optional
+        ``build() -> iterable of Event``, called on the first read instead.
+    """
+
+    def __init__(self, initlist: Iterable[Event] | None = None, *, build: Callable[[], Iterable[Event]] | None = None):
+        self._build = build
+        self._data: list[Event] | None = None if build is not None else list(initlist or ())
+
+    @property
+    def data(self) -> list[Event]:
+        """The events, built now if they were not yet."""
+        if self._data is None:
+            build, self._build = self._build, None
+            self._data = list(build()) if build is not None else []
+        return self._data
+
+    @data.setter
+    def data(self, value: list[Event]) -> None:
+        self._build, self._data = None, value
+
+    @property
+    def built(self) -> bool:
+        """Whether the events exist already (False: the next read builds them)."""
+        return self._data is not None
+
+    def __getstate__(self) -> dict:
+        return {"_build": None, "_data": self.data}  # pickled as the events themselves (a builder may not pickle)
+
+    def __repr__(self) -> str:
+        return repr(self.data)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -114,14 +161,14 @@ class SimulationResult:
         ``lam``, ``u_c``, ...) of shape ``(N,)``; ``theta_hat`` and
         ``theta_true`` of shape ``(N, p)``. Entry ``j`` belongs to time
         ``k[j]``: ``y(k)``, ``y*(k)``, ``u(k-1)``, ``theta_hat(k)``.
-    events : list of Event
+    events : list of Event or EventList
     stopped : bool
         True when the run was stopped early (divergence, non-finite state).
     """
 
     config: dict
     series: dict[str, np.ndarray]
-    events: list[Event] = field(default_factory=list)
+    events: list[Event] | EventList = field(default_factory=list)
     stopped: bool = False
 
     def __post_init__(self) -> None:
@@ -270,7 +317,8 @@ class BatchResult:
 
     config: dict
     series: dict[str, np.ndarray]
-    events: list[Event]
+    #: a list, or an :class:`EventList` built when first read (the compiled engine)
+    events: list[Event] | EventList
     stop_index: np.ndarray
     #: how it was computed (engine, threads, numba cache, compile time); not part of the
     #: result's JSON, so results stay byte-identical from run to run

@@ -39,8 +39,9 @@ from typing import Callable
 
 import numpy as np
 
-from dualopt.elementwise import (anyof, clip, column, finite_or_zero, land, lnot, lor, nan_columns, ncols, put_rows,
-                                 set_column, take_rows, where)
+from dualopt.elementwise import (anyof, clip, column, finite_or_zero, land, lnot, lor, nan_columns, ncols, put_at,
+                                 put_rows, rows_of, set_column, stacked_count, stacked_left, stacked_right,
+                                 stacked_rows, take, take_rows, unstack, where)
 from dualopt.objectives import EXTERNAL, external, law_d2V, law_dV, law_V
 
 Array = np.ndarray
@@ -396,27 +397,35 @@ def _same_sign(a, b):
     return lor(land(a > 0, b > 0), land(a < 0, b < 0))
 
 
-def _interval_root(lc, L, a, b, fa, fb):
+def _interval_root(lc, L, a, b):
     """The root of :math:`q_L` in :math:`(a, b]`, NaN where it has none (no sign change, or a >= b).
 
     :math:`q_L` is monotone there (a and b are consecutive roots of :math:`q_L' = q_{L-1}`, or the
     root bound), so there is at most one. Newton's steps from the midpoint, each kept only inside the
     bracket (a bisection step otherwise), until q(x) is at the level of its rounding error, or the step
-    or the bracket is at round-off.
+    or the bracket is at round-off. A batch iterates on its unfinished runs only (:func:`take`,
+    :func:`put_at`; on average about a sixth of the batch is still iterating), the compiled engine on
+    its one run: the same operations on each run's numbers either way.
     """
+    fa, _, _ = _horner(lc, L, a)
+    fb, _, _ = _horner(lc, L, b)
     has = land(a < b, lor(land(lnot(_same_sign(fa, fb)), fa != 0), fb == 0))
     root = where(land(has, fb == 0), b, np.nan)
     active = land(has, fb != 0)
-    lo, hi, flo = a, b, fa
-    x = 0.5 * a + 0.5 * b
+    # the unfinished runs: their numbers in the batch (at) and their values
+    at = rows_of(active)
+    c = take_rows(active, lc)
+    lo, hi, flo = take(active, a), take(active, b), take(active, fa)
+    x = 0.5 * lo + 0.5 * hi
+    go = take(active, active)
     for _ in range(ROOT_MAXITER):
-        if not anyof(active):
+        if not anyof(go):
             break
-        q, dq, qa = _horner(lc, L, x)
+        q, dq, qa = _horner(c, L, x)
         up = _same_sign(q, flo)  # q(x) has the sign of q(lo): the root is above x
-        lo = where(land(active, up), x, lo)
-        flo = where(land(active, up), q, flo)
-        hi = where(land(active, lnot(up)), x, hi)
+        lo = where(up, x, lo)
+        flo = where(up, q, flo)
+        hi = where(lnot(up), x, hi)
         step = q / where(dq == 0, 1.0, dq)
         xn = x - step
         newton = land(dq != 0, land(xn > lo, xn < hi))
@@ -424,11 +433,13 @@ def _interval_root(lc, L, a, b, fa, fb):
         resolved = lnot(land(mid > lo, mid < hi))  # the bracket is two adjacent floats
         noise = np.abs(q) <= 4.0 * _EPS * qa  # q(x) is at the level of its own rounding error: x is the root
         small = land(newton, np.abs(step) <= 4.0 * _EPS * np.abs(x))
-        conv = land(active, lor(lor(q == 0, noise), lor(resolved, small)))
-        root = where(conv, where(lor(q == 0, noise), x, where(newton, xn, mid)), root)
-        active = land(active, lnot(conv))
-        x = where(active, where(newton, xn, mid), x)
-    return where(active, x, root)
+        conv = lor(lor(q == 0, noise), lor(resolved, small))
+        root = put_at(root, at, conv, where(lor(q == 0, noise), x, where(newton, xn, mid)))
+        go = lnot(conv)
+        x = where(newton, xn, mid)
+        at, c, lo, hi, flo, x = take(go, at), take_rows(go, c), take(go, lo), take(go, hi), take(go, flo), take(go, x)
+        go = take(go, go)
+    return put_at(root, at, go, x)  # ROOT_MAXITER steps without convergence: the last iterate
 
 
 def real_roots_core(coeffs):
@@ -464,17 +475,20 @@ def real_roots_core(coeffs):
     B = where(good, np.minimum(1.0 + 1.0 / lead_s, ROOT_BOUND), 0.0)  # Cauchy's bound
     roots = nan_columns(c0, d)
     lc = nan_columns(c0, d + 1)
+    cuts = nan_columns(c0, d + 1)
     for L in range(1, d + 1):
         _level_coefficients(coeffs, d, L, inv, lc)
-        a = -B
-        fa, _, _ = _horner(lc, L, a)
-        for t in range(L):
-            # the cuts: the roots of q_(L-1), overwritten in place by q_L's (a value, not a view of the column)
-            b = B if t == L - 1 else 1.0 * column(roots, t)
-            fb, _, _ = _horner(lc, L, b)
-            r = _interval_root(lc, L, a, b, fa, fb)
-            set_column(roots, t, where(np.isfinite(r), r, a) if L < d else r)
-            a, fa = b, fb
+        # the cuts -B, the roots of q_(L-1), B: the L intervals (cut t, cut t + 1] of q_L
+        set_column(cuts, 0, -B)
+        for t in range(L - 1):
+            set_column(cuts, t + 1, column(roots, t))
+        set_column(cuts, L, B)
+        # every interval of every run as one batch (compiled: one interval after the other)
+        rows = stacked_rows(lc, L)
+        for t in range(stacked_count(L)):
+            a = stacked_left(cuts, L, t)
+            r = _interval_root(rows, L, a, stacked_right(cuts, L, t))
+            unstack(roots, L, t, where(np.isfinite(r), r, a) if L < d else r)
     return roots
 
 
