@@ -6,7 +6,8 @@
   numba is importable), target <= 20 s on 2 cores;
 * ``optimal-dp-T10-numpy`` / ``optimal-dp-T10``: the same grid for T = 10 on the numpy expectation and on
   the compiled one, side by side (their ratio);
-* ``ext-optimal-integrator``: the whole study (default parameters), target <= 10 minutes.
+* ``ext-optimal-integrator``: the whole study (default parameters, the sweeps on the ``processes``
+  executor, one worker per core), target <= 10 minutes on 2 cores.
 
 Quick mode (``dualopt bench --quick``, a smoke test) times the T = 3 solve on both engines only.
 
@@ -27,6 +28,14 @@ except ImportError:  # pragma: no cover - run as a script outside the package
     from dualopt.bench import CaseResult, timed
 
 from dualopt import optimal
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's finished children (the sweep's worker processes)."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
 
 def _points(grid: optimal.Grid) -> int:
     return grid.n_eta * grid.n_beta
@@ -60,12 +69,14 @@ def cases(log, quick: bool = False) -> list:
     from dualopt.registry import EXPERIMENTS, load_all
 
     load_all()
-    c0 = time.process_time()
-    st, outcome = timed(lambda: EXPERIMENTS["ext-optimal-integrator"].run())
+    c0, k0 = time.process_time(), _children_cpu()
+    # the target is for 2 cores: the sweeps' chunks on a process per core (the results do not depend on it)
+    st, outcome = timed(lambda: EXPERIMENTS["ext-optimal-integrator"].run(executor="processes"))
     out.append(CaseResult("ext-optimal-integrator", int(outcome.params["runs"]), 100, st, st, "s/study",
                           target="<= 600 s", met=st <= 600.0,
                           notes={"verdict": outcome.verdict.status, "seconds": outcome.data.get("seconds"),
-                                 "cpu_s": time.process_time() - c0, "load_average": list(os.getloadavg())}))
+                                 "cpu_s": time.process_time() - c0, "workers_cpu_s": _children_cpu() - k0,
+                                 "load_average": list(os.getloadavg())}))
     log(f"  study: {st:.1f} s (target <= 600 s)")
     return out
 

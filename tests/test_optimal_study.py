@@ -70,3 +70,27 @@ def test_best_tuning_is_chosen_on_the_pilot_runs(outcome):
                if t["controller"] == "padilla")
     pilot = [t["pilot_loss"] for t in tuning]
     assert all(np.isfinite(pilot))
+
+
+def test_one_run_gives_every_horizon_and_stops_count_before_T():
+    """A law's cell at T < steps reads the run's partial sum; a run stopped at n counts as stopped for T > n."""
+    import pandas as pd
+
+    from dualopt.errors import ConfigError
+    from dualopt.experiments.ext_optimal import SweepCell, loss_column, sweep_doc
+    from dualopt.registry import EXPERIMENTS, load_all
+
+    load_all()
+    p = EXPERIMENTS["ext-optimal-integrator"].resolve({"horizons": [10, 30, 100]})
+    doc = sweep_doc(p, None, 0, 5, base_fields={"controller": "cautious"})
+    assert doc["base"]["steps"] == 100 and doc["sweep"]["partial_sums"] == [10, 30]
+    assert [loss_column(T, 100) for T in (10, 30, 100)] == ["sum_sq_output@10", "sum_sq_output@30", "sum_sq_output"]
+    with pytest.raises(ConfigError):
+        loss_column(30, 10)
+    t = pd.DataFrame({"variant": ["a", "a", "b"], "plant_options.b_hat0": [0.5] * 3, "seed": [1, 0, 0],
+                      "steps": [100, 20, 100], "sum_sq_output": [9.0, 8.0, 7.0], "sum_sq_output@10": [1.0, 2.0, 3.0],
+                      "sum_sq_output@30": [4.0, 5.0, 6.0], "error": ["", "", ""]})
+    c10 = SweepCell(t, {"variant": "a", "plant_options.b_hat0": 0.5}, 10, 100, 2.0)
+    assert c10.seeds.tolist() == [0, 1] and c10.loss_runs.tolist() == [0.5, 0.25] and c10.stopped == 0
+    c30 = SweepCell(t, {"variant": "a", "plant_options.b_hat0": 0.5}, 30, 100, 1.0)
+    assert c30.loss_runs.tolist() == [5.0, 4.0] and c30.stopped == 1  # seed 0 stopped at 20 < 30

@@ -23,9 +23,11 @@ solve is ~1000x dearer per run-step than a one-step law).
 Through the sweep machinery: the true gain of each run is drawn from the run's own seeded stream
 by the registered plant ``integrator-prior-gain`` (:class:`dualopt.optimal.PriorGainIntegrator`),
 so one sweep row is one run of one RunConfig (:func:`dualopt.optimal.loop_config`) with its seed,
-and the study is sweeps over (prior, law and T as a ``grid.variant``, seed)
+and the study is sweeps over (prior, law as a ``grid.variant`` or alpha x lambda, seed)
 (:func:`sweep_doc`, :func:`dualopt.sweep.run_sweep`). A row keeps metrics, not series: the loss
-is the row's ``sum_sq_output``; the turn-off curves come from the first ``trace_runs`` seeds run
+over T is the row's ``sum_sq_output`` or, for T shorter than the run, its partial sum
+``sum_sq_output@T`` (the T-step run with the same seed, for a law that does not know the steps
+to go); the turn-off curves come from the first ``trace_runs`` seeds run
 again with their series (the same runs, bit for bit).
 
 Turn-off: with a1 known the Kalman P of b after k steps is P(0) / (1 + P(0) sum u^2 / sigma^2),
@@ -93,27 +95,47 @@ def variant(label: str, name: str, options: dict, T: int) -> dict:
     return {"label": f"{label} | T={T}", "controller": name, "controller_options": dict(options), "steps": int(T)}
 
 
-def sweep_doc(p: dict, variants: list, first_seed: int, n_seeds: int, beta0s=None) -> dict:
+def sweep_doc(p: dict, variants: list | None, first_seed: int, n_seeds: int, beta0s=None, base_fields=None,
+              axes=None) -> dict:
     """The sweep of ``variants`` over the priors ``beta0s`` (default ``p["beta0s"]``) and seeds first_seed.. (one run per row).
 
-    The base is :func:`dualopt.optimal.loop_config` (the prior-gain integrator, exact Kalman filter);
-    the axes are the prior mean ``plant_options.b_hat0`` = beta0 sqrt(P0), the variants (law and T)
-    and ``seed``. Row (b_hat0, variant, seed) is :func:`dualopt.optimal.monte_carlo` run ``seed``.
+    The base is :func:`dualopt.optimal.loop_config` (the prior-gain integrator, exact Kalman filter)
+    with ``base_fields`` over it; the axes are the prior mean ``plant_options.b_hat0`` = beta0 sqrt(P0),
+    ``axes`` (e.g. ``alpha`` and ``lam``, batched as per-run weights), the variants (a law and its
+    steps) and ``seed``. Row (b_hat0, ..., variant, seed) is :func:`dualopt.optimal.monte_carlo` run ``seed``.
+    Every run has ``max(horizons)`` steps unless its variant says otherwise, and the sweep keeps the
+    partial sums at the shorter horizons (``sweep.partial_sums``): one run gives the loss at every T
+    (:func:`loss_column`).
     """
     from dualopt.optimal import loop_config
 
     P0 = float(p["P0"])
     beta0s = p["beta0s"] if beta0s is None else beta0s
-    base = loop_config(beta0s[0], max(p["horizons"]), sigma=float(p["sigma"]), P0=P0, eta0=float(p["eta0"]))
-    del base["steps"]  # per variant
-    return {"base": base,
-            "grid": {"plant_options.b_hat0": [float(b) * math.sqrt(P0) for b in beta0s], "variant": variants,
-                     "seed": {"range": [int(first_seed), int(first_seed) + int(n_seeds)]}},
-            "sweep": {"chunk_size": int(p["chunk_size"])}}
+    steps = max(int(T) for T in p["horizons"])
+    base = loop_config(beta0s[0], steps, sigma=float(p["sigma"]), P0=P0, eta0=float(p["eta0"]))
+    base.update(base_fields or {})
+    grid: dict = {"plant_options.b_hat0": [float(b) * math.sqrt(P0) for b in beta0s], **(axes or {})}
+    if variants is not None:
+        grid["variant"] = variants
+    grid["seed"] = {"range": [int(first_seed), int(first_seed) + int(n_seeds)]}
+    shorter = sorted({int(T) for T in p["horizons"]} - {steps})
+    return {"base": base, "grid": grid,
+            "sweep": {"chunk_size": int(p["chunk_size"]), **({"partial_sums": shorter} if shorter else {})}}
 
 
-#: the columns of a sweep table the study reads
-KEEP = ("variant", "plant_options.b_hat0", "seed", "sum_sq_output", "diverged", "error")
+def loss_column(T: int, steps: int) -> str:
+    """The table column of the loss sum_{k<=T} y(k)^2 of runs of ``steps`` steps: the whole sum, or its first T terms."""
+    from dualopt.metrics import partial_name
+
+    if T == steps:
+        return "sum_sq_output"
+    if T > steps:
+        raise ConfigError("horizons", f"a run of {steps} steps has no loss over T = {T}")
+    return partial_name("sum_sq_output", T)
+
+
+#: the columns of a sweep table the study reads (where the sweep has them), besides the partial sums
+KEEP = ("variant", "alpha", "lam", "plant_options.b_hat0", "seed", "steps", "sum_sq_output", "diverged", "error")
 #: sweep tables of this process by their document (an assumption point that leaves a sweep unchanged reuses it)
 _TABLES: dict = {}
 
@@ -134,22 +156,32 @@ def run_sweep_doc(doc: dict, p: dict, name: str):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) if p["sweep_dir"] is None else Path(p["sweep_dir"]) / name
             table = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False, heatmap=False)
-        kept = table[list(KEEP)].copy()  # the columns the study reads (the folder has them all)
-        kept["variant"] = kept["variant"].astype("category")
+        cols = [c for c in table.columns if c in KEEP or c.startswith("sum_sq_output@")]
+        kept = table[cols].copy()  # the columns the study reads (the folder has them all)
+        if "variant" in kept:
+            kept["variant"] = kept["variant"].astype("category")
         _TABLES[key] = kept
     return _TABLES[key]
 
 
 class SweepCell:
-    """The runs of one (variant, prior) of a sweep table: per-run losses sum y^2 / sigma^2, by seed."""
+    """The runs of one cell of a sweep table (its rows where the columns ``where`` hold their values), at horizon T.
 
-    def __init__(self, table, label: str, b_hat0: float, sigma: float):
-        t = table[(table["variant"] == label) & (table["plant_options.b_hat0"] == b_hat0)].sort_values("seed")
+    Per-run losses sum_{k<=T} y(k)^2 / sigma^2 by seed, from runs of ``steps`` steps
+    (:func:`loss_column`); a run has stopped before T when it recorded fewer than T steps (the
+    T-step run with its seed stops there too).
+    """
+
+    def __init__(self, table, where: dict, T: int, steps: int, sigma: float):
+        mask = np.ones(len(table), dtype=bool)
+        for col, value in where.items():
+            mask &= (table[col] == value).to_numpy()
+        t = table[mask].sort_values("seed")
         if t.empty:
-            raise ConfigError("sweep", f"no rows for {label!r} at b_hat0 = {b_hat0}")
+            raise ConfigError("sweep", f"no rows where {where}")
         self.seeds = t["seed"].to_numpy()
-        self.loss_runs = t["sum_sq_output"].to_numpy(dtype=float) / sigma ** 2
-        self.stopped = int(t["diverged"].astype(bool).sum())
+        self.loss_runs = t[loss_column(T, steps)].to_numpy(dtype=float) / sigma ** 2
+        self.stopped = int((t["steps"].to_numpy(dtype=float) < T).sum())  # NaN (an error row) is not a stop
         self.errors = int((t["error"].fillna("").astype(str) != "").sum())
 
     def loss(self) -> tuple[float, float]:
@@ -176,10 +208,12 @@ def _row(label, beta0, T, cell: SweepCell, dp, paired: SweepCell | None = None, 
 def run_study(p: dict, log=None) -> dict:
     """The whole study through the sweep machinery; returns the data of the experiment.
 
-    Four sweeps (:func:`sweep_doc`, each one run per row): the laws and ``optimal-dual`` at every
-    T (seeds ``seed``..``seed + runs - 1``), dual-horizon (the first ``horizon_runs`` of those
-    seeds, so paired with the others), the tuning pilot of dual-projection and dual-ls (seeds from
-    ``pilot_seed``, disjoint). The turn-off curves come from ``trace_runs`` of the same runs
+    Sweeps (:func:`sweep_doc`, each one run per row): ``optimal-dual`` at every T (its policy
+    knows T: one run per T) and the laws per prior, one run of max(horizons) steps giving every T
+    (its partial sums; a one-step law does not know the steps to go), seeds ``seed``..``seed + runs - 1``;
+    dual-horizon (the first ``horizon_runs`` of those seeds, so paired with the others); the tuning
+    pilot, one sweep per law of :data:`TUNED` with alpha and lambda as axes (seeds from ``pilot_seed``,
+    disjoint). The turn-off curves come from ``trace_runs`` of the same runs
     simulated once more with their series (:func:`dualopt.optimal.monte_carlo`, the same seeds:
     the same runs bit for bit, tested), since a sweep row keeps metrics, not series.
     """
@@ -209,16 +243,25 @@ def run_study(p: dict, log=None) -> dict:
         dp_seconds[T] = time.perf_counter() - t2
     clock("dp", t1)
 
-    # tuning pilot: every law of TUNED on its (alpha, lambda) grid, its own seeds
+    # tuning pilot: every law of TUNED on its (alpha, lambda) grid, its own seeds; one sweep per law with
+    # alpha and lambda as axes (batched as per-run weights), one run of max(horizons) steps for every T
     t1 = time.perf_counter()
-    pilot_variants = [variant(f"{name} a={a:g} l={lam:g}", name, {"alpha": a, "lam": lam}, T)
-                      for name in TUNED for a, lam in tuning_grid(name, p) for T in horizons]
-    pilot = run_sweep_doc(sweep_doc(p, pilot_variants, p["pilot_seed"], p["tune_runs"]), p, "pilot")
+    pilot, pilot_rows = {}, 0
+    for name in TUNED:
+        settings = tuning_grid(name, p)
+        axes = {"alpha": sorted({a for a, _ in settings}), "lam": sorted({lam for _, lam in settings})}
+        if len(axes["alpha"]) * len(axes["lam"]) != len(settings):
+            raise ConfigError("tune_alpha", "the tuning grid must be a product of alpha and lambda values")
+        pilot[name] = run_sweep_doc(sweep_doc(p, None, p["pilot_seed"], p["tune_runs"], base_fields={"controller": name},
+                                              axes=axes), p, f"pilot-{name}")
+        pilot_rows += len(pilot[name])
     tuning, best = [], {}
     for beta0 in beta0s:
         for name in TUNED:
             for T in horizons:
-                scores = {(a, lam): SweepCell(pilot, f"{name} a={a:g} l={lam:g} | T={T}", b_hat0[beta0], sigma).loss()[0]
+                scores = {(a, lam): SweepCell(pilot[name], {"alpha": a, "lam": lam,
+                                                            "plant_options.b_hat0": b_hat0[beta0]},
+                                              T, steps, sigma).loss()[0]
                           for a, lam in tuning_grid(name, p)}
                 a, lam = min(scores, key=lambda key: scores[key])
                 best[(name, beta0, T)] = (a, lam)
@@ -241,7 +284,7 @@ def run_study(p: dict, log=None) -> dict:
         for (name, b, _), (a, lam) in best.items():
             if b == beta0:
                 laws.setdefault(f"{name} a={a:g} l={lam:g}", (name, {"alpha": a, "lam": lam}))
-        variants = [variant(label, name, opts, T) for label, (name, opts) in laws.items() for T in horizons]
+        variants = [variant(label, name, opts, steps) for label, (name, opts) in laws.items()]  # one run: every T
         tables[beta0] = run_sweep_doc(sweep_doc(p, variants, seed, R, [beta0]), p, f"laws-beta0-{beta0:g}")
         laws_of[beta0] = laws
     clock("laws", t1)
@@ -253,7 +296,7 @@ def run_study(p: dict, log=None) -> dict:
             "dual-horizon", {"horizon": int(N), "cost": cost, "alpha": p["thesis_alpha"], "lam": p["thesis_lam"]})
     hor_table = None
     if hor_laws:
-        hor_variants = [variant(label, name, opts, T) for label, (name, opts) in hor_laws.items() for T in horizons]
+        hor_variants = [variant(label, name, opts, steps) for label, (name, opts) in hor_laws.items()]
         hor_table = run_sweep_doc(sweep_doc(p, hor_variants, seed, p["horizon_runs"]), p, "horizon")
     clock("dual_horizon", t1)
 
@@ -263,7 +306,8 @@ def run_study(p: dict, log=None) -> dict:
         if log:
             log(f"  beta0 = {beta0:g}")
         dp = {T: sols[T].optimal_loss(beta0, eta0) for T in horizons}
-        opt = {T: SweepCell(opt_table, f"{OPTIMAL} | T={T}", b_hat0[beta0], sigma) for T in horizons}
+        opt = {T: SweepCell(opt_table, {"variant": f"{OPTIMAL} | T={T}", "plant_options.b_hat0": b_hat0[beta0]},
+                            T, T, sigma) for T in horizons}  # its policy knows T: one run per T
         curves = {}
 
         def trace(label, name, opts, n_steps, runs):
@@ -295,7 +339,8 @@ def run_study(p: dict, log=None) -> dict:
                 stalled = trace(label, name, opts, steps, n_trace)
                 curves[label] = stalled.mean(axis=0).tolist()
                 for T in horizons:
-                    cell = SweepCell(source, f"{label} | T={T}", b_hat0[beta0], sigma)
+                    cell = SweepCell(source, {"variant": f"{label} | T={steps}", "plant_options.b_hat0": b_hat0[beta0]},
+                                     T, steps, sigma)
                     shown = ([label] if listed else []) + ([f"{best_for[T]} best"] if T in best_for else [])
                     for lab in shown:
                         rows.append(_row(lab, beta0, T, cell, dp[T], paired=opt[T],
@@ -308,7 +353,7 @@ def run_study(p: dict, log=None) -> dict:
             "policy_map": policy_maps(sols[30 if 30 in sols else steps], 30 if 30 in sols else steps, p),
             "dp_seconds": dp_seconds, "seconds": spent, "grid": grid_opts,
             "sweeps": {"optimal": int(len(opt_table)), "laws": int(sum(len(t) for t in tables.values())), "horizon": 0 if hor_table is None else int(len(hor_table)),
-                       "pilot": int(len(pilot))}}
+                       "pilot": int(pilot_rows)}}
 
 
 def policy_maps(sol, steps_to_go: int, p: dict) -> dict:
