@@ -338,10 +338,9 @@ def main(argv: list[str] | None = None) -> int:
         # reproduce and sweep workers inherit the engine (environment); memory bounds as --max-memory says
         with max_memory(args.max_memory), max_time(args.max_time), engine_default(getattr(args, "engine", None)):
             return int(args.func(args) or 0)
-    except (UsageError, ConfigError, MissingDependency) as exc:  # MissingDependency names the pip install
-        print(f"dualopt: error: {one_line(exc)}", file=sys.stderr)
-        return 2
-    except OSError as exc:  # an --out / --plot path that cannot be written, a file that cannot be read
+    # MissingDependency names the pip install; OSError: an --out / --plot path that cannot be written,
+    # a file that cannot be read
+    except (UsageError, ConfigError, MissingDependency, OSError) as exc:
         print(f"dualopt: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

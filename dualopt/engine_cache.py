@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,7 +96,7 @@ def builds() -> list[Build]:
                 st = f.stat()
             except OSError:  # removed meanwhile (another process clearing)
                 continue
-            if f.is_file():
+            if stat.S_ISREG(st.st_mode):  # the stat already taken, not a second one
                 size += st.st_size
                 files += 1
                 newest = max(newest, st.st_mtime)
