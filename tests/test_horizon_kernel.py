@@ -87,16 +87,17 @@ def test_early_stops_never_lose_a_start_s_minimum(kind, N, cost, u_max):
     data, starts = _problems(kind, N, R=24, cost=cost, seed=5)
     # large plans of either sign and alternating: starts that reach different local minima
     starts = starts + [np.full((24, N), 2.0), np.full((24, N), -2.0), 2.0 * (-1.0) ** np.arange(N) * np.ones((24, 1))]
-    run = hk.kernels()["newton_run"]
     p = data.theta.shape[1]
-    P = np.zeros((data.R, p, p)) if data.P is None else data.P
-    um = np.inf if u_max is None else float(u_max)
-    alone = np.zeros((len(starts), data.R))
-    for r in range(data.R):
-        for s, U0 in enumerate(starts):  # each start alone: nothing to stop against (dedupe off)
-            alone[s, r] = run(data.theta[r], data.z[r], U0[r].copy(), data.y_ref[r].copy(), float(data.alpha[r]),
-                              float(data.lam[r]), P[r].copy(), data.P is not None, cost == "expected", 2, 2, um,
-                              1e-12, 50, False, True, U0[r].copy(), np.inf, False)[1]
+    R = data.R
+    P = np.zeros((R, p, p)) if data.P is None else data.P
+    um = np.full(R, np.inf if u_max is None else float(u_max))
+    alone = np.zeros((len(starts), R))
+    for s, U0 in enumerate(starts):  # each start alone, all runs batched (numpy): nothing to stop against
+        with np.errstate(all="ignore"):
+            alone[s] = hk.newton_run(data.theta.T, data.z.T, U0.T, data.y_ref.T, np.asarray(data.alpha, float),
+                                     np.asarray(data.lam, float), np.moveaxis(P, 0, -1), data.P is not None,
+                                     cost == "expected", 2, 2, um, 1e-12, 50, False, np.ones(R, bool), U0.T,
+                                     np.full(R, np.inf), np.zeros(R, bool))[1]
     best = alone.min(axis=0)
     # (these starts mostly reach one minimum; that the early stops let a later run reach a lower minimum
     # is checked by tests/test_horizon.py::test_tail_flips_reach_the_lower_minimum, whose flip runs are
