@@ -65,6 +65,8 @@ MODULES: dict[str, list[str]] = {
     "laws": ["tests/test_mutation_laws.py"],
     "problem": ["tests/test_mutation_problem.py"],
     "solver": ["tests/test_solver.py", "tests/test_mutation_decision.py", "tests/test_mutation_problem.py"],
+    "atomic": ["tests/test_atomic_paths.py", "tests/test_ledger_atomic.py"],
+    "engine_cache": ["tests/test_engine_cache.py"],
 }
 
 #: modules scored on part of their functions only (fnmatch patterns on the mutant's function):
@@ -76,6 +78,10 @@ FUNCTIONS: dict[str, list[str]] = {
                          "x_first_k_below"],
     # the cross-check's own logic: the wrapper that collects each step's problem and the agreement table
     "crosscheck": ["xǁCrossCheckControllerǁ*", "x_summarise"],
+    # the writer and the path checks, not the plot-format listing and figure saving that share the file
+    # (temp_path and atomic_open are decorated, and mutmut leaves decorated functions alone)
+    "atomic": ["x__temp_head", "x__name_max", "x_is_special_file", "x_check_output", "x_remove_dead_temporaries",
+               "x__alive"],
 }
 
 #: mutmut exit codes (mutmut.stats.status_by_exit_code), grouped for the score
