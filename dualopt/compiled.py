@@ -672,8 +672,66 @@ def _jit(**options):
     return numba.njit(cache=folder is not None, error_model="numpy", nogil=True, **options), folder
 
 
+def _locator_class():
+    """numba's cache locator for the engine's folders, made once (None where numba's API differs).
+
+    numba's own locator for ``numba.config.CACHE_DIR`` names each source file's
+    subfolder by a hash of the file's absolute path (and, before numba 0.68,
+    stamps a cached function with the file's mtime), so the same sources in a
+    fresh clone, a second worktree or a rebased checkout compile again. This
+    subclass names the subfolder by the source's folder name only and stamps by
+    the file's content. That is safe here because it is used only inside
+    :class:`_cache_folder_set`, i.e. in a build folder of :func:`cache_dir`,
+    whose name already hashes every source the engine is built from; the
+    content stamp still refuses a cached function whose own file differs.
+    """
+    global _LOCATOR
+    if _LOCATOR is not None:
+        return _LOCATOR or None
+    import hashlib
+
+    from numba.core import caching
+
+    base = getattr(caching, "UserProvidedCacheLocator", None) or getattr(caching, "_UserProvidedCacheLocator", None)
+    if base is None or _cache_impl() is None:  # pragma: no cover - a numba without these internals
+        _LOCATOR = False
+        return None
+
+    class EngineCacheLocator(base):
+        """A numba cache locator keyed by a source's content and folder name, not its path or mtime."""
+
+        def __init__(self, py_func, py_file):
+            super().__init__(py_func, py_file)
+            import numba
+
+            self._cache_path = os.path.join(numba.config.CACHE_DIR,
+                                            os.path.basename(os.path.dirname(os.path.abspath(py_file))))
+
+        def get_source_stamp(self):
+            with open(self._py_file, "rb") as fh:
+                return hashlib.sha256(fh.read()).hexdigest()
+
+    _LOCATOR = EngineCacheLocator
+    return _LOCATOR
+
+
+#: :func:`_locator_class`'s class once made (False: numba lacks the internals it needs)
+_LOCATOR: Any = None
+
+
+def _cache_impl():
+    """numba's class whose ``_locator_classes`` lists the cache locators it tries (renamed in numba 0.68), or None."""
+    from numba.core import caching
+
+    return getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+
+
 class _cache_folder_set:
-    """``with _cache_folder_set(folder):`` numba's cache folder is ``folder`` (restored after)."""
+    """``with _cache_folder_set(folder):`` numba's cache folder is ``folder`` and its locator
+    :func:`_locator_class`'s (both restored after); numba reads them when a dispatcher is made.
+
+    A folder of None leaves numba's settings as they are (caching off or the user's own).
+    """
 
     def __init__(self, folder):
         self.folder = folder
@@ -682,12 +740,21 @@ class _cache_folder_set:
         import numba
 
         self.previous = numba.config.CACHE_DIR
-        numba.config.CACHE_DIR = self.folder or self.previous
+        self.impl = _cache_impl()
+        self.locators = getattr(self.impl, "_locator_classes", None)
+        if self.folder is None:
+            return
+        numba.config.CACHE_DIR = self.folder
+        locator = _locator_class()
+        if locator is not None and self.locators is not None:
+            self.impl._locator_classes = [locator, *self.locators]
 
     def __exit__(self, *exc):
         import numba
 
         numba.config.CACHE_DIR = self.previous
+        if self.locators is not None:
+            self.impl._locator_classes = self.locators
 
 
 def scalar_functions() -> dict:

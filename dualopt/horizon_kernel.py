@@ -917,10 +917,10 @@ def kernels() -> dict:
     from dualopt._generated import dual_horizon_kernels as hk
     from dualopt.elementwise import compile_scalar
 
+    from dualopt.compiled import _cache_folder_set
+
     folder = _cache_folder()
-    previous = numba.config.CACHE_DIR  # type: ignore[attr-defined]
-    numba.config.CACHE_DIR = folder or previous  # type: ignore[attr-defined]  # read when each dispatcher is made
-    try:
+    with _cache_folder_set(folder):  # the engine's cache folder and locator, read when each dispatcher is made
         jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
         gen = {"stage_dual": hk.dual_horizon_stage, "stage_dual_grad": hk.dual_horizon_stage_grad,
                "stage_dual_hess": hk.dual_horizon_stage_hess, "stage_expected": hk.dual_horizon_stage_expected,
@@ -931,8 +931,6 @@ def kernels() -> dict:
         gen.update(SCALAR_FORMS)
         functions = {f.__name__: f for f in (plan_terms, _identification_hessian, _sym4, _eye, _cholesky_step, _direction, newton_run, solve_run, _solve_all)}
         _KERNELS.update(compile_scalar(functions, jit, extra=gen))
-    finally:
-        numba.config.CACHE_DIR = previous  # type: ignore[attr-defined]
     return _KERNELS
 
 

@@ -79,3 +79,42 @@ def test_cli_bad_choice_is_one_line_exit_2(root, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--clear" in err[0]
     assert (root / "fedcba9876543210").is_dir()
+
+
+def _jit_from(path, name, folder):
+    """Import ``path`` as module ``name`` and cache-jit its ``g`` in ``folder`` the way the engine does."""
+    import importlib.util
+
+    import numba
+
+    from dualopt.compiled import _cache_folder_set
+
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    with _cache_folder_set(str(folder)):
+        f = numba.njit(cache=True)(module.g)
+    assert f(2.0) == 5.0
+    return sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values())
+
+
+def test_the_disk_cache_hits_for_the_same_source_at_another_path_or_mtime(tmp_path):
+    """A fresh clone or another worktree of the same sources loads what one checkout compiled; a changed
+    source compiles again. numba's own locator keys by the file's absolute path and so misses here."""
+    pytest.importorskip("numba")
+    import numba
+
+    source = "def g(x):\n    return 2.0 * x + 1.0\n"
+    folder = tmp_path / "build"
+    copies = []
+    for where in ("clone-a", "clone-b", "clone-c"):
+        (tmp_path / where / "pkg").mkdir(parents=True)
+        copies.append(tmp_path / where / "pkg" / "mod.py")
+        copies[-1].write_text(source)
+    before = numba.config.CACHE_DIR
+    assert _jit_from(copies[0], "clone_a_mod", folder) == (0, 1)  # compiled and saved
+    os.utime(copies[1], (1.0, 1.0))  # another path and another mtime, the same content
+    assert _jit_from(copies[1], "clone_b_mod", folder) == (1, 0)  # loaded
+    copies[2].write_text(source.replace("1.0\n", "1.0  # edited\n"))
+    assert _jit_from(copies[2], "clone_c_mod", folder) == (0, 1)  # its own content: compiled again
+    assert numba.config.CACHE_DIR == before  # the setting is restored
