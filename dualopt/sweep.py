@@ -1114,23 +1114,27 @@ def _run_windowed(todo, submit, wait_any, window: int):
             yield t, broken
 
 
-def _iter_results(todo, executor: str, scheduler: str | None, workers: int | None):
-    """Yield ``(task, rows or exception)`` as chunks complete (``todo``: an iterable of tasks, consumed lazily)."""
+@contextlib.contextmanager
+def _executor(executor: str, scheduler: str | None, workers: int | None):
+    """The chunk runner of ``executor``, started before any work (a dask scheduler is connected here, so a
+    refusal comes before a pilot, a folder or a progress bar): yields ``run(todo)``, which yields
+    ``(task, rows or exception)`` as chunks complete (``todo``: an iterable of tasks, consumed lazily)."""
     if executor == "inprocess":
-        yield from _run_inprocess(todo)
+        yield _run_inprocess
         return
     n = workers or os.cpu_count() or 1
+    window = IN_FLIGHT_PER_WORKER * n
     if executor == "processes":
         from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
         with ProcessPoolExecutor(max_workers=n, initializer=_watch_parent) as ex:
-            yield from _run_windowed(todo, lambda t: ex.submit(run_chunk, t),
-                                     lambda fs: wait(fs, return_when=FIRST_COMPLETED).done,
-                                     IN_FLIGHT_PER_WORKER * n)
+            yield lambda todo: _run_windowed(todo, lambda t: ex.submit(run_chunk, t),
+                                             lambda fs: wait(fs, return_when=FIRST_COMPLETED).done, window)
         return
     if executor == "dask":
         try:
-            from dask.distributed import Client, LocalCluster, wait
+            from dask.distributed import Client, LocalCluster
+            from dask.distributed import wait as dask_wait
         except ImportError:  # pragma: no cover - extra not installed
             raise ConfigError("--executor", "dask needs dask[distributed] (pip install dualopt[sweep])") from None
         cluster = None
@@ -1143,9 +1147,8 @@ def _iter_results(todo, executor: str, scheduler: str | None, workers: int | Non
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, dashboard_address=None)
             client = Client(cluster)
         try:
-            yield from _run_windowed(todo, lambda t: client.submit(run_chunk, t, pure=False),
-                                     lambda fs: wait(fs, return_when="FIRST_COMPLETED").done,
-                                     IN_FLIGHT_PER_WORKER * n)
+            yield lambda todo: _run_windowed(todo, lambda t: client.submit(run_chunk, t, pure=False),
+                                             lambda fs: dask_wait(fs, return_when="FIRST_COMPLETED").done, window)
         finally:
             client.close()
             if cluster is not None:
@@ -1366,21 +1369,22 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
                      f"the sweep with its table in memory ({sweep.n_runs:,} runs x {per_run} B)",
                      "the grid, or call run_sweep with load_table=False (the table is then only written, "
                      "streamed; dualopt sweep works so)")
-    check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
-    out.mkdir(parents=True, exist_ok=True)
-    with exclusive_folder(out):
-        summary = _run_locked(sweep, out, tqdm, executor=executor, scheduler=scheduler, workers=workers,
-                              progress=progress, heatmap=heatmap)
-        if not load_table:
-            return SweepSummary(**summary)
-        table = read_table(summary["results"])
+    with _executor(executor, scheduler, workers) as run_chunks:  # a bad --scheduler is refused before any work
+        check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
+        out.mkdir(parents=True, exist_ok=True)
+        with exclusive_folder(out):
+            summary = _run_locked(sweep, out, tqdm, run_chunks, progress=progress, heatmap=heatmap)
+            if not load_table:
+                return SweepSummary(**summary)
+            table = read_table(summary["results"])
     table.attrs.update(failed=summary["failed"], damaged=summary["damaged"], seconds=summary["seconds"])
     return table
 
 
-def _run_locked(sweep: Sweep, out: Path, tqdm, *, executor, scheduler, workers, progress, heatmap) -> dict:
-    """:func:`run_sweep` once ``out`` is this process's: check the folder's sweep, verify chunks, run the rest,
-    write the table; returns the :class:`SweepSummary` fields."""
+def _run_locked(sweep: Sweep, out: Path, tqdm, run_chunks, *, progress, heatmap) -> dict:
+    """:func:`run_sweep` once ``out`` is this process's: check the folder's sweep, verify chunks, run the rest
+    (``run_chunks``: the runner :func:`_executor` yields), write the table; returns the :class:`SweepSummary`
+    fields."""
     from dualopt.resources import memory_limit
 
     manifest = out / "sweep.json"
@@ -1415,7 +1419,7 @@ def _run_locked(sweep: Sweep, out: Path, tqdm, *, executor, scheduler, workers, 
                     damaged.append((task["chunk"], state))
                 yield dict(task, max_memory=limit)
 
-        for task, rows in _iter_results(todo(), executor, scheduler, workers):
+        for task, rows in run_chunks(todo()):
             if isinstance(rows, BaseException):
                 failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
             else:

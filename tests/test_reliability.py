@@ -34,6 +34,8 @@ def workdir(tmp_path, monkeypatch):
     (tmp_path / "adir").mkdir()
     (tmp_path / "bad.json").write_text('{"config": {}, "series": {"y": [1, 2')
     (tmp_path / "bad.toml").write_text("[grid]\nseed = [0\n")
+    (tmp_path / "tiny.toml").write_text('[base]\nplant = "eq3.37"\ncontroller = "dual-projection"\nsteps = 5\n'
+                                        "[grid]\nseed = [0, 1]\n")
     (tmp_path / "latin1.toml").write_bytes("a = 'caf\u00e9'\n".encode("latin-1"))  # not UTF-8
     (tmp_path / "latin1.csv").write_bytes("1.0\n\xe9\n".encode("latin-1"))
     ro = tmp_path / "readonly.json"
@@ -171,6 +173,8 @@ CLI_CASES = [
     (["sweep", "bad.toml", "--out", "keep.json"], "--out"),
     (["sweep", "bad.toml", "--out", "s", "--workers", "0"], "--workers"),
     (["sweep", "bad.toml", "--out", "s", "--executor", "nope"], "--executor"),
+    # a valid sweep whose dask scheduler cannot be reached: refused before a pilot, a folder or a progress bar
+    (["sweep", "tiny.toml", "--out", "s", "--executor", "dask", "--scheduler", "tcp://x:1"], "--scheduler"),
     (["sweep", "bad.toml"], "--out"),
     # reproduce
     (["reproduce", "nope", "--out", "r"], "nope"),
