@@ -494,3 +494,31 @@ def test_early_parameter_panel_when_every_run_settles_in_the_first_tenth(monkeyp
     assert [lab for lab, _ in drawn[0]] == ["parameter estimates", "|theta_hat(k) - theta(k)|",
                                             "parameter estimates, first steps"]
     assert drawn[0][2][1] == 16.0 and drawn[0][0][1] == drawn[0][1][1] > 90  # the others share the whole k axis
+
+
+def test_a_png_is_laid_out_and_drawn_once(monkeypatch, tmp_path):
+    """figstyle.finish runs the constrained layout itself, then savefig draws once (it drew twice with the engine set)."""
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    from dualopt.experiments import figstyle
+    from dualopt.experiments.base import pyplot
+
+    plt = pyplot()
+    draws = []
+    real_draw = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: (draws.append(1), real_draw(self, renderer))[1])
+    positions = {}
+    for fmt in ("png", "svg"):
+        fig, ax = plt.subplots(figsize=(6, 3))
+        ax.plot([0, 1], [0, 1e6], label="a long legend label that needs room on the right")
+        ax.set_ylabel("output")
+        figstyle.legend_outside(ax)
+        draws.clear()
+        with matplotlib.rc_context({"savefig.dpi": 50}):
+            figstyle.finish(fig, tmp_path / f"f.{fmt}", "a title")
+        positions[fmt] = (len(draws), ax.get_position().bounds)
+    (n_png, box_png), (n_svg, box_svg) = positions["png"], positions["svg"]
+    assert n_png == 1 and n_svg == 2  # svg keeps savefig's own layout pass
+    assert box_png[0] + box_png[2] < 0.6  # the layout ran: the outside legend has its room on the right
+    assert box_png == pytest.approx(box_svg, abs=0.02)  # the same layout as savefig's own

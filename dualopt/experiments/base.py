@@ -788,7 +788,6 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
     axes = axes[:, 0]
     timeline = [ax for ax, panel in zip(axes, full) if panel != "params-early"]  # one k axis, labelled once
     for ax in timeline[:-1]:
-        ax.sharex(timeline[-1])
         ax.tick_params(labelbottom=False)
     labels = list(outcome.runs)
     styles = figstyle.run_styles(outcome.run_configs)
@@ -844,6 +843,11 @@ def plot_closed_loop(outcome: Outcome, path, panels=("output", "input", "params"
         ax.grid(alpha=0.3)
         figstyle.legend_outside(ax, fontsize=6.5)
     timeline[-1].set_xlabel("k")
+    # one k range for the panels of the timeline, set on each (not shared: a shared axis measures the tick
+    # labels of every sibling in each layout pass, the figure's costliest part; the result is the same)
+    lims = [ax.get_xlim() for ax in timeline]
+    for ax in timeline:
+        ax.set_xlim(min(lo for lo, _ in lims), max(hi for _, hi in lims))
     figstyle.finish(fig, path, f"{exp.id}: {exp.caption}")
 
 

@@ -97,14 +97,30 @@ def legend_outside(ax, fontsize: float = 7) -> None:
 
 
 def finish(fig, path, title: str | None = None) -> None:
-    """Wrapped suptitle, a layout engine (constrained unless one is set), save to ``path`` (legends included), close."""
+    """Wrapped suptitle, a layout engine (constrained unless one is set), save to ``path`` (legends included), close.
+
+    A PNG is drawn once: the layout runs here, at the file's resolution, and
+    savefig then finds no layout engine (with one set, savefig draws the whole
+    figure an extra time, rendering off, only to run it); the same pixels.
+    zlib level 1 (PIL's default is 6) writes the same pixels in about half the
+    time, in a file of about the same size.
+    """
+    import matplotlib
     import matplotlib.pyplot as plt
+
+    from dualopt.atomic import save_figure
 
     if fig.get_layout_engine() is None:
         fig.set_layout_engine("constrained")
     if title:
         fig.suptitle(wrap(title, fig), fontsize=9)
-    from dualopt.atomic import save_figure
-
-    save_figure(fig, path)  # atomic; constrained layout keeps the outside legends in the figure: one draw
+    kwargs: dict[str, Any] = {}
+    if str(path).lower().endswith(".png"):
+        dpi = matplotlib.rcParams["savefig.dpi"]
+        if dpi != "figure":
+            fig.set_dpi(dpi)
+        fig.get_layout_engine().execute(fig)
+        fig.set_layout_engine(None)  # laid out: savefig draws once
+        kwargs["pil_kwargs"] = {"compress_level": 1}
+    save_figure(fig, path, **kwargs)  # atomic; constrained layout keeps the outside legends in the figure
     plt.close(fig)
