@@ -11,7 +11,8 @@
 
 Quick mode (``dualopt bench --quick``, a smoke test) times the T = 3 solve on both engines only.
 
-Run alone: ``python benchmarks/optimal.py [--quick]``.
+Run alone: ``python benchmarks/optimal.py [--quick] [--out DIR]``; ``--out`` also writes the timed study's
+``ext-optimal-integrator.json`` and figure into DIR (the same run gives the tables and the timing).
 """
 
 from __future__ import annotations
@@ -41,10 +42,13 @@ def _points(grid: optimal.Grid) -> int:
     return grid.n_eta * grid.n_beta
 
 
-def cases(log, quick: bool = False) -> list:
-    """Bench rows of the DP and the study (see the module docstring); quick: the DP for T = 3 only."""
+def cases(log, quick: bool = False, out=None) -> list:
+    """Bench rows of the DP and the study (see the module docstring); quick: the DP for T = 3 only.
+
+    ``out``: a folder for the study's JSON and figure (written after its timing), or None.
+    """
     grid = optimal.Grid()
-    out = []
+    save, out = out, []
     optimal.solve(2, grid)  # compiles the quadrature loop (first used at n = 2) before timing: a one-off cost
     T = 3 if quick else 10
     sn, _ = timed(lambda: optimal.solve(T, grid, engine="numpy"))
@@ -78,6 +82,10 @@ def cases(log, quick: bool = False) -> list:
                                  "cpu_s": time.process_time() - c0, "workers_cpu_s": _children_cpu() - k0,
                                  "load_average": list(os.getloadavg())}))
     log(f"  study: {st:.1f} s (target <= 600 s)")
+    if save is not None:
+        from dualopt.experiments.base import write_outcome
+
+        log(f"  wrote {', '.join(str(p) for p in write_outcome(outcome, save))}")
     return out
 
 
@@ -86,6 +94,7 @@ if __name__ == "__main__":  # pragma: no cover
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--out", default=None, help="folder for the study's JSON and figure")
     a = ap.parse_args()
-    for row in cases(print, quick=a.quick):
+    for row in cases(print, quick=a.quick, out=a.out):
         print(row)

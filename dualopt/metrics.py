@@ -14,6 +14,8 @@ A run with no recorded step (``n = 0``) measured nothing: its metrics are missin
 With ``partial = (k, ...)`` the sums are also given over the first ``min(n, k)`` steps
 (``sum_sq_output@k``, ``sum_sq_tracking_error@k``): the loss of the same run over a shorter
 horizon, so one run of ``N`` steps gives the losses at every ``k <= N`` (NaN for ``k > N``).
+:func:`step_values` gives a recorded series' value at every step instead (``u#k``,
+``theta_hat[1]#k``; NaN after the run stopped), for statistics over k that a sum does not keep.
 
 The runs are grouped by their number of steps and each group is reduced in one numpy call per
 metric; a reduction along the contiguous last axis sums each row as ``np.sum`` of that row alone,
@@ -30,6 +32,57 @@ METRIC_NAMES = ("steps", "sum_sq_tracking_error", "final_param_error", "max_abs_
                 "sum_sq_output")
 #: the sums that :func:`batch_metrics` also gives over the first k steps (column ``NAME@k``)
 PARTIAL_SUMS = ("sum_sq_output", "sum_sq_tracking_error")
+
+
+#: the recorded series whose per-step values :func:`step_values` gives (a vector series by component: ``theta_hat[1]``)
+STEP_SERIES = ("y", "y_ref", "u", "theta_hat", "theta_true")
+
+
+def step_series(name: str) -> tuple[str, int | None]:
+    """``(series, component)`` of a :func:`step_values` name: ``"u"`` -> ("u", None), ``"theta_hat[1]"`` -> ("theta_hat", 1).
+
+    Raises ValueError for a series not in :data:`STEP_SERIES`, a vector series without its component
+    or a scalar one with one.
+    """
+    base, bracket, rest = str(name).partition("[")
+    component = None
+    if bracket:
+        if not (rest.endswith("]") and rest[:-1].isdigit()):
+            raise ValueError(f"{name!r}: a component is written SERIES[j], j >= 0")
+        component = int(rest[:-1])
+    if base not in STEP_SERIES:
+        raise ValueError(f"{name!r}: not a recorded series; known: {', '.join(STEP_SERIES)}")
+    if (component is None) != (base in ("y", "y_ref", "u")):
+        raise ValueError(f"{name!r}: " + ("give the component, e.g. theta_hat[1]" if component is None
+                                          else "y, y_ref and u have no components"))
+    return base, component
+
+
+def step_name(name: str, k: int) -> str:
+    """The column of series ``name``'s value at step ``k``: ``"name#k"``."""
+    return f"{name}#{int(k)}"
+
+
+def step_values(series: dict, stop_index, names, steps: int) -> dict[str, np.ndarray]:
+    """The value of each series of ``names`` (:func:`step_series`) at every step 1..``steps``: one (R,) column each.
+
+    Column ``name#k`` (:func:`step_name`) is the recorded value at step k (exactly: a copy, no
+    arithmetic), NaN where the run had stopped (``k > stop_index[r]``) or the batch has fewer steps.
+    """
+    n = np.asarray(stop_index, dtype=np.int64)
+    out: dict[str, np.ndarray] = {}
+    for name in names:
+        base, j = step_series(name)
+        x = np.asarray(series[base], dtype=float)
+        x = x if j is None else x[:, :, j]
+        R, N = x.shape
+        for k in range(1, int(steps) + 1):
+            col = np.full(R, np.nan)
+            if k <= N:
+                kept = n.reshape(R) >= k
+                col[kept] = x[kept, k - 1]
+            out[step_name(name, k)] = col
+    return out
 
 
 def partial_name(metric: str, k: int) -> str:

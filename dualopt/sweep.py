@@ -27,6 +27,7 @@ A sweep file (TOML) fixes a base experiment and a grid over any
     [sweep]
     chunk_size = 1024           # runs per engine call / per task
     partial_sums = [10, 30]     # optional: sums over the first k steps too
+    step_values = ["u"]         # optional: a series' value at every step (u#1, u#2, ...)
 
     [heatmap]                   # optional; default: first two non-seed axes
     metric = "sum_sq_tracking_error"
@@ -57,7 +58,11 @@ first k steps of the same run. A run's random numbers are one stream read in
 step order, so these are the sums of the k-step run with the same seed
 whenever the law does not depend on the number of steps (it is not so for a
 law that knows the steps to go, such as ``optimal-dual``): one run serves
-several horizons.
+several horizons. ``sweep.step_values = ["u", "theta_hat[1]", ...]`` adds,
+for each recorded series named (a vector series by its component), one
+column per step, ``u#k`` (:func:`dualopt.metrics.step_values`: the value
+at step k, NaN after the run stopped), for statistics over k (a
+proportion of runs at each step, say) without simulating the runs again.
 
 How the work is cut
 -------------------
@@ -225,6 +230,7 @@ class Sweep:
     chunk_size: int = DEFAULT_CHUNK
     batch_weights: bool = True
     partial_sums: tuple = ()
+    step_values: tuple = ()
     heatmap: dict | None = None
     source: str = ""
     plan_groups: list = field(default_factory=list, repr=False)
@@ -260,6 +266,8 @@ class Sweep:
         opts: dict[str, Any] = {"chunk_size": self.chunk_size, "batch_weights": self.batch_weights}
         if self.partial_sums:  # only when set: the fingerprints of the sweeps without them stay as they were
             opts["partial_sums"] = list(self.partial_sums)
+        if self.step_values:  # the same
+            opts["step_values"] = list(self.step_values)
         return {"base": self.base, "grid": self.grid, "sweep": opts, "heatmap": self.heatmap}
 
     def fingerprint(self) -> str:
@@ -408,8 +416,9 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
     if not isinstance(opts, dict):
         raise ConfigError("sweep", "must be a table")
     for key in opts:
-        if key not in ("chunk_size", "batch_weights", "partial_sums"):
-            raise ConfigError(f"sweep.{key}", "unknown option; known: chunk_size, batch_weights, partial_sums")
+        if key not in ("chunk_size", "batch_weights", "partial_sums", "step_values"):
+            raise ConfigError(f"sweep.{key}",
+                              "unknown option; known: chunk_size, batch_weights, partial_sums, step_values")
     chunk = opts.get("chunk_size", DEFAULT_CHUNK)
     if not (_is_int(chunk) and chunk >= 1):
         raise ConfigError("sweep.chunk_size", f"must be an integer >= 1, got {chunk!r}")
@@ -420,8 +429,18 @@ def parse_sweep(doc: dict, source: str = "") -> Sweep:
     if not (isinstance(partial, list) and all(_is_int(k) and k >= 1 for k in partial)
             and len(set(partial)) == len(partial)):
         raise ConfigError("sweep.partial_sums", f"must be a list of distinct integers >= 1 (steps), got {partial!r}")
+    from dualopt.metrics import step_series
+
+    step = opts.get("step_values", [])
+    if not (isinstance(step, list) and all(isinstance(v, str) for v in step) and len(set(step)) == len(step)):
+        raise ConfigError("sweep.step_values", f"must be a list of distinct series names, got {step!r}")
+    for name in step:
+        try:
+            step_series(name)
+        except ValueError as exc:
+            raise ConfigError("sweep.step_values", str(exc)) from None
     sw = Sweep(base=dict(base), grid=grid, chunk_size=chunk, batch_weights=batch_weights,
-               partial_sums=tuple(partial), source=source)
+               partial_sums=tuple(partial), step_values=tuple(step), source=source)
     sw.heatmap = _parse_heatmap(doc.get("heatmap"), sw)
     _validate_values(sw)
     sw.plan_groups = plan(sw)
@@ -700,7 +719,7 @@ def _task(sw: Sweep, g: dict, j: int, cid: int) -> dict:
         cells = [_cell_of(name, sw.grid[name][u]) for u in uniq.tolist()]
         grid[name] = [cells[i] for i in inverse.tolist()]
     return {"chunk": cid, "config": g["config"], "weights": g["weights"], "rows": task_rows, "grid": grid,
-            "partial_sums": list(sw.partial_sums)}
+            "partial_sums": list(sw.partial_sums), **({"step_values": list(sw.step_values)} if sw.step_values else {})}
 
 
 def iter_tasks(sw: Sweep):
@@ -758,7 +777,7 @@ def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers:
 
 
 def tasks(sw: Sweep) -> list[dict]:
-    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows", "grid", "partial_sums"}``.
+    """One picklable task per chunk: ``{"chunk", "config", "weights", "rows", "grid", "partial_sums"}`` (and ``step_values``).
 
     ``rows`` holds, for every run of the chunk, its index and its values of
     the batchable fields (resolved against the base); ``grid`` the table
@@ -800,15 +819,26 @@ def run_chunk(task: dict) -> dict:
         return _run_chunk(task)
 
 
-def metric_columns(partial_sums=()) -> tuple[str, ...]:
-    """The metric columns of a sweep's table: :data:`METRICS`, then the partial sums at each step asked for."""
-    from dualopt.metrics import PARTIAL_SUMS, partial_name
+def metric_columns(partial_sums=(), step_values=(), steps: int = 0) -> tuple[str, ...]:
+    """The metric columns of a sweep's table: :data:`METRICS`, the partial sums at each step asked for, then
+    the per-step values of each series of ``step_values`` at steps 1..``steps``."""
+    from dualopt.metrics import PARTIAL_SUMS, partial_name, step_name
 
-    return METRICS + tuple(partial_name(m, k) for k in partial_sums for m in PARTIAL_SUMS)
+    return (METRICS + tuple(partial_name(m, k) for k in partial_sums for m in PARTIAL_SUMS)
+            + tuple(step_name(v, k) for v in step_values for k in range(1, int(steps) + 1)))
+
+
+def _task_columns(task: dict) -> tuple[str, ...]:
+    """:func:`metric_columns` of a task (its steps are its group's)."""
+    from dualopt.simulate import RunConfig
+
+    step = task.get("step_values", [])
+    steps = int(task["config"].get("steps", RunConfig.steps)) if step else 0
+    return metric_columns(task.get("partial_sums", []), step, steps)
 
 
 def _run_chunk(task: dict) -> dict:
-    from dualopt.metrics import batch_metrics
+    from dualopt.metrics import batch_metrics, step_values
     from dualopt.simulate import RunConfig, simulate
 
     rows = task["rows"]
@@ -837,12 +867,14 @@ def _run_chunk(task: dict) -> dict:
     except NOT_THE_RUNS_FAULT:
         raise
     except Exception as exc:  # noqa: BLE001 - recorded in the rows, the sweep goes on
-        out.update({m: np.full(R, np.nan) for m in metric_columns(partial)})
+        out.update({m: np.full(R, np.nan) for m in _task_columns(task)})
         out.update({"events": np.zeros(R, dtype=np.int64), "event_kinds": [""] * R, "diverged": np.zeros(R, bool),
                     "error": [f"{type(exc).__name__}: {exc}"] * R})
         return out
     stop = np.asarray(res.stop_index, dtype=np.int64)
     out.update(batch_metrics(res.series, stop, partial))
+    if task.get("step_values"):
+        out.update(step_values(res.series, stop, task["step_values"], rc.steps))
     counts, kinds = np.zeros(R, dtype=np.int64), [""] * R
     by_run: dict[int, Counter] = {}
     for ev in res.events:  # a few events, not one per row
@@ -871,7 +903,7 @@ def _chunk_frame(task: dict, cols: dict):
     frame: dict[str, Any] = {"run": np.asarray(cols["run"], dtype=np.int64), "chunk": np.full(R, cols["chunk"])}
     for name, cells in task["grid"].items():
         frame[name] = cells  # a list of cells: pandas infers the column's type from the values
-    for m in metric_columns(task.get("partial_sums", [])):
+    for m in _task_columns(task):
         frame[m] = cols[m]
     return pd.DataFrame(frame)
 

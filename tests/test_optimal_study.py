@@ -94,3 +94,23 @@ def test_one_run_gives_every_horizon_and_stops_count_before_T():
     assert c10.seeds.tolist() == [0, 1] and c10.loss_runs.tolist() == [0.5, 0.25] and c10.stopped == 0
     c30 = SweepCell(t, {"variant": "a", "plant_options.b_hat0": 0.5}, 30, 100, 1.0)
     assert c30.loss_runs.tolist() == [5.0, 4.0] and c30.stopped == 1  # seed 0 stopped at 20 < 30
+
+
+def test_turn_off_from_a_sweeps_step_values_is_the_traced_runs_turn_off(tmp_path):
+    """dual-horizon's turn-off curve is read from its sweep (u and b_hat kept at every step): the same |beta(k)|,
+    bit for bit, as the same seeds simulated again with their series (how the other laws' curves are made)."""
+    from dualopt import optimal
+    from dualopt.controllers.certainty import Cautious
+    from dualopt.experiments.ext_optimal import STEP_VALUES, SweepCell, _beta_abs, sweep_doc, variant
+    from dualopt.sweep import run_sweep
+
+    load_all()
+    p = EXPERIMENTS["ext-optimal-integrator"].resolve({"horizons": [12], "beta0s": [0.5]})
+    doc = sweep_doc(p, [variant("c", "cautious", {}, 12)], 3, 30, step_values=STEP_VALUES)
+    table = run_sweep(doc, tmp_path / "s", progress=False, heatmap=False)
+    cell = SweepCell(table, {"variant": "c | T=12"}, 12, 12, 1.0)
+    mc = optimal.monte_carlo(Cautious(), 0.5, 12, 30, 3)
+    want = _beta_abs(mc.result.series["u"], mc.b_hat, 1.0, 1.0)
+    assert cell.seeds.tolist() == list(range(3, 33))
+    assert np.array_equal(cell.beta_abs(12, 1.0, 1.0), want)
+    assert 0 < (want < 1.0).mean() < 1  # some runs stalled, some not: the comparison can fail

@@ -398,3 +398,39 @@ def test_batch_metrics_of_a_run_do_not_depend_on_its_batch():
             assert full[key][r] == want, (r, key)
     with pytest.raises(ValueError):
         batch_metrics(series, stop + 1)
+
+
+def test_step_values_are_each_runs_recorded_series_with_nan_after_a_stop(tmp_path):
+    """``sweep.step_values``: one column per step of each named series, the run's recorded value (bit for bit),
+    NaN after the run stopped; the other columns are those of the sweep without them."""
+    doc = dict(DIVERGING, sweep={"chunk_size": 3, "step_values": ["u", "theta_hat[1]"]})
+    t = sweep_mod.run_sweep(doc, tmp_path / "o", progress=False, heatmap=False)
+    plain = sweep_mod.run_sweep(dict(DIVERGING, sweep={"chunk_size": 3}), tmp_path / "p", progress=False,
+                                heatmap=False)
+    steps = [f"u#{k}" for k in range(1, 41)] + [f"theta_hat[1]#{k}" for k in range(1, 41)]
+    assert list(t.columns) == list(plain.columns) + steps
+    assert t[list(plain.columns)].equals(plain)
+    assert t["diverged"].any()
+    for _, row in t.iterrows():
+        res = run_config({"plant": "eq6.36", "steps": 40, "noise_std": 0.05, "controller": row["controller"],
+                          "seed": int(row["seed"])})
+        n = int(res.stop_index[0])
+        u, b = res.series["u"][0], res.series["theta_hat"][0, :, 1]
+        for k in range(1, 41):
+            if k <= n:
+                assert row[f"u#{k}"] == u[k - 1] and row[f"theta_hat[1]#{k}"] == b[k - 1], (k, n)
+            else:
+                assert np.isnan(row[f"u#{k}"]) and np.isnan(row[f"theta_hat[1]#{k}"])
+
+
+def test_step_values_are_checked_and_leave_other_sweeps_fingerprints_alone():
+    doc = {"base": {"steps": 5}, "grid": {"seed": [0, 1]}}
+    plain = sweep_mod.parse_sweep(doc)
+    assert "step_values" not in plain.to_dict()["sweep"]
+    with_steps = sweep_mod.parse_sweep(dict(doc, sweep={"step_values": ["y", "theta_true[0]"]}))
+    assert with_steps.to_dict()["sweep"]["step_values"] == ["y", "theta_true[0]"]
+    assert with_steps.fingerprint() != plain.fingerprint()
+    for bad in ("u", ["u", "u"], ["e"], ["theta_hat"], ["u[0]"], ["theta_hat[-1]"], [3]):
+        with pytest.raises(sweep_mod.ConfigError) as exc:
+            sweep_mod.parse_sweep(dict(doc, sweep={"step_values": bad}))
+        assert exc.value.field == "sweep.step_values"

@@ -28,7 +28,8 @@ and the study is sweeps over (prior, law as a ``grid.variant`` or alpha x lambda
 over T is the row's ``sum_sq_output`` or, for T shorter than the run, its partial sum
 ``sum_sq_output@T`` (the T-step run with the same seed, for a law that does not know the steps
 to go); the turn-off curves come from the first ``trace_runs`` seeds run
-again with their series (the same runs, bit for bit).
+again with their series (the same runs, bit for bit), and for dual-horizon from its sweep itself,
+which keeps u and b_hat at every step (``sweep.step_values``): its runs are too dear to simulate twice.
 
 Turn-off: with a1 known the Kalman P of b after k steps is P(0) / (1 + P(0) sum u^2 / sigma^2),
 so a run's estimate has *stalled* at k while |b_hat(k)| / sqrt(P(k)) < ``stall_beta`` (the hyperstate
@@ -76,14 +77,18 @@ def _law(name: str, options: dict):
     return lookup(CONTROLLERS, name, "controller")(**options)
 
 
-def _beta_abs(mc, P0: float, sigma: float) -> np.ndarray:
-    """(R, N) |beta(k)| = |b_hat(k)| / sqrt(P(k)); a run has stalled (turn-off) while it is below ``stall_beta``.
+def _beta_abs(u, b_hat, P0: float, sigma: float) -> np.ndarray:
+    """(R, N) |beta(k)| = |b_hat(k)| / sqrt(P(k)) from the (R, N) inputs u and estimates b_hat of the runs.
 
-    With a1 known the Kalman P of b is P(k) = P(0) / (1 + P(0) sum_{j<=k} u(j-1)^2 / sigma^2).
+    A run has stalled (turn-off) while it is below ``stall_beta``. With a1 known the Kalman P of b is
+    P(k) = P(0) / (1 + P(0) sum_{j<=k} u(j-1)^2 / sigma^2).
     """
-    u = mc.result.series["u"]
     P = P0 / (1.0 + np.cumsum(u * u, axis=1) * P0 / sigma ** 2)
-    return np.abs(mc.b_hat) / np.sqrt(P)
+    return np.abs(b_hat) / np.sqrt(P)
+
+
+#: the series the dual-horizon sweep keeps at every step for its turn-off curves (``sweep.step_values``)
+STEP_VALUES = ("u", "theta_hat[1]")
 
 
 #: |beta(k)| of the trace runs by their loop (a stall threshold reuses them)
@@ -96,7 +101,7 @@ def variant(label: str, name: str, options: dict, T: int) -> dict:
 
 
 def sweep_doc(p: dict, variants: list | None, first_seed: int, n_seeds: int, beta0s=None, base_fields=None,
-              axes=None) -> dict:
+              axes=None, step_values=()) -> dict:
     """The sweep of ``variants`` over the priors ``beta0s`` (default ``p["beta0s"]``) and seeds first_seed.. (one run per row).
 
     The base is :func:`dualopt.optimal.loop_config` (the prior-gain integrator, exact Kalman filter)
@@ -105,7 +110,8 @@ def sweep_doc(p: dict, variants: list | None, first_seed: int, n_seeds: int, bet
     steps) and ``seed``. Row (b_hat0, ..., variant, seed) is :func:`dualopt.optimal.monte_carlo` run ``seed``.
     Every run has ``max(horizons)`` steps unless its variant says otherwise, and the sweep keeps the
     partial sums at the shorter horizons (``sweep.partial_sums``): one run gives the loss at every T
-    (:func:`loss_column`).
+    (:func:`loss_column`). ``step_values`` (series names) adds their values at every step
+    (``sweep.step_values``).
     """
     from dualopt.optimal import loop_config
 
@@ -119,8 +125,9 @@ def sweep_doc(p: dict, variants: list | None, first_seed: int, n_seeds: int, bet
         grid["variant"] = variants
     grid["seed"] = {"range": [int(first_seed), int(first_seed) + int(n_seeds)]}
     shorter = sorted({int(T) for T in p["horizons"]} - {steps})
-    return {"base": base, "grid": grid,
-            "sweep": {"chunk_size": int(p["chunk_size"]), **({"partial_sums": shorter} if shorter else {})}}
+    opts = {"chunk_size": int(p["chunk_size"]), **({"partial_sums": shorter} if shorter else {}),
+            **({"step_values": list(step_values)} if step_values else {})}
+    return {"base": base, "grid": grid, "sweep": opts}
 
 
 def loss_column(T: int, steps: int) -> str:
@@ -156,7 +163,8 @@ def run_sweep_doc(doc: dict, p: dict, name: str):
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) if p["sweep_dir"] is None else Path(p["sweep_dir"]) / name
             table = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False, heatmap=False)
-        cols = [c for c in table.columns if c in KEEP or c.startswith("sum_sq_output@")]
+        cols = [c for c in table.columns if c in KEEP or c.startswith("sum_sq_output@")
+                or c.partition("#")[0] in STEP_VALUES]
         kept = table[cols].copy()  # the columns the study reads (the folder has them all)
         if "variant" in kept:
             kept["variant"] = kept["variant"].astype("category")
@@ -183,6 +191,14 @@ class SweepCell:
         self.loss_runs = t[loss_column(T, steps)].to_numpy(dtype=float) / sigma ** 2
         self.stopped = int((t["steps"].to_numpy(dtype=float) < T).sum())  # NaN (an error row) is not a stop
         self.errors = int((t["error"].fillna("").astype(str) != "").sum())
+        self.table = t
+
+    def beta_abs(self, steps: int, P0: float, sigma: float) -> np.ndarray:
+        """(R, steps) |beta(k)| of the runs (:func:`_beta_abs`) from their per-step columns (``sweep.step_values``)."""
+        from dualopt.metrics import step_name
+
+        u, b = ([step_name(name, k) for k in range(1, steps + 1)] for name in STEP_VALUES)
+        return _beta_abs(self.table[u].to_numpy(dtype=float), self.table[b].to_numpy(dtype=float), P0, sigma)
 
     def loss(self) -> tuple[float, float]:
         """Mean and standard error of the loss over the runs."""
@@ -297,7 +313,8 @@ def run_study(p: dict, log=None) -> dict:
     hor_table = None
     if hor_laws:
         hor_variants = [variant(label, name, opts, steps) for label, (name, opts) in hor_laws.items()]
-        hor_table = run_sweep_doc(sweep_doc(p, hor_variants, seed, p["horizon_runs"]), p, "horizon")
+        hor_table = run_sweep_doc(sweep_doc(p, hor_variants, seed, p["horizon_runs"], step_values=STEP_VALUES), p,
+                                  "horizon")
     clock("dual_horizon", t1)
 
     optimal_rows, rows, turnoff = [], [], {}
@@ -315,7 +332,7 @@ def run_study(p: dict, log=None) -> dict:
             if key not in _TRACES:
                 mc = optimal.monte_carlo(_law(name, opts), beta0, n_steps, runs, seed, eta0=eta0, sigma=sigma, P0=P0,
                                          engine="auto")
-                _TRACES[key] = _beta_abs(mc, P0, sigma)
+                _TRACES[key] = _beta_abs(mc.result.series["u"], mc.b_hat, P0, sigma)
             return _TRACES[key] < stall_beta
 
         for T in horizons:
@@ -335,12 +352,14 @@ def run_study(p: dict, log=None) -> dict:
             for label, (name, opts) in group.items():
                 best_for = {T: n for n in TUNED for T in horizons if tuned_label[(n, T)] == label}
                 listed = label in BASE_LAWS or label in hor_laws  # else a best setting only
-                n_trace = min(int(p["trace_runs"] if source is table else p["horizon_trace_runs"]), runs)
-                stalled = trace(label, name, opts, steps, n_trace)
+                where = {"variant": f"{label} | T={steps}", "plant_options.b_hat0": b_hat0[beta0]}
+                if source is table:
+                    stalled = trace(label, name, opts, steps, min(int(p["trace_runs"]), runs))
+                else:  # dual-horizon: every run of its sweep, from the u and b_hat it kept at every step
+                    stalled = SweepCell(source, where, steps, steps, sigma).beta_abs(steps, P0, sigma) < stall_beta
                 curves[label] = stalled.mean(axis=0).tolist()
                 for T in horizons:
-                    cell = SweepCell(source, {"variant": f"{label} | T={steps}", "plant_options.b_hat0": b_hat0[beta0]},
-                                     T, steps, sigma)
+                    cell = SweepCell(source, where, T, steps, sigma)
                     shown = ([label] if listed else []) + ([f"{best_for[T]} best"] if T in best_for else [])
                     for lab in shown:
                         rows.append(_row(lab, beta0, T, cell, dp[T], paired=opt[T],
@@ -473,7 +492,7 @@ def _register() -> None:
               "thesis_alpha": 0.1, "thesis_lam": 1.0,
               "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [10, "dual"], [2, "expected"]],
               "horizon_runs": 200, "stall_beta": 1.0,
-              "pilot_seed": 1_000_000, "trace_runs": 1000, "horizon_trace_runs": 50, "chunk_size": 10_000,
+              "pilot_seed": 1_000_000, "trace_runs": 1000, "chunk_size": 10_000,
               "sweep_dir": None, "executor": "inprocess", "workers": None}
     notes = {"beta0s": "stated: issue 19 (beta0 = b_hat(0)/sqrt(P(0)) in {0.25, 0.5, 1, 2, 4})",
              "horizons": "stated: issue 19 (T in {10, 30, 100})",
@@ -499,7 +518,6 @@ def _register() -> None:
                             "sample)"),
              "trace_runs": ("assumed: runs (the first seeds of the evaluation) simulated again with their series for "
                             "the turn-off curves and stall rates"),
-             "horizon_trace_runs": "assumed: the same for dual-horizon (its runs are ~1000x dearer)",
              "chunk_size": "run: runs per engine call of the sweeps (results are the same for any chunk size)",
              "sweep_dir": ("run: None = the sweeps in a temporary folder; a folder keeps them (SWEEP_DIR/NAME, "
                            "resumable through dualopt.sweep)"),
@@ -528,7 +546,6 @@ def _register() -> None:
         "tune_runs": ([1000], whole + " (the pilot's sample; 500-5000 plausible)"),
         "pilot_seed": ([1_000_000], "not swept: any seeds disjoint from the evaluation's"),
         "trace_runs": ([1000], "not swept: the sample of the turn-off curves (a proportion's SE <= 1.6 % at 1000)"),
-        "horizon_trace_runs": ([50], "not swept: the sample of dual-horizon's turn-off curves"),
         "horizon_variants": ([params["horizon_variants"]], "not swept: the variants compared (each its own row)"),
         "horizon_runs": ([params["horizon_runs"]], "not swept: dual-horizon's sample (its SE is reported)"),
     }
