@@ -64,9 +64,11 @@ JSON_BYTES_PER_VALUE = 80
 #: Bytes per random problem of the lemma cross-check (arrays of one law's problems and their solve:
 #: about 1 KiB measured with tracemalloc at 2e4 and 8e4 samples; doubled for headroom).
 LEMMA_BYTES_PER_SAMPLE = 2048
-#: Bytes per grid point of a sweep (plan, task rows, table row and CSV text: about 0.6 KiB per run at the
-#: margin, 0.8 to 1.5 KiB in all, measured with tracemalloc on 4e3 and 1.6e4-run sweeps; headroom on top).
-SWEEP_BYTES_PER_RUN = 2048
+#: Bytes per grid point of a sweep (the streamed plan, the chunks' rows, the streamed table): 184 B per run at
+#: the margin, 0.3 to 0.6 KiB in all, measured with tracemalloc on 4e3 and 1.6e4-run sweeps after a warm-up
+#: sweep (``run_sweep(load_table=False)``, chunk_size 1024; the fixed ~2 MB is one chunk's simulation);
+#: about 2.8x headroom on top. (Before the table was streamed it was 0.6 KiB at the margin and this 2 KiB.)
+SWEEP_BYTES_PER_RUN = 512
 #: Bytes per run of a sweep's table when it is also loaded into memory (``run_sweep(load_table=True)``; on top
 #: of SWEEP_BYTES_PER_RUN): about 0.15 KiB per row of 16 columns by ``memory_usage(deep=True)``, with room
 #: for the CSV reader's transients and wide grid cells. ``dualopt sweep`` streams the table and never loads it.

@@ -14,19 +14,7 @@ import pytest
 from dualopt import sweep as sweep_mod
 from dualopt.cli import main
 from dualopt.resources import ResourceError, max_memory
-
-TOML = """
-[base]
-plant = "eq3.37"
-controller = "dual-projection"
-steps = 20
-noise_std = 0.05
-[grid]
-alpha = [0.1, 1.0]
-seed = [0, 1, 2]
-[sweep]
-chunk_size = 2
-"""
+from test_reliability_sweep import TOML  # the tiny sweep both files run (one definition)
 
 
 def write_chunks(chunk_dir, n_chunks, rows, text_width=400, columns=None):
@@ -152,7 +140,10 @@ def test_the_summary_carries_what_the_table_said(tmp_path):
 
 def test_loading_the_table_is_checked_against_max_memory_before_anything_is_written(tmp_path):
     doc = {"base": {"steps": 5}, "grid": {"seed": list(range(40))}}
-    with max_memory("100K"):  # 40 x 2 KiB streamed fits; 40 x 3 KiB with the table in memory does not
+    from dualopt.resources import SWEEP_BYTES_PER_RUN, TABLE_BYTES_PER_RUN
+
+    # the limit between the two estimates: streamed fits, with the table in memory does not
+    with max_memory(40 * (SWEEP_BYTES_PER_RUN + TABLE_BYTES_PER_RUN // 2)):
         with pytest.raises(ResourceError) as info:
             sweep_mod.run_sweep(doc, tmp_path / "o", progress=False, heatmap=False)
         assert info.value.field == "--max-memory" and "load_table=False" in str(info.value)
