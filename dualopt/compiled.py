@@ -274,6 +274,10 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     th_prev = np.empty(p)
     for i in range(p - 1):
         others[i] = i if i < n else i + 1
+    zfree = np.empty(p - 1)  # which entries of z belong to estimated parameters (M of (3.22))
+    zf = np.empty(p - 1)
+    for i in range(p - 1):
+        zfree[i] = free[others[i]]
     for r in range(R):
         for i in range(p):
             th[i] = theta0[r, i]
@@ -365,9 +369,10 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     iv[0], iv[1] = Pp[0], Qp[0]
                 else:
                     zz = rowdot(z, z)
-                    u_ce, _ = dual_pole_placement_bounds(s1, s0, 1.0, 0.0, 1.0 + zz)  # noqa: F821  (6.14)
+                    Mz = projection_M_core(z, zfree, zf)  # noqa: F821  (3.22), the estimated entries of z
+                    u_ce, _ = dual_pole_placement_bounds(s1, s0, 1.0, 0.0, Mz)  # noqa: F821  (6.14)
                     alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
-                    pr[0], pr[1], pr[2], pr[3], pr[4] = s1, s0, alpha, lam, 1.0 + zz
+                    pr[0], pr[1], pr[2], pr[3], pr[4] = s1, s0, alpha, lam, Mz
                     (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_pole_placement_law(  # noqa: F821
                         s1, s0, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
                         verify_global, ROUNDOFF_TOL)
@@ -429,6 +434,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     _put(ev_data, n_ev, 0, b1_hat)
                     _put(ev_data, n_ev, 1, b1)
                 zz = rowdot(z, z)
+                Mz = projection_M_core(z, zfree, zf)  # noqa: F821  (3.22), the estimated entries of z
                 u_ce = closed_forms_one_step_ahead(b1, fe) if schedule == 2 else np.nan  # noqa: F821  (6.21)
                 alpha, lam = schedule_core(schedule, gains[r, 0], gains[r, 1], abs(e_prev), zz, u_ce)  # noqa: F821
                 if law == LAW_PROJ or law == LAW_LS or law == LAW_WITTENMARK:
@@ -437,7 +443,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     pr[2] = alpha
                     pr[3] = lam
                     if law == LAW_PROJ:
-                        pr[4] = 1.0 + zz  # M (3.22)
+                        pr[4] = Mz  # M (3.22)
                         npar = 5
                         (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_projection_law(  # noqa: F821
                             b1, fe, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
@@ -474,17 +480,17 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                             b1, fe, lam, pbb, pbcz, zpz, has_umax, u_max)
                     elif law == LAW_MINMAX:
                         (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], _) = dual_minmax_law(  # noqa: F821
-                            b1, fe, alpha, lam, 1.0 + zz, has_umax, u_max)  # (3.26)-(3.29)
-                        lv[7], lv[8], lv[9], lv[10], lv[11] = b1, fe, alpha, lam, 1.0 + zz
+                            b1, fe, alpha, lam, Mz, has_umax, u_max)  # (3.26)-(3.29)
+                        lv[7], lv[8], lv[9], lv[10], lv[11] = b1, fe, alpha, lam, Mz
                     elif law == LAW_GAIN:
                         (lv[0], lv[1], lv[2], lv[3], _) = dual_gain_law(  # noqa: F821  (3.35)
-                            b1, fe, alpha, lam, 1.0 + zz, has_umax, u_max)
+                            b1, fe, alpha, lam, Mz, has_umax, u_max)
                     elif law == LAW_GOODWIN:
                         (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], lv[7], lv[8], lv[9]) = goodwin_law(  # noqa: F821
                             b1, fe, alpha, lam, pbb, pbcz, zpz, has_umax, u_max)
                     else:
                         (lv[0], lv[1], lv[2], lv[3], lv[4], lv[5], lv[6], lv[7], lv[8], lv[9], lv[10],
-                         lv[11]) = taylor_law(b1, fe, alpha, lam, 1.0 + zz, has_umax, u_max)  # noqa: F821
+                         lv[11]) = taylor_law(b1, fe, alpha, lam, Mz, has_umax, u_max)  # noqa: F821
                     u = lv[0]
                     st = 3 if lv[1] != 0 else 0
                     flagged = False
@@ -616,7 +622,7 @@ _LOOP_FUNCS = {"as_coeffs": _as_coeffs_scalar,
 
 #: functions numba inlines into the loop (besides the array primitives, :data:`dualopt.elementwise.INLINE`): the
 #: estimators' gains and the (5.6b) terms take arrays (see there why that matters)
-_INLINE = ("projection_gain", "rls_gain", "ls_terms_core")
+_INLINE = ("projection_gain", "rls_gain", "ls_terms_core", "free_regressor", "projection_M_core")
 
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",

@@ -6,7 +6,8 @@ bracket of Lemma 1). :func:`decide` chooses u for it:
 
 1. the bracketed solve (:func:`dualopt.solver.solve_core`: the bracket check,
    Chandrupatla / bisection / Newton, the global fallback where the bracket
-   does not bracket, the round-off rule, the box ``|u| <= u_max``);
+   does not bracket, the round-off rule, the box ``|u| <= u_max``, the
+   half-line bracket where the far printed bound is infinite, ``alpha = 0 < lam``);
 2. the closed form where the law says V is quadratic (``lam = 0``: (3.7));
 3. a degenerate bracket (both printed bounds equal, u_c = 0: V is even and the
    bracketed "root" may be a maximum): the global minimiser where it is lower;
@@ -257,7 +258,9 @@ def decision_events(problem, decision: StepDecision, active, verify_global: bool
         if rows.size:
             sub = at.subset(rows)
             g = sub.global_minimiser()
-            u_chk = np.where(decision.degenerate[rows], decision.u[rows], decision.u_bracket[rows])
+            # rule 4 compares the u of rules 1-3 with the global minimiser; a degenerate run's u is the global
+            # minimiser, so a flagged run is never degenerate and its checked u is the bracketed one
+            u_chk = decision.u_bracket[rows]
             V_u = sub.V(u_chk)
             kept = "global" if decision.policy == "global" else "bracketed"
             for i, r in enumerate(rows):

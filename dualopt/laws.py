@@ -26,6 +26,7 @@ from dualopt.elementwise import column, entry, finite_or_zero, rowdot, set_colum
 from dualopt.objectives import (DUAL_GAIN, DUAL_LS, DUAL_POLE_PLACEMENT, DUAL_PROJECTION, GENERATED, WITTENMARK,
                                 pack7)
 from dualopt.solver import global_min_core, real_roots_core
+from dualopt.estimators import free_regressor
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
 
@@ -52,6 +53,18 @@ def ls_terms_core(P, z, n, others, prow):
         for j in range(m1):
             zPccz = zPccz + column(z, i) * entry(P, others[i], others[j]) * column(z, j)
     return P_bb, rowdot(prow, z), zPccz
+
+
+def projection_M_core(z, zfree, zf):
+    """M of (3.22): the projection estimator's denominator is :math:`1 + h^Th = M + u^2`, :math:`M = 1 + z^Tz`.
+
+    With known parameters (:func:`dualopt.estimators.free_regressor`) the estimator's gain is computed
+    from the reduced regressor, so its denominator is :math:`1 + h_f^Th_f`: only the entries of ``z``
+    whose parameter is estimated count (``zfree`` (p-1,), 1.0 or 0.0 in the order of z; ``zf`` a work
+    array shaped like ``z``). Without a mask this is :math:`1 + z^Tz` bit for bit.
+    """
+    free_regressor(z, zfree, zf)
+    return 1.0 + rowdot(zf, zf)  # (3.22)
 
 
 # ------------------------------------------------------------------ certainty equivalence
@@ -208,7 +221,7 @@ def wittenmark_law(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz, method, xtol, r
     """
     N = wittenmark_numerator(P_bb, Pbc_z, zPccz)
     bad = lnot(land(np.isfinite(N), N > 0))
-    lam_eff = where(bad, 0.0, lam * where(bad, 0.0, N))
+    lam_eff = where(bad, 0.0, lam * N)
     pr = pack7(b1, free_err, alpha, where(bad, 0.0, lam), P_bb, Pbc_z, zPccz)
     coeffs = as_coeffs(dual_ls_quintic(b1, free_err, alpha, lam_eff, P_bb, Pbc_z, zPccz))  # noqa: F821  (5.13)
     u_pol, u_zero = dual_ls_bounds(b1, free_err, alpha, lam_eff, P_bb, Pbc_z, zPccz)  # noqa: F821
@@ -389,7 +402,7 @@ def dual_pole_placement_law(s1, s0, alpha, lam, M, method, xtol, rtol, maxiter, 
 
 
 #: the elementwise functions of this module the compiled engine compiles, by name
-ELEMENTWISE = ("ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law",
+ELEMENTWISE = ("projection_M_core", "ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law",
                "finite_or", "padilla_law", "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law",
                "wittenmark_numerator", "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law",
                "plant_model_law", "plant_model_switch", "pole_placement_affine_core", "pole_placement_law", "dual_pole_placement_law")

@@ -301,6 +301,11 @@ def simulate(
     ref_rev = np.ascontiguousarray(ref_all[::-1])  # ref_rev[steps - k + 1 : ...] = y*(k-1), y*(k-2), ...
     state = estimator.init(theta0)
     controller.reset(R, n, m)
+    free = None if getattr(estimator, "known", None) is None else estimator.free(p)
+    if free is not None and free[n] == 0 and getattr(controller, "uses_M", False):
+        raise ConfigError("known", f"b1 is known: the learning term of {controller.name!r}, lam / (1 + h'h) of the "
+                                   "masked projection estimator (3.22), does not depend on u, so the law is the "
+                                   "weighted one-step-ahead law (3.7): use controller 'str'")
     keep = None if record is None else set(record)
 
     def wanted(name):
@@ -339,7 +344,7 @@ def simulate(
             k=k, n=n, m=m, theta_hat=state.theta_hat, P=state.P, z=z,
             y_ref=y_ref, y_hist=y_hist, u_hist=u_hist,
             y_ref_hist=np.broadcast_to(ref_hist, (R, H)),
-            e_prev=e_prev, estimator=estimator.name, active=active,
+            e_prev=e_prev, estimator=estimator.name, active=active, free=free,
         )
         out = controller.control(ctx)
         u, shape_events = estimator.shape_input(ctx, np.asarray(out.u, dtype=float))

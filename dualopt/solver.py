@@ -357,6 +357,15 @@ def solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax,
         root = where(take, g, root)
         at_bound = where(take, g_at, at_bound)
         status = where(land(take, lnot(np.isfinite(g))), NON_FINITE, status)
+        # alpha = 0 < lam: the far printed bound is infinite (the alpha -> 0 limit of (4.11), (5.18),
+        # (6.16)-(6.19): sqrt(lam / alpha) -> inf), so Lemma 1's bracket is the half-line from the near bound
+        # u_c toward sign(hi) infinity. dV/du points into it at u_c and V grows like b1^2 u^2 along it, so it
+        # brackets; its minimiser is the global one (the learning term decreases away from its centre, which
+        # lies on the other side of u_c, and the tracking term is larger at the mirror point), which is what
+        # the global fallback just computed: the law's own u, not an invalid bracket.
+        half = land(land(np.isfinite(lo), np.isinf(hi)), land(np.sign(hi) * f_lo <= 0, np.isfinite(g)))
+        status = where(land(half, status == BRACKET_INVALID), CONVERGED, status)
+        valid = lor(valid, half)
     elif anyof(need):
         root = where(need, np.nan, root)
     return root, roundoff_status(status, root, lo, hi, at_bound, roundoff_tol), iters, valid, need, at_bound

@@ -30,7 +30,8 @@ CONFIGS = {
     "dual-projection": dict(BASE),
     "noise-per-run-seeds": dict(BASE, runs=4, noise_std=0.05, seed=[1, 2, 3, 4]),
     "noise-shared-seed": dict(BASE, runs=3, noise_std=0.05, seed=11),
-    "bracket-invalid-alpha0": dict(BASE, alpha=0.0, runs=3, noise_std=0.05, seed=[1, 2, 3], steps=60),
+    # alpha = 0 < lam: u_l infinite, the half-line bracket (dualopt.solver.solve_core): no event
+    "alpha0-half-line": dict(BASE, alpha=0.0, runs=3, noise_std=0.05, seed=[1, 2, 3], steps=60),
     "u_max-active": dict(BASE, controller_options={"u_max": 2.0}, steps=200),
     "schedule-7.31": dict(BASE, plant="eq7.31", steps=400, runs=2, noise_std=0.02, seed=[5, 6]),
     "dual-ls-rls": dict(BASE, controller="dual-ls", estimator="rls", runs=3, noise_std=0.05, seed=[1, 2, 3]),
@@ -112,6 +113,9 @@ CONFIGS = {
                                     noise_std=0.1, seed=[1, 2], steps=100),
     "known-b2-projection": dict(BASE, known=["b2"], theta0=[0.1, 0.1, 0.1, 1.0], runs=2, noise_std=0.05,
                                 seed=[1, 2]),
+    # M = 1 + z'z of (3.22) counts only the estimated parameters' entries (dualopt.laws.projection_M_core)
+    "known-a1-dual-gain": dict(BASE, controller="dual-gain", known=["a1"], theta0=[2.0, 0.1, 0.1, 0.1], runs=2,
+                               noise_std=0.05, seed=[1, 2], steps=100),
     "known-a2-dual-ls": dict(BASE, controller="dual-ls", estimator="rls", known=[False, True, False, False],
                              theta0=[0.1, -1.0, 0.1, 0.1], runs=2, noise_std=0.05, seed=[1, 2]),
 }
@@ -148,8 +152,8 @@ def test_compiled_equals_numpy(name):
     # Newton follows d2V/du2, whose numpy and scalar generated targets differ by round-off (a few
     # 1e-12 absolute on random inputs): the roots agree to the stopping rule, not to the last bit.
     _assert_same(a, b, tol=1e-9 if "newton" in name else 1e-12)
-    if name == "bracket-invalid-alpha0":
-        assert any(e.kind == "bracket-invalid" for e in b.events)
+    if name == "alpha0-half-line":
+        assert not b.events and (b.series["solver_status"] == 0).all() and (b.series["bracket_valid"] == 1).all()
     if name == "divergence":
         assert (b.stop_index < 200).any() and any(e.kind in ("diverged", "non-finite") for e in b.events)
     if name in ("u_max-active", "lam0-u_max"):
@@ -250,7 +254,7 @@ def test_pole_placement_laws_agree_on_identical_inputs():
 def test_event_data_rebuilds_the_problem():
     from dualopt.problem import StepProblem
 
-    _, b = _both(CONFIGS["bracket-invalid-alpha0"])
+    _, b = _both(CONFIGS["dual-pole-placement-singular-u_max"])
     ev = next(e for e in b.events if e.kind == "bracket-invalid")
     prob = StepProblem.from_dict(ev.data)
     res = prob.solve()
@@ -327,7 +331,7 @@ def test_threads_do_not_change_results(monkeypatch):
     """The batch split over threads gives the same series and events as one thread."""
     import dualopt.compiled as compiled
 
-    cfg = {"plant": "eq3.37", "controller": "dual-projection", "alpha": 0.0, "lam": 1.0, "steps": 60, "runs": 40,
+    cfg = {"plant": "eq3.37", "controller": "dual-taylor", "alpha": 0.1, "lam": 1.0, "steps": 60, "runs": 40,
            "noise_std": 0.05, "seed": list(range(40)), "engine": "compiled"}
     monkeypatch.setattr(compiled, "_MIN_RUNS_PER_THREAD", 8)
     results = []
@@ -335,7 +339,7 @@ def test_threads_do_not_change_results(monkeypatch):
         monkeypatch.setattr(compiled, "default_threads", lambda t=threads: t)
         results.append(run_config(cfg))
     one, many = results
-    assert one.events, "alpha = 0 should give bracket-invalid events"
+    assert one.events, "dual-taylor should give taylor-negative-F events"
     for key in ("y", "u", "theta_hat", "e"):
         np.testing.assert_array_equal(one.series[key], many.series[key])
     assert [(e.k, e.run, e.kind) for e in one.events] == [(e.k, e.run, e.kind) for e in many.events]

@@ -258,3 +258,74 @@ def test_batch_runs_equal_single_runs():
     for i in range(3):
         s = _run("eq3.37", Projection(), CONTROLLERS["dual-projection"](), square_wave(50), th[i], steps=100)
         assert np.allclose(b.series["y"][i], s.series["y"][0], rtol=1e-9, atol=1e-9)
+
+
+# ------------------------------------------------------------------ alpha = 0, known parameters (review findings)
+@pytest.mark.parametrize("law,est", [("dual-projection", "projection"), ("dual-ls", "rls"), ("wittenmark", "rls")])
+def test_alpha0_is_the_half_line_bracket_not_an_event_storm(law, est):
+    """alpha = 0 < lam: u_l of (4.11) / u_zero of (5.18) is infinite, Lemma 1's bracket the half-line beyond u_c.
+
+    The law's u is the minimiser of V there (the global one): status converged, no ``bracket-invalid`` event
+    (before: one per step), and u is V's minimiser on a fine grid around it.
+    """
+    from dualopt.simulate import run_config
+
+    cfg = dict(plant="eq3.37", controller=law, estimator=est, alpha=0.0, lam=1.0, steps=40, runs=2, noise_std=0.05,
+               seed=[1, 2], engine="numpy")
+    r = run_config(cfg)
+    assert not r.events
+    assert (r.series["solver_status"] == 0).all() and (r.series["bracket_valid"] == 1).all()
+    assert np.isinf(r.series["u_l"]).all()
+    ctrl = CONTROLLERS[law](alpha=0.0, lam=1.0)
+    ctx = StepContext.from_arrays(theta_hat=[[1.2, -0.4, 0.7, 0.3], [0.5, 0.2, -0.9, 0.1]], z=[[1.5, -0.5, 0.4],
+                                  [-2.0, 0.3, 1.1]], y_ref=[1.0, -1.0], n=2, m=2, P=np.stack([np.eye(4) * 5.0] * 2))
+    out = ctrl.control(ctx)
+    assert not out.events and (out.info["solver_status"] == 0).all()
+    prob = ctrl.last_problem
+    for r_ in range(2):
+        u = out.u[r_]
+        one = prob.subset([r_])
+        grid = u + np.linspace(-20.0, 20.0, 40001) * (1 + abs(u))
+        assert one.V(np.array([u]))[0] <= np.min(one.V(grid)) + 1e-12
+        u_c = prob.bounds[0][r_]
+        assert np.sign(u - u_c) in (0.0, np.sign(prob.bounds[1][r_]))  # on the half-line beyond u_c
+
+
+def test_masked_M_counts_only_the_estimated_entries():
+    """M = 1 + z'z of (3.22) is the projection estimator's denominator 1 + h'h - u^2; with a1 known the
+    estimator's gain comes from the reduced regressor (z without y(k-1)), so M does too."""
+    from dualopt.controllers.base import projection_M
+
+    z = np.array([[3.0, -0.5, 0.4]])
+    ctx = StepContext.from_arrays(theta_hat=[[2.0, -1.0, 1.0, 1.0]], z=z, y_ref=[1.0], n=2, m=2)
+    assert projection_M(ctx)[0] == pytest.approx(1.0 + 9.0 + 0.25 + 0.16, rel=1e-14)
+    ctx.free = np.array([0.0, 1.0, 1.0, 1.0])  # a1 known
+    assert projection_M(ctx)[0] == pytest.approx(1.0 + 0.25 + 0.16, rel=1e-14)
+    ctx.free = np.array([1.0, 1.0, 1.0, 0.0])  # b2 known: u(k-2) is z's last entry
+    assert projection_M(ctx)[0] == pytest.approx(1.0 + 9.0 + 0.25, rel=1e-14)
+    ctrl = CONTROLLERS["dual-projection"](alpha=0.1, lam=1.0)
+    ctrl.control(ctx)
+    assert ctrl.last_problem.params["M"][0] == pytest.approx(1.0 + 9.0 + 0.25, rel=1e-14)
+
+
+def test_masked_M_in_the_closed_loop():
+    """The closed loop gives the law the estimator's mask: with a1 known, M at step k is 1 + y(k-2)^2 + u(k-2)^2
+    (the series hold y(1).. and u(0)..)."""
+    from dualopt.plants import make_plant
+
+    plant = make_plant("eq3.37")
+    ctrl = CONTROLLERS["dual-projection"](alpha=0.1, lam=1.0)
+    est = Projection().hold_known(np.array([True, False, False, False]))
+    res = simulate(plant, est, ctrl, square_wave(), 4, [2.0, 0.1, 0.1, 0.1], engine="numpy")
+    y, u = res.series["y"][0], res.series["u"][0]
+    assert ctrl.last_problem.params["M"][0] == pytest.approx(1.0 + y[1] ** 2 + u[2] ** 2, rel=1e-14)  # z(3) = [y(3), y(2), u(2)]
+
+
+@pytest.mark.parametrize("law", ["dual-projection", "dual-gain", "dual-minmax", "dual-taylor"])
+def test_b1_known_with_a_projection_learning_term_is_refused(law):
+    from dualopt.simulate import run_config
+
+    with pytest.raises(ConfigError) as ei:
+        run_config(dict(plant="eq3.37", controller=law, known=["b1"], theta0=[0.1, 0.1, 1.0, 0.1], steps=5,
+                        engine="numpy"))
+    assert ei.value.field == "known"

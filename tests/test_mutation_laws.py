@@ -306,8 +306,9 @@ def test_minmax_candidate_rejects_outside_the_box_and_keeps_ties_first():
 
 def test_elementwise_names_are_functions():
     assert all(callable(getattr(laws, n)) for n in laws.ELEMENTWISE)
-    # one entry per elementwise law function (pole-placement, dual-pole-placement and dual-plant-model added 5)
-    assert len(set(laws.ELEMENTWISE)) == len(laws.ELEMENTWISE) == 22
+    # one entry per elementwise law function (pole-placement, dual-pole-placement and dual-plant-model added 5,
+    # projection_M_core 1)
+    assert len(set(laws.ELEMENTWISE)) == len(laws.ELEMENTWISE) == 23
 
 
 # ---- edges of the branches, and the solver options passed through

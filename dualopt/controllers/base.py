@@ -45,6 +45,9 @@ class StepContext:
         Name of the estimator in the loop (some laws depend on it).
     active : ndarray (R,) of bool
         Runs still going (stopped runs may be ignored).
+    free : ndarray (p,) or None
+        1.0 where the estimator estimates theta_i, 0.0 where it holds it at a known
+        value (:meth:`dualopt.estimators.Estimator.free`); None: all estimated.
     """
 
     k: int
@@ -60,6 +63,7 @@ class StepContext:
     e_prev: np.ndarray
     estimator: str
     active: np.ndarray
+    free: np.ndarray | None = None
 
     @property
     def R(self) -> int:
@@ -123,6 +127,9 @@ class Controller:
     name = "controller"
     #: estimator names this law is designed for (None = any).
     requires_P = False
+    #: whether the law's learning term is the projection estimator's, with M = 1 + z'z of (3.22)
+    #: (:func:`projection_M`; b1 known makes it constant in u)
+    uses_M = False
 
     def reset(self, R: int, n: int, m: int) -> None:
         """Prepare for a run of R closed loops of a plant with n a- and m b-coefficients."""
@@ -165,6 +172,17 @@ def prediction_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray]:
     C = np.delete(ctx.theta_hat, ctx.n, axis=1)
     free_err = np.einsum("rp,rp->r", C, ctx.z) - ctx.y_ref  # (3.15)
     return b1, free_err
+
+
+def projection_M(ctx: StepContext) -> np.ndarray:
+    """M of (3.22), the projection estimator's :math:`1 + h^Th = M + u^2` as the law models it
+    (:func:`dualopt.laws.projection_M_core`: only the estimated parameters' entries of z count)."""
+    from dualopt.laws import projection_M_core
+
+    p = ctx.theta_hat.shape[1]
+    others = [i for i in range(p) if i != ctx.n]
+    zfree = np.ones(p - 1) if ctx.free is None else np.asarray(ctx.free, float)[others]
+    return projection_M_core(ctx.z, zfree, np.empty_like(ctx.z))
 
 
 def ls_terms(ctx: StepContext) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

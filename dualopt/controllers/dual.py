@@ -53,6 +53,7 @@ from dualopt.controllers.base import (
     b1_guard,
     ls_terms,
     prediction_terms,
+    projection_M,
 )
 from dualopt import laws
 from dualopt.decision import DecideOptions, StepDecision, decide, decision_events, decision_of
@@ -254,17 +255,19 @@ class DualProjection(_QuinticLaw):
     u_c (4.10) and u_l (4.11) of Lemma 1 (Fig. 3.6 / a safeguarded method).
     With ``lam = 0`` V is quadratic and u is the weighted one-step-ahead
     law (3.7) (for ``alpha = 0`` the one-step-ahead law (3.12)). With
-    ``alpha = 0 < lam`` the printed bound u_l is infinite: the bracket is
-    invalid and the global minimiser is used (``bracket-invalid`` event).
+    ``alpha = 0 < lam`` the printed bound u_l is infinite (the limit of
+    (4.11)): the bracket is the half-line beyond u_c, whose minimiser is the
+    global one (:func:`dualopt.solver.solve_core`; status converged, no event).
     """
 
     name = "dual-projection"
+    uses_M = True  # its learning term is the projection estimator's, M = 1 + z'z (3.22)
     module = "dual_projection"
     args = PROJ_ARGS
     law = staticmethod(laws.dual_projection_law)
 
     def _params(self, ctx, b1, free_err, alpha, lam):
-        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)  # M = 1 + z'z (3.22)
+        M = projection_M(ctx)  # M = 1 + z'z (3.22)
         return {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
 
 
@@ -307,6 +310,7 @@ class DualGain(DualBase):
     """
 
     name = "dual-gain"
+    uses_M = True  # its learning term is the projection estimator's, M = 1 + z'z (3.22)
     module = "dual_gain"
     law = staticmethod(laws.dual_gain_law)
     OUTPUTS = ("u", "nonfinite", "n_real_roots", "u_ce")
@@ -317,7 +321,7 @@ class DualGain(DualBase):
         b1, free_err, events = self._b1(ctx)
         alpha, lam, wev = self._weights(ctx, b1, free_err)
         events += wev
-        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        M = projection_M(ctx)
         params = {"b1": b1, "free_err": free_err, "alpha": alpha, "lam": lam, "M": M}
         with np.errstate(all="ignore"):
             *out, q = self.law(b1, free_err, alpha, lam, M, self.u_max is not None,
@@ -501,6 +505,7 @@ class DualTaylor(_ClosedFormBase):
     """
 
     name = "dual-taylor"
+    uses_M = True  # its learning term is the projection estimator's, M = 1 + z'z (3.22)
     law = staticmethod(laws.taylor_law)
     OUTPUTS = ("u", "nonfinite", "at_end", "negative_F", "nonconvex", "D", "E", "F", "u_c", "q2", "q1", "q0")
     EVENT_FLAGS = ("nonfinite", "negative_F", "nonconvex")
@@ -508,7 +513,7 @@ class DualTaylor(_ClosedFormBase):
     model = "(3.24) quadratic Taylor model"
 
     def _inputs(self, ctx, b1, free_err, alpha, lam):
-        return b1, free_err, alpha, lam, 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)  # M (3.22)
+        return b1, free_err, alpha, lam, projection_M(ctx)  # M (3.22)
 
     def step_events(self, k, r, v):
         out = super().step_events(k, r, v)
@@ -640,6 +645,7 @@ class DualMinmax(DualBase):
     """
 
     name = "dual-minmax"
+    uses_M = True  # its learning term is the projection estimator's, M = 1 + z'z (3.22)
     law = staticmethod(laws.dual_minmax_law)
     #: the law's outputs, then its inputs (what the events report; the compiled engine records both)
     OUTPUTS = ("u", "nonfinite", "branch", "differs", "u_far", "u_c", "u_l") + PROJ_ARGS
@@ -651,7 +657,7 @@ class DualMinmax(DualBase):
         alpha, lam, wev = self._weights(ctx, b1, free_err)
         events += wev
         R = ctx.R
-        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        M = projection_M(ctx)
         args = (b1, free_err, alpha, lam, M)
         with np.errstate(all="ignore"):
             *out, quart = self.law(*args, self.u_max is not None, 0.0 if self.u_max is None else float(self.u_max))

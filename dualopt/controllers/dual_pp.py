@@ -13,7 +13,8 @@ from typing import Any, cast
 import numpy as np
 
 from dualopt import solver as _solver
-from dualopt.controllers.base import ControlOutput, StepContext, b1_events, b1_guard, prediction_terms
+from dualopt.controllers.base import (ControlOutput, StepContext, b1_events, b1_guard, prediction_terms,
+                                      projection_M)
 from dualopt.controllers.certainty import PolePlacementDesign, pole_placement_affine
 from dualopt import laws
 from dualopt.controllers.dual import GEN, DualBase, _QuinticLaw, gen
@@ -59,6 +60,7 @@ class DualPolePlacement(_QuinticLaw):
     """
 
     name = "dual-pole-placement"
+    uses_M = True  # its learning term is the projection estimator's, M = 1 + z'z (3.22)
     module = "dual_pole_placement"
     args = PP_ARGS
     law = staticmethod(laws.dual_pole_placement_law)
@@ -91,7 +93,7 @@ class DualPolePlacement(_QuinticLaw):
             self.design.reset(ctx.R, ctx.n, ctx.m)
         P, Q, singular, events = self.design.design(ctx, self.name)  # (6.9), Remark 1
         s1, s0 = pole_placement_affine(ctx, P, Q)  # (6.4'): S(u) = s1 u + s0
-        M = 1.0 + np.einsum("rp,rp->r", ctx.z, ctx.z)
+        M = projection_M(ctx)
         with np.errstate(all="ignore"):  # (6.14): the CE input u_c = -s0/s1, what schedule (6.21) weighs
             u_ce = np.asarray(gen(self.module).bounds(s1, s0, np.ones(ctx.R), np.zeros(ctx.R), M)[0], float)
         alpha, lam, wev = self.weights.evaluate(ctx, u_c=u_ce, law=self.name)
