@@ -117,13 +117,28 @@ def compile_seconds() -> dict:
     return {"seconds": time.perf_counter() - t0, "folder": hk._cache_folder()}
 
 
+def _cpu_median(fn, repeat: int) -> tuple[float, object]:
+    """Median CPU time (``time.process_time``: this process, all its threads) of ``repeat`` calls after one
+    warm-up call; returns ``(seconds, last value)``. Beside the wall-clock medians: on a loaded machine the
+    wall clock also counts the time other processes had the cores, the CPU time does not."""
+    out = fn()
+    times = []
+    for _ in range(max(1, repeat)):
+        c = time.process_time()
+        out = fn()
+        times.append(time.process_time() - c)
+    return float(np.median(times)), out
+
+
 def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = None, k: int = 30) -> dict:
     """Per run-step times (medians) of Newton (numpy batch, compiled, compiled one problem per call) and IPOPT
-    per run, on the R problems of step k; the two engines' costs compared."""
+    per run, on the R problems of step k; the two engines' costs compared. Wall clock (``*_us``) and CPU time
+    (``*_cpu_us``, ``ratio_compiled_cpu``) of the compiled Newton solve and of IPOPT."""
     probs = sample_problems(plant, N, R, k + 1, k)
     prob = probs[-1]
     t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)  # numpy engine
     t_c, res_c = timed(lambda: _newton(prob, engine="compiled"), repeat=max(repeat, 5), warmup=1)
+    c_c, _ = _cpu_median(lambda: _newton(prob, engine="compiled"), max(repeat, 5))
     n_single = min(R, n_ipopt or R)
     t0 = time.perf_counter()
     for r in range(n_single):
@@ -132,14 +147,17 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
     n_ip = min(R, n_ipopt or R)
     ipopt_best(prob, 0)  # builds the casadi model (cached), not timed
     t0 = time.perf_counter()
+    c0 = time.process_time()
     worse = 0
     for r in range(n_ip):
         best, _ = ipopt_best(prob, r)
         worse += int(res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)))
+    c_i = (time.process_time() - c0) / n_ip
     t_i = (time.perf_counter() - t0) / n_ip
     return {"plant": plant, "N": N, "R": R, "newton_batch_us": t_b / R * 1e6, "newton_compiled_us": t_c / R * 1e6,
             "newton_single_us": t_s * 1e6, "ipopt_us": t_i * 1e6, "ratio_batch": t_i / (t_b / R),
             "ratio_compiled": t_i / (t_c / R), "ratio_single": t_i / t_s,
+            "newton_compiled_cpu_us": c_c / R * 1e6, "ipopt_cpu_us": c_i * 1e6, "ratio_compiled_cpu": c_i / (c_c / R),
             "engines_max_dV": float(np.max(np.abs(res_c.V - res.V) / (1.0 + np.abs(res.V)))),
             "ipopt_lower": worse, "compared": n_ip, "newton_iterations_mean": float(res.iterations.mean()),
             "newton_status": {hn.STATUS[k]: int(v) for k, v in zip(*np.unique(res.status, return_counts=True))}}
@@ -158,10 +176,11 @@ def cases(log, quick: bool = False) -> list:
         log(f"  {plant} N=5 R={R}: Newton compiled {m['newton_compiled_us']:.0f} us, numpy batch "
             f"{m['newton_batch_us']:.0f} us, compiled one at a time {m['newton_single_us']:.0f} us, IPOPT "
             f"{m['ipopt_us']:.0f} us per run-step (x{m['ratio_compiled']:.1f} / x{m['ratio_batch']:.1f} / "
-            f"x{m['ratio_single']:.1f}); engines agree to {m['engines_max_dV']:.1e}")
+            f"x{m['ratio_single']:.1f}); CPU time: Newton compiled {m['newton_compiled_cpu_us']:.0f} us, IPOPT "
+            f"{m['ipopt_cpu_us']:.0f} us (x{m['ratio_compiled_cpu']:.1f}); engines agree to {m['engines_max_dV']:.1e}")
         ref = f"horizon-ipopt-per-run-{plant}"
         notes = {k: m[k] for k in ("ipopt_lower", "compared", "newton_iterations_mean", "newton_status",
-                                   "engines_max_dV")}
+                                   "engines_max_dV", "newton_compiled_cpu_us", "ipopt_cpu_us", "ratio_compiled_cpu")}
         out += [
             CaseResult(f"horizon-newton-compiled-{plant}", R, 1, m["newton_compiled_us"] * R * 1e-6,
                        m["newton_compiled_us"], reference=ref, ratio=m["ratio_compiled"], target=">= 100x",

@@ -109,6 +109,11 @@ def sym_outer_acc(H, c, a, b):
     H += c * (ab + np.swapaxes(ab, 0, 1))
 
 
+def axpy_at(y, a, b, c, x, d, e, n):
+    """``y[a, b, :n] += c x[d, e, :n]`` in place (per-run 3-d arrays; compiled, no views are made)."""
+    y[a, b, :n] += c * x[d, e, :n]
+
+
 def scale(y, c):
     """``y *= c`` in place."""
     y *= c
@@ -218,6 +223,11 @@ def _sym_outer_acc_s(H, c, a, b):
     for i in range(a.shape[0]):
         for j in range(b.shape[0]):
             H[i, j] += c * (a[i] * b[j] + b[i] * a[j])
+
+
+def _axpy_at_s(y, a, b, c, x, d, e, n):
+    for i in range(n):
+        y[a, b, i] += c * x[d, e, i]
 
 
 def _scale_s(y, c):
@@ -337,7 +347,7 @@ def _copy_s(x):
 
 #: name -> scalar form (bound by :func:`kernels` besides the primitives of :mod:`dualopt.elementwise`).
 SCALAR_FORMS = {"zeros": _zeros_s, "fill": _fill_s, "allfinite": _allfinite_s,
-                "eigh": _eigh_s, "axpy": _axpy_s, "outer_acc": _outer_acc_s,
+                "eigh": _eigh_s, "axpy": _axpy_s, "axpy_at": _axpy_at_s, "outer_acc": _outer_acc_s,
                 "sym_outer_acc": _sym_outer_acc_s, "scale": _scale_s, "symmetrize": _symmetrize_s, "assign": _assign_s,
                 "absmax": _absmax_s, "absmax_diff": _absmax_diff_s, "dot": _dot_s, "dot_diff": _dot_diff_s,
                 "add_scaled": _add_scaled_s, "clip_plan": _clip_plan_s, "projected_gradient": _projected_gradient_s,
@@ -345,11 +355,34 @@ SCALAR_FORMS = {"zeros": _zeros_s, "fill": _fill_s, "allfinite": _allfinite_s,
 
 
 # --------------------------------------------------------------- V_N and its derivatives
+def _pair_structure():
+    """The generated (2.6') pair update's structure, read off its gradient and Hessian at generic points:
+    whether it passes its first input through (d/dx0 = 1, no second derivative in x0: the adjoint sweep
+    then leaves that slot alone), and which Hessian entries are zero for every input (the sweep skips them).
+    """
+    rng = np.random.default_rng(14)
+    nonzero = np.zeros((4, 4), bool)
+    passes = True
+    for _ in range(3):
+        x = rng.uniform(0.5, 2.0, size=4)
+        f = [float(v) for v in pair_update_grad(*x)]
+        fh = [float(v) for v in pair_update_hess(*x)]
+        passes = passes and f[0] == 1.0
+        for k in range(4):
+            for mm in range(4):
+                nonzero[k, mm] |= _sym4(fh, k, mm) != 0.0
+    return bool(passes and not nonzero[0].any()), nonzero
+
+
 def _sym4(t, k, mm):
     """Entry (k, mm) of a symmetric 4 x 4 given as its upper triangle by rows (10 entries)."""
     lo = min(k, mm)
     hi = max(k, mm)
     return t[lo * 4 - lo * (lo - 1) // 2 + hi - lo]
+
+
+_PAIR_PASSES, _PAIR_HESS_NONZERO = _pair_structure()
+assert _PAIR_PASSES, "the adjoint sweep of _identification_hessian needs g_ab^+ = g_ab + r(g_ah, g_bh, hPh)"
 
 
 def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
@@ -438,27 +471,20 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
                 S[j, j] = S[j, j] + Hv[j, a] * Hv[j, a]  # (3.16)
                 if order > 0:
                     axpy(gS[j, j, :j + 1], 2.0 * Hv[j, a], Hg[j, a, :j + 1])
-    # (2.6') at stage l seen from every later pair j >= i > l; the inputs are kept for the adjoint sweep
-    E = (N - 1) * N * (N + 1) // 6 if ls and order > 1 else 0
-    tape_v = zeros((E, 4), alpha)
-    tape_g = zeros((E, 4, D), alpha)
+    # (2.6') at stage l seen from every later pair j >= i > l. The update's other inputs S[j, l], S[i, l],
+    # S[l, l] are final from stage l on (later stages update pairs i > l only), and its first input passes
+    # through (_PAIR_PASSES: d/dS[j, i] = 1, the derivatives depend on the other three only), so the adjoint
+    # sweep reads its inputs and their gradients from the final S and gS: no tape
     g0 = gS.copy() if order > 1 else gS
-    e = 0
     for l in range(N - 1 if ls else 0):
         for j in range(l + 1, N):
             for i in range(l + 1, j + 1):
                 x0, x1, x2, x3 = S[j, i], S[j, l], S[i, l], S[l, l]
                 if order > 0:
-                    f0, f1, f2, f3 = pair_update_grad(x0, x1, x2, x3)
-                    if order > 1:
-                        tape_v[e, 0], tape_v[e, 1], tape_v[e, 2], tape_v[e, 3] = x0, x1, x2, x3
-                        tape_g[e, 0], tape_g[e, 1], tape_g[e, 2], tape_g[e, 3] = gS[j, i], gS[j, l], gS[i, l], gS[
-                            l, l]
-                        e += 1
-                    scale(gS[j, i, :j + 1], f0)
-                    axpy(gS[j, i, :j + 1], f1, gS[j, l, :j + 1])
-                    axpy(gS[j, i, :j + 1], f2, gS[i, l, :j + 1])
-                    axpy(gS[j, i, :j + 1], f3, gS[l, l, :j + 1])
+                    f0, f1, f2, f3 = pair_update_grad(x0, x1, x2, x3)  # (f0 = 1: gS[j, i] keeps its part)
+                    axpy_at(gS, j, i, f1, gS, j, l, j + 1)
+                    axpy_at(gS, j, i, f2, gS, i, l, j + 1)
+                    axpy_at(gS, j, i, f3, gS, l, l, j + 1)
                 S[j, i] = pair_update(x0, x1, x2, x3)  # (2.6')
     # V_N = sum_j stage(y_hat_j, u_j, s_j): (3.14) at every stage
     V = fill(alpha, 0.0)
@@ -495,19 +521,20 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
             axpy(H[j, :j + 1], e12, sj)
             axpy(H[:j + 1, j], e12, sj)
     if order > 1:
-        _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha)
+        _identification_hessian(H, Hg, PHg, g0, S, gS, w, ls, alpha)
         H = symmetrize(H)
     return V, g, H
 
 
-def _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha):
+def _identification_hessian(H, Hg, PHg, g0, S, gS, w, ls, alpha):
     r"""Add the Hessian of sum_j w_j s_j at fixed w to ``H`` (the second-order adjoint sweep).
 
     Projection: 2 sum_j w_j Hg_j' Hg_j. Least squares: the adjoints ``bar`` of the Gram
     slots and their tangents ``dbar`` (N directions) swept back over the pair updates
     (each through its generated gradient and Hessian), then
     sum_e [dK0_e (x) dbar_e + bar_e d2K0_e] with K0 the Gram entries before the updates,
-    d2K0_ji = Hg_j' P Hg_i + Hg_i' P Hg_j.
+    d2K0_ji = Hg_j' P Hg_i + Hg_i' P Hg_j. ``S``, ``gS``: the Gram entries and their gradients
+    after the updates (they hold every update's inputs other than the first, see :func:`plan_terms`).
     """
     N = Hg.shape[0]
     p = Hg.shape[1]
@@ -518,29 +545,26 @@ def _identification_hessian(H, Hg, PHg, g0, w, tape_v, tape_g, ls, alpha):
         return
     bar = zeros((N, N), alpha)
     dbar = zeros((N, N, N), alpha)
-    dy = zeros((N,), alpha)
     for j in range(N):
         bar[j, j] = w[j]
-    e = tape_v.shape[0]
     for l in range(N - 2, -1, -1):
         for j in range(N - 1, l, -1):
             for i in range(j, l, -1):
-                e -= 1
-                x0, x1, x2, x3 = tape_v[e, 0], tape_v[e, 1], tape_v[e, 2], tape_v[e, 3]
+                x0, x1, x2, x3 = S[j, i], S[j, l], S[i, l], S[l, l]  # (x0: any value, see plan_terms)
                 f = pair_update_grad(x0, x1, x2, x3)
                 fh = pair_update_hess(x0, x1, x2, x3)
-                yb = copy(bar[j, i])
-                assign(dy, dbar[j, i])
-                scale(dbar[j, i], 0.0)  # the old value's only use is this update: its slot is overwritten
-                bar[j, i] = 0.0 * yb
-                for k in range(4):
-                    # the k-th input's slot: (j, i), (j, l), (i, l), (l, l)
-                    r0 = j if k < 2 else (i if k == 2 else l)
-                    r1 = i if k == 0 else l
+                # the update overwrites its first input's slot (j, i) and passes it through (_PAIR_PASSES):
+                # that slot's adjoint and tangents stay as they are; the other inputs' slots (j, l), (i, l), (l, l)
+                yb = bar[j, i]
+                for k in range(1, 4):
+                    r0 = j if k == 1 else (i if k == 2 else l)
+                    r1 = l
                     bar[r0, r1] = bar[r0, r1] + yb * f[k]
-                    axpy(dbar[r0, r1], f[k], dy)
-                    for mm in range(4):
-                        axpy(dbar[r0, r1, :j + 1], yb * _sym4(fh, k, mm), tape_g[e, mm, :j + 1])
+                    axpy_at(dbar, r0, r1, f[k], dbar, j, i, N)
+                    for mm in range(1, 4):
+                        if _PAIR_HESS_NONZERO[k, mm]:  # (the other entries are zero for every input)
+                            axpy_at(dbar, r0, r1, yb * _sym4(fh, k, mm), gS, j if mm == 1 else (i if mm == 2 else l),
+                                    l, j + 1)
     Wg = zeros((p, N), alpha)
     for j in range(N):
         for a in range(p):
