@@ -462,6 +462,13 @@ def test_fig52_convergence_speed_reading_compares_first_settling_k(reading, frac
     assert len(checks) == 2 and all("never_settles" in c.measured and c.measured["op"] == "<" for c in checks)
     assert [c.measured["left"] for c in checks] == [k_conv(DUAL)] * 2
     assert [c.measured["right"] for c in checks] == [k_conv(GOODWIN), k_conv(PADILLA)]
+    # settling times closer than the figure resolves (resolution x the k axis) are one time: a tie, which fails
+    coarse = exp.run(RunPool(), steps=60, estimate_reading=reading, resolution=0.05)  # 3 steps
+    assert abs(k_conv(DUAL) - k_conv(GOODWIN)) < 3.0  # k = 5 and 7: the case the rule is for
+    for c, other in zip([c for c in coarse.verdict.checks if not c.extension], (GOODWIN, PADILLA)):
+        tie = abs(k_conv(DUAL) - k_conv(other)) < 3.0
+        assert ("plot_k_apart" in c.measured) is tie and (c.holds is False if tie else True)
+        assert c.measured.get("settle_right", c.measured["right"]) == k_conv(other)
 
 
 def test_early_parameter_panel_when_every_run_settles_in_the_first_tenth(monkeypatch, tmp_path):

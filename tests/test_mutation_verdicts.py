@@ -191,6 +191,29 @@ def test_settle_rule_a_run_that_never_settles(subject, op, other, holds, margin)
     assert ("measured never" in sentence) == bool(np.isnan(subject)) and "never_settles" not in sentence
 
 
+@pytest.mark.parametrize("subject, op, other, holds, margin", [
+    (5.0, "<", 7.0, False, 0.0),   # Fig. 5.2: 2 steps on a 400-step axis at resolution 0.01 (4 steps): a tie
+    (5.0, "<=", 7.0, True, 0.0),   # a tie holds for <=
+    (206.0, ">", 205.0, False, 0.0),  # Fig. 6.5's one step
+    (5.0, "<", 9.0, True, 4 / 9),  # 4 steps apart: the figure shows it
+    (np.nan, "<", 7.0, False, -1.0),  # the settle rule first: the described run never settles
+    (5.0, "<", np.nan, True, 1.0),
+])
+def test_settling_times_closer_than_the_figure_resolves_are_a_tie(subject, op, other, holds, margin):
+    c = settle_compare("settle", subject, op, other, window="by k = 400", phrase="converges", k_apart=4.0)
+    assert c.holds is holds and c.margin == pytest.approx(margin)
+    tie = np.isfinite(subject) and np.isfinite(other) and abs(subject - other) < 4.0
+    assert ("plot_k_apart" in c.measured) == tie
+    if tie:
+        assert (c.measured["left"], c.measured["right"]) == (subject, subject)
+        assert (c.measured["settle_left"], c.measured["settle_right"]) == (subject, other)
+        sentence = check_sentence(c.to_dict())
+        assert f"k = {subject:g} and k = {other:g}" in sentence and "less than 4 steps apart" in sentence
+    assert settle_compare("settle", subject, op, other, window="w").holds is (
+        bool(np.isfinite(subject)) and (not np.isfinite(other) or {"<": subject < other, "<=": subject <= other,
+                                                                   ">": subject > other}[op]))
+
+
 def test_empty_windows_do_not_warn():
     import warnings
 

@@ -193,7 +193,8 @@ def compare(name: str, left: float, op: str, right: float, *, phrase: str = "", 
 
 #: the assumption "what a plotted figure can tell apart", shared by every figure that compares small errors
 RESOLUTION_NOTE = ("assumed: two values a plotted figure cannot tell apart: both below this fraction of the plotted "
-                   "scale (the initial parameter error, or the run's SSE scale) count as equal")
+                   "scale (the initial parameter error, or the run's SSE scale) count as equal, and so do two "
+                   "settling times closer than this fraction of the k axis (the horizon)")
 RESOLUTION_RANGE = ([0.001, 0.01, 0.03], "from a tenth of a line width to a visible gap on the thesis's plots")
 
 
@@ -279,7 +280,7 @@ NEVER_SETTLES_RULE = (
 
 
 def settle_compare(name: str, k_subject: float, op: str, k_other: float, *, window: str, phrase: str = "",
-                   extension: bool = False, **extra) -> Check:
+                   extension: bool = False, k_apart: float = 0.0, **extra) -> Check:
     """A settle-type check ``k_subject op k_other`` on two settling times, under :data:`NEVER_SETTLES_RULE`.
 
     Parameters
@@ -296,6 +297,11 @@ def settle_compare(name: str, k_subject: float, op: str, k_other: float, *, wind
         The window the settling times are measured in, in words (for the report).
     phrase, extension, **extra
         As for :func:`compare`; ``extra`` is kept in ``measured``.
+    k_apart : float
+        Steps a plotted figure cannot tell apart (the resolution assumption times the length of its k
+        axis, :data:`RESOLUTION_NOTE`): two settling times closer than this are one time on the figure,
+        a tie (it holds for ``<=``/``>=``, fails with margin 0 for ``<``/``>``); the times themselves stay
+        in ``measured``. 0: every step counts.
 
     Returns
     -------
@@ -307,6 +313,10 @@ def settle_compare(name: str, k_subject: float, op: str, k_other: float, *, wind
     never_s, never_o = not np.isfinite(k_subject), not np.isfinite(k_other)
     never = [run for run, no in (("described", never_s), ("compared", never_o)) if no]
     left, right = np.inf if never_s else float(k_subject), np.inf if never_o else float(k_other)
+    if not (never_s or never_o) and abs(left - right) < k_apart:  # one time on the figure
+        c = compare(name, left, op, left, phrase=phrase, extension=extension, never_settles=never, **extra)
+        c.measured.update(settle_left=left, settle_right=right, plot_k_apart=float(k_apart))
+        return c
     if never_s:
         detail = f"the run the sentence describes never settles {window}" + (
             ", nor does the compared run" if never_o else f"; the compared run settles at k = {k_other:g}")
@@ -1042,6 +1052,9 @@ _WORDS: tuple[tuple[tuple[str, ...], Any], ...] = (
     (("value_left", "value_right", "plot_floor"),
      lambda a, b, f: f"the values themselves are {_fmt(a)} and {_fmt(b)}; the figure cannot tell values below "
                      f"{_fmt(f)} apart and shows each of those at that level"),
+    (("settle_left", "settle_right", "plot_k_apart"),
+     lambda a, b, d: f"the settling times themselves are k = {_fmt(a)} and k = {_fmt(b)}; the figure cannot tell "
+                     f"times less than {_fmt(d)} steps apart"),
     (("dual_total", "str_total"),
      lambda d, s: f"over the whole run the tracking SSE is {_fmt(d)} for the dual law and {_fmt(s)} for the STR"),
     (("dual", "str", "dual_steps", "str_steps"),

@@ -314,6 +314,7 @@ def _judge_313(p, runs, data):
         settle_compare(f"first k after which |theta_hat - theta| stays below {p['convergence_fraction']:g} x its "
                        "initial value: least squares <= projection", k_ls, "<=", k_pr,
                        window=f"by the end of the run (k = {int(p['steps'])})",
+                       k_apart=p["resolution"] * int(p["steps"]),
                        phrase="From ... convergence speed point of view the least-square algorithm works better than the "
                        "projection algorithm"),
         bounded_check(ls, "dual LS", p["bounded_reading"]),

@@ -133,7 +133,8 @@ def _judge_52(p, runs, data):
         k_d = k_conv(runs[DUAL])
         return [settle_compare(f"first k after which |theta_hat - theta| stays below {f:g} x its initial value: "
                                f"designed dual < {name}", k_d, "<", k_conv(runs[other]),
-                               window=f"by k = {int(p['steps'])}", phrase=PHRASE)
+                               window=f"by k = {int(p['steps'])}", phrase=PHRASE,
+                               k_apart=p["resolution"] * int(p["steps"]))
                 for name, other in (("Goodwin", GOODWIN), ("Padilla", PADILLA))]
     d = _estimate(runs[DUAL], r)
     floor = p["resolution"] * e0

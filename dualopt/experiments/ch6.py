@@ -311,7 +311,7 @@ def _judge_65(p, runs, data):
                                                    "transient response"),
         settle_compare(f"k after which |y - y_ideal| < {p['settle_tol']:g} up to k = {kc}: K={p['K_large']:g} > "
                        f"{p['compared_with']}", sd, ">", so, window=f"by k = {kc} (the gain change)",
-                       phrase="and also takes a longer time to settle down"),
+                       phrase="and also takes a longer time to settle down", k_apart=p["resolution"] * int(p["steps"])),
     ]
 
 
