@@ -225,8 +225,13 @@ def check_law(law: str, samples: int, rng: np.random.Generator, keep: int = 20, 
 #: Random problems per law from which the lemma cross-check is timed on a pilot before it starts
 #: (a smaller one is timed only when a time limit is set).
 LEMMA_PILOT_MIN = 200_000
-#: The pilot's two sizes (random problems of one law); the cost is fitted as ``a + b x samples``.
-LEMMA_PILOT_SAMPLES = (500, 4000)
+#: The pilot's two sizes (random problems of one law); the cost is fitted as ``a + b x samples``. The cost per
+#: problem rises with the batch (its arrays leave the caches): measured on a quiet machine, 24 us per problem
+#: between 500 and 4000 but 41 us between 32000 and 200000, so a pilot at (500, 4000) estimated 23 s for a
+#: 200000-problem run that took 41 s. From 4000 and 32000 the estimate is about 1.25x low at 200000 (CPU
+#: times measured one law after the other); the pilot then costs about 11 s, paid only from
+#: :data:`LEMMA_PILOT_MIN` problems on (runs of 40 s or more) or when a time limit is set.
+LEMMA_PILOT_SAMPLES = (4000, 32000)
 #: The pilot's own seed: its draws never touch the cross-check's generator.
 LEMMA_PILOT_SEED = 12345
 

@@ -611,7 +611,7 @@ def test_the_lemma_cross_check_is_timed_on_a_pilot_and_refused_past_max_time(mon
     assert info.value.field == "--max-time" and "about 67 min" in str(info.value), str(info.value)
     with open(os.devnull, "w") as quiet:
         assert L.check_lemma_time(10 ** 8, list(L.LAWS), file=quiet) == pytest.approx(expected)
-    assert {law for law, _ in calls} == set(L.LAWS) and all(n in (8, 500, 4000) for _, n in calls)
+    assert {law for law, _ in calls} == set(L.LAWS) and all(n in (8, *L.LEMMA_PILOT_SAMPLES) for _, n in calls)
 
 
 def test_atomic_writes_keep_the_usual_file_mode(tmp_path):
