@@ -1324,14 +1324,14 @@ class SweepSummary:
 @overload
 def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = ...,
               scheduler: str | None = ..., workers: int | None = ..., progress: bool = ...,
-              heatmap: bool = ..., load_table: Literal[True] = ...) -> Any: ...
+              heatmap: bool = ..., load_table: Literal[True] = ..., estimate_time: bool = ...) -> Any: ...
 @overload
 def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = ...,
               scheduler: str | None = ..., workers: int | None = ..., progress: bool = ...,
-              heatmap: bool = ..., load_table: Literal[False]) -> SweepSummary: ...
+              heatmap: bool = ..., load_table: Literal[False], estimate_time: bool = ...) -> SweepSummary: ...
 def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: str = "inprocess",
               scheduler: str | None = None, workers: int | None = None, progress: bool = True,
-              heatmap: bool = True, load_table: bool = True):
+              heatmap: bool = True, load_table: bool = True, estimate_time: bool = True):
     """Run a sweep into ``out`` (resumable) and return its table (or, with ``load_table=False``, a summary).
 
     Parameters
@@ -1355,6 +1355,11 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         With False the table is only written (streamed, never whole in
         memory: :func:`write_table`) and a :class:`SweepSummary` is returned;
         ``dualopt sweep`` works so.
+    estimate_time : bool
+        Measure the chunks' time on a pilot before they run (:func:`check_sweep_time`: printed when
+        long, refused over ``--max-time``). False skips that pilot unless a time limit is set (then
+        it runs as with True): for a caller that knows its work and runs many sweeps, to which the
+        pilot adds serial simulation time before each.
 
     Returns
     -------
@@ -1402,7 +1407,10 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
                      "the grid, or call run_sweep with load_table=False (the table is then only written, "
                      "streamed; dualopt sweep works so)")
     with _executor(executor, scheduler, workers) as run_chunks:  # a bad --scheduler is refused before any work
-        check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
+        from dualopt.resources import time_limit
+
+        if estimate_time or time_limit()[0] is not None:  # a --max-time limit is always checked
+            check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
         out.mkdir(parents=True, exist_ok=True)
         with exclusive_folder(out):
             summary = _run_locked(sweep, out, tqdm, run_chunks, progress=progress, heatmap=heatmap)

@@ -434,3 +434,19 @@ def test_step_values_are_checked_and_leave_other_sweeps_fingerprints_alone():
         with pytest.raises(sweep_mod.ConfigError) as exc:
             sweep_mod.parse_sweep(dict(doc, sweep={"step_values": bad}))
         assert exc.value.field == "sweep.step_values"
+
+
+def test_estimate_time_false_skips_the_pilot_unless_a_time_limit_is_set(tmp_path, monkeypatch):
+    """run_sweep(estimate_time=False) runs no time pilot; with --max-time set it checks as before."""
+    from dualopt.resources import max_time
+
+    calls = []
+    monkeypatch.setattr(sweep_mod, "check_sweep_time", lambda *a, **k: calls.append(a))
+    doc = {"base": {"steps": 3}, "grid": {"seed": [0, 1]}}
+    sweep_mod.run_sweep(doc, tmp_path / "a", progress=False, heatmap=False, estimate_time=False)
+    assert calls == []
+    sweep_mod.run_sweep(doc, tmp_path / "b", progress=False, heatmap=False)
+    assert len(calls) == 1
+    with max_time("1h"):
+        sweep_mod.run_sweep(doc, tmp_path / "c", progress=False, heatmap=False, estimate_time=False)
+    assert len(calls) == 2

@@ -162,7 +162,10 @@ def run_sweep_doc(doc: dict, p: dict, name: str):
     if key not in _TABLES:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) if p["sweep_dir"] is None else Path(p["sweep_dir"]) / name
-            table = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False, heatmap=False)
+            # no time pilot (a --max-time limit is still checked): it would simulate the first chunk of up to 4
+            # groups at 1 and 32 runs before each of the study's sweeps, serially -- minutes for dual-horizon
+            table = run_sweep(doc, out, executor=p["executor"], workers=p["workers"], progress=False, heatmap=False,
+                              estimate_time=False)
         cols = [c for c in table.columns if c in KEEP or c.startswith("sum_sq_output@")
                 or c.partition("#")[0] in STEP_VALUES]
         kept = table[cols].copy()  # the columns the study reads (the folder has them all)
