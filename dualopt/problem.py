@@ -394,10 +394,12 @@ def quadratic_problem(law: str, k: int, q2, q1, q0, u, meta: dict | None = None,
     q2, q1, q0 = (np.broadcast_to(np.asarray(x, float), u.shape).copy() for x in (q2, q1, q0))
     R = u.shape[0]
     zeros = np.zeros(R)
+    with np.errstate(over="ignore"):  # q2 near the float limit (e.g. a least-squares P that overflows): inf
+        dq = 2 * q2
     p = StepProblem(law=law, cost_ref="dualopt.problem:quadratic_cost", dcost_ref="dualopt.problem:quadratic_dcost",
                     d2cost_ref="dualopt.problem:quadratic_d2cost", param_names=("q2", "q1", "q0"),
                     params={"q2": q2, "q1": q1, "q0": q0},
-                    quintic=np.stack([zeros, zeros, zeros, zeros, 2 * q2, q1], axis=1),  # dV/du = 2 q2 u + q1
+                    quintic=np.stack([zeros, zeros, zeros, zeros, dq, q1], axis=1),  # dV/du = 2 q2 u + q1
                     bounds=(u.copy(), u.copy()), bound_names=("closed_form", "closed_form"), k=k,
                     u_max=None if u_max is None else float(u_max), meta=dict(meta or {}))
     p.u = u.copy()

@@ -327,3 +327,23 @@ def test_plant_model_exposes_its_problem_over_the_applied_input():
     np.testing.assert_allclose(-q1 / (2 * q2), up_star, rtol=1e-10)
     np.testing.assert_allclose(cf.plant_model_second_stage(up_star, b1, Czp, Czm, yr, alpha, lam), um_star,
                                rtol=1e-10)
+
+
+def test_overflowing_P_is_a_recorded_event_not_a_warning():
+    """Least squares with forgetting and no excitation: P doubles every step until it overflows (k ~ 1016).
+
+    The cautious law's quadratic (q2 = b1^2 + P_bb) then reaches the float limit; numpy warned
+    ``overflow encountered in multiply`` from :func:`dualopt.problem.quadratic_problem` (2 q2). The run must
+    stop with a recorded event and print nothing.
+    """
+    import warnings
+
+    from dualopt.simulate import run_config
+
+    cfg = dict(plant="eq5.19", controller="cautious", estimator="rls", estimator_options={"forgetting": 0.5},
+               P0=100.0, reference="zero", steps=1030, engine="numpy")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = run_config(cfg)
+    assert r.stop_index[0] < 1030
+    assert [e.kind for e in r.events] == ["non-finite"] and r.events[0].k == r.stop_index[0] + 1
