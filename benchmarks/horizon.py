@@ -117,19 +117,6 @@ def compile_seconds() -> dict:
     return {"seconds": time.perf_counter() - t0, "folder": hk._cache_folder()}
 
 
-def _cpu_median(fn, repeat: int) -> tuple[float, object]:
-    """Median CPU time (``time.process_time``: this process, all its threads) of ``repeat`` calls after one
-    warm-up call; returns ``(seconds, last value)``. Beside the wall-clock medians: on a loaded machine the
-    wall clock also counts the time other processes had the cores, the CPU time does not."""
-    out = fn()
-    times = []
-    for _ in range(max(1, repeat)):
-        c = time.process_time()
-        out = fn()
-        times.append(time.process_time() - c)
-    return float(np.median(times)), out
-
-
 def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = None, k: int = 30) -> dict:
     """Per run-step times (medians) of Newton (numpy batch, compiled, compiled one problem per call) and IPOPT
     per run, on the R problems of step k; the two engines' costs compared. Wall clock (``*_us``) and CPU time
@@ -138,7 +125,7 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
     prob = probs[-1]
     t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)  # numpy engine
     t_c, res_c = timed(lambda: _newton(prob, engine="compiled"), repeat=max(repeat, 5), warmup=1)
-    c_c, _ = _cpu_median(lambda: _newton(prob, engine="compiled"), max(repeat, 5))
+    c_c, _ = timed(lambda: _newton(prob, engine="compiled"), repeat=max(repeat, 5), warmup=1, clock=time.process_time)
     n_single = min(R, n_ipopt or R)
     t0 = time.perf_counter()
     for r in range(n_single):

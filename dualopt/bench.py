@@ -72,20 +72,23 @@ class CaseResult:
     notes: dict = field(default_factory=dict)
 
 
-def timed(fn, repeat: int = 1, warmup: int = 0):
-    """Median wall time of ``repeat`` calls of ``fn()`` after ``warmup`` calls; returns ``(seconds, last value)``.
+def timed(fn, repeat: int = 1, warmup: int = 0, clock=time.perf_counter):
+    """Median time of ``repeat`` calls of ``fn()`` after ``warmup`` calls; returns ``(seconds, last value)``.
 
     The median, not the best: a best-of hides the machine's noise and flatters
-    whichever side happened to get a quiet moment.
+    whichever side happened to get a quiet moment. ``clock`` is the wall clock by
+    default; ``time.process_time`` gives the CPU time of this process (all its
+    threads), which on a loaded machine does not count the time other processes
+    had the cores.
     """
     out = None
     for _ in range(warmup):
         out = fn()
     times = []
     for _ in range(max(1, repeat)):
-        t = time.perf_counter()
+        t = clock()
         out = fn()
-        times.append(time.perf_counter() - t)
+        times.append(clock() - t)
     times.sort()
     mid = len(times) // 2
     return (times[mid] if len(times) % 2 else 0.5 * (times[mid - 1] + times[mid])), out
