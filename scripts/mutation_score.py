@@ -7,6 +7,13 @@ Usage (from the repository root; see docs in README "Mutation testing")::
     python scripts/mutation_score.py weights --survivors                    # also list surviving mutants
     python scripts/mutation_score.py weights --json out.json                # scores as JSON (written atomically)
 
+A long module in chunks (the machine is shared): each call runs at most ``--max-time`` seconds and
+a later call with the same ``--keep`` directory goes on with the mutants not checked yet;
+``--functions`` narrows a call to some functions (mangled names, fnmatch patterns)::
+
+    nice -n 10 python scripts/mutation_score.py solver --keep /tmp/mm-solver --max-time 540
+    nice -n 10 python scripts/mutation_score.py solver --keep /tmp/mm-solver --functions 'x_bisect*,x__start'
+
 For every module named, the script copies ``dualopt/``, ``derive/``, ``tests/`` and
 ``pyproject.toml`` into a scratch directory, narrows ``[tool.mutmut]`` there to
 that module (``only_mutate``) and to the module's tests (:data:`MODULES`), runs
@@ -39,9 +46,11 @@ import fnmatch
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 import tomllib
 from pathlib import Path
 
@@ -241,9 +250,28 @@ def _scratch_pyproject(module: str, tests: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_module(module: str, tests: list[str], workers: int, keep: Path | None) -> dict:
-    """Run mutmut on ``dualopt/<module>.py`` with ``tests``; return its counts."""
+def unchecked(module: str, scratch: Path, patterns: list[str]) -> list[str] | None:
+    """The mutants of ``patterns`` not yet run in a kept ``scratch`` (``None`` before its first run)."""
+    meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
+    if not meta.exists():
+        return None
+    codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
+    return sorted(k for k, v in codes.items()
+                  if v in NOT_CHECKED and any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns))
+
+
+def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
+               functions: list[str] | None = None, max_time: float | None = None) -> dict:
+    """Run mutmut on ``dualopt/<module>.py`` with ``tests``; return its counts.
+
+    ``functions`` (fnmatch patterns on the mangled names, ``x_f``, ``xǁCǁm``) narrows the run to
+    those functions' mutants (default: :data:`FUNCTIONS`, else all).  With ``keep`` the scratch
+    directory is reused: a later run starts only the mutants not yet checked there, so a long module
+    is scored in chunks (``max_time``: mutmut is interrupted after that many seconds; the
+    mutants it finished keep their results).
+    """
     scratch = Path(tempfile.mkdtemp(prefix=f"mutmut-{module.replace('/', '-')}-")) if keep is None else keep
+    patterns = functions or FUNCTIONS.get(module)
     try:
         for d in ("dualopt", "derive", "tests"):
             shutil.copytree(ROOT / d, scratch / d, dirs_exist_ok=True,
@@ -252,26 +280,77 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None) -
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "CI")}
         mutmut = Path(sys.executable).with_name("mutmut")
         cmd = [str(mutmut), "run", "--max-children", str(workers)]
-        if module in FUNCTIONS:  # run only the mutants of the listed functions
+        todo = unchecked(module, scratch, patterns or ["*"])
+        if todo == []:
+            return score_scratch(module, scratch, tests)
+        if todo is not None and patterns:
+            cmd += todo  # a kept run goes on: only the mutants not checked yet (without names, mutmut does so itself)
+        elif patterns:  # run only the mutants of the listed functions
             dotted = "dualopt." + module.replace("/", ".")
-            cmd += [f"{dotted}.{pat}__mutmut_*" for pat in FUNCTIONS[module]]
-        proc = subprocess.run(cmd, cwd=scratch, env=env, capture_output=True, text=True)
+            cmd += [f"{dotted}.{pat}__mutmut_*" for pat in patterns]
         meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
+        log = scratch / "mutmut.log"
+        with open(log, "w", encoding="utf-8") as f:
+            proc = subprocess.Popen(cmd, cwd=scratch, env=env, stdout=f, stderr=subprocess.STDOUT)
+            _wait_keeping_results(proc, meta, max_time)
         if not meta.exists():
-            return {"module": module, "error": (proc.stdout + proc.stderr)[-2000:]}
-        return score_scratch(module, scratch, tests)
+            return {"module": module, "error": log.read_text(encoding="utf-8", errors="replace")[-2000:]}
+        return score_scratch(module, scratch, tests, patterns)
     finally:
         if keep is None:
             shutil.rmtree(scratch, ignore_errors=True)
 
 
-def score_scratch(module: str, scratch: Path, tests: list[str] | None = None) -> dict:
-    """Score a finished (or interrupted) mutmut run in ``scratch``; also what the exclusion list matched."""
+def _wait_keeping_results(proc: subprocess.Popen, meta: Path, max_time: float | None, poll: float = 5.0) -> None:
+    """Wait for mutmut; after ``max_time`` seconds interrupt it (SIGINT, then kill).
+
+    mutmut rewrites its per-file results (``meta``) in place after every mutant, so an interrupt can
+    leave it truncated: the last copy that parsed is kept beside it and put back if so.
+    """
+    good = meta.with_name(meta.name + ".good")
+    start = time.monotonic()
+
+    def keep() -> None:
+        try:
+            text = meta.read_text(encoding="utf-8")
+            json.loads(text)
+        except (OSError, ValueError):
+            return
+        good.write_text(text, encoding="utf-8")
+
+    while proc.poll() is None:
+        if max_time is not None and time.monotonic() - start > max_time:
+            proc.send_signal(signal.SIGINT)  # mutmut stops its workers
+            try:
+                proc.wait(timeout=120)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+            break
+        keep()
+        time.sleep(poll)
+    try:
+        json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        if good.exists():
+            shutil.copyfile(good, meta)
+
+
+def _codes(module: str, scratch: Path) -> dict:
     meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
-    codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
-    if module in FUNCTIONS:
-        codes = {k: v for k, v in codes.items()
-                 if any(fnmatch.fnmatchcase(_function(k), pat) for pat in FUNCTIONS[module])}
+    return json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
+
+
+def score_scratch(module: str, scratch: Path, tests: list[str] | None = None,
+                  functions: list[str] | None = None) -> dict:
+    """Score a finished (or interrupted) mutmut run in ``scratch``; also what the exclusion list matched.
+
+    ``functions``: score only those functions' mutants (default :data:`FUNCTIONS`, else all).
+    """
+    codes = _codes(module, scratch)
+    patterns = functions or FUNCTIONS.get(module)
+    if patterns:
+        codes = {k: v for k, v in codes.items() if any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns)}
     code = (scratch / "mutants" / "dualopt" / f"{module}.py").read_text(encoding="utf-8")
     res = resolve(exclusions(), mutant_changes(code, module), module)
     out = {"module": module, "tests": tests or MODULES.get(module, []), **count(codes, res["excluded"])}
@@ -355,6 +434,12 @@ def main(argv=None) -> int:
     p.add_argument("--list", action="store_true", help="print the modules and their tests")
     p.add_argument("--check-exclusions", action="store_true",
                    help="match the exclusion list with the mutants of the current source (runs no test)")
+    p.add_argument("--functions", default=None,
+                   help="comma-separated fnmatch patterns of mangled function names (x_f, xǁCǁm): run and "
+                        "score only their mutants")
+    p.add_argument("--max-time", type=float, default=None,
+                   help="interrupt mutmut after this many seconds; with --keep the next run goes on "
+                        "with the mutants not checked yet")
     p.add_argument("--rescore", type=Path, default=None,
                    help="score a kept scratch directory (--keep) again, e.g. after editing the exclusions")
     a = p.parse_args(argv)
@@ -375,15 +460,17 @@ def main(argv=None) -> int:
         return check_exclusions(mods)
     rows = []
     print(f"{'module':<20} {'score':>7} {'killed':>7} {'survived':>9} {'no tests':>9} {'timeout':>8} "
-          f"{'equiv.':>7}")
+          f"{'equiv.':>7} {'unchecked':>9}")
     for m in mods:
-        r = score_scratch(m, a.rescore) if a.rescore is not None else run_module(m, MODULES[m], a.workers, a.keep)
+        funcs = a.functions.split(",") if a.functions else None
+        r = (score_scratch(m, a.rescore, functions=funcs) if a.rescore is not None
+             else run_module(m, MODULES[m], a.workers, a.keep, funcs, a.max_time))
         rows.append(r)
         if "error" in r:
             print(f"{m:<20} mutmut failed: {r['error']}")
             continue
         print(f"{m:<20} {r['score']:>7.1%} {r['killed']:>7} {r['survived']:>9} {r['no_tests']:>9} "
-              f"{r['timeout']:>8} {r['equivalent']:>7}", flush=True)
+              f"{r['timeout']:>8} {r['equivalent']:>7} {r['not_checked']:>9}", flush=True)
         if a.survivors:
             for s in r["survivors"]:
                 print(f"    survived: {s}")

@@ -108,3 +108,31 @@ def test_check_exclusions_and_a_scored_run_report_in_the_same_words(capsys, monk
     checked = capsys.readouterr().out.splitlines()
     assert checked[0].startswith("m: 1 listed, 0 matched, 1 renumbered, 1 stale, 1 unkeyed")
     assert checked[1:] == direct
+
+
+#: a stand-in for mutmut: writes its results file whole, then truncates it when interrupted (as mutmut's
+#: in-place rewrite after each mutant can be cut half-way by the interrupt)
+_FAKE_MUTMUT = """
+import json, signal, sys, time
+meta = sys.argv[1]
+def cut(*_):
+    open(meta, "w").close()
+    sys.exit(1)
+signal.signal(signal.SIGINT, cut)
+with open(meta, "w") as f:
+    json.dump({"exit_code_by_key": {"dualopt.m.x_f__mutmut_1": 1, "dualopt.m.x_f__mutmut_2": None}}, f)
+time.sleep(60)
+"""
+
+
+def test_an_interrupted_chunk_keeps_the_results_it_finished(tmp_path):
+    meta = tmp_path / "mutants" / "dualopt" / "m.py.meta"
+    meta.parent.mkdir(parents=True)
+    proc = subprocess.Popen([sys.executable, "-c", _FAKE_MUTMUT, str(meta)])
+    ms._wait_keeping_results(proc, meta, max_time=1.0, poll=0.05)
+    assert proc.returncode is not None  # stopped at max_time, not after its 60 s
+    assert ms._codes("m", tmp_path) == {"dualopt.m.x_f__mutmut_1": 1, "dualopt.m.x_f__mutmut_2": None}
+    # the next chunk starts only what is left of the selected functions
+    assert ms.unchecked("m", tmp_path, ["x_f"]) == ["dualopt.m.x_f__mutmut_2"]
+    assert ms.unchecked("m", tmp_path, ["x_g"]) == []
+    assert ms.unchecked("m", tmp_path / "none", ["x_f"]) is None  # no run yet: mutmut generates the mutants
