@@ -171,7 +171,7 @@ _COST = {"fig3.5": 6.0, "fig3.3": 3.0, "fig3.4": 3.0, "fig3.11": 4.0, "fig6.5": 
 def cmd_reproduce(args) -> int:
     """``dualopt reproduce``: run the experiments named (or ``--all`` / ``--extensions``) into ``--out``, print the summary table; returns the exit status."""
     from dualopt.experiments import extension_ids, ordered_ids
-    from dualopt.experiments.base import load_docs, summary_table
+    from dualopt.experiments.base import summary_table
 
     ids = ordered_ids() if args.all else []
     ids += extension_ids() if getattr(args, "extensions", False) else []
@@ -195,8 +195,8 @@ def cmd_reproduce(args) -> int:
     elapsed = time.perf_counter() - t0
     if not rows:
         return 0
-    wanted = set(ids)
-    print(summary_table([d for d in load_docs(args.out) if d["id"] in wanted]))
+    # the rows carry each experiment's final verdict, as written to its ID.json: no second read of the files
+    print(summary_table([{"id": r["id"], "verdict": r["verdict"]} for r in rows]))
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["verdict"]["status"]] = counts.get(r["verdict"]["status"], 0) + 1

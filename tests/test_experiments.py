@@ -33,7 +33,9 @@ from dualopt.experiments.base import (
     boundary_text,
     compare,
     fraction_check,
+    load_docs,
     relative_margin,
+    summary_table,
 )
 from dualopt.registry import EXPERIMENTS, load_all
 
@@ -233,6 +235,8 @@ def test_u_first_imposes_the_stated_first_input():
 def test_reproduce_all_writes_json_figure_report(reproduced):
     out, stdout = reproduced
     assert "figure" in stdout and "verdict" in stdout and "|---" not in stdout  # a short terminal summary
+    # the summary comes from the verdicts in memory; it says what the written files say
+    assert summary_table(load_docs(out)) in stdout
     report = (out / "REPORT.md").read_text()
     assert "| figure | status | at the defaults | smallest margin | fragile | flipped by |" in report
     for i in REQUIRED:
