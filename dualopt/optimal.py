@@ -45,10 +45,19 @@ xi -> -xi), so the grid covers eta >= 0, beta >= 0, and the policy is odd in eta
 The policy is tabulated as :math:`w = v\\sqrt{1+\\beta^2}`, which is finite at both ends of the
 beta axis: at beta = 0 it is the probing input v, at beta -> infinity (b known) it tends to the
 minimum-variance value -eta; in the plant's units :math:`u = \\sigma w / \\sqrt{\\hat b^2 + P}`.
+
+**Input penalty** (``solve(..., penalty=True)``): the loss :math:`E \\sum_{k=1}^{T} [y(k)^2 + \\rho u(k-1)^2]`
+adds :math:`\\rho u^2 / \\sigma^2 = \\kappa v^2` with :math:`\\kappa = \\rho / P` to the stage cost. The
+normalisation leaves one number, carried as the third state
+:math:`\\gamma = \\sqrt{\\rho / (\\hat b^2 + P)}`, so :math:`\\kappa = \\gamma^2 (1 + \\beta^2)`; it moves
+with beta' (:func:`penalty_transition`) and tends to :math:`\\sqrt{\\rho} / |b|` as b is learnt, so the
+tables serve every rho at once. gamma = 0 is the problem without a penalty (and its tables, exactly);
+with b known the problem is the scalar LQ regulator (:func:`_known_gain_step`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -79,11 +88,21 @@ class Grid:
       node beta = infinity (b known). Along beta both V and w are interpolated **linearly in
       t = beta^2 / (1 + beta^2)**, t in [0, 1] (V_1 = 1 + eta^2 (1 - t) is linear in t), so no
       extrapolation is needed in beta. At t = 1: V_n = n (the minimum-variance loss, reached with
-      known b from any eta) and w = -eta (u = -y/b).
+      known b from any eta) and w = -eta (u = -y/b); with an input penalty, the regulator of the
+      known gain (:func:`_known_gain_step`).
+    * gamma nodes (input penalty only, ``solve(..., penalty=True)``): gamma = sqrt(rho / (b_hat^2 + P))
+      at ``n_gamma`` nodes equally spaced in asinh(gamma / ``gamma_scale``) on [0, ``gamma_max``]
+      (evenly in log gamma above gamma_scale). Along gamma V and w are interpolated **linearly in
+      x = asinh(gamma / gamma_scale)**, the nodes' own coordinate: V rises steeply and about linearly in
+      gamma from gamma = 0, then about linearly in log gamma, and saturates at gamma ~ n, where no input
+      pays any more (u = 0, V_n = n eta^2 + n (n + 1) / 2); linear interpolation in gamma itself
+      converged slower (measured, docs/extensions.md). Beyond ``gamma_max`` (by default far above
+      any horizon's saturation) the gamma_max table is used. gamma^2 = rho / (b_hat^2 + P) tends to
+      rho / b^2 as b is learnt.
     * quadrature: ``n_quad``-point Gauss-Hermite rule (probabilists', weight exp(-xi^2/2)) for
       E over xi ~ N(0, 1).
     * input search at each point: ``n_v`` inputs v = v_c + H c, c equally spaced on [-1, 1], with
-      v_c = -beta eta / (1 + beta^2) the cautious input and half-width
+      v_c = -beta eta / (1 + beta^2 + kappa) the cautious input (kappa = rho / P) and half-width
       H = ``v_scale`` (1 + |eta| + sqrt(n)) / (1 + |beta|); then ``golden_iters`` golden-section
       steps on the bracket around the best coarse input. A minimiser on the edge of the coarse
       range is counted (:attr:`Solution.edge_hits`): it means H was too small there.
@@ -97,13 +116,17 @@ class Grid:
     n_v: int = 41
     v_scale: float = 2.0
     golden_iters: int = 30
+    n_gamma: int = 40
+    gamma_scale: float = 0.05
+    gamma_max: float = 200.0
 
     def __post_init__(self) -> None:
-        for name in ("eta_max", "beta_max", "v_scale"):
+        for name in ("eta_max", "beta_max", "v_scale", "gamma_scale", "gamma_max"):
             value = finite_number(getattr(self, name), f"grid.{name}")
             if value <= 0:
                 raise ConfigError(f"grid.{name}", f"must be > 0, got {value}")
-        for name, least in (("n_eta", 3), ("n_beta", 3), ("n_quad", 2), ("n_v", 5), ("golden_iters", 1)):
+        for name, least in (("n_eta", 3), ("n_beta", 3), ("n_quad", 2), ("n_v", 5), ("golden_iters", 1),
+                            ("n_gamma", 2)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
                 raise ConfigError(f"grid.{name}", f"must be an integer >= {least}, got {value!r}")
@@ -124,10 +147,22 @@ class Grid:
         b = self.beta_nodes[:-1]
         return np.append(b * b / (1.0 + b * b), 1.0)
 
+    @property
+    def gamma_nodes(self) -> np.ndarray:
+        """(n_gamma,) the gamma nodes, equally spaced in asinh(gamma / gamma_scale) on [0, gamma_max]."""
+        x = np.linspace(0.0, math.asinh(self.gamma_max / self.gamma_scale), self.n_gamma)
+        return self.gamma_scale * np.sinh(x)
+
     def refined(self, factor: int = 2) -> "Grid":
         """The grid with about ``factor`` times as many state nodes on each axis (same bounds)."""
-        return Grid(self.eta_max, (self.n_eta - 1) * factor + 1, self.beta_max, (self.n_beta - 1) * factor + 1,
-                    self.n_quad, self.n_v, self.v_scale, self.golden_iters)
+        return dataclasses.replace(self, n_eta=(self.n_eta - 1) * factor + 1, n_beta=(self.n_beta - 1) * factor + 1,
+                                   n_gamma=(self.n_gamma - 1) * factor + 1)
+
+
+#: the default grid of the loss with an input penalty (``solve(..., penalty=True)``): the default (eta, beta)
+#: nodes and 40 gamma nodes, with 21 coarse inputs and 16 golden-section steps (each changes the optimal loss
+#: without a penalty by < 2e-6 at T = 30, measured); its cost and refinement error are in docs/extensions.md.
+PENALTY_GRID = Grid(n_v=21, golden_iters=16)
 
 
 def transition(eta, beta, v, xi):
@@ -148,6 +183,16 @@ def transition(eta, beta, v, xi):
     """
     s = np.sqrt(1.0 + v * v)  # sqrt of the predictive variance of eta', in sigma units
     return eta + beta * v + s * xi, beta * s + v * xi  # eta', beta'
+
+
+def penalty_transition(beta, gamma, v, beta_next):
+    """gamma' after input v, for gamma = sqrt(rho / (b_hat^2 + P)) (the input penalty's state).
+
+    Derivation: b_hat'^2 + P' = P' (1 + beta'^2) and P' = P / (1 + v^2) (:func:`transition`), so
+    rho / (b_hat'^2 + P') = rho (1 + v^2) / (P (1 + beta'^2)) and, with rho = gamma^2 P (1 + beta^2),
+    gamma'^2 = gamma^2 (1 + beta^2) (1 + v^2) / (1 + beta'^2). It is random through beta' alone.
+    """
+    return gamma * np.sqrt((1.0 + beta * beta) * (1.0 + v * v) / (1.0 + beta_next * beta_next))
 
 
 def kalman_step(y, b_hat, P, u, y_next, sigma):
@@ -179,43 +224,97 @@ def _t_weight(beta_abs, t_nodes, d_asinh, n_beta):
     return j, clip((t - t_nodes[j]) / (t_nodes[j + 1] - t_nodes[j]), 0.0, 1.0)
 
 
-def value_lookup(V, eta, beta, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta):
-    """V at (eta, beta) by the rules of :class:`Grid`: linear in eta^2 (extrapolated beyond eta_max), linear in t.
-
-    Elementwise: arrays of states here, one state in the compiled quadrature (:func:`_expectation`).
-    """
+def _eta_sq_weight(eta, d_eta, eta_sq, n_eta):
+    """``(i, a)``: the eta-cell of |eta| and the weight of node i + 1, linear in eta^2 (a > 1 beyond eta_max)."""
     ea = np.abs(eta)
     i = _cell(ea, d_eta, n_eta - 2)
-    a = (ea * ea - eta_sq[i]) / (eta_sq[i + 1] - eta_sq[i])  # > 1 beyond eta_max: extrapolation in eta^2
-    j, r = _t_weight(np.abs(beta), t_nodes, d_asinh, n_beta)
+    return i, (ea * ea - eta_sq[i]) / (eta_sq[i + 1] - eta_sq[i])  # > 1 beyond eta_max: extrapolation in eta^2
+
+
+def _bilinear(V, i, j, a, r):
+    """V between rows i, i + 1 (weight a on i + 1) and columns j, j + 1 (weight r on j + 1)."""
     low = V[i, j] + a * (V[i + 1, j] - V[i, j])
     high = V[i, j + 1] + a * (V[i + 1, j + 1] - V[i, j + 1])
     return low + r * (high - low)
 
 
-def policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta):
-    """w at (eta, beta): linear in eta (extrapolated beyond eta_max), linear in t, odd in eta and in beta."""
+def value_lookup(V, eta, beta, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta):
+    """V at (eta, beta) by the rules of :class:`Grid`: linear in eta^2 (extrapolated beyond eta_max), linear in t.
+
+    Elementwise: arrays of states here, one state in the compiled quadrature (:func:`_expectation_loop`).
+    """
+    i, a = _eta_sq_weight(eta, d_eta, eta_sq, n_eta)
+    j, r = _t_weight(np.abs(beta), t_nodes, d_asinh, n_beta)
+    return _bilinear(V, i, j, a, r)
+
+
+def _gamma_weight(gamma, gamma_scale, d_asinh_g, n_gamma):
+    """``(k, c)``: the gamma-cell of gamma >= 0 and the weight of node k + 1, linear in x = asinh(gamma / gamma_scale)
+    (c = 1 beyond gamma_max)."""
+    x = np.arcsinh(gamma / gamma_scale) / d_asinh_g  # the nodes are at x = 0, 1, ..., n_gamma - 1
+    k = _cell(x, 1.0, n_gamma - 2)
+    return k, clip(x - k, 0.0, 1.0)
+
+
+def penalty_value_lookup(V, eta, beta, gamma, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta, gamma_scale, d_asinh_g,
+                         n_gamma):
+    """V at (eta, beta, gamma): as :func:`value_lookup` on the two gamma tables around gamma, linear in asinh(gamma / c).
+
+    ``V`` holds one (n_eta, n_beta + 1) table per gamma node, stacked along its rows (node k at rows
+    k n_eta ..); the rules of :class:`Grid`.
+    """
+    i, a = _eta_sq_weight(eta, d_eta, eta_sq, n_eta)
+    j, r = _t_weight(np.abs(beta), t_nodes, d_asinh, n_beta)
+    k, c = _gamma_weight(gamma, gamma_scale, d_asinh_g, n_gamma)
+    low = _bilinear(V, i + k * n_eta, j, a, r)
+    return low + c * (_bilinear(V, i + (k + 1) * n_eta, j, a, r) - low)
+
+
+def policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, row):
+    """w at (eta, beta): linear in eta (extrapolated beyond eta_max), linear in t, odd in eta and in beta.
+
+    ``row`` (k n_eta) selects gamma node k's table of a stacked W (:func:`penalty_value_lookup`); 0 without.
+    """
     ea = np.abs(eta)
     i = _cell(ea, d_eta, n_eta - 2)
     a = (ea - eta_nodes[i]) / d_eta
     j, r = _t_weight(np.abs(beta), t_nodes, d_asinh, n_beta)
-    low = W[i, j] + a * (W[i + 1, j] - W[i, j])
-    high = W[i, j + 1] + a * (W[i + 1, j + 1] - W[i, j + 1])
     sign = where(eta < 0, -1.0, 1.0) * where(beta < 0, -1.0, 1.0)
-    return sign * (low + r * (high - low))
+    return sign * _bilinear(W, i + row, j, a, r)
 
 
-def _expectation_loop(V, eta, beta, v, xi, wq, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta, out):
-    """out[p] = sum_q wq[q] V(eta'_pq, beta'_pq) for flat arrays of states and inputs (numba source)."""
+def _expectation_loop(V, eta, beta, gamma, v, xi, wq, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta, gamma_scale,
+                      d_asinh_g, n_gamma, out):
+    """out[p] = sum_q wq[q] V(eta'_pq, beta'_pq[, gamma'_pq]) for flat arrays of states and inputs (numba source).
+
+    ``n_gamma = 0``: no input penalty, one (eta, beta) table (``gamma`` unused).
+    """
     for p in range(eta.shape[0]):
         acc = 0.0
         for q in range(xi.shape[0]):
             eta_n, beta_n = transition(eta[p], beta[p], v[p], xi[q])
-            acc += wq[q] * value_lookup(V, eta_n, beta_n, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta)
+            if n_gamma == 0:
+                acc += wq[q] * value_lookup(V, eta_n, beta_n, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta)
+            else:
+                gamma_n = penalty_transition(beta[p], gamma[p], v[p], beta_n)
+                acc += wq[q] * penalty_value_lookup(V, eta_n, beta_n, gamma_n, d_eta, eta_sq, n_eta, d_asinh,
+                                                    t_nodes, n_beta, gamma_scale, d_asinh_g, n_gamma)
         out[p] = acc
 
 
 _COMPILED: dict = {}
+#: the compiled expectation is split over threads only when each gets at least this many states
+_MIN_STATES_PER_THREAD = 2048
+_POOLS: dict = {}
+
+
+def _pool(n: int):
+    """A thread pool of n workers, started once per process."""
+    if n not in _POOLS:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOLS[n] = ThreadPoolExecutor(n, thread_name_prefix="dualopt-optimal")
+    return _POOLS[n]
 
 
 def _compiled_loop():
@@ -231,45 +330,86 @@ def _compiled_loop():
 
             jit = numba.njit(cache=False, error_model="numpy", nogil=True)
             funcs = {"transition": transition, "value_lookup": value_lookup, "_t_weight": _t_weight,
+                     "_eta_sq_weight": _eta_sq_weight, "_bilinear": _bilinear,
+                     "_gamma_weight": _gamma_weight, "penalty_transition": penalty_transition,
+                     "penalty_value_lookup": penalty_value_lookup,
                      "_expectation_loop": _expectation_loop}
-            loop = compile_scalar(funcs, jit, extra={"_cell": _cell_s})["_expectation_loop"]
+            inline = numba.njit(cache=False, error_model="numpy", nogil=True, inline="always")
+            loop = compile_scalar(funcs, jit, extra={"_cell": _cell_s}, jit_inline=inline,
+                                  inline=tuple(k for k in funcs if k != "_expectation_loop") + ("_cell",))
+            loop = loop["_expectation_loop"]
         _COMPILED["loop"] = loop
     return _COMPILED["loop"]
 
 
 class _Table:
-    """The (eta, t) grid of :class:`Grid` as lookup parameters, and E over xi of a tabulated V."""
+    """The (eta, t[, s]) grid of :class:`Grid` as lookup parameters, and E over xi of a tabulated V.
 
-    def __init__(self, grid: Grid, engine: str = "auto"):
+    ``penalty``: the tables carry the gamma axis (one (n_eta, n_beta + 1) table per gamma node,
+    stacked); without it there is one table and ``gamma`` is ignored.
+    """
+
+    def __init__(self, grid: Grid, engine: str = "auto", penalty: bool = False, threads: int | None = None):
         self.grid = grid
         self.d_eta = grid.eta_max / (grid.n_eta - 1)
         self.eta = grid.eta_nodes
         self.eta_sq = self.eta ** 2
         self.d_asinh = math.asinh(grid.beta_max) / (grid.n_beta - 1)
         self.t = grid.t_nodes
+        self.n_gamma = grid.n_gamma if penalty else 0  # 0: no gamma axis
+        self.gamma_scale = grid.gamma_scale
+        self.d_asinh_g = math.asinh(grid.gamma_max / grid.gamma_scale) / (grid.n_gamma - 1)
         if engine not in ("auto", "numpy", "compiled"):
             raise ConfigError("engine", f"unknown engine {engine!r}; known: auto, numpy, compiled")
         self.loop = None if engine == "numpy" else _compiled_loop()
         if engine == "compiled" and self.loop is None:
             raise ConfigError("engine", "'compiled' needs numba (pip install 'dualopt[fast]')")
+        from dualopt.compiled import default_threads
 
-    def value(self, V, eta, beta):
-        return value_lookup(V, eta, beta, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh, self.t,
-                            self.grid.n_beta)
+        self.threads = default_threads() if threads is None else count(threads, "threads")
 
-    def policy(self, W, eta, beta):
-        return policy_lookup(W, eta, beta, self.d_eta, self.eta, self.grid.n_eta, self.d_asinh, self.t,
-                             self.grid.n_beta)
+    def value(self, V, eta, beta, gamma=None):
+        if self.n_gamma == 0:
+            return value_lookup(V, eta, beta, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh, self.t,
+                                self.grid.n_beta)
+        return penalty_value_lookup(V, eta, beta, gamma, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh,
+                                    self.t, self.grid.n_beta, self.gamma_scale, self.d_asinh_g, self.n_gamma)
 
-    def expectation(self, V, eta, beta, v, xi, wq):
-        """E_xi V(eta', beta') after input v at (eta, beta) (broadcast arrays), Gauss-Hermite."""
-        if self.loop is None:
+    def policy(self, W, eta, beta, gamma=None):
+        def at(row):
+            return policy_lookup(W, eta, beta, self.d_eta, self.eta, self.grid.n_eta, self.d_asinh, self.t,
+                                 self.grid.n_beta, row)
+
+        if self.n_gamma == 0:
+            return at(0)
+        k, r = _gamma_weight(np.abs(gamma), self.gamma_scale, self.d_asinh_g, self.n_gamma)
+        low = at(k * self.grid.n_eta)
+        return low + r * (at((k + 1) * self.grid.n_eta) - low)
+
+    def expectation(self, V, eta, beta, gamma, v, xi, wq):
+        """E_xi V(eta', beta'[, gamma']) after input v at (eta, beta[, gamma]) (broadcast arrays), Gauss-Hermite."""
+        if gamma is None:
+            gamma = np.zeros(())
+        loop = self.loop
+        if loop is None:
             eta_n, beta_n = transition(eta[..., None], beta[..., None], v[..., None], xi)
-            return self.value(V, eta_n, beta_n) @ wq
-        e, b, u = (np.ascontiguousarray(x, dtype=float).ravel() for x in np.broadcast_arrays(eta, beta, v))
+            gamma_n = penalty_transition(beta[..., None], gamma[..., None], v[..., None], beta_n) if self.n_gamma else None
+            return self.value(V, eta_n, beta_n, gamma_n) @ wq
+        e, b, g, u = (np.ascontiguousarray(x, dtype=float).ravel() for x in np.broadcast_arrays(eta, beta, gamma, v))
         out = np.empty(e.size)
-        self.loop(np.ascontiguousarray(V), e, b, u, xi, wq, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh,
-                  self.t, self.grid.n_beta, out)
+        V = np.ascontiguousarray(V)
+
+        def run(lo: int, hi: int) -> None:
+            loop(V, e[lo:hi], b[lo:hi], g[lo:hi], u[lo:hi], xi, wq, self.d_eta, self.eta_sq, self.grid.n_eta,
+                 self.d_asinh, self.t, self.grid.n_beta, self.gamma_scale, self.d_asinh_g, self.n_gamma, out[lo:hi])
+
+        # the states are independent: split them over threads (the loop releases the GIL), as the compiled engine
+        n_threads = max(1, min(self.threads, e.size // _MIN_STATES_PER_THREAD))
+        if n_threads == 1:
+            run(0, e.size)
+        else:
+            edges = np.linspace(0, e.size, n_threads + 1).astype(int)
+            list(_pool(n_threads).map(run, edges[:-1], edges[1:]))
         return out.reshape(np.broadcast(eta, beta, v).shape)
 
 
@@ -279,27 +419,52 @@ def _quadrature(n_quad: int) -> tuple[np.ndarray, np.ndarray]:
     return xi, w / w.sum()
 
 
-def _cost_to_go(eta, beta, v, V_prev, table: _Table, xi, wq):
-    """Q(v) = (eta + beta v)^2 + 1 + v^2 + E V_prev(eta', beta') for broadcast arrays (V_prev None: V_0 = 0)."""
+def _penalty_weight(beta, gamma):
+    """kappa = rho / P = gamma^2 (1 + beta^2): the weight of v^2 in the stage cost (0 without a penalty)."""
+    return 0.0 if gamma is None else gamma * gamma * (1.0 + beta * beta)
+
+
+def _cost_to_go(eta, beta, gamma, v, V_prev, table: _Table, xi, wq):
+    """Q(v) = (eta + beta v)^2 + 1 + v^2 + kappa v^2 + E V_prev(eta', beta'[, gamma']) (V_prev None: V_0 = 0).
+
+    Broadcast arrays; ``gamma`` None: no input penalty. The stage cost in sigma^2 units is
+    E[y(k)^2 + rho u(k-1)^2] / sigma^2 with rho u^2 / sigma^2 = (rho / P) v^2 = kappa v^2.
+    """
     mean = eta + beta * v
     q = mean * mean + 1.0 + v * v  # E eta'^2 (the stage cost, sigma^2 units)
+    if gamma is not None:
+        q = q + _penalty_weight(beta, gamma) * v * v  # rho u(k-1)^2 / sigma^2
     if V_prev is None:
         return q
-    return q + table.expectation(V_prev, eta, beta, v, xi, wq)  # Gauss-Hermite E over xi
+    return q + table.expectation(V_prev, eta, beta, gamma, v, xi, wq)  # Gauss-Hermite E over xi
 
 
-def _minimise(eta, beta, n: int, V_prev, table: _Table, xi, wq):
-    """The minimising v at each (eta, beta) (1-D arrays) with n steps to go; returns ``(v, Q, edge)``.
+def _cautious_input(eta, beta, gamma):
+    """The one-step minimiser of the stage cost: the cautious law (5.3) with the input penalty, normalised.
+
+    In normalised units b ~ N(beta, 1) and the noise variance is 1, so the cautious cost is the
+    generated :func:`dualopt._generated.closed_forms.cautious_quadratic` at (b1, free_err, P_bb) =
+    (beta, eta, 1) (y* = 0, no further parameters); the penalty adds kappa v^2 to its q2.
+    """
+    from dualopt._generated.closed_forms import cautious_quadratic
+
+    q2, q1, _ = cautious_quadratic(beta, eta, 1.0, 0.0, 0.0)  # (5.3)
+    return -q1 / (2.0 * (q2 + _penalty_weight(beta, gamma)))
+
+
+def _minimise(eta, beta, gamma, n: int, V_prev, table: _Table, xi, wq):
+    """The minimising v at each (eta, beta[, gamma]) (1-D arrays) with n steps to go; returns ``(v, Q, edge)``.
 
     Coarse search on the input grid of :class:`Grid`, then golden section on the bracket of
     the best coarse input; ``edge`` flags points whose coarse minimiser was an end of the range.
     """
     g = table.grid
-    v_c = -beta * eta / (1.0 + beta * beta)  # the cautious input, (5.3) in normalised form
+    v_c = _cautious_input(eta, beta, gamma)
     half = g.v_scale * (1.0 + np.abs(eta) + math.sqrt(n)) / (1.0 + np.abs(beta))
     c = np.linspace(-1.0, 1.0, g.n_v)
     cand = v_c[:, None] + half[:, None] * c  # (P, n_v)
-    Q = _cost_to_go(eta[:, None], beta[:, None], cand, V_prev, table, xi, wq)
+    gc = None if gamma is None else gamma[:, None]
+    Q = _cost_to_go(eta[:, None], beta[:, None], gc, cand, V_prev, table, xi, wq)
     best = np.argmin(Q, axis=1)
     edge = (best == 0) | (best == g.n_v - 1)
     rows = np.arange(eta.size)
@@ -307,19 +472,19 @@ def _minimise(eta, beta, n: int, V_prev, table: _Table, xi, wq):
     hi = cand[rows, np.minimum(best + 1, g.n_v - 1)]
     x1 = hi - _GOLD * (hi - lo)
     x2 = lo + _GOLD * (hi - lo)
-    f1 = _cost_to_go(eta, beta, x1, V_prev, table, xi, wq)
-    f2 = _cost_to_go(eta, beta, x2, V_prev, table, xi, wq)
+    f1 = _cost_to_go(eta, beta, gamma, x1, V_prev, table, xi, wq)
+    f2 = _cost_to_go(eta, beta, gamma, x2, V_prev, table, xi, wq)
     for _ in range(g.golden_iters):
         left = f1 < f2  # the minimum lies in [lo, x2]: drop (x2, hi]; else drop [lo, x1)
         hi = np.where(left, x2, hi)
         lo = np.where(left, lo, x1)
         x1_new = np.where(left, hi - _GOLD * (hi - lo), x2)
         x2_new = np.where(left, x1, lo + _GOLD * (hi - lo))
-        f_new = _cost_to_go(eta, beta, np.where(left, x1_new, x2_new), V_prev, table, xi, wq)
+        f_new = _cost_to_go(eta, beta, gamma, np.where(left, x1_new, x2_new), V_prev, table, xi, wq)
         f1, f2 = np.where(left, f_new, f2), np.where(left, f1, f_new)
         x1, x2 = x1_new, x2_new
     v = 0.5 * (lo + hi)
-    q = _cost_to_go(eta, beta, v, V_prev, table, xi, wq)
+    q = _cost_to_go(eta, beta, gamma, v, V_prev, table, xi, wq)
     q_best = Q[rows, best]
     better = q_best < q  # never return worse than the best coarse input
     v = np.where(better, cand[rows, best], v)
@@ -327,6 +492,24 @@ def _minimise(eta, beta, n: int, V_prev, table: _Table, xi, wq):
     # the limit from eta, beta > 0, so that the policy is continuous into the quadrant (odd outside it).
     v = np.where((eta == 0) | (beta == 0), -np.abs(v), v)
     return v, np.where(better, q_best, q), edge
+
+
+def _known_gain_step(s_prev, mu, eta):
+    """One Bellman step of the problem with b known (P = 0, beta = infinity): ``(s_n, w)``.
+
+    With b known, y(k) = y(k-1) + b u + e and z = b u / sigma the loss in sigma^2 units is
+    sum (eta + z + xi)^2 + mu z^2 with mu = rho / b^2 = gamma^2, and V_n = s_n eta^2 + c_n. One step:
+    E V_{n-1}(eta + z + xi) = s_{n-1} ((eta + z)^2 + 1) + c_{n-1}, so z minimises
+    (1 + s_{n-1}) [(eta + z)^2 + mu z^2 / (1 + s_{n-1})]: the weighted one-step-ahead law (3.7) with
+    b1 = 1, free_err = eta, alpha = mu / (1 + s_{n-1}) (generated
+    :func:`dualopt._generated.closed_forms.weighted_one_step`); s_n is that cost at its minimiser for
+    eta = 1, and c_n = c_{n-1} + 1 + s_{n-1}. At b known, w = v sqrt(1 + beta^2) = sqrt(b^2 + P) u / sigma = z.
+    """
+    from dualopt._generated.closed_forms import weighted_one_step
+
+    z1 = weighted_one_step(1.0, 1.0, mu / (1.0 + s_prev))  # (3.7): the minimiser at eta = 1
+    s_n = (1.0 + s_prev) * (1.0 + z1) ** 2 + mu * z1 * z1  # the cost there
+    return s_n, z1 * eta  # z is linear in eta
 
 
 @dataclass
@@ -338,12 +521,16 @@ class Solution:
     grid : Grid
     horizon : int
         T, the number of outputs y(1)..y(T) in the loss.
-    value : ndarray (T + 1, n_eta, n_beta + 1)
-        V_n at the grid nodes (sigma^2 units), n = 0..T steps to go; ``value[n, :, -1] = n``.
-    policy : ndarray (T + 1, n_eta, n_beta + 1)
+    value : ndarray (T + 1, G n_eta, n_beta + 1)
+        V_n at the grid nodes (sigma^2 units), n = 0..T steps to go; the last column is beta = infinity
+        (b known). Without an input penalty G = 1; with it, G = n_gamma tables, one per gamma node,
+        stacked along the rows.
+    policy : ndarray, the shape of ``value``
         w_n = v sqrt(1 + beta^2) at the nodes (``policy[0]`` unused, zero).
     edge_hits : ndarray (T + 1,)
         Grid points per stage whose coarse input minimiser lay on the edge of the input range.
+    penalty : bool
+        Whether the loss has an input penalty rho u(k-1)^2 (the tables then carry the gamma axis).
     """
 
     grid: Grid
@@ -353,9 +540,10 @@ class Solution:
     edge_hits: np.ndarray
     #: "auto", "numpy" or "compiled": how the Bellman steps of :meth:`bellman` take the expectation
     engine: str = "auto"
+    penalty: bool = False
 
     def __post_init__(self) -> None:
-        self._table = _Table(self.grid, self.engine)
+        self._table = _Table(self.grid, self.engine, self.penalty)
         self._xi, self._wq = _quadrature(self.grid.n_quad)
 
     def _stage(self, steps_to_go: int) -> int:
@@ -364,32 +552,43 @@ class Solution:
             raise ConfigError("steps_to_go", f"must be in 1..{self.horizon} (the solved horizon), got {steps_to_go}")
         return n
 
-    def value_at(self, steps_to_go: int, eta, beta) -> np.ndarray:
-        """V_n(eta, beta) interpolated on the grid (sigma^2 units); n = 0 gives 0."""
+    def _gamma(self, gamma, like) -> np.ndarray | None:
+        if not self.penalty:
+            if gamma is not None and np.any(np.asarray(gamma) != 0):
+                raise ConfigError("rho", "these tables were solved without an input penalty (solve(..., penalty=True))")
+            return None
+        return np.broadcast_to(np.asarray(0.0 if gamma is None else gamma, float), np.shape(like))
+
+    def value_at(self, steps_to_go: int, eta, beta, gamma=None) -> np.ndarray:
+        """V_n(eta, beta[, gamma]) interpolated on the grid (sigma^2 units); n = 0 gives 0."""
         if steps_to_go == 0:
             return np.zeros(np.broadcast(np.asarray(eta), np.asarray(beta)).shape)
         n = self._stage(steps_to_go)
-        return self._table.value(self.value[n], np.asarray(eta, float), np.asarray(beta, float))
+        eta, beta = np.broadcast_arrays(np.asarray(eta, float), np.asarray(beta, float))
+        return self._table.value(self.value[n], eta, beta, self._gamma(gamma, eta))
 
-    def v_at(self, steps_to_go: int, eta, beta) -> np.ndarray:
-        """The tabulated optimal normalised input v*(n, eta, beta) (interpolated)."""
+    def v_at(self, steps_to_go: int, eta, beta, gamma=None) -> np.ndarray:
+        """The tabulated optimal normalised input v*(n, eta, beta[, gamma]) (interpolated)."""
         n = self._stage(steps_to_go)
-        beta = np.asarray(beta, float)
-        return self._table.policy(self.policy[n], np.asarray(eta, float), beta) / np.sqrt(1.0 + beta * beta)
+        eta, beta = np.broadcast_arrays(np.asarray(eta, float), np.asarray(beta, float))
+        w = self._table.policy(self.policy[n], eta, beta, self._gamma(gamma, eta))
+        return w / np.sqrt(1.0 + beta * beta)
 
-    def u_at(self, steps_to_go: int, y, b_hat, P, sigma: float) -> np.ndarray:
+    def u_at(self, steps_to_go: int, y, b_hat, P, sigma: float, rho: float = 0.0) -> np.ndarray:
         """The optimal input u* in plant units at hyperstate (y, b_hat, P), n steps to go (tabulated policy).
 
-        u = sigma w(eta, beta) / sqrt(b_hat^2 + P) with eta = y / sigma, beta = b_hat / sqrt(P).
+        u = sigma w(eta, beta, gamma) / sqrt(b_hat^2 + P) with eta = y / sigma, beta = b_hat / sqrt(P)
+        and gamma = sqrt(rho / (b_hat^2 + P)) (the loss's input penalty rho u(k-1)^2).
         """
         n = self._stage(steps_to_go)
-        y, b_hat, P = (np.asarray(x, float) for x in (y, b_hat, P))
+        y, b_hat, P = np.broadcast_arrays(*(np.asarray(x, float) for x in (y, b_hat, P)))
         with np.errstate(divide="ignore"):
             beta = np.where(P > 0, b_hat / np.sqrt(P), np.copysign(np.inf, b_hat))
-        w = self._table.policy(self.policy[n], y / sigma, beta)
+        gamma = self._gamma(np.sqrt(rho / (b_hat * b_hat + P)) if rho else None, y)
+        w = self._table.policy(self.policy[n], y / sigma, beta, gamma)
         return sigma * w / np.sqrt(b_hat * b_hat + P)
 
-    def bellman(self, steps_to_go: int, eta, beta) -> tuple[np.ndarray, np.ndarray]:
+    def bellman(self, steps_to_go: int, eta, beta, gamma=None) -> tuple[np.ndarray, np.ndarray]:
         """The Bellman step at exact states: ``(v*, V_n)`` minimised with the tabulated V_{n-1}.
 
         More accurate than interpolating the tables at a state off the grid (used for the optimal
@@ -400,32 +599,45 @@ class Solution:
                                         np.atleast_1d(np.asarray(beta, float)))
         shape = eta.shape
         e, b = eta.ravel(), beta.ravel()
+        g = self._gamma(gamma, eta)
+        g = None if g is None else np.abs(g).ravel()
         sign = np.where(e < 0, -1.0, 1.0) * np.where(b < 0, -1.0, 1.0)
-        v, q, _ = _minimise(np.abs(e), np.abs(b), n, None if n == 1 else self.value[n - 1], self._table,
+        v, q, _ = _minimise(np.abs(e), np.abs(b), g, n, None if n == 1 else self.value[n - 1], self._table,
                             self._xi, self._wq)
         return (sign * v).reshape(shape), q.reshape(shape)
 
-    def optimal_loss(self, beta0: float, eta0: float = 0.0) -> float:
-        """The optimal expected loss E sum_{k=1}^T y(k)^2 / sigma^2 from the prior (eta0, beta0).
+    def optimal_loss(self, beta0: float, eta0: float = 0.0, gamma0: float = 0.0) -> float:
+        """The optimal expected loss E sum_{k=1}^T [y(k)^2 + rho u(k-1)^2] / sigma^2 from the prior.
 
-        beta0 = b_hat(0) / sqrt(P(0)), eta0 = y(0) / sigma.
+        beta0 = b_hat(0) / sqrt(P(0)), eta0 = y(0) / sigma, gamma0 = sqrt(rho / (b_hat(0)^2 + P(0)))
+        (:func:`gamma_of`; 0 without an input penalty).
         """
-        return float(self.bellman(self.horizon, eta0, beta0)[1][0])
+        return float(self.bellman(self.horizon, eta0, beta0, gamma0 if self.penalty else None)[1][0])
 
 
-def solve(horizon: int, grid: Grid | None = None, engine: str = "auto") -> Solution:
+def gamma_of(rho: float, b_hat: float, P: float):
+    """gamma = sqrt(rho / (b_hat^2 + P)), the normalised input penalty of :func:`solve` (``penalty=True``)."""
+    return np.sqrt(rho / (np.asarray(b_hat, float) ** 2 + P))
+
+
+def solve(horizon: int, grid: Grid | None = None, engine: str = "auto", penalty: bool = False) -> Solution:
     """Solve Bellman's recursion for the integrator with unknown gain over ``horizon`` steps.
 
     Parameters
     ----------
     horizon : int
-        T >= 1: the loss is E sum_{k=1}^{T} y(k)^2.
+        T >= 1: the loss is E sum_{k=1}^{T} y(k)^2 (plus rho u(k-1)^2 with ``penalty``).
     grid : Grid, optional
         Grid, quadrature and input search (default ``Grid()``).
     engine : {"auto", "numpy", "compiled"}
         How the expectation over xi is taken: numpy arrays over the whole grid, or a numba loop
         compiled from the same elementwise lookup (:func:`value_lookup`); "auto" uses numba when
         it is importable. Both give the same tables to round-off.
+    penalty : bool
+        Solve the loss with an input penalty, E sum [y(k)^2 + rho u(k-1)^2], for every rho at once:
+        the state gains gamma = sqrt(rho / (b_hat^2 + P)) (:class:`Grid`'s gamma axis), which makes
+        the grid three-dimensional and the solve about 2 n_gamma times as costly. Its gamma = 0
+        table is the solution without the penalty.
 
     Returns
     -------
@@ -436,22 +648,34 @@ def solve(horizon: int, grid: Grid | None = None, engine: str = "auto") -> Solut
     grid = Grid() if grid is None else grid
     if not isinstance(grid, Grid):
         raise ConfigError("grid", f"must be a dualopt.optimal.Grid, got {type(grid).__name__}")
-    table = _Table(grid, engine)
+    table = _Table(grid, engine, bool(penalty))
     xi, wq = _quadrature(grid.n_quad)
-    eta_g, beta_g = np.meshgrid(grid.eta_nodes, grid.beta_nodes[:-1], indexing="ij")
-    e, b = eta_g.ravel(), beta_g.ravel()
-    shape = (grid.n_eta, grid.n_beta + 1)
+    gammas = grid.gamma_nodes if penalty else np.zeros(1)
+    G = gammas.size  # tables: one per gamma node; one without a penalty
+    g_g, eta_g, beta_g = np.meshgrid(gammas, grid.eta_nodes, grid.beta_nodes[:-1], indexing="ij")
+    e, b, g = eta_g.ravel(), beta_g.ravel(), (g_g.ravel() if penalty else None)
+    shape = (G * grid.n_eta, grid.n_beta + 1)
     value = np.zeros((T + 1,) + shape)
     policy = np.zeros((T + 1,) + shape)
     edges = np.zeros(T + 1, dtype=np.int64)
+    s_known = np.zeros(G)  # V_n = s_n eta^2 + c_n with b known (beta = inf), per gamma node
+    c_known = np.zeros(G)
+    eta_sq = grid.eta_nodes ** 2
     for n in range(1, T + 1):
-        v, q, edge = _minimise(e, b, n, None if n == 1 else value[n - 1], table, xi, wq)
-        value[n, :, :-1] = q.reshape(grid.n_eta, grid.n_beta)
-        policy[n, :, :-1] = (v * np.sqrt(1.0 + b * b)).reshape(grid.n_eta, grid.n_beta)  # w = v sqrt(1+beta^2)
-        value[n, :, -1] = n  # b known: minimum variance, loss n sigma^2
-        policy[n, :, -1] = -grid.eta_nodes  # b known: u = -y/b, w = -eta
+        v, q, edge = _minimise(e, b, g, n, None if n == 1 else value[n - 1], table, xi, wq)
+        V = value[n].reshape(G, grid.n_eta, grid.n_beta + 1)
+        W = policy[n].reshape(G, grid.n_eta, grid.n_beta + 1)
+        V[:, :, :-1] = q.reshape(G, grid.n_eta, grid.n_beta)
+        W[:, :, :-1] = (v * np.sqrt(1.0 + b * b)).reshape(G, grid.n_eta, grid.n_beta)  # w = v sqrt(1+beta^2)
+        s_prev = s_known
+        s_known, w_known = _known_gain_step(s_prev[:, None], (gammas * gammas)[:, None], grid.eta_nodes)
+        s_known = s_known[:, 0]
+        c_known = c_known + 1.0 + s_prev
+        V[:, :, -1] = s_known[:, None] * eta_sq + c_known[:, None]  # b known: the LQ regulator (mu = gamma^2)
+        W[:, :, -1] = w_known  # b known: w = z = b u / sigma; without a penalty u = -y/b, w = -eta
         edges[n] = int(edge.sum())
-    return Solution(grid=grid, horizon=T, value=value, policy=policy, edge_hits=edges, engine=engine)
+    return Solution(grid=grid, horizon=T, value=value, policy=policy, edge_hits=edges, engine=engine,
+                    penalty=bool(penalty))
 
 
 def grid_config(grid: Grid) -> dict:
@@ -573,25 +797,26 @@ def loop_config(beta0: float, steps: int, *, sigma: float = 1.0, P0: float = 1.0
 class MonteCarlo:
     """Per-run losses of one law from one prior (:func:`monte_carlo`)."""
 
-    cumulative: np.ndarray  #: (R, N) sum_{j<=k} y(j)^2 / sigma^2
+    cumulative: np.ndarray  #: (R, N) sum_{j<=k} [y(j)^2 + rho u(j-1)^2] / sigma^2
     gains: np.ndarray  #: (R,) the true b of each run
     b_hat: np.ndarray  #: (R, N) the estimate of b after y(k)
     stopped: int  #: runs that stopped early (diverged or non-finite)
     result: Any = None
 
     def loss(self, horizon: int) -> tuple[float, float]:
-        """Mean and standard error of sum_{k=1}^{T} y(k)^2 / sigma^2 over the runs."""
+        """Mean and standard error of sum_{k=1}^{T} [y(k)^2 + rho u(k-1)^2] / sigma^2 over the runs."""
         x = self.cumulative[:, horizon - 1]
         return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
 
 
 def monte_carlo(controller, beta0: float, steps: int, runs: int, seed: int, *, eta0: float = 0.0,
-                sigma: float = 1.0, P0: float = 1.0, engine: str | None = None) -> MonteCarlo:
+                sigma: float = 1.0, P0: float = 1.0, engine: str | None = None, rho: float = 0.0) -> MonteCarlo:
     """Simulate ``runs`` closed loops of ``controller`` from the prior b ~ N(beta0 sqrt(P0), P0).
 
     The loop of :func:`loop_config`; run r has its own stream ``default_rng(seed + r)``, which
     draws its gain and then its noise (:class:`PriorGainIntegrator`): common random numbers for
-    every law with the same ``seed``, and run r is the sweep row with ``seed = seed + r``.
+    every law with the same ``seed``, and run r is the sweep row with ``seed = seed + r``. The
+    losses count rho u(k-1)^2 beside y(k)^2 (``rho``, the input penalty; 0 by default).
     """
     from dualopt.simulate import RunConfig, simulate
 
@@ -602,5 +827,9 @@ def monte_carlo(controller, beta0: float, steps: int, runs: int, seed: int, *, e
     plant, est, _, kw = RunConfig.from_dict(cfg).build()
     res = simulate(plant, est, controller, **kw, record=("y", "u", "theta_hat"))
     y = res.series["y"] / sigma
+    stage = y * y
+    if rho:
+        u = res.series["u"] / sigma  # u(k-1), the input that drives y(k)
+        stage = stage + float(rho) * u * u
     stopped = int(np.sum(res.stop_index < steps))
-    return MonteCarlo(np.cumsum(y * y, axis=1), plant.gains, res.series["theta_hat"][:, :, 1], stopped, res)
+    return MonteCarlo(np.cumsum(stage, axis=1), plant.gains, res.series["theta_hat"][:, :, 1], stopped, res)

@@ -11,6 +11,10 @@ A constant y* is the y* = 0 problem exactly: with e(k) = y(k) - y*, e(k) = e(k-1
 and the Kalman innovation y(k) - y(k-1) - b_hat u = e(k) - e(k-1) - b_hat u are unchanged, so the
 tables of y* = 0 apply to y - y* (the DP value from y(0) is that from eta0 = (y(0) - y*)/sigma).
 A y* that changes during the run is refused (it would need tables solved for that schedule).
+
+With ``rho > 0`` the loss is E sum_{k=1}^T [y(k)^2 + rho u(k-1)^2] and the law reads the third state
+gamma = sqrt(rho / (b_hat^2 + P)) off the three-dimensional tables of ``solve(..., penalty=True)``
+(:data:`dualopt.optimal.PENALTY_GRID` by default; about 10 times the cost of the tables without it).
 """
 
 from __future__ import annotations
@@ -19,25 +23,25 @@ import numpy as np
 
 from dualopt.controllers.base import ControlOutput, Controller, StepContext
 from dualopt.errors import ConfigError
-from dualopt.optimal import Grid, Solution, solve
+from dualopt.optimal import PENALTY_GRID, Grid, Solution, solve
 from dualopt.registry import register_controller
-from dualopt.validate import count, positive_number
+from dualopt.validate import count, finite_number, positive_number
 
 #: solved tables by (horizon, grid), shared by every controller of the process (a T = 100 solve takes seconds)
 _SOLVED: dict = {}
 
 
-def solution_for(horizon: int, grid: Grid) -> Solution:
-    """The solved tables for (horizon, grid), solved once per process."""
-    key = (int(horizon), grid)
+def solution_for(horizon: int, grid: Grid, penalty: bool = False) -> Solution:
+    """The solved tables for (horizon, grid[, input penalty]), solved once per process."""
+    key = (int(horizon), grid, bool(penalty))
     if key not in _SOLVED:
-        _SOLVED[key] = solve(horizon, grid)
+        _SOLVED[key] = solve(horizon, grid, penalty=bool(penalty))
     return _SOLVED[key]
 
 
-def _grid(value) -> Grid:
+def _grid(value, penalty: bool = False) -> Grid:
     if value is None:
-        return Grid()
+        return PENALTY_GRID if penalty else Grid()
     if isinstance(value, Grid):
         return value
     if isinstance(value, dict):
@@ -60,16 +64,23 @@ class OptimalDual(Controller):
     sigma : float
         Standard deviation of the plant's noise e(k) (the law's scaling; must equal the plant's).
     grid : dict or Grid, optional
-        Settings of :class:`dualopt.optimal.Grid` (its defaults when None).
+        Settings of :class:`dualopt.optimal.Grid` (when None: its defaults, and with ``rho > 0``
+        :data:`dualopt.optimal.PENALTY_GRID`).
+    rho : float
+        Input penalty rho >= 0 of the loss E sum [y(k)^2 + rho u(k-1)^2] (plant units: rho u^2 is
+        compared with y^2). 0, the default, is the loss of the issue and its two-dimensional tables.
     """
 
     name = "optimal-dual"
     requires_P = True
 
-    def __init__(self, horizon: int = 100, sigma: float = 1.0, grid=None):
+    def __init__(self, horizon: int = 100, sigma: float = 1.0, grid=None, rho: float = 0.0):
         self.horizon = count(horizon, "horizon")
         self.sigma = float(positive_number(sigma, "sigma") or 0.0)
-        self.grid = _grid(grid)
+        self.rho = float(finite_number(rho, "rho"))
+        if self.rho < 0:
+            raise ConfigError("rho", f"the input penalty must be >= 0, got {rho}")
+        self.grid = _grid(grid, self.rho > 0)
         self.solution: Solution | None = None
         self._y_star: np.ndarray | None = None
 
@@ -78,13 +89,14 @@ class OptimalDual(Controller):
         if (n, m) != (1, 1):
             raise ConfigError("plant", f"optimal-dual is solved for the integrator (n = m = 1), got n = {n}, m = {m}")
         if self.solution is None:
-            self.solution = solution_for(self.horizon, self.grid)
+            self.solution = solution_for(self.horizon, self.grid, self.rho > 0)
         self._y_star = None
 
     def control(self, ctx: StepContext) -> ControlOutput:
         if ctx.P is None:
             raise ConfigError("estimator", "optimal-dual needs the least-squares estimator (rls) with a1 known")
-        solution = self.solution if self.solution is not None else solution_for(self.horizon, self.grid)
+        solution = (self.solution if self.solution is not None
+                    else solution_for(self.horizon, self.grid, self.rho > 0))
         steps_to_go = self.horizon - ctx.k + 1
         if steps_to_go < 1:
             raise ConfigError("steps", f"the run is longer than the policy's horizon T = {self.horizon}")
@@ -100,11 +112,11 @@ class OptimalDual(Controller):
                                            "this one changes during the run")
         P = self.sigma ** 2 * ctx.P[:, 1, 1]  # the Kalman P of b: least squares P times sigma^2
         y = ctx.y_hist[:, 0] - y_star  # y(k-1) - y*: the y* = 0 problem
-        u = solution.u_at(steps_to_go, y, b_hat, P, self.sigma)
+        u = solution.u_at(steps_to_go, y, b_hat, P, self.sigma, self.rho)
         with np.errstate(divide="ignore"):
             beta = b_hat / np.sqrt(P)
         return ControlOutput(u=u, info={"steps_to_go": np.full(ctx.R, float(steps_to_go)), "beta": beta})
 
     def config(self) -> dict:
-        return {"name": self.name, "horizon": self.horizon, "sigma": self.sigma,
+        return {"name": self.name, "horizon": self.horizon, "sigma": self.sigma, "rho": self.rho,
                 "grid": {k: getattr(self.grid, k) for k in Grid.__dataclass_fields__}}
