@@ -73,7 +73,8 @@ MODULES: dict[str, list[str]] = {
     "decision": ["tests/test_mutation_decision.py"],
     "laws": ["tests/test_mutation_laws.py"],
     "problem": ["tests/test_mutation_problem.py"],
-    "solver": ["tests/test_solver.py", "tests/test_mutation_decision.py", "tests/test_mutation_problem.py"],
+    "solver": ["tests/test_solver.py", "tests/test_mutation_solver.py", "tests/test_mutation_decision.py",
+               "tests/test_mutation_problem.py"],
     "atomic": ["tests/test_atomic_paths.py", "tests/test_ledger_atomic.py"],
     "engine_cache": ["tests/test_engine_cache.py"],
 }
@@ -250,25 +251,29 @@ def _scratch_pyproject(module: str, tests: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def unchecked(module: str, scratch: Path, patterns: list[str]) -> list[str] | None:
-    """The mutants of ``patterns`` not yet run in a kept ``scratch`` (``None`` before its first run)."""
+def unchecked(module: str, scratch: Path, patterns: list[str], survivors: bool = False) -> list[str] | None:
+    """The mutants of ``patterns`` not yet run in a kept ``scratch`` (``None`` before its first run).
+
+    ``survivors``: also those that survived or had no test (to run them again after adding tests).
+    """
     meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
     if not meta.exists():
         return None
     codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
+    redo = NOT_CHECKED | (SURVIVED | NO_TESTS if survivors else set())
     return sorted(k for k, v in codes.items()
-                  if v in NOT_CHECKED and any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns))
+                  if v in redo and any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns))
 
 
 def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
-               functions: list[str] | None = None, max_time: float | None = None) -> dict:
+               functions: list[str] | None = None, max_time: float | None = None, rerun: bool = False) -> dict:
     """Run mutmut on ``dualopt/<module>.py`` with ``tests``; return its counts.
 
     ``functions`` (fnmatch patterns on the mangled names, ``x_f``, ``xǁCǁm``) narrows the run to
     those functions' mutants (default: :data:`FUNCTIONS`, else all).  With ``keep`` the scratch
     directory is reused: a later run starts only the mutants not yet checked there, so a long module
     is scored in chunks (``max_time``: mutmut is interrupted after that many seconds; the
-    mutants it finished keep their results).
+    mutants it finished keep their results). ``rerun``: a kept run starts its survivors again too.
     """
     scratch = Path(tempfile.mkdtemp(prefix=f"mutmut-{module.replace('/', '-')}-")) if keep is None else keep
     patterns = functions or FUNCTIONS.get(module)
@@ -280,10 +285,10 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "CI")}
         mutmut = Path(sys.executable).with_name("mutmut")
         cmd = [str(mutmut), "run", "--max-children", str(workers)]
-        todo = unchecked(module, scratch, patterns or ["*"])
+        todo = unchecked(module, scratch, patterns or ["*"], survivors=rerun)
         if todo == []:
-            return score_scratch(module, scratch, tests)
-        if todo is not None and patterns:
+            return score_scratch(module, scratch, tests, patterns)
+        if todo is not None and (patterns or rerun):
             cmd += todo  # a kept run goes on: only the mutants not checked yet (without names, mutmut does so itself)
         elif patterns:  # run only the mutants of the listed functions
             dotted = "dualopt." + module.replace("/", ".")
@@ -291,7 +296,8 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
         meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
         log = scratch / "mutmut.log"
         with open(log, "w", encoding="utf-8") as f:
-            proc = subprocess.Popen(cmd, cwd=scratch, env=env, stdout=f, stderr=subprocess.STDOUT)
+            proc = subprocess.Popen(cmd, cwd=scratch, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
             _wait_keeping_results(proc, meta, max_time)
         if not meta.exists():
             return {"module": module, "error": log.read_text(encoding="utf-8", errors="replace")[-2000:]}
@@ -302,13 +308,15 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
 
 
 def _wait_keeping_results(proc: subprocess.Popen, meta: Path, max_time: float | None, poll: float = 5.0) -> None:
-    """Wait for mutmut; after ``max_time`` seconds interrupt it (SIGINT, then kill).
+    """Wait for mutmut; ``max_time`` seconds after its mutants exist, interrupt it (SIGINT, then kill).
 
-    mutmut rewrites its per-file results (``meta``) in place after every mutant, so an interrupt can
-    leave it truncated: the last copy that parsed is kept beside it and put back if so.
+    The clock starts when mutmut has written its results file (``meta``), i.e. after generating the
+    mutants: that is done once per kept directory, and an interrupt during it would waste it.
+    mutmut rewrites ``meta`` in place after every mutant, so an interrupt can leave it truncated: the
+    last copy that parsed is kept beside it and put back if so.
     """
     good = meta.with_name(meta.name + ".good")
-    start = time.monotonic()
+    start = time.monotonic() if meta.exists() else None
 
     def keep() -> None:
         try:
@@ -319,12 +327,14 @@ def _wait_keeping_results(proc: subprocess.Popen, meta: Path, max_time: float | 
         good.write_text(text, encoding="utf-8")
 
     while proc.poll() is None:
-        if max_time is not None and time.monotonic() - start > max_time:
+        if start is None and meta.exists():
+            start = time.monotonic()
+        if max_time is not None and start is not None and time.monotonic() - start > max_time:
             proc.send_signal(signal.SIGINT)  # mutmut stops its workers
             try:
                 proc.wait(timeout=120)
             except subprocess.TimeoutExpired:
-                proc.kill()
+                os.killpg(proc.pid, signal.SIGKILL)  # its workers too
                 proc.wait()
             break
         keep()
@@ -440,6 +450,8 @@ def main(argv=None) -> int:
     p.add_argument("--max-time", type=float, default=None,
                    help="interrupt mutmut after this many seconds; with --keep the next run goes on "
                         "with the mutants not checked yet")
+    p.add_argument("--rerun-survivors", action="store_true",
+                   help="with --keep: run the surviving mutants again too (after adding tests)")
     p.add_argument("--rescore", type=Path, default=None,
                    help="score a kept scratch directory (--keep) again, e.g. after editing the exclusions")
     a = p.parse_args(argv)
@@ -464,7 +476,7 @@ def main(argv=None) -> int:
     for m in mods:
         funcs = a.functions.split(",") if a.functions else None
         r = (score_scratch(m, a.rescore, functions=funcs) if a.rescore is not None
-             else run_module(m, MODULES[m], a.workers, a.keep, funcs, a.max_time))
+             else run_module(m, MODULES[m], a.workers, a.keep, funcs, a.max_time, a.rerun_survivors))
         rows.append(r)
         if "error" in r:
             print(f"{m:<20} mutmut failed: {r['error']}")

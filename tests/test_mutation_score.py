@@ -128,7 +128,7 @@ time.sleep(60)
 def test_an_interrupted_chunk_keeps_the_results_it_finished(tmp_path):
     meta = tmp_path / "mutants" / "dualopt" / "m.py.meta"
     meta.parent.mkdir(parents=True)
-    proc = subprocess.Popen([sys.executable, "-c", _FAKE_MUTMUT, str(meta)])
+    proc = subprocess.Popen([sys.executable, "-c", _FAKE_MUTMUT, str(meta)], start_new_session=True)
     ms._wait_keeping_results(proc, meta, max_time=1.0, poll=0.05)
     assert proc.returncode is not None  # stopped at max_time, not after its 60 s
     assert ms._codes("m", tmp_path) == {"dualopt.m.x_f__mutmut_1": 1, "dualopt.m.x_f__mutmut_2": None}
@@ -136,3 +136,13 @@ def test_an_interrupted_chunk_keeps_the_results_it_finished(tmp_path):
     assert ms.unchecked("m", tmp_path, ["x_f"]) == ["dualopt.m.x_f__mutmut_2"]
     assert ms.unchecked("m", tmp_path, ["x_g"]) == []
     assert ms.unchecked("m", tmp_path / "none", ["x_f"]) is None  # no run yet: mutmut generates the mutants
+
+
+def test_a_rerun_selects_the_survivors_too(tmp_path):
+    meta = tmp_path / "mutants" / "dualopt" / "m.py.meta"
+    meta.parent.mkdir(parents=True)
+    meta.write_text('{"exit_code_by_key": {"dualopt.m.x_f__mutmut_1": 1, "dualopt.m.x_f__mutmut_2": 0, '
+                    '"dualopt.m.x_f__mutmut_3": 33, "dualopt.m.x_f__mutmut_4": null}}', encoding="utf-8")
+    assert ms.unchecked("m", tmp_path, ["x_f"]) == ["dualopt.m.x_f__mutmut_4"]
+    assert ms.unchecked("m", tmp_path, ["x_f"], survivors=True) == [
+        "dualopt.m.x_f__mutmut_2", "dualopt.m.x_f__mutmut_3", "dualopt.m.x_f__mutmut_4"]  # never the killed one
