@@ -63,6 +63,10 @@ _REUSE_STEP = 1e-2
 _REUSE_RATE = 0.1
 #: A later run within this distance (relative) of an earlier run's minimum stops (it converges to it).
 _SAME_MINIMUM = 1e-3
+#: The chord probe of a later run (:func:`_chord_probe`): at most this many steps, ...
+_PROBES = 10
+#: ... each at least this much closer (relative) to the best minimum so far.
+_PROBE_RATE = 0.5
 #: The tail-flip and delay runs of :func:`solve_run` are made from this horizon on: the agreement study
 #: (benchmarks/horizon.py, seed 0) found problems that need them at N = 10 only; without them it found no
 #: problem where IPOPT was lower among the 6672 with N = 2 and 5, where they were more than half the work.
@@ -652,8 +656,37 @@ def _direction(H, pg, free, shift, like):
     return masked(d, free), pd
 
 
+def _chord_probe(theta, z, U, pg, free, y_ref, alpha, lam, P, ls, expected, n, m, u_max, shift, probing, U_ref,
+                 H_ref):
+    """Whether the chord iteration from ``U`` with the Hessian ``H_ref`` of the best minimum so far ``U_ref``
+    reaches that minimum (per run, where ``probing``): U <- clip(U - H_ref^{-1} pg(U)) (Hessian modified as
+    in :func:`_direction`; a gradient per step, no Hessian), while every step at least halves the distance
+    to U_ref (``_PROBE_RATE``), at most ``_PROBES`` steps, until U is within ``_SAME_MINIMUM`` of it.
+    ``pg``, ``free``: the projected gradient and free mask at ``U``.
+    """
+    N = U.shape[0]
+    like = alpha
+    Hp = where(allfinite(H_ref), H_ref, _eye(N, like))
+    tol = _SAME_MINIMUM * (1.0 + absmax(U_ref))
+    dist = absmax_diff(U, U_ref)
+    same = fill(like, False)
+    Up = U
+    for _p in range(_PROBES):
+        Up = clip_plan(add_scaled(Up, 1.0, _direction(Hp, pg, free, shift, like)[0]), u_max)
+        dist_new = absmax_diff(Up, U_ref)
+        hit = land(probing, dist_new <= tol)
+        same = lor(same, hit)
+        probing = land(land(probing, lnot(hit)), dist_new <= _PROBE_RATE * dist)
+        if not anyof(probing):
+            break
+        dist = dist_new
+        gp = plan_terms(theta, z, Up, y_ref, alpha, lam, P, ls, expected, n, m, plain(1))[1]
+        pg, free = projected_gradient(Up, gp, u_max)
+    return same
+
+
 def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, shift, run, U_ref,
-               V_ref, dedupe):
+               V_ref, dedupe, H_ref):
     """Damped projected Newton from ``U0`` for one run (``run`` False: not solved, V = inf).
 
     Converged when the projected gradient is <= ``gtol * (1 + |V|)`` in every entry, or
@@ -678,10 +711,15 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     1e-8), or when it is in the quadratic regime of a basin whose minimum
     is above ``V_ref`` (dominated): the Hessian positive definite, the last step a full one that
     cut the gradient by ``_REUSE_RATE``, and V_N minus four times the decrease the quadratic
-    model predicts (V + 2 g'd) still above ``V_ref``.
+    model predicts (V + 2 g'd) still above ``V_ref``. Also where ``dedupe``, every iteration
+    first runs the chord probe (:func:`_chord_probe`) with ``H_ref``, the Hessian the run that
+    found ``U_ref`` ended with: where the chord iteration from U reaches ``U_ref`` (gradients
+    only, no Hessian), the run ends at ``(U_ref, V_ref)`` in the same way (a start ended so
+    counts as positive definite in ``pd0``, as one already next to ``U_ref`` does).
 
-    Returns ``(U, V, status, iterations, grad_norm, pd0)`` (status: a code into :data:`STATUS`;
-    pd0: whether the Hessian at the (clipped) start is positive definite by :func:`_cholesky_step`).
+    Returns ``(U, V, status, iterations, grad_norm, pd0, Hc)`` (status: a code into :data:`STATUS`;
+    pd0: whether the Hessian at the (clipped) start is positive definite by :func:`_cholesky_step`;
+    Hc: the last Hessian evaluated, the chord matrix of later runs' probes).
     """
     N = U0.shape[0]
     like = alpha
@@ -726,6 +764,17 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             V = where(same, V_ref, V)
             status = where(same, _CONVERGED, status)
             active = land(active, lnot(same))
+            if _it == 0:  # (counts as a positive definite start, as one already converged: no shift run)
+                pd0 = lor(pd0, same)
+        if anyof(land(active, dedupe)):
+            same = _chord_probe(theta, z, U, pg, free, y_ref, alpha, lam, P, ls, expected, n, m, u_max, shift,
+                                land(active, dedupe), U_ref, H_ref)
+            U = where(same, U_ref, U)
+            V = where(same, V_ref, V)
+            status = where(same, _CONVERGED, status)
+            active = land(active, lnot(same))
+            if _it == 0:
+                pd0 = lor(pd0, same)  # (as a start next to that minimum: no shift run)
         if not anyof(active):
             break
         exact = land(active, lnot(reuse))  # Hc is (or is now made) the exact Hessian at U
@@ -828,7 +877,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     if anyof(active):
         gnorm = where(active, absmax(projected_gradient(U, g, u_max)[0]), gnorm)
     V = where(land(run, np.isfinite(V)), V, np.inf)
-    return U, V, status, iters, gnorm, land(run, pd0)
+    return U, V, status, iters, gnorm, land(run, pd0), Hc
 
 
 def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol, max_iter, flips):
@@ -840,7 +889,8 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
     three more runs from the best plan: its tail u_t.. negated (t = 1 and t = N // 2) and it
     delayed by one step.
     Every run after the first stops when it reaches the best plan found so far (``dedupe`` of
-    :func:`newton_run`): it would converge to that minimum, and it ends at it.
+    :func:`newton_run`): it would converge to that minimum, and it ends at it. Its chord probe
+    uses the Hessian of the run that found that plan.
 
     Returns ``(U, V, status, iterations, start, grad_norm, V_starts)``; ``start`` indexes
     ``starts`` (``len(starts)``: a flip run won).
@@ -851,31 +901,32 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
     V_starts = zeros((S,), like)
     pd_starts = zeros((S,), like)  # 1.0 where the Hessian at start s is positive definite
     start = fill(like, 0.0)
-    U_b, V_b, st_b, its, gn_b, pd = newton_run(theta, z, starts[0], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
-                                               gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)),
-                                               starts[0], V_starts[0], plain_bool(fill(like, False)))
+    U_b, V_b, st_b, its, gn_b, pd, H_b = newton_run(theta, z, starts[0], y_ref, alpha, lam, P, ls, expected, n, m,
+                                                    u_max, gtol, max_iter, plain_bool(False),
+                                                    plain_bool(fill(like, True)), starts[0], V_starts[0],
+                                                    plain_bool(fill(like, False)), _eye(N, like))
     V_starts[0] = V_b
     pd_starts[0] = where(pd, 1.0, 0.0)
     for s in range(1, S):
-        U, V, st, it, gn, pd = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                          max_iter, plain_bool(False), plain_bool(fill(like, True)), U_b, V_b,
-                                          plain_bool(np.isfinite(V_b)))
+        U, V, st, it, gn, pd, Hr = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
+                                              gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)), U_b,
+                                              V_b, plain_bool(np.isfinite(V_b)), H_b)
         V_starts[s] = V
         pd_starts[s] = where(pd, 1.0, 0.0)
         its = its + it
         better = V < V_b  # strict: the first of equal minima wins
-        U_b, V_b, st_b, gn_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
-            better, gn, gn_b)
+        U_b, V_b, st_b, gn_b, H_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
+            better, gn, gn_b), where(better, Hr, H_b)
         start = where(better, 1.0 * s, start)
     for s in range(S):  # at a positive definite start both modifications take the same first step
-        U, V, st, it, gn, pd = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                          max_iter, plain_bool(True), pd_starts[s] < 0.5, U_b, V_b,
-                                          plain_bool(np.isfinite(V_b)))
+        U, V, st, it, gn, pd, Hr = newton_run(theta, z, starts[s], y_ref, alpha, lam, P, ls, expected, n, m, u_max,
+                                              gtol, max_iter, plain_bool(True), pd_starts[s] < 0.5, U_b, V_b,
+                                              plain_bool(np.isfinite(V_b)), H_b)
         V_starts[s] = np.minimum(V_starts[s], V)
         its = its + it
         better = V < V_b
-        U_b, V_b, st_b, gn_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
-            better, gn, gn_b)
+        U_b, V_b, st_b, gn_b, H_b = where(better, U, U_b), where(better, V, V_b), where(better, st, st_b), where(
+            better, gn, gn_b), where(better, Hr, H_b)
         start = where(better, 1.0 * s, start)
     if flips and N >= _FLIPS_FROM_N:
         # local minima differ by the sign pattern of the plan's tail and by its phase
@@ -891,9 +942,9 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
                     U0[j] = -U_b[j]
                 elif f == 2:
                     U0[j] = U_b[j - 1] if j >= 1 else 0.0 * U_b[0]
-            U, V, st, it, gn, pd = newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gtol,
-                                              max_iter, plain_bool(False), plain_bool(fill(like, True)), U_b, V_b,
-                                              plain_bool(np.isfinite(V_b)))
+            U, V, st, it, gn, pd, Hr = newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
+                                                  gtol, max_iter, plain_bool(False), plain_bool(fill(like, True)), U_b,
+                                                  V_b, plain_bool(np.isfinite(V_b)), H_b)
             its = its + it
             better = V < V_f
             U_f, V_f, st_f, gn_f = where(better, U, U_f), where(better, V, V_f), where(better, st, st_f), where(
@@ -953,7 +1004,8 @@ def kernels() -> dict:
                "pair_update_grad": hk.dual_horizon_pair_update_grad, "pair_update_hess": hk.dual_horizon_pair_update_hess}
         gen.update({name: getattr(hk, name) for name in hk.HELPERS})
         gen.update(SCALAR_FORMS)
-        functions = {f.__name__: f for f in (plan_terms, _identification_hessian, _sym4, _eye, _cholesky_step, _direction, newton_run, solve_run, _solve_all)}
+        functions = {f.__name__: f for f in (plan_terms, _identification_hessian, _sym4, _eye, _cholesky_step, _direction,
+                                            _chord_probe, newton_run, solve_run, _solve_all)}
         _KERNELS.update(compile_scalar(functions, jit, extra=gen))
     return _KERNELS
 

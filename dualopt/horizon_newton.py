@@ -18,7 +18,10 @@ damped Newton method (:func:`dualopt.horizon_kernel.newton_run`):
 Work is saved where it cannot change the result: the exact Hessian is reused
 after a small full step while the gradient falls tenfold per step (a chord
 step), and every run after the first stops as soon as it reaches the best
-minimum found so far or a basin whose minimum lies above it.
+minimum found so far (also where the chord iteration from its iterate with that
+minimum's Hessian reaches it, gradients only) or a basin whose minimum lies
+above it. These stops are heuristics: benchmarks/horizon.py's agreement study
+checks the result against IPOPT's best of the same starts.
 
 Every start is solved and the lowest V_N wins, so the result is never worse
 than any start, in particular the recursive one-step plan. Per run the

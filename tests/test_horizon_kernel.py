@@ -97,7 +97,7 @@ def test_early_stops_never_lose_a_start_s_minimum(kind, N, cost, u_max):
             alone[s] = hk.newton_run(data.theta.T, data.z.T, U0.T, data.y_ref.T, np.asarray(data.alpha, float),
                                      np.asarray(data.lam, float), np.moveaxis(P, 0, -1), data.P is not None,
                                      cost == "expected", 2, 2, um, 1e-12, 50, False, np.ones(R, bool), U0.T,
-                                     np.full(R, np.inf), np.zeros(R, bool))[1]
+                                     np.full(R, np.inf), np.zeros(R, bool), np.zeros((N, N, R)))[1]
     best = alone.min(axis=0)
     # (these starts mostly reach one minimum; that the early stops let a later run reach a lower minimum
     # is checked by tests/test_horizon.py::test_tail_flips_reach_the_lower_minimum, whose flip runs are
@@ -122,3 +122,39 @@ def test_a_start_next_to_the_minimum_found_never_wins_on_round_off(kind, N):
     res = hn.solve_plan(data, [first.U, near], None, engine="numpy")
     assert np.all(res.start == 0), int(np.sum(res.start != 0))
     np.testing.assert_array_equal(res.U, first.U)
+
+
+@pytest.mark.parametrize("kind,N", [("ls", 5), ("projection", 4)])
+def test_chord_probe_ends_a_start_near_the_minimum_without_a_hessian(kind, N, monkeypatch):
+    """A later start a little off the first start's minimum (not within _SAME_MINIMUM of it) reaches it
+    by the chord probe (the first run's Hessian, gradients only): its run evaluates no Hessian, makes
+    no shift run, and ends at that minimum itself (the plan bit-identical to the first run's)."""
+    data, starts = _problems(kind, N, R=40, seed=3)
+    first = hn.solve_plan(data, starts[:1], None, engine="numpy", flips=False)
+    assert np.all(first.status == hn.STATUS.index("converged"))
+    scale_ = 5 * hk._SAME_MINIMUM * (1 + np.abs(first.U).max(axis=1, keepdims=True))
+    near = first.U + scale_ * np.random.default_rng(2).uniform(-1, 1, size=first.U.shape)
+    assert np.all(np.abs(near - first.U).max(axis=1) > hk._SAME_MINIMUM * (1 + np.abs(first.U).max(axis=1)))
+    orders = []
+    plan_terms = hk.plan_terms
+    runs = []
+
+    def counted(theta, z, U, *a):
+        orders.append((len(runs), int(a[-1])))
+        return plan_terms(theta, z, U, *a)
+
+    newton_run = hk.newton_run
+
+    def counted_run(*a):
+        runs.append(a[14])  # the shift flag
+        return newton_run(*a)
+
+    monkeypatch.setattr(hk, "plan_terms", counted)
+    monkeypatch.setattr(hk, "newton_run", counted_run)
+    res = hn.solve_plan(data, [starts[0], near], None, engine="numpy", flips=False)
+    np.testing.assert_array_equal(res.U, first.U)
+    assert np.all(res.start == 0)
+    # runs: 1 the first start, 2 the near start, 3 and 4 their shift runs (made only for starts with an
+    # indefinite Hessian)
+    assert [o for r, o in orders if r == 2] == [1] * len([o for r, o in orders if r == 2]), orders
+    assert not [o for r, o in orders if r == 4]  # the near start counts as positive definite: no shift run
