@@ -6,6 +6,8 @@
   numba is importable), target <= 20 s on 2 cores;
 * ``optimal-dp-T10-numpy`` / ``optimal-dp-T10``: the same grid for T = 10 on the numpy expectation and on
   the compiled one, side by side (their ratio);
+* ``optimal-dp-penalty-T10``: ``solve(10, PENALTY_GRID, penalty=True)``, the loss with an input penalty
+  (the 3-D tables, 40 gamma nodes; no target: its cost is stated beside the 2-D rows);
 * ``ext-optimal-integrator``: the whole study (default parameters, the sweeps on the ``processes``
   executor, one worker per core), target <= 10 minutes on 2 cores.
 
@@ -70,6 +72,17 @@ def cases(log, quick: bool = False, out=None) -> list:
                           notes={"grid": optimal.grid_config(grid), "edge_hits": int(sol.edge_hits.sum()),
                                  "engine": engine, "cpu_s": cpu, "load_average": list(os.getloadavg())}))
     log(f"  DP T=100: {s100:.2f} s wall, {cpu:.2f} s CPU, load {os.getloadavg()[0]:.1f} (target <= 20 s)")
+    pgrid = optimal.PENALTY_GRID
+    c0 = time.process_time()
+    sp, solp = timed(lambda: optimal.solve(10, pgrid, penalty=True))
+    cpu = time.process_time() - c0
+    ppoints = _points(pgrid) * pgrid.n_gamma
+    out.append(CaseResult("optimal-dp-penalty-T10", ppoints, 10, sp, sp / (10 * ppoints) * 1e6, unit,
+                          reference="optimal-dp-T10", ratio=sp / sc,
+                          notes={"grid": optimal.grid_config(pgrid), "edge_hits": int(solp.edge_hits.sum()),
+                                 "engine": engine, "cpu_s": cpu, "threads": solp._table.threads,
+                                 "load_average": list(os.getloadavg())}))
+    log(f"  DP with input penalty T=10: {sp:.2f} s wall, {cpu:.2f} s CPU (x{sp / sc:.0f} the 2-D T=10)")
     from dualopt.registry import EXPERIMENTS, load_all
 
     load_all()

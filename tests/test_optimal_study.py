@@ -114,3 +114,21 @@ def test_turn_off_from_a_sweeps_step_values_is_the_traced_runs_turn_off(tmp_path
     assert cell.seeds.tolist() == list(range(3, 33))
     assert np.array_equal(cell.beta_abs(12, 1.0, 1.0), want)
     assert 0 < (want < 1.0).mean() < 1  # some runs stalled, some not: the comparison can fail
+
+
+def test_a_law_against_another_on_the_same_seeds_is_the_mean_per_run_difference():
+    """dual-horizon's rows carry vs_ref_pct: this variant minus the first one, per common seed, in % of the DP value."""
+    import pandas as pd
+
+    from dualopt.experiments.ext_optimal import SweepCell, _row
+
+    t = pd.DataFrame({"variant": ["a"] * 4 + ["b"] * 3, "plant_options.b_hat0": [0.5] * 7,
+                      "seed": [0, 1, 2, 3, 3, 1, 0], "steps": [10] * 7,
+                      "sum_sq_output": [10.0, 12.0, 50.0, 11.0, 13.0, 11.0, 9.0], "error": [""] * 7})
+    a, b = (SweepCell(t, {"variant": v, "plant_options.b_hat0": 0.5}, 10, 10, 1.0) for v in "ab")
+    row = _row("b", 0.5, 10, b, 20.0, ref=("a", a))
+    d = np.array([9.0 - 10.0, 11.0 - 12.0, 13.0 - 11.0])  # seeds 0, 1, 3: the seeds both have
+    assert row["vs_ref"] == "a"
+    assert row["vs_ref_pct"] == pytest.approx(100 * d.mean() / 20.0)
+    assert row["vs_ref_se"] == pytest.approx(100 * d.std(ddof=1) / np.sqrt(3) / 20.0)
+    assert "vs_ref" not in _row("a", 0.5, 10, a, 20.0, ref=("a", a))  # the reference itself

@@ -209,17 +209,27 @@ class SweepCell:
         return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
 
 
-def _row(label, beta0, T, cell: SweepCell, dp, paired: SweepCell | None = None, **extra) -> dict:
+def _paired(cell: SweepCell, other: SweepCell, dp: float) -> tuple[float, float, int]:
+    """Common random numbers: mean and SE of the per-run loss difference cell - other over their common seeds,
+    in % of the DP value, and the number of common seeds."""
+    common, i, j = np.intersect1d(cell.seeds, other.seeds, return_indices=True)
+    d = cell.loss_runs[i] - other.loss_runs[j]
+    return 100.0 * float(d.mean()) / dp, 100.0 * float(d.std(ddof=1)) / math.sqrt(d.size) / dp, int(common.size)
+
+
+def _row(label, beta0, T, cell: SweepCell, dp, paired: SweepCell | None = None, ref: tuple | None = None,
+         **extra) -> dict:
+    """One row of the excess loss; ``paired``: optimal-dual's cell (``paired_excess_pct``), ``ref``: (label, cell)
+    of another law on the same seeds (``vs_ref_pct``, this law minus that one)."""
     mean, se = cell.loss()
     row = {"controller": label, "beta0": beta0, "T": T, "runs": int(cell.seeds.size), "mc_value": mean, "mc_se": se,
            "excess_loss_pct": 100.0 * (mean / dp - 1.0), "se": 100.0 * se / dp, "stopped": cell.stopped,
            "errors": cell.errors, "lower_bound": bool(cell.stopped > 0)}
-    if paired is not None:  # common random numbers: the per-run difference to optimal-dual's run of the same seed
-        common, i, j = np.intersect1d(cell.seeds, paired.seeds, return_indices=True)
-        d = cell.loss_runs[i] - paired.loss_runs[j]
-        row["paired_excess_pct"] = 100.0 * float(d.mean()) / dp
-        row["paired_se"] = 100.0 * float(d.std(ddof=1)) / math.sqrt(d.size) / dp
-        row["paired_runs"] = int(common.size)
+    if paired is not None:  # the per-run difference to optimal-dual's run of the same seed
+        row["paired_excess_pct"], row["paired_se"], row["paired_runs"] = _paired(cell, paired, dp)
+    if ref is not None and ref[0] != label:
+        row["vs_ref"] = ref[0]
+        row["vs_ref_pct"], row["vs_ref_se"], _ = _paired(cell, ref[1], dp)
     row.update(extra)
     return row
 
@@ -364,8 +374,13 @@ def run_study(p: dict, log=None) -> dict:
                 for T in horizons:
                     cell = SweepCell(source, where, T, steps, sigma)
                     shown = ([label] if listed else []) + ([f"{best_for[T]} best"] if T in best_for else [])
+                    ref = None  # dual-horizon: against its first variant on the same seeds (ranks the horizons)
+                    if source is not table and hor_laws:
+                        first = next(iter(hor_laws))
+                        ref = (first, SweepCell(source, {"variant": f"{first} | T={steps}",
+                                                         "plant_options.b_hat0": b_hat0[beta0]}, T, steps, sigma))
                     for lab in shown:
-                        rows.append(_row(lab, beta0, T, cell, dp[T], paired=opt[T],
+                        rows.append(_row(lab, beta0, T, cell, dp[T], paired=opt[T], ref=ref,
                                          stall_rate=float(stalled[:, T - 1].mean()),
                                          stall_runs=int(stalled.shape[0]), name=name, **opts))
         turnoff[str(beta0)] = curves
@@ -490,7 +505,7 @@ def _register() -> None:
 
     params = {"beta0s": [0.25, 0.5, 1.0, 2.0, 4.0], "horizons": [10, 30, 100], "runs": 10_000, "seed": 0,
               "sigma": 1.0, "P0": 1.0, "eta0": 0.0, "grid": None,
-              "tune_alpha": [0.001, 0.01, 0.1, 1.0], "tune_lam": [0.0, 0.01, 0.1, 1.0],
+              "tune_alpha": [0.0, 0.0001, 0.001, 0.01, 0.1, 1.0], "tune_lam": [0.0, 0.01, 0.1, 1.0],
               "tune_padilla_lam": [0.0, 0.2, 0.4, 0.6, 0.8, 1.0], "tune_runs": 1000,
               "thesis_alpha": 0.1, "thesis_lam": 1.0,
               "horizon_variants": [[1, "dual"], [2, "dual"], [5, "dual"], [10, "dual"], [2, "expected"]],
@@ -506,7 +521,9 @@ def _register() -> None:
              "P0": "assumed: P(0) = 1, so b_hat(0) = beta0",
              "eta0": "assumed: y(0) = 0",
              "grid": "assumed: None = the default dualopt.optimal.Grid (bounds and rules in its docstring)",
-             "tune_alpha": "assumed: the alpha grid of the best-tuned dual-projection, dual-ls, Wittenmark, Goodwin",
+             "tune_alpha": ("assumed: the alpha grid of the best-tuned dual-projection, dual-ls, Wittenmark, Goodwin, "
+                            "down to alpha = 0 (Lemma 1's half-line bracket): the previous grid's smallest alpha, "
+                            "0.001, was the best one for every beta0 <= 2"),
              "tune_lam": "assumed: the lambda grid of the best-tuned dual-projection, dual-ls, Wittenmark, Goodwin",
              "tune_padilla_lam": ("assumed: Padilla's lambda grid (alpha = 0: (5.10) has no input weight); "
                                   "lambda = 0 is cautious control, 1 certainty equivalence, 0.8 section 5.5's"),
@@ -542,7 +559,7 @@ def _register() -> None:
         "P0": ([1.0], whole + " (plausible: 0.1-10 at the same beta0; it scales the gain, like sigma)"),
         "eta0": ([0.0], whole + " (plausible: |y(0)| up to 3 sigma; y(0) = 0 is the regulation problem's start)"),
         "seed": ([0], "not swept: the sample, not a reading of the claim; every mean has its SE beside it"),
-        "tune_alpha": ([[0.001, 0.01, 0.1, 1.0]], whole + " (plausible: any grid over 1e-4..1)"),
+        "tune_alpha": ([params["tune_alpha"]], whole + " (plausible: any grid over 0..1)"),
         "tune_lam": ([[0.0, 0.01, 0.1, 1.0]], whole + " (plausible: 0..10)"),
         "tune_padilla_lam": ([[0.0, 0.2, 0.4, 0.6, 0.8, 1.0]], whole + " (the whole admissible range [0, 1] in "
                                                                        "steps of 0.2)"),
