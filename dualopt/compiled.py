@@ -39,7 +39,10 @@ Supported
 * references: any (precomputed for k = 1..N).
 * estimators: ``projection``, ``modified-projection``, ``general-projection``
   (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting, each with or without
-  a known-parameter mask (:func:`dualopt.estimators.free_regressor`).
+  a known-parameter mask (:func:`dualopt.estimators.free_regressor`); the
+  ``error-free`` estimator of ch. 7 (:mod:`dualopt.error_free`: its input
+  shaping, the window update (7.20)-(7.21) and its events, the same elementwise
+  cores) with every law that does not need the least-squares P.
 * controllers: ``str`` (3.41) and ``one-step-ahead`` (3.12) with constant or
   per-run alpha, ``b1_min``, ``b1_sign``, ``u_max``; ``model-reference``
   (2.16)-(2.20); ``dual-projection``
@@ -55,8 +58,9 @@ Supported
   ``dual-plant-model`` (3.1)-(3.6) with its model, every on-line test and the
   stop rule (reported or ending the run).
 
-Anything else (user callables as weights, the error-free estimator of ch. 7,
-``dual-horizon``, other plant types, ...) is reported by :func:`unsupported`;
+Anything else (user callables as weights, ``optimal-dual`` (a table lookup of
+the Bellman policy, not an elementwise step), ``dual-horizon``, other plant
+types, ...) is reported by :func:`unsupported`;
 ``engine="auto"`` then uses the numpy engine.
 
 Differences from the numpy engine (by design, documented)
@@ -102,7 +106,7 @@ LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence":
              "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK,
              "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX, "model-reference": LAW_MODEL_REF,
              "pole-placement": LAW_PP, "dual-pole-placement": LAW_DPP, "dual-plant-model": LAW_DPM}
-EST_PROJ, EST_RLS = 0, 1
+EST_PROJ, EST_RLS, EST_EF = 0, 1, 2
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
 EV_B1 = 10  # b1-near-zero
@@ -117,9 +121,13 @@ EV_LAW = 30  # a closed-form law's own events (its outputs recorded; the control
 EV_U = 20  # u non-finite / diverged
 EV_Y = 21  # y non-finite / diverged
 EV_TH = 22  # theta_hat non-finite
+EV_EF_SHAPE = 23  # error-free: independence-failed / input-modified (section 7.3)
+EV_EF_CHANGE = 24  # error-free: change-detected (Fig. 7.1)
+EV_EF_DEP = 25  # error-free: row-dependent
+EV_EF_SING = 26  # error-free: window-singular
 #: order of the event groups inside one step (as the numpy engine appends them)
-_GROUP = {EV_STOPRULE: -1, EV_B1: 0, EV_SYLV: 0, EV_PPDEG: 2, EV_PMNF: 2, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_U: 5,
-          EV_Y: 6, EV_TH: 7}
+_GROUP = {EV_STOPRULE: -1, EV_B1: 0, EV_SYLV: 0, EV_PPDEG: 2, EV_PMNF: 2, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_EF_SHAPE: 5,
+          EV_U: 6, EV_Y: 7, EV_EF_CHANGE: 8, EV_EF_DEP: 9, EV_EF_SING: 10, EV_TH: 11}
 
 #: event code -> its group (99: unused code), for sorting the rows of many events at once
 _GROUP_OF = np.full(max(_GROUP) + 1, 99, np.int64)
@@ -274,6 +282,18 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     th_prev = np.empty(p)
     for i in range(p - 1):
         others[i] = i if i < n else i + 1
+    # the error-free estimator of ch. 7 (dualopt.error_free): fpar[11 + p:] = [rtol, change_tol, on_change,
+    # fraction, b1_min, escalate, the fractions of its tries...]; each run's window and the work arrays
+    ef_rtol, ef_change_tol, ef_on_change = fpar[11 + p], fpar[12 + p], fpar[13 + p] == 1.0
+    ef_fraction, ef_b1_min, ef_escalate = fpar[14 + p], fpar[15 + p], fpar[16 + p] == 1.0
+    ef_fr = fpar[17 + p:] if est == 2 else fpar[:0]
+    ef_rows = np.zeros((p, p))
+    ef_ys = np.zeros(p)
+    S1, V1, W1 = np.zeros((p + 1, p)), np.zeros(p + 1), np.zeros((p + 1, 2 * p + 1))
+    S2, V2, W2 = np.zeros((p + 2, p)), np.zeros(p + 2), np.zeros((p + 2, 2 * p + 2))
+    Hw, Bw = np.zeros((p, p)), np.zeros((p, 2))
+    ef_cand, ef_bt = np.zeros(2 * ef_fr.shape[0] + 1), np.zeros(2 * ef_fr.shape[0] + 1)  # per try
+    ef_mnow, ef_mnext = np.zeros(2 * ef_fr.shape[0] + 1), np.zeros(2 * ef_fr.shape[0] + 1)
     zfree = np.empty(p - 1)  # which entries of z belong to estimated parameters (M of (3.22))
     zf = np.empty(p - 1)
     for i in range(p - 1):
@@ -298,6 +318,11 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
         for i in range(p - 1):  # model_init: the plant's initial regressor, or zeros
             zm[i] = (yh[i] if i < n else uh[i - n]) if law_par[5] == 1.0 else 0.0
         has_last, y_m_last, pm_lam, armed, stopped = False, 0.0, 0.0, False, False
+        ef_count, ef_ident, ef_dsum, ef_win, ef_delta = 0, False, 0.0, 0, 0.0
+        for i in range(p):
+            ef_ys[i] = 0.0
+            for jj in range(p):
+                ef_rows[i, jj] = 0.0
         alpha, lam = gains[r, 0], gains[r, 1]  # per-run weights (constant) or schedule gains
         for j in range(N):
             k = j + 1
@@ -507,6 +532,27 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
             if rec_info == 1:
                 for i in range(info_out.shape[0]):
                     info_out[i, r, j] = iv[i]
+            if est == 2:  # the error-free estimator shapes the input: u = u_c + delta (7.25), section 7.3
+                ef_delta = 0.0
+                if (not ef_on_change or not ef_ident) and np.isfinite(u):
+                    (u_s, ef_delta, ef_c, ef_ok, ef_now, ef_m, ef_mx, ef_bey, ef_d728, ef_T) = shape_core(  # noqa: F821
+                        u, True, th, z, yref[j], n, m, ef_rows, ef_count, ef_dsum, ef_rtol, ef_fr, ef_fraction,
+                        ef_b1_min, ef_escalate, ef_cand, ef_bt, ef_mnow, ef_mnext, S1, V1, W1, S2, V2, W2)
+                    if not ef_ok or ef_delta != 0:
+                        n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_EF_SHAPE)
+                        _put(ev_data, n_ev, 0, u)
+                        _put(ev_data, n_ev, 1, ef_delta)
+                        _put(ev_data, n_ev, 2, float(ef_c))
+                        _put(ev_data, n_ev, 3, 1.0 if ef_ok else 0.0)
+                        _put(ev_data, n_ev, 4, 1.0 if ef_now else 0.0)
+                        _put(ev_data, n_ev, 5, ef_m)
+                        _put(ev_data, n_ev, 6, ef_mx)
+                        _put(ev_data, n_ev, 7, float(ef_count + 1))
+                        _put(ev_data, n_ev, 8, ef_d728)
+                        _put(ev_data, n_ev, 9, ef_dsum + ef_delta)
+                        _put(ev_data, n_ev, 10, 1.0 if ef_bey else 0.0)
+                        _put(ev_data, n_ev, 11, float(ef_T))
+                    u = u_s
             if j < forced.shape[1]:
                 u = forced[r, j]  # a stated first input (u_first), not the law's
             # ---- non-finite or diverging input: stop before the plant
@@ -536,19 +582,42 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                 stop[r] = j
                 break
             # ---- estimator (3.17), (3.33), (3.18)
-            e = y - rowdot(h, th)
-            if hold:  # the numpy engine's inactive update: theta_hat and P kept, K = 0
-                for i in range(p):
-                    K[i] = 0.0
+            if est == 2:  # the multistep update (7.20)-(7.21), dualopt.error_free; held (Remark 1): inactive
+                (e, _, ef_count, ef_ident, ef_dsum, ef_win, ef_chg, ef_dep, ef_sing, ef_scale, ef_marg,
+                 ef_drop) = update_core(h, y, th, not hold, ef_delta, ef_rows, ef_ys, ef_count, ef_ident,  # noqa: F821
+                                        ef_dsum, ef_win, ef_on_change, ef_change_tol, ef_rtol, S1, V1, W1, Hw, Bw,
+                                        thn, K)
+                if ef_chg:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_EF_CHANGE)
+                    _put(ev_data, n_ev, 0, e)
+                    _put(ev_data, n_ev, 1, ef_scale)
+                    _put(ev_data, n_ev, 2, float(ef_drop))
+                if ef_dep:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_EF_DEP)
+                    for i in range(p):
+                        _put(ev_data, n_ev, i, h[i])
+                    _put(ev_data, n_ev, p, ef_marg)
+                    _put(ev_data, n_ev, p + 1, float(ef_count))
+                if ef_sing:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_EF_SING)
+                    for i in range(p):
+                        for jj in range(p):
+                            _put(ev_data, n_ev, i * p + jj, ef_rows[i, jj])
             else:
-                free_regressor(h, free, hf)  # noqa: F821  the estimated parameters' regressor (known: zero gain)
-                if est == 0:
-                    projection_gain(hf, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
+                e = y - rowdot(h, th)
+                if hold:  # the numpy engine's inactive update: theta_hat and P kept, K = 0
+                    for i in range(p):
+                        K[i] = 0.0
                 else:
-                    rls_gain(P, hf, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
+                    free_regressor(h, free, hf)  # noqa: F821  the estimated parameters' regressor (known: zero gain)
+                    if est == 0:
+                        projection_gain(hf, est_a, est_c, K)  # noqa: F821  (2.5), dualopt.estimators
+                    else:
+                        rls_gain(P, hf, mu, K, Ph, Pn)  # noqa: F821  (2.6'), dualopt.estimators
+                for i in range(p):
+                    thn[i] = th[i] + K[i] * e
             fin = True
             for i in range(p):
-                thn[i] = th[i] + K[i] * e
                 if not np.isfinite(thn[i]):
                     fin = False
             if not fin:
@@ -611,9 +680,24 @@ def _linear_solve_scalar(S, rhs):
     return np.linalg.solve(S, rhs)
 
 
+def _svd_values_scalar(W):
+    """:func:`dualopt.error_free.svd_values` for one matrix (compiled as ``svd_values``)."""
+    return np.linalg.svd(W)[1]
+
+
+def _solve_flagged_scalar(H, B):
+    """:func:`dualopt.error_free.solve_flagged` for one system (compiled as ``solve_flagged``): numba's ``solve``
+    raises on a singular (or non-finite) matrix, which is the numpy form's ``ok = False``."""
+    try:
+        return np.linalg.solve(H, B), True
+    except Exception:  # noqa: BLE001 - numba catches no narrower class
+        return np.zeros_like(B), False
+
+
 #: the loop's own scalar functions (plumbing: dot products, roots, linear algebra, event rows, the loop)
 _LOOP_FUNCS = {"as_coeffs": _as_coeffs_scalar,
                "singular_values": _singular_values_scalar, "linear_solve": _linear_solve_scalar,
+               "svd_values": _svd_values_scalar, "solve_flagged": _solve_flagged_scalar,
                "_decision_rows": _decision_rows,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,
                "external_d2V": _external_scalar,
@@ -627,6 +711,7 @@ _INLINE = ("projection_gain", "rls_gain", "ls_terms_core", "free_regressor", "pr
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
             "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py", "dualopt/sylvester.py",
+            "dualopt/error_free.py",
             "dualopt/compiled.py", "dualopt/_generated/kernels.py")
 #: how this process got each compiled loop: ``(law, est, n, m) -> {cache state, folder, seconds of its first call}``
 ENGINE_INFO: dict = {}
@@ -778,14 +863,14 @@ def scalar_functions() -> dict:
         return _JITTED
     if not available():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
-    from dualopt import decision, estimators, laws, objectives, solver, sylvester, weights
+    from dualopt import decision, error_free, estimators, laws, objectives, solver, sylvester, weights
     from dualopt._generated import kernels as gk
     from dualopt.elementwise import compile_scalar
 
     jit, folder = _jit()
     with _cache_folder_set(folder):
         functions = {name: getattr(mod, name)
-                     for mod in (objectives, solver, decision, laws, weights, estimators, sylvester)
+                     for mod in (objectives, solver, decision, laws, weights, estimators, sylvester, error_free)
                      for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
@@ -912,9 +997,22 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
 
     if type(plant) is not DARMAPlant:
         return f"plant type {type(plant).__name__}"
-    if type(estimator) not in (Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares):
+    from dualopt.error_free import ErrorFreeEstimator
+
+    if type(estimator) not in (Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares,
+                               ErrorFreeEstimator):
         return f"estimator {getattr(estimator, 'name', type(estimator).__name__)!r}"
+    if type(estimator) is ErrorFreeEstimator:
+        if getattr(controller, "requires_P", False):
+            return f"estimator 'error-free' with {controller.name!r} (it needs the least-squares P)"
+        if getattr(controller, "stop_at_rule", False):
+            return ("estimator 'error-free' with the stop rule ending the run (the numpy engine shapes the input of "
+                    "the step the rule ends)")
     t = type(controller)
+    if getattr(controller, "name", None) == "optimal-dual":
+        return ("controller 'optimal-dual' (its u is the tabulated Bellman policy of dualopt.optimal, interpolated "
+                "in tables solved per horizon and grid, with checks that end the run; not an elementwise step, "
+                "so it runs on the numpy engine)")
     if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor,
                  Wittenmark, DualGain, DualMinmax, ModelReference, PolePlacement, DualPolePlacement, DualPlantModel):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
@@ -1054,7 +1152,10 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     sign = getattr(controller, "b1_sign", None)
     gains = np.ascontiguousarray(np.stack([alpha, lam], axis=1))
     u_max = getattr(controller, "u_max", None)
-    est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_PROJ
+    from dualopt.error_free import ErrorFreeEstimator, _fractions
+
+    is_ef = isinstance(estimator, ErrorFreeEstimator)
+    est = EST_RLS if isinstance(estimator, RecursiveLeastSquares) else EST_EF if is_ef else EST_PROJ
     spec = (law, est, n, m)
     loop = kernel(*spec)
     state = estimator.init(theta0)
@@ -1066,7 +1167,10 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
                      0.0 if u_max is None else float(u_max),
                      getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
                      getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
-                     getattr(estimator, "forgetting", 1.0), float(diverge_limit), *estimator.free(p)])
+                     getattr(estimator, "forgetting", 1.0), float(diverge_limit), *estimator.free(p),
+                     *((estimator.rtol, estimator.change_tol, estimator.restart == "on-change", estimator.fraction,
+                        estimator.b1_min, estimator.escalate, *_fractions(estimator.max_tries)) if is_ef
+                       else (0.0,) * 6)], dtype=float)
     theta_true, dist = _plant_series(plant, N)
     noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
     rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}
@@ -1092,7 +1196,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     th_out = buf(rec["theta_hat"], (R, N, p))
     info_out = np.zeros((len(info_names), R, N)) if rec_info else np.zeros((max(1, len(info_names)), 1, 1))
     stop = np.zeros(R, np.int64)
-    W = max(16, 2 * p + 1)
+    W = max(16, 2 * p + 1, p * p)  # event data columns (the error-free window-singular event holds H)
     def c(x):  # C-contiguous, writable float64: one numba signature for every call (no recompiles)
         return np.require(x, dtype=np.float64, requirements=["C", "W"])
 
@@ -1197,7 +1301,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     import functools
 
     events = EventList(build=functools.partial(_events, copy.copy(controller), law, n, p, ev_k[:n_ev],
-                                               ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev], u_max, diverge_limit))
+                                               ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev], u_max, diverge_limit,
+                                               copy.copy(estimator)))
     from dualopt.simulate import result_config
 
     cfg = result_config(config, plant, estimator, controller, N, R, ref_description)
@@ -1230,7 +1335,7 @@ def _decision_events(controller, data, codes, ks, runs, rows) -> dict:
     return out
 
 
-def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) -> list[Event]:
+def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit, estimator=None) -> list[Event]:
     """Turn the kernel's (k, run, code, data) rows into :class:`Event` objects, in the numpy engine's order.
 
     The decision events of the dual laws are made by the numpy engine's own
@@ -1240,6 +1345,7 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
     from dualopt.controllers.base import b1_event
     from dualopt.controllers.certainty import pole_placement_degenerate_event, sylvester_event
     from dualopt.controllers.dual_pp import plant_model_nonfinite_event, stop_rule_event
+    from dualopt import error_free as ef
 
     if ks.size == 0:
         return []
@@ -1271,6 +1377,15 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit) 
             out.append(stop_rule_event(k, r, name, float(d[0]), controller.delta))
         elif c == EV_PMNF:
             out.append(plant_model_nonfinite_event(k, r, name))
+        elif c == EV_EF_SHAPE:  # the error-free estimator's events (dualopt.error_free, the numpy engine's texts)
+            out.extend(ef.shape_events(k, r, d[0], d[1], d[2], bool(d[3]), bool(d[4]), d[5], d[6], d[7], d[8], d[9],
+                                       bool(d[10]), int(d[11]), estimator.rtol))
+        elif c == EV_EF_CHANGE:
+            out.append(ef.change_event(k, r, d[0], d[1], d[2], estimator.change_tol))
+        elif c == EV_EF_DEP:
+            out.append(ef.dependent_event(k, r, d[:p], d[p], d[p + 1], estimator.rtol))
+        elif c == EV_EF_SING:
+            out.append(ef.singular_event(k, r, d[:p * p].reshape(p, p)))
         elif int(i) in decided:
             out.append(decided[int(i)])
         elif c == EV_WNUM:

@@ -131,6 +131,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualopt.elementwise import (clip, column, entry, land, lnot, lor, ncols, row, rowdot, set_column, set_entry,
+                                 stacked_count, stacked_left, stacked_rows, unstack, where)
 from dualopt.errors import ConfigError
 from dualopt.estimators import Estimator, EstimatorState, EstimatorUpdate
 from dualopt.registry import register_estimator
@@ -140,7 +142,54 @@ from dualopt.validate import finite_number
 RESTART_MODES = ("on-change", "continuous")
 
 
-# --------------------------------------------------------------- rank test
+# --------------------------------------------------------------- elementwise cores (both engines)
+# Written with the primitives of :mod:`dualopt.elementwise`: the numpy engine runs them on ``(R, ...)`` arrays, the
+# compiled engine (:mod:`dualopt.compiled`) on one run's. Two primitives are linear algebra of their own, with a
+# scalar form there: :func:`svd_values` and :func:`solve_flagged`.
+def svd_values(W):
+    """Singular values of every run's matrix, largest first (``(R, L, q)`` -> ``(R, L)``).
+
+    The full SVD (with U and V): numba's ``svd`` computes them too, and the same LAPACK path gives both
+    engines the same bits (``compute_uv=False`` takes another path, which differs at round-off).
+    """
+    return np.linalg.svd(W)[1]
+
+
+def solve_flagged(H, B):
+    """``(X, ok)`` with :math:`H X = B` for every run (``(R, p, p)``, ``(R, p, q)``); where H is exactly
+    singular ``ok`` is False and X is 0 (compiled: numba's ``solve`` of one system)."""
+    return _solve_batch(H, B)
+
+
+def margin_core(S, valid, L, p, W):
+    """The rank margin of Theorem 7.1 of the rows ``S[:L]`` marked ``valid`` (see :func:`independence_margin`).
+
+    ``S`` is ``(R, L, p)``, ``valid`` ``(R, L)`` (1.0 in the set, 0.0 not); ``W`` a work array
+    ``(R, L, p + L)``: the row-normalised valid rows, and unit rows in extra columns for the others
+    (their singular values are 1, not below the set's). Returns ``(R,)`` in [0, 1].
+    """
+    bad_row = column(valid, 0) > 2.0  # False
+    for j in range(L):
+        fin = column(valid, 0) <= 2.0  # True
+        ss = 0.0 * column(valid, 0)
+        for i in range(p):
+            x = entry(S, j, i)
+            ok = np.isfinite(x)
+            fin = land(fin, ok)
+            xx = where(ok, x, 0.0)
+            ss = ss + xx * xx
+        norm = np.sqrt(ss)
+        v = column(valid, j) > 0.0
+        good = land(land(v, fin), norm > 0.0)
+        bad_row = lor(bad_row, land(v, lnot(good)))
+        for i in range(p):
+            set_entry(W, j, i, where(good, where(fin, entry(S, j, i), 0.0) / where(good, norm, 1.0), 0.0))
+        for q in range(L):
+            set_entry(W, j, p + q, where(v, 0.0, 1.0) if q == j else 0.0 * norm)
+    sv = svd_values(W)
+    return where(bad_row, 0.0, column(sv, L - 1))
+
+
 def independence_margin(rows, valid=None) -> np.ndarray:
     """Smallest singular value of the row-normalised stack of the valid rows.
 
@@ -148,7 +197,7 @@ def independence_margin(rows, valid=None) -> np.ndarray:
 
     Theorem 7.1: the rows are linearly independent iff some maximal minor is
     nonzero iff :math:`\\mu(S) > 0`; :func:`independent` accepts
-    :math:`\\mu > \\mathrm{rtol}`.
+    :math:`\\mu > \\mathrm{rtol}`. Computed by :func:`margin_core`.
 
     Parameters
     ----------
@@ -165,21 +214,13 @@ def independence_margin(rows, valid=None) -> np.ndarray:
     """
     rows = np.asarray(rows, dtype=float)
     L, p = rows.shape[-2:]
+    lead = rows.shape[:-2]
     valid = np.ones(rows.shape[:-1], bool) if valid is None else np.broadcast_to(np.asarray(valid, bool),
                                                                                   rows.shape[:-1])
-    finite = np.all(np.isfinite(rows), axis=-1)
-    norms = np.linalg.norm(np.where(finite[..., None], rows, 0.0), axis=-1)
-    good = valid & finite & (norms > 0)
-    bad_row = np.any(valid & ~good, axis=-1)
-    scaled = np.where(good[..., None], np.where(finite[..., None], rows, 0.0)
-                      / np.where(good, norms, 1.0)[..., None], 0.0)
-    # Rows outside the set become orthogonal unit vectors in extra columns:
-    # their singular values are 1 >= sigma_min of the unit rows of the set.
-    pad = np.zeros(rows.shape[:-2] + (L, L))
-    idx = np.arange(L)
-    pad[..., idx, idx] = (~valid).astype(float)
-    s = np.linalg.svd(np.concatenate([scaled, pad], axis=-1), compute_uv=False)
-    return np.where(bad_row, 0.0, s[..., -1])
+    S = rows.reshape((-1, L, p))
+    with np.errstate(all="ignore"):
+        out = margin_core(S, valid.reshape((-1, L)).astype(float), L, p, np.empty((S.shape[0], L, p + L)))
+    return np.asarray(out).reshape(lead)
 
 
 def independent(rows, valid=None, rtol: float = 1e-6) -> np.ndarray:
@@ -256,6 +297,249 @@ def _fractions(T: int) -> np.ndarray:
     for mg in mags:
         out += [mg, -mg]
     return np.array(out[: max(T - 1, 0)])
+
+
+def _load_window(rows, count, p, S1, V1, S2, V2):
+    """The window's rows into the first p rows of the stacks ``S1`` ((R, p+1, p)) and ``S2`` ((R, p+2, p)), and
+    which of them are collected (``count`` of them) into ``V1``, ``V2``; the rows after them are always in the set."""
+    for j in range(p):
+        for i in range(p):
+            x = entry(rows, j, i)
+            set_entry(S1, j, i, x)
+            set_entry(S2, j, i, x)
+        used = where(count > j, 1.0, 0.0)
+        set_column(V1, j, used)
+        set_column(V2, j, used)
+    set_column(V1, p, 1.0 + 0.0 * column(V1, 0))
+    set_column(V2, p, 1.0 + 0.0 * column(V1, 0))
+    set_column(V2, p + 1, 1.0 + 0.0 * column(V1, 0))
+
+
+def try_margins(ut, th, z, n, m, count, S1, V1, W1, S2, V2, W2):
+    """``(margin_now, margin_next)`` of the try ``u(k-1) = ut`` (the window loaded by :func:`_load_window`).
+
+    ``margin_now``: the window's rows plus h(k-1) (Theorem 7.1, (7.22)); ``margin_next``: the better of
+    the look-ahead margins (7.23)/(7.27) -- the next row h(k) = [y_hat(k), y(k-1).., 0, u(k-1)..] with
+    :math:`\\hat y(k) = h^T(k-1)\\hat\\theta(k-1)` (7.26), or the direction of the free u(k) -- and
+    ``inf`` where this row completes the window.
+    """
+    p = n + m
+    for i in range(n):  # h(k-1) = [y(k-1)..y(k-n), u(k-1), u(k-2)..]
+        set_entry(S1, p, i, column(z, i))
+    set_entry(S1, p, n, ut)
+    for i in range(m - 1):
+        set_entry(S1, p, n + 1 + i, column(z, n + i))
+    m_now = margin_core(S1, V1, p + 1, p, W1)
+    for i in range(p):
+        set_entry(S2, p, i, entry(S1, p, i))
+    y_hat = rowdot(row(S1, p), th)  # (7.26)
+    set_entry(S2, p + 1, 0, y_hat)  # h(k) with u(k) = 0 (7.23)
+    for i in range(1, n):
+        set_entry(S2, p + 1, i, column(z, i - 1))
+    set_entry(S2, p + 1, n, 0.0 * ut)
+    for i in range(1, m):
+        set_entry(S2, p + 1, n + i, ut if i == 1 else column(z, n + i - 2))
+    m_a = margin_core(S2, V2, p + 2, p, W2)
+    for i in range(p):  # the direction of the free element u(k)
+        set_entry(S2, p + 1, i, 1.0 + 0.0 * ut if i == n else 0.0 * ut)
+    m_b = margin_core(S2, V2, p + 2, p, W2)
+    return m_now, where(count + 1 >= p, np.inf, np.maximum(m_a, m_b))
+
+
+def tries_margins(u, cand, T, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2):
+    """The margins (:func:`try_margins`) of the T tries ``u + cand[:, t]`` into ``mnow``, ``mnext`` ((R, T)).
+
+    A batch computes the R T tries as one stacked batch of R T runs (:func:`dualopt.elementwise.stacked_rows`: the
+    work arrays are then (R T, ...)), the compiled engine one try after the other.
+    """
+    p = n + m
+    th_s, z_s, count_s = stacked_rows(th, T), stacked_rows(z, T), stacked_rows(count, T)
+    _load_window(stacked_rows(rows, T), count_s, p, S1, V1, S2, V2)
+    for t in range(stacked_count(T)):
+        a, b = try_margins(stacked_rows(u, T) + stacked_left(cand, T, t), th_s, z_s, n, m, count_s, S1, V1, W1, S2,
+                           V2, W2)
+        unstack(mnow, T, t, a)
+        unstack(mnext, T, t, b)
+
+
+def shape_core(u, excite, th, z, y_ref, n, m, rows, count, delta_sum, rtol, fr, fraction, b1_min, escalate,
+               cand, beyond_t, mnow, mnext, S1, V1, W1, S2, V2, W2):
+    """The input shaping of section 7.3: u(k-1) = u_c + delta (7.25), the first try that passes.
+
+    The tries (7.28), (7.29): the zero-mean compensation, then ``fr`` (:func:`_fractions`) times
+    delta_max, then (``escalate``) the same fractions of ``fraction * |h(k-1)|``. The first try whose
+    row is independent with a passing look-ahead is taken, else the first independent one, else the
+    one of largest margin (first of ties). ``excite`` marks the runs shaped (delta = 0 elsewhere).
+    ``cand``, ``beyond_t``, ``mnow``, ``mnext`` are work arrays of T columns, the others those of
+    :func:`tries_margins`.
+
+    Returns ``(u, delta, choice, found_ok, found_now, margin, lookahead, beyond, delta_max, T)``: the
+    input, its delta, the chosen try (0-based) and its margins, whether it lies beyond (7.28), the
+    largest |delta| of the tries within (7.28) and the number of tries.
+    """
+    p = n + m
+    b1 = column(th, n)
+    bound = where(y_ref != 0, fraction * np.abs(y_ref), fraction)  # (7.28)
+    d_max = bound / np.maximum(np.abs(b1), b1_min)  # |b1_hat delta| <= bound
+    remaining = np.maximum(p - count, 1)
+    comp = clip(-delta_sum / remaining, -d_max, d_max)  # (7.29): window mean of delta -> 0
+    sign = where(delta_sum > 0, -1.0, 1.0)
+    d_esc = np.maximum(fraction * np.sqrt(rowdot(z, z) + u * u), d_max)  # beyond (7.28): fraction |h(k-1)|
+    n_fr = fr.shape[0]
+    T = 1 + n_fr + (n_fr if escalate else 0)
+    d_728 = np.abs(comp)
+    set_column(cand, 0, comp)
+    set_column(beyond_t, 0, 0.0 * comp)
+    for t in range(1, T):
+        if t <= n_fr:
+            d = sign * fr[t - 1] * d_max
+            d_728 = np.maximum(d_728, np.abs(d))
+            set_column(beyond_t, t, 0.0 * d)
+        else:
+            d = sign * fr[t - 1 - n_fr] * d_esc
+            set_column(beyond_t, t, where(d_esc > d_max, 1.0, 0.0))
+        set_column(cand, t, d)
+    tries_margins(u, cand, T, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2)
+    found_ok = land(excite, False)
+    found_now = land(excite, False)
+    c_ok, c_now, c_b = 0 * count, 0 * count, 0 * count
+    best = 0.0 * u - np.inf
+    for t in range(T):
+        m_now = column(mnow, t)
+        ok_now = m_now > rtol
+        ok = land(ok_now, column(mnext, t) > rtol)
+        c_ok = where(land(ok, lnot(found_ok)), t, c_ok)  # the first try that passes both tests
+        found_ok = lor(found_ok, ok)
+        c_now = where(land(ok_now, lnot(found_now)), t, c_now)  # the first independent one
+        found_now = lor(found_now, ok_now)
+        take = m_now > best  # the largest margin, first of ties
+        c_b = where(take, t, c_b)
+        best = where(take, m_now, best)
+    choice = where(found_ok, c_ok, where(found_now, c_now, c_b))
+    delta = 0.0 * u
+    margin = 0.0 * u
+    lookahead = 0.0 * u
+    beyond = land(excite, False)
+    for t in range(T):
+        at = choice == t
+        delta = where(land(excite, at), column(cand, t), delta)
+        margin = where(at, column(mnow, t), margin)
+        lookahead = where(at, column(mnext, t), lookahead)
+        beyond = lor(beyond, land(at, column(beyond_t, t) > 0.0))
+    return u + delta, delta, choice, found_ok, found_now, margin, lookahead, beyond, d_728, T
+
+
+def update_core(h, y, th, act, delta, rows, ys, count, identified, delta_sum, windows, on_change, change_tol, rtol,
+                S1, V1, W1, Hw, B, th_new, K):
+    """One step of the multistep estimator: collect the row h(k-1), y(k); at a window end (7.20)-(7.21).
+
+    Updates ``rows``, ``ys`` (the window) and writes ``th_new``, ``K`` in place. ``act`` marks the runs
+    updated (the others keep their state). Returns ``(e, eta, count, identified, delta_sum, windows,
+    change, dependent, singular, scale, margin, dropped)``: the new counters and the flags of the events
+    ``change-detected`` (with the scale and the rows dropped), ``row-dependent`` (with the row's margin)
+    and ``window-singular``.
+    """
+    p = ncols(h)
+    e = y - rowdot(h, th)  # (7.1), (7.2)
+    scale = np.abs(y) + np.sqrt(rowdot(h, h)) * np.sqrt(rowdot(th, th))
+    big = lnot(np.abs(e) <= change_tol * scale)  # NaN counts as a change
+    change = land(land(act, identified), big)
+    dropped = count
+    identified = land(identified, lnot(change))
+    count = where(change, 0, count)
+    delta_sum = where(change, 0.0, delta_sum)
+    collect = land(act, lnot(identified)) if on_change else act
+    for j in range(p):
+        for i in range(p):
+            set_entry(S1, j, i, entry(rows, j, i))
+        set_column(V1, j, where(count > j, 1.0, 0.0))
+    for i in range(p):
+        set_entry(S1, p, i, column(h, i))
+    set_column(V1, p, 1.0 + 0.0 * y)
+    margin = margin_core(S1, V1, p + 1, p, W1)
+    accept = land(land(collect, margin > rtol), np.isfinite(y))
+    dependent = land(collect, lnot(accept))
+    for j in range(p):
+        at = land(accept, count == j)
+        for i in range(p):
+            set_entry(rows, j, i, where(at, column(h, i), entry(rows, j, i)))
+        set_column(ys, j, where(at, y, column(ys, j)))
+    count = where(accept, count + 1, count)
+    delta_sum = where(accept, delta_sum + delta, delta_sum)
+    done = land(accept, count == p)
+    # (7.20), (7.21): H d = E (E_i the error of row i against theta_hat(k-2)) and H K = eps_p, one solve
+    for j in range(p):
+        set_entry(B, j, 0, where(done, column(ys, j) - rowdot(row(rows, j), th), 0.0))
+        set_entry(B, j, 1, 1.0 + 0.0 * y if j == p - 1 else 0.0 * y)
+        for i in range(p):
+            set_entry(Hw, j, i, where(done, entry(rows, j, i), 1.0 if i == j else 0.0))
+    sol, ok = solve_flagged(Hw, B)
+    fin = ok
+    for i in range(p):
+        fin = land(fin, land(np.isfinite(entry(sol, i, 0)), np.isfinite(entry(sol, i, 1))))
+    good = land(done, fin)
+    for i in range(p):
+        set_column(th_new, i, where(good, column(th, i) + entry(sol, i, 0), column(th, i)))  # (7.21)
+        set_column(K, i, where(good, entry(sol, i, 1), 0.0))  # (7.20): K of the last row
+    identified = lor(identified, good)
+    windows = where(good, windows + 1, windows)
+    count = where(done, 0, count)
+    delta_sum = where(done, 0.0, delta_sum)
+    eta = y - rowdot(h, th_new)  # (3.18)
+    return e, eta, count, identified, delta_sum, windows, change, dependent, land(done, lnot(fin)), scale, margin, \
+        dropped
+
+
+#: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled` (``svd_values`` and
+#: ``solve_flagged`` get scalar forms there)
+ELEMENTWISE = ("margin_core", "_load_window", "try_margins", "tries_margins", "shape_core", "update_core")
+
+
+# --------------------------------------------------------------- the events (texts written once, both engines)
+def shape_events(k: int, r: int, u_c, delta, choice, found_ok, found_now, margin, lookahead, window_row, delta_max,
+                 window_delta_sum, beyond, T: int, rtol: float) -> list[Event]:
+    """The events of one run's input shaping: ``independence-failed`` (no try passed) and ``input-modified``."""
+    c = int(choice)
+    delta = float(delta)
+    data = {"u_c": float(u_c), "delta": delta, "u": float(u_c) + delta, "tries": (c + 1) if found_ok else T,
+            "margin": float(margin), "lookahead_margin": float(lookahead) if np.isfinite(lookahead) else None,
+            "window_row": int(window_row), "delta_max_7_28": float(delta_max),
+            "window_delta_sum": float(window_delta_sum), "rtol": rtol, "beyond_7_28": bool(beyond)}
+    events = []
+    if not found_ok:
+        what = ("look-ahead (7.23) failed, row independent" if found_now
+                else "row dependent for every try: it will be skipped")
+        events.append(Event(k, r, "independence-failed", f"no input in {T} tries passed the test of section 7.3 "
+                                                         f"({what}); used delta = {delta:.3g}", data))
+    if delta != 0:
+        why = "zero-mean compensation (7.29)" if c == 0 else f"rank test (Theorem 7.1, (7.22)-(7.23)), try {c + 1}"
+        if beyond:
+            why += "; no input within the 5 % rule (7.28) passed, so |delta| <= fraction * |h| was used (escalate=True)"
+        events.append(Event(k, r, "input-modified", f"u({k - 1}) = u_c + delta (7.25), delta = {delta:.4g}: {why}",
+                            data))
+    return events
+
+
+def change_event(k: int, r: int, e, scale, dropped, change_tol: float) -> Event:
+    """``change-detected``: the a priori error of an identified run exceeds the change tolerance (Fig. 7.1)."""
+    e, scale, dropped = float(e), float(scale), int(dropped)
+    return Event(k, r, "change-detected", f"|e({k})| = {abs(e):.3g} > change_tol * scale ({change_tol:g} * "
+                                          f"{scale:.3g}): new window from this row (Fig. 7.1)"
+                 + (f", {dropped} earlier rows dropped" if dropped else ""),
+                 {"e": e, "scale": scale, "dropped_rows": dropped})
+
+
+def dependent_event(k: int, r: int, h, margin, window_rows, rtol: float) -> Event:
+    """``row-dependent``: h(k-1) is dependent on the window's rows and is skipped."""
+    return Event(k, r, "row-dependent", f"h({k - 1}) is dependent on the window's rows (margin {float(margin):.2e} <= "
+                                        f"rtol {rtol:g}): row skipped, window continues",
+                 {"h": [float(x) for x in h], "margin": float(margin), "window_rows": int(window_rows)})
+
+
+def singular_event(k: int, r: int, H) -> Event:
+    """``window-singular``: H_{n+m} could not be solved; theta_hat is held and a new window starts."""
+    return Event(k, r, "window-singular", "H_{n+m} could not be solved (singular to working precision): "
+                                          "theta_hat held, new window", {"H": np.asarray(H, float).tolist()})
 
 
 @register_estimator("error-free")
@@ -347,66 +631,30 @@ class ErrorFreeEstimator(Estimator):
         return np.ones(st.count.shape, bool)
 
     # ------------------------------------------------------ input shaping
-    def candidates(self, ctx, u_c: np.ndarray, st: ErrorFreeState) -> tuple[np.ndarray, np.ndarray]:
-        """Candidate modifications delta (R, T) of (7.25) and which of them exceed (7.28).
-
-        The first ``max_tries`` respect (7.28), the first of them being the
-        zero-mean compensation (7.29); with ``escalate`` ``max_tries - 1``
-        more follow, bounded by ``fraction`` times the norm of the regressor
-        h(k-1) built with u_c (used only when none of the first passes).
-        """
-        n, p = ctx.n, st.theta_hat.shape[1]
-        b1 = ctx.theta_hat[:, n]
-        y_ref = np.asarray(ctx.y_ref, float)
-        bound = np.where(y_ref != 0, self.fraction * np.abs(y_ref), self.fraction)  # (7.28)
-        d_max = bound / np.maximum(np.abs(b1), self.b1_min)  # |b1_hat delta| <= bound
-        remaining = np.maximum(p - st.count, 1)
-        comp = np.clip(-st.delta_sum / remaining, -d_max, d_max)  # (7.29): window mean of delta -> 0
-        sign = np.where(st.delta_sum > 0, -1.0, 1.0)
-        fr = _fractions(self.max_tries)
-        parts = [comp[:, None], sign[:, None] * fr[None, :] * d_max[:, None]]
-        beyond = [np.zeros((ctx.R, 1 + fr.size), bool)]
-        if self.escalate and fr.size:
-            h_norm = np.sqrt(np.einsum("rp,rp->r", ctx.z, ctx.z) + u_c ** 2)
-            d_esc = np.maximum(self.fraction * h_norm, d_max)
-            parts.append(sign[:, None] * fr[None, :] * d_esc[:, None])
-            beyond.append(np.broadcast_to((d_esc > d_max)[:, None], (ctx.R, fr.size)))
-        return np.concatenate(parts, axis=1), np.concatenate(beyond, axis=1)
+    def _work(self, R: int, p: int) -> tuple:
+        """The work arrays of :func:`try_margins` for R runs: S1, V1, W1, S2, V2, W2."""
+        return (np.zeros((R, p + 1, p)), np.zeros((R, p + 1)), np.zeros((R, p + 1, 2 * p + 1)),
+                np.zeros((R, p + 2, p)), np.zeros((R, p + 2)), np.zeros((R, p + 2, 2 * p + 2)))
 
     def margins(self, ctx, u_try: np.ndarray, st: ErrorFreeState):
-        """Rank and look-ahead margins for candidate inputs ``u_try (R, T)``.
+        """Rank and look-ahead margins for candidate inputs ``u_try (R, T)`` (:func:`tries_margins`).
 
         Returns ``(margin_now, margin_next)`` of shape (R, T): the independence
         margin of the window rows plus h(k-1) (Theorem 7.1), and the best of
         the two look-ahead margins (next row with u(k) = 0, or the u(k)
         direction; (7.23)/(7.27)); ``inf`` where this row completes the window.
         """
-        n, m = ctx.n, ctx.m
         R, p = st.theta_hat.shape
+        u_try = np.asarray(u_try, float)
         T = u_try.shape[1]
-        z = np.broadcast_to(ctx.z[:, None, :], (R, T, p - 1))
-        h = np.concatenate([z[..., :n], u_try[..., None], z[..., n:]], axis=-1)  # h(k-1) for each try
-        win = np.broadcast_to(st.rows[:, None], (R, T, p, p))
-        used = np.broadcast_to((np.arange(p)[None, :] < st.count[:, None])[:, None, :], (R, T, p))
-        ones = np.ones((R, T, 1), bool)
-        m_now = independence_margin(np.concatenate([win, h[..., None, :]], axis=-2),
-                                    np.concatenate([used, ones], axis=-1))  # Theorem 7.1
-        y_hat = np.einsum("rtp,rp->rt", h, ctx.theta_hat)  # (7.26): y*(k) + b1_hat delta
-        y_next = np.concatenate([y_hat[..., None], z[..., : n - 1]], axis=-1)
-        u_next = np.concatenate([np.zeros((R, T, 1)), u_try[..., None], z[..., n: n + m - 2]], axis=-1)[..., :m]
-        h_next0 = np.concatenate([y_next, u_next], axis=-1)  # h(k) with u(k) = 0
-        e_u = np.zeros((R, T, p))
-        e_u[..., n] = 1.0  # direction of the free element u(k)
-        valid2 = np.concatenate([used, ones, ones], axis=-1)
-        base = np.concatenate([win, h[..., None, :]], axis=-2)
-        m_a = independence_margin(np.concatenate([base, h_next0[..., None, :]], axis=-2), valid2)  # (7.23)
-        m_b = independence_margin(np.concatenate([base, e_u[..., None, :]], axis=-2), valid2)
-        last = (st.count + 1 >= p)[:, None]
-        m_next = np.where(last, np.inf, np.maximum(m_a, m_b))
-        return m_now, m_next
+        out = np.empty((2, R, T))
+        with np.errstate(all="ignore"):
+            tries_margins(np.zeros(R), u_try, T, ctx.theta_hat, ctx.z, ctx.n, ctx.m, st.rows, st.count, out[0],
+                          out[1], *self._work(R * T, p))
+        return out[0], out[1]
 
     def shape_input(self, ctx, u):
-        """Choose u(k-1) = u_c(k-1) + delta(k-1) (7.25) so that the window stays independent.
+        """Choose u(k-1) = u_c(k-1) + delta(k-1) (7.25) so that the window stays independent (:func:`shape_core`).
 
         Returns ``(u, events)``.
         """
@@ -416,45 +664,21 @@ class ErrorFreeEstimator(Estimator):
         if st is None or st.theta_hat.shape != np.shape(ctx.theta_hat):
             self._pending_delta = None
             return u, events
-        R = ctx.R
+        R, p = st.theta_hat.shape
         excite = np.asarray(ctx.active, bool) & self._excites(st) & np.isfinite(u)
         delta = np.zeros(R)
         if np.any(excite):
-            cand, beyond = self.candidates(ctx, u, st)
-            u_try = u[:, None] + cand  # (7.25)
-            m_now, m_next = self.margins(ctx, u_try, st)
-            ok_now = m_now > self.rtol
-            ok = ok_now & (m_next > self.rtol)
-            T = cand.shape[1]
-            first_ok = np.where(ok.any(axis=1), np.argmax(ok, axis=1), -1)
-            first_now = np.where(ok_now.any(axis=1), np.argmax(ok_now, axis=1), -1)
-            best_now = np.argmax(m_now, axis=1)
-            choice = np.where(first_ok >= 0, first_ok, np.where(first_now >= 0, first_now, best_now))
-            rr = np.arange(R)
-            delta = np.where(excite, cand[rr, choice], 0.0)
-            for r in np.flatnonzero(excite):
-                c = int(choice[r])
-                data = {"u_c": float(u[r]), "delta": float(delta[r]), "u": float(u[r] + delta[r]),
-                        "tries": (c + 1) if first_ok[r] >= 0 else T, "margin": float(m_now[r, c]),
-                        "lookahead_margin": float(m_next[r, c]) if np.isfinite(m_next[r, c]) else None,
-                        "window_row": int(st.count[r]) + 1,
-                        "delta_max_7_28": float(np.max(np.abs(cand[r, : self.max_tries]))),
-                        "window_delta_sum": float(st.delta_sum[r] + delta[r]), "rtol": self.rtol,
-                        "beyond_7_28": bool(beyond[r, c])}
-                if first_ok[r] < 0:
-                    what = ("look-ahead (7.23) failed, row independent" if first_now[r] >= 0
-                            else "row dependent for every try: it will be skipped")
-                    events.append(Event(ctx.k, int(r), "independence-failed",
-                                        f"no input in {T} tries passed the test of section 7.3 ({what}); "
-                                        f"used delta = {delta[r]:.3g}", data))
-                if delta[r] != 0:
-                    why = ("zero-mean compensation (7.29)" if c == 0 else
-                           f"rank test (Theorem 7.1, (7.22)-(7.23)), try {c + 1}")
-                    if beyond[r, c]:
-                        why += ("; no input within the 5 % rule (7.28) passed, so |delta| <= fraction * |h| "
-                                "was used (escalate=True)")
-                    events.append(Event(ctx.k, int(r), "input-modified",
-                                        f"u({ctx.k - 1}) = u_c + delta (7.25), delta = {delta[r]:.4g}: {why}", data))
+            fr = _fractions(self.max_tries)
+            T = 1 + fr.size * (2 if self.escalate else 1)
+            with np.errstate(all="ignore"):
+                (u_new, delta, choice, found_ok, found_now, margin, lookahead, beyond, d_728, T) = shape_core(
+                    u, excite, ctx.theta_hat, ctx.z, np.asarray(ctx.y_ref, float), ctx.n, ctx.m, st.rows, st.count,
+                    st.delta_sum, self.rtol, fr, self.fraction, self.b1_min, self.escalate, *np.zeros((4, R, T)),
+                    *self._work(R * T, p))
+            for r in np.flatnonzero(excite & (~found_ok | (delta != 0))):
+                events += shape_events(ctx.k, int(r), u[r], delta[r], choice[r], bool(found_ok[r]),
+                                       bool(found_now[r]), margin[r], lookahead[r], st.count[r] + 1, d_728[r],
+                                       st.delta_sum[r] + delta[r], bool(beyond[r]), T, self.rtol)
         self._pending_delta = (ctx.k, delta)
         return u + delta, events
 
@@ -463,7 +687,7 @@ class ErrorFreeEstimator(Estimator):
         raise NotImplementedError("the error-free estimator updates once per window; see update()")
 
     def update(self, state: ErrorFreeState, h, y, active=None, k: int | None = None) -> EstimatorUpdate:  # type: ignore[override]
-        """Collect the row h(k-1), y(k); at a window end apply (7.20)-(7.21).
+        """Collect the row h(k-1), y(k); at a window end apply (7.20)-(7.21) (:func:`update_core`).
 
         Runs with ``active=False`` keep their state. See the module docstring
         for what e, eta and K mean between window ends.
@@ -480,66 +704,21 @@ class ErrorFreeEstimator(Estimator):
         if self._pending_delta is not None and self._pending_delta[0] == k:
             delta = self._pending_delta[1]
         self._pending_delta = None
-
-        e = y - np.einsum("rp,rp->r", h, th)  # (7.1), (7.2)
         rows, ys = state.rows.copy(), state.ys.copy()
-        count, identified = state.count.copy(), state.identified.copy()
-        delta_sum, windows = state.delta_sum.copy(), state.windows.copy()
-        events: list[Event] = []
-
-        scale = np.abs(y) + np.linalg.norm(h, axis=1) * np.linalg.norm(th, axis=1)
-        big = ~(np.abs(e) <= self.change_tol * scale)  # NaN counts as a change
-        change = act & identified & big
-        for r in np.flatnonzero(change):
-            events.append(Event(kk, int(r), "change-detected",
-                                f"|e({kk})| = {abs(e[r]):.3g} > change_tol * scale ({self.change_tol:g} * "
-                                f"{scale[r]:.3g}): new window from this row (Fig. 7.1)"
-                                + (f", {int(count[r])} earlier rows dropped" if count[r] else ""),
-                                {"e": float(e[r]), "scale": float(scale[r]), "dropped_rows": int(count[r])}))
-        identified &= ~change
-        count = np.where(change, 0, count)
-        delta_sum = np.where(change, 0.0, delta_sum)
-
-        collect = act & (~identified if self.restart == "on-change" else True)
-        used = np.arange(p)[None, :] < count[:, None]
-        stacked = np.concatenate([rows, h[:, None, :]], axis=1)
-        margin = independence_margin(stacked, np.concatenate([used, np.ones((R, 1), bool)], axis=1))
-        accept = collect & (margin > self.rtol) & np.isfinite(y)
-        for r in np.flatnonzero(collect & ~accept):
-            events.append(Event(kk, int(r), "row-dependent",
-                                f"h({kk - 1}) is dependent on the window's rows (margin {margin[r]:.2e} <= rtol "
-                                f"{self.rtol:g}): row skipped, window continues",
-                                {"h": h[r].tolist(), "margin": float(margin[r]), "window_rows": int(count[r])}))
-        ia = np.flatnonzero(accept)
-        rows[ia, count[ia]] = h[ia]
-        ys[ia, count[ia]] = y[ia]
-        count[ia] += 1
-        delta_sum[ia] += delta[ia]
-
-        th_new = th.copy()
-        K = np.zeros((R, p))
-        done = np.flatnonzero(accept & (count == p))
-        if done.size:
-            H = rows[done]
-            E = ys[done] - np.einsum("rij,rj->ri", H, th[done])  # (7.2): e of each row against theta_hat(k-2)
-            rhs = np.stack([E, np.broadcast_to(np.eye(p)[-1], E.shape)], axis=-1)
-            sol, ok = _solve_batch(H, rhs)
-            fin = ok & np.all(np.isfinite(sol), axis=(1, 2))
-            good = done[fin]
-            th_new[good] = th[good] + sol[fin, :, 0]  # (7.21) = theta_hat + sum_i K(i) e(i)
-            K[good] = sol[fin, :, 1]  # (7.20): K of the last row
-            for r in done[~fin]:
-                events.append(Event(kk, int(r), "window-singular",
-                                    "H_{n+m} could not be solved (singular to working precision): "
-                                    "theta_hat held, new window", {"H": rows[r].tolist()}))
-            identified[good] = True
-            windows[good] += 1
-            count[done] = 0
-            delta_sum[done] = 0.0
-
-        eta = y - np.einsum("rp,rp->r", h, th_new)  # (3.18)
-        new = ErrorFreeState(theta_hat=th_new, rows=rows, ys=ys, count=count, identified=identified,
-                             delta_sum=delta_sum, windows=windows)
+        th_new, K = np.empty((R, p)), np.empty((R, p))
+        work = self._work(R, p)
+        with np.errstate(all="ignore"):
+            (e, eta, count, identified, delta_sum, windows, change, dependent, singular, scale, margin,
+             dropped) = update_core(h, y, th, act, delta, rows, ys, state.count, state.identified, state.delta_sum,
+                                    state.windows, self.restart == "on-change", self.change_tol, self.rtol,
+                                    work[0], work[1], work[2], np.zeros((R, p, p)), np.zeros((R, p, 2)), th_new, K)
+        events: list[Event] = [change_event(kk, int(r), e[r], scale[r], dropped[r], self.change_tol)
+                               for r in np.flatnonzero(change)]
+        events += [dependent_event(kk, int(r), h[r], margin[r], count[r], self.rtol) for r in np.flatnonzero(dependent)]
+        events += [singular_event(kk, int(r), rows[r]) for r in np.flatnonzero(singular)]
+        new = ErrorFreeState(theta_hat=th_new, rows=rows, ys=ys, count=np.asarray(count, int),
+                             identified=np.asarray(identified, bool), delta_sum=np.asarray(delta_sum, float),
+                             windows=np.asarray(windows, int))
         self._live = new
         return EstimatorUpdate(new, e, eta, K, events)
 

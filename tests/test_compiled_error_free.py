@@ -1,0 +1,107 @@
+"""The error-free estimator of ch. 7 on the compiled engine: the same elementwise cores as the numpy engine.
+
+Both engines run :mod:`dualopt.error_free`'s cores (:func:`~dualopt.error_free.shape_core`,
+:func:`~dualopt.error_free.update_core`, :func:`~dualopt.error_free.margin_core`); the two linear-algebra
+primitives are LAPACK's full SVD and LU solve on both (numpy's and numba's calls of the same routines), so the
+runs agree to the last bit here; the comparison allows 1e-12 (the tolerance of tests/test_compiled.py), not 0,
+because the two LAPACK builds are not guaranteed to be the same.
+"""
+
+import numpy as np
+import pytest
+
+from dualopt.simulate import run_config
+
+pytest.importorskip("numba")
+
+F730 = dict(plant="eq7.30", controller="one-step-ahead", estimator="error-free", theta0=[1.0, 0.2], y_init=[0.5],
+            u_init=[0.0], u_first=[0.5], reference="square-wave", steps=300)
+F731 = dict(plant="eq7.31", controller="one-step-ahead", estimator="error-free", theta0=[0.1, 0.1, 0.1, 0.1],
+            reference="square-wave", steps=300)
+CONFIGS = {
+    # the settings of Figs. 7.2-7.5 (dualopt.experiments.ch7): identification, the change at k = 230
+    "ef-7.30": F730,
+    "ef-7.31": F731,
+    # windows for ever: input shaping in most windows (input-modified events)
+    "ef-continuous": dict(F731, estimator_options={"restart": "continuous"}, steps=150),
+    # one try, no escalation: dependent rows are skipped (independence-failed, row-dependent)
+    "ef-one-try": dict(F731, estimator_options={"restart": "continuous", "max_tries": 1, "escalate": False},
+                       steps=150),
+    # noise: every a priori error looks like a change (change-detected at most steps), several runs, a dual law
+    "ef-noise-dual-projection": dict(F731, controller="dual-projection", alpha=0.1, lam=1.0, runs=3,
+                                     noise_std=0.01, seed=[1, 2, 3], steps=120),
+    "ef-str-u_max": dict(F730, controller="str", alpha=0.05, controller_options={"u_max": 1.5}, steps=120),
+}
+
+
+def _same(a, b, tol=1e-12):
+    np.testing.assert_array_equal(a.stop_index, b.stop_index)
+    for key in ("y", "u", "e", "eta", "theta_hat"):
+        np.testing.assert_allclose(b.series[key], a.series[key], rtol=tol, atol=tol, err_msg=key)
+    assert [(e.k, e.run, e.kind, e.message) for e in a.events] == [(e.k, e.run, e.kind, e.message)
+                                                                   for e in b.events]
+    for ea, eb in zip(a.events, b.events):
+        assert ea.data.keys() == eb.data.keys()
+        for key, x in ea.data.items():
+            y = eb.data[key]
+            if isinstance(x, float) or isinstance(y, float):
+                assert x == y or abs(x - y) <= tol * (1 + abs(x)), (ea.kind, key, x, y)
+            elif isinstance(x, list):
+                np.testing.assert_allclose(np.array(y, float), np.array(x, float), rtol=tol, atol=tol)
+            else:
+                assert x == y, (ea.kind, key, x, y)
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_error_free_compiled_equals_numpy(name):
+    cfg = CONFIGS[name]
+    a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+    assert b.meta["engine"] == "compiled"
+    _same(a, b)
+    kinds = {e.kind for e in a.events}
+    if name in ("ef-7.30", "ef-7.31"):  # identified at once and again after the change of k = 230
+        assert "change-detected" in kinds and not kinds - {"change-detected", "input-modified"}
+        th = a.series["theta_hat"][0]
+        assert np.abs(th[250] - a.series["theta_true"][0][250]).max() < 1e-9
+    if name == "ef-continuous":
+        assert "input-modified" in kinds
+    if name == "ef-one-try":
+        assert {"independence-failed", "row-dependent"} <= kinds
+    if name == "ef-noise-dual-projection":
+        assert "change-detected" in kinds
+
+
+def test_error_free_refusals_are_stated():
+    from dualopt.compiled import unsupported
+    from dualopt.error_free import ErrorFreeEstimator
+    from dualopt.plants import make_plant
+    from dualopt.registry import CONTROLLERS, load_all
+
+    load_all()  # (RunConfig.build refuses dual-ls without rls before any engine is chosen)
+    assert "least-squares P" in unsupported(make_plant("eq7.31"), ErrorFreeEstimator(), CONTROLLERS["dual-ls"]())
+    assert unsupported(make_plant("eq7.31"), ErrorFreeEstimator(), CONTROLLERS["dual-projection"]()) is None
+
+
+def test_solve_flagged_scalar_form_flags_a_singular_window():
+    """The compiled form of :func:`dualopt.error_free.solve_flagged` says ok = False where numpy's does."""
+    from dualopt import compiled
+    from dualopt.error_free import solve_flagged
+
+    f = compiled.scalar_functions()["solve_flagged"]
+    H = np.array([[1.0, 2.0], [2.0, 4.0]])
+    B = np.ones((2, 2))
+    assert not f(H, B)[1] and not solve_flagged(H[None], B[None])[1][0]
+    H[1, 1] = 5.0
+    x, ok = f(H, B)
+    assert ok and np.array_equal(x, solve_flagged(H[None], B[None])[0][0])
+
+
+def test_optimal_dual_refusal_says_why():
+    from dualopt.compiled import unsupported
+    from dualopt.estimators import RecursiveLeastSquares
+    from dualopt.plants import make_plant
+    from dualopt.registry import CONTROLLERS, load_all
+
+    load_all()
+    reason = unsupported(make_plant("eq7.30"), RecursiveLeastSquares(), CONTROLLERS["optimal-dual"]())
+    assert reason.startswith("controller 'optimal-dual'") and "Bellman policy" in reason
