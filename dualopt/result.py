@@ -99,8 +99,20 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
+        if all(type(v) is float or type(v) is int for v in obj) and all(v - v == 0 for v in obj):
+            return list(obj)  # finite Python numbers are final (x - x is NaN for inf and NaN)
         return [_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
+        if obj.ndim and obj.dtype.kind in "biuf":
+            # numbers: tolist() makes Python numbers, final where finite; the non-finite floats are written as
+            # the float rule below writes them (one pass over the array, not a call per element)
+            if obj.dtype.kind == "f" and not np.isfinite(obj).all():
+                out = obj.astype(object)
+                out[np.isnan(obj)] = None
+                out[obj == np.inf] = "inf"
+                out[obj == -np.inf] = "-inf"
+                return out.tolist()
+            return obj.tolist()
         return _jsonable(obj.tolist())
     if isinstance(obj, np.generic):
         return _jsonable(obj.item())  # a numpy NaN is a NaN too
