@@ -289,9 +289,9 @@ class StepProblem:
         problem (:meth:`from_dict`). It is built for all flagged runs at once
         from one ``tolist()`` per array (not one :meth:`subset` per event), and
         the run-independent entries (``param_names``, ``bound_names``,
-        ``meta``) are one shared object per call: an event-heavy step (e.g.
-        alpha = 0, one ``bracket-invalid`` per run) costs a few microseconds
-        and a few hundred bytes per event.
+        ``meta``) are one shared object per call: an event-heavy step (every
+        run of a large batch flagged, e.g. ``bracket-invalid`` in each) costs a
+        few microseconds and a few hundred bytes per event.
         """
         if self.status is None:
             return []
