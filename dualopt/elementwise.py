@@ -30,7 +30,8 @@ import numpy as np
 
 __all__ = ["where", "land", "lor", "lnot", "anyof", "clip", "finite_or_zero", "column", "set_column", "entry",
            "set_entry", "row", "rowdot", "ncols", "nan_columns", "take_rows", "put_rows", "rows_of", "take", "put_at",
-           "stacked_count", "stacked_rows", "stacked_left", "stacked_right", "unstack",
+           "stacked_count", "stacked_rows", "stacked_left", "stacked_right", "unstack", "stacked_block",
+           "stacked_entry", "stacked_set_entry", "stacked_any", "stacked_index", "stacked_work", "columns_from",
            "SCALAR_FORMS", "compile_scalar"]
 
 # --------------------------------------------------------------- batched (numpy) forms
@@ -165,6 +166,47 @@ def unstack(out, L, t, v):
     out[:, :L] = v.reshape(-1, L)
 
 
+def stacked_block(P, L, t):
+    """The first L rows of every run's matrix ``P`` (R, L', q) as one stack of R L rows (R L, q), run after
+    run (compiled: ``P[t]``, row t of the one run's matrix): a row-wise computation then takes one pass for
+    all the rows of a batch, with the row entries as its columns."""
+    return P[:, :L, :].reshape(-1, P.shape[-1])
+
+
+def stacked_entry(P, L, t, i):
+    """Entry i of the first L rows of every run's matrix, flattened as :func:`stacked_block` (R L,)
+    (compiled: ``P[t, i]``)."""
+    return P[:, :L, i].reshape(-1)
+
+
+def stacked_set_entry(P, L, t, i, v):
+    """``P[:, :L, i] = v`` of the stacked values (R L,) (compiled: ``P[t, i] = v``)."""
+    P[:, :L, i] = np.asarray(v).reshape(-1, L)
+
+
+def stacked_any(flags, L):
+    """Whether any of each run's L stacked flags (R L,) is set, (R,) (compiled: the pass's flag itself --
+    the caller's loop over the L passes accumulates it with :func:`lor`)."""
+    return np.asarray(flags).reshape(-1, L).any(axis=1)
+
+
+def stacked_index(like, L, t):
+    """Which pass each stacked value belongs to: ``0, 1, .., L - 1`` for every run of ``like`` (R,), (R L,)
+    (compiled: ``t``)."""
+    return np.tile(np.arange(L), np.shape(like)[0])
+
+
+def stacked_work(A, like, L):
+    """The first R L rows of a work array ``A``, R that of ``like`` (R, ...): what a stack of L passes per run
+    uses of a work array made for more (compiled: ``A``, the one run's)."""
+    return A[: np.shape(like)[0] * L]
+
+
+def columns_from(C, j):
+    """The entries from ``j`` on of every run, ``C[:, j:]`` (a view; compiled: ``C[j:]``)."""
+    return C[:, j:]
+
+
 # --------------------------------------------------------------- scalar forms (numba source)
 def _where_s(c, a, b):
     return a if c else b
@@ -289,6 +331,34 @@ def _unstack_s(out, L, t, v):
     out[t] = v
 
 
+def _stacked_block_s(P, L, t):
+    return P[t]
+
+
+def _stacked_entry_s(P, L, t, i):
+    return P[t, i]
+
+
+def _stacked_set_entry_s(P, L, t, i, v):
+    P[t, i] = v
+
+
+def _stacked_any_s(flags, L):
+    return flags
+
+
+def _stacked_index_s(like, L, t):
+    return t
+
+
+def _stacked_work_s(A, like, L):
+    return A
+
+
+def _columns_from_s(C, j):
+    return C[j:]
+
+
 #: name -> scalar form, for :func:`compile_scalar`.
 SCALAR_FORMS = {"where": _where_s, "land": _land_s, "lor": _lor_s, "lnot": _lnot_s, "anyof": _anyof_s,
                 "clip": _clip_s, "finite_or_zero": _finite_or_zero_s, "column": _column_s,
@@ -297,7 +367,10 @@ SCALAR_FORMS = {"where": _where_s, "land": _land_s, "lor": _lor_s, "lnot": _lnot
                 "take_rows": _take_rows_s, "put_rows": _put_rows_s, "rows_of": _rows_of_s,
                 "take": _take_s, "put_at": _put_at_s, "stacked_count": _stacked_count_s,
                 "stacked_rows": _stacked_rows_s, "stacked_left": _stacked_left_s, "stacked_right": _stacked_right_s,
-                "unstack": _unstack_s}
+                "unstack": _unstack_s, "stacked_block": _stacked_block_s, "stacked_entry": _stacked_entry_s,
+                "stacked_set_entry": _stacked_set_entry_s, "stacked_any": _stacked_any_s,
+                "stacked_index": _stacked_index_s,
+                "stacked_work": _stacked_work_s, "columns_from": _columns_from_s}
 
 
 def _rebind(fn, namespace: dict):
@@ -309,7 +382,8 @@ def _rebind(fn, namespace: dict):
 #: (in its IR, before typing) -- as functions of their own each call would count references to its array
 #: arguments (atomic operations) and stay a call the optimiser cannot see through
 INLINE = ("column", "set_column", "entry", "set_entry", "row", "rowdot", "ncols", "take_rows", "stacked_rows",
-          "stacked_left", "stacked_right", "unstack")
+          "stacked_left", "stacked_right", "unstack", "stacked_block", "stacked_entry", "stacked_set_entry",
+          "stacked_work", "columns_from")
 
 
 def compile_scalar(functions: dict, jit, extra: dict | None = None, jit_inline=None, inline=()) -> dict:

@@ -131,8 +131,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualopt.elementwise import (clip, column, entry, land, lnot, lor, ncols, row, rowdot, set_column, set_entry,
-                                 stacked_count, stacked_left, stacked_rows, unstack, where)
+from dualopt.elementwise import (anyof, clip, column, columns_from, entry, land, lnot, lor, ncols, row, rowdot,
+                                 set_column, set_entry, stacked_any, stacked_block, stacked_count, stacked_entry,
+                                 stacked_index, stacked_left, stacked_rows, stacked_set_entry, stacked_work,
+                                 unstack, where)
 from dualopt.errors import ConfigError
 from dualopt.estimators import Estimator, EstimatorState, EstimatorUpdate
 from dualopt.registry import register_estimator
@@ -165,27 +167,27 @@ def margin_core(S, valid, L, p, W):
     """The rank margin of Theorem 7.1 of the rows ``S[:L]`` marked ``valid`` (see :func:`independence_margin`).
 
     ``S`` is ``(R, L, p)``, ``valid`` ``(R, L)`` (1.0 in the set, 0.0 not); ``W`` a work array
-    ``(R, L, p + L)``: the row-normalised valid rows, and unit rows in extra columns for the others
-    (their singular values are 1, not below the set's). Returns ``(R,)`` in [0, 1].
+    ``(R, L, p + L)`` (every entry written): the row-normalised valid rows, and unit rows in extra columns
+    for the others (their singular values are 1, not below the set's). Returns ``(R,)`` in [0, 1].
+
+    The rows are normalised row-wise (:func:`dualopt.elementwise.stacked_block`): a batch normalises the L rows
+    of its R runs as one stack of R L rows, the compiled engine one row after the other.
     """
     bad_row = column(valid, 0) > 2.0  # False
-    for j in range(L):
-        fin = column(valid, 0) <= 2.0  # True
-        ss = 0.0 * column(valid, 0)
-        for i in range(p):
-            x = entry(S, j, i)
-            ok = np.isfinite(x)
-            fin = land(fin, ok)
-            xx = where(ok, x, 0.0)
-            ss = ss + xx * xx
+    for t in range(stacked_count(L)):
+        x = stacked_block(S, L, t)
+        v = stacked_left(valid, L, t) > 0.0
+        ss = rowdot(x, x)  # ||s_t||^2: not finite where an entry is not (or where it overflows)
         norm = np.sqrt(ss)
-        v = column(valid, j) > 0.0
-        good = land(land(v, fin), norm > 0.0)
-        bad_row = lor(bad_row, land(v, lnot(good)))
-        for i in range(p):
-            set_entry(W, j, i, where(good, where(fin, entry(S, j, i), 0.0) / where(good, norm, 1.0), 0.0))
-        for q in range(L):
-            set_entry(W, j, p + q, where(v, 0.0, 1.0) if q == j else 0.0 * norm)
+        good = land(land(v, np.isfinite(ss)), norm > 0.0)
+        bad_row = lor(bad_row, stacked_any(land(v, lnot(good)), L))  # a zero or non-finite row of the set
+        d = where(good, norm, 1.0)
+        for i in range(p):  # D^{-1} S
+            stacked_set_entry(W, L, t, i, where(good, stacked_entry(S, L, t, i) / d, 0.0))
+        for i in range(L):
+            stacked_set_entry(W, L, t, p + i, 0.0 * d)
+    for q in range(L):  # the rows outside the set: a unit row each, in its own extra column
+        set_entry(W, q, p + q, where(column(valid, q) > 0.0, 0.0, 1.0))
     sv = svd_values(W)
     return where(bad_row, 0.0, column(sv, L - 1))
 
@@ -299,17 +301,20 @@ def _fractions(T: int) -> np.ndarray:
     return np.array(out[: max(T - 1, 0)])
 
 
+def _load_rows(rows, count, p, S, V):
+    """The window's p rows into the first p rows of ``S`` and which of them are collected (the first ``count``)
+    into ``V``: a batch copies the p rows of its R runs as one stack (:func:`dualopt.elementwise.stacked_block`)."""
+    for t in range(stacked_count(p)):
+        for i in range(p):
+            stacked_set_entry(S, p, t, i, stacked_entry(rows, p, t, i))
+        unstack(V, p, t, where(stacked_rows(count, p) > stacked_index(count, p, t), 1.0, 0.0))
+
+
 def _load_window(rows, count, p, S1, V1, S2, V2):
     """The window's rows into the first p rows of the stacks ``S1`` ((R, p+1, p)) and ``S2`` ((R, p+2, p)), and
     which of them are collected (``count`` of them) into ``V1``, ``V2``; the rows after them are always in the set."""
-    for j in range(p):
-        for i in range(p):
-            x = entry(rows, j, i)
-            set_entry(S1, j, i, x)
-            set_entry(S2, j, i, x)
-        used = where(count > j, 1.0, 0.0)
-        set_column(V1, j, used)
-        set_column(V2, j, used)
+    _load_rows(rows, count, p, S1, V1)
+    _load_rows(rows, count, p, S2, V2)
     set_column(V1, p, 1.0 + 0.0 * column(V1, 0))
     set_column(V2, p, 1.0 + 0.0 * column(V1, 0))
     set_column(V2, p + 1, 1.0 + 0.0 * column(V1, 0))
@@ -346,20 +351,24 @@ def try_margins(ut, th, z, n, m, count, S1, V1, W1, S2, V2, W2):
     return m_now, where(count + 1 >= p, np.inf, np.maximum(m_a, m_b))
 
 
-def tries_margins(u, cand, T, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2):
-    """The margins (:func:`try_margins`) of the T tries ``u + cand[:, t]`` into ``mnow``, ``mnext`` ((R, T)).
+def tries_margins(u, cand, t0, T, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2):
+    """The margins (:func:`try_margins`) of the T tries ``u + cand[:, t0 + t]`` (t < T) into the columns
+    ``t0 .. t0 + T - 1`` of ``mnow``, ``mnext``.
 
-    A batch computes the R T tries as one stacked batch of R T runs (:func:`dualopt.elementwise.stacked_rows`: the
-    work arrays are then (R T, ...)), the compiled engine one try after the other.
+    A batch computes the R T tries as one stacked batch of R T runs (:func:`dualopt.elementwise.stacked_rows`:
+    it uses R T rows of the work arrays, made for at least that), the compiled engine one try after the other.
     """
     p = n + m
+    S1, V1, W1 = stacked_work(S1, count, T), stacked_work(V1, count, T), stacked_work(W1, count, T)
+    S2, V2, W2 = stacked_work(S2, count, T), stacked_work(V2, count, T), stacked_work(W2, count, T)
     th_s, z_s, count_s = stacked_rows(th, T), stacked_rows(z, T), stacked_rows(count, T)
     _load_window(stacked_rows(rows, T), count_s, p, S1, V1, S2, V2)
+    c_t, mnow_t, mnext_t = columns_from(cand, t0), columns_from(mnow, t0), columns_from(mnext, t0)
     for t in range(stacked_count(T)):
-        a, b = try_margins(stacked_rows(u, T) + stacked_left(cand, T, t), th_s, z_s, n, m, count_s, S1, V1, W1, S2,
+        a, b = try_margins(stacked_rows(u, T) + stacked_left(c_t, T, t), th_s, z_s, n, m, count_s, S1, V1, W1, S2,
                            V2, W2)
-        unstack(mnow, T, t, a)
-        unstack(mnext, T, t, b)
+        unstack(mnow_t, T, t, a)
+        unstack(mnext_t, T, t, b)
 
 
 def shape_core(u, excite, th, z, y_ref, n, m, rows, count, delta_sum, rtol, fr, fraction, b1_min, escalate,
@@ -369,9 +378,10 @@ def shape_core(u, excite, th, z, y_ref, n, m, rows, count, delta_sum, rtol, fr, 
     The tries (7.28), (7.29): the zero-mean compensation, then ``fr`` (:func:`_fractions`) times
     delta_max, then (``escalate``) the same fractions of ``fraction * |h(k-1)|``. The first try whose
     row is independent with a passing look-ahead is taken, else the first independent one, else the
-    one of largest margin (first of ties). ``excite`` marks the runs shaped (delta = 0 elsewhere).
-    ``cand``, ``beyond_t``, ``mnow``, ``mnext`` are work arrays of T columns, the others those of
-    :func:`tries_margins`.
+    one of largest margin (first of ties). The tries after the first are computed only where the first
+    does not pass (a batch: for all its runs when any of its shaped runs needs them), which gives the same
+    choice. ``excite`` marks the runs shaped (delta = 0 elsewhere). ``cand``, ``beyond_t``, ``mnow``,
+    ``mnext`` are work arrays of T columns, the others those of :func:`tries_margins`.
 
     Returns ``(u, delta, choice, found_ok, found_now, margin, lookahead, beyond, delta_max, T)``: the
     input, its delta, the chosen try (0-based) and its margins, whether it lies beyond (7.28), the
@@ -399,12 +409,18 @@ def shape_core(u, excite, th, z, y_ref, n, m, rows, count, delta_sum, rtol, fr, 
             d = sign * fr[t - 1 - n_fr] * d_esc
             set_column(beyond_t, t, where(d_esc > d_max, 1.0, 0.0))
         set_column(cand, t, d)
-    tries_margins(u, cand, T, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2)
+    # the first try, then the others only where it does not pass (none of them could be chosen then): the choice
+    # is the one the T tries give, at the cost of one try in the common case
+    tries_margins(u, cand, 0, 1, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2)
+    tried = 1
+    if T > 1 and anyof(land(excite, lnot(land(column(mnow, 0) > rtol, column(mnext, 0) > rtol)))):
+        tries_margins(u, cand, 1, T - 1, th, z, n, m, rows, count, mnow, mnext, S1, V1, W1, S2, V2, W2)
+        tried = T
     found_ok = land(excite, False)
     found_now = land(excite, False)
     c_ok, c_now, c_b = 0 * count, 0 * count, 0 * count
     best = 0.0 * u - np.inf
-    for t in range(T):
+    for t in range(tried):
         m_now = column(mnow, t)
         ok_now = m_now > rtol
         ok = land(ok_now, column(mnext, t) > rtol)
@@ -420,7 +436,7 @@ def shape_core(u, excite, th, z, y_ref, n, m, rows, count, delta_sum, rtol, fr, 
     margin = 0.0 * u
     lookahead = 0.0 * u
     beyond = land(excite, False)
-    for t in range(T):
+    for t in range(tried):
         at = choice == t
         delta = where(land(excite, at), column(cand, t), delta)
         margin = where(at, column(mnow, t), margin)
@@ -449,30 +465,31 @@ def update_core(h, y, th, act, delta, rows, ys, count, identified, delta_sum, wi
     count = where(change, 0, count)
     delta_sum = where(change, 0.0, delta_sum)
     collect = land(act, lnot(identified)) if on_change else act
-    for j in range(p):
-        for i in range(p):
-            set_entry(S1, j, i, entry(rows, j, i))
-        set_column(V1, j, where(count > j, 1.0, 0.0))
+    _load_rows(rows, count, p, S1, V1)
     for i in range(p):
         set_entry(S1, p, i, column(h, i))
     set_column(V1, p, 1.0 + 0.0 * y)
     margin = margin_core(S1, V1, p + 1, p, W1)
     accept = land(land(collect, margin > rtol), np.isfinite(y))
     dependent = land(collect, lnot(accept))
-    for j in range(p):
-        at = land(accept, count == j)
+    slot = stacked_rows(where(accept, count, -1), p)  # the window row h(k-1), y(k) go to (-1: none)
+    for t in range(stacked_count(p)):  # a batch: the p rows of its R runs as one stack
+        at = slot == stacked_index(count, p, t)
         for i in range(p):
-            set_entry(rows, j, i, where(at, column(h, i), entry(rows, j, i)))
-        set_column(ys, j, where(at, y, column(ys, j)))
+            stacked_set_entry(rows, p, t, i, where(at, stacked_rows(column(h, i), p), stacked_entry(rows, p, t, i)))
+        unstack(ys, p, t, where(at, stacked_rows(y, p), stacked_left(ys, p, t)))
     count = where(accept, count + 1, count)
     delta_sum = where(accept, delta_sum + delta, delta_sum)
     done = land(accept, count == p)
     # (7.20), (7.21): H d = E (E_i the error of row i against theta_hat(k-2)) and H K = eps_p, one solve
-    for j in range(p):
-        set_entry(B, j, 0, where(done, column(ys, j) - rowdot(row(rows, j), th), 0.0))
-        set_entry(B, j, 1, 1.0 + 0.0 * y if j == p - 1 else 0.0 * y)
+    done_s, th_s = stacked_rows(done, p), stacked_rows(th, p)
+    for t in range(stacked_count(p)):
+        j = stacked_index(count, p, t)  # the row of each stacked entry
+        E = stacked_left(ys, p, t) - rowdot(stacked_block(rows, p, t), th_s)
+        stacked_set_entry(B, p, t, 0, where(done_s, E, 0.0))
+        stacked_set_entry(B, p, t, 1, where(j == p - 1, 1.0, 0.0))
         for i in range(p):
-            set_entry(Hw, j, i, where(done, entry(rows, j, i), 1.0 if i == j else 0.0))
+            stacked_set_entry(Hw, p, t, i, where(done_s, stacked_entry(rows, p, t, i), where(j == i, 1.0, 0.0)))
     sol, ok = solve_flagged(Hw, B)
     fin = ok
     for i in range(p):
@@ -492,7 +509,7 @@ def update_core(h, y, th, act, delta, rows, ys, count, identified, delta_sum, wi
 
 #: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled` (``svd_values`` and
 #: ``solve_flagged`` get scalar forms there)
-ELEMENTWISE = ("margin_core", "_load_window", "try_margins", "tries_margins", "shape_core", "update_core")
+ELEMENTWISE = ("margin_core", "_load_rows", "_load_window", "try_margins", "tries_margins", "shape_core", "update_core")
 
 
 # --------------------------------------------------------------- the events (texts written once, both engines)
@@ -649,7 +666,7 @@ class ErrorFreeEstimator(Estimator):
         T = u_try.shape[1]
         out = np.empty((2, R, T))
         with np.errstate(all="ignore"):
-            tries_margins(np.zeros(R), u_try, T, ctx.theta_hat, ctx.z, ctx.n, ctx.m, st.rows, st.count, out[0],
+            tries_margins(np.zeros(R), u_try, 0, T, ctx.theta_hat, ctx.z, ctx.n, ctx.m, st.rows, st.count, out[0],
                           out[1], *self._work(R * T, p))
         return out[0], out[1]
 
