@@ -283,10 +283,10 @@ def test_record_subset_and_auto():
 
 
 def test_unsupported_is_a_config_error_and_auto_falls_back():
-    cfg = dict(BASE, controller="one-step-ahead", estimator="error-free", alpha=None, lam=None, steps=20)
+    cfg = dict(BASE, controller="dual-horizon", steps=20)  # the multistep law: numpy engine only
     with pytest.raises(ConfigError) as ei:
         run_config(cfg, engine="compiled")
-    assert ei.value.field == "engine" and "error-free" in str(ei.value)
+    assert ei.value.field == "engine" and "dual-horizon" in str(ei.value)
     with pytest.raises(ConfigError) as ei:
         run_config(dict(BASE, steps=20, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref), engine="compiled")
     assert "alpha as a callable" in str(ei.value)

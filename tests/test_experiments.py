@@ -219,7 +219,6 @@ def test_share_groups_put_figures_of_the_same_runs_together():
 
 
 def test_u_first_imposes_the_stated_first_input():
-    from dualopt.errors import ConfigError
     from dualopt.simulate import run_config
 
     cfg = {"plant": "eq7.30", "controller": "one-step-ahead", "estimator": "error-free", "theta0": [1.0, 0.2],
@@ -227,8 +226,8 @@ def test_u_first_imposes_the_stated_first_input():
     r = run_config(dict(cfg)).run(0)
     assert r.series["u"][0] == 0.5 and r.series["y"][0] == pytest.approx(0.7 * 0.5 + 0.5 * 0.5)
     assert run_config(dict(cfg, u_first=None)).run(0).series["u"][0] != 0.5
-    with pytest.raises(ConfigError, match="error-free"):  # the estimator runs on the numpy engine only
-        run_config(dict(cfg, engine="compiled"))
+    rc = run_config(dict(cfg, engine="compiled")).run(0)  # the compiled engine runs the error-free estimator too
+    assert rc.series["u"][0] == 0.5 and np.allclose(rc.series["y"], r.series["y"], rtol=1e-12, atol=1e-12)
 
 
 # ------------------------------------------------------------------ reproduce --all (defaults)
