@@ -136,3 +136,124 @@ def test_real_roots_sorted_per_row_and_overflow_silenced():
         warnings.simplefilter("error")  # no numpy warning escapes, even for coefficients near the float limit
         big = S.real_roots(np.array([[1e300, 0.0, 0.0, 0.0, 0.0, -1e300]]))
     np.testing.assert_allclose(big[0, 0], 1.0, rtol=1e-12)
+
+
+def _bisect_reference(f, a, b, xtol, rtol, maxiter=200):
+    """Fig. 3.6 as a scalar loop: ``(root, iterations)``; the independent oracle of the batch bisection."""
+    fa = f(a)
+    for k in range(1, maxiter + 1):
+        mid = 0.5 * (a + b)
+        fm = f(mid)
+        if fm == 0:
+            return mid, k
+        if np.sign(fm) == np.sign(fa):
+            a, fa = mid, fm
+        else:
+            b = mid
+        if abs(b - a) <= xtol + rtol * abs(0.5 * (a + b)):
+            return 0.5 * (a + b), k
+    return 0.5 * (a + b), maxiter
+
+
+@pytest.mark.parametrize("xtol, rtol", [(2.0 ** -10, 0.0),  # |b - a| = xtol exactly after 10 halvings: stops
+                                        (0.0, 2.0 ** -10),  # relative: the midpoint's size sets the count
+                                        (1e-12, 4 * np.finfo(float).eps)])
+def test_bisection_matches_the_scalar_loop_of_fig_3_6(xtol, rtol):
+    f = lambda u: u - 0.7  # noqa: E731
+    res = S.bisect(f, np.array([0.0]), np.array([1.0]), xtol=xtol, rtol=rtol)
+    root, k = _bisect_reference(f, 0.0, 1.0, xtol, rtol)
+    assert res.iterations[0] == k and res.root[0] == root and res.status[0] == S.CONVERGED
+
+
+def test_bisection_stops_on_an_exact_zero_of_the_midpoint():
+    res = S.bisect(lambda u: u - 0.5, np.array([0.0, 5.0]), np.array([1.0, 6.0]))
+    assert res.root[0] == 0.5 and res.iterations[0] == 1 and res.status[0] == S.CONVERGED
+    assert res.iterations[1] == 0 and res.status[1] == S.BRACKET_INVALID  # an invalid bracket is not iterated
+
+
+def test_newton_iteration_counts():
+    # measured with the method as defined: start at the midpoint, a Newton step when it lands strictly inside
+    # the bracket and is at most half the step before, else bisection; stop on the bracket width or a
+    # correction below half the tolerance
+    res = S.newton(_cubic, _dcubic, np.array([0.5, 0.0]), np.array([2.0, 2.0]))
+    np.testing.assert_array_equal(res.iterations, [4, 6])
+    np.testing.assert_allclose(res.root, 2.0 ** (1 / 3), rtol=0, atol=1e-15)
+    res = S.newton(_cubic, _dcubic, np.array([0.5]), np.array([2.0]), xtol=0.0, rtol=1e-3)
+    assert res.iterations[0] == 2 and abs(res.root[0] - 2.0 ** (1 / 3)) < 1e-8
+
+
+def test_newton_default_maxiter_keeps_its_best_estimate():
+    # V'' = 0: every Newton step is refused, so Newton bisects; never exactly zero -> max iterations
+    res = S.newton(_step, lambda u: np.zeros_like(u), np.array([0.0]), np.array([1.0]), xtol=0.0, rtol=0.0)
+    assert res.status[0] == S.MAX_ITERATIONS and res.iterations[0] == 100
+    assert abs(res.root[0] - 0.3) < 1e-12  # the last iterate, flagged, not NaN
+
+
+def test_chandrupatla_default_tolerance():
+    res = S.chandrupatla(_cubic, np.array([0.5]), np.array([2.0]))
+    assert abs(res.root[0] - 2.0 ** (1 / 3)) < 1e-13 and res.iterations[0] == 6
+
+
+def test_global_minimum_ties_go_to_the_first_candidate_and_inner_roots_count():
+    # V = u^2 with the root 1 outside the box: the box ends tie exactly, V(-0.5) = V(0.5); -u_max comes first
+    g = S.global_minimise(lambda U: U ** 2, _CO, u_max=0.5)
+    assert g.u[0] == -0.5 and g.V[0] == 0.25 and g.at_bound[0]
+    g = S.global_minimise(_V, _CO, u_max=2.0)  # the root 1 is inside the box and beats both box ends
+    assert g.u[0] == 1.0 and not g.at_bound[0]
+
+
+def test_polyval_of_integer_input_is_float():
+    out = S.polyval(np.array([[1, 2]]), np.array([[3]]))
+    assert out.dtype == float and out[0, 0] == 5.0
+
+
+@pytest.mark.parametrize("method", ["bisect", "newton", "chandrupatla"])
+def test_cores_with_a_law_code_agree_with_the_step_problem(method):
+    # the numpy engine's laws call the cores with their law code (dualopt.laws -> decide_core -> solve_core),
+    # the StepProblem path with external callables of the same generated functions: the same u, bit for bit
+    from dualopt.controllers.dual import GEN, PROJ_ARGS, gen
+    from dualopt.objectives import DUAL_PROJECTION, pack7
+    from dualopt.problem import StepProblem
+
+    p = {"b1": np.array([1.0, 1.0, 0.5]), "free_err": np.array([-5.0, -0.1, 1.0]),
+         "alpha": np.array([0.1, 0.1, 0.01]), "lam": np.array([1.0, 1.0, 5.0]), "M": np.array([1.0, 1.0, 2.0])}
+    m = gen("dual_projection")
+    a = [p[k] for k in PROJ_ARGS]
+    prob = StepProblem(law="dual-projection", cost_ref=GEN + "dual_projection:cost",
+                       dcost_ref=GEN + "dual_projection:dcost", d2cost_ref=GEN + "dual_projection:d2cost",
+                       param_names=PROJ_ARGS, params=p, quintic=m.quintic(*a), bounds=m.bounds(*a))
+    lo, hi = (np.asarray(x, float) for x in prob.bounds)
+    for u_max in (None, 1.0):  # 1.0: the box ends compete (row 0's free minimiser lies outside)
+        want = prob.solve(method, u_max=u_max)
+        with np.errstate(all="ignore"):
+            root, status, iters, *_ = S.solve_core(
+                S.METHOD_CODES[method], DUAL_PROJECTION, pack7(*a, 0.0, 0.0), np.asarray(prob.quintic, float),
+                lo, hi, 1e-12, 4 * np.finfo(float).eps, 200, u_max is not None, 0.0 if u_max is None else u_max,
+                True, 1e-9)
+        np.testing.assert_array_equal(root, want.root)
+        np.testing.assert_array_equal(status, want.status)
+        np.testing.assert_array_equal(iters, want.iterations)
+    assert want.extra["at_bound"][0] and want.root[0] == 1.0
+
+
+@pytest.mark.parametrize("f, df, lo, hi, kw, iterations, root", [
+    # a root near 0 reached through bisection steps first (Newton from the midpoint overshoots), relative stop
+    (lambda u: u ** 3 - 1e-6, lambda u: 3 * u ** 2, 0.0, 1.0, {"xtol": 0.0, "rtol": 1e-3}, 11, 0.01),
+    # a steep sigmoid: the first Newton steps leave the bracket and are refused
+    (lambda u: np.tanh(5 * (u - 1.7)), lambda u: 5 / np.cosh(5 * (u - 1.7)) ** 2, 0.0, 3.0, {}, 6, 1.7),
+    # a coarse relative tolerance: the stop on a Newton correction below half the tolerance decides
+    (_cubic, _dcubic, 0.5, 2.0, {"xtol": 0.0, "rtol": 1e-2}, 2, 2.0 ** (1 / 3)),
+])
+def test_newton_safeguard_counts(f, df, lo, hi, kw, iterations, root):
+    # measured with the method as defined (newton_core's docstring); each count moves when a safeguard does
+    res = S.newton(f, df, np.array([lo]), np.array([hi]), **kw)
+    assert res.iterations[0] == iterations and res.status[0] == S.CONVERGED
+    assert abs(res.root[0] - root) <= 1e-2 * abs(root)
+
+
+def test_global_minimise_clips_the_extra_from_below_and_above():
+    # V has its minimum at the extra; the box [-0.2, 0.2] must hold u: the clipped extra, never the extra itself
+    g = S.global_minimise(lambda U: (U + 0.3) ** 2, _CO, u_max=0.2, extra=np.array([-0.3]))
+    assert g.u[0] == -0.2 and g.at_bound[0]
+    g = S.global_minimise(lambda U: (U - 0.1) ** 2, _CO, u_max=0.2, extra=np.array([0.1]))  # inside: kept
+    assert g.u[0] == 0.1 and not g.at_bound[0]
