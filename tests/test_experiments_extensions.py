@@ -102,3 +102,35 @@ def test_the_montecarlo_holds_its_assumptions_and_sweeps_nothing():
     assert {a["name"] for a in exp.assumption_table()} >= {"seeds", "steps", "noise_levels", "controllers"}
     assert not {"executor", "workers", "out_dir"} & {a["name"] for a in exp.assumption_table()}
     assert replace(exp, ranges=dict(exp.ranges, steps=([None, 200], "toy"))).sweep_points() == [{"steps": 200}]
+
+
+@pytest.mark.parametrize("env,engine,expected", [(None, None, "auto"), ("numpy", None, "numpy"),
+                                                 ("numpy", "compiled", "compiled")])
+def test_montecarlo_runs_on_the_compiled_engine_unless_told(monkeypatch, tmp_path, env, engine, expected):
+    """run_montecarlo's sweeps run with the engine default "auto" (compiled where supported) unless
+    $DUALOPT_ENGINE (the CLI's --engine) or its engine argument names one; the variable is restored."""
+    import pandas as pd
+
+    import dualopt.sweep as sweep_mod
+    from dualopt.experiments import extensions as ext
+    from dualopt.simulate import ENGINE_ENV
+
+    if env is None:
+        monkeypatch.delenv(ENGINE_ENV, raising=False)
+    else:
+        monkeypatch.setenv(ENGINE_ENV, env)
+    seen = []
+
+    def fake_run_sweep(sw, out, **kw):
+        import os
+
+        seen.append(os.environ.get(ENGINE_ENV))
+        return pd.DataFrame({"run": [0]})
+
+    monkeypatch.setattr(sweep_mod, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr(sweep_mod, "parse_sweep", lambda doc, source=None: doc)
+    ext.run_montecarlo({"eq3.37": {}}, tmp_path, engine=engine)
+    assert seen == [expected]
+    import os
+
+    assert os.environ.get(ENGINE_ENV) == env

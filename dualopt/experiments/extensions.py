@@ -38,6 +38,7 @@ noise in the noise draws).
 from __future__ import annotations
 
 import copy
+import os
 import tomllib
 from pathlib import Path
 
@@ -126,12 +127,18 @@ def montecarlo_sweeps(files=MC_SWEEP_FILES, seeds: int | None = None, steps: int
 
 
 def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess", workers: int | None = None,
-                   progress: bool = False):
+                   progress: bool = False, engine: str | None = None):
     """Run (or resume) every plant's sweep into ``out_dir/PLANT``; one table of all runs.
 
     A finished sweep directory is reused as it is (:func:`dualopt.sweep.run_sweep`
     skips finished chunks), so the summary of a study run with ``dualopt sweep``
     costs no simulation.
+
+    ``engine``: the simulation engine of runs that name none (:func:`dualopt.simulate.engine_default`);
+    None: ``$DUALOPT_ENGINE`` (the CLI's ``--engine``) where set, else ``"auto"``, the compiled engine
+    for every law it supports (per 50-run chunk of 400 steps about 0.02-0.08 s of CPU against the numpy
+    engine's 0.5-2.3 s; the numpy engine is the reference the compiled one is tested against).
+    ``dual-horizon`` runs on the numpy loop either way, its Newton solve compiled.
 
     Returns
     -------
@@ -142,16 +149,19 @@ def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess"
     from dualopt.extras import require
     from dualopt.sweep import parse_sweep, run_sweep
 
+    from dualopt.simulate import ENGINE_ENV, engine_default
+
     pd = require("pandas", "sweep", "the Monte Carlo extension")
 
     tables, seconds, failed = [], 0.0, []
-    for plant, doc in sweeps.items():
-        sw = parse_sweep(copy.deepcopy(doc), source=f"ext-montecarlo:{plant}")
-        t = run_sweep(sw, Path(out_dir) / plant, executor=executor, workers=workers, progress=progress,
-                      heatmap=True)
-        seconds += t.attrs.get("seconds", 0.0)
-        failed += [(plant, *f) for f in t.attrs.get("failed", [])]
-        tables.append(t.assign(plant=plant))
+    with engine_default(engine or os.environ.get(ENGINE_ENV) or "auto"):  # (worker processes inherit it)
+        for plant, doc in sweeps.items():
+            sw = parse_sweep(copy.deepcopy(doc), source=f"ext-montecarlo:{plant}")
+            t = run_sweep(sw, Path(out_dir) / plant, executor=executor, workers=workers, progress=progress,
+                          heatmap=True)
+            seconds += t.attrs.get("seconds", 0.0)
+            failed += [(plant, *f) for f in t.attrs.get("failed", [])]
+            tables.append(t.assign(plant=plant))
     table = pd.concat(tables, ignore_index=True)
     table.attrs.update({"seconds": seconds, "failed": failed})
     return table
