@@ -258,11 +258,58 @@ def write_bytes(path, data: bytes) -> Path:
     return Path(path)
 
 
-def json_text(obj, **kwargs) -> str:
-    """Strict JSON of ``obj`` (numpy values converted, NaN -> null, inf -> "inf"; never a NaN token)."""
+#: what :func:`json_text` lays out over several lines (JSON-ready values hold these types exactly)
+_CONTAINERS = frozenset((dict, list, tuple))
+
+
+def json_text(obj, *, indent: int | str | None = None, ready: bool = False, **kwargs) -> str:
+    """Strict JSON of ``obj`` (numpy values converted, NaN -> null, inf -> "inf"; never a NaN token).
+
+    Parameters
+    ----------
+    obj : object
+        What to write; converted by :func:`dualopt.result._jsonable` unless ``ready``.
+    indent : int or str, optional
+        Indented layout: an object, and a list holding objects or lists, one entry per line; a list of
+        numbers, strings, booleans or nulls on one line (``[1.0, 2.5, null]``), so a long series is one
+        line, not one line per number. Without it, everything on one line (``json.dumps``).
+    ready : bool
+        ``obj`` is JSON-ready already (e.g. what ``to_dict`` made): not converted a second time.
+    **kwargs
+        Further ``json.dumps`` options (``sort_keys``, ...).
+    """
     from dualopt.result import _jsonable
 
-    return json.dumps(_jsonable(obj), allow_nan=False, **kwargs)
+    value = obj if ready else _jsonable(obj)
+    if indent is None:
+        return json.dumps(value, allow_nan=False, **kwargs)
+    # the indented encoder of json is pure Python (about 1 s for a 10^4-step result); here json's C encoder
+    # writes each line's content, and only the nesting is walked in Python
+    encode = json.JSONEncoder(allow_nan=False, **kwargs).encode
+    pad = " " * indent if isinstance(indent, int) else indent
+    sort = bool(kwargs.get("sort_keys"))
+
+    def flat(v) -> bool:  # a list on one line: no object or list inside (its types collected in C: fast)
+        return not _CONTAINERS.intersection(map(type, v))
+
+    def layout(v, depth: int) -> str:
+        step = pad * (depth + 1)
+        if isinstance(v, dict) and v:
+            items = sorted(v.items()) if sort else v.items()
+            inner = ",\n".join(f"{step}{encode(str(k))}: {layout(x, depth + 1)}" for k, x in items)
+            return f"{{\n{inner}\n{pad * depth}}}"
+        if isinstance(v, (list, tuple)) and not flat(v):
+            if all(isinstance(x, (list, tuple)) and flat(x) for x in v):
+                # rows of scalars (a vector series): encoded at once, one row per line; the split at "], [" is
+                # right when it occurs only between rows (no string inside holds it)
+                text, sep = encode(v)[1:-1], "], ["
+                if text.count(sep) == len(v) - 1:
+                    return f"[\n{step}" + text.replace(sep, f"],\n{step}[") + f"\n{pad * depth}]"
+            inner = ",\n".join(f"{step}{layout(x, depth + 1)}" for x in v)
+            return f"[\n{inner}\n{pad * depth}]"
+        return encode(v)
+
+    return layout(value, 0)
 
 
 def write_json(path, obj, tidy: bool = True, **kwargs) -> Path:

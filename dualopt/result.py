@@ -8,6 +8,7 @@ the :class:`SimulationResult` of run ``i``, truncated where that run stopped.
 from __future__ import annotations
 
 import json
+import math
 from collections import UserList
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -94,8 +95,14 @@ class EventList(UserList):
         return repr(self.data)
 
 
+def _nonfinite(x: float) -> str | None:
+    """The JSON value of a non-finite float, the one definition of the mapping: NaN -> null (``None``),
+    +inf -> ``"inf"``, -inf -> ``"-inf"`` (:func:`_from_jsonable` reads them back)."""
+    return None if x != x else ("inf" if x > 0 else "-inf")
+
+
 def _jsonable(obj: Any) -> Any:
-    """Convert numpy scalars/arrays (recursively) to JSON-friendly objects."""
+    """Convert numpy scalars/arrays (recursively) to JSON-friendly objects; non-finite floats by :func:`_nonfinite`."""
     if isinstance(obj, dict):
         return {str(k): _jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -104,20 +111,19 @@ def _jsonable(obj: Any) -> Any:
         return [_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
         if obj.ndim and obj.dtype.kind in "biuf":
-            # numbers: tolist() makes Python numbers, final where finite; the non-finite floats are written as
-            # the float rule below writes them (one pass over the array, not a call per element)
-            if obj.dtype.kind == "f" and not np.isfinite(obj).all():
+            # numbers: tolist() makes Python numbers, final where finite; the non-finite floats (few, or none)
+            # mapped one by one by the scalar rule (one pass over the array, not a call per element)
+            bad = ~np.isfinite(obj) if obj.dtype.kind == "f" else None
+            if bad is not None and bad.any():
                 out = obj.astype(object)
-                out[np.isnan(obj)] = None
-                out[obj == np.inf] = "inf"
-                out[obj == -np.inf] = "-inf"
+                out[bad] = np.array([_nonfinite(v) for v in obj[bad].tolist()], dtype=object)
                 return out.tolist()
             return obj.tolist()
         return _jsonable(obj.tolist())
     if isinstance(obj, np.generic):
         return _jsonable(obj.item())  # a numpy NaN is a NaN too
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None if np.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return _nonfinite(obj)
     if obj is None or isinstance(obj, (str, int, float, bool)):
         return obj
     if callable(getattr(obj, "config", None)):  # a plant or law given as an object: its own data
@@ -236,14 +242,14 @@ class SimulationResult:
             "series": {k: _jsonable(v) for k, v in self.series.items()},
             "metrics": _jsonable(self.metrics),
             "events": [e.to_dict() for e in self.events],
-            "stopped": self.stopped,
+            "stopped": bool(self.stopped),
         }
 
     def to_json(self, path: str | Path | None = None) -> str:
         """The result as JSON text, also written (atomically) to ``path`` when given."""
         from dualopt.atomic import json_text, write_text
 
-        text = json_text(self.to_dict(), indent=1)
+        text = json_text(self.to_dict(), indent=1, ready=True)  # to_dict's values are JSON-ready
         if path is not None:
             write_text(path, text)
         return text
