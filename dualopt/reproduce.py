@@ -125,10 +125,7 @@ def reproduce(ids: list[str], out, jobs: int = 1, progress: bool = False, sensit
     unknown = [i for i in ids if i not in EXPERIMENTS]
     if unknown:
         raise ConfigError("id", f"unknown experiment(s) {', '.join(unknown)}; known: {', '.join(sorted(EXPERIMENTS))}")
-    if fmt not in figstyle.FORMATS:
-        raise ConfigError("--format", f"must be one of {', '.join(figstyle.FORMATS)}, got {fmt!r}")
-    if not (isinstance(dpi, int) and 20 <= dpi <= 1200):
-        raise ConfigError("--dpi", f"must be an integer in 20..1200, got {dpi!r}")
+    figstyle.check_output(fmt, dpi, ("--format", "--dpi"))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     groups = share_groups(ids)

@@ -379,6 +379,23 @@ def test_reproduce_cli_errors(tmp_path, capsys):
     assert main(["reproduce", "fig4.1", "--out", str(tmp_path), "--dpi", "5"]) == 2
 
 
+@pytest.mark.parametrize(("fmt", "dpi", "field"), [("jpg", 100, "format"), ("png", 19, "dpi"), ("png", 1201, "dpi"),
+                                                   ("png", 100.0, "dpi"), ("png", True, "dpi")])
+def test_figure_output_refusals_name_the_field(tmp_path, fmt, dpi, field):
+    """One check serves write_outcome and reproduce: the edges of DPI_RANGE and a bool dpi are refused."""
+    from dualopt.errors import ConfigError
+    from dualopt.experiments import figstyle
+
+    with pytest.raises(ConfigError) as err:
+        figstyle.check_output(fmt, dpi)
+    assert err.value.field == field
+    with pytest.raises(ConfigError) as err:
+        figstyle.check_output(fmt, dpi, ("--format", "--dpi"))
+    assert err.value.field == "--" + field
+    figstyle.check_output("svg", 20)
+    figstyle.check_output("pdf", 1200)
+
+
 def test_unknown_parameter_override_is_a_config_error():
     from dualopt.errors import ConfigError
 

@@ -952,10 +952,7 @@ def write_outcome(outcome: Outcome, out_dir, fmt: str = "png", dpi: int = 100) -
     """Write ``ID.json`` and the figure ``ID.<fmt>`` (png, svg, pdf) into ``out_dir``; returns the two paths."""
     from dualopt.experiments import figstyle
 
-    if fmt not in figstyle.FORMATS:
-        raise ConfigError("format", f"must be one of {', '.join(figstyle.FORMATS)}, got {fmt!r}")
-    if not (isinstance(dpi, int) and 20 <= dpi <= 1200):
-        raise ConfigError("dpi", f"must be an integer in 20..1200, got {dpi!r}")
+    figstyle.check_output(fmt, dpi)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jpath, ppath = out / f"{outcome.id}.json", out / f"{outcome.id}.{fmt}"

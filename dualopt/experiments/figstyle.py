@@ -20,6 +20,8 @@ from __future__ import annotations
 import textwrap
 from typing import Any
 
+from dualopt.errors import ConfigError
+
 #: controller -> (colour, line style)
 CONTROLLER_STYLE = {
     "dual-projection": ("#1f77b4", "-"),
@@ -45,6 +47,32 @@ TRUE_STYLE = ("0.25", "--")
 #: extra line styles for several runs of one law (different weights): the colour keeps the law's hue
 VARIANT_STYLES = ("-", "-.", (0, (5, 1.5)), (0, (1, 1)))
 FORMATS = ("png", "svg", "pdf")
+#: the resolutions a figure may be written at (dots per inch)
+DPI_RANGE = (20, 1200)
+
+
+def check_output(fmt: Any, dpi: Any, fields: tuple[str, str] = ("format", "dpi")) -> None:
+    """Refuse a figure format or resolution that cannot be written, before any work starts.
+
+    Parameters
+    ----------
+    fmt : str
+        One of :data:`FORMATS`.
+    dpi : int
+        An integer in :data:`DPI_RANGE`.
+    fields : tuple of str
+        The names the error gives the two fields (the CLI's ``("--format", "--dpi")``).
+
+    Raises
+    ------
+    ConfigError
+        Naming the field that is wrong.
+    """
+    if fmt not in FORMATS:
+        raise ConfigError(fields[0], f"must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    low, high = DPI_RANGE
+    if not (isinstance(dpi, int) and low <= dpi <= high):
+        raise ConfigError(fields[1], f"must be an integer in {low}..{high}, got {dpi!r}")
 
 
 def run_styles(configs: dict[str, dict]) -> dict[str, tuple[tuple[float, ...], object]]:
