@@ -76,6 +76,9 @@ MODULES: dict[str, list[str]] = {
     "solver": ["tests/test_solver.py", "tests/test_mutation_solver.py", "tests/test_mutation_decision.py",
                "tests/test_mutation_problem.py"],
     "atomic": ["tests/test_atomic_paths.py", "tests/test_ledger_atomic.py"],
+    "controllers/certainty": ["tests/test_mutation_certainty.py"],
+    "controllers/dual": ["tests/test_mutation_dual.py"],
+    "controllers/dual_pp": ["tests/test_mutation_dual_pp.py"],
     "engine_cache": ["tests/test_engine_cache.py"],
 }
 
@@ -88,6 +91,12 @@ FUNCTIONS: dict[str, list[str]] = {
                          "x_first_k_below"],
     # the cross-check's own logic: the wrapper that collects each step's problem and the agreement table
     "crosscheck": ["xǁCrossCheckControllerǁ*", "x_summarise"],
+    # the laws, without the three helpers no code calls (_safe, _zero_lam_rows, DualBase._solve: dead code)
+    "controllers/dual": ["x_gen", "x__int_positive", "x__choice", "x__outputs_and_events", "x_minmax_cost",
+                         "x_minmax_dcost", "xǁDualBaseǁ__init__", "xǁDualBaseǁconfig", "xǁDualBaseǁget_last_problem",
+                         "xǁDualBaseǁ_b1", "xǁDualBaseǁ_weights", "xǁDualBaseǁoptions", "xǁDualBaseǁ_record",
+                         "xǁ_QuinticLawǁ*", "xǁDualProjectionǁ*", "xǁDualLSǁ*", "xǁDualGainǁ*", "xǁWittenmarkǁ*",
+                         "xǁ_ClosedFormBaseǁ*", "xǁDualTaylorǁ*", "xǁGoodwinǁ*", "xǁPadillaǁ*", "xǁDualMinmaxǁ*"],
     # the writer and the path checks, not the plot-format listing and figure saving that share the file
     # (temp_path and atomic_open are decorated, and mutmut leaves decorated functions alone)
     "atomic": ["x__temp_head", "x__name_max", "x_is_special_file", "x_check_output", "x_remove_dead_temporaries",
@@ -240,10 +249,14 @@ def _scratch_pyproject(module: str, tests: list[str]) -> str:
         "pytest_add_cli_args_test_selection": tests,
         "use_git_change_detection": False,
     }
+    # the suite's warning filters too (RuntimeWarning from dualopt is an error): a mutant that only lets a
+    # floating-point warning out is killed here as it would be by the suite
+    warn = data.get("tool", {}).get("pytest", {}).get("ini_options", {}).get("filterwarnings", [])
     lines = [
         "[tool.pytest.ini_options]",
         'testpaths = ["tests"]',
         'markers = ["slow: long-running tests"]',
+        f"filterwarnings = {json.dumps(warn)}",
         "",
         "[tool.mutmut]",
     ]

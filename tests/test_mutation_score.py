@@ -146,3 +146,11 @@ def test_a_rerun_selects_the_survivors_too(tmp_path):
     assert ms.unchecked("m", tmp_path, ["x_f"]) == ["dualopt.m.x_f__mutmut_4"]
     assert ms.unchecked("m", tmp_path, ["x_f"], survivors=True) == [
         "dualopt.m.x_f__mutmut_2", "dualopt.m.x_f__mutmut_3", "dualopt.m.x_f__mutmut_4"]  # never the killed one
+
+
+def test_scratch_config_keeps_the_suites_warning_filters():
+    cfg = tomllib.loads(ms._scratch_pyproject("weights", ["tests/test_mutation_weights.py"]))
+    with open(ROOT / "pyproject.toml", "rb") as f:
+        suite = tomllib.load(f)["tool"]["pytest"]["ini_options"]["filterwarnings"]
+    assert suite and cfg["tool"]["pytest"]["ini_options"]["filterwarnings"] == suite
+    assert cfg["tool"]["mutmut"]["only_mutate"] == ["dualopt/weights.py"]
