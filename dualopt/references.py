@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from dualopt.errors import ConfigError
+from dualopt.validate import finite_number as _finite
 from dualopt.validate import read_text_file
 
 Reference = Callable[[np.ndarray], np.ndarray]
@@ -232,16 +233,6 @@ def _described(ref: Callable[[np.ndarray], np.ndarray], text: str) -> Reference:
     """``ref`` with its ``description`` (stored in the result's config)."""
     setattr(ref, "description", text)  # noqa: B010 - functions take attributes; mypy only knows setattr
     return ref
-
-
-def _finite(v: Any, field_name: str) -> float:
-    try:
-        value = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(field_name, f"must be a number, got {v!r}") from None
-    if not np.isfinite(value):
-        raise ConfigError(field_name, "must be finite")
-    return value
 
 
 def _positive_int(v: Any, field_name: str) -> int:

@@ -100,10 +100,10 @@ def test_make_reference_forms(tmp_path):
     ("square-wave:0", "reference.period", "must be a positive integer, got 0"),
     ("square-wave:2.5", "reference.period", "must be a positive integer, got 2.5"),
     ({"name": "square-wave", "period": "a"}, "reference.period", "must be a positive integer, got 'a'"),
-    ("constant:1e999", "reference.value", "must be finite"),
+    ("constant:1e999", "reference.value", "must be finite, got inf"),
     ({"name": "constant", "value": "a"}, "reference.value", "must be a number, got 'a'"),
-    ({"name": "sine", "phase": float("nan")}, "reference.phase", "must be finite"),
-    ({"name": "sine", "amplitude": float("inf")}, "reference.amplitude", "must be finite"),
+    ({"name": "sine", "phase": float("nan")}, "reference.phase", "must be finite, got nan"),
+    ({"name": "sine", "amplitude": float("inf")}, "reference.amplitude", "must be finite, got inf"),
     ({"name": "step", "from_k": "x"}, "reference.from_k", "must be an integer, got 'x'"),
 ])
 def test_make_reference_errors(spec, field, text):
