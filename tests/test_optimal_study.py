@@ -70,6 +70,34 @@ def test_best_tuning_is_chosen_on_the_pilot_runs(outcome):
                if t["controller"] == "padilla")
     pilot = [t["pilot_loss"] for t in tuning]
     assert all(np.isfinite(pilot))
+    # SMALL's alphas 0.01, 0.1 are both open ends of the grid (alpha >= 0 goes on either side), lambda = 1 is
+    # (3.1)'s bound; Padilla's 0.8 is its grid's open low end, 1.0 the bound
+    for t in tuning:
+        expect = (["lam"] if t["lam"] == 0.8 else []) if t["controller"] == "padilla" else ["alpha"]
+        assert t["grid_edge"] == expect, t
+    for r in outcome.data["rows"]:  # a best row says so too, and the table marks it
+        if r["controller"].endswith(" best"):
+            t = next(t for t in tuning if t["controller"] == r["name"] and t["beta0"] == r["beta0"] and t["T"] == r["T"])
+            assert r["grid_edge"] == t["grid_edge"]
+        else:
+            assert "grid_edge" not in r
+    assert "| dual-ls best | 10 | " in outcome.data["report"]
+    assert next(line for line in outcome.data["report"].splitlines()
+                if line.startswith("| dual-ls best |")).endswith("(grid edge: alpha) |")
+
+
+def test_a_best_on_an_end_of_the_grid_is_an_edge_unless_the_range_ends_there():
+    """grid_edges: alpha >= 0 and 0 <= lambda <= 1 ((3.1)); a grid end inside that range is an edge."""
+    from dualopt.experiments.ext_optimal import grid_edges
+
+    p = {"tune_alpha": [0.0, 0.001, 0.1], "tune_lam": [0.0, 0.1, 1.0], "tune_padilla_lam": [0.2, 0.6, 1.0]}
+    assert grid_edges("dual-ls", p, 0.0, 1.0) == []  # both on their range's ends
+    assert grid_edges("dual-ls", p, 0.001, 0.1) == []  # interior
+    assert grid_edges("dual-ls", p, 0.1, 0.0) == ["alpha"]  # the largest alpha: a larger one may do better
+    assert grid_edges("goodwin", dict(p, tune_alpha=[0.001, 0.1]), 0.001, 0.1) == ["alpha"]  # above alpha = 0
+    assert grid_edges("wittenmark", dict(p, tune_lam=[0.0, 0.1]), 0.001, 0.1) == ["lam"]  # below lambda = 1
+    assert grid_edges("padilla", p, 0.0, 0.2) == ["lam"]  # alpha is not tuned for Padilla
+    assert grid_edges("padilla", p, 0.0, 1.0) == []
 
 
 def test_one_run_gives_every_horizon_and_stops_count_before_T():

@@ -68,6 +68,31 @@ def tuning_grid(name: str, p: dict) -> list[tuple[float, float]]:
     return [(float(a), float(lam)) for a in p["tune_alpha"] for lam in p["tune_lam"]]
 
 
+#: the admissible range of each tuned weight: alpha >= 0 (the input weight of (3.1)), 0 <= lambda <= 1 ((3.1);
+#: Padilla's (5.10) too)
+ADMISSIBLE = {"alpha": (0.0, math.inf), "lam": (0.0, 1.0)}
+
+
+def grid_edges(name: str, p: dict, alpha: float, lam: float) -> list[str]:
+    """The weights of a best setting (alpha, lam) of ``name`` that sit on an end of its tuning grid (:func:`tuning_grid`)
+    which is not an end of the weight's admissible range (:data:`ADMISSIBLE`).
+
+    Such a best is not a best: the grid stops where the range goes on, so a value beyond it may do better.
+    An end of the grid that is an end of the range (alpha = 0, lambda = 0 or 1) is a best on that range.
+    Padilla's alpha is fixed at 0 ((5.10) has no input weight) and never an edge.
+    """
+    settings = tuning_grid(name, p)
+    edges = []
+    for key, value in (("alpha", alpha), ("lam", lam)):
+        values = sorted({a if key == "alpha" else b for a, b in settings})
+        if len(values) < 2:  # a fixed weight, not tuned
+            continue
+        lo, hi = ADMISSIBLE[key]
+        if (value == values[0] and value > lo) or (value == values[-1] and value < hi):
+            edges.append(key)
+    return edges
+
+
 OPTIMAL = "optimal-dual"
 
 
@@ -296,7 +321,7 @@ def run_study(p: dict, log=None) -> dict:
                 best[(name, beta0, T)] = (a, lam)
                 tuning.append({"controller": name, "beta0": beta0, "T": T, "alpha": a, "lam": lam,
                                "pilot_loss": scores[(a, lam)], "pilot_runs": int(p["tune_runs"]),
-                               "pilot_seed": int(p["pilot_seed"])})
+                               "pilot_seed": int(p["pilot_seed"]), "grid_edge": grid_edges(name, p, a, lam)})
     clock("tuning", t1)
 
     # optimal-dual at every T and prior: one sweep (a grid or quadrature setting reruns only this one)
@@ -380,9 +405,11 @@ def run_study(p: dict, log=None) -> dict:
                         ref = (first, SweepCell(source, {"variant": f"{first} | T={steps}",
                                                          "plant_options.b_hat0": b_hat0[beta0]}, T, steps, sigma))
                     for lab in shown:
+                        edge = ({"grid_edge": grid_edges(best_for[T], p, *best[(best_for[T], beta0, T)])}
+                                if T in best_for and lab == f"{best_for[T]} best" else {})
                         rows.append(_row(lab, beta0, T, cell, dp[T], paired=opt[T], ref=ref,
                                          stall_rate=float(stalled[:, T - 1].mean()),
-                                         stall_runs=int(stalled.shape[0]), name=name, **opts))
+                                         stall_runs=int(stalled.shape[0]), name=name, **opts, **edge))
         turnoff[str(beta0)] = curves
     clock("traces", t1)
     spent["total"] = time.perf_counter() - t_start
@@ -429,6 +456,8 @@ def markdown_table(data: dict) -> str:
                 continue
             r = r[0]
             mark = " (stopped runs: lower bound)" if r["lower_bound"] else ""
+            if r.get("grid_edge"):  # the best on the grid sits on an open end of it (grid_edges)
+                mark += f" (grid edge: {', '.join(r['grid_edge'])})"
             cells.append(f"{r['excess_loss_pct']:.3g} ({r['se']:.2g}){mark}")
         lines.append(f"| {label} | {T} | " + " | ".join(cells) + " |")
     opt = ["", "| beta0 | T | DP value | MC optimal-dual | MC SE | z |", "|---|---|---|---|---|---|"]
