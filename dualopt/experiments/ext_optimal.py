@@ -80,6 +80,20 @@ def grid_edges(name: str, p: dict, alpha: float, lam: float) -> list[str]:
     Such a best is not a best: the grid stops where the range goes on, so a value beyond it may do better.
     An end of the grid that is an end of the range (alpha = 0, lambda = 0 or 1) is a best on that range.
     Padilla's alpha is fixed at 0 ((5.10) has no input weight) and never an edge.
+
+    Parameters
+    ----------
+    name : str
+        A law of :data:`TUNED`.
+    p : dict
+        The study's parameters (``tune_alpha``, ``tune_lam``, ``tune_padilla_lam``).
+    alpha, lam : float
+        The best setting.
+
+    Returns
+    -------
+    list of str
+        ``"alpha"`` and/or ``"lam"``, in that order; empty when neither is on an open edge.
     """
     settings = tuning_grid(name, p)
     edges = []
