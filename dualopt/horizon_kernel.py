@@ -37,6 +37,7 @@ assembled in one place.
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 
@@ -45,10 +46,18 @@ from dualopt._generated.dual_horizon import stage as stage_dual
 from dualopt._generated.dual_horizon import stage_expected, stage_expected_grad, stage_expected_hess
 from dualopt._generated.dual_horizon import stage_grad as stage_dual_grad
 from dualopt._generated.dual_horizon import stage_hess as stage_dual_hess
-from dualopt.elementwise import anyof, land, lnot, lor, where
+from dualopt.elementwise import anyof, column, entry, land, lnot, lor, ncols, row, rowdot, set_column, set_entry, where
+from dualopt.laws import as_coeffs, ls_terms_core
+from dualopt.objectives import DUAL_LS, DUAL_PROJECTION, GENERATED, pack7
+from dualopt.solver import global_min_core, real_roots_core
+
+#: the one-step law's generated functions :func:`one_step_plan_core` calls (bound to the engine's compiled forms)
+_ONE_STEP_GENERATED = ("closed_forms_weighted_one_step", "dual_ls_quintic", "dual_projection_quintic")
+
+globals().update({name: GENERATED[name] for name in _ONE_STEP_GENERATED})  # by their flat kernel names
 
 __all__ = ["STATUS", "SCALAR_FORMS", "plan_terms", "newton_run", "solve_run", "solve_batched", "solve_compiled",
-           "kernels"]
+           "one_step_plan_core", "one_step_batched", "one_step_compiled", "kernels"]
 
 #: Outcome codes of :func:`newton_run` (index = code).
 STATUS = ("converged", "max-iterations", "line-search-failed", "non-finite")
@@ -956,6 +965,137 @@ def solve_run(theta, z, starts, y_ref, alpha, lam, P, ls, expected, n, m, u_max,
     return U_b, V_b, st_b, its, start, gn_b, V_starts
 
 
+# --------------------------------------------------------------- the recursive one-step plan
+def one_step_plan_core(theta, z, y_ref, alpha, lam, P, ls, n, m, others, has_umax, u_max, U, zj, h, c, q, Pj, Pn,
+                       prow):
+    """The one-step dual law applied recursively along the prediction, for one run (batched: run axis *first*).
+
+    u_j = u(k-2+j) is the *global* minimiser of the one-step cost (3.14) (projection) resp. (5.11) (least
+    squares) at the predicted state z_j (and P_j), with the reference y*(k-1+j): the real roots of the
+    generated quintic (3.22) resp. (5.13) and the weighted one-step input (3.7) compared by their cost
+    (:func:`dualopt.solver.global_min_core` on the law code of :mod:`dualopt.objectives`, as the engine's
+    ``dual-gain`` law does), within |u| <= u_max where ``has_umax``. Then y_hat_j = h_j' theta_hat (3.11) is
+    shifted into z, and for least squares P is updated along h_j by (2.6') (the generated ``pair_update`` of
+    :mod:`derive.horizon`, as :func:`plan_terms` does).
+
+    Unlike the rest of this module this is written in the convention of :mod:`dualopt.elementwise` (a batch
+    has the run axis first: ``theta (R, p)``, ``P (R, p, p)``, ``U (R, N)``), so that it calls the solver cores
+    of the one-step laws as they are; compiled, one run's arrays are the same in both conventions.
+
+    Parameters
+    ----------
+    theta : (p,) array
+        theta_hat(k-1) (b1 after the A3 guard), layout [a, b].
+    z : (p-1,) array
+        z(k-1) = [y(k-1)..y(k-n), u(k-2)..u(k-m)].
+    y_ref : (N,) array
+        y*(k), ..., y*(k+N-1).
+    alpha, lam : float
+        Weights of (3.14).
+    P : (p, p) array
+        P(k-1) (read only when ``ls``).
+    ls : bool
+        Least squares (5.11) with P propagated, else the projection term (3.16).
+    n, m : int
+        Plant orders (p = n + m).
+    others : (p-1,) int array
+        The indices of theta other than b1 (``n``), in order.
+    has_umax : bool
+        Whether |u| <= u_max binds.
+    u_max : float
+        The bound (any float where ``has_umax`` is False).
+    U : (N,) array
+        Receives the plan.
+    zj, h, c, q, Pj, Pn, prow : arrays
+        Work arrays shaped like ``z``, ``theta``, ``z``, ``theta``, ``P``, ``P``, ``z``.
+    """
+    p = n + m
+    b1 = column(theta, n)
+    for i in range(p - 1):
+        set_column(zj, i, column(z, i))
+        set_column(c, i, column(theta, others[i]))
+    for i in range(p):
+        for k in range(p):
+            set_entry(Pj, i, k, entry(P, i, k))
+    for j in range(ncols(U)):
+        free_err = rowdot(c, zj) - column(y_ref, j)  # (3.15)
+        u_w = closed_forms_weighted_one_step(b1, free_err, alpha)  # noqa: F821  (3.7): an extra candidate
+        if ls:
+            P_bb, Pbc_z, zPccz = ls_terms_core(Pj, zj, n, others, prow)  # (5.6b)
+            pr = pack7(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
+            coeffs = as_coeffs(dual_ls_quintic(b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz))  # noqa: F821  (5.13)
+            g, _, _ = global_min_core(DUAL_LS, pr, real_roots_core(coeffs), has_umax, u_max, u_w, True)
+        else:
+            M = 1.0 + rowdot(zj, zj)  # (3.22)
+            pr = pack7(b1, free_err, alpha, lam, M, 0.0, 0.0)
+            coeffs = as_coeffs(dual_projection_quintic(b1, free_err, alpha, lam, M))  # noqa: F821  (3.22)
+            g, _, _ = global_min_core(DUAL_PROJECTION, pr, real_roots_core(coeffs), has_umax, u_max, u_w, True)
+        u = where(np.isfinite(g), g, where(np.isfinite(u_w), u_w, 0.0))
+        set_column(U, j, u)
+        # h(k-2+j) = [y_hat.., u_j, u..] (3.11)
+        for i in range(n):
+            set_column(h, i, column(zj, i))
+        set_column(h, n, u)
+        for i in range(n, p - 1):
+            set_column(h, i + 1, column(zj, i))
+        if ls:  # (2.6') along the prediction
+            for i in range(p):
+                set_column(q, i, rowdot(row(Pj, i), h))
+            s = rowdot(h, q)
+            for i in range(p):
+                for k in range(p):
+                    set_entry(Pn, i, k, pair_update(entry(Pj, i, k), column(q, i), column(q, k), s))  # (2.6')
+            for i in range(p):
+                for k in range(p):
+                    set_entry(Pj, i, k, entry(Pn, i, k))
+        set_column(zj, 0, rowdot(h, theta))  # y_hat (3.11)
+        for i in range(1, n):
+            set_column(zj, i, column(h, i - 1))
+        for i in range(m - 1):
+            set_column(zj, n + i, column(h, n + i))
+
+
+def _others(p, n):
+    return np.array([i for i in range(p) if i != n], dtype=np.int64)
+
+
+def one_step_batched(theta, z, y_ref, alpha, lam, P, n, m, u_max):
+    """:func:`one_step_plan_core` in numpy on all runs at once (run axis first): the plan ``(R, N)``."""
+    R, p = theta.shape
+    U = np.zeros(np.shape(y_ref))
+    Pa = np.zeros((R, p, p)) if P is None else np.asarray(P, float)
+    with np.errstate(all="ignore"):
+        one_step_plan_core(theta, z, y_ref, np.broadcast_to(alpha, (R,)), np.broadcast_to(lam, (R,)), Pa,
+                           P is not None, n, m, _others(p, n), u_max is not None,
+                           0.0 if u_max is None else float(u_max), U, np.zeros((R, p - 1)), np.zeros((R, p)),
+                           np.zeros((R, p - 1)), np.zeros((R, p)), np.zeros((R, p, p)), np.zeros((R, p, p)),
+                           np.zeros((R, p - 1)))
+    return U
+
+
+def _one_step_all(theta, z, y_ref, alpha, lam, P, ls, expected, n, m, others, has_umax, u_max, U, V):
+    """The compiled loop over runs of :func:`one_step_plan_core`, with V_N of each plan (:func:`plan_terms`)."""
+    p = n + m
+    zj, h, c, q = np.zeros(p - 1), np.zeros(p), np.zeros(p - 1), np.zeros(p)
+    Pj, Pn, prow = np.zeros((p, p)), np.zeros((p, p)), np.zeros(p - 1)
+    for r in range(theta.shape[0]):
+        one_step_plan_core(theta[r], z[r], y_ref[r], alpha[r], lam[r], P[r], ls, n, m, others, has_umax, u_max, U[r],
+                           zj, h, c, q, Pj, Pn, prow)
+        V[r] = plan_terms(theta[r], z[r], U[r], y_ref[r], alpha[r], lam[r], P[r], ls, expected, n, m, 0)[0]
+
+
+def one_step_compiled(data, u_max):
+    """:func:`one_step_plan_core` compiled, one run after another: the plan ``(R, N)`` and its V_N ``(R,)``."""
+    R, p, P = _inputs(data)
+    U, V = np.zeros((R, data.N)), np.zeros(R)
+    kernels()["_one_step_all"](np.ascontiguousarray(data.theta, float), np.ascontiguousarray(data.z, float),
+                               np.ascontiguousarray(data.y_ref, float), np.ascontiguousarray(data.alpha, float),
+                               np.ascontiguousarray(data.lam, float), np.ascontiguousarray(P, float),
+                               data.P is not None, data.cost == "expected", data.n, data.m, _others(p, data.n),
+                               u_max is not None, 0.0 if u_max is None else float(u_max), U, V)
+    return U, V
+
+
 # --------------------------------------------------------------- drivers
 def _inputs(data):
     R, p = data.theta.shape
@@ -992,8 +1132,9 @@ def kernels() -> dict:
     from dualopt._generated import dual_horizon_kernels as hk
     from dualopt.elementwise import compile_scalar
 
-    from dualopt.compiled import _cache_folder_set
+    from dualopt.compiled import _cache_folder_set, scalar_functions
 
+    engine = scalar_functions()  # made in the engine's own cache folder
     folder = _cache_folder()
     with _cache_folder_set(folder):  # the engine's cache folder and locator, read when each dispatcher is made
         jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
@@ -1006,8 +1147,19 @@ def kernels() -> dict:
         gen.update(SCALAR_FORMS)
         functions = {f.__name__: f for f in (plan_terms, _identification_hessian, _sym4, _eye, _cholesky_step, _direction,
                                             _chord_probe, newton_run, solve_run, _solve_all)}
+        # the one-step plan calls the compiled engine's own forms of the one-step laws' solver cores and
+        # generated kernels (the same dispatchers its loop calls; this folder lies inside the engine's, whose
+        # name hashes their sources)
+        borrowed = {name: engine[name] for name in _ENGINE_CALLEES}
+        for f in (one_step_plan_core, _one_step_all):
+            functions[f.__name__] = types.FunctionType(f.__code__, {**f.__globals__, **borrowed}, f.__name__,
+                                                       f.__defaults__, f.__closure__)
         _KERNELS.update(compile_scalar(functions, jit, extra=gen))
     return _KERNELS
+
+
+#: what :func:`one_step_plan_core` calls of the compiled engine (:func:`dualopt.compiled.scalar_functions`)
+_ENGINE_CALLEES = ("global_min_core", "real_roots_core", "pack7", "as_coeffs", "ls_terms_core") + _ONE_STEP_GENERATED
 
 
 #: the sources the compiled solver is built from (their hash names its disk cache)

@@ -67,6 +67,28 @@ def test_compiled_derivatives_equal_numpy(kind, cost):
         np.testing.assert_allclose(Hr, H[r], rtol=1e-12, atol=1e-12 * (1 + np.abs(H[r]).max()))
 
 
+@needs_numba
+@pytest.mark.parametrize("kind,N,u_max", [("ls", 5, None), ("projection", 4, 0.6), ("ls", 3, 0.4),
+                                          ("projection", 1, None)])
+def test_compiled_one_step_plan_equals_numpy(kind, N, u_max):
+    """The recursive one-step plan, one definition on two engines: the same plan and V_N, run for run; and
+    its first entry is the global minimiser of the one-step cost (a dense grid finds nothing lower)."""
+    data, _ = _problems(kind, N, R=10, seed=5)
+    U = hk.one_step_batched(data.theta, data.z, data.y_ref, data.alpha, data.lam, data.P, 2, 2, u_max)
+    Uc, Vc = hk.one_step_compiled(data, u_max)
+    assert np.all(np.isfinite(U))
+    np.testing.assert_allclose(Uc, U, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Vc, hm.value(data, U), rtol=1e-12, atol=1e-14)
+    if u_max is not None:
+        assert np.all(np.abs(U) <= u_max) and np.any(np.abs(U) == u_max)
+    # N = 1: V_1 is the one-step cost, so the first entry is its minimiser over the box
+    one = HorizonData(data.theta, data.z, data.y_ref[:, :1], data.alpha, data.lam, data.P, 2, 2)
+    lim = 5.0 if u_max is None else u_max
+    grid = np.linspace(-lim, lim, 4001)
+    V_grid = np.stack([hm.value(one, np.full((data.R, 1), u)) for u in grid], axis=1)
+    assert np.all(hm.value(one, U[:, :1]) <= V_grid.min(axis=1) + 1e-12)
+
+
 def test_newton_engine_option_checked():
     data, starts = _problems("ls", 2, R=2)
     with pytest.raises(ConfigError, match="newton_engine"):

@@ -93,12 +93,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dualopt import horizon_kernel as _kernel
 from dualopt import horizon_model as _model
 from dualopt import horizon_newton as _newton
-from dualopt import solver as _solver
 from dualopt._generated import closed_forms as _cf
-from dualopt._generated import dual_ls as _gen_ls
-from dualopt._generated import dual_projection as _gen_proj
 from dualopt.controllers.base import (
     Controller,
     ControlOutput,
@@ -143,64 +141,21 @@ def _status_code(name: str) -> int:
 
 
 # ----------------------------------------------------------------------------- one-step plan
-def _one_step_global(b1, free_err, alpha, lam, z, P, n, u_max):
-    """Global minimiser of the one-step dual cost (3.14) / (5.11) for a batch.
-
-    Uses the generated quintic (3.22) resp. (5.13) and cost, compared over all
-    real roots (:func:`dualopt.solver.global_minimise`).
-    """
-    if P is None:
-        M = 1.0 + np.einsum("rp,rp->r", z, z)  # (3.22)
-        args = (b1, free_err, alpha, lam, M)
-        mod = _gen_proj
-    else:
-        others = [i for i in range(P.shape[1]) if i != n]
-        P_bb = P[:, n, n]
-        Pbc_z = np.einsum("rp,rp->r", P[:, n, others], z)
-        zPccz = np.einsum("ri,rij,rj->r", z, P[:, others][:, :, others], z)  # (5.6b)
-        args = (b1, free_err, alpha, lam, P_bb, Pbc_z, zPccz)
-        mod = _gen_ls
-    with np.errstate(all="ignore"):
-        q = np.asarray(mod.quintic(*args), float)
-    q = np.where(np.isfinite(q), q, 0.0)
-    cols = [np.asarray(a, float)[:, None] for a in args]
-    u_w = _cf.weighted_one_step(b1, free_err, alpha)  # (3.7): an extra candidate (lam = 0 rows)
-
-    def cost(Uc):
-        return mod.cost(Uc, *cols)
-
-    g = _solver.global_minimise(cost, q, u_max=u_max, extra=u_w[:, None])
-    u = np.where(np.isfinite(g.u), g.u, np.where(np.isfinite(u_w), u_w, 0.0))
-    return u
-
-
 def one_step_plan(theta, z, y_ref, n, m, alpha, lam, P=None, u_max=None) -> np.ndarray:
     """The one-step dual law applied recursively along the prediction, ``(R, N)``.
 
     u(k-2+j) is the global minimiser of the one-step cost (3.14) / (5.11) at
     the predicted state z(k-2+j) (and P(k-2+j) for least squares), with
     reference y*(k-1+j); the predicted output is then y_hat = h' theta_hat.
+    One definition, :func:`dualopt.horizon_kernel.one_step_plan_core`, run here on
+    the numpy batch (the controller runs it compiled where its Newton solver is).
     """
     theta = np.asarray(theta, float)
-    R, N = np.shape(y_ref)
-    b1 = theta[:, n]
-    C = np.delete(theta, n, axis=1)
-    zj = np.array(z, float)
-    Pj = None if P is None else np.array(P, float)
-    alpha = np.broadcast_to(np.asarray(alpha, float), (R,))
-    lam = np.broadcast_to(np.asarray(lam, float), (R,))
-    U = np.zeros((R, N))
-    for j in range(N):
-        free_err = np.einsum("rp,rp->r", C, zj) - y_ref[:, j]  # (3.15)
-        uj = _one_step_global(b1, free_err, alpha, lam, zj, Pj, n, u_max)
-        U[:, j] = uj
-        h = np.concatenate([zj[:, :n], uj[:, None], zj[:, n:]], axis=1)
-        yh = np.einsum("rp,rp->r", h, theta)
-        if Pj is not None:
-            Pj = _model.propagate_P(Pj, h)  # (2.6') along the prediction
-        zj = np.concatenate([yh[:, None], zj[:, : n - 1], uj[:, None] if m > 1 else zj[:, :0],
-                             zj[:, n: n + m - 2]], axis=1)
-    return U
+    R = theta.shape[0]
+    return _kernel.one_step_batched(theta, np.asarray(z, float), np.asarray(y_ref, float),
+                                    np.broadcast_to(np.asarray(alpha, float), (R,)),
+                                    np.broadcast_to(np.asarray(lam, float), (R,)),
+                                    None if P is None else np.asarray(P, float), n, m, u_max)
 
 
 # ----------------------------------------------------------------------------- casadi NLP
@@ -495,13 +450,14 @@ class DualHorizon(Controller):
         P0 = None if P is None else np.where(ok_rows[:, None, None], P, 0.0)
 
         # starting plans (batched); the recursive one-step plan is also a candidate
-        with np.errstate(all="ignore"):
-            U_os = one_step_plan(theta0, z0, y_ref, n, m, alpha, lam, P0, self.u_max)
-        U_os = np.where(np.isfinite(U_os), U_os, 0.0)
-        starts = self._starts(R, U_os)
         data = _model.HorizonData(theta0, z0, y_ref, alpha, lam, P0, n, m, self.cost)
-        with np.errstate(all="ignore"):
-            V_os = _model.value(data, U_os)
+        if self.solver == "newton" and _newton.resolve_engine(self.newton_engine) == "compiled":
+            U_os, V_os = _kernel.one_step_compiled(data, self.u_max)  # its V_N computed in the same loop
+        else:
+            U_os = one_step_plan(theta0, z0, y_ref, n, m, alpha, lam, P0, self.u_max)
+            with np.errstate(all="ignore"):
+                V_os = _model.value(data, U_os)
+        starts = self._starts(R, U_os)
         nlp = get_nlp(N, kind, n, m, self.tol, self.max_iter, self.cost) if (
             self.solver == "ipopt" or self.verify_every) else None
         par = None if nlp is None else nlp.params(theta0, z0, y_ref, alpha, lam, P0)
