@@ -8,7 +8,8 @@
   the compiled one, side by side (their ratio);
 * ``optimal-dp-penalty-T10``: ``solve(10, PENALTY_GRID, penalty=True)``, the loss with an input penalty
   (the 3-D tables, 40 gamma nodes; no target: its cost is stated beside the 2-D rows); T = 30 and
-  T = 100 (``optimal-dp-penalty-T30``, ``-T100``, some 1 and 4 minutes on two quiet cores) only when asked,
+  T = 100 (``optimal-dp-penalty-T30``, ``-T100``: 76 s and more than 285 s of wall time on two quiet cores,
+  measured) only when asked,
   ``--penalty-horizons 30 100`` (:func:`penalty_cases`);
 * ``ext-optimal-integrator``: the whole study (default parameters, the sweeps on the ``processes``
   executor, one worker per core), target <= 10 minutes on 2 cores.
