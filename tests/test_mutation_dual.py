@@ -451,8 +451,9 @@ def test_minmax_cost_dcost_and_law():
                                        "used the latter")
     assert set(differs[0].data) == {"b1", "free_err", "alpha", "lam", "M"}
     assert differs[0].data["M"] == M[differs[0].run]
-    out = D.DualMinmax(alpha=alpha, lam=lam, u_max=0.1).control(ctx_of())
-    assert np.all(np.abs(out.u) <= 0.1 + 1e-15)
+    out = D.DualMinmax(alpha=alpha, lam=lam, u_max=0.7).control(ctx_of())
+    np.testing.assert_allclose(out.u, argmin(lambda x: np.maximum(Vc(x), V1(x)), np.full(4, -0.7),
+                                             np.full(4, 0.7)), atol=1e-7)
 
 
 def test_minmax_nonfinite_event():
@@ -515,3 +516,169 @@ def test_refusals_name_the_field(kw, field):
         assert "unknown value" in str(err.value) and "known:" in str(err.value)
     if field == "maxiter":
         assert "positive integer" in str(err.value)
+
+
+# ------------------------------------------------------------------ what the first mutation run left
+@pytest.mark.parametrize("cls", [D.DualProjection, D.DualLS, D.Wittenmark])
+def test_problem_rebuilt_from_params_is_the_solved_one(cls):
+    # compiled.py and the cross-check rebuild a law's problem from its params alone
+    c = cls(alpha=0.1, lam=2.0)
+    c.control(ctx_of())
+    p = c.last_problem
+    q = c._problem(p.params if cls is not D.Wittenmark else dict(p.params, lam=np.full(4, 2.0)))
+    np.testing.assert_array_equal(q.quintic, p.quintic)
+    for a, b in zip(q.bounds, p.bounds):
+        np.testing.assert_array_equal(a, b)
+    assert (q.law, q.cost_ref, q.dcost_ref, q.d2cost_ref, q.bound_names, q.k) == (
+        p.law, p.cost_ref, p.dcost_ref, p.d2cost_ref, p.bound_names, -1)
+    assert q.quintic.shape == (4, 6) and q.bounds[0].dtype == float
+    np.testing.assert_allclose(q.V(p.u), p.V(p.u), rtol=1e-14)
+    np.testing.assert_allclose(q.dV(p.u), p.dV(p.u), rtol=1e-12, atol=1e-12)
+    assert c._problem(p.params, law="other").law == "other"
+
+
+def test_wittenmark_rebuilt_problem_drops_the_learning_term_where_N_is_not_positive():
+    P = P_LS.copy()
+    P[0] = 0.0  # N = 0
+    P[1] = -0.1 * np.eye(4)  # N < 0
+    P[2] = 0.01 * np.eye(4)  # 0 < N < 1
+    c = D.Wittenmark(alpha=0.2, lam=2.0)
+    c.control(ctx_of(P=P))
+    p = c.last_problem
+    q = c._problem(dict(p.params, lam=np.full(4, 2.0)))
+    np.testing.assert_array_equal(q.quintic, p.quintic)
+    np.testing.assert_array_equal(q.params["lam"], [0.0, 0.0, 2.0, 2.0])
+    # the quintic at lam N = 0 is (3.7)'s: its real root is -b1 fe / (b1^2 + alpha) on runs 0 and 1
+    b1, fe, _ = terms()
+    for r in (0, 1):
+        roots = np.roots(np.trim_zeros(q.quintic[r], "f"))
+        assert np.min(np.abs(roots - (-b1[r] * fe[r] / (b1[r] ** 2 + 0.2)))) < 1e-9
+    assert p.dcost_ref == "dualopt._generated.closed_forms:wittenmark_dcost"
+    V = lambda u: (b1 * u + fe) ** 2 + 0.2 * u ** 2 + 2.0 * np.where(np.arange(4) < 2, 0.0, Pbb_next(u, P))  # noqa: E731
+    h = 1e-6
+    u = np.full(4, 0.3)
+    np.testing.assert_allclose(p.dV(u), (V(u + h) - V(u - h)) / (2 * h), rtol=1e-5, atol=1e-6)
+
+
+def test_methods_reach_the_law():
+    base = D.DualProjection().control(ctx_of()).info["iterations"]
+    bis = D.DualProjection(method="bisect", xtol=1e-12, rtol=0.0).control(ctx_of())
+    # bisection halves the bracket each step (Fig. 3.6): about log2(width / xtol) steps
+    width = np.abs(bis.info["u_l"] - bis.info["u_c"])
+    np.testing.assert_allclose(bis.info["iterations"], np.ceil(np.log2(width / 1e-12)), atol=1)
+    assert np.all(base < bis.info["iterations"] / 3)
+    # Wittenmark has no d2cost: newton falls back to chandrupatla, bisect stays bisection
+    w_b = D.Wittenmark(method="bisect", xtol=1e-12, rtol=0.0).control(ctx_of())
+    w_c = D.Wittenmark().control(ctx_of())
+    assert np.all(w_b.info["iterations"] > 3 * w_c.info["iterations"])
+    c = D.Wittenmark(method="newton")
+    c.control(ctx_of())
+    assert c.last_decision.method == "chandrupatla"
+    c = D.DualProjection(method="newton")
+    c.control(ctx_of())
+    assert c.last_decision.method == "newton" and c.last_decision.policy == "bracket"
+
+
+def test_global_policy_takes_the_global_minimiser():
+    c = D.DualProjection(policy="global")
+    out = c.control(ctx_of())
+    assert c.last_decision.policy == "global"
+    np.testing.assert_array_equal(out.u, c.last_problem.global_minimiser().u)
+    b = D.DualProjection()
+    out = b.control(ctx_of())
+    np.testing.assert_array_equal(out.u, b.last_decision.u_bracket)
+
+
+def test_decision_events_of_active_runs_only():
+    P = P_LS.copy()
+    P[1] = -P[1]  # run 1: an invalid bracket
+    out = D.Wittenmark(alpha=0.2, lam=1.0).control(ctx_of(P=P))
+    assert [(e.k, e.run, e.kind) for e in out.events] == [(9, 1, "bracket-invalid")]
+    ctx = ctx_of(P=P)
+    ctx.active[1] = False
+    assert D.Wittenmark(alpha=0.2, lam=1.0).control(ctx).events == []
+
+
+def test_wittenmark_numerator_zero_and_small():
+    P = P_LS.copy()
+    P[0] = 0.0  # N = 0: not positive, the learning term dropped (with its event)
+    P[2] = 0.01 * np.eye(4)  # N = 0.01 (1 + 0.01 z'z) - 0 in (0, 1): kept
+    out = D.Wittenmark(alpha=0.2, lam=1.0).control(ctx_of(P=P))
+    assert 0 < out.info["N"][2] < 1 and out.info["N"][0] == 0.0
+    assert [(e.run, e.kind) for e in out.events if e.kind == "wittenmark-numerator"] == [(0, "wittenmark-numerator")]
+    np.testing.assert_array_equal(out.info["lam"], np.full(4, 1.0))
+    np.testing.assert_array_equal(out.info["alpha"], np.full(4, 0.2))
+    b1, fe, _ = terms()
+    V = lambda u: (b1 * u + fe) ** 2 + 0.2 * u ** 2 + 1.0 * Pbb_next(u, P)  # noqa: E731
+    np.testing.assert_allclose(out.u[2], argmin(V, out.info["u_c"], out.info["u_l"])[2], atol=1e-7)
+    assert out.info["N"].dtype == float
+
+
+@pytest.mark.parametrize("cls", [D.DualGain, D.DualMinmax, D.DualTaylor, D.Wittenmark, D.Goodwin])
+def test_schedule_6_21_and_combined_events(cls):
+    b1, fe, M = terms()
+    e = np.array([0.5, -1.0, 2.0, 0.25])
+    out = cls(schedule="6.21", alpha=2.0, lam=0.5).control(ctx_of(e_prev=e))
+    np.testing.assert_allclose(out.info["alpha"], 2.0 * np.abs(e) / ((-fe / b1) ** 2 + M) ** 2, rtol=1e-12)
+    np.testing.assert_allclose(out.info["lam"], 0.5 * np.abs(e), rtol=1e-14)
+    # a weight event and a law event in one step: both are reported
+    ctx = ctx_of()
+    ctx.theta_hat[3, 0] = np.nan
+    ctx.theta_hat[3, 2] = 1e-9
+    out = cls(alpha=lambda c: np.array([0.1, -1.0, 0.1, 0.1]), lam=1.0, b1_min=0.01).control(ctx)
+    kinds = {(e.run, e.kind) for e in out.events}
+    assert (1, "weight-invalid") in kinds and (3, "b1-near-zero") in kinds
+    assert any(r == 3 and k not in ("b1-near-zero", "weight-invalid") for r, k in kinds)
+    assert all(e.k == 9 for e in out.events)
+
+
+def test_problems_of_the_other_laws_carry_k_u_max_and_meta():
+    for cls, meta in ((D.DualGain, {"solver": "global minimiser over the real roots of the quintic (no printed bounds)"}),
+                      (D.DualMinmax, {"quintic": "crossing quartic (3.29), V_c - V_1 times (M + u^2)",
+                                      "solver": "min over crossings and stationary points of V_1"}),
+                      (D.Goodwin, {"model": "(5.5)-(5.7) QP form"})):
+        c = cls(u_max=0.7)
+        assert c.get_last_problem() is None
+        out = c.control(ctx_of())
+        p = c.last_problem
+        assert (p.law, p.k, p.u_max, p.meta) == (c.name, 9, 0.7, meta)
+        np.testing.assert_array_equal(p.status, np.zeros(4, np.int8))
+        assert p.status.dtype == np.int8
+        np.testing.assert_array_equal(p.u, out.u)
+        np.testing.assert_array_equal(out.info["lam"], np.full(4, c.weights.lam))
+    out = D.Padilla(lam=lambda ctx: np.full(4, 1.5)).control(ctx_of())
+    np.testing.assert_array_equal(out.info["lam"], np.ones(4))  # the law clips lam to [0, 1]
+
+
+def test_nonfinite_events_carry_no_data():
+    ctx = ctx_of()
+    ctx.theta_hat[0, 0] = np.nan
+    for cls in (D.DualGain, D.DualMinmax, D.Padilla, D.DualTaylor, D.Goodwin):
+        ev = [e for e in cls().control(ctx).events if e.kind == "non-finite"]
+        assert [(e.k, e.run, e.data) for e in ev] == [(9, 0, {})], cls
+
+
+def test_minmax_subgradient_at_an_exact_crossing():
+    # u = 0, free_err = 0.5, M = 2, lam = 0.5, alpha = 0: V_c = 0.25 = V_1 exactly; the V_c side is taken
+    one = np.ones(1)
+    d = D.minmax_dcost(0.0 * one, 1.5 * one, 0.5 * one, 0.0 * one, 0.5 * one, 2.0 * one)
+    assert d.tolist() == [2 * 1.5 * 0.5]
+    d = D.minmax_dcost(np.array([0.0, 0.0]), 1.5, 0.5, 0.0, 0.5, 2.0)
+    assert d.shape == (2,)
+
+
+def test_messages():
+    with pytest.raises(ConfigError, match=r"^method: unknown value 'x'; known: chandrupatla, bisect, newton$"):
+        D.DualProjection(method="x")
+    with pytest.raises(ConfigError, match="^verify_global: must be true or false, got 'yes'$"):
+        D.DualProjection(verify_global="yes")
+    with pytest.raises(ConfigError, match=r"^alpha: padilla \(5.10\) has no input weight; leave alpha at 0$"):
+        D.Padilla(alpha=0.5)
+    with pytest.raises(ConfigError, match=r"^lam: padilla needs 0 <= lam <= 1 \(section 5.4\), got 2.0$"):
+        D.Padilla(lam=2.0)
+    assert D.DualProjection(maxiter=1).maxiter == 1
+    theta = THETA.copy()
+    theta[1, 2] = 0.0
+    for cls in (D.DualProjection, D.DualGain, D.DualMinmax, D.Padilla):
+        ev = cls().control(ctx_of(theta)).events
+        assert ev and ev[0].message.startswith(f"{cls.name}: |b1_hat| = 0 too small")

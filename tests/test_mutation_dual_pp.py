@@ -312,3 +312,28 @@ def test_plant_model_defaults():
         "prediction-error", 1e-7, 20.0, 1e-7, "plant")
     assert c.weights.alpha == 0.1 and c.weights.lam == 0.0 and c._state is None
     DualPlantModel(alpha=lambda ctx: 0.0)  # a callable alpha is not checked here
+
+
+def test_plant_model_first_order_plant_and_first_step_outputs():
+    # n = m = 1: the model has no past inputs (z_m = [y_m(k-1)])
+    theta = np.array([[0.5, 2.0], [-0.3, 1.0]])
+    z = np.array([[1.0], [-2.0]])
+    for init in ("plant", "zero"):
+        c = DualPlantModel(alpha=0.2, model_init=init, stop_at_rule=True)
+        out = c.control(StepContext.from_arrays(theta.copy(), z.copy(), np.array([0.5, 0.0]), 1, 1))
+        assert c._state["u_m_hist"].shape == (2, 0)
+        ym = z[:, 0] if init == "plant" else np.zeros(2)
+        ep, em, d = theta[:, 0] * z[:, 0] - [0.5, 0.0], theta[:, 0] * ym - [0.5, 0.0], theta[:, 0] * (z[:, 0] - ym)
+        u_p, _ = pm_solution(theta[:, 1], ep, em, d, 0.2, np.zeros(2))
+        np.testing.assert_allclose(out.u, u_p, rtol=1e-10, atol=1e-14)
+        assert out.stop.dtype == bool and out.stop.tolist() == [False, False]
+
+
+def test_plant_model_event_texts_and_the_known_sign():
+    out = DualPlantModel(alpha=lambda ctx: np.array([0.1, -1.0, 0.1, 0.1])).control(ctx_of())
+    # alpha -> 0 on run 1 with lambda = 0 makes (3.4) singular: (3.6) is not finite there, (3.7) is used
+    assert [(e.run, e.kind) for e in out.events] == [(1, "weight-invalid"), (1, "non-finite")]
+    assert out.events[0].message.startswith("dual-plant-model: ")
+    out = DualPlantModel(b1_sign=-1.0, b1_min=0.01).control(ctx_of())
+    assert [e.run for e in out.events] == [0, 2, 3]  # b1_hat > 0 there, against the known sign
+    assert out.events[0].data == {"b1_hat": 1.5, "b1_used": -0.01}
