@@ -273,6 +273,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     Pp = np.zeros(n)
     Qp = np.zeros(m)
     S = np.empty((p, p))
+    SB = np.empty((p, p + 1))
     xs = np.empty(p)
     pe = np.empty(max(n - 1, 0))
     up = np.empty(max(m - 1, 0))
@@ -371,7 +372,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                 iv[0] = y_m
             elif law == LAW_PP or law == LAW_DPP:
                 # (6.9) with Remark 1 (dualopt.sylvester), the affine part (6.4') and the law (dualopt.laws)
-                singular, rc = pole_placement_core(th, n, m, law_par[1:1 + p], law_par[0], S, xs)  # noqa: F821
+                singular, rc = pole_placement_core(th, n, m, law_par[1:1 + p], law_par[0], S, SB, xs)  # noqa: F821
                 has_design = keep_design(singular, xs, Pp, Qp, has_design)  # noqa: F821
                 hold = singular
                 if singular:
@@ -675,11 +676,6 @@ def _singular_values_scalar(S):
     return np.linalg.svd(S)[1]
 
 
-def _linear_solve_scalar(S, rhs):
-    """:func:`dualopt.sylvester.linear_solve` for one system (compiled as ``linear_solve``)."""
-    return np.linalg.solve(S, rhs)
-
-
 def _svd_values_scalar(W):
     """:func:`dualopt.error_free.svd_values` for one matrix (compiled as ``svd_values``)."""
     return np.linalg.svd(W)[1]
@@ -696,7 +692,7 @@ def _solve_flagged_scalar(H, B):
 
 #: the loop's own scalar functions (plumbing: dot products, roots, linear algebra, event rows, the loop)
 _LOOP_FUNCS = {"as_coeffs": _as_coeffs_scalar,
-               "singular_values": _singular_values_scalar, "linear_solve": _linear_solve_scalar,
+               "singular_values": _singular_values_scalar,
                "svd_values": _svd_values_scalar, "solve_flagged": _solve_flagged_scalar,
                "_decision_rows": _decision_rows,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,

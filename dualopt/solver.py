@@ -376,6 +376,12 @@ def solve_core(method, which, pr, coeffs, lo, hi, xtol, rtol, maxiter, has_umax,
 ROOT_BOUND = 1e50
 #: most safeguarded Newton steps per isolating interval (bisection alone needs < 2200 on [-1e50, 1e50])
 ROOT_MAXITER = 300
+#: most splitting steps after them (:func:`_split`): the exponent range of a double halves each step until the
+#: bracket spans at most a factor 2 (< 12 steps), a bracket holding 0 splits once at 0, then bisection reaches two
+#: adjacent floats in < 54 steps -- so every isolating interval ends resolved, none with an unconverged iterate
+ROOT_SPLITS = 100
+#: the smallest normal float: a zero end of a bracket, for :func:`_split`'s geometric mean
+_TINY = np.finfo(float).tiny
 
 
 def _level_coefficients(c, d, L, inv, out):
@@ -406,13 +412,28 @@ def _same_sign(a, b):
     return lor(land(a > 0, b > 0), land(a < 0, b < 0))
 
 
+def _split(lo, hi):
+    """A point strictly inside ``lo < hi`` that needs no scale: 0 where the bracket holds 0 inside; on one side
+    of 0, where the ends differ by more than a factor 2, their geometric mean (sign * sqrt(|lo|) sqrt(|hi|), a
+    zero end taken as :data:`_TINY`), which halves the bracket's exponent range; otherwise the midpoint."""
+    inside = land(lo < 0, hi > 0)
+    alo, ahi = np.abs(lo), np.abs(hi)
+    small = np.maximum(np.minimum(alo, ahi), _TINY)
+    big = np.maximum(alo, ahi)
+    geo = where(hi > 0, 1.0, -1.0) * (np.sqrt(small) * np.sqrt(big))
+    return where(inside, 0.0, where(big > 2.0 * small, geo, 0.5 * lo + 0.5 * hi))
+
+
 def _interval_root(lc, L, a, b):
     """The root of :math:`q_L` in :math:`(a, b]`, NaN where it has none (no sign change, or a >= b).
 
     :math:`q_L` is monotone there (a and b are consecutive roots of :math:`q_L' = q_{L-1}`, or the
     root bound), so there is at most one. Newton's steps from the midpoint, each kept only inside the
     bracket (a bisection step otherwise), until q(x) is at the level of its rounding error, or the step
-    or the bracket is at round-off. A batch iterates on its unfinished runs only (:func:`take`,
+    or the bracket is at round-off. A root many orders of magnitude from the midpoint (``u^5 + 1e300 u^4 - 1``:
+    roots +-1e-75 in a bracket of width 1e50, where each Newton step shrinks x by a constant factor) is not
+    reached in :data:`ROOT_MAXITER` steps; then splitting steps (:func:`_split`, no Newton) take the bracket to
+    it, at most :data:`ROOT_SPLITS` of them. A batch iterates on its unfinished runs only (:func:`take`,
     :func:`put_at`; on average about a sixth of the batch is still iterating), the compiled engine on
     its one run: the same operations on each run's numbers either way.
     """
@@ -427,9 +448,10 @@ def _interval_root(lc, L, a, b):
     lo, hi, flo = take(active, a), take(active, b), take(active, fa)
     x = 0.5 * lo + 0.5 * hi
     go = take(active, active)
-    for _ in range(ROOT_MAXITER):
+    for it in range(ROOT_MAXITER + ROOT_SPLITS):
         if not anyof(go):
             break
+        splits = it >= ROOT_MAXITER  # Newton has not converged: split the bracket (a Python bool, both engines)
         q, dq, qa = _horner(c, L, x)
         up = _same_sign(q, flo)  # q(x) has the sign of q(lo): the root is above x
         lo = where(up, x, lo)
@@ -437,8 +459,8 @@ def _interval_root(lc, L, a, b):
         hi = where(lnot(up), x, hi)
         step = q / where(dq == 0, 1.0, dq)
         xn = x - step
-        newton = land(dq != 0, land(xn > lo, xn < hi))
-        mid = 0.5 * lo + 0.5 * hi
+        newton = land(land(dq != 0, land(xn > lo, xn < hi)), not splits)
+        mid = _split(lo, hi) if splits else 0.5 * lo + 0.5 * hi
         resolved = lnot(land(mid > lo, mid < hi))  # the bracket is two adjacent floats
         noise = np.abs(q) <= 4.0 * _EPS * qa  # q(x) is at the level of its own rounding error: x is the root
         small = land(newton, np.abs(step) <= 4.0 * _EPS * np.abs(x))
@@ -448,7 +470,7 @@ def _interval_root(lc, L, a, b):
         x = where(newton, xn, mid)
         at, c, lo, hi, flo, x = take(go, at), take_rows(go, c), take(go, lo), take(go, hi), take(go, flo), take(go, x)
         go = take(go, go)
-    return put_at(root, at, go, x)  # ROOT_MAXITER steps without convergence: the last iterate
+    return put_at(root, at, go, x)  # not reached with go set (see ROOT_SPLITS); it would be the last iterate
 
 
 def real_roots_core(coeffs):
@@ -510,7 +532,7 @@ def real_roots_where(want, coeffs):
 #: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
 ELEMENTWISE = ("bracket_ok", "_start", "_counted", "bisect_core", "chandrupatla_core", "newton_core", "_cheaper",
                "global_min_core", "roundoff_status", "solve_core", "_level_coefficients", "_horner",
-               "_same_sign", "_interval_root", "real_roots_core", "real_roots_where")
+               "_same_sign", "_split", "_interval_root", "real_roots_core", "real_roots_where")
 
 
 # ------------------------------------------------------------------ batched wrappers
@@ -591,17 +613,6 @@ METHODS = ("chandrupatla", "bisect", "newton")
 
 
 # ------------------------------------------------------------------ polynomial roots
-def polyval(coeffs: Array, u: Array) -> Array:
-    """Batched Horner: ``coeffs`` (R, d+1) highest power first, ``u`` (R, ...)."""
-    coeffs = np.asarray(coeffs, dtype=float)
-    u = np.asarray(u, dtype=float)
-    extra = (1,) * (u.ndim - 1)
-    out = np.zeros_like(u)
-    for j in range(coeffs.shape[1]):
-        out = out * u + coeffs[:, j].reshape((-1,) + extra)
-    return out
-
-
 def real_roots(coeffs: Array) -> Array:
     """All real roots of a batch of polynomials (NaN-padded, ascending): :func:`real_roots_core`.
 

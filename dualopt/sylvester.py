@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dualopt.elementwise import column, entry, lnot, lor, set_column, set_entry, where
+from dualopt.elementwise import anyof, column, entry, lnot, lor, set_column, set_entry, where
+from dualopt.error_free import solve_flagged
 from dualopt.errors import ConfigError
 
 
@@ -56,9 +57,12 @@ def singular_values(S):
     return np.linalg.svd(S, compute_uv=False)
 
 
-def linear_solve(S, rhs):
-    """``x`` with ``S x = rhs`` for every run (``(R, N)``; compiled: numba's ``solve`` of one system)."""
-    return np.linalg.solve(S, np.broadcast_to(rhs, S.shape[:-1])[..., None])[..., 0]
+def rcond_of(S, N):
+    """sigma_min / sigma_max of every run's N x N matrix ``S`` (0 for a zero matrix): the singularity measure
+    of Remark 1, ch. 6 (elementwise, both engines)."""
+    sv = singular_values(S)
+    top = column(sv, 0)
+    return where(top > 0, column(sv, N - 1) / where(top > 0, top, 1.0), 0.0)
 
 
 def fill_sylvester(theta, n, m, S):
@@ -80,26 +84,49 @@ def fill_sylvester(theta, n, m, S):
             set_entry(S, i + q, m + i, column(theta, n + q))
 
 
-def pole_placement_core(theta, n, m, rhs, rcond_tol, S, x):
+#: the lower bound of rcond (below) decides alone where it clears rcond_tol by this factor (a margin far above
+#: the bound's round-off); closer to the tolerance, or below it, the singular values decide
+BOUND_MARGIN = 2.0
+
+
+def pole_placement_core(theta, n, m, rhs, rcond_tol, S, B, x):
     """Solves P B' + Q A = A* (6.9) into ``x = [q_0..q_{m-1}, p_0..p_{n-1}]``; returns ``(singular, rcond)``.
 
     Elementwise (:mod:`dualopt.elementwise`): the numpy engine runs it on ``(R, ...)`` arrays,
-    the compiled engine on one run's. ``rhs`` is A* padded to n + m entries; ``S`` a work matrix
-    (overwritten). Singular (rcond = smallest / largest singular value below ``rcond_tol``,
-    Remark 1): x = 0.
+    the compiled engine on one run's. ``rhs`` is A* padded to n + m entries; ``S`` (N x N, N = n + m)
+    receives the Sylvester matrix, ``B`` (N x (N + 1)) is work. Singular (Remark 1): rcond, the ratio of
+    the smallest to the largest singular value of S (:func:`rcond_of`), below ``rcond_tol``, or S exactly
+    singular; then x = 0.
+
+    One solve gives x and S^-1 (right sides [A*, I]). Since sigma_max <= ||S||_F and
+    1 / sigma_min <= ||S^-1||_F, :math:`1 / (\\|S\\|_F \\|S^{-1}\\|_F)` is a lower bound of rcond: where it is at
+    least :data:`BOUND_MARGIN` times ``rcond_tol`` the matrix is nonsingular and that bound is the returned
+    rcond; only the other runs (none, at almost every step) compute the singular values, which decide
+    there and are their returned rcond -- the same decision as the singular values of every run, without
+    an SVD per step.
     """
     N = n + m
     fill_sylvester(theta, n, m, S)
-    sv = singular_values(S)
-    top = column(sv, 0)
-    rc = where(top > 0, column(sv, N - 1) / where(top > 0, top, 1.0), 0.0)
-    singular = lnot(rc >= rcond_tol)
+    zero = 0.0 * column(theta, 0)
+    for i in range(N):  # the right sides [A*, I]
+        set_entry(B, i, 0, rhs[i] + zero)
+        for j in range(N):
+            set_entry(B, i, j + 1, (1.0 if i == j else 0.0) + zero)
+    X, ok = solve_flagged(S, B)
+    fs = zero
+    fi = zero
     for i in range(N):
         for j in range(N):
-            set_entry(S, i, j, where(singular, 1.0 if i == j else 0.0, entry(S, i, j)))
-    sol = linear_solve(S, rhs)
+            fs = fs + entry(S, i, j) * entry(S, i, j)
+            fi = fi + entry(X, i, j + 1) * entry(X, i, j + 1)
+    bound = 1.0 / np.sqrt(where(ok, fs * fi, np.inf))  # rcond >= bound (NaN or 0 where not finite or not ok)
+    sure = bound >= BOUND_MARGIN * rcond_tol
+    rc = bound
+    if anyof(lnot(sure)):
+        rc = where(sure, bound, rcond_of(S, N))
+    singular = lor(lnot(ok), lnot(rc >= rcond_tol))
     for i in range(N):
-        set_column(x, i, where(singular, 0.0, column(sol, i)))
+        set_column(x, i, where(singular, 0.0, entry(X, i, 0)))
     return singular, rc
 
 
@@ -117,13 +144,17 @@ def keep_design(singular, x, P, Q, valid):
 
 
 #: the elementwise definitions above, compiled for scalars by :mod:`dualopt.compiled`
-#: (``singular_values`` and ``linear_solve`` get scalar forms there)
-ELEMENTWISE = ("fill_sylvester", "pole_placement_core", "keep_design")
+#: (``singular_values`` and ``solve_flagged`` get scalar forms there)
+ELEMENTWISE = ("fill_sylvester", "rcond_of", "pole_placement_core", "keep_design")
 
 
 @dataclass
 class PolePlacementSolution:
-    """P (R, n), Q (R, m) coefficient arrays (ascending powers of q^-1), and flags."""
+    """P (R, n), Q (R, m) coefficient arrays (ascending powers of q^-1), and flags.
+
+    ``rcond`` is :func:`pole_placement_core`'s: the singular-value ratio where it decided (near or below
+    ``rcond_tol``), the lower bound :math:`1 / (\\|S\\|_F \\|S^{-1}\\|_F)` where that showed the matrix nonsingular.
+    """
 
     P: np.ndarray
     Q: np.ndarray
@@ -162,10 +193,9 @@ def solve_pole_placement(theta: np.ndarray, n: int, m: int, a_star=(1.0,), rcond
     rhs = np.zeros(N)
     rhs[: a_star.size] = a_star
     R = theta.shape[0]
-    S, x = np.empty((R, N, N)), np.empty((R, N))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        singular, rc = pole_placement_core(theta, n, m, rhs, rcond_tol, S, x)
-    S = sylvester_matrix(a_poly(theta, n), bprime_poly(theta, n))
+    S, B, x = np.empty((R, N, N)), np.empty((R, N, N + 1)), np.empty((R, N))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        singular, rc = pole_placement_core(theta, n, m, rhs, rcond_tol, S, B, x)
     residual = np.linalg.norm(np.einsum("rij,rj->ri", S, x) - rhs, axis=1)
     residual = np.where(singular, np.inf, residual)
     return PolePlacementSolution(P=x[:, m:], Q=x[:, :m], singular=singular, residual=residual, rcond=rc)

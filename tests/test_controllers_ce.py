@@ -80,6 +80,26 @@ def test_common_factor_is_remark_1():
     assert np.isfinite(out.u[0]) and u_good.shape == (1,)
 
 
+def test_singular_is_decided_by_the_singular_values_near_a_common_factor():
+    """Remark 1's test is sigma_min / sigma_max < rcond_tol: the Frobenius lower bound that spares the SVD at most
+    steps must decide exactly as the singular values of every matrix do, also within a factor 2 of the tolerance."""
+    from dualopt.sylvester import a_poly, bprime_poly, sylvester_matrix
+
+    rng = np.random.default_rng(2)
+    R = 4000
+    r, s, b = rng.uniform(-0.9, 0.9, R), rng.uniform(-0.9, 0.9, R), rng.uniform(0.5, 2.0, R)
+    d = 10 ** rng.uniform(-13, -6, R) * rng.choice([-1, 1], R)  # B' = b (1 - (r + d) q^-1): near A's root r
+    theta = np.stack([r + s, -r * s, b, -b * (r + d)], axis=1)
+    sol = solve_pole_placement(theta, 2, 2)
+    sv = np.linalg.svd(sylvester_matrix(a_poly(theta, 2), bprime_poly(theta, 2)), compute_uv=False)
+    ratio = sv[:, -1] / sv[:, 0]
+    assert 0.2 * R < sol.singular.sum() < 0.8 * R and ((ratio > 1e-10) & (ratio < 2e-10)).sum() > 50
+    np.testing.assert_array_equal(sol.singular, ~(ratio >= 1e-10))
+    np.testing.assert_allclose(sol.rcond[sol.singular], ratio[sol.singular], rtol=1e-6)  # the events' rcond
+    assert np.all(sol.rcond[~sol.singular] <= ratio[~sol.singular] * (1 + 1e-9))  # elsewhere a lower bound
+    assert np.all(sol.P[sol.singular] == 0) and np.all(sol.residual[~sol.singular] < 1e-6)
+
+
 def test_remark_1_holds_theta_in_closed_loop():
     plant = DARMAPlant([2.0, -0.99], [0.5, 1.0])
     res = simulate(plant, Projection(), PolePlacement(), _ref, 5, [0.8, -0.15, 1.0, -0.5]).run(0)

@@ -41,14 +41,6 @@ def test_newton_wrapper_takes_the_given_end_values():
     assert res.status[0] == S.BRACKET_INVALID and not res.bracket_valid[0]
 
 
-def test_polyval_is_horner_row_by_row():
-    co = np.array([[1.0, -3.0, 2.0], [2.0, 0.0, -1.0]])
-    u = np.array([[0.0, 1.0, 2.5], [-1.0, 0.5, 3.0]])
-    want = np.array([np.polyval(co[i], u[i]) for i in range(2)])
-    np.testing.assert_array_equal(S.polyval(co, u), want)
-    np.testing.assert_array_equal(S.polyval(co, u[:, 0]), want[:, 0])  # (R,) points
-
-
 def _step(u):
     """A sign change at 0.3 that is never exactly zero: no solver can stop early on it."""
     return np.where(u < 0.3, -1.0, 1.0)
@@ -200,11 +192,6 @@ def test_global_minimum_ties_go_to_the_first_candidate_and_inner_roots_count():
     assert g.u[0] == -0.5 and g.V[0] == 0.25 and g.at_bound[0]
     g = S.global_minimise(_V, _CO, u_max=2.0)  # the root 1 is inside the box and beats both box ends
     assert g.u[0] == 1.0 and not g.at_bound[0]
-
-
-def test_polyval_of_integer_input_is_float():
-    out = S.polyval(np.array([[1, 2]]), np.array([[3]]))
-    assert out.dtype == float and out[0, 0] == 5.0
 
 
 @pytest.mark.parametrize("method", ["bisect", "newton", "chandrupatla"])

@@ -96,6 +96,36 @@ def test_real_roots_edge_cases():
     np.testing.assert_allclose(rr[5], [-2.0, -1.0, 0.0, 1.0, 2.0], rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("k", [60, 100, 200, 300])
+def test_real_roots_far_from_the_bracket_midpoint(k):
+    """Roots many orders of magnitude below the root bound (Newton from the midpoint shrinks x by a constant
+    factor per step; these took the last iterate, e.g. +-1.65e12 for u^5 + 1e300 u^4 - 1): found by the
+    splitting steps, every reported root a root."""
+    # (not here: roots where every term of the polynomial underflows, e.g. u^3 - 1e-300 u -- open)
+    co = np.array([[1.0, 10.0 ** k, 0.0, 0.0, 0.0, -1.0],  # u^4 (u + 10^k) = 1: +-10^(-k/4) (-10^k is out of bound)
+                   [1.0, -(10.0 ** k), 0.0, 0.0, 0.0, 1.0],  # u^4 (u - 10^k) = -1: the same two
+                   [1.0, 0.0, 0.0, 0.0, 0.0, -(10.0 ** -k)],  # u^5 = 10^-k
+                   [0.0, 0.0, 1.0, 0.0, -(10.0 ** -min(k, 200)), 0.0]])  # u (u^2 - 10^-k): 0, +-10^(-k/2)
+    rr = S.real_roots(co)
+    q = 10.0 ** (-k / 4)
+    np.testing.assert_allclose(rr[0, :2], [-q, q], rtol=1e-12)
+    np.testing.assert_allclose(rr[1, :2], [-q, q], rtol=1e-12)
+    np.testing.assert_allclose(rr[2, :1], [10.0 ** (-k / 5)], rtol=1e-12)
+    r3 = 10.0 ** (-min(k, 200) / 2)
+    np.testing.assert_allclose(rr[3, :3], [-r3, 0.0, r3], rtol=1e-12)
+    assert np.isnan(rr[:3, 2:]).all() and np.isnan(rr[2, 1:]).all() and np.isnan(rr[3, 3:]).all()
+
+
+def test_split_halves_the_exponent_range():
+    """:func:`dualopt.solver._split`: 0 inside a bracket around 0, the geometric mean across orders of magnitude
+    (a zero end as the smallest normal float), the midpoint within a factor 2; always strictly inside."""
+    lo = np.array([-3.0, 1e-300, 0.0, -1e40, 1.0, -2.0, 5e-324])
+    hi = np.array([2.0, 1e50, 1e10, -1e-10, 1.5, 0.0, 1e-300])
+    x = S._split(lo, hi)
+    np.testing.assert_allclose(x[:5], [0.0, 1e-125, np.sqrt(np.finfo(float).tiny * 1e10), -1e15, 1.25], rtol=1e-12)
+    assert x[5] == -np.sqrt(np.finfo(float).tiny * 2.0) and np.all((lo < x) & (x < hi))
+
+
 def test_real_roots_where_computes_only_the_marked_runs():
     rng = np.random.default_rng(4)
     co = rng.normal(size=(40, 6))
