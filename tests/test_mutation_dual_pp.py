@@ -21,15 +21,7 @@ from dualopt.controllers.dual_pp import (
 from dualopt.errors import ConfigError
 from dualopt.solver import Status
 
-THETA = np.array([[0.5, -0.2, 1.5, 0.3],
-                  [-0.4, 0.1, -0.8, 0.2],
-                  [0.9, 0.05, 2.0, -0.6],
-                  [0.1, 0.15, 0.7, 0.4]])
-Z = np.array([[1.0, -0.5, 0.25],
-              [0.3, 0.2, -1.0],
-              [-2.0, 1.0, 0.5],
-              [0.0, 0.4, 2.0]])
-YREF = np.array([1.0, -0.5, 0.3, 2.0])
+from mutation_step_data import THETA, YREF, Z  # n = m = 2, R = 4: the shared hand-made step
 YH = np.array([[1.0, -0.5, 0, 0], [0.3, 0.2, 0, 0], [-2.0, 1.0, 0, 0], [0.0, 0.4, 0, 0]])
 RH = np.array([[0.5, 0, 0, 0], [1.0, 0, 0, 0], [0.0, 0, 0, 0], [-1.0, 0, 0, 0]])
 UH = np.array([[0.25, 0.0, 0, 0], [-1.0, 0, 0, 0], [0.5, 0, 0, 0], [2.0, 0, 0, 0]])
