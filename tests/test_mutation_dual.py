@@ -17,7 +17,7 @@ from dualopt.controllers.base import StepContext
 from dualopt.errors import ConfigError
 from dualopt.solver import Status
 
-from mutation_step_data import THETA, YREF, Z  # n = m = 2, R = 4: the shared hand-made step
+from mutation_step_data import THETA, YREF, Z, argmin  # n = m = 2, R = 4: the shared hand-made step
 
 
 def _spd(R, p, seed=3):
@@ -53,24 +53,6 @@ def Pbb_next(u, P=P_LS, z=Z):
     Ph = np.einsum("rij,rj->ri", P, h)
     return P[:, 2, 2] - Ph[:, 2] ** 2 / (1.0 + np.einsum("ri,ri->r", h, Ph))
 
-
-def argmin(V, lo, hi, n=601):
-    """Row-wise minimiser of V (R-vector function of an R-vector u) on [lo, hi]: grid, then golden sections."""
-    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-    t = np.linspace(0.0, 1.0, n)
-    grid = lo[None, :] + t[:, None] * (hi - lo)[None, :]
-    vals = np.array([V(g) for g in grid])
-    i = np.argmin(vals, axis=0)
-    step = (hi - lo) / (n - 1)
-    a = np.maximum(lo, grid[i, np.arange(lo.size)] - step)
-    b = np.minimum(hi, grid[i, np.arange(lo.size)] + step)
-    g = (np.sqrt(5) - 1) / 2
-    for _ in range(60):
-        c, d = b - g * (b - a), a + g * (b - a)
-        left = V(c) < V(d)
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-    return (a + b) / 2
 
 
 def v_proj(alpha, lam):

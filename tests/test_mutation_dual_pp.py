@@ -21,7 +21,7 @@ from dualopt.controllers.dual_pp import (
 from dualopt.errors import ConfigError
 from dualopt.solver import Status
 
-from mutation_step_data import THETA, YREF, Z  # n = m = 2, R = 4: the shared hand-made step
+from mutation_step_data import THETA, YREF, Z, argmin  # n = m = 2, R = 4: the shared hand-made step
 YH = np.array([[1.0, -0.5, 0, 0], [0.3, 0.2, 0, 0], [-2.0, 1.0, 0, 0], [0.0, 0.4, 0, 0]])
 RH = np.array([[0.5, 0, 0, 0], [1.0, 0, 0, 0], [0.0, 0, 0, 0], [-1.0, 0, 0, 0]])
 UH = np.array([[0.25, 0.0, 0, 0], [-1.0, 0, 0, 0], [0.5, 0, 0, 0], [2.0, 0, 0, 0]])
@@ -32,21 +32,6 @@ def ctx_of(theta=THETA, z=Z, y_ref=YREF, y_hist=YH, **kw):
     return StepContext.from_arrays(theta.copy(), z.copy(), y_ref, 2, 2, k=5, y_hist=y_hist.copy(),
                                    y_ref_hist=RH.copy(), u_hist=UH.copy(), **kw)
 
-
-def argmin(V, lo, hi, n=601):
-    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-    t = np.linspace(0.0, 1.0, n)
-    grid = lo[None, :] + t[:, None] * (hi - lo)[None, :]
-    i = np.argmin(np.array([V(g) for g in grid]), axis=0)
-    step = (hi - lo) / (n - 1)
-    a = np.maximum(lo, grid[i, np.arange(lo.size)] - step)
-    b = np.minimum(hi, grid[i, np.arange(lo.size)] + step)
-    g = (np.sqrt(5) - 1) / 2
-    for _ in range(60):
-        c, d = b - g * (b - a), a + g * (b - a)
-        left = V(c) < V(d)
-        b, a = np.where(left, d, b), np.where(left, a, c)
-    return (a + b) / 2
 
 
 def s_terms(P, Q, theta=THETA):
