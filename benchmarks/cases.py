@@ -416,7 +416,7 @@ def _fresh_process_rows(p, log):
 def _compiled_rows(p, log, batch_us, single_us):
     """The compiled batch (1 thread, every core), the anchor, and a single run of every law."""
     from dualopt import compiled
-    from dualopt.registry import CONTROLLERS
+    from dualopt.registry import CONTROLLERS, load_all
     from dualopt.simulate import RunConfig, run_config, simulate
 
     import numba
@@ -524,6 +524,7 @@ def _compiled_rows(p, log, batch_us, single_us):
                                              "a disk-cache load (hit) or a compile (miss; callees another "
                                              "specialisation compiled already are shared)"}))
     numpy_only = []
+    load_all()  # the multistep controllers register when their module is imported
     for name in sorted(CONTROLLERS):
         if name in LAW_CONFIGS or name == "certainty-equivalence":
             continue

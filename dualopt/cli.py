@@ -292,8 +292,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``dualopt`` parser: ``list``, ``simulate`` and the subcommands of ``SUBCOMMAND_MODULES``."""
+def build_parser(own_only: bool = False) -> argparse.ArgumentParser:
+    """The ``dualopt`` parser: ``list``, ``simulate`` and the subcommands of ``SUBCOMMAND_MODULES``.
+
+    ``own_only``: ``list`` and ``simulate`` only, without importing ``SUBCOMMAND_MODULES`` (what
+    :func:`main` builds when one of those two runs: a fresh ``dualopt simulate`` imports no sweep,
+    reproduce, crosscheck or bench code).
+    """
     from dualopt import __version__
 
     parser = _Parser(prog="dualopt", description="Dual adaptive control (He, 1989): simulate, reproduce, check.")
@@ -309,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_sim.add_argument("--out", help="result JSON path")
     p_sim.add_argument("--plot", help="figure PNG path")
     p_sim.set_defaults(func=cmd_simulate)
-    for mod in SUBCOMMAND_MODULES:
+    for mod in [] if own_only else SUBCOMMAND_MODULES:
         importlib.import_module(mod).register_cli(sub)
     for p in sub.choices.values():
         p.add_argument("--max-memory", default=None, metavar="SIZE",
@@ -329,8 +334,10 @@ def one_line(exc: BaseException) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``); bad input prints one line and returns 2."""
-    try:
-        parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:  # the first word that is no option names the command (the top-level options take no value)
+        command = next((a for a in argv if not a.startswith("-")), None)
+        parser = build_parser(own_only=command in ("list", "simulate"))
         args = parser.parse_args(argv)
         from dualopt.resources import max_memory, max_time
         from dualopt.simulate import engine_default

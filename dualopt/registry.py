@@ -22,9 +22,17 @@ REGISTERING_MODULES = [
     "dualopt.plants",
     "dualopt.estimators",
     "dualopt.controllers",
+    "dualopt.controllers.horizon",  # dual-horizon: not imported by dualopt.controllers (heavy, multistep)
+    "dualopt.controllers.optimal",  # optimal-dual: likewise
     "dualopt.error_free",
     "dualopt.experiments",
 ]
+
+# The module that registers the common names of a table: :func:`lookup` imports it first and
+# everything (:func:`load_all`) only for a name it does not register, so `dualopt simulate` of a
+# one-step law imports neither the multistep controllers nor the experiments.
+_FIRST_MODULE = {id(PLANTS): "dualopt.plants", id(ESTIMATORS): "dualopt.estimators",
+                 id(CONTROLLERS): "dualopt.controllers"}
 
 
 def _register(table: dict, kind: str) -> Callable[[str], Callable[[Any], Any]]:
@@ -55,8 +63,12 @@ def load_all() -> None:
 
 
 def lookup(table: dict, name: str, field: str) -> Any:
-    """``table[name]`` or a ConfigError naming ``field`` and the known names."""
-    load_all()
+    """``table[name]`` or a ConfigError naming ``field`` and the known names (every registered one)."""
+    first = _FIRST_MODULE.get(id(table))
+    if first is not None:
+        importlib.import_module(first)
+    if name not in table:
+        load_all()
     try:
         return table[name]
     except KeyError:

@@ -329,3 +329,29 @@ def test_b1_known_with_a_projection_learning_term_is_refused(law):
         run_config(dict(plant="eq3.37", controller=law, known=["b1"], theta0=[0.1, 0.1, 1.0, 0.1], steps=5,
                         engine="numpy"))
     assert ei.value.field == "known"
+
+
+def test_one_step_law_lookup_imports_no_multistep_controller():
+    """The registry is lazy: looking up a one-step law imports neither the horizon nor the optimal
+    controller (nor the experiments), and `dualopt simulate`'s parser no other subcommand's module;
+    the multistep names are found by lookup and listed after load_all."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parent.parent)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
+    code = ("import sys\n"
+            "from dualopt import registry as r\n"
+            "r.lookup(r.CONTROLLERS, 'dual-projection', 'c'); r.lookup(r.ESTIMATORS, 'projection', 'e')\n"
+            "heavy = [m for m in ('dualopt.controllers.horizon', 'dualopt.controllers.optimal', 'dualopt.optimal',\n"
+            "                     'dualopt.horizon_kernel', 'dualopt.experiments') if m in sys.modules]\n"
+            "from dualopt.cli import build_parser\n"
+            "build_parser(own_only=True).parse_args(['simulate', '--controller', 'dual-projection'])\n"
+            "heavy += [m for m in ('dualopt.sweep', 'dualopt.reproduce', 'dualopt.crosscheck') if m in sys.modules]\n"
+            "assert not heavy, heavy\n"
+            "assert r.lookup(r.CONTROLLERS, 'dual-horizon', 'c').__name__ == 'DualHorizon'\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert {"dual-horizon", "optimal-dual"} <= set(CONTROLLERS)  # load_all (top of this file) lists them
