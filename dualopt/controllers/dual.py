@@ -56,7 +56,7 @@ from dualopt.controllers.base import (
     projection_M,
 )
 from dualopt import laws
-from dualopt.decision import DecideOptions, StepDecision, decide, decision_events, decision_of
+from dualopt.decision import DecideOptions, StepDecision, decision_events, decision_of
 from dualopt.errors import ConfigError
 from dualopt.problem import StepProblem, quadratic_cost, quadratic_problem
 from dualopt.registry import register_controller
@@ -86,14 +86,6 @@ def _choice(value, field: str, choices) -> str:
     if value not in choices:
         raise ConfigError(field, f"unknown value {value!r}; known: {', '.join(choices)}")
     return value
-
-
-def _safe(u: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Replace non-finite entries of u by the fallback (then by 0); returns (u, replaced)."""
-    bad = ~np.isfinite(u)
-    out = np.where(bad, fallback, u)
-    out = np.where(np.isfinite(out), out, 0.0)
-    return out, bad
 
 
 def _outputs_and_events(law, ctx: StepContext, values) -> tuple[dict, list[Event]]:
@@ -161,15 +153,6 @@ class DualBase(Controller):
         return DecideOptions(method=self.method, xtol=self.xtol, rtol=self.rtol, maxiter=self.maxiter,
                              u_max=self.u_max, policy=self.policy, verify_global=self.verify_global)
 
-    def _solve(self, ctx: StepContext, prob: StepProblem, closed: np.ndarray, u_closed: np.ndarray,
-               fallback: np.ndarray) -> tuple[np.ndarray, dict, list[Event]]:
-        """Decide u for ``prob`` (:func:`dualopt.decision.decide`); rows ``closed`` take ``u_closed``.
-
-        Returns ``(u, info, events)`` (see :meth:`_record`).
-        """
-        prob = dataclasses.replace(prob, k=ctx.k, u_max=self.u_max)
-        return self._record(ctx, prob, decide(prob, self.options(), closed, u_closed, fallback))
-
     def _record(self, ctx: StepContext, prob: StepProblem, d: StepDecision) -> tuple[np.ndarray, dict, list[Event]]:
         """Events and info of a decision; keeps :attr:`last_problem` (solved copy) and :attr:`last_decision`."""
         events = decision_events(prob, d, ctx.active, self.verify_global)
@@ -180,10 +163,6 @@ class DualBase(Controller):
             "iterations": d.iterations.astype(float), "bracket_valid": d.bracket_valid.astype(float),
         }
         return d.u, info, events
-
-
-def _zero_lam_rows(lam: np.ndarray) -> np.ndarray:
-    return lam == 0
 
 
 class _QuinticLaw(DualBase):
@@ -300,7 +279,12 @@ class DualGain(DualBase):
     """Correction-gain dual control (3.34)-(3.35).
 
     .. math:: V(k) = [\\hat y(k) - y^*(k)]^2 + \\alpha u^2 + \\lambda \\|K(k)\\|^{-2},
-              \\quad \\|K\\|^{-2} = \\frac{1 + h^Th}{h^Th} \\quad (3.35)
+              \\quad \\|K\\|^{-2} = \\frac{(1 + h^Th)^2}{h^Th}
+              = \\frac{1}{h^Th} + (M + 1) + u^2 \\quad (3.35)
+
+    with :math:`K = h / (1 + h^Th)` (3.34) and :math:`h^Th = z^Tz + u^2 = M - 1 + u^2`: the
+    cost of ``derive.topics.derive_dual_gain``. The thesis' first printed form
+    :math:`(1 + h^Th)/h^Th` lacks the square; its printed expansion has it (derive/errata.py).
 
     The thesis gives no bounds for (3.35); u is the global minimiser over
     the real roots of its generated stationarity quintic (status

@@ -107,7 +107,7 @@ class DualPolePlacement(_QuinticLaw):
         for key in ("u_c", "u_l"):
             info[key] = np.where(no_design, 0.0, info[key])
         # The problem records the u actually applied; its status says it is not the solver's.
-        solved = cast(StepProblem, self.last_problem)  # set by _solve just above
+        solved = cast(StepProblem, self.last_problem)  # set by _record just above
         status = np.where(no_design, np.int8(_solver.Status.OVERRIDDEN), cast(np.ndarray, solved.status)).astype(np.int8)
         self.last_problem = dataclasses.replace(solved, u=u, status=status)
         info["solver_status"] = status.astype(float)
