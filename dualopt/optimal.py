@@ -700,8 +700,10 @@ class PriorGainIntegrator(DARMAPlant):
     any batch, every law sees the same gains and noise for the same seeds (common random numbers),
     and the sweep machinery (:mod:`dualopt.sweep`) needs nothing beyond a grid over ``seed``.
 
-    Parameters (besides :class:`dualopt.plants.DARMAPlant`'s; ``a = [1]``, ``b = [b_hat(0)]``)
-    ------------------------------------------------------------------------------------------
+    Those of :class:`dualopt.plants.DARMAPlant`, with ``a = [1]`` and ``b = [b_hat(0)]``, and one more:
+
+    Parameters
+    ----------
     prior_var : float
         P(0) > 0, the prior variance of b (the prior mean is ``b[0]``).
 

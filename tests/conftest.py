@@ -50,3 +50,17 @@ def pytest_runtest_makereport(item, call):
         if must_fail(reason):
             rep.outcome = "failed"
             rep.longrepr = f"CI=true: a skip that hides a missing dependency or file fails here: {reason}"
+
+
+@pytest.fixture(scope="session")
+def derived_files():
+    """``derive.build.generate()`` of this checkout, derived once per test process (read-only).
+
+    A derivation costs 4-14 s of CPU; the tests that only read it share this one. Tests that
+    check the derivation itself (determinism, cache clearing) still derive again.
+    """
+    from types import MappingProxyType
+
+    from derive import build
+
+    return MappingProxyType(build.generate())

@@ -27,21 +27,39 @@ def _run(*args, env=None, cwd=ROOT):
 
 
 def test_check_passes_on_committed_tree():
-    r = _run("--check", env={"PYTHONHASHSEED": "4242"})
+    """``--check`` in a fresh process under its own hash seed. The numba target is left to
+    tests/test_golden.py (the same ``numba_results`` on the committed kernels, ~11 s of compiling);
+    that ``--check`` runs it is :func:`test_check_runs_the_numba_target_unless_told_not_to`."""
+    r = _run("--check", "--no-numba", env={"PYTHONHASHSEED": "4242"})
     assert r.returncode == 0, r.stdout + r.stderr
+    assert "numpy" in r.stdout and "c99" in r.stdout and "numba" not in r.stdout.split("checked:")[-1]
     # how long --check takes is a benchmark's business, not a test's: a loaded machine fails any bound
 
 
-def _copy_generated(dst: Path) -> None:
-    for rel in build.generate():
+def test_check_runs_the_numba_target_unless_told_not_to(monkeypatch, derived_files):
+    calls = []
+    monkeypatch.setattr(build, "numba_results", lambda mods, golds, text, target: calls.append(target) or [])
+    kernels = {f"{build.GEN_DIR}/{build.KERNELS}.py"}
+    golds = {t: st.parsed for t, st in build.golden_state(ROOT).items()}
+    build.target_results(dict(derived_files), golds, c_check=False, only=kernels)
+    assert calls == ["numba"]
+    build.target_results(dict(derived_files), golds, c_check=False, only=kernels, numba_check=False)
+    assert calls == ["numba"]
+
+
+def _copy_generated(dst: Path, files) -> None:
+    for rel in files:
         src = ROOT / rel
         (dst / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(src, dst / rel)
 
 
-def test_check_fails_with_diff_after_tampering(tmp_path):
-    _copy_generated(tmp_path)
-    assert build.check(tmp_path)[0]
+def test_check_fails_with_diff_after_tampering(tmp_path, derived_files):
+    # the copy holds the committed golden vectors and accuracy table, so its derivation is this
+    # checkout's (derived_files); the subprocess below derives it afresh from the copy
+    files = dict(derived_files)
+    _copy_generated(tmp_path, files)
+    assert build.check(tmp_path, files)[0]
     target = tmp_path / "dualopt/_generated/dual_projection.py"
     text = target.read_text()
     target.write_text(text.replace("2*b1", "3*b1", 1))
@@ -53,19 +71,19 @@ def test_check_fails_with_diff_after_tampering(tmp_path):
     assert "-" in r.stdout and "3*b1" in r.stdout
     assert "a/dualopt/_generated/dual_ls.py" in r.stdout
     # --write repairs the copy, and only the copy
-    changed = build.write(tmp_path)
+    changed = build.write(tmp_path, files)
     assert sorted(changed) == ["dualopt/_generated/dual_ls.py",
                                "dualopt/_generated/dual_projection.py"]
-    assert build.check(tmp_path)[0]
-    assert build.check(ROOT)[0]
+    assert build.check(tmp_path, files)[0]
+    assert build.check(ROOT, files)[0]
 
 
-def test_deterministic_in_process():
+def test_deterministic_in_process(derived_files):
     """Two fresh derivations (caches cleared) give the same bytes."""
     from derive import errata as er
     from derive import topics
 
-    first = build.generate()
+    first = dict(derived_files)
     for fn in list(topics.TOPICS.values()) + [topics._taylor, topics.closed_form_costs,
                                               topics.learning_bound_square, er.comparisons]:
         fn.cache_clear()
@@ -74,24 +92,27 @@ def test_deterministic_in_process():
 
 @pytest.mark.slow
 def test_deterministic_across_processes(tmp_path):
-    """--write into empty roots under two hash seeds: byte-identical code, golden vectors and harness.
-    The committed accuracy table is copied in: it stays current exactly when the recomputed vectors equal
-    the committed ones (its fingerprint), and remeasuring it (numba, C, mpmath) would cost a minute."""
-    a, b = tmp_path / "a", tmp_path / "b"
-    for d, seed in ((a, "1"), (b, "12345")):
-        (d / "derive").mkdir(parents=True)
-        shutil.copyfile(ROOT / "derive" / "ACCURACY.md", d / "derive" / "ACCURACY.md")
-        r = _run("--write", "--root", str(d), env={"PYTHONHASHSEED": seed})
-        assert r.returncode == 0, r.stderr
-        assert "wrote derive/ACCURACY.md" not in r.stdout  # the vectors came out as committed: table current
-    files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
-    assert files
+    """--write into an empty root under hash seed 1 gives the committed tree: the same code, golden vectors
+    and harness, byte for byte apart from the lines that record the sympy/mpmath version. The committed tree
+    was written under another (random) seed, and test_check_passes_on_committed_tree derives it again
+    under seed 4242. The committed accuracy table is copied in: it stays current exactly when the recomputed
+    vectors equal the committed ones (its fingerprint), and remeasuring it (numba, C, mpmath) would cost a
+    minute."""
+    (tmp_path / "derive").mkdir()
+    shutil.copyfile(ROOT / "derive" / "ACCURACY.md", tmp_path / "derive" / "ACCURACY.md")
+    r = _run("--write", "--root", str(tmp_path), env={"PYTHONHASHSEED": "1"})
+    assert r.returncode == 0, r.stderr
+    assert "wrote derive/ACCURACY.md" not in r.stdout  # the vectors came out as committed: table current
+    files = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file())
+    assert f"{build.GEN_DIR}/{build.C_STEM}.c" in {str(f) for f in files}
+    assert any(str(f).startswith(f"{build.GEN_DIR}/golden/") for f in files)
     for rel in files:
-        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+        fresh, committed = (tmp_path / rel).read_text(encoding="utf-8"), (ROOT / rel).read_text(encoding="utf-8")
+        assert build._without_versions(fresh) == build._without_versions(committed), rel
 
 
-def test_headers_and_hashes():
-    files = build.generate()
+def test_headers_and_hashes(derived_files):
+    files = derived_files
     for m in derive_all():
         text = files[f"dualopt/_generated/{m.name}.py"]
         head = text.splitlines()[:4]
@@ -203,9 +224,9 @@ def test_rls_update_identity_matrix():
     assert printed.PRINTED["(2.6') P update"].has(printed.p_s)
 
 
-def test_table_committed_and_mentions_counterexamples():
+def test_table_committed_and_mentions_counterexamples(derived_files):
     text = (ROOT / "derive/PRINTED_VS_DERIVED.md").read_text()
-    assert text == build.generate()["derive/PRINTED_VS_DERIVED.md"]
+    assert text == derived_files["derive/PRINTED_VS_DERIVED.md"]
     assert "does NOT bracket" in text
 
 

@@ -97,7 +97,6 @@ def test_kernels_are_plain_python():
     assert len(kernels.__all__) == len(CASES)
 
 
-def test_kernels_in_check_set():
-    files = build.generate()
-    assert f"{build.GEN_DIR}/{build.KERNELS}.py" in files
-    assert files == build.generate()  # deterministic
+def test_kernels_in_check_set(derived_files):
+    # determinism of the whole derivation is tests/test_derive.py's
+    assert f"{build.GEN_DIR}/{build.KERNELS}.py" in derived_files

@@ -10,6 +10,7 @@ is skipped, with a reason, when the thesis is not there.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,21 @@ THESIS = ROOT / ledger.THESIS_REL
 
 ENTRIES = ledger.load()
 IDS = [e.id for e in ENTRIES]
+
+
+@functools.cache
+def _result(eid: str) -> ledger.Result:
+    """Entry ``eid``'s check, run once per test process (the status test, the ERRATA.md and the printed-field
+    tests read the same results; each check is deterministic)."""
+    return ledger.run_entry(ENTRIES[IDS.index(eid)])
+
+
+def _run_all() -> list:
+    """:func:`derive.ledger.run_all` on a fresh load, from the results of :func:`_result`."""
+    entries = ledger.load()
+    for e in entries:
+        e.result = _result(e.id)
+    return entries
 
 
 def test_schema():
@@ -48,7 +64,7 @@ def test_every_numbered_equation_present():
 @pytest.mark.parametrize("eid", IDS)
 def test_check_status_matches_ledger(eid):
     e = ENTRIES[IDS.index(eid)]
-    r = ledger.run_entry(e)
+    r = _result(eid)
     assert r.status == e["status"], f"({eid}) computed {r.status}, ledger {e['status']}: {r.detail}"
     if e["status"] in ("erratum", "fails"):
         assert r.input and r.printed_value and r.derived_value, f"({eid}) needs a concrete input with both values"
@@ -56,7 +72,7 @@ def test_check_status_matches_ledger(eid):
 
 def test_errata_md_not_stale(tmp_path):
     out = tmp_path / "ERRATA.md"
-    entries = ledger.run_all(ledger.load())
+    entries = _run_all()
     out.write_text(ledger.render(entries), encoding="utf-8")
     committed = (ROOT / "derive" / "ERRATA.md").read_text(encoding="utf-8")
     assert out.read_text(encoding="utf-8") == committed, "derive/ERRATA.md is stale: run `python -m derive ledger`"
@@ -77,7 +93,7 @@ def test_run_check_unknown():
 
 def test_every_printed_field_is_compared():
     """A ``printed`` field is read by its check or equals S's transcription (derive/printed.py)."""
-    entries = ledger.run_all(ledger.load())
+    entries = _run_all()
     assert ledger.printed_problems(entries) == []
     assert sum(bool(e.get("printed")) for e in entries) >= 25
 

@@ -44,6 +44,15 @@ def test_mypy_pins_are_left_out_of_the_config():
     assert ini.splitlines() == ["[mypy]", "files = dualopt", "ignore_missing_imports = True",
                                 "[mypy-dualopt.a,dualopt.b]", "disallow_untyped_defs = True"]
 
+def _mypy_cache() -> Path:
+    """mypy's incremental cache, kept per user beside the engine's numba cache (``dualopt cache`` shows the
+    folder's parent). A cold run analyses numpy's and scipy's stubs again (~35 s of CPU); mypy revalidates
+    every cached module against its source's hash and the options, so a warm cache gives the same verdict."""
+    from dualopt.engine_cache import cache_root
+
+    return cache_root().parent / "mypy" / f"py{sys.version_info.major}.{sys.version_info.minor}"
+
+
 @pytest.mark.slow
 def test_mypy(tmp_path):
     """mypy on all of dualopt/ (excluding _generated): no error outside the pinned modules of pyproject.toml.
@@ -59,7 +68,7 @@ def test_mypy(tmp_path):
     config, pinned = _mypy_ini_without_pins(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"])
     (tmp_path / "mypy.ini").write_text(config)
     proc = subprocess.run([sys.executable, "-m", "mypy", "--config-file", str(tmp_path / "mypy.ini"),
-                           "--cache-dir", str(tmp_path / "cache"), "--no-error-summary"],
+                           "--cache-dir", str(_mypy_cache()), "--no-error-summary"],
                           capture_output=True, text=True, cwd=ROOT)
     errors = [line for line in proc.stdout.splitlines() if ": error:" in line]
     assert proc.returncode in (0, 1) and (errors or proc.returncode == 0), proc.stdout[-4000:] + proc.stderr[-2000:]
