@@ -333,6 +333,7 @@ def _bracket_note(c: Comparison) -> str:
     )
 
 
+@lru_cache(maxsize=None)  # a pure function of the derivation; --check and the tests render it many times
 def render_table() -> str:
     comps = comparisons()
     lines = [

@@ -85,7 +85,8 @@ def test_deterministic_in_process(derived_files):
 
     first = dict(derived_files)
     for fn in list(topics.TOPICS.values()) + [topics._taylor, topics.closed_form_costs,
-                                              topics.learning_bound_square, er.comparisons]:
+                                              topics.learning_bound_square, er.comparisons,
+                                              er.render_table]:
         fn.cache_clear()
     assert build.generate() == first
 

@@ -13,7 +13,6 @@ import importlib
 import math
 import shutil
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -187,9 +186,10 @@ def test_render_parse_roundtrip(state):
 # --------------------------------------------------------------------------- semantic check
 
 
-def _tree(tmp_path):
-    """A copy of the committed generated files (what --check reads) under tmp_path."""
-    for rel in build.generate(recompute=False):
+def _tree(tmp_path, files):
+    """A copy of the committed generated files (what --check reads; ``files``: a derivation's paths) under
+    tmp_path."""
+    for rel in files:
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(ROOT / rel, tmp_path / rel)
     return tmp_path
@@ -201,8 +201,8 @@ def _edit(path, old, new, count=1):
     path.write_text(text.replace(old, new, count))
 
 
-def test_check_identical_and_version_lines(tmp_path):
-    root = _tree(tmp_path)
+def test_check_identical_and_version_lines(tmp_path, derived_files):
+    root = _tree(tmp_path, derived_files)
     res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.IDENTICAL, res.summary
     # another sympy/mpmath version recorded in the headers: still identical, not a failure
@@ -216,8 +216,8 @@ def test_check_identical_and_version_lines(tmp_path):
     assert "# sympy 1.13.3" in res.diff
 
 
-def test_check_harmless_text_change(tmp_path):
-    root = _tree(tmp_path)
+def test_check_harmless_text_change(tmp_path, derived_files):
+    root = _tree(tmp_path, derived_files)
     p = root / build.GEN_DIR / "dual_projection.py"
     _edit(p, "_t0 = ", "_t0 = +")  # same value, different text
     res = build.semantic_check(root, c_check=False, numba_check=False)
@@ -227,20 +227,22 @@ def test_check_harmless_text_change(tmp_path):
     assert any(r.target == "numpy (committed)" for r in res.results)
 
 
-def test_check_value_changed_names_function_and_input(tmp_path):
-    root = _tree(tmp_path)
+def test_check_value_changed_names_function_and_input(tmp_path, derived_files, capsys):
+    root = _tree(tmp_path, derived_files)
     _edit(root / build.GEN_DIR / "dual_ls.py", "2*Pbc_z", "2.001*Pbc_z")
-    r = subprocess.run([sys.executable, "-m", "derive", "--check", "--no-c", "--no-numba", "--root", str(root)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert r.returncode == build.VALUE_CHANGED, r.stdout + r.stderr
-    assert r.stderr.strip().count("\n") == 0 and "VALUES CHANGED" in r.stderr
-    rows = [ln for ln in r.stdout.splitlines() if ln.startswith("numpy (committed)")]
+    from derive.__main__ import main  # in this process: the CLI's entry is run in a subprocess by test_derive
+
+    rc = main(["--check", "--no-c", "--no-numba", "--root", str(root)])
+    out, err = capsys.readouterr()
+    assert rc == build.VALUE_CHANGED, out + err
+    assert err.strip().count("\n") == 0 and "VALUES CHANGED" in err
+    rows = [ln for ln in out.splitlines() if ln.startswith("numpy (committed)")]
     assert rows and all("dual_ls." in ln for ln in rows)
     assert any("(" in ln and ")" in ln for ln in rows)  # the worst input is shown
 
 
-def test_check_changed_golden_value(tmp_path):
-    root = _tree(tmp_path)
+def test_check_changed_golden_value(tmp_path, derived_files):
+    root = _tree(tmp_path, derived_files)
     p = root / build.golden_rel("dual_taylor")
     lines = p.read_text().splitlines()
     i = next(k for k, ln in enumerate(lines) if ln.startswith("law,base,"))
@@ -255,8 +257,8 @@ def test_check_changed_golden_value(tmp_path):
     assert {r.target for r in res.failing} == {"numpy", "kernels"}
 
 
-def test_stale_vectors_detected_without_high_precision(tmp_path):
-    root = _tree(tmp_path)
+def test_stale_vectors_detected_without_high_precision(tmp_path, derived_files):
+    root = _tree(tmp_path, derived_files)
     p = root / build.golden_rel("dual_minmax")
     _edit(p, "sha256 of the evaluated expressions: ", "sha256 of the evaluated expressions: 0")
     st = build.golden_state(root)
@@ -270,8 +272,8 @@ def test_stale_vectors_detected_without_high_precision(tmp_path):
     assert "golden dual_gain missing" in res.summary
 
 
-def test_write_keeps_current_vectors_without_recomputing(tmp_path, monkeypatch):
-    root = _tree(tmp_path)
+def test_write_keeps_current_vectors_without_recomputing(tmp_path, monkeypatch, derived_files):
+    root = _tree(tmp_path, derived_files)
     monkeypatch.setattr(G, "compute", lambda m: pytest.fail(f"recomputed {m.name}"))
     assert build.write(root) == []
     assert not any(p.name.endswith(".tmp") for p in root.rglob("*"))
@@ -286,10 +288,10 @@ def test_bound_is_meaningful():
 # --------------------------------------------------------------------------- accuracy table
 
 
-def test_accuracy_table_is_current_and_stale_check_works(tmp_path):
+def test_accuracy_table_is_current_and_stale_check_works(tmp_path, derived_files):
     from derive import golden_accuracy as A
 
-    files = build.generate(recompute=False)
+    files = dict(derived_files)  # nothing is stale (test_every_topic_has_current_vectors): no recompute
     assert build.accuracy_state(ROOT, files).stale is None
     text = (ROOT / A.DOC).read_text()
     for m in MODS:
