@@ -80,6 +80,14 @@ MODULES: dict[str, list[str]] = {
     "controllers/dual": ["tests/test_mutation_dual.py"],
     "controllers/dual_pp": ["tests/test_mutation_dual_pp.py"],
     "engine_cache": ["tests/test_engine_cache.py"],
+    "simulate": ["tests/test_mutation_simulate.py"],
+}
+
+#: further pytest arguments of a module's selection: error_free's own tests without its closed loops of 400
+#: steps and its slow random searches (each 1-4 s, 44 s in all; the rest take about 2 s)
+PYTEST_ARGS: dict[str, list[str]] = {
+    "error_free": ["-k", "not (continuous_windows or noise_gives or jump_at_230 or registered_and_cli "
+                         "or never_accepts or every_window)"],
 }
 
 #: modules scored on part of their functions only (fnmatch patterns on the mutant's function):
@@ -471,7 +479,7 @@ def main(argv=None) -> int:
     if a.list:
         for m, t in MODULES.items():
             only = f" (functions {', '.join(FUNCTIONS[m])})" if m in FUNCTIONS else ""
-            print(f"{m}: {' '.join(t)}{only}")
+            print(f"{m}: {' '.join(t + PYTEST_ARGS.get(m, []))}{only}")
         return 0
     mods = a.modules or list(MODULES)
     unknown = [m for m in mods if m not in MODULES]
@@ -489,7 +497,8 @@ def main(argv=None) -> int:
     for m in mods:
         funcs = a.functions.split(",") if a.functions else None
         r = (score_scratch(m, a.rescore, functions=funcs) if a.rescore is not None
-             else run_module(m, MODULES[m], a.workers, a.keep, funcs, a.max_time, a.rerun_survivors))
+             else run_module(m, MODULES[m] + PYTEST_ARGS.get(m, []), a.workers, a.keep, funcs, a.max_time,
+                             a.rerun_survivors))
         rows.append(r)
         if "error" in r:
             print(f"{m:<20} mutmut failed: {r['error']}")

@@ -656,3 +656,55 @@ def test_messages():
     for cls in (D.DualProjection, D.DualGain, D.DualMinmax, D.Padilla):
         ev = cls().control(ctx_of(theta)).events
         assert ev and ev[0].message.startswith(f"{cls.name}: |b1_hat| = 0 too small")
+
+
+# A step whose bracketed root is not the lowest stationary point of V.  With a covariance P (positive
+# definite) no such step was found (2 x 1500 random draws last session, 800 diagonal ones this session): the
+# bracket (5.14)-(5.18) held the global minimiser every time.  This P is diagonal and indefinite (not a
+# covariance): 1 + h'P h = -0.325 + 0.7 u^2 changes sign at |u| = 0.68, so V of (5.11) has poles, and its
+# stationary point between them is lower than the bracketed one.  It serves to see verify_global handed on.
+NG_THETA = np.array([[-1.0, 0.2, -1.4, 1.0]])
+NG_Z = np.array([[0.3, -1.3, 0.3]])
+NG_P = np.diag([0.1, -0.8, 0.7, 0.2])[None]
+
+
+def _ng_ctx():
+    return StepContext.from_arrays(NG_THETA.copy(), NG_Z.copy(), np.array([-0.7]), 2, 2, k=9, P=NG_P.copy())
+
+
+def test_verify_global_reports_a_bracketed_root_that_is_not_the_global_minimiser():
+    b1, fe, _ = terms(NG_THETA, NG_Z, np.array([-0.7]))
+    V = lambda u: (b1 * u + fe) ** 2 + 0.1 * u ** 2 + 1.0 / (1.0 + hPh(u, NG_P, NG_Z))  # noqa: E731  (5.11)
+    dV = lambda u: (V(u + 1e-6) - V(u - 1e-6)) / 2e-6  # noqa: E731
+    c = D.DualLS(alpha=0.1, lam=1.0, verify_global=True)
+    out = c.control(_ng_ctx())
+    assert [(e.k, e.run, e.kind) for e in out.events] == [(9, 0, "bracket-not-global")]
+    g = c.last_problem.global_minimiser()
+    lo, hi = sorted([out.info["u_c"][0], out.info["u_l"][0]])
+    assert lo <= out.u[0] <= hi and not lo <= g.u[0] <= hi  # the bracketed root kept, the other outside
+    assert abs(out.u[0] - 1.1942) < 1e-4 and abs(g.u[0] + 0.122731) < 1e-5 and abs(g.u[0]) < np.sqrt(0.325 / 0.7)
+    np.testing.assert_allclose([dV(out.u)[0], dV(g.u)[0]], [0.0, 0.0], atol=1e-5)  # both stationary points of V
+    assert V(g.u)[0] < V(out.u)[0] - 5.0
+    assert out.events[0].message.startswith("dual-ls: bracketed root u = 1.1942 (V = 3.14")
+    assert out.events[0].message.endswith("is not the global minimiser u = -0.122731 (V = -2.80426); kept the "
+                                          "bracketed one")
+    plain = D.DualLS(alpha=0.1, lam=1.0).control(_ng_ctx())
+    assert plain.events == [] and plain.u.tolist() == out.u.tolist()
+    glob = D.DualLS(alpha=0.1, lam=1.0, verify_global=True, policy="global").control(_ng_ctx())
+    np.testing.assert_allclose(glob.u, g.u, rtol=1e-12)
+    assert [e.kind for e in glob.events] == ["bracket-not-global"]
+    assert glob.events[0].message.endswith("kept the global one")
+
+
+def test_the_laws_do_not_warn_on_infinite_inputs():
+    # the suite turns a RuntimeWarning from dualopt into an error: each law's step runs under errstate, and an
+    # infinite estimate (unlike a NaN, which numpy passes on silently) makes the elementwise steps warn
+    ctx = ctx_of()
+    ctx.theta_hat[0, 0] = np.inf
+    for cls in (D.DualGain, D.DualTaylor, D.Goodwin):
+        out = cls(alpha=0.1, lam=0.5).control(ctx)
+        assert [e.run for e in out.events if e.kind == "non-finite"] == [0], cls
+        assert np.isfinite(out.u).all() and out.info["solver_status"][0] == Status.NON_FINITE
+    inf = np.full(2, np.inf)
+    N = D.Wittenmark.numerator(inf, inf, inf)  # inf (1 + inf) - inf^2: nan, without a warning
+    assert N.shape == (2,) and np.isnan(N).all()

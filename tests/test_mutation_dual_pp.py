@@ -314,3 +314,61 @@ def test_plant_model_event_texts_and_the_known_sign():
     out = DualPlantModel(b1_sign=-1.0, b1_min=0.01).control(ctx_of())
     assert [e.run for e in out.events] == [0, 2, 3]  # b1_hat > 0 there, against the known sign
     assert out.events[0].data == {"b1_hat": 1.5, "b1_used": -0.01}
+
+
+def test_refusal_texts():
+    cases = [
+        ({"stop_at_rule": 1}, "stop_at_rule: must be true or false, got 1"),
+        ({"alpha": 0.0}, "alpha: must be > 0 for dual-plant-model (lambda = 0 makes (3.4) singular at alpha = 0)"),
+        ({"online_test": "x"}, "online_test: unknown test 'x'; known: prediction-error, parameter-change, "
+                               "a-priori-error"),
+        ({"model_init": "x"}, "model_init: must be 'plant' or 'zero', got 'x'"),
+    ]
+    for kw, text in cases:
+        with pytest.raises(ConfigError) as err:
+            DualPlantModel(**kw)
+        assert str(err.value) == text
+    with pytest.raises(ConfigError) as err:
+        DualPolePlacement(a_star=(np.nan,))
+    assert str(err.value) == "a_star: needs at least one finite coefficient"
+
+
+def test_plant_model_schedule_reaches_the_weights():
+    e = np.array([0.5, -1.0, 2.0, 0.25])
+    out = DualPlantModel(schedule="4.6", alpha=0.3).control(ctx_of(e_prev=e))
+    np.testing.assert_allclose(out.info["alpha"], 0.3 * np.abs(e), rtol=1e-14)  # (4.6)
+    ep, em, d, _ = pm_terms(THETA, YH[:, :2], UH[:, :1])
+    for r in range(4):  # (3.6) with each run's alpha
+        u_r, _ = pm_solution(THETA[[r], 2], ep[[r]], em[[r]], d[[r]], 0.3 * abs(e[r]), np.zeros(1))
+        np.testing.assert_allclose(out.u[r], u_r[0], rtol=1e-10, atol=1e-14)
+
+
+def test_pole_placement_weight_events_name_the_law():
+    out = DualPolePlacement(lam=lambda ctx: np.array([0.1, -1.0, 0.2, 0.3])).control(ctx_of())
+    ev = [e for e in out.events if e.kind == "weight-invalid"]
+    assert [e.run for e in ev] == [1] and ev[0].message.startswith("dual-pole-placement: ")
+
+
+def test_plant_model_history_of_a_third_order_model():
+    # n = m = 3: theta = [a1, a2, a3, b1, b2, b3], z = [y(k-1), y(k-2), y(k-3), u(k-2), u(k-3)]; the model's
+    # histories y_m (3 past outputs) and u_m (2 past inputs) shift by one place each step (3.3)
+    theta = np.array([[0.4, -0.2, 0.1, 1.2, 0.3, -0.1], [-0.3, 0.25, 0.05, -0.9, 0.2, 0.15]])
+    z1 = np.array([[1.0, -0.5, 0.2, 0.3, -0.4], [0.6, 0.1, -0.3, -0.2, 0.5]])
+    z2 = np.array([[0.7, 1.0, -0.5, 0.8, 0.3], [-0.4, 0.6, 0.1, 0.25, -0.2]])
+    y_ref = np.array([0.5, -0.25])
+    c = DualPlantModel(alpha=0.2)
+    out1 = c.control(StepContext.from_arrays(theta.copy(), z1.copy(), y_ref, 3, 3, k=1))
+    st = c._state
+    np.testing.assert_array_equal(st["y_m_hist"], np.column_stack([out1.info["y_m"], z1[:, 0], z1[:, 1]]))
+    np.testing.assert_array_equal(st["u_m_hist"], np.column_stack([out1.info["u_m"], z1[:, 3]]))
+    out2 = c.control(StepContext.from_arrays(theta.copy(), z2.copy(), y_ref, 3, 3, k=2))
+    np.testing.assert_array_equal(out2.info["lam"], [0.0, 0.0])
+    C = theta[:, [0, 1, 2, 4, 5]]
+    z_m = np.column_stack([out1.info["y_m"], z1[:, 0], z1[:, 1], out1.info["u_m"], z1[:, 3]])
+    Cz_p, Cz_m = (C * z2).sum(axis=1), (C * z_m).sum(axis=1)
+    u_p, u_m = pm_solution(theta[:, 3], Cz_p - y_ref, Cz_m - y_ref, Cz_p - Cz_m, 0.2, np.zeros(2))
+    np.testing.assert_allclose(out2.u, u_p, rtol=1e-10)
+    np.testing.assert_allclose(out2.info["y_m"], Cz_m + theta[:, 3] * u_m, rtol=1e-10)  # (3.3)
+    np.testing.assert_array_equal(c._state["y_m_hist"],
+                                  np.column_stack([out2.info["y_m"], out1.info["y_m"], z1[:, 0]]))
+    np.testing.assert_array_equal(c._state["u_m_hist"], np.column_stack([out2.info["u_m"], out1.info["u_m"]]))
