@@ -99,12 +99,6 @@ FUNCTIONS: dict[str, list[str]] = {
                          "x_first_k_below"],
     # the cross-check's own logic: the wrapper that collects each step's problem and the agreement table
     "crosscheck": ["xǁCrossCheckControllerǁ*", "x_summarise"],
-    # the laws, without the three helpers no code calls (_safe, _zero_lam_rows, DualBase._solve: dead code)
-    "controllers/dual": ["x_gen", "x__int_positive", "x__choice", "x__outputs_and_events", "x_minmax_cost",
-                         "x_minmax_dcost", "xǁDualBaseǁ__init__", "xǁDualBaseǁconfig", "xǁDualBaseǁget_last_problem",
-                         "xǁDualBaseǁ_b1", "xǁDualBaseǁ_weights", "xǁDualBaseǁoptions", "xǁDualBaseǁ_record",
-                         "xǁ_QuinticLawǁ*", "xǁDualProjectionǁ*", "xǁDualLSǁ*", "xǁDualGainǁ*", "xǁWittenmarkǁ*",
-                         "xǁ_ClosedFormBaseǁ*", "xǁDualTaylorǁ*", "xǁGoodwinǁ*", "xǁPadillaǁ*", "xǁDualMinmaxǁ*"],
     # the writer and the path checks, not the plot-format listing and figure saving that share the file
     # (temp_path and atomic_open are decorated, and mutmut leaves decorated functions alone)
     "atomic": ["x__temp_head", "x__name_max", "x_is_special_file", "x_check_output", "x_remove_dead_temporaries",
