@@ -64,3 +64,17 @@ def derived_files():
     from derive import build
 
     return MappingProxyType(build.generate())
+
+
+#: Test files that derive with sympy (derive_all, the golden vectors, the ledger's checks). One worker runs them
+#: all (``--dist loadgroup`` in pyproject's addopts), so each derivation and its per-process caches -- a few
+#: seconds to ~10 s of CPU each -- are computed once instead of once per worker.
+DERIVE_GROUP = frozenset({"test_derive.py", "test_generated.py", "test_generated_c.py", "test_generated_kernels.py",
+                          "test_golden.py", "test_golden_versions.py", "test_ledger.py", "test_ledger_atomic.py",
+                          "test_ledger_breaks.py"})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.name in DERIVE_GROUP:
+            item.add_marker(pytest.mark.xdist_group("derive"))
