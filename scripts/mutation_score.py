@@ -65,7 +65,7 @@ MODULES: dict[str, list[str]] = {
     "references": ["tests/test_mutation_references.py"],
     "estimators": ["tests/test_mutation_estimators.py"],
     "plants": ["tests/test_mutation_plants.py", "tests/test_plants.py", "tests/test_any_plant.py"],
-    "error_free": ["tests/test_error_free.py"],
+    "error_free": ["tests/test_error_free.py", "tests/test_mutation_error_free.py"],
     "crosscheck": ["tests/test_mutation_crosscheck_wiring.py", "tests/test_mutation_crosscheck_table.py",
                    "tests/test_mutation_crosscheck.py", "tests/test_mutation_crosscheck_summarise.py"],
     "experiments/base": ["tests/test_mutation_verdicts.py"],

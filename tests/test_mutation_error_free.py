@@ -1,0 +1,296 @@
+"""Value tests of dualopt/error_free.py (issue 16: mutants of the chapter 7 estimator), no closed loop.
+
+The estimator is driven step by step on hand-made rows (as tests/test_error_free.py does for (7.13) and
+(7.22)-(7.23)); its events, options, candidate fractions (7.28)-(7.29) and batch solve are compared with
+values written out here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualopt.controllers.base import StepContext
+from dualopt.error_free import (
+    ErrorFreeEstimator,
+    _fractions,
+    _solve_batch,
+    change_event,
+    dependent_event,
+    error_system,
+    independence_margin,
+    shape_events,
+    singular_event,
+    window_gains,
+)
+from dualopt.errors import ConfigError
+
+
+def ctx1(theta, y_hist, u_hist, y_ref=1.0, R=1, active=None):
+    """A first-order (n = m = 1) context: z = [y(k-1)]."""
+    z = np.full((R, 1), y_hist[0])
+    ctx = StepContext.from_arrays(np.tile(theta, (R, 1)), z, np.full(R, y_ref), 1, 1,
+                                  y_hist=np.tile(y_hist, (R, 1)), u_hist=np.tile(u_hist, (R, 1)))
+    if active is not None:
+        ctx.active[:] = active
+    return ctx
+
+
+def test_fractions_of_delta_max():
+    assert _fractions(1).tolist() == [] and _fractions(0).tolist() == []
+    assert _fractions(2).tolist() == [1.0]
+    assert _fractions(9).tolist() == [1.0, -1.0, 0.5, -0.5, 0.75, -0.75, 0.25, -0.25]
+    assert _fractions(13).tolist() == [1.0, -1.0, 0.5, -0.5, 0.75, -0.75, 0.25, -0.25, 0.875, -0.875, 0.625,
+                                       -0.625]
+    f = _fractions(20)
+    assert f.size == 19 and f[12:16].tolist() == [0.375, -0.375, 0.125, -0.125] and f[16:].tolist() == [
+        0.9375, -0.9375, 0.8125]
+
+
+def test_options_config_and_refusal_texts():
+    est = ErrorFreeEstimator(rtol=1e-5, change_tol=0.0, restart="continuous", max_tries=np.int64(3), fraction=1.0,
+                             b1_min=0.5, escalate=np.bool_(False))
+    assert est.config() == {"name": "error-free", "rtol": 1e-5, "change_tol": 0.0, "restart": "continuous",
+                            "max_tries": 3, "fraction": 1.0, "b1_min": 0.5, "escalate": False}
+    assert type(est.max_tries) is int and type(est.escalate) is bool
+    assert ErrorFreeEstimator().config() == {"name": "error-free", "rtol": 1e-6, "change_tol": 1e-8,
+                                             "restart": "on-change", "max_tries": 9, "fraction": 0.05,
+                                             "b1_min": 1e-6, "escalate": True}
+    assert ErrorFreeEstimator(max_tries=1).max_tries == 1
+    cases = [({"rtol": 1.0}, "rtol: must satisfy 0 < rtol < 1 (row-normalised singular values are <= 1), got 1.0"),
+             ({"rtol": 0.0}, "rtol: must satisfy 0 < rtol < 1 (row-normalised singular values are <= 1), got 0.0"),
+             ({"change_tol": -1e-9}, "change_tol: must be >= 0, got -1e-09"),
+             ({"restart": "never"}, "restart: must be one of on-change, continuous, got 'never'"),
+             ({"max_tries": 0}, "max_tries: must be an integer >= 1, got 0"),
+             ({"max_tries": True}, "max_tries: must be an integer >= 1, got True"),
+             ({"max_tries": 2.0}, "max_tries: must be an integer >= 1, got 2.0"),
+             ({"fraction": 0.0}, "fraction: must satisfy 0 < fraction <= 1 (7.28), got 0.0"),
+             ({"fraction": 1.5}, "fraction: must satisfy 0 < fraction <= 1 (7.28), got 1.5"),
+             ({"b1_min": 0.0}, "b1_min: must be > 0, got 0.0"),
+             ({"escalate": 1}, "escalate: must be true or false, got 1")]
+    for kw, text in cases:
+        with pytest.raises(ConfigError) as err:
+            ErrorFreeEstimator(**kw)
+        assert str(err.value) == text
+
+
+def test_init_state():
+    est = ErrorFreeEstimator()
+    est._pending_delta = (3, np.ones(2))
+    st = est.init(np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]))
+    assert est._live is st and est._pending_delta is None
+    assert st.rows.shape == (2, 3, 3) and not st.rows.any() and st.ys.shape == (2, 3) and not st.ys.any()
+    assert st.count.tolist() == [0, 0] and st.count.dtype.kind == "i" and st.windows.tolist() == [0, 0]
+    assert st.windows.dtype.kind == "i" and st.identified.tolist() == [False, False] and st.identified.dtype == bool
+    assert st.delta_sum.tolist() == [0.0, 0.0] and st.P is None
+    np.testing.assert_array_equal(st.theta_hat, [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+
+
+def test_event_texts():
+    data = {"u_c": 0.5, "delta": 0.25, "u": 0.75, "tries": 3, "margin": 0.1, "lookahead_margin": 0.2,
+            "window_row": 2, "delta_max_7_28": 0.3, "window_delta_sum": 0.4, "rtol": 1e-6, "beyond_7_28": False}
+    ev = shape_events(5, 1, 0.5, 0.25, 2, True, True, 0.1, 0.2, 2, 0.3, 0.4, False, 9, 1e-6)
+    assert [(e.k, e.run, e.kind) for e in ev] == [(5, 1, "input-modified")]
+    assert ev[0].message == ("u(4) = u_c + delta (7.25), delta = 0.25: rank test (Theorem 7.1, (7.22)-(7.23)), "
+                             "try 3")
+    assert ev[0].data == data
+    ev = shape_events(5, 1, 0.5, 0.25, 0, True, True, 0.1, np.inf, 2, 0.3, 0.4, True, 9, 1e-6)
+    assert ev[0].message == ("u(4) = u_c + delta (7.25), delta = 0.25: zero-mean compensation (7.29); no input "
+                             "within the 5 % rule (7.28) passed, so |delta| <= fraction * |h| was used "
+                             "(escalate=True)")
+    assert ev[0].data == data | {"tries": 1, "lookahead_margin": None, "beyond_7_28": True}
+    ev = shape_events(7, 0, 1.0, 0.0, 4, False, True, 0.1, 1e-9, 1, 0.3, 0.0, False, 9, 1e-6)
+    assert [e.kind for e in ev] == ["independence-failed"]
+    assert ev[0].message == ("no input in 9 tries passed the test of section 7.3 (look-ahead (7.23) failed, row "
+                             "independent); used delta = 0")
+    assert ev[0].data["tries"] == 9 and ev[0].data["u"] == 1.0
+    ev = shape_events(7, 0, 1.0, -0.125, 4, False, False, 0.0, 0.0, 1, 0.3, 0.0, False, 5, 1e-6)
+    assert [e.kind for e in ev] == ["independence-failed", "input-modified"]
+    assert ev[0].message == ("no input in 5 tries passed the test of section 7.3 (row dependent for every try: it "
+                             "will be skipped); used delta = -0.125")
+    assert ev[1].message.endswith("try 5") and ev[0].data is ev[1].data
+    assert shape_events(7, 0, 1.0, 0.0, 0, True, True, 0.5, 0.5, 1, 0.3, 0.0, False, 9, 1e-6) == []
+
+    ev = change_event(9, 2, -0.5, 4.0, 0, 1e-8)
+    assert (ev.k, ev.run, ev.kind) == (9, 2, "change-detected")
+    assert ev.message == "|e(9)| = 0.5 > change_tol * scale (1e-08 * 4): new window from this row (Fig. 7.1)"
+    assert ev.data == {"e": -0.5, "scale": 4.0, "dropped_rows": 0}
+    ev = change_event(9, 2, 0.5, 4.0, np.int64(2), 1e-8)
+    assert ev.message.endswith("(Fig. 7.1), 2 earlier rows dropped") and ev.data["dropped_rows"] == 2
+    assert type(ev.data["dropped_rows"]) is int
+
+    ev = dependent_event(4, 0, np.array([1.0, 2.0]), 1e-13, np.int64(1), 1e-6)
+    assert (ev.k, ev.run, ev.kind) == (4, 0, "row-dependent")
+    assert ev.message == ("h(3) is dependent on the window's rows (margin 1.00e-13 <= rtol 1e-06): row skipped, "
+                          "window continues")
+    assert ev.data == {"h": [1.0, 2.0], "margin": 1e-13, "window_rows": 1}
+    ev = singular_event(6, 1, np.eye(2))
+    assert (ev.k, ev.run, ev.kind) == (6, 1, "window-singular")
+    assert ev.message == "H_{n+m} could not be solved (singular to working precision): theta_hat held, new window"
+    assert ev.data == {"H": [[1.0, 0.0], [0.0, 1.0]]}
+
+
+def test_solve_batch_flags_exactly_singular_runs():
+    H = np.array([np.eye(2) * 2.0, [[1.0, 2.0], [2.0, 4.0]], [[0.0, 1.0], [1.0, 0.0]]])
+    B = np.array([[[2.0], [4.0]], [[1.0], [1.0]], [[3.0], [5.0]]])
+    sol, ok = _solve_batch(H, B)
+    assert ok.tolist() == [True, False, True]
+    np.testing.assert_array_equal(sol[:, :, 0], [[1.0, 2.0], [0.0, 0.0], [5.0, 3.0]])
+    sol, ok = _solve_batch(H[[0, 2]], B[[0, 2]])
+    assert ok.tolist() == [True, True] and ok.dtype == bool
+    np.testing.assert_array_equal(sol[:, :, 0], [[1.0, 2.0], [5.0, 3.0]])
+
+
+def test_window_gains_and_error_system_with_given_gains():
+    H = np.array([[2.0, 1.0], [1.0, 3.0]])
+    K = window_gains(H)
+    np.testing.assert_allclose(K, np.linalg.inv(H), rtol=1e-14)
+    np.testing.assert_allclose(error_system(H, K), 0.0, atol=1e-15)
+    # other gains: A = [I - K2 h2'][I - K1 h1'] (7.6), B(first) applied first
+    K2 = np.array([[0.1, 0.0], [0.0, 0.2]])
+    B1 = np.eye(2) - np.outer(K2[:, 0], H[0])
+    B2 = np.eye(2) - np.outer(K2[:, 1], H[1])
+    np.testing.assert_allclose(error_system(H, K2), B2 @ B1, rtol=1e-14)
+    np.testing.assert_allclose(error_system(H[None], K2[None])[0], B2 @ B1, rtol=1e-14)
+
+
+def test_independence_margin_shapes():
+    rows = np.array([[[1.0, 0.0], [0.0, 2.0]], [[1.0, 1.0], [2.0, 2.0]]])
+    m = independence_margin(rows)
+    assert m.shape == (2,)
+    np.testing.assert_allclose(m, [1.0, 0.0], atol=1e-15)
+    assert independence_margin(rows[0]).shape == () and float(independence_margin(rows[0])) == pytest.approx(1.0)
+    assert independence_margin(np.array([[3.0, 4.0]])) == pytest.approx(1.0)
+    assert independence_margin(np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])) == 0.0  # more rows than columns
+    assert independence_margin(np.array([[1.0, np.inf], [0.0, 1.0]])) == 0.0
+
+
+def test_update_refuses_a_wrong_regressor_and_keeps_inactive_runs():
+    est = ErrorFreeEstimator()
+    st = est.init(np.zeros((2, 2)))
+    with pytest.raises(ConfigError) as err:
+        est.update(st, np.zeros((2, 3)), np.zeros(2), k=1)
+    assert str(err.value) == "h: regressor shape (2, 3) does not match theta_hat (2, 2)"
+    upd = est.update(st, np.array([[1.0, 2.0], [3.0, 1.0]]), np.array([1.0, 2.0]), active=np.array([False, True]))
+    assert upd.state.count.tolist() == [0, 1] and est._live is upd.state
+    np.testing.assert_array_equal(upd.state.rows[1, 0], [3.0, 1.0])
+    assert upd.state.ys[1, 0] == 2.0 and not upd.state.rows[0].any()
+    np.testing.assert_array_equal(upd.e, [1.0, 2.0])
+    np.testing.assert_array_equal(upd.K, 0.0)
+    assert upd.events == []
+
+
+def test_window_end_change_and_dependent_row():
+    theta = np.array([0.5, 2.0])  # y(k) = 0.5 y(k-1) + 2 u(k-1)
+    est = ErrorFreeEstimator()
+    st = est.init(np.array([[0.0, 1.0]]))
+    h1, h2 = np.array([[1.0, 0.5]]), np.array([[2.0, -1.0]])
+    upd = est.update(st, h1, h1 @ theta, k=1)
+    assert upd.state.count.tolist() == [1] and not upd.state.identified[0] and upd.events == []
+    # a row proportional to h1 is dependent: skipped with an event, the window keeps one row
+    dep = est.update(upd.state, 3.0 * h1, 3.0 * h1 @ theta, k=2)
+    assert [(e.k, e.run, e.kind) for e in dep.events] == [(2, 0, "row-dependent")]
+    assert dep.events[0].data["window_rows"] == 1 and dep.events[0].data["h"] == [3.0, 1.5]
+    assert dep.events[0].data["margin"] < 1e-12 and dep.state.count.tolist() == [1]
+    # a row whose output is not finite is not collected either
+    nan = est.update(upd.state, h2, np.array([np.nan]), k=2)
+    assert nan.state.count.tolist() == [1] and [e.kind for e in nan.events] == ["row-dependent"]
+    end = est.update(dep.state, h2, h2 @ theta, k=3)
+    np.testing.assert_allclose(end.theta_hat[0], theta, rtol=1e-14)  # (7.21)
+    H = np.vstack([h1, h2])
+    np.testing.assert_allclose(end.K[0], np.linalg.solve(H, [0.0, 1.0]), rtol=1e-14)  # (7.20), last row
+    assert end.state.identified.tolist() == [True] and end.state.windows.tolist() == [1]
+    assert end.state.count.tolist() == [0] and end.state.delta_sum.tolist() == [0.0] and end.events == []
+    assert abs(end.eta[0]) < 1e-14 and end.e[0] == pytest.approx((h2 @ theta - h2 @ [0.0, 1.0])[0])
+    # identified: an output the estimate explains is not collected (on-change) ...
+    quiet = est.update(end.state, h1, h1 @ theta, k=4)
+    assert quiet.state.count.tolist() == [0] and quiet.events == [] and quiet.state.identified[0]
+    # ... a changed parameter is detected and opens a new window with this row
+    y_new = h1 @ np.array([0.5, 3.0])
+    ch = est.update(end.state, h1, y_new, k=4)
+    e = float(y_new[0] - h1[0] @ theta)
+    scale = abs(y_new[0]) + np.linalg.norm(h1) * np.linalg.norm(theta)
+    assert [(ev.k, ev.kind) for ev in ch.events] == [(4, "change-detected")]
+    assert ch.events[0].data == {"e": pytest.approx(e, rel=1e-14), "scale": pytest.approx(scale, rel=1e-14),
+                                 "dropped_rows": 0}
+    assert ch.state.count.tolist() == [1] and not ch.state.identified[0] and ch.state.windows.tolist() == [1]
+    # below change_tol * scale: no change
+    tol = abs(e) / scale
+    assert est.update(end.state, h1, y_new, k=4).events  # default 1e-8
+    assert ErrorFreeEstimator(change_tol=tol * 1.01).update(end.state, h1, y_new, k=4).events == []
+    assert ErrorFreeEstimator(change_tol=tol * 0.99).update(end.state, h1, y_new, k=4).events != []
+
+
+def test_continuous_windows_collect_after_identification():
+    theta = np.array([0.5, 2.0])
+    est = ErrorFreeEstimator(restart="continuous")
+    st = est.init(np.array([[0.0, 1.0]]))
+    h1, h2 = np.array([[1.0, 0.5]]), np.array([[2.0, -1.0]])
+    st = est.update(st, h1, h1 @ theta, k=1).state
+    st = est.update(st, h2, h2 @ theta, k=2).state
+    assert st.identified[0] and st.windows.tolist() == [1]
+    st = est.update(st, h1, h1 @ theta, k=3).state
+    assert st.count.tolist() == [1]  # collected: windows follow each other
+    # a change in the middle of a window drops the rows collected before it
+    upd = est.update(st, h2, h2 @ np.array([0.5, 3.0]), k=4)
+    assert [e.kind for e in upd.events] == ["change-detected"] and upd.events[0].data["dropped_rows"] == 1
+    assert upd.events[0].message.endswith("1 earlier rows dropped")
+    assert upd.state.count.tolist() == [1]
+    np.testing.assert_array_equal(upd.state.rows[0, 0], h2[0])
+
+
+def test_shape_input_passes_through_without_a_window_or_for_idle_runs():
+    est = ErrorFreeEstimator()
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [0.8, 0.0], [0.3, 0.0]), np.array([0.2]))
+    assert u.tolist() == [0.2] and ev == [] and est._pending_delta is None  # no init yet
+    est.init(np.array([[0.7, 0.5], [0.7, 0.5]]))
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [0.8, 0.0], [0.3, 0.0]), 0.2)  # another batch size
+    assert u.tolist() == [0.2] and est._pending_delta is None
+    st = est.init(np.array([[0.7, 0.5], [0.7, 0.5]]))
+    st = est.update(st, np.array([[0.8, 0.3], [0.8, 0.3]]), np.array([0.71, 0.71]), k=1).state
+    ctx = ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0], R=2, active=[True, False])
+    u_bad = 0.71 * 0.3 / 0.8  # (7.13): this u makes the row dependent on the first
+    u, ev = est.shape_input(ctx, np.array([u_bad, u_bad]))
+    assert u[1] == u_bad and u[0] != u_bad and [(e.run, e.kind) for e in ev] == [(0, "input-modified")]
+    k, delta = est._pending_delta
+    assert k == ctx.k and delta[1] == 0.0 and delta[0] == pytest.approx(u[0] - u_bad)
+    assert ev[0].data["window_row"] == 2 and ev[0].data["window_delta_sum"] == delta[0]
+    # the delta reaches the window's sum at the update of the same step only
+    upd = est.update(st, np.array([[0.71, u[0]], [0.71, u[1]]]), np.array([1.0, 1.0]), k=ctx.k)
+    assert est._pending_delta is None
+    np.testing.assert_array_equal(upd.state.windows, [1, 0])  # run 0 completes its window, run 1 (dependent) not
+    u, ev = est.shape_input(ctx, np.array([np.nan, u_bad]))
+    assert np.isnan(u[0]) and ev == []
+    est2 = ErrorFreeEstimator()
+    st2 = est2.init(np.array([[0.7, 0.5]]))
+    st2 = est2.update(st2, np.array([[0.8, 0.3]]), np.array([0.71]), k=1).state
+    est2.shape_input(ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0]), np.array([u_bad]))
+    upd = est2.update(st2, np.array([[0.71, 0.0]]), np.array([1.0]), k=ctx.k + 1)  # another step: no delta
+    assert upd.state.delta_sum.tolist() == [0.0]
+
+
+def test_shaping_bound_7_28_and_compensation_7_29():
+    # n = m = 1, theta_hat = [0.7, b1]: |b1 delta| <= 0.05 |y*| (7.28); y* = 0: <= 0.05
+    u_bad = 0.71 * 0.3 / 0.8
+    for b1, y_ref, bound in ((0.5, 2.0, 0.1), (-0.25, -1.0, 0.05), (0.5, 0.0, 0.05), (1e-9, 1.0, 0.05)):
+        est = ErrorFreeEstimator(escalate=False)
+        st = est.init(np.array([[0.7, b1]]))
+        est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
+        u, ev = est.shape_input(ctx1([0.7, b1], [0.71, 0.8], [0.3, 0.0], y_ref=y_ref), np.array([u_bad]))
+        d_max = bound / max(abs(b1), 1e-6)
+        assert ev[0].data["delta_max_7_28"] == pytest.approx(d_max, rel=1e-14)
+        # the first try (no delta so far) is 0, the second + delta_max
+        assert ev[0].data["tries"] == 2 and ev[0].data["delta"] == pytest.approx(d_max, rel=1e-14)
+    # a window whose delta sum is positive: the compensation -sum / (rows left) comes first, and passes
+    est = ErrorFreeEstimator()
+    st = est.init(np.array([[0.7, 0.5, 0.1]]))  # n = 2, m = 1: three rows
+    st = est.update(st, np.array([[0.8, 0.1, 0.3]]), np.array([0.71]), k=1).state
+    st.delta_sum[:] = 0.04
+    ctx = StepContext.from_arrays(np.array([[0.7, 0.5, 0.1]]), np.array([[0.71, 0.8]]), np.array([1.0]), 2, 1,
+                                  y_hist=np.array([[0.71, 0.8]]), u_hist=np.array([[0.3]]))
+    u, ev = est.shape_input(ctx, np.array([0.9]))
+    assert [e.kind for e in ev] == ["input-modified"] and ev[0].data["tries"] == 1
+    assert ev[0].data["delta"] == pytest.approx(-0.04 / 2, rel=1e-14) and ev[0].message.endswith("(7.29)")
+    st.delta_sum[:] = 10.0  # clipped to delta_max = 0.05 |y*| / |b1_hat| = 0.05 / 0.1
+    u, ev = est.shape_input(ctx, np.array([0.9]))
+    assert ev[0].data["delta"] == pytest.approx(-0.5, rel=1e-14) and ev[0].data["delta_max_7_28"] == 0.5
