@@ -597,3 +597,158 @@ def test_run_config():
 
 def make_plant_config():
     return {"name": "eq3.37", "a": [2.0, -1.0], "b": [1.0, 1.0], "schedule": [], "noise_std": 0.0, "disturbance": 0.0}
+
+
+# ------------------------------------------------------------------ wiring (what reaches the parts)
+def test_defaults_and_what_reaches_the_parts(monkeypatch):
+    res = S.simulate(plant(), Gain(), Scripted(U[:, :1]), ref, STEPS, THETA0)  # runs = 1 by default
+    assert res.series["y"].shape == (1, STEPS)
+    u = U[:, :2].copy()
+    u[2, 0] = 1e8 + 0.5  # just beyond the default diverge_limit 1e8
+    u[2, 1] = 1e8
+    res = S.simulate(plant(), Gain(), Scripted(u), ref, STEPS, THETA0, runs=2)
+    assert [(e.k, e.run, e.kind) for e in res.events][:1] == [(3, 0, "diverged")] and res.stop_index[0] == 2
+    res, ctrl = run()
+    assert (ctrl.R, ctrl.n, ctrl.m) == (R, 2, 2)
+    seen = []
+    monkeypatch.setattr(S, "check_loop_memory", lambda *a: seen.append(a))
+    run(record=["y"])
+    assert seen == [(STEPS, R, 4, ["y"])]
+
+
+def test_fields_named_in_refusals():
+    for kw, field in (({"y_init": ["x"]}, "y_init"), ({"theta0": ["x"] * 4}, "theta0"), ({"runs": 0}, "runs"),
+                      ({"u_first": ["x"]}, "u_first")):
+        with pytest.raises(ConfigError) as err:
+            run(**kw)
+        assert err.value.field == field, kw
+
+
+def test_a_given_generator_drives_the_noise():
+    noisy = DARMAPlant(A, B, noise_std=0.1)
+    a, _ = run(plant=noisy, rng=np.random.default_rng(5))
+    b, _ = run(plant=noisy, seed=5)
+    np.testing.assert_array_equal(a.series["y"], b.series["y"])
+    assert S.PerRunNormal(seeds=[1]).block == 1024
+
+
+class Duck:
+    """An estimator by duck typing: no ``known`` attribute (the loop reads it with a default)."""
+
+    name = "duck"
+
+    def __init__(self):
+        self.inner = Gain()
+
+    def init(self, theta0):
+        return self.inner.init(theta0)
+
+    def shape_input(self, ctx, u):
+        return u, []
+
+    def update(self, state, h, y, active=None, k=None):
+        return self.inner.update(state, h, y, active=active, k=k)
+
+    def settings(self):
+        return {"name": "duck"}
+
+
+class DuckLaw:
+    """A law by duck typing: no ``uses_M`` or ``requires_P`` attribute."""
+
+    name = "duck-law"
+
+    def __init__(self, **kw):
+        self.inner = Scripted(U)
+
+    def reset(self, R, n, m):
+        self.inner.reset(R, n, m)
+
+    def control(self, ctx):
+        return self.inner.control(ctx)
+
+    def config(self):
+        return {"name": "duck-law"}
+
+
+def test_duck_typed_parts():
+    res, _ = run(est=Duck())
+    np.testing.assert_allclose(res.series["y"][0], plain_loop(U[:, 0])["y"], rtol=1e-13)
+    res, ctrl = run(DuckLaw(), est=Gain().hold_known(np.array([False, False, True, False])))  # no uses_M: allowed
+    assert res.stop_index.tolist() == [STEPS] * R
+
+
+def test_the_compiled_engine_gets_the_loop_as_prepared(monkeypatch):
+    from dualopt import compiled
+
+    calls = []
+    monkeypatch.setattr(compiled, "available", lambda: True)
+    monkeypatch.setattr(compiled, "unsupported", lambda *a: calls.append(("unsupported", a)))
+    monkeypatch.setattr(compiled, "simulate_compiled", lambda *a, **kw: calls.append(("run", a, kw)) or "result")
+    p, est, ctrl = plant(), Gain(), Scripted(U)
+    rng = np.random.default_rng(0)
+    out = S.simulate(p, est, ctrl, ref, STEPS, THETA0, runs=R, y_init=[1.0, 2.0], u_init=[3.0], rng=rng,
+                     diverge_limit=7.0, config={"c": 1}, record=["y"], engine="compiled", u_first=[0.5])
+    assert out == "result" and calls[0] == ("unsupported", (p, est, ctrl, rng))
+    _, args, kw = calls[1]
+    assert args == (p, est, ctrl)
+    H = 4
+    assert (kw["steps"], kw["R"], kw["diverge_limit"], kw["config"], kw["rng"]) == (STEPS, R, 7.0, {"c": 1}, rng)
+    assert kw["ref_description"] == "ref"
+    np.testing.assert_array_equal(kw["theta0"], np.broadcast_to(THETA0, (R, 4)))
+    np.testing.assert_array_equal(kw["y_hist"], np.broadcast_to([1.0, 2.0, 0.0, 0.0], (R, H)))
+    np.testing.assert_array_equal(kw["u_hist"], np.broadcast_to([3.0, 0.0, 0.0, 0.0], (R, H)))
+    np.testing.assert_allclose(kw["y_ref"], ref(np.arange(1, STEPS + 1)), rtol=1e-14)  # y*(1..N)
+    np.testing.assert_allclose(kw["ref_pre"], ref(np.arange(-H, 1)), rtol=1e-14)  # y*(-H..0)
+    np.testing.assert_array_equal(kw["u_first"], np.full((R, 1), 0.5))
+    assert kw["wanted"]("y") and not kw["wanted"]("u")
+    calls.clear()
+    S.simulate(p, est, ctrl, ref, STEPS, THETA0, runs=R, engine="compiled")
+    assert calls[1][2]["u_first"] is None and calls[1][2]["wanted"]("anything")
+
+
+def test_construct_leaves_self_out():
+    def method_like(self=None, a=1):
+        return a
+
+    with pytest.raises(ConfigError) as err:
+        S.construct(method_like, {"self": 5}, "opts")
+    assert str(err.value) == "opts.self: unknown option; accepted: a"
+
+
+def test_build_reads_the_factories(monkeypatch):
+    from dualopt.registry import CONTROLLERS, ESTIMATORS
+
+    got = {}
+
+    def p0_only(P0=1.0):  # takes P0, no uses_P attribute
+        got["p0_only"] = P0
+        return Gain()
+
+    class UsesP(Gain):
+        uses_P = True
+
+        def __init__(self, **kw):  # no P0 parameter by name
+            got["uses_p"] = kw.get("P0")
+
+    monkeypatch.setitem(ESTIMATORS, "p0-only", p0_only)
+    monkeypatch.setitem(ESTIMATORS, "uses-p", UsesP)
+    monkeypatch.setitem(CONTROLLERS, "duck-law", DuckLaw)
+    S.RunConfig(estimator="p0-only").build()
+    S.RunConfig(estimator="uses-p").build()
+    assert got == {"p0_only": 10.0, "uses_p": 10.0}  # the catalogue plant's P0 reaches both
+    S.RunConfig(estimator="modified-projection").build()  # a factory function without uses_P: no P0
+    S.RunConfig(controller="duck-law").build()  # a law without requires_P
+    for kw, field in (({"estimator": "nope"}, "estimator"), ({"controller": "nope"}, "controller"),
+                      ({"known": ["zz"]}, "known")):
+        with pytest.raises(ConfigError) as err:
+            S.RunConfig(**kw).build()
+        assert err.value.field == field, kw
+    _, _, _, kw = S.RunConfig(plant={"a": [0.5], "b": [1.0], "theta0": [0.3, 0.4]}).build()
+    assert kw["theta0"] == [0.3, 0.4]  # the plant's own default
+
+
+def test_run_config_engine_of_the_configuration_wins_over_the_environment(monkeypatch):
+    monkeypatch.setenv(S.ENGINE_ENV, "auto")
+    res = S.run_config({"steps": 2, "engine": "numpy"})
+    assert res.config["engine"] == "numpy" and res.meta == {"engine": "numpy"}
