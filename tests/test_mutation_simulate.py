@@ -608,6 +608,7 @@ def test_defaults_and_what_reaches_the_parts(monkeypatch):
     u[2, 1] = 1e8
     res = S.simulate(plant(), Gain(), Scripted(u), ref, STEPS, THETA0, runs=2)
     assert [(e.k, e.run, e.kind) for e in res.events][:1] == [(3, 0, "diverged")] and res.stop_index[0] == 2
+    assert res.events[0].message.startswith("u(2) = ")  # the input, not the output it would make
     res, ctrl = run()
     assert (ctrl.R, ctrl.n, ctrl.m) == (R, 2, 2)
     seen = []
@@ -752,3 +753,11 @@ def test_run_config_engine_of_the_configuration_wins_over_the_environment(monkey
     monkeypatch.setenv(S.ENGINE_ENV, "auto")
     res = S.run_config({"steps": 2, "engine": "numpy"})
     assert res.config["engine"] == "numpy" and res.meta == {"engine": "numpy"}
+
+
+def test_the_estimators_P_reaches_the_law():
+    from dualopt.estimators import RecursiveLeastSquares
+
+    res, ctrl = run(est=RecursiveLeastSquares(P0=2.0))
+    np.testing.assert_array_equal(ctrl.seen[0]["P"], np.broadcast_to(2.0 * np.eye(4), (R, 4, 4)))
+    assert not np.array_equal(ctrl.seen[1]["P"], ctrl.seen[0]["P"])  # P(k-1) of each step
