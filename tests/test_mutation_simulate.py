@@ -761,3 +761,13 @@ def test_the_estimators_P_reaches_the_law():
     res, ctrl = run(est=RecursiveLeastSquares(P0=2.0))
     np.testing.assert_array_equal(ctrl.seen[0]["P"], np.broadcast_to(2.0 * np.eye(4), (R, 4, 4)))
     assert not np.array_equal(ctrl.seen[1]["P"], ctrl.seen[0]["P"])  # P(k-1) of each step
+
+
+def test_trouble_at_the_first_step():
+    u = U.copy()
+    u[0, 0] = 50.0  # run 0: |u(0)| > 10 at k = 1, while every run is active (the loop's fast path)
+    res, _ = run(Scripted(u), diverge_limit=10.0)
+    assert [(e.k, e.run, e.kind) for e in res.events] == [(1, 0, "diverged")] and res.stop_index.tolist() == [0, 6, 6]
+    assert res.events[0].message.startswith("u(0) = ")
+    res, _ = run(plant=DARMAPlant(A, B, disturbance=lambda k: 1e9 if k == 1 else 0.0))
+    assert [(e.k, e.kind) for e in res.events] == [(1, "diverged")] * R and res.stop_index.tolist() == [0] * R
