@@ -66,6 +66,19 @@ def derived_files():
     return MappingProxyType(build.generate())
 
 
+@pytest.fixture
+def committed_copy(tmp_path, derived_files):
+    """``tmp_path`` holding a copy of every committed file the derivation produces (what ``--check`` reads)."""
+    import shutil
+
+    from derive import build
+
+    for rel in derived_files:
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(build.ROOT / rel, tmp_path / rel)
+    return tmp_path
+
+
 #: Test files that derive with sympy (derive_all, the golden vectors, the ledger's checks). One worker runs them
 #: all (``--dist loadgroup`` in pyproject's addopts), so each derivation and its per-process caches -- a few
 #: seconds to ~10 s of CPU each -- are computed once instead of once per worker.

@@ -7,7 +7,6 @@ import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -47,18 +46,10 @@ def test_check_runs_the_numba_target_unless_told_not_to(monkeypatch, derived_fil
     assert calls == ["numba"]
 
 
-def _copy_generated(dst: Path, files) -> None:
-    for rel in files:
-        src = ROOT / rel
-        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, dst / rel)
-
-
-def test_check_fails_with_diff_after_tampering(tmp_path, derived_files):
+def test_check_fails_with_diff_after_tampering(committed_copy, derived_files):
     # the copy holds the committed golden vectors and accuracy table, so its derivation is this
     # checkout's (derived_files); the subprocess below derives it afresh from the copy
-    files = dict(derived_files)
-    _copy_generated(tmp_path, files)
+    tmp_path, files = committed_copy, dict(derived_files)
     assert build.check(tmp_path, files)[0]
     target = tmp_path / "dualopt/_generated/dual_projection.py"
     text = target.read_text()

@@ -186,23 +186,14 @@ def test_render_parse_roundtrip(state):
 # --------------------------------------------------------------------------- semantic check
 
 
-def _tree(tmp_path, files):
-    """A copy of the committed generated files (what --check reads; ``files``: a derivation's paths) under
-    tmp_path."""
-    for rel in files:
-        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(ROOT / rel, tmp_path / rel)
-    return tmp_path
-
-
 def _edit(path, old, new, count=1):
     text = path.read_text()
     assert old in text, old
     path.write_text(text.replace(old, new, count))
 
 
-def test_check_identical_and_version_lines(tmp_path, derived_files):
-    root = _tree(tmp_path, derived_files)
+def test_check_identical_and_version_lines(committed_copy):
+    root = committed_copy
     res = build.semantic_check(root, c_check=False, numba_check=False)
     assert res.status == build.IDENTICAL, res.summary
     # another sympy/mpmath version recorded in the headers: still identical, not a failure
@@ -216,8 +207,8 @@ def test_check_identical_and_version_lines(tmp_path, derived_files):
     assert "# sympy 1.13.3" in res.diff
 
 
-def test_check_harmless_text_change(tmp_path, derived_files):
-    root = _tree(tmp_path, derived_files)
+def test_check_harmless_text_change(committed_copy):
+    root = committed_copy
     p = root / build.GEN_DIR / "dual_projection.py"
     _edit(p, "_t0 = ", "_t0 = +")  # same value, different text
     res = build.semantic_check(root, c_check=False, numba_check=False)
@@ -227,8 +218,8 @@ def test_check_harmless_text_change(tmp_path, derived_files):
     assert any(r.target == "numpy (committed)" for r in res.results)
 
 
-def test_check_value_changed_names_function_and_input(tmp_path, derived_files, capsys):
-    root = _tree(tmp_path, derived_files)
+def test_check_value_changed_names_function_and_input(committed_copy, capsys):
+    root = committed_copy
     _edit(root / build.GEN_DIR / "dual_ls.py", "2*Pbc_z", "2.001*Pbc_z")
     from derive.__main__ import main  # in this process: the CLI's entry is run in a subprocess by test_derive
 
@@ -241,8 +232,8 @@ def test_check_value_changed_names_function_and_input(tmp_path, derived_files, c
     assert any("(" in ln and ")" in ln for ln in rows)  # the worst input is shown
 
 
-def test_check_changed_golden_value(tmp_path, derived_files):
-    root = _tree(tmp_path, derived_files)
+def test_check_changed_golden_value(committed_copy):
+    root = committed_copy
     p = root / build.golden_rel("dual_taylor")
     lines = p.read_text().splitlines()
     i = next(k for k, ln in enumerate(lines) if ln.startswith("law,base,"))
@@ -257,8 +248,8 @@ def test_check_changed_golden_value(tmp_path, derived_files):
     assert {r.target for r in res.failing} == {"numpy", "kernels"}
 
 
-def test_stale_vectors_detected_without_high_precision(tmp_path, derived_files):
-    root = _tree(tmp_path, derived_files)
+def test_stale_vectors_detected_without_high_precision(committed_copy):
+    root = committed_copy
     p = root / build.golden_rel("dual_minmax")
     _edit(p, "sha256 of the evaluated expressions: ", "sha256 of the evaluated expressions: 0")
     st = build.golden_state(root)
@@ -272,8 +263,8 @@ def test_stale_vectors_detected_without_high_precision(tmp_path, derived_files):
     assert "golden dual_gain missing" in res.summary
 
 
-def test_write_keeps_current_vectors_without_recomputing(tmp_path, monkeypatch, derived_files):
-    root = _tree(tmp_path, derived_files)
+def test_write_keeps_current_vectors_without_recomputing(committed_copy, monkeypatch):
+    root = committed_copy
     monkeypatch.setattr(G, "compute", lambda m: pytest.fail(f"recomputed {m.name}"))
     assert build.write(root) == []
     assert not any(p.name.endswith(".tmp") for p in root.rglob("*"))

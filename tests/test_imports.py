@@ -51,7 +51,7 @@ for name in json.loads(sys.stdin.read()):
             importlib.import_module(name)
             msg = ""
         except BaseException as exc:  # report every failure, SystemExit included
-            msg = f"{type(exc).__name__}: {exc}" or "failed"
+            msg = f"{type(exc).__name__}: {exc}"
         os.write(w, msg.encode())
         os._exit(0)
     os.close(w)
@@ -93,19 +93,15 @@ def test_module_list_is_complete():
             "dualopt.decision", "derive.codegen"} <= set(MODULES)
 
 
-def test_a_module_in_an_import_circle_is_reported(tmp_path):
+def test_a_module_in_an_import_circle_is_reported(tmp_path, monkeypatch):
     """The check sees a circle: two modules that import a name from each other at import time."""
     pkg = tmp_path / "circlepkg"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
     (pkg / "a.py").write_text("from circlepkg.b import g\n\ndef f():\n    return 1\n")
     (pkg / "b.py").write_text("from circlepkg.a import f\n\ndef g():\n    return 2\n")
-    env = os.environ.get("PYTHONPATH", "")
-    os.environ["PYTHONPATH"] = os.pathsep.join([str(tmp_path), env])
-    try:
-        got = _import_each_alone(["circlepkg.a", "circlepkg", "json"], shared=("json",))
-    finally:
-        os.environ["PYTHONPATH"] = env
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    got = _import_each_alone(["circlepkg.a", "circlepkg", "json"], shared=("json",))
     assert got["circlepkg"] == "" and got["json"] == ""
     assert got["circlepkg.a"].startswith("ImportError") and "circular import" in got["circlepkg.a"]
 

@@ -44,10 +44,12 @@ def test_mypy_pins_are_left_out_of_the_config():
     assert ini.splitlines() == ["[mypy]", "files = dualopt", "ignore_missing_imports = True",
                                 "[mypy-dualopt.a,dualopt.b]", "disallow_untyped_defs = True"]
 
+
 def _mypy_cache() -> Path:
-    """mypy's incremental cache, kept per user beside the engine's numba cache (``dualopt cache`` shows the
-    folder's parent). A cold run analyses numpy's and scipy's stubs again (~35 s of CPU); mypy revalidates
-    every cached module against its source's hash and the options, so a warm cache gives the same verdict."""
+    """mypy's incremental cache, kept per user beside the engine's numba cache (a sibling of
+    :func:`dualopt.engine_cache.cache_root`). A cold run analyses numpy's and scipy's stubs again (~35 s of CPU);
+    mypy revalidates every cached module against its source's hash and the options, so a warm cache gives the
+    same verdict."""
     from dualopt.engine_cache import cache_root
 
     return cache_root().parent / "mypy" / f"py{sys.version_info.major}.{sys.version_info.minor}"
