@@ -228,6 +228,8 @@ def test_input_and_output_trouble_in_one_step():
     res, _ = run(Scripted(u), diverge_limit=10.0)
     assert [(e.k, e.run) for e in res.events] == [(2, 2), (2, 0), (4, 1)]
     assert res.stop_index.tolist() == [1, 3, 1]
+    # on its input (the only active run, its u beyond the limit), not on the output that u would make
+    assert res.events[2].message == f"u(3) = {np.float64(20.0)!r}: run stopped"
     # and on its output, after the others stopped
     u[3, 1] = 9.0
     u[2, 1] = 3.0
@@ -771,3 +773,18 @@ def test_trouble_at_the_first_step():
     assert res.events[0].message.startswith("u(0) = ")
     res, _ = run(plant=DARMAPlant(A, B, disturbance=lambda k: 1e9 if k == 1 else 0.0))
     assert [(e.k, e.kind) for e in res.events] == [(1, "diverged")] * R and res.stop_index.tolist() == [0] * R
+
+
+def test_a_value_on_the_diverge_limit_is_not_beyond_it():
+    # y(k) = u(k-1) exactly (A = 0, B = [1, 0]): u(2) = 10 and then y(3) = 10 sit on the limit, |.| <= limit
+    u = U.copy()
+    u[2, 0], u[3, 2] = 10.0, -10.0
+    res, _ = run(Scripted(u), plant=DARMAPlant([0.0, 0.0], [1.0, 0.0]), diverge_limit=10.0)
+    assert res.events == [] and res.stop_index.tolist() == [STEPS] * R
+    assert res.series["y"][0, 2] == 10.0 and res.series["y"][2, 3] == -10.0
+
+
+def test_the_laws_stop_is_read_as_a_truth_mask():
+    # a 0/1 mask of floats ends the runs marked 1 as a bool mask does (the loop converts it with bool)
+    res, ctrl = run(Scripted(U, stop={3: np.array([0.0, 1.0, 0.0])}))
+    assert res.stop_index.tolist() == [STEPS, 2, STEPS] and ctrl.seen[3]["active"].tolist() == [True, False, True]
