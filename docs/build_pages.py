@@ -114,3 +114,32 @@ def write_all(out: Path, root: Path, gallery_source: Path) -> None:
     write_api(out)
     write_notebooks(out, root)
     write_gallery(out, gallery_source)
+
+
+def one_numpydoc_template() -> None:
+    """Compile numpydoc's docstring template once per build, not once per object.
+
+    numpydoc 1.x (``docscrape_sphinx.get_doc_object``) makes a new jinja environment, and so
+    compiles ``numpydoc_docstring.rst`` again, for every signature and docstring it renders:
+    about 2500 compiles in this build, a fifth of its time. The template is a file of the
+    installed numpydoc that does not change during a build, and every environment is made
+    the same way, so the first compiled template serves every object.
+    """
+    from numpydoc import docscrape_sphinx
+
+    base = docscrape_sphinx.SandboxedEnvironment
+    if getattr(base, "_dualopt_shared", False):
+        return
+    compiled: dict = {}
+
+    class OneTemplateEnvironment(base):  # type: ignore[misc, valid-type]
+        _dualopt_shared = True
+
+        def get_template(self, name, *args, **kwargs):
+            if args or kwargs:  # a parent or globals given: not the call numpydoc makes
+                return super().get_template(name, *args, **kwargs)
+            if name not in compiled:
+                compiled[name] = super().get_template(name)
+            return compiled[name]
+
+    docscrape_sphinx.SandboxedEnvironment = OneTemplateEnvironment

@@ -148,4 +148,5 @@ def plain_text_docstrings(app, what, name, obj, options, lines):
 
 
 def setup(app):
+    build_pages.one_numpydoc_template()
     app.connect("autodoc-process-docstring", plain_text_docstrings, priority=100)  # before numpydoc

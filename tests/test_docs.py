@@ -104,3 +104,25 @@ def test_every_public_function_and_class_has_a_docstring():
     if methods:
         warnings.warn(f"{len(methods)} public methods without a docstring: {', '.join(methods[:12])}, ...",
                       stacklevel=1)
+
+
+def test_numpydoc_template_is_compiled_once_per_build():
+    """docs/conf.py (build_pages.one_numpydoc_template) makes numpydoc render every object with one compiled template (a fifth of the build's time)."""
+    pytest.importorskip("numpydoc")
+    from numpydoc import docscrape_sphinx
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    saved = docscrape_sphinx.SandboxedEnvironment
+    try:
+        from build_pages import one_numpydoc_template
+
+        one_numpydoc_template()
+        one_numpydoc_template()  # a second setup() call does not wrap it twice
+        assert docscrape_sphinx.SandboxedEnvironment.__mro__[1] is saved
+        first, second = {}, {}
+        docscrape_sphinx.get_doc_object(test_numpydoc_template_is_compiled_once_per_build, config=first)
+        docscrape_sphinx.get_doc_object(ROOT.__class__, config=second)
+        assert first["template"] is second["template"]
+    finally:
+        docscrape_sphinx.SandboxedEnvironment = saved
+        sys.path.remove(str(ROOT / "docs"))
