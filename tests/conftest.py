@@ -86,8 +86,15 @@ DERIVE_GROUP = frozenset({"test_derive.py", "test_generated.py", "test_generated
                           "test_golden.py", "test_golden_versions.py", "test_ledger.py", "test_ledger_atomic.py",
                           "test_ledger_breaks.py"})
 
+#: Test files whose module-scoped fixture is dear: test_docs's Sphinx build of the site (~40-80 s of CPU) and
+#: test_experiments's ``reproduce --all`` (~25 s). Each file's tests share one worker, so the fixture runs once;
+#: spread by ``load`` both workers built it (measured in one gate run: the site twice, 83 s and 82 s of setup).
+ONE_WORKER_FILES = frozenset({"test_docs.py", "test_experiments.py"})
+
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name in DERIVE_GROUP:
             item.add_marker(pytest.mark.xdist_group("derive"))
+        elif item.path.name in ONE_WORKER_FILES:
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
