@@ -117,6 +117,7 @@ EV_SYLV = 14  # sylvester-singular (Remark 1, ch. 6)
 EV_PPDEG = 15  # pole-placement-degenerate
 EV_STOPRULE = 16  # stop-rule (step viii of Fig. 3.2)
 EV_PMNF = 17  # dual-plant-model: (3.6) not finite
+EV_CAUNF = 18  # cautious: (5.3) not finite
 EV_LAW = 30  # a closed-form law's own events (its outputs recorded; the controller's step_events)
 EV_U = 20  # u non-finite / diverged
 EV_Y = 21  # y non-finite / diverged
@@ -126,7 +127,7 @@ EV_EF_CHANGE = 24  # error-free: change-detected (Fig. 7.1)
 EV_EF_DEP = 25  # error-free: row-dependent
 EV_EF_SING = 26  # error-free: window-singular
 #: order of the event groups inside one step (as the numpy engine appends them)
-_GROUP = {EV_STOPRULE: -1, EV_B1: 0, EV_SYLV: 0, EV_PPDEG: 2, EV_PMNF: 2, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_EF_SHAPE: 5,
+_GROUP = {EV_STOPRULE: -1, EV_B1: 0, EV_SYLV: 0, EV_PPDEG: 2, EV_PMNF: 2, EV_CAUNF: 2, EV_WNUM: 1, EV_LAW: 2, 1: 2, 2: 2, 3: 2, 4: 2, 5: 2, EV_DEGEN: 3, EV_NOTGLOBAL: 4, EV_EF_SHAPE: 5,
           EV_U: 6, EV_Y: 7, EV_EF_CHANGE: 8, EV_EF_DEP: 9, EV_EF_SING: 10, EV_TH: 11}
 
 #: event code -> its group (99: unused code), for sorting the rows of many events at once
@@ -201,7 +202,12 @@ def _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, code, pr, npar, u_bra
 def _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global, not_global, pr, npar,
                    u_bracket, u):
     """A decision's flagged rows with the step's parameters (turned into the numpy engine's events by
-    :func:`dualopt.decision.decision_events`, see :func:`_events`)."""
+    :func:`dualopt.decision.decision_events`, see :func:`_events`).
+
+    The loop calls it only for a flagged decision (status not converged, degenerate, or not global
+    under ``verify_global``): a call taking the event arrays at every step kept the common path 1.3x
+    slower (batched dual projection on (3.37), 1 thread: 0.444 -> 0.346 us/run-step with the guard).
+    """
     if st != 0:
         n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_bracket, u)
     if degen:
@@ -402,8 +408,9 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_pole_placement_law(  # noqa: F821
                         s1, s0, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
                         verify_global, ROUNDOFF_TOL)
-                    n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
-                                          not_global, pr, 5, u_br, u)
+                    if st != 0 or degen or (verify_global and not_global):
+                        n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
+                                              not_global, pr, 5, u_br, u)
                     st_info = st
                     if not has_design:  # Remark 1: no (P, Q) yet -> u = 0, status overridden
                         u, uc, ul, st_info = 0.0, 0.0, 0.0, OVERRIDDEN
@@ -452,7 +459,11 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     stop[r] = j
                     break
             elif law == LAW_CAUTIOUS:
-                u, _, _, _ = cautious_law(b1_hat, fe, pbb, pbcz, zpz, has_umax, u_max)  # noqa: F821  (5.3)
+                u, cau_bad, _, _, _ = cautious_law(b1_hat, fe, pbb, pbcz, zpz, has_umax, u_max)  # noqa: F821  (5.3)
+                if cau_bad:
+                    n_ev = _event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_CAUNF)
+                    _put(ev_data, n_ev, 0, b1_hat)
+                    _put(ev_data, n_ev, 1, pbb)
             else:
                 b1, bad = b1_guard_core(b1_hat, b1_sign, b1_min)  # noqa: F821  A3, always for the dual laws
                 if bad:
@@ -496,8 +507,9 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                         pr[5] = pbcz
                         pr[6] = zpz
                         iv[7] = wN
-                    n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
-                                          not_global, pr, npar, u_br, u)
+                    if st != 0 or degen or (verify_global and not_global):
+                        n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
+                                              not_global, pr, npar, u_br, u)
                     iv[0], iv[1], iv[2], iv[3], iv[4], iv[5], iv[6] = uc, ul, st, its, 1.0 if valid else 0.0, alpha, lam
                 else:
                     # the closed-form dual laws: their outputs in the controller's OUTPUTS order
@@ -1339,7 +1351,7 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit, 
     recorded parameters (one row per event) and the recorded decision flags.
     """
     from dualopt.controllers.base import b1_event
-    from dualopt.controllers.certainty import pole_placement_degenerate_event, sylvester_event
+    from dualopt.controllers.certainty import cautious_nonfinite_event, pole_placement_degenerate_event, sylvester_event
     from dualopt.controllers.dual_pp import plant_model_nonfinite_event, stop_rule_event
     from dualopt import error_free as ef
 
@@ -1373,6 +1385,8 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit, 
             out.append(stop_rule_event(k, r, name, float(d[0]), controller.delta))
         elif c == EV_PMNF:
             out.append(plant_model_nonfinite_event(k, r, name))
+        elif c == EV_CAUNF:
+            out.append(cautious_nonfinite_event(k, r, float(d[0]), float(d[1])))
         elif c == EV_EF_SHAPE:  # the error-free estimator's events (dualopt.error_free, the numpy engine's texts)
             out.extend(ef.shape_events(k, r, d[0], d[1], d[2], bool(d[3]), bool(d[4]), d[5], d[6], d[7], d[8], d[9],
                                        bool(d[10]), int(d[11]), estimator.rtol))

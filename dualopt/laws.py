@@ -102,11 +102,16 @@ def model_reference_law(b1_hat, free_err, y_ref, y_model, b1_sign, b1_min):
 
 
 def cautious_law(b1, free_err, P_bb, Pbc_z, zPccz, has_umax, u_max):
-    """Cautious control (5.3) on the box: ``(u, q2, q1, q0)``."""
+    """Cautious control (5.3) on the box: ``(u, nonfinite, q2, q1, q0)``.
+
+    Where (5.3) is not finite (:math:`\\hat b_1^2 + P_{bb} = 0`: 0/0, the expected cost is
+    flat in u; or non-finite inputs) u falls back to 0 (:func:`finite_or`), flagged ``nonfinite``.
+    """
     u = closed_forms_cautious(b1, free_err, P_bb, Pbc_z)  # noqa: F821  (5.3)
     q2, q1, q0 = closed_forms_cautious_quadratic(b1, free_err, P_bb, Pbc_z, zPccz)  # noqa: F821
+    u, bad = finite_or(u, 0.0 * b1)
     u, _ = box_minimiser(q2, q1, u, has_umax, u_max)
-    return u, q2, q1, q0
+    return u, bad, q2, q1, q0
 
 
 # ------------------------------------------------------------------ closed-form dual laws

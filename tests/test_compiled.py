@@ -61,6 +61,9 @@ CONFIGS = {
     "schedule-6.21": dict(BASE, controller_options={"schedule": "6.21"}, alpha=1.0, lam=0.5, steps=100),
     "cautious": dict(BASE, controller="cautious", estimator="rls", alpha=None, lam=None, runs=2, noise_std=0.05,
                      seed=[1, 2]),
+    # b1 known and 0: (5.3) is 0/0 (b1_hat^2 + P_bb = 0) -> u = 0 with a non-finite event, the run goes on
+    "cautious-known-b1-zero": dict(BASE, controller="cautious", estimator="rls", alpha=None, lam=None, known=["b1"],
+                                   theta0=[0.5, 0.1, 0.0, 0.3], steps=20),
     "padilla": dict(BASE, controller="padilla", estimator="rls", alpha=None, lam=0.8, runs=2, noise_std=0.05,
                     seed=[1, 2], controller_options={"u_max": 5.0}),
     "goodwin-nonconvex": dict(BASE, plant="eq5.19", controller="goodwin", estimator="rls", P0=100.0, alpha=0.1,
@@ -162,6 +165,9 @@ def test_compiled_equals_numpy(name):
         assert any(e.kind == "bracket-degenerate" for e in a.events)
     if name == "u_first":
         assert b.series["u"][0, 0] == 0.5 and b.series["u"][0, 1] == -0.25
+    if name == "cautious-known-b1-zero":
+        assert np.all(b.series["u"] == 0.0) and np.all(b.stop_index == 20)
+        assert [(e.k, e.kind) for e in b.events] == [(k, "non-finite") for k in range(1, 21)]
     if name.startswith("goodwin"):
         assert any(e.kind == "goodwin-nonconvex" for e in b.events)
     if name == "dual-taylor":

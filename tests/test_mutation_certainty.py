@@ -413,8 +413,9 @@ def test_event_texts_name_the_law():
 def test_floating_point_trouble_stays_inside_the_law():
     import warnings
 
-    # b1_hat = inf with an infinite free error (inf / inf), and for cautious b1 = P = 0 (0 / 0): NaN u,
-    # which the closed loop records as a non-finite event; the law itself raises no warning
+    # b1_hat = inf with an infinite free error (inf / inf): NaN u, which the closed loop records as a non-finite
+    # event; for cautious (5.3) (inf / inf, and b1 = P = 0: 0 / 0) the law's own fallback u = 0 with its
+    # non-finite events; the laws themselves raise no warning
     theta = THETA.copy()
     theta[0, 2] = np.inf
     theta[0, 0] = np.inf
@@ -425,7 +426,9 @@ def test_floating_point_trouble_stays_inside_the_law():
         warnings.simplefilter("error")
         for c in (WeightedOneStepAhead(alpha=0.1), OneStepAhead(), ModelReference()):
             assert np.isnan(c.control(ctx_of(theta)).u[0])
-        assert np.isnan(Cautious().control(ctx_of(theta, P=P)).u[1])
+        out = Cautious().control(ctx_of(theta, P=P))
+        assert out.u[0] == out.u[1] == 0.0 and [(e.run, e.kind) for e in out.events] == [(0, "non-finite"),
+                                                                                         (1, "non-finite")]
         # pole placement: s1 = a*_0 = 1e-11 (above PP_S1_MIN) and a huge past error: -s0 / s1 overflows
         c = PolePlacement(a_star=(1e-11, 1.0))
         c.reset(4, 2, 2)

@@ -95,7 +95,7 @@ def test_one_step_ahead_and_model_reference():
 
 
 def test_cautious_is_5_3():
-    u, q2, q1, q0 = laws.cautious_law(B1, E, PBB, G, C, False, 0.0)
+    u, _, q2, q1, q0 = laws.cautious_law(B1, E, PBB, G, C, False, 0.0)
     np.testing.assert_allclose(u, -(G + B1 * E) / (PBB + B1**2), rtol=1e-13)
     np.testing.assert_allclose((q2, q1, q0), (PBB + B1**2, 2 * (G + B1 * E), C + E**2), rtol=1e-13)
     u2, *_ = laws.cautious_law(B1, E, PBB, G, C, True, 0.05)

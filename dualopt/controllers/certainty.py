@@ -159,6 +159,12 @@ class OneStepAhead(_QuadraticCE):
 register_controller("certainty-equivalence")(OneStepAhead)
 
 
+def cautious_nonfinite_event(k: int, r: int, b1: float, P_bb: float) -> Event:
+    """The cautious law's ``non-finite`` event: (5.3) is not finite, u = 0 (both engines)."""
+    return Event(k, r, "non-finite", f"cautious: (5.3) not finite (b1_hat = {b1:.3g}, P_bb = {P_bb:.3g}); used u = 0",
+                 {"b1_hat": b1, "P_bb": P_bb})
+
+
 @register_controller("cautious")
 class Cautious(_QuadraticCE):
     """Cautious control (5.3): minimiser of the expected tracking error.
@@ -169,6 +175,9 @@ class Cautious(_QuadraticCE):
     Needs a least-squares estimator (P). ``u_max``: input bound; u is (5.3)
     clipped, the constrained minimiser of its convex quadratic
     (:math:`q_2 = \\hat b_1^2 + P_{bb} > 0`). ``last_problem`` is that quadratic.
+    Where :math:`\\hat b_1^2 + P_{bb} = 0` (e.g. a known b1 = 0) (5.3) is 0/0 and
+    the cost flat in u: u = 0 (on the box: the box rule's end), with a ``non-finite``
+    event (:func:`cautious_nonfinite_event`), on both engines.
     """
 
     name = "cautious"
@@ -180,9 +189,15 @@ class Cautious(_QuadraticCE):
 
     def control(self, ctx):
         b1, free_err = prediction_terms(ctx)
-        with np.errstate(all="ignore"):
-            u, *q = laws.cautious_law(b1, free_err, *ls_terms(ctx), self.u_max is not None, _box(self.u_max))  # (5.3)
-        return ControlOutput(u=self._record(ctx, q, u, "(5.3) QP form"))
+        with np.errstate(all="ignore"):  # an overflowing P (inf) is the closed loop's recorded event, not a warning
+            P_bb, Pbc_z, zPccz = ls_terms(ctx)  # (5.6b)
+            u, bad, *q = laws.cautious_law(b1, free_err, P_bb, Pbc_z, zPccz, self.u_max is not None,
+                                           _box(self.u_max))  # (5.3)
+        bad = np.broadcast_to(bad, (ctx.R,))
+        events = [cautious_nonfinite_event(ctx.k, int(r), float(np.broadcast_to(b1, (ctx.R,))[r]),
+                                           float(np.broadcast_to(P_bb, (ctx.R,))[r]))
+                  for r in np.flatnonzero(bad & ctx.active)]
+        return ControlOutput(u=self._record(ctx, q, u, "(5.3) QP form"), events=events)
 
     def config(self):
         return {"name": self.name, "u_max": self.u_max}
