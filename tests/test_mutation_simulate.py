@@ -181,7 +181,9 @@ def test_a_diverging_or_nonfinite_input_stops_its_run_before_the_plant():
     np.testing.assert_allclose(res.events[0].data["theta_hat"], want0["theta_hat"][1], rtol=1e-13)
     np.testing.assert_allclose(res.events[0].data["z"], want0["z"][2], rtol=1e-13)
     assert set(res.events[0].data) == {"theta_hat", "z"}
-    np.testing.assert_allclose(res.series["y"][1], plain_loop(u[:, 1])["y"], rtol=1e-13)  # run 1 unaffected
+    want1 = plain_loop(u[:, 1])
+    for name in ("y", "e", "eta"):  # run 1 unaffected (its e, eta taken from the masked path once others stopped)
+        np.testing.assert_allclose(res.series[name][1], want1[name], rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(res.series["y"][0, :2], want0["y"][:2], rtol=1e-13)
     # stopped runs carry zeros from their stop on; the estimate is held
     assert res.series["y"][0, 2:].tolist() == [0.0] * 4 and res.series["u"][0, 2:].tolist() == [0.0] * 4
@@ -262,12 +264,15 @@ def test_the_law_may_end_runs_and_hold_estimates():
 
 
 class NonFinite(Gain):
-    """The estimate of run 1 becomes infinite at k = 3."""
+    """The estimate of run 1 (or of the runs ``rows``) becomes infinite at k = 3."""
+
+    def __init__(self, rows=(1,)):
+        self.rows = list(rows)
 
     def update(self, state, h, y, active=None, k=None):
         upd = super().update(state, h, y, active=active, k=k)
         if k == 3:
-            upd.state.theta_hat[1, 0] = np.inf
+            upd.state.theta_hat[self.rows, 0] = np.inf
         if k == 2:
             upd.events = [Event(2, 0, "estimator-note", "a note", {})]
         return upd
@@ -285,11 +290,21 @@ def test_a_nonfinite_estimate_stops_its_run_and_estimator_events_are_kept():
     np.testing.assert_allclose(res.series["theta_hat"][1, 2], want["theta_hat"][1], rtol=1e-13)  # the last finite
     assert np.isfinite(res.series["theta_hat"]).all()
     np.testing.assert_allclose(res.series["y"][0], plain_loop(U[:, 0])["y"], rtol=1e-13)
+    np.testing.assert_allclose(res.series["theta_hat"][0], plain_loop(U[:, 0])["theta_hat"], rtol=1e-13)  # updated
+    # the stopped run gets no input and records no output from the next step on, and no error from its stop on
+    assert res.series["u"][1, 3:].tolist() == [0.0] * 3 and res.series["y"][1, 3:].tolist() == [0.0] * 3
+    assert res.series["e"][1, 2:].tolist() == [0.0] * 4
+    # every run's estimate non-finite at once: each run stops with its event
+    res, _ = run(est=NonFinite(rows=range(R)))
+    assert [(e.k, e.run, e.kind) for e in res.events] == [(2, 0, "estimator-note")] + [(3, r, "non-finite")
+                                                                                      for r in range(R)]
+    assert res.stop_index.tolist() == [2] * R and np.isfinite(res.series["theta_hat"]).all()
 
 
 def test_events_of_stopped_runs_and_of_no_run_are_dropped():
     events = {2: [Event(2, 1, "law-note", "x", {})], 4: [Event(4, 1, "late", "x", {}), Event(4, 0, "kept", "x", {}),
-                                                         Event(4, 7, "no-such-run", "x", {})]}
+                                                         Event(4, 7, "no-such-run", "x", {}),
+                                                         Event(4, R, "run-R", "x", {})]}
     res, _ = run(Scripted(U, events=events, stop={3: np.array([False, True, False])}))
     assert [(e.k, e.run, e.kind) for e in res.events] == [(2, 1, "law-note"), (4, 0, "kept")]
 
@@ -419,6 +434,7 @@ def test_make_rng():
             S.make_rng(runs=3, **kw)
         assert str(err.value) == text
     assert isinstance(S.make_rng(seed=[0, 1, 2], runs=3), S.PerRunNormal)
+    assert S.make_rng(seed=[4]).R == 1  # one run by default
 
 
 def test_noisy_plant_per_run_seeds_equal_single_runs():
@@ -786,5 +802,15 @@ def test_a_value_on_the_diverge_limit_is_not_beyond_it():
 
 def test_the_laws_stop_is_read_as_a_truth_mask():
     # a 0/1 mask of floats ends the runs marked 1 as a bool mask does (the loop converts it with bool)
-    res, ctrl = run(Scripted(U, stop={3: np.array([0.0, 1.0, 0.0])}))
+    res, ctrl = run(Scripted(U, stop={3: np.array([0.0, 1.0, 0.0])}, hold={2: np.array([1.0, 0.0, 0.0])}))
     assert res.stop_index.tolist() == [STEPS, 2, STEPS] and ctrl.seen[3]["active"].tolist() == [True, False, True]
+    th = res.series["theta_hat"]
+    np.testing.assert_array_equal(th[0, 1], th[0, 0])  # held at k = 2, as a bool hold mask does
+    assert not np.array_equal(th[2, 1], th[2, 0])
+
+
+def test_theta_true_follows_the_plants_schedule():
+    changing = DARMAPlant(A, B, schedule=[(4, [0.5, 0.0], [2.0, 0.4])])  # theta(k) for k >= 4
+    res, _ = run(plant=changing)
+    np.testing.assert_array_equal(res.series["theta_true"][:, :3], np.broadcast_to(A + B, (R, 3, 4)))
+    np.testing.assert_array_equal(res.series["theta_true"][:, 3:], np.broadcast_to([0.5, 0.0, 2.0, 0.4], (R, 3, 4)))
