@@ -19,6 +19,7 @@ from dualopt.error_free import (
     dependent_event,
     error_system,
     independence_margin,
+    independent,
     shape_events,
     singular_event,
     window_gains,
@@ -294,3 +295,23 @@ def test_shaping_bound_7_28_and_compensation_7_29():
     st.delta_sum[:] = 10.0  # clipped to delta_max = 0.05 |y*| / |b1_hat| = 0.05 / 0.1
     u, ev = est.shape_input(ctx, np.array([0.9]))
     assert ev[0].data["delta"] == pytest.approx(-0.5, rel=1e-14) and ev[0].data["delta_max_7_28"] == 0.5
+
+
+def test_helpers_with_two_batch_axes_and_a_valid_mask():
+    H = np.array([[2.0, 1.0], [1.0, 3.0]])
+    H4 = np.broadcast_to(H, (2, 3, 2, 2)) * np.arange(1.0, 7.0).reshape(2, 3, 1, 1)  # (..., p, p): two lead axes
+    np.testing.assert_allclose(window_gains(H4), np.linalg.inv(H4), rtol=1e-14)
+    np.testing.assert_allclose(error_system(H4), 0.0, atol=1e-14)
+    rows = np.array([[[1.0, 0.0], [2.0, 0.0]], [[1.0, 0.0], [0.0, 1.0]]])  # (R, L, p) = (2, 2, 2)
+    valid = np.array([[True, False], [True, True]])
+    np.testing.assert_allclose(independence_margin(rows, valid), [1.0, 1.0], atol=1e-15)  # run 0: one row only
+    np.testing.assert_allclose(independence_margin(rows), [0.0, 1.0], atol=1e-15)  # run 0: dependent rows
+    assert independent(rows, valid).tolist() == [True, True] and independent(rows).tolist() == [False, True]
+    # the test is margin > rtol: a margin of exactly rtol fails it
+    assert independence_margin(rows[1], [False, False]) == 1.0 and not independent(rows[1], [False, False], rtol=1.0)
+
+
+def test_the_one_step_gain_is_refused():
+    with pytest.raises(NotImplementedError) as err:
+        ErrorFreeEstimator().gain(None, None)
+    assert str(err.value) == "the error-free estimator updates once per window; see update()"
