@@ -100,8 +100,8 @@ def test_event_texts():
                              "within the 5 % rule (7.28) passed, so |delta| <= fraction * |h| was used "
                              "(escalate=True)")
     assert ev[0].data == data | {"tries": 1, "lookahead_margin": None, "beyond_7_28": True}
-    ev = shape_events(7, 0, 1.0, 0.0, 4, False, True, 0.1, 1e-9, 1, 0.3, 0.0, False, 9, 1e-6)
-    assert [e.kind for e in ev] == ["independence-failed"]
+    ev = shape_events(7, 2, 1.0, 0.0, 4, False, True, 0.1, 1e-9, 1, 0.3, 0.0, False, 9, 1e-6)
+    assert [(e.k, e.run, e.kind) for e in ev] == [(7, 2, "independence-failed")]
     assert ev[0].message == ("no input in 9 tries passed the test of section 7.3 (look-ahead (7.23) failed, row "
                              "independent); used delta = 0")
     assert ev[0].data["tries"] == 9 and ev[0].data["u"] == 1.0
@@ -282,6 +282,20 @@ def test_shaping_bound_7_28_and_compensation_7_29():
         assert ev[0].data["delta_max_7_28"] == pytest.approx(d_max, rel=1e-14)
         # the first try (no delta so far) is 0, the second + delta_max
         assert ev[0].data["tries"] == 2 and ev[0].data["delta"] == pytest.approx(d_max, rel=1e-14)
+    # a positive delta sum so far: the compensation (here dependent) first, then the fractions downwards
+    est = ErrorFreeEstimator(escalate=False)
+    st = est.init(np.array([[0.7, 0.5]]))
+    st = est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1).state
+    st.delta_sum[:] = 0.04
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad + 0.04]))
+    assert ev[0].data["tries"] == 2 and ev[0].data["delta"] == pytest.approx(-0.2, rel=1e-14)  # -delta_max
+    # no try within (7.28) passes (|b1_hat| = 1e6: delta_max = 1e-7): escalate to fraction * |h(k-1)|
+    est = ErrorFreeEstimator()
+    st = est.init(np.array([[0.7, 1e6]]))
+    est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
+    u, ev = est.shape_input(ctx1([0.7, 1e6], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad]))
+    assert ev[0].data["tries"] == 10 and ev[0].data["beyond_7_28"]
+    assert ev[0].data["delta"] == pytest.approx(0.05 * np.hypot(0.71, u_bad), rel=1e-14)  # |h| = |(y(k-1), u_c)|
     # a window whose delta sum is positive: the compensation -sum / (rows left) comes first, and passes
     est = ErrorFreeEstimator()
     st = est.init(np.array([[0.7, 0.5, 0.1]]))  # n = 2, m = 1: three rows
@@ -295,6 +309,15 @@ def test_shaping_bound_7_28_and_compensation_7_29():
     st.delta_sum[:] = 10.0  # clipped to delta_max = 0.05 |y*| / |b1_hat| = 0.05 / 0.1
     u, ev = est.shape_input(ctx, np.array([0.9]))
     assert ev[0].data["delta"] == pytest.approx(-0.5, rel=1e-14) and ev[0].data["delta_max_7_28"] == 0.5
+    # the window's last row: the whole sum is compensated at once (rows left = 1), clipped from above too
+    st = est.update(st, np.array([[0.71, 0.8, 0.9]]), np.array([1.3]), k=2).state
+    ctx = StepContext.from_arrays(np.array([[0.7, 0.5, 0.1]]), np.array([[1.3, 0.71]]), np.array([1.0]), 2, 1,
+                                  y_hist=np.array([[1.3, 0.71]]), u_hist=np.array([[0.9]]))
+    assert st.count.tolist() == [2]
+    for total, delta in ((0.04, -0.04), (-10.0, 0.5)):
+        st.delta_sum[:] = total
+        u, ev = est.shape_input(ctx, np.array([0.2]))
+        assert ev[0].data["tries"] == 1 and ev[0].data["delta"] == pytest.approx(delta, rel=1e-14)
 
 
 def test_helpers_with_two_batch_axes_and_a_valid_mask():
@@ -309,6 +332,11 @@ def test_helpers_with_two_batch_axes_and_a_valid_mask():
     assert independent(rows, valid).tolist() == [True, True] and independent(rows).tolist() == [False, True]
     # the test is margin > rtol: a margin of exactly rtol fails it
     assert independence_margin(rows[1], [False, False]) == 1.0 and not independent(rows[1], [False, False], rtol=1.0)
+    # a row whose squared norm overflows is not finite: margin 0, without a floating-point warning
+    assert independence_margin(np.array([[1e200, 1.0], [0.0, 1.0]])) == 0.0
+    est = ErrorFreeEstimator()
+    now, nxt = est.margins(ctx1([0.7, 0.5], [0.8, 0.0], [0.3, 0.0]), np.array([[1e200, 0.2]]), est.init([[0.7, 0.5]]))
+    assert now[0, 0] == 0.0 and now[0, 1] == pytest.approx(1.0, abs=1e-15) and nxt[0, 0] == 0.0 and 0.0 < nxt[0, 1] < 1
 
 
 def test_the_one_step_gain_is_refused():
