@@ -322,6 +322,12 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
             shutil.rmtree(scratch, ignore_errors=True)
 
 
+#: seconds mutmut gets after the SIGINT of ``--max-time`` before its process group is killed: mutmut 3.10 may
+#: go on starting mutants after a SIGINT (workers started 90 s after it were seen), which kept a chunk of
+#: ``--max-time`` running up to two minutes longer; a mutant cut off there simply stays unchecked
+INTERRUPT_GRACE = 15.0
+
+
 def _wait_keeping_results(proc: subprocess.Popen, meta: Path, max_time: float | None, poll: float = 5.0) -> None:
     """Wait for mutmut; ``max_time`` seconds after its mutants exist, interrupt it (SIGINT, then kill).
 
@@ -347,7 +353,7 @@ def _wait_keeping_results(proc: subprocess.Popen, meta: Path, max_time: float | 
         if max_time is not None and start is not None and time.monotonic() - start > max_time:
             proc.send_signal(signal.SIGINT)  # mutmut stops its workers
             try:
-                proc.wait(timeout=120)
+                proc.wait(timeout=INTERRUPT_GRACE)
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)  # its workers too
                 proc.wait()

@@ -282,6 +282,7 @@ def test_shaping_bound_7_28_and_compensation_7_29():
         assert ev[0].data["delta_max_7_28"] == pytest.approx(d_max, rel=1e-14)
         # the first try (no delta so far) is 0, the second + delta_max
         assert ev[0].data["tries"] == 2 and ev[0].data["delta"] == pytest.approx(d_max, rel=1e-14)
+        assert not ev[0].data["beyond_7_28"]  # a try within (7.28)
     # a positive delta sum so far: the compensation (here dependent) first, then the fractions downwards
     est = ErrorFreeEstimator(escalate=False)
     st = est.init(np.array([[0.7, 0.5]]))
@@ -318,6 +319,7 @@ def test_shaping_bound_7_28_and_compensation_7_29():
         st.delta_sum[:] = total
         u, ev = est.shape_input(ctx, np.array([0.2]))
         assert ev[0].data["tries"] == 1 and ev[0].data["delta"] == pytest.approx(delta, rel=1e-14)
+        assert not ev[0].data["beyond_7_28"]  # the compensation is within (7.28), also when positive
 
 
 def test_helpers_with_two_batch_axes_and_a_valid_mask():
