@@ -283,6 +283,12 @@ def test_shaping_bound_7_28_and_compensation_7_29():
         # the first try (no delta so far) is 0, the second + delta_max
         assert ev[0].data["tries"] == 2 and ev[0].data["delta"] == pytest.approx(d_max, rel=1e-14)
         assert not ev[0].data["beyond_7_28"]  # a try within (7.28)
+    # two tries only (max_tries = 2: the compensation and delta_max), the first dependent: the second is tried
+    est = ErrorFreeEstimator(max_tries=2, escalate=False)
+    st = est.init(np.array([[0.7, 0.5]]))
+    est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad]))
+    assert [e.kind for e in ev] == ["input-modified"] and ev[0].data["tries"] == 2 and ev[0].data["delta"] == 0.2
     # a positive delta sum so far: the compensation (here dependent) first, then the fractions downwards
     est = ErrorFreeEstimator(escalate=False)
     st = est.init(np.array([[0.7, 0.5]]))
