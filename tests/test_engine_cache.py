@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import gc
 import os
+import sys
 
 import pytest
 
@@ -81,8 +83,15 @@ def test_cli_bad_choice_is_one_line_exit_2(root, capsys):
     assert (root / "fedcba9876543210").is_dir()
 
 
-def _jit_from(path, name, folder):
-    """Import ``path`` as module ``name`` and cache-jit its ``g`` in ``folder`` the way the engine does."""
+def _jit_from(path, name, folder, monkeypatch):
+    """Import ``path`` as module ``name`` and cache-jit its ``g`` in ``folder`` the way the engine does.
+
+    The module goes into ``sys.modules`` (for the test's duration), as an imported engine module is:
+    loading a cached function rebuilds its environment by importing the module named in the cache
+    when the compiling dispatcher's environment has been garbage collected. Outside sys.modules numba
+    records the module as ``<dynamic>``, and the load then failed whenever a collection ran between
+    the two calls (a gate run did; ``gc.collect()`` there reproduces it).
+    """
     import importlib.util
 
     import numba
@@ -91,6 +100,7 @@ def _jit_from(path, name, folder):
 
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, name, module)
     spec.loader.exec_module(module)
     with _cache_folder_set(str(folder)):
         f = numba.njit(cache=True)(module.g)
@@ -98,7 +108,7 @@ def _jit_from(path, name, folder):
     return sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values())
 
 
-def test_the_disk_cache_hits_for_the_same_source_at_another_path_or_mtime(tmp_path):
+def test_the_disk_cache_hits_for_the_same_source_at_another_path_or_mtime(tmp_path, monkeypatch):
     """A fresh clone or another worktree of the same sources loads what one checkout compiled; a changed
     source compiles again. numba's own locator keys by the file's absolute path and so misses here."""
     pytest.importorskip("numba")
@@ -112,9 +122,10 @@ def test_the_disk_cache_hits_for_the_same_source_at_another_path_or_mtime(tmp_pa
         copies.append(tmp_path / where / "pkg" / "mod.py")
         copies[-1].write_text(source)
     before = numba.config.CACHE_DIR
-    assert _jit_from(copies[0], "clone_a_mod", folder) == (0, 1)  # compiled and saved
+    assert _jit_from(copies[0], "clone_a_mod", folder, monkeypatch) == (0, 1)  # compiled and saved
+    gc.collect()  # its dispatcher and environment gone, as in another process
     os.utime(copies[1], (1.0, 1.0))  # another path and another mtime, the same content
-    assert _jit_from(copies[1], "clone_b_mod", folder) == (1, 0)  # loaded
+    assert _jit_from(copies[1], "clone_b_mod", folder, monkeypatch) == (1, 0)  # loaded
     copies[2].write_text(source.replace("1.0\n", "1.0  # edited\n"))
-    assert _jit_from(copies[2], "clone_c_mod", folder) == (0, 1)  # its own content: compiled again
+    assert _jit_from(copies[2], "clone_c_mod", folder, monkeypatch) == (0, 1)  # its own content: compiled again
     assert numba.config.CACHE_DIR == before  # the setting is restored
