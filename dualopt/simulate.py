@@ -445,10 +445,9 @@ def simulate(
                 buf = info_s[name] = np.empty((steps, R))  # rows are written as the loop goes
                 buf[:j] = np.nan
             buf[j] = val
-        if len(info_s) > len(out.info):
-            for name, buf in info_s.items():
-                if name not in out.info:
-                    buf[j] = np.nan
+        for name, buf in info_s.items():  # by name: with a record filter info_s and out.info hold other names
+            if name not in out.info:  # a recorded series the law did not give at this step
+                buf[j] = np.nan
         e_prev = e_now if e_now is not upd.e else e_now.copy()
 
         # shift histories (stopped runs carry zeros so the laws stay finite on them)

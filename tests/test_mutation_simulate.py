@@ -352,6 +352,11 @@ def test_info_series_appear_and_vanish():
     res, _ = run(Scripted(U, info=info), record=["theta_hat", "u", "e", "eta", "y_ref", "k", "theta_true"])
     assert set(res.series) == {"theta_hat", "u", "e", "eta", "y_ref", "k", "theta_true"}
     np.testing.assert_allclose(res.series["e"][2], plain_loop(U[:, 2])["e"], rtol=1e-13)
+    # a recorded series the law stops giving while it gives as many unrecorded ones: nan from then on (its
+    # entries were left unwritten, np.empty's garbage, when the loop compared the two counts)
+    res, _ = run(Scripted(U, info=lambda k, R: {("early" if k <= 2 else "late"): np.full(R, float(k))}),
+                 record=["y", "early"])
+    assert res.series["early"][0, :2].tolist() == [1.0, 2.0] and np.isnan(res.series["early"][:, 2:]).all()
 
 
 def test_refusals():
