@@ -244,3 +244,127 @@ def test_global_minimise_clips_the_extra_from_below_and_above():
     assert g.u[0] == -0.2 and g.at_bound[0]
     g = S.global_minimise(lambda U: (U - 0.1) ** 2, _CO, u_max=0.2, extra=np.array([0.1]))  # inside: kept
     assert g.u[0] == 0.1 and not g.at_bound[0]
+
+
+def _newton_reference(f, df, a, b, xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=100):
+    """newton_core's docstring as a scalar loop: ``(root, iterations)``; the oracle of the batch Newton."""
+    fa = f(a)
+    x, dx_old = 0.5 * (a + b), abs(b - a)
+    for k in range(1, maxiter + 1):
+        fx = f(x)
+        if fx == 0:
+            return x, k
+        if np.sign(fx) == np.sign(fa):
+            a, fa = x, fx
+        else:
+            b = x
+        with np.errstate(all="ignore"):
+            step = np.float64(fx) / np.float64(df(x))
+        xn = x - step
+        # a Newton step strictly inside the bracket and at most half the step before, else a bisection step
+        newton = bool(np.isfinite(xn) and min(a, b) < xn < max(a, b) and abs(step) <= 0.5 * dx_old)
+        x_new, dx_old = (xn, abs(step)) if newton else (0.5 * (a + b), 0.5 * abs(b - a))
+        tol = xtol + rtol * abs(x_new)
+        if abs(b - a) <= tol or (newton and abs(step) <= 0.5 * tol):
+            return x_new, k
+        x = x_new
+    return x, maxiter
+
+
+def _slope(c):
+    """A V'' that is the constant ``c`` (not V's own slope: it makes Newton's steps exact binary fractions)."""
+    return lambda u: np.full(np.shape(u), float(c))
+
+
+# Linear V' = u - r with a V'' chosen apart from it, on [0, 1], all numbers binary fractions, so that each
+# safeguard of newton_core meets its bound with equality; iterations and root (exact) from the scalar loop.
+_NEWTON_EDGES = {
+    # the first Newton step lands exactly on the lower end of the bracket: not strictly inside, bisection
+    "lands-on-lo": (lambda u: u - 0.25, _slope(0.5), {}, 0.25, 2),
+    # ... exactly on the upper end
+    "lands-on-hi": (lambda u: u - 0.75, _slope(0.5), {}, 0.75, 2),
+    # V'' = 2 V''(true): every step is exactly half the one before, which is still accepted
+    "half-the-step-before": (lambda u: u - 0.25, _slope(2.0), {}, 0.25 + 2.0 ** -41, 39),
+    # V'' = 0: bisection only; after 10 halvings |b - a| = xtol exactly, which stops
+    "width-equals-tol": (lambda u: u - 0.7, _slope(0.0), {"xtol": 2.0 ** -10, "rtol": 0.0}, 0.69970703125, 10),
+    # the fifth Newton correction is 2^-7 = half of xtol exactly: it stops
+    "step-equals-half-tol": (lambda u: u - 0.25, _slope(2.0), {"xtol": 2.0 ** -6, "rtol": 0.0}, 0.2578125, 5),
+    # V''(0.5) = 0 makes the first step a bisection (to [0.5, 1], midpoint 0.75); the Newton step from 0.75 to
+    # the root 0.6 is 0.15: inside [0.5, 0.75] but more than half the bisection step before (0.125): refused
+    "after-a-bisection": (lambda u: u - 0.6, lambda u: np.where(u == 0.5, 0.0, 1.0), {}, 0.6, 4),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_NEWTON_EDGES))
+def test_newton_safeguards_on_their_bounds(case):
+    f, df, kw, root, iterations = _NEWTON_EDGES[case]
+    assert _newton_reference(f, df, 0.0, 1.0, **kw) == (root, iterations)
+    res = S.newton(f, df, np.array([0.0]), np.array([1.0]), **kw)
+    assert res.status[0] == S.CONVERGED
+    assert (res.root[0], res.iterations[0]) == (root, iterations)
+
+
+def test_chandrupatla_invalid_bracket_and_no_iterations():
+    # an invalid bracket is not iterated (0 iterations, the two calls of the bracket check); with maxiter = 0 a
+    # valid one returns the end of smaller |V'| (Chandrupatla's u_m), the lower end on a tie
+    res = S.chandrupatla(_cubic, np.array([5.0, 0.0]), np.array([6.0, 2.0]))
+    np.testing.assert_array_equal(res.iterations, [0, 7])
+    np.testing.assert_array_equal(res.function_calls, [2, 9])
+    assert res.status[0] == S.BRACKET_INVALID and np.isnan(res.root[0])
+    f = lambda u: u - 0.75  # noqa: E731
+    res = S.chandrupatla(f, np.array([0.0, 0.0, 0.5]), np.array([1.0, 1.5, 1.5]), maxiter=0)
+    np.testing.assert_array_equal(res.root, [1.0, 0.0, 0.5])  # |V'| at (lo, hi): (0.75, 0.25), a tie, (0.25, 0.75)
+    np.testing.assert_array_equal(res.status, [S.MAX_ITERATIONS] * 3)
+    np.testing.assert_array_equal(res.iterations, [0, 0, 0])
+
+
+def _chandrupatla_reference(f, lo, hi, xtol=1e-12, rtol=4 * np.finfo(float).eps, maxiter=100):
+    """chandrupatla_core's docstring (Chandrupatla 1997) as a scalar loop: ``(root, iterations)``."""
+    b, fb, a, fa = lo, f(lo), hi, f(hi)
+    c, fc, t = a, fa, 0.5
+    xm = a if abs(fa) < abs(fb) else b
+    for k in range(1, maxiter + 1):
+        xt = a + t * (b - a)
+        ft = f(xt)
+        if np.sign(ft) == np.sign(fa):
+            c, fc = a, fa
+        else:
+            c, fc, b, fb = b, fb, a, fa
+        a, fa = xt, ft
+        xm, fm = (a, fa) if abs(fa) < abs(fb) else (b, fb)  # the end of smaller |V'|; a tie: b
+        tol = 0.5 * (xtol + rtol * abs(xm))
+        width = abs(b - a)
+        if fm == 0 or width <= 2 * tol:
+            return xm, k
+        tlim = tol / width if width > 0 else 0.5
+        xi, phi = (a - b) / (c - b), (fa - fb) / (fc - fb)
+        t = 0.5
+        if phi ** 2 < xi and (1 - phi) ** 2 < 1 - xi:  # inverse quadratic interpolation is safe
+            t = fa / (fb - fa) * fc / (fb - fc) + (c - a) / (b - a) * fa / (fc - fa) * fb / (fc - fb)
+        t = min(max(t, tlim), 1 - tlim)
+    return xm, maxiter
+
+
+_CHANDRUPATLA_CASES = {
+    "cubic": (_cubic, 0.0, 2.0, {}),
+    "cubic-reversed": (_cubic, 2.0, 0.0, {}),
+    "exp": (lambda u: np.exp(u) - 3.0, -4.0, 4.0, {}),
+    "steep-tanh": (lambda u: np.tanh(20.0 * (u - 0.3)), -1.0, 2.0, {}),
+    "flat-near-the-root": (lambda u: (u - 0.4) ** 3, 0.0, 1.0, {"xtol": 1e-9}),
+    "coarse-relative": (lambda u: np.log(u) - 1.0, 0.5, 10.0, {"xtol": 0.0, "rtol": 1e-4}),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_CHANDRUPATLA_CASES))
+def test_chandrupatla_matches_the_scalar_loop(case):
+    f, lo, hi, kw = _CHANDRUPATLA_CASES[case]
+    root, k = _chandrupatla_reference(f, lo, hi, **kw)
+    res = S.chandrupatla(f, np.array([lo]), np.array([hi]), **kw)
+    assert res.status[0] == S.CONVERGED and (res.root[0], res.iterations[0]) == (root, k)
+
+
+def test_chandrupatla_a_tie_of_the_ends_goes_to_the_end_kept():
+    # V' = u on [-1, 3]: the first iterate 1 has |V'(1)| = |V'(-1)| = 1; with the bracket's width 2 within
+    # the tolerance 2 the search stops there and returns the end kept from the bracket before (-1)
+    res = S.chandrupatla(lambda u: u, np.array([-1.0]), np.array([3.0]), xtol=2.0, rtol=0.0)
+    assert (res.root[0], res.iterations[0]) == (-1.0, 1) == _chandrupatla_reference(lambda u: u, -1.0, 3.0, 2.0, 0.0)
