@@ -33,14 +33,20 @@ def site(tmp_path_factory):
     return out
 
 
+def _build_pages():
+    """docs/build_pages.py, imported from docs/ without leaving docs/ on sys.path."""
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        import build_pages
+    finally:
+        sys.path.remove(str(ROOT / "docs"))
+    return build_pages
+
+
 def test_every_public_definition_is_in_the_api_reference(site):
     from sphinx.util.inventory import InventoryFile
 
-    sys.path.insert(0, str(ROOT / "docs"))
-    try:
-        from build_pages import public_modules
-    finally:
-        sys.path.remove(str(ROOT / "docs"))
+    public_modules = _build_pages().public_modules
     with open(site / "objects.inv", "rb") as f:
         inv = InventoryFile.load(f, "", lambda base, uri: uri)
     documented = {name for table in inv.data.values() for name in table} if hasattr(inv, "data") else \
@@ -81,11 +87,7 @@ def test_every_public_function_and_class_has_a_docstring():
     """
     import warnings
 
-    sys.path.insert(0, str(ROOT / "docs"))
-    try:
-        from build_pages import public_modules
-    finally:
-        sys.path.remove(str(ROOT / "docs"))
+    public_modules = _build_pages().public_modules
     missing, methods = [], []
     for mod_name in public_modules():
         mod = importlib.import_module(mod_name)
@@ -111,11 +113,9 @@ def test_numpydoc_template_is_compiled_once_per_build():
     pytest.importorskip("numpydoc")
     from numpydoc import docscrape_sphinx
 
-    sys.path.insert(0, str(ROOT / "docs"))
+    one_numpydoc_template = _build_pages().one_numpydoc_template
     saved = docscrape_sphinx.SandboxedEnvironment
     try:
-        from build_pages import one_numpydoc_template
-
         one_numpydoc_template()
         one_numpydoc_template()  # a second setup() call does not wrap it twice
         assert docscrape_sphinx.SandboxedEnvironment.__mro__[1] is saved
@@ -125,4 +125,3 @@ def test_numpydoc_template_is_compiled_once_per_build():
         assert first["template"] is second["template"]
     finally:
         docscrape_sphinx.SandboxedEnvironment = saved
-        sys.path.remove(str(ROOT / "docs"))
