@@ -7,6 +7,8 @@ values written out here.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -20,6 +22,7 @@ from dualopt.error_free import (
     error_system,
     independence_margin,
     independent,
+    shape_core,
     shape_events,
     singular_event,
     window_gains,
@@ -222,7 +225,8 @@ def test_window_end_change_and_dependent_row():
     assert ErrorFreeEstimator(change_tol=tol * 0.99).update(end.state, h1, y_new, k=4).events != []
 
 
-def test_continuous_windows_collect_after_identification():
+def test_continuous_restart_collects_after_identification():
+    """(Not named *continuous_windows*: the mutation selection leaves out test_error_free.py's loops by that name.)"""
     theta = np.array([0.5, 2.0])
     est = ErrorFreeEstimator(restart="continuous")
     st = est.init(np.array([[0.0, 1.0]]))
@@ -289,6 +293,14 @@ def test_shaping_bound_7_28_and_compensation_7_29():
     est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
     u, ev = est.shape_input(ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad]))
     assert [e.kind for e in ev] == ["input-modified"] and ev[0].data["tries"] == 2 and ev[0].data["delta"] == 0.2
+    # every try dependent (|b1_hat| = 1e6: delta_max = 1e-7, no escalation): the try of largest margin is used,
+    # here -delta_max (try 3; the margin of the row with u_c - 1e-7 is the larger of the two +-1e-7 rows)
+    est = ErrorFreeEstimator(escalate=False)
+    st = est.init(np.array([[0.7, 1e6]]))
+    est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
+    u, ev = est.shape_input(ctx1([0.7, 1e6], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad]))
+    assert [e.kind for e in ev] == ["independence-failed", "input-modified"] and ev[1].message.endswith("try 3")
+    assert ev[0].data["delta"] == pytest.approx(-1e-7, rel=1e-12) and 0.0 < ev[0].data["margin"] < 1e-6
     # a positive delta sum so far: the compensation (here dependent) first, then the fractions downwards
     est = ErrorFreeEstimator(escalate=False)
     st = est.init(np.array([[0.7, 0.5]]))
@@ -345,9 +357,172 @@ def test_helpers_with_two_batch_axes_and_a_valid_mask():
     est = ErrorFreeEstimator()
     now, nxt = est.margins(ctx1([0.7, 0.5], [0.8, 0.0], [0.3, 0.0]), np.array([[1e200, 0.2]]), est.init([[0.7, 0.5]]))
     assert now[0, 0] == 0.0 and now[0, 1] == pytest.approx(1.0, abs=1e-15) and nxt[0, 0] == 0.0 and 0.0 < nxt[0, 1] < 1
+    # the margins do not depend on the caller's floating-point error state (a normalised entry that underflows, an
+    # infinite candidate: 0 * inf in the look-ahead row)
+    with np.errstate(all="raise"):
+        assert independence_margin(np.array([[1e-300, 1e10], [1.0, 0.0]])) == pytest.approx(1.0, abs=1e-15)
+        now, nxt = est.margins(ctx1([0.7, 0.5], [0.8, 0.0], [0.3, 0.0]), np.array([[np.inf, 0.2]]),
+                               est.init([[0.7, 0.5]]))
+    assert now[0, 0] == 0.0 and now[0, 1] == pytest.approx(1.0, abs=1e-15) and nxt[0, 0] == 0.0 and 0.0 < nxt[0, 1] < 1
 
 
 def test_the_one_step_gain_is_refused():
     with pytest.raises(NotImplementedError) as err:
         ErrorFreeEstimator().gain(None, None)
     assert str(err.value) == "the error-free estimator updates once per window; see update()"
+
+
+def _shape(window, th, z, u, n, m, *, rtol=1e-6, max_tries=9, escalate=False, y_ref=1.0, delta_sum=0.0,
+           b1_min=1e-6, stale_now=None, stale_next=None):
+    """shape_core for one run (fraction 0.05) on a window of the rows ``window``; returns its 10 results as a
+    dict and its work arrays cand, beyond_t, mnow, mnext (``stale_*``: what these held before the call)."""
+    p = n + m
+    fr = _fractions(max_tries)
+    T = 1 + fr.size * (2 if escalate else 1)
+    cand, beyond_t = np.zeros((1, T)), np.zeros((1, T))
+    mnow = np.zeros((1, T)) if stale_now is None else np.array([stale_now], float)
+    mnext = np.zeros((1, T)) if stale_next is None else np.array([stale_next], float)
+    rows = np.zeros((1, p, p))
+    rows[0, :len(window)] = window
+    out = shape_core(np.array([u], float), np.array([True]), np.array([th], float), np.array([z], float),
+                     np.array([y_ref]), n, m, rows, np.array([len(window)]), np.array([delta_sum]), rtol, fr, 0.05,
+                     b1_min, escalate, cand, beyond_t, mnow, mnext, *ErrorFreeEstimator()._work(T, p))
+    names = ("u", "delta", "choice", "found_ok", "found_now", "margin", "lookahead", "beyond", "d_728", "T")
+    res = dict(zip(names, out))
+    assert res["choice"].dtype.kind == "i"  # an index of a try
+    assert res["found_ok"].dtype == bool and res["found_now"].dtype == bool and res["beyond"].dtype == bool
+    return res, cand[0], beyond_t[0], mnow[0], mnext[0]
+
+
+# n = 2, m = 1 on geometric outputs y(k-2), y(k-1), y(k) = y2, y1, y0 (case (2) of Example 1): every h(k-1) leaves the
+# direction of u(k) in the span, so the look-ahead (7.23) holds iff y_hat(k) != y0^2 / y1; h(k-1) is dependent on
+# the window's row [y1, y2, u1] iff u(k-1) = u722 = y0 u1 / y1 (7.22)
+Y0, Y1, Y2, U1 = 1.2, 0.6, 0.3, 0.4
+U722 = Y0 * U1 / Y1
+A2 = -0.2
+
+
+def _a1(b1, u):
+    """a1 that makes y_hat(k) = a1 y0 + a2 y1 + b1 u equal y0^2 / y1: the look-ahead fails at u(k-1) = u."""
+    return (Y0 ** 2 / Y1 - A2 * Y1 - b1 * u) / Y0
+
+
+def test_shape_core_fallbacks_when_no_try_passes_both_tests():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # b1_hat = 0 (b1_min = 1: delta_max = 0.05): y_hat does not depend on u, the look-ahead fails for every try;
+        # the first try (u722) is dependent: the first independent try is used (try 1), not the largest margin (2)
+        res, cand, _, mnow, mnext = _shape([[Y1, Y2, U1]], [_a1(0.0, 0.0), A2, 0.0], [Y0, Y1], U722, 2, 1,
+                                           b1_min=1.0)
+        assert cand.tolist() == pytest.approx([0.0, 0.05, -0.05, 0.025, -0.025, 0.0375, -0.0375, 0.0125, -0.0125],
+                                              rel=1e-14)
+        assert mnow[0] < 1e-12 and np.all(mnow[1:] > 1e-3) and np.all(mnext < 1e-12)
+        assert int(np.argmax(mnow)) == 2 and mnow[2] > mnow[1]
+        assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.05] and res["u"] == U722 + 0.05
+        assert res["found_ok"].tolist() == [False] and res["found_now"].tolist() == [True]
+        assert res["margin"].tolist() == [mnow[1]] and res["lookahead"].tolist() == [mnext[1]]
+        assert res["beyond"].tolist() == [False] and res["d_728"].tolist() == [0.05] and res["T"] == 9
+        # every try dependent (n = m = 1, u_c = 0 on the row [0.8, 0]; |b1_hat| = 1e6: |delta| <= 1e-7): the try of
+        # largest margin (+-delta_max, tries 1, 2: the first of them if they tie), not the first try
+        res, cand, _, mnow, mnext = _shape([[0.8, 0.0]], [0.7, 1e6], [0.71], 0.0, 1, 1, y_ref=2.0)
+        best = int(np.argmax(mnow))  # the first of ties
+        assert np.all(mnow < 1e-6) and best in (1, 2) and mnow[0] == 0.0 and np.all(np.isinf(mnext))
+        assert res["choice"].tolist() == [best] and res["delta"].tolist() == [cand[best]] and abs(cand[best]) == pytest.approx(1e-7)
+        assert res["found_ok"].tolist() == [False] and res["found_now"].tolist() == [False]
+        assert res["margin"].tolist() == [mnow[best]]
+        # y(k-1) = 1e200: ||h(k-1)||^2 overflows, so every try has margin 0: the first of the ties (delta 0)
+        res, _, _, mnow, _ = _shape([[0.8, 0.3]], [0.7, 0.5], [1e200], 0.3, 1, 1, y_ref=2.0)
+        assert mnow.tolist() == [0.0] * 9 and res["choice"].tolist() == [0] and res["delta"].tolist() == [0.0]
+        assert res["found_ok"].tolist() == [False] and res["found_now"].tolist() == [False]
+
+
+def test_shape_core_first_passing_try_and_its_tests():
+    b1 = 0.5  # delta_max = 0.05 / 0.5 = 0.1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # u_c = u722 (dependent): try 1 passes both tests and is used, although the last try (u722 - 0.025)
+        # fails the look-ahead
+        res, _, _, mnow, mnext = _shape([[Y1, Y2, U1]], [_a1(b1, U722 - 0.025), A2, b1], [Y0, Y1], U722, 2, 1)
+        assert mnow[0] < 1e-12 and np.all(mnow[1:] > 1e-3) and np.all(mnext[1:8] > 1e-5) and mnext[8] < 1e-12
+        assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.1]
+        assert res["found_ok"].tolist() == [True] and res["found_now"].tolist() == [True]
+        assert res["margin"].tolist() == [mnow[1]] and res["lookahead"].tolist() == [mnext[1]]
+        # the work arrays may hold a former step's margins (the compiled engine reuses them between steps): the
+        # decision to compute the other tries reads the first try's own margins only
+        u_bad = 0.71 * 0.3 / 0.8  # (7.13): dependent on the row [0.8, 0.3]
+        res = _shape([[0.8, 0.3]], [0.7, 0.5], [0.71], u_bad, 1, 1, y_ref=2.0, stale_now=[0.0, 1.0] + [0.0] * 7)[0]
+        assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.2] and res["found_ok"].tolist() == [True]
+        u_la = U722 + 0.3  # independent, but the look-ahead fails there
+        res, _, _, mnow, mnext = _shape([[Y1, Y2, U1]], [_a1(b1, u_la), A2, b1], [Y0, Y1], u_la, 2, 1,
+                                        stale_next=[0.0, 1.0] + [0.0] * 7)
+        assert mnow[0] > 0.1 and mnext[0] < 1e-12
+        assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.1] and res["found_ok"].tolist() == [True]
+        # a margin exactly rtol fails: the independence margin of the first try ...
+        first = _shape([[0.8, 0.3]], [0.7, 0.5], [0.71], u_bad + 0.01, 1, 1, y_ref=2.0)
+        assert first[0]["choice"].tolist() == [0] and first[3][0] > 1e-3
+        res = _shape([[0.8, 0.3]], [0.7, 0.5], [0.71], u_bad + 0.01, 1, 1, y_ref=2.0, rtol=first[3][0])[0]
+        assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.2]
+        # ... and its look-ahead margin
+        first = _shape([[Y1, Y2, U1]], [_a1(b1, u_la), A2, b1], [Y0, Y1], u_la + 0.001, 2, 1)
+        assert first[0]["choice"].tolist() == [0] and first[3][0] > first[4][0] > 1e-6
+        res = _shape([[Y1, Y2, U1]], [_a1(b1, u_la), A2, b1], [Y0, Y1], u_la + 0.001, 2, 1, rtol=first[4][0])[0]
+        assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.1] and res["found_ok"].tolist() == [True]
+
+
+def test_shape_core_escalated_tries():
+    # |b1_hat| = 1e6: delta_max = 1e-7; beyond (7.28) the same signed fractions of 0.05 |h(k-1)|
+    u_c = 0.3
+    res, cand, beyond_t, _, _ = _shape([[0.8, 0.3]], [0.7, 1e6], [0.71], u_c, 1, 1, y_ref=2.0, escalate=True,
+                                       delta_sum=-1.0)
+    fr = _fractions(9)
+    d_esc = 0.05 * np.sqrt(0.71 ** 2 + u_c ** 2)
+    assert res["T"] == 17 and cand[0] == pytest.approx(1e-7, rel=1e-12)  # the compensation, clipped to delta_max
+    np.testing.assert_allclose(cand[1:9], fr * 1e-7, rtol=1e-12)
+    np.testing.assert_allclose(cand[9:], fr * d_esc, rtol=1e-14)
+    assert beyond_t.tolist() == [0.0] * 9 + [1.0] * 8
+
+
+def test_update_core_edges_of_its_tests_and_the_window_sum():
+    theta = np.array([0.5, 2.0])
+    h1 = np.array([[1.0, 0.5]])  # h1 @ theta = 1.5 exactly
+    # change_tol = 0: an identified run whose output is explained exactly (e = 0) is no change
+    est = ErrorFreeEstimator(change_tol=0.0)
+    st = est.init(theta[None])
+    st.identified[:] = True
+    upd = est.update(st, h1, np.array([1.5]), k=3)
+    assert upd.events == [] and upd.e.tolist() == [0.0] and upd.state.count.tolist() == [0]
+    assert upd.state.identified.tolist() == [True]
+    # continuous windows: a change drops the window's rows and its delta sum; the row starts a new window
+    est = ErrorFreeEstimator(restart="continuous")
+    st = est.init(theta[None])
+    st = est.update(st, np.array([[2.0, -1.0]]), np.array([0.0]), k=1).state  # collected, e = 0: no change
+    assert st.count.tolist() == [1] and st.identified.tolist() == [False]
+    st.identified[:] = True
+    st.delta_sum[:] = 0.25
+    upd = est.update(st, h1, np.array([2.0]), k=2)
+    assert [e.kind for e in upd.events] == ["change-detected"] and upd.events[0].data["dropped_rows"] == 1
+    assert upd.state.count.tolist() == [1] and upd.state.delta_sum.tolist() == [0.0]
+    np.testing.assert_array_equal(upd.state.rows[0, 0], h1[0])
+    # a row dependent on the window is not collected whatever its output (0, or negative)
+    est = ErrorFreeEstimator()
+    st = est.update(est.init(np.zeros((1, 2))), h1, np.array([1.0]), k=1).state
+    for y in (0.0, -2.0):
+        dep = est.update(st, 3.0 * h1, np.array([y]), k=2)
+        assert [e.kind for e in dep.events] == ["row-dependent"] and dep.state.count.tolist() == [1]
+    # the rank test is margin > rtol: a row whose margin is exactly rtol is dependent
+    h2 = np.array([[2.0, -1.0]])
+    margin = ErrorFreeEstimator(rtol=0.999999).update(st, h2, np.array([1.0]), k=2).events[0].data["margin"]
+    assert 0.1 < margin < 0.999999
+    dep = ErrorFreeEstimator(rtol=margin).update(st, h2, np.array([1.0]), k=2)
+    assert [e.kind for e in dep.events] == ["row-dependent"] and dep.state.count.tolist() == [1]
+    ok = ErrorFreeEstimator(rtol=margin * (1 - 1e-9)).update(st, h2, np.array([1.0]), k=2)
+    assert ok.events == [] and ok.state.windows.tolist() == [1]
+    # the step's delta (from shape_input at the same k) enters the window's sum of the runs whose row is collected
+    est = ErrorFreeEstimator()
+    st = est.init(np.zeros((2, 3)))
+    st = est.update(st, np.array([[1.0, 0.5, 0.2]] * 2), np.array([1.0, 1.0]), k=1).state
+    st.delta_sum[:] = 0.25
+    est._pending_delta = (2, np.array([0.125, 0.5]))
+    upd = est.update(st, np.array([[0.3, 1.0, -0.4], [2.0, 1.0, 0.4]]), np.array([1.0, 1.0]), k=2)  # run 1: 2 h1
+    assert upd.state.count.tolist() == [2, 1] and [(e.run, e.kind) for e in upd.events] == [(1, "row-dependent")]
+    assert upd.state.delta_sum.tolist() == [0.375, 0.25]
