@@ -526,3 +526,23 @@ def test_update_core_edges_of_its_tests_and_the_window_sum():
     upd = est.update(st, np.array([[0.3, 1.0, -0.4], [2.0, 1.0, 0.4]]), np.array([1.0, 1.0]), k=2)  # run 1: 2 h1
     assert upd.state.count.tolist() == [2, 1] and [(e.run, e.kind) for e in upd.events] == [(1, "row-dependent")]
     assert upd.state.delta_sum.tolist() == [0.375, 0.25]
+
+
+def test_margins_of_a_model_with_three_inputs():
+    """n = 1, m = 3: h(k-1) = [y(k-1), u(k-1), u(k-2), u(k-3)] with u(k-1) the try; the look-ahead rows
+    [y_hat(k), 0, u(k-1), u(k-2)] (7.26) and the direction of u(k): margins of the rows written out here."""
+    est = ErrorFreeEstimator()
+    th = np.array([[0.6, 0.5, -0.3, 0.2]])
+    r1 = np.array([[0.9, 0.4, -0.7, 0.3]])
+    st = est.update(est.init(th), r1, np.array([0.5]), k=1).state
+    ctx = StepContext.from_arrays(th, np.array([[1.1, 0.8, -0.2]]), np.array([1.0]), 1, 3, y_hist=np.array([[1.1]]),
+                                  u_hist=np.array([[0.8, -0.2]]))
+    tries = [0.35, -1.5]
+    now, nxt = est.margins(ctx, np.array([tries]), st)
+    for j, u in enumerate(tries):
+        h = np.array([1.1, u, 0.8, -0.2])
+        rows_a = np.vstack([r1, h, [h @ th[0], 0.0, u, 0.8]])
+        rows_b = np.vstack([r1, h, [0.0, 1.0, 0.0, 0.0]])
+        assert now[0, j] == pytest.approx(float(independence_margin(np.vstack([r1, h]))), rel=1e-12)
+        assert nxt[0, j] == pytest.approx(max(float(independence_margin(rows_a)), float(independence_margin(rows_b))),
+                                          rel=1e-12)
