@@ -23,6 +23,13 @@ Two uses:
   the agreement study: over (3.37), (5.19), (6.36) and N in {2, 5, 10}, Newton's
   V_N against IPOPT's best of the same starts; every problem where IPOPT is
   lower by more than 1e-9 (relative) is listed with its data.
+* ``python benchmarks/horizon.py --store DIR`` samples the study's problems once
+  and stores them with IPOPT's best-of-starts cost (one ``<plant>-N<N>.npz`` per
+  plant and horizon; the IPOPT side, minutes of CPU, is paid once), and
+  ``python benchmarks/horizon.py --check DIR`` solves the stored problems with
+  this tree's Newton solver and compares (seconds): the agreement check of a
+  solver change on a fixed sample. The problems are those the storing tree's
+  closed loops visited; the study above samples with the solver under test.
 """
 
 from __future__ import annotations
@@ -181,44 +188,133 @@ def cases(log, quick: bool = False) -> list:
     return out
 
 
-def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
-    """Newton vs IPOPT best-of-starts on about ``n_problems`` problems over PLANTS x HORIZONS."""
-    per = int(np.ceil(n_problems / (len(PLANTS) * len(HORIZONS))))
+def _study_problems(plant: str, N: int, per: int, seed: int):
+    """The agreement study's problems of one plant and horizon, in its order: ``(prob, res, r)`` for every kept
+    run r of a sampled step (finite theta_hat and a finite Newton cost), at most ``per``; ``res`` is the Newton
+    result (engine "auto") of the whole step and the time it took, ``(res, seconds)``."""
     every = 5
     runs = 40
     steps = every * int(np.ceil(per / runs)) + every
+    count = 0
+    for prob in sample_problems(plant, N, runs, steps, every, seed):
+        tn = time.perf_counter()
+        res = _newton(prob, engine="auto")
+        timed_res = (res, time.perf_counter() - tn)
+        for r in range(prob.data.R):
+            if count >= per:
+                return
+            if np.all(np.isfinite(prob.data.theta[r])) and np.isfinite(res.V[r]):
+                count += 1
+                yield prob, timed_res, r
+
+
+def _ipopt_lower(V_newton: float, V_ipopt: float) -> bool:
+    """Whether IPOPT's cost is lower than Newton's by more than AGREE_RTOL (relative, at least absolute)."""
+    return bool(V_newton > V_ipopt + AGREE_RTOL * max(1.0, abs(V_ipopt)))
+
+
+def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
+    """Newton vs IPOPT best-of-starts on about ``n_problems`` problems over PLANTS x HORIZONS."""
+    per = int(np.ceil(n_problems / (len(PLANTS) * len(HORIZONS))))
     rows, lower = [], []
     for plant in PLANTS:
         for N in HORIZONS:
             t0 = time.perf_counter()
-            probs = sample_problems(plant, N, runs, steps, every, seed)
             count = 0
             t_newton = t_ipopt = 0.0
-            for prob in probs:
-                tn = time.perf_counter()
-                res = _newton(prob, engine="auto")
-                t_newton += time.perf_counter() - tn
-                for r in range(prob.data.R):
-                    if count >= per:
-                        break
-                    if not (np.all(np.isfinite(prob.data.theta[r])) and np.isfinite(res.V[r])):
-                        continue
-                    ti = time.perf_counter()
-                    best, u_ip = ipopt_best(prob, r)
-                    t_ipopt += time.perf_counter() - ti
-                    count += 1
-                    if res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)):
-                        lower.append({"plant": plant, "N": N, "k": prob.k, "run": r, "V_newton": float(res.V[r]),
-                                      "V_ipopt": float(best), "U_newton": res.U[r].tolist(), "U_ipopt": u_ip.tolist(),
-                                      "status": hn.STATUS[res.status[r]],
-                                      "problem": DualHorizon._problem_dict(prob.data, r)})
-                if count >= per:
-                    break
+            last = None
+            for prob, (res, dt), r in _study_problems(plant, N, per, seed):
+                if res is not last:
+                    t_newton += dt
+                    last = res
+                ti = time.perf_counter()
+                best, u_ip = ipopt_best(prob, r)
+                t_ipopt += time.perf_counter() - ti
+                count += 1
+                if _ipopt_lower(res.V[r], best):
+                    lower.append({"plant": plant, "N": N, "k": prob.k, "run": r, "V_newton": float(res.V[r]),
+                                  "V_ipopt": float(best), "U_newton": res.U[r].tolist(), "U_ipopt": u_ip.tolist(),
+                                  "status": hn.STATUS[res.status[r]],
+                                  "problem": DualHorizon._problem_dict(prob.data, r)})
             row = {"plant": plant, "N": N, "problems": count, "ipopt_lower": sum(
                 1 for x in lower if x["plant"] == plant and x["N"] == N), "seconds": time.perf_counter() - t0,
                 "newton_s": t_newton, "ipopt_s": t_ipopt}
             rows.append(row)
             log(json.dumps(row))
+    return {"rtol": AGREE_RTOL, "rows": rows, "total": sum(r["problems"] for r in rows),
+            "ipopt_lower_total": len(lower), "ipopt_lower": lower}
+
+
+def store(out_dir, n_problems: int = 10_000, seed: int = 0, plants=PLANTS, horizons=HORIZONS, log=print) -> list:
+    """Sample the agreement study's problems and store them with IPOPT's best-of-starts cost.
+
+    One ``<plant>-N<N>.npz`` per plant and horizon in ``out_dir`` (written atomically): the problem data
+    (``theta``, ``z``, ``y_ref``, ``alpha``, ``lam``, ``P`` (empty for the projection term), ``n``, ``m``, ``cost``),
+    the starts ``(S, R, N)`` with their names, ``u_max`` (NaN: none), ``V_ipopt`` / ``U_ipopt`` (IPOPT from every
+    start, the lowest) and ``V_newton`` (the storing tree's solver). Returns the paths.
+    """
+    from dualopt.atomic import atomic_open
+
+    per = int(np.ceil(n_problems / (len(PLANTS) * len(HORIZONS))))
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for plant in plants:
+        for N in horizons:
+            keep = []
+            t0 = time.process_time()
+            for prob, (res, _dt), r in _study_problems(plant, N, per, seed):
+                best, u_ip = ipopt_best(prob, r)
+                keep.append((prob, r, best, np.full(N, np.nan) if u_ip is None else np.asarray(u_ip, float),
+                             float(res.V[r])))
+            d0 = keep[0][0].data
+            data = {f: np.stack([getattr(p.data, f)[r] for p, r, *_ in keep]) for f in ("theta", "z", "y_ref", "alpha",
+                                                                                       "lam")}
+            data["P"] = np.stack([p.data.P[r] for p, r, *_ in keep]) if d0.P is not None else np.zeros((0,))
+            names = list(keep[0][0].starts)
+            starts = np.stack([np.stack([p.starts[s][r] for p, r, *_ in keep]) for s in names])
+            u_max = keep[0][0].u_max
+            path = out / f"{plant}-N{N}.npz"
+            with atomic_open(path, "wb") as fh:
+                np.savez(fh, **data, n=d0.n, m=d0.m, cost=d0.cost, starts=starts, start_names=np.array(names),
+                         u_max=np.nan if u_max is None else float(u_max), V_ipopt=np.array([k[2] for k in keep]),
+                         U_ipopt=np.stack([k[3] for k in keep]), V_newton=np.array([k[4] for k in keep]))
+            paths.append(path)
+            log(json.dumps({"plant": plant, "N": N, "problems": len(keep), "cpu_s": time.process_time() - t0,
+                            "file": path.name}))
+    return paths
+
+
+def check(store_dir, engine: str = "auto", log=print) -> dict:
+    """This tree's Newton solver on the problems of :func:`store` against the stored IPOPT costs.
+
+    Per file: problems, ``ipopt_lower`` (IPOPT lower by more than AGREE_RTOL), ``vs_stored_worse`` /
+    ``vs_stored_better`` (Newton's cost above / below the storing solver's by more than AGREE_RTOL, relative),
+    iterations, status counts, CPU seconds of the solve.
+    """
+    from dualopt.horizon_model import HorizonData
+
+    rows, lower = [], []
+    for path in sorted(Path(store_dir).glob("*-N*.npz")):
+        f = np.load(path)
+        P = f["P"] if f["P"].size else None
+        d = HorizonData(f["theta"], f["z"], f["y_ref"], f["alpha"], f["lam"], P, int(f["n"]), int(f["m"]),
+                        str(f["cost"]))
+        u_max = None if np.isnan(f["u_max"]) else float(f["u_max"])
+        c0 = time.process_time()
+        res = hn.solve_plan(d, list(f["starts"]), u_max, engine=engine)
+        cpu = time.process_time() - c0
+        Vi, Vs = f["V_ipopt"], f["V_newton"]
+        low = [i for i in range(d.R) if _ipopt_lower(res.V[i], Vi[i])]
+        rel = (res.V - Vs) / (1.0 + np.abs(Vs))
+        lower += [{"file": path.name, "index": i, "V_newton": float(res.V[i]), "V_ipopt": float(Vi[i]),
+                   "U_newton": res.U[i].tolist(), "U_ipopt": f["U_ipopt"][i].tolist()} for i in low]
+        row = {"file": path.name, "problems": d.R, "ipopt_lower": len(low),
+               "vs_stored_worse": int(np.sum(rel > AGREE_RTOL)), "vs_stored_better": int(np.sum(rel < -AGREE_RTOL)),
+               "newton_iterations_mean": float(res.iterations.mean()), "cpu_s": cpu,
+               "status": {hn.STATUS[k]: int(v) for k, v in zip(*np.unique(res.status, return_counts=True))}}
+        rows.append(row)
+        log(json.dumps(row))
     return {"rtol": AGREE_RTOL, "rows": rows, "total": sum(r["problems"] for r in rows),
             "ipopt_lower_total": len(lower), "ipopt_lower": lower}
 
@@ -230,8 +326,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="horizon_agreement.json")
     ap.add_argument("--speed", action="store_true", help="only the speed rows (R = 200, N = 2, 5, 10)")
     ap.add_argument("--n-ipopt", type=int, default=None, help="--speed: IPOPT on the first K problems only")
+    ap.add_argument("--store", metavar="DIR", help="sample the study's problems, store them with IPOPT's costs")
+    ap.add_argument("--check", metavar="DIR", help="this tree's Newton on the problems --store wrote")
     a = ap.parse_args(argv)
-    if a.speed:
+    if a.store:
+        store(a.store, a.problems, a.seed)
+        return 0
+    if a.check:
+        doc = check(a.check)
+    elif a.speed:
         doc = {"compile": compile_seconds(),
                "speed": [speed(pl, N, 200, n_ipopt=a.n_ipopt) for pl in ("eq5.19", "eq3.37") for N in (2, 5, 10)]}
     else:

@@ -425,3 +425,29 @@ def test_tail_flips_reach_the_lower_minimum(theta, z, y_ref):
     tol = 1e-9 * max(1.0, abs(v_ipopt))
     assert hn.solve_plan(data, starts, flips=False).V[0] > v_ipopt + tol  # the starts alone: higher minimum
     assert hn.solve_plan(data, starts).V[0] <= v_ipopt + tol
+
+
+def _bench_horizon():
+    """benchmarks/horizon.py as a module (the benchmarks folder is not a package)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("bench_horizon", Path(__file__).parents[1] / "benchmarks" / "horizon.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_agreement_store_then_check(tmp_path):
+    bh = _bench_horizon()
+    quiet = lambda _line: None  # noqa: E731
+    (path,) = bh.store(tmp_path, n_problems=18, plants=("eq3.37",), horizons=(2,), log=quiet)  # 2 problems
+    (row,) = bh.check(tmp_path, log=quiet)["rows"]
+    assert (row["problems"], row["ipopt_lower"], row["vs_stored_worse"], row["vs_stored_better"]) == (2, 0, 0, 0)
+    f = dict(np.load(path))
+    f["V_ipopt"] = f["V_ipopt"] - 1e-6 * (1.0 + np.abs(f["V_ipopt"]))  # IPOPT "lower" than Newton: reported
+    f["V_newton"] = f["V_newton"] + 1e-6 * (1.0 + np.abs(f["V_newton"]))  # the stored solver "worse"
+    np.savez(path, **f)
+    doc = bh.check(tmp_path, log=quiet)
+    assert doc["ipopt_lower_total"] == 2 and doc["rows"][0]["vs_stored_better"] == 2
+    assert [x["index"] for x in doc["ipopt_lower"]] == [0, 1]
