@@ -71,7 +71,11 @@ def test_options_config_and_refusal_texts():
              ({"fraction": 0.0}, "fraction: must satisfy 0 < fraction <= 1 (7.28), got 0.0"),
              ({"fraction": 1.5}, "fraction: must satisfy 0 < fraction <= 1 (7.28), got 1.5"),
              ({"b1_min": 0.0}, "b1_min: must be > 0, got 0.0"),
-             ({"escalate": 1}, "escalate: must be true or false, got 1")]
+             ({"escalate": 1}, "escalate: must be true or false, got 1"),
+             ({"rtol": "x"}, "rtol: must be a number, got 'x'"),
+             ({"change_tol": None}, "change_tol: must be a number, got None"),
+             ({"fraction": float("nan")}, "fraction: must be finite, got nan"),
+             ({"b1_min": "1e-6x"}, "b1_min: must be a number, got '1e-6x'")]
     for kw, text in cases:
         with pytest.raises(ConfigError) as err:
             ErrorFreeEstimator(**kw)
@@ -138,7 +142,7 @@ def test_solve_batch_flags_exactly_singular_runs():
     H = np.array([np.eye(2) * 2.0, [[1.0, 2.0], [2.0, 4.0]], [[0.0, 1.0], [1.0, 0.0]]])
     B = np.array([[[2.0], [4.0]], [[1.0], [1.0]], [[3.0], [5.0]]])
     sol, ok = _solve_batch(H, B)
-    assert ok.tolist() == [True, False, True]
+    assert ok.tolist() == [True, False, True] and ok.dtype == bool
     np.testing.assert_array_equal(sol[:, :, 0], [[1.0, 2.0], [0.0, 0.0], [5.0, 3.0]])
     sol, ok = _solve_batch(H[[0, 2]], B[[0, 2]])
     assert ok.tolist() == [True, True] and ok.dtype == bool
@@ -277,7 +281,7 @@ def test_shape_input_passes_through_without_a_window_or_for_idle_runs():
 def test_shaping_bound_7_28_and_compensation_7_29():
     # n = m = 1, theta_hat = [0.7, b1]: |b1 delta| <= 0.05 |y*| (7.28); y* = 0: <= 0.05
     u_bad = 0.71 * 0.3 / 0.8
-    for b1, y_ref, bound in ((0.5, 2.0, 0.1), (-0.25, -1.0, 0.05), (0.5, 0.0, 0.05), (1e-9, 1.0, 0.05)):
+    for b1, y_ref, bound in ((0.5, 2.0, 0.1), (-0.25, -1.0, 0.05), (0.5, 0.0, 0.05), (1e-9, 1.0, 0.05), (0.1, 2.0, 0.1)):
         est = ErrorFreeEstimator(escalate=False)
         st = est.init(np.array([[0.7, b1]]))
         est.update(st, np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
@@ -301,6 +305,7 @@ def test_shaping_bound_7_28_and_compensation_7_29():
     u, ev = est.shape_input(ctx1([0.7, 1e6], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad]))
     assert [e.kind for e in ev] == ["independence-failed", "input-modified"] and ev[1].message.endswith("try 3")
     assert ev[0].data["delta"] == pytest.approx(-1e-7, rel=1e-12) and 0.0 < ev[0].data["margin"] < 1e-6
+    assert ev[0].data["tries"] == 9 and ev[0].data["rtol"] == 1e-6 and ev[0].message.startswith("no input in 9 tries")
     # a positive delta sum so far: the compensation (here dependent) first, then the fractions downwards
     est = ErrorFreeEstimator(escalate=False)
     st = est.init(np.array([[0.7, 0.5]]))
@@ -447,6 +452,10 @@ def test_shape_core_first_passing_try_and_its_tests():
         assert res["choice"].tolist() == [1] and res["delta"].tolist() == [0.1]
         assert res["found_ok"].tolist() == [True] and res["found_now"].tolist() == [True]
         assert res["margin"].tolist() == [mnow[1]] and res["lookahead"].tolist() == [mnext[1]]
+        h = np.array([Y0, Y1, U722 + 0.1])  # try 1's row; its look-ahead row with u(k) = 0 (7.23)
+        y_hat = h @ [_a1(b1, U722 - 0.025), A2, b1]
+        assert mnext[1] == pytest.approx(float(independence_margin(np.array([[Y1, Y2, U1], h, [y_hat, Y0, 0.0]]))),
+                                         rel=1e-9)
         # the work arrays may hold a former step's margins (the compiled engine reuses them between steps): the
         # decision to compute the other tries reads the first try's own margins only
         u_bad = 0.71 * 0.3 / 0.8  # (7.13): dependent on the row [0.8, 0.3]
@@ -537,7 +546,7 @@ def test_margins_of_a_model_with_three_inputs():
     st = est.update(est.init(th), r1, np.array([0.5]), k=1).state
     ctx = StepContext.from_arrays(th, np.array([[1.1, 0.8, -0.2]]), np.array([1.0]), 1, 3, y_hist=np.array([[1.1]]),
                                   u_hist=np.array([[0.8, -0.2]]))
-    tries = [0.35, -1.5]
+    tries = [0.35, -1.5, -1.0]  # -1: the direction row of u(k) is still [0, 1, 0, 0] (its margin is the larger)
     now, nxt = est.margins(ctx, np.array([tries]), st)
     for j, u in enumerate(tries):
         h = np.array([1.1, u, 0.8, -0.2])
@@ -546,3 +555,81 @@ def test_margins_of_a_model_with_three_inputs():
         assert now[0, j] == pytest.approx(float(independence_margin(np.vstack([r1, h]))), rel=1e-12)
         assert nxt[0, j] == pytest.approx(max(float(independence_margin(rows_a)), float(independence_margin(rows_b))),
                                           rel=1e-12)
+
+
+def test_look_ahead_of_a_window_s_first_row():
+    """count = 0, y(k-1) = 0 and b1_hat = 0: h(k-1) = [0, u] and the next row [y_hat, 0] = 0 (7.26), so neither
+    the row with u(k) = 0 nor the direction of u(k) is independent of h(k-1): look-ahead margin 0."""
+    est = ErrorFreeEstimator()
+    now, nxt = est.margins(ctx1([0.7, 0.0], [0.0, 0.0], [0.3, 0.0]), np.array([[0.5, -2.0]]), est.init([[0.7, 0.0]]))
+    assert now.tolist() == [[1.0, 1.0]] and nxt.tolist() == [[0.0, 0.0]]
+
+
+def test_shape_input_runs_events_and_restart_rules():
+    u_bad = 0.71 * 0.3 / 0.8  # (7.13): dependent on the window row [0.8, 0.3]
+    # before init: the input as float, unchanged
+    est = ErrorFreeEstimator()
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [0.8, 0.0], [0.3, 0.0]), 2)
+    assert u.tolist() == [2.0] and u.dtype == float and ev == []
+    # two shaped runs both modified: an event each; a run not shaped (u not finite) none, although all its tries fail
+    est = ErrorFreeEstimator()
+    st = est.init(np.array([[0.7, 0.5]] * 3))
+    est.update(st, np.array([[0.8, 0.3]] * 3), np.array([0.71] * 3), k=1)
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0], y_ref=2.0, R=3), np.array([u_bad, u_bad, np.nan]))
+    assert [(e.run, e.kind) for e in ev] == [(0, "input-modified"), (1, "input-modified")] and np.isnan(u[2])
+    # on-change: an identified run is not shaped; continuous: it is
+    for restart, kinds in (("on-change", []), ("continuous", ["input-modified"])):
+        est = ErrorFreeEstimator(restart=restart)
+        st = est.update(est.init(np.array([[0.7, 0.5]])), np.array([[0.8, 0.3]]), np.array([0.71]), k=1).state
+        st.identified[:] = True
+        u, ev = est.shape_input(ctx1([0.7, 0.5], [0.71, 0.8], [0.3, 0.0], y_ref=2.0), np.array([u_bad]))
+        assert [e.kind for e in ev] == kinds and (u[0] == u_bad) == (kinds == [])
+    # every try has margin 0 (y(k-1) = 1e200 overflows ||h||^2): the first try, delta 0, still an event
+    est = ErrorFreeEstimator(escalate=False)
+    est.update(est.init(np.array([[0.7, 0.5]])), np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
+    u, ev = est.shape_input(ctx1([0.7, 0.5], [1e200, 0.8], [0.3, 0.0], y_ref=2.0), np.array([0.3]))
+    assert [e.kind for e in ev] == ["independence-failed"] and u.tolist() == [0.3] and ev[0].data["delta"] == 0.0
+    assert "row dependent for every try" in ev[0].message
+    # no try passes the look-ahead (n = 2, m = 1, geometric outputs, b1_hat = 0): the event says the row is independent
+    est = ErrorFreeEstimator(escalate=False, b1_min=1.0)
+    th = np.array([[_a1(0.0, 0.0), A2, 0.0]])
+    est.update(est.init(th), np.array([[Y1, Y2, U1]]), np.array([Y0]), k=1)
+    ctx = StepContext.from_arrays(th, np.array([[Y0, Y1]]), np.array([1.0]), 2, 1, y_hist=np.array([[Y0, Y1]]),
+                                  u_hist=np.array([[U1]]))
+    u, ev = est.shape_input(ctx, np.array([U722]))
+    assert [e.kind for e in ev] == ["independence-failed", "input-modified"] and ev[1].message.endswith("try 2")
+    assert "(look-ahead (7.23) failed, row independent)" in ev[0].message and u.tolist() == [U722 + 0.05]
+    # the shaping does not depend on the caller's floating-point error state (an entry of h(k-1) that underflows
+    # when normalised)
+    est = ErrorFreeEstimator()
+    est.update(est.init(np.array([[0.7, 0.5]])), np.array([[0.8, 0.3]]), np.array([0.71]), k=1)
+    with np.errstate(all="raise"):
+        u, ev = est.shape_input(ctx1([0.7, 0.5], [1e10, 0.8], [0.3, 0.0]), np.array([1e-300]))
+    assert u.tolist() == [1e-300] and ev == []
+
+
+def test_update_events_k_run_and_a_window_that_cannot_be_solved():
+    est = ErrorFreeEstimator()
+    st = est.update(est.init(np.zeros((1, 2))), np.array([[1.0, 0.5]]), np.array([1.0])).state
+    dep = est.update(st, np.array([[3.0, 1.5]]), np.array([1.0]))  # no k: the events' k is -1
+    assert [(e.k, e.run, e.kind) for e in dep.events] == [(-1, 0, "row-dependent")]
+    # the update does not depend on the caller's floating-point error state
+    with np.errstate(all="raise"):
+        upd = est.update(st, np.array([[1e10, 1e-300]]), np.array([1.0]), k=2)
+    assert upd.events == [] and upd.state.windows.tolist() == [1]
+    # theta_hat(k-2) = 1e308: the window's errors overflow, so H d = E has no finite solution: window-singular,
+    # theta_hat held, a new window
+    est = ErrorFreeEstimator()
+    st = est.init(np.array([[0.0, 0.5], [1e308, 1e308]]))
+    st = est.update(st, np.array([[2.0, 3.0]] * 2), np.array([1.0, 1.0]), k=1).state
+    upd = est.update(st, np.array([[3.0, -1.0]] * 2), np.array([2.0, 2.0]), k=2)
+    assert [(e.k, e.run, e.kind) for e in upd.events] == [(2, 1, "window-singular")]
+    assert upd.events[0].data == {"H": [[2.0, 3.0], [3.0, -1.0]]}
+    assert upd.state.windows.tolist() == [1, 0] and upd.state.count.tolist() == [0, 0]
+    np.testing.assert_array_equal(upd.theta_hat[1], [1e308, 1e308])
+    # a change event names its run
+    est = ErrorFreeEstimator()
+    st = est.init(np.array([[0.5, 2.0], [0.5, 2.0]]))
+    st.identified[:] = True
+    upd = est.update(st, np.array([[1.0, 0.5]] * 2), np.array([1.5, 2.0]), k=5)
+    assert [(e.k, e.run, e.kind) for e in upd.events] == [(5, 1, "change-detected")]
