@@ -352,6 +352,13 @@ _CHANDRUPATLA_CASES = {
     "steep-tanh": (lambda u: np.tanh(20.0 * (u - 0.3)), -1.0, 2.0, {}),
     "flat-near-the-root": (lambda u: (u - 0.4) ** 3, 0.0, 1.0, {"xtol": 1e-9}),
     "coarse-relative": (lambda u: np.log(u) - 1.0, 0.5, 10.0, {"xtol": 0.0, "rtol": 1e-4}),
+    # coarse tolerances: the stop |b - a| <= 2 tol and the acceptance of the interpolation step decide the count
+    "cube-coarse": (lambda u: (u - 0.2) ** 3 + 0.5 * (u - 0.2), -2.5, 3.5, {"xtol": 0.1, "rtol": 0.0}),
+    "exp-relative": (lambda u: np.exp(-0.9 * u) - np.exp(-0.63), -3.0, 2.0, {"rtol": 1e-4}),
+    "poly-coarse": (lambda u: (u + 0.8) * (1 + 0.3 * (u + 0.8) ** 2), 2.25, -3.0, {"xtol": 0.1}),
+    "linear-coarse": (lambda u: u - 0.3, 0.0, 1.0, {"xtol": 0.4, "rtol": 0.0}),
+    # an interpolated t above 1 - tlim, clipped there
+    "clip-from-above": (lambda u: (u + 0.8) * (1 + (u + 0.8) ** 2), 2.5, -2.0, {"xtol": 0.1}),
 }
 
 
@@ -368,3 +375,71 @@ def test_chandrupatla_a_tie_of_the_ends_goes_to_the_end_kept():
     # the tolerance 2 the search stops there and returns the end kept from the bracket before (-1)
     res = S.chandrupatla(lambda u: u, np.array([-1.0]), np.array([3.0]), xtol=2.0, rtol=0.0)
     assert (res.root[0], res.iterations[0]) == (-1.0, 1) == _chandrupatla_reference(lambda u: u, -1.0, 3.0, 2.0, 0.0)
+
+
+def test_roundoff_status_within_the_tolerance_of_the_bounds():
+    # tol = roundoff_tol (1 + max(|lo|, |hi|)) = 0.25 * 2 = 0.5 on the bracket [0, 1] (given in either order):
+    # an invalid bracket whose chosen root lies in [-0.5, 1.5] becomes bracket-roundoff, the ends included
+    INV, RND = S.BRACKET_INVALID, S.BRACKET_ROUNDOFF
+    root = np.array([0.5, -0.5, 1.5, -0.5000001, 1.5000001, np.nan, np.inf, 0.5, 0.5, 0.5, 0.5])
+    lo = np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, np.nan, 0.0])
+    hi = np.array([1.0, 1.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, -np.inf])
+    status = np.array([INV] * 8 + [S.NON_FINITE, INV, INV])
+    at_bound = np.array([False] * 7 + [True] + [False] * 3)  # a box end that won is no round-off
+    got = S.roundoff_status(status, root, lo, hi, at_bound, 0.25)
+    np.testing.assert_array_equal(got, [RND, RND, RND, INV, INV, INV, INV, INV, S.NON_FINITE, INV, INV])
+    # the tolerance grows with the larger bound: [-4, 2] gives 0.25 * 5 = 1.25
+    got = S.roundoff_status(np.array([INV, INV]), np.array([-5.25, 3.2]), np.array([2.0, 2.0]),
+                            np.array([-4.0, -4.0]), np.array([False, False]), 0.25)
+    np.testing.assert_array_equal(got, [RND, RND])
+    got = S.roundoff_status(np.array([INV, INV]), np.array([-5.3, 3.3]), np.array([2.0, 2.0]),
+                            np.array([-4.0, -4.0]), np.array([False, False]), 0.25)
+    np.testing.assert_array_equal(got, [INV, INV])
+
+
+def _quadratic_with_root_1():
+    """V = (u - 1)^2 with its stationarity polynomial 2u - 2 in the quintic layout."""
+    return (lambda u: 2.0 * (u - 1.0), lambda U: (U - 1.0) ** 2, np.array([[0.0, 0.0, 0.0, 0.0, 2.0, -2.0]]))
+
+
+def test_a_half_line_bracket_is_the_laws_own_u():
+    # alpha = 0 < lam: the far printed bound is infinite; the half-line from the near bound toward sign(hi)
+    # infinity brackets when V' points into it at the near bound: its minimiser (the global one) is converged
+    dV, V, co = _quadratic_with_root_1()
+    lo, hi = np.array([0.0, 2.0, 0.0, 1.0, 1.25]), np.array([np.inf, -np.inf, -np.inf, np.inf, np.inf])
+    res = S.solve_bracketed(dV, lo, hi, cost=V, coeffs=np.repeat(co, 5, axis=0))
+    np.testing.assert_array_equal(res.root, [1.0] * 5)
+    # V'(0) = -2 points toward +inf, V'(2) = 2 toward -inf: brackets; V'(0) = -2 does not point toward -inf;
+    # V'(1) = 0: the near bound is the root; V'(1.25) = 0.5 points away from +inf
+    np.testing.assert_array_equal(res.status, [S.CONVERGED, S.CONVERGED, S.BRACKET_INVALID, S.CONVERGED,
+                                               S.BRACKET_INVALID])
+    np.testing.assert_array_equal(res.bracket_valid, [True, True, False, True, False])
+    np.testing.assert_array_equal(res.extra["fallback"], [True] * 5)
+    # without the global minimiser there is no such u: NaN and bracket-invalid
+    res = S.solve_bracketed(dV, lo, hi)
+    assert np.isnan(res.root).all() and (res.status == S.BRACKET_INVALID).all()
+
+
+def test_the_fallbacks_of_solve_bracketed():
+    # V = (u - 0.3)^2 with the "quintic" of another function (root 1, _CO): what competes is visible
+    dV = lambda u: 2.0 * (u - 0.3)  # noqa: E731
+    co = np.repeat(_CO, 2, axis=0)
+    # with u_max the bracketed root competes with the quintic's roots in the box and the box ends
+    res = S.solve_bracketed(dV, np.array([0.0, 0.0]), np.array([1.0, 0.2]), cost=_V, coeffs=co, u_max=2.0)
+    np.testing.assert_array_equal(res.root, [0.3, 1.0])  # row 1: no bracket, the quintic's root beats +-2
+    np.testing.assert_array_equal(res.status, [S.CONVERGED, S.BRACKET_INVALID])
+    np.testing.assert_array_equal(res.extra["at_bound"], [False, False])
+    # an invalid bracket whose box end wins is no round-off, though the end lies on the bracket: (u - 3)^2,
+    # u_max = 1 and the bracket [0.5, 1] (V' < 0 at both ends)
+    res = S.solve_bracketed(lambda u: 2.0 * (u - 3.0), np.array([0.5]), np.array([1.0]), cost=lambda U: (U - 3.0) ** 2,
+                            coeffs=np.array([[0.0, 0.0, 0.0, 0.0, 1.0, -3.0]]), u_max=1.0)
+    assert res.root[0] == 1.0 and res.extra["at_bound"][0] and res.status[0] == S.BRACKET_INVALID
+    # no candidate of finite cost: non-finite, NaN
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = S.solve_bracketed(lambda u: u ** 2 + 1.0, np.array([0.0]), np.array([1.0]),
+                                cost=lambda U: np.exp(1000.0 * (U + 2.0)), coeffs=_CO)
+    assert np.isnan(res.root[0]) and res.status[0] == S.NON_FINITE and res.extra["fallback"][0]
+    # without cost and quintic: NaN, and no box end is claimed
+    res = S.solve_bracketed(lambda u: u ** 2 + 1.0, np.array([0.0]), np.array([1.0]))
+    assert np.isnan(res.root[0]) and res.status[0] == S.BRACKET_INVALID and not res.extra["at_bound"][0]
