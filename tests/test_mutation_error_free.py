@@ -171,6 +171,8 @@ def test_independence_margin_shapes():
     assert independence_margin(np.array([[3.0, 4.0]])) == pytest.approx(1.0)
     assert independence_margin(np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])) == 0.0  # more rows than columns
     assert independence_margin(np.array([[1.0, np.inf], [0.0, 1.0]])) == 0.0
+    # a zero row: exactly 0 (the smallest singular value of the normalised stack would be round-off, 2e-17 here)
+    assert independence_margin(np.array([[0.0, 0.0, 0.0], [-1.0, 9.0, -4.0]])) == 0.0
 
 
 def test_update_refuses_a_wrong_regressor_and_keeps_inactive_runs():
