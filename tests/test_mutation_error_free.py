@@ -398,6 +398,7 @@ def _shape(window, th, z, u, n, m, *, rtol=1e-6, max_tries=9, escalate=False, y_
     res = dict(zip(names, out))
     assert res["choice"].dtype.kind == "i"  # an index of a try
     assert res["found_ok"].dtype == bool and res["found_now"].dtype == bool and res["beyond"].dtype == bool
+    assert res["margin"].dtype == float and res["lookahead"].dtype == float
     return res, cand[0], beyond_t[0], mnow[0], mnext[0]
 
 
@@ -528,6 +529,10 @@ def test_update_core_edges_of_its_tests_and_the_window_sum():
     assert [e.kind for e in dep.events] == ["row-dependent"] and dep.state.count.tolist() == [1]
     ok = ErrorFreeEstimator(rtol=margin * (1 - 1e-9)).update(st, h2, np.array([1.0]), k=2)
     assert ok.events == [] and ok.state.windows.tolist() == [1]
+    # a window end starts the next window's delta sum at 0
+    st.delta_sum[:] = 0.25
+    end = est.update(st, h2, np.array([1.0]), k=2)
+    assert end.state.windows.tolist() == [1] and end.state.delta_sum.tolist() == [0.0] and end.state.count.tolist() == [0]
     # the step's delta (from shape_input at the same k) enters the window's sum of the runs whose row is collected
     est = ErrorFreeEstimator()
     st = est.init(np.zeros((2, 3)))
