@@ -188,12 +188,11 @@ def cases(log, quick: bool = False) -> list:
     return out
 
 
-def _study_problems(plant: str, N: int, per: int, seed: int):
+def _study_problems(plant: str, N: int, per: int, seed: int, runs: int = 40):
     """The agreement study's problems of one plant and horizon, in its order: ``(prob, res, r)`` for every kept
     run r of a sampled step (finite theta_hat and a finite Newton cost), at most ``per``; ``res`` is the Newton
-    result (engine "auto") of the whole step and the time it took, ``(res, seconds)``."""
+    result (engine "auto") of the whole step and the time it took, ``(res, seconds)``; ``runs`` closed-loop runs."""
     every = 5
-    runs = 40
     steps = every * int(np.ceil(per / runs)) + every
     count = 0
     for prob in sample_problems(plant, N, runs, steps, every, seed):
@@ -245,13 +244,15 @@ def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
             "ipopt_lower_total": len(lower), "ipopt_lower": lower}
 
 
-def store(out_dir, n_problems: int = 10_000, seed: int = 0, plants=PLANTS, horizons=HORIZONS, log=print) -> list:
+def store(out_dir, n_problems: int = 10_000, seed: int = 0, plants=PLANTS, horizons=HORIZONS, runs: int = 40,
+          log=print) -> list:
     """Sample the agreement study's problems and store them with IPOPT's best-of-starts cost.
 
     One ``<plant>-N<N>.npz`` per plant and horizon in ``out_dir`` (written atomically): the problem data
     (``theta``, ``z``, ``y_ref``, ``alpha``, ``lam``, ``P`` (empty for the projection term), ``n``, ``m``, ``cost``),
     the starts ``(S, R, N)`` with their names, ``u_max`` (NaN: none), ``V_ipopt`` / ``U_ipopt`` (IPOPT from every
-    start, the lowest) and ``V_newton`` (the storing tree's solver). Returns the paths.
+    start, the lowest) and ``V_newton`` (the storing tree's solver). ``runs``: closed-loop runs sampled (the
+    study's 40). Returns the paths.
     """
     from dualopt.atomic import atomic_open
 
@@ -263,7 +264,7 @@ def store(out_dir, n_problems: int = 10_000, seed: int = 0, plants=PLANTS, horiz
         for N in horizons:
             keep = []
             t0 = time.process_time()
-            for prob, (res, _dt), r in _study_problems(plant, N, per, seed):
+            for prob, (res, _dt), r in _study_problems(plant, N, per, seed, runs):
                 best, u_ip = ipopt_best(prob, r)
                 keep.append((prob, r, best, np.full(N, np.nan) if u_ip is None else np.asarray(u_ip, float),
                              float(res.V[r])))

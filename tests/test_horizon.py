@@ -438,14 +438,17 @@ def _bench_horizon():
     return mod
 
 
-def test_agreement_store_then_check(tmp_path):
+def test_agreement_store_then_check(tmp_path, monkeypatch):
     bh = _bench_horizon()
     quiet = lambda _line: None  # noqa: E731
-    (path,) = bh.store(tmp_path, n_problems=18, plants=("eq3.37",), horizons=(2,), log=quiet)  # 2 problems
+    # IPOPT's side stands in by a fixed cost (IPOPT itself: test_newton_not_above_ipopt_best_of_starts)
+    monkeypatch.setattr(bh, "ipopt_best", lambda prob, r: (1e6, np.zeros(prob.N)))
+    (path,) = bh.store(tmp_path, n_problems=18, plants=("eq3.37",), horizons=(2,), runs=2, log=quiet)  # 2 problems
     (row,) = bh.check(tmp_path, log=quiet)["rows"]
     assert (row["problems"], row["ipopt_lower"], row["vs_stored_worse"], row["vs_stored_better"]) == (2, 0, 0, 0)
     f = dict(np.load(path))
-    f["V_ipopt"] = f["V_ipopt"] - 1e-6 * (1.0 + np.abs(f["V_ipopt"]))  # IPOPT "lower" than Newton: reported
+    assert np.all(f["V_ipopt"] == 1e6) and f["starts"].shape == (3, 2, 2)
+    f["V_ipopt"] = np.full(2, -1.0)  # IPOPT "lower" than Newton (V_N >= 0): reported
     f["V_newton"] = f["V_newton"] + 1e-6 * (1.0 + np.abs(f["V_newton"]))  # the stored solver "worse"
     np.savez(path, **f)
     doc = bh.check(tmp_path, log=quiet)
