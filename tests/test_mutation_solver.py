@@ -443,3 +443,13 @@ def test_the_fallbacks_of_solve_bracketed():
     # without cost and quintic: NaN, and no box end is claimed
     res = S.solve_bracketed(lambda u: u ** 2 + 1.0, np.array([0.0]), np.array([1.0]))
     assert np.isnan(res.root[0]) and res.status[0] == S.BRACKET_INVALID and not res.extra["at_bound"][0]
+
+
+def test_split_points_of_the_root_isolation():
+    # 0 where the bracket holds 0 inside; on one side of 0 the geometric mean where the ends differ by more than
+    # a factor 2 (a zero end taken as the smallest normal float), else the midpoint
+    lo = np.array([-1.0, 1.0, 1.0, -16.0, 0.0, -0.5, 2.0])
+    hi = np.array([0.5, 2.0, 2.5, -4.0, 4.0, 0.0, 3.0])
+    tiny = np.finfo(float).tiny
+    want = [0.0, 1.5, np.sqrt(2.5), -8.0, np.sqrt(tiny) * 2.0, -np.sqrt(tiny) * np.sqrt(0.5), 2.5]
+    np.testing.assert_array_equal(S._split(lo, hi), want)
