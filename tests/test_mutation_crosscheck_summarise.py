@@ -107,3 +107,11 @@ def test_worst_lists_five_by_default():
     w = summarise(_cc([r], ["x"]))["x"]["worst"]
     assert len(w) == 5
     assert [x["run"] for x in w] == [6, 5, 4, 3, 2]  # largest du first
+
+
+def test_a_success_with_a_nan_input_is_the_worst():
+    # a solver that reports success with u = NaN: du is NaN, ranked as infinitely far (first among the worst)
+    u = np.array([1.0, 2.0, 3.0])
+    r = _rec(1, u, u, x=_o("x", [1.0 + 1e-3, np.nan, 3.0], [1.0, 2.0, 3.0]))
+    w = summarise(_cc([r], ["x"]), worst=2)["x"]["worst"]
+    assert [x["run"] for x in w] == [1, 0]
