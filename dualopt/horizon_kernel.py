@@ -127,6 +127,43 @@ def axpy_at(y, a, b, c, x, d, e, n):
     y[a, b, :n] += c * x[d, e, :n]
 
 
+def tangent_acc(y, a, b, c, d, e, n, x, c1, c2, c3, s1, s2, s3, k):
+    """``y[a, b, :n] += c y[d, e, :n]``, then ``y[a, b, :k] += cq x[rq, b, :k]`` for q = 1, 2, 3 where ``sq``,
+    with rows (r1, r2, r3) = (d, e, b): one slot's adjoint tangent in the sweep of :func:`_identification_hessian`
+    (compiled: one loop, each entry's additions in the same order)."""
+    y[a, b, :n] += c * y[d, e, :n]
+    if s1:
+        y[a, b, :k] += c1 * x[d, b, :k]
+    if s2:
+        y[a, b, :k] += c2 * x[e, b, :k]
+    if s3:
+        y[a, b, :k] += c3 * x[b, b, :k]
+
+
+def axpy3_at(y, a, b, c1, c2, c3, e, n):
+    """``y[a, b, :n] += c1 y[a, e, :n] + c2 y[b, e, :n] + c3 y[e, e, :n]`` in place, term by term (per-run 3-d
+    arrays; compiled: one loop, each entry's additions in the same order): the (2.6') update of a Gram entry's
+    gradient in :func:`plan_terms`."""
+    y[a, b, :n] += c1 * y[a, e, :n]
+    y[a, b, :n] += c2 * y[b, e, :n]
+    y[a, b, :n] += c3 * y[e, e, :n]
+
+
+def outer_sum_at(H, j, a, b):
+    """``H[:j + 1] += sum_{i <= j} a[j, i, :j + 1] b[j, i]'`` in place, term by term in the order of i (per-run
+    ``H (N, N)``, ``a``, ``b (N, N, N)``; compiled: one loop, each entry's additions in the same order)."""
+    for i in range(j + 1):
+        outer_acc(H[:j + 1], 1.0, a[j, i, :j + 1], b[j, i])
+
+
+def weighted_sum_at(W, j, c, x):
+    """``W[q, :i + 1] += c[j, i] x[i, q, :i + 1]`` for i = 0..j, q = 0..p-1 in place, in that order (per-run
+    ``W (p, N)``, ``c (N, N)``, ``x (N, p, N)``; compiled: one loop, each entry's additions in the same order)."""
+    for i in range(j + 1):
+        for q in range(W.shape[0]):
+            axpy(W[q, :i + 1], c[j, i], x[i, q, :i + 1])
+
+
 def scale(y, c):
     """``y *= c`` in place."""
     y *= c
@@ -241,6 +278,42 @@ def _sym_outer_acc_s(H, c, a, b):
 def _axpy_at_s(y, a, b, c, x, d, e, n):
     for i in range(n):
         y[a, b, i] += c * x[d, e, i]
+
+
+def _tangent_acc_s(y, a, b, c, d, e, n, x, c1, c2, c3, s1, s2, s3, k):
+    for t in range(n):
+        v = y[a, b, t] + c * y[d, e, t]
+        if t < k:
+            if s1:
+                v += c1 * x[d, b, t]
+            if s2:
+                v += c2 * x[e, b, t]
+            if s3:
+                v += c3 * x[b, b, t]
+        y[a, b, t] = v
+
+
+def _axpy3_at_s(y, a, b, c1, c2, c3, e, n):
+    for t in range(n):
+        y[a, b, t] = ((y[a, b, t] + c1 * y[a, e, t]) + c2 * y[b, e, t]) + c3 * y[e, e, t]
+
+
+def _outer_sum_at_s(H, j, a, b):
+    for r in range(j + 1):
+        for t in range(H.shape[1]):
+            v = H[r, t]
+            for i in range(j + 1):
+                v += (1.0 * a[j, i, r]) * b[j, i, t]
+            H[r, t] = v
+
+
+def _weighted_sum_at_s(W, j, c, x):
+    for q in range(W.shape[0]):
+        for t in range(j + 1):
+            v = W[q, t]
+            for i in range(t, j + 1):
+                v += c[j, i] * x[i, q, t]
+            W[q, t] = v
 
 
 def _scale_s(y, c):
@@ -361,7 +434,8 @@ def _copy_s(x):
 #: name -> scalar form (bound by :func:`kernels` besides the primitives of :mod:`dualopt.elementwise`).
 SCALAR_FORMS = {"zeros": _zeros_s, "fill": _fill_s, "allfinite": _allfinite_s,
                 "eigh": _eigh_s, "axpy": _axpy_s, "axpy_at": _axpy_at_s, "outer_acc": _outer_acc_s,
-                "sym_outer_acc": _sym_outer_acc_s, "scale": _scale_s, "symmetrize": _symmetrize_s, "assign": _assign_s,
+                "sym_outer_acc": _sym_outer_acc_s, "tangent_acc": _tangent_acc_s, "axpy3_at": _axpy3_at_s,
+                "outer_sum_at": _outer_sum_at_s, "weighted_sum_at": _weighted_sum_at_s, "scale": _scale_s, "symmetrize": _symmetrize_s, "assign": _assign_s,
                 "absmax": _absmax_s, "absmax_diff": _absmax_diff_s, "dot": _dot_s, "dot_diff": _dot_diff_s,
                 "add_scaled": _add_scaled_s, "clip_plan": _clip_plan_s, "projected_gradient": _projected_gradient_s,
                 "free_block": _free_block_s, "masked": _masked_s, "plain": _plain_s, "plain_bool": _plain_bool_s, "copy": _copy_s}
@@ -495,9 +569,7 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
                 x0, x1, x2, x3 = S[j, i], S[j, l], S[i, l], S[l, l]
                 if order > 0:
                     f0, f1, f2, f3 = pair_update_grad(x0, x1, x2, x3)  # (f0 = 1: gS[j, i] keeps its part)
-                    axpy_at(gS, j, i, f1, gS, j, l, j + 1)
-                    axpy_at(gS, j, i, f2, gS, i, l, j + 1)
-                    axpy_at(gS, j, i, f3, gS, l, l, j + 1)
+                    axpy3_at(gS, j, i, f1, f2, f3, l, j + 1)  # += f1 gS[j, l] + f2 gS[i, l] + f3 gS[l, l]
                 S[j, i] = pair_update(x0, x1, x2, x3)  # (2.6')
     # V_N = sum_j stage(y_hat_j, u_j, s_j): (3.14) at every stage
     V = fill(alpha, 0.0)
@@ -571,21 +643,18 @@ def _identification_hessian(H, Hg, PHg, g0, S, gS, w, ls, alpha):
                 yb = bar[j, i]
                 for k in range(1, 4):
                     r0 = j if k == 1 else (i if k == 2 else l)
-                    r1 = l
-                    bar[r0, r1] = bar[r0, r1] + yb * f[k]
-                    axpy_at(dbar, r0, r1, f[k], dbar, j, i, N)
-                    for mm in range(1, 4):
-                        if _PAIR_HESS_NONZERO[k, mm]:  # (the other entries are zero for every input)
-                            axpy_at(dbar, r0, r1, yb * _sym4(fh, k, mm), gS, j if mm == 1 else (i if mm == 2 else l),
-                                    l, j + 1)
+                    bar[r0, l] = bar[r0, l] + yb * f[k]
+                    # dbar[r0, l] += f_k dbar[j, i] + yb sum_mm fh_k,mm gS[slot mm] (the zero entries of
+                    # _PAIR_HESS_NONZERO, zero for every input, left out)
+                    tangent_acc(dbar, r0, l, f[k], j, i, N, gS, yb * _sym4(fh, k, 1), yb * _sym4(fh, k, 2),
+                                yb * _sym4(fh, k, 3), _PAIR_HESS_NONZERO[k, 1], _PAIR_HESS_NONZERO[k, 2],
+                                _PAIR_HESS_NONZERO[k, 3], j + 1)
     Wg = zeros((p, N), alpha)
     for j in range(N):
         for a in range(p):
             scale(Wg[a], 0.0)
-        for i in range(j + 1):
-            outer_acc(H[:j + 1], 1.0, g0[j, i, :j + 1], dbar[j, i])
-            for a in range(p):
-                axpy(Wg[a, :i + 1], bar[j, i], PHg[i, a, :i + 1])  # sum_i bar_ji P Hg_i, row a
+        outer_sum_at(H, j, g0, dbar)  # sum_i<=j g0[j, i] (x) dbar[j, i] into H[:j + 1]
+        weighted_sum_at(Wg, j, bar, PHg)  # Wg[a] = sum_i<=j bar_ji P Hg_i, row a
         for a in range(p):
             sym_outer_acc(H[:j + 1, :j + 1], 1.0, Hg[j, a, :j + 1], Wg[a, :j + 1])
 
