@@ -207,9 +207,10 @@ def _study_problems(plant: str, N: int, per: int, seed: int, runs: int = 40):
                 yield prob, timed_res, r
 
 
-def _ipopt_lower(V_newton: float, V_ipopt: float) -> bool:
-    """Whether IPOPT's cost is lower than Newton's by more than AGREE_RTOL (relative, at least absolute)."""
-    return bool(V_newton > V_ipopt + AGREE_RTOL * max(1.0, abs(V_ipopt)))
+def _above(V, V_ref):
+    """Whether the cost ``V`` is above ``V_ref`` by more than AGREE_RTOL (relative, at least absolute), elementwise:
+    the one rule of every comparison of this study (IPOPT lower than Newton, Newton worse than the stored solver)."""
+    return np.asarray(V) > np.asarray(V_ref) + AGREE_RTOL * np.maximum(1.0, np.abs(V_ref))
 
 
 def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
@@ -230,7 +231,7 @@ def agreement(n_problems: int, seed: int = 0, log=print) -> dict:
                 best, u_ip = ipopt_best(prob, r)
                 t_ipopt += time.perf_counter() - ti
                 count += 1
-                if _ipopt_lower(res.V[r], best):
+                if _above(res.V[r], best):
                     lower.append({"plant": plant, "N": N, "k": prob.k, "run": r, "V_newton": float(res.V[r]),
                                   "V_ipopt": float(best), "U_newton": res.U[r].tolist(), "U_ipopt": u_ip.tolist(),
                                   "status": hn.STATUS[res.status[r]],
@@ -306,12 +307,11 @@ def check(store_dir, engine: str = "auto", log=print) -> dict:
         res = hn.solve_plan(d, list(f["starts"]), u_max, engine=engine)
         cpu = time.process_time() - c0
         Vi, Vs = f["V_ipopt"], f["V_newton"]
-        low = [i for i in range(d.R) if _ipopt_lower(res.V[i], Vi[i])]
-        rel = (res.V - Vs) / (1.0 + np.abs(Vs))
+        low = np.flatnonzero(_above(res.V, Vi)).tolist()
         lower += [{"file": path.name, "index": i, "V_newton": float(res.V[i]), "V_ipopt": float(Vi[i]),
                    "U_newton": res.U[i].tolist(), "U_ipopt": f["U_ipopt"][i].tolist()} for i in low]
         row = {"file": path.name, "problems": d.R, "ipopt_lower": len(low),
-               "vs_stored_worse": int(np.sum(rel > AGREE_RTOL)), "vs_stored_better": int(np.sum(rel < -AGREE_RTOL)),
+               "vs_stored_worse": int(np.sum(_above(res.V, Vs))), "vs_stored_better": int(np.sum(_above(Vs, res.V))),
                "newton_iterations_mean": float(res.iterations.mean()), "cpu_s": cpu,
                "status": {hn.STATUS[k]: int(v) for k, v in zip(*np.unique(res.status, return_counts=True))}}
         rows.append(row)
