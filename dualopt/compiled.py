@@ -204,8 +204,7 @@ def _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify
     """A decision's flagged rows with the step's parameters (turned into the numpy engine's events by
     :func:`dualopt.decision.decision_events`, see :func:`_events`).
 
-    The loop calls it only for a flagged decision (status not converged, degenerate, or not global
-    under ``verify_global``): a call taking the event arrays at every step kept the common path 1.3x
+    The loop calls it only for a flagged decision (:func:`_flagged`): a call taking the event arrays at every step kept the common path 1.3x
     slower (batched dual projection on (3.37), 1 thread: 0.444 -> 0.346 us/run-step with the guard).
     """
     if st != 0:
@@ -215,6 +214,12 @@ def _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify
     if verify_global and not_global:
         n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, EV_NOTGLOBAL, pr, npar, u_bracket, u)
     return n_ev
+
+
+def _flagged(st, degen, verify_global, not_global):
+    """Whether a decision gives an event row (:func:`_decision_rows`): status not converged, degenerate, or
+    not global under ``verify_global``. The loop's guard of its :func:`_decision_rows` calls."""
+    return st != 0 or degen or (verify_global and not_global)
 
 
 def _put(ev_data, n_ev, i, x):
@@ -323,7 +328,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
             Qp[i] = 0.0
         has_design = False
         for i in range(p - 1):  # model_init: the plant's initial regressor, or zeros
-            zm[i] = (yh[i] if i < n else uh[i - n]) if law_par[5] == 1.0 else 0.0
+            zm[i] = (yh[i] if i < n else uh[i - n]) if law == LAW_DPM and law_par[5] == 1.0 else 0.0
         has_last, y_m_last, pm_lam, armed, stopped = False, 0.0, 0.0, False, False
         ef_count, ef_ident, ef_dsum, ef_win, ef_delta = 0, False, 0.0, 0, 0.0
         for i in range(p):
@@ -408,7 +413,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                     (u, st, its, valid, degen, u_br, not_global, _, uc, ul, _) = dual_pole_placement_law(  # noqa: F821
                         s1, s0, alpha, lam, pr[4], method, xtol, rtol, maxiter, has_umax, u_max, policy_global,
                         verify_global, ROUNDOFF_TOL)
-                    if st != 0 or degen or (verify_global and not_global):
+                    if _flagged(st, degen, verify_global, not_global):
                         n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
                                               not_global, pr, 5, u_br, u)
                     st_info = st
@@ -507,7 +512,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                         pr[5] = pbcz
                         pr[6] = zpz
                         iv[7] = wN
-                    if st != 0 or degen or (verify_global and not_global):
+                    if _flagged(st, degen, verify_global, not_global):
                         n_ev = _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify_global,
                                               not_global, pr, npar, u_br, u)
                     iv[0], iv[1], iv[2], iv[3], iv[4], iv[5], iv[6] = uc, ul, st, its, 1.0 if valid else 0.0, alpha, lam
@@ -709,7 +714,7 @@ _LOOP_FUNCS = {"as_coeffs": _as_coeffs_scalar,
                "_decision_rows": _decision_rows,
                "pack7": _pack7_scalar, "external_V": _external_scalar, "external_dV": _external_scalar,
                "external_d2V": _external_scalar,
-               "_event": _event, "_put": _put, "_law_event": _law_event}
+               "_event": _event, "_put": _put, "_law_event": _law_event, "_flagged": _flagged}
 
 
 #: functions numba inlines into the loop (besides the array primitives, :data:`dualopt.elementwise.INLINE`): the
@@ -946,8 +951,11 @@ def _note_first_call(key, seconds: float) -> None:
     if info["first_call_s"] is not None:
         return
     state = info["cache"]
-    if state != "off":
-        state = "hit" if sum(_LOOPS[key].stats.cache_hits.values()) else "miss (compiled and saved)"
+    stats = getattr(_LOOPS[key], "stats", None)  # None under NUMBA_DISABLE_JIT=1: njit hands back the function
+    if stats is None:
+        state = "off (NUMBA_DISABLE_JIT: runs as Python)"
+    elif state != "off":
+        state = "hit" if sum(stats.cache_hits.values()) else "miss (compiled and saved)"
     info.update(cache=state, first_call_s=round(seconds, 4))
 
 

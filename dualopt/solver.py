@@ -195,7 +195,9 @@ def chandrupatla_core(which, pr, lo, hi, f_lo, f_hi, xtol, rtol, maxiter):
     stays inside the current bracket ``[a, b]`` at least
     ``tol = (xtol + rtol |u|) / 2`` from its ends. Stops when
     :math:`|b - a| \\le xtol + rtol|u_m|` (``u_m`` the end of smaller
-    :math:`|V'|`, returned) or V' is exactly zero there.
+    :math:`|V'|`, returned; on a tie :math:`|V'(a)| = |V'(b)|` the end ``b``
+    kept from the previous bracket, not the newest iterate ``a``) or V' is
+    exactly zero there.
     """
     valid, root, status, active = _start(lo, hi, f_lo, f_hi)
     iters = where(valid, 0, 0)

@@ -185,6 +185,36 @@ def test_compiled_equals_numpy(name):
         assert any(e.kind == "b1-near-zero" for e in a.events)
 
 
+#: one configuration of each law code, and the error-free estimator, for the loop run as Python
+AS_PYTHON = ["str", "one-step-ahead-u_max", "dual-projection", "dual-ls-rls", "cautious", "padilla", "goodwin-u_max",
+             "dual-taylor", "wittenmark", "dual-minmax", "model-reference", "pole-placement", "dual-pole-placement",
+             "dual-plant-model"]
+
+
+def test_loop_runs_as_python_and_equals_numpy():
+    """With ``NUMBA_DISABLE_JIT=1`` numba hands back the Python functions, so the engine's one loop source runs
+    as Python, which checks every index that compiled code does not (every law but the plant-and-model one read
+    ``law_par[5]`` past its end unseen), and it still equals the numpy engine (the tests above, in a fresh
+    process). Python raises on a float division by zero where numba's numpy error model gives inf, so the
+    configurations that reach one (dual-gain's) are not among these; floating-point warnings are ignored, as
+    compiled code raises none. The same mode runs the engine's mutants (scripts/mutation_engine.py)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    ids = [f"tests/test_compiled.py::test_compiled_equals_numpy[{n}]" for n in AS_PYTHON]
+    ids.append("tests/test_compiled_error_free.py::test_error_free_compiled_equals_numpy[ef-7.30]")
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1", DUALOPT_NUMBA_CACHE="0")
+    env.pop("PYTEST_XDIST_WORKER", None)
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider",
+                          "-W", "ignore::RuntimeWarning", *ids], cwd=root, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+    assert f"{len(ids)} passed" in out.stdout
+
+
 def test_per_run_weights_run_compiled():
     """Per-run constant weights (how sweeps batch an alpha/lam grid) on both engines, and equal to single runs."""
     from dualopt.sweep import PerRunWeight

@@ -55,5 +55,6 @@ def test_each_law_and_order_is_its_own_specialisation():
     assert len(set(names[1:])) == 3
     assert compiled.kernel(compiled.LAW_STR, compiled.EST_PROJ, 2, 2) is compiled.kernel(0, 0, 2, 2)
     for r in (a, c, d):
-        assert r.meta["numba_cache"] in ("hit", "miss (compiled and saved)", "off")
+        assert r.meta["numba_cache"] in ("hit", "miss (compiled and saved)", "off",
+                                         "off (NUMBA_DISABLE_JIT: runs as Python)")
         assert r.meta["compile_or_load_s"] >= 0
