@@ -22,8 +22,14 @@ per-file results.  The repository itself is never modified.
 
 The score is ``killed / (killed + survived + no tests + timeout + suspicious)``:
 a mutant that no selected test runs counts as a survivor, not as excluded.
-Mutants listed in ``scripts/mutation_exclusions.toml`` (equivalent mutants, each
-with its reason) are left out of the denominator and counted separately.
+Mutants listed in ``scripts/mutation_exclusions.toml`` (each with its reason) are left
+out of the denominator and counted separately, by their ``kind`` (:data:`KINDS`):
+``equivalent`` (the default: no behaviour changes), ``numpy-form-only`` (an argument the
+numpy form of an elementwise primitive ignores but its compiled form reads: untested for
+the compiled engine, which is outside the mutation selection) and ``round-off`` (changes
+results only at round-off).  The score is printed both ways: with every listed mutant
+left out (``score``), and with the listed mutants of the kinds other than ``equivalent``
+counted by their verdict, as survivors unless mutmut killed them (``strict``).
 
 An exclusion is keyed by the text of the change, not only by mutmut's number: its
 ``line`` is the source line(s) the mutant changes and ``mutant`` what it makes of
@@ -35,6 +41,12 @@ function makes any more is reported as stale and excludes nothing.  Check the li
 against the current source without running any test (it only generates mutants)::
 
     nice -n 19 python scripts/mutation_score.py --check-exclusions laws decision
+
+``--rerun-survivors`` (with ``--keep``, after adding tests) runs the survivors again, never the
+listed mutants, and before the mutants not checked yet: mutmut 3.10 orders the mutants of one
+call itself (those with the fastest tests first, then file order) whatever the order of the
+names it is given, so the order is made by calls, one mutmut call for the survivors, then one
+for the rest, both within ``--max-time``.
 """
 
 from __future__ import annotations
@@ -83,12 +95,28 @@ MODULES: dict[str, list[str]] = {
     "simulate": ["tests/test_mutation_simulate.py"],
 }
 
-#: further pytest arguments of a module's selection: error_free's own tests without its closed loops of 400
-#: steps and its slow random searches (each 1-4 s, 44 s in all; the rest take about 2 s)
-PYTEST_ARGS: dict[str, list[str]] = {
-    "error_free": ["-k", "not (continuous_windows or noise_gives or jump_at_230 or registered_and_cli "
-                         "or never_accepts or every_window)"],
+#: tests left out of a module's selection, by node id (every parametrisation of each): error_free's closed
+#: loops of 400 steps and its slow random searches (each 1-4 s, 44 s in all; the rest take about 2 s)
+DESELECT: dict[str, list[str]] = {
+    "error_free": [f"tests/test_error_free.py::{name}" for name in (
+        "test_continuous_windows_perturb_tracking", "test_noise_gives_finite_estimates",
+        "test_jump_at_230_identified_again", "test_registered_and_cli",
+        "test_independence_test_never_accepts_dependent_sets",
+        "test_every_window_of_random_loops_is_well_conditioned")],
 }
+
+
+def deselect_args(node_ids: list[str]) -> list[str]:
+    """pytest arguments that leave out the tests ``node_ids`` (``--deselect``: by node id, not by a ``-k``
+    substring of a name, which also caught a fast unit test whose name contained one of them).
+
+    ``--deselect`` leaves out every node id that starts with one given (a test's parametrisations); the
+    suite checks that a module's selection leaves out no test but those named."""
+    return [arg for node in node_ids for arg in ("--deselect", node)]
+
+
+#: further pytest arguments of a module's selection
+PYTEST_ARGS: dict[str, list[str]] = {m: deselect_args(nodes) for m, nodes in DESELECT.items()}
 
 #: modules scored on part of their functions only (fnmatch patterns on the mutant's function):
 #: for experiments/base, the verdict code (checks, their fold, the measured helpers), not the
@@ -113,8 +141,13 @@ TIMEOUT = {36, -24, 24, 152, 255}
 NOT_CHECKED = {None, 2, 34}
 
 
+#: the kinds of a listed mutant (an exclusion's ``kind``; default ``equivalent``)
+KINDS = ("equivalent", "numpy-form-only", "round-off")
+
+
 def exclusions() -> dict[str, dict]:
-    """Equivalent mutants ``{mutant name: {"reason", "line", "mutant"}}`` (a bare reason string reads as unkeyed)."""
+    """Listed mutants ``{mutant name: {"reason", "line", "mutant"[, "kind"]}}`` (a bare reason string reads as
+    unkeyed)."""
     if not EXCLUSIONS.exists():
         return {}
     with open(EXCLUSIONS, "rb") as f:
@@ -266,18 +299,25 @@ def _scratch_pyproject(module: str, tests: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def unchecked(module: str, scratch: Path, patterns: list[str], survivors: bool = False) -> list[str] | None:
-    """The mutants of ``patterns`` not yet run in a kept ``scratch`` (``None`` before its first run).
+def unchecked(module: str, scratch: Path, patterns: list[str], survivors: bool = False,
+              listed=()) -> list[list[str]] | None:
+    """The mutants of ``patterns`` to run in a kept ``scratch``, as mutmut calls in order (``None`` before its
+    first run): those not checked yet.
 
-    ``survivors``: also those that survived or had no test (to run them again after adding tests).
+    ``survivors``: the survivors (survived, no test) first, in a call of their own, then those not checked
+    yet; never the mutants ``listed`` (the exclusion list's, :func:`listed_kinds`): they are not survivors.
     """
     meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
     if not meta.exists():
         return None
     codes = json.loads(meta.read_text(encoding="utf-8")).get("exit_code_by_key", {})
-    redo = NOT_CHECKED | (SURVIVED | NO_TESTS if survivors else set())
-    return sorted(k for k, v in codes.items()
-                  if v in redo and any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns))
+
+    def of(group) -> list[str]:
+        return sorted(k for k, v in codes.items()
+                      if v in group and any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns))
+
+    calls = ([[k for k in of(SURVIVED | NO_TESTS) if k not in listed]] if survivors else []) + [of(NOT_CHECKED)]
+    return [c for c in calls if c]
 
 
 def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
@@ -300,20 +340,28 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "CI")}
         mutmut = Path(sys.executable).with_name("mutmut")
         cmd = [str(mutmut), "run", "--max-children", str(workers)]
-        todo = unchecked(module, scratch, patterns or ["*"], survivors=rerun)
+        meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
+        todo = unchecked(module, scratch, patterns or ["*"], survivors=rerun,
+                         listed=listed_kinds(module, scratch) if rerun and meta.exists() else ())
         if todo == []:
             return score_scratch(module, scratch, tests, patterns)
         if todo is not None and (patterns or rerun):
-            cmd += todo  # a kept run goes on: only the mutants not checked yet (without names, mutmut does so itself)
+            calls = [cmd + names for names in todo]  # a kept run goes on (without names, mutmut does so itself)
         elif patterns:  # run only the mutants of the listed functions
             dotted = "dualopt." + module.replace("/", ".")
-            cmd += [f"{dotted}.{pat}__mutmut_*" for pat in patterns]
-        meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
+            calls = [cmd + [f"{dotted}.{pat}__mutmut_*" for pat in patterns]]
+        else:
+            calls = [cmd]
         log = scratch / "mutmut.log"
+        start = time.monotonic()
         with open(log, "w", encoding="utf-8") as f:
-            proc = subprocess.Popen(cmd, cwd=scratch, env=env, stdout=f, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
-            _wait_keeping_results(proc, meta, max_time)
+            for call in calls:
+                left = None if max_time is None else max_time - (time.monotonic() - start)
+                if left is not None and left <= 0:
+                    break
+                proc = subprocess.Popen(call, cwd=scratch, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                        start_new_session=True)
+                _wait_keeping_results(proc, meta, left)
         if not meta.exists():
             return {"module": module, "error": log.read_text(encoding="utf-8", errors="replace")[-2000:]}
         return score_scratch(module, scratch, tests, patterns)
@@ -382,11 +430,28 @@ def score_scratch(module: str, scratch: Path, tests: list[str] | None = None,
     patterns = functions or FUNCTIONS.get(module)
     if patterns:
         codes = {k: v for k, v in codes.items() if any(fnmatch.fnmatchcase(_function(k), pat) for pat in patterns)}
-    code = (scratch / "mutants" / "dualopt" / f"{module}.py").read_text(encoding="utf-8")
-    res = resolve(exclusions(), mutant_changes(code, module), module)
-    out = {"module": module, "tests": tests or MODULES.get(module, []), **count(codes, res["excluded"])}
+    res = _resolve_scratch(module, scratch)
+    kinds = _kinds(res["excluded"])
+    out = {"module": module, "tests": tests or MODULES.get(module, []), **count(codes, kinds)}
     out |= {"renumbered": res["renumbered"], "stale": res["stale"], "unkeyed": res["unkeyed"]}
     return out
+
+
+def _resolve_scratch(module: str, scratch: Path) -> dict:
+    """:func:`resolve` of the exclusion list with the mutants of a kept ``scratch``."""
+    code = (scratch / "mutants" / "dualopt" / f"{module}.py").read_text(encoding="utf-8")
+    return resolve(exclusions(), mutant_changes(code, module), module)
+
+
+def _kinds(excluded: dict[str, str]) -> dict[str, str]:
+    """``{mutant: kind}`` of :func:`resolve`'s ``{mutant: entry}``."""
+    excl = exclusions()
+    return {m: excl.get(e, {}).get("kind", "equivalent") for m, e in excluded.items()}
+
+
+def listed_kinds(module: str, scratch: Path) -> dict[str, str]:
+    """The listed mutants of a kept ``scratch`` and their kinds, ``{mutant: kind}``."""
+    return _kinds(_resolve_scratch(module, scratch)["excluded"])
 
 
 def check_exclusions(modules: list[str]) -> int:
@@ -425,19 +490,29 @@ def _function(mutant: str) -> str:
 
 
 def count(codes: dict, excluded=None) -> dict:
-    """Counts and score from mutmut's ``{mutant: exit code}``, leaving out the listed equivalents.
+    """Counts and scores from mutmut's ``{mutant: exit code}``, leaving out the listed mutants.
 
-    ``excluded``: the mutant names to leave out (:func:`resolve`'s ``"excluded"``); by default the
-    exclusion list's names as they stand.
+    ``excluded``: the listed mutants, ``{mutant: kind}`` (:func:`listed_kinds`) or just their names (then
+    all of kind ``equivalent``); by default the exclusion list's names and kinds as they stand.
+    ``equivalent`` counts every listed mutant, ``listed`` them by kind.  ``score`` leaves them all out;
+    ``strict`` counts those of a kind other than ``equivalent`` by their verdict (killed if mutmut killed
+    them, not at all if not checked, else as survivors).
     """
-    excl = exclusions() if excluded is None else excluded
+    if excluded is None:
+        excluded = {k: v.get("kind", "equivalent") for k, v in exclusions().items()}
+    kinds = dict(excluded) if isinstance(excluded, dict) else dict.fromkeys(excluded, "equivalent")
     groups = {"killed": KILLED, "survived": SURVIVED, "no_tests": NO_TESTS, "timeout": TIMEOUT,
               "not_checked": NOT_CHECKED}
-    out = {g: 0 for g in groups} | {"suspicious": 0, "equivalent": 0}
+    out = {g: 0 for g in groups} | {"suspicious": 0, "equivalent": 0, "listed": dict.fromkeys(KINDS, 0)}
     survivors = []
+    strict_killed = strict_other = 0  # the listed mutants of the other kinds, by verdict
     for name, code in sorted(codes.items()):
-        if name in excl:
+        if name in kinds:
             out["equivalent"] += 1
+            out["listed"][kinds[name]] = out["listed"].get(kinds[name], 0) + 1
+            if kinds[name] != "equivalent" and code not in NOT_CHECKED:
+                strict_killed += code in KILLED
+                strict_other += code not in KILLED
             continue
         for g, members in groups.items():
             if code in members:
@@ -449,6 +524,8 @@ def count(codes: dict, excluded=None) -> dict:
             survivors.append(name)
     denom = out["killed"] + out["survived"] + out["no_tests"] + out["timeout"] + out["suspicious"]
     out["score"] = out["killed"] / denom if denom else float("nan")
+    sdenom = denom + strict_killed + strict_other
+    out["strict"] = (out["killed"] + strict_killed) / sdenom if sdenom else float("nan")
     out["survivors"] = survivors
     return out
 
@@ -472,7 +549,8 @@ def main(argv=None) -> int:
                    help="interrupt mutmut after this many seconds; with --keep the next run goes on "
                         "with the mutants not checked yet")
     p.add_argument("--rerun-survivors", action="store_true",
-                   help="with --keep: run the surviving mutants again too (after adding tests)")
+                   help="with --keep: run the surviving mutants again (after adding tests), before the "
+                        "mutants not checked yet; never the listed ones")
     p.add_argument("--rescore", type=Path, default=None,
                    help="score a kept scratch directory (--keep) again, e.g. after editing the exclusions")
     a = p.parse_args(argv)
@@ -492,8 +570,8 @@ def main(argv=None) -> int:
     if a.check_exclusions:
         return check_exclusions(mods)
     rows = []
-    print(f"{'module':<20} {'score':>7} {'killed':>7} {'survived':>9} {'no tests':>9} {'timeout':>8} "
-          f"{'equiv.':>7} {'unchecked':>9}")
+    print(f"{'module':<20} {'score':>7} {'strict':>7} {'killed':>7} {'survived':>9} {'no tests':>9} "
+          f"{'timeout':>8} {'listed':>7} {'unchecked':>9}")
     for m in mods:
         funcs = a.functions.split(",") if a.functions else None
         r = (score_scratch(m, a.rescore, functions=funcs) if a.rescore is not None
@@ -503,8 +581,10 @@ def main(argv=None) -> int:
         if "error" in r:
             print(f"{m:<20} mutmut failed: {r['error']}")
             continue
-        print(f"{m:<20} {r['score']:>7.1%} {r['killed']:>7} {r['survived']:>9} {r['no_tests']:>9} "
-              f"{r['timeout']:>8} {r['equivalent']:>7} {r['not_checked']:>9}", flush=True)
+        print(f"{m:<20} {r['score']:>7.1%} {r['strict']:>7.1%} {r['killed']:>7} {r['survived']:>9} "
+              f"{r['no_tests']:>9} {r['timeout']:>8} {r['equivalent']:>7} {r['not_checked']:>9}", flush=True)
+        print("    listed: " + ", ".join(f"{n} {k}" for k, n in r["listed"].items())
+              + " (strict: the kinds other than equivalent counted by their verdict)")
         if a.survivors:
             for s in r["survivors"]:
                 print(f"    survived: {s}")

@@ -27,7 +27,9 @@ def test_exclusions_have_reasons_and_known_modules():
         eq = tomllib.load(f)["equivalent"]
     assert eq and all(isinstance(v, dict) and len(v.get("reason", "")) > 10 for v in eq.values())
     # keyed by the text of the change, so that a renumbering cannot silently exclude another mutant
-    assert all(v.get("line") and "mutant" in v and set(v) == {"reason", "line", "mutant"} for v in eq.values())
+    assert all(v.get("line") and "mutant" in v and set(v) - {"kind"} == {"reason", "line", "mutant"}
+               for v in eq.values())
+    assert {v.get("kind", "equivalent") for v in eq.values()} <= set(ms.KINDS)
     mods = {m.replace("/", ".") for m in ms.MODULES}
     assert all(any(k.startswith(f"dualopt.{m}.") for m in mods) for k in eq), "an exclusion of an unknown module"
 
@@ -133,19 +135,77 @@ def test_an_interrupted_chunk_keeps_the_results_it_finished(tmp_path):
     assert proc.returncode is not None  # stopped at max_time, not after its 60 s
     assert ms._codes("m", tmp_path) == {"dualopt.m.x_f__mutmut_1": 1, "dualopt.m.x_f__mutmut_2": None}
     # the next chunk starts only what is left of the selected functions
-    assert ms.unchecked("m", tmp_path, ["x_f"]) == ["dualopt.m.x_f__mutmut_2"]
+    assert ms.unchecked("m", tmp_path, ["x_f"]) == [["dualopt.m.x_f__mutmut_2"]]
     assert ms.unchecked("m", tmp_path, ["x_g"]) == []
     assert ms.unchecked("m", tmp_path / "none", ["x_f"]) is None  # no run yet: mutmut generates the mutants
 
 
-def test_a_rerun_selects_the_survivors_too(tmp_path):
+def test_a_rerun_runs_the_survivors_first_and_never_the_listed_ones(tmp_path):
     meta = tmp_path / "mutants" / "dualopt" / "m.py.meta"
     meta.parent.mkdir(parents=True)
-    meta.write_text('{"exit_code_by_key": {"dualopt.m.x_f__mutmut_1": 1, "dualopt.m.x_f__mutmut_2": 0, '
-                    '"dualopt.m.x_f__mutmut_3": 33, "dualopt.m.x_f__mutmut_4": null}}', encoding="utf-8")
-    assert ms.unchecked("m", tmp_path, ["x_f"]) == ["dualopt.m.x_f__mutmut_4"]
-    assert ms.unchecked("m", tmp_path, ["x_f"], survivors=True) == [
-        "dualopt.m.x_f__mutmut_2", "dualopt.m.x_f__mutmut_3", "dualopt.m.x_f__mutmut_4"]  # never the killed one
+    # in mutmut's file order the not-checked 1 comes before the survivors
+    meta.write_text('{"exit_code_by_key": {"dualopt.m.x_f__mutmut_1": null, "dualopt.m.x_f__mutmut_2": 0, '
+                    '"dualopt.m.x_f__mutmut_3": 33, "dualopt.m.x_f__mutmut_4": 1, "dualopt.m.x_f__mutmut_5": 0}}',
+                    encoding="utf-8")
+    assert ms.unchecked("m", tmp_path, ["x_f"]) == [["dualopt.m.x_f__mutmut_1"]]
+    # survivors in a mutmut call of their own, before the not-checked (mutmut orders one call's mutants itself);
+    # never the killed one, nor the listed survivor 5
+    assert ms.unchecked("m", tmp_path, ["x_f"], survivors=True, listed={"dualopt.m.x_f__mutmut_5": "equivalent"}) \
+        == [["dualopt.m.x_f__mutmut_2", "dualopt.m.x_f__mutmut_3"], ["dualopt.m.x_f__mutmut_1"]]
+    assert ms.unchecked("m", tmp_path, ["x_f"], survivors=True)[0][-1] == "dualopt.m.x_f__mutmut_5"
+
+
+def test_a_rerun_gives_the_survivors_call_the_time_first(tmp_path, monkeypatch):
+    # run_module's calls, in order, with the time each is given: the survivors' call starts first
+    scratch = tmp_path / "keep"
+    meta = scratch / "mutants" / "dualopt" / "toy.py.meta"
+    meta.parent.mkdir(parents=True)
+    meta.write_text('{"exit_code_by_key": {"dualopt.toy.x_f__mutmut_1": null, "dualopt.toy.x_f__mutmut_2": 0}}',
+                    encoding="utf-8")
+    calls = []
+    monkeypatch.setattr(ms, "ROOT", tmp_path / "src")
+    for d in ("dualopt", "derive", "tests"):
+        (tmp_path / "src" / d).mkdir(parents=True)
+    (tmp_path / "src" / "pyproject.toml").write_text("", encoding="utf-8")
+    monkeypatch.setattr(ms, "listed_kinds", lambda module, scratch: {})
+    monkeypatch.setattr(ms, "score_scratch", lambda *a, **k: {"module": "toy"})
+    monkeypatch.setattr(ms.subprocess, "Popen", lambda cmd, **kw: calls.append(cmd[4:]) or object())
+    monkeypatch.setattr(ms, "_wait_keeping_results", lambda proc, meta, left: None)
+    ms.run_module("toy", [], 1, scratch, ["x_f"], max_time=100.0, rerun=True)
+    assert calls == [["dualopt.toy.x_f__mutmut_2"], ["dualopt.toy.x_f__mutmut_1"]]
+
+
+def test_listed_kinds_are_scored_both_ways():
+    codes = {"m.x_f__mutmut_1": 1, "m.x_f__mutmut_2": 0, "m.x_f__mutmut_3": 0, "m.x_f__mutmut_4": 0,
+             "m.x_f__mutmut_5": 1, "m.x_f__mutmut_6": None, "m.x_f__mutmut_7": 33}
+    kinds = {"m.x_f__mutmut_3": "equivalent", "m.x_f__mutmut_4": "numpy-form-only", "m.x_f__mutmut_5": "round-off",
+             "m.x_f__mutmut_6": "round-off", "m.x_f__mutmut_7": "numpy-form-only"}
+    r = ms.count(codes, kinds)
+    assert r["equivalent"] == 5 and r["listed"] == {"equivalent": 1, "numpy-form-only": 2, "round-off": 2}
+    assert r["score"] == 1 / 2  # every listed mutant left out: 1 killed, 1 survived
+    # strict: the two numpy-form-only survivors count as survivors, the killed round-off one as killed, the
+    # unchecked one not at all, the equivalent one stays out
+    assert r["strict"] == 2 / 5
+    assert ms.count(codes, set(kinds))["strict"] == 1 / 2  # names only: all equivalent, both scores agree
+
+
+def test_error_free_deselects_exactly_the_closed_loop_tests_it_names():
+    # by node id: each named test with all its parametrisations, and no other test (a -k substring of a name
+    # had also left out a fast unit test whose name contained one of them)
+    args = ms.PYTEST_ARGS["error_free"]
+    assert "-k" not in args and args == ms.deselect_args(ms.DESELECT["error_free"])
+
+    def collected(extra):
+        out = subprocess.run([sys.executable, "-m", "pytest", "--co", "-q", "-p", "no:cacheprovider", "-n", "0",
+                              *ms.MODULES["error_free"], *extra], capture_output=True, text=True, cwd=ROOT,
+                             timeout=120)
+        assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+        return {x for x in out.stdout.splitlines() if "::" in x}
+
+    every, kept = collected([]), collected(args)
+    left_out = every - kept
+    assert {x.split("[")[0] for x in left_out} == set(ms.DESELECT["error_free"])
+    assert len(kept) > 40  # the fast unit tests stay
 
 
 def test_scratch_config_keeps_the_suites_warning_filters():
