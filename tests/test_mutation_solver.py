@@ -453,3 +453,136 @@ def test_split_points_of_the_root_isolation():
     tiny = np.finfo(float).tiny
     want = [0.0, 1.5, np.sqrt(2.5), -8.0, np.sqrt(tiny) * 2.0, -np.sqrt(tiny) * np.sqrt(0.5), 2.5]
     np.testing.assert_array_equal(S._split(lo, hi), want)
+
+
+# ------------------------------------------------------------------ the batched wrappers (stop 31)
+def test_solve_bracketed_refuses_an_unknown_method_and_newton_without_d2cost():
+    dV = lambda u: u - 0.5  # noqa: E731
+    with pytest.raises(ValueError) as e:
+        S.solve_bracketed(dV, 0.0, 1.0, method="secant")
+    assert str(e.value) == "unknown method 'secant'; known: chandrupatla, bisect, newton"
+    with pytest.raises(ValueError) as e:
+        S.solve_bracketed(dV, 0.0, 1.0, method="newton")
+    assert str(e.value) == "method 'newton' needs d2cost"
+    res = S.solve_bracketed(dV, 0.0, 1.0, method="newton", d2cost=lambda u: np.ones_like(u))
+    assert res.root[0] == 0.5 and res.method == "newton"
+
+
+def test_solve_bracketed_counts_calls_per_method_and_defaults_to_200_iterations():
+    lo, hi = np.array([0.0, 0.0]), np.array([1.0, 3.0])
+    # each iteration of Newton evaluates V' and V'', of the others V' only; the bracket check counts two calls
+    for method, per in (("newton", 2), ("chandrupatla", 1), ("bisect", 1)):
+        res = S.solve_bracketed(lambda u: u * u - 0.5, lo, hi, method=method, d2cost=lambda u: 2.0 * u)
+        assert (res.iterations > 1).all()
+        np.testing.assert_array_equal(res.function_calls, 2 + per * res.iterations)
+    # a bracket that cannot close (xtol = rtol = 0, a V' that is never zero): the default maxiter, 200
+    res = S.solve_bracketed(_step, 0.0, 1.0, method="bisect", xtol=0.0, rtol=0.0)
+    assert res.iterations[0] == 200 and res.status[0] == S.MAX_ITERATIONS
+
+
+def test_solve_bracketed_extra_flags_and_result_dtypes():
+    # rows: a plain root; an invalid bracket whose global minimiser lies between the bounds (round-off);
+    # an invalid bracket with the minimiser outside
+    dV = lambda u: 2.0 * (u - 0.3)  # noqa: E731
+    lo, hi = np.array([0.0, 0.3 + 1e-12, 0.5]), np.array([1.0, 0.6, 0.9])
+    co = np.tile([0.0, 0.0, 0.0, 0.0, 2.0, -0.6], (3, 1))
+    res = S.solve_bracketed(dV, lo, hi, cost=lambda U: (U - 0.3) ** 2, coeffs=co)
+    np.testing.assert_array_equal(res.status, [S.CONVERGED, S.BRACKET_ROUNDOFF, S.BRACKET_INVALID])
+    np.testing.assert_array_equal(res.extra["roundoff"], [False, True, False])
+    assert res.extra["at_bound"].dtype == bool and not res.extra["at_bound"].any()
+    # SolveResult's documented dtypes: status int8, iterations and calls integer, bracket_valid bool
+    assert res.status.dtype == np.int8 and res.iterations.dtype == np.int64
+    assert res.function_calls.dtype == np.int64 and res.bracket_valid.dtype == bool
+    # a cost without the quintic is no global minimiser: NaN, not a minimiser over an all-zero polynomial
+    res = S.solve_bracketed(dV, 0.5, 0.9, cost=lambda U: (U - 0.3) ** 2)
+    assert np.isnan(res.root[0]) and res.status[0] == S.BRACKET_INVALID and res.extra["fallback"][0]
+
+
+def test_integer_bounds_reach_the_function_as_floats():
+    # the bounds are converted to float before the first evaluation: u ** -1 of an integer array would raise
+    seen = []
+
+    def dV(u):
+        seen.append(u.dtype)
+        return u ** -1.0 - 0.5 if u.dtype.kind == "f" else u ** -1 - 0.5
+
+    res = S.solve_bracketed(dV, np.array([1, 1]), np.array([3, 3]))
+    np.testing.assert_allclose(res.root, 2.0, rtol=1e-12)
+    assert seen and all(dt == np.float64 for dt in seen)
+
+
+def test_status_names_keep_the_shape_as_objects():
+    names = S.status_names(np.array([[0, 1], [4, 5]], dtype=np.int8))
+    assert names.shape == (2, 2) and names.dtype == object
+    assert names.tolist() == [["converged", "bracket-invalid"], ["bracket-roundoff", "overridden"]]
+
+
+#: V' through knots found by a search so that, at the iterate given by the last-but-one knot, the
+#: interpolation test meets a tie exactly: phi^2 == xi ("phi-squared") or (1 - phi)^2 == 1 - xi
+#: ("one-minus-phi"), and the bracket has not closed yet; a tie is not safe for interpolation (strict <).
+#: V' is the piecewise linear interpolant plus the product of (u - knot), which is 0 at every knot (so the
+#: iterates up to the tie are the knots) and bends V' beyond them (so the step taken at the tie shows)
+_CHANDRUPATLA_TIES = {
+    "phi-squared": (-0.0759215613531321, 1.9132583048038097, 2.5040914757641336e-09, [
+        (-0.0759215613531321, -6.939292118682123), (0.9186683717253388, -0.6266614736854277),
+        (0.9702805667485642, -1.7927807956520132), (0.9960866642601769, 1.3456319870508113),
+        (1.0218927617717897, 2.645605125971411), (1.9132583048038097, 5.220035970102851)]),
+    "one-minus-phi": (-1.0050472609141177, 1.4221939928268716, 9.799630787175526e-05, [
+        (-1.0050472609141177, -5.869318084987059), (0.20857336595637688, -0.8099564189486461),
+        (0.3668509227002148, -0.3096221439330944), (0.8945224577635432, -0.7938025818599606),
+        (1.1583582252952074, 1.8985456277593857), (1.4221939928268716, 8.398449190053334)]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_CHANDRUPATLA_TIES))
+def test_chandrupatla_an_exact_tie_of_the_interpolation_test_bisects(case):
+    lo, hi, xtol, knots = _CHANDRUPATLA_TIES[case]
+    xs, fs = np.array(knots).T
+    f = lambda u: np.interp(u, xs, fs) + np.prod(np.subtract.outer(u, xs), axis=-1)  # noqa: E731
+    assert [f(x) for x in xs] == list(fs)
+    root, k = _chandrupatla_reference(f, lo, hi, xtol=xtol)
+    res = S.chandrupatla(f, np.array([lo]), np.array([hi]), xtol=xtol)
+    assert res.status[0] == S.CONVERGED and (res.root[0], res.iterations[0]) == (root, k)
+
+
+# ------------------------------------------------------------------ the root isolation's parts (stop 31)
+def test_horner_values_slope_and_rounding_scale():
+    # q = x^2 - 3x + 2 at 3 and -2: q, q' = 2x - 3 and sum |c_i| |x|^(L-i), by hand
+    q, dq, qa = S._horner(np.array([[1.0, -3.0, 2.0], [1.0, -3.0, 2.0]]), 2, np.array([3.0, -2.0]))
+    np.testing.assert_array_equal(q, [2.0, 12.0])
+    np.testing.assert_array_equal(dq, [3.0, -7.0])
+    np.testing.assert_array_equal(qa, [20.0, 12.0])
+
+
+def test_same_sign_gives_zero_no_sign():
+    a = np.array([1.0, -1.0, 1.0, 0.0, 0.0, 1.0, 0.0, -1.0, -2.0])
+    b = np.array([2.0, -3.0, -1.0, 0.0, 1.0, 0.0, -1.0, 0.0, -2.0])
+    np.testing.assert_array_equal(S._same_sign(a, b), [True, True, False, False, False, False, False, False, True])
+
+
+def test_interval_root_stop_rules_on_hand_made_linear_levels():
+    # q = m x - s on (0.5, 1.5]: the first iterate is the midpoint 1, where q = m - s and sum |c| |x| = m + s = 2
+    # row 0: m - s = 2^-49 = 4 eps (m + s), exactly the rounding level: 1 is taken as the root
+    # row 1: m - s = 10 * 2^-52, above that level (5 eps (m + s)): Newton goes on, to s / m correctly rounded
+    # row 2: q = x on (0.5, 1]: no sign change (q(b) = 1), no root
+    lc = np.array([[1 + 2.0 ** -50, -(1 - 2.0 ** -50)], [1 + 5 * 2.0 ** -52, -(1 - 5 * 2.0 ** -52)], [1.0, 0.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = S._interval_root(lc, 1, np.array([0.5, 0.5, 0.5]), np.array([1.5, 1.5, 1.0]))
+    assert r[0] == 1.0 and r[1] == (1 - 5 * 2.0 ** -52) / (1 + 5 * 2.0 ** -52) != 1.0 and np.isnan(r[2])
+
+
+def test_real_roots_core_bound_and_an_all_zero_row():
+    # 1e-50 u - 0.7: the root 7e49 is inside the root bound (Cauchy's 1 + 0.7e50, under ROOT_BOUND = 1e50)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # an all-zero row has no roots and no floating-point trouble either
+        r = S.real_roots_core(np.array([[0.0, 0.0, 0.0, 0.0, 1e-50, -0.7], [0.0] * 6]))
+    found = r[0][np.isfinite(r[0])]
+    assert found.shape == (1,) and abs(found[0] / 7e49 - 1.0) < 1e-12
+    assert np.isnan(r[1]).all()
+
+
+def test_real_roots_of_a_constant_are_none():
+    # degree 0: no level to isolate, an empty row of roots (not an error)
+    r = S.real_roots_core(np.array([[3.0], [0.0]]))
+    assert r.shape == (2, 0)
