@@ -79,6 +79,11 @@ CONFIGS = {
                              estimator_options={"forgetting": 0.5}, P0=100.0, alpha=0.1, lam=0.5, steps=200),
     "dual-gain": dict(BASE, controller="dual-gain", runs=2, noise_std=0.05, seed=[1, 2]),
     "dual-gain-u_max-lam0": dict(BASE, controller="dual-gain", lam=0.0, controller_options={"u_max": 2.0}, steps=100),
+    # from a non-zero regressor: (6.14)-(6.19) never meet u^2 + z'z = 0, so these also run as Python (AS_PYTHON)
+    "dual-gain-nonzero-start": dict(BASE, controller="dual-gain", runs=2, noise_std=0.05, seed=[1, 2],
+                                    y_init=[0.5, 0.5], u_init=[0.3]),
+    "dual-gain-u_max-lam0-nonzero-start": dict(BASE, controller="dual-gain", lam=0.0, controller_options={"u_max": 2.0},
+                                               y_init=[0.5, 0.5], u_init=[0.3], steps=100),
     # the minmax closed loop amplifies round-off about tenfold every ten steps: the full 300 steps agree because
     # both engines find the crossing roots with the same operations (dualopt.solver.real_roots_core)
     "dual-minmax": dict(BASE, controller="dual-minmax", runs=2, noise_std=0.05, seed=[1, 2]),
@@ -187,7 +192,7 @@ def test_compiled_equals_numpy(name):
 
 #: one configuration of each law code, and the error-free estimator, for the loop run as Python
 AS_PYTHON = ["str", "one-step-ahead-u_max", "dual-projection", "dual-ls-rls", "cautious", "padilla", "goodwin-u_max",
-             "dual-taylor", "wittenmark", "dual-minmax", "model-reference", "pole-placement", "dual-pole-placement",
+             "dual-taylor", "wittenmark", "dual-gain-nonzero-start", "dual-minmax", "model-reference", "pole-placement", "dual-pole-placement",
              "dual-plant-model"]
 
 
@@ -196,7 +201,7 @@ def test_loop_runs_as_python_and_equals_numpy():
     as Python, which checks every index that compiled code does not (every law but the plant-and-model one read
     ``law_par[5]`` past its end unseen), and it still equals the numpy engine (the tests above, in a fresh
     process). Python raises on a float division by zero where numba's numpy error model gives inf, so the
-    configurations that reach one (dual-gain's) are not among these; floating-point warnings are ignored, as
+    configurations that reach one (dual-gain's from a zero regressor) are not among these; floating-point warnings are ignored, as
     compiled code raises none. The same mode runs the engine's mutants (scripts/mutation_engine.py)."""
     import os
     import subprocess

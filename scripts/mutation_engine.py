@@ -1,0 +1,278 @@
+"""Mutation score of the compiled engine's own code (``dualopt/compiled.py``), which mutmut cannot run.
+
+Usage (from the repository root)::
+
+    nice -n 10 python scripts/mutation_engine.py --keep /tmp/mm-engine --max-time 1800
+    nice -n 10 python scripts/mutation_engine.py --keep /tmp/mm-engine --functions 'x__loop' --survivors
+
+Why a harness of its own: :func:`dualopt.compiled.kernel` binds ``_loop``'s code object to a namespace that
+holds the compile-time constants (law, estimator, n, m) and hands it to ``numba.njit``.  mutmut replaces a
+function by a trampoline that calls the mutant through ``*args``: the rebound code would be the trampoline's,
+and numba cannot compile it.  So the mutants are made by mutmut's own generator (the same names and the same
+``line``/``mutant`` texts as ``scripts/mutation_score.py``, so ``scripts/mutation_exclusions.toml`` and its
+matching serve both) and each is put into the module's *source*: the mutant's text replaces the function's.
+
+How a mutant is run:
+
+- ``NUMBA_DISABLE_JIT=1``: numba hands the Python functions back, so the loop runs as Python from the same
+  source.  Python raises where numba's numpy error model gives inf or nan (a float division by zero), so the
+  few tests that reach such a step fail unmutated here; they are left out (listed as not usable) and floating-
+  point warnings are ignored, as in the compiled loop.
+- One pytest process collects the engine's tests once and runs each one unmutated with a line tracer on
+  ``compiled.py``.  A mutant is then run in a forked child: the mutated source is executed into the module's
+  namespace (every caller imports the engine's functions lazily, so they see the mutant), and only the tests
+  whose unmutated run executed the mutated lines are run, fastest first, stopping at the first failure.
+- killed: a test fails (or errors, or the mutated module does not execute); survived: every selected test
+  passes; no tests: no usable test executes its lines; timeout: the child ran past ``--timeout`` seconds.
+  The score is ``killed / (killed + survived + no tests + timeout)``, listed equivalents left out.
+
+Results go to ``<keep>/results.json`` (written atomically after every mutant), so a later call with the same
+``--keep`` goes on where the last stopped, while ``compiled.py`` is unchanged (a changed source starts again).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["NUMBA_DISABLE_JIT"] = "1"  # before numba is imported: the engine runs as Python
+os.environ["DUALOPT_NUMBA_CACHE"] = "0"  # nothing to cache, and the user's cache stays untouched
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # forked children: no thread pools inherited mid-use
+
+import argparse  # noqa: E402
+import ast  # noqa: E402
+import fnmatch  # noqa: E402
+import hashlib  # noqa: E402
+import json  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT))
+
+import mutation_score  # noqa: E402  (the exclusion list, its matching and the mutant texts: one definition)
+
+from dualopt.atomic import write_json  # noqa: E402
+
+MODULE = "compiled"
+SOURCE = ROOT / "dualopt" / "compiled.py"
+#: the engine's tests (each compares the compiled engine with the numpy engine, or checks its wiring)
+TESTS = ["tests/test_compiled.py", "tests/test_compiled_error_free.py", "tests/test_compiled_specialise.py"]
+#: the functions scored by default: the loop, its helpers and the driver around it; left out are the
+#: cache and compile plumbing (cache_dir, _jit, kernel, ...), which NUMBA_DISABLE_JIT does not exercise
+FUNCTIONS = ["x__loop", "x__event", "x__law_event", "x__decision_rows", "x__put", "x__pack7_scalar",
+             "x__flagged", "x__external_scalar", "x__as_coeffs_scalar", "x__singular_values_scalar", "x__svd_values_scalar",
+             "x__solve_flagged_scalar", "x_simulate_compiled", "x__events", "x__decision_events", "x__info_layout",
+             "x_unsupported", "x__plant_series", "x__gains", "x__noise", "x__per_run"]
+
+
+def _starts(source: str) -> dict[str, int]:
+    """The first line of each top-level function of ``source`` (mangled name ``x_f`` -> line)."""
+    return {"x_" + node.name: node.lineno for node in ast.parse(source).body if isinstance(node, ast.FunctionDef)}
+
+
+def generate(source: str, keep: Path) -> dict:
+    """mutmut's mutants of :data:`FUNCTIONS` in ``source``: ``{name: {"function", "line", "mutant", "lines",
+    "text"}}`` (cached in ``keep``, by the source's hash).
+
+    ``lines`` are the lines of ``source`` the mutant changes; ``text`` is the mutated function under its own
+    name. The functions are mutated alone (:func:`mutation_score.only_functions`: the same numbers as in the
+    whole file, in a fraction of libcst's time), and the lines mapped back to ``source``.
+    """
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    cache = keep / f"mutants-{digest}.json"
+    if cache.exists():
+        return json.loads(cache.read_text(encoding="utf-8"))
+    from mutmut.mutation.file_mutation import mutate_file_contents
+
+    part = mutation_score.only_functions(source, set(FUNCTIONS))
+    mf = mutate_file_contents(f"dualopt/{MODULE}.py", part)
+    changes = mutation_score.mutant_changes(mf.code, MODULE)  # name -> function, line, mutant
+    here, there = _starts(source), _starts(part)
+    code_lines = mf.code.splitlines()
+    texts = {}
+    for node in ast.parse(mf.code).body:
+        if isinstance(node, ast.FunctionDef) and "__mutmut_" in node.name:
+            texts[node.name] = "\n".join(code_lines[node.lineno - 1:node.end_lineno])
+    out = {}
+    for name, c in changes.items():
+        short = name.rpartition(".")[2]
+        span = mf.source_span_by_mutant_name.get(short)
+        if span is None or short not in texts:
+            continue
+        fn = c["function"]
+        shift = here[fn] - there[fn]
+        text = texts[short].replace(f"def {short}(", f"def {fn[2:]}(", 1)  # x_f__mutmut_N -> f
+        out[name] = dict(c, lines=[span.start_line + shift, span.end_line + shift], text=text)
+    write_json(cache, out)
+    return out
+
+
+def mutated_source(source: str, function: str, text: str) -> str:
+    """``source`` with the top-level function ``function`` (mangled, ``x_f``) replaced by ``text``."""
+    lines = source.splitlines()
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.FunctionDef) and "x_" + node.name == function:
+            return "\n".join(lines[:node.lineno - 1] + text.splitlines() + lines[node.end_lineno:]) + "\n"
+    raise KeyError(function)
+
+
+class Harness:
+    """The pytest plugin that runs the clean pass and then every mutant (in :meth:`pytest_runtestloop`)."""
+
+    def __init__(self, args, source: str, mutants: dict, todo: list[str], results: dict, results_path: Path):
+        self.args, self.source, self.mutants, self.todo = args, source, mutants, todo
+        self.results, self.results_path = results, results_path
+
+    def _clean_pass(self, items) -> dict:
+        from _pytest.runner import runtestprotocol
+
+        path = str(SOURCE)
+        usable = {}
+        for item in items:
+            hit: set[int] = set()
+
+            def tracer(frame, event, arg, hit=hit):
+                if frame.f_code.co_filename != path:
+                    return None
+
+                def line(frame, event, arg):
+                    if event == "line":
+                        hit.add(frame.f_lineno)
+                    return line
+                return line
+
+            t0 = time.perf_counter()
+            sys.settrace(tracer)
+            try:
+                reports = runtestprotocol(item, log=False, nextitem=None)
+            finally:
+                sys.settrace(None)
+            if all(r.passed for r in reports):
+                usable[item.nodeid] = (time.perf_counter() - t0, hit, item)
+            else:
+                print(f"not usable (fails or skips unmutated under NUMBA_DISABLE_JIT): {item.nodeid}", flush=True)
+        return usable
+
+    def _run_child(self, source: str, items) -> str:
+        from _pytest.runner import runtestprotocol
+
+        pid = os.fork()
+        if pid == 0:  # the child: the mutant in the module, the selected tests, then out without cleanup
+            code = 3
+            try:
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, 1)
+                os.dup2(devnull, 2)
+                signal.alarm(int(self.args.timeout))
+                import dualopt.compiled as engine
+
+                exec(compile(source, str(SOURCE), "exec"), engine.__dict__)  # noqa: S102
+                code = 0
+                for item in items:
+                    if any(r.failed for r in runtestprotocol(item, log=False, nextitem=None)):
+                        code = 1
+                        break
+            except BaseException:  # the mutated module does not execute, or the harness itself breaks
+                code = 3
+            finally:
+                os._exit(code)
+        _, status = os.waitpid(pid, 0)
+        if os.WIFSIGNALED(status):
+            return "timeout" if os.WTERMSIG(status) == signal.SIGALRM else "killed"
+        return {0: "survived", 1: "killed"}.get(os.WEXITSTATUS(status), "killed")
+
+    def pytest_runtestloop(self, session):
+        if SOURCE.read_text(encoding="utf-8") != self.source:
+            raise SystemExit(f"{SOURCE} changed after its mutants were made: run again")
+        source = self.source
+        usable = self._clean_pass(session.items)
+        print(f"{len(usable)} of {len(session.items)} tests usable; {len(self.todo)} mutants to run", flush=True)
+        start = time.monotonic()
+        for i, name in enumerate(self.todo):
+            if self.args.max_time is not None and time.monotonic() - start > self.args.max_time:
+                print(f"--max-time reached after {i} mutants", flush=True)
+                break
+            m = self.mutants[name]
+            lo, hi = m["lines"]
+            chosen = sorted((u for u in usable.values() if any(lo <= x <= hi for x in u[1])), key=lambda u: u[0])
+            t0 = time.perf_counter()
+            if not chosen:
+                outcome = "no tests"
+            else:
+                outcome = self._run_child(mutated_source(source, m["function"], m["text"]), [u[2] for u in chosen])
+            self.results[name] = {"outcome": outcome, "tests": len(chosen), "s": round(time.perf_counter() - t0, 3)}
+            write_json(self.results_path, {"source": self.args.digest, "results": self.results})
+        return True
+
+
+def score(mutants: dict, results: dict, patterns: list[str]) -> dict:
+    """Counts over the mutants of ``patterns``, listed exclusions left out (matched as mutation_score does)."""
+    chosen = {k: v for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], p) for p in patterns)}
+    res = mutation_score.resolve(mutation_score.exclusions(), chosen, MODULE)
+    excluded = set(res["excluded"])
+    counts = {"mutants": len(chosen), "listed": len(excluded & set(chosen)), "not run": 0,
+              "killed": 0, "survived": 0, "no tests": 0, "timeout": 0}
+    survivors = []
+    for name in chosen:
+        if name in excluded:
+            continue
+        outcome = results.get(name, {}).get("outcome")
+        if outcome is None:
+            counts["not run"] += 1
+            continue
+        counts[outcome] += 1
+        if outcome != "killed":
+            survivors.append(name)
+    bad = counts["survived"] + counts["no tests"] + counts["timeout"]
+    counts["score"] = round(counts["killed"] / (counts["killed"] + bad), 4) if counts["killed"] + bad else None
+    return {"counts": counts, "survivors": sorted(survivors), "stale": res["stale"]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--keep", type=Path, required=True, help="folder for the generated mutants and the results")
+    p.add_argument("--functions", default=",".join(FUNCTIONS), help="fnmatch patterns on the mangled names")
+    p.add_argument("--max-time", type=float, default=None, help="stop starting mutants after this many seconds")
+    p.add_argument("--timeout", type=float, default=120.0, help="seconds one mutant's tests may take")
+    p.add_argument("--survivors", action="store_true", help="list the survivors with their change")
+    p.add_argument("--rerun-survivors", action="store_true", help="run survived / no-tests mutants again")
+    p.add_argument("--json", type=Path, default=None, help="also write the score as JSON here (atomically)")
+    args = p.parse_args(argv)
+    patterns = [x.strip() for x in args.functions.split(",") if x.strip()]
+    args.keep.mkdir(parents=True, exist_ok=True)
+    source = SOURCE.read_text(encoding="utf-8")
+    args.digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    mutants = generate(source, args.keep)
+    results_path = args.keep / "results.json"
+    results = {}
+    if results_path.exists():
+        saved = json.loads(results_path.read_text(encoding="utf-8"))
+        results = saved["results"] if saved.get("source") == args.digest else {}
+    listed = set(mutation_score.resolve(mutation_score.exclusions(), mutants, MODULE)["excluded"])
+    redo = {"survived", "no tests", "timeout"} if args.rerun_survivors else set()
+    todo = [k for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], pat) for pat in patterns)
+            and k not in listed and (k not in results or results[k]["outcome"] in redo)]
+    if todo:
+        import pytest
+
+        pytest.main(["-q", "-n", "0", "-p", "no:cacheprovider", "-W", "ignore::RuntimeWarning", *TESTS],
+                    plugins=[Harness(args, source, mutants, todo, results, results_path)])
+    out = score(mutants, results, patterns)
+    print(json.dumps(out["counts"]))
+    if args.survivors:
+        for name in out["survivors"]:
+            m = mutants[name]
+            print(f"{name} [{results[name]['outcome']}] line {m['lines'][0]}: {m['line']}  ->  {m['mutant']}")
+    for entry, why in out["stale"].items():
+        print(f"stale exclusion {entry}: {why}")
+    if args.json is not None:
+        write_json(args.json, out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""scripts/mutation_engine.py: the compiled engine's mutants, put into its source (no test run here)."""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("mutmut") is None, reason="mutmut not installed")
+
+
+@pytest.fixture(scope="module")
+def harness():
+    keys = ("NUMBA_DISABLE_JIT", "DUALOPT_NUMBA_CACHE", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {k: os.environ.get(k) for k in keys}
+    spec = importlib.util.spec_from_file_location("mutation_engine", ROOT / "scripts" / "mutation_engine.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for k, v in saved.items():  # the script sets them for its own process; this one compiles as usual
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+    return mod
+
+
+def _span(source: str, name: str) -> tuple[int, int]:
+    node = next(n for n in ast.parse(source).body if isinstance(n, ast.FunctionDef) and n.name == name)
+    return node.lineno, node.end_lineno
+
+
+def test_mutants_map_to_their_lines_in_the_whole_source(harness, tmp_path, monkeypatch):
+    """Mutated alone, a function's mutants keep mutmut's numbers and their lines are those of the whole file:
+    putting a mutant in changes the source at exactly those lines and nowhere else."""
+    monkeypatch.setattr(harness, "FUNCTIONS", ["x__put", "x__flagged"])
+    source = harness.SOURCE.read_text(encoding="utf-8")
+    mutants = harness.generate(source, tmp_path)
+    assert mutants and {m["function"] for m in mutants.values()} == {"x__put", "x__flagged"}
+    assert all(name.startswith("dualopt.compiled.x__") and "__mutmut_" in name for name in mutants)
+    assert harness.generate(source, tmp_path) == mutants  # the second call reads the cache
+    lines = source.splitlines()
+    for m in mutants.values():
+        lo, hi = _span(source, m["function"][2:])
+        assert lo <= m["lines"][0] <= m["lines"][1] <= hi
+        new = harness.mutated_source(source, m["function"], m["text"]).splitlines()
+        assert len(new) == len(lines)  # these mutants change one line each
+        changed = [i + 1 for i, (a, b) in enumerate(zip(lines, new)) if a != b]
+        assert changed == list(range(m["lines"][0], m["lines"][1] + 1)), (m["line"], m["mutant"])
+        assert " ".join(new[changed[0] - 1].split()) in m["mutant"]
+
+
+def test_mutated_source_replaces_only_the_named_function(harness):
+    source = "def f(x):\n    return x + 1\n\n\ndef g(x):\n    return x - 1\n"
+    out = harness.mutated_source(source, "x_g", "def g(x):\n    return x * 1")
+    assert out == "def f(x):\n    return x + 1\n\n\ndef g(x):\n    return x * 1\n"
+    with pytest.raises(KeyError):
+        harness.mutated_source(source, "x_h", "def h(): pass")
+
+
+def test_score_counts_outcomes_and_leaves_listed_out(harness, monkeypatch):
+    mutants = {f"dualopt.compiled.x_f__mutmut_{i}": {"function": "x_f", "line": "a", "mutant": f"b{i}"}
+               for i in range(1, 7)}
+    mutants["dualopt.compiled.x_g__mutmut_1"] = {"function": "x_g", "line": "a", "mutant": "c"}
+    results = {"dualopt.compiled.x_f__mutmut_1": {"outcome": "killed"},
+               "dualopt.compiled.x_f__mutmut_2": {"outcome": "killed"},
+               "dualopt.compiled.x_f__mutmut_3": {"outcome": "survived"},
+               "dualopt.compiled.x_f__mutmut_4": {"outcome": "no tests"},
+               "dualopt.compiled.x_f__mutmut_5": {"outcome": "killed"},
+               "dualopt.compiled.x_g__mutmut_1": {"outcome": "survived"}}
+    listed = {"dualopt.compiled.x_f__mutmut_5": {"reason": "r", "line": "a", "mutant": "b5"}}
+    monkeypatch.setattr(harness.mutation_score, "exclusions", lambda: listed)
+    out = harness.score(mutants, results, ["x_f"])
+    assert out["counts"] == {"mutants": 6, "listed": 1, "not run": 1, "killed": 2, "survived": 1, "no tests": 1,
+                             "timeout": 0, "score": 0.5}
+    assert out["survivors"] == ["dualopt.compiled.x_f__mutmut_3", "dualopt.compiled.x_f__mutmut_4"]
