@@ -1362,6 +1362,7 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit, 
     from dualopt.controllers.certainty import cautious_nonfinite_event, pole_placement_degenerate_event, sylvester_event
     from dualopt.controllers.dual_pp import plant_model_nonfinite_event, stop_rule_event
     from dualopt import error_free as ef
+    from dualopt.simulate import estimate_stop_event, input_stop_event, output_stop_event
 
     if ks.size == 0:
         return []
@@ -1409,16 +1410,9 @@ def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit, 
         elif c == EV_WNUM:
             out.append(controller.numerator_event(k, r, float(d[0])))
         elif c == EV_U:
-            u = float(d[0])
-            kind = "non-finite" if not np.isfinite(u) else "diverged"
-            out.append(Event(k, r, kind, f"u({k - 1}) = {u!r}: run stopped",
-                             {"theta_hat": d[1:1 + p].tolist(), "z": d[1 + p:2 * p].tolist()}))
+            out.append(input_stop_event(k, r, d[0], d[1:1 + p].tolist(), d[1 + p:2 * p].tolist()))
         elif c == EV_Y:
-            y = float(d[0])
-            kind = "non-finite" if not np.isfinite(y) else "diverged"
-            out.append(Event(k, r, kind, f"|y({k})| = {abs(y):.3g} > {diverge_limit:g}: run stopped",
-                             {"y": y if np.isfinite(y) else str(y)}))
+            out.append(output_stop_event(k, r, d[0], diverge_limit))
         else:
-            out.append(Event(k, r, "non-finite", "theta_hat became non-finite: run stopped",
-                             {"h": d[:p].tolist(), "y": float(d[p])}))
+            out.append(estimate_stop_event(k, r, d[:p].tolist(), d[p]))
     return out

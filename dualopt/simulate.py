@@ -109,6 +109,29 @@ class PerRunNormal:
         return loc + scale * self.standard_normal(size)
 
 
+def input_stop_event(k: int, r: int, u: float, theta_hat: list, z: list) -> Event:
+    """The event of a run stopped before u(k-1) reaches the plant: u is not finite or past the divergence limit.
+
+    One text for both engines (the compiled engine's rows become these events too).
+    """
+    u = float(u)
+    return Event(k, r, "diverged" if np.isfinite(u) else "non-finite", f"u({k - 1}) = {u!r}: run stopped",
+                 {"theta_hat": theta_hat, "z": z})
+
+
+def output_stop_event(k: int, r: int, y: float, diverge_limit: float) -> Event:
+    """The event of a run stopped because y(k) is not finite or past ``diverge_limit`` (both engines)."""
+    y = float(y)
+    finite = bool(np.isfinite(y))
+    return Event(k, r, "diverged" if finite else "non-finite",
+                 f"|y({k})| = {abs(y):.3g} > {diverge_limit:g}: run stopped", {"y": y if finite else str(y)})
+
+
+def estimate_stop_event(k: int, r: int, h: list, y: float) -> Event:
+    """The event of a run stopped because the estimate theta_hat(k) became non-finite (both engines)."""
+    return Event(k, r, "non-finite", "theta_hat became non-finite: run stopped", {"h": h, "y": float(y)})
+
+
 def make_rng(rng=None, seed=None, runs: int = 1, block: int = 1024):
     """The randomness of a batch: one shared Generator, or one per run.
 
@@ -366,9 +389,7 @@ def simulate(
         if any_bad_u:
             bad_u = active & ~ok_u
             for r in np.flatnonzero(bad_u):
-                kind = "non-finite" if not np.isfinite(u[r]) else "diverged"
-                step_events.append(Event(k, int(r), kind, f"u({k - 1}) = {u[r]!r}: run stopped",
-                                         {"theta_hat": state.theta_hat[r].tolist(), "z": z[r].tolist()}))
+                step_events.append(input_stop_event(k, int(r), u[r], state.theta_hat[r].tolist(), z[r].tolist()))
             stopping = bad_u.copy()
             u = np.where(active & ~bad_u, u, 0.0)
         else:
@@ -388,10 +409,7 @@ def simulate(
             if stopping is not None:
                 bad_y &= ~stopping
             for r in np.flatnonzero(bad_y):
-                kind = "non-finite" if not np.isfinite(y[r]) else "diverged"
-                step_events.append(Event(k, int(r), kind,
-                                         f"|y({k})| = {abs(y[r]):.3g} > {diverge_limit:g}: run stopped",
-                                         {"y": float(y[r]) if np.isfinite(y[r]) else str(y[r])}))
+                step_events.append(output_stop_event(k, int(r), y[r], diverge_limit))
             stopping = bad_y if stopping is None else stopping | bad_y
         if stopping is not None:
             stop_index[stopping] = j
@@ -411,8 +429,7 @@ def simulate(
         if not fin.all() and np.any(active & ~fin):
             bad_th = active & ~fin
             for r in np.flatnonzero(bad_th):
-                step_events.append(Event(k, int(r), "non-finite", "theta_hat became non-finite: run stopped",
-                                         {"h": h[r].tolist(), "y": float(y[r])}))
+                step_events.append(estimate_stop_event(k, int(r), h[r].tolist(), y[r]))
                 stop_index[r] = j
             active = active & ~bad_th
             all_active = False

@@ -27,7 +27,8 @@ How a mutant is run:
   The score is ``killed / (killed + survived + no tests + timeout)``, listed equivalents left out.
 
 Results go to ``<keep>/results.json`` (written atomically after every mutant), so a later call with the same
-``--keep`` goes on where the last stopped, while ``compiled.py`` is unchanged (a changed source starts again).
+``--keep`` goes on where the last stopped. As with mutmut, a result stands while its function's text is
+unchanged; after a change of the tests, ``--rerun-survivors`` runs the survivors again.
 """
 
 from __future__ import annotations
@@ -69,45 +70,57 @@ FUNCTIONS = ["x__loop", "x__event", "x__law_event", "x__decision_rows", "x__put"
              "x_unsupported", "x__plant_series", "x__gains", "x__noise", "x__per_run"]
 
 
-def _starts(source: str) -> dict[str, int]:
-    """The first line of each top-level function of ``source`` (mangled name ``x_f`` -> line)."""
-    return {"x_" + node.name: node.lineno for node in ast.parse(source).body if isinstance(node, ast.FunctionDef)}
+def _functions(source: str) -> dict[str, tuple[int, str]]:
+    """Each top-level function of ``source``: mangled name ``x_f`` -> (first line, hash of its text)."""
+    lines = source.splitlines()
+    return {"x_" + node.name: (node.lineno, hashlib.sha256(
+                "\n".join(lines[node.lineno - 1:node.end_lineno]).encode()).hexdigest()[:16])
+            for node in ast.parse(source).body if isinstance(node, ast.FunctionDef)}
 
 
 def generate(source: str, keep: Path) -> dict:
-    """mutmut's mutants of :data:`FUNCTIONS` in ``source``: ``{name: {"function", "line", "mutant", "lines",
-    "text"}}`` (cached in ``keep``, by the source's hash).
+    """mutmut's mutants of :data:`FUNCTIONS` in ``source``: ``{name: {"function", "hash", "line", "mutant",
+    "lines", "text"}}``.
 
-    ``lines`` are the lines of ``source`` the mutant changes; ``text`` is the mutated function under its own
-    name. The functions are mutated alone (:func:`mutation_score.only_functions`: the same numbers as in the
-    whole file, in a fraction of libcst's time), and the lines mapped back to ``source``.
+    ``hash`` is that of the function's text, ``lines`` the lines of ``source`` the mutant changes, ``text``
+    the mutated function under its own name. Each function's mutants are cached in ``keep`` by its hash (as
+    mutmut keeps a function's results until that function changes), so an edit elsewhere in the file
+    re-makes only the edited functions' mutants. The functions are mutated alone
+    (:func:`mutation_score.only_functions`: the same numbers as in the whole file, in a fraction of
+    libcst's time), and the lines mapped back to ``source``.
     """
-    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-    cache = keep / f"mutants-{digest}.json"
-    if cache.exists():
-        return json.loads(cache.read_text(encoding="utf-8"))
-    from mutmut.mutation.file_mutation import mutate_file_contents
+    here = _functions(source)
+    wanted = [fn for fn in FUNCTIONS if fn in here]
+    cached = {fn: keep / f"mutants-{fn}-{here[fn][1]}.json" for fn in wanted}
+    missing = [fn for fn in wanted if not cached[fn].exists()]
+    if missing:
+        from mutmut.mutation.file_mutation import mutate_file_contents
 
-    part = mutation_score.only_functions(source, set(FUNCTIONS))
-    mf = mutate_file_contents(f"dualopt/{MODULE}.py", part)
-    changes = mutation_score.mutant_changes(mf.code, MODULE)  # name -> function, line, mutant
-    here, there = _starts(source), _starts(part)
-    code_lines = mf.code.splitlines()
-    texts = {}
-    for node in ast.parse(mf.code).body:
-        if isinstance(node, ast.FunctionDef) and "__mutmut_" in node.name:
-            texts[node.name] = "\n".join(code_lines[node.lineno - 1:node.end_lineno])
+        part = mutation_score.only_functions(source, set(missing))
+        there = _functions(part)
+        mf = mutate_file_contents(f"dualopt/{MODULE}.py", part)
+        changes = mutation_score.mutant_changes(mf.code, MODULE)  # name -> function, line, mutant
+        code_lines = mf.code.splitlines()
+        texts = {}
+        for node in ast.parse(mf.code).body:
+            if isinstance(node, ast.FunctionDef) and "__mutmut_" in node.name:
+                texts[node.name] = "\n".join(code_lines[node.lineno - 1:node.end_lineno])
+        made: dict[str, dict] = {fn: {} for fn in missing}
+        for name, c in changes.items():
+            short = name.rpartition(".")[2]
+            span = mf.source_span_by_mutant_name.get(short)
+            if span is None or short not in texts:
+                continue
+            fn = c["function"]
+            shift = here[fn][0] - there[fn][0]
+            text = texts[short].replace(f"def {short}(", f"def {fn[2:]}(", 1)  # x_f__mutmut_N -> f
+            made[fn][name] = dict(c, hash=here[fn][1], lines=[span.start_line + shift, span.end_line + shift],
+                                  text=text)
+        for fn in missing:
+            write_json(cached[fn], made[fn])
     out = {}
-    for name, c in changes.items():
-        short = name.rpartition(".")[2]
-        span = mf.source_span_by_mutant_name.get(short)
-        if span is None or short not in texts:
-            continue
-        fn = c["function"]
-        shift = here[fn] - there[fn]
-        text = texts[short].replace(f"def {short}(", f"def {fn[2:]}(", 1)  # x_f__mutmut_N -> f
-        out[name] = dict(c, lines=[span.start_line + shift, span.end_line + shift], text=text)
-    write_json(cache, out)
+    for fn in wanted:
+        out.update(json.loads(cached[fn].read_text(encoding="utf-8")))
     return out
 
 
@@ -204,8 +217,9 @@ class Harness:
                 outcome = "no tests"
             else:
                 outcome = self._run_child(mutated_source(source, m["function"], m["text"]), [u[2] for u in chosen])
-            self.results[name] = {"outcome": outcome, "tests": len(chosen), "s": round(time.perf_counter() - t0, 3)}
-            write_json(self.results_path, {"source": self.args.digest, "results": self.results})
+            self.results[name] = {"outcome": outcome, "hash": m["hash"], "tests": len(chosen),
+                                  "s": round(time.perf_counter() - t0, 3)}
+            write_json(self.results_path, {"results": self.results})
         return True
 
 
@@ -245,13 +259,12 @@ def main(argv: list[str] | None = None) -> int:
     patterns = [x.strip() for x in args.functions.split(",") if x.strip()]
     args.keep.mkdir(parents=True, exist_ok=True)
     source = SOURCE.read_text(encoding="utf-8")
-    args.digest = hashlib.sha256(source.encode()).hexdigest()[:16]
     mutants = generate(source, args.keep)
     results_path = args.keep / "results.json"
     results = {}
-    if results_path.exists():
-        saved = json.loads(results_path.read_text(encoding="utf-8"))
-        results = saved["results"] if saved.get("source") == args.digest else {}
+    if results_path.exists():  # a result stands while its function is unchanged (and the tests, see the docs)
+        saved = json.loads(results_path.read_text(encoding="utf-8"))["results"]
+        results = {k: v for k, v in saved.items() if k in mutants and v.get("hash") == mutants[k]["hash"]}
     listed = set(mutation_score.resolve(mutation_score.exclusions(), mutants, MODULE)["excluded"])
     redo = {"survived", "no tests", "timeout"} if args.rerun_survivors else set()
     todo = [k for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], pat) for pat in patterns)

@@ -7,6 +7,7 @@ session (module-level dispatcher of :func:`dualopt.compiled.kernel`).
 from __future__ import annotations
 
 import importlib.util
+import re
 
 import numpy as np
 import pytest
@@ -41,6 +42,7 @@ CONFIGS = {
     "one-step-ahead-u_max": dict(BASE, controller="one-step-ahead", alpha=None, lam=None,
                                  controller_options={"u_max": 3.0}, runs=2, noise_std=0.05, seed=[3, 4]),
     "modified-projection": dict(BASE, estimator="modified-projection", estimator_options={"a": 0.5, "c": 0.5}),
+    "modified-projection-a-c": dict(BASE, estimator="modified-projection", estimator_options={"a": 0.5, "c": 2.0}),
     "divergence": dict(BASE, plant="eq3.8", controller="one-step-ahead", alpha=None, lam=None, runs=3,
                        diverge_limit=1e3, steps=200),
     "lam0-closed-form": dict(BASE, lam=0.0, runs=2, noise_std=0.05, seed=[1, 2]),
@@ -150,8 +152,35 @@ def _assert_same(a, b, tol=1e-12):
     ka = [(e.k, e.run, e.kind) for e in a.events]
     kb = [(e.k, e.run, e.kind) for e in b.events]
     assert ka == kb
-    for ea, eb in zip(a.events, b.events):  # one definition of the event texts
-        assert ea.message.split(" = ")[0] == eb.message.split(" = ")[0], (ea.message, eb.message)
+    for ea, eb in zip(a.events, b.events):  # one definition of the event texts, and the same data
+        assert _NUMBER.sub("#", ea.message) == _NUMBER.sub("#", eb.message), (ea.message, eb.message)
+        # the numbers in the texts, printed to 6 significant digits: equal to that precision
+        np.testing.assert_allclose([float(x) for x in _NUMBER.findall(eb.message)],
+                                   [float(x) for x in _NUMBER.findall(ea.message)], rtol=2e-6, atol=1e-12,
+                                   err_msg=ea.message)
+        _assert_same_data(ea.data, eb.data, tol)
+
+
+#: a number as the event texts print one (``.6g`` and friends)
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?inf|nan")
+
+
+def _assert_same_data(x, y, tol):
+    """An event's ``data`` (the step's problem, its u, ...) equal on both engines: same keys, values to ``tol``."""
+    if isinstance(x, dict):
+        assert isinstance(y, dict) and set(x) == set(y), (sorted(x or {}), sorted(y or {}))
+        for key in x:
+            _assert_same_data(x[key], y[key], tol)
+    elif isinstance(x, str) or x is None or isinstance(x, bool):
+        assert x == y
+    elif isinstance(x, (list, tuple)) and any(isinstance(v, (str, dict, list, tuple)) or v is None for v in x):
+        assert isinstance(y, (list, tuple)) and len(x) == len(y)
+        for xv, yv in zip(x, y):
+            _assert_same_data(xv, yv, tol)
+    else:
+        xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        assert xa.shape == ya.shape
+        np.testing.assert_allclose(ya, xa, rtol=tol, atol=tol, equal_nan=True)
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
@@ -321,6 +350,17 @@ def test_record_subset_and_auto():
     b = run_config(cfg, engine="numpy")
     assert set(a.series) == {"y", "u"}
     np.testing.assert_allclose(a.series["y"], b.series["y"], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["y", "u", "e", "eta", "theta_hat", "u_c"])
+def test_each_series_recorded_alone(name):
+    """Each record flag of the compiled loop records its own series (and only it), equal to the numpy engine."""
+    cfg = CONFIGS["noise-per-run-seeds"]
+    plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
+    alone = simulate(plant, est, ctrl, **dict(kw, engine="compiled"), record=(name,))
+    full = run_config(cfg, engine="numpy")
+    assert set(alone.series) == {name}
+    np.testing.assert_allclose(alone.series[name], full.series[name], rtol=1e-12, atol=1e-12)
 
 
 def test_unsupported_is_a_config_error_and_auto_falls_back():

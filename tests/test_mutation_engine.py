@@ -42,6 +42,7 @@ def test_mutants_map_to_their_lines_in_the_whole_source(harness, tmp_path, monke
     assert mutants and {m["function"] for m in mutants.values()} == {"x__put", "x__flagged"}
     assert all(name.startswith("dualopt.compiled.x__") and "__mutmut_" in name for name in mutants)
     assert harness.generate(source, tmp_path) == mutants  # the second call reads the cache
+    assert {m["hash"] for m in mutants.values() if m["function"] == "x__put"} == {harness._functions(source)["x__put"][1]}
     lines = source.splitlines()
     for m in mutants.values():
         lo, hi = _span(source, m["function"][2:])

@@ -175,8 +175,8 @@ def test_a_diverging_or_nonfinite_input_stops_its_run_before_the_plant():
     res, ctrl = run(Scripted(u), diverge_limit=10.0)
     assert res.stop_index.tolist() == [2, STEPS, 3]
     assert [(e.k, e.run, e.kind) for e in res.events] == [(3, 0, "diverged"), (4, 2, "non-finite")]
-    assert res.events[0].message == f"u(2) = {np.float64(50.0)!r}: run stopped"
-    assert res.events[1].message == f"u(3) = {np.float64(np.nan)!r}: run stopped"
+    assert res.events[0].message == "u(2) = 50.0: run stopped"
+    assert res.events[1].message == "u(3) = nan: run stopped"
     want0 = plain_loop(u[:, 0])
     np.testing.assert_allclose(res.events[0].data["theta_hat"], want0["theta_hat"][1], rtol=1e-13)
     np.testing.assert_allclose(res.events[0].data["z"], want0["z"][2], rtol=1e-13)
@@ -231,7 +231,7 @@ def test_input_and_output_trouble_in_one_step():
     assert [(e.k, e.run) for e in res.events] == [(2, 2), (2, 0), (4, 1)]
     assert res.stop_index.tolist() == [1, 3, 1]
     # on its input (the only active run, its u beyond the limit), not on the output that u would make
-    assert res.events[2].message == f"u(3) = {np.float64(20.0)!r}: run stopped"
+    assert res.events[2].message == "u(3) = 20.0: run stopped"
     # and on its output, after the others stopped
     u[3, 1] = 9.0
     u[2, 1] = 3.0
