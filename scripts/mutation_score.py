@@ -56,6 +56,7 @@ import ast
 import difflib
 import fnmatch
 import json
+import math
 import os
 import shutil
 import signal
@@ -532,6 +533,11 @@ def count(codes: dict, excluded=None) -> dict:
 
 
 
+def percent(score: float) -> str:
+    """``score`` as a percentage to one decimal, rounded down: a score short of 1 never prints as 100.0 %."""
+    return "nan" if score != score else f"{math.floor(score * 1000) / 10:.1f}%"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("modules", nargs="*", help=f"modules under dualopt/ (default: all of {', '.join(MODULES)})")
@@ -581,7 +587,7 @@ def main(argv=None) -> int:
         if "error" in r:
             print(f"{m:<20} mutmut failed: {r['error']}")
             continue
-        print(f"{m:<20} {r['score']:>7.1%} {r['strict']:>7.1%} {r['killed']:>7} {r['survived']:>9} "
+        print(f"{m:<20} {percent(r['score']):>7} {percent(r['strict']):>7} {r['killed']:>7} {r['survived']:>9} "
               f"{r['no_tests']:>9} {r['timeout']:>8} {r['equivalent']:>7} {r['not_checked']:>9}", flush=True)
         print("    listed: " + ", ".join(f"{n} {k}" for k, n in r["listed"].items())
               + " (strict: the kinds other than equivalent counted by their verdict)")

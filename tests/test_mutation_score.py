@@ -175,6 +175,12 @@ def test_a_rerun_gives_the_survivors_call_the_time_first(tmp_path, monkeypatch):
     assert calls == [["dualopt.toy.x_f__mutmut_2"], ["dualopt.toy.x_f__mutmut_1"]]
 
 
+def test_a_score_short_of_one_never_prints_as_100_percent():
+    # 2241 killed of 2242 (one survivor) would print as 100.0 % rounded to the nearest
+    assert ms.percent(2241 / 2242) == "99.9%" and ms.percent(1.0) == "100.0%" and ms.percent(0.5) == "50.0%"
+    assert ms.percent(float("nan")) == "nan"
+
+
 def test_listed_kinds_are_scored_both_ways():
     codes = {"m.x_f__mutmut_1": 1, "m.x_f__mutmut_2": 0, "m.x_f__mutmut_3": 0, "m.x_f__mutmut_4": 0,
              "m.x_f__mutmut_5": 1, "m.x_f__mutmut_6": None, "m.x_f__mutmut_7": 33}
