@@ -586,3 +586,13 @@ def test_real_roots_of_a_constant_are_none():
     # degree 0: no level to isolate, an empty row of roots (not an error)
     r = S.real_roots_core(np.array([[3.0], [0.0]]))
     assert r.shape == (2, 0)
+
+
+def test_real_roots_of_two_quadratics_with_dyadic_roots_are_exact():
+    # 0.5 (u - 0.125)(u - 0.75) and 0.5 (u + 0.625)(u - 1) in the quintic layout: Cauchy's bound
+    # B = 1 + max |c_j / c_lead| sets the outer cuts -B and B, so where Newton starts in the outer intervals;
+    # from there the iterates end on the exact roots
+    co = np.array([[0.0, 0.0, 0.0, 0.5, -0.4375, 0.046875], [0.0, 0.0, 0.0, 0.5, -0.1875, -0.3125]])
+    r = S.real_roots(co)
+    np.testing.assert_array_equal(r[:, :2], [[0.125, 0.75], [-0.625, 1.0]])
+    assert np.isnan(r[:, 2:]).all()
