@@ -46,7 +46,8 @@ against the current source without running any test (it only generates mutants):
 listed mutants, and before the mutants not checked yet: mutmut 3.10 orders the mutants of one
 call itself (those with the fastest tests first, then file order) whatever the order of the
 names it is given, so the order is made by calls, one mutmut call for the survivors, then one
-for the rest, both within ``--max-time``.
+for the mutants not checked after it (mutmut resets, when it starts, the verdicts of the functions
+whose tests changed), both within ``--max-time``.
 """
 
 from __future__ import annotations
@@ -342,27 +343,37 @@ def run_module(module: str, tests: list[str], workers: int, keep: Path | None,
         mutmut = Path(sys.executable).with_name("mutmut")
         cmd = [str(mutmut), "run", "--max-children", str(workers)]
         meta = scratch / "mutants" / "dualopt" / f"{module}.py.meta"
-        todo = unchecked(module, scratch, patterns or ["*"], survivors=rerun,
-                         listed=listed_kinds(module, scratch) if rerun and meta.exists() else ())
+        listed = listed_kinds(module, scratch) if rerun and meta.exists() else ()
+        todo = unchecked(module, scratch, patterns or ["*"], survivors=rerun, listed=listed)
         if todo == []:
             return score_scratch(module, scratch, tests, patterns)
         if todo is not None and (patterns or rerun):
-            calls = [cmd + names for names in todo]  # a kept run goes on (without names, mutmut does so itself)
+            call = cmd + todo[0]  # a kept run goes on (without names, mutmut does so itself)
         elif patterns:  # run only the mutants of the listed functions
             dotted = "dualopt." + module.replace("/", ".")
-            calls = [cmd + [f"{dotted}.{pat}__mutmut_*" for pat in patterns]]
+            call = cmd + [f"{dotted}.{pat}__mutmut_*" for pat in patterns]
         else:
-            calls = [cmd]
+            call = cmd
         log = scratch / "mutmut.log"
         start = time.monotonic()
+        again = rerun and todo is not None  # after the survivors' call, one for the mutants not checked then
         with open(log, "w", encoding="utf-8") as f:
-            for call in calls:
+            while True:
                 left = None if max_time is None else max_time - (time.monotonic() - start)
                 if left is not None and left <= 0:
                     break
                 proc = subprocess.Popen(call, cwd=scratch, env=env, stdout=f, stderr=subprocess.STDOUT,
                                         start_new_session=True)
                 _wait_keeping_results(proc, meta, left)
+                if not again:
+                    break
+                again = False
+                # read again: mutmut, when it starts, resets the verdicts of the functions whose tests changed,
+                # so the mutants not checked are only known after the survivors' call
+                rest = unchecked(module, scratch, patterns or ["*"])
+                if not rest or cmd + rest[0] == call:
+                    break
+                call = cmd + rest[0]
         if not meta.exists():
             return {"module": module, "error": log.read_text(encoding="utf-8", errors="replace")[-2000:]}
         return score_scratch(module, scratch, tests, patterns)

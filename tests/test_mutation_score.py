@@ -160,19 +160,28 @@ def test_a_rerun_gives_the_survivors_call_the_time_first(tmp_path, monkeypatch):
     scratch = tmp_path / "keep"
     meta = scratch / "mutants" / "dualopt" / "toy.py.meta"
     meta.parent.mkdir(parents=True)
-    meta.write_text('{"exit_code_by_key": {"dualopt.toy.x_f__mutmut_1": null, "dualopt.toy.x_f__mutmut_2": 0}}',
-                    encoding="utf-8")
+    meta.write_text('{"exit_code_by_key": {"dualopt.toy.x_f__mutmut_1": null, "dualopt.toy.x_f__mutmut_2": 0, '
+                    '"dualopt.toy.x_f__mutmut_3": 1}}', encoding="utf-8")
     calls = []
+
+    def popen(cmd, **kw):  # a stand-in for mutmut: its first call resets the verdict of mutant 3 (tests changed)
+        if not calls:
+            meta.write_text('{"exit_code_by_key": {"dualopt.toy.x_f__mutmut_1": null, "dualopt.toy.x_f__mutmut_2": 1, '
+                            '"dualopt.toy.x_f__mutmut_3": null}}', encoding="utf-8")
+        calls.append(cmd[4:])
+        return object()
+
     monkeypatch.setattr(ms, "ROOT", tmp_path / "src")
     for d in ("dualopt", "derive", "tests"):
         (tmp_path / "src" / d).mkdir(parents=True)
     (tmp_path / "src" / "pyproject.toml").write_text("", encoding="utf-8")
     monkeypatch.setattr(ms, "listed_kinds", lambda module, scratch: {})
     monkeypatch.setattr(ms, "score_scratch", lambda *a, **k: {"module": "toy"})
-    monkeypatch.setattr(ms.subprocess, "Popen", lambda cmd, **kw: calls.append(cmd[4:]) or object())
+    monkeypatch.setattr(ms.subprocess, "Popen", popen)
     monkeypatch.setattr(ms, "_wait_keeping_results", lambda proc, meta, left: None)
     ms.run_module("toy", [], 1, scratch, ["x_f"], max_time=100.0, rerun=True)
-    assert calls == [["dualopt.toy.x_f__mutmut_2"], ["dualopt.toy.x_f__mutmut_1"]]
+    # the survivor first, then what is not checked after that call: 1 and the reset 3
+    assert calls == [["dualopt.toy.x_f__mutmut_2"], ["dualopt.toy.x_f__mutmut_1", "dualopt.toy.x_f__mutmut_3"]]
 
 
 def test_a_score_short_of_one_never_prints_as_100_percent():
