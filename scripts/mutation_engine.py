@@ -19,7 +19,7 @@ How a mutant is run:
   few tests that reach such a step fail unmutated here; they are left out (listed as not usable) and floating-
   point warnings are ignored, as in the compiled loop.
 - One pytest process collects the engine's tests once and runs each one unmutated with a line tracer on
-  ``compiled.py``.  A mutant is then run in a forked child: the mutated source is executed into the module's
+  ``compiled.py``; the numpy engine's side of each test is computed there once (:func:`memoise_numpy_engine`).  A mutant is then run in a forked child: the mutated source is executed into the module's
   namespace (every caller imports the engine's functions lazily, so they see the mutant), and only the tests
   whose unmutated run executed the mutated lines are run, fastest first, stopping at the first failure.
 - killed: a test fails (or errors, or the mutated module does not execute); survived: every selected test
@@ -133,6 +133,37 @@ def mutated_source(source: str, function: str, text: str) -> str:
     raise KeyError(function)
 
 
+def memoise_numpy_engine() -> None:
+    """Run each numpy-engine simulation once in this process and hand out copies afterwards.
+
+    The reference side of every engine test does not depend on ``compiled.py`` (``engine="numpy"`` never
+    reaches it: :func:`dualopt.simulate.choose_engine`), and it is most of each test's time (about 1 s
+    against 0.1 s for the loop run as Python, 300 steps). The clean pass fills the memo before the children
+    fork. Calls are keyed by their pickled arguments; a call that does not pickle simply runs.
+    """
+    import copy
+    import importlib
+    import pickle
+
+    sim = importlib.import_module("dualopt.simulate")  # the module (the package's attribute is the function)
+
+    run = sim.simulate
+    memo: dict[bytes, object] = {}
+
+    def simulate(*args, **kwargs):
+        if kwargs.get("engine") != "numpy":
+            return run(*args, **kwargs)
+        try:
+            key = pickle.dumps((args, sorted(kwargs.items())))
+        except Exception:  # noqa: BLE001  (a callable weight, ...): not memoised
+            return run(*args, **kwargs)
+        if key not in memo:
+            memo[key] = run(*args, **kwargs)
+        return copy.deepcopy(memo[key])
+
+    sim.simulate = simulate  # run_config looks it up at each call
+
+
 class Harness:
     """The pytest plugin that runs the clean pass and then every mutant (in :meth:`pytest_runtestloop`)."""
 
@@ -143,6 +174,7 @@ class Harness:
     def _clean_pass(self, items) -> dict:
         from _pytest.runner import runtestprotocol
 
+        memoise_numpy_engine()
         path = str(SOURCE)
         usable = {}
         for item in items:
@@ -251,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--keep", type=Path, required=True, help="folder for the generated mutants and the results")
     p.add_argument("--functions", default=",".join(FUNCTIONS), help="fnmatch patterns on the mangled names")
     p.add_argument("--max-time", type=float, default=None, help="stop starting mutants after this many seconds")
-    p.add_argument("--timeout", type=float, default=120.0, help="seconds one mutant's tests may take")
+    p.add_argument("--timeout", type=float, default=60.0, help="seconds one mutant's tests may take")
     p.add_argument("--survivors", action="store_true", help="list the survivors with their change")
     p.add_argument("--rerun-survivors", action="store_true", help="run survived / no-tests mutants again")
     p.add_argument("--json", type=Path, default=None, help="also write the score as JSON here (atomically)")

@@ -31,6 +31,12 @@ CONFIGS = {
     "ef-noise-dual-projection": dict(F731, controller="dual-projection", alpha=0.1, lam=1.0, runs=3,
                                      noise_std=0.01, seed=[1, 2, 3], steps=120),
     "ef-str-u_max": dict(F730, controller="str", alpha=0.05, controller_options={"u_max": 1.5}, steps=120),
+    # a coarse rank test (rtol = 0.01, not the change tolerance): most windows fail their first tries, and
+    # escalating the fraction or not gives different inputs
+    "ef-rtol-escalate": dict(F731, estimator_options={"restart": "continuous", "rtol": 0.01, "max_tries": 4},
+                             steps=150),
+    "ef-rtol-no-escalate": dict(F731, estimator_options={"restart": "continuous", "rtol": 0.01, "max_tries": 4,
+                                                         "escalate": False}, steps=150),
 }
 
 
