@@ -255,18 +255,33 @@ class Harness:
         return True
 
 
+def listed(mutants: dict) -> dict[str, str]:
+    """The listed mutants among ``mutants`` and their kinds, ``{mutant: kind}`` (matched as mutation_score does)."""
+    excl = mutation_score.exclusions()
+    res = mutation_score.resolve(excl, mutants, MODULE)
+    return {m: excl[e].get("kind", "equivalent") for m, e in res["excluded"].items()}
+
+
 def score(mutants: dict, results: dict, patterns: list[str]) -> dict:
-    """Counts over the mutants of ``patterns``, listed exclusions left out (matched as mutation_score does)."""
+    """Counts over the mutants of ``patterns``, as scripts/mutation_score.py counts them.
+
+    ``score`` leaves every listed mutant out; ``strict`` counts those of a kind other than ``equivalent``
+    by their verdict (they are run: killed, or a survivor). ``not run``: neither run nor listed.
+    """
     chosen = {k: v for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], p) for p in patterns)}
-    res = mutation_score.resolve(mutation_score.exclusions(), chosen, MODULE)
-    excluded = set(res["excluded"])
-    counts = {"mutants": len(chosen), "listed": len(excluded & set(chosen)), "not run": 0,
-              "killed": 0, "survived": 0, "no tests": 0, "timeout": 0}
+    kinds = listed(chosen)
+    counts = {"mutants": len(chosen), "listed": {}, "not run": 0, "killed": 0, "survived": 0, "no tests": 0,
+              "timeout": 0}
     survivors = []
+    strict_killed = strict_other = 0
     for name in chosen:
-        if name in excluded:
-            continue
         outcome = results.get(name, {}).get("outcome")
+        if name in kinds:
+            counts["listed"][kinds[name]] = counts["listed"].get(kinds[name], 0) + 1
+            if kinds[name] != "equivalent" and outcome is not None:
+                strict_killed += outcome == "killed"
+                strict_other += outcome != "killed"
+            continue
         if outcome is None:
             counts["not run"] += 1
             continue
@@ -274,7 +289,11 @@ def score(mutants: dict, results: dict, patterns: list[str]) -> dict:
         if outcome != "killed":
             survivors.append(name)
     bad = counts["survived"] + counts["no tests"] + counts["timeout"]
-    counts["score"] = round(counts["killed"] / (counts["killed"] + bad), 4) if counts["killed"] + bad else None
+    total = counts["killed"] + bad
+    counts["score"] = round(counts["killed"] / total, 4) if total else None
+    stotal = total + strict_killed + strict_other
+    counts["strict"] = round((counts["killed"] + strict_killed) / stotal, 4) if stotal else None
+    res = mutation_score.resolve(mutation_score.exclusions(), chosen, MODULE)
     return {"counts": counts, "survivors": sorted(survivors), "stale": res["stale"]}
 
 
@@ -286,6 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=60.0, help="seconds one mutant's tests may take")
     p.add_argument("--survivors", action="store_true", help="list the survivors with their change")
     p.add_argument("--rerun-survivors", action="store_true", help="run survived / no-tests mutants again")
+    p.add_argument("--shuffle", type=int, default=None, metavar="SEED",
+                   help="run the mutants in a random order (a call cut by --max-time then scores a uniform sample)")
     p.add_argument("--json", type=Path, default=None, help="also write the score as JSON here (atomically)")
     args = p.parse_args(argv)
     patterns = [x.strip() for x in args.functions.split(",") if x.strip()]
@@ -297,10 +318,14 @@ def main(argv: list[str] | None = None) -> int:
     if results_path.exists():  # a result stands while its function is unchanged (and the tests, see the docs)
         saved = json.loads(results_path.read_text(encoding="utf-8"))["results"]
         results = {k: v for k, v in saved.items() if k in mutants and v.get("hash") == mutants[k]["hash"]}
-    listed = set(mutation_score.resolve(mutation_score.exclusions(), mutants, MODULE)["excluded"])
+    equivalent = {m for m, kind in listed(mutants).items() if kind == "equivalent"}  # the other kinds run
     redo = {"survived", "no tests", "timeout"} if args.rerun_survivors else set()
     todo = [k for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], pat) for pat in patterns)
-            and k not in listed and (k not in results or results[k]["outcome"] in redo)]
+            and k not in equivalent and (k not in results or results[k]["outcome"] in redo)]
+    if args.shuffle is not None:
+        import random
+
+        random.Random(args.shuffle).shuffle(todo)
     if todo:
         import pytest
 

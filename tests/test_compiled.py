@@ -420,6 +420,7 @@ def test_threads_do_not_change_results(monkeypatch):
         monkeypatch.setattr(compiled, "default_threads", lambda t=threads: t)
         results.append(run_config(cfg))
     one, many = results
+    assert (one.meta["threads"], many.meta["threads"]) == (1, 3)  # the default thread count, used
     assert one.events, "dual-taylor should give taylor-negative-F events"
     for key in ("y", "u", "theta_hat", "e"):
         np.testing.assert_array_equal(one.series[key], many.series[key])

@@ -72,9 +72,14 @@ def test_score_counts_outcomes_and_leaves_listed_out(harness, monkeypatch):
                "dualopt.compiled.x_f__mutmut_4": {"outcome": "no tests"},
                "dualopt.compiled.x_f__mutmut_5": {"outcome": "killed"},
                "dualopt.compiled.x_g__mutmut_1": {"outcome": "survived"}}
-    listed = {"dualopt.compiled.x_f__mutmut_5": {"reason": "r", "line": "a", "mutant": "b5"}}
+    listed = {"dualopt.compiled.x_f__mutmut_5": {"reason": "r", "line": "a", "mutant": "b5"},
+              "dualopt.compiled.x_f__mutmut_6": {"reason": "r", "line": "a", "mutant": "b6", "kind": "round-off"}}
     monkeypatch.setattr(harness.mutation_score, "exclusions", lambda: listed)
     out = harness.score(mutants, results, ["x_f"])
-    assert out["counts"] == {"mutants": 6, "listed": 1, "not run": 1, "killed": 2, "survived": 1, "no tests": 1,
-                             "timeout": 0, "score": 0.5}
+    assert out["counts"] == {"mutants": 6, "listed": {"equivalent": 1, "round-off": 1}, "not run": 0, "killed": 2,
+                             "survived": 1, "no tests": 1, "timeout": 0, "score": 0.5, "strict": 0.5}
     assert out["survivors"] == ["dualopt.compiled.x_f__mutmut_3", "dualopt.compiled.x_f__mutmut_4"]
+    results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "survived"}  # a listed round-off mutant, run
+    assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.4
+    results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "killed"}
+    assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.6
