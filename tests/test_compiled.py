@@ -92,6 +92,9 @@ CONFIGS = {
     "dual-minmax-u_max": dict(BASE, controller="dual-minmax", controller_options={"u_max": 2.0}),
     "model-reference": dict(BASE, controller="model-reference", alpha=None, lam=None, runs=2, noise_std=0.05,
                             seed=[1, 2]),
+    # b1_hat(0) = 0: the law's b1 guard at the first step (b1-near-zero)
+    "model-reference-b1-zero": dict(BASE, controller="model-reference", alpha=None, lam=None,
+                                    theta0=[0.0, 0.0, 0.0, 0.0], y_init=[0.5, 0.5], u_init=[0.3], steps=60),
     "model-reference-long-H": dict(BASE, controller="model-reference", alpha=None, lam=None,
                                    controller_options={"E": [1.0, -0.5, 0.06], "H": [0.3, 0.2, 0.06]}, steps=100),
     "u_first": dict(BASE, plant="eq7.30", controller="one-step-ahead", alpha=None, lam=None, theta0=[1.0, 0.2],
@@ -215,7 +218,7 @@ def test_compiled_equals_numpy(name):
         assert np.all(b.stop_index < 150)
     if name == "dual-pole-placement-ce":
         assert np.all(b.series["solver_status"] == 0)
-    if name in ("b1-guard-sign", "str-alpha0-guard"):
+    if name in ("b1-guard-sign", "str-alpha0-guard", "model-reference-b1-zero"):
         assert any(e.kind == "b1-near-zero" for e in a.events)
 
 
