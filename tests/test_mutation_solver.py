@@ -499,12 +499,13 @@ def test_solve_bracketed_extra_flags_and_result_dtypes():
 
 
 def test_integer_bounds_reach_the_function_as_floats():
-    # the bounds are converted to float before the first evaluation: u ** -1 of an integer array would raise
+    # V' sees float points only, whatever the bounds' dtype (objectives.external_dV converts them; the reason
+    # given for _bounds' dtype mutants in scripts/mutation_exclusions.toml)
     seen = []
 
     def dV(u):
         seen.append(u.dtype)
-        return u ** -1.0 - 0.5 if u.dtype.kind == "f" else u ** -1 - 0.5
+        return 1.0 / u - 0.5
 
     res = S.solve_bracketed(dV, np.array([1, 1]), np.array([3, 3]))
     np.testing.assert_allclose(res.root, 2.0, rtol=1e-12)
