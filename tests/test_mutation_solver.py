@@ -597,3 +597,16 @@ def test_real_roots_of_two_quadratics_with_dyadic_roots_are_exact():
     r = S.real_roots(co)
     np.testing.assert_array_equal(r[:, :2], [[0.125, 0.75], [-0.625, 1.0]])
     assert np.isnan(r[:, 2:]).all()
+
+
+def test_interval_root_takes_the_newton_iterate_when_the_step_is_at_round_off():
+    # K (x^2 - c) with c = 1 - 2^-49 on (0.5, 1.5]: at the midpoint 1, q = K 2^-49 is above its rounding level
+    # 4 eps K (1 + c), and Newton's step 2^-50 = 4 eps |x| is at round-off: the root is the Newton iterate
+    # 1 - 2^-50 (sqrt(c) correctly rounded), not the midpoint; with K = 2^49, q(1) = 1 exactly
+    c = 1 - 2.0 ** -49
+    lc = np.array([[1.0, 0.0, -c], [2.0 ** 49, 0.0, -(2.0 ** 49) * c]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = S._interval_root(lc, 2, np.array([0.5, 0.5]), np.array([1.5, 1.5]))
+    np.testing.assert_array_equal(r, [np.sqrt(c), np.sqrt(c)])
+    assert np.sqrt(c) == 1 - 2.0 ** -50
