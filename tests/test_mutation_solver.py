@@ -610,3 +610,19 @@ def test_interval_root_takes_the_newton_iterate_when_the_step_is_at_round_off():
         r = S._interval_root(lc, 2, np.array([0.5, 0.5]), np.array([1.5, 1.5]))
     np.testing.assert_array_equal(r, [np.sqrt(c), np.sqrt(c)])
     assert np.sqrt(c) == 1 - 2.0 ** -50
+
+
+def test_interval_root_bisects_before_it_splits_and_splits_after_root_maxiter():
+    # x^5 - r^5 on (-r, 2r]: Newton's first step from the midpoint r/2 leaves the bracket, so a bisection step
+    # follows (the split point only after ROOT_MAXITER steps), and the run ends on the exact root r;
+    # x^3 - 2^-210 on (0, 2^166]: the root 2^-70 is far below the midpoint, Newton's ROOT_MAXITER steps do not
+    # reach it, the splitting steps then do, and the run ends on it exactly
+    rows = [(5, r ** 5, -r, 2 * r) for r in (1.0, 0.75, 1.25)] + [(3, 2.0 ** -210, 0.0, 2.0 ** 166)]
+    got = []
+    for L, c, a, b in rows:
+        lc = np.zeros((1, L + 1))
+        lc[0, 0], lc[0, L] = 1.0, -c
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            got.append(S._interval_root(lc, L, np.array([a]), np.array([b]))[0])
+    assert got == [1.0, 0.75, 1.25, 2.0 ** -70]
