@@ -143,8 +143,14 @@ TIMEOUT = {36, -24, 24, 152, 255}
 NOT_CHECKED = {None, 2, 34}
 
 
-#: the kinds of a listed mutant (an exclusion's ``kind``; default ``equivalent``)
-KINDS = ("equivalent", "numpy-form-only", "round-off")
+#: the kinds of a listed mutant (an exclusion's ``kind``; default ``equivalent``); ``compile-error``: a mutant
+#: that numba refuses to type (``None`` stored in a float array, ...), so the compiled engine cannot run it,
+#: while as Python (scripts/mutation_engine.py) it runs
+KINDS = ("equivalent", "numpy-form-only", "round-off", "compile-error")
+
+#: modules scored by a harness of their own, whose listed mutants share this list: the compiled engine's
+#: loop, which mutmut's trampolines cannot run
+OTHER_HARNESSES: dict[str, str] = {"compiled": "scripts/mutation_engine.py"}
 
 
 def exclusions() -> dict[str, dict]:
@@ -575,6 +581,8 @@ def main(argv=None) -> int:
         for m, t in MODULES.items():
             only = f" (functions {', '.join(FUNCTIONS[m])})" if m in FUNCTIONS else ""
             print(f"{m}: {' '.join(t + PYTEST_ARGS.get(m, []))}{only}")
+        for m, script in OTHER_HARNESSES.items():
+            print(f"{m}: scored by {script}")
         return 0
     mods = a.modules or list(MODULES)
     unknown = [m for m in mods if m not in MODULES]

@@ -30,7 +30,7 @@ def test_exclusions_have_reasons_and_known_modules():
     assert all(v.get("line") and "mutant" in v and set(v) - {"kind"} == {"reason", "line", "mutant"}
                for v in eq.values())
     assert {v.get("kind", "equivalent") for v in eq.values()} <= set(ms.KINDS)
-    mods = {m.replace("/", ".") for m in ms.MODULES}
+    mods = {m.replace("/", ".") for m in (*ms.MODULES, *ms.OTHER_HARNESSES)}
     assert all(any(k.startswith(f"dualopt.{m}.") for m in mods) for k in eq), "an exclusion of an unknown module"
 
 
@@ -196,7 +196,8 @@ def test_listed_kinds_are_scored_both_ways():
     kinds = {"m.x_f__mutmut_3": "equivalent", "m.x_f__mutmut_4": "numpy-form-only", "m.x_f__mutmut_5": "round-off",
              "m.x_f__mutmut_6": "round-off", "m.x_f__mutmut_7": "numpy-form-only"}
     r = ms.count(codes, kinds)
-    assert r["equivalent"] == 5 and r["listed"] == {"equivalent": 1, "numpy-form-only": 2, "round-off": 2}
+    assert r["equivalent"] == 5 and r["listed"] == {"equivalent": 1, "numpy-form-only": 2, "round-off": 2,
+                                                    "compile-error": 0}
     assert r["score"] == 1 / 2  # every listed mutant left out: 1 killed, 1 survived
     # strict: the two numpy-form-only survivors count as survivors, the killed round-off one as killed, the
     # unchecked one not at all, the equivalent one stays out
