@@ -48,6 +48,8 @@ CONFIGS = {
     "lam0-closed-form": dict(BASE, lam=0.0, runs=2, noise_std=0.05, seed=[1, 2]),
     # every branch of dualopt.decision.decide_core, on both engines
     "lam0-u_max": dict(BASE, lam=0.0, controller_options={"u_max": 2.0}, steps=100),
+    # solver tolerances and iteration cap other than the defaults: the engine passes the law's own
+    "solver-options": dict(BASE, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}, steps=100),
     "bisect": dict(BASE, controller_options={"method": "bisect"}, runs=2, noise_std=0.05, seed=[1, 2]),
     "newton-dual-ls": dict(BASE, controller="dual-ls", estimator="rls", controller_options={"method": "newton"},
                            runs=2, noise_std=0.05, seed=[1, 2]),
