@@ -465,3 +465,56 @@ def test_not_global_row_reads_back_as_the_numpy_engines_event():
     _assert_same_data(want[0].data, got.data, 1e-12)
     assert C._decision_rows(ev_k, ev_run, ev_code, ev_data, 0, 9, 0, 0, False, False, True, pr, len(c.args), u,
                             u) == 0  # verify_global off: no row
+
+
+def _built(**cfg):
+    return RunConfig.from_dict(dict(BASE, steps=5, **cfg)).build()[:3]
+
+
+class _Custom:
+    """A stand-in the compiled engine does not know (a user's own plant, estimator or controller)."""
+
+
+def test_every_refusal_names_its_part():
+    """Each reason of :func:`dualopt.compiled.unsupported`, word for word (they reach the user in a ConfigError)."""
+    from types import SimpleNamespace
+
+    from dualopt.compiled import unsupported
+    from dualopt.sweep import PerRunWeight
+
+    plant, est, ctrl = _built()
+    assert unsupported(plant, est, ctrl, np.random.default_rng(0)) is None
+    assert unsupported(_Custom(), est, ctrl) == "plant type _Custom"
+    assert unsupported(plant, _Custom(), ctrl) == "estimator '_Custom'"
+    assert unsupported(plant, SimpleNamespace(name="my-estimator"), ctrl) == "estimator 'my-estimator'"
+    p2, ef, _ = _built(plant="eq7.31", estimator="error-free", controller="one-step-ahead", alpha=None, lam=None)
+    _, _, ls = _built(controller="dual-ls", estimator="rls")
+    assert unsupported(p2, ef, ls) == "estimator 'error-free' with 'dual-ls' (it needs the least-squares P)"
+    _, _, pm = _built(controller="dual-plant-model", lam=None, controller_options={"stop_at_rule": True})
+    assert unsupported(p2, ef, pm) == ("estimator 'error-free' with the stop rule ending the run (the numpy engine "
+                                       "shapes the input of the step the rule ends)")
+    assert unsupported(plant, est, SimpleNamespace(name="optimal-dual")).startswith(
+        "controller 'optimal-dual' (its u is the tabulated Bellman policy of dualopt.optimal, interpolated in "
+        "tables solved per horizon and grid, with checks that end the run; not an elementwise step, so it runs "
+        "on the numpy engine)")
+    assert unsupported(plant, est, SimpleNamespace(name="mine")) == "controller 'mine'"
+    assert unsupported(plant, est, _Custom()) == "controller '_Custom'"
+    _, _, strc = _built(controller="str", lam=None, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref)
+    assert unsupported(plant, est, strc) == "alpha as a callable schedule"
+    _, _, strc = _built(controller="str", lam=None)
+    strc.b1_sign = 0.5  # validation refuses it already (b1_sign: must be +1, -1 or None); the engine says why too
+    assert unsupported(plant, est, strc) == "b1_sign = 0.5"
+    for sign in (None, 1, -1, 1.0, -1.0):
+        _, _, ok = _built(controller="str", lam=None, controller_options={"b1_sign": sign})
+        assert unsupported(plant, est, ok) is None
+    _, _, pm = _built(controller="dual-plant-model", lam=None, controller_options={"schedule": "6.21"})
+    assert unsupported(plant, est, pm) == "schedule '6.21' for dual-plant-model (it has no certainty-equivalence input u_c)"
+    for name in ("alpha", "lam"):
+        _, _, dp = _built(**{name: lambda ctx: 0.1 + 0 * ctx.y_ref})
+        assert unsupported(plant, est, dp) == f"{name} as a callable schedule (a user function runs on the numpy engine only)"
+        _, _, dp = _built(controller_options={"schedule": "4.6"})
+        setattr(dp.weights, name, PerRunWeight(np.array([0.1, 0.2])))
+        assert unsupported(plant, est, dp) == f"per-run {name} values with schedule '4.6'"
+    noisy, est_n, ctrl_n = _built(noise_std=0.1)
+    assert unsupported(noisy, est_n, ctrl_n, "seed") == "rng of type str (only numpy Generators)"
+    assert unsupported(noisy, est_n, ctrl_n, np.random.default_rng(1)) is None
