@@ -294,7 +294,9 @@ def score(mutants: dict, results: dict, patterns: list[str]) -> dict:
     stotal = total + strict_killed + strict_other
     counts["strict"] = round((counts["killed"] + strict_killed) / stotal, 4) if stotal else None
     res = mutation_score.resolve(mutation_score.exclusions(), chosen, MODULE)
-    return {"counts": counts, "survivors": sorted(survivors), "stale": res["stale"]}
+    functions = {v["function"] for v in chosen.values()}  # a listed mutant of a function not scored is not stale
+    stale = {e: why for e, why in res["stale"].items() if mutation_score._function(e) in functions}
+    return {"counts": counts, "survivors": sorted(survivors), "stale": stale}
 
 
 def main(argv: list[str] | None = None) -> int:

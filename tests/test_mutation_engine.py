@@ -79,6 +79,11 @@ def test_score_counts_outcomes_and_leaves_listed_out(harness, monkeypatch):
     assert out["counts"] == {"mutants": 6, "listed": {"equivalent": 1, "round-off": 1}, "not run": 0, "killed": 2,
                              "survived": 1, "no tests": 1, "timeout": 0, "score": 0.5, "strict": 0.5}
     assert out["survivors"] == ["dualopt.compiled.x_f__mutmut_3", "dualopt.compiled.x_f__mutmut_4"]
+    assert out["stale"] == {}  # x_g's mutants are not scored here
+    listed["dualopt.compiled.x_g__mutmut_9"] = {"reason": "r", "line": "gone", "mutant": "x"}
+    listed["dualopt.compiled.x_f__mutmut_9"] = {"reason": "r", "line": "gone", "mutant": "x"}
+    assert set(harness.score(mutants, results, ["x_f"])["stale"]) == {"dualopt.compiled.x_f__mutmut_9"}
+    del listed["dualopt.compiled.x_g__mutmut_9"], listed["dualopt.compiled.x_f__mutmut_9"]
     results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "survived"}  # a listed round-off mutant, run
     assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.4
     results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "killed"}
