@@ -255,48 +255,33 @@ class Harness:
         return True
 
 
-def listed(mutants: dict) -> dict[str, str]:
-    """The listed mutants among ``mutants`` and their kinds, ``{mutant: kind}`` (matched as mutation_score does)."""
+def listed(mutants: dict, res: dict | None = None) -> dict[str, str]:
+    """The listed mutants among ``mutants`` and their kinds, ``{mutant: kind}`` (matched as mutation_score does;
+    ``res``: that matching, :func:`mutation_score.resolve`, if made already)."""
     excl = mutation_score.exclusions()
-    res = mutation_score.resolve(excl, mutants, MODULE)
+    res = mutation_score.resolve(excl, mutants, MODULE) if res is None else res
     return {m: excl[e].get("kind", "equivalent") for m, e in res["excluded"].items()}
 
 
+#: a harness outcome as the mutmut exit code that mutation_score counts it by (not run: None)
+EXIT_CODES = {"killed": 1, "survived": 0, "no tests": 33, "timeout": 36}
+
+
 def score(mutants: dict, results: dict, patterns: list[str]) -> dict:
-    """Counts over the mutants of ``patterns``, as scripts/mutation_score.py counts them.
+    """Counts over the mutants of ``patterns``, by :func:`mutation_score.count` (one definition of the score).
 
     ``score`` leaves every listed mutant out; ``strict`` counts those of a kind other than ``equivalent``
-    by their verdict (they are run: killed, or a survivor). ``not run``: neither run nor listed.
+    by their verdict (they are run: killed, or a survivor); ``not_checked``: neither run nor listed.
+    ``stale``: exclusions of the scored functions that no mutant makes now.
     """
     chosen = {k: v for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], p) for p in patterns)}
-    kinds = listed(chosen)
-    counts = {"mutants": len(chosen), "listed": {}, "not run": 0, "killed": 0, "survived": 0, "no tests": 0,
-              "timeout": 0}
-    survivors = []
-    strict_killed = strict_other = 0
-    for name in chosen:
-        outcome = results.get(name, {}).get("outcome")
-        if name in kinds:
-            counts["listed"][kinds[name]] = counts["listed"].get(kinds[name], 0) + 1
-            if kinds[name] != "equivalent" and outcome is not None:
-                strict_killed += outcome == "killed"
-                strict_other += outcome != "killed"
-            continue
-        if outcome is None:
-            counts["not run"] += 1
-            continue
-        counts[outcome] += 1
-        if outcome != "killed":
-            survivors.append(name)
-    bad = counts["survived"] + counts["no tests"] + counts["timeout"]
-    total = counts["killed"] + bad
-    counts["score"] = round(counts["killed"] / total, 4) if total else None
-    stotal = total + strict_killed + strict_other
-    counts["strict"] = round((counts["killed"] + strict_killed) / stotal, 4) if stotal else None
     res = mutation_score.resolve(mutation_score.exclusions(), chosen, MODULE)
+    codes = {k: EXIT_CODES.get(results.get(k, {}).get("outcome")) for k in chosen}
+    counts = mutation_score.count(codes, listed(chosen, res))
+    survivors = counts.pop("survivors")
     functions = {v["function"] for v in chosen.values()}  # a listed mutant of a function not scored is not stale
     stale = {e: why for e, why in res["stale"].items() if mutation_score._function(e) in functions}
-    return {"counts": counts, "survivors": sorted(survivors), "stale": stale}
+    return {"counts": dict(counts, mutants=len(chosen)), "survivors": survivors, "stale": stale}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -76,8 +76,10 @@ def test_score_counts_outcomes_and_leaves_listed_out(harness, monkeypatch):
               "dualopt.compiled.x_f__mutmut_6": {"reason": "r", "line": "a", "mutant": "b6", "kind": "round-off"}}
     monkeypatch.setattr(harness.mutation_score, "exclusions", lambda: listed)
     out = harness.score(mutants, results, ["x_f"])
-    assert out["counts"] == {"mutants": 6, "listed": {"equivalent": 1, "round-off": 1}, "not run": 0, "killed": 2,
-                             "survived": 1, "no tests": 1, "timeout": 0, "score": 0.5, "strict": 0.5}
+    assert out["counts"] == {"mutants": 6, "listed": {"equivalent": 1, "numpy-form-only": 0, "round-off": 1,
+                                                      "compile-error": 0},
+                             "equivalent": 2, "not_checked": 0, "killed": 2, "survived": 1, "no_tests": 1,
+                             "timeout": 0, "suspicious": 0, "score": 0.5, "strict": 0.5}
     assert out["survivors"] == ["dualopt.compiled.x_f__mutmut_3", "dualopt.compiled.x_f__mutmut_4"]
     assert out["stale"] == {}  # x_g's mutants are not scored here
     listed["dualopt.compiled.x_g__mutmut_9"] = {"reason": "r", "line": "gone", "mutant": "x"}
