@@ -204,8 +204,9 @@ def _decision_rows(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, degen, verify
     """A decision's flagged rows with the step's parameters (turned into the numpy engine's events by
     :func:`dualopt.decision.decision_events`, see :func:`_events`).
 
-    The loop calls it only for a flagged decision (:func:`_flagged`): a call taking the event arrays at every step kept the common path 1.3x
-    slower (batched dual projection on (3.37), 1 thread: 0.444 -> 0.346 us/run-step with the guard).
+    The loop calls it only for a flagged decision (:func:`_flagged`): a call taking the event arrays at every step
+    kept the common path 1.3x slower (batched dual projection on (3.37), 1 thread: 0.444 -> 0.346 us/run-step with
+    the guard).
     """
     if st != 0:
         n_ev = _law_event(ev_k, ev_run, ev_code, ev_data, n_ev, k, r, st, pr, npar, u_bracket, u)

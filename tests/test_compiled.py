@@ -7,7 +7,6 @@ session (module-level dispatcher of :func:`dualopt.compiled.kernel`).
 from __future__ import annotations
 
 import importlib.util
-import re
 
 import numpy as np
 import pytest
@@ -15,11 +14,12 @@ import pytest
 from dualopt.errors import ConfigError
 from dualopt.simulate import RunConfig, run_config, simulate
 
+from engine_compare import SERIES, assert_same_data, assert_same_runs  # the one comparison of the two engines
+
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
                                 reason="numba not installed (optional extra dualopt[fast])")
 
 BASE = dict(plant="eq3.37", controller="dual-projection", estimator="projection", alpha=0.1, lam=1.0, steps=300)
-SERIES = ("y", "u", "e", "eta", "theta_hat")
 PM_OPTS = {"online_test": "prediction-error", "eps": 1e-4, "delta": 1e-4, "y_limit": 20.0, "model_init": "plant"}
 PM = dict(BASE, plant="eq3.8", estimator="rls", controller="dual-plant-model", alpha=0.1, lam=None, P0=10000.0,
           theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0], reference="zero", steps=150,
@@ -140,60 +140,12 @@ def _both(cfg):
     return run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
 
 
-def _assert_same(a, b, tol=1e-12):
-    np.testing.assert_array_equal(a.stop_index, b.stop_index)
-    assert set(a.series) == set(b.series)
-    for r in range(a.n_runs):
-        ra, rb = a.run(r), b.run(r)
-        for key in SERIES:
-            x, y = ra[key], rb[key]
-            assert x.shape == y.shape, key
-            assert np.all(np.abs(x - y) <= tol * (1 + np.abs(x))), (key, r, np.max(np.abs(x - y)))
-        for key in ("k", "y_ref", "theta_true", "alpha", "lam", "u_c", "u_l", "solver_status"):
-            if key in ra.series:
-                np.testing.assert_allclose(rb[key], ra[key], rtol=1e-9, atol=1e-9, err_msg=key)
-    for key in SERIES:  # whole arrays too: stopped runs carry zeros / their frozen estimate
-        np.testing.assert_allclose(b.series[key], a.series[key], rtol=tol, atol=tol, err_msg=key)
-    ka = [(e.k, e.run, e.kind) for e in a.events]
-    kb = [(e.k, e.run, e.kind) for e in b.events]
-    assert ka == kb
-    for ea, eb in zip(a.events, b.events):  # one definition of the event texts, and the same data
-        assert _NUMBER.sub("#", ea.message) == _NUMBER.sub("#", eb.message), (ea.message, eb.message)
-        # the numbers in the texts, printed to 6 significant digits: equal to that precision
-        np.testing.assert_allclose([float(x) for x in _NUMBER.findall(eb.message)],
-                                   [float(x) for x in _NUMBER.findall(ea.message)], rtol=2e-6, atol=1e-12,
-                                   err_msg=ea.message)
-        _assert_same_data(ea.data, eb.data, tol)
-
-
-#: a number as the event texts print one (``.6g`` and friends)
-_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?inf|nan")
-
-
-def _assert_same_data(x, y, tol):
-    """An event's ``data`` (the step's problem, its u, ...) equal on both engines: same keys, values to ``tol``."""
-    if isinstance(x, dict):
-        assert isinstance(y, dict) and set(x) == set(y), (sorted(x or {}), sorted(y or {}))
-        for key in x:
-            _assert_same_data(x[key], y[key], tol)
-    elif isinstance(x, str) or x is None or isinstance(x, bool):
-        assert x == y
-    elif isinstance(x, (list, tuple)) and any(isinstance(v, (str, dict, list, tuple)) or v is None for v in x):
-        assert isinstance(y, (list, tuple)) and len(x) == len(y)
-        for xv, yv in zip(x, y):
-            _assert_same_data(xv, yv, tol)
-    else:
-        xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-        assert xa.shape == ya.shape
-        np.testing.assert_allclose(ya, xa, rtol=tol, atol=tol, equal_nan=True)
-
-
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_compiled_equals_numpy(name):
     a, b = _both(CONFIGS[name])
     # Newton follows d2V/du2, whose numpy and scalar generated targets differ by round-off (a few
     # 1e-12 absolute on random inputs): the roots agree to the stopping rule, not to the last bit.
-    _assert_same(a, b, tol=1e-9 if "newton" in name else 1e-12)
+    assert_same_runs(a, b, tol=1e-9 if "newton" in name else 1e-12)
     if name == "alpha0-half-line":
         assert not b.events and (b.series["solver_status"] == 0).all() and (b.series["bracket_valid"] == 1).all()
     if name == "divergence":
@@ -262,7 +214,7 @@ def test_per_run_weights_run_compiled():
     alphas, lams = [0.05, 0.1, 0.2], [0.5, 1.0, 2.0]
     a, b = _both(dict(cfg, alpha=PerRunWeight(alphas), lam=PerRunWeight(lams)))
     assert b.meta["engine"] == "compiled"
-    _assert_same(a, b)
+    assert_same_runs(a, b)
     for r in range(3):
         one = run_config(dict(cfg, runs=1, seed=cfg["seed"][r], alpha=alphas[r], lam=lams[r]), engine="compiled")
         np.testing.assert_allclose(b.run(r)["u"], one.run(0)["u"], rtol=1e-12, atol=1e-12)
@@ -462,7 +414,7 @@ def test_not_global_row_reads_back_as_the_numpy_engines_event():
     assert n_ev == 1 and ev_code[0] == C.EV_NOTGLOBAL and (ev_k[0], ev_run[0]) == (9, 0)
     got = C._decision_events(c, ev_data[:1], ev_code[:1], ev_k[:1], ev_run[:1], np.arange(1))[0]
     assert (got.k, got.run, got.kind, got.message) == (want[0].k, want[0].run, want[0].kind, want[0].message)
-    _assert_same_data(want[0].data, got.data, 1e-12)
+    assert_same_data(want[0].data, got.data, 1e-12)
     assert C._decision_rows(ev_k, ev_run, ev_code, ev_data, 0, 9, 0, 0, False, False, True, pr, len(c.args), u,
                             u) == 0  # verify_global off: no row
 

@@ -12,6 +12,8 @@ import pytest
 
 from dualopt.simulate import run_config
 
+from engine_compare import assert_same_runs  # the one comparison of the two engines (tests/test_compiled.py's)
+
 pytest.importorskip("numba")
 
 F730 = dict(plant="eq7.30", controller="one-step-ahead", estimator="error-free", theta0=[1.0, 0.2], y_init=[0.5],
@@ -40,30 +42,12 @@ CONFIGS = {
 }
 
 
-def _same(a, b, tol=1e-12):
-    np.testing.assert_array_equal(a.stop_index, b.stop_index)
-    for key in ("y", "u", "e", "eta", "theta_hat"):
-        np.testing.assert_allclose(b.series[key], a.series[key], rtol=tol, atol=tol, err_msg=key)
-    assert [(e.k, e.run, e.kind, e.message) for e in a.events] == [(e.k, e.run, e.kind, e.message)
-                                                                   for e in b.events]
-    for ea, eb in zip(a.events, b.events):
-        assert ea.data.keys() == eb.data.keys()
-        for key, x in ea.data.items():
-            y = eb.data[key]
-            if isinstance(x, float) or isinstance(y, float):
-                assert x == y or abs(x - y) <= tol * (1 + abs(x)), (ea.kind, key, x, y)
-            elif isinstance(x, list):
-                np.testing.assert_allclose(np.array(y, float), np.array(x, float), rtol=tol, atol=tol)
-            else:
-                assert x == y, (ea.kind, key, x, y)
-
-
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_error_free_compiled_equals_numpy(name):
     cfg = CONFIGS[name]
     a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
     assert b.meta["engine"] == "compiled"
-    _same(a, b)
+    assert_same_runs(a, b)
     kinds = {e.kind for e in a.events}
     if name in ("ef-7.30", "ef-7.31"):  # identified at once and again after the change of k = 230
         assert "change-detected" in kinds and not kinds - {"change-detected", "input-modified"}
