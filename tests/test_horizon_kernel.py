@@ -68,6 +68,18 @@ def test_compiled_derivatives_equal_numpy(kind, cost):
 
 
 @needs_numba
+def test_array_primitives_are_inlined_into_the_compiled_solver():
+    """Every array primitive of the solver is compiled inline (numba ``inline="always"``) and the functions that
+    call them are not: a slice handed to a compiled call that is not inlined costs a view and its reference
+    counting, which was most of plan_terms' time (the speed itself is measured in the bench, not here)."""
+    k = hk.kernels()
+    for name in hk.SCALAR_FORMS:
+        assert k[name].targetoptions.get("inline") == "always", name
+    for name in ("plan_terms", "newton_run", "solve_run", "_direction"):
+        assert k[name].targetoptions.get("inline", "never") == "never", name
+
+
+@needs_numba
 @pytest.mark.parametrize("kind,N,u_max", [("ls", 5, None), ("projection", 4, 0.6), ("ls", 3, 0.4),
                                           ("projection", 1, None)])
 def test_compiled_one_step_plan_equals_numpy(kind, N, u_max):
