@@ -21,7 +21,8 @@ How a mutant is run:
 - One pytest process collects the engine's tests once and runs each one unmutated with a line tracer on
   ``compiled.py``; the numpy engine's side of each test is computed there once (:func:`memoise_numpy_engine`).  A mutant is then run in a forked child: the mutated source is executed into the module's
   namespace (every caller imports the engine's functions lazily, so they see the mutant), and only the tests
-  whose unmutated run executed the mutated lines are run, fastest first, stopping at the first failure.
+  whose unmutated run executed the mutated lines (from the first line of the statement that holds them:
+  :func:`statement_starts`) are run, fastest first, stopping at the first failure.
 - killed: a test fails (or errors, or the mutated module does not execute); survived: every selected test
   passes; no tests: no usable test executes its lines; timeout: the child ran past ``--timeout`` seconds.
   The score is ``killed / (killed + survived + no tests + timeout)``, listed equivalents left out.
@@ -61,7 +62,8 @@ from dualopt.atomic import write_json  # noqa: E402
 MODULE = "compiled"
 SOURCE = ROOT / "dualopt" / "compiled.py"
 #: the engine's tests (each compares the compiled engine with the numpy engine, or checks its wiring)
-TESTS = ["tests/test_compiled.py", "tests/test_compiled_error_free.py", "tests/test_compiled_specialise.py"]
+TESTS = ["tests/test_compiled.py", "tests/test_compiled_error_free.py", "tests/test_compiled_specialise.py",
+         "tests/test_compiled_driver.py"]
 #: the functions scored by default: the loop, its helpers and the driver around it; left out are the
 #: cache and compile plumbing (cache_dir, _jit, kernel, ...), which NUMBA_DISABLE_JIT does not exercise
 FUNCTIONS = ["x__loop", "x__event", "x__law_event", "x__decision_rows", "x__put", "x__pack7_scalar",
@@ -121,6 +123,21 @@ def generate(source: str, keep: Path) -> dict:
     out = {}
     for fn in wanted:
         out.update(json.loads(cached[fn].read_text(encoding="utf-8")))
+    return out
+
+
+def statement_starts(source: str) -> dict[int, int]:
+    """``{line: first line of the innermost statement holding it}`` for every line of a statement in ``source``.
+
+    The line tracer of the clean pass sees only lines that hold bytecode: a continuation line of a folded
+    constant (the second line of an implicitly concatenated string, a tuple of literals) is never reported,
+    although the statement that holds it runs. A mutant's tests are chosen from its statement's first line on.
+    """
+    out: dict[int, int] = {}
+    for node in ast.walk(ast.parse(source)):  # breadth first: an inner statement overwrites its parent's lines
+        if isinstance(node, ast.stmt):
+            for line in range(node.lineno, (node.end_lineno or node.lineno) + 1):
+                out[line] = node.lineno
     return out
 
 
@@ -235,6 +252,7 @@ class Harness:
             raise SystemExit(f"{SOURCE} changed after its mutants were made: run again")
         source = self.source
         usable = self._clean_pass(session.items)
+        starts = statement_starts(source)
         print(f"{len(usable)} of {len(session.items)} tests usable; {len(self.todo)} mutants to run", flush=True)
         start = time.monotonic()
         for i, name in enumerate(self.todo):
@@ -243,6 +261,7 @@ class Harness:
                 break
             m = self.mutants[name]
             lo, hi = m["lines"]
+            lo = starts.get(lo, lo)  # from the mutated statement's first line (see statement_starts)
             chosen = sorted((u for u in usable.values() if any(lo <= x <= hi for x in u[1])), key=lambda u: u[0])
             t0 = time.perf_counter()
             if not chosen:

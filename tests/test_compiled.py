@@ -70,6 +70,10 @@ CONFIGS = {
                                    theta0=[0.5, 0.1, 0.0, 0.3], steps=20),
     "padilla": dict(BASE, controller="padilla", estimator="rls", alpha=None, lam=0.8, runs=2, noise_std=0.05,
                     seed=[1, 2], controller_options={"u_max": 5.0}),
+    # lam = 0.8 |e(k-1)| of (4.6) above 1 at some steps: the recorded lam is the law's own, clipped to [0, 1]
+    "padilla-schedule-4.6-clipped": dict(BASE, controller="padilla", estimator="rls", alpha=None, lam=0.8, runs=2,
+                                         noise_std=0.05, seed=[1, 2], steps=100,
+                                         controller_options={"schedule": "4.6", "u_max": 5.0}),
     "goodwin-nonconvex": dict(BASE, plant="eq5.19", controller="goodwin", estimator="rls", P0=100.0, alpha=0.1,
                               lam=1.0, runs=2, noise_std=0.05, seed=[1, 2], steps=150),
     "goodwin-u_max": dict(BASE, plant="eq5.19", controller="goodwin", estimator="rls", P0=100.0, alpha=0.1, lam=1.0,
@@ -159,6 +163,8 @@ def test_compiled_equals_numpy(name):
     if name == "cautious-known-b1-zero":
         assert np.all(b.series["u"] == 0.0) and np.all(b.stop_index == 20)
         assert [(e.k, e.kind) for e in b.events] == [(k, "non-finite") for k in range(1, 21)]
+    if name == "padilla-schedule-4.6-clipped":
+        assert np.nanmax(b.series["lam"]) == 1.0 and np.nanmin(b.series["lam"]) < 1.0
     if name.startswith("goodwin"):
         assert any(e.kind == "goodwin-nonconvex" for e in b.events)
     if name == "dual-taylor":
@@ -298,6 +304,17 @@ def test_batch_equals_single():
             np.testing.assert_array_equal(batch.run(r)[key], single[key])
 
 
+@pytest.mark.xfail(strict=True, reason="the engines differ outside the runs' valid steps: after run 1's stop rule "
+                   "ends it at k = 6 (run 0 goes on to k = 33) the numpy engine records the law's info for the stopped "
+                   "run (the law on its zeroed state), the compiled loop NaN (dualopt/compiled.py, end of _loop)")
+def test_stopped_runs_info_tail():
+    """The law's info of a run stopped before the others: the same batch arrays on both engines after its stop."""
+    a, b = _both(CONFIGS["dual-plant-model-a-priori-stop"])
+    assert list(a.stop_index) == list(b.stop_index) == [33, 6]
+    for key in ("alpha", "u_c", "y_m"):
+        np.testing.assert_allclose(b.series[key], a.series[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
+
+
 def test_record_subset_and_auto():
     cfg = dict(CONFIGS["noise-per-run-seeds"])
     rc = RunConfig.from_dict(cfg)
@@ -309,14 +326,17 @@ def test_record_subset_and_auto():
     np.testing.assert_allclose(a.series["y"], b.series["y"], rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["y", "u", "e", "eta", "theta_hat", "u_c"])
+@pytest.mark.parametrize("name", ["y", "u", "e", "eta", "theta_hat", "u_c", "lam", "k", "y_ref", "theta_true"])
 def test_each_series_recorded_alone(name):
-    """Each record flag of the compiled loop records its own series (and only it), equal to the numpy engine."""
+    """Each record flag of the compiled loop records its own series (and only it), equal to the numpy engine:
+    the loop's outputs, the law's info (``lam`` the last of the dual laws' info, after those not recorded) and
+    the driver's own (k, y_ref, theta_true), with the numpy engine's dtype."""
     cfg = CONFIGS["noise-per-run-seeds"]
     plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
     alone = simulate(plant, est, ctrl, **dict(kw, engine="compiled"), record=(name,))
     full = run_config(cfg, engine="numpy")
     assert set(alone.series) == {name}
+    assert alone.series[name].dtype == full.series[name].dtype
     np.testing.assert_allclose(alone.series[name], full.series[name], rtol=1e-12, atol=1e-12)
 
 

@@ -90,3 +90,28 @@ def test_score_counts_outcomes_and_leaves_listed_out(harness, monkeypatch):
     assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.4
     results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "killed"}
     assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.6
+
+
+def test_statement_starts_cover_lines_the_tracer_never_reports(harness):
+    """A folded constant's continuation line holds no bytecode, so the clean pass's line tracer never reports it
+    although its statement runs: a mutant there is given the tests of its statement's first line."""
+    import sys
+
+    source = 'def f(x):\n    if x:\n        return ("a "\n                "b")\n    return (1,\n            2)\n'
+    ns: dict = {}
+    exec(compile(source, "<f>", "exec"), ns)  # noqa: S102
+    hit: set[int] = set()
+
+    def tracer(frame, event, arg):
+        if frame.f_code.co_filename == "<f>" and event == "line":
+            hit.add(frame.f_lineno)
+        return tracer
+
+    sys.settrace(tracer)
+    try:
+        assert ns["f"](True) == "a b" and ns["f"](False) == (1, 2)
+    finally:
+        sys.settrace(None)
+    assert 4 not in hit and 6 not in hit and {2, 3, 5} <= hit
+    starts = harness.statement_starts(source)
+    assert (starts[3], starts[4], starts[5], starts[6], starts[2], starts[1]) == (3, 3, 5, 5, 2, 1)
