@@ -63,7 +63,7 @@ MODULE = "compiled"
 SOURCE = ROOT / "dualopt" / "compiled.py"
 #: the engine's tests (each compares the compiled engine with the numpy engine, or checks its wiring)
 TESTS = ["tests/test_compiled.py", "tests/test_compiled_error_free.py", "tests/test_compiled_specialise.py",
-         "tests/test_compiled_driver.py"]
+         "tests/test_compiled_driver.py", "tests/test_compiled_events.py"]
 #: the functions scored by default: the loop, its helpers and the driver around it; left out are the
 #: cache and compile plumbing (cache_dir, _jit, kernel, ...), which NUMBA_DISABLE_JIT does not exercise
 FUNCTIONS = ["x__loop", "x__event", "x__law_event", "x__decision_rows", "x__put", "x__pack7_scalar",

@@ -43,7 +43,7 @@ def assert_same_data(x, y, tol):
         np.testing.assert_allclose(ya, xa, rtol=tol, atol=tol, equal_nan=True)
 
 
-def assert_same_runs(a, b, tol=1e-12):
+def assert_same_runs(a, b, tol=1e-12, message=None):
     """Two results of one configuration, ``a`` from the numpy engine and ``b`` from the compiled one, the same.
 
     Parameters
@@ -54,6 +54,9 @@ def assert_same_runs(a, b, tol=1e-12):
         Tolerance of the series of :data:`SERIES` (relative to ``1 + |x|`` per run, absolute and relative on the
         whole arrays) and of the event data (:func:`assert_same_data`); the other series (k, y_ref, theta_true,
         the law's info) agree to 1e-9, every series with the same dtype and shape, NaN where the other has NaN.
+    message : callable, optional
+        Applied to the numpy engine's event texts before they are compared: a known difference of the texts,
+        named (with an ``xfail`` test of its own) where it is used.
     """
     np.testing.assert_array_equal(a.stop_index, b.stop_index)
     assert set(a.series) == set(b.series)
@@ -86,9 +89,10 @@ def assert_same_runs(a, b, tol=1e-12):
     kb = [(e.k, e.run, e.kind, type(e.k), type(e.run)) for e in b.events]
     assert ka == kb
     for ea, eb in zip(a.events, b.events):  # one definition of the event texts, and the same data
-        assert NUMBER.sub("#", ea.message) == NUMBER.sub("#", eb.message), (ea.message, eb.message)
+        text = ea.message if message is None else message(ea.message)
+        assert NUMBER.sub("#", text) == NUMBER.sub("#", eb.message), (text, eb.message)
         # the numbers in the texts, printed to 6 significant digits: equal to that precision
         np.testing.assert_allclose([float(x) for x in NUMBER.findall(eb.message)],
-                                   [float(x) for x in NUMBER.findall(ea.message)], rtol=2e-6, atol=1e-12,
-                                   err_msg=ea.message)
+                                   [float(x) for x in NUMBER.findall(text)], rtol=2e-6, atol=1e-12,
+                                   err_msg=text)
         assert_same_data(ea.data, eb.data, tol)

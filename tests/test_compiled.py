@@ -405,7 +405,8 @@ def test_threads_do_not_change_results(monkeypatch):
     np.testing.assert_array_equal(one.stop_index, many.stop_index)
 
 
-def test_not_global_row_reads_back_as_the_numpy_engines_event():
+@pytest.mark.parametrize("policy", ["bracket", "global"])
+def test_not_global_row_reads_back_as_the_numpy_engines_event(policy):
     """The loop's not-global row (``verify_global``), written by :func:`dualopt.compiled._decision_rows` and read
     back by ``_decision_events``, is the numpy engine's event for the same step.
 
@@ -420,7 +421,7 @@ def test_not_global_row_reads_back_as_the_numpy_engines_event():
     theta = np.array([[-1.0, 0.2, -1.4, 1.0]])
     ctx = StepContext.from_arrays(theta, np.array([[0.3, -1.3, 0.3]]), np.array([-0.7]), 2, 2, k=9,
                                   P=np.diag([0.1, -0.8, 0.7, 0.2])[None])
-    c = D.DualLS(alpha=0.1, lam=1.0, verify_global=True)
+    c = D.DualLS(alpha=0.1, lam=1.0, verify_global=True, policy=policy)
     want = c.control(ctx).events
     assert [e.kind for e in want] == ["bracket-not-global"]
     prob = c.last_problem
@@ -430,10 +431,14 @@ def test_not_global_row_reads_back_as_the_numpy_engines_event():
     ev_k, ev_run, ev_code = np.zeros(4, np.int64), np.zeros(4, np.int64), np.zeros(4, np.int64)
     ev_data = np.zeros((4, 16))
     u = float(c.control(ctx).u[0])
-    n_ev = C._decision_rows(ev_k, ev_run, ev_code, ev_data, 0, 9, 0, 0, False, True, True, pr, len(c.args), u, u)
+    u_br = float(D.DualLS(alpha=0.1, lam=1.0).control(ctx).u[0])  # the bracketed root (policy "bracket")
+    assert (u == u_br) == (policy == "bracket")
+    n_ev = C._decision_rows(ev_k, ev_run, ev_code, ev_data, 0, 9, 0, 0, False, True, True, pr, len(c.args), u_br,
+                            u)
     assert n_ev == 1 and ev_code[0] == C.EV_NOTGLOBAL and (ev_k[0], ev_run[0]) == (9, 0)
     got = C._decision_events(c, ev_data[:1], ev_code[:1], ev_k[:1], ev_run[:1], np.arange(1))[0]
     assert (got.k, got.run, got.kind, got.message) == (want[0].k, want[0].run, want[0].kind, want[0].message)
+    assert got.message.endswith(f"kept the {'global' if policy == 'global' else 'bracketed'} one")
     assert_same_data(want[0].data, got.data, 1e-12)
     assert C._decision_rows(ev_k, ev_run, ev_code, ev_data, 0, 9, 0, 0, False, False, True, pr, len(c.args), u,
                             u) == 0  # verify_global off: no row

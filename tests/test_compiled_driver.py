@@ -108,3 +108,39 @@ def test_noiseless_plant_draws_nothing(engine):
     res = simulate(plant, est, ctrl, **dict(kw, engine=engine, rng=rng))
     assert res.meta.get("engine", "numpy") == engine
     assert rng.standard_normal() == np.random.default_rng(7).standard_normal()
+
+
+def test_loop_is_told_verify_global(monkeypatch):
+    """``verify_global`` reaches the loop: the integer settings it is handed differ in one entry between a dual
+    law with it and without it (no closed loop reaches a not-global step, so the runs cannot show it)."""
+    from dualopt import compiled
+
+    handed = []
+    kernel = compiled.kernel
+
+    def spy(*spec):
+        loop = kernel(*spec)
+
+        def run(*args):
+            handed.append(np.array(args[10]))  # ipar, the loop's integer settings
+            return loop(*args)
+        return run
+
+    monkeypatch.setattr(compiled, "kernel", spy)
+    for on in (False, True):
+        run_config(dict(BASE, steps=5, controller_options={"verify_global": on}), engine="compiled")
+    off, on = handed[0], handed[-1]
+    assert off.shape == on.shape and np.count_nonzero(off != on) == 1
+    assert set(on[off != on]) == {1} and set(off[off != on]) == {0}
+
+
+def test_per_run_alpha_of_the_weighted_law():
+    """``str`` with per-run constant alpha (a sweep's PerRunWeight) runs compiled, each run with its own alpha."""
+    from dualopt.sweep import PerRunWeight
+
+    cfg = dict(BASE, controller="str", lam=None, alpha=PerRunWeight([0.05, 0.1, 0.4]), runs=3, noise_std=0.05,
+               seed=[1, 2, 3], steps=30)
+    a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+    assert b.meta["engine"] == "compiled"
+    assert_same_runs(a, b)
+    np.testing.assert_array_equal(b.series["alpha"][:, 0], [0.05, 0.1, 0.4])

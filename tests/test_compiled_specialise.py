@@ -23,7 +23,11 @@ def _per_step(plant, N):
 
 @pytest.mark.parametrize("schedule", [(), [(5, [1.0, -0.3], [0.5, 0.1])],
                                       [(1, [1.0, -0.3], [0.5, 0.1]), (7, [0.2, 0.1], [2.0, -1.0]),
-                                       (40, [0.0, 0.0], [1.0, 1.0])]])
+                                       (40, [0.0, 0.0], [1.0, 1.0])],
+                                      # a change at k = 2 (the first after k = 1), and three pieces within N = 20
+                                      [(2, [1.0, -0.3], [0.5, 0.1])],
+                                      [(5, [1.0, -0.3], [0.5, 0.1]), (7, [0.2, 0.1], [2.0, -1.0]),
+                                       (12, [0.0, 0.0], [1.0, 1.0])]])
 @pytest.mark.parametrize("disturbance", [0.0, 0.25, "step"])
 def test_plant_series_equals_the_per_step_values(schedule, disturbance):
     """theta(k), d(k) for k = 1..N asked once per piece equal ``theta_at(k)``, ``disturbance_at(k)`` step by step."""

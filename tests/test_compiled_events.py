@@ -1,0 +1,127 @@
+"""Event rows of the compiled engine that the comparisons of tests/test_compiled.py do not reach.
+
+Each configuration triggers one kind of event on both engines; the runs, the event texts and the event data
+must agree (tests/engine_compare.py). They run as Python too (scripts/mutation_engine.py: no float division by
+zero of Python floats on their way). Skipped without numba. They reuse the specialisations tests/test_compiled.py
+compiles (n = m = 2).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from dualopt.simulate import run_config
+
+from engine_compare import assert_same_runs  # the one comparison of the two engines
+
+pytest.importorskip("numba")
+
+#: an unstable plant under u = 0 (cautious with b1 known to be 0: (5.3) is 0/0, u = 0 with an event each step):
+#: y grows as 3^k until the least-squares update overflows, theta_hat(k) is not finite and the run stops
+ESTIMATE_NONFINITE = dict(plant={"a": [-3.0, 0.1], "b": [1.0, 0.5]}, controller="cautious", estimator="rls",
+                          known=["b1"], theta0=[0.5, 0.1, 0.0, 0.3], y_init=[1.0, 0.0], diverge_limit=1e300,
+                          steps=500)
+#: Wittenmark with b1 known: P_bb = 0, so N of (5.8) is 0 at every step (the learning term dropped)
+WITTENMARK_NUMERATOR = dict(plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0, alpha=0.1, lam=0.5,
+                            known=["b1"], theta0=[0.1, 0.1, 1.0, 0.1], steps=20)
+#: pole placement with a*_0 = 1e-13: every design has p0 b1_hat + q0 = a*_0 (the constant term of (6.9)), below
+#: the threshold of (6.10), so u = 0 with an event at every step
+POLE_PLACEMENT_DEGENERATE = dict(plant="eq6.36", controller="pole-placement", estimator="projection",
+                                 theta0=[1.0, -0.5, 0.1, 0.2], controller_options={"a_star": [1e-13, 0.2]},
+                                 steps=30)
+
+#: the update of k = 1 (h = [0, 0, u(0) = 1, u(-1) = 0], e = -2) takes theta_hat from [-1, 0.5, 1, 0] to
+#: b1_hat = b2_hat = 0 exactly: B' = 0, the Sylvester matrix singular from k = 2 on, after the design of k = 1
+SYLVESTER_AFTER_A_DESIGN = dict(plant={"a": [-1.0, 0.5], "b": [-1.0, 0.3]}, controller="pole-placement",
+                                estimator="projection", theta0=[-1.0, 0.5, 1.0, 0.0], y_init=[0.0, 0.0],
+                                u_init=[0.0], u_first=[1.0], steps=6)
+
+#: cautious with b1 known at 1e-200: b1_hat^2 underflows to 0 and P_bb = 0 (known), so (5.3) divides a nonzero
+#: numerator by 0 at every step (the event names b1_hat = 1e-200 and P_bb = 0)
+CAUTIOUS_UNDERFLOW = dict(plant="eq3.37", controller="cautious", estimator="rls", known=["b1"],
+                          theta0=[0.5, 0.1, 1e-200, 0.3], steps=20)
+
+
+def _both(cfg):
+    return run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+
+
+def test_estimate_nonfinite_stops_the_run():
+    a, b = _both(ESTIMATE_NONFINITE)
+    assert_same_runs(a, b)
+    last = b.events[-1]
+    assert (last.kind, last.message) == ("non-finite", "theta_hat became non-finite: run stopped")
+    assert last.k == b.stop_index[0] + 1 < ESTIMATE_NONFINITE["steps"]
+    assert np.all(np.isfinite(last.data["h"])) and np.isfinite(last.data["y"]) and abs(last.data["y"]) > 1e100
+    assert len(b.events) == last.k + 1  # (5.3)'s event at every step 1..k, then the estimate's
+
+
+#: the numpy engine's wittenmark-numerator text prints N with repr(): ``np.float64(0.0)`` under numpy 2, where
+#: the compiled engine's prints ``0.0`` (see test_wittenmark_numerator_text)
+_NP_REPR = re.compile(r"np\.float64\(([^)]*)\)")
+
+
+def test_wittenmark_numerator_rows():
+    a, b = _both(WITTENMARK_NUMERATOR)
+    assert_same_runs(a, b, message=lambda text: _NP_REPR.sub(r"\1", text))
+    assert [e.kind for e in b.events] == ["wittenmark-numerator"] * WITTENMARK_NUMERATOR["steps"]
+    assert all(e.data == {"N": 0.0} for e in b.events)
+
+
+@pytest.mark.xfail(strict=True, reason="dualopt.controllers.dual.Wittenmark.numerator_event formats N with !r: the "
+                   "numpy engine passes a numpy float and its text reads 'N = np.float64(0.0)', the compiled "
+                   "engine's 'N = 0.0'")
+def test_wittenmark_numerator_text():
+    a, b = _both(dict(WITTENMARK_NUMERATOR, steps=2))
+    assert [e.message for e in a.events] == [e.message for e in b.events]
+
+
+def test_pole_placement_degenerate_rows():
+    a, b = _both(POLE_PLACEMENT_DEGENERATE)
+    assert_same_runs(a, b)
+    assert [e.kind for e in b.events] == ["pole-placement-degenerate"] * POLE_PLACEMENT_DEGENERATE["steps"]
+    assert b.events[0].message == "p0 b1_hat + q0 = 1e-13: (6.10) has no solution, u = 0"
+    assert np.all(b.series["u"] == 0.0)
+
+
+def test_sylvester_singular_after_a_design():
+    """Remark 1 of ch. 6 with a design kept from an earlier step: the event says the previous P, Q are reused."""
+    a, b = _both(SYLVESTER_AFTER_A_DESIGN)
+    assert_same_runs(a, b)
+    sylv = [e for e in b.events if e.kind == "sylvester-singular"]
+    assert [e.k for e in sylv] == [2, 3, 4, 5, 6]
+    assert all("previous P, Q reused" in e.message for e in sylv)
+    np.testing.assert_array_equal(b.series["theta_hat"][0, 1:], [[-1.0, 0.5, 0.0, 0.0]] * 5)
+
+
+def test_cautious_nonfinite_names_b1_hat_and_P_bb():
+    a, b = _both(CAUTIOUS_UNDERFLOW)
+    assert_same_runs(a, b)
+    assert [e.kind for e in b.events] == ["non-finite"] * 20
+    assert b.events[0].data == {"b1_hat": 1e-200, "P_bb": 0.0} and "b1_hat = 1e-200, P_bb = 0" in b.events[0].message
+
+
+def test_window_singular_row_reads_back_as_the_estimators_event():
+    """No closed loop reaches a singular H_{n+m}: the rank test accepts a window only when the smallest singular
+    value of its row-normalised rows exceeds rtol. So the row is made here, as the loop writes it (H row by row
+    in the first p * p columns), and read back by the driver."""
+    from dualopt import compiled as C
+    from dualopt import error_free as ef
+
+    p = 4
+    H = np.arange(1.0, p * p + 1).reshape(p, p)
+    H[3] = H[2]  # singular
+    data = np.zeros((1, max(16, p * p)))
+    data[0, :p * p] = H.ravel()
+    est = ef.ErrorFreeEstimator()
+    from dualopt.controllers.certainty import OneStepAhead
+
+    got = C._events(OneStepAhead(), C.LAW_OSA, 2, p, np.array([7]), np.array([2]), np.array([C.EV_EF_SING]), data, None,
+                    1e8, est)
+    want = ef.singular_event(7, 2, H)
+    assert [(e.k, e.run, e.kind, e.message, e.data) for e in got] == [(want.k, want.run, want.kind, want.message,
+                                                                      want.data)]
+    assert got[0].data["H"][3] == got[0].data["H"][2] != got[0].data["H"][1]
