@@ -144,3 +144,17 @@ def test_per_run_alpha_of_the_weighted_law():
     assert b.meta["engine"] == "compiled"
     assert_same_runs(a, b)
     np.testing.assert_array_equal(b.series["alpha"][:, 0], [0.05, 0.1, 0.4])
+
+
+def test_per_run_generators_given():
+    """A list of generators (one per run) gives each run its own noise on the compiled engine as on numpy's."""
+    cfg = dict(BASE, runs=2, noise_std=0.05, steps=20)
+    res = {}
+    for engine in ("numpy", "compiled"):
+        plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
+        rngs = [np.random.default_rng(11), np.random.default_rng(12)]
+        res[engine] = simulate(plant, est, ctrl, **dict(kw, engine=engine, rng=rngs))
+    assert res["compiled"].meta["engine"] == "compiled"
+    assert_same_runs(res["numpy"], res["compiled"])
+    seeded = run_config(dict(cfg, seed=[11, 12]), engine="compiled")  # the same streams as seeds 11 and 12
+    np.testing.assert_array_equal(seeded.series["y"], res["compiled"].series["y"])

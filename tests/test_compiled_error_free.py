@@ -26,6 +26,8 @@ CONFIGS = {
     "ef-7.31": F731,
     # windows for ever: input shaping in most windows (input-modified events)
     "ef-continuous": dict(F731, estimator_options={"restart": "continuous"}, steps=150),
+    # p = 2: the input-modified rows (12 columns) are wider than 2 p + 1 and p * p
+    "ef-7.30-continuous": dict(F730, estimator_options={"restart": "continuous"}, steps=150),
     # one try, no escalation: dependent rows are skipped (independence-failed, row-dependent)
     "ef-one-try": dict(F731, estimator_options={"restart": "continuous", "max_tries": 1, "escalate": False},
                        steps=150),
@@ -53,7 +55,7 @@ def test_error_free_compiled_equals_numpy(name):
         assert "change-detected" in kinds and not kinds - {"change-detected", "input-modified"}
         th = a.series["theta_hat"][0]
         assert np.abs(th[250] - a.series["theta_true"][0][250]).max() < 1e-9
-    if name == "ef-continuous":
+    if name in ("ef-continuous", "ef-7.30-continuous"):
         assert "input-modified" in kinds
     if name == "ef-one-try":
         assert {"independence-failed", "row-dependent"} <= kinds
