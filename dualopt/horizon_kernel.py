@@ -537,7 +537,7 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
     S = zeros((N, N), alpha)
     gS = zeros((N, N, D), alpha)
     PH = zeros((N, p), alpha)
-    PHg = zeros((N, p, D), alpha)
+    PHg = zeros((N, p, D if ls else 0), alpha)
     if ls:
         for i in range(N):
             for a in range(p):
@@ -562,7 +562,7 @@ def plan_terms(theta, z, U, y_ref, alpha, lam, P, ls, expected, n, m, order):
     # S[l, l] are final from stage l on (later stages update pairs i > l only), and its first input passes
     # through (_PAIR_PASSES: d/dS[j, i] = 1, the derivatives depend on the other three only), so the adjoint
     # sweep reads its inputs and their gradients from the final S and gS: no tape
-    g0 = gS.copy() if order > 1 else gS
+    g0 = gS.copy() if order > 1 and ls else gS  # (projection: the Hessian reads neither g0 nor PHg)
     for l in range(N - 1 if ls else 0):
         for j in range(l + 1, N):
             for i in range(l + 1, j + 1):
@@ -807,6 +807,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     V = fill(like, np.inf)
     g = zeros((N,), like)
     Hc = _eye(N, like)
+    eye = _eye(N, like)  # (read only: the stand-in Hessian of runs that take no step)
     # Hc is the exact Hessian at U, evaluated with U's value and gradient (one evaluation, not two)
     carried = fill(like, False)
     if anyof(run):  # a run not asked for costs nothing
@@ -876,13 +877,13 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             Hc = where(need, H, Hc)
         bad = lnot(allfinite(Hc))
         if _it == 0:  # a start that is already converged counts as positive definite (a shift run stops at once)
-            pd0 = lor(lnot(active), land(lnot(bad), _cholesky_step(where(bad, _eye(N, like), Hc), pg, like)[1]))
+            pd0 = lor(lnot(active), land(lnot(bad), _cholesky_step(where(bad, eye, Hc), pg, like)[1]))
         status = where(land(active, bad), _NON_FINITE, status)
         active = land(active, lnot(bad))
         if not anyof(active):
             break
         iters = iters + where(active, 1.0, 0.0)
-        d, pd = _direction(where(active, Hc, _eye(N, like)), pg, free, shift, like)
+        d, pd = _direction(where(active, Hc, eye), pg, free, shift, like)
         if anyof(dedupe):  # in the quadratic regime of a basin whose minimum is above the best one: dominated
             dom = land(land(active, dedupe), land(land(pd, quadratic),
                                                   V + 2.0 * dot(g, d) > V_ref + 1e-9 * (1.0 + np.abs(V_ref))))
