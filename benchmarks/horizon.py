@@ -18,7 +18,10 @@ Two uses:
   reference ``horizon-ipopt-per-run`` (casadi/IPOPT from every start, one
   problem at a time, the ``solver="ipopt"`` path), medians in us per
   run-step, at R = 200, N = 5 on (5.19) (least squares: P propagated) and
-  (3.37) (projection). Target >= 100x.
+  (3.37) (projection). Target >= 100x. Then (not ``--quick``) ``horizon-montecarlo-study``: the
+  Monte Carlo study of docs/extensions.md with its horizon variants, timed (:func:`study`; target
+  <= 180 s on 2 cores).
+* ``python benchmarks/horizon.py --study DIR --out study.json``: that study alone, its tables in DIR.
 * ``python benchmarks/horizon.py --problems 10000 --out horizon_agreement.json``:
   the agreement study: over (3.37), (5.19), (6.36) and N in {2, 5, 10}, Newton's
   V_N against IPOPT's best of the same starts; every problem where IPOPT is
@@ -43,14 +46,15 @@ from pathlib import Path
 import numpy as np
 
 try:
-    from dualopt.bench import CaseResult, timed
+    from dualopt.bench import CaseResult, children_cpu, timed
 except ImportError:  # pragma: no cover - run as a script outside the package
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from dualopt.bench import CaseResult, timed
+    from dualopt.bench import CaseResult, children_cpu, timed
 
 from dualopt import horizon_newton as hn
 from dualopt.controllers.horizon import DualHorizon, get_nlp
-from dualopt.experiments.extensions import PLANT_ESTIMATOR, PLANT_REFERENCE
+from dualopt.experiments.extensions import (MC_SWEEP_FILES, PLANT_ESTIMATOR, PLANT_REFERENCE, montecarlo_sweeps,
+                                            run_montecarlo)
 from dualopt.simulate import RunConfig, simulate
 
 AGREE_RTOL = 1e-9
@@ -158,7 +162,8 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
 
 
 def cases(log, quick: bool = False) -> list:
-    """Bench rows: R = 200 (quick: 10), N = 5, on (5.19) and (3.37); the compiled solver's build time first."""
+    """Bench rows: R = 200 (quick: 10), N = 5, on (5.19) and (3.37); the compiled solver's build time first;
+    then (not quick) the Monte Carlo study's time (:func:`study`)."""
     R = 10 if quick else 200
     build = compile_seconds()
     log(f"  compiled Newton solver built in {build['seconds']:.2f} s (disk cache {build['folder'] or 'off'}: "
@@ -185,6 +190,14 @@ def cases(log, quick: bool = False) -> list:
                        m["newton_single_us"], reference=ref, ratio=m["ratio_single"]),
             CaseResult(ref, R, 1, m["ipopt_us"] * R * 1e-6, m["ipopt_us"]),
         ]
+    if not quick:  # the Monte Carlo study with its horizon variants (minutes): issue 14's time target
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            st = study(tmp, log=log)
+        runs = sum(r["runs"] for r in st["files"])
+        out.append(CaseResult("horizon-montecarlo-study", runs, 400, st["wall_s"], st["wall_s"], "s/study",
+                              target="<= 180 s on 2 cores", met=st["wall_s"] <= 180.0, notes=st))
     return out
 
 
@@ -320,6 +333,50 @@ def check(store_dir, engine: str = "auto", log=print) -> dict:
             "ipopt_lower_total": len(lower), "ipopt_lower": lower}
 
 
+#: The Monte Carlo study of docs/extensions.md with its horizon variants (issue 14's time target): the
+#: 7200-run study files, then the horizon-variant files (dual-horizon N = 1, 2, 5, 10; (5.19) also the
+#: expected cost N = 2, 5, 10)
+STUDY_FILES = MC_SWEEP_FILES + ("examples/montecarlo_horizon_eq3.37.toml", "examples/montecarlo_horizon_eq5.19.toml")
+
+
+def study(out_dir, workers: int = 2, files=STUDY_FILES, log=print) -> dict:
+    """Time the Monte Carlo study: each file run by :func:`run_montecarlo` on the ``processes`` executor
+    (``workers`` processes) into ``out_dir/<file stem>``, one file after another, as docs/extensions.md
+    runs it.
+
+    ``out_dir`` must be empty or absent: a finished chunk found there is reused, not run, and the time
+    would not be the study's. Returns ``{"files": [{file, runs, wall_s, cpu_parent_s, cpu_workers_s,
+    load_before, load_after}], "wall_s", "cpu_s", "workers"}`` (CPU: user + system of this process and of
+    the finished worker processes).
+    """
+    import os
+
+    from dualopt.errors import ConfigError
+
+    out = Path(out_dir)
+    if out.exists() and any(out.iterdir()):
+        raise ConfigError("--study", f"{out} is not empty: a study's time needs a fresh folder (finished chunks "
+                          "found there are reused, not run)")
+    rows = []
+    for name in files:
+        load0 = os.getloadavg()[0]
+        c0, k0, t0 = time.process_time(), children_cpu(), time.perf_counter()
+        table = run_montecarlo(montecarlo_sweeps([name]), out / Path(name).stem, executor="processes",
+                               workers=workers)
+        wall = time.perf_counter() - t0
+        row = {"file": name, "runs": int(len(table)), "wall_s": wall, "cpu_parent_s": time.process_time() - c0,
+               "cpu_workers_s": children_cpu() - k0, "load_before": load0, "load_after": os.getloadavg()[0],
+               "lost_chunks": len(table.attrs.get("failed", []))}
+        rows.append(row)
+        log(f"  {name}: {row['runs']} runs, {wall:.1f} s wall, CPU {row['cpu_workers_s']:.1f} s in the workers + "
+            f"{row['cpu_parent_s']:.1f} s, load {load0:.2f} -> {row['load_after']:.2f}")
+    total = sum(r["wall_s"] for r in rows)
+    cpu = sum(r["cpu_parent_s"] + r["cpu_workers_s"] for r in rows)
+    log(f"  the study: {sum(r['runs'] for r in rows)} runs, {total:.1f} s wall, {cpu:.1f} s CPU, {workers} workers "
+        "(target <= 180 s on 2 cores)")
+    return {"files": rows, "wall_s": total, "cpu_s": cpu, "workers": workers}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--problems", type=int, default=10_000)
@@ -329,11 +386,15 @@ def main(argv=None) -> int:
     ap.add_argument("--n-ipopt", type=int, default=None, help="--speed: IPOPT on the first K problems only")
     ap.add_argument("--store", metavar="DIR", help="sample the study's problems, store them with IPOPT's costs")
     ap.add_argument("--check", metavar="DIR", help="this tree's Newton on the problems --store wrote")
+    ap.add_argument("--study", metavar="DIR", help="time the Monte Carlo study and its horizon variants into DIR "
+                    "(fresh; the tables are written there), 2 worker processes")
     a = ap.parse_args(argv)
     if a.store:
         store(a.store, a.problems, a.seed)
         return 0
-    if a.check:
+    if a.study:
+        doc = study(a.study)
+    elif a.check:
         doc = check(a.check)
     elif a.speed:
         doc = {"compile": compile_seconds(),

@@ -31,20 +31,12 @@ import time
 from pathlib import Path
 
 try:
-    from dualopt.bench import CaseResult, timed
+    from dualopt.bench import CaseResult, children_cpu, timed
 except ImportError:  # pragma: no cover - run as a script outside the package
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from dualopt.bench import CaseResult, timed
+    from dualopt.bench import CaseResult, children_cpu, timed
 
 from dualopt import optimal
-
-def _children_cpu() -> float:
-    """CPU seconds of this process's finished children (the sweep's worker processes)."""
-    import resource
-
-    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return ru.ru_utime + ru.ru_stime
-
 
 def _points(grid: optimal.Grid) -> int:
     return grid.n_eta * grid.n_beta
@@ -82,13 +74,13 @@ def cases(log, quick: bool = False, out=None) -> list:
     from dualopt.registry import EXPERIMENTS, load_all
 
     load_all()
-    c0, k0 = time.process_time(), _children_cpu()
+    c0, k0 = time.process_time(), children_cpu()
     # the target is for 2 cores: the sweeps' chunks on a process per core (the results do not depend on it)
     st, outcome = timed(lambda: EXPERIMENTS["ext-optimal-integrator"].run(executor="processes"))
     out.append(CaseResult("ext-optimal-integrator", int(outcome.params["runs"]), 100, st, st, "s/study",
                           target="<= 600 s", met=st <= 600.0,
                           notes={"verdict": outcome.verdict.status, "seconds": outcome.data.get("seconds"),
-                                 "cpu_s": time.process_time() - c0, "workers_cpu_s": _children_cpu() - k0,
+                                 "cpu_s": time.process_time() - c0, "workers_cpu_s": children_cpu() - k0,
                                  "load_average": list(os.getloadavg())}))
     log(f"  study: {st:.1f} s (target <= 600 s)")
     if save is not None:

@@ -94,6 +94,15 @@ def timed(fn, repeat: int = 1, warmup: int = 0, clock=time.perf_counter):
     return (times[mid] if len(times) % 2 else 0.5 * (times[mid - 1] + times[mid])), out
 
 
+def children_cpu() -> float:
+    """CPU seconds (user + system) of this process's finished children, e.g. a sweep's worker processes once
+    their pool has shut down."""
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
 def find_cases(path: str | Path | None = None) -> Path:
     """``benchmarks/cases.py`` next to the package (source checkout), or ``path``."""
     if path is not None:

@@ -454,3 +454,21 @@ def test_agreement_store_then_check(tmp_path, monkeypatch):
     doc = bh.check(tmp_path, log=quiet)
     assert doc["ipopt_lower_total"] == 2 and doc["rows"][0]["vs_stored_better"] == 2
     assert [x["index"] for x in doc["ipopt_lower"]] == [0, 1]
+
+
+def test_study_timer_runs_every_file_in_workers_and_refuses_a_used_folder(tmp_path):
+    bh = _bench_horizon()
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text('[base]\nplant = "eq3.37"\nsteps = 12\nestimator = "projection"\n'
+                     '[grid]\nseed = {range = [0, 3]}\n[[grid.variant]]\nlabel = "N=2"\n'
+                     'controller = "dual-horizon"\ncontroller_options = {horizon = 2}\n[sweep]\nchunk_size = 2\n')
+    lines = []
+    doc = bh.study(tmp_path / "out", workers=2, files=(str(sweep),), log=lines.append)
+    (row,) = doc["files"]
+    assert row["runs"] == 3 and row["lost_chunks"] == 0
+    assert row["cpu_workers_s"] > 0.0  # the runs were simulated in the worker processes, not here
+    assert doc["wall_s"] == row["wall_s"] > 0.0 and doc["cpu_s"] >= row["cpu_workers_s"]
+    assert (tmp_path / "out" / "tiny" / "eq3.37" / "results.csv").exists()
+    assert "the study: 3 runs" in lines[-1]
+    with pytest.raises(ConfigError, match="not empty"):  # a finished chunk there would be reused, not timed
+        bh.study(tmp_path / "out", files=(str(sweep),), log=lines.append)
