@@ -454,6 +454,9 @@ def simulate(
         if theta_hat_s is not None:
             theta_hat_s[j] = state.theta_hat
         theta_true_s[j] = plant.theta_at(k)
+        # a run that ended at an earlier step has no law info: the law saw its zeroed state (nan, as the
+        # compiled loop records it); a run ending at this step keeps the info of the law's last decision
+        ended = None if all_active else stop_index < j
         for name, val in out.info.items():
             buf = info_s.get(name)
             if buf is None:
@@ -462,6 +465,8 @@ def simulate(
                 buf = info_s[name] = np.empty((steps, R))  # rows are written as the loop goes
                 buf[:j] = np.nan
             buf[j] = val
+            if ended is not None:
+                buf[j, ended] = np.nan
         for name, buf in info_s.items():  # by name: with a record filter info_s and out.info hold other names
             if name not in out.info:  # a recorded series the law did not give at this step
                 buf[j] = np.nan

@@ -304,9 +304,6 @@ def test_batch_equals_single():
             np.testing.assert_array_equal(batch.run(r)[key], single[key])
 
 
-@pytest.mark.xfail(strict=True, reason="the engines differ outside the runs' valid steps: after run 1's stop rule "
-                   "ends it at k = 6 (run 0 goes on to k = 33) the numpy engine records the law's info for the stopped "
-                   "run (the law on its zeroed state), the compiled loop NaN (dualopt/compiled.py, end of _loop)")
 def test_stopped_runs_info_tail():
     """The law's info of a run stopped before the others: the same batch arrays on both engines after its stop."""
     a, b = _both(CONFIGS["dual-plant-model-a-priori-stop"])

@@ -71,9 +71,6 @@ def test_wittenmark_numerator_rows():
     assert all(e.data == {"N": 0.0} for e in b.events)
 
 
-@pytest.mark.xfail(strict=True, reason="dualopt.controllers.dual.Wittenmark.numerator_event formats N with !r: the "
-                   "numpy engine passes a numpy float and its text reads 'N = np.float64(0.0)', the compiled "
-                   "engine's 'N = 0.0'")
 def test_wittenmark_numerator_text():
     a, b = _both(dict(WITTENMARK_NUMERATOR, steps=2))
     assert [e.message for e in a.events] == [e.message for e in b.events]

@@ -204,7 +204,7 @@ def test_wittenmark_nonpositive_numerator_drops_the_learning_term():
     assert [(e.k, e.run, e.kind) for e in out.events] == [(9, 1, "wittenmark-numerator")]
     N1 = out.info["N"][1]
     assert N1 < 0 and out.events[0].data == {"N": N1}
-    assert out.events[0].message == (f"wittenmark: numerator of (5.8) N = {N1!r} not positive (P not positive "
+    assert out.events[0].message == (f"wittenmark: numerator of (5.8) N = {float(N1)!r} not positive (P not positive "
                                      "definite); learning term dropped this step")
     np.testing.assert_allclose(out.u[1], -b1[1] * fe[1] / (b1[1] ** 2 + 0.2), rtol=1e-10)
     assert c.last_problem.params["lam"][1] == 0.0 and c.last_problem.params["lam"][0] == 1.0

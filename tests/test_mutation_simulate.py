@@ -333,6 +333,18 @@ def test_a_scalar_input_is_given_to_every_run():
     assert res.series["u"].tolist() == [[0.5] * STEPS] * R
 
 
+def test_a_run_ended_before_has_no_law_info():
+    """The law's info of a run from the step after its end is nan (the law saw its zeroed state), and the step it
+    ended at keeps the info of the law's last decision (the compiled loop records the same)."""
+    res, _ = run(Scripted(U, stop={3: np.array([False, True, False])}))  # run 1 ends at k = 3
+    assert res.stop_index.tolist() == [STEPS, 2, STEPS]
+    assert res.series["k_seen"][1, :3].tolist() == [1.0, 2.0, 3.0] and np.isnan(res.series["k_seen"][1, 3:]).all()
+    assert res.series["k_seen"][0].tolist() == res.series["k_seen"][2].tolist() == [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
+    res, _ = run(Scripted(np.where(np.arange(STEPS)[:, None] == 1, [0.0, np.inf, 0.0], U)))  # run 1: u = inf at k = 2
+    assert res.stop_index.tolist() == [STEPS, 1, STEPS]
+    assert res.series["k_seen"][1, :2].tolist() == [1.0, 2.0] and np.isnan(res.series["k_seen"][1, 2:]).all()
+
+
 def test_info_series_appear_and_vanish():
     def info(k, R):
         out = {"always": np.full(R, float(k))}
