@@ -126,6 +126,37 @@ CONFIGS = {
                                            runs=2, y_init=[[0.5, 0.5], [1.0, 1.0]]),
     "dual-plant-model-zero-4.6-b1": dict(PM, alpha=0.5, controller_options=dict(PM_OPTS, model_init="zero",
                                                                                 schedule="4.6", b1_sign=-1.0)),
+    # |u| = diverge_limit (u_max) and |y(1)| = diverge_limit are not divergence: the limit is |x| > limit
+    "u-at-diverge-limit": dict(BASE, plant={"a": [-0.5, 0.0], "b": [0.1, 0.05]}, controller="one-step-ahead",
+                               alpha=None, lam=None, controller_options={"u_max": 2.0}, diverge_limit=2.0, steps=100),
+    "y-at-diverge-limit": dict(BASE, plant={"a": [-1.0, 0.0], "b": [1.0, 0.5]}, y_init=[3.0, 0.0], u_init=[0.0],
+                               u_first=[0.0], diverge_limit=3.0, steps=30),
+    "disturbance": dict(BASE, plant_options={"disturbance": 0.25}, runs=2, noise_std=0.05, seed=[1, 2], steps=100),
+    # u_max of the laws whose u_max no other configuration makes active
+    "cautious-u_max": dict(BASE, controller="cautious", estimator="rls", alpha=None, lam=None, runs=2,
+                           noise_std=0.05, seed=[1, 2], controller_options={"u_max": 0.5}),
+    "dual-ls-u_max": dict(BASE, controller="dual-ls", estimator="rls", runs=3, noise_std=0.05, seed=[1, 2, 3],
+                          controller_options={"u_max": 0.5}),
+    "wittenmark-u_max": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0, alpha=0.1,
+                             lam=0.5, runs=2, noise_std=0.05, seed=[1, 2], steps=200, controller_options={"u_max": 0.5}),
+    "dual-taylor-u_max": dict(BASE, controller="dual-taylor", runs=2, noise_std=0.05, seed=[1, 2],
+                              controller_options={"u_max": 0.5}),
+    # the decision rows of dual-ls and Wittenmark (their own parameter layouts): an even cost at a zero
+    # reference from rest, and an iteration cap of 3
+    "dual-ls-degenerate": dict(BASE, controller="dual-ls", estimator="rls", reference="zero", steps=30),
+    "wittenmark-degenerate": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0,
+                                  alpha=0.1, lam=0.5, reference="zero", steps=30),
+    "dual-ls-maxiter": dict(BASE, controller="dual-ls", estimator="rls", runs=3, noise_std=0.05, seed=[1, 2, 3],
+                            controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}, steps=100),
+    "wittenmark-maxiter": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0, alpha=0.1,
+                               lam=0.5, runs=2, noise_std=0.05, seed=[1, 2], steps=100,
+                               controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}),
+    # (6.37) reads z'z: the plant-and-model law's schedule other than (4.6)
+    "dual-plant-model-6.37": dict(PM, alpha=0.5, controller_options=dict(PM_OPTS, schedule="6.37")),
+    # E of degree 4 reads y(k-4), the oldest entry of the history (H = max(n, m) + 2 = 4)
+    "model-reference-E5": dict(BASE, controller="model-reference", alpha=None, lam=None,
+                               controller_options={"E": [1.0, -0.5, 0.06, 0.01, 0.005], "H": [0.3, 0.2, 0.06]},
+                               steps=100),
     # known-parameter masks (issue 19 item 1): the integrator with a1 = 1 known, and b2 of (3.37) known
     "known-a1-integrator-rls": dict(BASE, plant={"a": [1.0], "b": [0.5]}, controller="cautious", estimator="rls",
                                     alpha=None, lam=None, theta0=[1.0, 0.2], P0=4.0, known=["a1"], runs=2,
@@ -163,6 +194,16 @@ def test_compiled_equals_numpy(name):
     if name == "cautious-known-b1-zero":
         assert np.all(b.series["u"] == 0.0) and np.all(b.stop_index == 20)
         assert [(e.k, e.kind) for e in b.events] == [(k, "non-finite") for k in range(1, 21)]
+    if name == "u-at-diverge-limit":
+        assert np.all(np.abs(b.series["u"]) == 2.0) and np.all(b.stop_index == 100) and not b.events
+    if name == "y-at-diverge-limit":
+        assert abs(b.series["y"][0, 0]) == 3.0 and b.stop_index[0] == 30
+    if name.endswith("-u_max") and name.split("-u_max")[0] in ("cautious", "dual-ls", "wittenmark", "dual-taylor"):
+        assert np.abs(b.series["u"]).max() == 0.5
+    if name in ("dual-ls-degenerate", "wittenmark-degenerate"):
+        assert [e.kind for e in b.events] == ["bracket-degenerate"]
+    if name in ("dual-ls-maxiter", "wittenmark-maxiter"):
+        assert {e.kind for e in b.events} == {"max-iterations"}
     if name == "padilla-schedule-4.6-clipped":
         assert np.nanmax(b.series["lam"]) == 1.0 and np.nanmin(b.series["lam"]) < 1.0
     if name.startswith("goodwin"):

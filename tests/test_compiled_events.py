@@ -71,6 +71,13 @@ def test_wittenmark_numerator_rows():
     assert all(e.data == {"N": 0.0} for e in b.events)
 
 
+def test_wittenmark_numerator_without_learning_term():
+    """lam = 0: N = 0 as above, but there is no learning term to drop, so no event."""
+    a, b = _both(dict(WITTENMARK_NUMERATOR, lam=0.0))
+    assert_same_runs(a, b)
+    assert not b.events and np.all(b.series["N"] == 0.0)
+
+
 def test_wittenmark_numerator_text():
     a, b = _both(dict(WITTENMARK_NUMERATOR, steps=2))
     assert [e.message for e in a.events] == [e.message for e in b.events]
