@@ -24,6 +24,7 @@ PM_OPTS = {"online_test": "prediction-error", "eps": 1e-4, "delta": 1e-4, "y_lim
 PM = dict(BASE, plant="eq3.8", estimator="rls", controller="dual-plant-model", alpha=0.1, lam=None, P0=10000.0,
           theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0], reference="zero", steps=150,
           controller_options=PM_OPTS)
+SINE = {"name": "sine", "period": 20, "amplitude": 1.5}
 PP = dict(BASE, plant="eq6.36", controller="dual-pole-placement", theta0=[1.0, -0.5, 0.1, 0.2], alpha=1.0, lam=10.0,
           steps=200)
 
@@ -157,6 +158,21 @@ CONFIGS = {
     "model-reference-E5": dict(BASE, controller="model-reference", alpha=None, lam=None,
                                controller_options={"E": [1.0, -0.5, 0.06, 0.01, 0.005], "H": [0.3, 0.2, 0.06]},
                                steps=100),
+    # the plant-and-model law's model started from a plant regressor with u(-1) != 0 (model_init = plant)
+    "dual-plant-model-u_init": dict(PM, u_init=[0.3], theta0=[0.1, -0.05, 0.1, 0.05]),
+    # a sine reference (y* other than +-1: a product and a quotient of it differ) and E0 != 1 in (2.16)
+    "model-reference-sine-E0": dict(BASE, controller="model-reference", alpha=None, lam=None, reference=SINE,
+                                    controller_options={"E": [2.0, -1.0, 0.12], "H": [0.6, 0.4, 0.12]}, steps=100),
+    # pole placement's y*(k-1-i) before k = 1 (the references before the run) on a sine: y*(0) = 0, y*(N) = -1.5
+    "pole-placement-sine": dict(PP, controller="pole-placement", alpha=None, lam=None, reference=SINE, steps=95),
+    # dual pole placement: (6.21) reads u_c of (6.14); an even cost at a zero reference from rest
+    "dual-pole-placement-6.21": dict(PP, controller_options={"schedule": "6.21"}, steps=100),
+    "dual-pole-placement-degenerate": dict(PP, reference="zero", steps=30),
+    "dual-ls-policy-global": dict(BASE, controller="dual-ls", estimator="rls", runs=3, noise_std=0.05,
+                                  seed=[1, 2, 3], controller_options={"policy": "global"}),
+    "wittenmark-policy-global": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0,
+                                     alpha=0.1, lam=0.5, runs=2, noise_std=0.05, seed=[1, 2], steps=200,
+                                     controller_options={"policy": "global"}),
     # known-parameter masks (issue 19 item 1): the integrator with a1 = 1 known, and b2 of (3.37) known
     "known-a1-integrator-rls": dict(BASE, plant={"a": [1.0], "b": [0.5]}, controller="cautious", estimator="rls",
                                     alpha=None, lam=None, theta0=[1.0, 0.2], P0=4.0, known=["a1"], runs=2,
@@ -200,7 +216,7 @@ def test_compiled_equals_numpy(name):
         assert abs(b.series["y"][0, 0]) == 3.0 and b.stop_index[0] == 30
     if name.endswith("-u_max") and name.split("-u_max")[0] in ("cautious", "dual-ls", "wittenmark", "dual-taylor"):
         assert np.abs(b.series["u"]).max() == 0.5
-    if name in ("dual-ls-degenerate", "wittenmark-degenerate"):
+    if name in ("dual-ls-degenerate", "wittenmark-degenerate", "dual-pole-placement-degenerate"):
         assert [e.kind for e in b.events] == ["bracket-degenerate"]
     if name in ("dual-ls-maxiter", "wittenmark-maxiter"):
         assert {e.kind for e in b.events} == {"max-iterations"}
@@ -375,6 +391,18 @@ def test_each_series_recorded_alone(name):
     full = run_config(cfg, engine="numpy")
     assert set(alone.series) == {name}
     assert alone.series[name].dtype == full.series[name].dtype
+    np.testing.assert_allclose(alone.series[name], full.series[name], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("config, name", [("dual-plant-model", "y_m"), ("dual-plant-model-a-priori-stop", "y")])
+def test_plant_model_series_recorded_alone(config, name):
+    """The plant-and-model law (its own info branch of the loop, and the step its stop rule ends) records only
+    what is asked for."""
+    cfg = CONFIGS[config]
+    plant, est, ctrl, kw = RunConfig.from_dict(cfg).build()
+    alone = simulate(plant, est, ctrl, **dict(kw, engine="compiled"), record=(name,))
+    full = run_config(cfg, engine="numpy")
+    assert set(alone.series) == {name}
     np.testing.assert_allclose(alone.series[name], full.series[name], rtol=1e-12, atol=1e-12)
 
 

@@ -20,10 +20,11 @@ from engine_compare import assert_same_runs  # the one comparison of the two eng
 pytest.importorskip("numba")
 
 #: an unstable plant under u = 0 (cautious with b1 known to be 0: (5.3) is 0/0, u = 0 with an event each step):
-#: y grows as 3^k until the least-squares update overflows, theta_hat(k) is not finite and the run stops
+#: y grows as 3^k until the least-squares update overflows, theta_hat(k) is not finite and the run stops (run 1,
+#: started 1e-50 lower, about a hundred steps later)
 ESTIMATE_NONFINITE = dict(plant={"a": [-3.0, 0.1], "b": [1.0, 0.5]}, controller="cautious", estimator="rls",
-                          known=["b1"], theta0=[0.5, 0.1, 0.0, 0.3], y_init=[1.0, 0.0], diverge_limit=1e300,
-                          steps=500)
+                          known=["b1"], theta0=[0.5, 0.1, 0.0, 0.3], y_init=[[1.0, 0.0], [1e-50, 0.0]],
+                          diverge_limit=1e300, runs=2, steps=500)
 #: Wittenmark with b1 known: P_bb = 0, so N of (5.8) is 0 at every step (the learning term dropped)
 WITTENMARK_NUMERATOR = dict(plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0, alpha=0.1, lam=0.5,
                             known=["b1"], theta0=[0.1, 0.1, 1.0, 0.1], steps=20)
@@ -52,11 +53,27 @@ def _both(cfg):
 def test_estimate_nonfinite_stops_the_run():
     a, b = _both(ESTIMATE_NONFINITE)
     assert_same_runs(a, b)
-    last = b.events[-1]
-    assert (last.kind, last.message) == ("non-finite", "theta_hat became non-finite: run stopped")
-    assert last.k == b.stop_index[0] + 1 < ESTIMATE_NONFINITE["steps"]
-    assert np.all(np.isfinite(last.data["h"])) and np.isfinite(last.data["y"]) and abs(last.data["y"]) > 1e100
-    assert len(b.events) == last.k + 1  # (5.3)'s event at every step 1..k, then the estimate's
+    for r in (0, 1):  # run 1 starts 1e-50 lower and ends later: the first run's stop does not end the second
+        rows = [e for e in b.events if e.run == r]
+        last = rows[-1]
+        assert (last.kind, last.message) == ("non-finite", "theta_hat became non-finite: run stopped")
+        assert last.k == b.stop_index[r] + 1 < ESTIMATE_NONFINITE["steps"]
+        assert np.all(np.isfinite(last.data["h"])) and np.isfinite(last.data["y"]) and abs(last.data["y"]) > 1e100
+        assert len(rows) == last.k + 1  # (5.3)'s event at every step 1..k, then the estimate's
+    assert b.stop_index[0] < b.stop_index[1]
+
+
+@pytest.mark.parametrize("name", ["y", "u", "theta_hat"])
+def test_estimate_nonfinite_series_recorded_alone(name):
+    """The stop step's outputs are written only for the series recorded (the others have no buffer)."""
+    from dualopt.simulate import RunConfig, simulate
+
+    full = run_config(ESTIMATE_NONFINITE, engine="numpy")
+    plant, est, ctrl, kw = RunConfig.from_dict(ESTIMATE_NONFINITE).build()
+    alone = simulate(plant, est, ctrl, **dict(kw, engine="compiled"), record=(name,))
+    assert set(alone.series) == {name}
+    np.testing.assert_array_equal(alone.stop_index, full.stop_index)
+    np.testing.assert_allclose(alone.series[name], full.series[name], rtol=1e-12, atol=0)
 
 
 #: the numpy engine's wittenmark-numerator text prints N with repr(): ``np.float64(0.0)`` under numpy 2, where
