@@ -25,6 +25,7 @@ PM = dict(BASE, plant="eq3.8", estimator="rls", controller="dual-plant-model", a
           theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0], reference="zero", steps=150,
           controller_options=PM_OPTS)
 SINE = {"name": "sine", "period": 20, "amplitude": 1.5}
+P33 = {"a": [-1.2, 0.5, -0.1], "b": [1.0, 0.4, 0.2]}  # n = m = 3
 PP = dict(BASE, plant="eq6.36", controller="dual-pole-placement", theta0=[1.0, -0.5, 0.1, 0.2], alpha=1.0, lam=10.0,
           steps=200)
 
@@ -173,6 +174,14 @@ CONFIGS = {
     "wittenmark-policy-global": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0,
                                      alpha=0.1, lam=0.5, runs=2, noise_std=0.05, seed=[1, 2], steps=200,
                                      controller_options={"policy": "global"}),
+    # orders above 2 (regressor entries, histories and the model's regressor beyond the first lags) and the
+    # plant-and-model law at n = m = 1: specialisations of their own
+    "dual-projection-n3-m3": dict(BASE, plant=P33, theta0=[0.1] * 6, runs=2, noise_std=0.05, seed=[1, 2], steps=100),
+    "pole-placement-n3-m3": dict(PP, plant=P33, controller="pole-placement", alpha=None, lam=None,
+                                 theta0=[-1.0, 0.4, -0.1, 0.8, 0.3, 0.1], reference=SINE, steps=95),
+    "dual-plant-model-n3-m3": dict(PM, plant=P33, theta0=[0.1, -0.05, 0.02, 0.1, 0.05, 0.02], u_init=[0.3, -0.2],
+                                   y_init=[0.5, 0.5, 0.2]),
+    "dual-plant-model-n1-m1": dict(PM, plant="eq7.30", theta0=[0.5, 0.1], y_init=[0.5], u_init=[0.3]),
     # known-parameter masks (issue 19 item 1): the integrator with a1 = 1 known, and b2 of (3.37) known
     "known-a1-integrator-rls": dict(BASE, plant={"a": [1.0], "b": [0.5]}, controller="cautious", estimator="rls",
                                     alpha=None, lam=None, theta0=[1.0, 0.2], P0=4.0, known=["a1"], runs=2,
