@@ -89,12 +89,18 @@ def generate(source: str, keep: Path) -> dict:
     mutmut keeps a function's results until that function changes), so an edit elsewhere in the file
     re-makes only the edited functions' mutants. The functions are mutated alone
     (:func:`mutation_score.only_functions`: the same numbers as in the whole file, in a fraction of
-    libcst's time), and the lines mapped back to ``source``.
+    libcst's time), and the lines mapped back to ``source``. A cached function's mutants keep the first line
+    the function had (``first``): an edit above it moves its lines, not its text, so they are moved with it
+    (test selection goes by line).
     """
     here = _functions(source)
     wanted = [fn for fn in FUNCTIONS if fn in here]
     cached = {fn: keep / f"mutants-{fn}-{here[fn][1]}.json" for fn in wanted}
-    missing = [fn for fn in wanted if not cached[fn].exists()]
+
+    def placed(path: Path) -> bool:  # a cache file that records where its function started
+        return path.exists() and all("first" in m for m in json.loads(path.read_text(encoding="utf-8")).values())
+
+    missing = [fn for fn in wanted if not placed(cached[fn])]
     if missing:
         from mutmut.mutation.file_mutation import mutate_file_contents
 
@@ -116,13 +122,15 @@ def generate(source: str, keep: Path) -> dict:
             fn = c["function"]
             shift = here[fn][0] - there[fn][0]
             text = texts[short].replace(f"def {short}(", f"def {fn[2:]}(", 1)  # x_f__mutmut_N -> f
-            made[fn][name] = dict(c, hash=here[fn][1], lines=[span.start_line + shift, span.end_line + shift],
-                                  text=text)
+            made[fn][name] = dict(c, hash=here[fn][1], first=here[fn][0],
+                                  lines=[span.start_line + shift, span.end_line + shift], text=text)
         for fn in missing:
             write_json(cached[fn], made[fn])
     out = {}
     for fn in wanted:
-        out.update(json.loads(cached[fn].read_text(encoding="utf-8")))
+        for name, m in json.loads(cached[fn].read_text(encoding="utf-8")).items():
+            moved = here[fn][0] - m["first"]  # the function's lines now, wherever it started when made
+            out[name] = dict(m, first=here[fn][0], lines=[x + moved for x in m["lines"]])
     return out
 
 

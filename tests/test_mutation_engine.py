@@ -115,3 +115,21 @@ def test_statement_starts_cover_lines_the_tracer_never_reports(harness):
     assert 4 not in hit and 6 not in hit and {2, 3, 5} <= hit
     starts = harness.statement_starts(source)
     assert (starts[3], starts[4], starts[5], starts[6], starts[2], starts[1]) == (3, 3, 5, 5, 2, 1)
+
+
+def test_cached_mutants_move_with_their_function(harness, tmp_path, monkeypatch):
+    """An edit above a function moves its lines, not its text: its cached mutants (keyed by the text) are given
+    the lines the function has now, so each still names the lines it changes."""
+    monkeypatch.setattr(harness, "FUNCTIONS", ["x__put"])
+    source = harness.SOURCE.read_text(encoding="utf-8")
+    before = harness.generate(source, tmp_path)
+    moved_source = "# one\n# two\n# three\n" + source
+    after = harness.generate(moved_source, tmp_path)  # from the cache: the function's text is the same
+    assert len(list(tmp_path.glob("mutants-x__put-*.json"))) == 1
+    assert set(after) == set(before)
+    lines = moved_source.splitlines()
+    for name, m in after.items():
+        assert m["lines"] == [x + 3 for x in before[name]["lines"]]
+        new = harness.mutated_source(moved_source, m["function"], m["text"]).splitlines()
+        changed = [i + 1 for i, (a, b) in enumerate(zip(lines, new)) if a != b]
+        assert changed == list(range(m["lines"][0], m["lines"][1] + 1))
