@@ -43,7 +43,7 @@ def assert_same_data(x, y, tol):
         np.testing.assert_allclose(ya, xa, rtol=tol, atol=tol, equal_nan=True)
 
 
-def assert_same_runs(a, b, tol=1e-12, message=None):
+def assert_same_runs(a, b, tol=1e-12):
     """Two results of one configuration, ``a`` from the numpy engine and ``b`` from the compiled one, the same.
 
     Parameters
@@ -54,9 +54,6 @@ def assert_same_runs(a, b, tol=1e-12, message=None):
         Tolerance of the series of :data:`SERIES` (relative to ``1 + |x|`` per run, absolute and relative on the
         whole arrays) and of the event data (:func:`assert_same_data`); the other series (k, y_ref, theta_true,
         the law's info) agree to 1e-9, every series with the same dtype and shape, NaN where the other has NaN.
-    message : callable, optional
-        Applied to the numpy engine's event texts before they are compared: a known difference of the texts,
-        named (with an ``xfail`` test of its own) where it is used.
     """
     np.testing.assert_array_equal(a.stop_index, b.stop_index)
     assert set(a.series) == set(b.series)
@@ -69,30 +66,19 @@ def assert_same_runs(a, b, tol=1e-12, message=None):
         for key in ("k", "y_ref", "theta_true", "alpha", "lam", "u_c", "u_l", "solver_status"):
             if key in ra.series:
                 np.testing.assert_allclose(rb[key], ra[key], rtol=1e-9, atol=1e-9, err_msg=key)
-    stop = np.asarray(a.stop_index)
-    for key in a.series:  # whole arrays too: stopped runs carry zeros / their frozen estimate, and the steps
-        x, y = np.asarray(a.series[key]), np.asarray(b.series[key])  # after every run stopped 0 or NaN
+    for key in a.series:  # whole arrays too: stopped runs carry zeros / their frozen estimate / NaN info, and the
+        x, y = np.asarray(a.series[key]), np.asarray(b.series[key])  # steps after every run stopped 0 or NaN
         assert (x.dtype, x.shape) == (y.dtype, y.shape), (key, x.dtype, y.dtype, x.shape, y.shape)
-        if key in SERIES:
-            np.testing.assert_allclose(y, x, rtol=tol, atol=tol, equal_nan=True, err_msg=key)
-            continue
-        # the others up to each run's stop step and after every run stopped: in between, a stopped run's law
-        # info is the law's output on its zeroed state on the numpy engine and NaN on the compiled one
-        # (tests/test_compiled.py::test_stopped_runs_info_tail)
-        steps = x.shape[1]
-        j_end = steps if np.any(stop == steps) else int(stop.max()) + 1
-        cols = np.arange(steps)[None, :]
-        keep = (cols <= stop[:, None]) | (cols >= j_end)
-        np.testing.assert_allclose(y[keep], x[keep], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
+        t = tol if key in SERIES else 1e-9
+        np.testing.assert_allclose(y, x, rtol=t, atol=t, equal_nan=True, err_msg=key)
     # the rows, with the types of their step and run (Python ints on both engines)
     ka = [(e.k, e.run, e.kind, type(e.k), type(e.run)) for e in a.events]
     kb = [(e.k, e.run, e.kind, type(e.k), type(e.run)) for e in b.events]
     assert ka == kb
     for ea, eb in zip(a.events, b.events):  # one definition of the event texts, and the same data
-        text = ea.message if message is None else message(ea.message)
-        assert NUMBER.sub("#", text) == NUMBER.sub("#", eb.message), (text, eb.message)
+        assert NUMBER.sub("#", ea.message) == NUMBER.sub("#", eb.message), (ea.message, eb.message)
         # the numbers in the texts, printed to 6 significant digits: equal to that precision
         np.testing.assert_allclose([float(x) for x in NUMBER.findall(eb.message)],
-                                   [float(x) for x in NUMBER.findall(text)], rtol=2e-6, atol=1e-12,
-                                   err_msg=text)
+                                   [float(x) for x in NUMBER.findall(ea.message)], rtol=2e-6, atol=1e-12,
+                                   err_msg=ea.message)
         assert_same_data(ea.data, eb.data, tol)

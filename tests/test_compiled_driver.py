@@ -92,7 +92,9 @@ def test_one_long_run():
 def test_event_buffer_second_pass():
     """More event rows than the buffer's first size (4 R + 2 N + 1024 = 2244 for 3000 rows): the loop runs
     again with room for all, from cleared outputs (the rows after a stopped run's end stay 0)."""
-    a, b = run_config(EVENTFUL, engine="numpy"), run_config(EVENTFUL, engine="compiled")
+    # the loop's own series (str's constant alpha series is the driver's: tests/test_compiled.py::
+    # test_stopped_runs_constant_alpha_tail)
+    a, b = _both_direct(EVENTFUL, record=("y", "u", "e", "eta", "theta_hat"))
     R, N = EVENTFUL["runs"], EVENTFUL["steps"]
     assert len(b.events) > 4 * R + 2 * N + 1024
     assert (b.stop_index[1], b.stop_index[3]) == (4, 0) and (b.stop_index == N).sum() == R - 2

@@ -8,8 +8,6 @@ compiles (n = m = 2).
 
 from __future__ import annotations
 
-import re
-
 import numpy as np
 import pytest
 
@@ -76,14 +74,9 @@ def test_estimate_nonfinite_series_recorded_alone(name):
     np.testing.assert_allclose(alone.series[name], full.series[name], rtol=1e-12, atol=0)
 
 
-#: the numpy engine's wittenmark-numerator text prints N with repr(): ``np.float64(0.0)`` under numpy 2, where
-#: the compiled engine's prints ``0.0`` (see test_wittenmark_numerator_text)
-_NP_REPR = re.compile(r"np\.float64\(([^)]*)\)")
-
-
 def test_wittenmark_numerator_rows():
     a, b = _both(WITTENMARK_NUMERATOR)
-    assert_same_runs(a, b, message=lambda text: _NP_REPR.sub(r"\1", text))
+    assert_same_runs(a, b)
     assert [e.kind for e in b.events] == ["wittenmark-numerator"] * WITTENMARK_NUMERATOR["steps"]
     assert all(e.data == {"N": 0.0} for e in b.events)
 
