@@ -38,6 +38,7 @@ except ImportError:  # pragma: no cover - run as a script outside the package
 
 from dualopt import optimal
 
+
 def _points(grid: optimal.Grid) -> int:
     return grid.n_eta * grid.n_beta
 

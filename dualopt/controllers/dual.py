@@ -388,8 +388,8 @@ class Wittenmark(_QuinticLaw):
     def numerator_event(self, k: int, r: int, N: float) -> Event:
         """The ``wittenmark-numerator`` event of run r (both engines)."""
         return Event(k, int(r), "wittenmark-numerator",
-                     f"{self.name}: numerator of (5.8) N = {float(N)!r} not positive (P not positive definite); learning "
-                     "term dropped this step", {"N": float(N)})
+                     f"{self.name}: numerator of (5.8) N = {float(N)!r} not positive (P not positive definite); "
+                     "learning term dropped this step", {"N": float(N)})
 
     def control(self, ctx):
         b1, free_err, events = self._b1(ctx)
