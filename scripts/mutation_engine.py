@@ -43,11 +43,13 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse  # noqa: E402
 import ast  # noqa: E402
+import contextlib  # noqa: E402
 import fnmatch  # noqa: E402
 import hashlib  # noqa: E402
 import json  # noqa: E402
 import signal  # noqa: E402
 import sys  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -189,6 +191,29 @@ def memoise_numpy_engine() -> None:
     sim.simulate = simulate  # run_config looks it up at each call
 
 
+@contextlib.contextmanager
+def trace_lines(path: str, hit: set[int]):
+    """Add to ``hit`` the lines of the file ``path`` that run inside the block, in this thread and in the threads
+    started inside it (the compiled driver splits a batch over a thread pool: :func:`threading.settrace`)."""
+    def tracer(frame, event, arg):
+        if frame.f_code.co_filename != path:
+            return None
+
+        def line(frame, event, arg):
+            if event == "line":
+                hit.add(frame.f_lineno)
+            return line
+        return line
+
+    sys.settrace(tracer)
+    threading.settrace(tracer)
+    try:
+        yield hit
+    finally:
+        sys.settrace(None)
+        threading.settrace(None)  # type: ignore[arg-type]
+
+
 class Harness:
     """The pytest plugin that runs the clean pass and then every mutant (in :meth:`pytest_runtestloop`)."""
 
@@ -204,23 +229,9 @@ class Harness:
         usable = {}
         for item in items:
             hit: set[int] = set()
-
-            def tracer(frame, event, arg, hit=hit):
-                if frame.f_code.co_filename != path:
-                    return None
-
-                def line(frame, event, arg):
-                    if event == "line":
-                        hit.add(frame.f_lineno)
-                    return line
-                return line
-
             t0 = time.perf_counter()
-            sys.settrace(tracer)
-            try:
+            with trace_lines(path, hit):
                 reports = runtestprotocol(item, log=False, nextitem=None)
-            finally:
-                sys.settrace(None)
             if all(r.passed for r in reports):
                 usable[item.nodeid] = (time.perf_counter() - t0, hit, item)
             else:

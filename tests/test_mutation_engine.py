@@ -133,3 +133,20 @@ def test_cached_mutants_move_with_their_function(harness, tmp_path, monkeypatch)
         new = harness.mutated_source(moved_source, m["function"], m["text"]).splitlines()
         changed = [i + 1 for i, (a, b) in enumerate(zip(lines, new)) if a != b]
         assert changed == list(range(m["lines"][0], m["lines"][1] + 1))
+
+
+def test_lines_run_in_a_thread_pool_are_traced(harness, tmp_path):
+    """The clean pass sees the lines a test runs in worker threads too (the compiled driver's thread split)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    path = tmp_path / "work.py"
+    path.write_text("def work(x):\n    y = x + 1\n    return y\n", encoding="utf-8")
+    ns: dict = {}
+    exec(compile(path.read_text(encoding="utf-8"), str(path), "exec"), ns)  # noqa: S102
+    hit: set[int] = set()
+    with harness.trace_lines(str(path), hit):
+        with ThreadPoolExecutor(2) as pool:
+            assert list(pool.map(ns["work"], [1, 2])) == [2, 3]
+    assert {2, 3} <= hit
+    ns["work"](5)  # after the block nothing is traced
+    assert hit == {2, 3}
