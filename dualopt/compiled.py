@@ -1305,6 +1305,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             continue
         if name in consts:
             rows_ = np.repeat(np.asarray(consts[name], float)[:, None], N, axis=1)
+            rows_[np.arange(N)[None, :] > stop[:, None]] = np.nan  # a run's law info ends with it (as the loop's)
             rows_[:, j_end:] = np.nan
             series[name] = rows_
         else:

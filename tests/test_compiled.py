@@ -378,9 +378,6 @@ def test_stopped_runs_info_tail():
         np.testing.assert_allclose(b.series[key], a.series[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
 
 
-@pytest.mark.xfail(strict=True, reason="dualopt.compiled.simulate_compiled makes str's constant alpha series itself "
-                   "and writes NaN only after every run stopped (rows_[:, j_end:]); the numpy engine, since 59b31af, "
-                   "writes a stopped run's law info NaN from the step after its end")
 def test_stopped_runs_constant_alpha_tail():
     """str's alpha series of a run stopped before the others: NaN after its end on both engines."""
     cfg = dict(CONFIGS["str-alpha0-guard"], runs=2, y_init=[[0.0, 0.0], [3.0, 3.0]], diverge_limit=4.0, steps=10)
