@@ -9,10 +9,17 @@ import re
 
 import numpy as np
 
+from dualopt.simulate import run_config
+
 #: the per-step series compared to ``tol`` (the others, k, y_ref, ..., to 1e-9)
 SERIES = ("y", "u", "e", "eta", "theta_hat")
 #: a number as the event texts print one (``.6g`` and friends)
 NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?inf|nan")
+
+
+def run_both(cfg):
+    """``(numpy engine's run, compiled engine's run)`` of the configuration ``cfg`` (a RunConfig dict)."""
+    return run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
 
 
 def assert_same_data(x, y, tol):

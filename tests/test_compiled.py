@@ -14,7 +14,7 @@ import pytest
 from dualopt.errors import ConfigError
 from dualopt.simulate import RunConfig, run_config, simulate
 
-from engine_compare import SERIES, assert_same_data, assert_same_runs  # the one comparison of the two engines
+from engine_compare import SERIES, assert_same_data, assert_same_runs, run_both  # the one comparison of the engines
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("numba") is None,
                                 reason="numba not installed (optional extra dualopt[fast])")
@@ -196,13 +196,9 @@ CONFIGS = {
 }
 
 
-def _both(cfg):
-    return run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
-
-
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_compiled_equals_numpy(name):
-    a, b = _both(CONFIGS[name])
+    a, b = run_both(CONFIGS[name])
     # Newton follows d2V/du2, whose numpy and scalar generated targets differ by round-off (a few
     # 1e-12 absolute on random inputs): the roots agree to the stopping rule, not to the last bit.
     assert_same_runs(a, b, tol=1e-9 if "newton" in name else 1e-12)
@@ -284,7 +280,7 @@ def test_per_run_weights_run_compiled():
 
     cfg = dict(BASE, runs=3, noise_std=0.05, seed=[1, 2, 3], steps=100)
     alphas, lams = [0.05, 0.1, 0.2], [0.5, 1.0, 2.0]
-    a, b = _both(dict(cfg, alpha=PerRunWeight(alphas), lam=PerRunWeight(lams)))
+    a, b = run_both(dict(cfg, alpha=PerRunWeight(alphas), lam=PerRunWeight(lams)))
     assert b.meta["engine"] == "compiled"
     assert_same_runs(a, b)
     for r in range(3):
@@ -353,7 +349,7 @@ def test_pole_placement_laws_agree_on_identical_inputs():
 def test_event_data_rebuilds_the_problem():
     from dualopt.problem import StepProblem
 
-    _, b = _both(CONFIGS["dual-pole-placement-singular-u_max"])
+    _, b = run_both(CONFIGS["dual-pole-placement-singular-u_max"])
     ev = next(e for e in b.events if e.kind == "bracket-invalid")
     prob = StepProblem.from_dict(ev.data)
     res = prob.solve()
@@ -372,7 +368,7 @@ def test_batch_equals_single():
 
 def test_stopped_runs_info_tail():
     """The law's info of a run stopped before the others: the same batch arrays on both engines after its stop."""
-    a, b = _both(CONFIGS["dual-plant-model-a-priori-stop"])
+    a, b = run_both(CONFIGS["dual-plant-model-a-priori-stop"])
     assert list(a.stop_index) == list(b.stop_index) == [33, 6]
     for key in ("alpha", "u_c", "y_m"):
         np.testing.assert_allclose(b.series[key], a.series[key], rtol=1e-9, atol=1e-9, equal_nan=True, err_msg=key)
@@ -381,7 +377,7 @@ def test_stopped_runs_info_tail():
 def test_stopped_runs_constant_alpha_tail():
     """str's alpha series of a run stopped before the others: NaN after its end on both engines."""
     cfg = dict(CONFIGS["str-alpha0-guard"], runs=2, y_init=[[0.0, 0.0], [3.0, 3.0]], diverge_limit=4.0, steps=10)
-    a, b = _both(cfg)
+    a, b = run_both(cfg)
     assert list(a.stop_index) == list(b.stop_index) == [10, 4]
     np.testing.assert_array_equal(b.series["alpha"], a.series["alpha"])
 

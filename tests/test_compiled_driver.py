@@ -16,7 +16,7 @@ import pytest
 
 from dualopt.simulate import RunConfig, run_config, simulate
 
-from engine_compare import assert_same_runs  # the one comparison of the two engines
+from engine_compare import assert_same_runs, run_both  # the one comparison of the two engines
 
 pytest.importorskip("numba")
 
@@ -76,7 +76,7 @@ def test_threads_split_per_run_inputs(monkeypatch):
     R = 20
     cfg = dict(BASE, runs=R, noise_std=0.05, seed=list(range(R)), steps=15,
                u_first=[[0.1 * r, -0.05 * r] for r in range(R)])
-    a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+    a, b = run_both(cfg)
     assert b.meta["threads"] == 2
     np.testing.assert_array_equal(b.series["u"][:, :2], np.array(cfg["u_first"]))
     assert_same_runs(a, b)
@@ -85,7 +85,7 @@ def test_threads_split_per_run_inputs(monkeypatch):
 def test_one_long_run():
     """One run longer than the event buffer's fixed part (2 N > 4 R + 1024): the buffer still has room."""
     cfg = dict(BASE, steps=600, runs=1)
-    a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+    a, b = run_both(cfg)
     assert_same_runs(a, b)
 
 
@@ -142,7 +142,7 @@ def test_per_run_alpha_of_the_weighted_law():
 
     cfg = dict(BASE, controller="str", lam=None, alpha=PerRunWeight([0.05, 0.1, 0.4]), runs=3, noise_std=0.05,
                seed=[1, 2, 3], steps=30)
-    a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+    a, b = run_both(cfg)
     assert b.meta["engine"] == "compiled"
     assert_same_runs(a, b)
     np.testing.assert_array_equal(b.series["alpha"][:, 0], [0.05, 0.1, 0.4])

@@ -10,9 +10,8 @@ because the two LAPACK builds are not guaranteed to be the same.
 import numpy as np
 import pytest
 
-from dualopt.simulate import run_config
 
-from engine_compare import assert_same_runs  # the one comparison of the two engines (tests/test_compiled.py's)
+from engine_compare import assert_same_runs, run_both  # the one comparison of the two engines
 
 pytest.importorskip("numba")
 
@@ -47,7 +46,7 @@ CONFIGS = {
 @pytest.mark.parametrize("name", list(CONFIGS))
 def test_error_free_compiled_equals_numpy(name):
     cfg = CONFIGS[name]
-    a, b = run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
+    a, b = run_both(cfg)
     assert b.meta["engine"] == "compiled"
     assert_same_runs(a, b)
     kinds = {e.kind for e in a.events}

@@ -13,7 +13,7 @@ import pytest
 
 from dualopt.simulate import run_config
 
-from engine_compare import assert_same_runs  # the one comparison of the two engines
+from engine_compare import assert_same_runs, run_both  # the one comparison of the two engines
 
 pytest.importorskip("numba")
 
@@ -44,12 +44,8 @@ CAUTIOUS_UNDERFLOW = dict(plant="eq3.37", controller="cautious", estimator="rls"
                           theta0=[0.5, 0.1, 1e-200, 0.3], steps=20)
 
 
-def _both(cfg):
-    return run_config(cfg, engine="numpy"), run_config(cfg, engine="compiled")
-
-
 def test_estimate_nonfinite_stops_the_run():
-    a, b = _both(ESTIMATE_NONFINITE)
+    a, b = run_both(ESTIMATE_NONFINITE)
     assert_same_runs(a, b)
     for r in (0, 1):  # run 1 starts 1e-50 lower and ends later: the first run's stop does not end the second
         rows = [e for e in b.events if e.run == r]
@@ -75,7 +71,7 @@ def test_estimate_nonfinite_series_recorded_alone(name):
 
 
 def test_wittenmark_numerator_rows():
-    a, b = _both(WITTENMARK_NUMERATOR)
+    a, b = run_both(WITTENMARK_NUMERATOR)
     assert_same_runs(a, b)
     assert [e.kind for e in b.events] == ["wittenmark-numerator"] * WITTENMARK_NUMERATOR["steps"]
     assert all(e.data == {"N": 0.0} for e in b.events)
@@ -83,18 +79,18 @@ def test_wittenmark_numerator_rows():
 
 def test_wittenmark_numerator_without_learning_term():
     """lam = 0: N = 0 as above, but there is no learning term to drop, so no event."""
-    a, b = _both(dict(WITTENMARK_NUMERATOR, lam=0.0))
+    a, b = run_both(dict(WITTENMARK_NUMERATOR, lam=0.0))
     assert_same_runs(a, b)
     assert not b.events and np.all(b.series["N"] == 0.0)
 
 
 def test_wittenmark_numerator_text():
-    a, b = _both(dict(WITTENMARK_NUMERATOR, steps=2))
+    a, b = run_both(dict(WITTENMARK_NUMERATOR, steps=2))
     assert [e.message for e in a.events] == [e.message for e in b.events]
 
 
 def test_pole_placement_degenerate_rows():
-    a, b = _both(POLE_PLACEMENT_DEGENERATE)
+    a, b = run_both(POLE_PLACEMENT_DEGENERATE)
     assert_same_runs(a, b)
     assert [e.kind for e in b.events] == ["pole-placement-degenerate"] * POLE_PLACEMENT_DEGENERATE["steps"]
     assert b.events[0].message == "p0 b1_hat + q0 = 1e-13: (6.10) has no solution, u = 0"
@@ -103,7 +99,7 @@ def test_pole_placement_degenerate_rows():
 
 def test_sylvester_singular_after_a_design():
     """Remark 1 of ch. 6 with a design kept from an earlier step: the event says the previous P, Q are reused."""
-    a, b = _both(SYLVESTER_AFTER_A_DESIGN)
+    a, b = run_both(SYLVESTER_AFTER_A_DESIGN)
     assert_same_runs(a, b)
     sylv = [e for e in b.events if e.kind == "sylvester-singular"]
     assert [e.k for e in sylv] == [2, 3, 4, 5, 6]
@@ -112,7 +108,7 @@ def test_sylvester_singular_after_a_design():
 
 
 def test_cautious_nonfinite_names_b1_hat_and_P_bb():
-    a, b = _both(CAUTIOUS_UNDERFLOW)
+    a, b = run_both(CAUTIOUS_UNDERFLOW)
     assert_same_runs(a, b)
     assert [e.kind for e in b.events] == ["non-finite"] * 20
     assert b.events[0].data == {"b1_hat": 1e-200, "P_bb": 0.0} and "b1_hat = 1e-200, P_bb = 0" in b.events[0].message
