@@ -101,8 +101,8 @@ __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 # Controller and estimator codes of the kernel.
 LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
 LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX, LAW_MODEL_REF, LAW_PP, LAW_DPP, LAW_DPM = 8, 9, 10, 11, 12, 13, 14
-LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "certainty-equivalence": LAW_OSA,
-             "dual-projection": LAW_PROJ, "dual-ls": LAW_LS, "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
+LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "dual-projection": LAW_PROJ, "dual-ls": LAW_LS,
+             "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
              "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK,
              "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX, "model-reference": LAW_MODEL_REF,
              "pole-placement": LAW_PP, "dual-pole-placement": LAW_DPP, "dual-plant-model": LAW_DPM}
@@ -977,7 +977,7 @@ def _gains(w, R: int) -> np.ndarray:
 def _info_layout(controller) -> tuple[tuple, np.ndarray]:
     """The law's info series (in the loop's order) and ``law_idx`` (closed-form laws' output indices)."""
     outputs = getattr(controller, "OUTPUTS", ())
-    if controller.name in ("str", "one-step-ahead", "certainty-equivalence", "cautious"):
+    if controller.name in ("str", "one-step-ahead", "cautious"):
         return (), np.array([-2], np.int64)
     if controller.name == "model-reference":
         return ("y_model",), np.array([-2], np.int64)
@@ -1035,8 +1035,7 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
-    if t in (WeightedOneStepAhead, OneStepAhead, ModelReference) and controller.b1_sign not in (None, 1, -1, 1.0,
-                                                                                               -1.0):
+    if t in (WeightedOneStepAhead, OneStepAhead, ModelReference) and controller.b1_sign not in (None, 1.0, -1.0):
         return f"b1_sign = {controller.b1_sign!r}"
     if t is DualPlantModel and controller.weights.schedule == "6.21":
         return "schedule '6.21' for dual-plant-model (it has no certainty-equivalence input u_c)"
@@ -1111,7 +1110,7 @@ def _plant_series(plant, N: int) -> tuple[np.ndarray, np.ndarray]:
 
 def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta0: np.ndarray,
                       y_hist: np.ndarray, u_hist: np.ndarray, y_ref: np.ndarray, rng, diverge_limit: float,
-                      ref_pre: np.ndarray | None = None, u_first: np.ndarray | None = None,
+                      ref_pre: np.ndarray, u_first: np.ndarray | None = None,
                       wanted, config: dict | None, ref_description: str, threads: int | None = None):
     """Run the compiled loop; the arguments are those :func:`dualopt.simulate.simulate` prepared.
 
@@ -1125,6 +1124,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         Initial histories [y(0), y(-1), ...], [u(-1), u(-2), ...].
     y_ref : (steps,) array
         y*(1), ..., y*(N).
+    ref_pre : (H + 1,) array
+        The references before k = 1, y*(-H), ..., y*(0) (read by model-reference and pole placement).
     rng
         What :func:`dualopt.simulate.make_rng` returned (used only for a noisy plant).
     diverge_limit : float
@@ -1176,9 +1177,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     spec = (law, est, n, m)
     loop = kernel(*spec)
     state = estimator.init(theta0)
-    P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))
-    if est == EST_RLS and not np.all(state.P == P0):  # pragma: no cover - P0 is one matrix for all runs
-        raise ConfigError("P0", "the compiled engine needs one P(0) for every run")
+    P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))  # one P(0) for every run (estimator.init)
     outputs = getattr(controller, "OUTPUTS", ())
     fpar = np.array([0.0, 0.0, getattr(controller, "b1_min", 1e-6), 0.0 if sign is None else float(sign),
                      0.0 if u_max is None else float(u_max),
@@ -1231,7 +1230,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         law_par = np.concatenate([np.atleast_1d(getattr(controller, "E", [1.0])),
                                   np.atleast_1d(getattr(controller, "H", [0.0]))]).astype(float)
     law_par = np.ascontiguousarray(law_par, dtype=float)
-    ref_pre = c(np.zeros(y_hist.shape[1] + 1) if ref_pre is None else ref_pre)
+    ref_pre = c(ref_pre)
     forced = c(np.zeros((R, 0)) if u_first is None else u_first)  # u(0), u(1), ... imposed (u_first)
 
     def run_chunk(r0: int, r1: int):
@@ -1265,7 +1264,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         run_chunk(0, 0)
         _note_first_call(spec, time.perf_counter() - t0)
     # Runs are independent: split the batch over threads (the kernel releases the GIL).
-    n_threads = max(1, min(int(threads or 1), R // _MIN_RUNS_PER_THREAD))
+    n_threads = max(1, min(int(threads), R // _MIN_RUNS_PER_THREAD))
     edges = np.linspace(0, R, n_threads + 1).astype(int)
     if n_threads == 1:
         chunks = [run_chunk(0, R)]
