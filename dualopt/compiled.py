@@ -1317,8 +1317,8 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     import copy
     import functools
 
-    events = EventList(build=functools.partial(_events, copy.copy(controller), law, n, p, ev_k[:n_ev],
-                                               ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev], u_max, diverge_limit,
+    events = EventList(build=functools.partial(_events, copy.copy(controller), law, p, ev_k[:n_ev],
+                                               ev_run[:n_ev], ev_code[:n_ev], ev_data[:n_ev], diverge_limit,
                                                copy.copy(estimator)))
     from dualopt.simulate import result_config
 
@@ -1352,7 +1352,7 @@ def _decision_events(controller, data, codes, ks, runs, rows) -> dict:
     return out
 
 
-def _events(controller, law, n, p, ks, runs, codes, data, u_max, diverge_limit, estimator=None) -> list[Event]:
+def _events(controller, law, p, ks, runs, codes, data, diverge_limit, estimator=None) -> list[Event]:
     """Turn the kernel's (k, run, code, data) rows into :class:`Event` objects, in the numpy engine's order.
 
     The decision events of the dual laws are made by the numpy engine's own

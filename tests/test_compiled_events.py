@@ -129,8 +129,8 @@ def test_window_singular_row_reads_back_as_the_estimators_event():
     est = ef.ErrorFreeEstimator()
     from dualopt.controllers.certainty import OneStepAhead
 
-    got = C._events(OneStepAhead(), C.LAW_OSA, 2, p, np.array([7]), np.array([2]), np.array([C.EV_EF_SING]), data, None,
-                    1e8, est)
+    got = C._events(OneStepAhead(), C.LAW_OSA, p, np.array([7]), np.array([2]), np.array([C.EV_EF_SING]), data, 1e8,
+                    est)
     want = ef.singular_event(7, 2, H)
     assert [(e.k, e.run, e.kind, e.message, e.data) for e in got] == [(want.k, want.run, want.kind, want.message,
                                                                       want.data)]
