@@ -247,10 +247,10 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     N = yref.shape[0]
     p = n + m
     H = y_hist0.shape[1]
-    b1_min, b1_sign = fpar[2], fpar[3]
-    u_max, xtol, rtol = fpar[4], fpar[5], fpar[6]
-    est_a, est_c, mu, diverge_limit = fpar[7], fpar[8], fpar[9], fpar[10]
-    free = fpar[11:11 + p]  # 1.0: estimated, 0.0: known (held at theta0), dualopt.estimators.free_regressor
+    b1_min, b1_sign = fpar[0], fpar[1]
+    u_max, xtol, rtol = fpar[2], fpar[3], fpar[4]
+    est_a, est_c, mu, diverge_limit = fpar[5], fpar[6], fpar[7], fpar[8]
+    free = fpar[9:9 + p]  # 1.0: estimated, 0.0: known (held at theta0), dualopt.estimators.free_regressor
     has_umax = ipar[0] == 1
     maxiter = ipar[1]
     rec_y, rec_u, rec_e, rec_eta, rec_th, rec_info = ipar[2], ipar[3], ipar[4], ipar[5], ipar[6], ipar[7]
@@ -295,11 +295,11 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
     th_prev = np.empty(p)
     for i in range(p - 1):
         others[i] = i if i < n else i + 1
-    # the error-free estimator of ch. 7 (dualopt.error_free): fpar[11 + p:] = [rtol, change_tol, on_change,
+    # the error-free estimator of ch. 7 (dualopt.error_free): fpar[9 + p:] = [rtol, change_tol, on_change,
     # fraction, b1_min, escalate, the fractions of its tries...]; each run's window and the work arrays
-    ef_rtol, ef_change_tol, ef_on_change = fpar[11 + p], fpar[12 + p], fpar[13 + p] == 1.0
-    ef_fraction, ef_b1_min, ef_escalate = fpar[14 + p], fpar[15 + p], fpar[16 + p] == 1.0
-    ef_fr = fpar[17 + p:] if est == 2 else fpar[:0]
+    ef_rtol, ef_change_tol, ef_on_change = fpar[9 + p], fpar[10 + p], fpar[11 + p] == 1.0
+    ef_fraction, ef_b1_min, ef_escalate = fpar[12 + p], fpar[13 + p], fpar[14 + p] == 1.0
+    ef_fr = fpar[15 + p:] if est == 2 else fpar[:0]
     ef_rows = np.zeros((p, p))
     ef_ys = np.zeros(p)
     S1, V1, W1 = np.zeros((p + 1, p)), np.zeros(p + 1), np.zeros((p + 1, 2 * p + 1))
@@ -1179,7 +1179,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     state = estimator.init(theta0)
     P0 = state.P[0].copy() if est == EST_RLS else np.zeros((p, p))  # one P(0) for every run (estimator.init)
     outputs = getattr(controller, "OUTPUTS", ())
-    fpar = np.array([0.0, 0.0, getattr(controller, "b1_min", 1e-6), 0.0 if sign is None else float(sign),
+    fpar = np.array([getattr(controller, "b1_min", 1e-6), 0.0 if sign is None else float(sign),
                      0.0 if u_max is None else float(u_max),
                      getattr(controller, "xtol", 1e-12), getattr(controller, "rtol", 0.0),
                      getattr(estimator, "a", 1.0), getattr(estimator, "c", 1.0),
