@@ -38,6 +38,7 @@ Two uses:
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -56,6 +57,7 @@ from dualopt.controllers.horizon import DualHorizon, get_nlp
 from dualopt.experiments.extensions import (MC_SWEEP_FILES, PLANT_ESTIMATOR, PLANT_REFERENCE, montecarlo_sweeps,
                                             run_montecarlo)
 from dualopt.simulate import RunConfig, simulate
+from dualopt.sweep import parse_sweep
 
 AGREE_RTOL = 1e-9
 PLANTS = ("eq3.37", "eq5.19", "eq6.36")
@@ -334,20 +336,21 @@ def check(store_dir, engine: str = "auto", log=print) -> dict:
 
 
 #: The Monte Carlo study of docs/extensions.md with its horizon variants (issue 14's time target): the
-#: 7200-run study files, then the horizon-variant files (dual-horizon N = 1, 2, 5, 10; (5.19) also the
-#: expected cost N = 2, 5, 10)
-STUDY_FILES = MC_SWEEP_FILES + ("examples/montecarlo_horizon_eq3.37.toml", "examples/montecarlo_horizon_eq5.19.toml")
+#: horizon-variant files (dual-horizon N = 1, 2, 5, 10; (5.19) also the expected cost N = 2, 5, 10), then the
+#: 7200-run study files. One stream of chunks on one pool, the dearest sweeps first: the short chunks of the
+#: 7200 runs (compiled engine) fill the pool while the last horizon chunks finish.
+STUDY_FILES = ("examples/montecarlo_horizon_eq5.19.toml", "examples/montecarlo_horizon_eq3.37.toml") + MC_SWEEP_FILES
 
 
 def study(out_dir, workers: int = 2, files=STUDY_FILES, log=print) -> dict:
-    """Time the Monte Carlo study: each file run by :func:`run_montecarlo` on the ``processes`` executor
-    (``workers`` processes) into ``out_dir/<file stem>``, one file after another, as docs/extensions.md
-    runs it.
+    """Time the Monte Carlo study: every file's sweep by one :func:`run_montecarlo` call on the ``processes``
+    executor (``workers`` processes, one pool for all of them) into ``out_dir/<file stem>/<plant>``.
 
     ``out_dir`` must be empty or absent: a finished chunk found there is reused, not run, and the time
-    would not be the study's. Returns ``{"files": [{file, runs, wall_s, cpu_parent_s, cpu_workers_s,
-    load_before, load_after}], "wall_s", "cpu_s", "workers"}`` (CPU: user + system of this process and of
-    the finished worker processes).
+    would not be the study's. Returns ``{"files": [{file, runs, done_s, lost_chunks}], "wall_s", "cpu_s",
+    "cpu_parent_s", "cpu_workers_s", "workers", "load_before", "load_after"}`` (``done_s``: from the start
+    until that file's table was written; CPU: user + system of this process and of the finished worker
+    processes).
     """
     import os
 
@@ -357,24 +360,28 @@ def study(out_dir, workers: int = 2, files=STUDY_FILES, log=print) -> dict:
     if out.exists() and any(out.iterdir()):
         raise ConfigError("--study", f"{out} is not empty: a study's time needs a fresh folder (finished chunks "
                           "found there are reused, not run)")
-    rows = []
+    sweeps, source = {}, {}
     for name in files:
-        load0 = os.getloadavg()[0]
-        c0, k0, t0 = time.process_time(), children_cpu(), time.perf_counter()
-        table = run_montecarlo(montecarlo_sweeps([name]), out / Path(name).stem, executor="processes",
-                               workers=workers)
-        wall = time.perf_counter() - t0
-        row = {"file": name, "runs": int(len(table)), "wall_s": wall, "cpu_parent_s": time.process_time() - c0,
-               "cpu_workers_s": children_cpu() - k0, "load_before": load0, "load_after": os.getloadavg()[0],
-               "lost_chunks": len(table.attrs.get("failed", []))}
+        for plant, doc in montecarlo_sweeps([name]).items():
+            key = f"{Path(name).stem}/{plant}"
+            sweeps[key], source[key] = doc, name
+    load0 = os.getloadavg()[0]
+    c0, k0, t0 = time.process_time(), children_cpu(), time.perf_counter()
+    table = run_montecarlo(sweeps, out, executor="processes", workers=workers)
+    wall = time.perf_counter() - t0
+    cpu_parent, cpu_workers = time.process_time() - c0, children_cpu() - k0
+    load1 = os.getloadavg()[0]
+    rows = []
+    for key, seconds in table.attrs["sweep_seconds"].items():
+        row = {"file": source[key], "runs": parse_sweep(copy.deepcopy(sweeps[key])).n_runs, "done_s": seconds,
+               "lost_chunks": sum(1 for f in table.attrs["failed"] if f[0] == key)}
         rows.append(row)
-        log(f"  {name}: {row['runs']} runs, {wall:.1f} s wall, CPU {row['cpu_workers_s']:.1f} s in the workers + "
-            f"{row['cpu_parent_s']:.1f} s, load {load0:.2f} -> {row['load_after']:.2f}")
-    total = sum(r["wall_s"] for r in rows)
-    cpu = sum(r["cpu_parent_s"] + r["cpu_workers_s"] for r in rows)
-    log(f"  the study: {sum(r['runs'] for r in rows)} runs, {total:.1f} s wall, {cpu:.1f} s CPU, {workers} workers "
-        "(target <= 180 s on 2 cores)")
-    return {"files": rows, "wall_s": total, "cpu_s": cpu, "workers": workers}
+        log(f"  {row['file']}: {row['runs']} runs, its table written at {seconds:.1f} s")
+    cpu = cpu_parent + cpu_workers
+    log(f"  the study: {len(table)} runs, {wall:.1f} s wall, CPU {cpu_workers:.1f} s in the workers + "
+        f"{cpu_parent:.1f} s, {workers} workers, load {load0:.2f} -> {load1:.2f} (target <= 180 s on 2 cores)")
+    return {"files": rows, "wall_s": wall, "cpu_s": cpu, "cpu_parent_s": cpu_parent, "cpu_workers_s": cpu_workers,
+            "workers": workers, "load_before": load0, "load_after": load1}
 
 
 def main(argv=None) -> int:

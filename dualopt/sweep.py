@@ -87,6 +87,13 @@ need ``dualopt`` installed, same version), or to a local cluster of
 ``--workers`` processes when no scheduler is given. Results come back to
 this process, which writes the chunk files.
 
+``dualopt sweep A.toml B.toml ... --out DIR`` (several files, :func:`run_sweeps`)
+runs each into ``DIR/<file stem>``, on one executor: its workers are started
+once, and they go on with the next sweep's chunks while the last ones of a
+sweep still run, so a study of several sweep files loses no worker time
+between them. Each folder is the one ``dualopt sweep FILE --out
+DIR/<file stem>`` would write, and resumes the same way.
+
 Resuming, exclusivity, failures
 -------------------------------
 A running sweep owns ``DIR`` through an OS lock on ``DIR/.lock``: a second
@@ -147,6 +154,7 @@ import time
 import tomllib
 from array import array
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, cast, overload
@@ -733,46 +741,52 @@ def iter_tasks(sw: Sweep):
 PILOT_GROUPS = 4
 
 
-def check_sweep_time(sw: Sweep, out: Path, executor: str = "inprocess", workers: int | None = None,
-                     file=None) -> float | None:
-    """Estimate the time of the chunks of ``sw`` not yet finished in ``out``, print it, refuse it past ``--max-time``.
+def check_sweep_time(jobs, executor: str = "inprocess", workers: int | None = None, file=None) -> float | None:
+    """Estimate the time of the chunks still to run of the sweeps ``jobs`` (``(sweep, out)`` pairs), print it,
+    refuse it past ``--max-time``: one estimate and one check for all of them (:func:`run_sweeps`).
 
     Measured (:func:`dualopt.resources.measure_loop_rate`) on the first chunk of each of the first
-    :data:`PILOT_GROUPS` groups, through :func:`run_chunk` with fewer steps and runs; a finished chunk
-    (its manifest is there) costs nothing; ``processes`` and ``dask`` divide by the workers. Small
-    sweeps are not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in seconds, or None.
+    :data:`PILOT_GROUPS` groups of each sweep, through :func:`run_chunk` with fewer steps and runs; a
+    finished chunk (its manifest is in ``out``) costs nothing; ``processes`` and ``dask`` divide by the
+    workers. Small work is not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in
+    seconds, or None.
     """
     from dualopt.resources import LoopRate, check_time, measure_loop_rate, pilot_wanted
     from dualopt.simulate import RunConfig
 
-    chunk_dir = Path(out) / "chunks"
-    todo = []  # (group index, steps, runs) of the chunks still to run
-    for gi, g in enumerate(sw.plan_groups):
-        steps = int(g["config"].get("steps", RunConfig.steps))
-        for j in range(g["n_chunks"]):
-            if not _chunk_paths(chunk_dir, g["first_chunk"] + j)[1].exists():
-                todo.append((gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
-    if not todo or not pilot_wanted(sum(s * r for _, s, r in todo)):
+    todo = []  # (sweep, group index, steps, runs) of the chunks still to run
+    for sw, out in jobs:
+        chunk_dir = Path(out) / "chunks"
+        for gi, g in enumerate(sw.plan_groups):
+            steps = int(g["config"].get("steps", RunConfig.steps))
+            for j in range(g["n_chunks"]):
+                if not _chunk_paths(chunk_dir, g["first_chunk"] + j)[1].exists():
+                    todo.append((id(sw), gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
+    if not todo or not pilot_wanted(sum(s * r for _, _, s, r in todo)):
         return None
-    rates: dict[int, LoopRate] = {}
-    for gi, g in enumerate(sw.plan_groups):
-        if len(rates) < PILOT_GROUPS and any(t[0] == gi for t in todo):
-            task = _task(sw, g, 0, g["first_chunk"])
+    rates: dict[tuple[int, int], LoopRate] = {}
+    for sw, _out in jobs:
+        timed = 0
+        for gi, g in enumerate(sw.plan_groups):
+            if timed < PILOT_GROUPS and any(t[:2] == (id(sw), gi) for t in todo):
+                task = _task(sw, g, 0, g["first_chunk"])
 
-            def run(s, r, task=task):
-                run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
+                def run(s, r, task=task):
+                    run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
 
-            rates[gi] = measure_loop_rate(run, len(task["rows"]))
+                rates[id(sw), gi] = measure_loop_rate(run, len(task["rows"]))
+                timed += 1
     a = sum(r.per_step for r in rates.values()) / len(rates)
     b = sum(r.per_step_run for r in rates.values()) / len(rates)
-    seconds = sum(s * (rates[gi].per_step + rates[gi].per_step_run * r) if gi in rates else s * (a + b * r)
-                  for gi, s, r in todo)
+    seconds = sum(s * (rates[k].per_step + rates[k].per_step_run * r) if (k := (sid, gi)) in rates
+                  else s * (a + b * r) for sid, gi, s, r in todo)
     n = 1 if executor == "inprocess" else max(1, min(workers or os.cpu_count() or 1, len(todo)))
     seconds /= n
     first = next(iter(rates.values()))
-    how = (f"{len(rates)} of {len(sw.plan_groups)} group(s) timed, e.g. {first.how}"
-           + (f"; {n} workers" if n > 1 else ""))
-    check_time(seconds, f"the sweep ({len(todo):,} chunk(s) to run)", how, "the grid or the steps", file)
+    groups = sum(len(sw.plan_groups) for sw, _ in jobs)
+    how = (f"{len(rates)} of {groups} group(s) timed, e.g. {first.how}" + (f"; {n} workers" if n > 1 else ""))
+    what = "the sweep" if len(jobs) == 1 else f"the {len(jobs)} sweeps"
+    check_time(seconds, f"{what} ({len(todo):,} chunk(s) to run)", how, "the grid or the steps", file)
     return seconds
 
 
@@ -1379,6 +1393,31 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         estimate of the chunks still to run is over it
         (:func:`check_sweep_time`).
     """
+    return run_sweeps([(sweep, out)], executor=executor, scheduler=scheduler, workers=workers, progress=progress,
+                      heatmap=heatmap, load_table=load_table, estimate_time=estimate_time)[0]
+
+
+def run_sweeps(jobs: Sequence[tuple[Sweep | str | Path | dict, str | Path]], *, executor: str = "inprocess", scheduler: str | None = None, workers: int | None = None,
+               progress: bool = True, heatmap: bool = True, load_table: bool = True,
+               estimate_time: bool = True) -> list:
+    """Run several sweeps, each into its own folder, on one executor: :func:`run_sweep` for each ``(sweep, out)``.
+
+    The options are :func:`run_sweep`'s, for every sweep. The executor (its worker processes, a dask
+    cluster) is started once for all of them, and the chunks of every sweep go through it as one stream, in
+    the order of ``jobs``: the workers go on with the next sweep's chunks while a sweep's last ones still
+    run. (With one executor per sweep, a worker waits idle at the end of each sweep, and each start costs the
+    workers' imports and compiled-code loading again.) A sweep's table and heatmap are written as soon as its
+    last chunk is in, while the workers run the later sweeps' chunks. Every check comes before any work:
+    each sweep's file and folder (two sweeps cannot share one), the memory of every table held at once
+    (``load_table``), and one time estimate of all the chunks to run, printed and checked against
+    ``--max-time`` as one. Every folder is locked (:func:`exclusive_folder`) until the last sweep is done.
+
+    Returns
+    -------
+    list
+        One result per job, in order: its table, or with ``load_table=False`` its :class:`SweepSummary`
+        (as :func:`run_sweep` returns them).
+    """
     from tqdm import tqdm
 
     from dualopt.extras import require
@@ -1390,87 +1429,131 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
         raise ConfigError("--scheduler", "only with --executor dask")
     if workers is not None and (not _is_int(workers) or workers < 1):
         raise ConfigError("--workers", f"must be an integer >= 1, got {workers!r}")
-    check_output(out, "--out", folder=True)
-    if isinstance(sweep, dict):
-        sweep = parse_sweep(sweep)
-    elif isinstance(sweep, (str, os.PathLike)):
-        sweep = load_sweep(sweep)
-    elif not isinstance(sweep, Sweep):
-        raise ConfigError("sweep", f"give a Sweep, a TOML file or its parsed table, got {type(sweep).__name__}")
-    out = Path(out)
+    runs = []
+    for sweep, out in jobs:
+        check_output(out, "--out", folder=True)
+        if isinstance(sweep, dict):
+            sweep = parse_sweep(sweep)
+        elif isinstance(sweep, (str, os.PathLike)):
+            sweep = load_sweep(sweep)
+        elif not isinstance(sweep, Sweep):
+            raise ConfigError("sweep", f"give a Sweep, a TOML file or its parsed table, got {type(sweep).__name__}")
+        runs.append(_SweepRun(sweep, Path(out)))
+    if len({r.out.resolve() for r in runs}) < len(runs):
+        raise ConfigError("--out", "two of the sweeps were given the same folder; give each its own")
     if load_table:
         from dualopt.resources import SWEEP_BYTES_PER_RUN, TABLE_BYTES_PER_RUN, check_memory
 
         per_run = SWEEP_BYTES_PER_RUN + TABLE_BYTES_PER_RUN
-        check_memory(sweep.n_runs * per_run,
-                     f"the sweep with its table in memory ({sweep.n_runs:,} runs x {per_run} B)",
+        n_runs = sum(r.sweep.n_runs for r in runs)
+        what = "the sweep with its table" if len(runs) == 1 else f"the {len(runs)} sweeps with their tables"
+        check_memory(n_runs * per_run, f"{what} in memory ({n_runs:,} runs x {per_run} B)",
                      "the grid, or call run_sweep with load_table=False (the table is then only written, "
                      "streamed; dualopt sweep works so)")
     with _executor(executor, scheduler, workers) as run_chunks:  # a bad --scheduler is refused before any work
         from dualopt.resources import time_limit
 
         if estimate_time or time_limit()[0] is not None:  # a --max-time limit is always checked
-            check_sweep_time(sweep, out, executor, workers)  # before anything is written: a refusal leaves no folder
-        out.mkdir(parents=True, exist_ok=True)
-        with exclusive_folder(out):
-            summary = _run_locked(sweep, out, tqdm, run_chunks, progress=progress, heatmap=heatmap)
-            if not load_table:
-                return SweepSummary(**summary)
-            table = read_table(summary["results"])
-    table.attrs.update(failed=summary["failed"], damaged=summary["damaged"], seconds=summary["seconds"])
-    return table
+            check_sweep_time([(r.sweep, r.out) for r in runs], executor, workers)  # before anything is written
+        with contextlib.ExitStack() as held:
+            for r in runs:
+                r.out.mkdir(parents=True, exist_ok=True)
+                held.enter_context(exclusive_folder(r.out))
+            for r in runs:
+                r.prepare()
+            with tqdm(total=sum(r.sweep.n_runs for r in runs), unit="run", desc="sweep", disable=not progress,
+                      file=sys.stderr, smoothing=0.1) as bar:
 
+                def todo():  # every sweep's plan in turn, counted in flight as its chunks leave
+                    for i, r in enumerate(runs):
+                        for task in r.todo(bar):
+                            r.in_flight += 1
+                            yield dict(task, sweep_index=i)
+                        r.planned = True
+                        if r.in_flight == 0:  # nothing of it was left to run
+                            r.finish(heatmap)
 
-def _run_locked(sweep: Sweep, out: Path, tqdm, run_chunks, *, progress, heatmap) -> dict:
-    """:func:`run_sweep` once ``out`` is this process's: check the folder's sweep, verify chunks, run the rest
-    (``run_chunks``: the runner :func:`_executor` yields), write the table; returns the :class:`SweepSummary`
-    fields."""
-    from dualopt.resources import memory_limit
-
-    manifest = out / "sweep.json"
-    fp = sweep.fingerprint()
-    if manifest.exists():
-        try:
-            old = json.loads(manifest.read_text(encoding="utf-8")).get("fingerprint")
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
-            old = None
-        if old != fp:
-            raise ConfigError("--out", f"{out} holds the results of a different sweep; use another folder")
-    chunk_dir = out / "chunks"
-    chunk_dir.mkdir(exist_ok=True)
-    for tmp in stale_temporaries(out) + stale_temporaries(chunk_dir):  # left by a killed predecessor: we own DIR
-        tmp.unlink()
-    write_json(manifest, {"fingerprint": fp, "source": sweep.source, **sweep.to_dict(),
-                          "n_runs": sweep.n_runs, "versions": _versions()}, indent=1, default=str)
-    limit = memory_limit()[0]
-    failed, damaged, finished = [], [], []
-    t0 = time.perf_counter()
-    with tqdm(total=sweep.n_runs, unit="run", desc="sweep", disable=not progress, file=sys.stderr,
-              smoothing=0.1) as bar:
-
-        def todo():  # the plan, streamed: finished chunks are verified and skipped, the rest is run
-            for task in iter_tasks(sweep):
-                state = _chunk_state(chunk_dir, task, fp)
-                if state == "done":
-                    finished.append(task["chunk"])
+                for task, rows in run_chunks(todo()):
+                    r = runs[task.pop("sweep_index")]
+                    r.record(task, rows)
                     bar.update(len(task["rows"]))
+                    r.in_flight -= 1
+                    if r.planned and r.in_flight == 0:
+                        r.finish(heatmap)
+            results = []
+            for r in runs:
+                if not load_table:
+                    results.append(SweepSummary(**r.summary))
                     continue
-                if state is not None:
-                    damaged.append((task["chunk"], state))
-                yield dict(task, max_memory=limit)
+                table = read_table(r.summary["results"])
+                table.attrs.update(failed=r.failed, damaged=r.damaged, seconds=r.summary["seconds"])
+                results.append(table)
+    return results
 
-        for task, rows in run_chunks(todo()):
-            if isinstance(rows, BaseException):
-                failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
-            else:
-                _write_chunk(chunk_dir, task, rows, fp)
-                finished.append(task["chunk"])
-            bar.update(len(task["rows"]))
-    summary = write_table(chunk_dir, sorted(finished), out)
-    summary.update(failed=failed, damaged=damaged, seconds=time.perf_counter() - t0)
-    if heatmap and sweep.heatmap is not None and summary["runs"]:
-        plot_heatmap(read_table(out / "results.csv", columns=_heatmap_columns(sweep)), sweep, out / "heatmap.png")
-    return summary
+
+class _SweepRun:
+    """One sweep of :func:`run_sweeps` in its folder ``out`` (which the caller has locked): the folder's
+    manifest, the chunks still to run, their results, the final table."""
+
+    def __init__(self, sweep: Sweep, out: Path):
+        self.sweep, self.out = sweep, out
+        self.chunk_dir = out / "chunks"
+        self.failed: list = []
+        self.damaged: list = []
+        self.finished: list = []
+        self.in_flight = 0  # chunks handed to the executor and not yet back
+        self.planned = False  # every chunk of the plan has been handed out or found finished
+        self.summary: dict = {}
+
+    def prepare(self) -> None:
+        """Check the folder's sweep, remove what a killed predecessor left, write the manifest."""
+        from dualopt.resources import memory_limit
+
+        manifest = self.out / "sweep.json"
+        self.fp = self.sweep.fingerprint()
+        if manifest.exists():
+            try:
+                old = json.loads(manifest.read_text(encoding="utf-8")).get("fingerprint")
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+                old = None
+            if old != self.fp:
+                raise ConfigError("--out", f"{self.out} holds the results of a different sweep; use another folder")
+        self.chunk_dir.mkdir(exist_ok=True)
+        for tmp in stale_temporaries(self.out) + stale_temporaries(self.chunk_dir):  # left by a killed predecessor
+            tmp.unlink()
+        write_json(manifest, {"fingerprint": self.fp, "source": self.sweep.source, **self.sweep.to_dict(),
+                              "n_runs": self.sweep.n_runs, "versions": _versions()}, indent=1, default=str)
+        self.limit = memory_limit()[0]
+        self.t0 = time.perf_counter()
+
+    def todo(self, bar):
+        """The plan, streamed: finished chunks are verified and skipped (counted on ``bar``), the rest yielded."""
+        for task in iter_tasks(self.sweep):
+            state = _chunk_state(self.chunk_dir, task, self.fp)
+            if state == "done":
+                self.finished.append(task["chunk"])
+                bar.update(len(task["rows"]))
+                continue
+            if state is not None:
+                self.damaged.append((task["chunk"], state))
+            yield dict(task, max_memory=self.limit)
+
+    def record(self, task: dict, rows) -> None:
+        """A chunk back from the executor: its rows written, or the exception that lost it recorded."""
+        if isinstance(rows, BaseException):
+            self.failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
+        else:
+            _write_chunk(self.chunk_dir, task, rows, self.fp)
+            self.finished.append(task["chunk"])
+
+    def finish(self, heatmap: bool) -> None:
+        """Every chunk is in: write the table (and the heatmap); :attr:`summary` gets the SweepSummary fields."""
+        summary = write_table(self.chunk_dir, sorted(self.finished), self.out)
+        summary.update(failed=self.failed, damaged=self.damaged, seconds=time.perf_counter() - self.t0)
+        if heatmap and self.sweep.heatmap is not None and summary["runs"]:
+            plot_heatmap(read_table(self.out / "results.csv", columns=_heatmap_columns(self.sweep)), self.sweep,
+                         self.out / "heatmap.png")
+        self.summary = summary
 
 
 # ------------------------------------------------------------------ heatmap
@@ -1593,25 +1676,34 @@ def _fmt(v) -> str:
 
 # ------------------------------------------------------------------ CLI
 def cmd_sweep(args) -> int:
-    """``dualopt sweep FILE --out DIR``: run (or resume) a sweep, print a summary line."""
-    done = run_sweep(args.file, args.out, executor=args.executor, scheduler=args.scheduler,
-                     workers=args.workers, progress=not args.no_progress, load_table=False)
-    summary = {"runs": done.runs, "diverged": done.diverged, "errors": done.errors,
-               "lost_chunks": len(done.failed), "damaged_chunks": len(done.damaged),
-               "seconds": round(done.seconds, 3), "results": str(Path(args.out) / "results.csv")}
-    print(json_text(summary))
-    for cid, why in done.damaged:
-        print(f"dualopt: chunk {cid} on disk was damaged ({why}); it was recomputed", file=sys.stderr)
-    for cid, msg in done.failed:
-        print(f"dualopt: chunk {cid} lost ({msg}); rerun the same command to retry it", file=sys.stderr)
-    return 1 if done.failed else 0
+    """``dualopt sweep FILE [FILE ...] --out DIR``: run (or resume) sweeps, print a summary line of each.
+
+    One file goes to ``DIR`` itself; several go to ``DIR/<file stem>`` each, on one executor
+    (:func:`run_sweeps`)."""
+    files = list(args.file)
+    outs = [Path(args.out)] if len(files) == 1 else [Path(args.out) / Path(f).stem for f in files]
+    done = run_sweeps(list(zip(files, outs)), executor=args.executor, scheduler=args.scheduler,
+                      workers=args.workers, progress=not args.no_progress, load_table=False)
+    summaries = [{**({"file": f} if len(files) > 1 else {}), "runs": d.runs, "diverged": d.diverged,
+                  "errors": d.errors, "lost_chunks": len(d.failed), "damaged_chunks": len(d.damaged),
+                  "seconds": round(d.seconds, 3), "results": str(out / "results.csv")}
+                 for f, out, d in zip(files, outs, done)]
+    print(json_text(summaries[0] if len(files) == 1 else summaries))
+    for f, d in zip(files, done):
+        where = f" of {f}" if len(files) > 1 else ""
+        for cid, why in d.damaged:
+            print(f"dualopt: chunk {cid}{where} on disk was damaged ({why}); it was recomputed", file=sys.stderr)
+        for cid, msg in d.failed:
+            print(f"dualopt: chunk {cid}{where} lost ({msg}); rerun the same command to retry it", file=sys.stderr)
+    return 1 if any(d.failed for d in done) else 0
 
 
 def register_cli(subparsers) -> None:
     """Add ``dualopt sweep`` to the CLI."""
     p = subparsers.add_parser("sweep", help="run a parameter grid (TOML) through the batched engine",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("file", help="sweep file (TOML: [base], [grid], [sweep], [heatmap])")
+    p.add_argument("file", nargs="+", help="sweep file (TOML: [base], [grid], [sweep], [heatmap]); several run on "
+                                           "one executor, each into OUT/<file stem>")
     p.add_argument("--out", required=True, help="output directory (resumable)")
     p.add_argument("--executor", choices=EXECUTORS, default="inprocess")
     p.add_argument("--scheduler", default=None, help="dask scheduler address tcp://HOST:PORT (executor dask)")
@@ -1638,6 +1730,7 @@ __all__ = [
     "register_cli",
     "run_chunk",
     "run_sweep",
+    "run_sweeps",
     "tasks",
     "write_table",
 ]

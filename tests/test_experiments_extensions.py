@@ -121,13 +121,16 @@ def test_montecarlo_runs_on_the_compiled_engine_unless_told(monkeypatch, tmp_pat
         monkeypatch.setenv(ENGINE_ENV, env)
     seen = []
 
-    def fake_run_sweep(sw, out, **kw):
+    def fake_run_sweeps(jobs, **kw):
         import os
 
         seen.append(os.environ.get(ENGINE_ENV))
-        return pd.DataFrame({"run": [0]})
+        tables = [pd.DataFrame({"run": [0]}) for _ in jobs]
+        for t in tables:
+            t.attrs.update(failed=[], damaged=[], seconds=0.0)
+        return tables
 
-    monkeypatch.setattr(sweep_mod, "run_sweep", fake_run_sweep)
+    monkeypatch.setattr(sweep_mod, "run_sweeps", fake_run_sweeps)
     monkeypatch.setattr(sweep_mod, "parse_sweep", lambda doc, source=None: doc)
     ext.run_montecarlo({"eq3.37": {}}, tmp_path, engine=engine)
     assert seen == [expected]

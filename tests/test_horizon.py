@@ -462,13 +462,16 @@ def test_study_timer_runs_every_file_in_workers_and_refuses_a_used_folder(tmp_pa
     sweep.write_text('[base]\nplant = "eq3.37"\nsteps = 12\nestimator = "projection"\n'
                      '[grid]\nseed = {range = [0, 3]}\n[[grid.variant]]\nlabel = "N=2"\n'
                      'controller = "dual-horizon"\ncontroller_options = {horizon = 2}\n[sweep]\nchunk_size = 2\n')
+    other = tmp_path / "other.toml"  # the same plant in a second file: its own folder, one pool for both
+    other.write_text(sweep.read_text().replace("range = [0, 3]", "range = [0, 2]"))
     lines = []
-    doc = bh.study(tmp_path / "out", workers=2, files=(str(sweep),), log=lines.append)
-    (row,) = doc["files"]
-    assert row["runs"] == 3 and row["lost_chunks"] == 0
-    assert row["cpu_workers_s"] > 0.0  # the runs were simulated in the worker processes, not here
-    assert doc["wall_s"] == row["wall_s"] > 0.0 and doc["cpu_s"] >= row["cpu_workers_s"]
-    assert (tmp_path / "out" / "tiny" / "eq3.37" / "results.csv").exists()
-    assert "the study: 3 runs" in lines[-1]
+    doc = bh.study(tmp_path / "out", workers=2, files=(str(sweep), str(other)), log=lines.append)
+    assert [(r["file"], r["runs"], r["lost_chunks"]) for r in doc["files"]] == [(str(sweep), 3, 0), (str(other), 2, 0)]
+    assert doc["cpu_workers_s"] > 0.0  # the runs were simulated in the worker processes, not here
+    assert doc["cpu_s"] == doc["cpu_workers_s"] + doc["cpu_parent_s"]
+    assert 0.0 < doc["files"][0]["done_s"] <= doc["wall_s"] and 0.0 < doc["files"][1]["done_s"] <= doc["wall_s"]
+    for stem in ("tiny", "other"):
+        assert (tmp_path / "out" / stem / "eq3.37" / "results.csv").exists()
+    assert "the study: 5 runs" in lines[-1]
     with pytest.raises(ConfigError, match="not empty"):  # a finished chunk there would be reused, not timed
         bh.study(tmp_path / "out", files=(str(sweep),), log=lines.append)

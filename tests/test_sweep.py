@@ -450,3 +450,94 @@ def test_estimate_time_false_skips_the_pilot_unless_a_time_limit_is_set(tmp_path
     with max_time("1h"):
         sweep_mod.run_sweep(doc, tmp_path / "c", progress=False, heatmap=False, estimate_time=False)
     assert len(calls) == 2
+
+
+TWO = """
+[base]
+plant = "eq3.37"
+controller = "dual-projection"
+steps = 20
+noise_std = 0.05
+
+[grid]
+alpha = {alpha}
+seed = [0, 1, 2]
+
+[sweep]
+chunk_size = 2
+"""
+
+
+def test_run_sweeps_one_pool_gives_each_sweep_its_own_table(tmp_path):
+    """run_sweeps: the sweeps of one call on one process pool give the tables run_sweep gives each alone,
+    bit for bit, each in its own folder (a finished one reused as it is)."""
+    docs = [write(tmp_path, TWO.format(alpha=a), f"s{i}.toml") for i, a in enumerate(("[0.05, 0.5]", "[0.2]"))]
+    alone = [sweep_mod.run_sweep(d, tmp_path / f"alone{i}", progress=False, heatmap=False) for i, d in enumerate(docs)]
+    both = sweep_mod.run_sweeps([(d, tmp_path / f"both{i}") for i, d in enumerate(docs)], executor="processes",
+                                workers=2, progress=False, heatmap=False)
+    assert [len(t) for t in both] == [6, 3]
+    for a, b in zip(alone, both):
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+        assert b.attrs["failed"] == [] and b.attrs["seconds"] > 0.0
+    for i in range(2):
+        csv = (tmp_path / f"both{i}" / "results.csv").read_bytes()
+        assert csv == (tmp_path / f"alone{i}" / "results.csv").read_bytes()
+    # the first sweep finished, the second new: the first is reused (nothing simulated), the second run
+    again = sweep_mod.run_sweeps([(docs[0], tmp_path / "both0"), (docs[1], tmp_path / "third")], progress=False,
+                                 heatmap=False, load_table=False)
+    assert [s.runs for s in again] == [6, 3] and again[0].damaged == [] and again[1].failed == []
+    assert (tmp_path / "third" / "results.csv").read_bytes() == (tmp_path / "alone1" / "results.csv").read_bytes()
+
+
+def test_run_sweeps_writes_a_table_as_soon_as_its_sweep_is_done(tmp_path, monkeypatch):
+    """A sweep's table is written when its last chunk is in, before the next sweep's chunks run."""
+    docs = [write(tmp_path, TWO.format(alpha="[0.05]"), f"s{i}.toml") for i in range(2)]
+    outs = [tmp_path / "a", tmp_path / "b"]
+    seen = []
+    real = sweep_mod.run_chunk
+
+    def spy(task):
+        seen.append((task["sweep_index"], (outs[0] / "results.csv").exists()))
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_chunk", spy)
+    sweep_mod.run_sweeps(list(zip(docs, outs)), progress=False, heatmap=False)
+    assert seen == [(0, False), (0, False), (1, True), (1, True)]
+
+
+def test_run_sweeps_refuses_a_shared_folder_and_checks_the_time_of_all_sweeps_as_one(tmp_path, monkeypatch):
+    from dualopt import resources
+    from dualopt.errors import ConfigError
+    from dualopt.resources import ResourceError, max_time
+
+    doc = write(tmp_path, TWO.format(alpha="[0.05, 0.5]"))
+    with pytest.raises(ConfigError) as exc:
+        sweep_mod.run_sweeps([(doc, tmp_path / "o"), (doc, tmp_path / "o")], progress=False)
+    assert exc.value.field == "--out" and "same folder" in str(exc.value)
+    assert not (tmp_path / "o").exists()  # refused before anything was written
+    # 1 s per step and run: each sweep alone (6 runs x 20 steps, 120 s) is under 200 s, the two together are not
+    monkeypatch.setattr(resources, "measure_loop_rate", lambda run, runs: resources.LoopRate(0.0, 1.0, "fixed"))
+    with max_time("200s"):
+        assert sweep_mod.check_sweep_time([(sweep_mod.load_sweep(doc), tmp_path / "x")]) == pytest.approx(120.0)
+        with pytest.raises(ResourceError) as exc:
+            sweep_mod.run_sweeps([(doc, tmp_path / "a"), (doc, tmp_path / "b")], progress=False)
+    assert "the 2 sweeps (6 chunk(s) to run) is estimated to take about 4 min" in str(exc.value)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_cli_sweep_of_several_files_writes_each_into_its_stem(tmp_path, capsys):
+    """dualopt sweep A.toml B.toml --out DIR: DIR/A and DIR/B, the folders one-file calls write; one summary
+    per file; two files of one stem are refused (exit 2) before anything is written."""
+    a = write(tmp_path, TWO.format(alpha="[0.05, 0.5]"), "a.toml")
+    b = write(tmp_path, TWO.format(alpha="[0.2]"), "b.toml")
+    assert main(["sweep", a, b, "--out", str(tmp_path / "both"), "--no-progress"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [(r["file"], r["runs"], r["lost_chunks"]) for r in rows] == [(a, 6, 0), (b, 3, 0)]
+    assert main(["sweep", b, "--out", str(tmp_path / "b-alone"), "--no-progress"]) == 0
+    one = json.loads(capsys.readouterr().out)
+    assert "file" not in one and one["runs"] == 3
+    assert (tmp_path / "both" / "b" / "results.csv").read_bytes() == (tmp_path / "b-alone" / "results.csv").read_bytes()
+    (tmp_path / "sub").mkdir()
+    twin = write(tmp_path / "sub", TWO.format(alpha="[0.3]"), "a.toml")
+    assert main(["sweep", a, twin, "--out", str(tmp_path / "twins"), "--no-progress"]) == 2
+    assert "same folder" in capsys.readouterr().err and not (tmp_path / "twins").exists()

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import copy
 import os
+import time
 import tomllib
 from pathlib import Path
 
@@ -66,6 +67,11 @@ def _sweep_path(name) -> Path:
     if in_repo.exists():
         return in_repo
     raise ConfigError("files", f"no sweep file {str(name)!r} (give a path, or run from the repository)")
+
+
+def _plant(doc: dict) -> str:
+    """The plant of a sweep document (its ``base.plant``; the sweep default is (3.37))."""
+    return doc.get("base", {}).get("plant", "eq3.37")
 
 
 def montecarlo_sweeps(files=MC_SWEEP_FILES, seeds: int | None = None, steps: int | None = None,
@@ -97,7 +103,7 @@ def montecarlo_sweeps(files=MC_SWEEP_FILES, seeds: int | None = None, steps: int
         with open(path, "rb") as fh:
             doc = tomllib.load(fh)
         doc = copy.deepcopy(doc)
-        plant = doc.get("base", {}).get("plant", "eq3.37")
+        plant = _plant(doc)
         if plant in out:
             raise ConfigError("files", f"two sweep files for plant {plant!r}")
         grid = doc.setdefault("grid", {})
@@ -128,11 +134,16 @@ def montecarlo_sweeps(files=MC_SWEEP_FILES, seeds: int | None = None, steps: int
 
 def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess", workers: int | None = None,
                    progress: bool = False, engine: str | None = None):
-    """Run (or resume) every plant's sweep into ``out_dir/PLANT``; one table of all runs.
+    """Run (or resume) every sweep into ``out_dir/NAME``, on one executor; one table of all runs.
 
-    A finished sweep directory is reused as it is (:func:`dualopt.sweep.run_sweep`
-    skips finished chunks), so the summary of a study run with ``dualopt sweep``
-    costs no simulation.
+    ``sweeps``: ``NAME -> sweep document``; :func:`montecarlo_sweeps` gives ``PLANT -> document``, so
+    each plant's sweep goes to ``out_dir/PLANT``. The sweeps run through
+    :func:`dualopt.sweep.run_sweeps`: one executor for all of them, the next sweep's chunks started while
+    the last ones of a sweep still run. A finished sweep directory is reused as it is (finished chunks are
+    skipped), so the summary of a study run with ``dualopt sweep`` costs no simulation. No time pilot is
+    run before the sweeps unless a ``--max-time`` limit is set (then every chunk to run is estimated and
+    checked, as one): the pilot simulates, serially, a chunk of several groups of each sweep before any
+    work starts.
 
     ``engine``: the simulation engine of runs that name none (:func:`dualopt.simulate.engine_default`);
     None: ``$DUALOPT_ENGINE`` (the CLI's ``--engine``) where set, else ``"auto"``, the compiled engine
@@ -143,27 +154,29 @@ def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess"
     Returns
     -------
     pandas.DataFrame
-        The sweeps' results tables with a ``plant`` column, ``attrs["seconds"]``
-        the wall time of this call's simulations and ``attrs["failed"]`` lost chunks.
+        The sweeps' results tables with a ``plant`` column (each sweep's ``base.plant``),
+        ``attrs["seconds"]`` the wall time of this call's simulations (of the sweeps together),
+        ``attrs["sweep_seconds"]`` ``NAME -> seconds`` from the start until that sweep's table was written
+        and ``attrs["failed"]`` lost chunks as ``(NAME, chunk, error)``.
     """
     from dualopt.extras import require
-    from dualopt.sweep import parse_sweep, run_sweep
+    from dualopt.sweep import parse_sweep, run_sweeps
 
     from dualopt.simulate import ENGINE_ENV, engine_default
 
     pd = require("pandas", "sweep", "the Monte Carlo extension")
 
-    tables, seconds, failed = [], 0.0, []
+    names = list(sweeps)
+    jobs = [(parse_sweep(copy.deepcopy(sweeps[name]), source=f"ext-montecarlo:{name}"), Path(out_dir) / name)
+            for name in names]
+    t0 = time.perf_counter()
     with engine_default(engine or os.environ.get(ENGINE_ENV) or "auto"):  # (worker processes inherit it)
-        for plant, doc in sweeps.items():
-            sw = parse_sweep(copy.deepcopy(doc), source=f"ext-montecarlo:{plant}")
-            t = run_sweep(sw, Path(out_dir) / plant, executor=executor, workers=workers, progress=progress,
-                          heatmap=True)
-            seconds += t.attrs.get("seconds", 0.0)
-            failed += [(plant, *f) for f in t.attrs.get("failed", [])]
-            tables.append(t.assign(plant=plant))
-    table = pd.concat(tables, ignore_index=True)
-    table.attrs.update({"seconds": seconds, "failed": failed})
+        done = run_sweeps(jobs, executor=executor, workers=workers, progress=progress, heatmap=True,
+                          estimate_time=False)
+    failed = [(name, *f) for name, t in zip(names, done) for f in t.attrs.get("failed", [])]
+    table = pd.concat([t.assign(plant=_plant(sweeps[name])) for name, t in zip(names, done)], ignore_index=True)
+    table.attrs.update({"seconds": time.perf_counter() - t0, "failed": failed,
+                        "sweep_seconds": {name: t.attrs["seconds"] for name, t in zip(names, done)}})
     return table
 
 
