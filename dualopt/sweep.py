@@ -741,7 +741,8 @@ def iter_tasks(sw: Sweep):
 PILOT_GROUPS = 4
 
 
-def check_sweep_time(jobs, executor: str = "inprocess", workers: int | None = None, file=None) -> float | None:
+def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "inprocess", workers: int | None = None,
+                     file=None) -> float | None:
     """Estimate the time of the chunks still to run of the sweeps ``jobs`` (``(sweep, out)`` pairs), print it,
     refuse it past ``--max-time``: one estimate and one check for all of them (:func:`run_sweeps`).
 
@@ -754,27 +755,27 @@ def check_sweep_time(jobs, executor: str = "inprocess", workers: int | None = No
     from dualopt.resources import LoopRate, check_time, measure_loop_rate, pilot_wanted
     from dualopt.simulate import RunConfig
 
-    todo = []  # (sweep, group index, steps, runs) of the chunks still to run
-    for sw, out in jobs:
+    todo = []  # (sweep index, group index, steps, runs) of the chunks still to run
+    for si, (sw, out) in enumerate(jobs):
         chunk_dir = Path(out) / "chunks"
         for gi, g in enumerate(sw.plan_groups):
             steps = int(g["config"].get("steps", RunConfig.steps))
             for j in range(g["n_chunks"]):
                 if not _chunk_paths(chunk_dir, g["first_chunk"] + j)[1].exists():
-                    todo.append((id(sw), gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
+                    todo.append((si, gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
     if not todo or not pilot_wanted(sum(s * r for _, _, s, r in todo)):
         return None
     rates: dict[tuple[int, int], LoopRate] = {}
-    for sw, _out in jobs:
+    for si, (sw, _out) in enumerate(jobs):
         timed = 0
         for gi, g in enumerate(sw.plan_groups):
-            if timed < PILOT_GROUPS and any(t[:2] == (id(sw), gi) for t in todo):
+            if timed < PILOT_GROUPS and any(t[:2] == (si, gi) for t in todo):
                 task = _task(sw, g, 0, g["first_chunk"])
 
                 def run(s, r, task=task):
                     run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
 
-                rates[id(sw), gi] = measure_loop_rate(run, len(task["rows"]))
+                rates[si, gi] = measure_loop_rate(run, len(task["rows"]))
                 timed += 1
     a = sum(r.per_step for r in rates.values()) / len(rates)
     b = sum(r.per_step_run for r in rates.values()) / len(rates)
@@ -1397,9 +1398,9 @@ def run_sweep(sweep: Sweep | str | Path | dict, out: str | Path, *, executor: st
                       heatmap=heatmap, load_table=load_table, estimate_time=estimate_time)[0]
 
 
-def run_sweeps(jobs: Sequence[tuple[Sweep | str | Path | dict, str | Path]], *, executor: str = "inprocess", scheduler: str | None = None, workers: int | None = None,
-               progress: bool = True, heatmap: bool = True, load_table: bool = True,
-               estimate_time: bool = True) -> list:
+def run_sweeps(jobs: Sequence[tuple[Sweep | str | Path | dict, str | Path]], *, executor: str = "inprocess",
+               scheduler: str | None = None, workers: int | None = None, progress: bool = True,
+               heatmap: bool = True, load_table: bool = True, estimate_time: bool = True) -> list:
     """Run several sweeps, each into its own folder, on one executor: :func:`run_sweep` for each ``(sweep, out)``.
 
     The options are :func:`run_sweep`'s, for every sweep. The executor (its worker processes, a dask
