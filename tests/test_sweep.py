@@ -541,3 +541,30 @@ def test_cli_sweep_of_several_files_writes_each_into_its_stem(tmp_path, capsys):
     twin = write(tmp_path / "sub", TWO.format(alpha="[0.3]"), "a.toml")
     assert main(["sweep", a, twin, "--out", str(tmp_path / "twins"), "--no-progress"]) == 2
     assert "same folder" in capsys.readouterr().err and not (tmp_path / "twins").exists()
+
+
+def test_run_sweeps_a_lost_chunk_belongs_to_its_sweep_and_a_rerun_retries_it(tmp_path, monkeypatch):
+    """A chunk lost to the machine is reported by its own sweep only (the other's table is whole), and the
+    same call again runs that chunk alone and completes the table."""
+    docs = [write(tmp_path, TWO.format(alpha=a), f"s{i}.toml") for i, a in enumerate(("[0.05]", "[0.5]"))]
+    jobs = [(d, tmp_path / f"o{i}") for i, d in enumerate(docs)]
+    real = sweep_mod.run_chunk
+    ran = []
+
+    def flaky(task):
+        ran.append((task["sweep_index"], task["chunk"]))
+        if task["sweep_index"] == 1 and task["chunk"] == 0:
+            raise OSError("disk gone")
+        return real(task)
+
+    monkeypatch.setattr(sweep_mod, "run_chunk", flaky)
+    first = sweep_mod.run_sweeps(jobs, progress=False, heatmap=False, load_table=False)
+    assert first[0].failed == [] and first[0].runs == 3
+    assert first[1].failed == [(0, "OSError: disk gone")] and first[1].runs == 1
+    monkeypatch.setattr(sweep_mod, "run_chunk", lambda task: (ran.append((task["sweep_index"], task["chunk"])),
+                                                              real(task))[1])
+    del ran[:]
+    again = sweep_mod.run_sweeps(jobs, progress=False, heatmap=False)
+    assert ran == [(1, 0)]  # only the lost chunk ran again
+    alone = sweep_mod.run_sweep(docs[1], tmp_path / "alone", progress=False, heatmap=False)
+    pd.testing.assert_frame_equal(again[1], alone, check_exact=True)
