@@ -330,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=60.0, help="seconds one mutant's tests may take")
     p.add_argument("--survivors", action="store_true", help="list the survivors with their change")
     p.add_argument("--rerun-survivors", action="store_true", help="run survived / no-tests mutants again")
+    p.add_argument("--lines", default=None, metavar="A-B",
+                   help="only the mutants that change a line of compiled.py in A..B (e.g. the lines of one edit)")
     p.add_argument("--shuffle", type=int, default=None, metavar="SEED",
                    help="run the mutants in a random order (a call cut by --max-time then scores a uniform sample)")
     p.add_argument("--json", type=Path, default=None, help="also write the score as JSON here (atomically)")
@@ -347,6 +349,10 @@ def main(argv: list[str] | None = None) -> int:
     redo = {"survived", "no tests", "timeout"} if args.rerun_survivors else set()
     todo = [k for k, v in mutants.items() if any(fnmatch.fnmatchcase(v["function"], pat) for pat in patterns)
             and k not in equivalent and (k not in results or results[k]["outcome"] in redo)]
+    if args.lines is not None:
+        lo, _, hi = args.lines.partition("-")
+        lo, hi = int(lo), int(hi or lo)
+        todo = [k for k in todo if mutants[k]["lines"][0] <= hi and mutants[k]["lines"][1] >= lo]
     if args.shuffle is not None:
         import random
 

@@ -128,6 +128,9 @@ CONFIGS = {
                                            runs=2, y_init=[[0.5, 0.5], [1.0, 1.0]]),
     "dual-plant-model-zero-4.6-b1": dict(PM, alpha=0.5, controller_options=dict(PM_OPTS, model_init="zero",
                                                                                 schedule="4.6", b1_sign=-1.0)),
+    # the plant-and-model law from rest at a zero reference: y = 0 throughout, so the stop rule is never armed
+    # (y_p^2 >= delta never seen) and never hit
+    "plant-model-never-armed": dict(PM, y_init=[0.0, 0.0], u_init=[0.0], steps=30),
     # |u| = diverge_limit (u_max) and |y(1)| = diverge_limit are not divergence: the limit is |x| > limit
     "u-at-diverge-limit": dict(BASE, plant={"a": [-0.5, 0.0], "b": [0.1, 0.05]}, controller="one-step-ahead",
                                alpha=None, lam=None, controller_options={"u_max": 2.0}, diverge_limit=2.0, steps=100),
@@ -236,6 +239,8 @@ def test_compiled_equals_numpy(name):
         assert np.all(b.series["u"] == 0.0) and np.all(b.series["theta_hat"] == 0.0)
     if name.startswith("dual-plant-model"):
         assert any(e.kind == ("b1-near-zero" if name.endswith("-b1") else "stop-rule") for e in b.events)
+    if name == "plant-model-never-armed":
+        assert not b.events and np.all(b.series["y"] == 0.0) and np.all(b.series["stop_rule"] == 0.0)
     if name == "dual-plant-model-a-priori-stop":
         assert np.all(b.stop_index < 150)
     if name == "dual-pole-placement-ce":
