@@ -156,6 +156,11 @@ CONFIGS = {
     "wittenmark-maxiter": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0, alpha=0.1,
                                lam=0.5, runs=2, noise_std=0.05, seed=[1, 2], steps=100,
                                controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}),
+    # dual pole placement's decision rows (its parameter layout, s0 != 0) and its global policy, which takes the
+    # global minimiser where the capped iteration stops short (u differs from the bracket policy's by 1e-3)
+    "dual-pole-placement-maxiter": dict(PP, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}, steps=60),
+    "dual-pole-placement-maxiter-global": dict(PP, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3,
+                                                                       "policy": "global"}, steps=60),
     # (6.37) reads z'z: the plant-and-model law's schedule other than (4.6)
     "dual-plant-model-6.37": dict(PM, alpha=0.5, controller_options=dict(PM_OPTS, schedule="6.37")),
     # E of degree 4 reads y(k-4), the oldest entry of the history (H = max(n, m) + 2 = 4)
@@ -226,7 +231,7 @@ def test_compiled_equals_numpy(name):
         assert np.abs(b.series["u"]).max() == 0.5
     if name in ("dual-ls-degenerate", "wittenmark-degenerate", "dual-pole-placement-degenerate"):
         assert [e.kind for e in b.events] == ["bracket-degenerate"]
-    if name in ("dual-ls-maxiter", "wittenmark-maxiter"):
+    if name in ("dual-ls-maxiter", "wittenmark-maxiter") or name.startswith("dual-pole-placement-maxiter"):
         assert {e.kind for e in b.events} == {"max-iterations"}
     if name == "padilla-schedule-4.6-clipped":
         assert np.nanmax(b.series["lam"]) == 1.0 and np.nanmin(b.series["lam"]) < 1.0
