@@ -131,6 +131,11 @@ CONFIGS = {
     # the plant-and-model law from rest at a zero reference: y = 0 throughout, so the stop rule is never armed
     # (y_p^2 >= delta never seen) and never hit
     "plant-model-never-armed": dict(PM, y_init=[0.0, 0.0], u_init=[0.0], steps=30),
+    # the plant-and-model law at a non-zero reference (its y_hat = free_err + y*), and at m = 4 (the model's
+    # u_m(k-1), u_m(k-2), u_m(k-3) shifted one by one)
+    "plant-model-sine": dict(PM, reference=SINE, steps=100),
+    "dual-plant-model-n2-m4": dict(PM, plant={"a": [-1.2, 0.5], "b": [1.0, 0.4, 0.2, 0.1]},
+                                   theta0=[0.1, -0.05, 0.1, 0.05, 0.02, 0.01], u_init=[0.3, -0.2, 0.1], steps=100),
     # |u| = diverge_limit (u_max) and |y(1)| = diverge_limit are not divergence: the limit is |x| > limit
     "u-at-diverge-limit": dict(BASE, plant={"a": [-0.5, 0.0], "b": [0.1, 0.05]}, controller="one-step-ahead",
                                alpha=None, lam=None, controller_options={"u_max": 2.0}, diverge_limit=2.0, steps=100),
