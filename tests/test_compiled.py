@@ -131,6 +131,10 @@ CONFIGS = {
     # the plant-and-model law from rest at a zero reference: y = 0 throughout, so the stop rule is never armed
     # (y_p^2 >= delta never seen) and never hit
     "plant-model-never-armed": dict(PM, y_init=[0.0, 0.0], u_init=[0.0], steps=30),
+    # a1_hat = 1e300: free_err overflows, so (3.26)-(3.29) are not finite at k = 1 (u = 0, the law's non-finite
+    # event, solver_status 3), and the run stops there (theta_hat overflows)
+    "dual-minmax-nonfinite": dict(BASE, controller="dual-minmax", theta0=[1e300, 0.0, 1.0, 0.0], y_init=[10.0, 0.0],
+                                  steps=5, diverge_limit=1e300),
     # the plant-and-model law at a non-zero reference (its y_hat = free_err + y*), and at m = 4 (the model's
     # u_m(k-1), u_m(k-2), u_m(k-3) shifted one by one)
     "plant-model-sine": dict(PM, reference=SINE, steps=100),
@@ -249,6 +253,8 @@ def test_compiled_equals_numpy(name):
         assert np.all(b.series["u"] == 0.0) and np.all(b.series["theta_hat"] == 0.0)
     if name.startswith("dual-plant-model"):
         assert any(e.kind == ("b1-near-zero" if name.endswith("-b1") else "stop-rule") for e in b.events)
+    if name.endswith("-nonfinite"):
+        assert b.events[0].kind == "non-finite" and b.series["solver_status"][0, 0] == 3
     if name == "plant-model-never-armed":
         assert not b.events and np.all(b.series["y"] == 0.0) and np.all(b.series["stop_rule"] == 0.0)
     if name == "dual-plant-model-a-priori-stop":
