@@ -137,17 +137,16 @@ def test_window_singular_row_reads_back_as_the_estimators_event():
     assert got[0].data["H"][3] == got[0].data["H"][2] != got[0].data["H"][1]
 
 
-def test_not_global_row_of_a_closed_loop():
+@pytest.mark.parametrize("policy", ["bracket", "global"])
+def test_not_global_row_of_a_closed_loop(policy):
     """``verify_global`` in a closed loop: dual-ls from an indefinite P(0) (set on the estimator after its checks,
     which refuse one: a positive definite P kept every bracketed root global in every run tried) reaches a step
     (k = 4) whose bracketed root is not the global minimiser, and both engines report it (bracket-not-global),
-    with the same runs after it. The global policy: under the bracket policy the run goes on to a step where the
-    generated kernel takes the square root of a negative number, which Python refuses (so the mutation harness
-    could not run it) and numba makes NaN."""
-    policy = "global"
+    under either policy. The run ends there: at k = 5 the generated kernel takes the square root of a negative
+    number, which Python refuses (so the mutation harness could not run it) and numba makes NaN."""
     from dualopt.simulate import RunConfig, simulate
 
-    cfg = dict(plant="eq3.37", controller="dual-ls", estimator="rls", alpha=0.1, lam=1.0, steps=30,
+    cfg = dict(plant="eq3.37", controller="dual-ls", estimator="rls", alpha=0.1, lam=1.0, steps=4,
                theta0=[-0.75, 1.69, -0.29, 1.57], controller_options={"verify_global": True, "policy": policy})
     runs = []
     for engine in ("numpy", "compiled"):
