@@ -131,6 +131,12 @@ CONFIGS = {
     # the plant-and-model law from rest at a zero reference: y = 0 throughout, so the stop rule is never armed
     # (y_p^2 >= delta never seen) and never hit
     "plant-model-never-armed": dict(PM, y_init=[0.0, 0.0], u_init=[0.0], steps=30),
+    # non-convex steps ending at the box (|u| <= u_max): the texts print V at both ends from q2, q1, q0
+    "goodwin-nonconvex-box-end": dict(BASE, plant="eq5.19", controller="goodwin", estimator="rls", P0=100.0,
+                                      alpha=0.1, lam=1.0, runs=2, noise_std=0.05, seed=[1, 2], steps=150,
+                                      controller_options={"u_max": 0.5}),
+    "dual-taylor-nonconvex-box-end": dict(BASE, controller="dual-taylor", lam=5.0, steps=100,
+                                          controller_options={"u_max": 0.5}),
     # a1_hat = 1e300: free_err overflows, so (3.26)-(3.29) are not finite at k = 1 (u = 0, the law's non-finite
     # event, solver_status 3), and the run stops there (theta_hat overflows)
     "dual-minmax-nonfinite": dict(BASE, controller="dual-minmax", theta0=[1e300, 0.0, 1.0, 0.0], y_init=[10.0, 0.0],
@@ -253,6 +259,8 @@ def test_compiled_equals_numpy(name):
         assert np.all(b.series["u"] == 0.0) and np.all(b.series["theta_hat"] == 0.0)
     if name.startswith("dual-plant-model"):
         assert any(e.kind == ("b1-near-zero" if name.endswith("-b1") else "stop-rule") for e in b.events)
+    if name.endswith("-box-end"):
+        assert any("the box end" in e.message and e.kind.endswith("nonconvex") for e in b.events)
     if name.endswith("-nonfinite"):
         assert b.events[0].kind == "non-finite" and b.series["solver_status"][0, 0] == 3
     if name == "plant-model-never-armed":
