@@ -332,6 +332,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rerun-survivors", action="store_true", help="run survived / no-tests mutants again")
     p.add_argument("--lines", default=None, metavar="A-B",
                    help="only the mutants that change a line of compiled.py in A..B (e.g. the lines of one edit)")
+    p.add_argument("--only", default=None, metavar="NAMES",
+                   help="only these mutants (comma-separated, e.g. x__loop__mutmut_43), with --rerun-survivors to "
+                        "check survivors against new tests")
     p.add_argument("--shuffle", type=int, default=None, metavar="SEED",
                    help="run the mutants in a random order (a call cut by --max-time then scores a uniform sample)")
     p.add_argument("--json", type=Path, default=None, help="also write the score as JSON here (atomically)")
@@ -353,6 +356,9 @@ def main(argv: list[str] | None = None) -> int:
         lo, _, hi = args.lines.partition("-")
         lo, hi = int(lo), int(hi or lo)
         todo = [k for k in todo if mutants[k]["lines"][0] <= hi and mutants[k]["lines"][1] >= lo]
+    if args.only is not None:
+        only = {x.strip().rpartition(".")[2] for x in args.only.split(",") if x.strip()}
+        todo = [k for k in todo if k.rpartition(".")[2] in only]
     if args.shuffle is not None:
         import random
 

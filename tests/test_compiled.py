@@ -141,6 +141,13 @@ CONFIGS = {
     # event, solver_status 3), and the run stops there (theta_hat overflows)
     "dual-minmax-nonfinite": dict(BASE, controller="dual-minmax", theta0=[1e300, 0.0, 1.0, 0.0], y_init=[10.0, 0.0],
                                   steps=5, diverge_limit=1e300),
+    # a1_hat = 1e155: (5.10), (5.7) and (3.25) are not finite at k = 2 (u = the fallback), then theta_hat is not
+    "padilla-nonfinite": dict(BASE, controller="padilla", estimator="rls", alpha=None, theta0=[1e155, 0.0, 1.0, 0.0],
+                              y_init=[10.0, 0.0], steps=5, diverge_limit=1e300),
+    "goodwin-nonfinite": dict(BASE, controller="goodwin", estimator="rls", theta0=[1e155, 0.0, 1.0, 0.0],
+                              y_init=[10.0, 0.0], steps=5, diverge_limit=1e300),
+    "dual-taylor-nonfinite": dict(BASE, controller="dual-taylor", theta0=[1e155, 0.0, 1.0, 0.0], y_init=[10.0, 0.0],
+                                  steps=5, diverge_limit=1e300),
     # the plant-and-model law at a non-zero reference (its y_hat = free_err + y*), and at m = 4 (the model's
     # u_m(k-1), u_m(k-2), u_m(k-3) shifted one by one)
     "plant-model-sine": dict(PM, reference=SINE, steps=100),
@@ -262,7 +269,8 @@ def test_compiled_equals_numpy(name):
     if name.endswith("-box-end"):
         assert any("the box end" in e.message and e.kind.endswith("nonconvex") for e in b.events)
     if name.endswith("-nonfinite"):
-        assert b.events[0].kind == "non-finite" and b.series["solver_status"][0, 0] == 3
+        assert any(e.kind == "non-finite" and e.message.startswith(b.config["controller"] + ":") for e in b.events)
+        assert np.any(b.series["solver_status"] == 3)
     if name == "plant-model-never-armed":
         assert not b.events and np.all(b.series["y"] == 0.0) and np.all(b.series["stop_rule"] == 0.0)
     if name == "dual-plant-model-a-priori-stop":
