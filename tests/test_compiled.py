@@ -158,6 +158,12 @@ CONFIGS = {
                                alpha=None, lam=None, controller_options={"u_max": 2.0}, diverge_limit=2.0, steps=100),
     "y-at-diverge-limit": dict(BASE, plant={"a": [-1.0, 0.0], "b": [1.0, 0.5]}, y_init=[3.0, 0.0], u_init=[0.0],
                                u_first=[0.0], diverge_limit=3.0, steps=30),
+    # a1_hat = 1e100: u grows to -6.7e299 by k = 3, where theta_hat overflows: the run stops with that u recorded
+    "str-estimate-overflow": dict(BASE, controller="str", lam=None, estimator="rls", theta0=[1e100, 0.0, 1.0, 0.0],
+                                   y_init=[10.0, 0.0], steps=5, diverge_limit=1e300),
+    # |y(2)| = 3.22 > diverge_limit: the run stops at the plant, with the u it applied recorded
+    "y-past-diverge-limit": dict(BASE, plant={"a": [-1.0, 0.0], "b": [1.0, 0.5]}, y_init=[3.0, 0.0], u_init=[0.0],
+                                 u_first=[0.5], diverge_limit=3.0, steps=30),
     "disturbance": dict(BASE, plant_options={"disturbance": 0.25}, runs=2, noise_std=0.05, seed=[1, 2], steps=100),
     # u_max of the laws whose u_max no other configuration makes active
     "cautious-u_max": dict(BASE, controller="cautious", estimator="rls", alpha=None, lam=None, runs=2,
@@ -247,6 +253,10 @@ def test_compiled_equals_numpy(name):
         assert [(e.k, e.kind) for e in b.events] == [(k, "non-finite") for k in range(1, 21)]
     if name == "u-at-diverge-limit":
         assert np.all(np.abs(b.series["u"]) == 2.0) and np.all(b.stop_index == 100) and not b.events
+    if name == "str-estimate-overflow":
+        assert b.stop_index[0] == 2 and abs(b.series["u"][0, 2]) > 1e299 and b.events[-1].kind == "non-finite"
+    if name == "y-past-diverge-limit":
+        assert b.stop_index[0] == 1 and b.series["u"][0, 1] != 0.0 and [e.kind for e in b.events] == ["diverged"]
     if name == "y-at-diverge-limit":
         assert abs(b.series["y"][0, 0]) == 3.0 and b.stop_index[0] == 30
     if name.endswith("-u_max") and name.split("-u_max")[0] in ("cautious", "dual-ls", "wittenmark", "dual-taylor"):
