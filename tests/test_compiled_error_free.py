@@ -38,6 +38,9 @@ CONFIGS = {
     # escalating the fraction or not gives different inputs
     "ef-rtol-escalate": dict(F731, estimator_options={"restart": "continuous", "rtol": 0.01, "max_tries": 4},
                              steps=150),
+    # the same rank test with restart on change (the default): the first window shapes its input (k = 4), and
+    # once identified the input is the law's
+    "ef-on-change-rtol": dict(F731, estimator_options={"rtol": 0.01, "max_tries": 4}, steps=150),
     "ef-rtol-no-escalate": dict(F731, estimator_options={"restart": "continuous", "rtol": 0.01, "max_tries": 4,
                                                          "escalate": False}, steps=150),
 }
@@ -58,6 +61,9 @@ def test_error_free_compiled_equals_numpy(name):
         assert "input-modified" in kinds
     if name == "ef-one-try":
         assert {"independence-failed", "row-dependent"} <= kinds
+    if name == "ef-on-change-rtol":
+        assert [(e.k, e.kind) for e in a.events] == [(4, "independence-failed"), (4, "input-modified"),
+                                                     (4, "row-dependent")]
     if name == "ef-noise-dual-projection":
         assert "change-detected" in kinds
 
