@@ -146,8 +146,8 @@ CONFIGS = {
                               y_init=[10.0, 0.0], steps=5, diverge_limit=1e300),
     "goodwin-nonfinite": dict(BASE, controller="goodwin", estimator="rls", theta0=[1e155, 0.0, 1.0, 0.0],
                               y_init=[10.0, 0.0], steps=5, diverge_limit=1e300),
-    "dual-taylor-nonfinite": dict(BASE, controller="dual-taylor", theta0=[1e155, 0.0, 1.0, 0.0], y_init=[10.0, 0.0],
-                                  steps=5, diverge_limit=1e300),
+    "dual-taylor-nonfinite": dict(BASE, controller="dual-taylor", estimator="rls", theta0=[1e155, 0.0, 1.0, 0.0],
+                                  y_init=[10.0, 0.0], steps=5, diverge_limit=1e300),
     # the plant-and-model law at a non-zero reference (its y_hat = free_err + y*), and at m = 4 (the model's
     # u_m(k-1), u_m(k-2), u_m(k-3) shifted one by one)
     "plant-model-sine": dict(PM, reference=SINE, steps=100),
