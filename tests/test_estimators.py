@@ -140,3 +140,20 @@ def test_regressor_shape_mismatch_is_named():
     with pytest.raises(ConfigError) as exc:
         est.update(st, np.zeros((1, 3)), np.zeros(1))
     assert exc.value.field == "h"
+
+
+def test_an_overflowing_estimate_ends_its_run_with_the_event_not_a_warning():
+    """theta_hat(0) = 1e155 overflows the projection update (3.33) (inf * 0 in K e): the numpy engine stops the
+    run with its non-finite event, and floating-point warnings stay inside (the suite makes dualopt's
+    RuntimeWarnings errors, so a warning fails this test)."""
+    import warnings
+
+    from dualopt.simulate import run_config
+
+    cfg = dict(plant="eq3.37", controller="dual-taylor", estimator="projection", theta0=[1e155, 0.0, 1.0, 0.0],
+               y_init=[10.0, 0.0], steps=5, diverge_limit=1e300, engine="numpy")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        run = run_config(cfg).run(0)
+    stop = [e for e in run.events if e.message == "theta_hat became non-finite: run stopped"]
+    assert [(e.k, e.kind) for e in stop] == [(2, "non-finite")]
