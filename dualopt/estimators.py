@@ -228,24 +228,22 @@ class Estimator:
         if h.shape != th.shape:
             raise ConfigError("h", f"regressor shape {h.shape} does not match theta_hat {th.shape}")
         # a non-finite estimate (an overflowing regressor or theta_hat) ends its run with the loop's event
-        # (dualopt.simulate.estimate_stop_event), not with a floating-point warning: as in the gains below
+        # (dualopt.simulate.estimate_stop_event), not with a floating-point warning: as in the gains
         with np.errstate(all="ignore"):
             e = y - np.einsum("rp,rp->r", h, th)  # (3.17)
-        if self.known is not None:  # the reduced model's regressor: zero gain on the known entries
-            hf = np.empty_like(h)
-            free_regressor(h, self.free(h.shape[1]), hf)
-        else:
-            hf = h
-        K, P_new = self.gain(state, hf)
-        with np.errstate(all="ignore"):
+            if self.known is not None:  # the reduced model's regressor: zero gain on the known entries
+                hf = np.empty_like(h)
+                free_regressor(h, self.free(h.shape[1]), hf)
+            else:
+                hf = h
+            K, P_new = self.gain(state, hf)
             th_new = th + K * e[:, None]  # (3.33)
-        if active is not None and not np.all(active):
-            keep = ~np.asarray(active, bool)
-            th_new = np.where(keep[:, None], th, th_new)
-            K = np.where(keep[:, None], 0.0, K)
-            if P_new is not None:
-                P_new = np.where(keep[:, None, None], state.P, P_new)
-        with np.errstate(all="ignore"):
+            if active is not None and not np.all(active):
+                keep = ~np.asarray(active, bool)
+                th_new = np.where(keep[:, None], th, th_new)
+                K = np.where(keep[:, None], 0.0, K)
+                if P_new is not None:
+                    P_new = np.where(keep[:, None, None], state.P, P_new)
             eta = y - np.einsum("rp,rp->r", h, th_new)  # (3.18)
         return EstimatorUpdate(EstimatorState(th_new, P_new), e, eta, K)
 
