@@ -765,11 +765,12 @@ def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "
                     todo.append((si, gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
     if not todo or not pilot_wanted(sum(s * r for _, _, s, r in todo)):
         return None
+    pending = {t[:2] for t in todo}  # (sweep index, group index) with a chunk to run
     rates: dict[tuple[int, int], LoopRate] = {}
     for si, (sw, _out) in enumerate(jobs):
         timed = 0
         for gi, g in enumerate(sw.plan_groups):
-            if timed < PILOT_GROUPS and any(t[:2] == (si, gi) for t in todo):
+            if timed < PILOT_GROUPS and (si, gi) in pending:
                 task = _task(sw, g, 0, g["first_chunk"])
 
                 def run(s, r, task=task):
@@ -1471,16 +1472,13 @@ def run_sweeps(jobs: Sequence[tuple[Sweep | str | Path | dict, str | Path]], *, 
                             r.in_flight += 1
                             yield dict(task, sweep_index=i)
                         r.planned = True
-                        if r.in_flight == 0:  # nothing of it was left to run
-                            r.finish(heatmap)
+                        r.finish_if_done(heatmap)  # (nothing of it may have been left to run)
 
                 for task, rows in run_chunks(todo()):
                     r = runs[task.pop("sweep_index")]
                     r.record(task, rows)
                     bar.update(len(task["rows"]))
-                    r.in_flight -= 1
-                    if r.planned and r.in_flight == 0:
-                        r.finish(heatmap)
+                    r.finish_if_done(heatmap)
             results = []
             for r in runs:
                 if not load_table:
@@ -1541,11 +1539,17 @@ class _SweepRun:
 
     def record(self, task: dict, rows) -> None:
         """A chunk back from the executor: its rows written, or the exception that lost it recorded."""
+        self.in_flight -= 1
         if isinstance(rows, BaseException):
             self.failed.append((task["chunk"], f"{type(rows).__name__}: {rows}"))
         else:
             _write_chunk(self.chunk_dir, task, rows, self.fp)
             self.finished.append(task["chunk"])
+
+    def finish_if_done(self, heatmap: bool) -> None:
+        """:meth:`finish` once every chunk of the plan has been handed out and is back."""
+        if self.planned and self.in_flight == 0:
+            self.finish(heatmap)
 
     def finish(self, heatmap: bool) -> None:
         """Every chunk is in: write the table (and the heatmap); :attr:`summary` gets the SweepSummary fields."""
