@@ -38,7 +38,6 @@ Two uses:
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import sys
 import time
@@ -57,7 +56,6 @@ from dualopt.controllers.horizon import DualHorizon, get_nlp
 from dualopt.experiments.extensions import (MC_SWEEP_FILES, PLANT_ESTIMATOR, PLANT_REFERENCE, montecarlo_sweeps,
                                             run_montecarlo)
 from dualopt.simulate import RunConfig, simulate
-from dualopt.sweep import parse_sweep
 
 AGREE_RTOL = 1e-9
 PLANTS = ("eq3.37", "eq5.19", "eq6.36")
@@ -372,11 +370,11 @@ def study(out_dir, workers: int = 2, files=STUDY_FILES, log=print) -> dict:
     cpu_parent, cpu_workers = time.process_time() - c0, children_cpu() - k0
     load1 = os.getloadavg()[0]
     rows = []
-    for key, seconds in table.attrs["sweep_seconds"].items():
-        row = {"file": source[key], "runs": parse_sweep(copy.deepcopy(sweeps[key])).n_runs, "done_s": seconds,
+    for key, done in table.attrs["sweeps"].items():
+        row = {"file": source[key], "runs": done["runs"], "done_s": done["seconds"],
                "lost_chunks": sum(1 for f in table.attrs["failed"] if f[0] == key)}
         rows.append(row)
-        log(f"  {row['file']}: {row['runs']} runs, its table written at {seconds:.1f} s")
+        log(f"  {row['file']}: {row['runs']} runs, its table written at {row['done_s']:.1f} s")
     cpu = cpu_parent + cpu_workers
     log(f"  the study: {len(table)} runs, {wall:.1f} s wall, CPU {cpu_workers:.1f} s in the workers + "
         f"{cpu_parent:.1f} s, {workers} workers, load {load0:.2f} -> {load1:.2f} (target <= 180 s on 2 cores)")

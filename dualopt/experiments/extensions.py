@@ -156,7 +156,8 @@ def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess"
     pandas.DataFrame
         The sweeps' results tables with a ``plant`` column (each sweep's ``base.plant``),
         ``attrs["seconds"]`` the wall time of this call's simulations (of the sweeps together),
-        ``attrs["sweep_seconds"]`` ``NAME -> seconds`` from the start until that sweep's table was written
+        ``attrs["sweeps"]`` ``NAME -> {"runs": rows of its table, "seconds": from the start until its table
+        was written}``
         and ``attrs["failed"]`` lost chunks as ``(NAME, chunk, error)``.
     """
     from dualopt.extras import require
@@ -175,8 +176,8 @@ def run_montecarlo(sweeps: dict[str, dict], out_dir, executor: str = "inprocess"
                           estimate_time=False)
     failed = [(name, *f) for name, t in zip(names, done) for f in t.attrs.get("failed", [])]
     table = pd.concat([t.assign(plant=_plant(sweeps[name])) for name, t in zip(names, done)], ignore_index=True)
-    table.attrs.update({"seconds": time.perf_counter() - t0, "failed": failed,
-                        "sweep_seconds": {name: t.attrs["seconds"] for name, t in zip(names, done)}})
+    per_sweep = {name: {"runs": len(t), "seconds": t.attrs["seconds"]} for name, t in zip(names, done)}
+    table.attrs.update({"seconds": time.perf_counter() - t0, "failed": failed, "sweeps": per_sweep})
     return table
 
 
