@@ -719,8 +719,13 @@ _LOOP_FUNCS = {"as_coeffs": _as_coeffs_scalar,
 
 
 #: functions numba inlines into the loop (besides the array primitives, :data:`dualopt.elementwise.INLINE`): the
-#: estimators' gains and the (5.6b) terms take arrays (see there why that matters)
-_INLINE = ("projection_gain", "rls_gain", "ls_terms_core", "free_regressor", "projection_M_core")
+#: estimators' gains and the (5.6b) terms take arrays (see there why that matters); the bracketed laws and their
+#: decision chain (decide_core -> solve_core -> chandrupatla_core) are too large for LLVM to inline, and as calls
+#: they pass their tuples and a dozen scalars through memory at every step (batched dual projection on (3.37),
+#: 1 thread: 260 -> 220 ns per run-step inlined, same output, same compile time)
+_INLINE = ("projection_gain", "rls_gain", "ls_terms_core", "free_regressor", "projection_M_core",
+           "dual_projection_law", "dual_ls_law", "wittenmark_law", "dual_pole_placement_law", "decide_core",
+           "solve_core", "chandrupatla_core")
 
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
