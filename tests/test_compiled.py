@@ -189,6 +189,17 @@ CONFIGS = {
     "dual-pole-placement-maxiter": dict(PP, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}, steps=60),
     "dual-pole-placement-maxiter-global": dict(PP, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3,
                                                                        "policy": "global"}, steps=60),
+    # verify_global's bracket-not-global row under the bracket policy, for the three laws whose closed loops never
+    # reach a bracketed root that is another minimum than the global one (dual projection and dual pole placement:
+    # the learning term is even about 0, so the tracking side holds the global minimiser, and it is that side's
+    # only stationary point; Wittenmark: the same about -Pbc_z/P_bb where N > 0): a coarse xtol leaves the root
+    # within the tolerance of the global minimiser but beyond the check's margins (1e-12 in V, 1e-9 in u)
+    "dual-projection-coarse-verify": dict(BASE, controller_options={"xtol": 1e-2, "verify_global": True}, steps=30),
+    "dual-pole-placement-coarse-verify": dict(PP, controller_options={"xtol": 1e-2, "verify_global": True},
+                                              steps=30),
+    "wittenmark-coarse-verify": dict(BASE, plant="eq5.19", controller="wittenmark", estimator="rls", P0=100.0,
+                                     alpha=0.1, lam=0.5, steps=30,
+                                     controller_options={"xtol": 1e-2, "verify_global": True}),
     # (6.37) reads z'z: the plant-and-model law's schedule other than (4.6)
     "dual-plant-model-6.37": dict(PM, alpha=0.5, controller_options=dict(PM_OPTS, schedule="6.37")),
     # E of degree 4 reads y(k-4), the oldest entry of the history (H = max(n, m) + 2 = 4)
