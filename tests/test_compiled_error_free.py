@@ -43,6 +43,9 @@ CONFIGS = {
     "ef-on-change-rtol": dict(F731, estimator_options={"rtol": 0.01, "max_tries": 4}, steps=150),
     "ef-rtol-no-escalate": dict(F731, estimator_options={"restart": "continuous", "rtol": 0.01, "max_tries": 4,
                                                          "escalate": False}, steps=150),
+    # fraction = b1_min = 1: delta_max (7.28) is exactly 1 while |b1_hat| <= 1 and |y*| is 0 or 1, so a window's
+    # second try is delta = +-1.0 exactly and passes (k = 11, 19, ...): its input-modified row is written
+    "ef-delta-one": dict(F731, estimator_options={"restart": "continuous", "fraction": 1.0, "b1_min": 1.0}, steps=60),
     # a1_hat y(0) = 1e310 overflows: free_err and the law's u are infinite at k = 1, in the first window; a
     # non-finite u is not shaped (the run stops on it before the plant, with no input-modified row)
     "ef-nonfinite-u": dict(F730, theta0=[1e300, 0.2], y_init=[1e10], u_first=None, steps=5, diverge_limit=1e300),
@@ -69,6 +72,8 @@ def test_error_free_compiled_equals_numpy(name):
                                                      (4, "row-dependent")]
     if name == "ef-noise-dual-projection":
         assert "change-detected" in kinds
+    if name == "ef-delta-one":
+        assert (11, "input-modified", 1.0) in [(e.k, e.kind, e.data["delta"]) for e in a.events]
     if name == "ef-nonfinite-u":
         assert [(e.k, e.kind) for e in a.events] == [(1, "non-finite")] and a.stop_index[0] == 0
 
