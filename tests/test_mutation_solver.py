@@ -377,6 +377,25 @@ def test_chandrupatla_a_tie_of_the_ends_goes_to_the_end_kept():
     assert (res.root[0], res.iterations[0]) == (-1.0, 1) == _chandrupatla_reference(lambda u: u, -1.0, 3.0, 2.0, 0.0)
 
 
+def _holes(u):
+    """u - 0.45 below 1.5, u - 2.45 up to 3.5, u - 5.2 beyond, with NaN on (0.4, 0.6) and +inf on (2.4, 2.6)."""
+    with np.errstate(invalid="ignore"):
+        v = np.where(u < 1.5, u - 0.45, np.where(u <= 3.5, u - 2.45, u - 5.2))
+        return np.where((u > 0.4) & (u < 0.6), np.nan, np.where((u > 2.4) & (u < 2.6), np.inf, v))
+
+
+def test_chandrupatla_a_non_finite_derivative_ends_its_element():
+    # the first iterate (the midpoint) of rows 1 and 2 lands where V' is NaN or +inf: each ends there, non-finite,
+    # after that one counted evaluation, with no root; row 3 converges beside them, and a non-finite V' at a
+    # later iterate (row 4: the midpoint 0.7, then an iterate inside (0.4, 0.6)) ends its row on that iteration
+    lo, hi = np.array([0.0, 2.0, 4.0, 0.0]), np.array([1.0, 3.0, 6.0, 1.4])
+    res = S.chandrupatla(_holes, lo, hi)
+    np.testing.assert_array_equal(res.status, [S.NON_FINITE, S.NON_FINITE, S.CONVERGED, S.NON_FINITE])
+    assert np.isnan(res.root[[0, 1, 3]]).all() and abs(res.root[2] - 5.2) <= 1e-12
+    np.testing.assert_array_equal(res.iterations[[0, 1, 3]], [1, 1, 2])
+    assert list(res.flag[[0, 1, 3]]) == ["non-finite"] * 3
+
+
 def test_roundoff_status_within_the_tolerance_of_the_bounds():
     # tol = roundoff_tol (1 + max(|lo|, |hi|)) = 0.25 * 2 = 0.5 on the bracket [0, 1] (given in either order):
     # an invalid bracket whose chosen root lies in [-0.5, 1.5] becomes bracket-roundoff, the ends included
