@@ -25,7 +25,8 @@ How a mutant is run:
   :func:`statement_starts`) are run, fastest first, stopping at the first failure.
 - killed: a test fails (or errors, or the mutated module does not execute); survived: every selected test
   passes; no tests: no usable test executes its lines; timeout: the child ran past ``--timeout`` seconds.
-  The score is ``killed / (killed + survived + no tests + timeout)``, listed equivalents left out.
+  The score is ``(killed + timeout) / (killed + survived + no tests + timeout)``, listed equivalents left out: a
+  timeout counts as detected (a mutant that hangs the loop, as PIT and Stryker count it) and keeps its own count.
 
 Results go to ``<keep>/results.json`` (written atomically after every mutant), so a later call with the same
 ``--keep`` goes on where the last stopped. As with mutmut, a result stands while its function's text is

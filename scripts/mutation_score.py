@@ -20,8 +20,11 @@ that module (``only_mutate``) and to the module's tests (:data:`MODULES`), runs
 ``mutmut run`` (one worker by default: the machine is shared) and reads mutmut's
 per-file results.  The repository itself is never modified.
 
-The score is ``killed / (killed + survived + no tests + timeout + suspicious)``:
-a mutant that no selected test runs counts as a survivor, not as excluded.
+The score is ``(killed + timeout) / (killed + survived + no tests + timeout + suspicious)``:
+a mutant that no selected test runs counts as a survivor, not as excluded, and one that makes its
+tests run past the time limit (a hang or an endless loop) counts as detected, as PIT ("timed out")
+and Stryker ("Timeout") count it; the timeouts keep their own column, so that a limit set too tight
+for the machine's load shows.
 Mutants listed in ``scripts/mutation_exclusions.toml`` (each with its reason) are left
 out of the denominator and counted separately, by their ``kind`` (:data:`KINDS`):
 ``equivalent`` (the default: no behaviour changes), ``numpy-form-only`` (an argument the
@@ -513,8 +516,9 @@ def count(codes: dict, excluded=None) -> dict:
     ``excluded``: the listed mutants, ``{mutant: kind}`` (:func:`listed_kinds`) or just their names (then
     all of kind ``equivalent``); by default the exclusion list's names and kinds as they stand.
     ``equivalent`` counts every listed mutant, ``listed`` them by kind.  ``score`` leaves them all out;
-    ``strict`` counts those of a kind other than ``equivalent`` by their verdict (killed if mutmut killed
-    them, not at all if not checked, else as survivors).
+    ``strict`` counts those of a kind other than ``equivalent`` by their verdict (detected if mutmut killed
+    them or they timed out, not at all if not checked, else as survivors).  A timeout counts as detected in
+    both scores (see the module docstring) and is counted in ``timeout``.
     """
     if excluded is None:
         excluded = {k: v.get("kind", "equivalent") for k, v in exclusions().items()}
@@ -529,8 +533,8 @@ def count(codes: dict, excluded=None) -> dict:
             out["equivalent"] += 1
             out["listed"][kinds[name]] = out["listed"].get(kinds[name], 0) + 1
             if kinds[name] != "equivalent" and code not in NOT_CHECKED:
-                strict_killed += code in KILLED
-                strict_other += code not in KILLED
+                strict_killed += code in KILLED or code in TIMEOUT
+                strict_other += code not in KILLED and code not in TIMEOUT
             continue
         for g, members in groups.items():
             if code in members:
@@ -541,9 +545,10 @@ def count(codes: dict, excluded=None) -> dict:
         if code in SURVIVED or code in NO_TESTS:
             survivors.append(name)
     denom = out["killed"] + out["survived"] + out["no_tests"] + out["timeout"] + out["suspicious"]
-    out["score"] = out["killed"] / denom if denom else float("nan")
+    detected = out["killed"] + out["timeout"]  # a timeout is detected (PIT's and Stryker's rule)
+    out["score"] = detected / denom if denom else float("nan")
     sdenom = denom + strict_killed + strict_other
-    out["strict"] = (out["killed"] + strict_killed) / sdenom if sdenom else float("nan")
+    out["strict"] = (detected + strict_killed) / sdenom if sdenom else float("nan")
     out["survivors"] = survivors
     return out
 

@@ -90,6 +90,12 @@ def test_score_counts_outcomes_and_leaves_listed_out(harness, monkeypatch):
     assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.4
     results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "killed"}
     assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.6
+    results["dualopt.compiled.x_f__mutmut_4"] = {"outcome": "timeout"}  # a hang: detected, in a column of its own
+    c = harness.score(mutants, results, ["x_f"])["counts"]
+    assert (c["timeout"], c["no_tests"], c["score"], c["strict"]) == (1, 0, 0.75, 0.8)
+    assert harness.score(mutants, results, ["x_f"])["survivors"] == ["dualopt.compiled.x_f__mutmut_3"]
+    results["dualopt.compiled.x_f__mutmut_6"] = {"outcome": "timeout"}  # a listed round-off mutant that hangs
+    assert harness.score(mutants, results, ["x_f"])["counts"]["strict"] == 0.8
 
 
 def test_statement_starts_cover_lines_the_tracer_never_reports(harness):

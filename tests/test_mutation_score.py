@@ -17,7 +17,7 @@ def test_count_and_score():
              "m.x_f__mutmut_5": None, "m.x_f__mutmut_6": 1}
     r = ms.count(codes)
     assert (r["killed"], r["survived"], r["no_tests"], r["timeout"], r["not_checked"]) == (2, 1, 1, 1, 1)
-    assert r["score"] == 2 / 5  # a mutant no test runs counts against the score
+    assert r["score"] == 3 / 5  # a mutant no test runs counts against the score, a timeout is detected
     assert r["survivors"] == ["m.x_f__mutmut_2", "m.x_f__mutmut_3"]
     assert ms._function("dualopt.experiments.base.x_compare__mutmut_12") == "x_compare"
 
