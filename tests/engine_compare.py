@@ -58,8 +58,8 @@ def assert_same_runs(a, b, tol=1e-12):
     a, b : dualopt.result.SimulationResult
         The numpy engine's and the compiled engine's result.
     tol : float
-        Tolerance of the series of :data:`SERIES` (relative to ``1 + |x|`` per run, absolute and relative on the
-        whole arrays) and of the event data (:func:`assert_same_data`); the other series (k, y_ref, theta_true,
+        Tolerance of the series of :data:`SERIES` (relative to ``1 + |x|`` per run, equal infinities equal;
+        absolute and relative on the whole arrays) and of the event data (:func:`assert_same_data`); the other series (k, y_ref, theta_true,
         the law's info) agree to 1e-9, every series with the same dtype and shape, NaN where the other has NaN.
     """
     np.testing.assert_array_equal(a.stop_index, b.stop_index)
@@ -69,7 +69,9 @@ def assert_same_runs(a, b, tol=1e-12):
         for key in SERIES:
             x, y = ra[key], rb[key]
             assert x.shape == y.shape, key
-            assert np.all(np.abs(x - y) <= tol * (1 + np.abs(x))), (key, r, np.max(np.abs(x - y)))
+            with np.errstate(invalid="ignore"):  # inf - inf: equal infinities are compared by x == y
+                close = (x == y) | (np.abs(x - y) <= tol * (1 + np.abs(x)))
+            assert np.all(close), (key, r, np.max(np.abs(x - y)))
         for key in ("k", "y_ref", "theta_true", "alpha", "lam", "u_c", "u_l", "solver_status"):
             if key in ra.series:
                 np.testing.assert_allclose(rb[key], ra[key], rtol=1e-9, atol=1e-9, err_msg=key)

@@ -46,6 +46,11 @@ CONFIGS = {
     # fraction = b1_min = 1: delta_max (7.28) is exactly 1 while |b1_hat| <= 1 and |y*| is 0 or 1, so a window's
     # second try is delta = +-1.0 exactly and passes (k = 11, 19, ...): its input-modified row is written
     "ef-delta-one": dict(F731, estimator_options={"restart": "continuous", "fraction": 1.0, "b1_min": 1.0}, steps=60),
+    # the window's solve fails although its rows are independent: a1_hat y(0) = 1e309 makes the first row's a priori
+    # error E_1 infinite (7.20), while u(0) = -1.4 y(0) puts y(1) at 0, so the law's u(1) is finite and the second
+    # row completes the window at k = 2 (window-singular, with the window's rows); the run stops at k = 3
+    "ef-window-singular": dict(F730, theta0=[1e300, 0.2], y_init=[1e9], u_first=[-1.4e9], diverge_limit=1e300,
+                               steps=4),
     # a1_hat y(0) = 1e310 overflows: free_err and the law's u are infinite at k = 1, in the first window; a
     # non-finite u is not shaped (the run stops on it before the plant, with no input-modified row)
     "ef-nonfinite-u": dict(F730, theta0=[1e300, 0.2], y_init=[1e10], u_first=None, steps=5, diverge_limit=1e300),
@@ -74,6 +79,10 @@ def test_error_free_compiled_equals_numpy(name):
         assert "change-detected" in kinds
     if name == "ef-delta-one":
         assert (11, "input-modified", 1.0) in [(e.k, e.kind, e.data["delta"]) for e in a.events]
+    if name == "ef-window-singular":
+        (ev,) = [e for e in b.events if e.kind == "window-singular"]
+        assert ev.k == 2 and a.stop_index[0] == 2
+        np.testing.assert_array_equal(ev.data["H"], [[1e9, -1.4e9], [0.0, 5.0]])  # the rows h(0), h(1)
     if name == "ef-nonfinite-u":
         assert [(e.k, e.kind) for e in a.events] == [(1, "non-finite")] and a.stop_index[0] == 0
 
