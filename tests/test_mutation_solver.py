@@ -645,3 +645,14 @@ def test_interval_root_bisects_before_it_splits_and_splits_after_root_maxiter():
             warnings.simplefilter("error")
             got.append(S._interval_root(lc, L, np.array([a]), np.array([b]))[0])
     assert got == [1.0, 0.75, 1.25, 2.0 ** -70]
+
+
+def test_real_roots_a_critical_point_between_two_subnormals():
+    # p = x^2 + c1 x - 1 with c1 an odd multiple of the smallest subnormal m: p' = 2x + c1 has its root halfway
+    # between two adjacent subnormals, where 2x + c1 (an odd multiple of m) is never 0 and the rounding-error
+    # level 4 eps sum|c_i x^i| underflows to 0, so _interval_root ends on the resolved bracket (two adjacent
+    # floats) and takes its midpoint: that cut separates p's roots -1 and 1. An even multiple (the last row)
+    # puts the root of p' on a float, where 2x + c1 = 0 exactly.
+    m = np.nextafter(0.0, 1.0)
+    r = S.real_roots(np.array([[1.0, 2025 * m, -1.0], [1.0, -3 * m, -1.0], [1.0, 2024 * m, -1.0]]))
+    np.testing.assert_array_equal(r, [[-1.0, 1.0]] * 3)
