@@ -152,7 +152,7 @@ CONFIGS = {
     # finite root (u = the fallback, the law's non-finite event); a merely huge free_err (a1_hat = 1e155 .. 1e300 at
     # y(0) = 10) gives finite roots whose squares overflow, which Python's float power refuses (OverflowError), so
     # the loop run as Python (the mutation harness) could not run it
-    "dual-gain-nonfinite": dict(BASE, controller="dual-gain", estimator="rls", theta0=[1e300, 0.0, 1.0, 0.0],
+    "dual-gain-nonfinite": dict(BASE, controller="dual-gain", theta0=[1e300, 0.0, 1.0, 0.0],
                                 y_init=[1e10, 0.0], steps=5, diverge_limit=1e300),
     # the plant-and-model law at a non-zero reference (its y_hat = free_err + y*), and at m = 4 (the model's
     # u_m(k-1), u_m(k-2), u_m(k-3) shifted one by one)
