@@ -84,6 +84,9 @@ PILOT_STEPS = 50
 PILOT_RUNS = 32
 #: Calls per pilot size (their median is used).
 PILOT_REPEATS = 3
+#: A pilot call of this many seconds or more is not repeated: preemption of a few ms hardly moves it, and
+#: the repeats were most of the pilot of a sweep with long steps (a horizon N = 10 chunk: 3 x 1.5 s).
+PILOT_LONG_CALL = 0.25
 #: Estimates from this many seconds on are printed before the work starts.
 NOTICE_SECONDS = 10.0
 
@@ -242,38 +245,63 @@ def format_seconds(s: float) -> str:
 
 @dataclass(frozen=True)
 class LoopRate:
-    """Measured cost of the batched closed loop: ``seconds = steps x (per_step + per_step_run x runs)``."""
+    """Measured cost of the batched closed loop.
+
+    ``seconds = front + front_run x runs`` for the first ``front_steps`` steps, then ``per_step + per_step_run x
+    runs`` for every later one (``front_steps = 0``: ``steps x (per_step + per_step_run x runs)``). The first
+    steps of a loop can cost far more than the later ones (least squares from a large P(0): the horizon Newton
+    solver needs more iterations; 34 ms against 3.9 ms per step for the 32 runs of a dual-horizon N = 10 pilot),
+    so a pilot's mean per-step cost is not the rate of a long run.
+    """
 
     per_step: float
     per_step_run: float
     how: str  # how it was measured, for the messages
+    front_steps: int = 0
+    front: float = 0.0
+    front_run: float = 0.0
 
     def seconds(self, steps: int, runs: int) -> float:
         """Estimated seconds of ``steps`` steps of ``runs`` runs batched together."""
-        return steps * (self.per_step + self.per_step_run * runs)
+        front = self.front + self.front_run * runs
+        if steps <= self.front_steps:
+            return front * steps / self.front_steps
+        return front + (steps - self.front_steps) * (self.per_step + self.per_step_run * runs)
 
 
 def measure_loop_rate(run: Callable[[int, int], object], runs: int) -> LoopRate:
     """Time ``run(steps, runs)`` (the work itself, shortened) on a pilot: a warm-up call (it also compiles
-    the compiled engine), then :data:`PILOT_STEPS` steps at 1 run and at ``min(runs, PILOT_RUNS)`` runs
-    (each the median of :data:`PILOT_REPEATS` calls)."""
+    the compiled engine), then :data:`PILOT_STEPS` and twice as many steps, each at 1 run and at
+    ``min(runs, PILOT_RUNS)`` runs (each the median of :data:`PILOT_REPEATS` calls, or one call of
+    :data:`PILOT_LONG_CALL` seconds or more). The first :data:`PILOT_STEPS` steps give the front of the
+    :class:`LoopRate`, the difference of the two lengths the rate of every later step."""
     run(2, 1)
     r2 = max(1, min(int(runs), PILOT_RUNS))
+    s1, s2 = PILOT_STEPS, 2 * PILOT_STEPS
 
-    def timed(r: int) -> float:  # the median of PILOT_REPEATS calls: one call is easily preempted on a busy machine
+    def timed(s: int, r: int) -> float:  # the median of PILOT_REPEATS calls: one call is easily preempted
         times = []
         for _ in range(PILOT_REPEATS):
             t0 = time.perf_counter()
-            run(PILOT_STEPS, r)
+            run(s, r)
             times.append(time.perf_counter() - t0)
+            if times[-1] >= PILOT_LONG_CALL:
+                break
         return sorted(times)[len(times) // 2]
 
-    t1 = timed(1)
-    t2 = timed(r2) if r2 > 1 else t1
-    b = max(t2 - t1, 0.0) / (r2 - 1) if r2 > 1 else 0.0
-    a = max(t1 - b, 0.0)
-    how = f"pilot of {PILOT_STEPS} steps at 1 and {r2} run(s): {t1:.3g} s and {t2:.3g} s"
-    return LoopRate(a / PILOT_STEPS, b / PILOT_STEPS, how)
+    def fit(t1: float, t2: float) -> tuple[float, float]:  # (per call, per call and run) from 1 and r2 runs
+        b = max(t2 - t1, 0.0) / (r2 - 1) if r2 > 1 else 0.0
+        return max(t1 - b, 0.0), b
+
+    t1 = timed(s1, 1)
+    t2 = timed(s1, r2) if r2 > 1 else t1
+    u1 = timed(s2, 1)
+    u2 = timed(s2, r2) if r2 > 1 else u1
+    fa, fb = fit(t1, t2)
+    a, b = fit(max(u1 - t1, 0.0), max(u2 - t2, 0.0))
+    how = (f"pilot of {s1} and {s2} steps at 1 and {r2} run(s): {t1:.3g} s, {t2:.3g} s; {u1:.3g} s, "
+           f"{u2:.3g} s")
+    return LoopRate(a / (s2 - s1), b / (s2 - s1), how, s1, fa, fb)
 
 
 def check_time(estimate: float, what: str, how: str, reduce: str, file=None) -> None:

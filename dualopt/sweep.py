@@ -737,8 +737,29 @@ def iter_tasks(sw: Sweep):
             yield _task(sw, g, j, g["first_chunk"] + j)
 
 
-#: Groups whose loop is timed on a pilot before a long sweep (the others get their mean per-step cost).
-PILOT_GROUPS = 4
+#: At most this many cost classes (:func:`cost_class`) are timed on a pilot before long sweeps; the groups of
+#: the others get the mean per-step cost of those timed.
+PILOT_CLASSES = 32
+
+
+def _real_valued(v) -> bool:
+    """A real number, or a list of numbers (a noise level, a weight, theta0): what sets values, not cost."""
+    def number(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+    return isinstance(v, float) or (isinstance(v, (list, tuple)) and len(v) > 0 and all(number(x) for x in v))
+
+
+def cost_class(config: dict) -> str:
+    """The part of a group's configuration taken to set its cost per step and run: every entry but ``steps``
+    (the estimate scales by it) and the real-valued ones (:func:`_real_valued`: noise levels, weights,
+    initial values), as a canonical text.
+
+    Groups of one class differ only in such values and are timed once; a difference in the law, its options
+    (a horizon N, a solver), the estimator, the plant or the reference gives a class of its own. So a sweep of
+    8 laws x 3 noise levels is timed on 8 pilots, one per law, whatever the order of its groups.
+    """
+    return json.dumps({k: v for k, v in config.items() if k != "steps" and not _real_valued(v)}, sort_keys=True,
+                      default=str)
 
 
 def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "inprocess", workers: int | None = None,
@@ -746,11 +767,11 @@ def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "
     """Estimate the time of the chunks still to run of the sweeps ``jobs`` (``(sweep, out)`` pairs), print it,
     refuse it past ``--max-time``: one estimate and one check for all of them (:func:`run_sweeps`).
 
-    Measured (:func:`dualopt.resources.measure_loop_rate`) on the first chunk of each of the first
-    :data:`PILOT_GROUPS` groups of each sweep, through :func:`run_chunk` with fewer steps and runs; a
-    finished chunk (its manifest is in ``out``) costs nothing; ``processes`` and ``dask`` divide by the
-    workers. Small work is not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in
-    seconds, or None.
+    Measured (:func:`dualopt.resources.measure_loop_rate`) on the first chunk still to run of one group of
+    each cost class (:func:`cost_class`; at most :data:`PILOT_CLASSES` classes, in the order of the groups),
+    through :func:`run_chunk` with fewer steps and runs; every group of a class gets its rate. A finished
+    chunk (its manifest is in ``out``) costs nothing; ``processes`` and ``dask`` divide by the workers. Small
+    work is not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in seconds, or None.
     """
     from dualopt.resources import LoopRate, check_time, measure_loop_rate, pilot_wanted
     from dualopt.simulate import RunConfig
@@ -765,28 +786,29 @@ def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "
                     todo.append((si, gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
     if not todo or not pilot_wanted(sum(s * r for _, _, s, r in todo)):
         return None
-    pending = {t[:2] for t in todo}  # (sweep index, group index) with a chunk to run
-    rates: dict[tuple[int, int], LoopRate] = {}
-    for si, (sw, _out) in enumerate(jobs):
-        timed = 0
-        for gi, g in enumerate(sw.plan_groups):
-            if timed < PILOT_GROUPS and (si, gi) in pending:
-                task = _task(sw, g, 0, g["first_chunk"])
+    group_class = {(si, gi): cost_class(jobs[si][0].plan_groups[gi]["config"]) for si, gi, _, _ in todo}
+    first_of: dict[str, tuple[int, int]] = {}  # cost class -> its first group with a chunk to run
+    for key, cls in group_class.items():
+        first_of.setdefault(cls, key)
+    rates: dict[str, LoopRate] = {}
+    for cls, (si, gi) in list(first_of.items())[:PILOT_CLASSES]:
+        sw, g = jobs[si][0], jobs[si][0].plan_groups[gi]
+        task = _task(sw, g, 0, g["first_chunk"])
 
-                def run(s, r, task=task):
-                    run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
+        def run(s, r, task=task):
+            run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
 
-                rates[si, gi] = measure_loop_rate(run, len(task["rows"]))
-                timed += 1
-    a = sum(r.per_step for r in rates.values()) / len(rates)
-    b = sum(r.per_step_run for r in rates.values()) / len(rates)
-    seconds = sum(s * (rates[k].per_step + rates[k].per_step_run * r) if (k := (sid, gi)) in rates
-                  else s * (a + b * r) for sid, gi, s, r in todo)
+        rates[cls] = measure_loop_rate(run, len(task["rows"]))
+    def chunk_seconds(cls: str, steps: int, runs: int) -> float:  # a class past PILOT_CLASSES: the mean
+        if cls in rates:
+            return rates[cls].seconds(steps, runs)
+        return sum(rate.seconds(steps, runs) for rate in rates.values()) / len(rates)
+
+    seconds = sum(chunk_seconds(group_class[si, gi], s, r) for si, gi, s, r in todo)
     n = 1 if executor == "inprocess" else max(1, min(workers or os.cpu_count() or 1, len(todo)))
     seconds /= n
     first = next(iter(rates.values()))
-    groups = sum(len(sw.plan_groups) for sw, _ in jobs)
-    how = (f"{len(rates)} of {groups} group(s) timed, e.g. {first.how}" + (f"; {n} workers" if n > 1 else ""))
+    how = (f"{len(rates)} of {len(first_of)} cost class(es) timed, e.g. {first.how}" + (f"; {n} workers" if n > 1 else ""))
     what = "the sweep" if len(jobs) == 1 else f"the {len(jobs)} sweeps"
     check_time(seconds, f"{what} ({len(todo):,} chunk(s) to run)", how, "the grid or the steps", file)
     return seconds

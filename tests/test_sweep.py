@@ -568,3 +568,79 @@ def test_run_sweeps_a_lost_chunk_belongs_to_its_sweep_and_a_rerun_retries_it(tmp
     assert ran == [(1, 0)]  # only the lost chunk ran again
     alone = sweep_mod.run_sweep(docs[1], tmp_path / "alone", progress=False, heatmap=False)
     pd.testing.assert_frame_equal(again[1], alone, check_exact=True)
+
+
+def test_the_time_pilot_times_one_group_of_every_cost_class(tmp_path, monkeypatch):
+    """Groups that differ only in real values (noise levels, weights) share one pilot; every law and every
+    horizon gets its own, wherever its groups come in the grid. (The pilot used to time the first 4 groups of a
+    sweep and give the others their mean, so a law listed last was estimated at the cost of the cheap ones:
+    80 s for the 178 s of the Monte Carlo study.)"""
+    from dualopt import resources
+
+    variants = [{"label": "str", "controller": "str"}, {"label": "dp", "controller": "dual-projection"},
+                {"label": "h2", "controller": "dual-horizon", "controller_options": {"horizon": 2}},
+                {"label": "h10", "controller": "dual-horizon", "controller_options": {"horizon": 10}}]
+    doc = {"base": {"plant": "eq3.37", "steps": 100},
+           "grid": {"noise_std": [0.01, 0.05, 0.2], "seed": [0, 1, 2], "variant": variants},
+           "sweep": {"chunk_size": 2}}
+    sw = sweep_mod.parse_sweep(doc)
+    classes = [sweep_mod.cost_class(g["config"]) for g in sw.plan_groups]
+    assert len(sw.plan_groups) == 12 and len(set(classes)) == 4
+    # a group's class ignores its real values only: noise level, weights, theta0 rows
+    c = {"plant": "eq3.37", "controller": "dual-horizon", "controller_options": {"horizon": 2}, "noise_std": 0.1}
+    assert sweep_mod.cost_class(c) == sweep_mod.cost_class(dict(c, noise_std=0.3, alpha=0.5, theta0=[0.1, 0.2]))
+    assert sweep_mod.cost_class(c) != sweep_mod.cost_class(dict(c, controller_options={"horizon": 5}))
+    assert sweep_mod.cost_class(c) != sweep_mod.cost_class(dict(c, estimator="rls"))
+    # the pilot of each class costs what its law costs (h10: 100x str); every chunk is estimated at its class's rate
+    cost = {"str": 1.0, "dual-projection": 2.0, 2: 10.0, 10: 100.0}
+    timed = []
+
+    def pilot(run, runs, calls=timed):
+        task = calls_task[-1]
+        key = task["config"].get("controller_options", {}).get("horizon", task["config"]["controller"])
+        calls.append(key)
+        return resources.LoopRate(0.0, cost[key], "fixed")
+
+    calls_task = []
+    real_task = sweep_mod._task
+
+    def spy_task(*a, **k):
+        calls_task.append(real_task(*a, **k))
+        return calls_task[-1]
+
+    monkeypatch.setattr(sweep_mod, "_task", spy_task)
+    monkeypatch.setattr(resources, "measure_loop_rate", pilot)
+    with resources.max_time("1000h"):  # small work is timed only under a limit
+        est = sweep_mod.check_sweep_time([(sw, tmp_path / "o")])
+    assert sorted(timed, key=str) == sorted(["str", "dual-projection", 2, 10], key=str)  # once per class
+    # 3 noise levels x 3 runs x 100 steps per law, at its own rate (a rate per run-step)
+    assert est == pytest.approx(3 * 3 * 100 * sum(cost.values()))
+
+
+def test_the_pilot_rate_keeps_a_dear_start_apart_from_the_later_steps(monkeypatch):
+    """A loop whose first steps cost more than the later ones (least squares from a large P(0)): the pilot's
+    front (its first PILOT_STEPS steps) and the rate of the steps after it are measured apart, so a long run is
+    not estimated at the start's cost per step (a fake clock: no timing in tests)."""
+    from dualopt import resources as R
+
+    clock = [0.0]
+    S1 = R.PILOT_STEPS
+    dear, cheap, per_run = 4e-3, 1e-4, 2e-5  # seconds per step before and after S1; per step and run after S1
+
+    calls = []
+
+    def run(steps, runs):
+        calls.append((steps, runs))
+        front = min(steps, S1)
+        clock[0] += front * (dear + 10 * per_run * runs) + (steps - front) * (cheap + per_run * runs)
+
+    monkeypatch.setattr(R.time, "perf_counter", lambda: clock[0])
+    rate = R.measure_loop_rate(run, 200)
+    truth = S1 * (dear + 10 * per_run * 200) + (400 - S1) * (cheap + per_run * 200)
+    assert rate.seconds(400, 200) == pytest.approx(truth)
+    assert rate.seconds(S1 // 2, 200) == pytest.approx(S1 // 2 * (dear + 10 * per_run * 200))
+    # a call of PILOT_LONG_CALL seconds or more is not repeated (the 32-run ones: 0.52 s and 0.53 s)
+    assert calls.count((S1, 1)) == calls.count((2 * S1, 1)) == R.PILOT_REPEATS
+    assert calls.count((S1, R.PILOT_RUNS)) == calls.count((2 * S1, R.PILOT_RUNS)) == 1
+    # the mean cost per step of the pilot's first S1 steps (the old model) would have said 3.6x more
+    assert 400 * (dear + 10 * per_run * 200) > 3.5 * truth
