@@ -105,9 +105,12 @@ def decide_core(method, which, pr, coeffs, lo, hi, closed, u_closed, fallback, x
     if policy_global or verify_global:
         g, gV, _ = global_min_core(which, pr, real_roots_core(coeffs), has_umax, u_max, np.nan, False)
         Vu = law_V(which, u, pr)
+        # not farther from g than the solve's own stopping width (xtol + rtol |g|): within it the bracketed root
+        # is the global minimiser to the accuracy asked (at xtol = 1e-3, 26 of 30 steps of dual projection on
+        # (3.37) were flagged by the 1e-9 margin alone)
+        far = np.abs(u - g) > np.maximum(NOT_GLOBAL_DIST * (1 + np.abs(g)), xtol + rtol * np.abs(g))
         not_global = land(land(status == CONVERGED, np.isfinite(gV)),
-                          land(Vu > gV + NOT_GLOBAL_COST * (1 + np.abs(gV)),
-                               np.abs(u - g) > NOT_GLOBAL_DIST * (1 + np.abs(g))))
+                          land(Vu > gV + NOT_GLOBAL_COST * (1 + np.abs(gV)), far))
         if policy_global:
             u = where(np.isfinite(g), g, u)
     # rule 5

@@ -343,10 +343,11 @@ def test_numpy_errors_are_silenced_inside_decide():
 
 
 # ---- decide_core directly: the law codes (as the laws call it) and the margins at their edges
-def _core(which, pr, coeffs, lo, hi, closed=False, verify=True, policy=False, has_umax=False, u_max=0.0):
+def _core(which, pr, coeffs, lo, hi, closed=False, verify=True, policy=False, has_umax=False, u_max=0.0,
+          xtol=1e-12):
     R = np.shape(lo)[0]
     return dc.decide_core(solver.CHANDRUPATLA, which, pr, np.atleast_2d(coeffs), lo, hi, np.full(R, closed),
-                          np.full(R, np.nan), np.zeros(R), 1e-12, 4e-16, 200, has_umax, u_max, policy, verify,
+                          np.full(R, np.nan), np.zeros(R), xtol, 4e-16, 200, has_umax, u_max, policy, verify,
                           dc.ROUNDOFF_TOL)
 
 
@@ -471,3 +472,30 @@ def test_not_global_distance_margin_at_large_u(delta, flagged):
     out = _core(0, pr, np.array([[0, 0, 0, 0, 1.0, -g]]), np.array([u0 - 1.0]), np.array([u0 + 1.0]))
     assert abs(float(np.asarray(out[0]).ravel()[0]) - u0) < 1e-6
     assert bool(np.asarray(out[6]).ravel()[0]) == flagged
+
+
+@pytest.mark.parametrize("g, flagged", [(0.9e-3, False), (1.1e-3, True), (2.0, True)])
+def test_not_global_distance_margin_is_at_least_the_solver_tolerance(g, flagged):
+    """With xtol = 1e-3 the bracketed root is only that close to a root: a global minimiser within
+    xtol + rtol |g| of it is the same minimiser to the accuracy asked, not a "bracket-not-global" step."""
+    pr, coeffs, _, _ = _external_step(1.0, g, 0.0)
+    out = _core(0, pr, coeffs, np.array([-1.0]), np.array([1.0]), xtol=1e-3)
+    assert bool(np.asarray(out[6]).ravel()[0]) == flagged
+
+
+def test_a_coarse_solver_tolerance_flags_no_dual_projection_step():
+    """Dual projection at xtol = 1e-2 with verify_global: its bracket holds the global minimiser (Lemma 1), so
+    no step is flagged, though every bracketed root is up to 1e-2 from it (the 1e-9 margin alone flagged most)."""
+    from dualopt.objectives import DUAL_PROJECTION, pack7
+    from dualopt.laws import dual_projection_law
+
+    rng = np.random.default_rng(3)
+    R = 4000
+    b1, fe, M = rng.uniform(0.2, 2, R), rng.uniform(-3, 3, R), 1 + rng.uniform(0, 10, R)
+    out = dual_projection_law(b1, fe, 0.1, 1.0, M, solver.CHANDRUPATLA, 1e-2, 4e-16, 200, False, 0.0, False, True,
+                              dc.ROUNDOFF_TOL)
+    u, not_global = out[0], np.asarray(out[6])
+    g = dual_projection_law(b1, fe, 0.1, 1.0, M, solver.CHANDRUPATLA, 1e-2, 4e-16, 200, False, 0.0, True, False,
+                            dc.ROUNDOFF_TOL)[0]
+    assert 0.1 * 1e-2 < np.max(np.abs(u - g)) <= 1e-2 + 1e-12  # the roots are coarse, within the tolerance
+    assert not not_global.any()
