@@ -486,7 +486,6 @@ def test_not_global_distance_margin_is_at_least_the_solver_tolerance(g, flagged)
 def test_a_coarse_solver_tolerance_flags_no_dual_projection_step():
     """Dual projection at xtol = 1e-2 with verify_global: its bracket holds the global minimiser (Lemma 1), so
     no step is flagged, though every bracketed root is up to 1e-2 from it (the 1e-9 margin alone flagged most)."""
-    from dualopt.objectives import DUAL_PROJECTION, pack7
     from dualopt.laws import dual_projection_law
 
     rng = np.random.default_rng(3)
