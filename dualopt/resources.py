@@ -84,8 +84,9 @@ PILOT_STEPS = 50
 PILOT_RUNS = 32
 #: Calls per pilot size (their median is used).
 PILOT_REPEATS = 3
-#: A pilot call of this many seconds or more is not repeated: preemption of a few ms hardly moves it, and
-#: the repeats were most of the pilot of a sweep with long steps (a horizon N = 10 chunk: 3 x 1.5 s).
+#: A pilot call of this many seconds or more is not repeated (preemption of a few ms hardly moves it; the
+#: repeats were most of the pilot of a sweep with long steps, a horizon N = 10 chunk: 3 x 1.5 s), and only
+#: such a call's size is timed again for the rate of the later steps (:func:`measure_loop_rate`).
 PILOT_LONG_CALL = 0.25
 #: Estimates from this many seconds on are printed before the work starts.
 NOTICE_SECONDS = 10.0
@@ -271,10 +272,15 @@ class LoopRate:
 
 def measure_loop_rate(run: Callable[[int, int], object], runs: int) -> LoopRate:
     """Time ``run(steps, runs)`` (the work itself, shortened) on a pilot: a warm-up call (it also compiles
-    the compiled engine), then :data:`PILOT_STEPS` and twice as many steps, each at 1 run and at
-    ``min(runs, PILOT_RUNS)`` runs (each the median of :data:`PILOT_REPEATS` calls, or one call of
-    :data:`PILOT_LONG_CALL` seconds or more). The first :data:`PILOT_STEPS` steps give the front of the
-    :class:`LoopRate`, the difference of the two lengths the rate of every later step."""
+    the compiled engine), then :data:`PILOT_STEPS` steps at 1 run and at ``min(runs, PILOT_RUNS)`` runs (each
+    the median of :data:`PILOT_REPEATS` calls, or one call of :data:`PILOT_LONG_CALL` seconds or more).
+
+    Those steps are the :class:`LoopRate`'s front. Where a call of them took :data:`PILOT_LONG_CALL` or more,
+    the same size runs again for twice the steps, and the difference is the rate of every later step (a dear
+    start, e.g. least squares from a large P(0), is not taken for the rate of a long run). A shorter call's
+    difference would be mostly the machine's noise (a 20 ms call preempted once), so there the later steps
+    cost the front's mean, as much as a dear start can matter where the whole front is that cheap.
+    """
     run(2, 1)
     r2 = max(1, min(int(runs), PILOT_RUNS))
     s1, s2 = PILOT_STEPS, 2 * PILOT_STEPS
@@ -289,18 +295,23 @@ def measure_loop_rate(run: Callable[[int, int], object], runs: int) -> LoopRate:
                 break
         return sorted(times)[len(times) // 2]
 
+    def later(front: float, r: int) -> float:  # seconds of steps s1 + 1 .. s2 at r runs
+        if front < PILOT_LONG_CALL:
+            return front * (s2 - s1) / s1
+        return max(timed(s2, r) - front, 0.0)
+
     def fit(t1: float, t2: float) -> tuple[float, float]:  # (per call, per call and run) from 1 and r2 runs
         b = max(t2 - t1, 0.0) / (r2 - 1) if r2 > 1 else 0.0
         return max(t1 - b, 0.0), b
 
     t1 = timed(s1, 1)
     t2 = timed(s1, r2) if r2 > 1 else t1
-    u1 = timed(s2, 1)
-    u2 = timed(s2, r2) if r2 > 1 else u1
+    u1 = later(t1, 1)
+    u2 = later(t2, r2) if r2 > 1 else u1
     fa, fb = fit(t1, t2)
-    a, b = fit(max(u1 - t1, 0.0), max(u2 - t2, 0.0))
-    how = (f"pilot of {s1} and {s2} steps at 1 and {r2} run(s): {t1:.3g} s, {t2:.3g} s; {u1:.3g} s, "
-           f"{u2:.3g} s")
+    a, b = fit(u1, u2)
+    how = (f"pilot of {s1} steps at 1 and {r2} run(s): {t1:.3g} s and {t2:.3g} s; the next {s2 - s1}: "
+           f"{u1:.3g} s and {u2:.3g} s")
     return LoopRate(a / (s2 - s1), b / (s2 - s1), how, s1, fa, fb)
 
 

@@ -620,27 +620,32 @@ def test_the_time_pilot_times_one_group_of_every_cost_class(tmp_path, monkeypatc
 def test_the_pilot_rate_keeps_a_dear_start_apart_from_the_later_steps(monkeypatch):
     """A loop whose first steps cost more than the later ones (least squares from a large P(0)): the pilot's
     front (its first PILOT_STEPS steps) and the rate of the steps after it are measured apart, so a long run is
-    not estimated at the start's cost per step (a fake clock: no timing in tests)."""
+    not estimated at the start's cost per step; a pilot too short to tell the two apart from the machine's noise
+    uses its mean rate (a fake clock: no timing in tests)."""
     from dualopt import resources as R
 
     clock = [0.0]
     S1 = R.PILOT_STEPS
-    dear, cheap, per_run = 4e-3, 1e-4, 2e-5  # seconds per step before and after S1; per step and run after S1
-
     calls = []
 
-    def run(steps, runs):
-        calls.append((steps, runs))
-        front = min(steps, S1)
-        clock[0] += front * (dear + 10 * per_run * runs) + (steps - front) * (cheap + per_run * runs)
+    def loop(dear, cheap, per_run):  # seconds per step before and after S1; per step and run after S1 (x10 before)
+        def run(steps, runs):
+            calls.append((steps, runs))
+            front = min(steps, S1)
+            clock[0] += front * (dear + 10 * per_run * runs) + (steps - front) * (cheap + per_run * runs)
+        return run
 
     monkeypatch.setattr(R.time, "perf_counter", lambda: clock[0])
-    rate = R.measure_loop_rate(run, 200)
-    truth = S1 * (dear + 10 * per_run * 200) + (400 - S1) * (cheap + per_run * 200)
+    rate = R.measure_loop_rate(loop(6e-3, 1e-4, 2e-5), 200)
+    truth = S1 * (6e-3 + 10 * 2e-5 * 200) + (400 - S1) * (1e-4 + 2e-5 * 200)
     assert rate.seconds(400, 200) == pytest.approx(truth)
-    assert rate.seconds(S1 // 2, 200) == pytest.approx(S1 // 2 * (dear + 10 * per_run * 200))
-    # a call of PILOT_LONG_CALL seconds or more is not repeated (the 32-run ones: 0.52 s and 0.53 s)
-    assert calls.count((S1, 1)) == calls.count((2 * S1, 1)) == R.PILOT_REPEATS
-    assert calls.count((S1, R.PILOT_RUNS)) == calls.count((2 * S1, R.PILOT_RUNS)) == 1
-    # the mean cost per step of the pilot's first S1 steps (the old model) would have said 3.6x more
-    assert 400 * (dear + 10 * per_run * 200) > 3.5 * truth
+    assert rate.seconds(S1 // 2, 200) == pytest.approx(S1 // 2 * (6e-3 + 10 * 2e-5 * 200))
+    # the mean cost per step of the front (the model before) would have said 3.6x more
+    assert 400 * (6e-3 + 10 * 2e-5 * 200) > 3.5 * truth
+    # each call took PILOT_LONG_CALL or more (0.31 s at 1 run): timed once, then again for twice the steps
+    assert sorted(calls) == [(2, 1), (S1, 1), (S1, R.PILOT_RUNS), (2 * S1, 1), (2 * S1, R.PILOT_RUNS)]
+    # a short pilot (a 4 ms front) is not timed again: its later steps cost the front's mean
+    calls.clear()
+    rate = R.measure_loop_rate(loop(2e-5, 1e-5, 1e-6), 200)
+    assert all(steps <= S1 for steps, _ in calls) and calls.count((S1, 1)) == R.PILOT_REPEATS
+    assert rate.seconds(400, 200) == pytest.approx(400 / S1 * rate.seconds(S1, 200))
