@@ -105,10 +105,11 @@ def decide_core(method, which, pr, coeffs, lo, hi, closed, u_closed, fallback, x
     if policy_global or verify_global:
         g, gV, _ = global_min_core(which, pr, real_roots_core(coeffs), has_umax, u_max, np.nan, False)
         Vu = law_V(which, u, pr)
-        # not farther from g than the solve's own stopping width (xtol + rtol |g|): within it the bracketed root
-        # is the global minimiser to the accuracy asked (at xtol = 1e-3, 26 of 30 steps of dual projection on
-        # (3.37) were flagged by the 1e-9 margin alone)
-        far = np.abs(u - g) > np.maximum(NOT_GLOBAL_DIST * (1 + np.abs(g)), xtol + rtol * np.abs(g))
+        # not farther from g than twice the solve's own stopping width xtol + rtol |g| (a bracketed root lies
+        # within one width of the root it converged to; the factor 2 leaves room for g's own round-off): within
+        # it the bracketed root is the global minimiser to the accuracy asked (at xtol = 1e-3, 26 of 30 steps of
+        # dual projection on (3.37) were flagged by the 1e-9 margin alone)
+        far = np.abs(u - g) > np.maximum(NOT_GLOBAL_DIST * (1 + np.abs(g)), 2 * (xtol + rtol * np.abs(g)))
         not_global = land(land(status == CONVERGED, np.isfinite(gV)),
                           land(Vu > gV + NOT_GLOBAL_COST * (1 + np.abs(gV)), far))
         if policy_global:

@@ -474,9 +474,9 @@ def test_not_global_distance_margin_at_large_u(delta, flagged):
     assert bool(np.asarray(out[6]).ravel()[0]) == flagged
 
 
-@pytest.mark.parametrize("g, flagged", [(0.9e-3, False), (1.1e-3, True), (2.0, True)])
+@pytest.mark.parametrize("g, flagged", [(1.9e-3, False), (2.1e-3, True), (2.0, True)])
 def test_not_global_distance_margin_is_at_least_the_solver_tolerance(g, flagged):
-    """With xtol = 1e-3 the bracketed root is only that close to a root: a global minimiser within
+    """With xtol = 1e-3 the bracketed root is only that close to a root: a global minimiser within twice
     xtol + rtol |g| of it is the same minimiser to the accuracy asked, not a "bracket-not-global" step."""
     pr, coeffs, _, _ = _external_step(1.0, g, 0.0)
     out = _core(0, pr, coeffs, np.array([-1.0]), np.array([1.0]), xtol=1e-3)
