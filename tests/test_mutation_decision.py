@@ -344,10 +344,10 @@ def test_numpy_errors_are_silenced_inside_decide():
 
 # ---- decide_core directly: the law codes (as the laws call it) and the margins at their edges
 def _core(which, pr, coeffs, lo, hi, closed=False, verify=True, policy=False, has_umax=False, u_max=0.0,
-          xtol=1e-12):
+          xtol=1e-12, rtol=4e-16):
     R = np.shape(lo)[0]
     return dc.decide_core(solver.CHANDRUPATLA, which, pr, np.atleast_2d(coeffs), lo, hi, np.full(R, closed),
-                          np.full(R, np.nan), np.zeros(R), xtol, 4e-16, 200, has_umax, u_max, policy, verify,
+                          np.full(R, np.nan), np.zeros(R), xtol, rtol, 200, has_umax, u_max, policy, verify,
                           dc.ROUNDOFF_TOL)
 
 
@@ -498,3 +498,22 @@ def test_a_coarse_solver_tolerance_flags_no_dual_projection_step():
                             dc.ROUNDOFF_TOL)[0]
     assert 0.1 * 1e-2 < np.max(np.abs(u - g)) <= 1e-2 + 1e-12  # the roots are coarse, within the tolerance
     assert not not_global.any()
+
+
+@pytest.mark.parametrize("delta, flagged", [(1.9, False), (2.1, True)])
+def test_not_global_distance_margin_grows_with_rtol(delta, flagged):
+    """xtol = 0, rtol = 1e-3: the stopping width at u ~ 1000 is rtol |g| ~ 1, so a global minimiser 1.9 from
+    the bracketed root u0 = 1000 is within twice it, 2.1 is not (the 1e-9 (1 + |g|) margin is 1e-6 there)."""
+    from dualopt.objectives import external
+
+    u0 = 1000.0
+    g = u0 + delta
+
+    def V(u):
+        return np.where(np.abs(u - g) < 1e-9, 0.0, 1.0 + (u - u0) ** 2)
+
+    pr = external(V, lambda u: np.asarray(u, float) - u0, None, 1)
+    out = _core(0, pr, np.array([[0, 0, 0, 0, 1.0, -g]]), np.array([u0 - 1.0]), np.array([u0 + 1.0]), xtol=0.0,
+                rtol=1e-3)
+    assert abs(float(np.asarray(out[0]).ravel()[0]) - u0) < 2.0
+    assert bool(np.asarray(out[6]).ravel()[0]) == flagged
