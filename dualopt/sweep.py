@@ -744,6 +744,7 @@ PILOT_CLASSES = 32
 
 def _real_valued(v) -> bool:
     """A real number, or a list of numbers (a noise level, a weight, theta0): what sets values, not cost."""
+
     def number(x):
         return isinstance(x, (int, float)) and not isinstance(x, bool)
     return isinstance(v, float) or (isinstance(v, (list, tuple)) and len(v) > 0 and all(number(x) for x in v))
@@ -799,6 +800,7 @@ def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "
             run_chunk(dict(task, config=dict(task["config"], steps=s), rows=task["rows"][:r]))
 
         rates[cls] = measure_loop_rate(run, len(task["rows"]))
+
     def chunk_seconds(cls: str, steps: int, runs: int) -> float:  # a class past PILOT_CLASSES: the mean
         if cls in rates:
             return rates[cls].seconds(steps, runs)
