@@ -195,11 +195,11 @@ CONFIGS = {
     "dual-pole-placement-maxiter": dict(PP, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3}, steps=60),
     "dual-pole-placement-maxiter-global": dict(PP, controller_options={"xtol": 1e-5, "rtol": 1e-6, "maxiter": 3,
                                                                        "policy": "global"}, steps=60),
-    # verify_global's bracket-not-global row under the bracket policy, for the three laws whose closed loops never
-    # reach a bracketed root that is another minimum than the global one (dual projection and dual pole placement:
-    # the learning term is even about 0, so the tracking side holds the global minimiser, and it is that side's
-    # only stationary point; Wittenmark: the same about -Pbc_z/P_bb where N > 0): a coarse xtol leaves the root
-    # within the tolerance of the global minimiser but beyond the check's margins (1e-12 in V, 1e-9 in u)
+    # verify_global at a coarse xtol, bracket policy: the three laws whose steps can have no bracketed root other than
+    # the global minimiser (dual projection and dual pole placement: the learning term is even about 0, so the
+    # tracking side holds the global minimiser, its only stationary point; Wittenmark: the same about -Pbc_z/P_bb
+    # where N > 0) flag no step although the root is only within xtol of it (the check's distance margin is twice
+    # the stopping width); the loop's mutants that drop verify_global / not_global there are listed equivalent
     "dual-projection-coarse-verify": dict(BASE, controller_options={"xtol": 1e-2, "verify_global": True}, steps=30),
     "dual-pole-placement-coarse-verify": dict(PP, controller_options={"xtol": 1e-2, "verify_global": True},
                                               steps=30),
@@ -298,6 +298,9 @@ def test_compiled_equals_numpy(name):
     if name.endswith("-nonfinite"):
         assert any(e.kind == "non-finite" and e.message.startswith(b.config["controller"] + ":") for e in b.events)
         assert np.any(b.series["solver_status"] == 3)
+    if name.endswith("-coarse-verify"):  # checked, on both engines, and nothing flagged
+        assert b.config["controller_options"]["verify_global"] and not any(e.kind == "bracket-not-global"
+                                                                          for e in a.events + b.events)
     if name == "plant-model-never-armed":
         assert not b.events and np.all(b.series["y"] == 0.0) and np.all(b.series["stop_rule"] == 0.0)
     if name == "dual-plant-model-a-priori-stop":
