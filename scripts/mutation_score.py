@@ -80,7 +80,7 @@ EXCLUSIONS = ROOT / "scripts" / "mutation_exclusions.toml"
 MODULES: dict[str, list[str]] = {
     "weights": ["tests/test_mutation_weights.py"],
     "references": ["tests/test_mutation_references.py"],
-    "estimators": ["tests/test_mutation_estimators.py"],
+    "estimators": ["tests/test_mutation_estimators.py", "tests/test_known_mask.py"],
     "plants": ["tests/test_mutation_plants.py", "tests/test_plants.py", "tests/test_any_plant.py"],
     "error_free": ["tests/test_error_free.py", "tests/test_mutation_error_free.py"],
     "crosscheck": ["tests/test_mutation_crosscheck_wiring.py", "tests/test_mutation_crosscheck_table.py",
