@@ -136,3 +136,40 @@ def test_cli_known_option(tmp_path, capsys):
     assert res["config"]["known"] == "a1"
     assert main(["simulate", "--known", "z9", "--steps", "5"]) == 2
     assert "known" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("known, text", [
+    (3, "must be a list of parameter names (a1, a2, b1, b2) or of 4 booleans, got 3"),
+    ([1, "a1"], "must be a list of parameter names (a1, a2, b1, b2) or of 4 booleans, got [1, 'a1']"),
+    ([True], "needs one boolean per parameter [a1, a2, b1, b2] (4), got 1"),
+    (["c1"], "unknown parameter 'c1'; the layout (3.2) has a1, a2, b1, b2"),
+    (["a1", "a2", "b1", "b2"], "every parameter is known: nothing is left to estimate"),
+    ([True] * 4, "every parameter is known: nothing is left to estimate"),
+])
+def test_known_mask_refusals_word_for_word(known, text):
+    """Each refusal names the field it was given and says, in full, what it got and what the layout is."""
+    with pytest.raises(ConfigError) as ei:
+        known_mask(known, 2, 2, field_name="mask_field")
+    assert ei.value.field == "mask_field" and str(ei.value) == f"mask_field: {text}"
+
+
+@pytest.mark.parametrize("mask, text", [
+    (np.array([1, 0, 0, 0]), "must be a (p,) boolean mask, got array([1, 0, 0, 0])"),
+    (np.zeros((2, 2), bool), "must be a (p,) boolean mask, got array([[False, False],\n       [False, False]])"),
+    (np.ones(4, bool), "every parameter is known: nothing is left to estimate"),
+])
+def test_hold_known_refusals_word_for_word(mask, text):
+    with pytest.raises(ConfigError) as ei:
+        modified_projection(1.0, 1.0).hold_known(mask, field_name="hold_field")
+    assert ei.value.field == "hold_field" and str(ei.value) == f"hold_field: {text}"
+
+
+def test_masks_are_boolean_and_free_is_its_float_complement():
+    for known in (["a2", "b1"], [False, True, True, False], [np.False_, np.True_, np.True_, np.False_]):
+        mask = known_mask(known, 2, 2)
+        assert mask.dtype == bool and mask.tolist() == [False, True, True, False]
+    est = modified_projection(1.0, 1.0)
+    free = est.free(4)
+    assert free.dtype == float and free.tolist() == [1.0, 1.0, 1.0, 1.0]
+    free = est.hold_known(known_mask(["a2", "b1"], 2, 2)).free(4)
+    assert free.dtype == float and free.tolist() == [1.0, 0.0, 0.0, 1.0]
