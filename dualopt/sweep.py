@@ -768,8 +768,8 @@ def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "
     """Estimate the time of the chunks still to run of the sweeps ``jobs`` (``(sweep, out)`` pairs), print it,
     refuse it past ``--max-time``: one estimate and one check for all of them (:func:`run_sweeps`).
 
-    Measured (:func:`dualopt.resources.measure_loop_rate`) on the first chunk still to run of one group of
-    each cost class (:func:`cost_class`; at most :data:`PILOT_CLASSES` classes, in the order of the groups),
+    Measured (:func:`dualopt.resources.measure_loop_rate`) on the first chunk of the first group with work
+    left of each cost class (:func:`cost_class`; at most :data:`PILOT_CLASSES` classes, in the order of the groups),
     through :func:`run_chunk` with fewer steps and runs; every group of a class gets its rate. A finished
     chunk (its manifest is in ``out``) costs nothing; ``processes`` and ``dask`` divide by the workers. Small
     work is not measured (:func:`dualopt.resources.pilot_wanted`). Returns the estimate in seconds, or None.
@@ -787,7 +787,8 @@ def check_sweep_time(jobs: Sequence[tuple[Sweep, str | Path]], executor: str = "
                     todo.append((si, gi, steps, min(sw.chunk_size, g["n_runs"] - j * sw.chunk_size)))
     if not todo or not pilot_wanted(sum(s * r for _, _, s, r in todo)):
         return None
-    group_class = {(si, gi): cost_class(jobs[si][0].plan_groups[gi]["config"]) for si, gi, _, _ in todo}
+    group_class = {(si, gi): cost_class(jobs[si][0].plan_groups[gi]["config"])  # once per group, not per chunk
+                   for si, gi in dict.fromkeys(t[:2] for t in todo)}
     first_of: dict[str, tuple[int, int]] = {}  # cost class -> its first group with a chunk to run
     for key, cls in group_class.items():
         first_of.setdefault(cls, key)
