@@ -173,3 +173,31 @@ def test_masks_are_boolean_and_free_is_its_float_complement():
     assert free.dtype == float and free.tolist() == [1.0, 1.0, 1.0, 1.0]
     free = est.hold_known(known_mask(["a2", "b1"], 2, 2)).free(4)
     assert free.dtype == float and free.tolist() == [1.0, 0.0, 0.0, 1.0]
+
+
+def test_known_mask_names_the_known_field_by_default():
+    with pytest.raises(ConfigError) as ei:
+        known_mask(["c1"], 1, 1)
+    assert ei.value.field == "known" and str(ei.value).startswith("known: unknown parameter 'c1'")
+
+
+def test_hold_known_none_or_all_false_clears_the_mask():
+    """No mask and an all-False mask are both "nothing known": ``known`` is None again and the settings carry no mask."""
+    est = modified_projection(1.0, 1.0).hold_known(np.array([True, False]))
+    assert est.settings()["known"] == [True, False]
+    assert est.hold_known(None).known is None and "known" not in est.settings()
+    est.hold_known(np.array([True, False])).hold_known(np.zeros(2, bool))
+    assert est.known is None and est.settings() == {"name": "modified-projection", "a": 1.0, "c": 1.0}
+
+
+def test_settings_carry_the_mask_as_bools():
+    est = RecursiveLeastSquares(P0=10.0).hold_known(known_mask(["b1"], 1, 2))
+    assert est.settings() == {"name": "rls", "P0": 10.0, "forgetting": 1.0, "known": [False, True, False]}
+
+
+def test_a_mask_of_another_length_than_theta0_is_refused_at_init():
+    est = modified_projection(1.0, 1.0).hold_known(np.array([True, False, False]))
+    with pytest.raises(ConfigError) as ei:
+        est.init(np.zeros((2, 4)))
+    assert ei.value.field == "known"
+    assert str(ei.value) == "known: needs one entry per parameter (p = 4), got 3"

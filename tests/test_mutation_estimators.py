@@ -240,3 +240,28 @@ def test_nearly_symmetric_P0_is_symmetrised():
     P0 = np.array([[2.0, 0.5], [0.5 + 1e-12, 1.0]])
     P = step(RecursiveLeastSquares(P0=P0)).state.P[0]
     assert P[0, 1] == P[1, 0]
+
+
+def test_a_covariance_near_the_largest_float_stays_finite_through_the_symmetrisation():
+    """(2.6') with h = 0 leaves P as it is (mu = 1); the round-off symmetrisation averages only the pairs off the
+    diagonal, so a P(0) of 1e308 I (finite, positive definite) is not doubled into inf on its diagonal."""
+    est = RecursiveLeastSquares(P0=1e308)
+    u = est.update(est.init(np.zeros((1, 3))), np.zeros((1, 3)), np.array([0.0]))
+    np.testing.assert_array_equal(u.state.P[0], 1e308 * np.eye(3))
+
+
+@pytest.mark.parametrize("h0", [1e200, np.inf], ids=["overflowing", "infinite"])
+@pytest.mark.parametrize("est", [Projection(), RecursiveLeastSquares(P0=1.0)], ids=["projection", "rls"])
+def test_overflowing_updates_and_gains_raise_no_floating_point_warning(est, h0):
+    """A non-finite estimate ends its run with the loop's event, not with a warning: neither update nor gain
+    (called by itself) lets numpy warn when h'h overflows or h holds an infinity (inf / inf in the gain)."""
+    import warnings
+
+    h = np.array([[h0, 1e200]])
+    st = est.init(np.array([[1e200, 1e200]]))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        u = est.update(st, h, np.array([0.0]))
+        K, _ = est.gain(st, h)
+    assert not np.all(np.isfinite(u.theta_hat)) or not np.all(np.isfinite(u.e))
+    assert K.shape == (1, 2)
