@@ -129,3 +129,110 @@ def test_the_disk_cache_hits_for_the_same_source_at_another_path_or_mtime(tmp_pa
     copies[2].write_text(source.replace("1.0\n", "1.0  # edited\n"))
     assert _jit_from(copies[2], "clone_c_mod", folder, monkeypatch) == (0, 1)  # its own content: compiled again
     assert numba.config.CACHE_DIR == before  # the setting is restored
+
+
+@pytest.fixture
+def utc(monkeypatch):
+    """Local time is UTC for the test (the listing prints local times)."""
+    import time
+
+    monkeypatch.setenv("TZ", "UTC")
+    time.tzset()
+    yield
+    monkeypatch.undo()
+    time.tzset()
+
+
+def _touch(build, when):
+    for f in [*build.rglob("*"), build]:
+        os.utime(f, (when, when), follow_symlinks=False)
+
+
+def test_cache_root_defaults_to_the_user_cache_folder(tmp_path, monkeypatch):
+    """Without the variable: platformdirs' user cache folder for "dualopt" (XDG on Linux), and without
+    platformdirs ~/.cache/dualopt; the numba folder under either."""
+    pytest.importorskip("platformdirs")
+    if sys.platform != "linux":
+        pytest.skip("the XDG layout is Linux's")
+    monkeypatch.delenv("DUALOPT_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert engine_cache.cache_root() == tmp_path / "xdg" / "dualopt" / "numba"
+    monkeypatch.setitem(sys.modules, "platformdirs", None)  # import platformdirs raises ImportError
+    assert engine_cache.cache_root() == tmp_path / "home" / ".cache" / "dualopt" / "numba"
+
+
+def test_current_build_is_none_with_caching_off(monkeypatch):
+    monkeypatch.setenv("DUALOPT_NUMBA_CACHE", "0")
+    assert engine_cache.current_build() is None
+
+
+def test_builds_count_every_file_below_and_skip_what_vanished(root):
+    """Sizes and counts add up over sub-folders; an entry whose stat fails (a dangling link, as a file removed
+    meanwhile) is skipped, the files after it still counted (rglob yields a folder's entries before its
+    sub-folders')."""
+    b = root / "0123456789abcdef"
+    (b / "sub" / "g.nbi").write_bytes(b"y" * 5)
+    (b / "sub" / "deeper").mkdir()
+    (b / "sub" / "deeper" / "h.nbc").write_bytes(b"z" * 7)
+    (b / "dangling").symlink_to(b / "nowhere")
+    found = {x.path.name: x for x in engine_cache.builds()}
+    assert (found["0123456789abcdef"].size, found["0123456789abcdef"].files) == (22, 3)
+
+
+def test_builds_put_the_current_first_then_the_newest(root, monkeypatch):
+    (root / "aaaaaaaaaaaaaaaa").mkdir()
+    (root / "aaaaaaaaaaaaaaaa" / "f").write_bytes(b"a")
+    _touch(root / "0123456789abcdef", 1.5e9)
+    _touch(root / "fedcba9876543210", 1.7e9)
+    _touch(root / "aaaaaaaaaaaaaaaa", 1.6e9)
+    monkeypatch.setattr(engine_cache, "current_build", lambda: root / "0123456789abcdef")
+    assert [b.path.name for b in engine_cache.builds()] == ["0123456789abcdef", "fedcba9876543210",
+                                                             "aaaaaaaaaaaaaaaa"]
+    assert [b.modified for b in engine_cache.builds()] == [1.5e9, 1.7e9, 1.6e9]
+
+
+def test_clear_removes_the_old_builds_by_default_and_tolerates_one_removed_meanwhile(root, monkeypatch, tmp_path):
+    monkeypatch.setattr(engine_cache, "current_build", lambda: root / "0123456789abcdef")
+    assert [b.path.name for b in engine_cache.clear()] == ["fedcba9876543210"]
+    assert (root / "0123456789abcdef").is_dir() and not (root / "fedcba9876543210").exists()
+    gone = engine_cache.Build(tmp_path / "numba" / "aaaaaaaaaaaaaaaa", 0, 0, 0.0, False)  # listed, then removed
+    monkeypatch.setattr(engine_cache, "builds", lambda: [gone])
+    assert engine_cache.clear("all") == [gone]
+
+
+def test_cli_listing_word_for_word(root, capsys, monkeypatch, utc):
+    monkeypatch.setattr(engine_cache, "current_build", lambda: root / "0123456789abcdef")
+    _touch(root / "0123456789abcdef", 1.7e9)  # 2023-11-14 22:13 UTC
+    _touch(root / "fedcba9876543210", 1.6e9)  # 2020-09-13 12:26 UTC
+    assert main(["cache"]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        f"{root}: 2 build folder(s), 310 B",
+        "  current 0123456789abcdef       10 B      1 files  last written 2023-11-14 22:13",
+        "  old     fedcba9876543210      300 B      1 files  last written 2020-09-13 12:26",
+        "  (`dualopt cache --clear old` removes the old ones: this version never reads them)"]
+    assert main(["cache", "--clear", "all"]) == 0
+    assert capsys.readouterr().out == f"removed 2 cache folder(s) under {root}, 310 B freed\n"
+    (root / "0123456789abcdef" / "sub").mkdir(parents=True)
+    (root / "0123456789abcdef" / "sub" / "f.nbc").write_bytes(b"x" * 10)
+    _touch(root / "0123456789abcdef", 1.7e9)
+    assert main(["cache"]) == 0  # only the current build: no hint
+    assert capsys.readouterr().out.splitlines() == [
+        f"{root}: 1 build folder(s), 10 B",
+        "  current 0123456789abcdef       10 B      1 files  last written 2023-11-14 22:13"]
+
+
+def test_cli_help_says_what_the_command_and_its_option_do(capsys):
+    from dualopt.cli import build_parser
+
+    parser = build_parser()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    assert " cache list the compiled engine's per-user cache folders, or clear them " in " ".join(
+        capsys.readouterr().out.split())
+    with pytest.raises(SystemExit):
+        parser.parse_args(["cache", "--help"])
+    assert ("remove the folders of other builds (old) or every folder (all; the next run compiles again); "
+            "default: only list them") in " ".join(capsys.readouterr().out.split())
+    assert parser.parse_args(["cache", "--clear", "all"]).clear == "all"
+    assert parser.parse_args(["cache"]).clear is None
