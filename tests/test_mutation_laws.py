@@ -18,6 +18,7 @@ from dualopt._generated import closed_forms as cf
 from dualopt._generated import dual_gain as dg
 from dualopt._generated import dual_ls as dl
 from dualopt._generated import dual_minmax as dm
+from dualopt._generated import dual_pole_placement as dpp
 from dualopt._generated import dual_projection as dp
 from dualopt._generated import dual_taylor as dt
 
@@ -498,3 +499,186 @@ def test_dual_gain_at_lam_0_is_3_7_to_the_bit():
     b1, e, a, lam, M_ = _draws(60, 13)
     u, *_ = laws.dual_gain_law(b1, e, a, np.zeros(60), M_, False, 0.0)
     np.testing.assert_array_equal(u, -b1 * e / (b1**2 + a))
+
+
+# ---- the laws' newer functions on hand-made inputs (session 35: the survivors of the fresh laws run)
+def test_cautious_falls_back_to_0_on_non_finite_inputs_without_a_warning():
+    # e = nan with b1 = 0.7: (5.3) is nan, u is 0 (not b1); with b1 = 0 too: no 0/0 is formed (floating-point
+    # errors raise here), and the expected cost's curvature P_bb > 0 is still finite
+    b1, e = np.array([0.7, 0.0, -0.7]), np.array([np.nan, np.nan, np.inf])
+    with np.errstate(all="raise"):
+        u, bad, q2, q1, q0 = laws.cautious_law(b1, e, np.array([0.5, 0.5, 0.5]), np.zeros(3), np.zeros(3), False, 0.0)
+    assert u.tolist() == [0.0, 0.0, 0.0] and bad.tolist() == [True, True, True]
+    np.testing.assert_array_equal(q2, [0.99, 0.5, 0.99])
+
+
+def test_plant_model_law_falls_back_to_3_7_where_3_6_is_not_finite():
+    # alpha = lam = 0: the Hessian of (3.4) is singular, (3.6) is 0/0 for both inputs: u_p = u_m = u_w of (3.7)
+    # (alpha = 0: -e/b1), and the model output (3.3) is C'z_m + b1_hat u_w
+    b1, b1_hat, e = np.array([0.8, 1.2]), np.array([0.5, 1.0]), np.array([0.4, -0.6])
+    Cz_p, Cz_m, y_ref = np.array([0.3, 0.1]), np.array([0.2, -0.4]), np.array([-0.1, 0.7])
+    with np.errstate(all="ignore"):
+        u_p, u_m, bad, u_w, y_m, q2, q1, q0 = laws.plant_model_law(b1, b1_hat, e, Cz_p, Cz_m, y_ref,
+                                                                   np.array([0.0, 0.3]), np.array([0.0, 0.5]))
+    assert bad.tolist() == [True, False]
+    assert u_p[0] == u_m[0] == u_w[0] == -0.5
+    assert y_m[0] == 0.2 + 0.5 * -0.5
+    assert np.isfinite(u_p[1]) and np.isfinite(u_m[1]) and u_p[1] != u_w[1]
+
+
+def _switch(test, y_p, y_m_last=0.0, e_prev=0.0, dtheta=(0.0, 0.0, 0.0), eps=0.1, y_limit=100.0, delta=0.01,
+            armed=False, stopped=False):
+    """plant_model_switch on one run; theta - theta_prev = dtheta (p = 3, R = 1)."""
+    theta_prev = np.array([[0.3, -0.2, 1.1]])
+    out = laws.plant_model_switch(test, np.array([y_p]), np.array([y_m_last]), np.array([e_prev]),
+                                  theta_prev + np.array([dtheta]), theta_prev, eps, y_limit, delta, np.array([armed]),
+                                  np.array([stopped]))
+    return tuple(float(x[0]) for x in out)
+
+
+def test_plant_model_switch_quantities_by_hand():
+    PE, PC, AE = laws.PM_PREDICTION_ERROR, laws.PM_PARAMETER_CHANGE, laws.PM_A_PRIORI_ERROR
+    # ||theta(k) - theta(k-1)||^2 over all p = 3 parameters (R = 1 run: not the shape's other axis), signs squared
+    assert _switch(PC, 0.5, dtheta=(0.0, 0.0, -0.3))[0] == 1.0  # 0.09 < 0.1
+    assert _switch(PC, 0.5, dtheta=(0.0, -0.2, -0.3))[0] == 0.0  # 0.04 + 0.09 = 0.13
+    assert _switch(PC, 0.5, dtheta=(-0.5, 0.0, 0.0), eps=0.2)[0] == 0.0  # 0.25, not -0.125
+    assert _switch(PC, 0.5, dtheta=(0.0, 0.0, 0.1), eps=0.05)[0] == 1.0  # 0.01, not 2 * 0.1
+    # e(k)^2, signs squared; "below eps" is strict
+    assert _switch(AE, 0.5, e_prev=-0.5, eps=0.2)[0] == 0.0  # 0.25, not -0.125
+    assert _switch(AE, 0.5, e_prev=0.5, eps=0.25)[0] == 0.0  # 0.25 is not below 0.25
+    assert _switch(AE, 0.5, e_prev=0.5, eps=0.5)[0] == 1.0
+    assert _switch(PE, 0.5, y_m_last=1.0, eps=0.25)[0] == 0.0  # (0.5 - 1)^2 = 0.25
+    # y_p^2 > y_limit: lambda = 1 whatever the test's quantity; at y_p^2 = y_limit not
+    assert _switch(AE, -3.0, e_prev=2.0, y_limit=8.0)[0] == 1.0
+    assert _switch(AE, -3.0, e_prev=2.0, y_limit=9.0)[0] == 0.0
+    # R = 3 runs of p = 2 parameters: each run's own two differences
+    dth = np.array([[0.2, 0.2], [0.3, 0.0], [0.0, 0.1]])  # ||.||^2 = 0.08, 0.09, 0.01
+    lam, *_ = laws.plant_model_switch(PC, np.zeros(3), np.zeros(3), np.zeros(3), dth, np.zeros((3, 2)), 0.085, 1.0,
+                                      0.01, np.zeros(3, bool), np.zeros(3, bool))
+    assert lam.tolist() == [1.0, 0.0, 1.0]
+
+
+def test_plant_model_switch_stop_rule_by_hand():
+    AE = laws.PM_A_PRIORI_ERROR
+    # armed once y_p^2 >= delta (at equality too; the sign of y_p squared)
+    assert _switch(AE, -0.5, delta=0.25)[1:] == (1.0, 0.0, 0.0)
+    assert _switch(AE, 0.5, delta=0.25)[1:] == (1.0, 0.0, 0.0)
+    assert _switch(AE, 0.4, delta=0.25)[1:] == (0.0, 0.0, 0.0)
+    # armed: hit where y_p^2 < delta (strict; the sign of y_p squared), once: a stopped run stays stopped
+    assert _switch(AE, 0.4, delta=0.25, armed=True)[1:] == (1.0, 1.0, 1.0)
+    assert _switch(AE, -0.6, delta=0.25, armed=True)[1:] == (1.0, 0.0, 0.0)
+    assert _switch(AE, 0.5, delta=0.25, armed=True)[1:] == (1.0, 0.0, 0.0)
+    assert _switch(AE, 0.4, delta=0.25, armed=True, stopped=True)[1:] == (1.0, 0.0, 1.0)
+    assert _switch(AE, 0.6, delta=0.25, armed=True, stopped=True)[1:] == (1.0, 0.0, 1.0)
+
+
+def test_pole_placement_affine_core_by_hand():
+    # s1 = p0 b1 + q0; s0 = p0 fe + p1 (y(k-1) - y*(k-1)) + p2 (y(k-2) - y*(k-2)) + q1 u(k-2) + q2 u(k-3) (6.4')
+    P = np.array([[2.0, 3.0, 5.0]])
+    Q = np.array([[7.0, 11.0, 13.0]])
+    s1, s0 = laws.pole_placement_affine_core(P, Q, np.array([0.5]), np.array([0.25]), np.array([[1.0, -2.0]]),
+                                             np.array([[0.5, 4.0]]))
+    assert s1[0] == 2.0 * 0.5 + 7.0
+    assert s0[0] == 2.0 * 0.25 + 3.0 * 1.0 + 5.0 * -2.0 + 11.0 * 0.5 + 13.0 * 4.0  # 51.0
+
+
+def test_pole_placement_law_by_hand():
+    s1 = np.array([2.0, laws.PP_S1_MIN, 0.5 * laws.PP_S1_MIN, 0.0, 2.0])
+    s0 = np.array([1.0, 1e-12, 3.0, 3.0, 1.0])
+    has = np.array([True, True, True, True, False])
+    with np.errstate(all="raise"):  # the degenerate rows form no 1/0
+        u, degenerate = laws.pole_placement_law(s1, s0, has)
+    assert u.tolist() == [-0.5, -1.0, 0.0, 0.0, 0.0]  # |s1| = PP_S1_MIN is not below it
+    assert degenerate.tolist() == [False, False, True, True, False]  # no design: u = 0, not degenerate
+
+
+# dual pole placement (6.3b): V = (alpha + s1) u^2 / 2 + s0 u + lam / (2 (M + u^2)), typed here
+def _pp_V(u, s1, s0, alpha, lam, M_):
+    return (alpha + s1) * u ** 2 / 2 + s0 * u + lam / (2 * (M_ + u ** 2))
+
+
+PP_S1 = np.array([1.15, 0.8, 1.5, 0.9, 1.1])
+PP_S0 = np.array([-0.81, -0.4, 0.3, 0.5, -0.2])
+PP_ALPHA = np.array([0.0, 0.0, 0.3, 1.0, 0.2])
+PP_LAM = np.array([0.0, 0.5, 0.0, 0.0, 0.4])
+PP_M = np.array([1.5, 2.0, 1.2, 1.3, 1.4])
+
+
+def test_dual_pole_placement_law_closed_where_alpha_and_lam_are_0():
+    with np.errstate(invalid="ignore"):  # alpha = 0 < lam: the far bound is infinite, dV/du there inf/inf
+        out = laws.dual_pole_placement_law(PP_S1, PP_S0, PP_ALPHA, PP_LAM, PP_M, *SOLVE, False, 0.0, False, False,
+                                           1e-9)
+    u, status, iters = out[:3]
+    # alpha = lam = 0: the CE law (6.10) -s0/s1 itself, not solved (dV/du there is 1.1e-16, not 0: a solve would
+    # iterate from it)
+    assert u[0] == 0.81 / 1.15 and iters[0] == 0
+    assert (iters[2:] > 0).all()  # lam = 0 < alpha is solved too (alpha = 0 < lam: the half-line, no iterations)
+    # lam = 0 < alpha: V is the quadratic (alpha + s1) u^2 / 2 + s0 u, minimised at -s0 / (s1 + alpha), not -s0/s1
+    np.testing.assert_allclose(u[2:4], -PP_S0[2:4] / (PP_S1[2:4] + PP_ALPHA[2:4]), rtol=1e-12)
+    # every row: u is the minimiser of (6.3b) (a grid and a bounded minimiser on V typed above)
+    for r in range(5):
+        want = argmin(lambda x: _pp_V(x, PP_S1[r], PP_S0[r], PP_ALPHA[r], PP_LAM[r], PP_M[r]), -4, 4)
+        assert abs(u[r] - want) < 1e-7, r
+    assert (status == solver.CONVERGED).all()
+
+
+def test_dual_pole_placement_law_fallbacks():
+    # lam = nan: no decision is finite, u falls back to the CE law -s0/s1 (6.10); with s1 = 0 as well that is
+    # not finite either, and u = 0
+    s1, s0 = np.array([0.7, 0.0]), np.array([0.3, 0.5])
+    with np.errstate(all="ignore"):
+        out = laws.dual_pole_placement_law(s1, s0, np.array([0.2, 0.2]), np.array([np.nan, np.nan]), np.array([1.5, 1.5]),
+                                           *SOLVE, False, 0.0, False, False, 1e-9)
+    u, fell_back = out[0], out[7]
+    assert fell_back.tolist() == [True, True]
+    assert u.tolist() == [-0.3 / 0.7, 0.0]
+
+
+def test_dual_pole_placement_law_passes_method_and_policy_through():
+    args = (PP_S1, PP_S0, PP_ALPHA + 0.1, PP_LAM + 0.3, PP_M)  # no closed row
+    base = laws.dual_pole_placement_law(*args, *SOLVE, False, 0.0, False, False, 1e-9)
+    bis = laws.dual_pole_placement_law(*args, solver.BISECT, 1e-12, 4 * np.finfo(float).eps, 200, False, 0.0, False,
+                                       False, 1e-9)
+    np.testing.assert_allclose(bis[0], base[0], atol=1e-10)
+    assert (bis[2] > base[2]).all()  # bisection: more iterations than Chandrupatla
+    pol = laws.dual_pole_placement_law(*args, *SOLVE, False, 0.0, True, False, 1e-9)
+    g = solver.global_minimise(lambda u: _pp_V(u, *args), dpp.quintic(*args))
+    np.testing.assert_array_equal(pol[0], g.u)
+    assert (pol[0] != base[0]).any()  # the bracketed roots differ from it in the last bits somewhere
+
+
+def test_dual_minmax_differs_at_its_threshold():
+    """``differs`` is |u_far - u| > 1e-9 (1 + |u|), strictly, at two crossings about 1e-9 apart.
+
+    b1 = 1, alpha = 2, M = 1 and e, lam of order 1e-10, 1e-19: the crossings of V_c = (u + e)^2 and
+    V_1 = 2 u^2 + lam / (1 + u^2) near 0 are e -+ sqrt(2 e^2 - lam) (to 1e-22; the quartic's other two roots
+    are complex), both well conditioned (every term of (3.29) there is of order 1e-18). max(V_c, V_1) is V_c
+    between them, V_1 (increasing in |u|) outside: u is the one on the side of u_c = -e/3, the nearer to 0,
+    u_far the other. Their distance d is set around the threshold in steps of one ulp: below, at (an exact tie,
+    searched for) and above it.
+    """
+    n, K = 200, 12
+    e = np.repeat(4e-10 * (1 + np.arange(n) * 1e-7), K)
+    d0 = 1e-9 * (1 + np.abs(e - 0.5e-9))  # the threshold at u = e - d/2
+    d = d0 - np.tile(np.arange(K), n) * np.spacing(d0)
+    lam = 2 * e * e - (d / 2) ** 2
+    one = np.ones(n * K)
+    u, nonfinite, branch, differs, u_far, u_c, u_l, quart = laws.dual_minmax_law(one, e, 2 * one, lam, one, False, 0.0)
+    assert (branch == 2.0).all() and not nonfinite.any()
+    np.testing.assert_allclose(u, e - d / 2, rtol=0, atol=1e-22)
+    np.testing.assert_allclose(u_far, e + d / 2, rtol=0, atol=1e-22)
+    dist, thr = np.abs(u_far - u), 1e-9 * (1 + np.abs(u))
+    below, tie, above = dist < thr, dist == thr, dist > thr
+    assert below.sum() > 100 and tie.sum() > 50 and above.sum() > 100
+    assert not differs[below | tie].any() and differs[above].all()
+    # the window is narrow: above, d < 1e-9 (2 + |u|); below, d > 1e-9 / (1 + |u|)
+    assert (dist[above] < 1e-9 * (2 + np.abs(u[above]))).all() and (dist[below] > 1e-9 / (1 + np.abs(u[below]))).all()
+
+
+def test_dual_minmax_branch_where_V_c_equals_V_1_everywhere():
+    # b1 = alpha = 1, e = lam = 0: V_c = V_1 = u^2, the quartic (3.29) is 0 (no crossing found), u = 0 with
+    # V_c = V_1 there: V_c does not dominate, branch 0
+    u, nonfinite, branch, differs, u_far, u_c, u_l, quart = laws.dual_minmax_law(
+        *(np.array([x]) for x in (1.0, 0.0, 1.0, 0.0, 1.5)), False, 0.0)
+    assert (quart == 0).all() and np.isnan(u_far[0])
+    assert u[0] == 0.0 and branch[0] == 0.0 and not differs[0]
