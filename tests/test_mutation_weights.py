@@ -16,7 +16,7 @@ import pytest
 
 import dualopt.controllers.dual  # noqa: F401  (import order: weights <-> controllers)
 from dualopt.errors import ConfigError
-from dualopt.weights import SCHEDULES, Weights
+from dualopt.weights import SCHEDULES, Weights, weight_value
 
 # three runs: |e(k-1)| = 2, 0.5, 1; z'z = 1 + 4 = 5, 0, 9 + 0 = 9; u_c = 1, -2, nan
 E = np.array([2.0, -0.5, 1.0])
@@ -173,3 +173,99 @@ def test_huge_u_c_does_not_warn():
 def test_event_message_without_a_law_name():
     _, _, ev = Weights("constant", lambda c: -np.ones(3), 0.2).evaluate(ctx(), UC)
     assert ev[0].message.startswith(": user schedule for alpha returned")
+
+
+# --- session 35: the survivors of the weights module's fresh run ---------------------------------
+
+def test_6_37_printed():
+    """(6.37) as printed, alpha = rho |e| (1 + z'z)^2 (the growing reading), against hand-computed values."""
+    a, lam, ev = Weights("6.37-printed", 0.3, 1.5).evaluate(ctx(), UC)
+    # 0.3*2*(1 + 5)^2 = 0.6*36 = 21.6; 0.3*0.5*(1 + 0)^2 = 0.15; 0.3*1*(1 + 9)^2 = 30 (u_c plays no part)
+    np.testing.assert_allclose(a, [21.6, 0.15, 30.0], rtol=1e-14)
+    np.testing.assert_allclose(lam, [3.0, 0.75, 1.5], rtol=1e-15)  # 1.5 * |e|, as (6.37)'s K |e|
+    assert ev == []
+    # z'z = 1 + 1 = 2 and |e| = 4: 0.5*4*(1 + 2)^2 = 18 (the factor (1 + z'z) squared, not cubed or cancelled)
+    a, _, _ = Weights("6.37-printed", 0.5, 1.0).evaluate(ctx(e=[4.0], z=[[1.0, -1.0]]))
+    np.testing.assert_allclose(a, [18.0], rtol=1e-15)
+
+
+def test_constant_at_zero_and_diverged_error():
+    """The constant schedule: |e(k-1)| = 0 gives the gains themselves; a diverged |e| (inf, nan) gives 0."""
+    a, lam, _ = Weights("constant", 0.3, 1.5).evaluate(ctx(e=[0.0, np.inf, np.nan]), UC)
+    # 0.3 + 0*0 = 0.3; 0.3 + 0*inf = nan -> 0; 0.3 + 0*nan = nan -> 0 (the same for lam = 1.5)
+    np.testing.assert_array_equal(a, [0.3, 0.0, 0.0])
+    np.testing.assert_array_equal(lam, [1.5, 0.0, 0.0])
+
+
+def test_constant_negative_zero_comes_back_positive():
+    """A weight given as -0.0 (allowed: it is not < 0) comes back as +0.0: -0.0 + 0.0*|e| = +0.0."""
+    w = Weights("constant", -0.0, -0.0)
+    assert np.signbit(w.alpha) and np.signbit(w.lam)  # kept as given by the check
+    a, lam, _ = w.evaluate(ctx(), UC)
+    np.testing.assert_array_equal(a, [0.0, 0.0, 0.0])
+    assert not np.signbit(a).any() and not np.signbit(lam).any()  # so 1/alpha is +inf, not -inf
+
+
+@pytest.mark.parametrize("kw, message", [
+    (dict(alpha="x", lam=1.0), "must be a number or a callable, got 'x'"),
+    (dict(alpha=0.1, lam=np.inf), "must be finite, got inf"),
+    (dict(alpha=-0.25, lam=1.0), "must be >= 0, got -0.25"),
+])
+def test_bad_weight_messages(kw, message):
+    with pytest.raises(ConfigError) as ei:
+        Weights("constant", **kw)
+    assert ei.value.message == message
+
+
+def test_weight_value_defaults():
+    """weight_value names the weight "alpha" and no law unless told."""
+    v, ev = weight_value(lambda c: np.array([0.5, -1.0, 0.25]), ctx())
+    np.testing.assert_array_equal(v, [0.5, 0.0, 0.25])
+    assert len(ev) == 1 and ev[0].data["weight"] == "alpha"
+    assert ev[0].message.startswith(": user schedule for alpha returned ")
+
+
+def test_weight_value_of_a_constant():
+    """A constant (not a callable) weight: R copies of it as floats, no events."""
+    v, ev = weight_value(2, ctx())
+    assert v.dtype == np.float64
+    np.testing.assert_array_equal(v, [2.0, 2.0, 2.0])
+    assert ev == []
+
+
+def test_user_schedule_zero_is_valid():
+    """A user schedule returning exactly 0 gives 0 and no event (only < 0 or non-finite is invalid)."""
+    a, lam, ev = Weights("constant", lambda c: np.array([0.0, 0.5, 0.0]), 0.2).evaluate(ctx(), UC)
+    np.testing.assert_array_equal(a, [0.0, 0.5, 0.0])
+    assert ev == []
+
+
+def test_user_schedule_of_integers_gives_floats():
+    """A user schedule returning integers gives float weights (and the invalid one becomes 0.0)."""
+    v, ev = weight_value(lambda c: np.array([1, -2, 3]), ctx(), "lam", "dual")
+    assert v.dtype == np.float64
+    np.testing.assert_array_equal(v, [1.0, 0.0, 3.0])
+    assert [e.data for e in ev] == [{"weight": "lam", "value": -2.0}]
+    assert type(ev[0].data["value"]) is float
+
+
+def test_invalid_user_values_data():
+    """The weight-invalid event's data: the weight's name and the value, a float if finite, else its text."""
+    _, _, ev = Weights("constant", lambda c: np.array([-1.5, np.nan, -np.inf]), 0.2).evaluate(ctx(), UC)
+    assert [e.data for e in ev] == [{"weight": "alpha", "value": -1.5}, {"weight": "alpha", "value": "nan"},
+                                    {"weight": "alpha", "value": "-inf"}]
+    assert type(ev[0].data["value"]) is float
+
+
+def test_user_schedule_does_not_warn():
+    """A user schedule whose numpy arithmetic overflows or divides by 0 raises no floating-point warning."""
+    import warnings
+
+    def alpha(c):
+        return np.array([1.0, 1.0, 1e300]) / np.array([0.0, 2.0, 1e-300])  # inf, 0.5, inf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a, _, ev = Weights("constant", alpha, 0.2).evaluate(ctx(), UC)
+    np.testing.assert_array_equal(a, [0.0, 0.5, 0.0])
+    assert [e.data["value"] for e in ev] == ["inf", "inf"]
