@@ -93,7 +93,7 @@ MODULES: dict[str, list[str]] = {
     "problem": ["tests/test_mutation_problem.py"],
     "solver": ["tests/test_solver.py", "tests/test_mutation_solver.py", "tests/test_mutation_decision.py",
                "tests/test_mutation_problem.py"],
-    "atomic": ["tests/test_atomic_paths.py", "tests/test_ledger_atomic.py"],
+    "atomic": ["tests/test_atomic_paths.py", "tests/test_ledger_atomic.py", "tests/test_reliability.py"],
     "controllers/certainty": ["tests/test_mutation_certainty.py"],
     "controllers/dual": ["tests/test_mutation_dual.py"],
     "controllers/dual_pp": ["tests/test_mutation_dual_pp.py"],

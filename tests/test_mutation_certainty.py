@@ -429,6 +429,12 @@ def test_floating_point_trouble_stays_inside_the_law():
         out = Cautious().control(ctx_of(theta, P=P))
         assert out.u[0] == out.u[1] == 0.0 and [(e.run, e.kind) for e in out.events] == [(0, "non-finite"),
                                                                                          (1, "non-finite")]
+        # each event says what was not finite: b1_hat and P_bb = P[n, n] (its variance, (5.6b)) of the run
+        e0, e1 = out.events
+        assert (e0.k, e0.message) == (7, "cautious: (5.3) not finite (b1_hat = inf, P_bb = 12.1); used u = 0")
+        assert e0.data == {"b1_hat": np.inf, "P_bb": P[0, 2, 2]} and 12.05 < P[0, 2, 2] < 12.15
+        assert (e1.k, e1.message) == (7, "cautious: (5.3) not finite (b1_hat = 0, P_bb = 0); used u = 0")
+        assert e1.data == {"b1_hat": 0.0, "P_bb": 0.0}
         # pole placement: s1 = a*_0 = 1e-11 (above PP_S1_MIN) and a huge past error: -s0 / s1 overflows
         c = PolePlacement(a_star=(1e-11, 1.0))
         c.reset(4, 2, 2)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dualopt import objectives as ob
-from dualopt._generated import closed_forms, dual_gain, dual_ls, dual_projection
+from dualopt._generated import closed_forms, dual_gain, dual_ls, dual_pole_placement, dual_projection
 
 R = 6
 rng = np.random.default_rng(16)
@@ -26,6 +26,8 @@ LAWS = {
     ob.DUAL_LS: (dual_ls.cost, dual_ls.dcost, dual_ls.d2cost, 7),
     ob.WITTENMARK: (closed_forms.wittenmark_cost, closed_forms.wittenmark_dcost, None, 7),
     ob.DUAL_GAIN: (dual_gain.cost, dual_gain.dcost, dual_gain.d2cost, 5),
+    # (6.4'): s1, s0, alpha, lam, M
+    ob.DUAL_POLE_PLACEMENT: (dual_pole_placement.cost, dual_pole_placement.dcost, dual_pole_placement.d2cost, 5),
 }
 
 
@@ -36,7 +38,8 @@ def _pr(n):
 
 def test_law_codes_are_distinct():
     assert ob.EXTERNAL == 0
-    assert sorted({ob.EXTERNAL, ob.DUAL_PROJECTION, ob.DUAL_LS, ob.WITTENMARK, ob.DUAL_GAIN}) == [0, 1, 2, 3, 4]
+    assert sorted({ob.EXTERNAL, ob.DUAL_PROJECTION, ob.DUAL_LS, ob.WITTENMARK, ob.DUAL_GAIN,
+                   ob.DUAL_POLE_PLACEMENT}) == [0, 1, 2, 3, 4, 5]
 
 
 def test_pack7_keeps_the_order():

@@ -78,6 +78,7 @@ def test_config():
 @pytest.mark.parametrize("kw, field, text", [
     (dict(a=[], b=[1.0]), "plant.a", "needs at least 1 entries (order >= 1), got 0"),
     (dict(a=[0.5], b=[[1.0]]), "plant.b", "must be one-dimensional, got shape (1, 1)"),
+    (dict(a=[0.5], b=[0.0, 0.0]), "plant.b", "all zero, got [0.0, 0.0]: the input never reaches the output"),
     (dict(a=[np.nan], b=[1.0]), "plant.a", "must be finite, got [nan]"),
     (dict(a="x", b=[1.0]), "plant.a", "must be a list of numbers, got 'x'"),
     (dict(a=[0.5], b=[1.0], noise_std=-1), "noise_std", "must be finite and >= 0, got -1.0"),
