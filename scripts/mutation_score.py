@@ -75,6 +75,8 @@ from dualopt.atomic import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 EXCLUSIONS = ROOT / "scripts" / "mutation_exclusions.toml"
+#: the last full pass of each module (``--record``): its counts and the hashes of the source and tests it ran on
+RECORD = ROOT / "scripts" / "mutation_scores.json"
 
 #: module (under dualopt/) -> the tests that exercise it (narrow on purpose: the machine is shared)
 MODULES: dict[str, list[str]] = {
@@ -561,6 +563,68 @@ def percent(score: float) -> str:
     return "nan" if score != score else f"{math.floor(score * 1000) / 10:.1f}%"
 
 
+def fingerprint(module: str, root: Path | None = None) -> dict:
+    """sha256 of ``dualopt/<module>.py`` and of its selection's test files (their contents, in order), under
+    ``root`` (default the repository; or a scratch copy of it)."""
+    import hashlib
+
+    root = ROOT if root is None else root
+
+    tests = hashlib.sha256()
+    for t in MODULES[module]:
+        tests.update(t.encode() + b"\0" + (root / t).read_bytes())
+    return {"source_sha256": hashlib.sha256((root / "dualopt" / f"{module}.py").read_bytes()).hexdigest(),
+            "tests_sha256": tests.hexdigest()}
+
+
+def record(module: str, r: dict, functions: list[str] | None, scratch: Path | None = None) -> str:
+    """Store ``r`` as ``module``'s last full pass in :data:`RECORD` (atomically); say what was done.
+
+    Only a pass of every mutant counts (no ``--functions``, nothing left unchecked; :data:`FUNCTIONS` is
+    what a module's pass covers): a partial pass
+    says nothing of the functions it left out. The hashes are of the files as they are now, i.e. what a
+    kept directory's last call ran on (mutmut starts again the mutants of a function whose text changed).
+    """
+    if "error" in r or functions or r["not_checked"]:  # (FUNCTIONS' narrowing is the module's full pass)
+        return "not recorded: not a full pass of the module"
+    if scratch is not None and fingerprint(module, scratch) != fingerprint(module):
+        return "not recorded: the kept directory ran on another source or other tests than the repository's"
+    rows = json.loads(RECORD.read_text(encoding="utf-8")) if RECORD.exists() else {}
+    keep = ("score", "strict", "killed", "survived", "no_tests", "timeout", "equivalent", "listed")
+    rows[module] = {**{k: r[k] for k in keep}, **fingerprint(module), "tests": MODULES[module],
+                    "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    write_json(RECORD, dict(sorted(rows.items())), indent=2)
+    return f"recorded in {RECORD.relative_to(ROOT)}"
+
+
+def print_status(modules: list[str]) -> int:
+    """One line per module: its recorded score and date, and ``current`` or what changed since."""
+    rows = json.loads(RECORD.read_text(encoding="utf-8")) if RECORD.exists() else {}
+    stale = 0
+    for m in modules:
+        if m not in MODULES:
+            print(f"{m:<22} unknown module")
+            stale += 1
+            continue
+        r = rows.get(m)
+        if r is None:
+            print(f"{m:<22} {'':>7} never recorded")
+            stale += 1
+            continue
+        now = fingerprint(m)
+        changed = [what for what, key in (("source", "source_sha256"), ("tests", "tests_sha256"))
+                   if r.get(key) != now[key]]
+        if r.get("tests") != MODULES[m]:
+            changed.append("test selection")
+        stale += bool(changed)
+        state = "current" if not changed else f"{' and '.join(changed)} changed since: run it again"
+        print(f"{m:<22} {percent(r['score']):>7} (strict {percent(r['strict'])}, {r['survived']} survived, "
+              f"{r['no_tests']} no tests) {r['date']}: {state}")
+    for m, script in OTHER_HARNESSES.items():
+        print(f"{m:<22} scored by {script} (not recorded here)")
+    return 1 if stale else 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("modules", nargs="*", help=f"modules under dualopt/ (default: all of {', '.join(MODULES)})")
@@ -582,7 +646,15 @@ def main(argv=None) -> int:
                         "mutants not checked yet; never the listed ones")
     p.add_argument("--rescore", type=Path, default=None,
                    help="score a kept scratch directory (--keep) again, e.g. after editing the exclusions")
+    p.add_argument("--record", action="store_true",
+                   help=f"store each module's counts with the hashes of its source and tests in "
+                        f"{RECORD.relative_to(ROOT)} (only a pass that checked every mutant)")
+    p.add_argument("--status", action="store_true",
+                   help="print each module's recorded score and whether its source or tests changed since "
+                        "(runs nothing; exit 1 when one is not current)")
     a = p.parse_args(argv)
+    if a.status:
+        return print_status(a.modules or list(MODULES))
     if a.list:
         for m, t in MODULES.items():
             only = f" (functions {', '.join(FUNCTIONS[m])})" if m in FUNCTIONS else ""
@@ -620,6 +692,8 @@ def main(argv=None) -> int:
             for s in r["survivors"]:
                 print(f"    survived: {s}")
         print_exclusion_report(r)
+        if a.record:
+            print(f"    {record(m, r, funcs, a.rescore if a.rescore is not None else a.keep)}")
     if a.json:
         write_json(a.json, rows, indent=2)  # atomic: a killed run never leaves half a file
     return 1 if any("error" in r for r in rows) else 0

@@ -230,3 +230,36 @@ def test_scratch_config_keeps_the_suites_warning_filters():
         suite = tomllib.load(f)["tool"]["pytest"]["ini_options"]["filterwarnings"]
     assert suite and cfg["tool"]["pytest"]["ini_options"]["filterwarnings"] == suite
     assert cfg["tool"]["mutmut"]["only_mutate"] == ["dualopt/weights.py"]
+
+
+def _tree(tmp_path, module):
+    """A copy of the files a module's fingerprint reads."""
+    root = tmp_path / "repo"
+    for rel in [f"dualopt/{module}.py", *ms.MODULES[module]]:
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_bytes((ROOT / rel).read_bytes())
+    return root
+
+
+def test_record_and_status_say_when_a_score_is_no_longer_current(tmp_path, monkeypatch, capsys):
+    """A full pass is recorded with the hashes of its source and tests; --status then says "current" until
+    either is edited or the selection changes; a partial pass is never recorded."""
+    root = _tree(tmp_path, "weights")
+    monkeypatch.setattr(ms, "ROOT", root)
+    (root / "scripts").mkdir()
+    monkeypatch.setattr(ms, "RECORD", root / "scripts" / "mutation_scores.json")
+    r = {"module": "weights", "score": 0.99, "strict": 0.98, "killed": 99, "survived": 1, "no_tests": 0,
+         "timeout": 0, "equivalent": 3, "listed": {"equivalent": 3}, "not_checked": 0}
+    assert ms.record("weights", dict(r, not_checked=2), None).startswith("not recorded")
+    assert ms.record("weights", r, ["x_schedule_core"]).startswith("not recorded")
+    assert not ms.RECORD.exists()
+    assert ms.record("weights", r, None) == "recorded in scripts/mutation_scores.json"
+    assert ms.print_status(["weights"]) == 0
+    assert capsys.readouterr().out.splitlines()[0].endswith(": current")
+    src = root / "dualopt" / "weights.py"
+    src.write_text(src.read_text() + "\n# edited\n")
+    assert ms.print_status(["weights"]) == 1
+    assert "source changed since: run it again" in capsys.readouterr().out
+    assert ms.print_status(["references"]) == 1 and "never recorded" in capsys.readouterr().out
+    other = _tree(tmp_path / "kept", "weights")  # a kept directory that ran on the unedited source
+    assert ms.record("weights", r, None, scratch=other).startswith("not recorded: the kept directory")
