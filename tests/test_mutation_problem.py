@@ -8,6 +8,7 @@ the events field by field.
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -314,3 +315,103 @@ def test_quadratic_minimiser(q2, q1, u_free, umax, want, end):
     assert u.tolist() == [want] and at_end.tolist() == [end] and u.dtype == float and at_end.dtype == bool
     u, at_end = pm.quadratic_minimiser(q2, q1, 0.0, np.array([u_free, u_free]), umax)
     assert u.shape == (2,) and at_end.shape == (2,)
+
+
+# ------------------------------------------------------------------ inputs read as real floats, no warnings
+def test_u_is_read_as_real_floats_before_the_cost_sees_it():
+    # a list of complex numbers is refused where u is read (np.asarray(u, float)), for a generated cost and
+    # for the quadratic family alike: the cost never sees a complex u (whose real part would differ)
+    for p in (make(), pm.quadratic_problem("x", 1, 1.0, 2.0, 3.0, np.zeros(3))):
+        for f in (p.V, p.dV):
+            with pytest.raises(TypeError):
+                f([1j, 2.0, 3.0])
+    # integers give the floats' values, also where the square of an int64 would overflow
+    p = make()
+    big = 2**33
+    np.testing.assert_array_equal(p.V(np.full(3, big)), p.V(np.full(3, float(big))))
+
+
+def test_evaluations_raise_no_floating_point_warning():
+    # lam / (M + u^2) at M = -u^2 divides by zero: inf, silently (np.errstate around the call)
+    par = dict(PAR, M=[-1.0, -1.0, -1.0])
+    p = make(params=par, bounds=(np.zeros(3), np.ones(3)))
+    with np.errstate(all="raise"), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        v = p.V(np.ones(3))
+    assert np.isinf(v).all()
+
+
+def test_quadratic_problem_at_the_float_limit_raises_no_warning():
+    with np.errstate(all="raise"), warnings.catch_warnings():
+        warnings.simplefilter("error")
+        p = pm.quadratic_problem("x", 1, 1e308, 0.0, 0.0, np.zeros(2))
+    assert p.quintic[:, 4].tolist() == [np.inf, np.inf] and p.params["q2"].tolist() == [1e308, 1e308]
+
+
+def test_quadratic_minimiser_reads_real_floats():
+    with pytest.raises(TypeError):  # u_free read with np.asarray(u_free, float)
+        pm.quadratic_minimiser(np.ones(1), np.ones(1), 0.0, [2 + 1j], 1.0)
+    for q2, q1 in (([1j], np.ones(1)), (np.ones(1), [1j])):
+        with pytest.raises(TypeError):  # q2 and q1 too
+            pm.quadratic_minimiser(q2, q1, 0.0, np.array([0.5]), 1.0)
+
+
+def test_solve_passes_xtol_rtol_and_maxiter():
+    p = make()
+    p.solve("bisect")
+    for kw in ({"xtol": 1e-2, "rtol": 0.0}, {"xtol": 0.0, "rtol": 1e-2}):
+        q = make()
+        q.solve("bisect", **kw)
+        direct = solver.solve_bracketed(q.dV, q.bounds[0], q.bounds[1], method="bisect", d2cost=q.d2V, cost=q.V,
+                                        coeffs=q.quintic, **kw)
+        np.testing.assert_array_equal(q.u, direct.root)
+        assert np.abs(q.u - p.u).max() > 1e-6  # the coarse tolerance was used, not the default
+    # the default maxiter is 200: with no tolerance, bisection stops there
+    q = make()
+    res = q.solve("bisect", xtol=0.0, rtol=0.0)
+    assert res.iterations.tolist() == [200, 200, 200] and (q.status == solver.MAX_ITERATIONS).all()
+
+
+def test_subset_keeps_other_bound_names():
+    p = pm.quadratic_problem("x", 1, np.ones(3), np.zeros(3), 0.0, np.arange(3.0))
+    assert p.subset([1, 2]).bound_names == ("closed_form", "closed_form")
+
+
+def test_from_dict_messages_word_for_word():
+    d = make().to_dict(0)
+    d.pop("law")
+    with pytest.raises(ConfigError) as ei:
+        StepProblem.from_dict(d)
+    assert str(ei.value) == "problem.law: missing"
+    d = make().to_dict(0)
+    d["params"] = [1, 2]
+    with pytest.raises(ConfigError) as ei:
+        StepProblem.from_dict(d)
+    assert str(ei.value) == "problem.params: must be an object of name -> values"
+
+
+@pytest.mark.parametrize("key", ["cost", "dcost", "d2cost"])
+def test_from_dict_names_the_reference_that_does_not_resolve(key):
+    for ref in (f"dualopt._generated.no_such_module:{key}", "dualopt._generated.dual_projection:no_such"):
+        d = make().to_dict(0)
+        d[key] = ref
+        with pytest.raises(ConfigError) as ei:
+            StepProblem.from_dict(d)
+        assert ei.value.field == f"problem.{key}"
+
+
+@pytest.mark.parametrize("key", ["quintic", "bounds"])
+def test_from_dict_refuses_complex_arrays(key):
+    d = make().to_dict(0)
+    d[key] = [[complex(x) for x in row] for row in d[key]]
+    with pytest.raises(ConfigError) as ei:
+        StepProblem.from_dict(d)
+    assert ei.value.field == "problem" and "malformed problem" in str(ei.value)
+
+
+@pytest.mark.parametrize("which", [0, 1, 2])
+def test_quadratic_problem_reads_real_floats(which):
+    q = [1.0, 0.0, 0.0]
+    q[which] = [1j]  # refused where q2, q1, q0 are read (np.asarray(x, float)), not cast later with a warning
+    with pytest.raises(TypeError):
+        pm.quadratic_problem("x", 1, *q, np.zeros(1))
