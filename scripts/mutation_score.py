@@ -6,6 +6,8 @@ Usage (from the repository root; see docs in README "Mutation testing")::
     python scripts/mutation_score.py --list                                 # modules and their tests
     python scripts/mutation_score.py weights --survivors                    # also list surviving mutants
     python scripts/mutation_score.py weights --json out.json                # scores as JSON (written atomically)
+    python scripts/mutation_score.py weights --record                       # and store the pass (see --status)
+    python scripts/mutation_score.py --status                               # which stored scores are current
 
 A long module in chunks (the machine is shared): each call runs at most ``--max-time`` seconds and
 a later call with the same ``--keep`` directory goes on with the mutants not checked yet;
@@ -569,7 +571,6 @@ def fingerprint(module: str, root: Path | None = None) -> dict:
     import hashlib
 
     root = ROOT if root is None else root
-
     tests = hashlib.sha256()
     for t in MODULES[module]:
         tests.update(t.encode() + b"\0" + (root / t).read_bytes())
@@ -581,9 +582,9 @@ def record(module: str, r: dict, functions: list[str] | None, scratch: Path | No
     """Store ``r`` as ``module``'s last full pass in :data:`RECORD` (atomically); say what was done.
 
     Only a pass of every mutant counts (no ``--functions``, nothing left unchecked; :data:`FUNCTIONS` is
-    what a module's pass covers): a partial pass
-    says nothing of the functions it left out. The hashes are of the files as they are now, i.e. what a
-    kept directory's last call ran on (mutmut starts again the mutants of a function whose text changed).
+    what a module's pass covers): a partial pass says nothing of the functions it left out. The hashes are
+    of the repository's files as they are now; a kept directory (``scratch``) whose copies differ from them
+    is refused, so a record always names the source and tests its verdicts came from.
     """
     if "error" in r or functions or r["not_checked"]:  # (FUNCTIONS' narrowing is the module's full pass)
         return "not recorded: not a full pass of the module"
