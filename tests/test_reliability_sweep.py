@@ -7,7 +7,6 @@ machine interleaves starts, interruptions, damage and resumes.
 """
 
 import json
-import time
 
 import pandas as pd
 import pytest
@@ -156,11 +155,15 @@ def test_an_error_of_the_configuration_is_recorded_in_the_rows(tmp_path, monkeyp
     ({"seed": {"range": [0, 10 ** 5]}, "alpha": {"linspace": [0.1, 1, 10 ** 5]}}, "sweep grid"),
     ({"alpha": {"logspace": [-2, 1, 10 ** 6]}, "lam": {"linspace": [0.1, 1, 10 ** 6]}}, "sweep grid"),
 ])
-def test_a_huge_grid_is_refused_before_it_is_expanded(tmp_path, grid, needle):
-    t0 = time.perf_counter()
+def test_a_huge_grid_is_refused_before_it_is_expanded(tmp_path, grid, needle, monkeypatch):
+    """Counted, not planned (planning 1e9 runs took minutes): no axis is expanded before the refusal (a fact
+    about the order of the work, checked as such, not as a time)."""
+    def expand(*a):
+        raise AssertionError("an axis was expanded before the grid's size was checked")
+
+    monkeypatch.setattr(sweep_mod, "_expand", expand)
     with pytest.raises(ConfigError) as info:
         sweep_mod.run_sweep({"base": {"steps": 5}, "grid": grid}, tmp_path / "out", progress=False)
-    assert time.perf_counter() - t0 < 5  # counted, not planned (planning 1e9 runs took minutes)
     assert info.value.field == "--max-memory" and needle in str(info.value)
     assert not (tmp_path / "out").exists()
 
