@@ -21,7 +21,8 @@ Two uses:
   (3.37) (projection). Target >= 100x. Then (not ``--quick``) ``horizon-montecarlo-study``: the
   Monte Carlo study of docs/extensions.md with its horizon variants, timed (:func:`study`; target
   <= 180 s on 2 cores).
-* ``python benchmarks/horizon.py --study DIR --out study.json``: that study alone, its tables in DIR.
+* ``python benchmarks/horizon.py --study DIR``: that study alone, its tables and its timing
+  (``DIR/horizon_study.json``, or ``--out``) in DIR.
 * ``python benchmarks/horizon.py --problems 10000 --out horizon_agreement.json``:
   the agreement study: over (3.37), (5.19), (6.36) and N in {2, 5, 10}, Newton's
   V_N against IPOPT's best of the same starts; every problem where IPOPT is
@@ -30,7 +31,7 @@ Two uses:
   and stores them with IPOPT's best-of-starts cost (one ``<plant>-N<N>.npz`` per
   plant and horizon; the IPOPT side, minutes of CPU, is paid once), and
   ``python benchmarks/horizon.py --check DIR`` solves the stored problems with
-  this tree's Newton solver and compares (seconds): the agreement check of a
+  this tree's Newton solver and compares (seconds; ``DIR/horizon_check.json``): the agreement check of a
   solver change on a fixed sample. The problems are those the storing tree's
   closed loops visited; the study above samples with the solver under test.
 """
@@ -52,6 +53,7 @@ except ImportError:  # pragma: no cover - run as a script outside the package
     from dualopt.bench import CaseResult, children_cpu, timed
 
 from dualopt import horizon_newton as hn
+from dualopt.atomic import write_json
 from dualopt.controllers.horizon import DualHorizon, get_nlp
 from dualopt.experiments.extensions import (MC_SWEEP_FILES, PLANT_ESTIMATOR, PLANT_REFERENCE, montecarlo_sweeps,
                                             run_montecarlo)
@@ -382,11 +384,23 @@ def study(out_dir, workers: int = 2, files=STUDY_FILES, log=print) -> dict:
             "workers": workers, "load_before": load0, "load_after": load1}
 
 
+def default_out(a) -> Path:
+    """Where a mode writes its JSON when ``--out`` is not given: a study's and a check's into their folder (the
+    study's own timing beside its tables), the speed rows and the agreement study here."""
+    if a.study:
+        return Path(a.study) / "horizon_study.json"
+    if a.check:
+        return Path(a.check) / "horizon_check.json"
+    return Path("horizon_speed.json" if a.speed else "horizon_agreement.json")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--problems", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="horizon_agreement.json")
+    ap.add_argument("--out", default=None,
+                    help="the result JSON (default: DIR/horizon_study.json with --study, DIR/horizon_check.json with "
+                         "--check, else horizon_speed.json or horizon_agreement.json here)")
     ap.add_argument("--speed", action="store_true", help="only the speed rows (R = 200, N = 2, 5, 10)")
     ap.add_argument("--n-ipopt", type=int, default=None, help="--speed: IPOPT on the first K problems only")
     ap.add_argument("--store", metavar="DIR", help="sample the study's problems, store them with IPOPT's costs")
@@ -406,9 +420,8 @@ def main(argv=None) -> int:
                "speed": [speed(pl, N, 200, n_ipopt=a.n_ipopt) for pl in ("eq5.19", "eq3.37") for N in (2, 5, 10)]}
     else:
         doc = agreement(a.problems, a.seed)
-    tmp = Path(a.out).with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(a.out)  # atomic
+    out = a.out or default_out(a)
+    write_json(out, doc, indent=1)  # atomic: a killed run never leaves half a file
     print(json.dumps({k: v for k, v in doc.items() if k != "ipopt_lower"}, indent=1))
     return 0
 

@@ -475,3 +475,23 @@ def test_study_timer_runs_every_file_in_workers_and_refuses_a_used_folder(tmp_pa
     assert "the study: 5 runs" in lines[-1]
     with pytest.raises(ConfigError, match="not empty"):  # a finished chunk there would be reused, not timed
         bh.study(tmp_path / "out", files=(str(sweep),), log=lines.append)
+
+
+def test_each_mode_writes_its_json_where_it_says(tmp_path, monkeypatch):
+    """--study and --check write into their folder, the other modes here (no mode overwrites another's file)."""
+    bh = _bench_horizon()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(bh, "study", lambda d: {"mode": "study"})
+    monkeypatch.setattr(bh, "check", lambda d: {"mode": "check"})
+    monkeypatch.setattr(bh, "agreement", lambda n, seed: {"mode": "agreement"})
+    import json
+
+    (tmp_path / "s").mkdir()
+    (tmp_path / "c").mkdir()
+    for argv, path, mode in ((["--study", "s"], "s/horizon_study.json", "study"),
+                             (["--check", "c"], "c/horizon_check.json", "check"),
+                             ([], "horizon_agreement.json", "agreement"),
+                             (["--check", "c", "--out", "mine.json"], "mine.json", "check")):
+        assert bh.main(argv) == 0
+        assert json.loads((tmp_path / path).read_text())["mode"] == mode
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c", "horizon_agreement.json", "mine.json", "s"]
