@@ -265,7 +265,7 @@ class LoopRate:
     def seconds(self, steps: int, runs: int) -> float:
         """Estimated seconds of ``steps`` steps of ``runs`` runs batched together."""
         front = self.front + self.front_run * runs
-        if steps <= self.front_steps:
+        if steps < self.front_steps:  # inside the front (so front_steps > 0: no division by zero)
             return front * steps / self.front_steps
         return front + (steps - self.front_steps) * (self.per_step + self.per_step_run * runs)
 

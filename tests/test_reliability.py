@@ -579,6 +579,15 @@ def test_pilot_fits_the_batched_cost_and_the_estimate_is_printed_or_refused(monk
     assert R.time_limit() == (60.0, R.TIME_ENV)
 
 
+def test_loop_rate_without_and_with_a_front():
+    from dualopt import resources as R
+
+    flat = R.LoopRate(2.0, 0.5, "fixed")  # no front: steps x (2 + 0.5 runs), also for no steps at all
+    assert (flat.seconds(0, 4), flat.seconds(3, 4)) == (0.0, 12.0)
+    dear = R.LoopRate(1.0, 0.0, "fixed", front_steps=10, front=50.0, front_run=5.0)  # 50 + 5 runs for 10 steps
+    assert (dear.seconds(0, 2), dear.seconds(5, 2), dear.seconds(10, 2), dear.seconds(14, 2)) == (0.0, 30.0, 60.0, 64.0)
+
+
 def test_small_runs_pay_no_pilot(monkeypatch):
     from dualopt import resources as R
 
