@@ -53,8 +53,9 @@ except ImportError:  # pragma: no cover - run as a script outside the package
     from dualopt.bench import CaseResult, children_cpu, timed
 
 from dualopt import horizon_newton as hn
-from dualopt.atomic import write_json
+from dualopt.atomic import check_output, write_json
 from dualopt.controllers.horizon import DualHorizon, get_nlp
+from dualopt.errors import ConfigError
 from dualopt.experiments.extensions import (MC_SWEEP_FILES, PLANT_ESTIMATOR, PLANT_REFERENCE, montecarlo_sweeps,
                                             run_montecarlo)
 from dualopt.simulate import RunConfig, simulate
@@ -411,6 +412,15 @@ def main(argv=None) -> int:
     if a.store:
         store(a.store, a.problems, a.seed)
         return 0
+    out = a.out or default_out(a)
+    try:  # before the work (minutes of it): a study's folder it makes, otherwise the file's
+        if a.study and not a.out:
+            check_output(a.study, "--study", folder=True)
+        else:
+            check_output(out, "--out")
+    except ConfigError as e:
+        print(f"horizon.py: error: {e}", file=sys.stderr)
+        return 2
     if a.study:
         doc = study(a.study)
     elif a.check:
@@ -420,7 +430,6 @@ def main(argv=None) -> int:
                "speed": [speed(pl, N, 200, n_ipopt=a.n_ipopt) for pl in ("eq5.19", "eq3.37") for N in (2, 5, 10)]}
     else:
         doc = agreement(a.problems, a.seed)
-    out = a.out or default_out(a)
     write_json(out, doc, indent=1)  # atomic: a killed run never leaves half a file
     print(json.dumps({k: v for k, v in doc.items() if k != "ipopt_lower"}, indent=1))
     return 0

@@ -495,3 +495,16 @@ def test_each_mode_writes_its_json_where_it_says(tmp_path, monkeypatch):
         assert bh.main(argv) == 0
         assert json.loads((tmp_path / path).read_text())["mode"] == mode
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c", "horizon_agreement.json", "mine.json", "s"]
+
+
+def test_an_output_it_cannot_write_is_refused_before_the_work(tmp_path, monkeypatch, capsys):
+    bh = _bench_horizon()
+    monkeypatch.chdir(tmp_path)
+    for name in ("study", "check", "agreement"):
+        monkeypatch.setattr(bh, name, lambda *a: pytest.fail("the work ran before the output was checked"))
+    (tmp_path / "a-file").write_text("x")
+    for argv, field in ((["--out", "absent/x.json"], "--out"), (["--check", "c", "--out", "absent/x.json"], "--out"),
+                        (["--study", "a-file/s"], "--study")):
+        assert bh.main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"horizon.py: error: {field}: ")
