@@ -61,6 +61,7 @@ import argparse
 import ast
 import difflib
 import fnmatch
+import hashlib
 import json
 import math
 import os
@@ -568,8 +569,6 @@ def percent(score: float) -> str:
 def fingerprint(module: str, root: Path | None = None) -> dict:
     """sha256 of ``dualopt/<module>.py`` and of its selection's test files (their contents, in order), under
     ``root`` (default the repository; or a scratch copy of it)."""
-    import hashlib
-
     root = ROOT if root is None else root
     tests = hashlib.sha256()
     for t in MODULES[module]:
@@ -588,11 +587,12 @@ def record(module: str, r: dict, functions: list[str] | None, scratch: Path | No
     """
     if "error" in r or functions or r["not_checked"]:  # (FUNCTIONS' narrowing is the module's full pass)
         return "not recorded: not a full pass of the module"
-    if scratch is not None and fingerprint(module, scratch) != fingerprint(module):
+    now = fingerprint(module)
+    if scratch is not None and fingerprint(module, scratch) != now:
         return "not recorded: the kept directory ran on another source or other tests than the repository's"
     rows = json.loads(RECORD.read_text(encoding="utf-8")) if RECORD.exists() else {}
     keep = ("score", "strict", "killed", "survived", "no_tests", "timeout", "equivalent", "listed")
-    rows[module] = {**{k: r[k] for k in keep}, **fingerprint(module), "tests": MODULES[module],
+    rows[module] = {**{k: r[k] for k in keep}, **now, "tests": MODULES[module],
                     "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     write_json(RECORD, dict(sorted(rows.items())), indent=2)
     return f"recorded in {RECORD.relative_to(ROOT)}"
