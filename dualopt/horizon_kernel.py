@@ -209,6 +209,12 @@ def clip_plan(U, u_max):
     return np.minimum(np.maximum(U, -u_max), u_max)
 
 
+def trial_plan(U, t, d, u_max):
+    """``clip_plan(add_scaled(U, t, d), u_max)``: the point ``t`` along ``d`` on the projected path (compiled:
+    one new vector, not two)."""
+    return clip_plan(add_scaled(U, t, d), u_max)
+
+
 def projected_gradient(U, g, u_max):
     """The gradient with the components held at an active bound zeroed (non-finite entries too), and the
     free mask: a component is held where it sits at -u_max with g > 0 or at u_max with g < 0."""
@@ -223,9 +229,9 @@ def free_block(H, free):
     return np.where(np.logical_and(free[:, None], free[None, :]), H, eye)
 
 
-def masked(d, free):
-    """``d`` with the held components zeroed."""
-    return np.where(free, d, 0.0)
+def mask_held(d, free):
+    """Zero the held components of ``d`` in place (``d`` a vector its caller owns)."""
+    d[...] = np.where(free, d, 0.0)
 
 
 def plain(x):
@@ -385,6 +391,14 @@ def _clip_plan_s(U, u_max):
     return out
 
 
+def _trial_plan_s(U, t, d, u_max):
+    out = np.empty(U.shape[0])
+    for i in range(U.shape[0]):
+        x = U[i] + t * d[i]
+        out[i] = min(max(x, -u_max), u_max) if x == x else x
+    return out
+
+
 def _projected_gradient_s(U, g, u_max):
     N = U.shape[0]
     pg = np.empty(N)
@@ -398,6 +412,11 @@ def _projected_gradient_s(U, g, u_max):
 
 def _free_block_s(H, free):
     N = H.shape[0]
+    held = False
+    for i in range(N):
+        held = held or not free[i]
+    if not held:  # nothing held: H itself (its callers only read it)
+        return H
     out = np.empty((N, N))
     for i in range(N):
         for j in range(N):
@@ -405,11 +424,10 @@ def _free_block_s(H, free):
     return out
 
 
-def _masked_s(d, free):
-    out = np.empty(d.shape[0])
+def _mask_held_s(d, free):
     for i in range(d.shape[0]):
-        out[i] = d[i] if free[i] else 0.0
-    return out
+        if not free[i]:
+            d[i] = 0.0
 
 
 def _allfinite_s(x):
@@ -437,8 +455,8 @@ SCALAR_FORMS = {"zeros": _zeros_s, "fill": _fill_s, "allfinite": _allfinite_s,
                 "sym_outer_acc": _sym_outer_acc_s, "tangent_acc": _tangent_acc_s, "axpy3_at": _axpy3_at_s,
                 "outer_sum_at": _outer_sum_at_s, "weighted_sum_at": _weighted_sum_at_s, "scale": _scale_s, "symmetrize": _symmetrize_s, "assign": _assign_s,
                 "absmax": _absmax_s, "absmax_diff": _absmax_diff_s, "dot": _dot_s, "dot_diff": _dot_diff_s,
-                "add_scaled": _add_scaled_s, "clip_plan": _clip_plan_s, "projected_gradient": _projected_gradient_s,
-                "free_block": _free_block_s, "masked": _masked_s, "plain": _plain_s, "plain_bool": _plain_bool_s, "copy": _copy_s}
+                "add_scaled": _add_scaled_s, "clip_plan": _clip_plan_s, "trial_plan": _trial_plan_s, "projected_gradient": _projected_gradient_s,
+                "free_block": _free_block_s, "mask_held": _mask_held_s, "plain": _plain_s, "plain_bool": _plain_bool_s, "copy": _copy_s}
 
 
 # --------------------------------------------------------------- V_N and its derivatives
@@ -694,13 +712,12 @@ def _cholesky_step(A, pg, like):
         for k in range(i):
             acc = acc - L[i, k] * y[k]
         y[i] = acc / L[i, i]
-    d = zeros((N,), like)
-    for i in range(N - 1, -1, -1):  # L' d = y
+    for i in range(N - 1, -1, -1):  # L' d = y, in place: d[i] replaces y[i], read just before
         acc = y[i]
         for k in range(i + 1, N):
-            acc = acc - L[k, i] * d[k]
-        d[i] = acc / L[i, i]
-    return d, pd
+            acc = acc - L[k, i] * y[k]
+        y[i] = acc / L[i, i]
+    return y, pd
 
 
 def _direction(H, pg, free, shift, like):
@@ -731,26 +748,26 @@ def _direction(H, pg, free, shift, like):
             for i in range(N):
                 de[j] = de[j] - Q[j, i] * c[i]
         d = where(pd, d, de)
-    return masked(d, free), pd
+    mask_held(d, free)
+    return d, pd
 
 
 def _chord_probe(theta, z, U, pg, free, y_ref, alpha, lam, P, ls, expected, n, m, u_max, shift, probing, U_ref,
-                 H_ref):
+                 H_ref, eye):
     """Whether the chord iteration from ``U`` with the Hessian ``H_ref`` of the best minimum so far ``U_ref``
     reaches that minimum (per run, where ``probing``): U <- clip(U - H_ref^{-1} pg(U)) (Hessian modified as
     in :func:`_direction`; a gradient per step, no Hessian), while every step at least halves the distance
     to U_ref (``_PROBE_RATE``), at most ``_PROBES`` steps, until U is within ``_SAME_MINIMUM`` of it.
-    ``pg``, ``free``: the projected gradient and free mask at ``U``.
+    ``pg``, ``free``: the projected gradient and free mask at ``U``; ``eye``: the identity (read only).
     """
-    N = U.shape[0]
     like = alpha
-    Hp = where(allfinite(H_ref), H_ref, _eye(N, like))
+    Hp = where(allfinite(H_ref), H_ref, eye)
     tol = _SAME_MINIMUM * (1.0 + absmax(U_ref))
     dist = absmax_diff(U, U_ref)
     same = fill(like, False)
     Up = U
     for _p in range(_PROBES):
-        Up = clip_plan(add_scaled(Up, 1.0, _direction(Hp, pg, free, shift, like)[0]), u_max)
+        Up = trial_plan(Up, 1.0, _direction(Hp, pg, free, shift, like)[0], u_max)
         dist_new = absmax_diff(Up, U_ref)
         hit = land(probing, dist_new <= tol)
         same = lor(same, hit)
@@ -806,8 +823,8 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
     U = clip_plan(U0, u_max)
     V = fill(like, np.inf)
     g = zeros((N,), like)
-    Hc = _eye(N, like)
     eye = _eye(N, like)  # (read only: the stand-in Hessian of runs that take no step)
+    Hc = eye  # (never written in place: every update of Hc binds another matrix)
     # Hc is the exact Hessian at U, evaluated with U's value and gradient (one evaluation, not two)
     carried = fill(like, False)
     if anyof(run):  # a run not asked for costs nothing
@@ -861,7 +878,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
                 pd0 = lor(pd0, same)
         if anyof(land(active, dedupe)):
             same = _chord_probe(theta, z, U, pg, free, y_ref, alpha, lam, P, ls, expected, n, m, u_max, shift,
-                                land(active, dedupe), U_ref, H_ref)
+                                land(active, dedupe), U_ref, H_ref, eye)
             U = where(same, U_ref, U)
             V = where(same, V_ref, V)
             status = where(same, _CONVERGED, status)
@@ -901,7 +918,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
         redo = land(flat, lnot(exact))
         flat = land(flat, exact)
         if anyof(flat):
-            Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
+            Ut = trial_plan(U, 1.0, d, u_max)
             Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
             ok = land(flat, land(np.isfinite(Vt), Vt <= V + 4.0 * _EPS * (1.0 + np.abs(V))))
             U = where(ok, Ut, U)
@@ -909,7 +926,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
             status = where(flat, _CONVERGED, status)
             active = land(active, lnot(flat))
         move = land(active, lnot(redo))
-        Ut = clip_plan(add_scaled(U, 1.0, d), u_max)
+        Ut = trial_plan(U, 1.0, d, u_max)
         if anyof(dedupe):  # the full step lands next to the best minimum so far: the run ends at it (as above)
             same = land(move, land(dedupe, absmax_diff(Ut, U_ref) <= _SAME_MINIMUM * (1.0 + absmax(U_ref))))
             U = where(same, U_ref, U)
@@ -944,7 +961,7 @@ def newton_run(theta, z, U0, y_ref, alpha, lam, P, ls, expected, n, m, u_max, gt
         for _ls in range(1, _BACKTRACKS):
             if not anyof(lnot(accepted)):
                 break
-            Ut = clip_plan(add_scaled(U, t, d), u_max)
+            Ut = trial_plan(U, t, d, u_max)
             Vt = plan_terms(theta, z, Ut, y_ref, alpha, lam, P, ls, expected, n, m, plain(0))[0]
             ok = land(lnot(accepted), land(np.isfinite(Vt), Vt <= V + _ARMIJO * dot_diff(g, Ut, U)))
             U_new = where(ok, Ut, U_new)
