@@ -481,6 +481,19 @@ def _compiled_rows(p, log, batch_us, single_us):
                                      "threads": n, "repeats": max(3, p["repeat"]), "timing": "interleaved medians",
                                      "cpu_ratio": c_e / c_a, "anchor_cpu_s": c_a, "engine_cpu_s": c_e,
                                      "specialisation": eng.meta.get("specialisation"), "lower_is_better": True}))
+    # the core's limit for a loop that takes one run at a time: the anchor on two runs in lock-step (1 thread)
+    y2, u2 = anchor.run(th0[:check_R], y_ref, 0.1, 1.0, lanes=2)
+    same = bool(np.array_equal(y2, ya) and np.array_equal(u2, ua))
+    t_1, t_2, _, _ = _interleaved(lambda: anchor.run(th0, y_ref, 0.1, 1.0),
+                                  lambda: anchor.run(th0, y_ref, 0.1, 1.0, lanes=2), max(3, p["repeat"]))
+    l1_us, l2_us = t_1 / (R * N) * 1e6, t_2 / (R * N) * 1e6
+    log(f"  anchor, two runs in lock-step (1 thread): {l2_us:.3f} us/run-step, {l1_us / l2_us:.2f}x faster than the "
+        f"anchor ({l1_us:.3f}); y and u bit-identical: {same}")
+    out.append(CaseResult("hand-written anchor, two runs in lock-step (1 thread)", R, N, t_2, l2_us,
+                          reference=f"anchor {l1_us:.3f} us/run-step", ratio=l1_us / l2_us,
+                          notes={"anchor_us": l1_us, "bit_identical_to_anchor": same, "threads": 1,
+                                 "repeats": max(3, p["repeat"]), "timing": "interleaved medians",
+                                 "meaning": "how far a loop taking one run at a time is from the core's limit"}))
     # every law on the fast engine, single run of 10^4 steps (the others run on the numpy engine only)
     steps = 500 if p is QUICK else 10_000
     for name, c in LAW_CONFIGS.items():

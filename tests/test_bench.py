@@ -20,6 +20,33 @@ def test_bench_quick_writes_valid_json(tmp_path, capsys):
         assert {"case", "runs", "steps", "per_unit_us", "unit", "reference", "ratio", "target", "met"} <= set(r)
     printed = capsys.readouterr().out
     assert "closed-loop-batch" in printed and "ratio" in printed
+    lanes = [r for r in doc["results"] if r["case"].startswith("hand-written anchor, two runs")]
+    if lanes:  # (numba installed)
+        assert lanes[0]["notes"]["bit_identical_to_anchor"] is True
+
+
+def test_anchor_two_lanes_is_the_anchor_bit_for_bit():
+    """The anchor on two runs in lock-step computes each run's y and u with the same operations (an odd last
+    run alone); a mix-up of the two runs' states would change them."""
+    import sys
+    from pathlib import Path
+
+    import numpy as np
+
+    pytest.importorskip("numba")
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import anchor
+
+    rng = np.random.default_rng(4)
+    theta0 = np.column_stack([rng.uniform(1.5, 2.5, 7), rng.uniform(-1.5, -0.5, 7), rng.uniform(0.5, 1.5, 7),
+                              rng.uniform(0.5, 1.5, 7)])
+    yref = np.where((np.arange(60) // 10) % 2 == 0, 1.0, -1.0)
+    y1, u1 = anchor.run(theta0, yref, 0.1, 1.0)
+    y2, u2 = anchor.run(theta0, yref, 0.1, 1.0, lanes=2)
+    assert np.array_equal(y1, y2) and np.array_equal(u1, u2)
+    assert len({float(x) for x in u1[:, 5]}) == 7  # the runs differ, so a swap would show
+    with pytest.raises(ValueError, match="lanes"):
+        anchor.run(theta0, yref, 0.1, 1.0, lanes=3)
 
 
 def test_table_format():
