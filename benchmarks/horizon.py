@@ -131,10 +131,19 @@ def compile_seconds() -> dict:
     return {"seconds": time.perf_counter() - t0, "folder": hk._cache_folder()}
 
 
-def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = None, k: int = 30) -> dict:
+def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = None, k: int = 30,
+          chunks: int = 10) -> dict:
     """Per run-step times (medians) of Newton (numpy batch, compiled, compiled one problem per call) and IPOPT
     per run, on the R problems of step k; the two engines' costs compared. Wall clock (``*_us``) and CPU time
-    (``*_cpu_us``, ``ratio_compiled_cpu``) of the compiled Newton solve and of IPOPT."""
+    (``*_cpu_us``, ``ratio_compiled_cpu``) of the compiled Newton solve and of IPOPT.
+
+    The compiled Newton solve and IPOPT are timed **interleaved**: the problems IPOPT solves are cut into
+    ``chunks`` slices, and each slice is solved by the compiled Newton (median of ``repeat`` calls, at least 3)
+    and then by IPOPT, so that the two sides see the same moments of a shared machine. ``ratio_interleaved``
+    is IPOPT's time over the compiled Newton's, both summed over the slices (the same problems), the verdict's
+    number; ``ratio_interleaved_range`` the least and largest slice's ratio (the problems' spread, not only the
+    machine's); ``ratio_compiled`` (all R problems in one call against IPOPT's mean) is kept beside it. IPOPT is timed once per problem (a second solve of the same problem would not be cheaper:
+    it builds nothing per problem)."""
     probs = sample_problems(plant, N, R, k + 1, k)
     prob = probs[-1]
     t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)  # numpy engine
@@ -147,17 +156,25 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
     t_s = (time.perf_counter() - t0) / n_single
     n_ip = min(R, n_ipopt or R)
     ipopt_best(prob, 0)  # builds the casadi model (cached), not timed
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    worse = 0
-    for r in range(n_ip):
-        best, _ = ipopt_best(prob, r)
-        worse += int(res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)))
-    c_i = (time.process_time() - c0) / n_ip
-    t_i = (time.perf_counter() - t0) / n_ip
+    worse, t_i, c_i, t_n_sum, ratios = 0, 0.0, 0.0, 0.0, []
+    for rows in np.array_split(np.arange(n_ip), min(chunks, n_ip)):
+        d_rows, starts_rows = prob.data.rows(rows), [U0[rows] for U0 in prob.starts.values()]  # (not timed)
+        t_n, _ = timed(lambda: hn.solve_plan(d_rows, starts_rows, prob.u_max, engine="compiled"),
+                       repeat=max(repeat, 3), warmup=1)
+        t0, c0 = time.perf_counter(), time.process_time()
+        for r in rows:
+            best, _ = ipopt_best(prob, int(r))
+            worse += int(res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)))
+        t_slice = time.perf_counter() - t0
+        t_i, c_i = t_i + t_slice, c_i + time.process_time() - c0
+        t_n_sum += t_n
+        ratios.append(t_slice / t_n)
+    c_i, t_i = c_i / n_ip, t_i / n_ip
     return {"plant": plant, "N": N, "R": R, "newton_batch_us": t_b / R * 1e6, "newton_compiled_us": t_c / R * 1e6,
             "newton_single_us": t_s * 1e6, "ipopt_us": t_i * 1e6, "ratio_batch": t_i / (t_b / R),
             "ratio_compiled": t_i / (t_c / R), "ratio_single": t_i / t_s,
+            "ratio_interleaved": t_i * n_ip / t_n_sum, "ratio_interleaved_range": [min(ratios), max(ratios)],
+            "interleaved_chunks": len(ratios),
             "newton_compiled_cpu_us": c_c / R * 1e6, "ipopt_cpu_us": c_i * 1e6, "ratio_compiled_cpu": c_i / (c_c / R),
             "engines_max_dV": float(np.max(np.abs(res_c.V - res.V) / (1.0 + np.abs(res.V)))),
             "ipopt_lower": worse, "compared": n_ip, "newton_iterations_mean": float(res.iterations.mean()),
@@ -174,19 +191,23 @@ def cases(log, quick: bool = False) -> list:
     out = [CaseResult("horizon-newton-compile", 1, 1, build["seconds"], build["seconds"] * 1e6, unit="us per build",
                       notes={"cache_folder": build["folder"]})]
     for plant in ("eq5.19", "eq3.37"):
-        m = speed(plant, 5, R, repeat=1, k=10) if quick else speed(plant, 5, R)
+        m = speed(plant, 5, R, repeat=1, k=10, chunks=2) if quick else speed(plant, 5, R)
         log(f"  {plant} N=5 R={R}: Newton compiled {m['newton_compiled_us']:.0f} us, numpy batch "
             f"{m['newton_batch_us']:.0f} us, compiled one at a time {m['newton_single_us']:.0f} us, IPOPT "
             f"{m['ipopt_us']:.0f} us per run-step (x{m['ratio_compiled']:.1f} / x{m['ratio_batch']:.1f} / "
             f"x{m['ratio_single']:.1f}); CPU time: Newton compiled {m['newton_compiled_cpu_us']:.0f} us, IPOPT "
-            f"{m['ipopt_cpu_us']:.0f} us (x{m['ratio_compiled_cpu']:.1f}); engines agree to {m['engines_max_dV']:.1e}")
+            f"{m['ipopt_cpu_us']:.0f} us (x{m['ratio_compiled_cpu']:.1f}); engines agree to {m['engines_max_dV']:.1e}; "
+            f"interleaved with IPOPT, {m['interleaved_chunks']} slices: x{m['ratio_interleaved']:.1f} (slices "
+            f"x{m['ratio_interleaved_range'][0]:.1f} to x{m['ratio_interleaved_range'][1]:.1f})")
         ref = f"horizon-ipopt-per-run-{plant}"
         notes = {k: m[k] for k in ("ipopt_lower", "compared", "newton_iterations_mean", "newton_status",
-                                   "engines_max_dV", "newton_compiled_cpu_us", "ipopt_cpu_us", "ratio_compiled_cpu")}
+                                   "engines_max_dV", "newton_compiled_cpu_us", "ipopt_cpu_us", "ratio_compiled_cpu",
+                                   "ratio_compiled", "ratio_interleaved_range", "interleaved_chunks")}
+        notes["ratio_is"] = "IPOPT's time / the compiled Newton's on the same problems, slice by slice interleaved"
         out += [
             CaseResult(f"horizon-newton-compiled-{plant}", R, 1, m["newton_compiled_us"] * R * 1e-6,
-                       m["newton_compiled_us"], reference=ref, ratio=m["ratio_compiled"], target=">= 100x",
-                       met=m["ratio_compiled"] >= 100, notes=notes),
+                       m["newton_compiled_us"], reference=ref, ratio=m["ratio_interleaved"], target=">= 100x",
+                       met=m["ratio_interleaved"] >= 100, notes=notes),
             CaseResult(f"horizon-newton-batch-{plant}", R, 1, m["newton_batch_us"] * R * 1e-6, m["newton_batch_us"],
                        reference=ref, ratio=m["ratio_batch"]),
             CaseResult(f"horizon-newton-single-{plant}", R, 1, m["newton_single_us"] * R * 1e-6,

@@ -20,6 +20,10 @@ def test_bench_quick_writes_valid_json(tmp_path, capsys):
         assert {"case", "runs", "steps", "per_unit_us", "unit", "reference", "ratio", "target", "met"} <= set(r)
     printed = capsys.readouterr().out
     assert "closed-loop-batch" in printed and "ratio" in printed
+    for r in doc["results"]:
+        if r["case"].startswith("horizon-newton-compiled-"):  # IPOPT / Newton summed over the slices: a weighted
+            lo, hi = r["notes"]["ratio_interleaved_range"]  # mean of the slices' ratios, so between them
+            assert r["notes"]["interleaved_chunks"] == 2 and lo * (1 - 1e-12) <= r["ratio"] <= hi * (1 + 1e-12)
     lanes = [r for r in doc["results"] if r["case"].startswith("hand-written anchor, two runs")]
     if lanes:  # (numba installed)
         assert lanes[0]["notes"]["bit_identical_to_anchor"] is True
