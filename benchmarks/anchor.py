@@ -161,6 +161,8 @@ def _loop2(theta0, yref, alpha, lam, y_out, u_out):
 
 
 _COMPILED = None
+#: the compiled functions by name (:func:`jitted`)
+_NAMESPACE: dict = {}
 
 
 def compiled_loop():
@@ -179,7 +181,14 @@ def compiled_loop():
             for f in (_solve, _solve2, _loop, _loop2):
                 ns[f.__name__] = jit(type(f)(f.__code__, ns))
             _COMPILED = {1: ns["_loop"], 2: ns["_loop2"]}
+            _NAMESPACE.update(ns)
     return _COMPILED
+
+
+def jitted(name: str):
+    """The compiled form of one of the anchor's functions (``"_solve"``, ``"_solve2"``, ...), after
+    :func:`compiled_loop`."""
+    return _NAMESPACE[name]
 
 
 def run(theta0: np.ndarray, yref: np.ndarray, alpha: float, lam: float, threads: int = 1, lanes: int = 1):
