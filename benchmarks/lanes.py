@@ -4,12 +4,13 @@ The compiled engine decides one run's u at a time, and a decision is a chain of 
 square roots (the bracket, V' at each iterate, the interpolation), so a core mostly waits on it;
 ``anchor.run(..., lanes=2)`` shows that two runs interleaved by hand run 1.6x faster per run-step.
 This module asks whether the same holds for the engine's *own* decision code, without a second copy
-of it: :func:`lane_form` rewrites an elementwise function of :mod:`dualopt.solver` /
+of it: :func:`lane_source` rewrites an elementwise function of :mod:`dualopt.solver` /
 :mod:`dualopt.decision` / :mod:`dualopt.laws` (the definitions both engines run) into a function of two
 problems, by its syntax tree:
 
 * every local name ``x`` becomes ``x_0`` and ``x_1`` (one per lane), every statement is written once per
-  lane, and the parameters are those of lane 0, then those of lane 1;
+  lane, and the parameters are those of lane 0, then those of lane 1, then the options of :data:`UNIFORM`
+  (the same for every run of a batch) once;
 * ``anyof(m)`` -- the only place where the elements of a batch meet -- becomes ``m_0 or m_1``, and so
   does the test of an ``if`` (its tests are uniform over a batch or an ``anyof``), so a loop runs until
   both lanes are done and each lane's own ``where(active, ...)`` leaves it unchanged after its end: the
@@ -18,9 +19,10 @@ problems, by its syntax tree:
   form; every other call (the generated kernels, the primitives' scalar forms, the global minimiser) is
   made once per lane.
 
-The result is compiled with the engine's own compiled callees (:func:`dualopt.compiled.scalar_functions`)
-and timed against the engine's one-lane compiled function on the same problems; the two must agree bit
-for bit (the elementwise definitions give each element a result independent of the others).
+:func:`lane_functions` compiles the results with the engine's own compiled callees
+(:func:`dualopt.compiled.scalar_functions`), and :func:`compare` times them against the engine's one-lane
+compiled function on the same problems; the two must agree bit for bit (the elementwise definitions give
+each element a result independent of the others).
 ``python benchmarks/lanes.py`` prints the comparison.
 """
 
