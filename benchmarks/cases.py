@@ -413,6 +413,10 @@ def _fresh_process_rows(p, log):
     return out
 
 
+#: registered laws the fast engine is not asked to run (issue 13, item 3), with the reason
+NOT_ASKED_ON_ENGINE = {"dual-horizon": "its own compiled Newton solver (dualopt.horizon_kernel; the horizon-* rows)"}
+
+
 def _compiled_rows(p, log, batch_us, single_us):
     """The compiled batch (1 thread, every core), the anchor, and a single run of every law."""
     from dualopt import compiled
@@ -542,10 +546,15 @@ def _compiled_rows(p, log, batch_us, single_us):
         if name in LAW_CONFIGS or name == "certainty-equivalence":
             continue
         numpy_only.append(name)
+    # issue 13 asks for every registered law on the fast engine but dual-horizon (its own compiled Newton solver,
+    # the horizon-* rows); the others still on the numpy engine only are what it lacks
+    missing = [name for name in numpy_only if name not in NOT_ASKED_ON_ENGINE]
     out.append(CaseResult("laws not on the fast engine", 0, 0, 0.0, float("nan"), "",
-                          target="every law <= 5 us/step", met=False if numpy_only else True,
-                          notes={"numpy_engine_only": numpy_only}))
-    log(f"  numpy engine only: {', '.join(numpy_only)}")
+                          target="every registered law but dual-horizon <= 5 us/step", met=not missing,
+                          notes={"numpy_engine_only": numpy_only, "missing": missing,
+                                 "not_asked": dict(NOT_ASKED_ON_ENGINE)}))
+    log(f"  numpy engine only: {', '.join(numpy_only)}; of them not asked on the fast engine: "
+        f"{', '.join(n for n in numpy_only if n in NOT_ASKED_ON_ENGINE) or 'none'}")
     return out
 
 

@@ -24,6 +24,10 @@ def test_bench_quick_writes_valid_json(tmp_path, capsys):
         if r["case"].startswith("horizon-newton-compiled-"):  # IPOPT / Newton summed over the slices: a weighted
             lo, hi = r["notes"]["ratio_interleaved_range"]  # mean of the slices' ratios, so between them
             assert r["notes"]["interleaved_chunks"] == 2 and lo * (1 - 1e-12) <= r["ratio"] <= hi * (1 + 1e-12)
+    for r in doc["results"]:
+        if r["case"] == "laws not on the fast engine":  # dual-horizon is not asked there; the rest counts
+            missing, only = r["notes"]["missing"], r["notes"]["numpy_engine_only"]
+            assert "dual-horizon" not in missing and set(missing) <= set(only) and r["met"] == (not missing)
     lanes = [r for r in doc["results"] if r["case"].startswith("hand-written anchor, two runs")]
     if lanes:  # (numba installed)
         assert lanes[0]["notes"]["bit_identical_to_anchor"] is True
