@@ -577,6 +577,11 @@ def fingerprint(module: str, root: Path | None = None) -> dict:
             "tests_sha256": tests.hexdigest()}
 
 
+def read_record() -> dict:
+    """:data:`RECORD` as ``module -> its last full pass`` (empty before the first ``--record``)."""
+    return json.loads(RECORD.read_text(encoding="utf-8")) if RECORD.exists() else {}
+
+
 def record(module: str, r: dict, functions: list[str] | None, scratch: Path | None = None) -> str:
     """Store ``r`` as ``module``'s last full pass in :data:`RECORD` (atomically); say what was done.
 
@@ -590,7 +595,7 @@ def record(module: str, r: dict, functions: list[str] | None, scratch: Path | No
     now = fingerprint(module)
     if scratch is not None and fingerprint(module, scratch) != now:
         return "not recorded: the kept directory ran on another source or other tests than the repository's"
-    rows = json.loads(RECORD.read_text(encoding="utf-8")) if RECORD.exists() else {}
+    rows = read_record()
     keep = ("score", "strict", "killed", "survived", "no_tests", "timeout", "equivalent", "listed")
     rows[module] = {**{k: r[k] for k in keep}, **now, "tests": MODULES[module],
                     "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
@@ -600,7 +605,7 @@ def record(module: str, r: dict, functions: list[str] | None, scratch: Path | No
 
 def print_status(modules: list[str]) -> int:
     """One line per module: its recorded score and date, and ``current`` or what changed since."""
-    rows = json.loads(RECORD.read_text(encoding="utf-8")) if RECORD.exists() else {}
+    rows = read_record()
     stale = 0
     for m in modules:
         if m not in MODULES:
