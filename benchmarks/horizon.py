@@ -142,8 +142,9 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
     and then by IPOPT, so that the two sides see the same moments of a shared machine. ``ratio_interleaved``
     is IPOPT's time over the compiled Newton's, both summed over the slices (the same problems), the verdict's
     number; ``ratio_interleaved_range`` the least and largest slice's ratio (the problems' spread, not only the
-    machine's); ``ratio_compiled`` (all R problems in one call against IPOPT's mean) is kept beside it. IPOPT is timed once per problem (a second solve of the same problem would not be cheaper:
-    it builds nothing per problem)."""
+    machine's); ``ratio_compiled`` (all R problems in one call against IPOPT's mean) is kept beside it. IPOPT
+    is timed once per problem (a second solve of the same problem would not be cheaper: it builds nothing per
+    problem)."""
     probs = sample_problems(plant, N, R, k + 1, k)
     prob = probs[-1]
     t_b, res = timed(lambda: _newton(prob), repeat=repeat, warmup=1)  # numpy engine
@@ -156,7 +157,7 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
     t_s = (time.perf_counter() - t0) / n_single
     n_ip = min(R, n_ipopt or R)
     ipopt_best(prob, 0)  # builds the casadi model (cached), not timed
-    worse, t_i, c_i, t_n_sum, ratios = 0, 0.0, 0.0, 0.0, []
+    worse, t_ip_sum, c_ip_sum, t_n_sum, ratios = 0, 0.0, 0.0, 0.0, []
     for rows in np.array_split(np.arange(n_ip), min(chunks, n_ip)):
         d_rows, starts_rows = prob.data.rows(rows), [U0[rows] for U0 in prob.starts.values()]  # (not timed)
         t_n, _ = timed(lambda: hn.solve_plan(d_rows, starts_rows, prob.u_max, engine="compiled"),
@@ -166,14 +167,13 @@ def speed(plant: str, N: int, R: int, repeat: int = 3, n_ipopt: int | None = Non
             best, _ = ipopt_best(prob, int(r))
             worse += int(res.V[r] > best + AGREE_RTOL * max(1.0, abs(best)))
         t_slice = time.perf_counter() - t0
-        t_i, c_i = t_i + t_slice, c_i + time.process_time() - c0
-        t_n_sum += t_n
+        t_ip_sum, c_ip_sum, t_n_sum = t_ip_sum + t_slice, c_ip_sum + time.process_time() - c0, t_n_sum + t_n
         ratios.append(t_slice / t_n)
-    c_i, t_i = c_i / n_ip, t_i / n_ip
+    t_i, c_i = t_ip_sum / n_ip, c_ip_sum / n_ip  # IPOPT per problem
     return {"plant": plant, "N": N, "R": R, "newton_batch_us": t_b / R * 1e6, "newton_compiled_us": t_c / R * 1e6,
             "newton_single_us": t_s * 1e6, "ipopt_us": t_i * 1e6, "ratio_batch": t_i / (t_b / R),
             "ratio_compiled": t_i / (t_c / R), "ratio_single": t_i / t_s,
-            "ratio_interleaved": t_i * n_ip / t_n_sum, "ratio_interleaved_range": [min(ratios), max(ratios)],
+            "ratio_interleaved": t_ip_sum / t_n_sum, "ratio_interleaved_range": [min(ratios), max(ratios)],
             "interleaved_chunks": len(ratios),
             "newton_compiled_cpu_us": c_c / R * 1e6, "ipopt_cpu_us": c_i * 1e6, "ratio_compiled_cpu": c_i / (c_c / R),
             "engines_max_dV": float(np.max(np.abs(res_c.V - res.V) / (1.0 + np.abs(res.V)))),

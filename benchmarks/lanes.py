@@ -57,16 +57,17 @@ UNIFORM = frozenset({"method", "which", "xtol", "rtol", "maxiter", "has_umax", "
                      "verify_global", "roundoff_tol", "have_global"})
 
 
-def _assigned(fdef: ast.FunctionDef) -> tuple[set, set]:
-    """``(per-lane names, loop variables)`` of a function: its parameters and every name it assigns, and the
-    targets of its ``for`` loops (uniform over the lanes: a trip count never depends on one lane)."""
+def _per_lane_names(fdef: ast.FunctionDef) -> set:
+    """The names of a function that get one copy per lane: its parameters and every name it assigns, less the
+    targets of its ``for`` loops (uniform over the lanes: a trip count never depends on one lane) and the
+    :data:`UNIFORM` options."""
     loops = {n.id for f in ast.walk(fdef) if isinstance(f, ast.For) for n in ast.walk(f.target)
              if isinstance(n, ast.Name)}
     names = {a.arg for a in fdef.args.args}
     stored = {n.id for n in ast.walk(fdef) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)}
     if stored & UNIFORM:
         raise ValueError(f"{fdef.name} assigns {sorted(stored & UNIFORM)}, which lane_form passes once")
-    return (names | stored) - loops - UNIFORM, loops
+    return (names | stored) - loops - UNIFORM
 
 
 class _Lane(ast.NodeTransformer):
@@ -157,7 +158,7 @@ def lane_source(fn) -> str:
     which returns ``(lane 0's result, lane 1's result)``; a parameter of :data:`UNIFORM` is passed once, after the
     lanes' own."""
     fdef = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
-    names, _ = _assigned(fdef)
+    names = _per_lane_names(fdef)
     params = [a.arg for a in fdef.args.args]
     new = ast.FunctionDef(name=fdef.name + "__lanes",
                           args=ast.arguments(posonlyargs=[], args=[ast.arg(f"{p}_{k}") for k in range(LANES)
