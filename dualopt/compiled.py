@@ -100,12 +100,13 @@ __all__ = ["available", "unsupported", "simulate_compiled", "kernel"]
 
 # Controller and estimator codes of the kernel.
 LAW_STR, LAW_OSA, LAW_PROJ, LAW_LS, LAW_CAUTIOUS, LAW_PADILLA, LAW_GOODWIN, LAW_TAYLOR = 0, 1, 2, 3, 4, 5, 6, 7
-LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX, LAW_MODEL_REF, LAW_PP, LAW_DPP, LAW_DPM = 8, 9, 10, 11, 12, 13, 14
+LAW_WITTENMARK, LAW_GAIN, LAW_MINMAX, LAW_MODEL_REF, LAW_PP, LAW_DPP, LAW_DPM, LAW_OPT = 8, 9, 10, 11, 12, 13, 14, 15
 LAW_CODES = {"str": LAW_STR, "one-step-ahead": LAW_OSA, "dual-projection": LAW_PROJ, "dual-ls": LAW_LS,
              "cautious": LAW_CAUTIOUS, "padilla": LAW_PADILLA,
              "goodwin": LAW_GOODWIN, "dual-taylor": LAW_TAYLOR, "wittenmark": LAW_WITTENMARK,
              "dual-gain": LAW_GAIN, "dual-minmax": LAW_MINMAX, "model-reference": LAW_MODEL_REF,
-             "pole-placement": LAW_PP, "dual-pole-placement": LAW_DPP, "dual-plant-model": LAW_DPM}
+             "pole-placement": LAW_PP, "dual-pole-placement": LAW_DPP, "dual-plant-model": LAW_DPM,
+             "optimal-dual": LAW_OPT}
 EST_PROJ, EST_RLS, EST_EF = 0, 1, 2
 
 # Event codes recorded by the kernel (1..5 are dualopt.solver.Status codes).
@@ -235,11 +236,14 @@ def _put(ev_data, n_ev, i, x):
 law = est = n = m = None
 
 
-def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std, fpar, ipar, gains,
-          law_idx, ref_pre, law_par, forced, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run,
+def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, theta_run, dist, noise, noise_std, fpar, ipar, gains,
+          law_idx, ref_pre, law_par, tables, forced, y_out, u_out, e_out, eta_out, th_out, info_out, stop, ev_k, ev_run,
           ev_code, ev_data):
     """The closed loop of :func:`dualopt.simulate.simulate` for every run (run-major), for one specialisation
     (``law``, ``est``, ``n``, ``m``: compile-time constants, see above).
+
+    ``theta_run``: one true theta per run (``(R, p)``, the prior-gain plant) or none (``(0, p)``: ``theta_true``,
+    one theta(k) for every run). ``tables``: optimal-dual's policy tables (``(T + 1, rows, cols)``), else unused.
 
     Returns the number of events (rows beyond ``ev_k.size`` were counted, not written).
     """
@@ -464,6 +468,17 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
                             info_out[i, r, j] = iv[i]
                     stop[r] = j
                     break
+            elif law == LAW_OPT:
+                # the tabulated Bellman policy of T - k + 1 steps to go (check_run refused runs longer than T);
+                # law_par = [T, sigma, rho, d_eta, d_asinh, gamma_scale, d_asinh_g, n_eta, n_beta, n_gamma,
+                # the eta nodes, the t nodes] (dualopt.optimal.Solution.policy_params)
+                n_eta_o, n_beta_o = int(law_par[7]), int(law_par[8])
+                togo = int(law_par[0]) - k + 1
+                u, beta_o = optimal_dual_law(  # noqa: F821  dualopt.laws
+                    tables[togo], yh[0], yref[j], b1_hat, P[n, n], law_par[1], law_par[2], law_par[3],
+                    law_par[10:10 + n_eta_o], n_eta_o, law_par[4], law_par[10 + n_eta_o:11 + n_eta_o + n_beta_o],
+                    n_beta_o, law_par[5], law_par[6], int(law_par[9]))
+                iv[0], iv[1] = float(togo), beta_o
             elif law == LAW_CAUTIOUS:
                 u, cau_bad, _, _, _ = cautious_law(b1_hat, fe, pbb, pbcz, zpz, has_umax, u_max)  # noqa: F821  (5.3)
                 if cau_bad:
@@ -590,7 +605,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, dist, noise, noise_std
             h[n] = u
             for i in range(m - 1):
                 h[n + 1 + i] = z[n + i]
-            y = rowdot(h, theta_true[j]) + dist[j]
+            y = (rowdot(h, theta_run[r]) if theta_run.shape[0] > 0 else rowdot(h, theta_true[j])) + dist[j]
             if has_noise:
                 y = y + noise_std * noise[r, j]
             if not (abs(y) <= diverge_limit):
@@ -730,7 +745,7 @@ _INLINE = ("projection_gain", "rls_gain", "ls_terms_core", "free_regressor", "pr
 #: the sources the compiled loop is built from (their hash names the disk cache)
 _SOURCES = ("dualopt/elementwise.py", "dualopt/objectives.py", "dualopt/solver.py", "dualopt/decision.py",
             "dualopt/laws.py", "dualopt/weights.py", "dualopt/estimators.py", "dualopt/sylvester.py",
-            "dualopt/error_free.py",
+            "dualopt/error_free.py", "dualopt/optimal.py",
             "dualopt/compiled.py", "dualopt/_generated/kernels.py")
 #: how this process got each compiled loop: ``(law, est, n, m) -> {cache state, folder, seconds of its first call}``
 ENGINE_INFO: dict = {}
@@ -882,17 +897,19 @@ def scalar_functions() -> dict:
         return _JITTED
     if not available():
         raise ConfigError("engine", "the compiled engine needs numba (pip install 'dualopt[fast]')")
-    from dualopt import decision, error_free, estimators, laws, objectives, solver, sylvester, weights
+    from dualopt import decision, error_free, estimators, laws, objectives, optimal, solver, sylvester, weights
     from dualopt._generated import kernels as gk
     from dualopt.elementwise import compile_scalar
 
     jit, folder = _jit()
     with _cache_folder_set(folder):
         functions = {name: getattr(mod, name)
-                     for mod in (objectives, solver, decision, laws, weights, estimators, sylvester, error_free)
+                     for mod in (objectives, solver, decision, laws, weights, estimators, sylvester, error_free,
+                                 optimal)
                      for name in mod.ELEMENTWISE}
         functions.update(_LOOP_FUNCS)
         generated = {name: getattr(gk, name) for name in tuple(gk.__all__) + tuple(gk.HELPERS)}
+        generated.update(optimal.SCALAR_EXTRA)
         _JITTED.update(compile_scalar(functions, jit, extra=generated, jit_inline=_jit(inline="always")[0],
                                       inline=_INLINE))
     return _JITTED
@@ -990,6 +1007,8 @@ def _info_layout(controller) -> tuple[tuple, np.ndarray]:
         return DUAL_INFO + ("N",), np.array([-2], np.int64)
     if controller.name == "pole-placement":
         return ("p0", "q0"), np.array([-2], np.int64)
+    if controller.name == "optimal-dual":
+        return ("steps_to_go", "beta"), np.array([-2], np.int64)
     if controller.name == "dual-plant-model":
         return (("alpha", "lam", "u_m", "y_m", "u_c", "u_l", "solver_status", "iterations", "stop_rule"),
                 np.array([-2], np.int64))
@@ -1015,9 +1034,14 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
                                           Wittenmark)
     from dualopt.controllers.dual_pp import DualPlantModel, DualPolePlacement
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
+    from dualopt.controllers.optimal import OptimalDual
+    from dualopt.optimal import PriorGainIntegrator
     from dualopt.plants import DARMAPlant
 
-    if type(plant) is not DARMAPlant:
+    if type(plant) is PriorGainIntegrator:
+        if plant.schedule:
+            return "plant type PriorGainIntegrator with a parameter schedule (its gain is one per run)"
+    elif type(plant) is not DARMAPlant:
         return f"plant type {type(plant).__name__}"
     from dualopt.error_free import ErrorFreeEstimator
 
@@ -1031,12 +1055,9 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
             return ("estimator 'error-free' with the stop rule ending the run (the numpy engine shapes the input of "
                     "the step the rule ends)")
     t = type(controller)
-    if getattr(controller, "name", None) == "optimal-dual":
-        return ("controller 'optimal-dual' (its u is the tabulated Bellman policy of dualopt.optimal, interpolated "
-                "in tables solved per horizon and grid, with checks that end the run; not an elementwise step, "
-                "so it runs on the numpy engine)")
     if t not in (WeightedOneStepAhead, OneStepAhead, DualProjection, DualLS, Cautious, Padilla, Goodwin, DualTaylor,
-                 Wittenmark, DualGain, DualMinmax, ModelReference, PolePlacement, DualPolePlacement, DualPlantModel):
+                 Wittenmark, DualGain, DualMinmax, ModelReference, PolePlacement, DualPolePlacement, DualPlantModel,
+                 OptimalDual):
         return f"controller {getattr(controller, 'name', t.__name__)!r}"
     if t is WeightedOneStepAhead and callable(controller.alpha) and not _per_run(controller.alpha):
         return "alpha as a callable schedule"
@@ -1162,7 +1183,11 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
 
     from dualopt.controllers.certainty import ModelReference, PolePlacement
 
-    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference, PolePlacement))
+    from dualopt.controllers.optimal import OptimalDual
+
+    # the laws without the dual weights (alpha, lam)
+    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference, PolePlacement,
+                                    OptimalDual))
     from dualopt.weights import SCHEDULE_CODES
 
     schedule = 0
@@ -1193,7 +1218,17 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
                         estimator.b1_min, estimator.escalate, *_fractions(estimator.max_tries)) if is_ef
                        else (0.0,) * 6)], dtype=float)
     theta_true, dist = _plant_series(plant, N)
-    noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
+    from dualopt.optimal import PriorGainIntegrator
+
+    if type(plant) is PriorGainIntegrator:  # each run's gain is the first draw of its stream, then its noise
+        draws = _noise(rng, R, N + 1)
+        plant.gains = plant.draw_gains(draws[:, 0])
+        theta_run = np.repeat(theta_true[:1], R, axis=0)
+        theta_run[:, n] = plant.gains
+        noise = draws[:, 1:] if plant.noise_std > 0 else np.zeros((1, 1))
+    else:
+        theta_run = np.zeros((0, p))
+        noise = _noise(rng, R, N) if plant.noise_std > 0 else np.zeros((1, 1))
     rec = {name: bool(wanted(name)) for name in ("y", "u", "e", "eta", "theta_hat")}
     info_names, law_idx = _info_layout(controller)
     rec_info = bool(info_names) and any(wanted(nm) for nm in info_names)
@@ -1221,8 +1256,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     def c(x):  # C-contiguous, writable float64: one numba signature for every call (no recompiles)
         return np.require(x, dtype=np.float64, requirements=["C", "W"])
 
-    theta0, y_hist, u_hist, noise = c(theta0), c(y_hist), c(u_hist), c(noise)
-    shared = (c(y_ref), c(theta_true), c(dist))
+    theta0, y_hist, u_hist, noise, theta_run = c(theta0), c(y_hist), c(u_hist), c(noise), c(theta_run)
+    shared = (c(y_ref), c(theta_true))
+    tables = np.zeros((1, 1, 1))
 
     if law in (LAW_PP, LAW_DPP):  # [rcond_tol, A* padded to n + m] of (6.9)
         law_par = np.concatenate([[controller.design.rcond_tol], controller.design.rhs(n, m)])
@@ -1231,6 +1267,15 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
 
         law_par = np.array([ONLINE_TESTS.index(controller.online_test), controller.eps, controller.y_limit,
                             controller.delta, controller.stop_at_rule, controller.model_init == "plant"], float)
+    elif law == LAW_OPT:  # the solved tables (controller.reset) and the grid of dualopt.optimal.policy_u
+        sol = controller.solution
+        (d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, gamma_scale, d_asinh_g,
+         n_gamma) = sol.policy_params
+        if controller.rho:
+            sol._gamma(controller.rho, 0.0)  # refuses rho != 0 on tables solved without the penalty
+        law_par = np.concatenate([[controller.horizon, controller.sigma, controller.rho, d_eta, d_asinh, gamma_scale,
+                                   d_asinh_g, n_eta, n_beta, n_gamma], eta_nodes, t_nodes])
+        tables = c(sol.policy)
     else:  # model reference: [E..., H...] of (2.16)
         law_par = np.concatenate([np.atleast_1d(getattr(controller, "E", [1.0])),
                                   np.atleast_1d(getattr(controller, "H", [0.0]))]).astype(float)
@@ -1251,8 +1296,10 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             ev_k, ev_run, ev_code = np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64)
             ev_data = np.zeros((cap_c, W))
             n_ev = loop(theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
+                        theta_run[rows] if theta_run.shape[0] else theta_run, c(dist),
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
-                        gains[rows], law_idx, ref_pre, law_par, forced[rows] if u_first is not None else forced,
+                        gains[rows], law_idx, ref_pre, law_par, tables,
+                        forced[rows] if u_first is not None else forced,
                         *outs, info, stop[rows], ev_k, ev_run, ev_code, ev_data)
             if n_ev <= cap_c:
                 break

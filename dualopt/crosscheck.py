@@ -101,6 +101,11 @@ class CrossCheckController(Controller):
         self.inner.reset(R, n, m)
         super().reset(R, n, m)
 
+    def check_run(self, **run):
+        check = getattr(self.inner, "check_run", None)
+        if check is not None:
+            check(**run)
+
     def config(self):
         return self.inner.config()
 

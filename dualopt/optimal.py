@@ -283,6 +283,44 @@ def policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_bet
     return sign * _bilinear(W, i + row, j, a, r)
 
 
+def policy_w(W, eta, beta, gamma, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, gamma_scale, d_asinh_g,
+             n_gamma):
+    """w at (eta, beta[, gamma]) by the rules of :class:`Grid` (elementwise; compiled: one state).
+
+    ``n_gamma = 0``: one (eta, beta) table (``gamma`` unused); else the two gamma tables around
+    gamma of a stacked W (:func:`penalty_value_lookup`), interpolated linearly in asinh(gamma / c).
+    """
+    if n_gamma == 0:
+        return policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, 0)
+    k, c = _gamma_weight(np.abs(gamma), gamma_scale, d_asinh_g, n_gamma)
+    low = policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, k * n_eta)
+    return low + c * (policy_lookup(W, eta, beta, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta,
+                                    (k + 1) * n_eta) - low)
+
+
+def policy_u(W, y, b_hat, P, sigma, rho, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, gamma_scale,
+             d_asinh_g, n_gamma):
+    """The optimal input u* in plant units at hyperstate (y, b_hat, P), from one stage's policy table W.
+
+    u = sigma w(eta, beta, gamma) / sqrt(b_hat^2 + P) with eta = y / sigma, beta = b_hat / sqrt(P)
+    (+-inf at P = 0: b known) and gamma = sqrt(rho / (b_hat^2 + P)) (the input penalty rho u(k-1)^2;
+    0 when rho = 0). Elementwise: :meth:`Solution.u_at` on arrays, the compiled loop for one run.
+    Call it with numpy's divide warnings off (P = 0 divides by zero on purpose).
+    """
+    bb = b_hat * b_hat + P
+    beta = where(P > 0, b_hat / np.sqrt(P), np.copysign(np.inf, b_hat))
+    gamma = np.sqrt(rho / bb) if rho != 0.0 else 0.0 * bb
+    w = policy_w(W, y / sigma, beta, gamma, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, gamma_scale,
+                 d_asinh_g, n_gamma)
+    return sigma * w / np.sqrt(bb)
+
+
+#: the elementwise definitions the closed-loop engines share (compiled for one run by dualopt.compiled)
+ELEMENTWISE = ("policy_u", "policy_w", "policy_lookup", "_t_weight", "_gamma_weight", "_bilinear")
+#: their scalar helpers (``_cell`` casts an array in numpy; one number compiled)
+SCALAR_EXTRA = {"_cell": _cell_s}
+
+
 def _expectation_loop(V, eta, beta, gamma, v, xi, wq, d_eta, eta_sq, n_eta, d_asinh, t_nodes, n_beta, gamma_scale,
                       d_asinh_g, n_gamma, out):
     """out[p] = sum_q wq[q] V(eta'_pq, beta'_pq[, gamma'_pq]) for flat arrays of states and inputs (numba source).
@@ -335,7 +373,7 @@ def _compiled_loop():
                      "penalty_value_lookup": penalty_value_lookup,
                      "_expectation_loop": _expectation_loop}
             inline = numba.njit(cache=False, error_model="numpy", nogil=True, inline="always")
-            loop = compile_scalar(funcs, jit, extra={"_cell": _cell_s}, jit_inline=inline,
+            loop = compile_scalar(funcs, jit, extra=SCALAR_EXTRA, jit_inline=inline,
                                   inline=tuple(k for k in funcs if k != "_expectation_loop") + ("_cell",))
             loop = loop["_expectation_loop"]
         _COMPILED["loop"] = loop
@@ -375,16 +413,14 @@ class _Table:
         return penalty_value_lookup(V, eta, beta, gamma, self.d_eta, self.eta_sq, self.grid.n_eta, self.d_asinh,
                                     self.t, self.grid.n_beta, self.gamma_scale, self.d_asinh_g, self.n_gamma)
 
-    def policy(self, W, eta, beta, gamma=None):
-        def at(row):
-            return policy_lookup(W, eta, beta, self.d_eta, self.eta, self.grid.n_eta, self.d_asinh, self.t,
-                                 self.grid.n_beta, row)
+    @property
+    def policy_params(self) -> tuple:
+        """The grid arguments of :func:`policy_w` / :func:`policy_u` after the table, in their order."""
+        return (self.d_eta, self.eta, self.grid.n_eta, self.d_asinh, self.t, self.grid.n_beta, self.gamma_scale,
+                self.d_asinh_g, self.n_gamma)
 
-        if self.n_gamma == 0:
-            return at(0)
-        k, r = _gamma_weight(np.abs(gamma), self.gamma_scale, self.d_asinh_g, self.n_gamma)
-        low = at(k * self.grid.n_eta)
-        return low + r * (at((k + 1) * self.grid.n_eta) - low)
+    def policy(self, W, eta, beta, gamma=None):
+        return policy_w(W, eta, beta, gamma, *self.policy_params)
 
     def expectation(self, V, eta, beta, gamma, v, xi, wq):
         """E_xi V(eta', beta'[, gamma']) after input v at (eta, beta[, gamma]) (broadcast arrays), Gauss-Hermite."""
@@ -581,12 +617,15 @@ class Solution:
         and gamma = sqrt(rho / (b_hat^2 + P)) (the loss's input penalty rho u(k-1)^2).
         """
         n = self._stage(steps_to_go)
+        self._gamma(rho, 0.0)  # refuses rho != 0 on tables solved without the penalty
         y, b_hat, P = np.broadcast_arrays(*(np.asarray(x, float) for x in (y, b_hat, P)))
         with np.errstate(divide="ignore"):
-            beta = np.where(P > 0, b_hat / np.sqrt(P), np.copysign(np.inf, b_hat))
-        gamma = self._gamma(np.sqrt(rho / (b_hat * b_hat + P)) if rho else None, y)
-        w = self._table.policy(self.policy[n], y / sigma, beta, gamma)
-        return sigma * w / np.sqrt(b_hat * b_hat + P)
+            return policy_u(self.policy[n], y, b_hat, P, float(sigma), float(rho), *self._table.policy_params)
+
+    @property
+    def policy_params(self) -> tuple:
+        """The grid arguments of :func:`policy_u` after the table (:meth:`_Table.policy_params`)."""
+        return self._table.policy_params
 
     def bellman(self, steps_to_go: int, eta, beta, gamma=None) -> tuple[np.ndarray, np.ndarray]:
         """The Bellman step at exact states: ``(v*, V_n)`` minimised with the tabulated V_{n-1}.
@@ -710,9 +749,8 @@ class PriorGainIntegrator(DARMAPlant):
     Notes
     -----
     ``theta_at`` (and so a result's ``theta_true`` and ``final_param_error``) reports the prior
-    mean [1, b_hat(0)]; the gains drawn in the last simulation are in :attr:`gains`. The
-    compiled engine has one theta for every run, so this plant runs on the numpy engine
-    (``engine = "auto"`` chooses it). The plant's defaults are the exact Kalman filter's settings:
+    mean [1, b_hat(0)]; the gains drawn in the last simulation are in :attr:`gains` (on both
+    engines: the compiled one takes the same draws, one true theta per run). The plant's defaults are the exact Kalman filter's settings:
     theta0 = [1, b_hat(0)], least-squares P0 = P(0) / sigma^2 (with ``known = ["a1"]``, see
     :func:`kalman_estimator`).
     """
@@ -731,13 +769,17 @@ class PriorGainIntegrator(DARMAPlant):
         b0 = float(self.b[0])
         self.defaults = {**self.defaults, "theta0": [1.0, b0], "P0": self.prior_var / self.noise_std ** 2}
 
+    def draw_gains(self, z: np.ndarray) -> np.ndarray:
+        """The runs' gains b_r = b_hat(0) + sqrt(P(0)) z_r from their first standard normal draws z (both engines)."""
+        return float(self.b[0]) + math.sqrt(float(self.prior_var)) * z
+
     def output(self, k: int, h: np.ndarray, rng=None) -> np.ndarray:
         """y(k) = y(k-1) + b_r u(k-1) + d(k) + e(k), run r with its own gain b_r (drawn at k = 1)."""
         if rng is None:
             raise ConfigError("seed", "the prior-gain integrator needs an rng or seed (it draws the gains)")
         R = h.shape[0]
         if k == 1:  # a new simulation: each run's gain is the first draw of its stream
-            self.gains = float(self.b[0]) + math.sqrt(float(self.prior_var)) * rng.standard_normal(R)
+            self.gains = self.draw_gains(rng.standard_normal(R))
         elif self.gains is None or self.gains.shape != (R,):
             raise ConfigError("runs", "the prior-gain integrator draws its gains at k = 1; start at k = 1")
         y = h[:, 0] + self.gains * h[:, 1] + self.disturbance_at(k)  # (3.2) with a1 = 1, per-run b

@@ -325,6 +325,10 @@ def simulate(
     state = estimator.init(theta0)
     controller.reset(R, n, m)
     free = None if getattr(estimator, "known", None) is None else estimator.free(p)
+    check_run = getattr(controller, "check_run", None)  # a duck-typed user law may not have one
+    if check_run is not None:
+        check_run(steps=steps, y_ref=ref_all[H + 1: H + 1 + steps], theta0=theta0, free=free,
+                  uses_P=state.P is not None)
     if free is not None and free[n] == 0 and getattr(controller, "uses_M", False):
         raise ConfigError("known", f"b1 is known: the learning term of {controller.name!r}, lam / (1 + h'h) of the "
                                    "masked projection estimator (3.22), does not depend on u, so the law is the "

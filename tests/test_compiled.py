@@ -616,10 +616,13 @@ def test_every_refusal_names_its_part():
     _, _, pm = _built(controller="dual-plant-model", lam=None, controller_options={"stop_at_rule": True})
     assert unsupported(p2, ef, pm) == ("estimator 'error-free' with the stop rule ending the run (the numpy engine "
                                        "shapes the input of the step the rule ends)")
-    assert unsupported(plant, est, SimpleNamespace(name="optimal-dual")).startswith(
-        "controller 'optimal-dual' (its u is the tabulated Bellman policy of dualopt.optimal, interpolated in "
-        "tables solved per horizon and grid, with checks that end the run; not an elementwise step, so it runs "
-        "on the numpy engine)")
+    from dualopt.optimal import prior_gain_integrator
+
+    prior = prior_gain_integrator()
+    assert unsupported(prior, est, ctrl, np.random.default_rng(0)) is None
+    prior.schedule = ((3, [1.0], [2.0]),)
+    assert unsupported(prior, est, ctrl, np.random.default_rng(0)) == ("plant type PriorGainIntegrator with a parameter schedule (its gain is "
+                                             "one per run)")
     assert unsupported(plant, est, SimpleNamespace(name="mine")) == "controller 'mine'"
     assert unsupported(plant, est, _Custom()) == "controller '_Custom'"
     _, _, strc = _built(controller="str", lam=None, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref)

@@ -112,12 +112,16 @@ def test_solve_flagged_scalar_form_flags_a_singular_window():
     assert ok and np.array_equal(x, solve_flagged(H[None], B[None])[0][0])
 
 
-def test_optimal_dual_refusal_says_why():
+def test_optimal_dual_with_the_error_free_estimator_is_refused():
+    """optimal-dual reads the least-squares P, which the error-free estimator has not."""
     from dualopt.compiled import unsupported
+    from dualopt.error_free import ErrorFreeEstimator
     from dualopt.estimators import RecursiveLeastSquares
     from dualopt.plants import make_plant
     from dualopt.registry import CONTROLLERS, load_all
 
     load_all()
-    reason = unsupported(make_plant("eq7.30"), RecursiveLeastSquares(), CONTROLLERS["optimal-dual"]())
-    assert reason.startswith("controller 'optimal-dual'") and "Bellman policy" in reason
+    plant = make_plant("eq7.30")
+    assert unsupported(plant, RecursiveLeastSquares(), CONTROLLERS["optimal-dual"]()) is None
+    assert unsupported(plant, ErrorFreeEstimator(), CONTROLLERS["optimal-dual"]()) == (
+        "estimator 'error-free' with 'optimal-dual' (it needs the least-squares P)")

@@ -135,6 +135,15 @@ class Controller:
         """Prepare for a run of R closed loops of a plant with n a- and m b-coefficients."""
         self.R, self.n, self.m = R, n, m
 
+    def check_run(self, *, steps: int, y_ref: np.ndarray, theta0: np.ndarray, free: np.ndarray | None,
+                  uses_P: bool) -> None:
+        """Refuse, before the first step, a run this law cannot serve (a ConfigError naming the field).
+
+        Called by :func:`dualopt.simulate.simulate` after :meth:`reset`, on both engines, with the
+        run's length, y*(1)..y*(N), theta_hat(0) ``(R, p)``, the estimator's free-parameter mask
+        (None: all estimated) and whether it has a least-squares P. The default accepts every run.
+        """
+
     def control(self, ctx: StepContext) -> ControlOutput:  # pragma: no cover - interface
         """The input u(k-1) of every run (with info series and events) from the step's context."""
         raise NotImplementedError

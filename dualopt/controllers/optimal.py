@@ -23,6 +23,7 @@ import numpy as np
 
 from dualopt.controllers.base import ControlOutput, Controller, StepContext
 from dualopt.errors import ConfigError
+from dualopt.laws import optimal_dual_law
 from dualopt.optimal import PENALTY_GRID, Grid, Solution, solve
 from dualopt.registry import register_controller
 from dualopt.validate import count, finite_number, positive_number
@@ -51,6 +52,24 @@ def _grid(value, penalty: bool = False) -> Grid:
                 raise ConfigError(f"grid.{key}", f"unknown grid setting; known: {', '.join(sorted(known))}")
         return Grid(**value)
     raise ConfigError("grid", f"must be a table of grid settings, got {type(value).__name__}")
+
+
+def _needs_rls() -> ConfigError:
+    return ConfigError("estimator", "optimal-dual needs the least-squares estimator (rls) with a1 known")
+
+
+def _needs_a1_known() -> ConfigError:
+    return ConfigError("known", "optimal-dual needs a1 = 1 held known by the estimator (known = ['a1'], "
+                                "theta0 = [1, b_hat(0)])")
+
+
+def _changing_reference() -> ConfigError:
+    return ConfigError("reference", "optimal-dual is solved for a constant y* (e.g. reference 'constant:0'); "
+                                    "this one changes during the run")
+
+
+def _too_long(horizon: int) -> ConfigError:
+    return ConfigError("steps", f"the run is longer than the policy's horizon T = {horizon}")
 
 
 @register_controller("optimal-dual")
@@ -92,29 +111,39 @@ class OptimalDual(Controller):
             self.solution = solution_for(self.horizon, self.grid, self.rho > 0)
         self._y_star = None
 
+    def check_run(self, *, steps, y_ref, theta0, free, uses_P) -> None:
+        """The run the tables serve: least squares, a1 = 1 held known, y* constant, at most T steps."""
+        if not uses_P:
+            raise _needs_rls()
+        if (free is None or free[0] != 0) or np.any(np.asarray(theta0)[:, 0] != 1.0):
+            raise _needs_a1_known()
+        if np.any(np.asarray(y_ref) != np.asarray(y_ref)[:1]):
+            raise _changing_reference()
+        if steps > self.horizon:
+            raise _too_long(self.horizon)
+
     def control(self, ctx: StepContext) -> ControlOutput:
+        # the checks of check_run, per step, for a caller that steps the law itself
         if ctx.P is None:
-            raise ConfigError("estimator", "optimal-dual needs the least-squares estimator (rls) with a1 known")
+            raise _needs_rls()
         solution = (self.solution if self.solution is not None
                     else solution_for(self.horizon, self.grid, self.rho > 0))
         steps_to_go = self.horizon - ctx.k + 1
         if steps_to_go < 1:
-            raise ConfigError("steps", f"the run is longer than the policy's horizon T = {self.horizon}")
-        a1, b_hat = ctx.theta_hat[:, 0], ctx.theta_hat[:, 1]
-        if np.any(ctx.active & (a1 != 1.0)):
-            raise ConfigError("known", "optimal-dual needs a1 = 1 held known by the estimator (known = ['a1'], "
-                                       "theta0 = [1, b_hat(0)])")
+            raise _too_long(self.horizon)
+        b_hat = ctx.theta_hat[:, 1]
+        if np.any(ctx.active & (ctx.theta_hat[:, 0] != 1.0)):
+            raise _needs_a1_known()
         y_star = np.broadcast_to(np.asarray(ctx.y_ref, float), (ctx.R,))
         if self._y_star is None:
             self._y_star = y_star.copy()
         elif np.any(ctx.active & (y_star != self._y_star)):
-            raise ConfigError("reference", "optimal-dual is solved for a constant y* (e.g. reference 'constant:0'); "
-                                           "this one changes during the run")
-        P = self.sigma ** 2 * ctx.P[:, 1, 1]  # the Kalman P of b: least squares P times sigma^2
-        y = ctx.y_hist[:, 0] - y_star  # y(k-1) - y*: the y* = 0 problem
-        u = solution.u_at(steps_to_go, y, b_hat, P, self.sigma, self.rho)
-        with np.errstate(divide="ignore"):
-            beta = b_hat / np.sqrt(P)
+            raise _changing_reference()
+        if self.rho:
+            solution._gamma(self.rho, 0.0)  # refuses rho != 0 on tables solved without the penalty
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u, beta = optimal_dual_law(solution.policy[steps_to_go], ctx.y_hist[:, 0], y_star, b_hat,
+                                       ctx.P[:, 1, 1], self.sigma, self.rho, *solution.policy_params)
         return ControlOutput(u=u, info={"steps_to_go": np.full(ctx.R, float(steps_to_go)), "beta": beta})
 
     def config(self) -> dict:
