@@ -354,7 +354,17 @@ LAW_CONFIGS = {
                                 theta0=[1.0, -0.5, 0.1, 0.2]),
     "dual-plant-model": dict(BASE, plant="eq3.8", controller="dual-plant-model", estimator="rls", lam=None,
                              P0=10000.0, theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0]),
+    # the yardstick's loop (ext-optimal-integrator): the prior-gain integrator, the Kalman filter, T = 50 tables
+    "optimal-dual": {"plant": "integrator-prior-gain", "plant_options": {"b_hat0": 0.5, "P0": 1.0},
+                     "noise_std": 1.0, "estimator": "rls", "known": ["a1"], "reference": "constant:0",
+                     "controller": "optimal-dual", "controller_options": {"horizon": 50}, "seed": 0},
 }
+#: ``law -> (steps, runs)`` of its single-run row where one run of 10^4 steps cannot be: optimal-dual's tables
+#: serve T steps (a T = 10^4 solve would take ~8 min); 200 runs of T = 50 steps in one call are 10^4 run-steps
+#: on one thread (the runs one after another, as the steps of one run)
+LAW_SHAPES = {"optimal-dual": (50, 200)}
+LAW_SHAPES_WHY = ("runs of the tables' horizon T = 50 (a 10^4-step run needs a T = 10^4 solve), in one call on one "
+                  "thread: us per run-step")
 
 
 def case_compiled(p, log, batch_us, single_us):
@@ -505,24 +515,26 @@ def _compiled_rows(p, log, batch_us, single_us):
         meta = run_config(dict(c, steps=20), engine="compiled").meta  # this law's specialisation: compile or load
         cpu: list[float] = []
         n_events: list[int] = []
+        law_steps, law_runs = LAW_SHAPES.get(name, (steps, 1))
 
         def one_run(read_events=False):
             c0 = time.process_time()
-            res = run_config(dict(c, steps=steps), engine="compiled")
+            res = _with_threads(1, lambda: run_config(dict(c, steps=law_steps, runs=law_runs), engine="compiled"))
             if read_events:  # the events are built when first read (EventList): a user who reads them pays this
                 n_events.append(len(res.events))
             cpu.append(time.process_time() - c0)
 
         t_s, _ = timed(one_run, repeat=1 if p is QUICK else 5)
-        s_us = t_s / steps * 1e6
-        cpu_us = float(np.median(cpu)) / steps * 1e6
+        run_steps = law_steps * law_runs
+        s_us = t_s / run_steps * 1e6
+        cpu_us = float(np.median(cpu)) / run_steps * 1e6
         cpu.clear()
         t_ev, _ = timed(lambda: one_run(read_events=True), repeat=1 if p is QUICK else 5)
-        ev_us, ev_cpu_us = t_ev / steps * 1e6, float(np.median(cpu)) / steps * 1e6
+        ev_us, ev_cpu_us = t_ev / run_steps * 1e6, float(np.median(cpu)) / run_steps * 1e6
         log(f"  single run, {name}: {s_us:.2f} us/step wall, {cpu_us:.2f} CPU ({meta['specialisation']}: "
             f"{meta['numba_cache']}, {meta['compile_or_load_s']} s); its {n_events[-1]} events read too: "
             f"{ev_us:.2f} us/step wall, {ev_cpu_us:.2f} CPU")
-        out.append(CaseResult(f"single-run-compiled {name}", 1, steps, t_s, s_us, "us/step",
+        out.append(CaseResult(f"single-run-compiled {name}", law_runs, law_steps, t_s, s_us, "us/step",
                               reference="closed-loop-single (numpy)", ratio=single_us / s_us,
                               target="<= 5 us/step", met=s_us <= 5.0,
                               notes={"api": "run_config(cfg, engine='compiled')", "cpu_us_per_step": cpu_us,
@@ -532,7 +544,8 @@ def _compiled_rows(p, log, batch_us, single_us):
                                      "compile_or_load_s": meta["compile_or_load_s"],
                                      "events": "built when first read; not read in this row",
                                      "with_events_read_us_per_step": ev_us,
-                                     "with_events_read_cpu_us_per_step": ev_cpu_us, "n_events": n_events[-1]}))
+                                     "with_events_read_cpu_us_per_step": ev_cpu_us, "n_events": n_events[-1],
+                                     **({"shape": LAW_SHAPES_WHY} if name in LAW_SHAPES else {})}))
         out.append(CaseResult(f"specialisation {name}: {'load' if meta['numba_cache'] == 'hit' else 'compile'}",
                               1, 0, meta["compile_or_load_s"] or 0.0, meta["compile_or_load_s"] or float("nan"),
                               f"s ({meta['numba_cache']})",

@@ -32,7 +32,8 @@ Supported
 ---------
 * plants: :class:`dualopt.plants.DARMAPlant` with constant or scheduled
   parameters, any disturbance (evaluated for k = 1..N beforehand) and seeded
-  noise. The noise is drawn beforehand with the generator scheme of the
+  noise; the prior-gain integrator of :mod:`dualopt.optimal` (one true gain per
+  run, the first draw of its stream, then its noise: the same draws). The noise is drawn beforehand with the generator scheme of the
   numpy engine (:func:`dualopt.simulate.make_rng`): one shared generator
   gives step j the draws ``j R .. j R + R - 1``, per-run seeds/generators
   give run r the first N values of its own stream -- the same numbers.
@@ -56,11 +57,14 @@ Supported
   ``dual-pole-placement`` (6.3)-(6.19) with the Sylvester design and Remark 1
   (:mod:`dualopt.sylvester`: the design kept, theta_hat held where singular);
   ``dual-plant-model`` (3.1)-(3.6) with its model, every on-line test and the
-  stop rule (reported or ending the run).
+  stop rule (reported or ending the run); ``optimal-dual`` (the tabulated
+  Bellman policy, :func:`dualopt.laws.optimal_dual_law`, looked up in the
+  controller's solved tables, passed to the loop), with or without the input
+  penalty.
 
-Anything else (user callables as weights, ``optimal-dual`` (a table lookup of
-the Bellman policy, not an elementwise step), ``dual-horizon``, other plant
-types, ...) is reported by :func:`unsupported`;
+Anything else (user callables as weights, ``dual-horizon`` (its own compiled
+Newton solver, :mod:`dualopt.horizon_kernel`), other plant types, ...) is
+reported by :func:`unsupported`;
 ``engine="auto"`` then uses the numpy engine.
 
 Differences from the numpy engine (by design, documented)

@@ -15,6 +15,7 @@ import pytest
 from dualopt import optimal
 from dualopt.errors import ConfigError
 from dualopt.simulate import RunConfig, simulate
+from engine_compare import assert_same_runs  # the one comparison of the two engines
 
 pytest.importorskip("numba")
 
@@ -29,26 +30,23 @@ def _config(*, horizon=12, steps=12, rho=0.0, grid=None, sigma=0.7, seed=None, r
     return cfg
 
 
-def _both(cfg, record=None):
+def _both(cfg):
     """Both engines on one configuration: ``{engine: (result, the plant's drawn gains)}``."""
     out = {}
     for engine in ("numpy", "compiled"):
         plant, est, ctrl, kw = RunConfig.from_dict(dict(cfg, engine=engine)).build()
-        res = simulate(plant, est, ctrl, **kw, record=record)
+        res = simulate(plant, est, ctrl, **kw)
         out[engine] = (res, None if getattr(plant, "gains", None) is None else plant.gains.copy())
     return out
 
 
-def _assert_same(out, tol=1e-12):
+def _assert_same(out):
+    """The one comparison of the engines (tests/engine_compare.py), the law's info and the drawn gains."""
     (a, ga), (b, gb) = out["numpy"], out["compiled"]
-    assert b.meta["engine"] == "compiled" and b.meta["specialisation"].startswith("_loop_law15_est1_n1_m1")
-    assert set(a.series) == set(b.series)
-    for name in a.series:
-        if name == "k":
-            continue
-        assert np.allclose(a.series[name], b.series[name], rtol=0, atol=tol, equal_nan=True), name
-    assert np.array_equal(a.stop_index, b.stop_index)
-    assert [(e.kind, e.k, e.run) for e in a.events] == [(e.kind, e.k, e.run) for e in b.events]
+    assert b.meta["engine"] == "compiled" and b.meta["specialisation"] == "_loop_law15_est1_n1_m1"
+    assert_same_runs(a, b)  # 1e-12: numpy's SIMD arcsinh (the gamma axis) and libm's may differ in the last bit
+    for name in ("steps_to_go", "beta"):
+        np.testing.assert_allclose(b.series[name], a.series[name], rtol=1e-12, atol=0, err_msg=name)
     if ga is not None:
         assert np.array_equal(ga, gb)  # the same draws: each run's gain, then its noise
 
@@ -66,7 +64,7 @@ def test_engines_agree_on_the_prior_gain_integrator(seed):
 def test_engines_agree_with_an_input_penalty_and_a_constant_reference():
     """rho > 0 reads the gamma axis of the tables; y* = 1.5 is the y* = 0 problem of y - y*."""
     out = _both(_config(horizon=8, steps=8, rho=0.3, grid=PENALTY, reference="constant:1.5", y_init=[2.0]))
-    _assert_same(out, tol=1e-12)  # numpy's SIMD arcsinh and libm's may differ in the last bit
+    _assert_same(out)
     assert np.max(np.abs(out["compiled"][0].series["y"] - 1.5)) > 0.1
 
 
