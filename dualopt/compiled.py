@@ -58,7 +58,7 @@ Supported
   (:mod:`dualopt.sylvester`: the design kept, theta_hat held where singular);
   ``dual-plant-model`` (3.1)-(3.6) with its model, every on-line test and the
   stop rule (reported or ending the run); ``optimal-dual`` (the tabulated
-  Bellman policy, :func:`dualopt.laws.optimal_dual_law`, looked up in the
+  Bellman policy, :func:`dualopt.optimal.optimal_dual_law`, looked up in the
   controller's solved tables, passed to the loop), with or without the input
   penalty.
 
@@ -478,7 +478,7 @@ def _loop(theta0, P0, y_hist0, u_hist0, yref, theta_true, theta_run, dist, noise
                 # the eta nodes, the t nodes] (dualopt.optimal.Solution.policy_params)
                 n_eta_o, n_beta_o = int(law_par[7]), int(law_par[8])
                 togo = int(law_par[0]) - k + 1
-                u, beta_o = optimal_dual_law(  # noqa: F821  dualopt.laws
+                u, beta_o = optimal_dual_law(  # noqa: F821  dualopt.optimal
                     tables[togo], yh[0], yref[j], b1_hat, P[n, n], law_par[1], law_par[2], law_par[3],
                     law_par[10:10 + n_eta_o], n_eta_o, law_par[4], law_par[10 + n_eta_o:11 + n_eta_o + n_beta_o],
                     n_beta_o, law_par[5], law_par[6], int(law_par[9]))
@@ -1026,6 +1026,19 @@ def _info_layout(controller) -> tuple[tuple, np.ndarray]:
             np.array(flags + [-2] + info, np.int64))
 
 
+def _optimal_types() -> tuple:
+    """``(PriorGainIntegrator, OptimalDual)`` of :mod:`dualopt.optimal`, or Nones where it was never imported
+    (then no run has them, and a run of another law does not pay its import)."""
+    import sys
+
+    if "dualopt.optimal" not in sys.modules:
+        return None, None
+    from dualopt.controllers.optimal import OptimalDual
+    from dualopt.optimal import PriorGainIntegrator
+
+    return PriorGainIntegrator, OptimalDual
+
+
 def unsupported(plant, estimator, controller, rng=None) -> str | None:
     """Why the compiled engine cannot run this configuration (None: it can).
 
@@ -1038,10 +1051,9 @@ def unsupported(plant, estimator, controller, rng=None) -> str | None:
                                           Wittenmark)
     from dualopt.controllers.dual_pp import DualPlantModel, DualPolePlacement
     from dualopt.estimators import Projection, ProjectionEstimator, GeneralProjection, RecursiveLeastSquares
-    from dualopt.controllers.optimal import OptimalDual
-    from dualopt.optimal import PriorGainIntegrator
     from dualopt.plants import DARMAPlant
 
+    PriorGainIntegrator, OptimalDual = _optimal_types()
     if type(plant) is PriorGainIntegrator:
         if plant.schedule:
             return "plant type PriorGainIntegrator with a parameter schedule (its gain is one per run)"
@@ -1187,11 +1199,9 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
 
     from dualopt.controllers.certainty import ModelReference, PolePlacement
 
-    from dualopt.controllers.optimal import OptimalDual
-
     # the laws without the dual weights (alpha, lam)
-    is_ce = isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference, PolePlacement,
-                                    OptimalDual))
+    is_ce = law == LAW_OPT or isinstance(controller, (WeightedOneStepAhead, OneStepAhead, Cautious, ModelReference,
+                                                      PolePlacement))
     from dualopt.weights import SCHEDULE_CODES
 
     schedule = 0
@@ -1222,9 +1232,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
                         estimator.b1_min, estimator.escalate, *_fractions(estimator.max_tries)) if is_ef
                        else (0.0,) * 6)], dtype=float)
     theta_true, dist = _plant_series(plant, N)
-    from dualopt.optimal import PriorGainIntegrator
-
-    if type(plant) is PriorGainIntegrator:  # each run's gain is the first draw of its stream, then its noise
+    if type(plant) is _optimal_types()[0]:  # each run's gain is the first draw of its stream, then its noise
         draws = _noise(rng, R, N + 1)
         plant.gains = plant.draw_gains(draws[:, 0])
         theta_run = np.repeat(theta_true[:1], R, axis=0)

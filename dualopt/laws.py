@@ -27,7 +27,6 @@ from dualopt.objectives import (DUAL_GAIN, DUAL_LS, DUAL_POLE_PLACEMENT, DUAL_PR
                                 pack7)
 from dualopt.solver import global_min_core, real_roots_core
 from dualopt.estimators import free_regressor
-from dualopt.optimal import policy_u
 
 globals().update(GENERATED)  # the generated functions by their flat kernel names (see dualopt.objectives)
 
@@ -407,25 +406,8 @@ def dual_pole_placement_law(s1, s0, alpha, lam, M, method, xtol, rtol, maxiter, 
     return u, status, iters, valid, degenerate, u_bracket, not_global, fell_back, u_c, u_l, coeffs
 
 
-def optimal_dual_law(W, y_prev, y_star, b_hat, P_ls, sigma, rho, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta,
-                     gamma_scale, d_asinh_g, n_gamma):
-    """The Bellman-optimal dual input of the integrator with unknown gain (:mod:`dualopt.optimal`).
-
-    ``W``: the policy table of the stage with T - k + 1 steps to go; y* constant, so the problem is
-    that of y - y* with y* = 0; P = sigma^2 P_ls is the Kalman P of b (least squares with
-    P(0) = P_b(0) / sigma^2, a1 known). Returns ``(u, beta)``: u(k-1) of
-    :func:`dualopt.optimal.policy_u` and beta = b_hat / sqrt(P), the law's information state.
-    Call it with numpy's divide warnings off (P = 0 is b known).
-    """
-    P = sigma * sigma * P_ls  # the Kalman P of b: least squares P times sigma^2
-    u = policy_u(W, y_prev - y_star, b_hat, P, sigma, rho, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta,
-                 gamma_scale, d_asinh_g, n_gamma)
-    return u, b_hat / np.sqrt(P)
-
-
 #: the elementwise functions of this module the compiled engine compiles, by name
 ELEMENTWISE = ("projection_M_core", "ls_terms_core", "as_coeffs", "str_law", "one_step_ahead_law", "model_reference_law", "cautious_law",
                "finite_or", "padilla_law", "goodwin_law", "taylor_law", "dual_projection_law", "dual_ls_law",
                "wittenmark_numerator", "wittenmark_law", "dual_gain_law", "_minmax_candidate", "dual_minmax_law",
-               "plant_model_law", "plant_model_switch", "pole_placement_affine_core", "pole_placement_law", "dual_pole_placement_law",
-               "optimal_dual_law")
+               "plant_model_law", "plant_model_switch", "pole_placement_affine_core", "pole_placement_law", "dual_pole_placement_law")

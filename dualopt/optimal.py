@@ -315,8 +315,25 @@ def policy_u(W, y, b_hat, P, sigma, rho, d_eta, eta_nodes, n_eta, d_asinh, t_nod
     return sigma * w / np.sqrt(bb)
 
 
+def optimal_dual_law(W, y_prev, y_star, b_hat, P_ls, sigma, rho, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta,
+                     gamma_scale, d_asinh_g, n_gamma):
+    """The step of ``optimal-dual``: the Bellman-optimal input of the integrator with unknown gain.
+
+    ``W``: the policy table of the stage with T - k + 1 steps to go; y* constant, so the problem is
+    that of y - y* with y* = 0; P = sigma^2 P_ls is the Kalman P of b (least squares with
+    P(0) = P_b(0) / sigma^2, a1 known: :func:`kalman_estimator`). Returns ``(u, beta)``: u(k-1) of
+    :func:`policy_u` and beta = b_hat / sqrt(P), the law's information state. Elementwise: the
+    controller's arrays of runs, the compiled loop's one run. Call it with numpy's divide
+    warnings off (P = 0 is b known).
+    """
+    P = sigma * sigma * P_ls  # the Kalman P of b: least squares P times sigma^2
+    u = policy_u(W, y_prev - y_star, b_hat, P, sigma, rho, d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta,
+                 gamma_scale, d_asinh_g, n_gamma)
+    return u, b_hat / np.sqrt(P)
+
+
 #: the elementwise definitions the closed-loop engines share (compiled for one run by dualopt.compiled)
-ELEMENTWISE = ("policy_u", "policy_w", "policy_lookup", "_t_weight", "_gamma_weight", "_bilinear")
+ELEMENTWISE = ("optimal_dual_law", "policy_u", "policy_w", "policy_lookup", "_t_weight", "_gamma_weight", "_bilinear")
 #: their scalar helpers (``_cell`` casts an array in numpy; one number compiled)
 SCALAR_EXTRA = {"_cell": _cell_s}
 

@@ -1,6 +1,6 @@
 """optimal-dual and the prior-gain integrator on the compiled engine (issue 13, item 3).
 
-The law's step is one elementwise definition, :func:`dualopt.laws.optimal_dual_law` over
+The law's step is one elementwise definition, :func:`dualopt.optimal.optimal_dual_law` over
 :func:`dualopt.optimal.policy_u`, run on ``(R,)`` arrays by the controller and compiled for one run by
 :mod:`dualopt.compiled`; the tables are the controller's own (:func:`dualopt.controllers.optimal.solution_for`).
 Grids stated: the default :class:`dualopt.optimal.Grid` for rho = 0, and a coarse penalty grid for rho > 0

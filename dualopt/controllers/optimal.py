@@ -23,8 +23,7 @@ import numpy as np
 
 from dualopt.controllers.base import ControlOutput, Controller, StepContext
 from dualopt.errors import ConfigError
-from dualopt.laws import optimal_dual_law
-from dualopt.optimal import PENALTY_GRID, Grid, Solution, solve
+from dualopt.optimal import PENALTY_GRID, Grid, Solution, optimal_dual_law, solve
 from dualopt.registry import register_controller
 from dualopt.validate import count, finite_number, positive_number
 
