@@ -117,14 +117,17 @@ def test_loop_is_told_verify_global(monkeypatch):
     law with it and without it (no closed loop reaches a not-global step, so the runs cannot show it)."""
     from dualopt import compiled
 
+    import inspect
+
     handed = []
     kernel = compiled.kernel
+    at = list(inspect.signature(compiled._loop).parameters).index("ipar")  # the loop's integer settings
 
     def spy(*spec):
         loop = kernel(*spec)
 
         def run(*args):
-            handed.append(np.array(args[10]))  # ipar, the loop's integer settings
+            handed.append(np.array(args[at]))
             return loop(*args)
         return run
 
