@@ -189,3 +189,17 @@ def test_the_full_dual_report_once_on_run_0_of_the_first_non_quadratic_problem(m
     cc = _steps(CrossCheckController(Rows(), solvers=[Solver()]), n=3)
     assert len(seen) == 1 and cc.reports["cvxpy-full-dual"] == {"status": "optimal"}
     assert seen[0].R == 1 and float(seen[0].V(np.array([1.0]))[0]) == pytest.approx(1.0)  # run 0: V = u^2
+
+
+def test_the_run_check_is_the_wrapped_laws():
+    """check_run reaches the wrapped law with every argument (its refusal is the run's); a law without one passes."""
+    got = {}
+
+    class Checks(Law):
+        def check_run(self, **run):
+            got.update(run)
+
+    wrapper = CrossCheckController(Checks("fresh"), solvers=[])
+    wrapper.check_run(steps=4, y_ref=None, theta0=None, free=None, uses_P=True)
+    assert got == {"steps": 4, "y_ref": None, "theta0": None, "free": None, "uses_P": True}
+    CrossCheckController(Law("fresh"), solvers=[]).check_run(steps=4)  # no check_run: nothing to refuse

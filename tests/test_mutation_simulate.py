@@ -831,3 +831,33 @@ def test_theta_true_follows_the_plants_schedule():
     res, _ = run(plant=changing)
     np.testing.assert_array_equal(res.series["theta_true"][:, :3], np.broadcast_to(A + B, (R, 3, 4)))
     np.testing.assert_array_equal(res.series["theta_true"][:, 3:], np.broadcast_to([0.5, 0.0, 2.0, 0.4], (R, 3, 4)))
+
+
+class Checked(Scripted):
+    """Scripted, recording what :meth:`Controller.check_run` is handed and the steps taken by then."""
+
+    def check_run(self, **run):
+        self.checked = dict(run, steps_taken=len(self.seen))
+
+
+def test_the_law_checks_the_run_before_its_first_step():
+    """check_run gets the run's length, y*(1)..y*(N), theta_hat(0) per run, the free mask and whether P exists."""
+    ctrl = Checked(U)
+    run(ctrl, est=Gain().hold_known(np.array([True, False, False, False])))
+    c = ctrl.checked
+    assert c["steps_taken"] == 0 and c["steps"] == STEPS and c["uses_P"] is False
+    np.testing.assert_array_equal(c["y_ref"], ref(np.arange(1, STEPS + 1)))
+    np.testing.assert_array_equal(c["theta0"], np.broadcast_to(THETA0, (R, 4)))
+    np.testing.assert_array_equal(c["free"], [0.0, 1.0, 1.0, 1.0])
+    from dualopt.estimators import RecursiveLeastSquares
+
+    ctrl = Checked(U)
+    run(ctrl, est=RecursiveLeastSquares(P0=2.0))
+    assert ctrl.checked["uses_P"] is True and ctrl.checked["free"] is None
+
+    class Refuses(Scripted):
+        def check_run(self, **run):
+            raise ConfigError("steps", "too long")
+
+    with pytest.raises(ConfigError, match="too long"):
+        run(Refuses(U))
