@@ -360,7 +360,7 @@ LAW_CONFIGS = {
                      "controller": "optimal-dual", "controller_options": {"horizon": 50}, "seed": 0},
 }
 #: ``law -> (steps, runs)`` of its single-run row where one run of 10^4 steps cannot be: optimal-dual's tables
-#: serve T steps (a T = 10^4 solve would take ~8 min); 200 runs of T = 50 steps in one call are 10^4 run-steps
+#: serve T steps (a T = 10^4 solve would take ~7 min); 200 runs of T = 50 steps in one call are 10^4 run-steps
 #: on one thread (the runs one after another, as the steps of one run)
 LAW_SHAPES = {"optimal-dual": (50, 200)}
 LAW_SHAPES_WHY = ("runs of the tables' horizon T = 50 (a 10^4-step run needs a T = 10^4 solve), in one call on one "
