@@ -1406,13 +1406,14 @@ def _decision_events(controller, data, codes, ks, runs, rows) -> dict:
                        not_global=codes == EV_NOTGLOBAL, fell_back=np.zeros(E, bool), policy=controller.policy,
                        method=controller.method)
     out = {}
+    ks_l, runs_l, rows_l = ks.tolist(), runs.tolist(), rows.tolist()
     for ev in decision_events(prob, dec, np.ones(E, bool), verify_global=True):
         j = ev.run
-        k, r = int(ks[j]), int(runs[j])
-        d = dict(ev.data)
+        k = ks_l[j]
+        d = ev.data  # one dict per event (StepProblem.row_dicts): its step set in place
         if "k" in d:
             d["k"] = k
-        out[int(rows[j])] = Event(k, r, ev.kind, ev.message, d)
+        out[rows_l[j]] = Event(k, runs_l[j], ev.kind, ev.message, d)
     return out
 
 

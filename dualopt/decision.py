@@ -253,10 +253,11 @@ def decision_events(problem, decision: StepDecision, active, verify_global: bool
     at = dataclasses.replace(problem, u=decision.u_bracket, status=decision.status)
     events = at.events(active)
     name = problem.law
-    for r in np.flatnonzero(decision.degenerate & active):
-        events.append(Event(problem.k, int(r), "bracket-degenerate",
+    rows = np.flatnonzero(decision.degenerate & active)
+    for r, d in zip(rows.tolist(), at.row_dicts(rows)):
+        events.append(Event(problem.k, r, "bracket-degenerate",
                             f"{name}: printed bounds coincide at {decision.u_bracket[r]:.6g} (even cost, u_c = 0); "
-                            f"used the global minimiser u = {decision.u[r]:.6g}", at.to_dict(int(r))))
+                            f"used the global minimiser u = {decision.u[r]:.6g}", d))
     if verify_global:
         rows = np.flatnonzero(decision.not_global & active)
         if rows.size:
@@ -267,9 +268,9 @@ def decision_events(problem, decision: StepDecision, active, verify_global: bool
             u_chk = decision.u_bracket[rows]
             V_u = sub.V(u_chk)
             kept = "global" if decision.policy == "global" else "bracketed"
-            for i, r in enumerate(rows):
-                events.append(Event(problem.k, int(r), "bracket-not-global",
+            for i, (r, d) in enumerate(zip(rows.tolist(), at.row_dicts(rows))):
+                events.append(Event(problem.k, r, "bracket-not-global",
                                     f"{name}: bracketed root u = {u_chk[i]:.6g} (V = {V_u[i]:.6g}) is not the "
                                     f"global minimiser u = {g.u[i]:.6g} (V = {g.V[i]:.6g}); kept the {kept} one",
-                                    at.to_dict(int(r))))
+                                    d))
     return events

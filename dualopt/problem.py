@@ -299,6 +299,17 @@ class StepProblem:
         if active is not None:
             mask &= np.asarray(active, bool)
         rows = np.flatnonzero(mask)
+        return [Event(self.k, r, d["status"][0], f"{self.law}: {_EVENT_TEXT[d['status'][0]]}", d)
+                for r, d in zip(rows.tolist(), self.row_dicts(rows))]
+
+    def row_dicts(self, rows) -> list[dict]:
+        """``[to_dict(r) for r in rows]``, built for all the rows at once (the data of their events).
+
+        One ``tolist()`` per array (not one :meth:`subset` per row), and the run-independent entries
+        (``param_names``, ``bound_names``, ``meta``) one shared object per call: an event-heavy step
+        (every run of a large batch flagged) costs a few microseconds and a few hundred bytes per row.
+        """
+        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
         if rows.size == 0:
             return []
 
@@ -315,18 +326,15 @@ class StepProblem:
         u_max = _jsonable(self.u_max)
         shared = {"param_names": list(self.param_names), "bound_names": list(self.bound_names),
                   "meta": _jsonable(self.meta), "k": _jsonable(self.k)}
-        names = {int(c): [_solver.STATUS_NAMES[int(c)]] for c in np.unique(self.status[rows])}
-        out = []
-        for i, r in enumerate(rows.tolist()):
-            code = int(self.status[r])
-            name = names[code][0]
-            d = {"law": self.law, "k": shared["k"], "cost": self.cost_ref, "dcost": self.dcost_ref,
+        status = None if self.status is None else self.status[rows]
+        names = {} if status is None else {int(c): [_solver.STATUS_NAMES[int(c)]] for c in np.unique(status)}
+        return [{"law": self.law, "k": shared["k"], "cost": self.cost_ref, "dcost": self.dcost_ref,
                  "d2cost": self.d2cost_ref, "param_names": shared["param_names"],
                  "params": {k: v[i] for k, v in params.items()}, "quintic": [quint[i]],
                  "bound_names": shared["bound_names"], "bounds": [b[i] for b in bounds], "u_max": u_max,
-                 "u": None if us is None else us[i], "status": names[code], "meta": shared["meta"]}
-            out.append(Event(self.k, r, name, f"{self.law}: {_EVENT_TEXT[name]}", d))
-        return out
+                 "u": None if us is None else us[i], "status": None if status is None else names[int(status[i])],
+                 "meta": shared["meta"]}
+                for i in range(rows.size)]
 
 
 #: Event messages by solver status (the status itself is decided by :func:`dualopt.solver.solve_bracketed`).

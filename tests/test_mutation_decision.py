@@ -8,6 +8,8 @@ not from the quintic the decision uses.
 
 from __future__ import annotations
 
+import dataclasses
+
 import re
 
 import numpy as np
@@ -152,6 +154,7 @@ def test_degenerate_bracket_takes_the_global_minimiser_where_lower():
     assert ev[0].message.startswith("dual-projection: ")
     assert ev[0].run == 0 and ev[0].k == 7 and re.search(r"printed bounds coincide at -?0 ", ev[0].message)
     assert f"u = {d.u[0]:.6g}" in ev[0].message and ev[0].data["u"] == [0.0]
+    assert ev[0].data == dataclasses.replace(pr, u=d.u_bracket, status=d.status).to_dict(0)  # the whole run's problem
     assert dc.decision_events(pr, d, np.array([False, True])) == []
 
 
@@ -302,6 +305,7 @@ def test_not_global_events_only_for_the_flagged_runs():
     ev = dc.decision_events(pr, d, [True, True], verify_global=True)
     assert [(e.kind, e.run) for e in ev] == [("bracket-not-global", 0)]
     assert ev[0].data["params"]["lam"] == [5.0] and ev[0].data["u"] == [d.u_bracket[0]]  # that run's problem only
+    assert ev[0].data == dataclasses.replace(pr, u=d.u_bracket, status=d.status).to_dict(0)
     assert dc.decision_events(pr, d, [False, True], verify_global=True) == []
 
 

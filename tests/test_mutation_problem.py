@@ -196,6 +196,17 @@ def test_to_dict_from_dict_round_trip():
     assert b2.d2cost_ref is None
 
 
+def test_row_dicts_are_to_dict_of_each_row():
+    """The batched rows equal to_dict(r) row by row: solved, unsolved, with non-finite values, in any order."""
+    p = make(k=5, u_max=1.5, meta={"note": "n"})
+    assert p.row_dicts([2, 0]) == [p.to_dict(2), p.to_dict(0)] and p.row_dicts([]) == []
+    p.solve()
+    p.u[1], p.params["lam"][2], p.quintic[0, 3] = np.inf, np.nan, -np.inf
+    assert p.row_dicts(np.array([1, 2, 0])) == [p.to_dict(1), p.to_dict(2), p.to_dict(0)]
+    assert p.row_dicts([1])[0]["u"] == ["inf"] and p.row_dicts([2])[0]["params"]["lam"] == [None]
+    json.dumps(p.row_dicts([0, 1, 2]))
+
+
 @pytest.mark.parametrize("mutate, field, text", [
     (lambda d: d.pop("law"), "problem.law", "missing"),
     (lambda d: d.pop("cost"), "problem.cost", "missing"),
