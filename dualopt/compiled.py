@@ -33,10 +33,11 @@ Supported
 * plants: :class:`dualopt.plants.DARMAPlant` with constant or scheduled
   parameters, any disturbance (evaluated for k = 1..N beforehand) and seeded
   noise; the prior-gain integrator of :mod:`dualopt.optimal` (one true gain per
-  run, the first draw of its stream, then its noise: the same draws). The noise is drawn beforehand with the generator scheme of the
-  numpy engine (:func:`dualopt.simulate.make_rng`): one shared generator
-  gives step j the draws ``j R .. j R + R - 1``, per-run seeds/generators
-  give run r the first N values of its own stream -- the same numbers.
+  run, the first draw of its stream, then its noise: the same draws). The
+  noise is drawn beforehand with the generator scheme of the numpy engine
+  (:func:`dualopt.simulate.make_rng`): one shared generator gives step j the
+  draws ``j R .. j R + R - 1``, per-run seeds/generators give run r the first
+  N values of its own stream -- the same numbers.
 * references: any (precomputed for k = 1..N).
 * estimators: ``projection``, ``modified-projection``, ``general-projection``
   (2.5)/(3.13)/(3.30) and ``rls`` (2.6') with forgetting, each with or without
@@ -1268,7 +1269,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
     def c(x):  # C-contiguous, writable float64: one numba signature for every call (no recompiles)
         return np.require(x, dtype=np.float64, requirements=["C", "W"])
 
-    theta0, y_hist, u_hist, noise, theta_run = c(theta0), c(y_hist), c(u_hist), c(noise), c(theta_run)
+    theta0, y_hist, u_hist, noise, theta_run, dist = c(theta0), c(y_hist), c(u_hist), c(noise), c(theta_run), c(dist)
     shared = (c(y_ref), c(theta_true))
     tables = np.zeros((1, 1, 1))
 
@@ -1283,8 +1284,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
         sol = controller.solution
         (d_eta, eta_nodes, n_eta, d_asinh, t_nodes, n_beta, gamma_scale, d_asinh_g,
          n_gamma) = sol.policy_params
-        if controller.rho:
-            sol._gamma(controller.rho, 0.0)  # refuses rho != 0 on tables solved without the penalty
+        sol.check_penalty(controller.rho)
         law_par = np.concatenate([[controller.horizon, controller.sigma, controller.rho, d_eta, d_asinh, gamma_scale,
                                    d_asinh_g, n_eta, n_beta, n_gamma], eta_nodes, t_nodes])
         tables = c(sol.policy)
@@ -1308,7 +1308,7 @@ def simulate_compiled(plant, estimator, controller, *, steps: int, R: int, theta
             ev_k, ev_run, ev_code = np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64), np.zeros(cap_c, np.int64)
             ev_data = np.zeros((cap_c, W))
             n_ev = loop(theta0[rows], c(P0), y_hist[rows], u_hist[rows], *shared,
-                        theta_run[rows] if theta_run.shape[0] else theta_run, c(dist),
+                        theta_run[rows] if theta_run.shape[0] else theta_run, dist,
                         noise[rows] if plant.noise_std > 0 else noise, float(plant.noise_std), fpar, ipar,
                         gains[rows], law_idx, ref_pre, law_par, tables,
                         forced[rows] if u_first is not None else forced,

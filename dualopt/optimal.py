@@ -634,7 +634,7 @@ class Solution:
         and gamma = sqrt(rho / (b_hat^2 + P)) (the loss's input penalty rho u(k-1)^2).
         """
         n = self._stage(steps_to_go)
-        self._gamma(rho, 0.0)  # refuses rho != 0 on tables solved without the penalty
+        self.check_penalty(rho)
         y, b_hat, P = np.broadcast_arrays(*(np.asarray(x, float) for x in (y, b_hat, P)))
         with np.errstate(divide="ignore"):
             return policy_u(self.policy[n], y, b_hat, P, float(sigma), float(rho), *self._table.policy_params)
@@ -643,6 +643,10 @@ class Solution:
     def policy_params(self) -> tuple:
         """The grid arguments of :func:`policy_u` after the table (:meth:`_Table.policy_params`)."""
         return self._table.policy_params
+
+    def check_penalty(self, rho: float) -> None:
+        """Refuse an input penalty rho != 0 on tables solved without it (ConfigError naming ``rho``)."""
+        self._gamma(rho, 0.0)
 
     def bellman(self, steps_to_go: int, eta, beta, gamma=None) -> tuple[np.ndarray, np.ndarray]:
         """The Bellman step at exact states: ``(v*, V_n)`` minimised with the tabulated V_{n-1}.
@@ -767,7 +771,8 @@ class PriorGainIntegrator(DARMAPlant):
     -----
     ``theta_at`` (and so a result's ``theta_true`` and ``final_param_error``) reports the prior
     mean [1, b_hat(0)]; the gains drawn in the last simulation are in :attr:`gains` (on both
-    engines: the compiled one takes the same draws, one true theta per run). The plant's defaults are the exact Kalman filter's settings:
+    engines: the compiled one takes the same draws, one true theta per run). The plant's
+    defaults are the exact Kalman filter's settings:
     theta0 = [1, b_hat(0)], least-squares P0 = P(0) / sigma^2 (with ``known = ["a1"]``, see
     :func:`kalman_estimator`).
     """

@@ -621,8 +621,8 @@ def test_every_refusal_names_its_part():
     prior = prior_gain_integrator()
     assert unsupported(prior, est, ctrl, np.random.default_rng(0)) is None
     prior.schedule = ((3, [1.0], [2.0]),)
-    assert unsupported(prior, est, ctrl, np.random.default_rng(0)) == ("plant type PriorGainIntegrator with a parameter schedule (its gain is "
-                                             "one per run)")
+    assert unsupported(prior, est, ctrl, np.random.default_rng(0)) == (
+        "plant type PriorGainIntegrator with a parameter schedule (its gain is one per run)")
     assert unsupported(plant, est, SimpleNamespace(name="mine")) == "controller 'mine'"
     assert unsupported(plant, est, _Custom()) == "controller '_Custom'"
     _, _, strc = _built(controller="str", lam=None, alpha=lambda ctx: 0.1 + 0 * ctx.y_ref)

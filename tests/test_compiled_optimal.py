@@ -121,3 +121,15 @@ def test_auto_takes_the_compiled_engine_and_monte_carlo_agrees():
     assert b.result.meta["engine"] == "compiled"
     assert np.array_equal(a.gains, b.gains)
     assert np.allclose(a.cumulative, b.cumulative, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_an_input_penalty_on_tables_solved_without_it_is_refused(engine):
+    from dualopt.controllers.optimal import OptimalDual, solution_for
+
+    ctrl = OptimalDual(horizon=4, sigma=0.7, rho=0.5)
+    ctrl.solution = solution_for(4, optimal.Grid(**{k: v for k, v in PENALTY.items() if k != "n_gamma"}))
+    plant = optimal.prior_gain_integrator(noise_std=0.7)
+    with pytest.raises(ConfigError, match="rho"):
+        simulate(plant, optimal.kalman_estimator(1.0, 0.7), ctrl, "constant:0", 4, [1.0, 1.0], runs=2, seed=0,
+                 engine=engine)

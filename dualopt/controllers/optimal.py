@@ -138,8 +138,7 @@ class OptimalDual(Controller):
             self._y_star = y_star.copy()
         elif np.any(ctx.active & (y_star != self._y_star)):
             raise _changing_reference()
-        if self.rho:
-            solution._gamma(self.rho, 0.0)  # refuses rho != 0 on tables solved without the penalty
+        solution.check_penalty(self.rho)
         with np.errstate(divide="ignore", invalid="ignore"):
             u, beta = optimal_dual_law(solution.policy[steps_to_go], ctx.y_hist[:, 0], y_star, b_hat,
                                        ctx.P[:, 1, 1], self.sigma, self.rho, *solution.policy_params)
