@@ -309,7 +309,7 @@ class StepProblem:
         (``param_names``, ``bound_names``, ``meta``) one shared object per call: an event-heavy step
         (every run of a large batch flagged) costs a few microseconds and a few hundred bytes per row.
         """
-        rows = np.asarray(rows, dtype=np.intp).reshape(-1)
+        rows = np.asarray(rows, dtype=np.intp)  # a sequence of run indices (flatnonzero's, a list)
         if rows.size == 0:
             return []
 

@@ -327,7 +327,7 @@ def simulate(
     free = None if getattr(estimator, "known", None) is None else estimator.free(p)
     check_run = getattr(controller, "check_run", None)  # a duck-typed user law may not have one
     if check_run is not None:
-        check_run(steps=steps, y_ref=ref_all[H + 1: H + 1 + steps], theta0=theta0, free=free,
+        check_run(steps=steps, y_ref=ref_all[H + 1:], theta0=theta0, free=free,  # y*(1)..y*(N)
                   uses_P=state.P is not None)
     if free is not None and free[n] == 0 and getattr(controller, "uses_M", False):
         raise ConfigError("known", f"b1 is known: the learning term of {controller.name!r}, lam / (1 + h'h) of the "

@@ -10,7 +10,13 @@ u(k-1) = sigma w_n(eta, beta) / sqrt(b_hat^2 + P) with n = T - k + 1 steps to go
 A constant y* is the y* = 0 problem exactly: with e(k) = y(k) - y*, e(k) = e(k-1) + b u(k-1) + e(k)
 and the Kalman innovation y(k) - y(k-1) - b_hat u = e(k) - e(k-1) - b_hat u are unchanged, so the
 tables of y* = 0 apply to y - y* (the DP value from y(0) is that from eta0 = (y(0) - y*)/sigma).
-A y* that changes during the run is refused (it would need tables solved for that schedule).
+A y* that changes during the run is refused (it would need tables solved for that schedule), as are a
+run longer than T, a1 not held known at 1 and an estimator without P: before the first step
+(:meth:`OptimalDual.check_run`), on either engine.
+
+The step itself is :func:`dualopt.optimal.optimal_dual_law`, written elementwise once: this
+controller runs it on the batch's arrays, the compiled engine (:mod:`dualopt.compiled`) for one run
+with these tables passed to its loop.
 
 With ``rho > 0`` the loss is E sum_{k=1}^T [y(k)^2 + rho u(k-1)^2] and the law reads the third state
 gamma = sqrt(rho / (b_hat^2 + P)) off the three-dimensional tables of ``solve(..., penalty=True)``
