@@ -77,6 +77,7 @@ try:
 except ImportError:  # pragma: no cover - run as a script outside the package
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from dualopt.bench import CaseResult, timed
+from dualopt.optimal import loop_config
 
 PLANT = "eq3.37"
 BASE = {"plant": PLANT, "controller": "dual-projection", "estimator": "projection", "alpha": 0.1, "lam": 1.0}
@@ -354,17 +355,14 @@ LAW_CONFIGS = {
                                 theta0=[1.0, -0.5, 0.1, 0.2]),
     "dual-plant-model": dict(BASE, plant="eq3.8", controller="dual-plant-model", estimator="rls", lam=None,
                              P0=10000.0, theta0=[0.0, 0.0, 0.1, 0.0], y_init=[0.5, 0.5], u_init=[0.0]),
-    # the yardstick's loop (ext-optimal-integrator): the prior-gain integrator, the Kalman filter, T = 50 tables
-    "optimal-dual": {"plant": "integrator-prior-gain", "plant_options": {"b_hat0": 0.5, "P0": 1.0},
-                     "noise_std": 1.0, "estimator": "rls", "known": ["a1"], "reference": "constant:0",
-                     "controller": "optimal-dual", "controller_options": {"horizon": 50}, "seed": 0},
+    # the yardstick's loop (ext-optimal-integrator, beta0 = 0.5), T = 50 tables
+    "optimal-dual": dict(loop_config(0.5, 50), controller="optimal-dual", controller_options={"horizon": 50}, seed=0),
 }
-#: ``law -> (steps, runs)`` of its single-run row where one run of 10^4 steps cannot be: optimal-dual's tables
-#: serve T steps (a T = 10^4 solve would take ~7 min); 200 runs of T = 50 steps in one call are 10^4 run-steps
-#: on one thread (the runs one after another, as the steps of one run)
-LAW_SHAPES = {"optimal-dual": (50, 200)}
-LAW_SHAPES_WHY = ("runs of the tables' horizon T = 50 (a 10^4-step run needs a T = 10^4 solve), in one call on one "
-                  "thread: us per run-step")
+#: ``law -> (steps, runs, why)`` of its single-run row where one run of 10^4 steps cannot be: optimal-dual's
+#: tables serve T steps (a T = 10^4 solve would take ~7 min); 200 runs of T = 50 steps in one call are 10^4
+#: run-steps on one thread (the runs one after another, as the steps of one run)
+LAW_SHAPES = {"optimal-dual": (50, 200, "runs of the tables' horizon T = 50 (a 10^4-step run needs a T = 10^4 "
+                                        "solve), in one call on one thread: us per run-step")}
 
 
 def case_compiled(p, log, batch_us, single_us):
@@ -515,7 +513,7 @@ def _compiled_rows(p, log, batch_us, single_us):
         meta = run_config(dict(c, steps=20), engine="compiled").meta  # this law's specialisation: compile or load
         cpu: list[float] = []
         n_events: list[int] = []
-        law_steps, law_runs = LAW_SHAPES.get(name, (steps, 1))
+        law_steps, law_runs, shape_why = LAW_SHAPES.get(name, (steps, 1, None))
 
         def one_run(read_events=False):
             c0 = time.process_time()
@@ -545,7 +543,7 @@ def _compiled_rows(p, log, batch_us, single_us):
                                      "events": "built when first read; not read in this row",
                                      "with_events_read_us_per_step": ev_us,
                                      "with_events_read_cpu_us_per_step": ev_cpu_us, "n_events": n_events[-1],
-                                     **({"shape": LAW_SHAPES_WHY} if name in LAW_SHAPES else {})}))
+                                     **({"shape": shape_why} if shape_why else {})}))
         out.append(CaseResult(f"specialisation {name}: {'load' if meta['numba_cache'] == 'hit' else 'compile'}",
                               1, 0, meta["compile_or_load_s"] or 0.0, meta["compile_or_load_s"] or float("nan"),
                               f"s ({meta['numba_cache']})",
